@@ -1,0 +1,114 @@
+//! `hil-ctrl`: the controller process. It answers every sensor tick with a command naming that
+//! tick, in order, and never reads a clock: timing is the plant's business.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use hil_ctrl::{ControllerConfig, DEFAULT_CONTROLLER};
+use hil_plant::{DEFAULT_RIG, RigConfig};
+use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
+use hil_services::report::ProcessReport;
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, read_section};
+use hil_services::stop::StopFlag;
+use hil_services::{CommandSample, Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
+
+#[derive(Parser, Debug)]
+#[command(version, about = "Controller process of a hil loop")]
+struct Cli {
+    #[command(flatten)]
+    loop_args: LoopArgs,
+    /// Spin this long before blocking when waiting for a sensor sample.
+    #[arg(long, default_value_t = 20, value_name = "US")]
+    spin_us: u64,
+    /// How long to wait for the first sensor sample.
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    attach_timeout: f64,
+    /// Write this process's counts as JSON here when it ends.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hil-ctrl: {e:#}");
+            ExitCode::from(exit_code_for(e.as_ref()))
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<()> {
+    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
+    let settings = file.settings.clone();
+    let rig: RigConfig =
+        read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?;
+    let config: ControllerConfig = read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
+        .map_err(BadInput::from_display)?;
+    let scenario_config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
+        .map_err(BadInput::from_display)?;
+    let scenario =
+        Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
+    let sensor_layout = rig
+        .build(settings.dt_s())
+        .map_err(BadInput::from_display)?
+        .sensor_layout();
+    let mut controller = config
+        .build(&rig, &sensor_layout, scenario.layout(), settings.dt_s())
+        .map_err(BadInput::from_display)?;
+    let command_len = controller.command_layout().len();
+
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let node = LoopNode::join(&settings.name, "ctrl")?;
+    let mut sensors = node.inbox::<SensorSample>(Some(sensor_layout.len()), DRAIN_BUFFER, true)?;
+    let mut references =
+        node.inbox::<ReferenceSample>(Some(scenario.layout().len()), DRAIN_BUFFER, false)?;
+    let mut commands = node.outbox::<CommandSample>(true)?;
+
+    let running = WaitPolicy {
+        spin: Duration::from_micros(cli.spin_us),
+        ..WaitPolicy::default()
+    };
+    let first = WaitPolicy {
+        peer_timeout: Duration::from_secs_f64(cli.attach_timeout),
+        ..running
+    };
+    let mut u = [0.0; MAX_SIGNALS];
+    loop {
+        let policy = if sensors.received() == 0 { &first } else { &running };
+        let sensor = match sensors.wait_next(policy, None, &stop, "plant") {
+            Ok(Some(frame)) => frame,
+            Ok(None) => unreachable!("no deadline was given"),
+            Err(IpcError::Stopped) => break,
+            Err(e) => return Err(e.into()),
+        };
+        if sensor.is_end() {
+            commands.send(Frame::end(sensor.tick, sensor.time_ns))?;
+            break;
+        }
+        let reference = match references.wait_next(&running, None, &stop, "reference generator") {
+            Ok(Some(frame)) => frame,
+            Ok(None) => unreachable!("no deadline was given"),
+            Err(IpcError::Stopped) => break,
+            Err(e) => return Err(e.into()),
+        };
+        controller.update(sensor.tick, sensor.values(), reference.values(), &mut u);
+        commands.send(Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]))?;
+    }
+    if let Some(path) = &cli.report {
+        let mut report = ProcessReport::new("ctrl");
+        report.published.insert("command".into(), commands.sent());
+        report.received.insert("sensor".into(), sensors.received());
+        report.received.insert("reference".into(), references.received());
+        report.backpressure_events = commands.backpressure_events();
+        report
+            .write(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,216 @@
+//! `hil`: the command of the product. Thin glue over the library crates: each subcommand
+//! parses, validates, and hands over.
+
+mod mcap_info;
+mod run;
+mod summary;
+mod up;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use hil_loop::{LoopConfig, LoopModels};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for};
+
+#[derive(Parser, Debug)]
+#[command(name = "hil", version, about = "Zero-copy multi-process hardware-in-the-loop middleware")]
+struct Cli {
+    #[command(subcommand)]
+    command: Commands,
+}
+
+#[derive(Subcommand, Debug)]
+enum Commands {
+    /// Start a loop of separate processes (plant, controller, reference generator, logger).
+    Up(UpArgs),
+    /// Run the same loop in this one process, without IPC: the reference implementation.
+    Run(RunArgs),
+    /// Inspect MCAP recordings.
+    Mcap {
+        #[command(subcommand)]
+        command: McapCommands,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PlantKind {
+    /// The rig's simulated plant.
+    Sim,
+    /// A real drive behind a hardware bridge.
+    Bridge,
+}
+
+#[derive(clap::Args, Debug)]
+struct RecordArgs {
+    /// Directory for the run's config, reports, summary and recording (default runs/<UTC time>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// The MCAP recording (default <out>/run.mcap).
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
+    /// Also write the summary JSON here (it is always written to <out>/summary.json).
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Print only errors.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct UpArgs {
+    #[command(flatten)]
+    loop_args: LoopArgs,
+    #[command(flatten)]
+    record: RecordArgs,
+    /// What stands in for the plant.
+    #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
+    plant: PlantKind,
+    /// Run without the logger process (no recording).
+    #[arg(long)]
+    no_logger: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    #[command(flatten)]
+    loop_args: LoopArgs,
+    #[command(flatten)]
+    record: RecordArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum McapCommands {
+    /// Channels, message counts, tick ranges and gaps of a recording.
+    Info {
+        file: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("hil: {e:#}");
+            ExitCode::from(exit_code_for(e.as_ref()))
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Commands::Up(args) => cmd_up(args),
+        Commands::Run(args) => cmd_run(args),
+        Commands::Mcap {
+            command: McapCommands::Info { file, json },
+        } => mcap_info::info(&file, json),
+    }
+}
+
+fn assemble(loop_args: &LoopArgs) -> anyhow::Result<LoopModels> {
+    let file = loop_args.load().map_err(BadInput::from_display)?;
+    let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
+    Ok(LoopModels::build(config).map_err(BadInput::from_display)?)
+}
+
+/// Creates the run directory and writes the loop's full configuration into it.
+fn prepare_run(models: &LoopModels, record: &RecordArgs) -> anyhow::Result<(PathBuf, PathBuf)> {
+    let dir = record
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(utc_stamp()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let config_path = dir.join("loop.toml");
+    std::fs::write(&config_path, models.config.to_toml())
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    Ok((dir, config_path))
+}
+
+fn finish(summary: &summary::Summary, dir: &Path, record: &RecordArgs) -> anyhow::Result<()> {
+    let json = serde_json::to_vec_pretty(summary)?;
+    std::fs::write(dir.join("summary.json"), &json)?;
+    if let Some(path) = &record.summary {
+        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !record.quiet {
+        summary.print();
+        println!("  run directory {}", dir.display());
+    }
+    Ok(())
+}
+
+fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
+    if args.plant == PlantKind::Bridge {
+        return Err(BadInput(
+            "--plant bridge: this build has no hardware bridge yet; use --plant sim".into(),
+        )
+        .into());
+    }
+    let models = assemble(&args.loop_args)?;
+    let (dir, config_path) = prepare_run(&models, &args.record)?;
+    let mcap = args
+        .record
+        .mcap
+        .clone()
+        .unwrap_or_else(|| dir.join("run.mcap"));
+    let summary = up::up(
+        &models,
+        &config_path,
+        &up::UpOptions {
+            run_dir: dir.clone(),
+            mcap,
+            quiet: args.record.quiet,
+            logger: !args.no_logger,
+        },
+    )?;
+    finish(&summary, &dir, &args.record)?;
+    Ok(if summary.lost > 0 {
+        eprintln!("hil: {} samples lost", summary.lost);
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let models = assemble(&args.loop_args)?;
+    let (dir, _) = prepare_run(&models, &args.record)?;
+    let mcap = args
+        .record
+        .mcap
+        .clone()
+        .unwrap_or_else(|| dir.join("run.mcap"));
+    let summary = run::run_in_process(models, Some(&mcap))?;
+    finish(&summary, &dir, &args.record)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `YYYYMMDD-HHMMSS` in UTC, for run directories that sort by time.
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}

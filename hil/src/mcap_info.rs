@@ -1,0 +1,77 @@
+//! `hil mcap info`: what a recording holds, per channel, and whether any tick is missing.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use hil_logger::Recording;
+use hil_services::settings::BadInput;
+
+pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
+    let recording = Recording::read(path).map_err(BadInput::from_display)?;
+    let mut channels = Vec::new();
+    let mut incomplete = false;
+    for c in &recording.channels {
+        let (gaps, repeats) = c.gaps_and_repeats();
+        let first = c.ticks.first().copied();
+        let last = c.ticks.last().copied();
+        incomplete |= !gaps.is_empty() || repeats > 0 || first.is_some_and(|f| f != 0);
+        channels.push(serde_json::json!({
+            "topic": c.topic,
+            "schema": c.schema.lines().collect::<Vec<_>>(),
+            "messages": c.ticks.len(),
+            "first_tick": first,
+            "last_tick": last,
+            "gaps": gaps,
+            "repeated_ticks": repeats,
+        }));
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "file": recording.path,
+                "has_summary": recording.has_summary,
+                "metadata": recording.metadata,
+                "channels": channels,
+            }))?
+        );
+    } else {
+        println!(
+            "{}: {} channels, summary and index {}",
+            recording.path,
+            recording.channels.len(),
+            if recording.has_summary { "present" } else { "MISSING" }
+        );
+        if let Some(meta) = recording.loop_metadata() {
+            let get = |k: &str| meta.get(k).map(String::as_str).unwrap_or("?");
+            println!(
+                "  loop {}  mode {}  rig {}  controller {}  scenario {}  rate {} Hz  contract v{}",
+                get("loop"),
+                get("mode"),
+                get("rig"),
+                get("controller"),
+                get("scenario"),
+                get("rate_hz"),
+                get("contract_version")
+            );
+        }
+        for (c, j) in recording.channels.iter().zip(&channels) {
+            let gaps = j["gaps"].as_array().map_or(0, Vec::len);
+            println!(
+                "  {:<28} {:>9} msgs  ticks {}..{}  gaps {}  repeats {}  fields {}",
+                c.topic,
+                c.ticks.len(),
+                j["first_tick"],
+                j["last_tick"],
+                gaps,
+                j["repeated_ticks"],
+                c.fields.join(",")
+            );
+        }
+    }
+    Ok(if incomplete {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}

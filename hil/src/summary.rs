@@ -1,0 +1,129 @@
+//! The summary of a run: what `hil up` and `hil run` print at the end and write as JSON.
+
+use std::collections::BTreeMap;
+
+use hil_loop::LoopModels;
+use hil_loop::metrics::Tracking;
+use hil_services::stats::Percentiles;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct StreamCounts {
+    /// Samples its producer published (end marker not counted).
+    pub published: u64,
+    /// Samples each consumer received.
+    pub received: BTreeMap<String, u64>,
+    /// Messages in the recording.
+    pub logged: u64,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Summary {
+    pub runner: String,
+    #[serde(rename = "loop")]
+    pub loop_name: String,
+    pub mode: String,
+    pub rig: String,
+    pub controller: String,
+    pub scenario: String,
+    pub rate_hz: f64,
+    pub ticks: u64,
+    pub wall_s: f64,
+    pub ticks_per_s: f64,
+    pub stopped_by_signal: bool,
+    pub streams: BTreeMap<String, StreamCounts>,
+    /// Samples of recorded ticks that are not in the recording, over all streams.
+    pub lost: u64,
+    pub deadline_misses: u64,
+    pub late_commands: u64,
+    pub backpressure_events: u64,
+    pub wake_lateness_ns: Percentiles,
+    pub sensor_to_command_ns: Percentiles,
+    pub realtime_note: Option<String>,
+    pub tracking: Tracking,
+    pub mcap: Option<String>,
+}
+
+impl Summary {
+    pub fn for_loop(runner: &str, models: &LoopModels) -> Summary {
+        let c = &models.config;
+        Summary {
+            runner: runner.to_string(),
+            loop_name: c.settings.name.clone(),
+            mode: c.settings.mode.to_string(),
+            rig: c.rig.name().to_string(),
+            controller: c.controller.name().to_string(),
+            scenario: hil_loop::scenario_name(&c.scenario).to_string(),
+            rate_hz: c.settings.rate_hz,
+            ..Default::default()
+        }
+    }
+
+    pub fn print(&self) {
+        let t = &self.tracking;
+        println!(
+            "{} {} loop `{}`: {} ticks in {:.3} s ({:.0} ticks/s){}",
+            self.runner,
+            self.mode,
+            self.loop_name,
+            self.ticks,
+            self.wall_s,
+            self.ticks_per_s,
+            if self.stopped_by_signal {
+                ", stopped by signal"
+            } else {
+                ""
+            }
+        );
+        for (name, s) in &self.streams {
+            let received: Vec<String> = s
+                .received
+                .iter()
+                .map(|(p, n)| format!("{p} {n}"))
+                .collect();
+            println!(
+                "  {name:<9} published {:>8}  logged {:>8}  received: {}",
+                s.published,
+                s.logged,
+                received.join(", ")
+            );
+        }
+        println!("  lost {}  backpressure waits {}", self.lost, self.backpressure_events);
+        if self.mode == "realtime" {
+            let w = &self.wake_lateness_ns;
+            let l = &self.sensor_to_command_ns;
+            println!(
+                "  deadline misses {} (late commands {})",
+                self.deadline_misses, self.late_commands
+            );
+            println!(
+                "  wake-up lateness   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+                w.p50_ns as f64 * 1e-3,
+                w.p99_ns as f64 * 1e-3,
+                w.p999_ns as f64 * 1e-3,
+                w.max_ns as f64 * 1e-3
+            );
+            if let Some(note) = &self.realtime_note {
+                println!("  scheduling: {note}");
+            }
+            let _ = l;
+        }
+        let l = &self.sensor_to_command_ns;
+        if l.count > 0 {
+            println!(
+                "  sensor→command     p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+                l.p50_ns as f64 * 1e-3,
+                l.p99_ns as f64 * 1e-3,
+                l.p999_ns as f64 * 1e-3,
+                l.max_ns as f64 * 1e-3
+            );
+        }
+        println!(
+            "  tracking {}: rms {:.3e}  max {:.3e}  final {:.3e}",
+            t.signal, t.rms_error, t.max_abs_error, t.final_error
+        );
+        if let Some(m) = &self.mcap {
+            println!("  recording {m}");
+        }
+    }
+}

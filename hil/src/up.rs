@@ -1,0 +1,275 @@
+//! `hil up`: starts the processes of a loop, shows its progress, and stops it cleanly.
+//!
+//! The supervisor is not on the data path: it starts the logger, reference generator,
+//! controller and plant (in that order, so that consumers attach first), watches them, and
+//! merges the reports they write when they end into the loop's summary. Ctrl-C is delivered to
+//! the plant alone (the children run in their own process group): the plant ends the loop on a
+//! tick boundary and every other process follows the end markers, so recordings are complete.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use hil_loop::LoopModels;
+use hil_loop::metrics::Tracking;
+use hil_services::ipc::LoopNode;
+use hil_services::report::ProcessReport;
+use hil_services::stats::Percentiles;
+use hil_services::stop::StopFlag;
+use hil_services::{Mode, StatusSample};
+use std::os::unix::process::CommandExt;
+
+use crate::summary::{StreamCounts, Summary};
+
+pub struct UpOptions {
+    pub run_dir: PathBuf,
+    pub mcap: PathBuf,
+    pub quiet: bool,
+    pub logger: bool,
+}
+
+struct Member {
+    role: &'static str,
+    binary: &'static str,
+    child: Child,
+    exit: Option<ExitStatus>,
+}
+
+/// A binary of the product: beside the running `hil`, else on PATH.
+pub fn product_binary(name: &str) -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|dir| dir.join(name)))
+        .filter(|p| p.is_file())
+        .unwrap_or_else(|| PathBuf::from(name))
+}
+
+fn spawn(role: &'static str, binary: &'static str, args: &[String]) -> anyhow::Result<Member> {
+    let path = product_binary(binary);
+    let child = Command::new(&path)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        // Its own process group: a Ctrl-C at the terminal reaches `hil up` only, which stops
+        // the loop in order instead of every process dying at once.
+        .process_group(0)
+        .spawn()
+        .with_context(|| format!("cannot start {} ({})", binary, path.display()))?;
+    Ok(Member {
+        role,
+        binary,
+        child,
+        exit: None,
+    })
+}
+
+fn signal(member: &Member, sig: i32) {
+    if member.exit.is_none() {
+        // SAFETY: kill(2) on a child we started and have not reaped.
+        unsafe { libc::kill(member.child.id() as i32, sig) };
+    }
+}
+
+pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::Result<Summary> {
+    let settings = &models.config.settings;
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let report = |role: &str| opts.run_dir.join(format!("{role}.json"));
+    let common = |role: &str| -> Vec<String> {
+        vec![
+            "--config".into(),
+            config_path.display().to_string(),
+            "--report".into(),
+            report(role).display().to_string(),
+        ]
+    };
+    let mut members = Vec::new();
+    if opts.logger {
+        let mut args = common("logger");
+        args.extend(["--mcap".into(), opts.mcap.display().to_string()]);
+        members.push(spawn("logger", "hil-logger", &args)?);
+    }
+    members.push(spawn("refgen", "hil-refgen", &common("refgen"))?);
+    members.push(spawn("ctrl", "hil-ctrl", &common("ctrl"))?);
+    let mut plant_args = common("plant");
+    plant_args.extend(["--logger".into(), opts.logger.to_string()]);
+    members.push(spawn("plant", "hil-plant", &plant_args)?);
+
+    let monitor = LoopNode::join(&settings.name, "up").ok();
+    let mut status = monitor
+        .as_ref()
+        .and_then(|n| n.inbox::<StatusSample>(None, 4, false).ok());
+    let show = !opts.quiet && std::io::stderr().is_terminal();
+    let started = Instant::now();
+    let (mut plant_tick, mut plant_rate, mut misses, mut rms) = (0.0, 0.0, 0.0, f64::NAN);
+    let mut forwarded_stop = false;
+    let mut failure: Option<String> = None;
+    let mut last_line = Instant::now();
+    loop {
+        if stop.is_set() && !forwarded_stop {
+            forwarded_stop = true;
+            if let Some(plant) = members.iter().find(|m| m.role == "plant") {
+                signal(plant, libc::SIGINT);
+            }
+        }
+        for m in members.iter_mut() {
+            if m.exit.is_none()
+                && let Some(status) = m.child.try_wait()?
+            {
+                m.exit = Some(status);
+                if !status.success() && failure.is_none() {
+                    failure = Some(format!(
+                        "{} (pid {}) {} after tick {}",
+                        m.binary,
+                        m.child.id(),
+                        describe(status),
+                        plant_tick as u64
+                    ));
+                }
+            }
+        }
+        if failure.is_some() {
+            // The plant first, so that the loop stops applying commands; then everyone.
+            for m in members.iter().filter(|m| m.role == "plant") {
+                signal(m, libc::SIGTERM);
+            }
+            for m in &members {
+                signal(m, libc::SIGTERM);
+            }
+            let deadline = Instant::now() + Duration::from_secs(3);
+            for m in members.iter_mut() {
+                while m.exit.is_none() && Instant::now() < deadline {
+                    m.exit = m.child.try_wait()?;
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                if m.exit.is_none() {
+                    signal(m, libc::SIGKILL);
+                    m.exit = Some(m.child.wait()?);
+                }
+            }
+            break;
+        }
+        if members.iter().all(|m| m.exit.is_some()) {
+            break;
+        }
+        if let Some(inbox) = status.as_mut() {
+            while let Ok(Some(frame)) = inbox.try_next() {
+                let v = frame.values();
+                match v.first().copied() {
+                    Some(1.0) if v.len() >= 4 => {
+                        plant_tick = v[1];
+                        misses = v[2];
+                        plant_rate = v[3];
+                    }
+                    Some(2.0) if v.len() >= 3 => rms = v[2],
+                    _ => {}
+                }
+            }
+        }
+        if show && last_line.elapsed() > Duration::from_millis(200) {
+            last_line = Instant::now();
+            let mut err = std::io::stderr();
+            let _ = write!(
+                err,
+                "\r\x1b[2K tick {:>9}/{}  {:>9.0} ticks/s  misses {:>5}  rms error {:.3e}  {:.1} s",
+                plant_tick as u64,
+                models.ticks,
+                plant_rate,
+                misses as u64,
+                rms,
+                started.elapsed().as_secs_f64()
+            );
+            let _ = err.flush();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if show {
+        eprint!("\r\x1b[2K");
+    }
+    if let Some(f) = failure {
+        bail!("loop `{}` failed: {f}", settings.name);
+    }
+    summarise(models, opts, &members)
+}
+
+fn describe(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exited with code {code}"),
+        (None, Some(sig)) => format!("was killed by signal {sig}"),
+        _ => "ended".to_string(),
+    }
+}
+
+fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyhow::Result<Summary> {
+    let mut summary = Summary::for_loop("hil up", models);
+    let mut reports = Vec::new();
+    for m in members {
+        let path = opts.run_dir.join(format!("{}.json", m.role));
+        reports.push(
+            ProcessReport::read(&path)
+                .with_context(|| format!("{} left no report at {}", m.binary, path.display()))?,
+        );
+    }
+    let streams = models.layouts.recorded(models.config.settings.mode);
+    for r in &reports {
+        for (stream, n) in &r.published {
+            summary.streams.entry(stream.clone()).or_default().published = *n;
+        }
+        for (stream, n) in &r.received {
+            summary
+                .streams
+                .entry(stream.clone())
+                .or_insert_with(StreamCounts::default)
+                .received
+                .insert(r.process.clone(), *n);
+        }
+        summary.backpressure_events += r.backpressure_events;
+        let d = &r.details;
+        match r.process.as_str() {
+            "plant" => {
+                summary.ticks = d["ticks"].as_u64().unwrap_or(0);
+                summary.wall_s = d["wall_s"].as_f64().unwrap_or(0.0);
+                summary.stopped_by_signal = d["stopped_by_signal"].as_bool().unwrap_or(false);
+                summary.deadline_misses = d["deadline_misses"].as_u64().unwrap_or(0);
+                summary.late_commands = d["late_commands"].as_u64().unwrap_or(0);
+                summary.wake_lateness_ns = percentiles(&d["wake_lateness_ns"]);
+                summary.sensor_to_command_ns = percentiles(&d["sensor_to_command_ns"]);
+                summary.realtime_note = d["realtime"]["note"].as_str().map(str::to_string);
+            }
+            "logger" => {
+                summary.tracking =
+                    serde_json::from_value::<Tracking>(d["tracking"].clone()).unwrap_or_default();
+                if let Some(written) = d["written"].as_object() {
+                    for (stream, n) in written {
+                        summary.streams.entry(stream.clone()).or_default().logged =
+                            n.as_u64().unwrap_or(0);
+                    }
+                }
+                summary.mcap = d["mcap"].as_str().map(str::to_string);
+            }
+            _ => {}
+        }
+    }
+    summary.ticks_per_s = summary.ticks as f64 / summary.wall_s.max(1e-9);
+    if opts.logger {
+        // Every recorded stream must hold every tick the plant ran.
+        summary.lost = streams
+            .iter()
+            .map(|s| {
+                let logged = summary.streams.get(s.name()).map_or(0, |c| c.logged);
+                summary.ticks.saturating_sub(logged)
+            })
+            .sum();
+    }
+    if models.config.settings.mode == Mode::Lockstep {
+        summary.realtime_note = None;
+    }
+    Ok(summary)
+}
+
+fn percentiles(v: &serde_json::Value) -> Percentiles {
+    serde_json::from_value(v.clone()).unwrap_or_default()
+}

@@ -1,0 +1,308 @@
+//! The EMPS axis: a DC motor and ball screw moving a carriage, seen from the load side,
+//! `M q̈ = gτ·u − Fv·q̇ − Fc·sign(q̇) − offset` (Janot, Gautier, Brunot, 2019).
+//!
+//! Between ticks the drive force is constant, so the motion is solved exactly, piece by piece:
+//! while sliding in one direction the equation is linear; when the velocity reaches zero the
+//! axis sticks unless the drive force exceeds the Coulomb level. No chattering from a bare
+//! `sign()`, and no step-size parameter.
+
+use hil_services::Layout;
+use serde::{Deserialize, Serialize};
+
+use crate::{Plant, RigError};
+
+/// Parameters; defaults are the benchmark's published IDIM-LS estimates (PDF §3.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EmpsParams {
+    /// M1, moving mass seen on the load side [kg].
+    pub mass_kg: f64,
+    /// Fv1, viscous friction [N·s/m].
+    pub viscous_n_s_m: f64,
+    /// Fc1, Coulomb friction; also the break-away level at standstill [N].
+    pub coulomb_n: f64,
+    /// OF1, constant force offset, subtracted from the drive force [N].
+    pub offset_n: f64,
+    /// gτ, drive gain from command voltage to force [N/V].
+    pub drive_gain_n_v: f64,
+    /// Encoder resolution on the load side: 2.5 mm per motor turn / 50000 counts [m].
+    pub encoder_step_m: f64,
+    pub initial_position_m: f64,
+}
+
+impl Default for EmpsParams {
+    fn default() -> Self {
+        EmpsParams {
+            mass_kg: 95.1089,
+            viscous_n_s_m: 203.5034,
+            coulomb_n: 20.3935,
+            offset_n: -3.1648,
+            drive_gain_n_v: 35.15065188248547,
+            encoder_step_m: 5e-8,
+            initial_position_m: 0.0,
+        }
+    }
+}
+
+impl EmpsParams {
+    fn validate(&self) -> Result<(), RigError> {
+        let positive = [
+            ("mass_kg", self.mass_kg),
+            ("drive_gain_n_v", self.drive_gain_n_v),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(RigError(format!("{name} = {v}: must be positive")));
+            }
+        }
+        let non_negative = [
+            ("viscous_n_s_m", self.viscous_n_s_m),
+            ("coulomb_n", self.coulomb_n),
+            ("encoder_step_m", self.encoder_step_m),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(RigError(format!("{name} = {v}: must be zero or positive")));
+            }
+        }
+        for (name, v) in [
+            ("offset_n", self.offset_n),
+            ("initial_position_m", self.initial_position_m),
+        ] {
+            if !v.is_finite() {
+                return Err(RigError(format!("{name} = {v}: must be finite")));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmpsState {
+    pub position_m: f64,
+    pub velocity_m_s: f64,
+}
+
+/// The state after `dt_s` under a constant drive force `gτ·u_v` (the motion is exact).
+pub fn step(p: &EmpsParams, x: &EmpsState, u_v: f64, dt_s: f64) -> EmpsState {
+    let drive_n = p.drive_gain_n_v * u_v - p.offset_n;
+    let (mut q, mut v) = (x.position_m, x.velocity_m_s);
+    let mut remaining = dt_s;
+    // Each pass ends at the step's end or at a velocity reversal; two reversals within one
+    // step cannot happen with constant force, the bound is a guard.
+    for _ in 0..4 {
+        if remaining <= 0.0 {
+            break;
+        }
+        let direction = if v != 0.0 {
+            v.signum()
+        } else if drive_n.abs() > p.coulomb_n {
+            drive_n.signum()
+        } else {
+            break; // stuck: static friction balances the drive
+        };
+        let slide = Slide::new(p, v, drive_n - p.coulomb_n * direction, direction);
+        match slide.stop_time().filter(|&t| t < remaining) {
+            Some(t) => {
+                q += slide.at(t).0;
+                v = 0.0;
+                remaining -= t;
+            }
+            None => {
+                let (dq, v_end) = slide.at(remaining);
+                q += dq;
+                v = v_end;
+                remaining = 0.0;
+            }
+        }
+    }
+    EmpsState {
+        position_m: q,
+        velocity_m_s: v,
+    }
+}
+
+/// Motion while sliding in one direction under a constant non-viscous force.
+struct Slide {
+    v0: f64,
+    /// Acceleration without the viscous term [m/s²].
+    a: f64,
+    /// Fv / M [1/s].
+    lambda: f64,
+    decelerating: bool,
+}
+
+impl Slide {
+    fn new(p: &EmpsParams, v0: f64, force_n: f64, direction: f64) -> Slide {
+        Slide {
+            v0,
+            a: force_n / p.mass_kg,
+            lambda: p.viscous_n_s_m / p.mass_kg,
+            decelerating: v0 != 0.0 && force_n * direction < 0.0,
+        }
+    }
+
+    /// When the velocity reaches zero, if it does.
+    fn stop_time(&self) -> Option<f64> {
+        if !self.decelerating {
+            return None;
+        }
+        if self.lambda == 0.0 {
+            return Some(-self.v0 / self.a);
+        }
+        let v_inf = self.a / self.lambda;
+        Some(((self.v0 - v_inf) / -v_inf).ln() / self.lambda)
+    }
+
+    /// Displacement and velocity after t.
+    fn at(&self, t: f64) -> (f64, f64) {
+        if self.lambda == 0.0 {
+            return (self.v0 * t + 0.5 * self.a * t * t, self.v0 + self.a * t);
+        }
+        let v_inf = self.a / self.lambda;
+        // (1 − e^{−λt})/λ without cancellation for small λt.
+        let integral = -(-self.lambda * t).exp_m1() / self.lambda;
+        let decay = (-self.lambda * t).exp();
+        (
+            v_inf * t + (self.v0 - v_inf) * integral,
+            v_inf + (self.v0 - v_inf) * decay,
+        )
+    }
+}
+
+/// Incremental encoder: counts of `step` metres, nearest count.
+pub fn encoder(position_m: f64, step_m: f64) -> f64 {
+    if step_m > 0.0 {
+        (position_m / step_m).round() * step_m
+    } else {
+        position_m
+    }
+}
+
+pub struct EmpsPlant {
+    params: EmpsParams,
+    state: EmpsState,
+    dt_s: f64,
+    disturbance_index: Option<usize>,
+}
+
+impl EmpsPlant {
+    pub fn new(params: EmpsParams, dt_s: f64) -> Result<Self, RigError> {
+        params.validate()?;
+        Ok(EmpsPlant {
+            state: EmpsState {
+                position_m: params.initial_position_m,
+                velocity_m_s: 0.0,
+            },
+            params,
+            dt_s,
+            disturbance_index: None,
+        })
+    }
+
+    pub fn state(&self) -> EmpsState {
+        self.state
+    }
+}
+
+impl Plant for EmpsPlant {
+    fn sensor_layout(&self) -> Layout {
+        Layout::new(["position_m"])
+    }
+
+    fn inputs(&self) -> usize {
+        1
+    }
+
+    fn bind_disturbances(&mut self, reference: &Layout) {
+        // Added to the saturated command before the drive gain, as in the benchmark's model.
+        self.disturbance_index = reference.position("input_disturbance_v");
+    }
+
+    fn tracked_signal(&self) -> &'static str {
+        "position_m"
+    }
+
+    fn measure(&self, _tick: u64, out: &mut [f64]) {
+        out[0] = encoder(self.state.position_m, self.params.encoder_step_m);
+    }
+
+    fn advance(&mut self, command: &[f64], reference: &[f64]) {
+        let disturbance_v = self.disturbance_index.map_or(0.0, |i| reference[i]);
+        self.state = step(&self.params, &self.state, command[0] + disturbance_v, self.dt_s);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> EmpsParams {
+        EmpsParams::default()
+    }
+
+    #[test]
+    fn sticks_while_the_drive_force_is_below_coulomb() {
+        let p = params();
+        let x = EmpsState {
+            position_m: 0.1,
+            velocity_m_s: 0.0,
+        };
+        // gτ·u − offset = 35.15·0.4 + 3.16 = 17.2 N < Fc = 20.4 N
+        let y = step(&p, &x, 0.4, 1e-3);
+        assert_eq!(y, x);
+        let y = step(&p, &x, 0.7, 1e-3);
+        assert!(y.velocity_m_s > 0.0 && y.position_m > x.position_m);
+    }
+
+    #[test]
+    fn comes_to_rest_exactly_instead_of_chattering() {
+        let p = params();
+        let mut x = EmpsState {
+            position_m: 0.0,
+            velocity_m_s: 0.05,
+        };
+        for _ in 0..2000 {
+            x = step(&p, &x, 0.0, 1e-3);
+        }
+        assert_eq!(x.velocity_m_s, 0.0);
+        assert!(x.position_m > 0.0);
+    }
+
+    #[test]
+    fn sliding_matches_the_closed_form_steady_state() {
+        let p = params();
+        let mut x = EmpsState {
+            position_m: 0.0,
+            velocity_m_s: 0.0,
+        };
+        let u = 3.0;
+        // 30 s is about 64 time constants M/Fv: the transient is below 1e-27 of v∞.
+        for _ in 0..30_000 {
+            x = step(&p, &x, u, 1e-3);
+        }
+        let v_inf = (p.drive_gain_n_v * u - p.offset_n - p.coulomb_n) / p.viscous_n_s_m;
+        assert!((x.velocity_m_s - v_inf).abs() < 1e-12, "{x:?} vs {v_inf}");
+    }
+
+    #[test]
+    fn one_step_equals_many_small_steps() {
+        let p = params();
+        let x = EmpsState {
+            position_m: 0.0,
+            velocity_m_s: 0.01,
+        };
+        let big = step(&p, &x, -2.0, 1e-2);
+        let mut small = x;
+        for _ in 0..100 {
+            small = step(&p, &small, -2.0, 1e-4);
+        }
+        assert!((big.position_m - small.position_m).abs() < 1e-12);
+        assert!((big.velocity_m_s - small.velocity_m_s).abs() < 1e-12);
+    }
+
+    #[test]
+    fn encoder_quantises_to_counts() {
+        assert_eq!(encoder(1.234_567_89e-3, 5e-8), (24691.0_f64).round() * 5e-8);
+    }
+}

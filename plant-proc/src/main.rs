@@ -1,0 +1,250 @@
+//! `hil-plant`: the plant process, clock master of its loop.
+//!
+//! Per tick k: publish sensor k (from the state at t_k), wait for command k, integrate over
+//! [t_k, t_k+1) with command k held. Lockstep waits as long as it takes; real-time mode wakes on
+//! an absolute clock, gives the command until `deadline_fraction` of the period, and on a miss
+//! holds the previous command, counts it and records it on the timing stream.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use hil_plant::{DEFAULT_RIG, RigConfig};
+use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_services::clock::{now_ns, request_realtime, sleep_until_ns};
+use hil_services::ipc::{Attendance, DRAIN_BUFFER, LoopNode, WaitPolicy};
+use hil_services::report::ProcessReport;
+use hil_services::sample::TIMING_SIGNALS;
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, read_section};
+use hil_services::stats::Distribution;
+use hil_services::stop::StopFlag;
+use hil_services::{
+    CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample, StatusSample, Stream,
+    TimingSample,
+};
+
+#[derive(Parser, Debug)]
+#[command(version, about = "Plant process of a hil loop (the clock master)")]
+struct Cli {
+    #[command(flatten)]
+    loop_args: LoopArgs,
+    /// Whether a logger takes part: the start barrier waits for its subscriptions.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    logger: bool,
+    /// Extra subscribers of every logged stream to wait for (viewer bridges).
+    #[arg(long, default_value_t = 0)]
+    extra_subscribers: usize,
+    /// How long to wait for the other processes before tick 0.
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    attach_timeout: f64,
+    /// Spin this long before blocking when waiting for a command.
+    #[arg(long, default_value_t = 20, value_name = "US")]
+    spin_us: u64,
+    /// SCHED_FIFO priority in real-time mode (needs root; degraded without).
+    #[arg(long, default_value_t = 80)]
+    fifo_priority: i32,
+    /// Write this process's counts and timing as JSON here when it ends.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hil-plant: {e:#}");
+            ExitCode::from(exit_code_for(e.as_ref()))
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<()> {
+    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
+    let settings = file.settings.clone();
+    let rig: RigConfig =
+        read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?;
+    let scenario_config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
+        .map_err(BadInput::from_display)?;
+    let scenario =
+        Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
+    let ticks = settings
+        .resolve_ticks(Some(scenario.natural_ticks()))
+        .unwrap_or(1);
+    let mut plant = rig.build(settings.dt_s()).map_err(BadInput::from_display)?;
+    plant.bind_disturbances(scenario.layout());
+    let sensor_len = plant.sensor_layout().len();
+    let inputs = plant.inputs();
+    let realtime = settings.mode == Mode::Realtime;
+
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let node = LoopNode::join(&settings.name, "plant")?;
+    let mut references =
+        node.inbox::<ReferenceSample>(Some(scenario.layout().len()), DRAIN_BUFFER, false)?;
+    let mut commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
+    let mut sensors = node.outbox::<SensorSample>(true)?;
+    let mut timing = if realtime {
+        Some(node.outbox::<TimingSample>(false)?)
+    } else {
+        None
+    };
+    let mut status = node.outbox::<StatusSample>(false)?;
+
+    let logger = usize::from(cli.logger) + cli.extra_subscribers;
+    let mut needs = vec![
+        // controller, reference generator, logger
+        (Stream::Sensor, 1, 2 + logger),
+        (Stream::Command, 1, 1 + logger),
+        (Stream::Reference, 1, 2 + logger),
+    ];
+    if realtime {
+        needs.push((Stream::Timing, 1, logger));
+    }
+    node.await_attendance(
+        &Attendance { needs },
+        Duration::from_secs_f64(cli.attach_timeout),
+        &stop,
+    )
+    .map_err(anyhow::Error::msg)?;
+
+    let grant = realtime.then(|| request_realtime(cli.fifo_priority));
+    if let Some(g) = &grant {
+        eprintln!("hil-plant: real-time at {} Hz: {}", settings.rate_hz, g.note);
+    }
+    let policy = WaitPolicy {
+        spin: Duration::from_micros(cli.spin_us),
+        ..WaitPolicy::default()
+    };
+    let dt_ns = settings.dt_ns();
+    let deadline_ns = (settings.deadline_fraction * dt_ns as f64) as u64;
+    let mut y = [0.0; MAX_SIGNALS];
+    let mut u = [0.0; MAX_SIGNALS];
+    let mut reference = [0.0; MAX_SIGNALS];
+    let mut wake_late = Distribution::default();
+    let mut latency = Distribution::default();
+    let mut misses = 0u64;
+    let mut held_since: Option<u64> = None;
+    let mut last_status_ns = 0;
+    let start_ns = now_ns() + 1_000_000;
+    let mut tick = 0;
+    while tick < ticks && !stop.is_set() {
+        let t_k = start_ns + tick * dt_ns;
+        let mut late_ns = 0;
+        if realtime {
+            sleep_until_ns(t_k);
+            late_ns = now_ns().saturating_sub(t_k);
+            wake_late.record(late_ns);
+        }
+        plant.measure(tick, &mut y);
+        let sensor = Frame::new(tick, tick * dt_ns, &y[..sensor_len]);
+        sensors.send(sensor)?;
+        let sent_ns = now_ns();
+        let deadline = realtime.then_some(t_k + deadline_ns);
+
+        let r = references
+            .wait_next(&policy, deadline, &stop, "reference generator")?
+            .context("the reference generator fell behind the real-time loop")?;
+        reference[..r.values().len()].copy_from_slice(r.values());
+
+        if realtime {
+            commands.expect_at_least(tick);
+        }
+        let command = commands.wait_next(&policy, deadline, &stop, "controller")?;
+        let missed = command.is_none();
+        let applied_tick = match command {
+            Some(c) if c.is_end() => anyhow::bail!("the controller ended the loop at tick {tick}"),
+            Some(c) => {
+                latency.record(now_ns().saturating_sub(sent_ns));
+                if c.values().len() < inputs {
+                    anyhow::bail!(
+                        "command for tick {tick} has {} signals, the plant needs {inputs}",
+                        c.values().len()
+                    );
+                }
+                u[..inputs].copy_from_slice(&c.values()[..inputs]);
+                held_since = None;
+                tick
+            }
+            None => {
+                misses += 1;
+                // Zero-order hold of the last command that arrived in time.
+                *held_since.get_or_insert(tick.saturating_sub(1))
+            }
+        };
+        if let Some(timing) = timing.as_mut() {
+            let mut frame = Frame::new(
+                tick,
+                tick * dt_ns,
+                &[
+                    late_ns as f64 * 1e-3,
+                    if missed {
+                        deadline_ns as f64 * 1e-3
+                    } else {
+                        (now_ns() - sent_ns) as f64 * 1e-3
+                    },
+                    f64::from(u8::from(missed)),
+                    applied_tick as f64,
+                ][..TIMING_SIGNALS.len()],
+            );
+            if missed {
+                frame.flags |= Frame::HELD;
+            }
+            timing.send(frame)?;
+        }
+        plant.advance(&u[..inputs], &reference);
+        tick += 1;
+        let now = now_ns();
+        if now - last_status_ns > 100_000_000 {
+            last_status_ns = now;
+            let elapsed_s = (now - start_ns) as f64 * 1e-9;
+            status.send(Frame::new(
+                tick,
+                tick * dt_ns,
+                &[STATUS_PLANT, tick as f64, misses as f64, tick as f64 / elapsed_s.max(1e-9)],
+            ))?;
+        }
+    }
+    let wall_s = now_ns().saturating_sub(start_ns) as f64 * 1e-9;
+    let end = Frame::end(tick, tick * dt_ns);
+    sensors.send(end)?;
+    if let Some(t) = timing.as_mut() {
+        t.send(end)?;
+    }
+    let summary_line = format!(
+        "hil-plant: {tick} ticks in {wall_s:.3} s ({:.0} ticks/s), {misses} deadline misses",
+        tick as f64 / wall_s.max(1e-9)
+    );
+    if cli.report.is_none() {
+        eprintln!("{summary_line}");
+    }
+    if let Some(path) = &cli.report {
+        let mut report = ProcessReport::new("plant");
+        report.published.insert("sensor".into(), sensors.sent());
+        if let Some(t) = &timing {
+            report.published.insert("timing".into(), t.sent());
+        }
+        report.received.insert("command".into(), commands.received());
+        report.received.insert("reference".into(), references.received());
+        report.backpressure_events =
+            sensors.backpressure_events() + timing.as_ref().map_or(0, |t| t.backpressure_events());
+        report.details = serde_json::json!({
+            "ticks": tick,
+            "wall_s": wall_s,
+            "stopped_by_signal": stop.is_set(),
+            "deadline_misses": misses,
+            "late_commands": commands.late(),
+            "wake_lateness_ns": wake_late.percentiles(),
+            "sensor_to_command_ns": latency.percentiles(),
+            "realtime": grant,
+        });
+        report
+            .write(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Status role code of the plant (first value of its status samples).
+const STATUS_PLANT: f64 = 1.0;

@@ -1,0 +1,350 @@
+//! Reference generators: what the loop should track, and the exogenous inputs (disturbances)
+//! that act on the plant, per tick. A scenario is a pure function of the tick.
+//!
+//! Every scenario publishes `position_m, velocity_m_s, acceleration_m_s2` first, then its
+//! disturbances by name; plants bind to the disturbances they know and ignore the others.
+
+pub mod table;
+
+use std::path::PathBuf;
+
+use hil_services::Layout;
+use serde::{Deserialize, Serialize};
+
+use table::{Table, TableError};
+
+/// The benchmark's estimation record, shipped with the product so that the EMPS scenarios run
+/// anywhere.
+pub const EMPS_TRAIN_CSV: &str = include_str!("../../tests/data/emps/emps_train.csv");
+/// The benchmark's validation record: the same reference plus voltage pulses.
+pub const EMPS_PULSES_CSV: &str = include_str!("../../tests/data/emps/emps_test_pulses.csv");
+
+/// The scenario of `hil up --plant sim` when none is named.
+pub const DEFAULT_SCENARIO: &str = "emps-train";
+
+pub const REFERENCE_SIGNALS: [&str; 3] = ["position_m", "velocity_m_s", "acceleration_m_s2"];
+
+/// `[scenario]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+pub enum ScenarioConfig {
+    /// The EMPS benchmark's reference `qg` of `emps_train.csv`.
+    #[serde(rename = "emps-train")]
+    EmpsTrain,
+    /// The EMPS validation record: reference `qg` plus its voltage pulses on the drive input.
+    #[serde(rename = "emps-pulses")]
+    EmpsPulses,
+    /// Replays a column of a CSV file as the position reference.
+    #[serde(rename = "replay")]
+    Replay(ReplayConfig),
+    /// Point-to-point moves with trapezoidal velocity profiles.
+    #[serde(rename = "p2p")]
+    PointToPoint(PointToPointConfig),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayConfig {
+    pub file: PathBuf,
+    #[serde(default = "default_time_column")]
+    pub time_column: String,
+    #[serde(default = "default_position_column")]
+    pub position_column: String,
+    /// Extra columns published as disturbances: `{ column = "pulses_N", name = "input_disturbance_v" }`.
+    #[serde(default)]
+    pub disturbances: Vec<DisturbanceColumn>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceColumn {
+    pub column: String,
+    pub name: String,
+    #[serde(default = "one")]
+    pub gain: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_time_column() -> String {
+    "t_s".into()
+}
+fn default_position_column() -> String {
+    "qg_m".into()
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PointToPointConfig {
+    /// Targets visited in order, starting from `start_m`.
+    pub targets_m: Vec<f64>,
+    pub start_m: f64,
+    pub max_velocity_m_s: f64,
+    pub max_acceleration_m_s2: f64,
+    /// Standstill before the first move and after each.
+    pub dwell_s: f64,
+}
+
+impl Default for PointToPointConfig {
+    fn default() -> Self {
+        // Moves of the EMPS axis's size: 0.2 m strokes at 0.25 m/s, well inside the ±10 V drive.
+        PointToPointConfig {
+            targets_m: vec![0.2, 0.05, 0.2, 0.0],
+            start_m: 0.0,
+            max_velocity_m_s: 0.25,
+            max_acceleration_m_s2: 2.0,
+            dwell_s: 0.5,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error(transparent)]
+    Table(#[from] TableError),
+    #[error("[scenario]: {0}")]
+    Invalid(String),
+}
+
+/// A scenario ready to be sampled at a given rate.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    layout: Layout,
+    source: Source,
+    dt_s: f64,
+}
+
+#[derive(Debug, Clone)]
+enum Source {
+    /// Position and disturbances per tick, already at the loop rate.
+    Samples {
+        position: Vec<f64>,
+        disturbances: Vec<Vec<f64>>,
+    },
+    Moves(Vec<Segment>),
+}
+
+/// One constant-acceleration piece of a point-to-point profile.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    t0: f64,
+    q0: f64,
+    v0: f64,
+    a: f64,
+}
+
+impl Scenario {
+    pub fn new(config: &ScenarioConfig, rate_hz: f64) -> Result<Scenario, ScenarioError> {
+        let dt_s = 1.0 / rate_hz;
+        match config {
+            ScenarioConfig::EmpsTrain => {
+                let table = Table::parse(EMPS_TRAIN_CSV, "emps_train.csv")?;
+                Scenario::replay(&table, "t_s", "qg_m", &[], dt_s)
+            }
+            ScenarioConfig::EmpsPulses => {
+                let table = Table::parse(EMPS_PULSES_CSV, "emps_test_pulses.csv")?;
+                let pulses = DisturbanceColumn {
+                    column: "pulses_N".into(),
+                    name: "input_disturbance_v".into(),
+                    gain: 1.0,
+                };
+                Scenario::replay(&table, "t_s", "qg_m", &[pulses], dt_s)
+            }
+            ScenarioConfig::Replay(c) => {
+                let table = Table::read(&c.file)?;
+                Scenario::replay(
+                    &table,
+                    &c.time_column,
+                    &c.position_column,
+                    &c.disturbances,
+                    dt_s,
+                )
+            }
+            ScenarioConfig::PointToPoint(c) => Scenario::point_to_point(c, dt_s),
+        }
+    }
+
+    fn replay(
+        table: &Table,
+        time_column: &str,
+        position_column: &str,
+        disturbance_columns: &[DisturbanceColumn],
+        dt_s: f64,
+    ) -> Result<Scenario, ScenarioError> {
+        let t = table.time_column(time_column)?;
+        let q = table.column(position_column)?;
+        let mut columns = Vec::new();
+        for d in disturbance_columns {
+            let values: Vec<f64> = table.column(&d.column)?.iter().map(|v| v * d.gain).collect();
+            columns.push(values);
+        }
+        let span = t[t.len() - 1] - t[0];
+        let file_dt = span / (t.len() - 1).max(1) as f64;
+        // At the file's own rate, replay sample by sample: the recording's time stamps jitter
+        // by tens of ns and interpolating them would alter the reference the rig saw.
+        let same_rate = ((file_dt - dt_s) / dt_s).abs() < 1e-3;
+        let (position, disturbances) = if same_rate {
+            (q.to_vec(), columns)
+        } else {
+            let ticks = (span / dt_s).floor() as usize + 1;
+            let at = |column: &[f64]| -> Vec<f64> {
+                (0..ticks)
+                    .map(|k| interpolate(t, column, t[0] + k as f64 * dt_s))
+                    .collect()
+            };
+            (at(q), columns.iter().map(|c| at(c)).collect())
+        };
+        let names = REFERENCE_SIGNALS
+            .iter()
+            .map(|s| s.to_string())
+            .chain(disturbance_columns.iter().map(|d| d.name.clone()));
+        Ok(Scenario {
+            layout: Layout::new(names),
+            source: Source::Samples {
+                position,
+                disturbances,
+            },
+            dt_s,
+        })
+    }
+
+    fn point_to_point(c: &PointToPointConfig, dt_s: f64) -> Result<Scenario, ScenarioError> {
+        if !(c.max_velocity_m_s > 0.0 && c.max_acceleration_m_s2 > 0.0 && c.dwell_s >= 0.0) {
+            return Err(ScenarioError::Invalid(
+                "max_velocity_m_s and max_acceleration_m_s2 must be positive, dwell_s not negative"
+                    .into(),
+            ));
+        }
+        if c.targets_m.is_empty() || c.targets_m.iter().any(|x| !x.is_finite()) {
+            return Err(ScenarioError::Invalid(
+                "targets_m must list at least one finite position".into(),
+            ));
+        }
+        let (vmax, amax) = (c.max_velocity_m_s, c.max_acceleration_m_s2);
+        let mut segments = Vec::new();
+        let mut t = 0.0;
+        let mut q = c.start_m;
+        segments.push(Segment {
+            t0: 0.0,
+            q0: q,
+            v0: 0.0,
+            a: 0.0,
+        });
+        t += c.dwell_s;
+        for &target in &c.targets_m {
+            let d = target - q;
+            let s = d.signum();
+            let dist = d.abs();
+            // Trapezoid, or triangle when the stroke is too short to reach vmax.
+            let (t_acc, v_peak) = if dist * amax >= vmax * vmax {
+                (vmax / amax, vmax)
+            } else {
+                ((dist / amax).sqrt(), (dist * amax).sqrt())
+            };
+            let d_acc = 0.5 * amax * t_acc * t_acc;
+            let t_cruise = (dist - 2.0 * d_acc) / v_peak.max(f64::MIN_POSITIVE);
+            if dist > 0.0 {
+                segments.push(Segment {
+                    t0: t,
+                    q0: q,
+                    v0: 0.0,
+                    a: s * amax,
+                });
+                t += t_acc;
+                segments.push(Segment {
+                    t0: t,
+                    q0: q + s * d_acc,
+                    v0: s * v_peak,
+                    a: 0.0,
+                });
+                t += t_cruise.max(0.0);
+                segments.push(Segment {
+                    t0: t,
+                    q0: target - s * d_acc,
+                    v0: s * v_peak,
+                    a: -s * amax,
+                });
+                t += t_acc;
+            }
+            q = target;
+            segments.push(Segment {
+                t0: t,
+                q0: q,
+                v0: 0.0,
+                a: 0.0,
+            });
+            t += c.dwell_s;
+        }
+        // The profile ends one dwell after the last move; the terminal segment holds position.
+        segments.push(Segment {
+            t0: t,
+            q0: q,
+            v0: 0.0,
+            a: 0.0,
+        });
+        Ok(Scenario {
+            layout: Layout::new(REFERENCE_SIGNALS),
+            source: Source::Moves(segments),
+            dt_s,
+        })
+    }
+
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The scenario's own length in ticks, used when the loop settings give none.
+    pub fn natural_ticks(&self) -> u64 {
+        match &self.source {
+            Source::Samples { position, .. } => position.len() as u64,
+            Source::Moves(segments) => {
+                let end = segments.last().map(|s| s.t0).unwrap_or(0.0);
+                (end / self.dt_s).round() as u64 + 1
+            }
+        }
+    }
+
+    /// Reference and disturbances at tick k. Past the end of a recording the last row holds.
+    pub fn sample(&self, tick: u64, out: &mut [f64]) {
+        match &self.source {
+            Source::Samples {
+                position,
+                disturbances,
+            } => {
+                let n = position.len();
+                let at = |k: i64| position[k.clamp(0, n as i64 - 1) as usize];
+                let k = tick as i64;
+                let dt = self.dt_s;
+                out[0] = at(k);
+                // Central differences: the recording is known ahead, so no lag is needed.
+                out[1] = (at(k + 1) - at(k - 1)) / (2.0 * dt);
+                out[2] = (at(k + 1) - 2.0 * at(k) + at(k - 1)) / (dt * dt);
+                for (i, d) in disturbances.iter().enumerate() {
+                    out[3 + i] = d[(tick as usize).min(d.len() - 1)];
+                }
+            }
+            Source::Moves(segments) => {
+                let t = tick as f64 * self.dt_s;
+                let i = segments.partition_point(|s| s.t0 <= t).saturating_sub(1);
+                let s = segments[i];
+                let tau = t - s.t0;
+                out[0] = s.q0 + s.v0 * tau + 0.5 * s.a * tau * tau;
+                out[1] = s.v0 + s.a * tau;
+                out[2] = s.a;
+            }
+        }
+    }
+}
+
+fn interpolate(t: &[f64], y: &[f64], at: f64) -> f64 {
+    let i = t.partition_point(|&x| x <= at);
+    if i == 0 {
+        return y[0];
+    }
+    if i >= t.len() {
+        return y[t.len() - 1];
+    }
+    let w = (at - t[i - 1]) / (t[i] - t[i - 1]);
+    y[i - 1] + w * (y[i] - y[i - 1])
+}

@@ -1,0 +1,100 @@
+//! `hil-refgen`: the reference generator process of a loop.
+//!
+//! It publishes reference k (with the scenario's disturbances) ahead of the loop, at most
+//! `--lookahead` ticks beyond the last sensor tick it has seen, so that the controller never
+//! waits for it and it never needs a core of its own: it sleeps between batches.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, read_section};
+use hil_services::report::ProcessReport;
+use hil_services::stop::StopFlag;
+use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
+
+#[derive(Parser, Debug)]
+#[command(version, about = "Reference generator process of a hil loop")]
+struct Cli {
+    #[command(flatten)]
+    loop_args: LoopArgs,
+    /// Ticks published ahead of the last sensor tick seen.
+    #[arg(long, default_value_t = 1024)]
+    lookahead: u64,
+    /// Write this process's counts as JSON here when it ends.
+    #[arg(long, value_name = "FILE")]
+    report: Option<std::path::PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hil-refgen: {e:#}");
+            ExitCode::from(exit_code_for(e.as_ref()))
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<()> {
+    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
+    let config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
+        .map_err(BadInput::from_display)?;
+    let scenario =
+        Scenario::new(&config, file.settings.rate_hz).map_err(BadInput::from_display)?;
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let node = LoopNode::join(&file.settings.name, "refgen")?;
+    // Only the tick of the latest sensor sample matters here, but every sample must be taken
+    // out of the buffer: a full buffer would hold the plant back.
+    let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;
+    let mut references = node.outbox::<ReferenceSample>(false)?;
+    let dt_ns = file.settings.dt_ns();
+    let mut values = [0.0; MAX_SIGNALS];
+    let n = scenario.layout().len();
+    let mut credit = 0u64; // references may be published up to, not including, this tick
+    let mut seen_sensor = false;
+    let mut next = 0u64;
+    loop {
+        let mut end_tick: Option<u64> = None;
+        while let Some(frame) = sensors.try_next()? {
+            if frame.is_end() {
+                end_tick = Some(frame.tick);
+            } else {
+                seen_sensor = true;
+                credit = frame.tick + 1 + cli.lookahead;
+            }
+        }
+        if end_tick.is_some() {
+            // The end marker carries the number of references published, which runs ahead of
+            // the loop's own length by up to the lookahead.
+            references.send(Frame::end(next, next * dt_ns))?;
+            break;
+        }
+        // Before tick 0 the barrier guarantees every consumer is attached once sensor 0 is out.
+        if seen_sensor {
+            while next < credit {
+                scenario.sample(next, &mut values);
+                references.send(Frame::new(next, next * dt_ns, &values[..n]))?;
+                next += 1;
+            }
+        }
+        if stop.is_set() {
+            break;
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    if let Some(path) = &cli.report {
+        let mut report = ProcessReport::new("refgen");
+        report.published.insert("reference".into(), references.sent());
+        report.received.insert("sensor".into(), sensors.received());
+        report.backpressure_events = references.backpressure_events();
+        report
+            .write(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

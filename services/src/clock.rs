@@ -1,0 +1,66 @@
+//! The monotonic clock that paces real-time loops and stamps samples for latency figures.
+
+/// Nanoseconds on `CLOCK_MONOTONIC`, comparable across the processes of one machine.
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until an absolute time on `CLOCK_MONOTONIC`, so that periodic loops do not drift:
+/// a late wake-up shortens the next sleep instead of shifting every later tick.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            return;
+        }
+    }
+}
+
+/// What the process may ask of the scheduler, and what it got.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RealtimeGrant {
+    pub fifo_priority: Option<i32>,
+    pub memory_locked: bool,
+    pub note: String,
+}
+
+/// Asks for SCHED_FIFO at `priority` and locked memory. Without root both fail; the loop then
+/// runs degraded at normal priority and says so, rather than refusing to run.
+pub fn request_realtime(priority: i32) -> RealtimeGrant {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: plain syscalls on the calling process with valid arguments.
+    let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+    let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
+    let note = match (fifo, locked) {
+        (true, true) => format!("SCHED_FIFO priority {priority}, memory locked"),
+        (true, false) => format!("SCHED_FIFO priority {priority}, memory not locked"),
+        (false, _) => "normal scheduling: SCHED_FIFO refused (needs root or CAP_SYS_NICE); \
+                       expect late wake-ups under load"
+            .to_string(),
+    };
+    RealtimeGrant {
+        fifo_priority: fifo.then_some(priority),
+        memory_locked: locked,
+        note,
+    }
+}

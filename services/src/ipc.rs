@@ -1,0 +1,522 @@
+//! iceoryx2 ports for the streams of a loop, configured so that nothing is lost silently.
+//!
+//! - Logged streams disable safe overflow: a publisher whose subscriber's buffer is full retries
+//!   (yielding, then sleeping) instead of overwriting; a subscriber stalled longer than
+//!   [`STALL_TIMEOUT`] is reported as an error, not skipped.
+//! - Only the status stream is lossy (latest value wins): it feeds displays.
+//! - Wake-ups: the sensor and command streams have an event service of the same name; their
+//!   publishers notify after every send so that a blocked peer wakes at once. The other streams
+//!   are drained by polling (the reference runs ahead, the logger drains in batches).
+//!
+//! Processes create their subscribers before their publishers, so that a peer that sees a
+//! publisher knows that process is fully attached (the start barrier relies on it).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
+
+use crate::clock::now_ns;
+use crate::sample::{CONTRACT_VERSION, Frame, FrameError, Sample, Stream};
+use crate::stop::StopFlag;
+
+/// Buffer of a subscriber that must see every sample of a stream while draining in batches.
+pub const DRAIN_BUFFER: usize = 8192;
+/// How long a publisher waits for a full subscriber before calling it stalled.
+pub const STALL_TIMEOUT: Duration = Duration::from_secs(5);
+const MAX_SUBSCRIBERS: usize = 6;
+const MAX_NODES: usize = 16;
+
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("cannot create iceoryx2 node `{role}`: {detail}")]
+    Node { role: String, detail: String },
+    #[error(
+        "service {service} was created by a peer built from another sample contract \
+         (this build speaks v{CONTRACT_VERSION}); rebuild every process of the loop from one version"
+    )]
+    IncompatibleContract { service: String },
+    #[error("service {service}: {detail}")]
+    Service { service: String, detail: String },
+    #[error("{stream} port: {detail}")]
+    Port { stream: Stream, detail: String },
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    #[error("no {stream} sample for tick {tick} within {waited_s:.1} s; is the {producer} running?")]
+    PeerSilent {
+        stream: Stream,
+        tick: u64,
+        waited_s: f64,
+        producer: &'static str,
+    },
+    #[error("stopped by signal")]
+    Stopped,
+}
+
+pub fn service_name(loop_name: &str, stream: Stream) -> String {
+    format!("hil/{loop_name}/{stream}")
+}
+
+/// The one iceoryx2 configuration of the product: its files are `/dev/shm/hil_*`.
+pub fn iceoryx_config() -> Config {
+    let mut config = Config::default();
+    if let Ok(prefix) = FileName::new(b"hil_") {
+        config.global.prefix = prefix;
+    }
+    config
+}
+
+/// Silences iceoryx2's own logging unless the user asks for it with `IOX2_LOG_LEVEL`.
+pub fn quiet_iceoryx_logs() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// One process's membership in a loop.
+pub struct LoopNode {
+    node: Node<ipc::Service>,
+    loop_name: String,
+}
+
+impl LoopNode {
+    pub fn join(loop_name: &str, role: &str) -> Result<Self, IpcError> {
+        quiet_iceoryx_logs();
+        let err = |detail: String| IpcError::Node {
+            role: role.to_string(),
+            detail,
+        };
+        let node_name = NodeName::new(&format!("{loop_name}/{role}")).map_err(|e| err(e.to_string()))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&iceoryx_config())
+            // Signals are ours (see `stop`): a stop must end on a tick boundary.
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err(format!("{e:?}")))?;
+        // Dead peers of earlier runs would count as attached and hold shared memory.
+        node.try_cleanup_dead_nodes();
+        Ok(LoopNode {
+            node,
+            loop_name: loop_name.to_string(),
+        })
+    }
+
+    pub fn loop_name(&self) -> &str {
+        &self.loop_name
+    }
+
+    pub fn service<S: Sample>(&self) -> Result<PubSubService<ipc::Service, S, ()>, IpcError> {
+        let service = service_name(&self.loop_name, S::STREAM);
+        let name: ServiceName = service.as_str().try_into().map_err(|e| IpcError::Service {
+            service: service.clone(),
+            detail: format!("{e:?}"),
+        })?;
+        let builder = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<S>()
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES);
+        let builder = if S::STREAM == Stream::Status {
+            builder
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(4)
+                .history_size(1)
+                .max_publishers(8)
+        } else {
+            builder
+                .enable_safe_overflow(false)
+                .subscriber_max_buffer_size(DRAIN_BUFFER)
+                .history_size(0)
+                .max_publishers(2)
+        };
+        builder.open_or_create().map_err(|e| match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleTypes,
+            ) => IpcError::IncompatibleContract { service },
+            other => IpcError::Service {
+                service,
+                detail: format!("{other:?}"),
+            },
+        })
+    }
+
+    fn event_service(
+        &self,
+        stream: Stream,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        let service = service_name(&self.loop_name, stream);
+        let name: ServiceName = service.as_str().try_into().map_err(|e| IpcError::Service {
+            service: service.clone(),
+            detail: format!("{e:?}"),
+        })?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| IpcError::Service {
+                service,
+                detail: format!("{e:?}"),
+            })
+    }
+
+    /// A publisher; with `wake` it also notifies listeners after every send.
+    pub fn outbox<S: Sample>(&self, wake: bool) -> Result<Outbox<S>, IpcError> {
+        let port_err = |detail: String| IpcError::Port {
+            stream: S::STREAM,
+            detail,
+        };
+        let service = self.service::<S>()?;
+        let stalls = Arc::new(AtomicU64::new(0));
+        let counter = Arc::clone(&stalls);
+        let publisher = service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if info.retries == 0 {
+                    counter.fetch_add(1, Ordering::Relaxed);
+                }
+                if info.elapsed_time > STALL_TIMEOUT {
+                    BackpressureAction::DiscardDataAndFail
+                } else {
+                    // Give the slow subscriber the core: on two cores spinning here starves it.
+                    if info.retries < 16 {
+                        std::thread::yield_now();
+                    } else {
+                        std::thread::sleep(Duration::from_micros(50));
+                    }
+                    BackpressureAction::Retry
+                }
+            })
+            .create()
+            .map_err(|e| port_err(format!("{e:?}")))?;
+        let notifier = if wake {
+            Some(
+                self.event_service(S::STREAM)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| port_err(format!("{e:?}")))?,
+            )
+        } else {
+            None
+        };
+        Ok(Outbox {
+            publisher,
+            notifier,
+            service,
+            sent: 0,
+            stalls,
+        })
+    }
+
+    /// A subscriber that checks every frame against the contract; with `wake` it can block on
+    /// the stream's event service instead of polling.
+    pub fn inbox<S: Sample>(
+        &self,
+        signals: Option<usize>,
+        buffer: usize,
+        wake: bool,
+    ) -> Result<Inbox<S>, IpcError> {
+        let port_err = |detail: String| IpcError::Port {
+            stream: S::STREAM,
+            detail,
+        };
+        let service = self.service::<S>()?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer.min(DRAIN_BUFFER))
+            .create()
+            .map_err(|e| port_err(format!("{e:?}")))?;
+        let listener = if wake {
+            Some(
+                self.event_service(S::STREAM)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| port_err(format!("{e:?}")))?,
+            )
+        } else {
+            None
+        };
+        Ok(Inbox {
+            subscriber,
+            listener,
+            next_tick: 0,
+            signals,
+            received: 0,
+            ended: false,
+            accept_late: false,
+            late: 0,
+        })
+    }
+}
+
+pub struct Outbox<S: Sample> {
+    publisher: Publisher<ipc::Service, S, ()>,
+    notifier: Option<Notifier<ipc::Service>>,
+    service: PubSubService<ipc::Service, S, ()>,
+    sent: u64,
+    stalls: Arc<AtomicU64>,
+}
+
+impl<S: Sample> Outbox<S> {
+    /// Loans a slot in shared memory, writes the frame into it and sends it: zero-copy for every
+    /// subscriber. Stamps the send time for latency figures.
+    pub fn send(&mut self, mut frame: Frame) -> Result<(), IpcError> {
+        let port_err = |detail: String| IpcError::Port {
+            stream: S::STREAM,
+            detail,
+        };
+        frame.stamp_ns = now_ns();
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| port_err(format!("{e:?}")))?;
+        slot.write_payload(S::from_frame(frame))
+            .send()
+            .map_err(|e| port_err(format!("cannot deliver: {e:?}; a subscriber stalled")))?;
+        if !frame.is_end() {
+            self.sent += 1;
+        }
+        if let Some(notifier) = &self.notifier {
+            notifier
+                .notify()
+                .map_err(|e| port_err(format!("{e:?}")))?;
+        }
+        Ok(())
+    }
+
+    /// Samples sent, not counting the end marker.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+
+    /// How often a send found a subscriber's buffer full and had to wait.
+    pub fn backpressure_events(&self) -> u64 {
+        self.stalls.load(Ordering::Relaxed)
+    }
+
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// How a consumer waits for its next frame. Spinning first keeps the critical path short when
+/// the peer answers within microseconds; blocking after that gives the core back, which matters
+/// with more processes than cores.
+#[derive(Debug, Clone, Copy)]
+pub struct WaitPolicy {
+    pub spin: Duration,
+    /// Longest single block, so that stop requests and deadlines are seen promptly.
+    pub slice: Duration,
+    /// With no deadline: how long silence lasts before the peer is reported.
+    pub peer_timeout: Duration,
+}
+
+impl Default for WaitPolicy {
+    fn default() -> Self {
+        WaitPolicy {
+            spin: Duration::from_micros(20),
+            slice: Duration::from_millis(10),
+            peer_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+pub struct Inbox<S: Sample> {
+    subscriber: Subscriber<ipc::Service, S, ()>,
+    listener: Option<Listener<ipc::Service>>,
+    next_tick: u64,
+    /// Signals every frame must carry; `None` when this consumer does not know the layout.
+    signals: Option<usize>,
+    received: u64,
+    ended: bool,
+    accept_late: bool,
+    late: u64,
+}
+
+impl<S: Sample> Inbox<S> {
+    /// The next frame if one is there. Frames that break the contract are errors.
+    pub fn try_next(&mut self) -> Result<Option<Frame>, IpcError> {
+        let sample = self.subscriber.receive().map_err(|e| IpcError::Port {
+            stream: S::STREAM,
+            detail: format!("{e:?}"),
+        })?;
+        let Some(sample) = sample else {
+            return Ok(None);
+        };
+        let frame = *sample.payload().frame();
+        drop(sample);
+        if S::STREAM == Stream::Status {
+            // Lossy by design, from several publishers: only the content is checked.
+            frame.check(S::STREAM, frame.tick, None)?;
+            return Ok(Some(frame));
+        }
+        if frame.tick < self.next_tick && self.accept_late && !frame.is_end() {
+            self.late += 1;
+            return self.try_next();
+        }
+        frame.check(S::STREAM, self.next_tick, self.signals)?;
+        if frame.is_end() {
+            self.ended = true;
+        } else {
+            self.next_tick += 1;
+            self.received += 1;
+        }
+        Ok(Some(frame))
+    }
+
+    /// Waits for the next frame until `deadline_ns` (monotonic), returning `None` when it
+    /// passes. Without a deadline, silence longer than the policy's peer timeout is an error.
+    pub fn wait_next(
+        &mut self,
+        policy: &WaitPolicy,
+        deadline_ns: Option<u64>,
+        stop: &StopFlag,
+        producer: &'static str,
+    ) -> Result<Option<Frame>, IpcError> {
+        let start = now_ns();
+        let spin_ns = policy.spin.as_nanos() as u64;
+        loop {
+            if let Some(frame) = self.try_next()? {
+                return Ok(Some(frame));
+            }
+            let now = now_ns();
+            let elapsed = now - start;
+            if let Some(deadline) = deadline_ns {
+                if now >= deadline {
+                    return Ok(None);
+                }
+            } else if elapsed > policy.peer_timeout.as_nanos() as u64 {
+                return Err(IpcError::PeerSilent {
+                    stream: S::STREAM,
+                    tick: self.next_tick,
+                    waited_s: elapsed as f64 * 1e-9,
+                    producer,
+                });
+            }
+            if stop.is_set() {
+                return Err(IpcError::Stopped);
+            }
+            if elapsed < spin_ns {
+                std::hint::spin_loop();
+                continue;
+            }
+            let mut slice = policy.slice;
+            if let Some(deadline) = deadline_ns {
+                slice = slice.min(Duration::from_nanos(deadline - now));
+            }
+            match &self.listener {
+                Some(listener) => {
+                    listener
+                        .timed_wait(|_| {}, slice)
+                        .map_err(|e| IpcError::Port {
+                            stream: S::STREAM,
+                            detail: format!("{e:?}"),
+                        })?;
+                }
+                None => std::thread::sleep(slice.min(Duration::from_micros(200))),
+            }
+        }
+    }
+
+    /// From now on frames older than `tick` are late arrivals: they are dropped and counted in
+    /// `late` instead of being errors. Real-time consumers call this before each wait.
+    pub fn expect_at_least(&mut self, tick: u64) {
+        self.accept_late = true;
+        self.next_tick = self.next_tick.max(tick);
+    }
+
+    /// Frames dropped because they arrived after their tick had passed.
+    pub fn late(&self) -> u64 {
+        self.late
+    }
+
+    /// The tick the next frame must carry.
+    pub fn next_tick(&self) -> u64 {
+        self.next_tick
+    }
+
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    pub fn ended(&self) -> bool {
+        self.ended
+    }
+}
+
+/// What the clock master waits for before tick 0: enough ports on every stream that no sample
+/// can be published before its consumers have attached.
+#[derive(Debug, Clone, Default)]
+pub struct Attendance {
+    /// (stream, publishers at least, subscribers at least)
+    pub needs: Vec<(Stream, usize, usize)>,
+}
+
+impl LoopNode {
+    fn counts<S: Sample>(&self) -> Result<(usize, usize), IpcError> {
+        let service = self.service::<S>()?;
+        let dynamic = service.dynamic_config();
+        Ok((
+            dynamic.number_of_publishers(),
+            dynamic.number_of_subscribers(),
+        ))
+    }
+
+    fn stream_counts(&self, stream: Stream) -> Result<(usize, usize), IpcError> {
+        use crate::sample::*;
+        match stream {
+            Stream::Sensor => self.counts::<SensorSample>(),
+            Stream::Command => self.counts::<CommandSample>(),
+            Stream::Reference => self.counts::<ReferenceSample>(),
+            Stream::Timing => self.counts::<TimingSample>(),
+            Stream::Status => self.counts::<StatusSample>(),
+        }
+    }
+
+    /// The start barrier: blocks until every need is met, the timeout passes, or a stop.
+    pub fn await_attendance(
+        &self,
+        attendance: &Attendance,
+        timeout: Duration,
+        stop: &StopFlag,
+    ) -> Result<(), String> {
+        let start = std::time::Instant::now();
+        loop {
+            let mut missing = Vec::new();
+            for &(stream, publishers, subscribers) in &attendance.needs {
+                let (p, s) = self.stream_counts(stream).map_err(|e| e.to_string())?;
+                if p < publishers || s < subscribers {
+                    missing.push(format!(
+                        "{stream}: {p}/{publishers} publishers, {s}/{subscribers} subscribers"
+                    ));
+                }
+            }
+            if missing.is_empty() {
+                return Ok(());
+            }
+            if stop.is_set() {
+                return Err("stopped by signal while waiting for peers".to_string());
+            }
+            if start.elapsed() > timeout {
+                return Err(format!(
+                    "peers of loop `{}` did not attach within {:.0} s ({})",
+                    self.loop_name,
+                    timeout.as_secs_f64(),
+                    missing.join("; ")
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}

@@ -1,0 +1,279 @@
+//! Fixed-size `#[repr(C)]` samples exchanged through iceoryx2 shared memory.
+//!
+//! Invariants every producer keeps and every consumer checks ([`Frame::check`]):
+//! - a stream carries tick k exactly once, in increasing order, starting at 0;
+//! - `time_ns` is the tick's time of validity `k · dt`, never a wall clock, so that lockstep
+//!   runs are bit-identical;
+//! - `values[..len]` are finite; the rest are zero;
+//! - a command names the sensor tick it answers in `tick`;
+//! - the last sample of a stream carries [`Frame::END`] and no values; its tick is the number
+//!   of ticks the stream carried.
+//!
+//! The contract version is part of every iceoryx2 type name: a peer built from another version
+//! fails to open the service with `IncompatibleTypes` instead of misreading bytes.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bumped whenever the layout of a sample changes.
+pub const CONTRACT_VERSION: u32 = 1;
+
+/// Room for signals in one sample. Fixed so that the wire format is the same for every rig.
+pub const MAX_SIGNALS: usize = 16;
+
+/// The common body of every sample.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Frame {
+    pub tick: u64,
+    /// Time of validity of the tick, `k · dt` in nanoseconds.
+    pub time_ns: u64,
+    /// Monotonic clock of the sender when it published, for latency figures only. Never logged.
+    pub stamp_ns: u64,
+    pub flags: u32,
+    pub len: u32,
+    pub values: [f64; MAX_SIGNALS],
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FrameError {
+    #[error("{stream} sample claims {len} signals, the contract allows {MAX_SIGNALS}")]
+    TooLong { stream: Stream, len: u32 },
+    #[error("{stream} sample at tick {tick}: signal {index} is {value}")]
+    NotFinite {
+        stream: Stream,
+        tick: u64,
+        index: usize,
+        value: f64,
+    },
+    #[error("{stream} sample out of order: expected tick {expected}, got {got}")]
+    OutOfOrder {
+        stream: Stream,
+        expected: u64,
+        got: u64,
+    },
+    #[error("{stream} sample has {got} signals, the layout declares {expected}")]
+    WrongLength {
+        stream: Stream,
+        expected: usize,
+        got: usize,
+    },
+}
+
+impl Frame {
+    /// The stream ends with this sample; it carries no values.
+    pub const END: u32 = 1;
+    /// Timing samples: the command for this tick missed its deadline and the previous one was held.
+    pub const HELD: u32 = 2;
+
+    pub fn new(tick: u64, time_ns: u64, values: &[f64]) -> Self {
+        let mut frame = Frame {
+            tick,
+            time_ns,
+            stamp_ns: 0,
+            flags: 0,
+            len: values.len().min(MAX_SIGNALS) as u32,
+            values: [0.0; MAX_SIGNALS],
+        };
+        frame.values[..frame.len as usize].copy_from_slice(&values[..frame.len as usize]);
+        frame
+    }
+
+    pub fn end(tick: u64, time_ns: u64) -> Self {
+        let mut frame = Frame::new(tick, time_ns, &[]);
+        frame.flags = Frame::END;
+        frame
+    }
+
+    pub fn is_end(&self) -> bool {
+        self.flags & Frame::END != 0
+    }
+
+    pub fn values(&self) -> &[f64] {
+        &self.values[..(self.len as usize).min(MAX_SIGNALS)]
+    }
+
+    /// Rejects what a consumer must never act on: a frame out of order, with the wrong number of
+    /// signals, or with a value that is not finite.
+    pub fn check(
+        &self,
+        stream: Stream,
+        expected_tick: u64,
+        len: Option<usize>,
+    ) -> Result<(), FrameError> {
+        if self.len as usize > MAX_SIGNALS {
+            return Err(FrameError::TooLong {
+                stream,
+                len: self.len,
+            });
+        }
+        if self.tick != expected_tick {
+            return Err(FrameError::OutOfOrder {
+                stream,
+                expected: expected_tick,
+                got: self.tick,
+            });
+        }
+        if self.is_end() {
+            return Ok(());
+        }
+        if let Some(len) = len
+            && self.len as usize != len
+        {
+            return Err(FrameError::WrongLength {
+                stream,
+                expected: len,
+                got: self.len as usize,
+            });
+        }
+        if let Some((index, value)) = self
+            .values()
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
+            return Err(FrameError::NotFinite {
+                stream,
+                tick: self.tick,
+                index,
+                value: *value,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The streams of a loop. Each is one iceoryx2 service `hil/<loop>/<stream>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Stream {
+    Sensor,
+    Command,
+    Reference,
+    Timing,
+    Status,
+}
+
+impl Stream {
+    pub const LOGGED: [Stream; 4] = [
+        Stream::Reference,
+        Stream::Sensor,
+        Stream::Command,
+        Stream::Timing,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stream::Sensor => "sensor",
+            Stream::Command => "command",
+            Stream::Reference => "reference",
+            Stream::Timing => "timing",
+            Stream::Status => "status",
+        }
+    }
+}
+
+impl std::fmt::Display for Stream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Implemented by the typed wrappers so that generic port code can reach the frame.
+pub trait Sample: Copy + std::fmt::Debug + ZeroCopySend + 'static {
+    const STREAM: Stream;
+    fn from_frame(frame: Frame) -> Self;
+    fn frame(&self) -> &Frame;
+}
+
+macro_rules! typed_sample {
+    ($(#[$doc:meta])* $name:ident, $stream:expr, $type_name:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+        #[repr(C)]
+        #[type_name($type_name)]
+        pub struct $name {
+            pub frame: Frame,
+        }
+
+        impl Sample for $name {
+            const STREAM: Stream = $stream;
+            fn from_frame(frame: Frame) -> Self {
+                Self { frame }
+            }
+            fn frame(&self) -> &Frame {
+                &self.frame
+            }
+        }
+    };
+}
+
+typed_sample!(
+    /// What the plant (or a drive) measured at tick k, at `t_k`.
+    SensorSample,
+    Stream::Sensor,
+    "hil.contract.v1.SensorSample"
+);
+typed_sample!(
+    /// The controller's answer to sensor tick k: actuator inputs first, then its internal signals.
+    CommandSample,
+    Stream::Command,
+    "hil.contract.v1.CommandSample"
+);
+typed_sample!(
+    /// The reference for tick k, and the exogenous inputs the plant applies over `[t_k, t_k+1)`.
+    ReferenceSample,
+    Stream::Reference,
+    "hil.contract.v1.ReferenceSample"
+);
+typed_sample!(
+    /// Real-time mode only: how tick k went (wake-up lateness, latency, a held command).
+    TimingSample,
+    Stream::Timing,
+    "hil.contract.v1.TimingSample"
+);
+typed_sample!(
+    /// A process's progress for status displays; lossy by design and never on the critical path.
+    StatusSample,
+    Stream::Status,
+    "hil.contract.v1.StatusSample"
+);
+
+/// Signals of a timing sample, in order.
+pub const TIMING_SIGNALS: [&str; 4] = [
+    "wake_late_us",
+    "latency_us",
+    "deadline_missed",
+    "applied_command_tick",
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_rejects_nan_order_and_length() {
+        let ok = Frame::new(3, 3_000, &[1.0, 2.0]);
+        assert_eq!(ok.check(Stream::Sensor, 3, Some(2)), Ok(()));
+        assert!(matches!(
+            ok.check(Stream::Sensor, 4, Some(2)),
+            Err(FrameError::OutOfOrder { expected: 4, got: 3, .. })
+        ));
+        assert!(matches!(
+            ok.check(Stream::Sensor, 3, Some(3)),
+            Err(FrameError::WrongLength { .. })
+        ));
+        let nan = Frame::new(0, 0, &[1.0, f64::NAN]);
+        assert!(matches!(
+            nan.check(Stream::Command, 0, Some(2)),
+            Err(FrameError::NotFinite { index: 1, .. })
+        ));
+        let inf = Frame::new(0, 0, &[f64::INFINITY]);
+        assert!(inf.check(Stream::Command, 0, None).is_err());
+        assert_eq!(Frame::end(7, 0).check(Stream::Sensor, 7, Some(5)), Ok(()));
+    }
+
+    #[test]
+    fn type_names_carry_the_contract_version() {
+        let name = unsafe { <SensorSample as ZeroCopySend>::type_name() };
+        assert!(name.contains(&format!("v{CONTRACT_VERSION}")), "{name}");
+    }
+}

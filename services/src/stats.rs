@@ -1,0 +1,72 @@
+//! Latency and lateness distributions, reported as the percentiles control engineers ask for.
+
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+/// Percentiles in nanoseconds.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct Percentiles {
+    pub count: u64,
+    pub min_ns: u64,
+    pub p50_ns: u64,
+    pub p90_ns: u64,
+    pub p99_ns: u64,
+    pub p999_ns: u64,
+    pub max_ns: u64,
+}
+
+/// Records durations from 1 ns to 100 s at three significant digits; nothing in `record`
+/// allocates, so it is safe in the hot loop.
+pub struct Distribution {
+    histogram: Histogram<u64>,
+}
+
+impl Default for Distribution {
+    fn default() -> Self {
+        Distribution {
+            histogram: Histogram::new_with_bounds(1, 100_000_000_000, 3)
+                .expect("static histogram bounds are valid"),
+        }
+    }
+}
+
+impl Distribution {
+    pub fn record(&mut self, ns: u64) {
+        self.histogram.saturating_record(ns.max(1));
+    }
+
+    pub fn percentiles(&self) -> Percentiles {
+        let h = &self.histogram;
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        Percentiles {
+            count: h.len(),
+            min_ns: h.min(),
+            p50_ns: h.value_at_quantile(0.50),
+            p90_ns: h.value_at_quantile(0.90),
+            p99_ns: h.value_at_quantile(0.99),
+            p999_ns: h.value_at_quantile(0.999),
+            max_ns: h.max(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_of_a_known_set() {
+        let mut d = Distribution::default();
+        for ns in 1..=1000 {
+            d.record(ns * 1000);
+        }
+        let p = d.percentiles();
+        assert_eq!(p.count, 1000);
+        assert_eq!(p.min_ns, 1000);
+        assert!((p.p50_ns as i64 - 500_000).abs() < 1000, "{p:?}");
+        assert!((p.p99_ns as i64 - 990_000).abs() < 1000, "{p:?}");
+        assert!(p.max_ns >= 999_000, "{p:?}");
+    }
+}
