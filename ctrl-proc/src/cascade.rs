@@ -167,7 +167,10 @@ mod tests {
         let g = CascadeGains::default();
         let x = CascadeState::default();
         let (x, out0) = update(&g, &x, 0.0, 1e-4, 1e-3);
-        assert_eq!(out0.vir_v, 0.0, "nothing computed before tick 0 is applied at tick 0");
+        assert_eq!(
+            out0.vir_v, 0.0,
+            "nothing computed before tick 0 is applied at tick 0"
+        );
         let expected_nu = 243.45 * 160.18 * 1e-4;
         assert!((out0.nu_v - expected_nu).abs() < 1e-12);
         let (_, out1) = update(&g, &x, 0.0, 1.0, 1e-3);

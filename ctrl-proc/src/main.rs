@@ -12,7 +12,7 @@ use hil_plant::{DEFAULT_RIG, RigConfig};
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
 use hil_services::stop::StopFlag;
 use hil_services::{CommandSample, Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
 
@@ -33,7 +33,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = parse_cli();
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -50,8 +50,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?;
     let config: ControllerConfig = read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
         .map_err(BadInput::from_display)?;
-    let scenario_config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
-        .map_err(BadInput::from_display)?;
+    let scenario_config: ScenarioConfig =
+        read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
+            .map_err(BadInput::from_display)?;
     let scenario =
         Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
     let sensor_layout = rig
@@ -80,7 +81,11 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     };
     let mut u = [0.0; MAX_SIGNALS];
     loop {
-        let policy = if sensors.received() == 0 { &first } else { &running };
+        let policy = if sensors.received() == 0 {
+            &first
+        } else {
+            &running
+        };
         let sensor = match sensors.wait_next(policy, None, &stop, "plant") {
             Ok(Some(frame)) => frame,
             Ok(None) => unreachable!("no deadline was given"),
@@ -104,7 +109,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         let mut report = ProcessReport::new("ctrl");
         report.published.insert("command".into(), commands.sent());
         report.received.insert("sensor".into(), sensors.received());
-        report.received.insert("reference".into(), references.received());
+        report
+            .received
+            .insert("reference".into(), references.received());
         report.backpressure_events = commands.backpressure_events();
         report
             .write(path)

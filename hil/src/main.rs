@@ -12,10 +12,14 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli};
 
 #[derive(Parser, Debug)]
-#[command(name = "hil", version, about = "Zero-copy multi-process hardware-in-the-loop middleware")]
+#[command(
+    name = "hil",
+    version,
+    about = "Zero-copy multi-process hardware-in-the-loop middleware"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Commands,
@@ -92,7 +96,7 @@ enum McapCommands {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = parse_cli();
     match dispatch(cli) {
         Ok(code) => code,
         Err(e) => {

@@ -40,7 +40,11 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
             "{}: {} channels, summary and index {}",
             recording.path,
             recording.channels.len(),
-            if recording.has_summary { "present" } else { "MISSING" }
+            if recording.has_summary {
+                "present"
+            } else {
+                "MISSING"
+            }
         );
         if let Some(meta) = recording.loop_metadata() {
             let get = |k: &str| meta.get(k).map(String::as_str).unwrap_or("?");

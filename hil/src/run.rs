@@ -18,10 +18,7 @@ pub fn run_in_process(mut models: LoopModels, mcap: Option<&Path>) -> anyhow::Re
     let streams = models.layouts.recorded(hil_services::Mode::Lockstep);
     let mut recorder = match mcap {
         Some(path) => {
-            let channels: Vec<_> = streams
-                .iter()
-                .map(|&s| (s, models.layouts.of(s)))
-                .collect();
+            let channels: Vec<_> = streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
             Some(Recorder::create(
                 path,
                 &settings.name,
@@ -49,7 +46,10 @@ pub fn run_in_process(mut models: LoopModels, mcap: Option<&Path>) -> anyhow::Re
             .controller
             .update(tick, &y[..n_sensor], &r[..n_reference], &mut u);
         if let Some(rec) = recorder.as_mut() {
-            rec.write(Stream::Reference, &Frame::new(tick, time_ns, &r[..n_reference]))?;
+            rec.write(
+                Stream::Reference,
+                &Frame::new(tick, time_ns, &r[..n_reference]),
+            )?;
             rec.write(Stream::Sensor, &Frame::new(tick, time_ns, &y[..n_sensor]))?;
             rec.write(Stream::Command, &Frame::new(tick, time_ns, &u[..n_command]))?;
         }

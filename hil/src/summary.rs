@@ -76,11 +76,8 @@ impl Summary {
             }
         );
         for (name, s) in &self.streams {
-            let received: Vec<String> = s
-                .received
-                .iter()
-                .map(|(p, n)| format!("{p} {n}"))
-                .collect();
+            let received: Vec<String> =
+                s.received.iter().map(|(p, n)| format!("{p} {n}")).collect();
             println!(
                 "  {name:<9} published {:>8}  logged {:>8}  received: {}",
                 s.published,
@@ -88,7 +85,10 @@ impl Summary {
                 received.join(", ")
             );
         }
-        println!("  lost {}  backpressure waits {}", self.lost, self.backpressure_events);
+        println!(
+            "  lost {}  backpressure waits {}",
+            self.lost, self.backpressure_events
+        );
         if self.mode == "realtime" {
             let w = &self.wake_lateness_ns;
             let l = &self.sensor_to_command_ns;

@@ -21,7 +21,7 @@ use hil_services::stop::StopFlag;
 use hil_services::{Mode, StatusSample};
 use std::os::unix::process::CommandExt;
 
-use crate::summary::{StreamCounts, Summary};
+use crate::summary::Summary;
 
 pub struct UpOptions {
     pub run_dir: PathBuf,
@@ -222,7 +222,7 @@ fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyho
             summary
                 .streams
                 .entry(stream.clone())
-                .or_insert_with(StreamCounts::default)
+                .or_default()
                 .received
                 .insert(r.process.clone(), *n);
         }

@@ -20,14 +20,17 @@ use hil_services::clock::now_ns;
 use hil_services::ipc::{DRAIN_BUFFER, Inbox, IpcError, LoopNode};
 use hil_services::report::ProcessReport;
 use hil_services::sample::Sample;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli};
 use hil_services::stop::StopFlag;
 use hil_services::{
     CommandSample, Frame, ReferenceSample, SensorSample, StatusSample, Stream, TimingSample,
 };
 
 #[derive(Parser, Debug)]
-#[command(version, about = "Logger process of a hil loop: every sample into MCAP")]
+#[command(
+    version,
+    about = "Logger process of a hil loop: every sample into MCAP"
+)]
 struct Cli {
     #[command(flatten)]
     loop_args: LoopArgs,
@@ -40,7 +43,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = parse_cli();
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -86,25 +89,33 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut lanes = Vec::new();
     for &stream in &streams {
         lanes.push(match stream {
-            Stream::Reference => lane(node.inbox::<ReferenceSample>(len(stream), DRAIN_BUFFER, false)?),
+            Stream::Reference => {
+                lane(node.inbox::<ReferenceSample>(len(stream), DRAIN_BUFFER, false)?)
+            }
             Stream::Sensor => lane(node.inbox::<SensorSample>(len(stream), DRAIN_BUFFER, false)?),
-            Stream::Command => lane(node.inbox::<CommandSample>(len(stream), DRAIN_BUFFER, false)?),
+            Stream::Command => {
+                lane(node.inbox::<CommandSample>(len(stream), DRAIN_BUFFER, false)?)
+            }
             Stream::Timing => lane(node.inbox::<TimingSample>(len(stream), DRAIN_BUFFER, false)?),
             Stream::Status => unreachable!("status is not recorded"),
         });
     }
     let mut status = node.outbox::<StatusSample>(false)?;
-    let channels: Vec<(Stream, &hil_services::Layout)> = streams
-        .iter()
-        .map(|&s| (s, models.layouts.of(s)))
-        .collect();
-    let mut recorder =
-        Recorder::create(&path, &settings.name, &channels, &models.metadata()).map_err(BadInput::from_display)?;
+    let channels: Vec<(Stream, &hil_services::Layout)> =
+        streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
+    let mut recorder = Recorder::create(&path, &settings.name, &channels, &models.metadata())
+        .map_err(BadInput::from_display)?;
 
     let (tracked_sensor, tracked_reference) = models.tracked;
     let mut tracking = TrackingAccumulator::new(models.plant.tracked_signal());
-    let sensor_lane = lanes.iter().position(|l| l.stream == Stream::Sensor).unwrap_or(0);
-    let reference_lane = lanes.iter().position(|l| l.stream == Stream::Reference).unwrap_or(0);
+    let sensor_lane = lanes
+        .iter()
+        .position(|l| l.stream == Stream::Sensor)
+        .unwrap_or(0);
+    let reference_lane = lanes
+        .iter()
+        .position(|l| l.stream == Stream::Reference)
+        .unwrap_or(0);
     let mut next = 0u64;
     let mut last_status_ns = 0;
     let mut stopped_by_signal = false;
@@ -180,7 +191,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     if let Some(report_path) = &cli.report {
         let mut report = ProcessReport::new("logger");
         for lane in &lanes {
-            report.received.insert(lane.stream.name().into(), lane.received);
+            report
+                .received
+                .insert(lane.stream.name().into(), lane.received);
         }
         report.details = serde_json::json!({
             "mcap": path.display().to_string(),

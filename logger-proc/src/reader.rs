@@ -99,7 +99,9 @@ impl Recording {
         for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
             let record = record.map_err(mcap_err)?;
             if let mcap::records::Record::Metadata(m) = record {
-                recording.metadata.insert(m.name.clone(), m.metadata.clone());
+                recording
+                    .metadata
+                    .insert(m.name.clone(), m.metadata.clone());
             }
         }
         for message in mcap::MessageStream::new(bytes).map_err(mcap_err)? {

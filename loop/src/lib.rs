@@ -151,7 +151,10 @@ impl LoopModels {
             ("ticks".into(), self.ticks.to_string()),
             ("rig".into(), self.config.rig.name().into()),
             ("controller".into(), self.config.controller.name().into()),
-            ("scenario".into(), scenario_name(&self.config.scenario).into()),
+            (
+                "scenario".into(),
+                scenario_name(&self.config.scenario).into(),
+            ),
             ("contract_version".into(), CONTRACT_VERSION.to_string()),
             ("product_version".into(), env!("CARGO_PKG_VERSION").into()),
             ("config_toml".into(), self.config.to_toml()),

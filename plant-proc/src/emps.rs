@@ -229,7 +229,12 @@ impl Plant for EmpsPlant {
 
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
         let disturbance_v = self.disturbance_index.map_or(0.0, |i| reference[i]);
-        self.state = step(&self.params, &self.state, command[0] + disturbance_v, self.dt_s);
+        self.state = step(
+            &self.params,
+            &self.state,
+            command[0] + disturbance_v,
+            self.dt_s,
+        );
     }
 }
 

@@ -17,7 +17,7 @@ use hil_services::clock::{now_ns, request_realtime, sleep_until_ns};
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::sample::TIMING_SIGNALS;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
@@ -51,7 +51,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = parse_cli();
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -66,8 +66,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let settings = file.settings.clone();
     let rig: RigConfig =
         read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?;
-    let scenario_config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
-        .map_err(BadInput::from_display)?;
+    let scenario_config: ScenarioConfig =
+        read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
+            .map_err(BadInput::from_display)?;
     let scenario =
         Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
     let ticks = settings
@@ -111,7 +112,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 
     let grant = realtime.then(|| request_realtime(cli.fifo_priority));
     if let Some(g) = &grant {
-        eprintln!("hil-plant: real-time at {} Hz: {}", settings.rate_hz, g.note);
+        eprintln!(
+            "hil-plant: real-time at {} Hz: {}",
+            settings.rate_hz, g.note
+        );
     }
     let policy = WaitPolicy {
         spin: Duration::from_micros(cli.spin_us),
@@ -202,7 +206,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             status.send(Frame::new(
                 tick,
                 tick * dt_ns,
-                &[STATUS_PLANT, tick as f64, misses as f64, tick as f64 / elapsed_s.max(1e-9)],
+                &[
+                    STATUS_PLANT,
+                    tick as f64,
+                    misses as f64,
+                    tick as f64 / elapsed_s.max(1e-9),
+                ],
             ))?;
         }
     }
@@ -225,8 +234,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         if let Some(t) = &timing {
             report.published.insert("timing".into(), t.sent());
         }
-        report.received.insert("command".into(), commands.received());
-        report.received.insert("reference".into(), references.received());
+        report
+            .received
+            .insert("command".into(), commands.received());
+        report
+            .received
+            .insert("reference".into(), references.received());
         report.backpressure_events =
             sensors.backpressure_events() + timing.as_ref().map_or(0, |t| t.backpressure_events());
         report.details = serde_json::json!({

@@ -176,7 +176,11 @@ impl Scenario {
         let q = table.column(position_column)?;
         let mut columns = Vec::new();
         for d in disturbance_columns {
-            let values: Vec<f64> = table.column(&d.column)?.iter().map(|v| v * d.gain).collect();
+            let values: Vec<f64> = table
+                .column(&d.column)?
+                .iter()
+                .map(|v| v * d.gain)
+                .collect();
             columns.push(values);
         }
         let span = t[t.len() - 1] - t[0];

@@ -11,8 +11,8 @@ use anyhow::Context;
 use clap::Parser;
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, read_section};
 use hil_services::report::ProcessReport;
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
 
@@ -30,7 +30,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = parse_cli();
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -44,8 +44,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let file = cli.loop_args.load().map_err(BadInput::from_display)?;
     let config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
         .map_err(BadInput::from_display)?;
-    let scenario =
-        Scenario::new(&config, file.settings.rate_hz).map_err(BadInput::from_display)?;
+    let scenario = Scenario::new(&config, file.settings.rate_hz).map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&file.settings.name, "refgen")?;
     // Only the tick of the latest sensor sample matters here, but every sample must be taken
@@ -89,7 +88,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     if let Some(path) = &cli.report {
         let mut report = ProcessReport::new("refgen");
-        report.published.insert("reference".into(), references.sent());
+        report
+            .published
+            .insert("reference".into(), references.sent());
         report.received.insert("sensor".into(), sensors.received());
         report.backpressure_events = references.backpressure_events();
         report

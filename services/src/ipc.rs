@@ -52,7 +52,9 @@ pub enum IpcError {
     Port { stream: Stream, detail: String },
     #[error(transparent)]
     Frame(#[from] FrameError),
-    #[error("no {stream} sample for tick {tick} within {waited_s:.1} s; is the {producer} running?")]
+    #[error(
+        "no {stream} sample for tick {tick} within {waited_s:.1} s; is the {producer} running?"
+    )]
     PeerSilent {
         stream: Stream,
         tick: u64,
@@ -94,7 +96,8 @@ impl LoopNode {
             role: role.to_string(),
             detail,
         };
-        let node_name = NodeName::new(&format!("{loop_name}/{role}")).map_err(|e| err(e.to_string()))?;
+        let node_name =
+            NodeName::new(&format!("{loop_name}/{role}")).map_err(|e| err(e.to_string()))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&iceoryx_config())
@@ -288,9 +291,7 @@ impl<S: Sample> Outbox<S> {
             self.sent += 1;
         }
         if let Some(notifier) = &self.notifier {
-            notifier
-                .notify()
-                .map_err(|e| port_err(format!("{e:?}")))?;
+            notifier.notify().map_err(|e| port_err(format!("{e:?}")))?;
         }
         Ok(())
     }

@@ -16,7 +16,7 @@ pub mod stop;
 
 pub use layout::Layout;
 pub use sample::{
-    CONTRACT_VERSION, CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample,
-    SensorSample, StatusSample, Stream, TimingSample,
+    CONTRACT_VERSION, CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, SensorSample,
+    StatusSample, Stream, TimingSample,
 };
 pub use settings::{LoopSettings, Mode};

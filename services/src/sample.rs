@@ -255,7 +255,11 @@ mod tests {
         assert_eq!(ok.check(Stream::Sensor, 3, Some(2)), Ok(()));
         assert!(matches!(
             ok.check(Stream::Sensor, 4, Some(2)),
-            Err(FrameError::OutOfOrder { expected: 4, got: 3, .. })
+            Err(FrameError::OutOfOrder {
+                expected: 4,
+                got: 3,
+                ..
+            })
         ));
         assert!(matches!(
             ok.check(Stream::Sensor, 3, Some(3)),

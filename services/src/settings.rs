@@ -170,6 +170,29 @@ pub fn exit_code_for(error: &(dyn std::error::Error + 'static)) -> u8 {
     1
 }
 
+/// Parses the command line. Help and version print as usual; a usage error becomes one line
+/// (clap's first) and exit code 2, like every other bad input.
+pub fn parse_cli<T: clap::Parser>() -> T {
+    match T::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("invalid arguments");
+            let bin = std::env::args()
+                .next()
+                .and_then(|a| {
+                    std::path::Path::new(&a)
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                })
+                .unwrap_or_default();
+            eprintln!("{bin}: {}", first.trim_start_matches("error: "));
+            std::process::exit(2);
+        }
+    }
+}
+
 /// Flags shared by every process of a loop and by `hil run` / `hil up`.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct LoopArgs {
@@ -317,7 +340,10 @@ mod tests {
         let file = args.load().unwrap();
         assert_eq!(file.settings.name, "bench");
         assert_eq!(file.settings.rate_hz, 2000.0);
-        assert_eq!(file.rig.get("mass_kg").and_then(|v| v.as_integer()), Some(90));
+        assert_eq!(
+            file.rig.get("mass_kg").and_then(|v| v.as_integer()),
+            Some(90)
+        );
 
         let args = LoopArgs {
             config: Some(path),

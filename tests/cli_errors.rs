@@ -1,0 +1,91 @@
+//! Bad input gets exit code 2 and one line naming what is at fault.
+
+use hil_tests::*;
+
+fn fails_with(args: &[&str], needle: &str) {
+    let out = hil(args);
+    assert_eq!(out.status.code(), Some(2), "hil {}", args.join(" "));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "one line expected, got: {err}");
+    assert!(lines[0].contains(needle), "`{needle}` not in: {err}");
+}
+
+#[test]
+fn unknown_names_are_refused() {
+    fails_with(&["run", "--rig", "nope"], "nope");
+    fails_with(&["run", "--controller", "nope"], "nope");
+    fails_with(&["run", "--scenario", "nope"], "nope");
+    fails_with(&["up", "--plant", "bridge"], "--plant bridge");
+}
+
+#[test]
+fn out_of_range_settings_are_refused() {
+    fails_with(&["run", "--rate-hz", "0"], "rate_hz");
+    fails_with(&["run", "--loop", "has space"], "loop.name");
+    fails_with(&["run", "--ticks", "0"], "ticks");
+}
+
+#[test]
+fn config_errors_name_file_and_line() {
+    let dir = scratch("cli-config");
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[loop]\nrate_hz = 1000\n\n[rig]\nkind = \"emps\"\nmass_kg = -3\n",
+    )
+    .unwrap();
+    fails_with(&["run", "--config", bad.to_str().unwrap()], "mass_kg");
+    std::fs::write(&bad, "[loop]\nrate_hz = \"fast\"\n").unwrap();
+    fails_with(&["run", "--config", bad.to_str().unwrap()], "bad.toml:2:");
+    std::fs::write(&bad, "[loop\n").unwrap();
+    fails_with(&["run", "--config", bad.to_str().unwrap()], "bad.toml:1:");
+    let missing = dir.join("missing.toml");
+    fails_with(
+        &["run", "--config", missing.to_str().unwrap()],
+        "missing.toml",
+    );
+}
+
+#[test]
+fn replay_data_errors_name_file_line_and_column() {
+    let dir = scratch("cli-csv");
+    let csv = dir.join("ref.csv");
+    let config = dir.join("loop.toml");
+    let write_config = || {
+        std::fs::write(
+            &config,
+            format!(
+                "[scenario]\nkind = \"replay\"\nfile = \"{}\"\n",
+                csv.display()
+            ),
+        )
+        .unwrap()
+    };
+    write_config();
+    std::fs::write(&csv, "t_s,qg_m\n0,0\n0.001,x\n").unwrap();
+    fails_with(
+        &["run", "--config", config.to_str().unwrap()],
+        "ref.csv:3: column `qg_m`",
+    );
+    std::fs::write(&csv, "t_s,other\n0,0\n").unwrap();
+    fails_with(
+        &["run", "--config", config.to_str().unwrap()],
+        "no column `qg_m`",
+    );
+    std::fs::write(&csv, "t_s,qg_m\n0,0\n0.002,0\n0.001,0\n").unwrap();
+    fails_with(&["run", "--config", config.to_str().unwrap()], "ref.csv:4:");
+    std::fs::write(&csv, "").unwrap();
+    fails_with(&["run", "--config", config.to_str().unwrap()], "ref.csv");
+}
+
+#[test]
+fn a_truncated_recording_is_reported() {
+    let dir = scratch("cli-mcap");
+    let out = dir.join("run").display().to_string();
+    hil_ok(&["run", "--ticks", "2000", "--out", &out, "--quiet"]);
+    let bytes = std::fs::read(dir.join("run/run.mcap")).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    fails_with(&["mcap", "info", cut.to_str().unwrap()], "cut.mcap");
+}

@@ -1,0 +1,66 @@
+//! Real-time mode: the plant paces ticks on the monotonic clock. These tests assert what the
+//! loop reports and records, never how fast this machine happens to be.
+
+use hil_tests::*;
+
+/// 1 kHz for 2 s: every tick runs, every deadline miss is counted in the summary and
+/// recorded on the timing stream, and the lateness percentiles cover every tick.
+#[test]
+fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
+    let dir = scratch("realtime-1k");
+    let name = loop_name("rt");
+    let out = dir.display().to_string();
+    hil_ok(&[
+        "up",
+        "--plant",
+        "sim",
+        "--mode",
+        "realtime",
+        "--rate-hz",
+        "1000",
+        "--duration",
+        "2",
+        "--loop",
+        &name,
+        "--out",
+        &out,
+    ]);
+    let s = summary(&dir);
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["ticks"], 2000);
+    assert_eq!(s["lost"], 0);
+    let wall = s["wall_s"].as_f64().unwrap();
+    assert!(wall > 1.99, "2000 ticks at 1 kHz took only {wall} s");
+    let lateness = &s["wake_lateness_ns"];
+    assert_eq!(lateness["count"], 2000, "{lateness}");
+    for p in ["p50_ns", "p99_ns", "p999_ns", "max_ns"] {
+        assert!(lateness[p].as_u64().is_some(), "{p} missing: {lateness}");
+    }
+    let latency = &s["sensor_to_command_ns"];
+    let misses = s["deadline_misses"].as_u64().unwrap();
+    assert_eq!(
+        latency["count"].as_u64().unwrap() + misses,
+        2000,
+        "{latency}"
+    );
+
+    let rec = recording(&dir.join("run.mcap"));
+    let timing = rec.channel("timing").expect("timing channel");
+    assert_eq!(timing.ticks.len(), 2000);
+    let missed = timing.column("deadline_missed").unwrap();
+    let recorded_misses = missed.iter().filter(|&&m| m == 1.0).count() as u64;
+    assert_eq!(recorded_misses, misses, "every miss is recorded");
+    // A held tick applies the last command that arrived in time.
+    let applied = timing.column("applied_command_tick").unwrap();
+    for (k, (&m, &a)) in missed.iter().zip(applied).enumerate() {
+        if m == 1.0 {
+            assert!((a as usize) < k, "tick {k} held command of tick {a}");
+        } else {
+            assert_eq!(a as usize, k);
+        }
+    }
+    println!(
+        "real-time 1 kHz, 2 s: {misses} misses; wake-up lateness p50 {} ns, p99 {} ns, max {} ns",
+        lateness["p50_ns"], lateness["p99_ns"], lateness["max_ns"]
+    );
+}

@@ -1,0 +1,136 @@
+//! Helpers for the end-to-end tests: the product's binaries, scratch directories, and the
+//! recordings they write.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use hil_logger::Recording;
+
+/// A binary of the workspace, from the target directory these tests were built into.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target/<profile>/<name>
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile> directory");
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
+        path.display()
+    );
+    path
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir()
+        .join("hil-tests")
+        .join(format!("{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create scratch dir");
+    dir
+}
+
+/// A loop name no other test run uses at the same time.
+pub fn loop_name(test: &str) -> String {
+    format!("t{}-{test}", std::process::id())
+}
+
+pub fn hil(args: &[&str]) -> Output {
+    let out = Command::new(bin("hil"))
+        .args(args)
+        .output()
+        .expect("run hil");
+    eprintln!(
+        "$ hil {}\n{}{}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs `hil` and insists on success.
+pub fn hil_ok(args: &[&str]) -> Output {
+    let out = hil(args);
+    assert!(
+        out.status.success(),
+        "hil {} failed: {:?}",
+        args.join(" "),
+        out.status
+    );
+    out
+}
+
+pub fn recording(path: &Path) -> Recording {
+    Recording::read(path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_slice(&text).expect("summary is JSON")
+}
+
+/// The repository's test data.
+pub fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("data")
+        .join(name)
+}
+
+/// A CSV of the test data as columns, by header name.
+pub fn csv_columns(path: &Path) -> std::collections::BTreeMap<String, Vec<f64>> {
+    let text = std::fs::read_to_string(path).expect("read csv");
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<String> = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let mut columns = vec![Vec::new(); header.len()];
+    for line in lines {
+        for (c, cell) in line.split(',').enumerate() {
+            columns[c].push(cell.trim().parse::<f64>().expect("number"));
+        }
+    }
+    header.into_iter().zip(columns).collect()
+}
+
+/// `100·‖a − b‖ / ‖a‖`, the benchmark's relative error.
+pub fn relerr_pct(measured: &[f64], simulated: &[f64]) -> f64 {
+    let n = measured.len().min(simulated.len());
+    let num: f64 = (0..n).map(|i| (measured[i] - simulated[i]).powi(2)).sum();
+    let den: f64 = measured[..n].iter().map(|x| x * x).sum();
+    100.0 * (num / den).sqrt()
+}
+
+pub fn rms(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    ((0..n).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>() / n as f64).sqrt()
+}
+
+/// Runs the independent Python reader on a recording; it prints per-channel counts and fails
+/// on any missing or repeated tick.
+pub fn python_check(mcap: &Path, expected_ticks: u64) -> String {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(mcap)
+        .arg(expected_ticks.to_string())
+        .output()
+        .expect("python3 is needed for the independent MCAP check (see tests/requirements.txt)");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{text}");
+    assert!(
+        out.status.success(),
+        "independent MCAP check failed:\n{text}"
+    );
+    text
+}
