@@ -20,3 +20,44 @@ pub use sample::{
     StatusSample, Stream, TimingSample,
 };
 pub use settings::{LoopSettings, Mode};
+
+/// The command-line contract every process binary keeps, as tests: `--help` lists the shared
+/// loop flags, and bad configuration exits with code 2 and one line. Each process crate invokes
+/// it in its own `tests/cli.rs`, which also makes `cargo test` build that binary.
+#[macro_export]
+macro_rules! process_cli_tests {
+    ($binary:expr) => {
+        #[test]
+        fn help_lists_the_loop_flags() {
+            let out = std::process::Command::new($binary)
+                .arg("--help")
+                .output()
+                .unwrap();
+            assert!(out.status.success());
+            let help = String::from_utf8_lossy(&out.stdout);
+            for flag in [
+                "--loop",
+                "--config",
+                "--mode",
+                "--rate-hz",
+                "--rig",
+                "--scenario",
+                "--report",
+            ] {
+                assert!(help.contains(flag), "{flag} missing from --help:\n{help}");
+            }
+        }
+
+        #[test]
+        fn bad_configuration_exits_with_code_2_and_one_line() {
+            let out = std::process::Command::new($binary)
+                .args(["--rate-hz=-5"])
+                .output()
+                .unwrap();
+            assert_eq!(out.status.code(), Some(2));
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(err.lines().count(), 1, "{err}");
+            assert!(err.contains("rate_hz"), "{err}");
+        }
+    };
+}

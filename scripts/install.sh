@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Builds the hil binaries (release profile) and links them into a directory on PATH
+# (HIL_BIN_DIR, default ~/.cargo/bin). `hil up` finds the process binaries beside itself.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release --workspace --bins
+target="${CARGO_TARGET_DIR:-$PWD/target}"
+bindir="${HIL_BIN_DIR:-$HOME/.cargo/bin}"
+mkdir -p "$bindir"
+for bin in hil hil-plant hil-ctrl hil-refgen hil-logger; do
+  ln -sf "$(realpath "$target/release/$bin")" "$bindir/$bin"
+done
+echo "hil binaries linked into $bindir"
