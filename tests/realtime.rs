@@ -64,3 +64,37 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
         lateness["p50_ns"], lateness["p99_ns"], lateness["max_ns"]
     );
 }
+
+/// Ctrl-C at `hil up` ends the loop on a tick boundary: exit 0, and a recording in which every
+/// stream holds the same whole ticks.
+#[test]
+fn interrupt_stops_on_a_tick_boundary_with_a_complete_recording() {
+    let dir = scratch("realtime-sigint");
+    let name = loop_name("sigint");
+    let out = dir.display().to_string();
+    let mut child = std::process::Command::new(bin("hil"))
+        .args(["up", "--plant", "sim", "--mode", "realtime", "--duration", "30"])
+        .args(["--loop", &name, "--out", &out, "--quiet"])
+        .spawn()
+        .expect("start hil up");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let s = summary(&dir);
+    assert_eq!(s["stopped_by_signal"], true);
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert!(ticks > 100 && ticks < 30_000, "{ticks} ticks");
+    assert_eq!(s["lost"], 0);
+    let rec = recording(&dir.join("run.mcap"));
+    assert!(rec.has_summary);
+    for channel in &rec.channels {
+        assert_eq!(channel.ticks, (0..ticks).collect::<Vec<_>>(), "{}", channel.topic);
+    }
+}
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}

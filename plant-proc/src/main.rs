@@ -117,6 +117,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             settings.rate_hz, g.note
         );
     }
+    // A stop request ends the loop at the next tick boundary, never inside a tick: the waits
+    // of a tick do not look at it.
+    let within_tick = StopFlag::never();
     let policy = WaitPolicy {
         spin: Duration::from_micros(cli.spin_us),
         ..WaitPolicy::default()
@@ -148,14 +151,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         let deadline = realtime.then_some(t_k + deadline_ns);
 
         let r = references
-            .wait_next(&policy, deadline, &stop, "reference generator")?
+            .wait_next(&policy, deadline, &within_tick, "reference generator")?
             .context("the reference generator fell behind the real-time loop")?;
         reference[..r.values().len()].copy_from_slice(r.values());
 
         if realtime {
             commands.expect_at_least(tick);
         }
-        let command = commands.wait_next(&policy, deadline, &stop, "controller")?;
+        let command = commands.wait_next(&policy, deadline, &within_tick, "controller")?;
         let missed = command.is_none();
         let applied_tick = match command {
             Some(c) if c.is_end() => anyhow::bail!("the controller ended the loop at tick {tick}"),

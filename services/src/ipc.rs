@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -418,12 +418,15 @@ impl<S: Sample> Inbox<S> {
             }
             match &self.listener {
                 Some(listener) => {
-                    listener
-                        .timed_wait(|_| {}, slice)
-                        .map_err(|e| IpcError::Port {
-                            stream: S::STREAM,
-                            detail: format!("{e:?}"),
-                        })?;
+                    if let Err(e) = listener.timed_wait(|_| {}, slice) {
+                        // A signal interrupts the wait; the stop flag above decides what it means.
+                        if !matches!(e, ListenerWaitError::InterruptSignal) {
+                            return Err(IpcError::Port {
+                                stream: S::STREAM,
+                                detail: format!("{e:?}"),
+                            });
+                        }
+                    }
                 }
                 None => std::thread::sleep(slice.min(Duration::from_micros(200))),
             }
