@@ -31,8 +31,9 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
     assert_eq!(s["lost"], 0);
     let wall = s["wall_s"].as_f64().unwrap();
     assert!(wall > 1.99, "2000 ticks at 1 kHz took only {wall} s");
+    // Tick 0 is the start-up tick; the clock paces ticks 1..1999.
     let lateness = &s["wake_lateness_ns"];
-    assert_eq!(lateness["count"], 2000, "{lateness}");
+    assert_eq!(lateness["count"], 1999, "{lateness}");
     for p in ["p50_ns", "p99_ns", "p999_ns", "max_ns"] {
         assert!(lateness[p].as_u64().is_some(), "{p} missing: {lateness}");
     }
@@ -50,13 +51,16 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
     let missed = timing.column("deadline_missed").unwrap();
     let recorded_misses = missed.iter().filter(|&&m| m == 1.0).count() as u64;
     assert_eq!(recorded_misses, misses, "every miss is recorded");
-    // A held tick applies the last command that arrived in time.
+    // A held tick applies the last command that arrived in time (-1: none yet, zero input).
     let applied = timing.column("applied_command_tick").unwrap();
     for (k, (&m, &a)) in missed.iter().zip(applied).enumerate() {
         if m == 1.0 {
-            assert!((a as usize) < k, "tick {k} held command of tick {a}");
+            assert!(
+                a < k as f64 && a >= -1.0,
+                "tick {k} held command of tick {a}"
+            );
         } else {
-            assert_eq!(a as usize, k);
+            assert_eq!(a, k as f64);
         }
     }
     println!(
@@ -73,7 +77,15 @@ fn interrupt_stops_on_a_tick_boundary_with_a_complete_recording() {
     let name = loop_name("sigint");
     let out = dir.display().to_string();
     let mut child = std::process::Command::new(bin("hil"))
-        .args(["up", "--plant", "sim", "--mode", "realtime", "--duration", "30"])
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+        ])
         .args(["--loop", &name, "--out", &out, "--quiet"])
         .spawn()
         .expect("start hil up");
@@ -90,7 +102,12 @@ fn interrupt_stops_on_a_tick_boundary_with_a_complete_recording() {
     let rec = recording(&dir.join("run.mcap"));
     assert!(rec.has_summary);
     for channel in &rec.channels {
-        assert_eq!(channel.ticks, (0..ticks).collect::<Vec<_>>(), "{}", channel.topic);
+        assert_eq!(
+            channel.ticks,
+            (0..ticks).collect::<Vec<_>>(),
+            "{}",
+            channel.topic
+        );
     }
 }
 

@@ -2,6 +2,7 @@
 //! parses, validates, and hands over.
 
 mod mcap_info;
+mod plot;
 mod run;
 mod summary;
 mod up;
@@ -12,7 +13,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli};
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, require_loopback};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -35,6 +36,20 @@ enum Commands {
     Mcap {
         #[command(subcommand)]
         command: McapCommands,
+    },
+    /// Convert a recording into a Rerun file with the live bridge's entity paths and blueprint.
+    Convert {
+        /// The MCAP recording.
+        mcap: PathBuf,
+        /// The Rerun file to write.
+        rrd: PathBuf,
+    },
+    /// Draw the standard views of a recording as PNG files.
+    Plot {
+        mcap: PathBuf,
+        /// Directory for the pictures.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
     },
 }
 
@@ -74,6 +89,15 @@ struct UpArgs {
     /// Run without the logger process (no recording).
     #[arg(long)]
     no_logger: bool,
+    /// Also stream every signal to this Rerun file (through the viewer bridge).
+    #[arg(long, value_name = "FILE")]
+    rrd: Option<PathBuf>,
+    /// Also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL")]
+    viewer: Option<String>,
+    /// Allow a viewer URL that is not on this machine.
+    #[arg(long)]
+    allow_remote: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -113,6 +137,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Mcap {
             command: McapCommands::Info { file, json },
         } => mcap_info::info(&file, json),
+        Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
+        Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
     }
 }
 
@@ -155,6 +181,10 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
         )
         .into());
     }
+    if let Some(url) = &args.viewer {
+        // The bridge checks too; checking here refuses before any process starts.
+        require_loopback("--viewer", url, args.allow_remote)?;
+    }
     let models = assemble(&args.loop_args)?;
     let (dir, config_path) = prepare_run(&models, &args.record)?;
     let mcap = args
@@ -170,6 +200,9 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
             mcap,
             quiet: args.record.quiet,
             logger: !args.no_logger,
+            rrd: args.rrd.clone(),
+            viewer: args.viewer.clone(),
+            allow_remote: args.allow_remote,
         },
     )?;
     finish(&summary, &dir, &args.record)?;
@@ -178,6 +211,23 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
+    })
+}
+
+fn cmd_convert(mcap: &Path, rrd: &Path) -> anyhow::Result<ExitCode> {
+    // Rerun lives in the viewer bridge alone, so `hil` itself stays quick to build.
+    let bridge = up::product_binary("hil-viewer-bridge");
+    let status = std::process::Command::new(&bridge)
+        .arg("--from-mcap")
+        .arg(mcap)
+        .arg("--rrd")
+        .arg(rrd)
+        .status()
+        .with_context(|| format!("cannot start {}", bridge.display()))?;
+    Ok(match status.code() {
+        Some(0) => ExitCode::SUCCESS,
+        Some(code) => ExitCode::from(code as u8),
+        None => ExitCode::from(1),
     })
 }
 

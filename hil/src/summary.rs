@@ -42,6 +42,7 @@ pub struct Summary {
     pub realtime_note: Option<String>,
     pub tracking: Tracking,
     pub mcap: Option<String>,
+    pub rrd: Option<String>,
 }
 
 impl Summary {
@@ -124,6 +125,9 @@ impl Summary {
         );
         if let Some(m) = &self.mcap {
             println!("  recording {m}");
+        }
+        if let Some(r) = &self.rrd {
+            println!("  rerun file {r}");
         }
     }
 }

@@ -28,6 +28,16 @@ pub struct UpOptions {
     pub mcap: PathBuf,
     pub quiet: bool,
     pub logger: bool,
+    /// Viewer bridge sinks: a `.rrd` file, a live viewer URL.
+    pub rrd: Option<PathBuf>,
+    pub viewer: Option<String>,
+    pub allow_remote: bool,
+}
+
+impl UpOptions {
+    fn bridge(&self) -> bool {
+        self.rrd.is_some() || self.viewer.is_some()
+    }
 }
 
 struct Member {
@@ -91,10 +101,26 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
         args.extend(["--mcap".into(), opts.mcap.display().to_string()]);
         members.push(spawn("logger", "hil-logger", &args)?);
     }
+    if opts.bridge() {
+        let mut args = common("viewer");
+        if let Some(rrd) = &opts.rrd {
+            args.extend(["--rrd".into(), rrd.display().to_string()]);
+        }
+        if let Some(url) = &opts.viewer {
+            args.extend(["--viewer".into(), url.clone()]);
+        }
+        if opts.allow_remote {
+            args.push("--allow-remote".into());
+        }
+        members.push(spawn("viewer", "hil-viewer-bridge", &args)?);
+    }
     members.push(spawn("refgen", "hil-refgen", &common("refgen"))?);
     members.push(spawn("ctrl", "hil-ctrl", &common("ctrl"))?);
     let mut plant_args = common("plant");
     plant_args.extend(["--logger".into(), opts.logger.to_string()]);
+    if opts.bridge() {
+        plant_args.extend(["--extra-subscribers".into(), "1".into()]);
+    }
     members.push(spawn("plant", "hil-plant", &plant_args)?);
 
     let monitor = LoopNode::join(&settings.name, "up").ok();
@@ -254,15 +280,22 @@ fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyho
         }
     }
     summary.ticks_per_s = summary.ticks as f64 / summary.wall_s.max(1e-9);
-    if opts.logger {
-        // Every recorded stream must hold every tick the plant ran.
-        summary.lost = streams
-            .iter()
-            .map(|s| {
-                let logged = summary.streams.get(s.name()).map_or(0, |c| c.logged);
-                summary.ticks.saturating_sub(logged)
-            })
-            .sum();
+    // Every recorded stream must hold every tick the plant ran, in the MCAP file and in the
+    // viewer bridge alike.
+    for s in &streams {
+        let counts = summary.streams.get(s.name()).cloned().unwrap_or_default();
+        if opts.logger {
+            summary.lost += summary.ticks.saturating_sub(counts.logged);
+        }
+        if opts.bridge() {
+            let viewed = counts.received.get("viewer").copied().unwrap_or(0);
+            summary.lost += summary.ticks.saturating_sub(viewed);
+        }
+    }
+    for r in &reports {
+        if r.process == "viewer" {
+            summary.rrd = r.details["rrd"].as_str().map(str::to_string);
+        }
     }
     if models.config.settings.mode == Mode::Lockstep {
         summary.realtime_note = None;

@@ -6,7 +6,7 @@
 //! subscribers' buffers never overflow: a publisher that finds one full waits (backpressure)
 //! rather than dropping, and the wait is counted.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -16,15 +16,13 @@ use clap::Parser;
 use hil_logger::Recorder;
 use hil_loop::metrics::TrackingAccumulator;
 use hil_loop::{LoopConfig, LoopModels};
+use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
-use hil_services::ipc::{DRAIN_BUFFER, Inbox, IpcError, LoopNode};
+use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
-use hil_services::sample::Sample;
 use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli};
 use hil_services::stop::StopFlag;
-use hil_services::{
-    CommandSample, Frame, ReferenceSample, SensorSample, StatusSample, Stream, TimingSample,
-};
+use hil_services::{Frame, StatusSample, Stream};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -53,25 +51,6 @@ fn main() -> ExitCode {
     }
 }
 
-/// A subscriber of one logged stream and the frames taken from it but not yet written.
-struct Lane {
-    stream: Stream,
-    drain: Box<dyn FnMut() -> Result<Option<Frame>, IpcError>>,
-    queue: VecDeque<Frame>,
-    end: Option<u64>,
-    received: u64,
-}
-
-fn lane<S: Sample>(mut inbox: Inbox<S>) -> Lane {
-    Lane {
-        stream: S::STREAM,
-        drain: Box::new(move || inbox.try_next()),
-        queue: VecDeque::new(),
-        end: None,
-        received: 0,
-    }
-}
-
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let file = cli.loop_args.load().map_err(BadInput::from_display)?;
     let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
@@ -85,21 +64,11 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, "logger")?;
-    let len = |s: Stream| Some(models.layouts.of(s).len());
-    let mut lanes = Vec::new();
-    for &stream in &streams {
-        lanes.push(match stream {
-            Stream::Reference => {
-                lane(node.inbox::<ReferenceSample>(len(stream), DRAIN_BUFFER, false)?)
-            }
-            Stream::Sensor => lane(node.inbox::<SensorSample>(len(stream), DRAIN_BUFFER, false)?),
-            Stream::Command => {
-                lane(node.inbox::<CommandSample>(len(stream), DRAIN_BUFFER, false)?)
-            }
-            Stream::Timing => lane(node.inbox::<TimingSample>(len(stream), DRAIN_BUFFER, false)?),
-            Stream::Status => unreachable!("status is not recorded"),
-        });
-    }
+    let mut ticks = TickAssembler::new(subscribe_all(
+        &node,
+        &|s| models.layouts.of(s).len(),
+        &streams,
+    )?);
     let mut status = node.outbox::<StatusSample>(false)?;
     let channels: Vec<(Stream, &hil_services::Layout)> =
         streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
@@ -108,51 +77,34 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 
     let (tracked_sensor, tracked_reference) = models.tracked;
     let mut tracking = TrackingAccumulator::new(models.plant.tracked_signal());
-    let sensor_lane = lanes
+    let sensor_at = streams
         .iter()
-        .position(|l| l.stream == Stream::Sensor)
+        .position(|s| *s == Stream::Sensor)
         .unwrap_or(0);
-    let reference_lane = lanes
+    let reference_at = streams
         .iter()
-        .position(|l| l.stream == Stream::Reference)
+        .position(|s| *s == Stream::Reference)
         .unwrap_or(0);
-    let mut next = 0u64;
     let mut last_status_ns = 0;
     let mut stopped_by_signal = false;
+    let mut write_error = None;
     loop {
-        let mut progress = false;
-        for lane in lanes.iter_mut() {
-            while let Some(frame) = (lane.drain)()? {
-                progress = true;
-                if frame.is_end() {
-                    lane.end = Some(frame.tick);
-                } else {
-                    lane.received += 1;
-                    lane.queue.push_back(frame);
+        let taken = ticks.drain()?;
+        ticks.complete_ticks(|frames| {
+            for (stream, frame) in streams.iter().zip(frames) {
+                if let Err(e) = recorder.write(*stream, frame) {
+                    write_error.get_or_insert(e);
                 }
             }
+            tracking.push(
+                frames[reference_at].values[tracked_reference],
+                frames[sensor_at].values[tracked_sensor],
+            );
+        });
+        if let Some(e) = write_error.take() {
+            return Err(e.into());
         }
-        // The loop's length is the plant's: references published ahead of it are not ticks.
-        let end = lanes[sensor_lane].end;
-        while end.is_none_or(|e| next < e)
-            && lanes
-                .iter()
-                .all(|l| l.queue.front().is_some_and(|f| f.tick == next))
-        {
-            let (mut measured, mut wanted) = (0.0, 0.0);
-            for (i, lane) in lanes.iter_mut().enumerate() {
-                let frame = lane.queue.pop_front().expect("checked above");
-                recorder.write(lane.stream, &frame)?;
-                if i == sensor_lane {
-                    measured = frame.values[tracked_sensor];
-                } else if i == reference_lane {
-                    wanted = frame.values[tracked_reference];
-                }
-            }
-            tracking.push(wanted, measured);
-            next += 1;
-        }
-        if lanes.iter().all(|l| l.end.is_some()) {
+        if ticks.all_ended() {
             break;
         }
         if stop.is_set() {
@@ -163,23 +115,21 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         if now - last_status_ns > 200_000_000 {
             last_status_ns = now;
             let t = tracking.result();
-            status.send(Frame::new(0, 0, &[STATUS_LOGGER, next as f64, t.rms_error]))?;
+            status.send(Frame::new(
+                0,
+                0,
+                &[STATUS_LOGGER, ticks.ticks_complete() as f64, t.rms_error],
+            ))?;
         }
-        if !progress {
+        if TickAssembler::should_rest(taken) {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
     // Whatever arrived but could not be paired into whole ticks is still written: a recording
     // of a loop that broke keeps every sample that reached the logger.
-    let end = lanes[sensor_lane].end.unwrap_or(u64::MAX);
-    let mut unpaired = 0;
-    for lane in lanes.iter_mut() {
-        while let Some(frame) = lane.queue.pop_front() {
-            if frame.tick < end {
-                recorder.write(lane.stream, &frame)?;
-                unpaired += 1;
-            }
-        }
+    let unpaired = ticks.take_unpaired();
+    for (stream, frame) in &unpaired {
+        recorder.write(*stream, frame)?;
     }
     let counts: BTreeMap<String, u64> = recorder
         .counts()
@@ -187,20 +137,19 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         .map(|(s, n)| (s.name().to_string(), *n))
         .collect();
     recorder.finish()?;
-    let ticks = lanes[sensor_lane].end.unwrap_or(next);
+    let whole = ticks.ticks_complete();
+    let loop_ticks = ticks.end().unwrap_or(whole);
     if let Some(report_path) = &cli.report {
         let mut report = ProcessReport::new("logger");
-        for lane in &lanes {
-            report
-                .received
-                .insert(lane.stream.name().into(), lane.received);
+        for (stream, n) in ticks.received() {
+            report.received.insert(stream.name().into(), n);
         }
         report.details = serde_json::json!({
             "mcap": path.display().to_string(),
-            "ticks": ticks,
-            "whole_ticks_written": next,
+            "ticks": loop_ticks,
+            "whole_ticks_written": whole,
             "written": counts,
-            "unpaired_written": unpaired,
+            "unpaired_written": unpaired.len(),
             "stopped_by_signal": stopped_by_signal,
             "tracking": tracking.result(),
         });
@@ -208,7 +157,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .write(report_path)
             .with_context(|| format!("writing {}", report_path.display()))?;
     } else {
-        eprintln!("hil-logger: {} ticks written to {}", next, path.display());
+        eprintln!("hil-logger: {whole} ticks written to {}", path.display());
     }
     Ok(())
 }

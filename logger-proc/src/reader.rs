@@ -165,3 +165,22 @@ impl Recording {
         self.metadata.get("hil.loop")
     }
 }
+
+impl Recording {
+    /// The loop that made this recording, rebuilt from its `hil.loop` metadata.
+    pub fn loop_models(&self) -> Result<hil_loop::LoopModels, RecordingError> {
+        let bad = |detail: String| RecordingError::Mcap {
+            path: self.path.clone(),
+            detail,
+        };
+        let toml = self
+            .loop_metadata()
+            .and_then(|m| m.get("config_toml"))
+            .ok_or_else(|| bad("no hil.loop metadata with the loop's configuration".into()))?;
+        let file: hil_services::settings::LoopFile =
+            hil_services::settings::parse_toml(toml, "hil.loop config_toml")
+                .map_err(|e| bad(e.to_string()))?;
+        let config = hil_loop::LoopConfig::from_file(&file).map_err(|e| bad(e.to_string()))?;
+        hil_loop::LoopModels::build(config).map_err(|e| bad(e.to_string()))
+    }
+}

@@ -3,6 +3,7 @@
 //! every stream. The in-process runner, the logger and the viewer all start from here.
 
 pub mod metrics;
+pub mod views;
 
 use std::collections::BTreeMap;
 

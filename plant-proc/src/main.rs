@@ -132,14 +132,19 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut wake_late = Distribution::default();
     let mut latency = Distribution::default();
     let mut misses = 0u64;
-    let mut held_since: Option<u64> = None;
+    // The tick whose command is applied; -1 before the first command (zero input).
+    let mut last_applied: i64 = -1;
     let mut last_status_ns = 0;
-    let start_ns = now_ns() + 1_000_000;
+    // Tick 0 is the start-up tick: it waits for the first reference and command as long as a
+    // lockstep tick would (the reference generator starts publishing when it sees sensor 0),
+    // and the clock starts when it is done, so that t_1 is the end of tick 0.
+    let mut start_ns = now_ns();
+    let wall_start_ns = start_ns;
     let mut tick = 0;
     while tick < ticks && !stop.is_set() {
         let t_k = start_ns + tick * dt_ns;
         let mut late_ns = 0;
-        if realtime {
+        if realtime && tick > 0 {
             sleep_until_ns(t_k);
             late_ns = now_ns().saturating_sub(t_k);
             wake_late.record(late_ns);
@@ -148,7 +153,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         let sensor = Frame::new(tick, tick * dt_ns, &y[..sensor_len]);
         sensors.send(sensor)?;
         let sent_ns = now_ns();
-        let deadline = realtime.then_some(t_k + deadline_ns);
+        let deadline = (realtime && tick > 0).then_some(t_k + deadline_ns);
 
         let r = references
             .wait_next(&policy, deadline, &within_tick, "reference generator")?
@@ -171,13 +176,13 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                     );
                 }
                 u[..inputs].copy_from_slice(&c.values()[..inputs]);
-                held_since = None;
-                tick
+                last_applied = tick as i64;
+                last_applied
             }
             None => {
                 misses += 1;
                 // Zero-order hold of the last command that arrived in time.
-                *held_since.get_or_insert(tick.saturating_sub(1))
+                last_applied
             }
         };
         if let Some(timing) = timing.as_mut() {
@@ -201,11 +206,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             timing.send(frame)?;
         }
         plant.advance(&u[..inputs], &reference);
+        if tick == 0 {
+            start_ns = now_ns().saturating_sub(dt_ns);
+        }
         tick += 1;
         let now = now_ns();
         if now - last_status_ns > 100_000_000 {
             last_status_ns = now;
-            let elapsed_s = (now - start_ns) as f64 * 1e-9;
+            let elapsed_s = (now - wall_start_ns) as f64 * 1e-9;
             status.send(Frame::new(
                 tick,
                 tick * dt_ns,
@@ -218,7 +226,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             ))?;
         }
     }
-    let wall_s = now_ns().saturating_sub(start_ns) as f64 * 1e-9;
+    let wall_s = now_ns().saturating_sub(wall_start_ns) as f64 * 1e-9;
     let end = Frame::end(tick, tick * dt_ns);
     sensors.send(end)?;
     if let Some(t) = timing.as_mut() {

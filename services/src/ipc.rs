@@ -524,3 +524,31 @@ impl LoopNode {
         }
     }
 }
+
+/// Subscribes to each of `streams` with a drain buffer, in order, for a consumer that records
+/// or displays every sample (logger, viewer bridge). `signals` gives each stream's length.
+pub fn subscribe_all(
+    node: &LoopNode,
+    signals: &dyn Fn(Stream) -> usize,
+    streams: &[Stream],
+) -> Result<Vec<crate::assembly::Lane>, IpcError> {
+    use crate::assembly::Lane;
+    use crate::sample::*;
+    streams
+        .iter()
+        .map(|&stream| {
+            let n = Some(signals(stream));
+            Ok(match stream {
+                Stream::Reference => {
+                    Lane::new(node.inbox::<ReferenceSample>(n, DRAIN_BUFFER, false)?)
+                }
+                Stream::Sensor => Lane::new(node.inbox::<SensorSample>(n, DRAIN_BUFFER, false)?),
+                Stream::Command => {
+                    Lane::new(node.inbox::<CommandSample>(n, DRAIN_BUFFER, false)?)
+                }
+                Stream::Timing => Lane::new(node.inbox::<TimingSample>(n, DRAIN_BUFFER, false)?),
+                Stream::Status => Lane::new(node.inbox::<StatusSample>(n, 4, false)?),
+            })
+        })
+        .collect()
+}

@@ -5,6 +5,7 @@
 //! fixed-size vector of named signals; what the names are is declared by the model that produces
 //! the stream (see [`layout`]), so the bytes on the wire never change shape between rigs.
 
+pub mod assembly;
 pub mod clock;
 pub mod ipc;
 pub mod layout;

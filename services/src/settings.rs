@@ -193,6 +193,30 @@ pub fn parse_cli<T: clap::Parser>() -> T {
     }
 }
 
+/// Network peers (a live viewer, a drive) must be on this machine unless the user allows
+/// otherwise: a loop's samples are not for the network by accident. `url` is
+/// `scheme://HOST:PORT/...`; `flag` names the option in the message.
+pub fn require_loopback(flag: &str, url: &str, allow_remote: bool) -> Result<(), BadInput> {
+    let rest = url.split_once("://").map_or("", |(_, r)| r);
+    let authority = rest.split('/').next().unwrap_or("");
+    let host = match authority.strip_prefix('[') {
+        Some(v6) => v6.split(']').next().unwrap_or(""),
+        None => authority.rsplit_once(':').map_or(authority, |(h, _)| h),
+    };
+    if host.is_empty() {
+        return Err(BadInput(format!(
+            "{flag} {url}: expected scheme://HOST:PORT"
+        )));
+    }
+    let loopback = host == "localhost" || host == "::1" || host.starts_with("127.");
+    if !loopback && !allow_remote {
+        return Err(BadInput(format!(
+            "{flag} {url}: not a loopback address; add --allow-remote to reach off this machine"
+        )));
+    }
+    Ok(())
+}
+
 /// Flags shared by every process of a loop and by `hil run` / `hil up`.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct LoopArgs {
@@ -362,6 +386,16 @@ mod tests {
         assert!(err.starts_with("x.toml:3:"), "{err}");
         assert!(err.contains("bogus"), "{err}");
         assert!(!err.contains('\n'), "{err}");
+    }
+
+    #[test]
+    fn only_loopback_peers_without_permission() {
+        assert!(require_loopback("--viewer", "rerun+http://127.0.0.1:9876/proxy", false).is_ok());
+        assert!(require_loopback("--viewer", "rerun+http://localhost:9876/proxy", false).is_ok());
+        assert!(require_loopback("--viewer", "rerun+http://[::1]:9876/proxy", false).is_ok());
+        assert!(require_loopback("--viewer", "rerun+http://10.0.0.7:9876/proxy", false).is_err());
+        assert!(require_loopback("--viewer", "rerun+http://10.0.0.7:9876/proxy", true).is_ok());
+        assert!(require_loopback("--drive", "garbage", true).is_err());
     }
 
     #[test]

@@ -134,3 +134,39 @@ pub fn python_check(mcap: &Path, expected_ticks: u64) -> String {
     );
     text
 }
+
+/// The entities every EMPS-cascade recording shows in Rerun.
+pub const EMPS_ENTITIES: [&str; 8] = [
+    "reference/position_m",
+    "sensor/position_m",
+    "error/position_m",
+    "command/vir_v",
+    "command/nu_v",
+    "command/velocity_est_m_s",
+    "command/position_error_m",
+    "reference/velocity_m_s",
+];
+
+/// Reads a Rerun file with Rerun's own tools (see `python/check_rrd.py`).
+pub fn python_check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str]) -> String {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(rrd)
+        .arg(expected_ticks.to_string())
+        .arg(entities.join(","))
+        .output()
+        .expect("python3 with rerun-sdk is needed (see tests/requirements.txt)");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{text}");
+    assert!(
+        out.status.success(),
+        "Rerun's reader rejected {}:\n{text}",
+        rrd.display()
+    );
+    text
+}

@@ -1,0 +1,252 @@
+//! How a control engineer reads a run: which signals go into which time-series view. The
+//! Rerun blueprint and the PNG plots are both drawn from this one description.
+
+use hil_services::{Mode, Stream};
+
+use crate::Layouts;
+
+/// One line in a view: a signal of a stream, or the tracking error derived from two.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Where the samples come from; `None` for the derived tracking error.
+    pub source: Option<(Stream, usize)>,
+    /// Entity path in Rerun, `stream/signal`.
+    pub entity: String,
+    pub label: String,
+    pub color: [u8; 3],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    pub name: String,
+    pub series: Vec<Series>,
+}
+
+/// The tracking error's entity: reference minus measurement of the tracked signal.
+pub fn error_entity(tracked: &str) -> String {
+    format!("error/{tracked}")
+}
+
+pub fn entity(stream: Stream, signal: &str) -> String {
+    format!("{stream}/{signal}")
+}
+
+const UNITS: [(&str, &str); 12] = [
+    ("_m_s2", "m/s²"),
+    ("_m_s", "m/s"),
+    ("_rad_s", "rad/s"),
+    ("_rad", "rad"),
+    ("_nm", "N·m"),
+    ("_us", "µs"),
+    ("_ms", "ms"),
+    ("_m", "m"),
+    ("_n", "N"),
+    ("_v", "V"),
+    ("_a", "A"),
+    ("_deg", "°"),
+];
+
+/// The unit a signal's name ends with, for axis labels and grouping ("" when none).
+pub fn unit(signal: &str) -> &'static str {
+    UNITS
+        .iter()
+        .find(|(suffix, _)| signal.ends_with(suffix))
+        .map_or("", |(_, u)| u)
+}
+
+const REFERENCE_GRAY: [u8; 3] = [140, 140, 140];
+const MEASURED_BLUE: [u8; 3] = [31, 119, 180];
+const COMMAND_ORANGE: [u8; 3] = [255, 127, 14];
+const ERROR_RED: [u8; 3] = [214, 39, 40];
+const PALETTE: [[u8; 3]; 6] = [
+    [44, 160, 44],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [188, 189, 34],
+    [23, 190, 207],
+];
+
+/// The standard views of a loop: reference against measurement, tracking error, command
+/// (actuator signals and anything in their unit, such as the unsaturated value), the
+/// controller's other signals by unit, disturbances, and timing in real-time mode.
+pub fn standard_views(
+    layouts: &Layouts,
+    actuators: usize,
+    tracked: (usize, usize),
+    mode: Mode,
+) -> Vec<View> {
+    let mut views = Vec::new();
+    let sensor = layouts.sensor.names();
+    let reference = layouts.reference.names();
+    let command = layouts.command.names();
+    let series = |stream: Stream, index: usize, name: &str, color: [u8; 3]| Series {
+        source: Some((stream, index)),
+        entity: entity(stream, name),
+        label: format!("{stream} {name}"),
+        color,
+    };
+
+    let mut measured = Vec::new();
+    for (i, name) in sensor.iter().enumerate() {
+        if let Some(r) = layouts.reference.position(name) {
+            measured.push(series(Stream::Reference, r, name, REFERENCE_GRAY));
+        }
+        measured.push(series(Stream::Sensor, i, name, MEASURED_BLUE));
+    }
+    views.push(View {
+        name: "Reference vs measured".into(),
+        series: measured,
+    });
+    let tracked_name = &sensor[tracked.0];
+    views.push(View {
+        name: format!("Tracking error [{}]", unit(tracked_name)),
+        series: vec![Series {
+            source: None,
+            entity: error_entity(tracked_name),
+            label: format!("error {tracked_name}"),
+            color: ERROR_RED,
+        }],
+    });
+
+    let actuator_units: Vec<&str> = command[..actuators].iter().map(|n| unit(n)).collect();
+    let (in_command, rest): (Vec<usize>, Vec<usize>) = (0..command.len())
+        .partition(|&i| i < actuators || actuator_units.contains(&unit(&command[i])));
+    views.push(View {
+        name: format!("Command [{}]", actuator_units.join(", ")),
+        series: in_command
+            .iter()
+            .enumerate()
+            .map(|(j, &i)| {
+                let color = if j == 0 {
+                    COMMAND_ORANGE
+                } else {
+                    PALETTE[j % PALETTE.len()]
+                };
+                series(Stream::Command, i, &command[i], color)
+            })
+            .collect(),
+    });
+    let mut units: Vec<&str> = Vec::new();
+    for &i in &rest {
+        let u = unit(&command[i]);
+        if !units.contains(&u) {
+            units.push(u);
+        }
+    }
+    // The reference profile signals not shown against a measurement go beside the controller's
+    // signals of the same unit (reference velocity beside the velocity estimate), or alone.
+    let profile: Vec<usize> = (0..hil_refgen::REFERENCE_SIGNALS.len().min(reference.len()))
+        .filter(|&i| layouts.sensor.position(&reference[i]).is_none())
+        .collect();
+    for &i in &profile {
+        let u = unit(&reference[i]);
+        if !units.contains(&u) {
+            units.push(u);
+        }
+    }
+    for u in units {
+        let mut lines: Vec<Series> = profile
+            .iter()
+            .filter(|&&i| unit(&reference[i]) == u)
+            .map(|&i| series(Stream::Reference, i, &reference[i], REFERENCE_GRAY))
+            .collect();
+        let own: Vec<usize> = rest
+            .iter()
+            .copied()
+            .filter(|&i| unit(&command[i]) == u)
+            .collect();
+        lines.extend(
+            own.iter()
+                .enumerate()
+                .map(|(j, &i)| series(Stream::Command, i, &command[i], PALETTE[j % PALETTE.len()])),
+        );
+        let name = if own.is_empty() {
+            format!("Reference [{u}]")
+        } else {
+            format!("Controller signals [{u}]")
+        };
+        views.push(View {
+            name,
+            series: lines,
+        });
+    }
+    let disturbances: Vec<Series> = (hil_refgen::REFERENCE_SIGNALS.len()..reference.len())
+        .enumerate()
+        .map(|(j, i)| {
+            series(
+                Stream::Reference,
+                i,
+                &reference[i],
+                PALETTE[j % PALETTE.len()],
+            )
+        })
+        .collect();
+    if !disturbances.is_empty() {
+        views.push(View {
+            name: "Disturbances".into(),
+            series: disturbances,
+        });
+    }
+    if mode == Mode::Realtime {
+        let timing = layouts.timing.names();
+        views.push(View {
+            name: "Timing [µs]".into(),
+            series: timing
+                .iter()
+                .enumerate()
+                .filter(|(_, n)| unit(n) == "µs")
+                .map(|(i, n)| series(Stream::Timing, i, n, PALETTE[i % PALETTE.len()]))
+                .collect(),
+        });
+        if let Some(i) = layouts.timing.position("deadline_missed") {
+            views.push(View {
+                name: "Deadline misses".into(),
+                series: vec![series(Stream::Timing, i, "deadline_missed", ERROR_RED)],
+            });
+        }
+    }
+    views
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hil_services::Layout;
+
+    #[test]
+    fn the_views_group_signals_by_role_and_unit() {
+        let layouts = Layouts {
+            sensor: Layout::new(["position_m"]),
+            reference: Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2", "pulse_v"]),
+            command: Layout::new(["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"]),
+            timing: Layout::new(hil_services::sample::TIMING_SIGNALS),
+        };
+        let views = standard_views(&layouts, 1, (0, 0), Mode::Realtime);
+        let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "Reference vs measured",
+                "Tracking error [m]",
+                "Command [V]",
+                "Controller signals [m/s]",
+                "Controller signals [m]",
+                "Reference [m/s²]",
+                "Disturbances",
+                "Timing [µs]",
+                "Deadline misses"
+            ]
+        );
+        let entities: Vec<&str> = views[2].series.iter().map(|s| s.entity.as_str()).collect();
+        assert_eq!(entities, ["command/vir_v", "command/nu_v"]);
+        assert_eq!(views[1].series[0].entity, "error/position_m");
+        let velocity: Vec<&str> = views[3].series.iter().map(|s| s.entity.as_str()).collect();
+        assert_eq!(
+            velocity,
+            ["reference/velocity_m_s", "command/velocity_est_m_s"]
+        );
+        assert_eq!(unit("velocity_est_m_s"), "m/s");
+        assert_eq!(unit("acceleration_m_s2"), "m/s²");
+    }
+}

@@ -1,0 +1,140 @@
+//! Whole ticks from the logged streams of a loop. The logger and the viewer bridge drain their
+//! subscribers in batches and need the samples of each tick together, in stream order; this is
+//! the one place that pairs them.
+
+use std::collections::VecDeque;
+
+use crate::ipc::{Inbox, IpcError};
+use crate::sample::{Frame, Sample, Stream};
+
+/// A subscriber of one stream and the frames taken from it but not yet assembled.
+pub struct Lane {
+    stream: Stream,
+    drain: Box<dyn FnMut() -> Result<Option<Frame>, IpcError>>,
+    queue: VecDeque<Frame>,
+    end: Option<u64>,
+    received: u64,
+}
+
+impl Lane {
+    pub fn new<S: Sample>(mut inbox: Inbox<S>) -> Lane {
+        Lane {
+            stream: S::STREAM,
+            drain: Box::new(move || inbox.try_next()),
+            queue: VecDeque::new(),
+            end: None,
+            received: 0,
+        }
+    }
+
+    pub fn stream(&self) -> Stream {
+        self.stream
+    }
+
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+}
+
+/// Streams in a fixed order; a tick is complete when every stream has delivered it.
+pub struct TickAssembler {
+    lanes: Vec<Lane>,
+    next: u64,
+}
+
+impl TickAssembler {
+    /// `lanes` in the order their frames are handed out per tick; one must be the sensor stream,
+    /// whose end marker gives the loop's length.
+    pub fn new(lanes: Vec<Lane>) -> Self {
+        debug_assert!(lanes.iter().any(|l| l.stream == Stream::Sensor));
+        TickAssembler { lanes, next: 0 }
+    }
+
+    pub fn streams(&self) -> Vec<Stream> {
+        self.lanes.iter().map(|l| l.stream).collect()
+    }
+
+    /// Takes everything waiting in the subscribers; returns how many frames came.
+    pub fn drain(&mut self) -> Result<usize, IpcError> {
+        let mut taken = 0;
+        for lane in self.lanes.iter_mut() {
+            while let Some(frame) = (lane.drain)()? {
+                taken += 1;
+                if frame.is_end() {
+                    lane.end = Some(frame.tick);
+                } else {
+                    lane.received += 1;
+                    lane.queue.push_back(frame);
+                }
+            }
+        }
+        Ok(taken)
+    }
+
+    /// Whether a consumer that drained `taken` frames should sleep before draining again.
+    /// Draining a little and often would make it a third busy process on a two-core machine;
+    /// it sleeps unless its buffers are filling (then it catches up at once).
+    pub fn should_rest(taken: usize) -> bool {
+        taken < crate::ipc::DRAIN_BUFFER / 8
+    }
+
+    /// The loop's length, once the plant has ended it.
+    pub fn end(&self) -> Option<u64> {
+        self.lanes
+            .iter()
+            .find(|l| l.stream == Stream::Sensor)
+            .and_then(|l| l.end)
+    }
+
+    /// Hands out each complete tick's frames, in lane order, and returns how many ticks.
+    /// Ticks at or past the loop's end (references published ahead) are never complete.
+    pub fn complete_ticks(&mut self, mut each: impl FnMut(&[Frame])) -> usize {
+        let end = self.end();
+        let mut frames = Vec::with_capacity(self.lanes.len());
+        let mut n = 0;
+        while end.is_none_or(|e| self.next < e)
+            && self
+                .lanes
+                .iter()
+                .all(|l| l.queue.front().is_some_and(|f| f.tick == self.next))
+        {
+            frames.clear();
+            for lane in self.lanes.iter_mut() {
+                frames.extend(lane.queue.pop_front());
+            }
+            each(&frames);
+            self.next += 1;
+            n += 1;
+        }
+        n
+    }
+
+    /// Every stream has sent its end marker.
+    pub fn all_ended(&self) -> bool {
+        self.lanes.iter().all(|l| l.end.is_some())
+    }
+
+    /// Ticks handed out so far.
+    pub fn ticks_complete(&self) -> u64 {
+        self.next
+    }
+
+    /// What arrived but never formed a whole tick (a loop that broke), before the loop's end.
+    pub fn take_unpaired(&mut self) -> Vec<(Stream, Frame)> {
+        let end = self.end().unwrap_or(u64::MAX);
+        let mut rest = Vec::new();
+        for lane in self.lanes.iter_mut() {
+            rest.extend(
+                lane.queue
+                    .drain(..)
+                    .filter(|f| f.tick < end)
+                    .map(|f| (lane.stream, f)),
+            );
+        }
+        rest
+    }
+
+    pub fn received(&self) -> Vec<(Stream, u64)> {
+        self.lanes.iter().map(|l| (l.stream, l.received)).collect()
+    }
+}

@@ -1,0 +1,191 @@
+//! `hil-viewer-bridge`: streams every sample of a running loop to Rerun, or converts a
+//! recording. Never on the critical path: it drains its subscribers in batches, may lag, and
+//! never drops (a full buffer makes the publisher wait, and that wait is counted).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use hil_logger::Recording;
+use hil_loop::{LoopConfig, LoopModels};
+use hil_services::assembly::TickAssembler;
+use hil_services::ipc::{LoopNode, subscribe_all};
+use hil_services::report::ProcessReport;
+use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, require_loopback};
+use hil_services::stop::StopFlag;
+use hil_services::{Frame, Stream};
+use hil_viewer::{Batch, open_stream, views_of};
+
+#[derive(Parser, Debug)]
+#[command(
+    version,
+    about = "Streams a hil loop to Rerun (.rrd file or live viewer)"
+)]
+struct Cli {
+    #[command(flatten)]
+    loop_args: LoopArgs,
+    /// Save to this Rerun file.
+    #[arg(long, value_name = "FILE")]
+    rrd: Option<PathBuf>,
+    /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL")]
+    viewer: Option<String>,
+    /// Allow a viewer URL that is not on this machine.
+    #[arg(long)]
+    allow_remote: bool,
+    /// Convert this MCAP recording instead of attaching to a loop.
+    #[arg(long, value_name = "FILE")]
+    from_mcap: Option<PathBuf>,
+    /// Longest time samples wait in the bridge before they are sent.
+    #[arg(long, default_value_t = 50, value_name = "MS")]
+    batch_ms: u64,
+    /// Write this process's counts as JSON here when it ends.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli: Cli = parse_cli();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hil-viewer-bridge: {e:#}");
+            ExitCode::from(exit_code_for(e.as_ref()))
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<()> {
+    if let Some(url) = &cli.viewer {
+        require_loopback("--viewer", url, cli.allow_remote)?;
+    }
+    if cli.rrd.is_none() && cli.viewer.is_none() {
+        return Err(BadInput("give --rrd FILE, --viewer URL or both".into()).into());
+    }
+    match &cli.from_mcap {
+        Some(mcap) => convert(cli, mcap),
+        None => bridge(cli),
+    }
+}
+
+fn bridge(cli: &Cli) -> anyhow::Result<()> {
+    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
+    let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
+    let models = LoopModels::build(config).map_err(BadInput::from_display)?;
+    let settings = &models.config.settings;
+    let views = views_of(&models);
+    let streams = models.layouts.recorded(settings.mode);
+
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let node = LoopNode::join(&settings.name, "viewer")?;
+    let mut ticks = TickAssembler::new(subscribe_all(
+        &node,
+        &|s| models.layouts.of(s).len(),
+        &streams,
+    )?);
+    let rec = open_stream(
+        &settings.name,
+        &views,
+        cli.rrd.as_deref(),
+        cli.viewer.as_deref(),
+    )?;
+    let mut batch = Batch::new(&views, streams.clone(), models.tracked);
+    let batch_period = Duration::from_millis(cli.batch_ms);
+    let mut last_send = Instant::now();
+    let mut stopped_by_signal = false;
+    loop {
+        let taken = ticks.drain()?;
+        ticks.complete_ticks(|frames| batch.push(frames));
+        // 4096 ticks keep a batch's columns small at 10 kHz while amortising each send.
+        if batch.len() >= 4096 || (!batch.is_empty() && last_send.elapsed() >= batch_period) {
+            batch.send(&rec)?;
+            last_send = Instant::now();
+        }
+        if ticks.all_ended() {
+            break;
+        }
+        if stop.is_set() {
+            stopped_by_signal = true;
+            break;
+        }
+        if TickAssembler::should_rest(taken) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    batch.send(&rec)?;
+    let unpaired = ticks.take_unpaired();
+    for (stream, frame) in &unpaired {
+        let mut single = Batch::new(&views, vec![*stream], models.tracked);
+        single.push(std::slice::from_ref(frame));
+        single.send(&rec)?;
+    }
+    rec.flush_blocking().context("flushing to Rerun")?;
+    let sent = batch.sent_ticks;
+    if let Some(path) = &cli.report {
+        let mut report = ProcessReport::new("viewer");
+        for (stream, n) in ticks.received() {
+            report.received.insert(stream.name().into(), n);
+        }
+        report.details = serde_json::json!({
+            "rrd": cli.rrd.as_ref().map(|p| p.display().to_string()),
+            "viewer": cli.viewer,
+            "ticks_sent": sent,
+            "unpaired_sent": unpaired.len(),
+            "stopped_by_signal": stopped_by_signal,
+        });
+        report
+            .write(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    } else {
+        eprintln!("hil-viewer-bridge: {sent} ticks sent to Rerun");
+    }
+    Ok(())
+}
+
+/// A recording into Rerun, with the entity paths and blueprint of a live bridge.
+fn convert(cli: &Cli, mcap: &std::path::Path) -> anyhow::Result<()> {
+    let recording = Recording::read(mcap).map_err(BadInput::from_display)?;
+    let shown = mcap.display().to_string();
+    let models = recording.loop_models().map_err(BadInput::from_display)?;
+    let views = views_of(&models);
+    let mut streams = Vec::new();
+    let mut channels = Vec::new();
+    for stream in Stream::LOGGED {
+        if let Some(c) = recording.channel(stream.name()) {
+            streams.push(stream);
+            channels.push(c);
+        }
+    }
+    if !streams.contains(&Stream::Sensor) {
+        return Err(BadInput(format!("{shown}: no sensor channel")).into());
+    }
+    let rec = open_stream(
+        &models.config.settings.name,
+        &views,
+        cli.rrd.as_deref(),
+        cli.viewer.as_deref(),
+    )?;
+    let mut batch = Batch::new(&views, streams, models.tracked);
+    let rows = channels.iter().map(|c| c.ticks.len()).min().unwrap_or(0);
+    let mut frames = Vec::with_capacity(channels.len());
+    let mut values = Vec::new();
+    for i in 0..rows {
+        frames.clear();
+        for c in &channels {
+            values.clear();
+            // columns[0] is time_s; the signals follow.
+            values.extend(c.columns[1..].iter().map(|col| col[i]));
+            frames.push(Frame::new(c.ticks[i], c.log_times_ns[i], &values));
+        }
+        batch.push(&frames);
+        if batch.len() >= 65_536 {
+            batch.send(&rec)?;
+        }
+    }
+    batch.send(&rec)?;
+    rec.flush_blocking().context("flushing to Rerun")?;
+    eprintln!("hil-viewer-bridge: {rows} ticks of {shown} converted");
+    Ok(())
+}
