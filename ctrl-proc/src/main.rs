@@ -10,11 +10,12 @@ use clap::Parser;
 use hil_ctrl::{ControllerConfig, DEFAULT_CONTROLLER};
 use hil_plant::{DEFAULT_RIG, RigConfig};
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_services::clock::request_realtime;
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
 use hil_services::stop::StopFlag;
-use hil_services::{CommandSample, Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
+use hil_services::{CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Controller process of a hil loop")]
@@ -24,6 +25,10 @@ struct Cli {
     /// Spin this long before blocking when waiting for a sensor sample.
     #[arg(long, default_value_t = 20, value_name = "US")]
     spin_us: u64,
+    /// SCHED_FIFO priority in real-time mode: the controller is on the critical path, just
+    /// below the plant (needs root; degraded without).
+    #[arg(long, default_value_t = 79)]
+    fifo_priority: i32,
     /// How long to wait for the first sensor sample.
     #[arg(long, default_value_t = 60.0, value_name = "S")]
     attach_timeout: f64,
@@ -71,6 +76,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         node.inbox::<ReferenceSample>(Some(scenario.layout().len()), DRAIN_BUFFER, false)?;
     let mut commands = node.outbox::<CommandSample>(true)?;
 
+    if settings.mode == Mode::Realtime {
+        let grant = request_realtime(cli.fifo_priority);
+        if grant.fifo_priority.is_none() {
+            eprintln!("hil-ctrl: {}", grant.note);
+        }
+    }
     let running = WaitPolicy {
         spin: Duration::from_micros(cli.spin_us),
         ..WaitPolicy::default()
