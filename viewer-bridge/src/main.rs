@@ -61,6 +61,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     if let Some(url) = &cli.viewer {
         require_loopback("--viewer", url, cli.allow_remote)?;
     }
+    if cli.from_mcap.is_none() {
+        // Configuration errors first: they are what a user most often gets wrong.
+        cli.loop_args.load().map_err(BadInput::from_display)?;
+    }
     if cli.rrd.is_none() && cli.viewer.is_none() {
         return Err(BadInput("give --rrd FILE, --viewer URL or both".into()).into());
     }
