@@ -78,7 +78,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 
     if settings.mode == Mode::Realtime {
         let grant = request_realtime(cli.fifo_priority);
-        if grant.fifo_priority.is_none() {
+        if grant.fifo_priority.is_none() && cli.fifo_priority > 0 {
             eprintln!("hil-ctrl: {}", grant.note);
         }
     }

@@ -1,6 +1,7 @@
 //! `hil`: the command of the product. Thin glue over the library crates: each subcommand
 //! parses, validates, and hands over.
 
+mod bench;
 mod mcap_info;
 mod plot;
 mod run;
@@ -43,6 +44,22 @@ enum Commands {
         mcap: PathBuf,
         /// The Rerun file to write.
         rrd: PathBuf,
+    },
+    /// Latency and throughput benchmarks, each beside its baseline in the same run.
+    Bench(bench::BenchArgs),
+    /// The echo side of a ping-pong benchmark (started by `hil bench`).
+    #[command(hide = true)]
+    BenchPeer {
+        #[arg(long, value_enum)]
+        transport: bench::pingpong::Transport,
+        #[arg(long)]
+        size: usize,
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        rounds: u64,
+        #[arg(long)]
+        peer: Option<String>,
     },
     /// Draw the standard views of a recording as PNG files.
     Plot {
@@ -98,6 +115,13 @@ struct UpArgs {
     /// Allow a viewer URL that is not on this machine.
     #[arg(long)]
     allow_remote: bool,
+    /// Real-time mode: do not ask for SCHED_FIFO (normal scheduling).
+    #[arg(long)]
+    no_rt_priority: bool,
+    /// Pin the critical path (plant, controller) to the last core and everything else to the
+    /// others, so that the loop's wake-ups do not cross cores.
+    #[arg(long)]
+    pin: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -139,6 +163,15 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         } => mcap_info::info(&file, json),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
+        Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),
+        Commands::BenchPeer {
+            transport,
+            size,
+            name,
+            rounds,
+            peer,
+        } => bench::pingpong::echo(transport, size, &name, rounds, peer.as_deref())
+            .map(|()| ExitCode::SUCCESS),
     }
 }
 
@@ -203,6 +236,8 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
             rrd: args.rrd.clone(),
             viewer: args.viewer.clone(),
             allow_remote: args.allow_remote,
+            rt_priority: !args.no_rt_priority,
+            pin: args.pin,
         },
     )?;
     finish(&summary, &dir, &args.record)?;

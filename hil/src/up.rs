@@ -32,6 +32,10 @@ pub struct UpOptions {
     pub rrd: Option<PathBuf>,
     pub viewer: Option<String>,
     pub allow_remote: bool,
+    /// Ask for SCHED_FIFO in real-time mode.
+    pub rt_priority: bool,
+    /// Pin the critical path to the last core, everything else to the others.
+    pub pin: bool,
 }
 
 impl UpOptions {
@@ -76,6 +80,37 @@ fn spawn(role: &'static str, binary: &'static str, args: &[String]) -> anyhow::R
     })
 }
 
+/// Plant and controller alternate on the critical path and never need two cores at once:
+/// on one core their wake-ups stay local; the batch consumers get the other cores.
+fn pin(members: &[Member]) -> anyhow::Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cores < 2 {
+        return Ok(());
+    }
+    for m in members {
+        // SAFETY: cpu_set_t is plain data; CPU_SET/sched_setaffinity get valid arguments.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if m.role == "plant" || m.role == "ctrl" {
+                libc::CPU_SET(cores - 1, &mut set);
+            } else {
+                for c in 0..cores - 1 {
+                    libc::CPU_SET(c, &mut set);
+                }
+            }
+            if libc::sched_setaffinity(m.child.id() as i32, std::mem::size_of_val(&set), &set) != 0
+            {
+                anyhow::bail!(
+                    "cannot pin {} to its cores: {}",
+                    m.binary,
+                    std::io::Error::last_os_error()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 fn signal(member: &Member, sig: i32) {
     if member.exit.is_none() {
         // SAFETY: kill(2) on a child we started and have not reaped.
@@ -115,13 +150,23 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
         members.push(spawn("viewer", "hil-viewer-bridge", &args)?);
     }
     members.push(spawn("refgen", "hil-refgen", &common("refgen"))?);
-    members.push(spawn("ctrl", "hil-ctrl", &common("ctrl"))?);
+    let mut ctrl_args = common("ctrl");
+    if !opts.rt_priority {
+        ctrl_args.extend(["--fifo-priority".into(), "0".into()]);
+    }
+    members.push(spawn("ctrl", "hil-ctrl", &ctrl_args)?);
     let mut plant_args = common("plant");
     plant_args.extend(["--logger".into(), opts.logger.to_string()]);
     if opts.bridge() {
         plant_args.extend(["--extra-subscribers".into(), "1".into()]);
     }
+    if !opts.rt_priority {
+        plant_args.extend(["--fifo-priority".into(), "0".into()]);
+    }
     members.push(spawn("plant", "hil-plant", &plant_args)?);
+    if opts.pin {
+        pin(&members)?;
+    }
 
     let monitor = LoopNode::join(&settings.name, "up").ok();
     let mut status = monitor

@@ -9,14 +9,13 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recorder;
 use hil_loop::metrics::TrackingAccumulator;
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::assembly::TickAssembler;
+use hil_services::assembly::{REST, TickAssembler};
 use hil_services::clock::now_ns;
 use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
@@ -122,7 +121,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             ))?;
         }
         if TickAssembler::should_rest(taken) {
-            std::thread::sleep(Duration::from_millis(1));
+            std::thread::sleep(REST);
         }
     }
     // Whatever arrived but could not be paired into whole ticks is still written: a recording

@@ -84,7 +84,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         if stop.is_set() {
             break;
         }
-        std::thread::sleep(Duration::from_micros(500));
+        // The lookahead (1024 ticks by default) covers this rest up to 500 k ticks/s; waking
+        // more often would only preempt the critical path.
+        std::thread::sleep(Duration::from_millis(2));
     }
     if let Some(path) = &cli.report {
         let mut report = ProcessReport::new("refgen");

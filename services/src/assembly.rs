@@ -36,6 +36,10 @@ impl Lane {
     }
 }
 
+/// How long a batch consumer sleeps between drains. Its buffers (`DRAIN_BUFFER` samples per
+/// stream) hold 80 ms of a 100 kHz loop, so 10 ms leaves a wide margin.
+pub const REST: std::time::Duration = std::time::Duration::from_millis(10);
+
 /// Streams in a fixed order; a tick is complete when every stream has delivered it.
 pub struct TickAssembler {
     lanes: Vec<Lane>,
@@ -71,9 +75,10 @@ impl TickAssembler {
         Ok(taken)
     }
 
-    /// Whether a consumer that drained `taken` frames should sleep before draining again.
-    /// Draining a little and often would make it a third busy process on a two-core machine;
-    /// it sleeps unless its buffers are filling (then it catches up at once).
+    /// Whether a consumer that drained `taken` frames should rest ([`REST`]) before draining
+    /// again. Every wake-up of a batch consumer preempts a process of the critical path on a
+    /// two-core machine, so it drains seldom and much, unless its buffers are filling (then
+    /// it catches up at once).
     pub fn should_rest(taken: usize) -> bool {
         taken < crate::ipc::DRAIN_BUFFER / 8
     }

@@ -45,12 +45,26 @@ pub struct RealtimeGrant {
 /// Asks for SCHED_FIFO at `priority` and locked memory. Without root both fail; the loop then
 /// runs degraded at normal priority and says so, rather than refusing to run.
 pub fn request_realtime(priority: i32) -> RealtimeGrant {
+    // Normal tasks' timers may fire up to 50 µs late by default ("timer slack"): half a period
+    // at 10 kHz. One nanosecond is allowed to every user and is what a periodic loop wants.
+    // SAFETY: prctl with PR_SET_TIMERSLACK takes a plain integer.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+    if priority <= 0 {
+        return RealtimeGrant {
+            fifo_priority: None,
+            memory_locked: false,
+            note: "normal scheduling, as asked".to_string(),
+        };
+    }
     let param = libc::sched_param {
         sched_priority: priority,
     };
     // SAFETY: plain syscalls on the calling process with valid arguments.
     let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
-    let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
+    // Without root, MCL_FUTURE under the default 8 MiB memlock limit makes later allocations
+    // and thread starts fail: lock memory only where the limit does not apply.
+    let root = unsafe { libc::geteuid() } == 0;
+    let locked = root && unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
     let note = match (fifo, locked) {
         (true, true) => format!("SCHED_FIFO priority {priority}, memory locked"),
         (true, false) => format!("SCHED_FIFO priority {priority}, memory not locked"),

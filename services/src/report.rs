@@ -16,6 +16,11 @@ pub struct ProcessReport {
     pub received: BTreeMap<String, u64>,
     /// Sends that found a subscriber's buffer full and waited for it.
     pub backpressure_events: u64,
+    /// CPU time this process used, user and system, read when the report is written.
+    #[serde(default)]
+    pub cpu_user_s: f64,
+    #[serde(default)]
+    pub cpu_system_s: f64,
     /// Role-specific figures (timing distributions, tracking metrics).
     #[serde(default)]
     pub details: serde_json::Value,
@@ -31,7 +36,9 @@ impl ProcessReport {
     }
 
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        let json = serde_json::to_vec_pretty(self).map_err(std::io::Error::other)?;
+        let mut report = self.clone();
+        (report.cpu_user_s, report.cpu_system_s) = cpu_seconds();
+        let json = serde_json::to_vec_pretty(&report).map_err(std::io::Error::other)?;
         // Written whole to a temporary name and renamed, so a reader never sees half a report.
         let tmp = path.with_extension("json.part");
         std::fs::write(&tmp, json)?;
@@ -42,4 +49,13 @@ impl ProcessReport {
         let text = std::fs::read(path)?;
         serde_json::from_slice(&text).map_err(std::io::Error::other)
     }
+}
+
+/// User and system CPU seconds of this process so far.
+pub fn cpu_seconds() -> (f64, f64) {
+    // SAFETY: getrusage fills the struct we pass; RUSAGE_SELF always exists.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (secs(usage.ru_utime), secs(usage.ru_stime))
 }

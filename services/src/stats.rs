@@ -35,6 +35,21 @@ impl Distribution {
         self.histogram.saturating_record(ns.max(1));
     }
 
+    /// How many recorded values lie in `[low_ns, high_ns)`, for histograms.
+    pub fn count_between(&self, low_ns: u64, high_ns: u64) -> u64 {
+        if high_ns <= low_ns {
+            return 0;
+        }
+        let h = &self.histogram;
+        let below = |v: u64| -> u64 {
+            h.iter_recorded()
+                .take_while(|x| x.value_iterated_to() < v)
+                .map(|x| x.count_at_value())
+                .sum()
+        };
+        below(high_ns).saturating_sub(below(low_ns))
+    }
+
     pub fn percentiles(&self) -> Percentiles {
         let h = &self.histogram;
         if h.is_empty() {
@@ -68,5 +83,8 @@ mod tests {
         assert!((p.p50_ns as i64 - 500_000).abs() < 1000, "{p:?}");
         assert!((p.p99_ns as i64 - 990_000).abs() < 1000, "{p:?}");
         assert!(p.max_ns >= 999_000, "{p:?}");
+        let between = d.count_between(100_000, 200_000);
+        assert!((99..=101).contains(&between), "{between}");
+        assert_eq!(d.count_between(0, u64::MAX), 1000);
     }
 }

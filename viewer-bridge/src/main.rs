@@ -10,7 +10,7 @@ use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recording;
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::assembly::TickAssembler;
+use hil_services::assembly::{REST, TickAssembler};
 use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, require_loopback};
@@ -115,7 +115,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
             break;
         }
         if TickAssembler::should_rest(taken) {
-            std::thread::sleep(Duration::from_millis(1));
+            std::thread::sleep(REST);
         }
     }
     batch.send(&rec)?;

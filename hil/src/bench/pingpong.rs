@@ -1,0 +1,416 @@
+//! Ping-pong between two processes: the round trip of one sample and its echo, over iceoryx2
+//! (busy-poll, event wake-up, the product's spin-then-block) and over sockets (Unix datagram,
+//! blocking and polling; UDP loopback, blocking). The echo side is `hil bench-peer`, a second
+//! process started by the measuring one.
+
+use std::net::UdpSocket;
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use hil_services::clock::now_ns;
+use hil_services::ipc::{
+    IpcError, WaitPolicy, Waited, iceoryx_config, quiet_iceoryx_logs, wait_for,
+};
+use hil_services::stats::Distribution;
+use hil_services::stop::StopFlag;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    /// iceoryx2, both sides busy-poll.
+    Iceoryx2Poll,
+    /// iceoryx2, both sides block on an event after every send.
+    Iceoryx2Event,
+    /// iceoryx2 with the product's wait strategy (spin, then block on the event).
+    Iceoryx2Hil,
+    /// Unix datagram socket, blocking receive.
+    UdsBlock,
+    /// Unix datagram socket, non-blocking receive in a busy loop.
+    UdsPoll,
+    /// UDP on the loopback interface, blocking receive.
+    UdpBlock,
+}
+
+impl Transport {
+    pub const ALL: [Transport; 6] = [
+        Transport::Iceoryx2Poll,
+        Transport::Iceoryx2Event,
+        Transport::Iceoryx2Hil,
+        Transport::UdsBlock,
+        Transport::UdsPoll,
+        Transport::UdpBlock,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2Poll => "iceoryx2_poll",
+            Transport::Iceoryx2Event => "iceoryx2_event",
+            Transport::Iceoryx2Hil => "iceoryx2_hil",
+            Transport::UdsBlock => "uds_block",
+            Transport::UdsPoll => "uds_poll",
+            Transport::UdpBlock => "udp_block",
+        }
+    }
+
+    fn arg(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2Poll => "iceoryx2-poll",
+            Transport::Iceoryx2Event => "iceoryx2-event",
+            Transport::Iceoryx2Hil => "iceoryx2-hil",
+            Transport::UdsBlock => "uds-block",
+            Transport::UdsPoll => "uds-poll",
+            Transport::UdpBlock => "udp-block",
+        }
+    }
+}
+
+/// Sample payloads of the sizes measured: a sequence number and filler.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hil.bench.Payload64")]
+pub struct Payload64 {
+    seq: u64,
+    fill: [u8; 56],
+}
+
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hil.bench.Payload1024")]
+pub struct Payload1024 {
+    seq: u64,
+    fill: [u8; 1016],
+}
+
+pub trait Payload: std::fmt::Debug + Copy + ZeroCopySend + 'static {
+    fn with_seq(seq: u64) -> Self;
+    fn seq(&self) -> u64;
+}
+
+impl Payload for Payload64 {
+    fn with_seq(seq: u64) -> Self {
+        Payload64 { seq, fill: [7; 56] }
+    }
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl Payload for Payload1024 {
+    fn with_seq(seq: u64) -> Self {
+        Payload1024 {
+            seq,
+            fill: [7; 1016],
+        }
+    }
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// One side's ports of an iceoryx2 ping-pong.
+struct IoxSide<P: Payload> {
+    publisher: Publisher<ipc::Service, P, ()>,
+    subscriber: Subscriber<ipc::Service, P, ()>,
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
+    _node: Node<ipc::Service>,
+    outgoing: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, P, ()>,
+}
+
+fn iox_side<P: Payload>(name: &str, send: &str, receive: &str) -> anyhow::Result<IoxSide<P>> {
+    quiet_iceoryx_logs();
+    let e = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
+    let node = NodeBuilder::new()
+        .config(&iceoryx_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|x| e(&x))?;
+    let open = |topic: &str| -> anyhow::Result<_> {
+        let service: ServiceName = format!("hilbench/{name}/{topic}")
+            .as_str()
+            .try_into()
+            .map_err(|x| e(&x))?;
+        let pubsub = node
+            .service_builder(&service)
+            .publish_subscribe::<P>()
+            .subscriber_max_buffer_size(4)
+            .open_or_create()
+            .map_err(|x| e(&x))?;
+        let event = node
+            .service_builder(&service)
+            .event()
+            .open_or_create()
+            .map_err(|x| e(&x))?;
+        Ok((pubsub, event))
+    };
+    let (incoming, incoming_event) = open(receive)?;
+    let (outgoing, outgoing_event) = open(send)?;
+    Ok(IoxSide {
+        subscriber: incoming.subscriber_builder().create().map_err(|x| e(&x))?,
+        listener: incoming_event
+            .listener_builder()
+            .create()
+            .map_err(|x| e(&x))?,
+        publisher: outgoing.publisher_builder().create().map_err(|x| e(&x))?,
+        notifier: outgoing_event
+            .notifier_builder()
+            .create()
+            .map_err(|x| e(&x))?,
+        outgoing,
+        _node: node,
+    })
+}
+
+impl<P: Payload> IoxSide<P> {
+    fn send(&self, seq: u64, notify: bool) -> anyhow::Result<()> {
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        slot.write_payload(P::with_seq(seq))
+            .send()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        if notify {
+            self.notifier
+                .notify()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+        Ok(())
+    }
+
+    fn receive(&self, transport: Transport) -> anyhow::Result<u64> {
+        let poll = || -> Result<Option<u64>, IpcError> {
+            self.subscriber
+                .receive()
+                .map(|s| s.map(|s| s.payload().seq()))
+                .map_err(|e| IpcError::Listener(format!("{e:?}")))
+        };
+        let never = StopFlag::never();
+        let policy = match transport {
+            Transport::Iceoryx2Poll => WaitPolicy {
+                hot_spin: Duration::from_secs(3600),
+                spin: Duration::from_secs(3600),
+                ..WaitPolicy::default()
+            },
+            Transport::Iceoryx2Event => WaitPolicy {
+                hot_spin: Duration::ZERO,
+                spin: Duration::ZERO,
+                ..WaitPolicy::default()
+            },
+            _ => WaitPolicy::default(),
+        };
+        match wait_for(&policy, None, &never, Some(&self.listener), poll)? {
+            Waited::Got(seq) => Ok(seq),
+            _ => bail!("the echo process went silent"),
+        }
+    }
+}
+
+fn uds_path(name: &str, side: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("hilbench-{name}-{side}.sock"))
+}
+
+/// The measuring side: `rounds` round trips after a tenth as many for warm-up.
+pub fn ping(
+    transport: Transport,
+    size: usize,
+    rounds: u64,
+    peer: &dyn Fn(&[String]) -> anyhow::Result<std::process::Child>,
+) -> anyhow::Result<Distribution> {
+    let name = format!("{}-{}-{}", transport.arg(), size, std::process::id());
+    let warmup = (rounds / 10).max(100);
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut a = vec![
+            "bench-peer".to_string(),
+            "--transport".into(),
+            transport.arg().into(),
+            "--size".into(),
+            size.to_string(),
+            "--name".into(),
+            name.clone(),
+            "--rounds".into(),
+            (rounds + warmup).to_string(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let mut rtt = Distribution::default();
+    let mut measure = |i: u64, t0: u64| {
+        if i >= warmup {
+            rtt.record(now_ns() - t0);
+        }
+    };
+    let mut child;
+    match transport {
+        Transport::Iceoryx2Poll | Transport::Iceoryx2Event | Transport::Iceoryx2Hil => {
+            fn run<P: Payload>(
+                name: &str,
+                transport: Transport,
+                total: u64,
+                measure: &mut dyn FnMut(u64, u64),
+                child: &mut dyn FnMut() -> anyhow::Result<std::process::Child>,
+            ) -> anyhow::Result<std::process::Child> {
+                let side = iox_side::<P>(name, "ping", "pong")?;
+                let c = child()?;
+                // The echo side is ready when it subscribes to our pings.
+                let start = std::time::Instant::now();
+                while side.outgoing.dynamic_config().number_of_subscribers() == 0 {
+                    if start.elapsed() > Duration::from_secs(10) {
+                        bail!("the echo process did not attach");
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                let notify = transport != Transport::Iceoryx2Poll;
+                for i in 0..total {
+                    let t0 = now_ns();
+                    side.send(i, notify)?;
+                    let seq = side.receive(transport)?;
+                    if seq != i {
+                        bail!("echo {seq} for ping {i}");
+                    }
+                    measure(i, t0);
+                }
+                Ok(c)
+            }
+            let mut spawn = || peer(&args(&[]));
+            child = if size <= 64 {
+                run::<Payload64>(&name, transport, rounds + warmup, &mut measure, &mut spawn)?
+            } else {
+                run::<Payload1024>(&name, transport, rounds + warmup, &mut measure, &mut spawn)?
+            };
+        }
+        Transport::UdsBlock | Transport::UdsPoll => {
+            let mine = uds_path(&name, "ping");
+            let _ = std::fs::remove_file(&mine);
+            let socket = UnixDatagram::bind(&mine).context("binding the ping socket")?;
+            child = peer(&args(&["--peer", &mine.display().to_string()]))?;
+            let mut buf = vec![0u8; size.max(8)];
+            socket.set_read_timeout(Some(Duration::from_secs(10)))?;
+            let (_, from) = socket
+                .recv_from(&mut buf)
+                .context("waiting for the echo's hello")?;
+            let echo = from
+                .as_pathname()
+                .context("echo socket has no path")?
+                .to_path_buf();
+            socket.connect(&echo)?;
+            if transport == Transport::UdsPoll {
+                socket.set_nonblocking(true)?;
+            }
+            for i in 0..rounds + warmup {
+                let t0 = now_ns();
+                buf[..8].copy_from_slice(&i.to_le_bytes());
+                socket.send(&buf[..size])?;
+                loop {
+                    match socket.recv(&mut buf) {
+                        Ok(_) => break,
+                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                            std::hint::spin_loop()
+                        }
+                        Err(e) => return Err(e.into()),
+                    }
+                }
+                measure(i, t0);
+            }
+            let _ = std::fs::remove_file(&mine);
+        }
+        Transport::UdpBlock => {
+            let socket = UdpSocket::bind("127.0.0.1:0")?;
+            let mine = socket.local_addr()?;
+            child = peer(&args(&["--peer", &mine.to_string()]))?;
+            let mut buf = vec![0u8; size.max(8)];
+            socket.set_read_timeout(Some(Duration::from_secs(10)))?;
+            let (_, from) = socket
+                .recv_from(&mut buf)
+                .context("waiting for the echo's hello")?;
+            socket.connect(from)?;
+            for i in 0..rounds + warmup {
+                let t0 = now_ns();
+                buf[..8].copy_from_slice(&i.to_le_bytes());
+                socket.send(&buf[..size])?;
+                socket.recv(&mut buf)?;
+                measure(i, t0);
+            }
+        }
+    }
+    let status = child.wait()?;
+    if !status.success() {
+        bail!("the echo process failed: {status}");
+    }
+    Ok(rtt)
+}
+
+/// The echo side (`hil bench-peer`).
+pub fn echo(
+    transport: Transport,
+    size: usize,
+    name: &str,
+    rounds: u64,
+    peer: Option<&str>,
+) -> anyhow::Result<()> {
+    match transport {
+        Transport::Iceoryx2Poll | Transport::Iceoryx2Event | Transport::Iceoryx2Hil => {
+            fn run<P: Payload>(
+                name: &str,
+                transport: Transport,
+                rounds: u64,
+            ) -> anyhow::Result<()> {
+                let side = iox_side::<P>(name, "pong", "ping")?;
+                let notify = transport != Transport::Iceoryx2Poll;
+                for _ in 0..rounds {
+                    let seq = side.receive(transport)?;
+                    side.send(seq, notify)?;
+                }
+                Ok(())
+            }
+            if size <= 64 {
+                run::<Payload64>(name, transport, rounds)
+            } else {
+                run::<Payload1024>(name, transport, rounds)
+            }
+        }
+        Transport::UdsBlock | Transport::UdsPoll => {
+            let target = Path::new(peer.context("--peer is required")?);
+            let mine = uds_path(name, "echo");
+            let _ = std::fs::remove_file(&mine);
+            let socket = UnixDatagram::bind(&mine)?;
+            socket.connect(target)?;
+            let mut buf = vec![0u8; size.max(8)];
+            socket.send(b"hello")?;
+            if transport == Transport::UdsPoll {
+                socket.set_nonblocking(true)?;
+            }
+            for _ in 0..rounds {
+                let n = loop {
+                    match socket.recv(&mut buf) {
+                        Ok(n) => break n,
+                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                            std::hint::spin_loop()
+                        }
+                        Err(e) => return Err(e.into()),
+                    }
+                };
+                socket.send(&buf[..n])?;
+            }
+            let _ = std::fs::remove_file(&mine);
+            Ok(())
+        }
+        Transport::UdpBlock => {
+            let socket = UdpSocket::bind("127.0.0.1:0")?;
+            socket.connect(peer.context("--peer is required")?)?;
+            socket.send(b"hello")?;
+            let mut buf = vec![0u8; size.max(8)];
+            for _ in 0..rounds {
+                let n = socket.recv(&mut buf)?;
+                socket.send(&buf[..n])?;
+            }
+            Ok(())
+        }
+    }
+}
