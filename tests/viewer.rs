@@ -120,3 +120,52 @@ fn a_remote_viewer_is_refused_unless_allowed() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("loopback"), "{err}");
 }
+
+/// Streaming live: a Rerun server (Rerun's own, from PyPI) on loopback receives every tick.
+#[test]
+fn a_live_viewer_receives_every_tick() {
+    let dir = scratch("viewer-live");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let saved = dir.join("live.rrd");
+    let mut server = std::process::Command::new("rerun")
+        .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+        .arg(&saved)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("rerun from rerun-sdk (tests/requirements.txt)");
+    let listening = (0..200).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    assert!(listening, "the Rerun server did not start");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let out = dir.join("run").display().to_string();
+    hil_ok(&[
+        "up",
+        "--plant",
+        "sim",
+        "--ticks",
+        "5000",
+        "--loop",
+        &loop_name("live"),
+        "--out",
+        &out,
+        "--viewer",
+        &url,
+        "--quiet",
+    ]);
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    // SAFETY: kill(2) on our own child: Rerun's server saves and ends on SIGINT.
+    unsafe { kill(server.id() as i32, 2) };
+    server.wait().unwrap();
+    python_check_live_rrd(&saved, 5000, &EMPS_ENTITIES);
+}
+
+unsafe extern "C" {
+    fn kill(pid: i32, sig: i32) -> i32;
+}

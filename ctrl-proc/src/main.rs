@@ -25,6 +25,9 @@ struct Cli {
     /// Spin this long before blocking when waiting for a sensor sample.
     #[arg(long, default_value_t = 20, value_name = "US")]
     spin_us: u64,
+    /// Of that, spin without yielding this long first (the rest yields between polls).
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    hot_spin_us: u64,
     /// SCHED_FIFO priority in real-time mode: the controller is on the critical path, just
     /// below the plant (needs root; degraded without).
     #[arg(long, default_value_t = 79)]
@@ -84,6 +87,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     let running = WaitPolicy {
         spin: Duration::from_micros(cli.spin_us),
+        hot_spin: Duration::from_micros(cli.hot_spin_us),
         ..WaitPolicy::default()
     };
     let first = WaitPolicy {

@@ -118,6 +118,10 @@ struct UpArgs {
     /// Real-time mode: do not ask for SCHED_FIFO (normal scheduling).
     #[arg(long)]
     no_rt_priority: bool,
+    /// Plant and controller spin without yielding this long before they yield (see README,
+    /// "The wait strategy").
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    hot_spin_us: u64,
     /// Pin the critical path (plant, controller) to the last core and everything else to the
     /// others, so that the loop's wake-ups do not cross cores.
     #[arg(long)]
@@ -237,6 +241,7 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
             viewer: args.viewer.clone(),
             allow_remote: args.allow_remote,
             rt_priority: !args.no_rt_priority,
+            hot_spin_us: args.hot_spin_us,
             pin: args.pin,
         },
     )?;

@@ -36,6 +36,8 @@ pub struct UpOptions {
     pub rt_priority: bool,
     /// Pin the critical path to the last core, everything else to the others.
     pub pin: bool,
+    /// Pure spinning before yielding, for plant and controller.
+    pub hot_spin_us: u64,
 }
 
 impl UpOptions {
@@ -150,12 +152,15 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
         members.push(spawn("viewer", "hil-viewer-bridge", &args)?);
     }
     members.push(spawn("refgen", "hil-refgen", &common("refgen"))?);
+    let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
     let mut ctrl_args = common("ctrl");
+    ctrl_args.extend(hot_spin.clone());
     if !opts.rt_priority {
         ctrl_args.extend(["--fifo-priority".into(), "0".into()]);
     }
     members.push(spawn("ctrl", "hil-ctrl", &ctrl_args)?);
     let mut plant_args = common("plant");
+    plant_args.extend(hot_spin);
     plant_args.extend(["--logger".into(), opts.logger.to_string()]);
     if opts.bridge() {
         plant_args.extend(["--extra-subscribers".into(), "1".into()]);

@@ -42,6 +42,9 @@ struct Cli {
     /// Spin this long before blocking when waiting for a command.
     #[arg(long, default_value_t = 20, value_name = "US")]
     spin_us: u64,
+    /// Of that, spin without yielding this long first (the rest yields between polls).
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    hot_spin_us: u64,
     /// SCHED_FIFO priority in real-time mode (needs root; degraded without).
     #[arg(long, default_value_t = 80)]
     fifo_priority: i32,
@@ -122,6 +125,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let within_tick = StopFlag::never();
     let policy = WaitPolicy {
         spin: Duration::from_micros(cli.spin_us),
+        hot_spin: Duration::from_micros(cli.hot_spin_us),
         ..WaitPolicy::default()
     };
     let dt_ns = settings.dt_ns();

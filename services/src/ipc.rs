@@ -595,3 +595,63 @@ pub fn subscribe_all(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::{SensorSample, Stream};
+    use iceoryx2::prelude::ZeroCopySend;
+
+    /// What a build of another contract version would publish on the same service.
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[repr(C)]
+    #[type_name("hil.contract.v0.SensorSample")]
+    struct OtherContractSensor {
+        frame: Frame,
+    }
+
+    impl Sample for OtherContractSensor {
+        const STREAM: Stream = Stream::Sensor;
+        fn from_frame(frame: Frame) -> Self {
+            Self { frame }
+        }
+        fn frame(&self) -> &Frame {
+            &self.frame
+        }
+    }
+
+    #[test]
+    fn a_peer_of_another_contract_version_is_refused_by_name() {
+        let name = format!("tcontract{}", std::process::id());
+        let ours = LoopNode::join(&name, "ours").unwrap();
+        let _service = ours.service::<SensorSample>().unwrap();
+        let theirs = LoopNode::join(&name, "theirs").unwrap();
+        let err = theirs
+            .service::<OtherContractSensor>()
+            .err()
+            .expect("must be refused");
+        let message = err.to_string();
+        assert!(
+            matches!(err, IpcError::IncompatibleContract { .. }),
+            "{message}"
+        );
+        assert!(message.contains(&format!("hil/{name}/sensor")), "{message}");
+        assert!(message.contains("another sample contract"), "{message}");
+    }
+
+    #[test]
+    fn a_silent_peer_is_reported_after_the_timeout() {
+        let name = format!("tsilent{}", std::process::id());
+        let node = LoopNode::join(&name, "ctrl").unwrap();
+        let mut inbox = node.inbox::<SensorSample>(Some(1), 16, true).unwrap();
+        let policy = WaitPolicy {
+            peer_timeout: Duration::from_millis(50),
+            ..WaitPolicy::default()
+        };
+        let err = inbox
+            .wait_next(&policy, None, &StopFlag::never(), "plant")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("is the plant running?"), "{err}");
+    }
+}

@@ -8,15 +8,18 @@ import sys
 import rerun.experimental as rrx
 
 
-def main(path: str, expected_ticks: int, entities: list[str]) -> int:
-    verify = subprocess.run(["rerun", "rrd", "verify", path], capture_output=True, text=True)
-    if verify.returncode != 0:
-        print(f"rerun rrd verify failed:\n{verify.stdout}{verify.stderr}")
-        return 1
+def main(path: str, expected_ticks: int, entities: list[str], live: bool) -> int:
+    # A file that Rerun's own server saved from a live stream has no footer: it cannot be
+    # verified as a whole, and holds the recording without the bridge's blueprint store.
+    if not live:
+        verify = subprocess.run(["rerun", "rrd", "verify", path], capture_output=True, text=True)
+        if verify.returncode != 0:
+            print(f"rerun rrd verify failed:\n{verify.stdout}{verify.stderr}")
+            return 1
     ticks: dict[str, list[int]] = {}
     timelines: dict[str, set[str]] = {}
     reader = rrx.RrdReader(path)
-    if not reader.blueprints():
+    if not live and not reader.blueprints():
         print("no blueprint in the file")
         return 1
     for chunk in reader.stream().to_chunks():
@@ -45,4 +48,4 @@ def main(path: str, expected_ticks: int, entities: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], int(sys.argv[2]), sys.argv[3].split(",")))
+    sys.exit(main(sys.argv[1], int(sys.argv[2]), sys.argv[3].split(","), "--live" in sys.argv[4:]))

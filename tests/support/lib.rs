@@ -149,12 +149,22 @@ pub const EMPS_ENTITIES: [&str; 8] = [
 
 /// Reads a Rerun file with Rerun's own tools (see `python/check_rrd.py`).
 pub fn python_check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str]) -> String {
+    check_rrd(rrd, expected_ticks, entities, false)
+}
+
+/// The same for a file that Rerun's own server saved from a live stream.
+pub fn python_check_live_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str]) -> String {
+    check_rrd(rrd, expected_ticks, entities, true)
+}
+
+fn check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> String {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
     let out = Command::new("python3")
         .arg(&script)
         .arg(rrd)
         .arg(expected_ticks.to_string())
         .arg(entities.join(","))
+        .args(live.then_some("--live"))
         .output()
         .expect("python3 with rerun-sdk is needed (see tests/requirements.txt)");
     let text = format!(

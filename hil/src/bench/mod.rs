@@ -110,7 +110,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         }
     }
     let loop_ticks = if args.quick { 20_000 } else { 200_000 };
-    rows.extend(loop_scenario(&args.out, loop_ticks)?);
+    rows.extend(loop_scenario(&args.out, loop_ticks, Wait::Product)?);
+    rows.extend(loop_scenario(&args.out, loop_ticks, Wait::PureSpin)?);
     let seconds = if args.quick { 1.0 } else { 10.0 };
     for rate in [1000.0, 10_000.0] {
         for (fifo, pinned) in [(true, false), (false, false), (true, true)] {
@@ -163,11 +164,25 @@ fn percentiles(v: &serde_json::Value) -> Percentiles {
     serde_json::from_value(v.clone()).unwrap_or_default()
 }
 
+/// How plant and controller wait in a loop run.
+#[derive(Clone, Copy, PartialEq)]
+enum Wait {
+    /// The product's strategy: spin with yields, then block.
+    Product,
+    /// The same with pure spinning instead of yields: the effect of yielding, shown.
+    PureSpin,
+}
+
 /// The full lockstep loop (plant, controller, reference generator, logger, and the viewer
-/// bridge when it is installed) and the in-process run of the same configuration.
-fn loop_scenario(out: &Path, ticks: u64) -> anyhow::Result<Vec<Row>> {
+/// bridge when it is installed) and, with the product's wait, the in-process run of the same
+/// configuration.
+fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>> {
     let n = ticks.to_string();
-    let up_dir = out.join("loop-up");
+    let (label, hot) = match wait {
+        Wait::Product => ("iceoryx2_hil", "0"),
+        Wait::PureSpin => ("iceoryx2_hil_pure_spin", "20"),
+    };
+    let up_dir = out.join(format!("loop-up-{label}"));
     let run_dir = out.join("loop-run");
     let name = format!("bench{}", std::process::id());
     let mut up = vec![
@@ -183,6 +198,8 @@ fn loop_scenario(out: &Path, ticks: u64) -> anyhow::Result<Vec<Row>> {
         "--loop",
         &name,
         "--quiet",
+        "--hot-spin-us",
+        hot,
     ];
     let up_out = up_dir.display().to_string();
     up.extend(["--out", &up_out]);
