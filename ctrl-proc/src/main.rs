@@ -10,7 +10,7 @@ use clap::Parser;
 use hil_ctrl::{ControllerConfig, DEFAULT_CONTROLLER};
 use hil_plant::{DEFAULT_RIG, RigConfig};
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
-use hil_services::clock::request_realtime;
+use hil_services::clock::{request_realtime, sleep_until_ns};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
@@ -32,6 +32,10 @@ struct Cli {
     /// below the plant (needs root; degraded without).
     #[arg(long, default_value_t = 79)]
     fifo_priority: i32,
+    /// Real-time mode: wake this long before the next sensor sample is due and spin for it
+    /// (0: block on its event instead).
+    #[arg(long, default_value_t = 30, value_name = "US")]
+    anticipate_us: u64,
     /// How long to wait for the first sensor sample.
     #[arg(long, default_value_t = 60.0, value_name = "S")]
     attach_timeout: f64,
@@ -94,6 +98,15 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         peer_timeout: Duration::from_secs_f64(cli.attach_timeout),
         ..running
     };
+    let realtime = settings.mode == Mode::Realtime;
+    let dt_ns = settings.dt_ns();
+    let anticipating = WaitPolicy {
+        hot_spin: Duration::from_micros(2 * cli.anticipate_us),
+        spin: Duration::from_micros(2 * cli.anticipate_us),
+        ..running
+    };
+    let mut origin_ns: Option<u64> = None;
+    let mut lateness_ns = 0.0f64;
     let mut u = [0.0; MAX_SIGNALS];
     loop {
         let policy = if sensors.received() == 0 {
@@ -101,12 +114,35 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         } else {
             &running
         };
+        // Real-time: sample k is due at the plant's `origin + k·dt` (its stamps are the
+        // monotonic clock every process of the machine shares), plus the plant's own, fairly
+        // steady, wake-up lateness, learnt as a running mean. Sleeping until just before that
+        // and spinning across it answers in microseconds, where a wake-up from the event costs
+        // tens of them here.
+        let next_tick = sensors.next_tick();
+        if let Some(origin) = origin_ns {
+            let expected = origin + next_tick * dt_ns + lateness_ns as u64;
+            sleep_until_ns(expected.saturating_sub(cli.anticipate_us * 1000));
+        }
+        let policy = if origin_ns.is_some() {
+            &anticipating
+        } else {
+            policy
+        };
         let sensor = match sensors.wait_next(policy, None, &stop, "plant") {
             Ok(Some(frame)) => frame,
             Ok(None) => unreachable!("no deadline was given"),
             Err(IpcError::Stopped) => break,
             Err(e) => return Err(e.into()),
         };
+        if realtime && cli.anticipate_us > 0 && !sensor.is_end() && sensor.tick > 0 {
+            // The least late sample seen marks the plant's schedule.
+            let at = sensor.stamp_ns.saturating_sub(sensor.tick * dt_ns);
+            let origin = origin_ns.map_or(at, |o| o.min(at));
+            origin_ns = Some(origin);
+            let late = (sensor.stamp_ns - (origin + sensor.tick * dt_ns)).min(dt_ns / 2) as f64;
+            lateness_ns += (late - lateness_ns) / 16.0;
+        }
         if sensor.is_end() {
             commands.send(Frame::end(sensor.tick, sensor.time_ns))?;
             break;
