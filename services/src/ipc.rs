@@ -626,10 +626,9 @@ mod tests {
         let ours = LoopNode::join(&name, "ours").unwrap();
         let _service = ours.service::<SensorSample>().unwrap();
         let theirs = LoopNode::join(&name, "theirs").unwrap();
-        let err = theirs
-            .service::<OtherContractSensor>()
-            .err()
-            .expect("must be refused");
+        let Err(err) = theirs.service::<OtherContractSensor>() else {
+            panic!("a peer of another contract version opened the service");
+        };
         let message = err.to_string();
         assert!(
             matches!(err, IpcError::IncompatibleContract { .. }),
