@@ -209,28 +209,14 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
         up.extend(["--rrd", &rrd]);
     }
     eprintln!(
-        "bench: full lockstep loop, {ticks} ticks{}",
+        "bench: full lockstep loop ({label}), {ticks} ticks{}",
         if bridge { ", with viewer bridge" } else { "" }
     );
     run_hil(&up)?;
-    let run_out = run_dir.display().to_string();
-    run_hil(&[
-        "run",
-        "--scenario",
-        "p2p",
-        "--ticks",
-        &n,
-        "--loop",
-        &name,
-        "--quiet",
-        "--out",
-        &run_out,
-    ])?;
     let s = read_json(&up_dir.join("summary.json"))?;
-    let r = read_json(&run_dir.join("summary.json"))?;
     let mut row = Row::new(
         "loop",
-        "iceoryx2_hil",
+        label,
         std::mem::size_of::<hil_services::Frame>(),
         "sensor_to_command",
         percentiles(&s["sensor_to_command_ns"]),
@@ -253,6 +239,24 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
         "cpu_share_of_wall".into(),
         serde_json::Value::Object(shares),
     );
+    if wait == Wait::PureSpin {
+        return Ok(vec![row]);
+    }
+    let run_out = run_dir.display().to_string();
+    let run = [
+        "run",
+        "--scenario",
+        "p2p",
+        "--ticks",
+        &n,
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        &run_out,
+    ];
+    run_hil(&run)?;
+    let r = read_json(&run_dir.join("summary.json"))?;
     let mut baseline = Row::new("loop", "in_process", 0, "none", Percentiles::default());
     baseline.ticks_per_s = r["ticks_per_s"].as_f64();
     Ok(vec![row, baseline])
