@@ -64,14 +64,24 @@ pub fn product_binary(name: &str) -> PathBuf {
 
 fn spawn(role: &'static str, binary: &'static str, args: &[String]) -> anyhow::Result<Member> {
     let path = product_binary(binary);
-    let child = Command::new(&path)
+    let mut command = Command::new(&path);
+    command
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         // Its own process group: a Ctrl-C at the terminal reaches `hil up` only, which stops
         // the loop in order instead of every process dying at once.
-        .process_group(0)
+        .process_group(0);
+    // SAFETY: prctl is async-signal-safe; it only asks the kernel to send SIGTERM to the child
+    // when `hil up` dies, so that a killed supervisor leaves no loop running.
+    unsafe {
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let child = command
         .spawn()
         .with_context(|| format!("cannot start {} ({})", binary, path.display()))?;
     Ok(Member {
@@ -197,28 +207,28 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
                 m.exit = Some(status);
                 if !status.success() && failure.is_none() {
                     failure = Some(format!(
-                        "{} (pid {}) {} after tick {}",
+                        "{} (pid {}) {}",
                         m.binary,
                         m.child.id(),
-                        describe(status),
-                        plant_tick as u64
+                        describe(status)
                     ));
                 }
             }
         }
         if failure.is_some() {
-            // The plant first, so that the loop stops applying commands; then everyone.
-            for m in members.iter().filter(|m| m.role == "plant") {
+            // The plant first, so that the loop stops applying commands and ends its streams;
+            // then the others, which drain what the plant sent and finalise their files.
+            let plant_first: Vec<usize> = (0..members.len())
+                .filter(|&i| members[i].role == "plant")
+                .chain((0..members.len()).filter(|&i| members[i].role != "plant"))
+                .collect();
+            for i in plant_first {
+                let m = &mut members[i];
                 signal(m, libc::SIGTERM);
-            }
-            for m in &members {
-                signal(m, libc::SIGTERM);
-            }
-            let deadline = Instant::now() + Duration::from_secs(3);
-            for m in members.iter_mut() {
+                let deadline = Instant::now() + Duration::from_secs(3);
                 while m.exit.is_none() && Instant::now() < deadline {
                     m.exit = m.child.try_wait()?;
-                    std::thread::sleep(Duration::from_millis(10));
+                    std::thread::sleep(Duration::from_millis(5));
                 }
                 if m.exit.is_none() {
                     signal(m, libc::SIGKILL);
@@ -265,7 +275,20 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
         eprint!("\r\x1b[2K");
     }
     if let Some(f) = failure {
-        bail!("loop `{}` failed: {f}", settings.name);
+        // The plant's own count is exact; the status line's is up to 100 ms old.
+        let last_tick = ProcessReport::read(&opts.run_dir.join("plant.json"))
+            .ok()
+            .and_then(|r| r.details["ticks"].as_u64())
+            .unwrap_or(plant_tick as u64);
+        let kept = if opts.logger {
+            format!("; recording {} finalised", opts.mcap.display())
+        } else {
+            String::new()
+        };
+        bail!(
+            "loop `{}` failed: {f} at tick {last_tick}{kept}",
+            settings.name
+        );
     }
     summarise(models, opts, &members)
 }

@@ -120,9 +120,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             settings.rate_hz, g.note
         );
     }
-    // A stop request ends the loop at the next tick boundary, never inside a tick: the waits
-    // of a tick do not look at it.
-    let within_tick = StopFlag::never();
+    // Set when a stop came while a peer did not answer within the grace: the loop ended inside
+    // a tick whose sensor sample was published.
+    let mut abandoned = false;
     let policy = WaitPolicy {
         spin: Duration::from_micros(cli.spin_us),
         hot_spin: Duration::from_micros(cli.hot_spin_us),
@@ -159,15 +159,30 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         let sent_ns = now_ns();
         let deadline = (realtime && tick > 0).then_some(t_k + deadline_ns);
 
-        let r = references
-            .wait_next(&policy, deadline, &within_tick, "reference generator")?
-            .context("the reference generator fell behind the real-time loop")?;
+        let Some(r) = wait_in_tick(
+            &mut references,
+            &policy,
+            deadline,
+            &stop,
+            "reference generator",
+        )?
+        else {
+            if stop.is_set() {
+                abandoned = true;
+                break;
+            }
+            anyhow::bail!("the reference generator fell behind the real-time loop");
+        };
         reference[..r.values().len()].copy_from_slice(r.values());
 
         if realtime {
             commands.expect_at_least(tick);
         }
-        let command = commands.wait_next(&policy, deadline, &within_tick, "controller")?;
+        let command = wait_in_tick(&mut commands, &policy, deadline, &stop, "controller")?;
+        if command.is_none() && stop.is_set() && !realtime {
+            abandoned = true;
+            break;
+        }
         let missed = command.is_none();
         let applied_tick = match command {
             Some(c) if c.is_end() => anyhow::bail!("the controller ended the loop at tick {tick}"),
@@ -231,7 +246,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         }
     }
     let wall_s = now_ns().saturating_sub(wall_start_ns) as f64 * 1e-9;
-    let end = Frame::end(tick, tick * dt_ns);
+    // The sensor stream carried `tick` samples, one more if the last tick was abandoned.
+    let carried = tick + u64::from(abandoned);
+    let end = Frame::end(carried, carried * dt_ns);
     sensors.send(end)?;
     if let Some(t) = timing.as_mut() {
         t.send(end)?;
@@ -261,6 +278,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             "ticks": tick,
             "wall_s": wall_s,
             "stopped_by_signal": stop.is_set(),
+            "abandoned_tick": abandoned.then_some(tick),
             "deadline_misses": misses,
             "late_commands": commands.late(),
             "wake_lateness_ns": wake_late.percentiles(),
@@ -272,6 +290,27 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// A wait inside a tick. A stop request ends the loop at the next tick boundary: a live peer
+/// is given a grace of 100 ms to answer so that the tick completes; a dead or stuck one makes
+/// the wait end (`None` with the stop flag set) and the loop end inside the tick, at once
+/// instead of after the peer timeout.
+fn wait_in_tick<S: hil_services::sample::Sample>(
+    inbox: &mut hil_services::ipc::Inbox<S>,
+    policy: &WaitPolicy,
+    deadline: Option<u64>,
+    stop: &StopFlag,
+    producer: &'static str,
+) -> anyhow::Result<Option<Frame>> {
+    match inbox.wait_next(policy, deadline, stop, producer) {
+        Err(hil_services::ipc::IpcError::Stopped) => {
+            let grace = now_ns() + 100_000_000;
+            let until = deadline.map_or(grace, |d| d.min(grace));
+            Ok(inbox.wait_next(policy, Some(until), &StopFlag::never(), producer)?)
+        }
+        other => Ok(other?),
+    }
 }
 
 /// Status role code of the plant (first value of its status samples).

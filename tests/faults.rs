@@ -1,0 +1,87 @@
+//! A process of the loop dies: `hil up` notices, stops the others, keeps the recording, and
+//! says which process it was.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use hil_tests::*;
+
+/// The pid of a running `binary` whose command line also names `marker`.
+fn find_process(binary: &str, marker: &str) -> Option<i32> {
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&cmdline).into_owned();
+        let program = cmdline.split('\0').next().unwrap_or_default();
+        if program.rsplit('/').next() == Some(binary) && cmdline.contains(marker) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+unsafe extern "C" {
+    fn kill(pid: i32, sig: i32) -> i32;
+}
+
+#[test]
+fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
+    for victim in ["hil-ctrl", "hil-refgen", "hil-plant"] {
+        let dir = scratch(&format!("fault-{}", &victim[4..]));
+        let out = dir.display().to_string();
+        let name = loop_name(&victim[4..]);
+        let child = Command::new(bin("hil"))
+            .args([
+                "up",
+                "--plant",
+                "sim",
+                "--scenario",
+                "p2p",
+                "--ticks",
+                "100000000",
+            ])
+            .args(["--loop", &name, "--out", &out, "--quiet"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start hil up");
+        std::thread::sleep(Duration::from_millis(1500));
+        let pid = find_process(victim, &out).unwrap_or_else(|| panic!("{victim} not running"));
+        // SAFETY: kill(2) of a process this test started (through hil up).
+        unsafe { kill(pid, 9) };
+        let killed = Instant::now();
+        let result = child.wait_with_output().unwrap();
+        let took = killed.elapsed();
+        let err = String::from_utf8_lossy(&result.stderr);
+        println!("{victim} killed: hil up ended after {took:?}: {err}");
+        assert_eq!(result.status.code(), Some(1), "{err}");
+        let line = err.lines().last().unwrap_or_default();
+        assert!(
+            line.contains(&format!(
+                "{victim} (pid {pid}) was killed by signal 9 at tick"
+            )),
+            "{line}"
+        );
+        assert!(took < Duration::from_secs(5), "took {took:?}");
+        let rec = recording(&dir.join("run.mcap"));
+        assert!(rec.has_summary, "the logger finalised the recording");
+        let sensor = rec.channel("sensor").unwrap();
+        assert!(
+            sensor.ticks.len() > 1000,
+            "{} ticks recorded",
+            sensor.ticks.len()
+        );
+        for channel in &rec.channels {
+            let (gaps, repeats) = channel.gaps_and_repeats();
+            assert!(
+                gaps.is_empty() && repeats == 0,
+                "{}: {gaps:?}",
+                channel.topic
+            );
+            assert_eq!(channel.ticks.first(), Some(&0));
+        }
+    }
+}
