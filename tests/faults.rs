@@ -85,3 +85,83 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
         }
     }
 }
+
+/// The logger itself is killed: what it wrote stays recoverable, and `hil mcap recover`
+/// rebuilds summary and index around every complete message.
+#[test]
+fn a_killed_logger_leaves_a_recoverable_recording() {
+    let dir = scratch("fault-logger");
+    let out = dir.display().to_string();
+    let child = Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--scenario",
+            "p2p",
+            "--ticks",
+            "100000000",
+        ])
+        .args(["--loop", &loop_name("logger"), "--out", &out, "--quiet"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start hil up");
+    std::thread::sleep(Duration::from_millis(2000));
+    let pid = find_process("hil-logger", &out).expect("logger running");
+    // SAFETY: kill(2) of a process this test started (through hil up).
+    unsafe { kill(pid, 9) };
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("hil-logger (pid {pid}) was killed by signal 9")),
+        "{err}"
+    );
+    let broken = dir.join("run.mcap");
+    // A killed writer leaves an unterminated file; the strict reader says so.
+    assert_eq!(
+        hil(&["mcap", "info", broken.to_str().unwrap()])
+            .status
+            .code(),
+        Some(2)
+    );
+    let fixed = dir.join("fixed.mcap");
+    hil_ok(&[
+        "mcap",
+        "recover",
+        broken.to_str().unwrap(),
+        "--out",
+        fixed.to_str().unwrap(),
+    ]);
+    let rec = recording(&fixed);
+    assert!(rec.has_summary);
+    assert!(rec.loop_metadata().is_some(), "metadata kept");
+    let plant_ticks = summary_ticks(&dir);
+    for channel in &rec.channels {
+        let (gaps, repeats) = channel.gaps_and_repeats();
+        assert!(
+            gaps.is_empty() && repeats == 0,
+            "{}: {gaps:?}",
+            channel.topic
+        );
+        assert_eq!(channel.ticks.first(), Some(&0));
+        assert!(channel.ticks.len() > 1000, "{}", channel.topic);
+    }
+    let kept = rec.channel("sensor").unwrap().ticks.len() as u64;
+    println!(
+        "logger killed: plant ran {plant_ticks} ticks, {kept} recovered ({} not flushed)",
+        plant_ticks.saturating_sub(kept)
+    );
+    assert!(
+        hil(&["mcap", "info", fixed.to_str().unwrap()])
+            .status
+            .success()
+    );
+}
+
+/// Ticks the plant ran, from its report.
+fn summary_ticks(dir: &std::path::Path) -> u64 {
+    let text = std::fs::read(dir.join("plant.json")).expect("plant report");
+    let report: serde_json::Value = serde_json::from_slice(&text).unwrap();
+    report["details"]["ticks"].as_u64().unwrap()
+}

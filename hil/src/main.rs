@@ -2,7 +2,7 @@
 //! parses, validates, and hands over.
 
 mod bench;
-mod mcap_info;
+mod mcap_cmd;
 mod plot;
 mod run;
 mod summary;
@@ -145,6 +145,14 @@ enum McapCommands {
         #[arg(long)]
         json: bool,
     },
+    /// Rebuild the summary and index of a recording whose writer died (every complete message
+    /// is kept).
+    Recover {
+        file: PathBuf,
+        /// Where to write the recovered file (default FILE with `.recovered.mcap`).
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -164,7 +172,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Run(args) => cmd_run(args),
         Commands::Mcap {
             command: McapCommands::Info { file, json },
-        } => mcap_info::info(&file, json),
+        } => mcap_cmd::info(&file, json),
+        Commands::Mcap {
+            command: McapCommands::Recover { file, out },
+        } => mcap_cmd::recover(&file, out.as_deref()),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
         Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),

@@ -7,7 +7,9 @@
 //! validity, so a lockstep recording is a pure function of its configuration.
 
 pub mod reader;
+pub mod recover;
 pub mod writer;
 
 pub use reader::{Recording, RecordingError};
+pub use recover::{Recovered, recover};
 pub use writer::{RecordError, Recorder};

@@ -1,4 +1,5 @@
-//! `hil mcap info`: what a recording holds, per channel, and whether any tick is missing.
+//! `hil mcap info`: what a recording holds, per channel, and whether any tick is missing;
+//! `hil mcap recover`: a recording whose writer died, made whole again.
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -78,4 +79,26 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// `hil mcap recover`: see [`hil_logger::recover`].
+pub fn recover(path: &Path, out: Option<&Path>) -> anyhow::Result<ExitCode> {
+    let target = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| path.with_extension("recovered.mcap"));
+    let recovered = hil_logger::recover(path, &target).map_err(BadInput::from_display)?;
+    let total: u64 = recovered.messages.values().sum();
+    println!(
+        "{}: {total} messages in {} channels recovered into {}{}",
+        path.display(),
+        recovered.messages.len(),
+        target.display(),
+        recovered.ended_by.map_or(String::new(), |e| format!(
+            " (the file ends inside a record: {e})"
+        ))
+    );
+    for (topic, n) in &recovered.messages {
+        println!("  {topic:<28} {n:>9} msgs");
+    }
+    Ok(ExitCode::SUCCESS)
 }
