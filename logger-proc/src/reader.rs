@@ -66,6 +66,94 @@ impl Channel {
     }
 }
 
+/// The largest chunk a reader decompresses. The MCAP library allocates whatever a chunk header
+/// claims; a damaged header would ask for exabytes and abort the process.
+pub const MAX_CHUNK_BYTES: u64 = 256 * 1024 * 1024;
+
+/// Walks the file's record framing without decompressing anything and returns how many bytes
+/// from the start hold only plausible records, with the reason it stopped early, if it did.
+/// A chunk is implausible when it claims more than [`MAX_CHUNK_BYTES`] uncompressed, or more
+/// than a 1000-fold expansion of its compressed records (zstd and lz4 do not do that on
+/// anything a logger writes).
+pub fn plausible_prefix(bytes: &[u8]) -> (usize, Option<String>) {
+    const CHUNK: u8 = 0x06;
+    let u64_at = |at: usize| -> Option<u64> {
+        bytes
+            .get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+    };
+    let u32_at = |at: usize| -> Option<u32> {
+        bytes
+            .get(at..at + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+    };
+    let mut at = 8; // magic
+    while at + 9 <= bytes.len() {
+        let op = bytes[at];
+        let Some(len) = u64_at(at + 1) else { break };
+        let body = at + 9;
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)) else {
+            return (
+                at,
+                Some(format!("a record at byte {at} claims {len} bytes")),
+            );
+        };
+        if op == CHUNK {
+            // start time, end time, uncompressed size, crc, compression name, records length
+            let uncompressed = u64_at(body + 16).unwrap_or(0);
+            let name_len = u32_at(body + 28).unwrap_or(0) as usize;
+            let name = bytes
+                .get(body + 32..body + 32 + name_len)
+                .unwrap_or_default();
+            let compressed = u64_at(body + 32 + name_len).unwrap_or(0);
+            let damaged = |what: &str| Some(format!("the chunk at byte {at} is damaged: {what}"));
+            if uncompressed > MAX_CHUNK_BYTES || uncompressed > 1000 * compressed.max(1024) {
+                return (
+                    at,
+                    damaged(&format!("it claims {uncompressed} bytes from {compressed}")),
+                );
+            }
+            // The library also trusts the record lengths inside a chunk; check them on a
+            // bounded decompression of what this product writes (zstd or none).
+            let records_at = body + 40 + name_len;
+            let Some(records) = usize::try_from(compressed)
+                .ok()
+                .and_then(|c| bytes.get(records_at..records_at.checked_add(c)?))
+            else {
+                break; // truncated: the library reports it
+            };
+            let inner = match name {
+                b"zstd" => match zstd::bulk::decompress(records, uncompressed as usize) {
+                    Ok(inner) => inner,
+                    Err(_) => return (at, damaged("its zstd data does not decompress")),
+                },
+                b"" => records.to_vec(),
+                _ => Vec::new(),
+            };
+            let mut inner_at = 0;
+            while inner_at + 9 <= inner.len() {
+                let len = u64::from_le_bytes(
+                    inner[inner_at + 1..inner_at + 9]
+                        .try_into()
+                        .expect("8 bytes"),
+                );
+                match usize::try_from(len)
+                    .ok()
+                    .and_then(|l| (inner_at + 9).checked_add(l))
+                {
+                    Some(next) if next <= inner.len() => inner_at = next,
+                    _ => return (at, damaged("a record inside it overruns the chunk")),
+                }
+            }
+        }
+        if end > bytes.len() {
+            break; // a truncated last record: the library reports it
+        }
+        at = end;
+    }
+    (bytes.len(), None)
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
     pub path: String,
@@ -95,6 +183,12 @@ impl Recording {
             ..Default::default()
         };
         recording.has_summary = matches!(mcap::Summary::read(bytes), Ok(Some(_)));
+        if let (_, Some(detail)) = plausible_prefix(bytes) {
+            return Err(RecordingError::Mcap {
+                path: path.to_string(),
+                detail,
+            });
+        }
         let mut by_channel: BTreeMap<u16, usize> = BTreeMap::new();
         for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
             let record = record.map_err(mcap_err)?;

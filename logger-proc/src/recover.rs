@@ -43,17 +43,21 @@ pub fn recover(source: &Path, target: &Path) -> Result<Recovered, RecordError> {
         .compression_threads(0)
         .create(BufWriter::new(file))
         .map_err(out_err)?;
-    let stream = mcap::MessageStream::new_with_options(&bytes, Options::IgnoreEndMagic.into())
+    // Chunks are checked before anything is decompressed (see `plausible_prefix`); reading
+    // stops at the first damaged one, and everything before it is kept.
+    let (usable, damaged) = crate::reader::plausible_prefix(&bytes);
+    let bytes = &bytes[..usable];
+    let stream = mcap::MessageStream::new_with_options(bytes, Options::IgnoreEndMagic.into())
         .map_err(err)?;
     let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
     let mut messages: BTreeMap<String, u64> = BTreeMap::new();
-    let mut ended_by = None;
+    let mut ended_by = damaged;
     let mut sequence = 0u32;
     for message in stream {
         let message = match message {
             Ok(m) => m,
             Err(e) => {
-                ended_by = Some(e.to_string());
+                ended_by.get_or_insert(e.to_string());
                 break;
             }
         };
@@ -94,7 +98,7 @@ pub fn recover(source: &Path, target: &Path) -> Result<Recovered, RecordError> {
     }
     // Metadata records stand outside chunks; keep every complete one.
     if let Ok(reader) =
-        mcap::read::LinearReader::new_with_options(&bytes, Options::IgnoreEndMagic.into())
+        mcap::read::LinearReader::new_with_options(bytes, Options::IgnoreEndMagic.into())
     {
         for record in reader {
             match record {

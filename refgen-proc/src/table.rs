@@ -18,7 +18,7 @@ pub enum TableError {
         line: u64,
         message: String,
     },
-    #[error("{file}: no column `{column}` (columns: {available})")]
+    #[error("{file}: no column `{}` (columns: {})", column.escape_debug(), available.escape_debug())]
     MissingColumn {
         file: String,
         column: String,
@@ -64,7 +64,7 @@ impl Table {
         let header_err = |e: csv::Error| TableError::Cell {
             file: file.to_string(),
             line: e.position().map(|p| p.line()).unwrap_or(0),
-            message: e.to_string(),
+            message: e.to_string().escape_debug().to_string(),
         };
         let columns: Vec<String> = reader
             .headers()
@@ -83,7 +83,7 @@ impl Table {
             let record = record.map_err(|e| TableError::Cell {
                 file: file.to_string(),
                 line: e.position().map(|p| p.line()).unwrap_or(0),
-                message: e.to_string(),
+                message: e.to_string().escape_debug().to_string(),
             })?;
             let line = record.position().map(|p| p.line()).unwrap_or(0);
             if record.len() != columns.len() {
@@ -101,7 +101,12 @@ impl Table {
                 let value: f64 = cell.parse().map_err(|_| TableError::Cell {
                     file: file.to_string(),
                     line,
-                    message: format!("column `{}`: `{cell}` is not a number", columns[c]),
+                    // Escaped: a quoted cell may hold a line break, and errors are one line.
+                    message: format!(
+                        "column `{}`: `{}` is not a number",
+                        columns[c].escape_debug(),
+                        cell.escape_debug()
+                    ),
                 })?;
                 data[c].push(value);
             }
