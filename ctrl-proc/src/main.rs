@@ -13,7 +13,7 @@ use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::clock::{request_realtime, sleep_until_ns};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
 use hil_services::stop::StopFlag;
 use hil_services::{CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample};
 
@@ -46,13 +46,8 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_cli();
-    match run(&cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hil-ctrl: {e:#}");
-            ExitCode::from(exit_code_for(e.as_ref()))
-        }
-    }
+    let result = run(&cli);
+    exit_with("hil-ctrl", result.as_ref().err().map(|e| e.as_ref()))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, require_loopback};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -159,10 +159,7 @@ fn main() -> ExitCode {
     let cli: Cli = parse_cli();
     match dispatch(cli) {
         Ok(code) => code,
-        Err(e) => {
-            eprintln!("hil: {e:#}");
-            ExitCode::from(exit_code_for(e.as_ref()))
-        }
+        Err(e) => exit_with("hil", Some(e.as_ref())),
     }
 }
 

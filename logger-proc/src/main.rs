@@ -19,7 +19,7 @@ use hil_services::assembly::{REST, TickAssembler};
 use hil_services::clock::now_ns;
 use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, StatusSample, Stream};
 
@@ -41,13 +41,8 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_cli();
-    match run(&cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hil-logger: {e:#}");
-            ExitCode::from(exit_code_for(e.as_ref()))
-        }
-    }
+    let result = run(&cli);
+    exit_with("hil-logger", result.as_ref().err().map(|e| e.as_ref()))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {

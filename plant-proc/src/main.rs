@@ -17,7 +17,7 @@ use hil_services::clock::{now_ns, request_realtime, sleep_until_ns};
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::sample::TIMING_SIGNALS;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
@@ -55,13 +55,8 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_cli();
-    match run(&cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hil-plant: {e:#}");
-            ExitCode::from(exit_code_for(e.as_ref()))
-        }
-    }
+    let result = run(&cli);
+    exit_with("hil-plant", result.as_ref().err().map(|e| e.as_ref()))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {

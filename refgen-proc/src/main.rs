@@ -12,7 +12,7 @@ use clap::Parser;
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
 
@@ -31,13 +31,8 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_cli();
-    match run(&cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hil-refgen: {e:#}");
-            ExitCode::from(exit_code_for(e.as_ref()))
-        }
-    }
+    let result = run(&cli);
+    exit_with("hil-refgen", result.as_ref().err().map(|e| e.as_ref()))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {

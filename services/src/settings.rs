@@ -158,6 +158,26 @@ impl BadInput {
     }
 }
 
+/// How every binary of the product ends: on an error, one line `program: error: cause: …` on
+/// stderr and exit code 2 for bad input, 1 for anything else.
+pub fn exit_with(
+    program: &str,
+    error: Option<&(dyn std::error::Error + 'static)>,
+) -> std::process::ExitCode {
+    let Some(error) = error else {
+        return std::process::ExitCode::SUCCESS;
+    };
+    let mut line = error.to_string();
+    let mut cause = error.source();
+    while let Some(e) = cause {
+        line.push_str(": ");
+        line.push_str(&e.to_string());
+        cause = e.source();
+    }
+    eprintln!("{program}: {line}");
+    std::process::ExitCode::from(exit_code_for(error))
+}
+
 /// Exit code for an error chain: 2 when the user's input is at fault, 1 otherwise.
 pub fn exit_code_for(error: &(dyn std::error::Error + 'static)) -> u8 {
     let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(error);

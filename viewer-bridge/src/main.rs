@@ -13,7 +13,7 @@ use hil_loop::{LoopConfig, LoopModels};
 use hil_services::assembly::{REST, TickAssembler};
 use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_code_for, parse_cli, require_loopback};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, Stream};
 use hil_viewer::{Batch, open_stream, views_of};
@@ -48,13 +48,11 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_cli();
-    match run(&cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hil-viewer-bridge: {e:#}");
-            ExitCode::from(exit_code_for(e.as_ref()))
-        }
-    }
+    let result = run(&cli);
+    exit_with(
+        "hil-viewer-bridge",
+        result.as_ref().err().map(|e| e.as_ref()),
+    )
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
