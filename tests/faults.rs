@@ -165,3 +165,83 @@ fn summary_ticks(dir: &std::path::Path) -> u64 {
     let report: serde_json::Value = serde_json::from_slice(&text).unwrap();
     report["details"]["ticks"].as_u64().unwrap()
 }
+
+/// Every process of a loop is SIGKILLed (no clean-up runs), leaving its iceoryx2 nodes and
+/// shared memory behind. The next `hil up` of that loop cleans them and runs without loss,
+/// and another loop running all the while is not disturbed.
+#[test]
+fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
+    let dir = scratch("fault-stale");
+    let killed_out = dir.join("killed").display().to_string();
+    let other_out = dir.join("other").display().to_string();
+    let killed_loop = loop_name("stale");
+    let mut other = Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--scenario",
+            "p2p",
+            "--ticks",
+            "100000000",
+        ])
+        .args([
+            "--loop",
+            &loop_name("bystander"),
+            "--out",
+            &other_out,
+            "--quiet",
+        ])
+        .spawn()
+        .expect("start the other loop");
+    let mut victim = Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--scenario",
+            "p2p",
+            "--ticks",
+            "100000000",
+        ])
+        .args(["--loop", &killed_loop, "--out", &killed_out, "--quiet"])
+        .spawn()
+        .expect("start the loop to kill");
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) of processes this test started. The children first, within
+    // microseconds, so that neither they nor the supervisor get to clean anything up.
+    let pids: Vec<i32> = ["hil-plant", "hil-ctrl", "hil-refgen", "hil-logger"]
+        .iter()
+        .map(|b| find_process(b, &killed_out).unwrap_or_else(|| panic!("{b} not running")))
+        .collect();
+    for pid in pids {
+        unsafe { kill(pid, 9) };
+    }
+    unsafe { kill(victim.id() as i32, 9) };
+    victim.wait().unwrap();
+    let again = dir.join("again").display().to_string();
+    hil_ok(&[
+        "up",
+        "--plant",
+        "sim",
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "20000",
+        "--loop",
+        &killed_loop,
+        "--out",
+        &again,
+        "--quiet",
+    ]);
+    assert_eq!(summary(&dir.join("again"))["lost"], 0);
+    // SAFETY: as above; SIGINT asks the other loop to stop on a tick boundary.
+    unsafe { kill(other.id() as i32, 2) };
+    assert!(
+        other.wait().unwrap().success(),
+        "the other loop was disturbed"
+    );
+    let s = summary(&dir.join("other"));
+    assert_eq!(s["lost"], 0);
+    assert_eq!(s["stopped_by_signal"], true);
+}
