@@ -3,6 +3,7 @@
 # (HIL_BIN_DIR, default ~/.cargo/bin). `hil up` finds the process binaries beside itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+./scripts/deps.sh
 cargo build --release --workspace --bins
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 bindir="${HIL_BIN_DIR:-$HOME/.cargo/bin}"
