@@ -28,26 +28,36 @@ unsafe extern "C" {
     fn kill(pid: i32, sig: i32) -> i32;
 }
 
+/// `hil up` of a loop that runs until something stops it; `capture_stderr` keeps its last
+/// words for the test.
+fn endless_loop(name: &str, out: &str, capture_stderr: bool) -> std::process::Child {
+    Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--scenario",
+            "p2p",
+            "--ticks",
+            "100000000",
+        ])
+        .args(["--loop", name, "--out", out, "--quiet"])
+        .stderr(if capture_stderr {
+            Stdio::piped()
+        } else {
+            Stdio::inherit()
+        })
+        .spawn()
+        .expect("start hil up")
+}
+
 #[test]
 fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
     for victim in ["hil-ctrl", "hil-refgen", "hil-plant"] {
         let dir = scratch(&format!("fault-{}", &victim[4..]));
         let out = dir.display().to_string();
         let name = loop_name(&victim[4..]);
-        let child = Command::new(bin("hil"))
-            .args([
-                "up",
-                "--plant",
-                "sim",
-                "--scenario",
-                "p2p",
-                "--ticks",
-                "100000000",
-            ])
-            .args(["--loop", &name, "--out", &out, "--quiet"])
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start hil up");
+        let child = endless_loop(&name, &out, true);
         std::thread::sleep(Duration::from_millis(1500));
         let pid = find_process(victim, &out).unwrap_or_else(|| panic!("{victim} not running"));
         // SAFETY: kill(2) of a process this test started (through hil up).
@@ -92,20 +102,7 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
 fn a_killed_logger_leaves_a_recoverable_recording() {
     let dir = scratch("fault-logger");
     let out = dir.display().to_string();
-    let child = Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--scenario",
-            "p2p",
-            "--ticks",
-            "100000000",
-        ])
-        .args(["--loop", &loop_name("logger"), "--out", &out, "--quiet"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start hil up");
+    let child = endless_loop(&loop_name("logger"), &out, true);
     std::thread::sleep(Duration::from_millis(2000));
     let pid = find_process("hil-logger", &out).expect("logger running");
     // SAFETY: kill(2) of a process this test started (through hil up).
@@ -175,38 +172,8 @@ fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
     let killed_out = dir.join("killed").display().to_string();
     let other_out = dir.join("other").display().to_string();
     let killed_loop = loop_name("stale");
-    let mut other = Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--scenario",
-            "p2p",
-            "--ticks",
-            "100000000",
-        ])
-        .args([
-            "--loop",
-            &loop_name("bystander"),
-            "--out",
-            &other_out,
-            "--quiet",
-        ])
-        .spawn()
-        .expect("start the other loop");
-    let mut victim = Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--scenario",
-            "p2p",
-            "--ticks",
-            "100000000",
-        ])
-        .args(["--loop", &killed_loop, "--out", &killed_out, "--quiet"])
-        .spawn()
-        .expect("start the loop to kill");
+    let mut other = endless_loop(&loop_name("bystander"), &other_out, false);
+    let mut victim = endless_loop(&killed_loop, &killed_out, false);
     std::thread::sleep(Duration::from_millis(1500));
     // SAFETY: kill(2) of processes this test started. The children first, within
     // microseconds, so that neither they nor the supervisor get to clean anything up.
