@@ -2,6 +2,7 @@
 //! parses, validates, and hands over.
 
 mod bench;
+mod drive_emu;
 mod mcap_cmd;
 mod plot;
 mod run;
@@ -14,7 +15,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
+use hil_services::settings::{
+    BadInput, LoopArgs, LoopFile, exit_with, parse_cli, require_loopback,
+};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -61,6 +64,9 @@ enum Commands {
         #[arg(long)]
         peer: Option<String>,
     },
+    /// A drive emulator behind a real socket: the rig's plant model, the CiA 402 state
+    /// machine, a command watchdog and fault injection (the stand-in for a real drive).
+    DriveEmu(drive_emu::DriveEmuArgs),
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,
@@ -103,6 +109,12 @@ struct UpArgs {
     /// What stands in for the plant.
     #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
     plant: PlantKind,
+    /// The drive behind the bridge, e.g. udp://192.168.1.50:7700 (sets [drive] url).
+    #[arg(long, value_name = "URL")]
+    drive: Option<String>,
+    /// What the bridge does when the drive faults (sets [drive] on_fault).
+    #[arg(long, value_name = "stop|recover")]
+    on_fault: Option<String>,
     /// Run without the logger process (no recording).
     #[arg(long)]
     no_logger: bool,
@@ -175,6 +187,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         } => mcap_cmd::recover(&file, out.as_deref()),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
+        Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),
         Commands::BenchPeer {
             transport,
@@ -188,7 +201,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
 }
 
 fn assemble(loop_args: &LoopArgs) -> anyhow::Result<LoopModels> {
-    let file = loop_args.load().map_err(BadInput::from_display)?;
+    assemble_with(loop_args, |_| Ok(()))
+}
+
+/// Assembles a loop after `adjust` has applied flags that only one command has.
+fn assemble_with(
+    loop_args: &LoopArgs,
+    adjust: impl FnOnce(&mut LoopFile) -> Result<(), BadInput>,
+) -> anyhow::Result<LoopModels> {
+    let mut file = loop_args.load().map_err(BadInput::from_display)?;
+    adjust(&mut file)?;
     let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
     Ok(LoopModels::build(config).map_err(BadInput::from_display)?)
 }
@@ -220,17 +242,11 @@ fn finish(summary: &summary::Summary, dir: &Path, record: &RecordArgs) -> anyhow
 }
 
 fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
-    if args.plant == PlantKind::Bridge {
-        return Err(BadInput(
-            "--plant bridge: this build has no hardware bridge yet; use --plant sim".into(),
-        )
-        .into());
-    }
     if let Some(url) = &args.viewer {
         // The bridge checks too; checking here refuses before any process starts.
         require_loopback("--viewer", url, args.allow_remote)?;
     }
-    let models = assemble(&args.loop_args)?;
+    let models = assemble_with(&args.loop_args, |file| choose_plant(&args, file))?;
     let (dir, config_path) = prepare_run(&models, &args.record)?;
     let mcap = args
         .record
@@ -260,6 +276,37 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// `--plant` decides whether the loop has a `[drive]`: a bridge needs one, a simulated plant
+/// runs without it (a file's `[drive]` is then ignored, so that one file serves both).
+fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
+    match args.plant {
+        PlantKind::Sim => {
+            if args.drive.is_some() || args.on_fault.is_some() {
+                return Err(BadInput(
+                    "--drive and --on-fault need --plant bridge".to_string(),
+                ));
+            }
+            file.drive.clear();
+        }
+        PlantKind::Bridge => {
+            if let Some(url) = &args.drive {
+                file.drive
+                    .insert("url".into(), toml::Value::String(url.clone()));
+            }
+            if let Some(policy) = &args.on_fault {
+                file.drive
+                    .insert("on_fault".into(), toml::Value::String(policy.clone()));
+            }
+            if file.drive.get("url").is_none() {
+                return Err(BadInput(
+                    "--plant bridge needs --drive udp://HOST:PORT or a [drive] url".to_string(),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn cmd_convert(mcap: &Path, rrd: &Path) -> anyhow::Result<ExitCode> {

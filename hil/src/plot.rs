@@ -19,12 +19,7 @@ struct Line {
 pub fn plot(mcap: &Path, out: &Path) -> anyhow::Result<ExitCode> {
     let recording = Recording::read(mcap).map_err(BadInput::from_display)?;
     let models = recording.loop_models().map_err(BadInput::from_display)?;
-    let views = standard_views(
-        &models.layouts,
-        models.plant.inputs(),
-        models.tracked,
-        models.config.settings.mode,
-    );
+    let views = standard_views(&models.layouts, models.plant.inputs(), models.tracked);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut written = 0;
     for (i, view) in views.iter().enumerate() {

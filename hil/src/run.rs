@@ -15,7 +15,13 @@ use crate::summary::{StreamCounts, Summary};
 pub fn run_in_process(mut models: LoopModels, mcap: Option<&Path>) -> anyhow::Result<Summary> {
     let settings = models.config.settings.clone();
     let dt_ns = settings.dt_ns();
-    let streams = models.layouts.recorded(hil_services::Mode::Lockstep);
+    // In one process there is no clock to keep and no link: no timing stream.
+    let streams: Vec<_> = models
+        .layouts
+        .recorded()
+        .into_iter()
+        .filter(|s| *s != hil_services::Stream::Timing)
+        .collect();
     let mut recorder = match mcap {
         Some(path) => {
             let channels: Vec<_> = streams.iter().map(|&s| (s, models.layouts.of(s))).collect();

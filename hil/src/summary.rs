@@ -43,6 +43,10 @@ pub struct Summary {
     pub tracking: Tracking,
     pub mcap: Option<String>,
     pub rrd: Option<String>,
+    /// With a drive in the plant's place: what the bridge counted on the link (see
+    /// docs/drive-link.md), as the bridge reported it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<serde_json::Value>,
 }
 
 impl Summary {
@@ -98,7 +102,12 @@ impl Summary {
                 self.deadline_misses, self.late_commands
             );
             println!(
-                "  wake-up lateness   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+                "  {}   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+                if self.link.is_some() {
+                    "feedback lateness"
+                } else {
+                    "wake-up lateness "
+                },
                 w.p50_ns as f64 * 1e-3,
                 w.p99_ns as f64 * 1e-3,
                 w.p999_ns as f64 * 1e-3,
@@ -117,6 +126,33 @@ impl Summary {
                 l.p99_ns as f64 * 1e-3,
                 l.p999_ns as f64 * 1e-3,
                 l.max_ns as f64 * 1e-3
+            );
+        }
+        if let Some(link) = &self.link {
+            let n = |k: &str| link[k].as_u64().unwrap_or(0);
+            let faults = link["faults"].as_array().map_or(0, |f| f.len());
+            println!(
+                "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
+                 retransmitted {}  drive missed {}  faults {}  recoveries {}",
+                link["link"].as_str().unwrap_or("?"),
+                n("held"),
+                n("lost"),
+                n("duplicated"),
+                n("reordered"),
+                n("late"),
+                n("retransmissions"),
+                n("drive_missed"),
+                faults,
+                n("recoveries")
+            );
+            let rtt = &link["rtt_ns"];
+            let us = |k: &str| rtt[k].as_f64().unwrap_or(0.0) * 1e-3;
+            println!(
+                "  link round trip    p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+                us("p50_ns"),
+                us("p99_ns"),
+                us("p999_ns"),
+                us("max_ns")
             );
         }
         println!(

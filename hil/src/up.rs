@@ -178,7 +178,13 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
     if !opts.rt_priority {
         plant_args.extend(["--fifo-priority".into(), "0".into()]);
     }
-    members.push(spawn("plant", "hil-plant", &plant_args)?);
+    // A drive behind the bridge takes the plant's place and role; nothing else changes.
+    let plant_binary = if models.config.drive.is_some() {
+        "hil-drive-bridge"
+    } else {
+        "hil-plant"
+    };
+    members.push(spawn("plant", plant_binary, &plant_args)?);
     if opts.pin {
         pin(&members)?;
     }
@@ -312,7 +318,7 @@ fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyho
                 .with_context(|| format!("{} left no report at {}", m.binary, path.display()))?,
         );
     }
-    let streams = models.layouts.recorded(models.config.settings.mode);
+    let streams = models.layouts.recorded();
     for r in &reports {
         for (stream, n) in &r.published {
             summary.streams.entry(stream.clone()).or_default().published = *n;
@@ -337,6 +343,7 @@ fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyho
                 summary.wake_lateness_ns = percentiles(&d["wake_lateness_ns"]);
                 summary.sensor_to_command_ns = percentiles(&d["sensor_to_command_ns"]);
                 summary.realtime_note = d["realtime"]["note"].as_str().map(str::to_string);
+                summary.link = d.get("link").cloned();
             }
             "logger" => {
                 summary.tracking =

@@ -50,7 +50,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
     let models = LoopModels::build(config).map_err(BadInput::from_display)?;
     let settings = &models.config.settings;
-    let streams = models.layouts.recorded(settings.mode);
+    let streams = models.layouts.recorded();
     let path = cli
         .mcap
         .clone()

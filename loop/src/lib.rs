@@ -8,6 +8,7 @@ pub mod views;
 use std::collections::BTreeMap;
 
 use hil_ctrl::{Controller, ControllerConfig, DEFAULT_CONTROLLER};
+use hil_drive_link::{DriveConfig, LINK_TIMING_SIGNALS};
 use hil_plant::{DEFAULT_RIG, Plant, RigConfig};
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::sample::TIMING_SIGNALS;
@@ -31,6 +32,9 @@ pub struct LoopConfig {
     pub rig: RigConfig,
     pub controller: ControllerConfig,
     pub scenario: ScenarioConfig,
+    /// A drive behind the hardware bridge in the plant's place; `None`: the rig's model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drive: Option<DriveConfig>,
 }
 
 impl LoopConfig {
@@ -41,6 +45,15 @@ impl LoopConfig {
             controller: read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
                 .map_err(bad)?,
             scenario: read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?,
+            drive: if file.drive.is_empty() {
+                None
+            } else {
+                let drive: DriveConfig = toml::Value::Table(file.drive.clone())
+                    .try_into()
+                    .map_err(|e: toml::de::Error| bad(format!("[drive] {}", e.message().trim())))?;
+                drive.validate().map_err(bad)?;
+                Some(drive)
+            },
         })
     }
 
@@ -58,6 +71,8 @@ pub struct Layouts {
     pub command: Layout,
     pub reference: Layout,
     pub timing: Layout,
+    /// Whether the loop has a timing stream: in real-time mode, and always with a drive.
+    pub timing_recorded: bool,
 }
 
 impl Layouts {
@@ -71,10 +86,10 @@ impl Layouts {
     }
 
     /// The streams a recording of this loop holds.
-    pub fn recorded(&self, mode: Mode) -> Vec<Stream> {
+    pub fn recorded(&self) -> Vec<Stream> {
         Stream::LOGGED
             .into_iter()
-            .filter(|s| *s != Stream::Timing || mode == Mode::Realtime)
+            .filter(|s| *s != Stream::Timing || self.timing_recorded)
             .collect()
     }
 }
@@ -97,7 +112,15 @@ impl LoopModels {
         let dt_s = settings.dt_s();
         let scenario = Scenario::new(&config.scenario, settings.rate_hz).map_err(bad)?;
         let mut plant = config.rig.build(dt_s).map_err(bad)?;
-        plant.bind_disturbances(scenario.layout());
+        let bound = plant.bind_disturbances(scenario.layout());
+        if config.drive.is_some() && !bound.is_empty() {
+            return Err(AssemblyError(format!(
+                "scenario `{}` feeds {} into the simulated plant; a drive cannot take it over \
+                 the link (choose a scenario without disturbance inputs)",
+                scenario_name(&config.scenario),
+                bound.join(", ")
+            )));
+        }
         let sensor = plant.sensor_layout();
         let controller = config
             .controller
@@ -128,7 +151,12 @@ impl LoopModels {
             sensor,
             command,
             reference: scenario.layout().clone(),
-            timing: Layout::new(TIMING_SIGNALS),
+            timing: if config.drive.is_some() {
+                Layout::new(LINK_TIMING_SIGNALS)
+            } else {
+                Layout::new(TIMING_SIGNALS)
+            },
+            timing_recorded: config.drive.is_some() || settings.mode == Mode::Realtime,
         };
         Ok(LoopModels {
             config,

@@ -1,7 +1,7 @@
 //! How a control engineer reads a run: which signals go into which time-series view. The
 //! Rerun blueprint and the PNG plots are both drawn from this one description.
 
-use hil_services::{Mode, Stream};
+use hil_services::Stream;
 
 use crate::Layouts;
 
@@ -69,13 +69,8 @@ const PALETTE: [[u8; 3]; 6] = [
 
 /// The standard views of a loop: reference against measurement, tracking error, command
 /// (actuator signals and anything in their unit, such as the unsaturated value), the
-/// controller's other signals by unit, disturbances, and timing in real-time mode.
-pub fn standard_views(
-    layouts: &Layouts,
-    actuators: usize,
-    tracked: (usize, usize),
-    mode: Mode,
-) -> Vec<View> {
+/// controller's other signals by unit, disturbances, and timing where the loop records it.
+pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usize)) -> Vec<View> {
     let mut views = Vec::new();
     let sensor = layouts.sensor.names();
     let reference = layouts.reference.names();
@@ -188,7 +183,7 @@ pub fn standard_views(
             series: disturbances,
         });
     }
-    if mode == Mode::Realtime {
+    if layouts.timing_recorded {
         let timing = layouts.timing.names();
         views.push(View {
             name: "Timing [µs]".into(),
@@ -221,8 +216,9 @@ mod tests {
             reference: Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2", "pulse_v"]),
             command: Layout::new(["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"]),
             timing: Layout::new(hil_services::sample::TIMING_SIGNALS),
+            timing_recorded: true,
         };
-        let views = standard_views(&layouts, 1, (0, 0), Mode::Realtime);
+        let views = standard_views(&layouts, 1, (0, 0));
         let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
         assert_eq!(
             names,

@@ -214,9 +214,12 @@ impl Plant for EmpsPlant {
         1
     }
 
-    fn bind_disturbances(&mut self, reference: &Layout) {
+    fn bind_disturbances(&mut self, reference: &Layout) -> Vec<&'static str> {
         // Added to the saturated command before the drive gain, as in the benchmark's model.
         self.disturbance_index = reference.position("input_disturbance_v");
+        self.disturbance_index
+            .map(|_| vec!["input_disturbance_v"])
+            .unwrap_or_default()
     }
 
     fn tracked_signal(&self) -> &'static str {

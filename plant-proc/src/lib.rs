@@ -15,8 +15,9 @@ pub trait Plant: Send {
     fn sensor_layout(&self) -> Layout;
     /// How many leading signals of a command sample are actuator inputs of this plant.
     fn inputs(&self) -> usize;
-    /// Binds the exogenous inputs this plant knows to signals of the scenario, by name.
-    fn bind_disturbances(&mut self, reference: &Layout);
+    /// Binds the exogenous inputs this plant knows to signals of the scenario, by name, and
+    /// says which it bound.
+    fn bind_disturbances(&mut self, reference: &Layout) -> Vec<&'static str>;
     /// The signal the loop's tracking error is measured on, with the reference's
     /// `position_m`-style signal of the same name.
     fn tracked_signal(&self) -> &'static str;

@@ -154,13 +154,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         let sent_ns = now_ns();
         let deadline = (realtime && tick > 0).then_some(t_k + deadline_ns);
 
-        let Some(r) = wait_in_tick(
-            &mut references,
-            &policy,
-            deadline,
-            &stop,
-            "reference generator",
-        )?
+        let Some(r) = references.wait_in_tick(&policy, deadline, &stop, "reference generator")?
         else {
             if stop.is_set() {
                 abandoned = true;
@@ -173,7 +167,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         if realtime {
             commands.expect_at_least(tick);
         }
-        let command = wait_in_tick(&mut commands, &policy, deadline, &stop, "controller")?;
+        let command = commands.wait_in_tick(&policy, deadline, &stop, "controller")?;
         if command.is_none() && stop.is_set() && !realtime {
             abandoned = true;
             break;
@@ -232,7 +226,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 tick,
                 tick * dt_ns,
                 &[
-                    STATUS_PLANT,
+                    hil_services::sample::STATUS_CLOCK_MASTER,
                     tick as f64,
                     misses as f64,
                     tick as f64 / elapsed_s.max(1e-9),
@@ -286,27 +280,3 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     Ok(())
 }
-
-/// A wait inside a tick. A stop request ends the loop at the next tick boundary: a live peer
-/// is given a grace of 100 ms to answer so that the tick completes; a dead or stuck one makes
-/// the wait end (`None` with the stop flag set) and the loop end inside the tick, at once
-/// instead of after the peer timeout.
-fn wait_in_tick<S: hil_services::sample::Sample>(
-    inbox: &mut hil_services::ipc::Inbox<S>,
-    policy: &WaitPolicy,
-    deadline: Option<u64>,
-    stop: &StopFlag,
-    producer: &'static str,
-) -> anyhow::Result<Option<Frame>> {
-    match inbox.wait_next(policy, deadline, stop, producer) {
-        Err(hil_services::ipc::IpcError::Stopped) => {
-            let grace = now_ns() + 100_000_000;
-            let until = deadline.map_or(grace, |d| d.min(grace));
-            Ok(inbox.wait_next(policy, Some(until), &StopFlag::never(), producer)?)
-        }
-        other => Ok(other?),
-    }
-}
-
-/// Status role code of the plant (first value of its status samples).
-const STATUS_PLANT: f64 = 1.0;

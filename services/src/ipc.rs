@@ -476,6 +476,27 @@ impl<S: Sample> Inbox<S> {
         }
     }
 
+    /// A wait inside a clock master's tick. A stop request ends the loop at the next tick
+    /// boundary: a live peer is given a grace of 100 ms to answer so that the tick completes;
+    /// a dead or stuck one makes the wait end (`None` with the stop flag set) and the loop end
+    /// inside the tick, at once instead of after the peer timeout.
+    pub fn wait_in_tick(
+        &mut self,
+        policy: &WaitPolicy,
+        deadline_ns: Option<u64>,
+        stop: &StopFlag,
+        producer: &'static str,
+    ) -> Result<Option<Frame>, IpcError> {
+        match self.wait_next(policy, deadline_ns, stop, producer) {
+            Err(IpcError::Stopped) => {
+                let grace = crate::clock::now_ns() + 100_000_000;
+                let until = deadline_ns.map_or(grace, |d| d.min(grace));
+                self.wait_next(policy, Some(until), &StopFlag::never(), producer)
+            }
+            other => other,
+        }
+    }
+
     /// From now on frames older than `tick` are late arrivals: they are dropped and counted in
     /// `late` instead of being errors. Real-time consumers call this before each wait.
     pub fn expect_at_least(&mut self, tick: u64) {

@@ -237,6 +237,9 @@ typed_sample!(
     "hil.contract.v1.StatusSample"
 );
 
+/// Role code (first value) of the clock master's status samples: tick, misses, ticks/s follow.
+pub const STATUS_CLOCK_MASTER: f64 = 1.0;
+
 /// Signals of a timing sample, in order.
 pub const TIMING_SIGNALS: [&str; 4] = [
     "wake_late_us",

@@ -128,6 +128,9 @@ pub struct LoopFile {
     pub controller: toml::Table,
     #[serde(default)]
     pub scenario: toml::Table,
+    /// Present when a drive stands in for the plant (read by the drive link crate).
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub drive: toml::Table,
 }
 
 #[derive(Debug, thiserror::Error)]

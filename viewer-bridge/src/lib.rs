@@ -183,10 +183,5 @@ impl Batch {
 
 /// The views of a loop, for the bridge and for conversion.
 pub fn views_of(models: &LoopModels) -> Vec<View> {
-    standard_views(
-        &models.layouts,
-        models.plant.inputs(),
-        models.tracked,
-        models.config.settings.mode,
-    )
+    standard_views(&models.layouts, models.plant.inputs(), models.tracked)
 }

@@ -78,7 +78,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     let models = LoopModels::build(config).map_err(BadInput::from_display)?;
     let settings = &models.config.settings;
     let views = views_of(&models);
-    let streams = models.layouts.recorded(settings.mode);
+    let streams = models.layouts.recorded();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, "viewer")?;

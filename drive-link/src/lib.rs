@@ -1,0 +1,23 @@
+//! The drive link: how a hardware bridge and a drive talk, cycle by cycle.
+//!
+//! - [`frame`]: the one wire frame (fixed size, checksummed) and its decoder;
+//! - [`cia402`]: the drive state machine both ends agree on;
+//! - [`transport`]: what carries frames (UDP here; EtherCAT or CAN beside it);
+//! - [`sequence`]: lost, duplicated and reordered feedback, counted exactly;
+//! - [`session`]: the bridge's side of a session (configure, enable, cycle, stop);
+//! - [`emulator`]: a drive on the far side of a socket, with a plant model behind it and
+//!   fault injection in front.
+//!
+//! `docs/drive-link.md` is the protocol as a drive implementer would read it.
+
+pub mod cia402;
+pub mod config;
+pub mod emulator;
+pub mod frame;
+pub mod sequence;
+pub mod session;
+pub mod transport;
+
+pub use config::{DriveConfig, LINK_TIMING_SIGNALS, OnFault};
+pub use frame::{DecodeError, FRAME_BYTES, Kind, LinkFrame};
+pub use transport::{DriveUrl, Transport};

@@ -1,0 +1,280 @@
+//! How frames reach a drive. The bridge and the emulator see a [`Transport`]: send one frame,
+//! receive one frame until a deadline. UDP is the link of this build; an EtherCAT or CAN link
+//! is another implementation of the same trait beside it.
+
+use std::io;
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::os::fd::AsRawFd;
+
+use hil_services::clock::now_ns;
+
+use crate::frame::FRAME_BYTES;
+
+/// Where a drive is: `udp://HOST:PORT`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DriveUrl {
+    pub scheme: String,
+    pub addr: SocketAddr,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("drive address `{url}`: {reason}")]
+pub struct UrlError {
+    pub url: String,
+    pub reason: String,
+}
+
+impl DriveUrl {
+    pub fn parse(url: &str) -> Result<DriveUrl, UrlError> {
+        let bad = |reason: &str| UrlError {
+            url: url.to_string(),
+            reason: reason.to_string(),
+        };
+        let (scheme, rest) = url
+            .split_once("://")
+            .ok_or_else(|| bad("expected udp://HOST:PORT"))?;
+        if scheme != "udp" {
+            return Err(bad(&format!(
+                "link `{scheme}` is not built in; this build has udp"
+            )));
+        }
+        let addr = rest
+            .to_socket_addrs()
+            .map_err(|e| bad(&format!("cannot resolve `{rest}`: {e}")))?
+            .next()
+            .ok_or_else(|| bad("resolves to no address"))?;
+        if addr.port() == 0 {
+            return Err(bad("port 0 is not a drive's port"));
+        }
+        Ok(DriveUrl {
+            scheme: scheme.to_string(),
+            addr,
+        })
+    }
+}
+
+impl std::fmt::Display for DriveUrl {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}://{}", self.scheme, self.addr)
+    }
+}
+
+/// A datagram link carrying whole frames.
+pub trait Transport: Send {
+    /// Sends one frame to the peer.
+    fn send(&mut self, frame: &[u8; FRAME_BYTES]) -> io::Result<()>;
+    /// Waits until a datagram arrives or the monotonic clock passes `deadline_ns`
+    /// (`None`: return at once if nothing is there). Returns its length in `buf`.
+    fn recv(&mut self, buf: &mut [u8], deadline_ns: Option<u64>) -> io::Result<Option<usize>>;
+    /// What the link is, for summaries and messages.
+    fn describe(&self) -> String;
+}
+
+/// The bridge's end: talks to one drive address.
+pub struct UdpClient {
+    socket: UdpSocket,
+    peer: SocketAddr,
+}
+
+impl UdpClient {
+    pub fn connect(url: &DriveUrl) -> io::Result<UdpClient> {
+        let local: SocketAddr = if url.addr.is_ipv4() {
+            "0.0.0.0:0".parse().expect("literal address")
+        } else {
+            "[::]:0".parse().expect("literal address")
+        };
+        let socket = UdpSocket::bind(local)?;
+        // connect() makes the kernel drop datagrams from anyone but the drive.
+        socket.connect(url.addr)?;
+        socket.set_nonblocking(true)?;
+        Ok(UdpClient {
+            socket,
+            peer: url.addr,
+        })
+    }
+}
+
+/// The drive's end: answers whoever configured it last.
+pub struct UdpServer {
+    socket: UdpSocket,
+    peer: Option<SocketAddr>,
+}
+
+impl UdpServer {
+    pub fn bind(url: &DriveUrl) -> io::Result<UdpServer> {
+        let socket = UdpSocket::bind(url.addr)?;
+        socket.set_nonblocking(true)?;
+        Ok(UdpServer { socket, peer: None })
+    }
+
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// Frames go to this peer from now on (the master that sent the last Configure).
+    pub fn answer_to(&mut self, peer: SocketAddr) {
+        self.peer = Some(peer);
+    }
+
+    /// Receives one datagram and says who sent it.
+    pub fn recv_from(
+        &mut self,
+        buf: &mut [u8],
+        deadline_ns: Option<u64>,
+    ) -> io::Result<Option<(usize, SocketAddr)>> {
+        recv_until(&self.socket, deadline_ns, |s| s.recv_from(buf))
+    }
+}
+
+/// Receives one datagram from a non-blocking socket, waiting until `deadline_ns` (`None`:
+/// only what is there). The wait is `ppoll`, whose timeout is a high-resolution timer:
+/// `SO_RCVTIMEO` counts in scheduler ticks and overslept a 1 kHz drive's deadline by
+/// milliseconds.
+fn recv_until<T>(
+    socket: &UdpSocket,
+    deadline_ns: Option<u64>,
+    mut recv: impl FnMut(&UdpSocket) -> io::Result<T>,
+) -> io::Result<Option<T>> {
+    loop {
+        match recv(socket) {
+            Ok(v) => return Ok(Some(v)),
+            Err(e) if is_timeout(&e) || e.kind() == io::ErrorKind::ConnectionRefused => {}
+            Err(e) => return Err(e),
+        }
+        let Some(deadline) = deadline_ns else {
+            return Ok(None);
+        };
+        let left = deadline.saturating_sub(now_ns());
+        if left == 0 {
+            return Ok(None);
+        }
+        let mut fd = libc::pollfd {
+            fd: socket.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let timeout = libc::timespec {
+            tv_sec: (left / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let r = unsafe { libc::ppoll(&mut fd, 1, &timeout, std::ptr::null()) };
+        if r < 0 {
+            let e = io::Error::last_os_error();
+            if e.kind() != io::ErrorKind::Interrupted {
+                return Err(e);
+            }
+        }
+    }
+}
+
+fn is_lost_send(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::ConnectionRefused | io::ErrorKind::WouldBlock
+    )
+}
+
+fn is_timeout(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+    )
+}
+
+impl Transport for UdpClient {
+    fn send(&mut self, frame: &[u8; FRAME_BYTES]) -> io::Result<()> {
+        match self.socket.send(frame) {
+            Ok(_) => Ok(()),
+            // A drive that is not up yet answers with ICMP port unreachable, and a full send
+            // buffer refuses the frame: it is lost like any other, and the peer's sequence
+            // check, the retries and the watchdog deal with it.
+            Err(e) if is_lost_send(&e) => Ok(()),
+            Err(e) => Err(e),
+        }
+    }
+
+    fn recv(&mut self, buf: &mut [u8], deadline_ns: Option<u64>) -> io::Result<Option<usize>> {
+        recv_until(&self.socket, deadline_ns, |s| s.recv(buf))
+    }
+
+    fn describe(&self) -> String {
+        format!("udp://{}", self.peer)
+    }
+}
+
+impl Transport for UdpServer {
+    fn send(&mut self, frame: &[u8; FRAME_BYTES]) -> io::Result<()> {
+        match self.peer {
+            Some(peer) => match self.socket.send_to(frame, peer) {
+                Ok(_) => Ok(()),
+                Err(e) if is_lost_send(&e) => Ok(()),
+                Err(e) => Err(e),
+            },
+            None => Ok(()),
+        }
+    }
+
+    fn recv(&mut self, buf: &mut [u8], deadline_ns: Option<u64>) -> io::Result<Option<usize>> {
+        Ok(self.recv_from(buf, deadline_ns)?.map(|(n, _)| n))
+    }
+
+    fn describe(&self) -> String {
+        match self.socket.local_addr() {
+            Ok(a) => format!("udp://{a}"),
+            Err(_) => "udp".to_string(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls_name_what_is_wrong() {
+        assert!(DriveUrl::parse("udp://127.0.0.1:7700").is_ok());
+        for (url, says) in [
+            ("127.0.0.1:7700", "expected udp://"),
+            ("can://can0", "not built in"),
+            ("udp://127.0.0.1:0", "port 0"),
+            ("udp://no-such-host.invalid:7700", "cannot resolve"),
+            ("udp://127.0.0.1", "cannot resolve"),
+        ] {
+            let e = DriveUrl::parse(url).unwrap_err().to_string();
+            assert!(e.contains(says) && e.contains(url), "{url}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_frame_crosses_a_real_socket_and_a_deadline_ends_a_wait() {
+        let any = DriveUrl::parse("udp://127.0.0.1:1").unwrap();
+        let mut server = UdpServer::bind(&DriveUrl {
+            addr: "127.0.0.1:0".parse().unwrap(),
+            ..any
+        })
+        .unwrap();
+        let url = DriveUrl::parse(&format!("udp://{}", server.local_addr().unwrap())).unwrap();
+        let mut client = UdpClient::connect(&url).unwrap();
+        let frame = [7u8; FRAME_BYTES];
+        client.send(&frame).unwrap();
+        let mut buf = [0u8; 512];
+        let (n, from) = server
+            .recv_from(&mut buf, Some(now_ns() + 1_000_000_000))
+            .unwrap()
+            .unwrap();
+        assert_eq!(&buf[..n], &frame[..]);
+        server.answer_to(from);
+        server.send(&frame).unwrap();
+        assert_eq!(
+            client
+                .recv(&mut buf, Some(now_ns() + 1_000_000_000))
+                .unwrap(),
+            Some(FRAME_BYTES)
+        );
+        let t0 = now_ns();
+        assert_eq!(client.recv(&mut buf, Some(t0 + 20_000_000)).unwrap(), None);
+        assert!(now_ns() - t0 >= 15_000_000);
+        assert_eq!(client.recv(&mut buf, None).unwrap(), None);
+    }
+}

@@ -1,0 +1,139 @@
+//! `hil drive-emu`: a drive emulator on a real socket, the stand-in for the drive of a bench.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use hil_drive_link::DriveUrl;
+use hil_drive_link::emulator::{EmulatorOptions, FaultPlan, SessionReport, serve};
+use hil_drive_link::transport::UdpServer;
+use hil_plant::{DEFAULT_RIG, RigConfig};
+use hil_services::clock::request_realtime;
+use hil_services::settings::{BadInput, LoopArgs, read_section};
+use hil_services::stop::StopFlag;
+
+#[derive(clap::Args, Debug)]
+pub struct DriveEmuArgs {
+    /// Where to listen, e.g. udp://0.0.0.0:7700.
+    #[arg(long, value_name = "URL")]
+    listen: String,
+    /// The rig behind the drive (its model with default parameters) ...
+    #[arg(long, value_name = "NAME")]
+    rig: Option<String>,
+    /// ... or the [rig] section of a loop configuration.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Probability that a frame the drive sends is lost.
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    drop: f64,
+    /// Probability that a frame is sent twice.
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    duplicate: f64,
+    /// Probability that a frame is held back and sent after the next one.
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    reorder: f64,
+    /// Every frame leaves this much later.
+    #[arg(long, default_value_t = 0.0, value_name = "US")]
+    delay_us: f64,
+    /// Plus a uniformly distributed extra delay up to this.
+    #[arg(long, default_value_t = 0.0, value_name = "US")]
+    jitter_us: f64,
+    /// From this cycle on the link is dead both ways for --stall-cycles cycles.
+    #[arg(long, value_name = "CYCLE")]
+    stall_at: Option<u64>,
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    stall_cycles: u64,
+    /// Seed of the fault injection.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Serve one session, then exit.
+    #[arg(long)]
+    once: bool,
+    /// Write each session's counts (and the cycles of every injected fault) here as JSON.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+    /// SCHED_FIFO priority of the drive's cycle (0: normal scheduling).
+    #[arg(long, default_value_t = 81)]
+    fifo_priority: i32,
+}
+
+pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
+    let url = DriveUrl::parse(&args.listen).map_err(|e| BadInput(format!("--listen: {e}")))?;
+    let rig = rig_of(args)?;
+    let faults = FaultPlan {
+        drop: args.drop,
+        duplicate: args.duplicate,
+        reorder: args.reorder,
+        delay_us: args.delay_us,
+        jitter_us: args.jitter_us,
+        stall_at: args.stall_at,
+        stall_cycles: args.stall_cycles,
+        seed: args.seed,
+    };
+    faults.validate().map_err(BadInput)?;
+    // The model must build at some rate; the bridge's Configure sets the real one.
+    rig.build(1e-3).map_err(BadInput::from_display)?;
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let mut link = UdpServer::bind(&url).with_context(|| format!("cannot listen on {url}"))?;
+    let local = link.local_addr()?;
+    let grant = (args.fifo_priority > 0).then(|| request_realtime(args.fifo_priority));
+    eprintln!(
+        "hil drive-emu: rig `{}` listening on udp://{local}{}",
+        rig.name(),
+        grant.map(|g| format!(" ({})", g.note)).unwrap_or_default()
+    );
+    let mut sessions: Vec<SessionReport> = Vec::new();
+    let options = EmulatorOptions {
+        rig,
+        faults,
+        once: args.once,
+    };
+    let result = serve(&mut link, &options, &stop, |s| {
+        eprintln!(
+            "hil drive-emu: session {:08x} from {} ({}): {} cycles, {} commands, {} missed, \
+             {} late, {} repeated, {} watchdog faults, {} fault resets; injected {} dropped, \
+             {} duplicated, {} reordered, {} delayed, {} stalled cycles; ended by {}",
+            s.session,
+            s.master,
+            if s.lockstep { "lockstep" } else { "real-time" },
+            s.cycles,
+            s.commands,
+            s.missed,
+            s.late,
+            s.repeated,
+            s.watchdog_faults,
+            s.fault_resets,
+            s.injected.dropped.len(),
+            s.injected.duplicated.len(),
+            s.injected.reordered.len(),
+            s.injected.delayed,
+            s.injected.stalled_cycles,
+            s.ended_by
+        );
+        sessions.push(s.clone());
+        if let Some(path) = &args.report {
+            // Rewritten after every session, so that a killed emulator leaves its last state.
+            if let Err(e) = write_report(path, &sessions) {
+                eprintln!("hil drive-emu: cannot write {}: {e}", path.display());
+            }
+        }
+    });
+    result.with_context(|| format!("drive link on udp://{local}"))
+}
+
+fn rig_of(args: &DriveEmuArgs) -> anyhow::Result<RigConfig> {
+    let loop_args = LoopArgs {
+        config: args.config.clone(),
+        rig: args.rig.clone(),
+        ..Default::default()
+    };
+    let file = loop_args.load().map_err(BadInput::from_display)?;
+    Ok(read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?)
+}
+
+fn write_report(path: &std::path::Path, sessions: &[SessionReport]) -> std::io::Result<()> {
+    let json = serde_json::to_vec_pretty(&serde_json::json!({ "sessions": sessions }))
+        .map_err(std::io::Error::other)?;
+    let tmp = path.with_extension("json.part");
+    std::fs::write(&tmp, json)?;
+    std::fs::rename(tmp, path)
+}
