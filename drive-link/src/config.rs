@@ -39,7 +39,7 @@ impl Default for DriveConfig {
             url: String::new(),
             watchdog_cycles: 100,
             on_fault: OnFault::Stop,
-            resend_ms: 20.0,
+            resend_ms: 5.0,
             timeout_s: 2.0,
             late_fraction: 0.5,
         }

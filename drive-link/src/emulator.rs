@@ -105,7 +105,8 @@ struct Injector {
     plan: FaultPlan,
     rng: ChaCha8Rng,
     queue: VecDeque<(u64, [u8; FRAME_BYTES])>,
-    held: Option<(u64, [u8; FRAME_BYTES])>,
+    /// A frame held back to be overtaken: its cycle, bytes and copies.
+    held: Option<(u64, [u8; FRAME_BYTES], usize)>,
     injected: Injected,
 }
 
@@ -143,7 +144,7 @@ impl Injector {
             1
         };
         if reorder > 0.0 && self.held.is_none() && self.rng.random::<f64>() < reorder {
-            self.held = Some((seq, bytes));
+            self.held = Some((seq, bytes, copies));
             return;
         }
         let mut extra = delay;
@@ -157,9 +158,11 @@ impl Injector {
         for _ in 0..copies {
             self.queue.push_back((due, bytes));
         }
-        if let Some((held_seq, held)) = self.held.take() {
+        if let Some((held_seq, held, copies)) = self.held.take() {
             self.injected.reordered.push(held_seq);
-            self.queue.push_back((due, held));
+            for _ in 0..copies {
+                self.queue.push_back((due, held));
+            }
         }
     }
 
@@ -182,8 +185,10 @@ impl Injector {
 
     /// At the end of a session: a held frame goes out (it was not overtaken), then the queue.
     fn flush_all(&mut self, link: &mut UdpServer) -> std::io::Result<()> {
-        if let Some((_, held)) = self.held.take() {
-            self.queue.push_back((0, held));
+        if let Some((_, held, copies)) = self.held.take() {
+            for _ in 0..copies {
+                self.queue.push_back((0, held));
+            }
         }
         while let Some((_, bytes)) = self.queue.pop_front() {
             link.send(&bytes)?;

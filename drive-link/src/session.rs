@@ -7,7 +7,7 @@
 use hil_services::clock::now_ns;
 
 use crate::cia402::{MODE_CST, State};
-use crate::frame::{FRAME_BYTES, Kind, LinkFrame, name_from_values};
+use crate::frame::{Kind, LinkFrame, name_from_values};
 use crate::transport::Transport;
 
 /// What the bridge asks of the drive.
@@ -65,7 +65,7 @@ pub struct Session<T: Transport> {
     id: u32,
     setup: Setup,
     pub dropped: Dropped,
-    last_sent: Option<[u8; FRAME_BYTES]>,
+    last_sent: Option<LinkFrame>,
     buf: [u8; 2048],
 }
 
@@ -154,14 +154,13 @@ impl<T: Transport> Session<T> {
         self.send(frame)
     }
 
-    /// Sends the last frame again (lockstep retransmission), with its original stamp.
+    /// Sends the last frame again (lockstep retransmission), stamped anew so that the round
+    /// trip of its answer is measured from the resend.
     pub fn resend(&mut self) -> Result<(), SessionError> {
-        if let Some(bytes) = self.last_sent {
-            self.transport
-                .send(&bytes)
-                .map_err(|e| SessionError::Io("sending to the drive", e))?;
+        match self.last_sent {
+            Some(frame) => self.send(frame),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// The next feedback frame of this session, or `None` at the deadline.
@@ -212,7 +211,7 @@ impl<T: Transport> Session<T> {
     fn send(&mut self, mut frame: LinkFrame) -> Result<(), SessionError> {
         frame.stamp_ns = now_ns();
         let bytes = frame.encode();
-        self.last_sent = Some(bytes);
+        self.last_sent = Some(frame);
         self.transport
             .send(&bytes)
             .map_err(|e| SessionError::Io("sending to the drive", e))

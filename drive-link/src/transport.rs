@@ -25,7 +25,16 @@ pub struct UrlError {
 }
 
 impl DriveUrl {
+    /// The address a drive listens on; port 0 lets the system choose one.
+    pub fn parse_listen(url: &str) -> Result<DriveUrl, UrlError> {
+        Self::parse_with(url, true)
+    }
+
     pub fn parse(url: &str) -> Result<DriveUrl, UrlError> {
+        Self::parse_with(url, false)
+    }
+
+    fn parse_with(url: &str, any_port: bool) -> Result<DriveUrl, UrlError> {
         let bad = |reason: &str| UrlError {
             url: url.to_string(),
             reason: reason.to_string(),
@@ -43,7 +52,7 @@ impl DriveUrl {
             .map_err(|e| bad(&format!("cannot resolve `{rest}`: {e}")))?
             .next()
             .ok_or_else(|| bad("resolves to no address"))?;
-        if addr.port() == 0 {
+        if addr.port() == 0 && !any_port {
             return Err(bad("port 0 is not a drive's port"));
         }
         Ok(DriveUrl {
@@ -248,12 +257,8 @@ mod tests {
 
     #[test]
     fn a_frame_crosses_a_real_socket_and_a_deadline_ends_a_wait() {
-        let any = DriveUrl::parse("udp://127.0.0.1:1").unwrap();
-        let mut server = UdpServer::bind(&DriveUrl {
-            addr: "127.0.0.1:0".parse().unwrap(),
-            ..any
-        })
-        .unwrap();
+        let mut server =
+            UdpServer::bind(&DriveUrl::parse_listen("udp://127.0.0.1:0").unwrap()).unwrap();
         let url = DriveUrl::parse(&format!("udp://{}", server.local_addr().unwrap())).unwrap();
         let mut client = UdpClient::connect(&url).unwrap();
         let frame = [7u8; FRAME_BYTES];

@@ -13,7 +13,7 @@ use hil_services::stop::StopFlag;
 
 #[derive(clap::Args, Debug)]
 pub struct DriveEmuArgs {
-    /// Where to listen, e.g. udp://0.0.0.0:7700.
+    /// Where to listen, e.g. udp://0.0.0.0:7700 (port 0: any free port, printed at start).
     #[arg(long, value_name = "URL")]
     listen: String,
     /// The rig behind the drive (its model with default parameters) ...
@@ -57,7 +57,8 @@ pub struct DriveEmuArgs {
 }
 
 pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
-    let url = DriveUrl::parse(&args.listen).map_err(|e| BadInput(format!("--listen: {e}")))?;
+    let url =
+        DriveUrl::parse_listen(&args.listen).map_err(|e| BadInput(format!("--listen: {e}")))?;
     let rig = rig_of(args)?;
     let faults = FaultPlan {
         drop: args.drop,

@@ -180,3 +180,123 @@ fn check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> 
     );
     text
 }
+
+/// Where a drive emulator runs: in its own network namespace behind a veth pair when the
+/// tests run as root and namespaces work (a real network path), else on loopback.
+pub struct DriveHost {
+    namespace: Option<String>,
+    /// The address the emulator listens on and the bridge sends to.
+    pub address: String,
+    pub path: &'static str,
+}
+
+impl DriveHost {
+    /// `slot` (1..=250) keeps the addresses of tests that run at once apart.
+    pub fn new(slot: u8) -> DriveHost {
+        let name = format!("hil{}s{slot}", std::process::id() % 100_000);
+        if let Some(host) = Self::veth(&name, slot) {
+            return host;
+        }
+        DriveHost {
+            namespace: None,
+            address: "127.0.0.1".into(),
+            path: "loopback",
+        }
+    }
+
+    fn veth(name: &str, slot: u8) -> Option<DriveHost> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { geteuid() } != 0 {
+            return None;
+        }
+        let ip = |args: &[&str]| {
+            Command::new("ip")
+                .args(args)
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        let (outer, inner) = (format!("{name}a"), format!("{name}b"));
+        let (here, there) = (format!("10.231.{slot}.1"), format!("10.231.{slot}.2"));
+        let ok = ip(&["netns", "add", name])
+            && ip(&[
+                "link", "add", &outer, "type", "veth", "peer", "name", &inner,
+            ])
+            && ip(&["link", "set", &inner, "netns", name])
+            && ip(&["addr", "add", &format!("{here}/30"), "dev", &outer])
+            && ip(&["link", "set", &outer, "up"])
+            && ip(&[
+                "netns",
+                "exec",
+                name,
+                "ip",
+                "addr",
+                "add",
+                &format!("{there}/30"),
+                "dev",
+                &inner,
+            ])
+            && ip(&["netns", "exec", name, "ip", "link", "set", &inner, "up"])
+            && ip(&["netns", "exec", name, "ip", "link", "set", "lo", "up"]);
+        let host = DriveHost {
+            namespace: Some(name.to_string()),
+            address: there,
+            path: "veth pair into a network namespace",
+        };
+        if ok { Some(host) } else { None }
+    }
+
+    /// Starts `hil drive-emu --once` with `args` on this host; returns it and its drive URL.
+    pub fn emulator(&self, args: &[&str], report: &Path) -> (std::process::Child, String) {
+        use std::io::BufRead;
+        let mut command = match &self.namespace {
+            Some(ns) => {
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", ns]).arg(bin("hil"));
+                c
+            }
+            None => Command::new(bin("hil")),
+        };
+        let mut child = command
+            .args(["drive-emu", "--once", "--rig", "emps"])
+            .arg("--listen")
+            .arg(format!("udp://{}:0", self.address))
+            .arg("--report")
+            .arg(report)
+            .args(args)
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("start hil drive-emu");
+        let stderr = child.stderr.take().expect("piped stderr");
+        let mut lines = std::io::BufReader::new(stderr).lines();
+        let first = lines
+            .next()
+            .and_then(Result::ok)
+            .expect("the emulator says where it listens");
+        let url = first
+            .split_whitespace()
+            .find(|w| w.starts_with("udp://"))
+            .unwrap_or_else(|| panic!("no address in `{first}`"))
+            .to_string();
+        eprintln!("{first}");
+        // The rest of its output goes on to the test's stderr.
+        std::thread::spawn(move || {
+            for line in lines.map_while(Result::ok) {
+                eprintln!("{line}");
+            }
+        });
+        (child, url)
+    }
+}
+
+impl Drop for DriveHost {
+    fn drop(&mut self) {
+        if let Some(ns) = &self.namespace {
+            // Deleting the namespace deletes the veth pair with it.
+            let _ = Command::new("ip").args(["netns", "delete", ns]).status();
+        }
+    }
+}
+
+unsafe extern "C" {
+    fn geteuid() -> u32;
+}

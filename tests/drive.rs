@@ -1,0 +1,447 @@
+//! A drive in the plant's place: `hil up --plant bridge` against `hil drive-emu` across a real
+//! socket (a veth pair into a network namespace when the tests run as root, else loopback).
+//! The controller, reference generator and logger are the same processes as with the
+//! simulated plant.
+
+use std::path::Path;
+use std::process::Child;
+use std::time::Duration;
+
+use hil_tests::*;
+
+/// Real-time loops share two cores: one at a time, or each would make the others miss.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Sessions the emulator reported, after it exited (`--once`).
+fn emulator_report(mut child: Child, report: &Path) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while child.try_wait().expect("wait for the emulator").is_none() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the emulator did not end its session"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let text = std::fs::read(report).expect("emulator report");
+    let v: serde_json::Value = serde_json::from_slice(&text).expect("report is JSON");
+    v["sessions"][0].clone()
+}
+
+/// Injected faults of the emulator at cycles before `ticks`.
+fn injected_before(session: &serde_json::Value, kind: &str, ticks: u64) -> u64 {
+    session["injected"][kind]
+        .as_array()
+        .expect("injected list")
+        .iter()
+        .filter(|c| c.as_u64().is_some_and(|c| c < ticks))
+        .count() as u64
+}
+
+fn payloads(dir: &Path, stream: &str) -> Vec<Vec<u8>> {
+    recording(&dir.join("run.mcap"))
+        .channel(stream)
+        .unwrap_or_else(|| panic!("no {stream} channel"))
+        .payloads
+        .clone()
+}
+
+#[test]
+fn lockstep_through_a_drive_is_bit_identical_to_the_simulated_plant_despite_lost_frames() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(1);
+    let dir = scratch("drive-lockstep");
+    let name = loop_name("drive-lockstep");
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator(
+        &["--drop", "0.02", "--duplicate", "0.01", "--seed", "3"],
+        &report,
+    );
+    let bridge_dir = dir.join("bridge");
+    let sim_dir = dir.join("sim");
+    let common = ["--scenario", "p2p", "--ticks", "6000", "--loop", &name];
+    let mut args = vec!["up", "--plant", "bridge", "--drive", &url, "--quiet"];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    let session = emulator_report(emu, &report);
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+
+    for stream in ["sensor", "command", "reference"] {
+        let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
+        assert_eq!(a.len(), 6000, "{stream}");
+        assert!(a == b, "{stream} differs between the drive and the model");
+    }
+    let s = summary(&bridge_dir);
+    let link = &s["link"];
+    println!("lockstep over {}: {link}\nemulator: {session}", host.path);
+    assert_eq!(s["lost"], 0);
+    assert_eq!(link["held"], 0, "lockstep never goes on without feedback");
+    // Frames past the last tick are not the loop's; a lost one is still sent again.
+    let dropped = injected_before(&session, "dropped", u64::MAX);
+    let duplicated = injected_before(&session, "duplicated", 6000);
+    assert!(dropped > 50, "the plan injects about 120 drops: {dropped}");
+    // Every resend answers a lost frame or, when it was only slow, comes back as a duplicate.
+    let resent = link["retransmissions"].as_u64().unwrap();
+    let seen_twice = link["duplicated"].as_u64().unwrap();
+    assert_eq!(
+        resent - dropped,
+        seen_twice - duplicated,
+        "retransmissions {resent}, drops {dropped}, duplicates {seen_twice} (injected {duplicated})"
+    );
+    assert_eq!(session["repeated"].as_u64(), Some(resent));
+}
+
+#[test]
+fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(2);
+    let dir = scratch("drive-realtime");
+    let name = loop_name("drive-realtime");
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator(&[], &report);
+    let bridge_dir = dir.join("bridge");
+    let sim_dir = dir.join("sim");
+    let common = [
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "3",
+        "--loop",
+        &name,
+    ];
+    let mut args = vec![
+        "up", "--plant", "bridge", "--drive", &url, "--mode", "realtime", "--quiet",
+    ];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    let session = emulator_report(emu, &report);
+    // The reference: the same models in lockstep, where no command is ever late.
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+
+    let bridge = summary(&bridge_dir);
+    let sim = summary(&sim_dir);
+    let rms = |s: &serde_json::Value| s["tracking"]["rms_error"].as_f64().unwrap();
+    let missed = bridge["deadline_misses"].as_u64().unwrap();
+    let held = bridge["link"]["held"].as_u64().unwrap();
+    let ratio = rms(&bridge) / rms(&sim);
+    println!(
+        "real-time over {}: tracking rms {:.4e} (model in lockstep {:.4e}, ratio {ratio:.4}), \
+         {missed} commands missed by the drive, {held} feedback held, round trip {}",
+        host.path,
+        rms(&bridge),
+        rms(&sim),
+        bridge["link"]["rtt_ns"]
+    );
+    assert_eq!(bridge["ticks"], 3000);
+    assert_eq!(bridge["lost"], 0, "every tick is recorded");
+    assert!(session["missed"].as_u64().unwrap() >= missed);
+    // A missed command holds the previous one for one 1 ms cycle; at the axis' speed and
+    // gains that moves the error by well under 1 % per 1 % of missed cycles. With none, the
+    // drive applied exactly the model's commands and the runs are the same.
+    if missed == 0 && held == 0 {
+        assert_eq!(
+            payloads(&bridge_dir, "sensor"),
+            payloads(&sim_dir, "sensor")
+        );
+    } else {
+        assert!(missed < 300, "{missed} misses: this machine was too busy");
+        assert!((ratio - 1.0).abs() < 0.05, "tracking ratio {ratio}");
+    }
+}
+
+#[test]
+fn injected_link_faults_are_counted_exactly() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(3);
+    let dir = scratch("drive-faults");
+    let name = loop_name("drive-faults");
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator(
+        &[
+            "--drop",
+            "0.02",
+            "--duplicate",
+            "0.02",
+            "--reorder",
+            "0.02",
+            "--seed",
+            "11",
+        ],
+        &report,
+    );
+    let out = dir.join("run");
+    hil_ok(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--mode",
+        "realtime",
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "2",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let session = emulator_report(emu, &report);
+    let s = summary(&out);
+    let link = &s["link"];
+    println!("faults over {}: {link}", host.path);
+    let ticks = 2000;
+    let dropped = injected_before(&session, "dropped", ticks);
+    let duplicated = injected_before(&session, "duplicated", ticks);
+    let reordered = injected_before(&session, "reordered", ticks);
+    assert!(dropped > 10 && duplicated > 10 && reordered > 10);
+    assert_eq!(link["lost"].as_u64(), Some(dropped));
+    assert_eq!(link["duplicated"].as_u64(), Some(duplicated));
+    assert_eq!(link["reordered"].as_u64(), Some(reordered));
+    // A tick goes on held when its frame was lost or overtaken.
+    assert_eq!(link["held"].as_u64(), Some(dropped + reordered));
+    assert_eq!(s["lost"], 0, "held ticks are still recorded");
+    let rec = recording(&out.join("run.mcap"));
+    let timing = rec.channel("timing").expect("timing channel");
+    let held_flags: f64 = timing.column("feedback_held").unwrap().iter().sum();
+    assert_eq!(held_flags as u64, dropped + reordered);
+    assert_eq!(rec.channel("sensor").unwrap().ticks.len(), ticks as usize);
+}
+
+#[test]
+fn the_drive_watchdog_trips_when_commands_stop_and_the_bridge_recovers() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(4);
+    let dir = scratch("drive-watchdog");
+    let name = loop_name("drive-watchdog");
+    let report = dir.join("emu.json");
+    // The link is dead both ways for 150 cycles; the drive's watchdog is 100.
+    let (emu, url) = host.emulator(&["--stall-at", "800", "--stall-cycles", "150"], &report);
+    let out = dir.join("run");
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--on-fault",
+        "recover",
+        "--mode",
+        "realtime",
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "2",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let session = emulator_report(emu, &report);
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "{err}");
+    assert_eq!(session["watchdog_faults"], 1, "{session}");
+    assert_eq!(session["fault_resets"], 1, "{session}");
+    let s = summary(&out);
+    let link = &s["link"];
+    println!("watchdog over {}: {link}", host.path);
+    let faults = link["faults"].as_array().expect("fault list");
+    assert_eq!(faults.len(), 1);
+    assert_eq!(faults[0]["error_code"], 0x8130);
+    assert!(faults[0]["tick"].as_u64().unwrap() >= 950);
+    assert_eq!(link["recoveries"], 1);
+    assert_eq!(link["held"], 150);
+    assert_eq!(link["silences"], 1);
+    assert!(err.contains("drive fault 0x8130"), "{err}");
+    // The recording shows the fault in the statusword and the drive enabled again after.
+    let rec = recording(&out.join("run.mcap"));
+    let words = rec.channel("timing").unwrap().column("statusword").unwrap();
+    let fault_bit = |w: f64| (w as u16) & 0x0008 != 0;
+    let first_fault = words.iter().position(|&w| fault_bit(w)).expect("a fault");
+    let enabled_again = words[first_fault..]
+        .iter()
+        .position(|&w| (w as u16) & 0x006F == 0x0027)
+        .expect("enabled again");
+    // Four transitions (reset, shutdown, switch on, enable), one per cycle, plus any cycle
+    // whose command came late on a busy machine.
+    assert!(
+        enabled_again <= 20,
+        "re-enabled {enabled_again} ticks after the fault"
+    );
+    assert_eq!(rec.channel("sensor").unwrap().ticks.len(), 2000);
+}
+
+#[test]
+fn a_silent_drive_stops_the_loop_and_the_recording_stays_readable() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(5);
+    let dir = scratch("drive-silent");
+    let name = loop_name("drive-silent");
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator(&["--stall-at", "500", "--stall-cycles", "100000"], &report);
+    let out = dir.join("run");
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--mode",
+        "realtime",
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "5",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    let line = err.lines().last().unwrap_or_default();
+    assert!(
+        line.contains("hil-drive-bridge (pid") && line.contains("exited with code 1"),
+        "{line}"
+    );
+    assert!(
+        err.contains("no feedback from the drive at") && err.contains("for 100 cycles"),
+        "{err}"
+    );
+    let rec = recording(&out.join("run.mcap"));
+    assert!(rec.has_summary, "the logger finalised the recording");
+    let ticks = rec.channel("sensor").unwrap().ticks.len();
+    assert!((499..=501).contains(&ticks), "{ticks} ticks recorded");
+    // The drive, left without commands, faulted on its own watchdog and gave up on the bridge.
+    let session = emulator_report(emu, &report);
+    assert_eq!(session["watchdog_faults"], 1, "{session}");
+}
+
+#[test]
+fn a_killed_bridge_leaves_the_drive_faulted_by_its_watchdog() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(6);
+    let dir = scratch("drive-killed");
+    let name = loop_name("drive-killed");
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator(&[], &report);
+    let out = dir.join("run");
+    let child = std::process::Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "bridge",
+            "--drive",
+            &url,
+            "--mode",
+            "realtime",
+            "--scenario",
+            "p2p",
+            "--duration",
+            "60",
+            "--loop",
+            &name,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let status = std::process::Command::new("pkill")
+        .args(["-9", "-f", &format!("hil-drive-bridge.*{}", out.display())])
+        .status()
+        .unwrap();
+    assert!(status.success(), "the bridge was running");
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    println!("{err}");
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.lines()
+            .last()
+            .unwrap_or_default()
+            .contains("hil-drive-bridge (pid"),
+        "{err}"
+    );
+    let session = emulator_report(emu, &report);
+    assert_eq!(session["watchdog_faults"], 1, "{session}");
+    assert_eq!(session["ended_by"], "master silent");
+    assert!(recording(&out.join("run.mcap")).has_summary);
+}
+
+#[test]
+fn bad_drive_input_is_refused_with_one_line() {
+    let dir = scratch("drive-bad-input");
+    let out = dir.display().to_string();
+    for (args, says) in [
+        (vec!["--plant", "bridge"], "--plant bridge needs --drive"),
+        (
+            vec!["--plant", "bridge", "--drive", "tcp://127.0.0.1:7700"],
+            "link `tcp` is not built in",
+        ),
+        (
+            vec!["--plant", "sim", "--drive", "udp://127.0.0.1:7700"],
+            "need --plant bridge",
+        ),
+        (
+            vec![
+                "--plant",
+                "bridge",
+                "--drive",
+                "udp://127.0.0.1:7700",
+                "--scenario",
+                "emps-pulses",
+            ],
+            "a drive cannot take it",
+        ),
+    ] {
+        let mut all = vec!["up", "--out", &out];
+        all.extend(args);
+        let result = hil(&all);
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(2), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(says), "{err}");
+    }
+    // Nobody at the address: the bridge says so and names it.
+    let config = dir.join("loop.toml");
+    std::fs::write(
+        &config,
+        "[drive]\nurl = \"udp://127.0.0.1:9\"\ntimeout_s = 0.5\n",
+    )
+    .unwrap();
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--config",
+        config.to_str().unwrap(),
+        "--loop",
+        &loop_name("drive-nobody"),
+        "--out",
+        &out,
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no answer from the drive at udp://127.0.0.1:9 within 0.5 s"),
+        "{err}"
+    );
+}
