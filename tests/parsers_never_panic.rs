@@ -1,18 +1,27 @@
 //! Property tests over the readers of user input (a fuzzing stand-in that runs in CI): the CSV
-//! reader, the configuration parser and the MCAP reader return a value or an error for any
-//! input, never panic, and their errors are one line.
+//! reader, the configuration parser, the MCAP reader and the drive-link frame decoder return a
+//! value or an error for any input, never panic, and their errors are one line.
 
+use hil_drive_link::frame::{FRAME_BYTES, LinkFrame, MAGIC, PROTOCOL_VERSION};
 use hil_logger::Recording;
 use hil_refgen::table::Table;
 use hil_services::settings::{LoopFile, parse_toml};
 use proptest::prelude::*;
+
+/// 3000 cases per property in CI; `HIL_FUZZ_CASES=1000000` for a long run.
+fn fuzz_cases() -> u32 {
+    std::env::var("HIL_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3000)
+}
 
 fn one_line(e: impl std::fmt::Display) -> bool {
     !e.to_string().contains('\n')
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 3000, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: fuzz_cases(), ..ProptestConfig::default() })]
 
     #[test]
     fn csv_reader_never_panics(text in "(#[^\n]*\n)?[a-z_,]{0,20}\n([-0-9.e,x ]{0,30}\n){0,8}") {
@@ -55,6 +64,40 @@ proptest! {
         bytes.truncate(cut.min(bytes.len()));
         if let Err(e) = Recording::parse(&bytes, "fuzz.mcap") {
             prop_assert!(one_line(&e), "{e}");
+        }
+    }
+
+    #[test]
+    fn drive_frame_decoder_survives_arbitrary_datagrams(
+        bytes in proptest::collection::vec(any::<u8>(), 0..300),
+    ) {
+        if let Err(e) = LinkFrame::decode(&bytes) {
+            prop_assert!(one_line(&e), "{e}");
+        }
+    }
+
+    /// Past the checksum: any body with a valid header and CRC decodes to a frame whose
+    /// fields are in range, or to an error, and a decoded frame encodes to itself.
+    #[test]
+    fn drive_frame_decoder_checks_every_field_behind_a_valid_checksum(
+        body in proptest::collection::vec(any::<u8>(), FRAME_BYTES - 4),
+        kind in 0u8..12,
+        len in 0u8..20,
+    ) {
+        let mut bytes = body;
+        bytes[..4].copy_from_slice(&MAGIC);
+        bytes[4] = PROTOCOL_VERSION;
+        bytes[5] = kind;
+        bytes[6] = len;
+        let crc = crc32fast::hash(&bytes);
+        bytes.extend_from_slice(&crc.to_le_bytes());
+        match LinkFrame::decode(&bytes) {
+            Ok(frame) => {
+                prop_assert!(frame.values().len() <= hil_services::MAX_SIGNALS);
+                prop_assert!(frame.values().iter().all(|v| v.is_finite()));
+                prop_assert_eq!(LinkFrame::decode(&frame.encode()), Ok(frame));
+            }
+            Err(e) => prop_assert!(one_line(&e), "{e}"),
         }
     }
 }

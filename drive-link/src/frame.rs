@@ -191,10 +191,12 @@ impl LinkFrame {
             w.copy_from_slice(&b[at..at + 8]);
             u64::from_le_bytes(w)
         };
+        // Slots past `len` are not read: they stay zero whatever the sender put there, so that
+        // a decoded frame holds no value nobody checked.
         let mut values = [0.0; MAX_SIGNALS];
-        for (i, v) in values.iter_mut().enumerate() {
+        for (i, v) in values.iter_mut().enumerate().take(usize::from(len)) {
             *v = f64::from_bits(u64_at(VALUES_AT + 8 * i));
-            if i < usize::from(len) && !v.is_finite() {
+            if !v.is_finite() {
                 return Err(DecodeError::NotFinite { index: i });
             }
         }
