@@ -4,8 +4,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/deps.sh
+# One build directory outside the work tree, shared with the tests and CI (.ci/run), so that
+# the viewer bridge's rerun dependency is built once per machine, not once per checkout.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hil-target}"
 cargo build --release --workspace --bins
-target="${CARGO_TARGET_DIR:-$PWD/target}"
+target="$CARGO_TARGET_DIR"
 bindir="${HIL_BIN_DIR:-$HOME/.cargo/bin}"
 mkdir -p "$bindir"
 for bin in hil hil-plant hil-drive-bridge hil-ctrl hil-refgen hil-logger hil-viewer-bridge; do

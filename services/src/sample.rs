@@ -62,7 +62,9 @@ pub enum FrameError {
 impl Frame {
     /// The stream ends with this sample; it carries no values.
     pub const END: u32 = 1;
-    /// Timing samples: the command for this tick missed its deadline and the previous one was held.
+    /// The sample repeats earlier values: on the timing stream, the command for this tick missed
+    /// its deadline and the previous one was held; on the sensor stream (a drive), the
+    /// feedback for this tick did not come and the last values stand in.
     pub const HELD: u32 = 2;
 
     pub fn new(tick: u64, time_ns: u64, values: &[f64]) -> Self {
