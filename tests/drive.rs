@@ -364,11 +364,13 @@ fn a_killed_bridge_leaves_the_drive_faulted_by_its_watchdog() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let status = std::process::Command::new("pkill")
-        .args(["-9", "-f", &format!("hil-drive-bridge.*{}", out.display())])
+    let pid = find_process("hil-drive-bridge", &out.display().to_string())
+        .expect("the bridge is running");
+    let killed = std::process::Command::new("kill")
+        .args(["-9", &pid.to_string()])
         .status()
         .unwrap();
-    assert!(status.success(), "the bridge was running");
+    assert!(killed.success());
     let result = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&result.stderr);
     println!("{err}");

@@ -6,24 +6,6 @@ use std::time::{Duration, Instant};
 
 use hil_tests::*;
 
-/// The pid of a running `binary` whose command line also names `marker`.
-fn find_process(binary: &str, marker: &str) -> Option<i32> {
-    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let cmdline = String::from_utf8_lossy(&cmdline).into_owned();
-        let program = cmdline.split('\0').next().unwrap_or_default();
-        if program.rsplit('/').next() == Some(binary) && cmdline.contains(marker) {
-            return Some(pid);
-        }
-    }
-    None
-}
-
 unsafe extern "C" {
     fn kill(pid: i32, sig: i32) -> i32;
 }

@@ -82,7 +82,8 @@ pub struct LinkFrame {
     pub len: u8,
     /// Command: target torque (0x6071) first, in the rig's input unit, then further inputs.
     /// Feedback: the rig's sensor signals in its layout's order (position actual 0x6064 …).
-    /// Configure: deadline fraction, lockstep watchdog in s. ConfigureAck: the rig name.
+    /// Configure: deadline fraction, master timeout in s, command inputs. ConfigureAck: the
+    /// rig name.
     pub values: [f64; MAX_SIGNALS],
 }
 

@@ -86,9 +86,11 @@ impl<T: Transport> Session<T> {
         configure.word = u16::from(s.setup.lockstep);
         configure.applied = i64::from(s.setup.watchdog_cycles);
         configure.mode = MODE_CST;
-        configure.len = s.setup.command_len as u8;
-        configure.values[0] = s.setup.deadline_fraction;
-        configure.values[1] = s.setup.master_timeout_s;
+        configure = configure.with_values(&[
+            s.setup.deadline_fraction,
+            s.setup.master_timeout_s,
+            s.setup.command_len as f64,
+        ]);
         let ack = s.exchange(configure, Kind::ConfigureAck, timeout_ns, "configure")?;
         let found = name_from_values(ack.values());
         let link = s.transport.describe();
