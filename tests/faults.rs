@@ -8,6 +8,7 @@ use hil_tests::*;
 
 unsafe extern "C" {
     fn kill(pid: i32, sig: i32) -> i32;
+    fn geteuid() -> u32;
 }
 
 /// `hil up` of a loop that runs until something stops it; `capture_stderr` keeps its last
@@ -193,4 +194,175 @@ fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
     let s = summary(&dir.join("other"));
     assert_eq!(s["lost"], 0);
     assert_eq!(s["stopped_by_signal"], true);
+}
+
+/// A controller that sends a NaN command, or a command for the wrong tick: the plant rejects
+/// it, applies nothing more (the safe state), ends the loop's streams with the fault in their
+/// end markers, and the recording says what happened.
+#[test]
+fn a_bad_sample_stops_the_loop_and_the_recording_says_why() {
+    for (injection, says) in [
+        ("nan@300", "command sample at tick 300: signal 0 is NaN"),
+        (
+            "repeat@300",
+            "command sample out of order: expected tick 300, got 299",
+        ),
+    ] {
+        let dir = scratch(&format!("fault-sample-{}", &injection[..3]));
+        let out = dir.display().to_string();
+        let result = Command::new(bin("hil"))
+            .args([
+                "up",
+                "--plant",
+                "sim",
+                "--scenario",
+                "p2p",
+                "--ticks",
+                "1000",
+            ])
+            .args([
+                "--loop",
+                &loop_name(&injection[..3]),
+                "--out",
+                &out,
+                "--quiet",
+            ])
+            .env("HIL_CTRL_INJECT_FAULT", injection)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&result.stderr);
+        println!("{injection}: {err}");
+        assert_eq!(result.status.code(), Some(1), "{err}");
+        assert!(err.contains(says), "{err}");
+        assert!(
+            err.lines()
+                .last()
+                .unwrap_or_default()
+                .contains("hil-plant (pid"),
+            "{err}"
+        );
+        let rec = recording(&dir.join("run.mcap"));
+        assert!(rec.has_summary);
+        let end = &rec.metadata["hil.end"];
+        assert_eq!(
+            end["ended"],
+            format!("fault: hil-plant rejected a sample: {says}")
+        );
+        assert_eq!(end["ticks"], "300");
+        // Everything before the bad sample is there; nothing after it was applied.
+        assert_eq!(rec.channel("command").unwrap().ticks.len(), 300);
+        assert_eq!(rec.channel("sensor").unwrap().ticks.len(), 301);
+    }
+}
+
+/// Processes started by hand, without `hil up`: when one is killed, the others notice within
+/// a fraction of a second (its iceoryx2 node is left dead), say which one died, and the logger
+/// finishes its file.
+#[test]
+fn processes_started_by_hand_notice_a_dead_peer() {
+    let dir = scratch("fault-by-hand");
+    let name = loop_name("by-hand");
+    let mcap = dir.join("hand.mcap");
+    let common = ["--loop", &name, "--scenario", "p2p", "--ticks", "100000000"];
+    let start = |binary: &str, extra: &[&str]| {
+        Command::new(bin(binary))
+            .args(common)
+            .args(extra)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{binary}: {e}"))
+    };
+    let logger = start("hil-logger", &["--mcap", mcap.to_str().unwrap()]);
+    let refgen = start("hil-refgen", &[]);
+    let mut ctrl = start("hil-ctrl", &[]);
+    let plant = start("hil-plant", &[]);
+    std::thread::sleep(Duration::from_millis(1500));
+    let ctrl_pid = ctrl.id() as i32;
+    // SAFETY: kill(2) of a process this test started.
+    unsafe { kill(ctrl_pid, 9) };
+    let killed = Instant::now();
+    ctrl.wait().unwrap();
+    // The plant and the logger waited on the controller and say that it died; the reference
+    // generator follows the plant's end markers and ends normally.
+    for (binary, child, waited_on_it) in [
+        ("hil-plant", plant, true),
+        ("hil-logger", logger, true),
+        ("hil-refgen", refgen, false),
+    ] {
+        let out = child.wait_with_output().unwrap();
+        let took = killed.elapsed();
+        let err = String::from_utf8_lossy(&out.stderr);
+        println!("{binary} ended {took:?} after the kill: {err}");
+        assert!(took < Duration::from_secs(2), "{binary} took {took:?}");
+        if waited_on_it {
+            assert_eq!(out.status.code(), Some(1), "{binary}: {err}");
+            let says = format!("the ctrl process (pid {ctrl_pid}) of loop `{name}` died");
+            assert!(err.contains(&says), "{binary}: {err}");
+        } else {
+            assert!(out.status.success(), "{binary}: {err}");
+        }
+    }
+    let rec = recording(&mcap);
+    assert!(rec.has_summary);
+    assert!(
+        rec.metadata["hil.end"]["ended"].contains("ctrl process"),
+        "{:?}",
+        rec.metadata["hil.end"]
+    );
+    assert!(rec.channel("sensor").unwrap().ticks.len() > 1000);
+}
+
+/// Another local user (`nobody`, when the tests run as root) can neither read nor write any
+/// of a running loop's shared memory, nor reach its sockets and files.
+#[test]
+fn another_user_cannot_reach_a_running_loop() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { geteuid() } != 0 {
+        println!("skipped: needs root to act as another user");
+        return;
+    }
+    let dir = scratch("fault-other-user");
+    let out = dir.display().to_string();
+    let mut running = endless_loop(&loop_name("other-user"), &out, false);
+    std::thread::sleep(Duration::from_millis(1500));
+    // Everything of this user's loops: shared memory and the private iceoryx2 directory.
+    let probe = r#"
+        tried=0; reached=0
+        for f in /dev/shm/hil0_*; do
+            tried=$((tried+1))
+            cat "$f" > /dev/null 2>&1 && { echo "read $f"; reached=$((reached+1)); }
+            printf x 2> /dev/null >> "$f" && { echo "wrote $f"; reached=$((reached+1)); }
+        done
+        for d in /tmp/hil-0 /tmp/hil-0/iceoryx2 /tmp/hil-0/iceoryx2/services; do
+            tried=$((tried+1))
+            ls "$d" > /dev/null 2>&1 && { echo "listed $d"; reached=$((reached+1)); }
+        done
+        echo "tried $tried reached $reached"
+    "#;
+    let result = Command::new("setpriv")
+        .args([
+            "--reuid=nobody",
+            "--regid=nogroup",
+            "--clear-groups",
+            "sh",
+            "-c",
+            probe,
+        ])
+        .output()
+        .expect("setpriv");
+    let said = String::from_utf8_lossy(&result.stdout);
+    println!("as nobody: {said}");
+    let last = said.lines().last().unwrap_or_default();
+    let tried: u64 = last
+        .split_whitespace()
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(tried > 10, "{said}");
+    assert!(last.ends_with("reached 0"), "{said}");
+    // The loop ran on undisturbed.
+    // SAFETY: SIGINT asks the loop to stop on a tick boundary.
+    unsafe { kill(running.id() as i32, 2) };
+    assert!(running.wait().unwrap().success());
+    assert_eq!(summary(&dir)["lost"], 0);
 }

@@ -42,6 +42,11 @@ struct Cli {
     /// Write this process's counts as JSON here when it ends.
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
+    /// Fault injection, for tests of the loop's fault handling: `nan@TICK` sends a NaN
+    /// command at TICK, `repeat@TICK` sends tick TICK-1's command again in its place. Also
+    /// read from HIL_CTRL_INJECT_FAULT (so that `hil up` passes it on).
+    #[arg(long, value_name = "KIND@TICK")]
+    inject_fault: Option<String>,
 }
 
 fn main() -> ExitCode {
@@ -100,6 +105,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         spin: Duration::from_micros(2 * cli.anticipate_us),
         ..running
     };
+    let inject = injection(cli)?;
     let mut origin_ns: Option<u64> = None;
     let mut lateness_ns = 0.0f64;
     let mut u = [0.0; MAX_SIGNALS];
@@ -128,7 +134,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             Ok(Some(frame)) => frame,
             Ok(None) => unreachable!("no deadline was given"),
             Err(IpcError::Stopped) => break,
-            Err(e) => return Err(e.into()),
+            Err(e) => return Err(end_on_fault(&mut commands, e, sensors.next_tick(), dt_ns)),
         };
         if realtime && cli.anticipate_us > 0 && !sensor.is_end() && sensor.tick > 0 {
             // The least late sample seen marks the plant's schedule.
@@ -146,10 +152,16 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             Ok(Some(frame)) => frame,
             Ok(None) => unreachable!("no deadline was given"),
             Err(IpcError::Stopped) => break,
-            Err(e) => return Err(e.into()),
+            Err(e) => return Err(end_on_fault(&mut commands, e, sensor.tick, dt_ns)),
         };
         controller.update(sensor.tick, sensor.values(), reference.values(), &mut u);
-        commands.send(Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]))?;
+        let mut command = Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]);
+        match inject {
+            Some(Injection::Nan(at)) if at == sensor.tick => command.values[0] = f64::NAN,
+            Some(Injection::Repeat(at)) if at == sensor.tick && at > 0 => command.tick = at - 1,
+            _ => {}
+        }
+        commands.send(command)?;
     }
     if let Some(path) = &cli.report {
         let mut report = ProcessReport::new("ctrl");
@@ -164,4 +176,51 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// A rejected sample: the command stream ends with the fault recorded in its end marker, so
+/// that the plant stops applying commands and the recording says why; then the error.
+fn end_on_fault(
+    commands: &mut hil_services::ipc::Outbox<hil_services::CommandSample>,
+    error: IpcError,
+    tick: u64,
+    dt_ns: u64,
+) -> anyhow::Error {
+    if let IpcError::Frame(fault) = &error {
+        let _ = commands.send(Frame::end_with_fault(
+            commands.sent(),
+            tick * dt_ns,
+            hil_services::Role::Controller,
+            fault,
+        ));
+    }
+    error.into()
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Injection {
+    Nan(u64),
+    Repeat(u64),
+}
+
+fn injection(cli: &Cli) -> anyhow::Result<Option<Injection>> {
+    let Some(text) = cli
+        .inject_fault
+        .clone()
+        .or_else(|| std::env::var("HIL_CTRL_INJECT_FAULT").ok())
+    else {
+        return Ok(None);
+    };
+    let bad = || {
+        BadInput(format!(
+            "--inject-fault `{text}`: expected nan@TICK or repeat@TICK"
+        ))
+    };
+    let (kind, tick) = text.split_once('@').ok_or_else(bad)?;
+    let tick: u64 = tick.parse().map_err(|_| bad())?;
+    Ok(Some(match kind {
+        "nan" => Injection::Nan(tick),
+        "repeat" => Injection::Repeat(tick),
+        _ => return Err(bad().into()),
+    }))
 }

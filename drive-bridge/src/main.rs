@@ -23,15 +23,15 @@ use hil_drive_link::transport::UdpClient;
 use hil_drive_link::{DriveConfig, LinkFrame, OnFault};
 use hil_loop::{LoopConfig, LoopModels};
 use hil_services::clock::{now_ns, request_realtime};
-use hil_services::ipc::{Attendance, DRAIN_BUFFER, Inbox, LoopNode, Outbox, WaitPolicy};
+use hil_services::ipc::{Attendance, DRAIN_BUFFER, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::sample::STATUS_CLOCK_MASTER;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
-    CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample, StatusSample, Stream,
-    TimingSample,
+    CommandSample, Frame, FrameError, MAX_SIGNALS, Mode, ReferenceSample, Role, SensorSample,
+    StatusSample, Stream, TimingSample,
 };
 
 #[derive(Parser, Debug)]
@@ -156,6 +156,8 @@ struct Bridge<'a> {
     last_status_ns: u64,
     /// Set when the stop request came while a peer did not answer: the tick was abandoned.
     abandoned: bool,
+    /// A sample the loop rejected, recorded in the end markers.
+    fault: Option<(Role, FrameError)>,
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -252,6 +254,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         wall_start_ns: now_ns(),
         last_status_ns: 0,
         abandoned: false,
+        fault: None,
         drive,
     };
     bridge.session.enable(timeout_ns)?;
@@ -271,12 +274,21 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // The loop's streams end whatever happened, so that the logger and the viewer finish
     // their files; then the drive is stopped (disabled), then the error, if any, is reported.
     // Each end marker carries the number of samples its stream carried.
+    if let Err(e) = &outcome
+        && let Some(IpcError::Frame(f)) = e.downcast_ref::<IpcError>()
+        && bridge.fault.is_none()
+    {
+        bridge.fault = Some((Role::DriveBridge, f.clone()));
+    }
+    let end = |n: u64| match &bridge.fault {
+        Some((role, f)) => Frame::end_with_fault(n, n * dt_ns, *role, f),
+        None => Frame::end(n, n * dt_ns),
+    };
     let ran = bridge.sensors.sent();
     let completed = bridge.timing.sent();
-    bridge.sensors.send(Frame::end(ran, ran * dt_ns))?;
-    bridge
-        .timing
-        .send(Frame::end(completed, completed * dt_ns))?;
+    let (sensor_end, timing_end) = (end(ran), end(completed));
+    bridge.sensors.send(sensor_end)?;
+    bridge.timing.send(timing_end)?;
     let counts = &mut bridge.counts;
     let tracker = &mut bridge.tracker;
     let stopped = bridge.session.stop(timeout_ns, |f| {
@@ -551,7 +563,15 @@ impl Bridge<'_> {
                 .wait_in_tick(&self.policy, deadline, self.stop, "controller")?;
         let latency_us;
         match command {
-            Some(c) if c.is_end() => bail!("the controller ended the loop at tick {tick}"),
+            Some(c) if c.is_end() => {
+                if let Some(reason) = c.fault() {
+                    let v = c.values();
+                    self.fault = FrameError::from_values(&v[..5])
+                        .map(|f| (Role::from_code(v[5] as u8).unwrap_or(Role::Controller), f));
+                    bail!("the controller ended the loop at tick {tick}: {reason}");
+                }
+                bail!("the controller ended the loop at tick {tick}")
+            }
             Some(c) => {
                 let waited = now_ns().saturating_sub(sent_ns);
                 self.latency.record(waited);

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use hil_logger::Recorder;
+use hil_logger::writer::ENDED_COMPLETE;
 use hil_loop::LoopModels;
 use hil_loop::metrics::TrackingAccumulator;
 use hil_services::clock::now_ns;
@@ -79,7 +80,8 @@ pub fn run_in_process(mut models: LoopModels, mcap: Option<&Path>) -> anyhow::Re
         );
     }
     if let Some(rec) = recorder {
-        rec.finish().context("finishing the recording")?;
+        rec.finish(models.ticks, ENDED_COMPLETE)
+            .context("finishing the recording")?;
         summary.mcap = mcap.map(|p| p.display().to_string());
     }
     Ok(summary)

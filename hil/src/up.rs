@@ -206,20 +206,26 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
                 signal(plant, libc::SIGINT);
             }
         }
+        // Peers notice a dead process too and exit with an error of their own; the one that
+        // was killed is the cause, so it is named first when both are seen at once.
+        let mut ended = Vec::new();
         for m in members.iter_mut() {
             if m.exit.is_none()
                 && let Some(status) = m.child.try_wait()?
             {
                 m.exit = Some(status);
-                if !status.success() && failure.is_none() {
-                    failure = Some(format!(
-                        "{} (pid {}) {}",
-                        m.binary,
-                        m.child.id(),
-                        describe(status)
+                if !status.success() {
+                    use std::os::unix::process::ExitStatusExt;
+                    ended.push((
+                        status.signal().is_none(),
+                        format!("{} (pid {}) {}", m.binary, m.child.id(), describe(status)),
                     ));
                 }
             }
+        }
+        ended.sort();
+        if failure.is_none() {
+            failure = ended.into_iter().next().map(|(_, what)| what);
         }
         if failure.is_some() {
             // The plant first, so that the loop stops applying commands and ends its streams;

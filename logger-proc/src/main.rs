@@ -13,11 +13,12 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recorder;
+use hil_logger::writer::ENDED_COMPLETE;
 use hil_loop::metrics::TrackingAccumulator;
 use hil_loop::{LoopConfig, LoopModels};
 use hil_services::assembly::{REST, TickAssembler};
 use hil_services::clock::now_ns;
-use hil_services::ipc::{LoopNode, subscribe_all};
+use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
@@ -81,6 +82,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         .unwrap_or(0);
     let mut last_status_ns = 0;
     let mut stopped_by_signal = false;
+    let mut liveness = LivenessWatch::new(&settings.name);
+    let mut peer_died = None;
     let mut write_error = None;
     loop {
         let taken = ticks.drain()?;
@@ -104,6 +107,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         if stop.is_set() {
             stopped_by_signal = true;
             break;
+        }
+        // A peer that was killed never sends its end marker: one more drain keeps what it
+        // sent, then the file is finished and the death reported.
+        if peer_died.is_some() {
+            break;
+        }
+        if taken == 0 {
+            peer_died = liveness.dead_peer();
         }
         let now = now_ns();
         if now - last_status_ns > 200_000_000 {
@@ -130,9 +141,20 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         .iter()
         .map(|(s, n)| (s.name().to_string(), *n))
         .collect();
-    recorder.finish()?;
     let whole = ticks.ticks_complete();
     let loop_ticks = ticks.end().unwrap_or(whole);
+    let fault = ticks.fault();
+    let ended = match (&fault, &peer_died, stopped_by_signal) {
+        (Some(reason), _, _) => format!("fault: {reason}"),
+        (None, Some(dead), _) => format!("the {} process (pid {}) died", dead.role, dead.pid),
+        (None, None, true) => "stopped by signal".to_string(),
+        (None, None, false) if ticks.end() == Some(models.ticks) => ENDED_COMPLETE.to_string(),
+        (None, None, false) => format!(
+            "ended by the plant after {loop_ticks} of {} ticks",
+            models.ticks
+        ),
+    };
+    recorder.finish(whole, &ended)?;
     if let Some(report_path) = &cli.report {
         let mut report = ProcessReport::new("logger");
         for (stream, n) in ticks.received() {
@@ -145,6 +167,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             "written": counts,
             "unpaired_written": unpaired.len(),
             "stopped_by_signal": stopped_by_signal,
+            "ended": ended,
             "tracking": tracking.result(),
         });
         report
@@ -153,7 +176,16 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     } else {
         eprintln!("hil-logger: {whole} ticks written to {}", path.display());
     }
-    Ok(())
+    match peer_died {
+        Some(dead) => anyhow::bail!(
+            "the {} process (pid {}) of loop `{}` died; {} is finished with {whole} whole ticks",
+            dead.role,
+            dead.pid,
+            settings.name,
+            path.display()
+        ),
+        None => Ok(()),
+    }
 }
 
 /// Status role code of the logger (first value of its status samples).

@@ -30,6 +30,10 @@ const CHUNK_BYTES: u64 = 256 * 1024;
 
 pub const CDR_LITTLE_ENDIAN: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
+/// `hil.end` of a loop that ran every tick it was meant to (the same from `hil run` and from
+/// the logger, so that lockstep recordings stay byte-identical).
+pub const ENDED_COMPLETE: &str = "complete";
+
 pub fn topic(loop_name: &str, stream: Stream) -> String {
     format!("/hil/{loop_name}/{stream}")
 }
@@ -164,10 +168,23 @@ impl<W: Write + Seek> Recorder<W> {
         &self.counts
     }
 
-    /// Writes the summary and index that let readers seek, and flushes.
-    pub fn finish(mut self) -> Result<(), RecordError> {
+    /// Records how the loop ended (metadata `hil.end`: `ticks`, `ended`), writes the summary and
+    /// index that let readers seek, and flushes.
+    pub fn finish(mut self, ticks: u64, ended: &str) -> Result<(), RecordError> {
         let path = self.path.clone();
         let mcap_err = |source| RecordError::Mcap { path, source };
+        self.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "hil.end".to_string(),
+                metadata: BTreeMap::from([
+                    ("ticks".to_string(), ticks.to_string()),
+                    ("ended".to_string(), ended.to_string()),
+                ]),
+            })
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })?;
         self.writer.finish().map_err(mcap_err)?;
         let mut sink = self.writer.into_inner();
         sink.flush().map_err(|e| RecordError::Mcap {

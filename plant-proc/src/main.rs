@@ -14,15 +14,15 @@ use clap::Parser;
 use hil_plant::{DEFAULT_RIG, RigConfig};
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::clock::{now_ns, request_realtime, sleep_until_ns};
-use hil_services::ipc::{Attendance, DRAIN_BUFFER, LoopNode, WaitPolicy};
+use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::sample::TIMING_SIGNALS;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
-    CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample, StatusSample, Stream,
-    TimingSample,
+    CommandSample, Frame, FrameError, MAX_SIGNALS, Mode, ReferenceSample, Role, SensorSample,
+    StatusSample, Stream, TimingSample,
 };
 
 #[derive(Parser, Debug)]
@@ -140,107 +140,129 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut start_ns = now_ns();
     let wall_start_ns = start_ns;
     let mut tick = 0;
-    while tick < ticks && !stop.is_set() {
-        let t_k = start_ns + tick * dt_ns;
-        let mut late_ns = 0;
-        if realtime && tick > 0 {
-            sleep_until_ns(t_k);
-            late_ns = now_ns().saturating_sub(t_k);
-            wake_late.record(late_ns);
-        }
-        plant.measure(tick, &mut y);
-        let sensor = Frame::new(tick, tick * dt_ns, &y[..sensor_len]);
-        sensors.send(sensor)?;
-        let sent_ns = now_ns();
-        let deadline = (realtime && tick > 0).then_some(t_k + deadline_ns);
+    // The loop's streams end whatever stops it, so that every consumer finishes its files;
+    // a rejected sample is recorded in the end marker (the safe state: no command applied).
+    let mut fault: Option<(Role, FrameError)> = None;
+    let outcome = (|| -> anyhow::Result<()> {
+        while tick < ticks && !stop.is_set() {
+            let t_k = start_ns + tick * dt_ns;
+            let mut late_ns = 0;
+            if realtime && tick > 0 {
+                sleep_until_ns(t_k);
+                late_ns = now_ns().saturating_sub(t_k);
+                wake_late.record(late_ns);
+            }
+            plant.measure(tick, &mut y);
+            let sensor = Frame::new(tick, tick * dt_ns, &y[..sensor_len]);
+            sensors.send(sensor)?;
+            let sent_ns = now_ns();
+            let deadline = (realtime && tick > 0).then_some(t_k + deadline_ns);
 
-        let Some(r) = references.wait_in_tick(&policy, deadline, &stop, "reference generator")?
-        else {
-            if stop.is_set() {
+            let Some(r) =
+                references.wait_in_tick(&policy, deadline, &stop, "reference generator")?
+            else {
+                if stop.is_set() {
+                    abandoned = true;
+                    break;
+                }
+                anyhow::bail!("the reference generator fell behind the real-time loop");
+            };
+            reference[..r.values().len()].copy_from_slice(r.values());
+
+            if realtime {
+                commands.expect_at_least(tick);
+            }
+            let command = commands.wait_in_tick(&policy, deadline, &stop, "controller")?;
+            if command.is_none() && stop.is_set() && !realtime {
                 abandoned = true;
                 break;
             }
-            anyhow::bail!("the reference generator fell behind the real-time loop");
-        };
-        reference[..r.values().len()].copy_from_slice(r.values());
-
-        if realtime {
-            commands.expect_at_least(tick);
-        }
-        let command = commands.wait_in_tick(&policy, deadline, &stop, "controller")?;
-        if command.is_none() && stop.is_set() && !realtime {
-            abandoned = true;
-            break;
-        }
-        let missed = command.is_none();
-        let applied_tick = match command {
-            Some(c) if c.is_end() => anyhow::bail!("the controller ended the loop at tick {tick}"),
-            Some(c) => {
-                latency.record(now_ns().saturating_sub(sent_ns));
-                if c.values().len() < inputs {
-                    anyhow::bail!(
-                        "command for tick {tick} has {} signals, the plant needs {inputs}",
-                        c.values().len()
-                    );
+            let missed = command.is_none();
+            let applied_tick = match command {
+                Some(c) if c.is_end() => {
+                    if let Some(reason) = c.fault() {
+                        let v = c.values();
+                        fault = FrameError::from_values(&v[..5])
+                            .map(|f| (Role::from_code(v[5] as u8).unwrap_or(Role::Controller), f));
+                        anyhow::bail!("the controller ended the loop at tick {tick}: {reason}");
+                    }
+                    anyhow::bail!("the controller ended the loop at tick {tick}")
                 }
-                u[..inputs].copy_from_slice(&c.values()[..inputs]);
-                last_applied = tick as i64;
-                last_applied
+                Some(c) => {
+                    latency.record(now_ns().saturating_sub(sent_ns));
+                    if c.values().len() < inputs {
+                        anyhow::bail!(
+                            "command for tick {tick} has {} signals, the plant needs {inputs}",
+                            c.values().len()
+                        );
+                    }
+                    u[..inputs].copy_from_slice(&c.values()[..inputs]);
+                    last_applied = tick as i64;
+                    last_applied
+                }
+                None => {
+                    misses += 1;
+                    // Zero-order hold of the last command that arrived in time.
+                    last_applied
+                }
+            };
+            if let Some(timing) = timing.as_mut() {
+                let mut frame = Frame::new(
+                    tick,
+                    tick * dt_ns,
+                    &[
+                        late_ns as f64 * 1e-3,
+                        if missed {
+                            deadline_ns as f64 * 1e-3
+                        } else {
+                            (now_ns() - sent_ns) as f64 * 1e-3
+                        },
+                        f64::from(u8::from(missed)),
+                        applied_tick as f64,
+                    ][..TIMING_SIGNALS.len()],
+                );
+                if missed {
+                    frame.flags |= Frame::HELD;
+                }
+                timing.send(frame)?;
             }
-            None => {
-                misses += 1;
-                // Zero-order hold of the last command that arrived in time.
-                last_applied
+            plant.advance(&u[..inputs], &reference);
+            if tick == 0 {
+                start_ns = now_ns().saturating_sub(dt_ns);
             }
-        };
-        if let Some(timing) = timing.as_mut() {
-            let mut frame = Frame::new(
-                tick,
-                tick * dt_ns,
-                &[
-                    late_ns as f64 * 1e-3,
-                    if missed {
-                        deadline_ns as f64 * 1e-3
-                    } else {
-                        (now_ns() - sent_ns) as f64 * 1e-3
-                    },
-                    f64::from(u8::from(missed)),
-                    applied_tick as f64,
-                ][..TIMING_SIGNALS.len()],
-            );
-            if missed {
-                frame.flags |= Frame::HELD;
+            tick += 1;
+            let now = now_ns();
+            if now - last_status_ns > 100_000_000 {
+                last_status_ns = now;
+                let elapsed_s = (now - wall_start_ns) as f64 * 1e-9;
+                status.send(Frame::new(
+                    tick,
+                    tick * dt_ns,
+                    &[
+                        hil_services::sample::STATUS_CLOCK_MASTER,
+                        tick as f64,
+                        misses as f64,
+                        tick as f64 / elapsed_s.max(1e-9),
+                    ],
+                ))?;
             }
-            timing.send(frame)?;
         }
-        plant.advance(&u[..inputs], &reference);
-        if tick == 0 {
-            start_ns = now_ns().saturating_sub(dt_ns);
-        }
-        tick += 1;
-        let now = now_ns();
-        if now - last_status_ns > 100_000_000 {
-            last_status_ns = now;
-            let elapsed_s = (now - wall_start_ns) as f64 * 1e-9;
-            status.send(Frame::new(
-                tick,
-                tick * dt_ns,
-                &[
-                    hil_services::sample::STATUS_CLOCK_MASTER,
-                    tick as f64,
-                    misses as f64,
-                    tick as f64 / elapsed_s.max(1e-9),
-                ],
-            ))?;
-        }
+        Ok(())
+    })();
+    if let Err(e) = &outcome
+        && let Some(IpcError::Frame(f)) = e.downcast_ref::<IpcError>()
+        && fault.is_none()
+    {
+        fault = Some((Role::Plant, f.clone()));
     }
     let wall_s = now_ns().saturating_sub(wall_start_ns) as f64 * 1e-9;
-    // The sensor stream carried `tick` samples, one more if the last tick was abandoned.
-    let carried = tick + u64::from(abandoned);
-    let end = Frame::end(carried, carried * dt_ns);
-    sensors.send(end)?;
+    let end = |n: u64| match &fault {
+        Some((role, f)) => Frame::end_with_fault(n, n * dt_ns, *role, f),
+        None => Frame::end(n, n * dt_ns),
+    };
+    sensors.send(end(sensors.sent()))?;
     if let Some(t) = timing.as_mut() {
-        t.send(end)?;
+        t.send(end(t.sent()))?;
     }
     let summary_line = format!(
         "hil-plant: {tick} ticks in {wall_s:.3} s ({:.0} ticks/s), {misses} deadline misses",
@@ -268,6 +290,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             "wall_s": wall_s,
             "stopped_by_signal": stop.is_set(),
             "abandoned_tick": abandoned.then_some(tick),
+            "error": outcome.as_ref().err().map(|e| format!("{e:#}")),
             "deadline_misses": misses,
             "late_commands": commands.late(),
             "wake_lateness_ns": wake_late.percentiles(),
@@ -278,5 +301,5 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .write(path)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    Ok(())
+    outcome
 }

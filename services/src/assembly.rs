@@ -13,6 +13,10 @@ pub struct Lane {
     drain: Box<dyn FnMut() -> Result<Option<Frame>, IpcError>>,
     queue: VecDeque<Frame>,
     end: Option<u64>,
+    /// Why the stream ended, when its producer stopped on a rejected sample.
+    fault: Option<String>,
+    /// A sample of this stream broke the contract here: the lane ends there.
+    rejected: Option<String>,
     received: u64,
 }
 
@@ -23,6 +27,8 @@ impl Lane {
             drain: Box::new(move || inbox.try_next()),
             queue: VecDeque::new(),
             end: None,
+            fault: None,
+            rejected: None,
             received: 0,
         }
     }
@@ -62,10 +68,26 @@ impl TickAssembler {
     pub fn drain(&mut self) -> Result<usize, IpcError> {
         let mut taken = 0;
         for lane in self.lanes.iter_mut() {
-            while let Some(frame) = (lane.drain)()? {
+            if lane.rejected.is_some() {
+                continue;
+            }
+            loop {
+                let frame = match (lane.drain)() {
+                    Ok(Some(frame)) => frame,
+                    Ok(None) => break,
+                    // What came before stays; the stream ends at the bad sample, which the
+                    // clock master rejects too and reports in its end markers.
+                    Err(IpcError::Frame(e)) => {
+                        lane.end = Some(lane.received);
+                        lane.rejected = Some(format!("a recorder rejected a sample: {e}"));
+                        break;
+                    }
+                    Err(e) => return Err(e),
+                };
                 taken += 1;
                 if frame.is_end() {
                     lane.end = Some(frame.tick);
+                    lane.fault = frame.fault();
                 } else {
                     lane.received += 1;
                     lane.queue.push_back(frame);
@@ -112,6 +134,15 @@ impl TickAssembler {
             n += 1;
         }
         n
+    }
+
+    /// The fault that ended the loop: the one a producer recorded in its end marker, else a
+    /// sample this consumer rejected itself.
+    pub fn fault(&self) -> Option<String> {
+        self.lanes
+            .iter()
+            .find_map(|l| l.fault.clone())
+            .or_else(|| self.lanes.iter().find_map(|l| l.rejected.clone()))
     }
 
     /// Every stream has sent its end marker.

@@ -15,6 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -63,21 +64,177 @@ pub enum IpcError {
         waited_s: f64,
         producer: &'static str,
     },
+    #[error(
+        "the {peer} process (pid {pid}) of loop `{loop_name}` died while this one waited for \
+         {stream} tick {tick}"
+    )]
+    PeerDied {
+        loop_name: String,
+        peer: String,
+        pid: i64,
+        stream: Stream,
+        tick: u64,
+    },
     #[error("stopped by signal")]
     Stopped,
+}
+
+/// How often a process that waits without a deadline looks for dead peers. A peer that is
+/// killed leaves its node behind, marked dead by the kernel's release of its lock; finding it
+/// takes one node listing.
+pub const LIVENESS_CHECK: Duration = Duration::from_millis(100);
+
+/// A dead process of a loop: its role and pid.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeadPeer {
+    pub role: String,
+    pub pid: i64,
+}
+
+/// Looks for dead peers at most every [`LIVENESS_CHECK`], for loops that poll.
+#[derive(Debug)]
+pub struct LivenessWatch {
+    loop_name: String,
+    next_check_ns: u64,
+}
+
+impl LivenessWatch {
+    pub fn new(loop_name: &str) -> Self {
+        LivenessWatch {
+            loop_name: loop_name.to_string(),
+            next_check_ns: now_ns() + LIVENESS_CHECK.as_nanos() as u64,
+        }
+    }
+
+    /// A dead peer, if it is time to look and there is one.
+    pub fn dead_peer(&mut self) -> Option<DeadPeer> {
+        let now = now_ns();
+        if now < self.next_check_ns {
+            return None;
+        }
+        self.next_check_ns = now + LIVENESS_CHECK.as_nanos() as u64;
+        dead_peers(&self.loop_name).into_iter().next()
+    }
+}
+
+/// The dead nodes of loop `loop_name` (those that did not leave: killed, crashed).
+pub fn dead_peers(loop_name: &str) -> Vec<DeadPeer> {
+    let prefix = format!("{loop_name}/");
+    let mut dead = Vec::new();
+    let _ = Node::<ipc::Service>::list(&iceoryx_config(), |state| {
+        if let NodeState::Dead(view) = state
+            && let Some(details) = view.details()
+            && let Some(role) = details.name().as_str().strip_prefix(&prefix)
+        {
+            dead.push(DeadPeer {
+                role: role.to_string(),
+                pid: i64::from(details.process_id().value()),
+            });
+        }
+        CallbackProgression::Continue
+    });
+    dead
 }
 
 pub fn service_name(loop_name: &str, stream: Stream) -> String {
     format!("hil/{loop_name}/{stream}")
 }
 
-/// The one iceoryx2 configuration of the product: its files are `/dev/shm/hil_*`.
+/// The one iceoryx2 configuration of the product. Each user's loops live apart: files under
+/// `$TMPDIR/hil-<uid>/iceoryx2/`, a directory only that uid can enter (checked by
+/// [`private_root`] before a node is created), and shared memory `/dev/shm/hil<uid>_*`, which
+/// iceoryx2 creates readable and writable by its owner only. Another local user can neither
+/// read a loop's samples nor inject into it, and cannot plant files in its way.
 pub fn iceoryx_config() -> Config {
-    let mut config = Config::default();
-    if let Ok(prefix) = FileName::new(b"hil_") {
-        config.global.prefix = prefix;
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG
+        .get_or_init(|| {
+            let mut config = Config::default();
+            // A killed peer's node must stay visible as dead until every surviving process of
+            // its loop has seen it (and said so); the next process that joins cleans it up.
+            config.global.node.cleanup_dead_nodes_on_destruction = false;
+            if let Ok(prefix) = FileName::new(shm_prefix().as_bytes()) {
+                config.global.prefix = prefix;
+            }
+            let root = format!("{}/iceoryx2/", private_dir().display());
+            if let Ok(path) = Path::new(root.as_bytes()) {
+                config.global.set_root_path(&path);
+            }
+            config
+        })
+        .clone()
+}
+
+fn uid() -> u32 {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+fn shm_prefix() -> String {
+    format!("hil{}_", uid())
+}
+
+fn private_dir() -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("hil-{}", uid()))
+}
+
+/// Creates this user's private directory (mode 0700) or checks that the existing one is a real
+/// directory, owned by this user and closed to everyone else.
+pub fn private_root() -> Result<std::path::PathBuf, String> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    let dir = private_dir();
+    match std::fs::symlink_metadata(&dir) {
+        Ok(meta) => {
+            if !meta.file_type().is_dir() || meta.uid() != uid() || meta.mode() & 0o077 != 0 {
+                return Err(format!(
+                    "{} must be a directory of uid {} that only it can enter (found owner {}, \
+                     mode {:o}{}); remove it",
+                    dir.display(),
+                    uid(),
+                    meta.uid(),
+                    meta.mode() & 0o7777,
+                    if meta.file_type().is_symlink() {
+                        ", a symlink"
+                    } else {
+                        ""
+                    }
+                ));
+            }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            std::fs::DirBuilder::new()
+                .mode(0o700)
+                .create(&dir)
+                .or_else(|e| {
+                    // Another process of this user may have created it just now.
+                    if e.kind() == std::io::ErrorKind::AlreadyExists {
+                        Ok(())
+                    } else {
+                        Err(e)
+                    }
+                })
+                .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        Err(e) => return Err(format!("{}: {e}", dir.display())),
     }
-    config
+    Ok(dir)
+}
+
+/// iceoryx2 makes one segment world-writable (its node id counter); closed to this user, the
+/// others cannot even create a node among this user's files.
+fn close_global_segment() {
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = shm_prefix();
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(&prefix) && name.ends_with("global_mgmt") {
+            let _ = std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(0o600));
+        }
+    }
 }
 
 /// Silences iceoryx2's own logging unless the user asks for it with `IOX2_LOG_LEVEL`.
@@ -100,6 +257,7 @@ impl LoopNode {
         };
         let node_name =
             NodeName::new(&format!("{loop_name}/{role}")).map_err(|e| err(e.to_string()))?;
+        private_root().map_err(err)?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&iceoryx_config())
@@ -107,6 +265,7 @@ impl LoopNode {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err(format!("{e:?}")))?;
+        close_global_segment();
         // Dead peers of earlier runs would count as attached and hold shared memory.
         node.try_cleanup_dead_nodes();
         Ok(LoopNode {
@@ -255,6 +414,7 @@ impl LoopNode {
         Ok(Inbox {
             subscriber,
             listener,
+            loop_name: self.loop_name.clone(),
             next_tick: 0,
             signals,
             received: 0,
@@ -410,6 +570,7 @@ pub fn wait_for<T>(
 pub struct Inbox<S: Sample> {
     subscriber: Subscriber<ipc::Service, S, ()>,
     listener: Option<Listener<ipc::Service>>,
+    loop_name: String,
     next_tick: u64,
     /// Signals every frame must carry; `None` when this consumer does not know the layout.
     signals: Option<usize>,
@@ -460,8 +621,24 @@ impl<S: Sample> Inbox<S> {
         producer: &'static str,
     ) -> Result<Option<Frame>, IpcError> {
         let listener = self.listener.take();
+        // Without a deadline the wait can be long: a dead producer ends it within
+        // LIVENESS_CHECK instead of after the peer timeout.
+        let mut watch = LivenessWatch::new(&self.loop_name);
         let outcome = wait_for(policy, deadline_ns, stop, listener.as_ref(), || {
-            self.try_next()
+            let got = self.try_next()?;
+            if got.is_none()
+                && deadline_ns.is_none()
+                && let Some(dead) = watch.dead_peer()
+            {
+                return Err(IpcError::PeerDied {
+                    loop_name: self.loop_name.clone(),
+                    peer: dead.role,
+                    pid: dead.pid,
+                    stream: S::STREAM,
+                    tick: self.next_tick,
+                });
+            }
+            Ok(got)
         });
         self.listener = listener;
         match outcome? {

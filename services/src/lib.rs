@@ -17,8 +17,8 @@ pub mod stop;
 
 pub use layout::Layout;
 pub use sample::{
-    CONTRACT_VERSION, CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, SensorSample,
-    StatusSample, Stream, TimingSample,
+    CONTRACT_VERSION, CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, Role,
+    SensorSample, StatusSample, Stream, TimingSample,
 };
 pub use settings::{LoopSettings, Mode};
 

@@ -34,7 +34,7 @@ pub struct Frame {
     pub values: [f64; MAX_SIGNALS],
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum FrameError {
     #[error("{stream} sample claims {len} signals, the contract allows {MAX_SIGNALS}")]
     TooLong { stream: Stream, len: u32 },
@@ -59,6 +59,111 @@ pub enum FrameError {
     },
 }
 
+impl FrameError {
+    /// Five numbers that carry this error in a sample: kind, stream, tick, two details.
+    pub fn to_values(&self) -> [f64; 5] {
+        let stream_code = |s: &Stream| f64::from(s.code());
+        match self {
+            FrameError::TooLong { stream, len } => {
+                [1.0, stream_code(stream), 0.0, f64::from(*len), 0.0]
+            }
+            FrameError::NotFinite {
+                stream,
+                tick,
+                index,
+                value,
+            } => [
+                2.0,
+                stream_code(stream),
+                *tick as f64,
+                *index as f64,
+                if value.is_nan() { 0.0 } else { value.signum() },
+            ],
+            FrameError::OutOfOrder {
+                stream,
+                expected,
+                got,
+            } => [
+                3.0,
+                stream_code(stream),
+                *expected as f64,
+                *expected as f64,
+                *got as f64,
+            ],
+            FrameError::WrongLength {
+                stream,
+                expected,
+                got,
+            } => [4.0, stream_code(stream), 0.0, *expected as f64, *got as f64],
+        }
+    }
+
+    pub fn from_values(v: &[f64]) -> Option<FrameError> {
+        let [kind, stream, tick, a, b] = *v else {
+            return None;
+        };
+        let stream = Stream::from_code(stream as u8)?;
+        Some(match kind as u8 {
+            1 => FrameError::TooLong {
+                stream,
+                len: a as u32,
+            },
+            2 => FrameError::NotFinite {
+                stream,
+                tick: tick as u64,
+                index: a as usize,
+                value: match b {
+                    x if x > 0.0 => f64::INFINITY,
+                    x if x < 0.0 => f64::NEG_INFINITY,
+                    _ => f64::NAN,
+                },
+            },
+            3 => FrameError::OutOfOrder {
+                stream,
+                expected: a as u64,
+                got: b as u64,
+            },
+            4 => FrameError::WrongLength {
+                stream,
+                expected: a as usize,
+                got: b as usize,
+            },
+            _ => return None,
+        })
+    }
+}
+
+/// The processes of a loop, as fault records name them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Role {
+    Plant = 1,
+    Controller = 2,
+    ReferenceGenerator = 3,
+    DriveBridge = 4,
+}
+
+impl Role {
+    pub fn from_code(code: u8) -> Option<Role> {
+        Some(match code {
+            1 => Role::Plant,
+            2 => Role::Controller,
+            3 => Role::ReferenceGenerator,
+            4 => Role::DriveBridge,
+            _ => return None,
+        })
+    }
+
+    pub fn process(self) -> &'static str {
+        match self {
+            Role::Plant => "hil-plant",
+            Role::Controller => "hil-ctrl",
+            Role::ReferenceGenerator => "hil-refgen",
+            Role::DriveBridge => "hil-drive-bridge",
+        }
+    }
+}
+
 impl Frame {
     /// The stream ends with this sample; it carries no values.
     pub const END: u32 = 1;
@@ -66,6 +171,9 @@ impl Frame {
     /// its deadline and the previous one was held; on the sensor stream (a drive), the
     /// feedback for this tick did not come and the last values stand in.
     pub const HELD: u32 = 2;
+    /// End markers only: the stream ended because a process rejected a sample that broke the
+    /// contract; the values say who and what ([`FrameError::to_values`]).
+    pub const FAULT: u32 = 4;
 
     pub fn new(tick: u64, time_ns: u64, values: &[f64]) -> Self {
         let mut frame = Frame {
@@ -84,6 +192,26 @@ impl Frame {
         let mut frame = Frame::new(tick, time_ns, &[]);
         frame.flags = Frame::END;
         frame
+    }
+
+    /// An end marker that records why the loop stopped: `role` (a [`Role`]) rejected a sample.
+    pub fn end_with_fault(tick: u64, time_ns: u64, role: Role, error: &FrameError) -> Self {
+        let mut values = error.to_values().to_vec();
+        values.push(f64::from(role as u8));
+        let mut frame = Frame::new(tick, time_ns, &values);
+        frame.flags = Frame::END | Frame::FAULT;
+        frame
+    }
+
+    /// The fault an end marker carries, as a sentence naming the process and the sample.
+    pub fn fault(&self) -> Option<String> {
+        if self.flags & Frame::FAULT == 0 || self.len < 6 {
+            return None;
+        }
+        let v = self.values();
+        let error = FrameError::from_values(&v[..5])?;
+        let role = Role::from_code(v[5] as u8).map_or("a process", Role::process);
+        Some(format!("{role} rejected a sample: {error}"))
     }
 
     pub fn is_end(&self) -> bool {
@@ -161,6 +289,28 @@ impl Stream {
         Stream::Command,
         Stream::Timing,
     ];
+
+    /// A small number per stream, for fault records.
+    pub fn code(self) -> u8 {
+        match self {
+            Stream::Sensor => 1,
+            Stream::Command => 2,
+            Stream::Reference => 3,
+            Stream::Timing => 4,
+            Stream::Status => 5,
+        }
+    }
+
+    pub fn from_code(code: u8) -> Option<Stream> {
+        Some(match code {
+            1 => Stream::Sensor,
+            2 => Stream::Command,
+            3 => Stream::Reference,
+            4 => Stream::Timing,
+            5 => Stream::Status,
+            _ => return None,
+        })
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -278,6 +428,36 @@ mod tests {
         let inf = Frame::new(0, 0, &[f64::INFINITY]);
         assert!(inf.check(Stream::Command, 0, None).is_err());
         assert_eq!(Frame::end(7, 0).check(Stream::Sensor, 7, Some(5)), Ok(()));
+    }
+
+    #[test]
+    fn a_fault_travels_in_an_end_marker() {
+        for error in [
+            FrameError::NotFinite {
+                stream: Stream::Command,
+                tick: 500,
+                index: 0,
+                value: f64::NAN,
+            },
+            FrameError::OutOfOrder {
+                stream: Stream::Command,
+                expected: 7,
+                got: 6,
+            },
+            FrameError::WrongLength {
+                stream: Stream::Sensor,
+                expected: 1,
+                got: 3,
+            },
+        ] {
+            let end = Frame::end_with_fault(500, 0, Role::Plant, &error);
+            assert!(end.is_end());
+            assert_eq!(
+                end.fault(),
+                Some(format!("hil-plant rejected a sample: {error}"))
+            );
+        }
+        assert_eq!(Frame::end(3, 0).fault(), None);
     }
 
     #[test]

@@ -11,7 +11,7 @@ use clap::Parser;
 use hil_logger::Recording;
 use hil_loop::{LoopConfig, LoopModels};
 use hil_services::assembly::{REST, TickAssembler};
-use hil_services::ipc::{LoopNode, subscribe_all};
+use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 use hil_services::stop::StopFlag;
@@ -97,6 +97,8 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     let batch_period = Duration::from_millis(cli.batch_ms);
     let mut last_send = Instant::now();
     let mut stopped_by_signal = false;
+    let mut liveness = LivenessWatch::new(&settings.name);
+    let mut peer_died = None;
     loop {
         let taken = ticks.drain()?;
         ticks.complete_ticks(|frames| batch.push(frames));
@@ -111,6 +113,14 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         if stop.is_set() {
             stopped_by_signal = true;
             break;
+        }
+        // A peer that was killed never sends its end marker: one more drain keeps what it
+        // sent, then the file is finished and the death reported.
+        if peer_died.is_some() {
+            break;
+        }
+        if taken == 0 {
+            peer_died = liveness.dead_peer();
         }
         if TickAssembler::should_rest(taken) {
             std::thread::sleep(REST);
@@ -143,7 +153,15 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     } else {
         eprintln!("hil-viewer-bridge: {sent} ticks sent to Rerun");
     }
-    Ok(())
+    match peer_died {
+        Some(dead) => anyhow::bail!(
+            "the {} process (pid {}) of loop `{}` died; {sent} ticks were sent to Rerun",
+            dead.role,
+            dead.pid,
+            settings.name
+        ),
+        None => Ok(()),
+    }
 }
 
 /// A recording into Rerun, with the entity paths and blueprint of a live bridge.

@@ -126,6 +126,7 @@ struct IoxSide<P: Payload> {
 fn iox_side<P: Payload>(name: &str, send: &str, receive: &str) -> anyhow::Result<IoxSide<P>> {
     quiet_iceoryx_logs();
     let e = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
+    hil_services::ipc::private_root().map_err(anyhow::Error::msg)?;
     let node = NodeBuilder::new()
         .config(&iceoryx_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
