@@ -399,6 +399,7 @@ mod tests {
         };
         let file = args.load().unwrap();
         assert!(file.rig.get("mass_kg").is_none());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -38,9 +38,10 @@ struct Cli {
     /// Convert this MCAP recording instead of attaching to a loop.
     #[arg(long, value_name = "FILE")]
     from_mcap: Option<PathBuf>,
-    /// Longest time samples wait in the bridge before they are sent.
-    #[arg(long, default_value_t = 50, value_name = "MS")]
-    batch_ms: u64,
+    /// Longest time samples wait in the bridge before they are sent (default 50 ms with a
+    /// live viewer, 1000 ms into a file only).
+    #[arg(long, value_name = "MS")]
+    batch_ms: Option<u64>,
     /// Write this process's counts as JSON here when it ends.
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
@@ -94,7 +95,13 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         cli.viewer.as_deref(),
     )?;
     let mut batch = Batch::new(&views, streams.clone(), models.tracked);
-    let batch_period = Duration::from_millis(cli.batch_ms);
+    // Every batch is one chunk per entity, and a Rerun file keeps an index entry per chunk in
+    // memory until it is closed (its footer): a file alone is batched by the second, which
+    // makes that growth 20 times smaller (about 0.1 MiB per minute at 1 kHz).
+    let batch_period = Duration::from_millis(
+        cli.batch_ms
+            .unwrap_or(if cli.viewer.is_some() { 50 } else { 1000 }),
+    );
     let mut last_send = Instant::now();
     let mut stopped_by_signal = false;
     let mut liveness = LivenessWatch::new(&settings.name);
