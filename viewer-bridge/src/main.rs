@@ -97,11 +97,12 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     let mut batch = Batch::new(&views, streams.clone(), models.tracked);
     // Every batch is one chunk per entity, and a Rerun file keeps an index entry per chunk in
     // memory until it is closed (its footer): a file alone is batched by the second, which
-    // makes that growth 20 times smaller (about 0.1 MiB per minute at 1 kHz).
-    let batch_period = Duration::from_millis(
-        cli.batch_ms
-            .unwrap_or(if cli.viewer.is_some() { 50 } else { 1000 }),
-    );
+    // makes that growth 20 times smaller (about 0.2 MiB per minute at 1 kHz).
+    let batch_period =
+        Duration::from_millis(
+            cli.batch_ms
+                .unwrap_or(if cli.viewer.is_some() { 50 } else { 1000 }),
+        );
     let mut last_send = Instant::now();
     let mut stopped_by_signal = false;
     let mut liveness = LivenessWatch::new(&settings.name);
