@@ -6,6 +6,15 @@ use std::time::{Duration, Instant};
 
 use hil_tests::*;
 
+/// One at a time: a process joining a loop cleans up every dead iceoryx2 node of this user, so
+/// a test that starts a loop could remove the dead node another test's survivors are about to
+/// find (they would still stop, after the 10 s peer timeout instead of 100 ms).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 unsafe extern "C" {
     fn kill(pid: i32, sig: i32) -> i32;
     fn geteuid() -> u32;
@@ -36,6 +45,7 @@ fn endless_loop(name: &str, out: &str, capture_stderr: bool) -> std::process::Ch
 
 #[test]
 fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
+    let _serial = one_at_a_time();
     for victim in ["hil-ctrl", "hil-refgen", "hil-plant"] {
         let dir = scratch(&format!("fault-{}", &victim[4..]));
         let out = dir.display().to_string();
@@ -83,6 +93,7 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
 /// rebuilds summary and index around every complete message.
 #[test]
 fn a_killed_logger_leaves_a_recoverable_recording() {
+    let _serial = one_at_a_time();
     let dir = scratch("fault-logger");
     let out = dir.display().to_string();
     let child = endless_loop(&loop_name("logger"), &out, true);
@@ -151,6 +162,7 @@ fn summary_ticks(dir: &std::path::Path) -> u64 {
 /// and another loop running all the while is not disturbed.
 #[test]
 fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
+    let _serial = one_at_a_time();
     let dir = scratch("fault-stale");
     let killed_out = dir.join("killed").display().to_string();
     let other_out = dir.join("other").display().to_string();
@@ -201,6 +213,7 @@ fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
 /// end markers, and the recording says what happened.
 #[test]
 fn a_bad_sample_stops_the_loop_and_the_recording_says_why() {
+    let _serial = one_at_a_time();
     for (injection, says) in [
         ("nan@300", "command sample at tick 300: signal 0 is NaN"),
         (
@@ -260,6 +273,7 @@ fn a_bad_sample_stops_the_loop_and_the_recording_says_why() {
 /// finishes its file.
 #[test]
 fn processes_started_by_hand_notice_a_dead_peer() {
+    let _serial = one_at_a_time();
     let dir = scratch("fault-by-hand");
     let name = loop_name("by-hand");
     let mcap = dir.join("hand.mcap");
@@ -316,6 +330,7 @@ fn processes_started_by_hand_notice_a_dead_peer() {
 /// of a running loop's shared memory, nor reach its sockets and files.
 #[test]
 fn another_user_cannot_reach_a_running_loop() {
+    let _serial = one_at_a_time();
     // SAFETY: geteuid has no preconditions.
     if unsafe { geteuid() } != 0 {
         println!("skipped: needs root to act as another user");
@@ -329,17 +344,22 @@ fn another_user_cannot_reach_a_running_loop() {
     let probe = r#"
         tried=0; reached=0
         for f in /dev/shm/hil0_*; do
+            [ -e "$f" ] || continue
             tried=$((tried+1))
             cat "$f" > /dev/null 2>&1 && { echo "read $f"; reached=$((reached+1)); }
             printf x 2> /dev/null >> "$f" && { echo "wrote $f"; reached=$((reached+1)); }
         done
-        for d in /tmp/hil-0 /tmp/hil-0/iceoryx2 /tmp/hil-0/iceoryx2/services; do
+        for d in "$ROOT" "$ROOT/iceoryx2" "$ROOT/iceoryx2/services"; do
             tried=$((tried+1))
             ls "$d" > /dev/null 2>&1 && { echo "listed $d"; reached=$((reached+1)); }
         done
         echo "tried $tried reached $reached"
     "#;
+    // The directory exists (root can see it), so a refused `ls` is a permission error.
+    let root = std::env::temp_dir().join("hil-0");
+    assert!(root.join("iceoryx2").join("services").is_dir());
     let result = Command::new("setpriv")
+        .env("ROOT", &root)
         .args([
             "--reuid=nobody",
             "--regid=nogroup",

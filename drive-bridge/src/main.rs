@@ -289,12 +289,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let (sensor_end, timing_end) = (end(ran), end(completed));
     bridge.sensors.send(sensor_end)?;
     bridge.timing.send(timing_end)?;
-    let counts = &mut bridge.counts;
     let tracker = &mut bridge.tracker;
+    // Frames still in flight: a late copy of a tick that went on held is a reordered frame,
+    // not a lost one. Frames past the loop's last tick say nothing about it.
+    let last_tick = tracker.expected();
     let stopped = bridge.session.stop(timeout_ns, |f| {
-        let _ = tracker.arrive(f.seq);
-        counts.drive_missed = counts.drive_missed.max(u64::from(f.missed));
-        counts.drive_late = counts.drive_late.max(u64::from(f.late));
+        if f.seq < last_tick {
+            let _ = tracker.arrive(f.seq);
+        }
     });
     bridge.counts.lost = bridge.tracker.lost();
     bridge.counts.duplicated = bridge.tracker.duplicates;
@@ -367,7 +369,10 @@ impl Bridge<'_> {
         let mut last_resend = now_ns();
         let watchdog_ns = u64::from(self.drive.watchdog_cycles) * self.dt_ns;
         while self.tracker.expected() < ticks && !self.stop.is_set() {
-            let wait_until = if !self.realtime {
+            // Lockstep, and the start of a real-time session: a frame not answered in time is
+            // sent again (Start, or the last command).
+            let resending = !self.realtime || self.tracker.expected() == 0;
+            let wait_until = if resending {
                 last_resend + (self.drive.resend_ms * 1e6) as u64
             } else if silent {
                 now_ns() + self.dt_ns
@@ -380,7 +385,7 @@ impl Bridge<'_> {
             };
             let Some((frame, at)) = next else {
                 let waited = now_ns().saturating_sub(heard_ns);
-                if self.realtime {
+                if self.realtime && !resending {
                     if !silent && waited >= watchdog_ns {
                         silent = true;
                         self.counts.silences += 1;

@@ -479,6 +479,10 @@ fn realtime_cycles(
         let stalled = stall.as_ref().is_some_and(|s| s.contains(&cycle));
         if stalled {
             injector.injected.stalled_cycles += 1;
+        } else if cycle == 0 {
+            // The start-up frame is not subject to injected faults: nothing would resend it,
+            // and a lost Start is answered below.
+            link.send(&feedback(drive, id, 0).encode())?;
         } else {
             let f = feedback(drive, id, cycle);
             injector.emit(cycle, f.encode());
@@ -502,6 +506,11 @@ fn realtime_cycles(
                         got = true;
                     }
                     Kind::Command if f.seq < cycle => drive.report.late += 1,
+                    // The master did not see feedback 0 (its Start or our answer was lost).
+                    Kind::Start if cycle == 0 => {
+                        drive.report.repeated += 1;
+                        link.send(&feedback(drive, id, 0).encode())?;
+                    }
                     Kind::Stop => {
                         injector.flush_all(link)?;
                         send_now(link, LinkFrame::new(Kind::StopAck, id))?;

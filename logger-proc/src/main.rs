@@ -16,7 +16,7 @@ use hil_logger::Recorder;
 use hil_logger::writer::ENDED_COMPLETE;
 use hil_loop::metrics::TrackingAccumulator;
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::assembly::{REST, TickAssembler};
+use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
 use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
@@ -126,8 +126,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 &[STATUS_LOGGER, ticks.ticks_complete() as f64, t.rms_error],
             ))?;
         }
-        if TickAssembler::should_rest(taken) {
-            std::thread::sleep(REST);
+        if let Some(rest) = ticks.rest(taken) {
+            std::thread::sleep(rest);
         }
     }
     // Whatever arrived but could not be paired into whole ticks is still written: a recording
@@ -168,6 +168,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             "unpaired_written": unpaired.len(),
             "stopped_by_signal": stopped_by_signal,
             "ended": ended,
+            "rejected": ticks.rejected(),
             "tracking": tracking.result(),
         });
         report

@@ -97,12 +97,26 @@ impl TickAssembler {
         Ok(taken)
     }
 
-    /// Whether a consumer that drained `taken` frames should rest ([`REST`]) before draining
-    /// again. Every wake-up of a batch consumer preempts a process of the critical path on a
-    /// two-core machine, so it drains seldom and much, unless its buffers are filling (then
-    /// it catches up at once).
-    pub fn should_rest(taken: usize) -> bool {
-        taken < crate::ipc::DRAIN_BUFFER / 8
+    /// How long a consumer that drained `taken` frames rests before draining again. Every
+    /// wake-up of a batch consumer preempts a process of the critical path on a two-core
+    /// machine, so it drains seldom and much ([`REST`]), unless its buffers are filling (then
+    /// it catches up at once). Until every stream has delivered its first frame it polls
+    /// briefly instead: a subscriber reaches a publisher's samples only once it has connected
+    /// on a receive, and a loop short enough to end within one rest would otherwise take its
+    /// samples with it when its producer exits.
+    pub fn rest(&self, taken: usize) -> Option<std::time::Duration> {
+        if taken >= crate::ipc::DRAIN_BUFFER / 8 {
+            return None;
+        }
+        let connected = self
+            .lanes
+            .iter()
+            .all(|l| l.received > 0 || l.end.is_some() || l.rejected.is_some());
+        Some(if connected {
+            REST
+        } else {
+            std::time::Duration::from_micros(200)
+        })
     }
 
     /// The loop's length, once the plant has ended it.
@@ -143,6 +157,14 @@ impl TickAssembler {
             .iter()
             .find_map(|l| l.fault.clone())
             .or_else(|| self.lanes.iter().find_map(|l| l.rejected.clone()))
+    }
+
+    /// Samples this consumer rejected, one per stream at most (the stream ended there).
+    pub fn rejected(&self) -> Vec<String> {
+        self.lanes
+            .iter()
+            .filter_map(|l| l.rejected.as_ref().map(|r| format!("{}: {r}", l.stream)))
+            .collect()
     }
 
     /// Every stream has sent its end marker.

@@ -216,7 +216,10 @@ impl DriveHost {
                 .is_ok_and(|o| o.status.success())
         };
         let (outer, inner) = (format!("{name}a"), format!("{name}b"));
-        let (here, there) = (format!("10.231.{slot}.1"), format!("10.231.{slot}.2"));
+        // The second octet from the pid keeps runs that overlap (or left a namespace behind)
+        // on different subnets.
+        let net = 100 + std::process::id() % 100;
+        let (here, there) = (format!("10.{net}.{slot}.1"), format!("10.{net}.{slot}.2"));
         let ok = ip(&["netns", "add", name])
             && ip(&[
                 "link", "add", &outer, "type", "veth", "peer", "name", &inner,
@@ -246,7 +249,7 @@ impl DriveHost {
     }
 
     /// Starts `hil drive-emu --once` with `args` on this host; returns it and its drive URL.
-    pub fn emulator(&self, args: &[&str], report: &Path) -> (std::process::Child, String) {
+    pub fn emulator(&self, args: &[&str], report: &Path) -> (Emulator, String) {
         use std::io::BufRead;
         let mut command = match &self.namespace {
             Some(ns) => {
@@ -284,7 +287,33 @@ impl DriveHost {
                 eprintln!("{line}");
             }
         });
-        (child, url)
+        (Emulator(child), url)
+    }
+}
+
+/// A running emulator, killed if the test ends (or fails) before it exits by itself.
+pub struct Emulator(pub std::process::Child);
+
+impl Emulator {
+    /// Waits up to `limit` for it to exit by itself.
+    pub fn wait_for_exit(&mut self, limit: std::time::Duration) -> bool {
+        let until = std::time::Instant::now() + limit;
+        while std::time::Instant::now() < until {
+            if matches!(self.0.try_wait(), Ok(Some(_))) {
+                return true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        false
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
     }
 }
 

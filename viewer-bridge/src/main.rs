@@ -10,7 +10,7 @@ use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recording;
 use hil_loop::{LoopConfig, LoopModels};
-use hil_services::assembly::{REST, TickAssembler};
+use hil_services::assembly::TickAssembler;
 use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
@@ -130,8 +130,8 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         if taken == 0 {
             peer_died = liveness.dead_peer();
         }
-        if TickAssembler::should_rest(taken) {
-            std::thread::sleep(REST);
+        if let Some(rest) = ticks.rest(taken) {
+            std::thread::sleep(rest);
         }
     }
     batch.send(&rec)?;
