@@ -10,7 +10,6 @@
 //! and the running counts. In lockstep mode the drive waits for each command and a lost frame
 //! is sent again, so that the run is the same as with the simulated plant.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -26,7 +25,7 @@ use hil_services::clock::{now_ns, request_realtime};
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::sample::STATUS_CLOCK_MASTER;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
+use hil_services::settings::{BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
@@ -42,27 +41,8 @@ use hil_services::{
 struct Cli {
     #[command(flatten)]
     loop_args: LoopArgs,
-    /// Whether a logger takes part: the start barrier waits for its subscriptions.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    logger: bool,
-    /// Extra subscribers of every logged stream to wait for (viewer bridges).
-    #[arg(long, default_value_t = 0)]
-    extra_subscribers: usize,
-    /// How long to wait for the other processes before tick 0.
-    #[arg(long, default_value_t = 30.0, value_name = "S")]
-    attach_timeout: f64,
-    /// Spin this long before blocking when waiting for a command.
-    #[arg(long, default_value_t = 20, value_name = "US")]
-    spin_us: u64,
-    /// Of that, spin without yielding this long first.
-    #[arg(long, default_value_t = 0, value_name = "US")]
-    hot_spin_us: u64,
-    /// SCHED_FIFO priority in real-time mode (needs root; degraded without).
-    #[arg(long, default_value_t = 80)]
-    fifo_priority: i32,
-    /// Write this process's counts and timing as JSON here when it ends.
-    #[arg(long, value_name = "FILE")]
-    report: Option<PathBuf>,
+    #[command(flatten)]
+    master: ClockMasterArgs,
 }
 
 fn main() -> ExitCode {
@@ -204,7 +184,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let sensors = node.outbox::<SensorSample>(true)?;
     let timing = node.outbox::<TimingSample>(false)?;
     let status = node.outbox::<StatusSample>(false)?;
-    let logger = usize::from(cli.logger) + cli.extra_subscribers;
+    let logger = cli.master.recorders();
     node.await_attendance(
         &Attendance {
             needs: vec![
@@ -214,7 +194,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 (Stream::Timing, 1, logger),
             ],
         },
-        Duration::from_secs_f64(cli.attach_timeout),
+        Duration::from_secs_f64(cli.master.attach_timeout),
         &stop,
     )
     .map_err(anyhow::Error::msg)?;
@@ -225,11 +205,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         deadline_ns: (settings.deadline_fraction * dt_ns as f64) as u64,
         inputs,
         sensor_len,
-        policy: WaitPolicy {
-            spin: Duration::from_micros(cli.spin_us),
-            hot_spin: Duration::from_micros(cli.hot_spin_us),
-            ..WaitPolicy::default()
-        },
+        policy: cli.master.wait_policy(),
         stop: &stop,
         session,
         tracker: SequenceTracker::new(ticks),
@@ -259,7 +235,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     };
     bridge.session.enable(timeout_ns)?;
     bridge.state = State::OperationEnabled;
-    let grant = realtime.then(|| request_realtime(cli.fifo_priority));
+    let grant = realtime.then(|| request_realtime(cli.master.fifo_priority));
     if let Some(g) = &grant {
         eprintln!(
             "hil-drive-bridge: real-time at {} Hz, {} paces: {}",
@@ -321,10 +297,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         c.faults.len(),
         c.recoveries
     );
-    if cli.report.is_none() {
+    if cli.master.report.is_none() {
         eprintln!("{line}");
     }
-    if let Some(path) = &cli.report {
+    if let Some(path) = &cli.master.report {
         let mut report = ProcessReport::new("plant");
         report
             .published

@@ -5,7 +5,6 @@
 //! an absolute clock, gives the command until `deadline_fraction` of the period, and on a miss
 //! holds the previous command, counts it and records it on the timing stream.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -14,10 +13,12 @@ use clap::Parser;
 use hil_plant::{DEFAULT_RIG, RigConfig};
 use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::clock::{now_ns, request_realtime, sleep_until_ns};
-use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
+use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode};
 use hil_services::report::ProcessReport;
 use hil_services::sample::TIMING_SIGNALS;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
+use hil_services::settings::{
+    BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli, read_section,
+};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
@@ -30,27 +31,8 @@ use hil_services::{
 struct Cli {
     #[command(flatten)]
     loop_args: LoopArgs,
-    /// Whether a logger takes part: the start barrier waits for its subscriptions.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    logger: bool,
-    /// Extra subscribers of every logged stream to wait for (viewer bridges).
-    #[arg(long, default_value_t = 0)]
-    extra_subscribers: usize,
-    /// How long to wait for the other processes before tick 0.
-    #[arg(long, default_value_t = 30.0, value_name = "S")]
-    attach_timeout: f64,
-    /// Spin this long before blocking when waiting for a command.
-    #[arg(long, default_value_t = 20, value_name = "US")]
-    spin_us: u64,
-    /// Of that, spin without yielding this long first (the rest yields between polls).
-    #[arg(long, default_value_t = 0, value_name = "US")]
-    hot_spin_us: u64,
-    /// SCHED_FIFO priority in real-time mode (needs root; degraded without).
-    #[arg(long, default_value_t = 80)]
-    fifo_priority: i32,
-    /// Write this process's counts and timing as JSON here when it ends.
-    #[arg(long, value_name = "FILE")]
-    report: Option<PathBuf>,
+    #[command(flatten)]
+    master: ClockMasterArgs,
 }
 
 fn main() -> ExitCode {
@@ -91,7 +73,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     };
     let mut status = node.outbox::<StatusSample>(false)?;
 
-    let logger = usize::from(cli.logger) + cli.extra_subscribers;
+    let logger = cli.master.recorders();
     let mut needs = vec![
         // controller, reference generator, logger
         (Stream::Sensor, 1, 2 + logger),
@@ -103,12 +85,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     }
     node.await_attendance(
         &Attendance { needs },
-        Duration::from_secs_f64(cli.attach_timeout),
+        Duration::from_secs_f64(cli.master.attach_timeout),
         &stop,
     )
     .map_err(anyhow::Error::msg)?;
 
-    let grant = realtime.then(|| request_realtime(cli.fifo_priority));
+    let grant = realtime.then(|| request_realtime(cli.master.fifo_priority));
     if let Some(g) = &grant {
         eprintln!(
             "hil-plant: real-time at {} Hz: {}",
@@ -118,11 +100,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // Set when a stop came while a peer did not answer within the grace: the loop ended inside
     // a tick whose sensor sample was published.
     let mut abandoned = false;
-    let policy = WaitPolicy {
-        spin: Duration::from_micros(cli.spin_us),
-        hot_spin: Duration::from_micros(cli.hot_spin_us),
-        ..WaitPolicy::default()
-    };
+    let policy = cli.master.wait_policy();
     let dt_ns = settings.dt_ns();
     let deadline_ns = (settings.deadline_fraction * dt_ns as f64) as u64;
     let mut y = [0.0; MAX_SIGNALS];
@@ -268,10 +246,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         "hil-plant: {tick} ticks in {wall_s:.3} s ({:.0} ticks/s), {misses} deadline misses",
         tick as f64 / wall_s.max(1e-9)
     );
-    if cli.report.is_none() {
+    if cli.master.report.is_none() {
         eprintln!("{summary_line}");
     }
-    if let Some(path) = &cli.report {
+    if let Some(path) = &cli.master.report {
         let mut report = ProcessReport::new("plant");
         report.published.insert("sensor".into(), sensors.sent());
         if let Some(t) = &timing {

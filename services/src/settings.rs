@@ -240,6 +240,47 @@ pub fn require_loopback(flag: &str, url: &str, allow_remote: bool) -> Result<(),
     Ok(())
 }
 
+/// Flags of the loop's clock master, the plant or the drive bridge (`hil up` sets them).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ClockMasterArgs {
+    /// Whether a logger takes part: the start barrier waits for its subscriptions.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub logger: bool,
+    /// Extra subscribers of every logged stream to wait for (viewer bridges).
+    #[arg(long, default_value_t = 0)]
+    pub extra_subscribers: usize,
+    /// How long to wait for the other processes before tick 0.
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    pub attach_timeout: f64,
+    /// Spin this long before blocking when waiting for a command.
+    #[arg(long, default_value_t = 20, value_name = "US")]
+    pub spin_us: u64,
+    /// Of that, spin without yielding this long first (the rest yields between polls).
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    pub hot_spin_us: u64,
+    /// SCHED_FIFO priority in real-time mode (needs root; degraded without).
+    #[arg(long, default_value_t = 80)]
+    pub fifo_priority: i32,
+    /// Write this process's counts and timing as JSON here when it ends.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+}
+
+impl ClockMasterArgs {
+    /// Subscribers of each logged stream besides the loop's own processes.
+    pub fn recorders(&self) -> usize {
+        usize::from(self.logger) + self.extra_subscribers
+    }
+
+    pub fn wait_policy(&self) -> crate::ipc::WaitPolicy {
+        crate::ipc::WaitPolicy {
+            spin: std::time::Duration::from_micros(self.spin_us),
+            hot_spin: std::time::Duration::from_micros(self.hot_spin_us),
+            ..crate::ipc::WaitPolicy::default()
+        }
+    }
+}
+
 /// Flags shared by every process of a loop and by `hil run` / `hil up`.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct LoopArgs {
