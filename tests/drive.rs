@@ -148,8 +148,8 @@ fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
     );
     assert_eq!(bridge["ticks"], 3000);
     assert_eq!(bridge["lost"], 0, "every tick is recorded");
-    // A missed command holds the previous one for one 1 ms cycle; runs here with up to 8 % of
-    // the cycles missed moved the error by less than 0.5 %, so 5 % at 10 % missed is a wide
+    // A missed command holds the previous one for one 1 ms cycle; runs here with 4 % of the
+    // cycles missed gave the model's rms to four digits, so 5 % at up to 10 % missed is a wide
     // bound. With none, the drive applied exactly the model's commands: the runs are the same.
     if missed == 0 && held == 0 {
         assert_eq!(
