@@ -37,6 +37,31 @@ fn injected_before(session: &serde_json::Value, kind: &str, ticks: u64) -> u64 {
         .count() as u64
 }
 
+/// `hil up` of a real-time emps-train loop through the drive at `url`, with `extra` flags.
+fn realtime_through(
+    url: &str,
+    seconds: u32,
+    name: &str,
+    out: &Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let seconds = seconds.to_string();
+    let mut args = vec![
+        "up", "--plant", "bridge", "--drive", url, "--mode", "realtime",
+    ];
+    args.extend([
+        "--scenario",
+        "emps-train",
+        "--duration",
+        &seconds,
+        "--loop",
+        name,
+    ]);
+    args.extend(["--quiet", "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    hil(&args)
+}
+
 fn payloads(dir: &Path, stream: &str) -> Vec<Vec<u8>> {
     recording(&dir.join("run.mcap"))
         .channel(stream)
@@ -183,24 +208,8 @@ fn injected_link_faults_are_counted_exactly() {
         &report,
     );
     let out = dir.join("run");
-    hil_ok(&[
-        "up",
-        "--plant",
-        "bridge",
-        "--drive",
-        &url,
-        "--mode",
-        "realtime",
-        "--scenario",
-        "emps-train",
-        "--duration",
-        "2",
-        "--loop",
-        &name,
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let result = realtime_through(&url, 2, &name, &out, &[]);
+    assert!(result.status.success());
     let session = emulator_report(emu, &report);
     let s = summary(&out);
     let link = &s["link"];
@@ -233,26 +242,7 @@ fn the_drive_watchdog_trips_when_commands_stop_and_the_bridge_recovers() {
     // The link is dead both ways for 150 cycles; the drive's watchdog is 100.
     let (emu, url) = host.emulator(&["--stall-at", "800", "--stall-cycles", "150"], &report);
     let out = dir.join("run");
-    let result = hil(&[
-        "up",
-        "--plant",
-        "bridge",
-        "--drive",
-        &url,
-        "--on-fault",
-        "recover",
-        "--mode",
-        "realtime",
-        "--scenario",
-        "emps-train",
-        "--duration",
-        "2",
-        "--loop",
-        &name,
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let result = realtime_through(&url, 2, &name, &out, &["--on-fault", "recover"]);
     let session = emulator_report(emu, &report);
     let err = String::from_utf8_lossy(&result.stderr);
     assert!(result.status.success(), "{err}");
@@ -296,24 +286,7 @@ fn a_silent_drive_stops_the_loop_and_the_recording_stays_readable() {
     let report = dir.join("emu.json");
     let (emu, url) = host.emulator(&["--stall-at", "500", "--stall-cycles", "100000"], &report);
     let out = dir.join("run");
-    let result = hil(&[
-        "up",
-        "--plant",
-        "bridge",
-        "--drive",
-        &url,
-        "--mode",
-        "realtime",
-        "--scenario",
-        "emps-train",
-        "--duration",
-        "5",
-        "--loop",
-        &name,
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let result = realtime_through(&url, 5, &name, &out, &[]);
     let err = String::from_utf8_lossy(&result.stderr);
     assert_eq!(result.status.code(), Some(1), "{err}");
     let line = err.lines().last().unwrap_or_default();
