@@ -77,15 +77,7 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
             "{} ticks recorded",
             sensor.ticks.len()
         );
-        for channel in &rec.channels {
-            let (gaps, repeats) = channel.gaps_and_repeats();
-            assert!(
-                gaps.is_empty() && repeats == 0,
-                "{}: {gaps:?}",
-                channel.topic
-            );
-            assert_eq!(channel.ticks.first(), Some(&0));
-        }
+        every_channel_whole_from_tick_0(&rec);
     }
 }
 
@@ -128,14 +120,8 @@ fn a_killed_logger_leaves_a_recoverable_recording() {
     assert!(rec.has_summary);
     assert!(rec.loop_metadata().is_some(), "metadata kept");
     let plant_ticks = summary_ticks(&dir);
+    every_channel_whole_from_tick_0(&rec);
     for channel in &rec.channels {
-        let (gaps, repeats) = channel.gaps_and_repeats();
-        assert!(
-            gaps.is_empty() && repeats == 0,
-            "{}: {gaps:?}",
-            channel.topic
-        );
-        assert_eq!(channel.ticks.first(), Some(&0));
         assert!(channel.ticks.len() > 1000, "{}", channel.topic);
     }
     let kept = rec.channel("sensor").unwrap().ticks.len() as u64;
@@ -148,6 +134,19 @@ fn a_killed_logger_leaves_a_recoverable_recording() {
             .status
             .success()
     );
+}
+
+/// Every channel of a recording starts at tick 0 and has no gap and no repeat.
+fn every_channel_whole_from_tick_0(rec: &hil_logger::Recording) {
+    for channel in &rec.channels {
+        let (gaps, repeats) = channel.gaps_and_repeats();
+        assert!(
+            gaps.is_empty() && repeats == 0,
+            "{}: {gaps:?}",
+            channel.topic
+        );
+        assert_eq!(channel.ticks.first(), Some(&0), "{}", channel.topic);
+    }
 }
 
 /// Ticks the plant ran, from its report.
