@@ -68,7 +68,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let scenario =
         Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
     let sensor_layout = rig
-        .build(settings.dt_s())
+        .build(settings.dt_s(), settings.seed)
         .map_err(BadInput::from_display)?
         .sensor_layout();
     let mut controller = config

@@ -277,7 +277,9 @@ fn configure_drive(configure: &LinkFrame, master: SocketAddr, rig: &RigConfig) -
     if !(10_000..=1_000_000_000).contains(&cycle_ns) {
         return None;
     }
-    let plant = rig.build(cycle_ns as f64 * 1e-9).ok()?;
+    // The loop's default seed: a lockstep loop through the emulator with default settings
+    // then sees the same sensor noise as `--plant sim`.
+    let plant = rig.build(cycle_ns as f64 * 1e-9, 1).ok()?;
     let sensor_len = plant.sensor_layout().len();
     let inputs = plant.inputs();
     Some(Drive {

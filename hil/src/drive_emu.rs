@@ -72,7 +72,7 @@ pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
     };
     faults.validate().map_err(BadInput)?;
     // The model must build at some rate; the bridge's Configure sets the real one.
-    rig.build(1e-3).map_err(BadInput::from_display)?;
+    rig.build(1e-3, 1).map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
     let mut link = UdpServer::bind(&url).with_context(|| format!("cannot listen on {url}"))?;
     let local = link.local_addr()?;

@@ -39,9 +39,14 @@ pub struct LoopConfig {
 
 impl LoopConfig {
     pub fn from_file(file: &LoopFile) -> Result<LoopConfig, AssemblyError> {
+        let rig: RigConfig = read_section(&file.rig, "rig", DEFAULT_RIG).map_err(bad)?;
+        let mut settings = file.settings.clone();
+        if !file.rate_given {
+            settings.rate_hz = rig.natural_rate_hz();
+        }
         Ok(LoopConfig {
-            settings: file.settings.clone(),
-            rig: read_section(&file.rig, "rig", DEFAULT_RIG).map_err(bad)?,
+            settings,
+            rig,
             controller: read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
                 .map_err(bad)?,
             scenario: read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?,
@@ -111,7 +116,7 @@ impl LoopModels {
         let settings = &config.settings;
         let dt_s = settings.dt_s();
         let scenario = Scenario::new(&config.scenario, settings.rate_hz).map_err(bad)?;
-        let mut plant = config.rig.build(dt_s).map_err(bad)?;
+        let mut plant = config.rig.build(dt_s, settings.seed).map_err(bad)?;
         let bound = plant.bind_disturbances(scenario.layout());
         if config.drive.is_some() && !bound.is_empty() {
             return Err(AssemblyError(format!(
@@ -197,5 +202,8 @@ pub fn scenario_name(config: &ScenarioConfig) -> &'static str {
         ScenarioConfig::EmpsPulses => "emps-pulses",
         ScenarioConfig::Replay(_) => "replay",
         ScenarioConfig::PointToPoint(_) => "p2p",
+        ScenarioConfig::Track1(_) => "track1",
+        ScenarioConfig::Track2(_) => "track2",
+        ScenarioConfig::ForceStep(_) => "force-step",
     }
 }

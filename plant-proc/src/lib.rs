@@ -6,6 +6,8 @@
 //! [`Plant::advance`] integrates over `[t_k, t_k+1)` holding command k constant (zero-order hold).
 
 pub mod emps;
+pub mod friction;
+pub mod positioning;
 
 use hil_services::Layout;
 use serde::{Deserialize, Serialize};
@@ -32,6 +34,10 @@ pub enum RigConfig {
     /// The EMPS benchmark axis (ONERA/LS2N), rigid, with Coulomb and viscous friction.
     #[serde(rename = "emps")]
     Emps(emps::EmpsParams),
+    /// The positioning system of the LQG friction compensation study: two masses coupled
+    /// elastically, ball screw, LuGre friction with memory, tachometer and encoder.
+    #[serde(rename = "emps-lqg")]
+    EmpsLqg(positioning::PositioningParams),
 }
 
 /// The rig of `hil up --plant sim` when none is named.
@@ -45,12 +51,27 @@ impl RigConfig {
     pub fn name(&self) -> &'static str {
         match self {
             RigConfig::Emps(_) => "emps",
+            RigConfig::EmpsLqg(_) => "emps-lqg",
         }
     }
 
-    pub fn build(&self, dt_s: f64) -> Result<Box<dyn Plant>, RigError> {
+    /// The rig's own sample rate, used when the loop's configuration names none.
+    pub fn natural_rate_hz(&self) -> f64 {
+        match self {
+            RigConfig::Emps(_) => 1000.0,
+            RigConfig::EmpsLqg(_) => positioning::RATE_HZ,
+        }
+    }
+
+    /// The plant at sample time `dt_s`; `seed` seeds its noise sources.
+    pub fn build(&self, dt_s: f64, seed: u64) -> Result<Box<dyn Plant>, RigError> {
         match self {
             RigConfig::Emps(params) => Ok(Box::new(emps::EmpsPlant::new(params.clone(), dt_s)?)),
+            RigConfig::EmpsLqg(params) => Ok(Box::new(positioning::PositioningPlant::new(
+                params.clone(),
+                dt_s,
+                seed,
+            )?)),
         }
     }
 }

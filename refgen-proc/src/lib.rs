@@ -40,6 +40,63 @@ pub enum ScenarioConfig {
     /// Point-to-point moves with trapezoidal velocity profiles.
     #[serde(rename = "p2p")]
     PointToPoint(PointToPointConfig),
+    /// Track I of the positioning study: one move in one direction, near the amplifier's
+    /// limits.
+    #[serde(rename = "track1")]
+    Track1(TrackConfig),
+    /// Track II: out, reverse through zero speed without stopping, back, stop.
+    #[serde(rename = "track2")]
+    Track2(TrackConfig),
+    /// Standstill, and a step of load force on the carriage (`load_force_n`).
+    #[serde(rename = "force-step")]
+    ForceStep(ForceStepConfig),
+}
+
+/// The tracks of the positioning study (its Figs. 4-5 are lost from the text): carriage
+/// profiles with constant-acceleration pieces, at 80 % of the torque the rig can give beyond
+/// friction, so that the command comes close to the amplifier's bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackConfig {
+    pub max_velocity_m_s: f64,
+    pub max_acceleration_m_s2: f64,
+    /// Standstill before the track [s].
+    pub dwell_s: f64,
+    /// Standstill after the track, where limit cycles show [s].
+    pub settle_s: f64,
+    /// Times the track is run back to back (each with its dwell and settle).
+    pub repeat: u32,
+}
+
+impl Default for TrackConfig {
+    fn default() -> Self {
+        TrackConfig {
+            max_velocity_m_s: 0.08,
+            max_acceleration_m_s2: 0.8,
+            dwell_s: 0.1,
+            settle_s: 0.4,
+            repeat: 1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceStepConfig {
+    pub force_n: f64,
+    pub at_s: f64,
+    pub duration_s: f64,
+}
+
+impl Default for ForceStepConfig {
+    fn default() -> Self {
+        // The study's disturbance experiment: 150 N on the carriage at 0.01 s.
+        ForceStepConfig {
+            force_n: 150.0,
+            at_s: 0.01,
+            duration_s: 0.15,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,7 +179,11 @@ enum Source {
         position: Vec<f64>,
         disturbances: Vec<Vec<f64>>,
     },
-    Moves(Vec<Segment>),
+    Moves {
+        segments: Vec<Segment>,
+        /// Disturbances that switch from 0 to a value once: (time, value).
+        steps: Vec<(f64, f64)>,
+    },
 }
 
 /// One constant-acceleration piece of a point-to-point profile.
@@ -162,7 +223,104 @@ impl Scenario {
                 )
             }
             ScenarioConfig::PointToPoint(c) => Scenario::point_to_point(c, dt_s),
+            ScenarioConfig::Track1(c) => Scenario::track(c, false, dt_s),
+            ScenarioConfig::Track2(c) => Scenario::track(c, true, dt_s),
+            ScenarioConfig::ForceStep(c) => {
+                if !(c.force_n.is_finite() && c.at_s >= 0.0 && c.duration_s > c.at_s) {
+                    return Err(ScenarioError::Invalid(
+                        "force_n must be finite, 0 <= at_s < duration_s".into(),
+                    ));
+                }
+                let rest = |t0| Segment {
+                    t0,
+                    q0: 0.0,
+                    v0: 0.0,
+                    a: 0.0,
+                };
+                Ok(Scenario {
+                    layout: Layout::new(REFERENCE_SIGNALS.iter().copied().chain(["load_force_n"])),
+                    source: Source::Moves {
+                        segments: vec![rest(0.0), rest(c.duration_s)],
+                        steps: vec![(c.at_s, c.force_n)],
+                    },
+                    dt_s,
+                })
+            }
         }
+    }
+
+    fn track(c: &TrackConfig, reversal: bool, dt_s: f64) -> Result<Scenario, ScenarioError> {
+        let limits = [c.max_velocity_m_s, c.max_acceleration_m_s2];
+        if !(limits.iter().all(|x| x.is_finite() && *x > 0.0)
+            && c.dwell_s >= 0.0
+            && c.settle_s >= 0.0
+            && c.repeat >= 1)
+        {
+            return Err(ScenarioError::Invalid(
+                "max_velocity_m_s and max_acceleration_m_s2 must be positive, dwell_s and \
+                 settle_s not negative, repeat at least 1"
+                    .into(),
+            ));
+        }
+        let (v, a) = (c.max_velocity_m_s, c.max_acceleration_m_s2);
+        let ramp = v / a;
+        // (duration, acceleration) pieces of one run of the track.
+        let pieces: Vec<(f64, f64)> = if reversal {
+            vec![
+                (c.dwell_s, 0.0),
+                (ramp, a),
+                (2.0 * ramp, 0.0),
+                (2.0 * ramp, -a), // through zero speed at its middle
+                (2.0 * ramp, 0.0),
+                (ramp, a),
+                (c.settle_s, 0.0),
+            ]
+        } else {
+            vec![
+                (c.dwell_s, 0.0),
+                (ramp, a),
+                (3.0 * ramp, 0.0),
+                (ramp, -a),
+                (c.settle_s, 0.0),
+            ]
+        };
+        let mut segments = Vec::new();
+        let (mut t, mut q, mut vel) = (0.0, 0.0, 0.0);
+        for _ in 0..c.repeat {
+            for &(duration, accel) in &pieces {
+                if duration <= 0.0 {
+                    continue;
+                }
+                segments.push(Segment {
+                    t0: t,
+                    q0: q,
+                    v0: vel,
+                    a: accel,
+                });
+                q += vel * duration + 0.5 * accel * duration * duration;
+                vel += accel * duration;
+                // The pieces end at rest exactly where the profile says so: friction
+                // compensation switches on the sign of the reference speed.
+                if vel.abs() < 1e-12 * v {
+                    vel = 0.0;
+                }
+                t += duration;
+            }
+        }
+        segments.push(Segment {
+            t0: t,
+            q0: q,
+            v0: 0.0,
+            a: 0.0,
+        });
+        Ok(Scenario {
+            layout: Layout::new(REFERENCE_SIGNALS),
+            source: Source::Moves {
+                segments,
+                steps: Vec::new(),
+            },
+            dt_s,
+        })
     }
 
     fn replay(
@@ -289,7 +447,10 @@ impl Scenario {
         });
         Ok(Scenario {
             layout: Layout::new(REFERENCE_SIGNALS),
-            source: Source::Moves(segments),
+            source: Source::Moves {
+                segments,
+                steps: Vec::new(),
+            },
             dt_s,
         })
     }
@@ -302,7 +463,7 @@ impl Scenario {
     pub fn natural_ticks(&self) -> u64 {
         match &self.source {
             Source::Samples { position, .. } => position.len() as u64,
-            Source::Moves(segments) => {
+            Source::Moves { segments, .. } => {
                 let end = segments.last().map(|s| s.t0).unwrap_or(0.0);
                 (end / self.dt_s).round() as u64 + 1
             }
@@ -328,8 +489,11 @@ impl Scenario {
                     out[3 + i] = d[(tick as usize).min(d.len() - 1)];
                 }
             }
-            Source::Moves(segments) => {
+            Source::Moves { segments, steps } => {
                 let t = tick as f64 * self.dt_s;
+                for (i, &(at, value)) in steps.iter().enumerate() {
+                    out[3 + i] = if t >= at { value } else { 0.0 };
+                }
                 let i = segments.partition_point(|s| s.t0 <= t).saturating_sub(1);
                 let s = segments[i];
                 let tau = t - s.t0;

@@ -131,6 +131,9 @@ pub struct LoopFile {
     /// Present when a drive stands in for the plant (read by the drive link crate).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub drive: toml::Table,
+    /// Whether the file or a flag set `rate_hz`; when not, the rig's own rate applies.
+    #[serde(skip)]
+    pub rate_given: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -332,6 +335,7 @@ impl LoopArgs {
         }
         if let Some(v) = self.rate_hz {
             s.rate_hz = v;
+            file.rate_given = true;
         }
         if let Some(v) = self.ticks {
             s.ticks = Some(v);
@@ -371,7 +375,13 @@ pub fn read_loop_file(path: &Path) -> Result<LoopFile, ConfigError> {
         file: file.clone(),
         source,
     })?;
-    parse_toml(&text, &file)
+    let mut loop_file: LoopFile = parse_toml(&text, &file)?;
+    loop_file.rate_given = text
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|t| t.get("loop")?.get("rate_hz").cloned())
+        .is_some();
+    Ok(loop_file)
 }
 
 /// Parses TOML into `T`, turning the parser's multi-line report into `file:line: message`.
