@@ -6,6 +6,7 @@
 //! internal signals (estimates, errors), logged and viewed like any other.
 
 pub mod cascade;
+pub mod lqg;
 
 use hil_plant::RigConfig;
 use hil_services::Layout;
@@ -24,6 +25,21 @@ pub enum ControllerConfig {
     /// The EMPS benchmark's position/velocity cascade with its one-sample delay.
     #[serde(rename = "cascade")]
     Cascade(cascade::CascadeGains),
+    /// The LQG schemes of the positioning rig (`--rig emps-lqg`), one kind per scheme.
+    #[serde(rename = "lqg")]
+    Lqg(lqg::LqgDesign),
+    #[serde(rename = "integral")]
+    Integral(lqg::LqgDesign),
+    #[serde(rename = "disturbance_ff")]
+    DisturbanceFf(lqg::LqgDesign),
+    #[serde(rename = "residual")]
+    Residual(lqg::LqgDesign),
+    #[serde(rename = "residual_plus_ff")]
+    ResidualPlusFf(lqg::LqgDesign),
+    #[serde(rename = "nonlinear_adaptive")]
+    NonlinearAdaptive(lqg::LqgDesign),
+    #[serde(rename = "nonlinear_observer")]
+    NonlinearObserver(lqg::LqgDesign),
 }
 
 /// The controller of `hil up --plant sim` when none is named.
@@ -35,8 +51,38 @@ pub struct ControllerError(pub String);
 
 impl ControllerConfig {
     pub fn name(&self) -> &'static str {
+        match self.lqg() {
+            Some((scheme, _)) => scheme.name(),
+            None => "cascade",
+        }
+    }
+
+    /// The scheme and design of an LQG controller.
+    pub fn lqg(&self) -> Option<(lqg::Scheme, &lqg::LqgDesign)> {
+        use lqg::Scheme as S;
         match self {
-            ControllerConfig::Cascade(_) => "cascade",
+            ControllerConfig::Cascade(_) => None,
+            ControllerConfig::Lqg(d) => Some((S::Lqg, d)),
+            ControllerConfig::Integral(d) => Some((S::Integral, d)),
+            ControllerConfig::DisturbanceFf(d) => Some((S::DisturbanceFf, d)),
+            ControllerConfig::Residual(d) => Some((S::Residual, d)),
+            ControllerConfig::ResidualPlusFf(d) => Some((S::ResidualPlusFf, d)),
+            ControllerConfig::NonlinearAdaptive(d) => Some((S::NonlinearAdaptive, d)),
+            ControllerConfig::NonlinearObserver(d) => Some((S::NonlinearObserver, d)),
+        }
+    }
+
+    /// The configuration of `scheme` with `design`.
+    pub fn of_scheme(scheme: lqg::Scheme, design: lqg::LqgDesign) -> ControllerConfig {
+        use lqg::Scheme as S;
+        match scheme {
+            S::Lqg => ControllerConfig::Lqg(design),
+            S::Integral => ControllerConfig::Integral(design),
+            S::DisturbanceFf => ControllerConfig::DisturbanceFf(design),
+            S::Residual => ControllerConfig::Residual(design),
+            S::ResidualPlusFf => ControllerConfig::ResidualPlusFf(design),
+            S::NonlinearAdaptive => ControllerConfig::NonlinearAdaptive(design),
+            S::NonlinearObserver => ControllerConfig::NonlinearObserver(design),
         }
     }
 
@@ -47,7 +93,23 @@ impl ControllerConfig {
         reference: &Layout,
         dt_s: f64,
     ) -> Result<Box<dyn Controller>, ControllerError> {
-        let _ = rig;
+        if let Some((scheme, design)) = self.lqg() {
+            let RigConfig::EmpsLqg(params) = rig else {
+                return Err(ControllerError(format!(
+                    "`{}` is designed for rig `emps-lqg`, not `{}`",
+                    scheme.name(),
+                    rig.name()
+                )));
+            };
+            return Ok(Box::new(lqg::Lqg::new(
+                scheme,
+                design.clone(),
+                params,
+                sensor,
+                reference,
+                dt_s,
+            )?));
+        }
         match self {
             ControllerConfig::Cascade(gains) => Ok(Box::new(cascade::Cascade::new(
                 gains.clone(),
@@ -55,6 +117,7 @@ impl ControllerConfig {
                 reference,
                 dt_s,
             )?)),
+            _ => unreachable!("every LQG scheme is handled above"),
         }
     }
 }

@@ -2,7 +2,9 @@
 //! parses, validates, and hands over.
 
 mod bench;
+mod charts;
 mod drive_emu;
+mod experiment;
 mod mcap_cmd;
 mod plot;
 mod run;
@@ -67,6 +69,8 @@ enum Commands {
     /// A drive emulator behind a real socket: the rig's plant model, the CiA 402 state
     /// machine, a command watchdog and fault injection (the stand-in for a real drive).
     DriveEmu(drive_emu::DriveEmuArgs),
+    /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
+    Experiment(experiment::ExperimentArgs),
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,
@@ -186,6 +190,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             command: McapCommands::Recover { file, out },
         } => mcap_cmd::recover(&file, out.as_deref()),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
+        Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),

@@ -13,7 +13,19 @@ use hil_services::{Frame, MAX_SIGNALS, Stream};
 
 use crate::summary::{StreamCounts, Summary};
 
-pub fn run_in_process(mut models: LoopModels, mcap: Option<&Path>) -> anyhow::Result<Summary> {
+/// Every tick's reference, sensor and command samples, in that order.
+pub type TickObserver<'a> = &'a mut dyn FnMut(u64, &[f64], &[f64], &[f64]);
+
+pub fn run_in_process(models: LoopModels, mcap: Option<&Path>) -> anyhow::Result<Summary> {
+    run_observed(models, mcap, &mut |_, _, _, _| {})
+}
+
+/// The same run, showing each tick to `observe` (experiments read their traces this way).
+pub fn run_observed(
+    mut models: LoopModels,
+    mcap: Option<&Path>,
+    observe: TickObserver<'_>,
+) -> anyhow::Result<Summary> {
     let settings = models.config.settings.clone();
     let dt_ns = settings.dt_ns();
     // In one process there is no clock to keep and no link: no timing stream.
@@ -60,6 +72,7 @@ pub fn run_in_process(mut models: LoopModels, mcap: Option<&Path>) -> anyhow::Re
             rec.write(Stream::Sensor, &Frame::new(tick, time_ns, &y[..n_sensor]))?;
             rec.write(Stream::Command, &Frame::new(tick, time_ns, &u[..n_command]))?;
         }
+        observe(tick, &r[..n_reference], &y[..n_sensor], &u[..n_command]);
         tracking.push(r[tracked_reference], y[tracked_sensor]);
         models.plant.advance(&u[..inputs], &r);
     }

@@ -54,7 +54,11 @@ impl LuGreParams {
         for (name, v, strictly) in checks {
             let ok = v.is_finite() && if strictly { v > 0.0 } else { v >= 0.0 };
             if !ok {
-                let need = if strictly { "positive" } else { "zero or positive" };
+                let need = if strictly {
+                    "positive"
+                } else {
+                    "zero or positive"
+                };
                 return Err(format!("{prefix}{name} = {v}: must be {need}"));
             }
         }
@@ -154,7 +158,10 @@ mod tests {
         }
         let displacement = v * h * 100.0;
         let spring = f - p.sigma1 * v;
-        assert!((spring - p.sigma0 * displacement).abs() < 0.01 * spring, "{f}");
+        assert!(
+            (spring - p.sigma0 * displacement).abs() < 0.01 * spring,
+            "{f}"
+        );
     }
 
     #[test]
@@ -185,6 +192,10 @@ mod tests {
     fn bad_parameters_are_named() {
         let mut p = params();
         p.sigma0 = 0.0;
-        assert!(p.validate("friction.").unwrap_err().contains("friction.sigma0"));
+        assert!(
+            p.validate("friction.")
+                .unwrap_err()
+                .contains("friction.sigma0")
+        );
     }
 }

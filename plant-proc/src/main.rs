@@ -54,7 +54,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let ticks = settings
         .resolve_ticks(Some(scenario.natural_ticks()))
         .unwrap_or(1);
-    let mut plant = rig.build(settings.dt_s(), settings.seed).map_err(BadInput::from_display)?;
+    let mut plant = rig
+        .build(settings.dt_s(), settings.seed)
+        .map_err(BadInput::from_display)?;
     plant.bind_disturbances(scenario.layout());
     let sensor_len = plant.sensor_layout().len();
     let inputs = plant.inputs();

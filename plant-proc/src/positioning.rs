@@ -292,7 +292,8 @@ impl PositioningPlant {
         let c = p.coupling_stiffness_nm_rad * p.stiffness_scale;
         let d = p.coupling_damping_nm_s_rad;
         let limit = p.servo_limit_v;
-        let torque_target = p.servo_gain_nm_v * (u_v + self.servo_noise_v + p.servo_offset_v).clamp(-limit, limit);
+        let torque_target =
+            p.servo_gain_nm_v * (u_v + self.servo_noise_v + p.servo_offset_v).clamp(-limit, limit);
         let load_torque = p.lead_m_rad * force_n;
         let h = self.dt_s / self.substeps as f64;
         let lag = -(-h / p.torque_lag_s).exp_m1();
@@ -380,9 +381,11 @@ mod tests {
         assert!((95.0..105.0).contains(&f), "resonance {f} Hz");
         // Maximum friction near 20 % of the maximum torque (at the tracks' top speed).
         let top_speed = 0.08 / p.lead_m_rad;
-        let max_friction = p.friction.positive.stribeck_peak.max(
-            p.friction.positive.coulomb + p.friction.sigma2 * top_speed,
-        );
+        let max_friction = p
+            .friction
+            .positive
+            .stribeck_peak
+            .max(p.friction.positive.coulomb + p.friction.sigma2 * top_speed);
         let share = max_friction / p.max_torque_nm();
         assert!((0.15..0.25).contains(&share), "{share}");
         // 50 rad/s of the screw is 0.02 m/s of the carriage.
@@ -471,7 +474,8 @@ mod tests {
     #[test]
     fn the_same_seed_gives_the_same_noise() {
         let run = |seed| {
-            let mut plant = PositioningPlant::new(PositioningParams::default(), 300e-6, seed).unwrap();
+            let mut plant =
+                PositioningPlant::new(PositioningParams::default(), 300e-6, seed).unwrap();
             let mut y = [0.0; 4];
             for _ in 0..10 {
                 plant.advance(&[1.0], &[]);

@@ -94,7 +94,7 @@ impl Default for ForceStepConfig {
         ForceStepConfig {
             force_n: 150.0,
             at_s: 0.01,
-            duration_s: 0.15,
+            duration_s: 0.3,
         }
     }
 }

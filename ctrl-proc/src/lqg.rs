@@ -1,0 +1,871 @@
+//! LQG position control of the positioning rig and the friction compensation schemes of the
+//! study (seed 001), all on one observer-based structure:
+//!
+//! ```text
+//! ν  = y − C·ξ                      innovation of the a-priori estimate ξ = x̂[k|k−1]
+//! x̂  = ξ + M·ν                      current estimate (MATLAB dlqe's M)
+//! d̂  = x̂_d + g·m·ν_pos              disturbance torque: model state and/or residual
+//! u  = −Kx·x̂ − KI·xI + Kr·r + Kd·(d̂ [+ Mfs]) [+ Mfs/Ks]
+//! ξ' = A·x̂ + B·sat(u) [+ E·Mfs]
+//! ```
+//!
+//! The plant model is the rig's linear model (nominal parameters), discretised by zero-order
+//! hold at the loop's period; every gain comes from `hil-control` (`dlqr`, `dlqe`). The design
+//! is discrete where the study designed continuously and discretised afterwards: at 300 µs
+//! and a 100 Hz resonance the two agree closely, and the discrete design is exact for the
+//! loop as it runs.
+//!
+//! Reference feedforward `Kr` comes from augmenting the plant with the reference model (a
+//! triple integrator: position, velocity, acceleration): `Kr = Kx·Π + Γ` where `A·Π + B·Γ =
+//! Π·Ar` and the carriage position of `Π` is the reference's. This is the limit of the LQR of
+//! the augmented plant as the reference model's poles approach 1, and makes the linear loop
+//! track up to parabolic profiles without steady-state error. `Kd` comes the same way from the
+//! constant disturbance model.
+
+use hil_control::{ControlError, Mat, StateSpace, dlqe, dlqr};
+use hil_plant::positioning::PositioningParams;
+use hil_services::Layout;
+use nalgebra::{DMatrix, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::ControllerError;
+
+/// Observer states: the plant's five and one disturbance state (unused by schemes without
+/// one: its gains are zero, so it stays 0). Fixed-size so that a tick does not allocate.
+const NO: usize = 6;
+type Vo = SVector<f64, NO>;
+
+/// The friction compensation schemes of the study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    /// LQG with reference feedforward, no friction compensation (Fig. 6).
+    Lqg,
+    /// Integral feedback of the load-side position error (§2.1, Fig. 7).
+    Integral,
+    /// Linear model-based disturbance estimation and feedforward (§2.2, Fig. 11, App. A).
+    DisturbanceFf,
+    /// Residual-based disturbance estimation from the position residual (§2.3, eqs. 3-4).
+    Residual,
+    /// Residual-based plus linear model-based estimation (§2.3, Fig. 15).
+    ResidualPlusFf,
+    /// Nonlinear friction model pre-compensation with break-away adaptation (§2.4, Fig. 17).
+    NonlinearAdaptive,
+    /// The friction model inside the observer (Fig. 24, App. B).
+    NonlinearObserver,
+}
+
+impl Scheme {
+    pub const ALL: [Scheme; 7] = [
+        Scheme::Lqg,
+        Scheme::Integral,
+        Scheme::DisturbanceFf,
+        Scheme::Residual,
+        Scheme::ResidualPlusFf,
+        Scheme::NonlinearAdaptive,
+        Scheme::NonlinearObserver,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Lqg => "lqg",
+            Scheme::Integral => "integral",
+            Scheme::DisturbanceFf => "disturbance_ff",
+            Scheme::Residual => "residual",
+            Scheme::ResidualPlusFf => "residual_plus_ff",
+            Scheme::NonlinearAdaptive => "nonlinear_adaptive",
+            Scheme::NonlinearObserver => "nonlinear_observer",
+        }
+    }
+
+    fn disturbance_state(self) -> bool {
+        matches!(
+            self,
+            Scheme::DisturbanceFf
+                | Scheme::ResidualPlusFf
+                | Scheme::NonlinearAdaptive
+                | Scheme::NonlinearObserver
+        )
+    }
+
+    fn residual(self) -> bool {
+        matches!(self, Scheme::Residual | Scheme::ResidualPlusFf)
+    }
+
+    pub fn friction_model(self) -> bool {
+        matches!(self, Scheme::NonlinearAdaptive | Scheme::NonlinearObserver)
+    }
+}
+
+/// Design parameters: allowed standard deviations (their reciprocal squares weight the LQR
+/// cost, as in the study), noise intensities of the LQE, and the friction model's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LqgDesign {
+    /// LQR: allowed carriage position error [m].
+    pub position_sd_m: f64,
+    /// LQR: allowed carriage velocity error [m/s].
+    pub velocity_sd_m_s: f64,
+    /// LQR: allowed carriage acceleration error [m/s²].
+    pub acceleration_sd_m_s2: f64,
+    /// LQR: allowed control signal [V].
+    pub control_sd_v: f64,
+    /// LQR (integral scheme): allowed integral of the position error [m·s].
+    pub integral_sd_m_s: f64,
+    /// LQE: intensity of the fictitious noise at the plant input [V]; large values recover
+    /// the LQR's loop at the plant input (LTR).
+    pub input_noise_v: f64,
+    /// LQE: random walk of the load-side disturbance torque per sample [N·m]; sets the
+    /// disturbance observer's bandwidth.
+    pub disturbance_noise_nm: f64,
+    /// LQE: tachometer noise [V]. The encoder's is its quantisation, step/√12.
+    pub tacho_noise_v: f64,
+    /// Residual schemes: scale of the disturbance filter gain m (the study needed 70 %).
+    pub residual_gain: f64,
+    /// Friction model: reference speeds inside (−f, f) are where break-away adapts [m/s].
+    pub adapt_window_m_s: f64,
+    /// Friction model: time constant of the adaptation's first-order lag [s].
+    pub adapt_time_constant_s: f64,
+    /// Friction model: initial break-away torques [N·m] (M_s− is negative).
+    pub initial_ms_plus_nm: f64,
+    pub initial_ms_minus_nm: f64,
+    /// Friction model inputs of Figs. 17 and 24: `enable` (off: output 0) and `adapt`.
+    pub enable: bool,
+    pub adapt: bool,
+}
+
+impl Default for LqgDesign {
+    fn default() -> Self {
+        LqgDesign {
+            position_sd_m: 2.0e-5,
+            velocity_sd_m_s: 2.0e-3,
+            acceleration_sd_m_s2: 2.0,
+            control_sd_v: 10.0,
+            integral_sd_m_s: 1.0e-6,
+            input_noise_v: 1.0,
+            disturbance_noise_nm: 5.0e-3,
+            tacho_noise_v: 5.0e-3,
+            residual_gain: 1.0,
+            adapt_window_m_s: 0.02,
+            adapt_time_constant_s: 0.5,
+            initial_ms_plus_nm: 0.012,
+            initial_ms_minus_nm: -0.012,
+            enable: true,
+            adapt: true,
+        }
+    }
+}
+
+impl LqgDesign {
+    fn validate(&self) -> Result<(), ControllerError> {
+        let positive = [
+            ("position_sd_m", self.position_sd_m),
+            ("velocity_sd_m_s", self.velocity_sd_m_s),
+            ("acceleration_sd_m_s2", self.acceleration_sd_m_s2),
+            ("control_sd_v", self.control_sd_v),
+            ("integral_sd_m_s", self.integral_sd_m_s),
+            ("input_noise_v", self.input_noise_v),
+            ("disturbance_noise_nm", self.disturbance_noise_nm),
+            ("tacho_noise_v", self.tacho_noise_v),
+            ("adapt_window_m_s", self.adapt_window_m_s),
+            ("adapt_time_constant_s", self.adapt_time_constant_s),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ControllerError(format!("{name} = {v}: must be positive")));
+            }
+        }
+        if !(self.residual_gain.is_finite() && self.residual_gain >= 0.0) {
+            return Err(ControllerError(format!(
+                "residual_gain = {}: must be zero or positive",
+                self.residual_gain
+            )));
+        }
+        if !(self.initial_ms_plus_nm >= 0.0 && self.initial_ms_minus_nm <= 0.0) {
+            return Err(ControllerError(format!(
+                "initial_ms_plus_nm = {}, initial_ms_minus_nm = {}: M_s+ must be >= 0, M_s- <= 0",
+                self.initial_ms_plus_nm, self.initial_ms_minus_nm
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Everything computed from the rig's model and the design parameters.
+#[derive(Debug, Clone)]
+pub struct Gains {
+    pub scheme: Scheme,
+    pub dt_s: f64,
+    /// Discrete plant, `x[k+1] = A x + B u + Bw w`, `y = C x` (nominal rig).
+    pub plant: (Mat, Mat, Mat, Mat),
+    /// State feedback of the plant states, and of the position error integral.
+    pub kx: [f64; 5],
+    pub ki: f64,
+    /// Reference feedforward of screw angle, speed, acceleration.
+    pub kr: [f64; 3],
+    /// Disturbance torque feedforward [V/(N·m)].
+    pub kd: f64,
+    /// Observer: `A`, `B`, `E` (disturbance input), `C`, `M`.
+    a: SMatrix<f64, NO, NO>,
+    b: Vo,
+    e: Vo,
+    c: SMatrix<f64, 2, NO>,
+    m: SMatrix<f64, NO, 2>,
+    /// Disturbance filter on the residuals of [tacho, position] [N·m/V, N·m/m], 0 when unused.
+    pub residual_filter: [f64; 2],
+    pub lead_m_rad: f64,
+    pub servo_gain_nm_v: f64,
+    pub servo_limit_v: f64,
+    /// Closed-loop poles of the regulator and of the observer (z-plane).
+    pub regulator_poles: Vec<nalgebra::Complex<f64>>,
+    pub observer_poles: Vec<nalgebra::Complex<f64>>,
+}
+
+fn to_err(e: ControlError) -> ControllerError {
+    ControllerError(format!("LQG design: {e}"))
+}
+
+/// `[Ad, Bd]` of `[A, B]` by the matrix exponential.
+fn zoh(a: &Mat, b: &Mat, dt: f64) -> (Mat, Mat) {
+    let sys = StateSpace {
+        a: a.clone(),
+        b: b.clone(),
+        c: Mat::zeros(1, a.nrows()),
+        d: Mat::zeros(1, b.ncols()),
+        dt: None,
+    };
+    let d = hil_control::c2d(&sys, dt).expect("positive sample time");
+    (d.a, d.b)
+}
+
+/// Solves `A·Π + B·Γ + W = Π·S` with `T·Π = Y` for `Π` (n×q) and `Γ` (1×q): the regulator
+/// equations of a linear exosystem `S` acting through `W`, with tracked output `T`.
+fn regulator(
+    a: &Mat,
+    b: &Mat,
+    w: &Mat,
+    s: &Mat,
+    t: &Mat,
+    y: &Mat,
+) -> Result<(Mat, Mat), ControllerError> {
+    let (n, q) = (a.nrows(), s.nrows());
+    let unknowns = n * q + q;
+    let mut lhs = Mat::zeros(unknowns, unknowns);
+    let mut rhs = DMatrix::zeros(unknowns, 1);
+    // Row blocks: (A Π − Π S + B Γ)[:, j] = −W[:, j]; then T Π[:, j] = Y[j].
+    for j in 0..q {
+        for i in 0..n {
+            let row = j * n + i;
+            for k in 0..n {
+                lhs[(row, j * n + k)] += a[(i, k)];
+            }
+            for l in 0..q {
+                lhs[(row, l * n + i)] -= s[(l, j)];
+            }
+            lhs[(row, n * q + j)] += b[(i, 0)];
+            rhs[(row, 0)] = -w[(i, j)];
+        }
+        let row = n * q + j;
+        for k in 0..n {
+            lhs[(row, j * n + k)] = t[(0, k)];
+        }
+        rhs[(row, 0)] = y[(0, j)];
+    }
+    let x = lhs.lu().solve(&rhs).ok_or_else(|| {
+        ControllerError("LQG design: the regulator equations are singular".into())
+    })?;
+    let pi = Mat::from_fn(n, q, |i, j| x[(j * n + i, 0)]);
+    let gamma = Mat::from_fn(1, q, |_, j| x[(n * q + j, 0)]);
+    Ok((pi, gamma))
+}
+
+impl Gains {
+    pub fn design(
+        scheme: Scheme,
+        rig: &PositioningParams,
+        d: &LqgDesign,
+        dt_s: f64,
+    ) -> Result<Gains, ControllerError> {
+        d.validate()?;
+        let model = rig.linear_model();
+        let lead = rig.lead_m_rad;
+        let mut inputs = Mat::zeros(5, 2);
+        inputs.set_column(0, &model.b.column(0));
+        inputs.set_column(1, &model.b_disturbance.column(0));
+        let (ad, bdw) = zoh(&model.a, &inputs, dt_s);
+        let bd = bdw.columns(0, 1).into_owned();
+        let bw = bdw.columns(1, 1).into_owned();
+        let c = model.c.clone();
+
+        // LQR: the carriage's position, velocity and acceleration, each as a row of states.
+        let (jl, cs, dc) = (
+            rig.load_inertia_kg_m2,
+            rig.coupling_stiffness_nm_rad,
+            rig.coupling_damping_nm_s_rad,
+        );
+        let visc = rig.friction.sigma2;
+        let z_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, lead, 0.0, 0.0]);
+        let z_vel = Mat::from_row_slice(1, 5, &[0.0, 0.0, 0.0, lead, 0.0]);
+        let z_acc = Mat::from_row_slice(
+            1,
+            5,
+            &[
+                lead * cs / jl,
+                lead * dc / jl,
+                -lead * cs / jl,
+                -lead * (dc + visc) / jl,
+                0.0,
+            ],
+        );
+        let weight = |z: &Mat, sd: f64| z.transpose() * z / (sd * sd);
+        let q = weight(&z_pos, d.position_sd_m)
+            + weight(&z_vel, d.velocity_sd_m_s)
+            + weight(&z_acc, d.acceleration_sd_m_s2);
+        let r = Mat::from_element(1, 1, 1.0 / (d.control_sd_v * d.control_sd_v));
+        let (kx, ki, regulator_poles) = if scheme == Scheme::Integral {
+            // xI[k+1] = xI[k] + dt·(φl − φr): the integral of the position error [rad·s].
+            let mut a6 = Mat::zeros(6, 6);
+            a6.view_mut((0, 0), (5, 5)).copy_from(&ad);
+            a6[(5, 2)] = dt_s;
+            a6[(5, 5)] = 1.0;
+            let mut b6 = Mat::zeros(6, 1);
+            b6.view_mut((0, 0), (5, 1)).copy_from(&bd);
+            let mut q6 = Mat::zeros(6, 6);
+            q6.view_mut((0, 0), (5, 5)).copy_from(&q);
+            let sd_rad_s = d.integral_sd_m_s / lead;
+            q6[(5, 5)] = 1.0 / (sd_rad_s * sd_rad_s);
+            let lqr = dlqr(&a6, &b6, &q6, &r).map_err(to_err)?;
+            let mut kx = [0.0; 5];
+            kx.copy_from_slice(&lqr.k.as_slice()[..5]);
+            (kx, lqr.k[(0, 5)], lqr.poles)
+        } else {
+            let lqr = dlqr(&ad, &bd, &q, &r).map_err(to_err)?;
+            let mut kx = [0.0; 5];
+            kx.copy_from_slice(lqr.k.as_slice());
+            (kx, 0.0, lqr.poles)
+        };
+        let kx_row = Mat::from_row_slice(1, 5, &kx);
+
+        // Feedforward from the reference model (triple integrator, exact for parabolas).
+        let s_ref = Mat::from_row_slice(
+            3,
+            3,
+            &[1.0, dt_s, 0.5 * dt_s * dt_s, 0.0, 1.0, dt_s, 0.0, 0.0, 1.0],
+        );
+        let t_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, 1.0, 0.0, 0.0]);
+        let (pi, gamma) = regulator(
+            &ad,
+            &bd,
+            &Mat::zeros(5, 3),
+            &s_ref,
+            &t_pos,
+            &Mat::from_row_slice(1, 3, &[1.0, 0.0, 0.0]),
+        )?;
+        let kr_m = &kx_row * &pi + &gamma;
+        let kr = [kr_m[(0, 0)], kr_m[(0, 1)], kr_m[(0, 2)]];
+        // And from the constant disturbance torque.
+        let (pi_d, gamma_d) = regulator(
+            &ad,
+            &bd,
+            &bw,
+            &Mat::identity(1, 1),
+            &t_pos,
+            &Mat::zeros(1, 1),
+        )?;
+        let kd = (&kx_row * &pi_d + &gamma_d)[(0, 0)];
+
+        // LQE: fictitious noise at the plant input (LTR), the disturbance's random walk, and
+        // the real sensor noise (tachometer; encoder quantisation).
+        let disturbance = scheme.disturbance_state();
+        let n = if disturbance { 6 } else { 5 };
+        let mut a_o = Mat::zeros(n, n);
+        a_o.view_mut((0, 0), (5, 5)).copy_from(&ad);
+        let mut b_o = Mat::zeros(n, 1);
+        b_o.view_mut((0, 0), (5, 1)).copy_from(&bd);
+        let mut c_o = Mat::zeros(2, n);
+        c_o.view_mut((0, 0), (2, 5)).copy_from(&c);
+        let mut g = Mat::zeros(n, if disturbance { 2 } else { 1 });
+        g.view_mut((0, 0), (5, 1)).copy_from(&bd);
+        let mut qn = Mat::from_element(1, 1, d.input_noise_v * d.input_noise_v);
+        if disturbance {
+            a_o.view_mut((0, 5), (5, 1)).copy_from(&bw);
+            a_o[(5, 5)] = 1.0;
+            g[(5, 1)] = 1.0;
+            qn = Mat::from_diagonal(&nalgebra::DVector::from_column_slice(&[
+                d.input_noise_v * d.input_noise_v,
+                d.disturbance_noise_nm * d.disturbance_noise_nm,
+            ]));
+        }
+        let encoder_sd = rig.encoder_step_m() / 12f64.sqrt();
+        let rn = Mat::from_diagonal(&nalgebra::DVector::from_column_slice(&[
+            d.tacho_noise_v * d.tacho_noise_v,
+            encoder_sd * encoder_sd,
+        ]));
+        let lqe = dlqe(&a_o, &g, &c_o, &qn, &rn).map_err(to_err)?;
+
+        // The disturbance filter, for the discrete predictor: a constant torque w leaves the
+        // estimation error e = (I − A + Lp C)⁻¹ Bw w and the residuals N w = C e. Alone, the
+        // filter is N's left inverse over both residuals (C10); with the disturbance model,
+        // only the position residual, with the plant rows Lp of the augmented gain (3)-(4).
+        let residual_filter = if scheme.residual() {
+            let l_pred = &a_o * &lqe.l;
+            let l_p = l_pred.rows(0, 5).into_owned();
+            let err = (Mat::identity(5, 5) - &ad + &l_p * &c)
+                .lu()
+                .solve(&bw)
+                .ok_or_else(|| ControllerError("LQG design: residual filter singular".into()))?;
+            let n = &c * err;
+            let filter = if scheme == Scheme::Residual {
+                let ntn = (n.transpose() * &n)[(0, 0)];
+                [n[(0, 0)] / ntn, n[(1, 0)] / ntn]
+            } else {
+                [0.0, 1.0 / n[(1, 0)]]
+            };
+            filter.map(|v| v * d.residual_gain)
+        } else {
+            [0.0, 0.0]
+        };
+
+        let mut a = SMatrix::<f64, NO, NO>::zeros();
+        let mut b = Vo::zeros();
+        let mut e = Vo::zeros();
+        let mut cm = SMatrix::<f64, 2, NO>::zeros();
+        let mut m = SMatrix::<f64, NO, 2>::zeros();
+        for i in 0..n {
+            for j in 0..n {
+                a[(i, j)] = a_o[(i, j)];
+            }
+            b[i] = b_o[(i, 0)];
+            m[(i, 0)] = lqe.l[(i, 0)];
+            m[(i, 1)] = lqe.l[(i, 1)];
+        }
+        for i in 0..5 {
+            e[i] = bw[(i, 0)];
+        }
+        for i in 0..2 {
+            for j in 0..5 {
+                cm[(i, j)] = c[(i, j)];
+            }
+        }
+        if !disturbance {
+            a[(5, 5)] = 1.0; // the unused disturbance state stays 0
+        }
+        Ok(Gains {
+            scheme,
+            dt_s,
+            plant: (ad, bd, bw, c),
+            kx,
+            ki,
+            kr,
+            kd: if disturbance || scheme.residual() {
+                kd
+            } else {
+                0.0
+            },
+            a,
+            b,
+            e,
+            c: cm,
+            m,
+            residual_filter,
+            lead_m_rad: lead,
+            servo_gain_nm_v: rig.servo_gain_nm_v,
+            servo_limit_v: rig.servo_limit_v,
+            regulator_poles,
+            observer_poles: lqe.poles,
+        })
+    }
+}
+
+/// The compensator's state between ticks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqgState {
+    /// A-priori estimate x̂[k|k−1] of the plant and disturbance states.
+    pub xi: Vo,
+    /// Integral of the load-side position error [rad·s].
+    pub integral: f64,
+    pub adaptation: Adaptation,
+}
+
+/// The break-away torque adaptation of Fig. 18.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Adaptation {
+    pub ms_plus_nm: f64,
+    pub ms_minus_nm: f64,
+    /// The first-order lag's output while a deceleration is being watched.
+    pub filter_nm: f64,
+    /// Which torque the lag is filtering for: +1, −1, or 0 when none.
+    pub flag: i8,
+    pub previous_speed: f64,
+}
+
+/// What one update produces besides the next state; the command layout in this order.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LqgOutput {
+    pub u_v: f64,
+    pub position_error_m: f64,
+    pub velocity_estimate_m_s: f64,
+    pub disturbance_estimate_nm: f64,
+    pub residual_estimate_nm: f64,
+    pub friction_model_nm: f64,
+    pub friction_estimate_nm: f64,
+    pub ms_plus_nm: f64,
+    pub ms_minus_nm: f64,
+    pub integral_m_s: f64,
+}
+
+pub const COMMAND_SIGNALS: [&str; 10] = [
+    "u_servo_v",
+    "position_error_m",
+    "velocity_estimate_m_s",
+    "disturbance_estimate_nm",
+    "residual_estimate_nm",
+    "friction_model_nm",
+    "friction_estimate_nm",
+    "ms_plus_nm",
+    "ms_minus_nm",
+    "integral_m_s",
+];
+
+/// Measurements and reference of one tick, in the rig's units (V, m, m/s, m/s²).
+#[derive(Debug, Clone, Copy)]
+pub struct LqgInputs {
+    pub tacho_v: f64,
+    pub position_m: f64,
+    pub reference: [f64; 3],
+}
+
+/// Whether the update saturates and runs the friction model: the loop does; the linear
+/// analysis (Bode, LTR) cuts both out, as the study did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Nonlinear {
+    On,
+    Off,
+}
+
+pub fn initial_state(d: &LqgDesign) -> LqgState {
+    LqgState {
+        xi: Vo::zeros(),
+        integral: 0.0,
+        adaptation: Adaptation {
+            ms_plus_nm: d.initial_ms_plus_nm,
+            ms_minus_nm: d.initial_ms_minus_nm,
+            filter_nm: 0.0,
+            flag: 0,
+            previous_speed: 0.0,
+        },
+    }
+}
+
+pub fn update(
+    g: &Gains,
+    d: &LqgDesign,
+    x: &LqgState,
+    input: &LqgInputs,
+    nonlinear: Nonlinear,
+) -> (LqgState, LqgOutput) {
+    let lead = g.lead_m_rad;
+    let y = SVector::<f64, 2>::new(input.tacho_v, input.position_m);
+    let innovation = y - g.c * x.xi;
+    let estimate = x.xi + g.m * innovation;
+    let r = input.reference.map(|v| v / lead);
+    let error_rad = r[0] - input.position_m / lead;
+
+    let residual = g.residual_filter[0] * innovation[0] + g.residual_filter[1] * innovation[1];
+    let disturbance = estimate[5] + residual;
+    let model_on = nonlinear == Nonlinear::On && g.scheme.friction_model() && d.enable;
+    let mut adaptation = x.adaptation;
+    let friction_model = if model_on {
+        friction_model(&adaptation, r[1], error_rad)
+    } else {
+        0.0
+    };
+
+    let mut u = -g
+        .kx
+        .iter()
+        .zip(estimate.iter())
+        .map(|(k, v)| k * v)
+        .sum::<f64>()
+        - g.ki * x.integral
+        + g.kr.iter().zip(r.iter()).map(|(k, v)| k * v).sum::<f64>()
+        + g.kd * disturbance;
+    // Fig. 17 adds the model's torque after the observer's input tap, so that the observer
+    // sees only the disturbance the model leaves; Fig. 24 feeds it through Kd, tells the
+    // observer, and the observer sees the whole command.
+    let (pre_compensation, injected) = match g.scheme {
+        Scheme::NonlinearObserver => {
+            u += g.kd * friction_model;
+            (0.0, friction_model)
+        }
+        Scheme::NonlinearAdaptive => {
+            let v = friction_model / g.servo_gain_nm_v;
+            u += v;
+            (v, 0.0)
+        }
+        _ => (0.0, 0.0),
+    };
+    let applied = match nonlinear {
+        Nonlinear::On => u.clamp(-g.servo_limit_v, g.servo_limit_v),
+        Nonlinear::Off => u,
+    };
+    let xi = g.a * estimate + g.b * (applied - pre_compensation) + g.e * injected;
+    let integral = if g.scheme == Scheme::Integral {
+        x.integral - g.dt_s * error_rad
+    } else {
+        0.0
+    };
+    if model_on && d.adapt {
+        adapt(&mut adaptation, d, g.dt_s, r[1], estimate[5], lead);
+    }
+    let friction_estimate = disturbance + friction_model;
+    (
+        LqgState {
+            xi,
+            integral,
+            adaptation,
+        },
+        LqgOutput {
+            u_v: applied,
+            position_error_m: error_rad * lead,
+            velocity_estimate_m_s: estimate[3] * lead,
+            disturbance_estimate_nm: estimate[5],
+            residual_estimate_nm: residual,
+            friction_model_nm: friction_model,
+            friction_estimate_nm: friction_estimate,
+            ms_plus_nm: adaptation.ms_plus_nm,
+            ms_minus_nm: adaptation.ms_minus_nm,
+            integral_m_s: integral * lead,
+        },
+    )
+}
+
+/// The friction model's output: the break-away torque of the reference's direction; at zero
+/// reference speed that of the position error's sign (0 when the error is 0).
+fn friction_model(a: &Adaptation, reference_speed: f64, error_rad: f64) -> f64 {
+    let direction = if reference_speed != 0.0 {
+        reference_speed.signum()
+    } else if error_rad != 0.0 {
+        error_rad.signum()
+    } else {
+        0.0
+    };
+    if direction > 0.0 {
+        a.ms_plus_nm
+    } else if direction < 0.0 {
+        a.ms_minus_nm
+    } else {
+        0.0
+    }
+}
+
+/// Fig. 18: while the reference speed is inside (−f, f), not zero and decreasing in
+/// magnitude, low-pass the disturbance estimate; when the speed reaches zero (or changes
+/// sign), add the lag's output to the break-away torque of that direction, and reset.
+fn adapt(a: &mut Adaptation, d: &LqgDesign, dt_s: f64, speed: f64, disturbance_nm: f64, lead: f64) {
+    let window = d.adapt_window_m_s / lead;
+    let decelerating = speed.abs() < a.previous_speed.abs();
+    let ended = a.flag != 0 && (speed == 0.0 || speed.signum() as i8 != a.flag);
+    if ended {
+        if a.flag > 0 {
+            a.ms_plus_nm = (a.ms_plus_nm + a.filter_nm).max(0.0);
+        } else {
+            a.ms_minus_nm = (a.ms_minus_nm + a.filter_nm).min(0.0);
+        }
+        a.flag = 0;
+        a.filter_nm = 0.0;
+    }
+    if speed != 0.0 && speed.abs() < window && decelerating {
+        a.flag = speed.signum() as i8;
+        let w = -(-dt_s / d.adapt_time_constant_s).exp_m1();
+        a.filter_nm += (disturbance_nm - a.filter_nm) * w;
+    }
+    a.previous_speed = speed;
+}
+
+/// The compensator, linear part only, as a discrete system from the measurements
+/// `[tacho_v, position_m]` to the command, with the observer fed by the compensator's own
+/// output: the loop cut at the plant input (the study's LTR check).
+pub fn compensator(g: &Gains, d: &LqgDesign) -> StateSpace {
+    let n = NO + 1;
+    let flatten = |x: &LqgState| {
+        let mut v = x.xi.iter().copied().collect::<Vec<_>>();
+        v.push(x.integral);
+        v
+    };
+    let unflatten = |v: &[f64]| LqgState {
+        xi: Vo::from_column_slice(&v[..NO]),
+        integral: v[NO],
+        adaptation: initial_state(d).adaptation,
+    };
+    let run = |state: &[f64], y: [f64; 2]| {
+        let input = LqgInputs {
+            tacho_v: y[0],
+            position_m: y[1],
+            reference: [0.0; 3],
+        };
+        let (next, out) = update(g, d, &unflatten(state), &input, Nonlinear::Off);
+        (flatten(&next), out.u_v)
+    };
+    let mut a = Mat::zeros(n, n);
+    let mut b = Mat::zeros(n, 2);
+    let mut c = Mat::zeros(1, n);
+    let mut dd = Mat::zeros(1, 2);
+    for j in 0..n {
+        let mut e = vec![0.0; n];
+        e[j] = 1.0;
+        let (next, u) = run(&e, [0.0, 0.0]);
+        a.set_column(j, &nalgebra::DVector::from_vec(next));
+        c[(0, j)] = u;
+    }
+    for j in 0..2 {
+        let mut y = [0.0; 2];
+        y[j] = 1.0;
+        let (next, u) = run(&vec![0.0; n], y);
+        b.set_column(j, &nalgebra::DVector::from_vec(next));
+        dd[(0, j)] = u;
+    }
+    StateSpace {
+        a,
+        b,
+        c,
+        d: dd,
+        dt: Some(g.dt_s),
+    }
+}
+
+/// Open loops at the plant input, `L = −K(z)·P(z)`: with the LQG compensator, and with the
+/// LQR alone (every state measured), for Bode plots and margins.
+pub fn loops_at_input(g: &Gains, d: &LqgDesign) -> (StateSpace, StateSpace) {
+    let (ap, bp, _, cp) = &g.plant;
+    let k = compensator(g, d);
+    let (np, nk) = (ap.nrows(), k.states());
+    let mut a = Mat::zeros(np + nk, np + nk);
+    a.view_mut((0, 0), (np, np)).copy_from(ap);
+    a.view_mut((np, 0), (nk, np)).copy_from(&(&k.b * cp));
+    a.view_mut((np, np), (nk, nk)).copy_from(&k.a);
+    let mut b = Mat::zeros(np + nk, 1);
+    b.view_mut((0, 0), (np, 1)).copy_from(bp);
+    let mut c = Mat::zeros(1, np + nk);
+    c.view_mut((0, 0), (1, np)).copy_from(&(-(&k.d * cp)));
+    c.view_mut((0, np), (1, nk)).copy_from(&(-&k.c));
+    let lqg = StateSpace {
+        a,
+        b,
+        c,
+        d: Mat::zeros(1, 1),
+        dt: Some(g.dt_s),
+    };
+    // The LQR loop: K·(zI − A)⁻¹·B, with the integrator for the integral scheme.
+    let lqr = if g.scheme == Scheme::Integral {
+        let mut a6 = Mat::zeros(6, 6);
+        a6.view_mut((0, 0), (5, 5)).copy_from(ap);
+        a6[(5, 2)] = g.dt_s;
+        a6[(5, 5)] = 1.0;
+        let mut b6 = Mat::zeros(6, 1);
+        b6.view_mut((0, 0), (5, 1)).copy_from(bp);
+        let mut k6 = Mat::zeros(1, 6);
+        for i in 0..5 {
+            k6[(0, i)] = g.kx[i];
+        }
+        k6[(0, 5)] = g.ki;
+        StateSpace {
+            a: a6,
+            b: b6,
+            c: k6,
+            d: Mat::zeros(1, 1),
+            dt: Some(g.dt_s),
+        }
+    } else {
+        StateSpace {
+            a: ap.clone(),
+            b: bp.clone(),
+            c: Mat::from_row_slice(1, 5, &g.kx),
+            d: Mat::zeros(1, 1),
+            dt: Some(g.dt_s),
+        }
+    };
+    (lqr, lqg)
+}
+
+/// The controller of the loop.
+pub struct Lqg {
+    gains: Gains,
+    design: LqgDesign,
+    state: LqgState,
+    tacho_index: usize,
+    position_index: usize,
+    reference_index: [usize; 3],
+}
+
+impl Lqg {
+    pub fn new(
+        scheme: Scheme,
+        design: LqgDesign,
+        rig: &PositioningParams,
+        sensor: &Layout,
+        reference: &Layout,
+        dt_s: f64,
+    ) -> Result<Lqg, ControllerError> {
+        let gains = Gains::design(scheme, rig, &design, dt_s)?;
+        let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
+        Ok(Lqg {
+            tacho_index: sensor.require("sensor", "tacho_v").map_err(err)?,
+            position_index: sensor.require("sensor", "position_m").map_err(err)?,
+            reference_index: [
+                reference.require("reference", "position_m").map_err(err)?,
+                reference
+                    .require("reference", "velocity_m_s")
+                    .map_err(err)?,
+                reference
+                    .require("reference", "acceleration_m_s2")
+                    .map_err(err)?,
+            ],
+            state: initial_state(&design),
+            gains,
+            design,
+        })
+    }
+
+    pub fn gains(&self) -> &Gains {
+        &self.gains
+    }
+}
+
+impl crate::Controller for Lqg {
+    fn command_layout(&self) -> Layout {
+        Layout::new(COMMAND_SIGNALS)
+    }
+
+    fn actuators(&self) -> usize {
+        1
+    }
+
+    fn update(&mut self, _tick: u64, sensor: &[f64], reference: &[f64], command: &mut [f64]) {
+        let input = LqgInputs {
+            tacho_v: sensor[self.tacho_index],
+            position_m: sensor[self.position_index],
+            reference: self.reference_index.map(|i| reference[i]),
+        };
+        let (state, o) = update(
+            &self.gains,
+            &self.design,
+            &self.state,
+            &input,
+            Nonlinear::On,
+        );
+        self.state = state;
+        command[..COMMAND_SIGNALS.len()].copy_from_slice(&[
+            o.u_v,
+            o.position_error_m,
+            o.velocity_estimate_m_s,
+            o.disturbance_estimate_nm,
+            o.residual_estimate_nm,
+            o.friction_model_nm,
+            o.friction_estimate_nm,
+            o.ms_plus_nm,
+            o.ms_minus_nm,
+            o.integral_m_s,
+        ]);
+    }
+}

@@ -1,0 +1,106 @@
+//! `hil experiment`: the studies of the rigs' papers, run in process with the loop's own
+//! models (the same ones `hil up` runs), with their metrics, tables and figures.
+
+mod positioning;
+
+use std::path::PathBuf;
+
+use clap::ValueEnum;
+use hil_loop::{LoopConfig, LoopModels};
+
+use crate::run::run_observed;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Study {
+    /// The positioning rig under LQG control with friction compensation (seed 001).
+    Emps,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ExperimentArgs {
+    #[arg(value_enum)]
+    study: Study,
+    /// Write the results as JSON here.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Directory for the Markdown report, the JSON and the figures.
+    #[arg(long, value_name = "DIR", default_value = "experiment")]
+    out: PathBuf,
+    /// Skip drawing the figures (tables and JSON only).
+    #[arg(long)]
+    no_plots: bool,
+}
+
+pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
+    match args.study {
+        Study::Emps => positioning::run(args),
+    }
+}
+
+/// Every tick of one run: reference, sensor and command samples by signal.
+pub struct Trace {
+    pub dt_s: f64,
+    pub reference: Vec<Vec<f64>>,
+    pub sensor: Vec<Vec<f64>>,
+    pub command: Vec<Vec<f64>>,
+    pub names: (Vec<String>, Vec<String>, Vec<String>),
+}
+
+impl Trace {
+    pub fn len(&self) -> usize {
+        self.sensor.first().map_or(0, |c| c.len())
+    }
+
+    fn find<'a>(names: &[String], columns: &'a [Vec<f64>], name: &str) -> &'a [f64] {
+        let i = names
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("signal {name} is not in the run's layout"));
+        &columns[i]
+    }
+
+    pub fn reference(&self, name: &str) -> &[f64] {
+        Self::find(&self.names.0, &self.reference, name)
+    }
+
+    pub fn sensor(&self, name: &str) -> &[f64] {
+        Self::find(&self.names.1, &self.sensor, name)
+    }
+
+    pub fn command(&self, name: &str) -> &[f64] {
+        Self::find(&self.names.2, &self.command, name)
+    }
+}
+
+/// Runs the loop of `config` in this process and keeps every sample.
+pub fn trace(config: LoopConfig) -> anyhow::Result<Trace> {
+    let models = LoopModels::build(config)?;
+    let names = (
+        models.layouts.reference.names().to_vec(),
+        models.layouts.sensor.names().to_vec(),
+        models.layouts.command.names().to_vec(),
+    );
+    let dt_s = models.config.settings.dt_s();
+    let ticks = models.ticks as usize;
+    let columns = |n: usize| vec![Vec::with_capacity(ticks); n];
+    let mut out = Trace {
+        dt_s,
+        reference: columns(names.0.len()),
+        sensor: columns(names.1.len()),
+        command: columns(names.2.len()),
+        names,
+    };
+    let mut observe = |_tick: u64, r: &[f64], y: &[f64], u: &[f64]| {
+        for (column, v) in out.reference.iter_mut().zip(r) {
+            column.push(*v);
+        }
+        for (column, v) in out.sensor.iter_mut().zip(y) {
+            column.push(*v);
+        }
+        for (column, v) in out.command.iter_mut().zip(u) {
+            column.push(*v);
+        }
+    };
+    run_observed(models, None, &mut observe)?;
+    Ok(out)
+}

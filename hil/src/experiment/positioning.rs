@@ -1,0 +1,1071 @@
+//! The friction compensation study of the positioning rig (seed 001): every scheme on tracks
+//! I and II and the force step, robustness to the rig's inertia and stiffness, the LTR check
+//! at the plant input, the break-away torque adaptation, and the paper's conclusions checked
+//! against what the simulation gives.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use hil_control::{bode, margin};
+use hil_ctrl::ControllerConfig;
+use hil_ctrl::lqg::{Gains, LqgDesign, Scheme, loops_at_input};
+use hil_drive_link::DriveConfig;
+use hil_loop::LoopConfig;
+use hil_plant::RigConfig;
+use hil_plant::positioning::{PositioningParams, RATE_HZ};
+use hil_refgen::{ForceStepConfig, ScenarioConfig, TrackConfig};
+use hil_services::LoopSettings;
+use plotters::prelude::RGBColor;
+use serde::Serialize;
+
+use super::{ExperimentArgs, Trace, trace};
+use crate::charts::{Line, draw};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Track {
+    #[serde(rename = "I")]
+    One,
+    #[serde(rename = "II")]
+    Two,
+    #[serde(rename = "force_step")]
+    ForceStep,
+}
+
+impl Track {
+    const ALL: [Track; 3] = [Track::One, Track::Two, Track::ForceStep];
+
+    fn label(self) -> &'static str {
+        match self {
+            Track::One => "I",
+            Track::Two => "II",
+            Track::ForceStep => "force_step",
+        }
+    }
+
+    fn scenario(self, settle_s: f64) -> ScenarioConfig {
+        let track = TrackConfig {
+            settle_s,
+            ..TrackConfig::default()
+        };
+        match self {
+            Track::One => ScenarioConfig::Track1(track),
+            Track::Two => ScenarioConfig::Track2(track),
+            Track::ForceStep => ScenarioConfig::ForceStep(ForceStepConfig::default()),
+        }
+    }
+}
+
+/// How a run ended, judged on the standstill at its end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Stable,
+    LimitCycle,
+    Unstable,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    pub scheme: &'static str,
+    pub track: &'static str,
+    /// Largest |reference − encoder position| over the run [m].
+    pub peak_error_m: f64,
+    pub peak_time_s: f64,
+    /// From the peak to the error's first zero crossing; `null` if it never returns.
+    pub fall_time_s: Option<f64>,
+    /// Force step: from the step until the error last exceeds 20 % of its peak.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decay_time_s: Option<f64>,
+    pub rms_error_m: f64,
+    /// Share of ticks with the amplifier input at its bound.
+    pub saturated_share: f64,
+    pub stable: bool,
+    pub outcome: Outcome,
+    /// The measure behind `outcome`: peak-to-peak error over the final standstill window,
+    /// and the number of times it crossed its mean there.
+    pub window_ptp_m: f64,
+    pub window_crossings: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RobustnessResult {
+    pub scheme: &'static str,
+    pub variation: String,
+    pub load_inertia_scale: f64,
+    pub stiffness_scale: f64,
+    pub residual_gain: f64,
+    pub outcome: Outcome,
+    pub peak_error_m: f64,
+    pub window_ptp_m: f64,
+    pub window_crossings: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopMargins {
+    pub gain_margin_db: f64,
+    pub phase_margin_deg: f64,
+    pub crossover_rad_s: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LtrResult {
+    pub scheme: &'static str,
+    pub lqr: LoopMargins,
+    pub lqg: LoopMargins,
+    /// Largest |L_lqg − L_lqr| / |L_lqr| (dB-free) from 10 rad/s to the crossover's decade.
+    pub max_relative_deviation_near_crossover: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AdaptationResult {
+    pub scheme: &'static str,
+    pub repeats: u32,
+    pub initial_ms_plus_nm: f64,
+    pub initial_ms_minus_nm: f64,
+    pub learned_ms_plus_nm: f64,
+    pub learned_ms_minus_nm: f64,
+    /// The rig's break-away (Stribeck peak) and Coulomb levels, for comparison.
+    pub plant_breakaway_plus_nm: f64,
+    pub plant_breakaway_minus_nm: f64,
+    pub plant_coulomb_plus_nm: f64,
+    pub plant_coulomb_minus_nm: f64,
+    /// Change over the last repetition, relative to the learned value.
+    pub last_change_plus: f64,
+    pub last_change_minus: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Conclusion {
+    pub claim: &'static str,
+    pub holds: bool,
+    pub evidence: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub rig: &'static str,
+    pub rate_hz: f64,
+    pub runs: Vec<RunResult>,
+    pub robustness: Vec<RobustnessResult>,
+    pub ltr: Vec<LtrResult>,
+    pub adaptation: Vec<AdaptationResult>,
+    /// Fig. 22: the disturbance observer two times slower.
+    pub slower_observer: Vec<RunResult>,
+    pub slower_observer_disturbance_noise_nm: f64,
+    pub conclusions: Vec<Conclusion>,
+}
+
+/// Standstill at the end of a track, where limit cycles and instability show [s].
+const SETTLE_S: f64 = 0.6;
+/// Repetitions of track II in the learning phase of the break-away adaptation.
+const LEARNING_REPEATS: u32 = 60;
+
+fn config(
+    scheme: Scheme,
+    design: &LqgDesign,
+    rig: &PositioningParams,
+    scenario: ScenarioConfig,
+) -> LoopConfig {
+    LoopConfig {
+        settings: LoopSettings {
+            rate_hz: RATE_HZ,
+            ..LoopSettings::default()
+        },
+        rig: RigConfig::EmpsLqg(rig.clone()),
+        controller: ControllerConfig::of_scheme(scheme, design.clone()),
+        scenario,
+        drive: None::<DriveConfig>,
+    }
+}
+
+fn position_error(t: &Trace) -> Vec<f64> {
+    t.reference("position_m")
+        .iter()
+        .zip(t.sensor("position_m"))
+        .map(|(r, y)| r - y)
+        .collect()
+}
+
+fn judge(t: &Trace, error: &[f64], step_m: f64) -> (Outcome, f64, usize) {
+    let window = ((SETTLE_S * 0.75) / t.dt_s) as usize;
+    let tail = &error[error.len().saturating_sub(window)..];
+    let finite = error.iter().all(|e| e.is_finite());
+    let ptp =
+        tail.iter().fold(f64::MIN, |m, e| m.max(*e)) - tail.iter().fold(f64::MAX, |m, e| m.min(*e));
+    let mean = tail.iter().sum::<f64>() / tail.len().max(1) as f64;
+    let crossings = tail
+        .windows(2)
+        .filter(|w| (w[0] - mean) * (w[1] - mean) < 0.0)
+        .count();
+    let half = tail.len() / 2;
+    let rms = |s: &[f64]| {
+        (s.iter().map(|e| (e - mean) * (e - mean)).sum::<f64>() / s.len().max(1) as f64).sqrt()
+    };
+    let growing = rms(&tail[half..]) > 2.0 * rms(&tail[..half]) && ptp > 20.0 * step_m;
+    let outcome = if !finite || ptp > 1e-3 || growing {
+        Outcome::Unstable
+    } else if ptp > 4.0 * step_m && crossings >= 4 {
+        // More than ±2 counts of the encoder, back and forth at standstill: the quantisation
+        // alone flickers one count.
+        Outcome::LimitCycle
+    } else {
+        Outcome::Stable
+    };
+    (outcome, ptp, crossings)
+}
+
+fn metrics(scheme: Scheme, track: Track, t: &Trace, step_m: f64, limit_v: f64) -> RunResult {
+    let error = position_error(t);
+    let (peak_index, peak) = error
+        .iter()
+        .enumerate()
+        .fold((0, 0.0_f64), |(i, m), (k, e)| {
+            if e.abs() > m.abs() { (k, *e) } else { (i, m) }
+        });
+    let fall = error[peak_index..]
+        .iter()
+        .position(|e| e * peak <= 0.0)
+        .map(|k| k as f64 * t.dt_s);
+    let decay = (track == Track::ForceStep).then(|| {
+        let step_at = ForceStepConfig::default().at_s;
+        let last_above = error
+            .iter()
+            .rposition(|e| e.abs() > 0.2 * peak.abs())
+            .unwrap_or(0);
+        (last_above as f64 * t.dt_s - step_at).max(0.0)
+    });
+    let rms = (error.iter().map(|e| e * e).sum::<f64>() / error.len().max(1) as f64).sqrt();
+    let u = t.command("u_servo_v");
+    let saturated =
+        u.iter().filter(|v| v.abs() >= limit_v * 0.9999).count() as f64 / u.len().max(1) as f64;
+    let (outcome, ptp, crossings) = judge(t, &error, step_m);
+    RunResult {
+        scheme: scheme.name(),
+        track: track.label(),
+        peak_error_m: peak.abs(),
+        peak_time_s: peak_index as f64 * t.dt_s,
+        fall_time_s: fall,
+        decay_time_s: decay,
+        rms_error_m: rms,
+        saturated_share: saturated,
+        stable: outcome == Outcome::Stable,
+        outcome,
+        window_ptp_m: ptp,
+        window_crossings: crossings,
+    }
+}
+
+/// The break-away adaptation's learning phase: track II again and again.
+fn learn(
+    scheme: Scheme,
+    design: &LqgDesign,
+    rig: &PositioningParams,
+) -> anyhow::Result<(AdaptationResult, Trace)> {
+    let scenario = ScenarioConfig::Track2(TrackConfig {
+        repeat: LEARNING_REPEATS,
+        settle_s: 0.1,
+        ..TrackConfig::default()
+    });
+    let t = trace(config(scheme, design, rig, scenario))?;
+    let plus = t.command("ms_plus_nm");
+    let minus = t.command("ms_minus_nm");
+    let n = plus.len();
+    let per_repeat = n / LEARNING_REPEATS as usize;
+    let change = |s: &[f64]| {
+        let last = s[n - 1];
+        (last - s[n - 1 - per_repeat]).abs() / last.abs().max(1e-12)
+    };
+    let f = &rig.friction;
+    Ok((
+        AdaptationResult {
+            scheme: scheme.name(),
+            repeats: LEARNING_REPEATS,
+            initial_ms_plus_nm: design.initial_ms_plus_nm,
+            initial_ms_minus_nm: design.initial_ms_minus_nm,
+            learned_ms_plus_nm: plus[n - 1],
+            learned_ms_minus_nm: minus[n - 1],
+            plant_breakaway_plus_nm: f.positive.stribeck_peak,
+            plant_breakaway_minus_nm: -f.negative.stribeck_peak,
+            plant_coulomb_plus_nm: f.positive.coulomb,
+            plant_coulomb_minus_nm: -f.negative.coulomb,
+            last_change_plus: change(plus),
+            last_change_minus: change(minus),
+        },
+        t,
+    ))
+}
+
+fn margins_of(sys: &hil_control::StateSpace) -> anyhow::Result<LoopMargins> {
+    let m = margin(sys)?;
+    Ok(LoopMargins {
+        gain_margin_db: 20.0 * m.gain.log10(),
+        phase_margin_deg: m.phase_deg,
+        crossover_rad_s: m.gain_crossover,
+    })
+}
+
+fn omegas(dt_s: f64) -> Vec<f64> {
+    let top = 0.999 * std::f64::consts::PI / dt_s;
+    (0..400)
+        .map(|i| 1.0 * (top / 1.0).powf(i as f64 / 399.0))
+        .collect()
+}
+
+struct BodeCurves {
+    scheme: Scheme,
+    lqr: Vec<(f64, f64)>,
+    lqg: Vec<(f64, f64)>,
+}
+
+fn ltr(
+    scheme: Scheme,
+    design: &LqgDesign,
+    rig: &PositioningParams,
+) -> anyhow::Result<(LtrResult, BodeCurves)> {
+    let gains = Gains::design(scheme, rig, design, 1.0 / RATE_HZ)?;
+    let (lqr, lqg) = loops_at_input(&gains, design);
+    let w = omegas(gains.dt_s);
+    let b_lqr = bode(&lqr, &w)?;
+    let b_lqg = bode(&lqg, &w)?;
+    let m_lqr = margins_of(&lqr)?;
+    let crossover = m_lqr.crossover_rad_s;
+    let mut deviation: f64 = 0.0;
+    for (i, &wi) in w.iter().enumerate() {
+        if wi >= 10.0 && wi <= 3.0 * crossover {
+            let (a, b) = (b_lqr[i].0, b_lqg[i].0);
+            deviation = deviation.max((a - b).abs() / a);
+        }
+    }
+    Ok((
+        LtrResult {
+            scheme: scheme.name(),
+            lqr: m_lqr,
+            lqg: margins_of(&lqg)?,
+            max_relative_deviation_near_crossover: deviation,
+        },
+        BodeCurves {
+            scheme,
+            lqr: b_lqr,
+            lqg: b_lqg,
+        },
+    ))
+}
+
+/// The disturbance-model noise that makes the disturbance observer's slowest pole two times
+/// slower than with `design` (Fig. 22), by bisection on a log scale.
+fn slower_observer(design: &LqgDesign, rig: &PositioningParams) -> anyhow::Result<f64> {
+    let slowest = |noise: f64| -> anyhow::Result<f64> {
+        let d = LqgDesign {
+            disturbance_noise_nm: noise,
+            ..design.clone()
+        };
+        let g = Gains::design(Scheme::DisturbanceFf, rig, &d, 1.0 / RATE_HZ)?;
+        Ok(g.observer_poles
+            .iter()
+            .map(|z| z.ln().norm())
+            .fold(f64::MAX, f64::min))
+    };
+    let target = slowest(design.disturbance_noise_nm)? / 2.0;
+    let (mut lo, mut hi) = (
+        design.disturbance_noise_nm * 1e-4,
+        design.disturbance_noise_nm,
+    );
+    for _ in 0..60 {
+        let mid = (lo * hi).sqrt();
+        if slowest(mid)? > target {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok((lo * hi).sqrt())
+}
+
+fn find(runs: &[RunResult], scheme: Scheme, track: Track) -> &RunResult {
+    runs.iter()
+        .find(|r| r.scheme == scheme.name() && r.track == track.label())
+        .expect("every scheme ran every track")
+}
+
+fn conclusions(report: &Report) -> Vec<Conclusion> {
+    let runs = &report.runs;
+    let mut out = Vec::new();
+
+    let track2: Vec<&RunResult> = runs.iter().filter(|r| r.track == "II").collect();
+    let best_peak = track2
+        .iter()
+        .min_by(|a, b| a.peak_error_m.total_cmp(&b.peak_error_m))
+        .expect("track II ran");
+    let best_fall = track2
+        .iter()
+        .filter(|r| r.fall_time_s.is_some())
+        .min_by(|a, b| {
+            a.fall_time_s
+                .unwrap_or(f64::MAX)
+                .total_cmp(&b.fall_time_s.unwrap_or(f64::MAX))
+        });
+    let nl = find(runs, Scheme::NonlinearAdaptive, Track::Two);
+    out.push(Conclusion {
+        claim: "the nonlinear adaptive scheme gives the smallest peak error and fall time on track II",
+        holds: best_peak.scheme == nl.scheme && best_fall.is_some_and(|b| b.scheme == nl.scheme),
+        evidence: format!(
+            "smallest peak: {} ({:.2} µm; nonlinear_adaptive {:.2} µm); shortest fall: {} ({}; nonlinear_adaptive {})",
+            best_peak.scheme,
+            best_peak.peak_error_m * 1e6,
+            nl.peak_error_m * 1e6,
+            best_fall.map_or("none", |b| b.scheme),
+            fmt_ms(best_fall.and_then(|b| b.fall_time_s)),
+            fmt_ms(nl.fall_time_s),
+        ),
+    });
+
+    let ff = find(runs, Scheme::DisturbanceFf, Track::ForceStep);
+    let integral = find(runs, Scheme::Integral, Track::ForceStep);
+    let (ff_decay, int_decay) = (
+        ff.decay_time_s.unwrap_or(f64::NAN),
+        integral.decay_time_s.unwrap_or(f64::NAN),
+    );
+    out.push(Conclusion {
+        claim: "disturbance feedforward rejects the force step much faster than integral feedback",
+        holds: ff_decay * 2.0 < int_decay,
+        evidence: format!(
+            "decay to 20 % of the peak: disturbance_ff {:.1} ms (peak {:.2} µm), integral {:.1} ms (peak {:.2} µm), ratio {:.2}",
+            ff_decay * 1e3,
+            ff.peak_error_m * 1e6,
+            int_decay * 1e3,
+            integral.peak_error_m * 1e6,
+            int_decay / ff_decay
+        ),
+    });
+
+    let not_stable = |scheme: &str| {
+        report
+            .robustness
+            .iter()
+            .filter(|r| {
+                r.scheme == scheme && r.residual_gain == 1.0 && r.outcome != Outcome::Stable
+            })
+            .count()
+    };
+    let counts: Vec<(&str, usize)> = Scheme::ALL
+        .iter()
+        .map(|s| (s.name(), not_stable(s.name())))
+        .collect();
+    let worst = counts.iter().map(|c| c.1).max().unwrap_or(0);
+    let residual_worst = [Scheme::Residual, Scheme::ResidualPlusFf]
+        .iter()
+        .any(|s| not_stable(s.name()) == worst && worst > 0);
+    let others_worse = counts
+        .iter()
+        .filter(|(name, n)| !name.starts_with("residual") && *n >= worst && worst > 0)
+        .count();
+    out.push(Conclusion {
+        claim: "the residual-based scheme is the least robust",
+        holds: residual_worst && others_worse == 0,
+        evidence: format!(
+            "variations (Jl, c ±20 %) not stable, per scheme: {}",
+            counts
+                .iter()
+                .map(|(n, c)| format!("{n} {c}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    });
+
+    for a in &report.adaptation {
+        let rel_plus =
+            (a.learned_ms_plus_nm - a.plant_breakaway_plus_nm) / a.plant_breakaway_plus_nm;
+        let rel_minus =
+            (a.learned_ms_minus_nm - a.plant_breakaway_minus_nm) / a.plant_breakaway_minus_nm;
+        out.push(Conclusion {
+            claim: "M_s+ / M_s- converge to the plant's break-away torques",
+            holds: rel_plus.abs() < 0.2 && rel_minus.abs() < 0.2 && a.last_change_plus < 0.05 && a.last_change_minus < 0.05,
+            evidence: format!(
+                "{}: M_s+ {:.4} N·m vs break-away {:.4} (Coulomb {:.4}), {:+.0} %; M_s- {:.4} vs {:.4} (Coulomb {:.4}), {:+.0} %; change over the last repetition {:.1} % / {:.1} %",
+                a.scheme,
+                a.learned_ms_plus_nm,
+                a.plant_breakaway_plus_nm,
+                a.plant_coulomb_plus_nm,
+                rel_plus * 100.0,
+                a.learned_ms_minus_nm,
+                a.plant_breakaway_minus_nm,
+                a.plant_coulomb_minus_nm,
+                rel_minus * 100.0,
+                a.last_change_plus * 100.0,
+                a.last_change_minus * 100.0
+            ),
+        });
+    }
+    out
+}
+
+fn fmt_ms(t: Option<f64>) -> String {
+    t.map_or("never".to_string(), |t| format!("{:.1} ms", t * 1e3))
+}
+
+pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
+    let rig = PositioningParams::default();
+    let design = LqgDesign::default();
+    let step_m = rig.encoder_step_m();
+    let limit = rig.servo_limit_v;
+    let mut figures = Figures::default();
+
+    // The adaptive schemes learn their break-away torques first, as the study's learning phase;
+    // their track runs start from what they learned.
+    let mut adaptation = Vec::new();
+    let mut learned = Vec::new();
+    for scheme in [Scheme::NonlinearAdaptive, Scheme::NonlinearObserver] {
+        let (result, t) = learn(scheme, &design, &rig)?;
+        learned.push((
+            scheme,
+            result.learned_ms_plus_nm,
+            result.learned_ms_minus_nm,
+        ));
+        if scheme == Scheme::NonlinearAdaptive {
+            figures.adaptation = Some((t, result.clone()));
+        }
+        adaptation.push(result);
+    }
+    let design_for = |scheme: Scheme, base: &LqgDesign| -> LqgDesign {
+        let mut d = base.clone();
+        if let Some((_, plus, minus)) = learned.iter().find(|l| l.0 == scheme) {
+            d.initial_ms_plus_nm = *plus;
+            d.initial_ms_minus_nm = *minus;
+        }
+        d
+    };
+
+    let mut runs = Vec::new();
+    for scheme in Scheme::ALL {
+        for track in Track::ALL {
+            let t = trace(config(
+                scheme,
+                &design_for(scheme, &design),
+                &rig,
+                track.scenario(SETTLE_S),
+            ))?;
+            runs.push(metrics(scheme, track, &t, step_m, limit));
+            figures.keep(scheme, track, t);
+        }
+    }
+
+    let mut robustness = Vec::new();
+    let variations: [(&str, f64, f64); 4] = [
+        ("Jl -20 %", 0.8, 1.0),
+        ("Jl +20 %", 1.2, 1.0),
+        ("c -20 %", 1.0, 0.8),
+        ("c +20 %", 1.0, 1.2),
+    ];
+    let mut variation_runs: Vec<(Scheme, &str, f64, f64, f64)> = Vec::new();
+    for scheme in Scheme::ALL {
+        for (label, inertia, stiffness) in variations {
+            variation_runs.push((scheme, label, inertia, stiffness, 1.0));
+        }
+    }
+    // §2.3: the residual filter gain reduced to 70 % to restabilise the softer coupling.
+    for scheme in [Scheme::Residual, Scheme::ResidualPlusFf] {
+        variation_runs.push((scheme, "c -20 %, m 70 %", 1.0, 0.8, 0.7));
+    }
+    for (scheme, label, inertia, stiffness, gain) in variation_runs {
+        let varied = PositioningParams {
+            load_inertia_scale: inertia,
+            stiffness_scale: stiffness,
+            ..rig.clone()
+        };
+        let d = LqgDesign {
+            residual_gain: gain,
+            ..design_for(scheme, &design)
+        };
+        let t = trace(config(scheme, &d, &varied, Track::Two.scenario(SETTLE_S)))?;
+        let r = metrics(scheme, Track::Two, &t, step_m, limit);
+        robustness.push(RobustnessResult {
+            scheme: scheme.name(),
+            variation: label.to_string(),
+            load_inertia_scale: inertia,
+            stiffness_scale: stiffness,
+            residual_gain: gain,
+            outcome: r.outcome,
+            peak_error_m: r.peak_error_m,
+            window_ptp_m: r.window_ptp_m,
+            window_crossings: r.window_crossings,
+        });
+    }
+
+    let mut ltr_results = Vec::new();
+    for scheme in [
+        Scheme::Lqg,
+        Scheme::Integral,
+        Scheme::DisturbanceFf,
+        Scheme::Residual,
+        Scheme::ResidualPlusFf,
+    ] {
+        let (result, curves) = ltr(scheme, &design, &rig)?;
+        ltr_results.push(result);
+        figures.bode.push(curves);
+    }
+
+    let slow_noise = slower_observer(&design, &rig)?;
+    let slow = LqgDesign {
+        disturbance_noise_nm: slow_noise,
+        ..design.clone()
+    };
+    let mut slower = Vec::new();
+    for scheme in [Scheme::DisturbanceFf, Scheme::NonlinearAdaptive] {
+        for track in [Track::One, Track::Two] {
+            let t = trace(config(
+                scheme,
+                &design_for(scheme, &slow),
+                &rig,
+                track.scenario(SETTLE_S),
+            ))?;
+            slower.push(metrics(scheme, track, &t, step_m, limit));
+            figures
+                .slower
+                .push((scheme, track, position_error(&t), t.dt_s));
+        }
+    }
+
+    let mut report = Report {
+        rig: "emps-lqg",
+        rate_hz: RATE_HZ,
+        runs,
+        robustness,
+        ltr: ltr_results,
+        adaptation,
+        slower_observer: slower,
+        slower_observer_disturbance_noise_nm: slow_noise,
+        conclusions: Vec::new(),
+    };
+    report.conclusions = conclusions(&report);
+
+    let markdown = markdown(&report);
+    print!("{markdown}");
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let json = serde_json::to_string_pretty(&report)?;
+    std::fs::write(args.out.join("results.json"), &json)?;
+    std::fs::write(args.out.join("report.md"), &markdown)?;
+    if let Some(path) = &args.json {
+        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !args.no_plots {
+        figures.draw(&args.out, &rig)?;
+    }
+    eprintln!(
+        "hil experiment emps: report, JSON and figures in {}",
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn um(v: f64) -> String {
+    format!("{:.2}", v * 1e6)
+}
+
+fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# Friction compensation on the positioning rig (LQG, 300 µs)\n"
+    );
+    let _ = writeln!(s, "## Tracks and force step\n");
+    let _ = writeln!(
+        s,
+        "| scheme | track | peak error [µm] | at [s] | fall time [ms] | decay 20 % [ms] | rms [µm] | saturated | outcome |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for run in &r.runs {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.4} | {} | {} | {} | {:.1} % | {:?} |",
+            run.scheme,
+            run.track,
+            um(run.peak_error_m),
+            run.peak_time_s,
+            run.fall_time_s
+                .map_or("never".into(), |t| format!("{:.1}", t * 1e3)),
+            run.decay_time_s
+                .map_or("".into(), |t| format!("{:.1}", t * 1e3)),
+            um(run.rms_error_m),
+            run.saturated_share * 100.0,
+            run.outcome
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Robustness (track II, final {SETTLE_S} s standstill)\n"
+    );
+    let _ = writeln!(
+        s,
+        "Outcome from the last 0.45 s: unstable if the error grows or exceeds 1 mm peak to peak; \
+         limit cycle if it keeps swinging over more than 4 encoder counts ({:.2} µm) and crosses its mean at least 4 times.\n",
+        4.0 * PositioningParams::default().encoder_step_m() * 1e6
+    );
+    let _ = writeln!(
+        s,
+        "| scheme | variation | outcome | peak [µm] | final ptp [µm] | crossings |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for v in &r.robustness {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:?} | {} | {} | {} |",
+            v.scheme,
+            v.variation,
+            v.outcome,
+            um(v.peak_error_m),
+            um(v.window_ptp_m),
+            v.window_crossings
+        );
+    }
+    let _ = writeln!(s, "\n## Loop at the plant input (LTR)\n");
+    let _ = writeln!(
+        s,
+        "| scheme | LQR gain margin [dB] | LQR phase margin [°] | LQR crossover [rad/s] | LQG gain margin [dB] | LQG phase margin [°] | LQG crossover [rad/s] | max deviation below crossover |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for l in &r.ltr {
+        let _ = writeln!(
+            s,
+            "| {} | {:.1} | {:.1} | {:.0} | {:.1} | {:.1} | {:.0} | {:.0} % |",
+            l.scheme,
+            l.lqr.gain_margin_db,
+            l.lqr.phase_margin_deg,
+            l.lqr.crossover_rad_s,
+            l.lqg.gain_margin_db,
+            l.lqg.phase_margin_deg,
+            l.lqg.crossover_rad_s,
+            l.max_relative_deviation_near_crossover * 100.0
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Break-away torque adaptation (track II × {LEARNING_REPEATS})\n"
+    );
+    let _ = writeln!(
+        s,
+        "| scheme | M_s+ start | learned | plant break-away | plant Coulomb | M_s- start | learned | plant break-away | plant Coulomb |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for a in &r.adaptation {
+        let _ = writeln!(
+            s,
+            "| {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
+            a.scheme,
+            a.initial_ms_plus_nm,
+            a.learned_ms_plus_nm,
+            a.plant_breakaway_plus_nm,
+            a.plant_coulomb_plus_nm,
+            a.initial_ms_minus_nm,
+            a.learned_ms_minus_nm,
+            a.plant_breakaway_minus_nm,
+            a.plant_coulomb_minus_nm
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Disturbance observer two times slower (Fig. 22; disturbance noise {:.2e} N·m)\n",
+        r.slower_observer_disturbance_noise_nm
+    );
+    let _ = writeln!(s, "| scheme | track | peak error [µm] | fall time [ms] |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for run in &r.slower_observer {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            run.scheme,
+            run.track,
+            um(run.peak_error_m),
+            run.fall_time_s
+                .map_or("never".into(), |t| format!("{:.1}", t * 1e3))
+        );
+    }
+    let _ = writeln!(s, "\n## The paper's conclusions\n");
+    for c in &r.conclusions {
+        let _ = writeln!(
+            s,
+            "- **{}** {}: {}",
+            if c.holds { "holds" } else { "differs" },
+            c.claim,
+            c.evidence
+        );
+    }
+    s
+}
+
+const COLORS: [RGBColor; 7] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+];
+
+#[derive(Default)]
+struct Figures {
+    /// Position error per scheme and track, and the friction signals of track II.
+    errors: Vec<(Scheme, Track, Vec<f64>, f64)>,
+    friction: Vec<(Scheme, Vec<f64>, Vec<f64>, f64)>,
+    adaptation: Option<(Trace, AdaptationResult)>,
+    bode: Vec<BodeCurves>,
+    slower: Vec<(Scheme, Track, Vec<f64>, f64)>,
+}
+
+fn series(values: &[f64], dt: f64, scale: f64) -> Vec<(f64, f64)> {
+    values
+        .iter()
+        .enumerate()
+        .map(|(k, v)| (k as f64 * dt, v * scale))
+        .collect()
+}
+
+impl Figures {
+    fn keep(&mut self, scheme: Scheme, track: Track, t: Trace) {
+        if track == Track::Two {
+            self.friction.push((
+                scheme,
+                t.command("friction_estimate_nm").to_vec(),
+                t.sensor("true_friction_nm").to_vec(),
+                t.dt_s,
+            ));
+        }
+        self.errors
+            .push((scheme, track, position_error(&t), t.dt_s));
+    }
+
+    fn error_lines(&self, schemes: &[Scheme], track: Track) -> Vec<Line> {
+        self.errors
+            .iter()
+            .filter(|(s, t, _, _)| *t == track && schemes.contains(s))
+            .enumerate()
+            .map(|(i, (s, _, e, dt))| Line {
+                label: format!("{} [µm]", s.name()),
+                color: COLORS[i % COLORS.len()],
+                points: series(e, *dt, 1e6),
+            })
+            .collect()
+    }
+
+    fn draw(&self, out: &Path, rig: &PositioningParams) -> anyhow::Result<()> {
+        let mut written = Vec::new();
+        let mut chart =
+            |name: &str, title: &str, x: &str, lines: Vec<Line>| -> anyhow::Result<()> {
+                let path = out.join(name);
+                draw(&path, title, x, &lines)
+                    .with_context(|| format!("drawing {}", path.display()))?;
+                written.push(path);
+                Ok(())
+            };
+        let figs: [(&str, &str, &[Scheme]); 5] = [
+            (
+                "fig06-lqg",
+                "LQG with reference feedforward, no friction compensation",
+                &[Scheme::Lqg],
+            ),
+            (
+                "fig08-integral",
+                "Integral feedback of the position error",
+                &[Scheme::Integral],
+            ),
+            (
+                "fig12-disturbance-ff",
+                "Linear model-based disturbance estimation and feedforward",
+                &[Scheme::DisturbanceFf],
+            ),
+            (
+                "fig16-residual",
+                "Residual-based estimation, alone and with the disturbance model",
+                &[Scheme::Residual, Scheme::ResidualPlusFf],
+            ),
+            (
+                "fig21-nonlinear",
+                "Nonlinear friction model (adaptive, in the observer) vs linear disturbance estimation",
+                &[
+                    Scheme::DisturbanceFf,
+                    Scheme::NonlinearAdaptive,
+                    Scheme::NonlinearObserver,
+                ],
+            ),
+        ];
+        for (file, title, schemes) in figs {
+            for track in [Track::One, Track::Two] {
+                chart(
+                    &format!(
+                        "{file}-track{}.png",
+                        if track == Track::One { 1 } else { 2 }
+                    ),
+                    &format!("{title}: position error, track {}", track.label()),
+                    "time [s]",
+                    self.error_lines(schemes, track),
+                )?;
+            }
+        }
+        chart(
+            "fig10-13-23-25-force-step.png",
+            "Position error after a 150 N force step at 0.01 s",
+            "time [s]",
+            self.error_lines(&Scheme::ALL, Track::ForceStep),
+        )?;
+        for track in [Track::One, Track::Two] {
+            let lines = self
+                .slower
+                .iter()
+                .filter(|(_, t, _, _)| *t == track)
+                .enumerate()
+                .map(|(i, (s, _, e, dt))| Line {
+                    label: format!("{} [µm]", s.name()),
+                    color: COLORS[i],
+                    points: series(e, *dt, 1e6),
+                })
+                .collect();
+            chart(
+                &format!(
+                    "fig22-slower-observer-track{}.png",
+                    if track == Track::One { 1 } else { 2 }
+                ),
+                &format!(
+                    "Disturbance observer two times slower: position error, track {}",
+                    track.label()
+                ),
+                "time [s]",
+                lines,
+            )?;
+        }
+        let mut lines = Vec::new();
+        for (i, (scheme, estimate, truth, dt)) in self
+            .friction
+            .iter()
+            .filter(|f| {
+                matches!(
+                    f.0,
+                    Scheme::DisturbanceFf | Scheme::NonlinearAdaptive | Scheme::NonlinearObserver
+                )
+            })
+            .enumerate()
+        {
+            if i == 0 {
+                lines.push(Line {
+                    label: "rig's friction torque [N·m]".into(),
+                    color: RGBColor(0, 0, 0),
+                    points: series(truth, *dt, 1.0),
+                });
+            }
+            lines.push(Line {
+                label: format!("{} estimate [N·m]", scheme.name()),
+                color: COLORS[i + 1],
+                points: series(estimate, *dt, 1.0),
+            });
+        }
+        chart(
+            "fig20-friction-estimates.png",
+            "Friction torque estimates, track II",
+            "time [s]",
+            lines,
+        )?;
+        if let Some((t, a)) = &self.adaptation {
+            let constant = |v: f64| vec![(0.0, v), ((t.len() as f64) * t.dt_s, v)];
+            let lines = vec![
+                Line {
+                    label: "M_s+ [N·m]".into(),
+                    color: COLORS[0],
+                    points: series(t.command("ms_plus_nm"), t.dt_s, 1.0),
+                },
+                Line {
+                    label: "M_s- [N·m]".into(),
+                    color: COLORS[1],
+                    points: series(t.command("ms_minus_nm"), t.dt_s, 1.0),
+                },
+                Line {
+                    label: "rig break-away + [N·m]".into(),
+                    color: COLORS[2],
+                    points: constant(a.plant_breakaway_plus_nm),
+                },
+                Line {
+                    label: "rig break-away - [N·m]".into(),
+                    color: COLORS[3],
+                    points: constant(a.plant_breakaway_minus_nm),
+                },
+                Line {
+                    label: "rig Coulomb + [N·m]".into(),
+                    color: COLORS[4],
+                    points: constant(rig.friction.positive.coulomb),
+                },
+                Line {
+                    label: "rig Coulomb - [N·m]".into(),
+                    color: COLORS[5],
+                    points: constant(-rig.friction.negative.coulomb),
+                },
+            ];
+            chart(
+                "fig19-adaptation.png",
+                "Adaptation of the break-away torques (track II repeated)",
+                "time [s]",
+                lines,
+            )?;
+        }
+        for curves in &self.bode {
+            let db = |b: &[(f64, f64)]| -> Vec<(f64, f64)> {
+                omegas(1.0 / RATE_HZ)
+                    .iter()
+                    .zip(b)
+                    .map(|(w, (m, _))| (w.log10(), 20.0 * m.log10()))
+                    .collect()
+            };
+            let phase = |b: &[(f64, f64)]| -> Vec<(f64, f64)> {
+                omegas(1.0 / RATE_HZ)
+                    .iter()
+                    .zip(b)
+                    .map(|(w, (_, p))| (w.log10(), *p))
+                    .collect()
+            };
+            let name = curves.scheme.name().replace('_', "-");
+            chart(
+                &format!("fig09-14-bode-{name}-magnitude.png"),
+                &format!(
+                    "Open loop at the plant input, {}: LQR vs compensator",
+                    curves.scheme.name()
+                ),
+                "log10 frequency [rad/s]",
+                vec![
+                    Line {
+                        label: "LQR [dB]".into(),
+                        color: COLORS[0],
+                        points: db(&curves.lqr),
+                    },
+                    Line {
+                        label: "compensator [dB]".into(),
+                        color: COLORS[3],
+                        points: db(&curves.lqg),
+                    },
+                ],
+            )?;
+            chart(
+                &format!("fig09-14-bode-{name}-phase.png"),
+                &format!(
+                    "Open loop at the plant input, {}: phase",
+                    curves.scheme.name()
+                ),
+                "log10 frequency [rad/s]",
+                vec![
+                    Line {
+                        label: "LQR [deg]".into(),
+                        color: COLORS[0],
+                        points: phase(&curves.lqr),
+                    },
+                    Line {
+                        label: "compensator [deg]".into(),
+                        color: COLORS[3],
+                        points: phase(&curves.lqg),
+                    },
+                ],
+            )?;
+        }
+        for path in written {
+            println!("{}", path.display());
+        }
+        Ok(())
+    }
+}
