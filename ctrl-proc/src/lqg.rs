@@ -869,3 +869,202 @@ impl crate::Controller for Lqg {
         ]);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hil_plant::positioning::RATE_HZ;
+
+    const DT: f64 = 1.0 / RATE_HZ;
+
+    /// The design model in closed loop with the compensator, no friction and no noise:
+    /// `w` is a load torque, `reference(k)` the carriage profile. Returns the position errors.
+    fn linear_loop(
+        scheme: Scheme,
+        design: &LqgDesign,
+        ticks: usize,
+        w: f64,
+        reference: impl Fn(usize) -> [f64; 3],
+    ) -> Vec<f64> {
+        let rig = PositioningParams::default();
+        let g = Gains::design(scheme, &rig, design, DT).unwrap();
+        let (a, b, bw, c) = g.plant.clone();
+        let mut x = nalgebra::DVector::zeros(5);
+        let mut state = initial_state(design);
+        let mut errors = Vec::new();
+        for k in 0..ticks {
+            let y = &c * &x;
+            let input = LqgInputs {
+                tacho_v: y[0],
+                position_m: y[1],
+                reference: reference(k),
+            };
+            let (next, out) = update(&g, design, &state, &input, Nonlinear::Off);
+            errors.push(out.position_error_m);
+            state = next;
+            x = &a * &x + &b * out.u_v + &bw * w;
+        }
+        errors
+    }
+
+    fn parabola(k: usize) -> [f64; 3] {
+        let t = k as f64 * DT;
+        let a = 0.05;
+        [0.5 * a * t * t, a * t, a]
+    }
+
+    #[test]
+    fn reference_feedforward_tracks_a_parabola_without_steady_state_error() {
+        for scheme in [Scheme::Lqg, Scheme::Integral, Scheme::DisturbanceFf] {
+            let e = linear_loop(scheme, &LqgDesign::default(), 20_000, 0.0, parabola);
+            let late = e[15_000..].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            // The carriage is 10 m along a parabola by then: the error is rounding.
+            assert!(late < 1e-9, "{scheme:?}: {late:e}");
+        }
+    }
+
+    #[test]
+    fn a_constant_load_torque_is_rejected_by_the_disturbance_and_integral_schemes_only() {
+        let rest = |_| [0.0; 3];
+        let w = 0.03;
+        let final_error = |s| {
+            linear_loop(s, &LqgDesign::default(), 30_000, w, rest)
+                .last()
+                .copied()
+                .unwrap()
+        };
+        let plain = final_error(Scheme::Lqg);
+        assert!(plain.abs() > 1e-7, "plain LQG keeps an offset: {plain:e}");
+        for scheme in [
+            Scheme::Integral,
+            Scheme::DisturbanceFf,
+            Scheme::ResidualPlusFf,
+        ] {
+            let e = final_error(scheme);
+            assert!(e.abs() < 1e-10, "{scheme:?}: {e:e}");
+        }
+    }
+
+    #[test]
+    fn the_residual_filter_recovers_a_constant_disturbance() {
+        // Alone (C10) the residual filter's estimate converges to the torque itself.
+        let design = LqgDesign::default();
+        let rig = PositioningParams::default();
+        let g = Gains::design(Scheme::Residual, &rig, &design, DT).unwrap();
+        let (a, b, bw, c) = g.plant.clone();
+        let mut x = nalgebra::DVector::zeros(5);
+        let mut state = initial_state(&design);
+        let w = 0.02;
+        let mut estimate = 0.0;
+        for _ in 0..40_000 {
+            let y = &c * &x;
+            let input = LqgInputs {
+                tacho_v: y[0],
+                position_m: y[1],
+                reference: [0.0; 3],
+            };
+            let (next, out) = update(&g, &design, &state, &input, Nonlinear::Off);
+            estimate = out.residual_estimate_nm;
+            state = next;
+            x = &a * &x + &b * out.u_v + &bw * w;
+        }
+        assert!((estimate - w).abs() < 1e-6 * w, "{estimate} vs {w}");
+    }
+
+    #[test]
+    fn the_compensator_matrices_reproduce_the_running_controller() {
+        let design = LqgDesign::default();
+        let rig = PositioningParams::default();
+        for scheme in [Scheme::Integral, Scheme::ResidualPlusFf] {
+            let g = Gains::design(scheme, &rig, &design, DT).unwrap();
+            let k = compensator(&g, &design);
+            let mut s = nalgebra::DVector::zeros(k.states());
+            let mut state = initial_state(&design);
+            for i in 0..200 {
+                let y = [
+                    (i as f64 * 0.37).sin() * 0.1,
+                    (i as f64 * 0.11).cos() * 1e-5,
+                ];
+                let yv = nalgebra::DVector::from_column_slice(&y);
+                let u_matrix = (&k.c * &s + &k.d * &yv)[0];
+                s = &k.a * &s + &k.b * &yv;
+                let input = LqgInputs {
+                    tacho_v: y[0],
+                    position_m: y[1],
+                    reference: [0.0; 3],
+                };
+                let (next, out) = update(&g, &design, &state, &input, Nonlinear::Off);
+                state = next;
+                assert!(
+                    (u_matrix - out.u_v).abs() <= 1e-9 * out.u_v.abs().max(1.0),
+                    "{scheme:?} tick {i}: {u_matrix} vs {}",
+                    out.u_v
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_loop_transfer_at_the_plant_input_is_recovered_near_crossover() {
+        let design = LqgDesign::default();
+        let g = Gains::design(
+            Scheme::DisturbanceFf,
+            &PositioningParams::default(),
+            &design,
+            DT,
+        )
+        .unwrap();
+        let (lqr, lqg) = loops_at_input(&g, &design);
+        let m_lqr = hil_control::margin(&lqr).unwrap();
+        let m_lqg = hil_control::margin(&lqg).unwrap();
+        let wc = m_lqr.gain_crossover;
+        let at = |sys: &StateSpace, w: f64| sys.freqresp(w).unwrap()[(0, 0)].norm();
+        let gap_db = 20.0 * (at(&lqg, wc) / at(&lqr, wc)).log10();
+        assert!(gap_db.abs() < 3.0, "gap at crossover {gap_db} dB");
+        assert!(m_lqg.phase_deg > 30.0, "{m_lqg:?}");
+    }
+
+    fn window_design() -> LqgDesign {
+        LqgDesign {
+            adapt_window_m_s: 0.02,
+            adapt_time_constant_s: 0.01,
+            ..LqgDesign::default()
+        }
+    }
+
+    #[test]
+    fn break_away_adapts_only_while_decelerating_inside_the_window_and_updates_at_standstill() {
+        let d = window_design();
+        let lead = PositioningParams::default().lead_m_rad;
+        let window = d.adapt_window_m_s / lead;
+        let mut a = initial_state(&d).adaptation;
+        let start = a.ms_plus_nm;
+        // Accelerating through the window: nothing is filtered.
+        for k in 1..100 {
+            adapt(&mut a, &d, DT, window * k as f64 / 100.0, 0.005, lead);
+        }
+        assert_eq!((a.flag, a.filter_nm), (0, 0.0));
+        // Decelerating inside the window: filtered, but M_s+ unchanged until standstill.
+        for k in (1..100).rev() {
+            adapt(&mut a, &d, DT, window * k as f64 / 100.0, 0.005, lead);
+        }
+        assert_eq!(a.flag, 1);
+        assert!(a.filter_nm > 0.0 && a.filter_nm < 0.005);
+        assert_eq!(a.ms_plus_nm, start);
+        let filtered = a.filter_nm;
+        adapt(&mut a, &d, DT, 0.0, 0.005, lead);
+        assert_eq!(a.ms_plus_nm, start + filtered);
+        assert_eq!((a.flag, a.filter_nm), (0, 0.0));
+        assert_eq!(a.ms_minus_nm, d.initial_ms_minus_nm);
+    }
+
+    #[test]
+    fn friction_model_follows_the_reference_then_the_error_at_standstill() {
+        let a = initial_state(&LqgDesign::default()).adaptation;
+        assert_eq!(friction_model(&a, 1.0, -1.0), a.ms_plus_nm);
+        assert_eq!(friction_model(&a, -1.0, 1.0), a.ms_minus_nm);
+        assert_eq!(friction_model(&a, 0.0, 1e-3), a.ms_plus_nm);
+        assert_eq!(friction_model(&a, 0.0, -1e-3), a.ms_minus_nm);
+        assert_eq!(friction_model(&a, 0.0, 0.0), 0.0);
+    }
+}

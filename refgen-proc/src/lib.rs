@@ -74,7 +74,7 @@ impl Default for TrackConfig {
             max_velocity_m_s: 0.08,
             max_acceleration_m_s2: 0.8,
             dwell_s: 0.1,
-            settle_s: 0.4,
+            settle_s: 0.6,
             repeat: 1,
         }
     }

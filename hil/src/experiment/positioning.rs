@@ -43,11 +43,8 @@ impl Track {
         }
     }
 
-    fn scenario(self, settle_s: f64) -> ScenarioConfig {
-        let track = TrackConfig {
-            settle_s,
-            ..TrackConfig::default()
-        };
+    fn scenario(self) -> ScenarioConfig {
+        let track = TrackConfig::default();
         match self {
             Track::One => ScenarioConfig::Track1(track),
             Track::Two => ScenarioConfig::Track2(track),
@@ -113,8 +110,9 @@ pub struct LtrResult {
     pub scheme: &'static str,
     pub lqr: LoopMargins,
     pub lqg: LoopMargins,
-    /// Largest |L_lqg − L_lqr| / |L_lqr| (dB-free) from 10 rad/s to the crossover's decade.
-    pub max_relative_deviation_near_crossover: f64,
+    /// Largest magnitude difference between the two loops within a factor 3 of the LQR's
+    /// crossover [dB]: how far the loop transfer is recovered where robustness is decided.
+    pub max_deviation_near_crossover_db: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -156,8 +154,11 @@ pub struct Report {
     pub conclusions: Vec<Conclusion>,
 }
 
-/// Standstill at the end of a track, where limit cycles and instability show [s].
-const SETTLE_S: f64 = 0.6;
+/// Standstill at the end of a track, where limit cycles and instability show: the tracks'
+/// default, so that `hil up --scenario track2` runs exactly what the experiment runs [s].
+fn settle_s() -> f64 {
+    TrackConfig::default().settle_s
+}
 /// Repetitions of track II in the learning phase of the break-away adaptation.
 const LEARNING_REPEATS: u32 = 60;
 
@@ -188,7 +189,7 @@ fn position_error(t: &Trace) -> Vec<f64> {
 }
 
 fn judge(t: &Trace, error: &[f64], step_m: f64) -> (Outcome, f64, usize) {
-    let window = ((SETTLE_S * 0.75) / t.dt_s) as usize;
+    let window = ((settle_s() * 0.75) / t.dt_s) as usize;
     let tail = &error[error.len().saturating_sub(window)..];
     let finite = error.iter().all(|e| e.is_finite());
     let ptp =
@@ -332,9 +333,9 @@ fn ltr(
     let crossover = m_lqr.crossover_rad_s;
     let mut deviation: f64 = 0.0;
     for (i, &wi) in w.iter().enumerate() {
-        if wi >= 10.0 && wi <= 3.0 * crossover {
+        if wi >= crossover / 3.0 && wi <= 3.0 * crossover {
             let (a, b) = (b_lqr[i].0, b_lqg[i].0);
-            deviation = deviation.max((a - b).abs() / a);
+            deviation = deviation.max(20.0 * (b / a).log10().abs());
         }
     }
     Ok((
@@ -342,7 +343,7 @@ fn ltr(
             scheme: scheme.name(),
             lqr: m_lqr,
             lqg: margins_of(&lqg)?,
-            max_relative_deviation_near_crossover: deviation,
+            max_deviation_near_crossover_db: deviation,
         },
         BodeCurves {
             scheme,
@@ -543,7 +544,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 scheme,
                 &design_for(scheme, &design),
                 &rig,
-                track.scenario(SETTLE_S),
+                track.scenario(),
             ))?;
             runs.push(metrics(scheme, track, &t, step_m, limit));
             figures.keep(scheme, track, t);
@@ -577,7 +578,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             residual_gain: gain,
             ..design_for(scheme, &design)
         };
-        let t = trace(config(scheme, &d, &varied, Track::Two.scenario(SETTLE_S)))?;
+        let t = trace(config(scheme, &d, &varied, Track::Two.scenario()))?;
         let r = metrics(scheme, Track::Two, &t, step_m, limit);
         robustness.push(RobustnessResult {
             scheme: scheme.name(),
@@ -617,7 +618,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 scheme,
                 &design_for(scheme, &slow),
                 &rig,
-                track.scenario(SETTLE_S),
+                track.scenario(),
             ))?;
             slower.push(metrics(scheme, track, &t, step_m, limit));
             figures
@@ -694,7 +695,8 @@ fn markdown(r: &Report) -> String {
     }
     let _ = writeln!(
         s,
-        "\n## Robustness (track II, final {SETTLE_S} s standstill)\n"
+        "\n## Robustness (track II, final {} s standstill)\n",
+        settle_s()
     );
     let _ = writeln!(
         s,
@@ -722,13 +724,13 @@ fn markdown(r: &Report) -> String {
     let _ = writeln!(s, "\n## Loop at the plant input (LTR)\n");
     let _ = writeln!(
         s,
-        "| scheme | LQR gain margin [dB] | LQR phase margin [°] | LQR crossover [rad/s] | LQG gain margin [dB] | LQG phase margin [°] | LQG crossover [rad/s] | max deviation below crossover |"
+        "| scheme | LQR gain margin [dB] | LQR phase margin [°] | LQR crossover [rad/s] | LQG gain margin [dB] | LQG phase margin [°] | LQG crossover [rad/s] | max gap near crossover [dB] |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for l in &r.ltr {
         let _ = writeln!(
             s,
-            "| {} | {:.1} | {:.1} | {:.0} | {:.1} | {:.1} | {:.0} | {:.0} % |",
+            "| {} | {:.1} | {:.1} | {:.0} | {:.1} | {:.1} | {:.0} | {:.1} |",
             l.scheme,
             l.lqr.gain_margin_db,
             l.lqr.phase_margin_deg,
@@ -736,7 +738,7 @@ fn markdown(r: &Report) -> String {
             l.lqg.gain_margin_db,
             l.lqg.phase_margin_deg,
             l.lqg.crossover_rad_s,
-            l.max_relative_deviation_near_crossover * 100.0
+            l.max_deviation_near_crossover_db
         );
     }
     let _ = writeln!(
