@@ -9,7 +9,8 @@
 //! quadratically when the stabilising solution exists, and fail with an error (never a wrong
 //! answer) when it does not.
 
-use nalgebra::{Complex, DMatrix, DVector};
+pub use nalgebra::Complex;
+use nalgebra::{DMatrix, DVector};
 
 pub type Mat = DMatrix<f64>;
 

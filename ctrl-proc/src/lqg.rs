@@ -110,7 +110,9 @@ pub struct LqgDesign {
     pub acceleration_sd_m_s2: f64,
     /// LQR: allowed control signal [V].
     pub control_sd_v: f64,
-    /// LQR (integral scheme): allowed integral of the position error [m·s].
+    /// LQR (integral scheme): allowed integral of the position error [m·s]. The default puts
+    /// the integral mode at the position loop's dominant mode (16 Hz): faster integral action
+    /// costs damping (see the experiment's sweep).
     pub integral_sd_m_s: f64,
     /// LQE: intensity of the fictitious noise at the plant input [V]; large values recover
     /// the LQR's loop at the plant input (LTR).
@@ -141,7 +143,7 @@ impl Default for LqgDesign {
             velocity_sd_m_s: 2.0e-3,
             acceleration_sd_m_s2: 2.0,
             control_sd_v: 10.0,
-            integral_sd_m_s: 1.0e-6,
+            integral_sd_m_s: 2.0e-7,
             input_noise_v: 1.0,
             disturbance_noise_nm: 5.0e-3,
             tacho_noise_v: 5.0e-3,

@@ -54,7 +54,7 @@ impl Track {
 }
 
 /// How a run ended, judged on the standstill at its end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     Stable,
@@ -74,6 +74,9 @@ pub struct RunResult {
     /// Force step: from the step until the error last exceeds 20 % of its peak.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub decay_time_s: Option<f64>,
+    /// Integral of |error| over the run [m·s]: for the force step, size and speed of the
+    /// rejection in one number.
+    pub iae_m_s: f64,
     pub rms_error_m: f64,
     /// Share of ticks with the amplifier input at its bound.
     pub saturated_share: f64,
@@ -115,6 +118,28 @@ pub struct LtrResult {
     pub max_deviation_near_crossover_db: f64,
 }
 
+/// A scheme's design: its closed-loop poles as natural frequencies [Hz] and damping.
+#[derive(Debug, Clone, Serialize)]
+pub struct DesignResult {
+    pub scheme: &'static str,
+    pub regulator_poles: Vec<(f64, f64)>,
+    pub observer_poles: Vec<(f64, f64)>,
+    pub kd_v_per_nm: f64,
+    pub residual_filter: [f64; 2],
+}
+
+fn natural(poles: &[hil_control::Complex<f64>], dt: f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = poles
+        .iter()
+        .map(|z| {
+            let s = z.ln() / dt;
+            (s.norm() / std::f64::consts::TAU, -s.re / s.norm())
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct AdaptationResult {
     pub scheme: &'static str,
@@ -144,6 +169,7 @@ pub struct Conclusion {
 pub struct Report {
     pub rig: &'static str,
     pub rate_hz: f64,
+    pub designs: Vec<DesignResult>,
     pub runs: Vec<RunResult>,
     pub robustness: Vec<RobustnessResult>,
     pub ltr: Vec<LtrResult>,
@@ -151,7 +177,22 @@ pub struct Report {
     /// Fig. 22: the disturbance observer two times slower.
     pub slower_observer: Vec<RunResult>,
     pub slower_observer_disturbance_noise_nm: f64,
+    /// §2.1's trade-off: the integral weight against force rejection, noise and robustness.
+    pub integral_sweep: Vec<IntegralWeight>,
     pub conclusions: Vec<Conclusion>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct IntegralWeight {
+    pub integral_sd_m_s: f64,
+    pub force_step_decay_s: Option<f64>,
+    pub force_step_peak_m: f64,
+    pub force_step_iae_m_s: f64,
+    /// Standard deviation of the command over the final standstill of track II [V].
+    pub standstill_command_sd_v: f64,
+    /// The worst outcome over the ±20 % inertia and stiffness variations.
+    pub worst_variation: Outcome,
+    pub default: bool,
 }
 
 /// Standstill at the end of a track, where limit cycles and instability show: the tracks'
@@ -237,6 +278,7 @@ fn metrics(scheme: Scheme, track: Track, t: &Trace, step_m: f64, limit_v: f64) -
         (last_above as f64 * t.dt_s - step_at).max(0.0)
     });
     let rms = (error.iter().map(|e| e * e).sum::<f64>() / error.len().max(1) as f64).sqrt();
+    let iae = error.iter().map(|e| e.abs()).sum::<f64>() * t.dt_s;
     let u = t.command("u_servo_v");
     let saturated =
         u.iter().filter(|v| v.abs() >= limit_v * 0.9999).count() as f64 / u.len().max(1) as f64;
@@ -249,6 +291,7 @@ fn metrics(scheme: Scheme, track: Track, t: &Trace, step_m: f64, limit_v: f64) -
         fall_time_s: fall,
         decay_time_s: decay,
         rms_error_m: rms,
+        iae_m_s: iae,
         saturated_share: saturated,
         stable: outcome == Outcome::Stable,
         outcome,
@@ -429,14 +472,18 @@ fn conclusions(report: &Report) -> Vec<Conclusion> {
     );
     out.push(Conclusion {
         claim: "disturbance feedforward rejects the force step much faster than integral feedback",
-        holds: ff_decay * 2.0 < int_decay,
+        holds: ff.iae_m_s * 2.0 < integral.iae_m_s,
         evidence: format!(
-            "decay to 20 % of the peak: disturbance_ff {:.1} ms (peak {:.2} µm), integral {:.1} ms (peak {:.2} µm), ratio {:.2}",
-            ff_decay * 1e3,
+            "integral of |error| (the measure; 'much' = less than half): disturbance_ff {:.3} µm·s, \
+             integral {:.3} µm·s, ratio {:.2}; peaks {:.2} / {:.2} µm; decay to 20 % of the peak \
+             {:.1} / {:.1} ms",
+            ff.iae_m_s * 1e6,
+            integral.iae_m_s * 1e6,
+            integral.iae_m_s / ff.iae_m_s,
             ff.peak_error_m * 1e6,
-            int_decay * 1e3,
             integral.peak_error_m * 1e6,
-            int_decay / ff_decay
+            ff_decay * 1e3,
+            int_decay * 1e3,
         ),
     });
 
@@ -593,6 +640,18 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         });
     }
 
+    let mut designs = Vec::new();
+    for scheme in Scheme::ALL {
+        let g = Gains::design(scheme, &rig, &design, 1.0 / RATE_HZ)?;
+        designs.push(DesignResult {
+            scheme: scheme.name(),
+            regulator_poles: natural(&g.regulator_poles, g.dt_s),
+            observer_poles: natural(&g.observer_poles, g.dt_s),
+            kd_v_per_nm: g.kd,
+            residual_filter: g.residual_filter,
+        });
+    }
+
     let mut ltr_results = Vec::new();
     for scheme in [
         Scheme::Lqg,
@@ -627,15 +686,58 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         }
     }
 
+    let mut integral_sweep = Vec::new();
+    for sd in [2e-8, 1e-7, 2e-7, 1e-6, 5e-6] {
+        let d = LqgDesign {
+            integral_sd_m_s: sd,
+            ..design.clone()
+        };
+        let force = trace(config(
+            Scheme::Integral,
+            &d,
+            &rig,
+            Track::ForceStep.scenario(),
+        ))?;
+        let force = metrics(Scheme::Integral, Track::ForceStep, &force, step_m, limit);
+        let t = trace(config(Scheme::Integral, &d, &rig, Track::Two.scenario()))?;
+        let u = t.command("u_servo_v");
+        let tail = &u[u.len() - ((settle_s() * 0.75) / t.dt_s) as usize..];
+        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        let sd_v =
+            (tail.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / tail.len() as f64).sqrt();
+        let mut worst = Outcome::Stable;
+        for (_, inertia, stiffness) in variations {
+            let varied = PositioningParams {
+                load_inertia_scale: inertia,
+                stiffness_scale: stiffness,
+                ..rig.clone()
+            };
+            let t = trace(config(Scheme::Integral, &d, &varied, Track::Two.scenario()))?;
+            let outcome = metrics(Scheme::Integral, Track::Two, &t, step_m, limit).outcome;
+            worst = worst.max(outcome);
+        }
+        integral_sweep.push(IntegralWeight {
+            integral_sd_m_s: sd,
+            force_step_decay_s: force.decay_time_s,
+            force_step_peak_m: force.peak_error_m,
+            force_step_iae_m_s: force.iae_m_s,
+            standstill_command_sd_v: sd_v,
+            worst_variation: worst,
+            default: sd == design.integral_sd_m_s,
+        });
+    }
+
     let mut report = Report {
         rig: "emps-lqg",
         rate_hz: RATE_HZ,
+        designs,
         runs,
         robustness,
         ltr: ltr_results,
         adaptation,
         slower_observer: slower,
         slower_observer_disturbance_noise_nm: slow_noise,
+        integral_sweep,
         conclusions: Vec::new(),
     };
     report.conclusions = conclusions(&report);
@@ -670,16 +772,38 @@ fn markdown(r: &Report) -> String {
         s,
         "# Friction compensation on the positioning rig (LQG, 300 µs)\n"
     );
-    let _ = writeln!(s, "## Tracks and force step\n");
     let _ = writeln!(
         s,
-        "| scheme | track | peak error [µm] | at [s] | fall time [ms] | decay 20 % [ms] | rms [µm] | saturated | outcome |"
+        "## Designs (closed-loop poles: frequency [Hz] / damping)\n"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| scheme | regulator | observer | Kd [V/N·m] |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    let poles = |p: &[(f64, f64)]| {
+        p.iter()
+            .map(|(f, z)| format!("{f:.0}/{z:.2}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    for d in &r.designs {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.0} |",
+            d.scheme,
+            poles(&d.regulator_poles),
+            poles(&d.observer_poles),
+            d.kd_v_per_nm
+        );
+    }
+    let _ = writeln!(s, "\n## Tracks and force step\n");
+    let _ = writeln!(
+        s,
+        "| scheme | track | peak error [µm] | at [s] | fall time [ms] | decay 20 % [ms] | rms [µm] | IAE [µm·s] | saturated | outcome |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for run in &r.runs {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:.4} | {} | {} | {} | {:.1} % | {:?} |",
+            "| {} | {} | {} | {:.4} | {} | {} | {} | {:.3} | {:.1} % | {:?} |",
             run.scheme,
             run.track,
             um(run.peak_error_m),
@@ -689,6 +813,7 @@ fn markdown(r: &Report) -> String {
             run.decay_time_s
                 .map_or("".into(), |t| format!("{:.1}", t * 1e3)),
             um(run.rms_error_m),
+            run.iae_m_s * 1e6,
             run.saturated_share * 100.0,
             run.outcome
         );
@@ -781,6 +906,29 @@ fn markdown(r: &Report) -> String {
             um(run.peak_error_m),
             run.fall_time_s
                 .map_or("never".into(), |t| format!("{:.1}", t * 1e3))
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Integral weight (§2.1: as high as noise and robustness allow)\n"
+    );
+    let _ = writeln!(
+        s,
+        "| allowed integral sd [m·s] | force step decay 20 % [ms] | peak [µm] | IAE [µm·s] | command sd at standstill [V] | worst of Jl, c ±20 % |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for w in &r.integral_sweep {
+        let _ = writeln!(
+            s,
+            "| {:.0e}{} | {} | {} | {:.3} | {:.3} | {:?} |",
+            w.integral_sd_m_s,
+            if w.default { " (default)" } else { "" },
+            w.force_step_decay_s
+                .map_or("".into(), |t| format!("{:.1}", t * 1e3)),
+            um(w.force_step_peak_m),
+            w.force_step_iae_m_s * 1e6,
+            w.standstill_command_sd_v,
+            w.worst_variation
         );
     }
     let _ = writeln!(s, "\n## The paper's conclusions\n");
