@@ -516,3 +516,94 @@ fn interpolate(t: &[f64], y: &[f64], at: f64) -> f64 {
     let w = (at - t[i - 1]) / (t[i] - t[i - 1]);
     y[i - 1] + w * (y[i] - y[i - 1])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RATE: f64 = 1e9 / 300_000.0;
+
+    fn samples(config: &ScenarioConfig) -> Vec<Vec<f64>> {
+        let s = Scenario::new(config, RATE).unwrap();
+        (0..s.natural_ticks())
+            .map(|k| {
+                let mut out = vec![0.0; s.layout().len()];
+                s.sample(k, &mut out);
+                out
+            })
+            .collect()
+    }
+
+    #[test]
+    fn track_two_reverses_without_stopping_and_returns_to_its_start() {
+        let c = TrackConfig::default();
+        let rows = samples(&ScenarioConfig::Track2(c.clone()));
+        let last = rows.last().unwrap();
+        assert!(last[0].abs() < 1e-12 && last[1] == 0.0, "{last:?}");
+        let peak = rows.iter().map(|r| r[1]).fold(f64::MIN, f64::max);
+        let trough = rows.iter().map(|r| r[1]).fold(f64::MAX, f64::min);
+        assert!(
+            (peak - c.max_velocity_m_s).abs() < 1e-12
+                && (trough + c.max_velocity_m_s).abs() < 1e-12
+        );
+        // The speed changes sign once between the dwell and the settle, never resting at 0.
+        let moving: Vec<f64> = rows
+            .iter()
+            .map(|r| r[1])
+            .skip_while(|v| *v == 0.0)
+            .take_while(|v| *v != 0.0)
+            .collect();
+        let reversals = moving
+            .windows(2)
+            .filter(|w| w[0] > 0.0 && w[1] < 0.0)
+            .count();
+        assert_eq!(reversals, 1);
+        assert!(
+            moving.len() as f64 / RATE > 0.79,
+            "one move of {} s",
+            moving.len() as f64 / RATE
+        );
+        // Acceleration within the limit, position continuous.
+        for w in rows.windows(2) {
+            assert!(w[0][2].abs() <= c.max_acceleration_m_s2 + 1e-12);
+            assert!((w[1][0] - w[0][0]).abs() <= c.max_velocity_m_s / RATE + 1e-12);
+        }
+    }
+
+    #[test]
+    fn track_one_moves_one_way_and_repeats() {
+        let once = samples(&ScenarioConfig::Track1(TrackConfig::default()));
+        assert!(once.iter().all(|r| r[1] >= 0.0));
+        let stroke = once.last().unwrap()[0];
+        assert!((stroke - 0.032).abs() < 1e-9, "{stroke}");
+        let twice = samples(&ScenarioConfig::Track1(TrackConfig {
+            repeat: 2,
+            ..TrackConfig::default()
+        }));
+        assert!((twice.last().unwrap()[0] - 2.0 * stroke).abs() < 1e-9);
+    }
+
+    #[test]
+    fn force_step_switches_once_at_its_time() {
+        let c = ForceStepConfig::default();
+        let s = Scenario::new(&ScenarioConfig::ForceStep(c.clone()), RATE).unwrap();
+        let i = s.layout().position("load_force_n").unwrap();
+        let rows = samples(&ScenarioConfig::ForceStep(c.clone()));
+        let first = rows.iter().position(|r| r[i] != 0.0).unwrap();
+        assert_eq!(first, (c.at_s * RATE).ceil() as usize);
+        assert!(
+            rows[first..]
+                .iter()
+                .all(|r| r[i] == c.force_n && r[0] == 0.0)
+        );
+    }
+
+    #[test]
+    fn bad_tracks_are_refused() {
+        let bad = TrackConfig {
+            repeat: 0,
+            ..TrackConfig::default()
+        };
+        assert!(Scenario::new(&ScenarioConfig::Track2(bad), RATE).is_err());
+    }
+}
