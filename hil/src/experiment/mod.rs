@@ -47,10 +47,6 @@ pub struct Trace {
 }
 
 impl Trace {
-    pub fn len(&self) -> usize {
-        self.sensor.first().map_or(0, |c| c.len())
-    }
-
     fn find<'a>(names: &[String], columns: &'a [Vec<f64>], name: &str) -> &'a [f64] {
         let i = names
             .iter()

@@ -153,9 +153,9 @@ pub struct AdaptationResult {
     pub plant_breakaway_minus_nm: f64,
     pub plant_coulomb_plus_nm: f64,
     pub plant_coulomb_minus_nm: f64,
-    /// Change over the last repetition, relative to the learned value.
-    pub last_change_plus: f64,
-    pub last_change_minus: f64,
+    /// Change over the last batch of repetitions, relative to the learned value.
+    pub last_batch_change_plus: f64,
+    pub last_batch_change_minus: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -200,8 +200,12 @@ pub struct IntegralWeight {
 fn settle_s() -> f64 {
     TrackConfig::default().settle_s
 }
-/// Repetitions of track II in the learning phase of the break-away adaptation.
-const LEARNING_REPEATS: u32 = 60;
+/// The learning phase of the break-away adaptation: batches of track II runs, until a batch
+/// changes the torques by less than this share.
+const LEARNING_BATCH: u32 = 20;
+const MAX_LEARNING_REPEATS: u32 = 600;
+const LEARNED_WITHIN: f64 = 0.005;
+const HISTORY_DECIMATION: usize = 100;
 
 fn config(
     scheme: Scheme,
@@ -300,44 +304,71 @@ fn metrics(scheme: Scheme, track: Track, t: &Trace, step_m: f64, limit_v: f64) -
     }
 }
 
-/// The break-away adaptation's learning phase: track II again and again.
+/// The break-away adaptation's learning phase: track II again and again, in batches that
+/// each start from what the previous one learned, until a batch changes neither torque by more
+/// than `LEARNED_WITHIN` (or `MAX_LEARNING_REPEATS` have run).
 fn learn(
     scheme: Scheme,
     design: &LqgDesign,
     rig: &PositioningParams,
-) -> anyhow::Result<(AdaptationResult, Trace)> {
+) -> anyhow::Result<(AdaptationResult, History)> {
     let scenario = ScenarioConfig::Track2(TrackConfig {
-        repeat: LEARNING_REPEATS,
+        repeat: LEARNING_BATCH,
         settle_s: 0.1,
         ..TrackConfig::default()
     });
-    let t = trace(config(scheme, design, rig, scenario))?;
-    let plus = t.command("ms_plus_nm");
-    let minus = t.command("ms_minus_nm");
-    let n = plus.len();
-    let per_repeat = n / LEARNING_REPEATS as usize;
-    let change = |s: &[f64]| {
-        let last = s[n - 1];
-        (last - s[n - 1 - per_repeat]).abs() / last.abs().max(1e-12)
-    };
+    let mut d = design.clone();
+    let mut history = History::default();
+    let mut repeats = 0;
+    let mut change = (f64::INFINITY, f64::INFINITY);
+    while repeats < MAX_LEARNING_REPEATS && (change.0 > LEARNED_WITHIN || change.1 > LEARNED_WITHIN)
+    {
+        let t = trace(config(scheme, &d, rig, scenario.clone()))?;
+        let plus = t.command("ms_plus_nm");
+        let minus = t.command("ms_minus_nm");
+        let n = plus.len();
+        for k in (0..n).step_by(HISTORY_DECIMATION) {
+            history.time_s.push(history.offset_s + k as f64 * t.dt_s);
+            history.plus.push(plus[k]);
+            history.minus.push(minus[k]);
+        }
+        history.offset_s += n as f64 * t.dt_s;
+        let relative = |new: f64, old: f64| (new - old).abs() / new.abs().max(1e-12);
+        change = (
+            relative(plus[n - 1], d.initial_ms_plus_nm),
+            relative(minus[n - 1], d.initial_ms_minus_nm),
+        );
+        d.initial_ms_plus_nm = plus[n - 1];
+        d.initial_ms_minus_nm = minus[n - 1];
+        repeats += LEARNING_BATCH;
+    }
     let f = &rig.friction;
     Ok((
         AdaptationResult {
             scheme: scheme.name(),
-            repeats: LEARNING_REPEATS,
+            repeats,
             initial_ms_plus_nm: design.initial_ms_plus_nm,
             initial_ms_minus_nm: design.initial_ms_minus_nm,
-            learned_ms_plus_nm: plus[n - 1],
-            learned_ms_minus_nm: minus[n - 1],
+            learned_ms_plus_nm: d.initial_ms_plus_nm,
+            learned_ms_minus_nm: d.initial_ms_minus_nm,
             plant_breakaway_plus_nm: f.positive.stribeck_peak,
             plant_breakaway_minus_nm: -f.negative.stribeck_peak,
             plant_coulomb_plus_nm: f.positive.coulomb,
             plant_coulomb_minus_nm: -f.negative.coulomb,
-            last_change_plus: change(plus),
-            last_change_minus: change(minus),
+            last_batch_change_plus: change.0,
+            last_batch_change_minus: change.1,
         },
-        t,
+        history,
     ))
+}
+
+/// M_s+ and M_s- over the learning phase, every `HISTORY_DECIMATION` ticks.
+#[derive(Default)]
+struct History {
+    offset_s: f64,
+    time_s: Vec<f64>,
+    plus: Vec<f64>,
+    minus: Vec<f64>,
 }
 
 fn margins_of(sys: &hil_control::StateSpace) -> anyhow::Result<LoopMargins> {
@@ -528,9 +559,12 @@ fn conclusions(report: &Report) -> Vec<Conclusion> {
             (a.learned_ms_minus_nm - a.plant_breakaway_minus_nm) / a.plant_breakaway_minus_nm;
         out.push(Conclusion {
             claim: "M_s+ / M_s- converge to the plant's break-away torques",
-            holds: rel_plus.abs() < 0.2 && rel_minus.abs() < 0.2 && a.last_change_plus < 0.05 && a.last_change_minus < 0.05,
+            holds: rel_plus.abs() < 0.2
+                && rel_minus.abs() < 0.2
+                && a.last_batch_change_plus <= LEARNED_WITHIN
+                && a.last_batch_change_minus <= LEARNED_WITHIN,
             evidence: format!(
-                "{}: M_s+ {:.4} N·m vs break-away {:.4} (Coulomb {:.4}), {:+.0} %; M_s- {:.4} vs {:.4} (Coulomb {:.4}), {:+.0} %; change over the last repetition {:.1} % / {:.1} %",
+                "{}: M_s+ {:.4} N·m vs break-away {:.4} (Coulomb {:.4}), {:+.0} %; M_s- {:.4} vs {:.4} (Coulomb {:.4}), {:+.0} %; after {} repetitions; change over the last {LEARNING_BATCH}: {:.2} % / {:.2} %",
                 a.scheme,
                 a.learned_ms_plus_nm,
                 a.plant_breakaway_plus_nm,
@@ -540,8 +574,9 @@ fn conclusions(report: &Report) -> Vec<Conclusion> {
                 a.plant_breakaway_minus_nm,
                 a.plant_coulomb_minus_nm,
                 rel_minus * 100.0,
-                a.last_change_plus * 100.0,
-                a.last_change_minus * 100.0
+                a.repeats,
+                a.last_batch_change_plus * 100.0,
+                a.last_batch_change_minus * 100.0
             ),
         });
     }
@@ -868,7 +903,7 @@ fn markdown(r: &Report) -> String {
     }
     let _ = writeln!(
         s,
-        "\n## Break-away torque adaptation (track II × {LEARNING_REPEATS})\n"
+        "\n## Break-away torque adaptation (learning phase: track II repeated)\n"
     );
     let _ = writeln!(
         s,
@@ -959,7 +994,7 @@ struct Figures {
     /// Position error per scheme and track, and the friction signals of track II.
     errors: Vec<(Scheme, Track, Vec<f64>, f64)>,
     friction: Vec<(Scheme, Vec<f64>, Vec<f64>, f64)>,
-    adaptation: Option<(Trace, AdaptationResult)>,
+    adaptation: Option<(History, AdaptationResult)>,
     bode: Vec<BodeCurves>,
     slower: Vec<(Scheme, Track, Vec<f64>, f64)>,
 }
@@ -1115,18 +1150,19 @@ impl Figures {
             "time [s]",
             lines,
         )?;
-        if let Some((t, a)) = &self.adaptation {
-            let constant = |v: f64| vec![(0.0, v), ((t.len() as f64) * t.dt_s, v)];
+        if let Some((h, a)) = &self.adaptation {
+            let constant = |v: f64| vec![(0.0, v), (h.offset_s, v)];
+            let of = |v: &[f64]| h.time_s.iter().copied().zip(v.iter().copied()).collect();
             let lines = vec![
                 Line {
                     label: "M_s+ [N·m]".into(),
                     color: COLORS[0],
-                    points: series(t.command("ms_plus_nm"), t.dt_s, 1.0),
+                    points: of(&h.plus),
                 },
                 Line {
                     label: "M_s- [N·m]".into(),
                     color: COLORS[1],
-                    points: series(t.command("ms_minus_nm"), t.dt_s, 1.0),
+                    points: of(&h.minus),
                 },
                 Line {
                     label: "rig break-away + [N·m]".into(),
