@@ -84,7 +84,7 @@ fn the_experiment_reports_every_scheme_and_the_loops_reproduce_it() {
     for a in report["adaptation"].as_array().expect("adaptation") {
         let f = |k: &str| a[k].as_f64().unwrap();
         assert!(
-            f("last_change_plus") < 0.01 && f("last_change_minus") < 0.01,
+            f("last_batch_change_plus") < 0.01 && f("last_batch_change_minus") < 0.01,
             "{a}"
         );
         assert!(
