@@ -305,7 +305,7 @@ impl Gains {
             rig.coupling_stiffness_nm_rad,
             rig.coupling_damping_nm_s_rad,
         );
-        let visc = rig.friction.sigma2;
+        let visc = 0.5 * (rig.friction.positive.viscous + rig.friction.negative.viscous);
         let z_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, lead, 0.0, 0.0]);
         let z_vel = Mat::from_row_slice(1, 5, &[0.0, 0.0, 0.0, lead, 0.0]);
         let z_acc = Mat::from_row_slice(

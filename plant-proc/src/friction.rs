@@ -1,7 +1,7 @@
 //! Dynamic friction: the LuGre model (Canudas de Wit, Olsson, Åström, Lischinsky 1995) with
 //! direction-dependent levels and frictional memory.
 //!
-//! `ż = v − σ0·|v|·z / g(v)`, `F = σ0·z + σ1·ż + σ2·v`,
+//! `ż = v − σ0·|v|·z / g(v)`, `F = σ0·z + σ1·ż + σ2·v`, with `g` and `σ2` per direction,
 //! `g(v) = Fc + (Fs − Fc)·exp(−(v_m/vs)²)`, where `v_m` is the velocity seen through a
 //! first-order lag of time constant `τ_m`: the Stribeck curve is then traversed with a delay,
 //! which is the frictional memory (hysteresis of friction against velocity) of Hess and Soom.
@@ -13,43 +13,26 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Coulomb and static (break-away) levels of one direction, as magnitudes.
+/// The static friction curve of one direction, as magnitudes: `g(v)` and the viscous term.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Levels {
     pub coulomb: f64,
+    /// The peak of the Stribeck curve at zero speed (the break-away level).
     pub stribeck_peak: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LuGreParams {
-    /// σ0, bristle stiffness [force per unit displacement].
-    pub sigma0: f64,
-    /// σ1, bristle damping [force per unit velocity].
-    pub sigma1: f64,
     /// σ2, viscous friction [force per unit velocity].
-    pub sigma2: f64,
+    pub viscous: f64,
     /// vs, Stribeck velocity.
     pub stribeck_velocity: f64,
-    /// τ_m, lag of the velocity that the Stribeck curve sees; 0 = no memory [s].
-    pub memory_s: f64,
-    pub positive: Levels,
-    pub negative: Levels,
 }
 
-impl LuGreParams {
-    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+impl Levels {
+    fn validate(&self, prefix: &str) -> Result<(), String> {
         let checks = [
-            ("sigma0", self.sigma0, true),
-            ("sigma1", self.sigma1, false),
-            ("sigma2", self.sigma2, false),
+            ("coulomb", self.coulomb, true),
+            ("stribeck_peak", self.stribeck_peak, true),
+            ("viscous", self.viscous, false),
             ("stribeck_velocity", self.stribeck_velocity, true),
-            ("memory_s", self.memory_s, false),
-            ("positive.coulomb", self.positive.coulomb, true),
-            ("negative.coulomb", self.negative.coulomb, true),
-            ("positive.stribeck_peak", self.positive.stribeck_peak, true),
-            ("negative.stribeck_peak", self.negative.stribeck_peak, true),
         ];
         for (name, v, strictly) in checks {
             let ok = v.is_finite() && if strictly { v > 0.0 } else { v >= 0.0 };
@@ -64,6 +47,41 @@ impl LuGreParams {
         }
         Ok(())
     }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LuGreParams {
+    /// σ0, bristle stiffness [force per unit displacement].
+    pub sigma0: f64,
+    /// σ1, bristle damping [force per unit velocity].
+    pub sigma1: f64,
+    /// τ_m, lag of the velocity that the Stribeck curve sees; 0 = no memory [s].
+    pub memory_s: f64,
+    pub positive: Levels,
+    pub negative: Levels,
+}
+
+impl LuGreParams {
+    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+        for (name, v, strictly) in [
+            ("sigma0", self.sigma0, true),
+            ("sigma1", self.sigma1, false),
+            ("memory_s", self.memory_s, false),
+        ] {
+            let ok = v.is_finite() && if strictly { v > 0.0 } else { v >= 0.0 };
+            if !ok {
+                let need = if strictly {
+                    "positive"
+                } else {
+                    "zero or positive"
+                };
+                return Err(format!("{prefix}{name} = {v}: must be {need}"));
+            }
+        }
+        self.positive.validate(&format!("{prefix}positive."))?;
+        self.negative.validate(&format!("{prefix}negative."))
+    }
 
     /// The levels for motion in the direction of `v` (`v = 0` counts as positive).
     pub fn levels(&self, v: f64) -> Levels {
@@ -76,8 +94,8 @@ impl LuGreParams {
 }
 
 /// The Stribeck curve `g(v)` for the given levels, always positive.
-pub fn stribeck(levels: Levels, v: f64, vs: f64) -> f64 {
-    let r = v / vs;
+pub fn stribeck(levels: Levels, v: f64) -> f64 {
+    let r = v / levels.stribeck_velocity;
     levels.coulomb + (levels.stribeck_peak - levels.coulomb) * (-r * r).exp()
 }
 
@@ -97,7 +115,7 @@ pub fn step(p: &LuGreParams, levels: Levels, x: &mut LuGreState, v: f64, h: f64)
     } else {
         x.memory_velocity = v;
     }
-    let g = stribeck(levels, x.memory_velocity, p.stribeck_velocity);
+    let g = stribeck(levels, x.memory_velocity);
     let rate = p.sigma0 * v.abs() / g;
     let z0 = x.z;
     x.z = if rate * h < 1e-12 {
@@ -107,7 +125,7 @@ pub fn step(p: &LuGreParams, levels: Levels, x: &mut LuGreState, v: f64, h: f64)
         z_inf + (z0 - z_inf) * (-rate * h).exp()
     };
     let z_dot = (x.z - z0) / h;
-    p.sigma0 * x.z + p.sigma1 * z_dot + p.sigma2 * v
+    p.sigma0 * x.z + p.sigma1 * z_dot + levels.viscous * v
 }
 
 #[cfg(test)]
@@ -118,16 +136,18 @@ mod tests {
         LuGreParams {
             sigma0: 30.0,
             sigma1: 0.03,
-            sigma2: 3e-5,
-            stribeck_velocity: 3.0,
             memory_s: 0.0,
             positive: Levels {
                 coulomb: 0.022,
                 stribeck_peak: 0.028,
+                viscous: 3e-5,
+                stribeck_velocity: 3.0,
             },
             negative: Levels {
                 coulomb: 0.020,
                 stribeck_peak: 0.025,
+                viscous: 4e-5,
+                stribeck_velocity: 2.0,
             },
         }
     }
@@ -141,7 +161,8 @@ mod tests {
             for _ in 0..20_000 {
                 f = step(&p, p.levels(v), &mut x, v, 1e-5);
             }
-            let expected = v.signum() * stribeck(p.levels(v), v, 3.0) + 3e-5 * v;
+            let levels = p.levels(v);
+            let expected = v.signum() * stribeck(levels, v) + levels.viscous * v;
             assert!((f - expected).abs() < 1e-9, "v {v}: {f} vs {expected}");
         }
     }

@@ -99,16 +99,18 @@ impl Default for PositioningParams {
             friction: LuGreParams {
                 sigma0: 30.0,
                 sigma1: 0.03,
-                sigma2: 3.0e-5,
-                stribeck_velocity: 3.0,
                 memory_s: 0.01,
                 positive: Levels {
                     coulomb: 0.022,
                     stribeck_peak: 0.028,
+                    viscous: 3.0e-5,
+                    stribeck_velocity: 3.0,
                 },
                 negative: Levels {
                     coulomb: 0.020,
                     stribeck_peak: 0.025,
+                    viscous: 3.0e-5,
+                    stribeck_velocity: 3.0,
                 },
             },
             load_inertia_scale: 1.0,
@@ -194,7 +196,8 @@ impl PositioningParams {
             self.coupling_stiffness_nm_rad,
             self.coupling_damping_nm_s_rad,
         );
-        let viscous = self.friction.sigma2;
+        // The design model's viscous friction: the mean of the two directions.
+        let viscous = 0.5 * (self.friction.positive.viscous + self.friction.negative.viscous);
         let t = self.torque_lag_s;
         #[rustfmt::skip]
         let a = DMatrix::from_row_slice(5, 5, &[
@@ -385,7 +388,7 @@ mod tests {
             .friction
             .positive
             .stribeck_peak
-            .max(p.friction.positive.coulomb + p.friction.sigma2 * top_speed);
+            .max(p.friction.positive.coulomb + p.friction.positive.viscous * top_speed);
         let share = max_friction / p.max_torque_nm();
         assert!((0.15..0.25).contains(&share), "{share}");
         // 50 rad/s of the screw is 0.02 m/s of the carriage.
@@ -418,10 +421,8 @@ mod tests {
     fn the_linear_model_agrees_with_the_simulation_without_friction_levels() {
         // With Coulomb levels near zero and no presliding, the simulation is the linear model.
         let mut p = quiet();
-        p.friction.positive = Levels {
-            coulomb: 1e-12,
-            stribeck_peak: 1e-12,
-        };
+        p.friction.positive.coulomb = 1e-12;
+        p.friction.positive.stribeck_peak = 1e-12;
         p.friction.negative = p.friction.positive;
         p.friction.sigma1 = 0.0;
         let dt = 300e-6;
