@@ -6,6 +6,7 @@
 //! internal signals (estimates, errors), logged and viewed like any other.
 
 pub mod cascade;
+pub mod ells;
 pub mod lqg;
 
 use hil_plant::RigConfig;
@@ -40,6 +41,13 @@ pub enum ControllerConfig {
     NonlinearAdaptive(lqg::LqgDesign),
     #[serde(rename = "nonlinear_observer")]
     NonlinearObserver(lqg::LqgDesign),
+    /// The load simulator's force controllers (`--rig ells`).
+    #[serde(rename = "nfc")]
+    Nfc(ells::EllsGains),
+    #[serde(rename = "ffc")]
+    Ffc(ells::EllsGains),
+    #[serde(rename = "obac")]
+    Obac(ells::EllsGains),
 }
 
 /// The controller of `hil up --plant sim` when none is named.
@@ -51,9 +59,30 @@ pub struct ControllerError(pub String);
 
 impl ControllerConfig {
     pub fn name(&self) -> &'static str {
-        match self.lqg() {
-            Some((scheme, _)) => scheme.name(),
-            None => "cascade",
+        if let Some((scheme, _)) = self.lqg() {
+            return scheme.name();
+        }
+        if let Some((scheme, _)) = self.ells() {
+            return scheme.name();
+        }
+        "cascade"
+    }
+
+    /// The scheme and gains of a load simulator controller.
+    pub fn ells(&self) -> Option<(ells::EllsScheme, &ells::EllsGains)> {
+        match self {
+            ControllerConfig::Nfc(g) => Some((ells::EllsScheme::Nfc, g)),
+            ControllerConfig::Ffc(g) => Some((ells::EllsScheme::Ffc, g)),
+            ControllerConfig::Obac(g) => Some((ells::EllsScheme::Obac, g)),
+            _ => None,
+        }
+    }
+
+    pub fn of_ells_scheme(scheme: ells::EllsScheme, gains: ells::EllsGains) -> ControllerConfig {
+        match scheme {
+            ells::EllsScheme::Nfc => ControllerConfig::Nfc(gains),
+            ells::EllsScheme::Ffc => ControllerConfig::Ffc(gains),
+            ells::EllsScheme::Obac => ControllerConfig::Obac(gains),
         }
     }
 
@@ -61,7 +90,10 @@ impl ControllerConfig {
     pub fn lqg(&self) -> Option<(lqg::Scheme, &lqg::LqgDesign)> {
         use lqg::Scheme as S;
         match self {
-            ControllerConfig::Cascade(_) => None,
+            ControllerConfig::Cascade(_)
+            | ControllerConfig::Nfc(_)
+            | ControllerConfig::Ffc(_)
+            | ControllerConfig::Obac(_) => None,
             ControllerConfig::Lqg(d) => Some((S::Lqg, d)),
             ControllerConfig::Integral(d) => Some((S::Integral, d)),
             ControllerConfig::DisturbanceFf(d) => Some((S::DisturbanceFf, d)),
@@ -110,6 +142,23 @@ impl ControllerConfig {
                 dt_s,
             )?));
         }
+        if let Some((scheme, gains)) = self.ells() {
+            let RigConfig::Ells(params) = rig else {
+                return Err(ControllerError(format!(
+                    "`{}` is designed for rig `ells`, not `{}`",
+                    scheme.name(),
+                    rig.name()
+                )));
+            };
+            return Ok(Box::new(ells::Ells::new(
+                scheme,
+                gains.clone(),
+                params,
+                sensor,
+                reference,
+                dt_s,
+            )?));
+        }
         match self {
             ControllerConfig::Cascade(gains) => Ok(Box::new(cascade::Cascade::new(
                 gains.clone(),
@@ -117,7 +166,7 @@ impl ControllerConfig {
                 reference,
                 dt_s,
             )?)),
-            _ => unreachable!("every LQG scheme is handled above"),
+            _ => unreachable!("the LQG and load simulator controllers are handled above"),
         }
     }
 }

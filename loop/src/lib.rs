@@ -205,5 +205,9 @@ pub fn scenario_name(config: &ScenarioConfig) -> &'static str {
         ScenarioConfig::Track1(_) => "track1",
         ScenarioConfig::Track2(_) => "track2",
         ScenarioConfig::ForceStep(_) => "force-step",
+        ScenarioConfig::StaticLoading(_) => "static",
+        ScenarioConfig::DynamicLoading(_) => "dynamic",
+        ScenarioConfig::OutOfPhaseLoading(_) => "out-of-phase",
+        ScenarioConfig::FrequencyLoading(_) => "frequency",
     }
 }

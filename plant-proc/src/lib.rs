@@ -5,6 +5,7 @@
 //! Timing contract: [`Plant::measure`] gives the sensor sample at `t_k` from the state at `t_k`;
 //! [`Plant::advance`] integrates over `[t_k, t_k+1)` holding command k constant (zero-order hold).
 
+pub mod ells;
 pub mod emps;
 pub mod friction;
 pub mod positioning;
@@ -38,6 +39,10 @@ pub enum RigConfig {
     /// elastically, ball screw, LuGre friction with memory, tachometer and encoder.
     #[serde(rename = "emps-lqg")]
     EmpsLqg(positioning::PositioningParams),
+    /// The electric linear load simulator of the OBAC study: force control against a moving
+    /// actuator under test, improved LuGre friction with load effect.
+    #[serde(rename = "ells")]
+    Ells(ells::EllsParams),
 }
 
 /// The rig of `hil up --plant sim` when none is named.
@@ -52,6 +57,7 @@ impl RigConfig {
         match self {
             RigConfig::Emps(_) => "emps",
             RigConfig::EmpsLqg(_) => "emps-lqg",
+            RigConfig::Ells(_) => "ells",
         }
     }
 
@@ -60,6 +66,7 @@ impl RigConfig {
         match self {
             RigConfig::Emps(_) => 1000.0,
             RigConfig::EmpsLqg(_) => positioning::RATE_HZ,
+            RigConfig::Ells(_) => ells::RATE_HZ,
         }
     }
 
@@ -72,6 +79,9 @@ impl RigConfig {
                 dt_s,
                 seed,
             )?)),
+            RigConfig::Ells(params) => {
+                Ok(Box::new(ells::EllsPlant::new(params.clone(), dt_s, seed)?))
+            }
         }
     }
 }

@@ -50,7 +50,59 @@ pub enum ScenarioConfig {
     /// Standstill, and a step of load force on the carriage (`load_force_n`).
     #[serde(rename = "force-step")]
     ForceStep(ForceStepConfig),
+    /// Load simulator experiments (seed 000 §5.2): a sinusoidal force command while the tested
+    /// actuator stands still ...
+    #[serde(rename = "static")]
+    StaticLoading(LoadingConfig),
+    /// ... moves at 2 mm/s, 0.5 Hz, in phase with the command ...
+    #[serde(rename = "dynamic")]
+    DynamicLoading(LoadingConfig),
+    /// ... with a phase of π/3 ...
+    #[serde(rename = "out-of-phase")]
+    OutOfPhaseLoading(LoadingConfig),
+    /// ... or at 1.5 Hz.
+    #[serde(rename = "frequency")]
+    FrequencyLoading(LoadingConfig),
 }
+
+/// A load simulator experiment: the force command `centre + amplitude·sin(2πft)` and the tested
+/// actuator's speed `V·sin(2πf_a·t + φ)`. Unset motion parameters take the experiment's values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoadingConfig {
+    pub force_amplitude_n: f64,
+    pub force_centre_n: f64,
+    pub force_frequency_hz: f64,
+    /// Periods of the force command to run.
+    pub cycles: u32,
+    pub actuator_speed_m_s: Option<f64>,
+    pub actuator_frequency_hz: Option<f64>,
+    pub actuator_phase_rad: Option<f64>,
+}
+
+impl Default for LoadingConfig {
+    fn default() -> Self {
+        LoadingConfig {
+            force_amplitude_n: 500.0,
+            force_centre_n: -600.0,
+            force_frequency_hz: 0.5,
+            cycles: 5,
+            actuator_speed_m_s: None,
+            actuator_frequency_hz: None,
+            actuator_phase_rad: None,
+        }
+    }
+}
+
+/// The signals of a load simulator scenario: the force command and its derivatives (the
+/// tracked quantity's profile), then the tested actuator's motion (a disturbance).
+pub const LOADING_SIGNALS: [&str; 5] = [
+    "force_n",
+    "force_rate_n_s",
+    "force_accel_n_s2",
+    "actuator_position_m",
+    "actuator_velocity_m_s",
+];
 
 /// The tracks of the positioning study (its Figs. 4-5 are lost from the text): carriage
 /// profiles with constant-acceleration pieces, at 80 % of the torque the rig can give beyond
@@ -179,6 +231,12 @@ enum Source {
         position: Vec<f64>,
         disturbances: Vec<Vec<f64>>,
     },
+    Loading {
+        force: (f64, f64, f64),
+        /// Speed amplitude, frequency, phase of the tested actuator.
+        actuator: (f64, f64, f64),
+        ticks: u64,
+    },
     Moves {
         segments: Vec<Segment>,
         /// Disturbances that switch from 0 to a value once: (time, value).
@@ -223,6 +281,12 @@ impl Scenario {
                 )
             }
             ScenarioConfig::PointToPoint(c) => Scenario::point_to_point(c, dt_s),
+            ScenarioConfig::StaticLoading(c) => Scenario::loading(c, (0.0, 0.5, 0.0), dt_s),
+            ScenarioConfig::DynamicLoading(c) => Scenario::loading(c, (2e-3, 0.5, 0.0), dt_s),
+            ScenarioConfig::OutOfPhaseLoading(c) => {
+                Scenario::loading(c, (2e-3, 0.5, std::f64::consts::FRAC_PI_3), dt_s)
+            }
+            ScenarioConfig::FrequencyLoading(c) => Scenario::loading(c, (2e-3, 1.5, 0.0), dt_s),
             ScenarioConfig::Track1(c) => Scenario::track(c, false, dt_s),
             ScenarioConfig::Track2(c) => Scenario::track(c, true, dt_s),
             ScenarioConfig::ForceStep(c) => {
@@ -247,6 +311,43 @@ impl Scenario {
                 })
             }
         }
+    }
+
+    fn loading(
+        c: &LoadingConfig,
+        experiment: (f64, f64, f64),
+        dt_s: f64,
+    ) -> Result<Scenario, ScenarioError> {
+        let actuator = (
+            c.actuator_speed_m_s.unwrap_or(experiment.0),
+            c.actuator_frequency_hz.unwrap_or(experiment.1),
+            c.actuator_phase_rad.unwrap_or(experiment.2),
+        );
+        let finite = [
+            c.force_amplitude_n,
+            c.force_centre_n,
+            actuator.0,
+            actuator.2,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !(finite && c.force_frequency_hz > 0.0 && actuator.1 > 0.0 && c.cycles >= 1) {
+            return Err(ScenarioError::Invalid(
+                "force and actuator parameters must be finite, frequencies positive, cycles at \
+                 least 1"
+                    .into(),
+            ));
+        }
+        let seconds = c.cycles as f64 / c.force_frequency_hz;
+        Ok(Scenario {
+            layout: Layout::new(LOADING_SIGNALS),
+            source: Source::Loading {
+                force: (c.force_centre_n, c.force_amplitude_n, c.force_frequency_hz),
+                actuator,
+                ticks: (seconds / dt_s).round() as u64 + 1,
+            },
+            dt_s,
+        })
     }
 
     fn track(c: &TrackConfig, reversal: bool, dt_s: f64) -> Result<Scenario, ScenarioError> {
@@ -463,6 +564,7 @@ impl Scenario {
     pub fn natural_ticks(&self) -> u64 {
         match &self.source {
             Source::Samples { position, .. } => position.len() as u64,
+            Source::Loading { ticks, .. } => *ticks,
             Source::Moves { segments, .. } => {
                 let end = segments.last().map(|s| s.t0).unwrap_or(0.0);
                 (end / self.dt_s).round() as u64 + 1
@@ -488,6 +590,21 @@ impl Scenario {
                 for (i, d) in disturbances.iter().enumerate() {
                     out[3 + i] = d[(tick as usize).min(d.len() - 1)];
                 }
+            }
+            Source::Loading {
+                force: (centre, amplitude, f),
+                actuator: (speed, fa, phase),
+                ..
+            } => {
+                let t = tick as f64 * self.dt_s;
+                let w = std::f64::consts::TAU * f;
+                out[0] = centre + amplitude * (w * t).sin();
+                out[1] = amplitude * w * (w * t).cos();
+                out[2] = -amplitude * w * w * (w * t).sin();
+                // x_p = ∫ V·sin(wa·t + φ) dt from 0.
+                let wa = std::f64::consts::TAU * fa;
+                out[3] = speed / wa * (phase.cos() - (wa * t + phase).cos());
+                out[4] = speed * (wa * t + phase).sin();
             }
             Source::Moves { segments, steps } => {
                 let t = tick as f64 * self.dt_s;

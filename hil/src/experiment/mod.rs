@@ -1,6 +1,7 @@
 //! `hil experiment`: the studies of the rigs' papers, run in process with the loop's own
 //! models (the same ones `hil up` runs), with their metrics, tables and figures.
 
+mod ells;
 mod positioning;
 
 use std::path::PathBuf;
@@ -14,6 +15,8 @@ use crate::run::run_observed;
 pub enum Study {
     /// The positioning rig under LQG control with friction compensation (seed 001).
     Emps,
+    /// The electric linear load simulator under NFC, FFC and OBAC force control (seed 000).
+    Ells,
 }
 
 #[derive(clap::Args, Debug)]
@@ -34,6 +37,7 @@ pub struct ExperimentArgs {
 pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     match args.study {
         Study::Emps => positioning::run(args),
+        Study::Ells => ells::run(args),
     }
 }
 
