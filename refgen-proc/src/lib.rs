@@ -1,8 +1,10 @@
 //! Reference generators: what the loop should track, and the exogenous inputs (disturbances)
 //! that act on the plant, per tick. A scenario is a pure function of the tick.
 //!
-//! Every scenario publishes `position_m, velocity_m_s, acceleration_m_s2` first, then its
-//! disturbances by name; plants bind to the disturbances they know and ignore the others.
+//! Every scenario publishes the tracked quantity and its two derivatives first
+//! (`position_m, velocity_m_s, acceleration_m_s2`, or the load simulator's `force_n,
+//! force_rate_n_s, force_accel_n_s2`), then its disturbances by name; plants bind to the
+//! disturbances they know and ignore the others.
 
 pub mod table;
 
