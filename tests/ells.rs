@@ -116,3 +116,50 @@ fn load_simulator_controllers_refuse_other_rigs() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("`ells`"), "{err}");
 }
+
+/// §3 on the simulated bench: the identified Table 1 is the rig's own within what the sensor
+/// noise allows. Each averaged point carries 0.7 mN·m of noise (0.02 A of current noise, 8 N
+/// of force noise, over 2500 samples); the levels b_c, b_s are 0.3-0.5 N·m and fitted over 80
+/// points, so 1 % (3-5 mN·m) is several noise widths; the slopes a_c, a_s act through up to
+/// 1200 N (0.12-0.18 N·m), σ2 through 12 rad/s (0.2-0.3 N·m), ω_st shapes the low-speed
+/// points: 3 %. σ0 is the pre-slip stiffness seen by a 2^17-count encoder over about 30
+/// counts: 5 %. σ1 barely changes a quasi-static pre-slip ramp: 25 %.
+#[test]
+fn friction_identification_recovers_table_1() {
+    let dir = scratch("ells-ident");
+    let json = dir.join("friction.json");
+    let out = dir.join("report");
+    hil_ok(&[
+        "ident",
+        "friction",
+        "--generations",
+        "300",
+        "--json",
+        json.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("friction.json")).expect("JSON");
+    let parameters = report["parameters"].as_array().expect("parameters");
+    assert_eq!(parameters.len(), 14);
+    for p in parameters {
+        let name = p["name"].as_str().unwrap();
+        let tolerance = match name {
+            "b_c" | "b_s" => 0.01,
+            "a_c" | "a_s" | "sigma2" | "omega_st" => 0.03,
+            "sigma0" => 0.05,
+            "sigma1" => 0.25,
+            other => panic!("unexpected parameter {other}"),
+        };
+        let error = p["relative_error"].as_f64().unwrap();
+        assert!(error.abs() < tolerance, "{p}");
+    }
+    for figure in ["fig2a-friction-speed-load.png", "fig2b-preslip.png"] {
+        let bytes = std::fs::read(out.join(figure)).expect(figure);
+        assert!(bytes.starts_with(b"\x89PNG"), "{figure}");
+    }
+    let out = hil(&["ident", "friction", "--rig", "emps"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rig emps"));
+}

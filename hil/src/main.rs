@@ -5,6 +5,7 @@ mod bench;
 mod charts;
 mod drive_emu;
 mod experiment;
+mod ident;
 mod mcap_cmd;
 mod plot;
 mod run;
@@ -71,6 +72,11 @@ enum Commands {
     DriveEmu(drive_emu::DriveEmuArgs),
     /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
     Experiment(experiment::ExperimentArgs),
+    /// Identify a rig's model from (simulated) bench experiments.
+    Ident {
+        #[command(subcommand)]
+        command: ident::IdentCommand,
+    },
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,
@@ -190,6 +196,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             command: McapCommands::Recover { file, out },
         } => mcap_cmd::recover(&file, out.as_deref()),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
+        Commands::Ident { command } => ident::ident(&command).map(|()| ExitCode::SUCCESS),
         Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),

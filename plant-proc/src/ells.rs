@@ -483,6 +483,96 @@ impl Plant for EllsPlant {
     }
 }
 
+/// The friction identification experiments of §3, run on the rig's own friction model.
+pub mod bench {
+    use super::*;
+
+    /// The sensors of the bench: current (the drive's measurement) and force.
+    #[derive(Debug, Clone, Copy)]
+    pub struct BenchNoise {
+        pub current_sd_a: f64,
+        pub force_sd_n: f64,
+    }
+
+    /// One constant-speed run: the bench holds the motor at `speed` while the tested actuator
+    /// keeps the load at `load_n`; after `settle_s` the friction torque is measured as
+    /// `kt·i − F_L/ks` (no acceleration), averaged over `average_s` at `rate_hz`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn constant_speed(
+        rig: &EllsParams,
+        speed: f64,
+        load_n: f64,
+        settle_s: f64,
+        average_s: f64,
+        rate_hz: f64,
+        noise: BenchNoise,
+        rng: &mut ChaCha8Rng,
+    ) -> f64 {
+        let model = &rig.friction;
+        let lugre = model.lugre();
+        let levels = model.direction(speed).at(load_n);
+        let mut x = LuGreState::default();
+        let h = 1.0 / rate_hz;
+        let substeps = 20;
+        let step = |x: &mut LuGreState| {
+            let mut f = 0.0;
+            for _ in 0..substeps {
+                f = friction::step(&lugre, levels, x, speed, h / substeps as f64);
+            }
+            f
+        };
+        for _ in 0..(settle_s * rate_hz) as usize {
+            step(&mut x);
+        }
+        let current = Normal::new(0.0, noise.current_sd_a.max(1e-300)).ok();
+        let force = Normal::new(0.0, noise.force_sd_n.max(1e-300)).ok();
+        let n = (average_s * rate_hz).max(1.0) as usize;
+        let mut sum = 0.0;
+        for _ in 0..n {
+            let friction = step(&mut x);
+            let ni = current.map_or(0.0, |d| d.sample(rng));
+            let nf = force.map_or(0.0, |d| d.sample(rng));
+            // kt·i = Tf + F/ks exactly; the sensors add their noise.
+            sum += friction + rig.torque_constant_nm_a * ni - nf / rig.ks();
+        }
+        sum / n as f64
+    }
+
+    /// The pre-slip test: no load, the motor torque ramps up slowly at `rate_nm_s`; returns
+    /// (time, torque, encoder angle) at `sample_hz`.
+    pub fn preslip(
+        rig: &EllsParams,
+        friction: &ImprovedLuGre,
+        rate_nm_s: f64,
+        duration_s: f64,
+        sample_hz: f64,
+    ) -> Vec<(f64, f64, f64)> {
+        let lugre = friction.lugre();
+        let h = 50e-6;
+        let per_sample = (1.0 / sample_hz / h).round().max(1.0) as usize;
+        let rad_per_count = TAU / rig.encoder_counts_per_rev;
+        let (mut angle, mut speed) = (0.0_f64, 0.0_f64);
+        let mut z = LuGreState::default();
+        let mut out = Vec::new();
+        let steps = (duration_s / h) as usize;
+        for k in 0..=steps {
+            let t = k as f64 * h;
+            if k % per_sample == 0 {
+                out.push((
+                    t,
+                    rate_nm_s * t,
+                    (angle / rad_per_count).round() * rad_per_count,
+                ));
+            }
+            let levels = friction.direction(speed).at(0.0);
+            let f = friction::step(&lugre, levels, &mut z, speed, h);
+            speed += h * (rate_nm_s * t - f) / rig.inertia_kg_m2;
+            angle += h * speed;
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
