@@ -328,8 +328,8 @@ impl EllsController {
                 let [kp_, ki, kd] = self.pid;
                 let e = f_ref - x1;
                 // The force's rate from the motor's and the tested actuator's speeds, Ḟ =
-                // kp·(ω/ks − ẋp): the derivative without differentiating a noisy sensor, and
-                // its ẋp part is the structure-invariance (velocity) feedforward.
+                // kp·(ω/ks − ẋp): the derivative without differentiating a noisy sensor; its
+                // ẋp part feeds the tested actuator's speed forward (the "VF" of PID + VF).
                 let force_rate = m.kp * (x2 / m.ks - input.actuator_velocity_m_s);
                 let unclamped = kp_ * e + ki * next.integral + kd * (f_rate - force_rate);
                 let u = unclamped.clamp(-limit, limit);
@@ -375,6 +375,7 @@ impl EllsController {
         let gf = fr.g(x2, force);
         let sigma2 = fr.direction(x2).sigma2;
         let z_rate_gain = fr.sigma0 * x2.abs() / gf;
+        // (30): the σ1 term is the model's bristle rate, not the observer's (31).
         let phi = fr.sigma0 * x.z_hat + fr.sigma1 * (x2 - z_rate_gain * x.z_hat) + sigma2 * x2;
         let friction = x.zeta_hat * phi;
         // (44): u = J/kt·(−k2·e2 − kp/ks·e1 + x1/(J·ks) + T̂f/J + ẋ2α).
@@ -382,11 +383,12 @@ impl EllsController {
             * (-g.k2 * e2 - b * e1 + force / (m.j * m.ks) + friction / m.j + x2_alpha_rate);
         let u = u.clamp(-m.current_limit_a, m.current_limit_a);
 
-        // The filters and observers advance over [t_k, t_k+1) with this tick's inputs.
-        x.filtered_force += (x1 - x.filtered_force) * self.lpf;
+        // The filters and observers advance over [t_k, t_k+1) with this tick's inputs held:
+        // the ESO sees the filter's output at t_k.
         let zv = self.eso_a * SVector::<f64, 3>::from(z)
             + self.eso_b * SVector::<f64, 2>::new(x.filtered_force, x2);
         x.eso = [zv[0], zv[1], zv[2]];
+        x.filtered_force += (x1 - x.filtered_force) * self.lpf;
         x.x2_alpha = x2r + (x.x2_alpha - x2r) * (1.0 - self.surface);
         // (31): ż = x2 − σ0|x2|/(k3·g)·ẑ − injection·e2·(σ0 − σ0σ1|x2|/g), exactly for held
         // inputs, then the projection (32)-(33).

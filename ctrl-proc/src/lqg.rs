@@ -4,9 +4,9 @@
 //! ```text
 //! ν  = y − C·ξ                      innovation of the a-priori estimate ξ = x̂[k|k−1]
 //! x̂  = ξ + M·ν                      current estimate (MATLAB dlqe's M)
-//! d̂  = x̂_d + g·m·ν_pos              disturbance torque: model state and/or residual
+//! d̂  = x̂_d + g·M·ν                  disturbance torque: model state and/or residual filter
 //! u  = −Kx·x̂ − KI·xI + Kr·r + Kd·(d̂ [+ Mfs]) [+ Mfs/Ks]
-//! ξ' = A·x̂ + B·sat(u) [+ E·Mfs]
+//! ξ' = A·x̂ + B·(sat(u) [− Mfs/Ks]) [+ E·Mfs]
 //! ```
 //!
 //! The plant model is the rig's linear model (nominal parameters), discretised by zero-order
@@ -612,10 +612,15 @@ pub fn update(
         Nonlinear::Off => u,
     };
     let xi = g.a * estimate + g.b * (applied - pre_compensation) + g.e * injected;
-    let integral = if g.scheme == Scheme::Integral {
-        x.integral - g.dt_s * error_rad
-    } else {
+    // The integral stops while the amplifier is at its bound and the error would drive it
+    // further (conditional integration), so that it does not wind up at break-away.
+    let winding_up = applied != u && (u > applied) == (error_rad > 0.0);
+    let integral = if g.scheme != Scheme::Integral {
         0.0
+    } else if winding_up {
+        x.integral
+    } else {
+        x.integral - g.dt_s * error_rad
     };
     if model_on && d.adapt {
         adapt(&mut adaptation, d, g.dt_s, r[1], estimate[5], lead);
@@ -676,11 +681,16 @@ fn adapt(a: &mut Adaptation, d: &LqgDesign, dt_s: f64, speed: f64, disturbance_n
         }
         a.flag = 0;
         a.filter_nm = 0.0;
-    }
-    if speed != 0.0 && speed.abs() < window && decelerating {
-        a.flag = speed.signum() as i8;
-        let w = -(-dt_s / d.adapt_time_constant_s).exp_m1();
-        a.filter_nm += (disturbance_nm - a.filter_nm) * w;
+    } else if speed != 0.0 && speed.abs() < window {
+        if decelerating {
+            a.flag = speed.signum() as i8;
+            let w = -(-dt_s / d.adapt_time_constant_s).exp_m1();
+            a.filter_nm += (disturbance_nm - a.filter_nm) * w;
+        } else if a.flag != 0 {
+            // Accelerating again before standstill: no stop to learn from.
+            a.flag = 0;
+            a.filter_nm = 0.0;
+        }
     }
     a.previous_speed = speed;
 }
@@ -1058,6 +1068,44 @@ mod tests {
         assert_eq!(a.ms_plus_nm, start + filtered);
         assert_eq!((a.flag, a.filter_nm), (0, 0.0));
         assert_eq!(a.ms_minus_nm, d.initial_ms_minus_nm);
+    }
+
+    #[test]
+    fn the_integral_does_not_wind_up_at_the_amplifier_bound() {
+        let design = LqgDesign::default();
+        let g =
+            Gains::design(Scheme::Integral, &PositioningParams::default(), &design, DT).unwrap();
+        let state = initial_state(&design);
+        // A reference 1 mm ahead saturates the amplifier: the integral holds.
+        let input = LqgInputs {
+            tacho_v: 0.0,
+            position_m: 0.0,
+            reference: [1e-3, 0.0, 0.0],
+        };
+        let (next, out) = update(&g, &design, &state, &input, Nonlinear::On);
+        assert_eq!(out.u_v, g.servo_limit_v);
+        assert_eq!(next.integral, state.integral);
+        // The linear analysis has no bound, and integrates.
+        let (linear, _) = update(&g, &design, &state, &input, Nonlinear::Off);
+        assert!(linear.integral < state.integral);
+    }
+
+    #[test]
+    fn a_deceleration_that_does_not_end_at_standstill_teaches_nothing() {
+        let d = window_design();
+        let lead = PositioningParams::default().lead_m_rad;
+        let window = d.adapt_window_m_s / lead;
+        let mut a = initial_state(&d).adaptation;
+        for k in (50..100).rev() {
+            adapt(&mut a, &d, DT, window * k as f64 / 100.0, 0.005, lead);
+        }
+        assert_eq!(a.flag, 1);
+        for k in 50..100 {
+            adapt(&mut a, &d, DT, window * k as f64 / 100.0, 0.005, lead);
+        }
+        assert_eq!((a.flag, a.filter_nm), (0, 0.0));
+        adapt(&mut a, &d, DT, 0.0, 0.005, lead);
+        assert_eq!(a.ms_plus_nm, d.initial_ms_plus_nm);
     }
 
     #[test]

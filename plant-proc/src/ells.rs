@@ -136,14 +136,16 @@ impl ImprovedLuGre {
                 ("sigma2", d.sigma2),
                 ("omega_st", d.omega_st),
             ] {
-                if !(v.is_finite() && v >= 0.0) || (name == "omega_st" && v == 0.0) {
+                // g(ω, F) divides the bristle rate: the unloaded levels must be positive.
+                let strictly = matches!(name, "omega_st" | "b_c" | "b_s");
+                if !(v.is_finite() && v >= 0.0) || (strictly && v == 0.0) {
+                    let need = if strictly {
+                        "positive"
+                    } else {
+                        "zero or positive"
+                    };
                     return Err(RigError(format!(
-                        "friction.{dir}.{name} = {v}: must be {}",
-                        if name == "omega_st" {
-                            "positive"
-                        } else {
-                            "zero or positive"
-                        }
+                        "friction.{dir}.{name} = {v}: must be {need}"
                     )));
                 }
             }
@@ -319,7 +321,8 @@ pub struct EllsPlant {
     rng: ChaCha8Rng,
     /// Encoder reading at the previous tick, for the drive's speed.
     previous_counts: f64,
-    /// The tested actuator's speed over the last tick, which its sensor reports.
+    /// The tested actuator's speed over the last tick, which its sensor reports (0 before the
+    /// first tick: the sensor has no reading yet).
     actuator_speed: f64,
     noise: [f64; 3],
 }
