@@ -155,7 +155,11 @@ fn friction_identification_recovers_table_1() {
         let error = p["relative_error"].as_f64().unwrap();
         assert!(error.abs() < tolerance, "{p}");
     }
-    for figure in ["fig2a-friction-speed-load.png", "fig2b-preslip.png"] {
+    for figure in [
+        "fig2a-friction-surface.png",
+        "fig2a-friction-speed-load.png",
+        "fig2b-preslip.png",
+    ] {
         let bytes = std::fs::read(out.join(figure)).expect(figure);
         assert!(bytes.starts_with(b"\x89PNG"), "{figure}");
     }

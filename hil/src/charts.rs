@@ -60,3 +60,61 @@ pub fn draw(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> anyhow::R
     root.present()?;
     Ok(())
 }
+
+/// A map of `value(x, y)` over a grid, red for positive and blue for negative values, white
+/// at zero; the caption gives the scale.
+pub fn heatmap(
+    path: &Path,
+    title: &str,
+    (x_desc, y_desc): (&str, &str),
+    (x_range, y_range): (std::ops::Range<f64>, std::ops::Range<f64>),
+    cells: (usize, usize),
+    value: impl Fn(f64, f64) -> f64,
+) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, (1200, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (nx, ny) = cells;
+    let dx = (x_range.end - x_range.start) / nx as f64;
+    let dy = (y_range.end - y_range.start) / ny as f64;
+    let grid: Vec<(f64, f64, f64)> = (0..nx)
+        .flat_map(|i| (0..ny).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            let x = x_range.start + (i as f64 + 0.5) * dx;
+            let y = y_range.start + (j as f64 + 0.5) * dy;
+            (x, y, value(x, y))
+        })
+        .collect();
+    let top = grid
+        .iter()
+        .fold(0.0_f64, |m, c| m.max(c.2.abs()))
+        .max(1e-300);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{title} (full colour = ±{top:.3})"),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_range, y_range)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .draw()?;
+    chart.draw_series(grid.iter().map(|&(x, y, v)| {
+        let s = (v / top).clamp(-1.0, 1.0);
+        let fade = |full: u8| (255.0 - (255.0 - full as f64) * s.abs()) as u8;
+        let color = if s >= 0.0 {
+            RGBColor(255, fade(40), fade(40))
+        } else {
+            RGBColor(fade(40), fade(40), 255)
+        };
+        Rectangle::new(
+            [(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)],
+            color.filled(),
+        )
+    }))?;
+    root.present()?;
+    Ok(())
+}

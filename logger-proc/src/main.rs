@@ -58,17 +58,20 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", settings.name)));
 
     let stop = StopFlag::install().context("installing signal handlers")?;
+    // The file and every service but the recorded ones exist before the subscriptions release
+    // the plant's start barrier: once the loop runs, a failure elsewhere makes the supervisor
+    // signal this process, and a signal interrupts an iceoryx2 service creation in progress.
+    let channels: Vec<(Stream, &hil_services::Layout)> =
+        streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
+    let mut recorder = Recorder::create(&path, &settings.name, &channels, &models.metadata())
+        .map_err(BadInput::from_display)?;
     let node = LoopNode::join(&settings.name, "logger")?;
+    let mut status = node.outbox::<StatusSample>(false)?;
     let mut ticks = TickAssembler::new(subscribe_all(
         &node,
         &|s| models.layouts.of(s).len(),
         &streams,
     )?);
-    let mut status = node.outbox::<StatusSample>(false)?;
-    let channels: Vec<(Stream, &hil_services::Layout)> =
-        streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
-    let mut recorder = Recorder::create(&path, &settings.name, &channels, &models.metadata())
-        .map_err(BadInput::from_display)?;
 
     let (tracked_sensor, tracked_reference) = models.tracked;
     let mut tracking = TrackingAccumulator::new(models.plant.tracked_signal());

@@ -221,6 +221,10 @@ pub struct EllsParams {
     pub drift: FrictionDrift,
     /// The force the loop starts at (the command's centre) [N].
     pub initial_force_n: f64,
+    /// d0 of eq. (6), the parameter uncertainty: the rig's kp and J are these multiples of the
+    /// values above, which the controllers are designed with.
+    pub stiffness_scale: f64,
+    pub inertia_scale: f64,
 }
 
 impl Default for EllsParams {
@@ -240,6 +244,8 @@ impl Default for EllsParams {
             friction: ImprovedLuGre::table1(),
             drift: FrictionDrift::default(),
             initial_force_n: -600.0,
+            stiffness_scale: 1.0,
+            inertia_scale: 1.0,
         }
     }
 }
@@ -248,6 +254,15 @@ impl EllsParams {
     /// ks = 2π/ls [rad/m].
     pub fn ks(&self) -> f64 {
         TAU / self.lead_m
+    }
+
+    /// The rig's own kp and J (the nominal values times their uncertainty).
+    fn true_stiffness(&self) -> f64 {
+        self.sensor_stiffness_n_m * self.stiffness_scale
+    }
+
+    fn true_inertia(&self) -> f64 {
+        self.inertia_kg_m2 * self.inertia_scale
     }
 
     pub fn validate(&self) -> Result<(), RigError> {
@@ -265,6 +280,8 @@ impl EllsParams {
                 "drift.warmup_time_constant_s",
                 self.drift.warmup_time_constant_s,
             ),
+            ("stiffness_scale", self.stiffness_scale),
+            ("inertia_scale", self.inertia_scale),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(RigError(format!("{name} = {v}: must be positive")));
@@ -331,7 +348,7 @@ impl EllsPlant {
     pub fn new(params: EllsParams, dt_s: f64, seed: u64) -> Result<Self, RigError> {
         params.validate()?;
         let ks = params.ks();
-        let angle = ks * params.initial_force_n / params.sensor_stiffness_n_m;
+        let angle = ks * params.initial_force_n / params.true_stiffness();
         let mut plant = EllsPlant {
             state: EllsState {
                 motor_angle_rad: angle,
@@ -359,8 +376,7 @@ impl EllsPlant {
 
     pub fn force_n(&self) -> f64 {
         let p = &self.params;
-        p.sensor_stiffness_n_m
-            * (self.state.motor_angle_rad / p.ks() - self.state.actuator_position_m)
+        p.true_stiffness() * (self.state.motor_angle_rad / p.ks() - self.state.actuator_position_m)
     }
 
     fn counts(&self) -> f64 {
@@ -387,8 +403,8 @@ impl EllsPlant {
         let p = &self.params;
         let (ks, kp, j, kt) = (
             p.ks(),
-            p.sensor_stiffness_n_m,
-            p.inertia_kg_m2,
+            p.true_stiffness(),
+            p.true_inertia(),
             p.torque_constant_nm_a,
         );
         let lugre = p.friction.lugre();
@@ -569,7 +585,7 @@ pub mod bench {
             }
             let levels = friction.direction(speed).at(0.0);
             let f = friction::step(&lugre, levels, &mut z, speed, h);
-            speed += h * (rate_nm_s * t - f) / rig.inertia_kg_m2;
+            speed += h * (rate_nm_s * t - f) / rig.true_inertia();
             angle += h * speed;
         }
         out
@@ -633,6 +649,38 @@ mod tests {
         }
         plant.measure(2, &mut y);
         assert!(y[5] < p.initial_force_n - 50.0, "{}", y[5]);
+    }
+
+    #[test]
+    fn parameter_uncertainty_changes_the_rig_not_the_nominal_model() {
+        let nominal = EllsParams {
+            force_noise_n: 0.0,
+            ..EllsParams::default()
+        };
+        let stiffer = EllsParams {
+            stiffness_scale: 1.2,
+            ..nominal.clone()
+        };
+        let run = |p: &EllsParams| {
+            let mut plant = EllsPlant::new(p.clone(), 1.0 / RATE_HZ, 1).unwrap();
+            let mut y = [0.0; 8];
+            plant.measure(0, &mut y);
+            let start = y[5];
+            for _ in 0..500 {
+                plant.advance(&[-3.0], &[]);
+            }
+            plant.measure(1, &mut y);
+            (start, y[5] - start, plant.state().motor_angle_rad)
+        };
+        let (f0, df0, a0) = run(&nominal);
+        let (f1, df1, a1) = run(&stiffer);
+        assert!((f0 - f1).abs() < 1e-9, "both start at the command's centre");
+        // The same motion changes the force 1.2× as much through the stiffer spring.
+        let per_angle = |df: f64, a: f64, p: &EllsParams| {
+            df / (a - p.ks() * p.initial_force_n / (p.sensor_stiffness_n_m * p.stiffness_scale))
+        };
+        let ratio = per_angle(df1, a1, &stiffer) / per_angle(df0, a0, &nominal);
+        assert!((ratio - 1.2).abs() < 1e-6, "{ratio}");
     }
 
     #[test]

@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::charts::{Line, draw};
+use crate::charts::{Line, draw, heatmap};
 
 #[derive(clap::Args, Debug)]
 pub struct FrictionArgs {
@@ -378,6 +378,19 @@ fn draw_figures(
             },
         });
     }
+    let path = out.join("fig2a-friction-surface.png");
+    heatmap(
+        &path,
+        "Identified friction torque over speed and load [N·m]",
+        ("motor speed [rad/s]", "|F_L| [N]"),
+        (-3.0..3.0, 0.0..1200.0),
+        (150, 60),
+        |w, load| {
+            let d = if w >= 0.0 { fit_p } else { fit_n };
+            w.signum() * hil_plant::friction::stribeck(d.at(load), w) + d.sigma2 * w
+        },
+    )?;
+    println!("{}", path.display());
     let path = out.join("fig2a-friction-speed-load.png");
     draw(
         &path,
