@@ -72,11 +72,8 @@ enum Commands {
     DriveEmu(drive_emu::DriveEmuArgs),
     /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
     Experiment(experiment::ExperimentArgs),
-    /// Identify a rig's model from (simulated) bench experiments.
-    Ident {
-        #[command(subcommand)]
-        command: ident::IdentCommand,
-    },
+    /// Identify a model: from a measured record (`--data`), or a rig's simulated bench.
+    Ident(ident::IdentArgs),
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,
@@ -196,7 +193,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             command: McapCommands::Recover { file, out },
         } => mcap_cmd::recover(&file, out.as_deref()),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
-        Commands::Ident { command } => ident::ident(&command).map(|()| ExitCode::SUCCESS),
+        Commands::Ident(args) => ident::ident(&args).map(|()| ExitCode::SUCCESS),
         Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),

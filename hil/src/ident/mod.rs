@@ -1,6 +1,17 @@
-//! `hil ident`: identification of the rigs' models.
+//! `hil ident`: identification of the rigs' models, from measured records (`--data`) or from
+//! a rig's simulated bench (`friction`).
 
+pub mod data;
 pub mod friction;
+
+#[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct IdentArgs {
+    #[command(subcommand)]
+    command: Option<IdentCommand>,
+    #[command(flatten)]
+    data: data::DataArgs,
+}
 
 #[derive(clap::Subcommand, Debug)]
 pub enum IdentCommand {
@@ -9,8 +20,9 @@ pub enum IdentCommand {
     Friction(friction::FrictionArgs),
 }
 
-pub fn ident(command: &IdentCommand) -> anyhow::Result<()> {
-    match command {
-        IdentCommand::Friction(args) => friction::friction(args),
+pub fn ident(args: &IdentArgs) -> anyhow::Result<()> {
+    match &args.command {
+        Some(IdentCommand::Friction(f)) => friction::friction(f),
+        None => data::ident_data(&args.data),
     }
 }
