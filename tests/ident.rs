@@ -70,7 +70,7 @@ fn record(path: &Path, extra: Extra, seed: u64) {
     std::fs::write(path, text).expect("write record");
 }
 
-fn ident(dir: &Path, data: &Path, validate: Option<&Path>) -> serde_json::Value {
+fn ident(dir: &Path, data: &Path, validate: Option<&Path>, extra: &[&str]) -> serde_json::Value {
     let json = dir.join(format!(
         "{}.json",
         data.file_stem().unwrap().to_string_lossy()
@@ -88,6 +88,7 @@ fn ident(dir: &Path, data: &Path, validate: Option<&Path>) -> serde_json::Value 
     if let Some(v) = validate {
         args.extend(["--validate", v.to_str().unwrap()]);
     }
+    args.extend(extra);
     hil_ok(&args);
     serde_json::from_slice(&std::fs::read(&json).expect("json")).expect("JSON")
 }
@@ -140,7 +141,7 @@ fn the_undeclared_effect_is_named_its_parameter_recovered_and_the_error_reduced(
     for (i, (extra, effect, key, value)) in cases.into_iter().enumerate() {
         let data = dir.join(format!("{effect}.csv"));
         record(&data, extra, 11 + i as u64);
-        let report = ident(&dir, &data, None);
+        let report = ident(&dir, &data, None, &[]);
         let found = report["found"].as_array().expect("found");
         assert!(!found.is_empty(), "{extra:?}: nothing found: {report}");
         if matches!(extra, Extra::QuadraticDrag { .. }) {
@@ -169,7 +170,7 @@ fn the_undeclared_effect_is_named_its_parameter_recovered_and_the_error_reduced(
     // A record without an extra effect: nothing to report.
     let clean = dir.join("clean.csv");
     record(&clean, Extra::None, 7);
-    let report = ident(&dir, &clean, None);
+    let report = ident(&dir, &clean, None, &[]);
     assert_eq!(
         report["found"].as_array().map(Vec::len),
         Some(0),
@@ -188,6 +189,12 @@ fn emps_identification_matches_the_benchmark_and_validates_on_the_pulses() {
         &dir,
         &data("emps/emps_train.csv"),
         Some(&data("emps/emps_test_pulses.csv")),
+        &[
+            "--reference",
+            "qg_m",
+            "--validate-input-disturbance",
+            "pulses_N",
+        ],
     );
     // The benchmark's IDIM-LS (PDF §3.4): M 95.11 kg, Fv 203.5 N·s/m, Fc 20.39 N, offset −3.16 N,
     // relative error 4.08 %.
@@ -207,9 +214,18 @@ fn emps_identification_matches_the_benchmark_and_validates_on_the_pulses() {
             .any(|e| e["effect"] == "asymmetric_coulomb"),
         "{report}"
     );
-    assert!(
-        report["validation"]["before"]["force_relerr_pct"]
-            .as_f64()
-            .is_some()
-    );
+    // The benchmark's own measure: closed-loop simulation with its cascade from the
+    // reference (and the pulses on validation): force relative error 5.85 % (train) and
+    // 8.94 % (pulses) with the published parameters; position errors of hundredths of a %.
+    let closed = |which: &[&str]| f(&report, which);
+    let train_force = closed(&["before", "closed_loop_force_relerr_pct"]);
+    let test_force = closed(&["validation", "before", "closed_loop_force_relerr_pct"]);
+    assert!((4.5..8.5).contains(&train_force), "{train_force}");
+    assert!((7.0..11.0).contains(&test_force), "{test_force}");
+    assert!(closed(&["validation", "before", "closed_loop_position_relerr_pct"]) < 0.02);
+    // The found effects lower the closed-loop force error on both records.
+    assert!(closed(&["after", "closed_loop_force_relerr_pct"]) < train_force);
+    assert!(closed(&["validation", "after", "closed_loop_force_relerr_pct"]) < test_force);
+    // The open-loop simulation (the black-box protocol's measure) is reported for both.
+    assert!(closed(&["validation", "before", "sim_position_rms_m"]) > 0.0);
 }

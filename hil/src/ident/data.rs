@@ -55,6 +55,14 @@ pub struct DataArgs {
     /// Exclude samples slower than this share of the record's largest speed.
     #[arg(long, default_value_t = 0.02)]
     pub min_speed_share: f64,
+    /// The position reference of a closed-loop record: the declared and the improved models
+    /// are then also simulated in closed loop with the rig's controller (the EMPS cascade).
+    #[arg(long)]
+    pub reference: Option<String>,
+    /// A column of the validation record added to the controller's output after its
+    /// saturation, in its unit, for its closed-loop simulation (the EMPS pulses).
+    #[arg(long)]
+    pub validate_input_disturbance: Option<String>,
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
 }
@@ -67,6 +75,9 @@ pub struct Record {
     pub position: Vec<f64>,
     pub force: Vec<f64>,
     pub load: Option<Vec<f64>>,
+    pub reference: Option<Vec<f64>>,
+    pub input_disturbance: Option<Vec<f64>>,
+    pub input_gain: f64,
 }
 
 fn read_columns(path: &Path, names: &[&str]) -> anyhow::Result<(Vec<Vec<f64>>, String)> {
@@ -116,14 +127,23 @@ fn read_columns(path: &Path, names: &[&str]) -> anyhow::Result<(Vec<Vec<f64>>, S
     }
 }
 
-pub fn read_record(path: &Path, args: &DataArgs) -> anyhow::Result<Record> {
+/// Reads a record; `disturbance`: the column added to the controller's output, if any.
+pub fn read_record(
+    path: &Path,
+    args: &DataArgs,
+    disturbance: Option<&String>,
+) -> anyhow::Result<Record> {
     let mut names = vec![
         args.time.as_str(),
         args.input.as_str(),
         args.output.as_str(),
     ];
-    if let Some(load) = &args.load {
-        names.push(load);
+    let mut optional = Vec::new();
+    for column in [args.load.as_ref(), args.reference.as_ref(), disturbance] {
+        optional.push(column.map(|c| {
+            names.push(c);
+            names.len() - 1
+        }));
     }
     let (columns, shown) = read_columns(path, &names)?;
     let t = &columns[0];
@@ -144,7 +164,10 @@ pub fn read_record(path: &Path, args: &DataArgs) -> anyhow::Result<Record> {
         dt_s: dt,
         position: columns[2].clone(),
         force: columns[1].iter().map(|v| v * args.input_gain).collect(),
-        load: columns.get(3).cloned(),
+        load: optional[0].map(|i| columns[i].clone()),
+        reference: optional[1].map(|i| columns[i].clone()),
+        input_disturbance: optional[2].map(|i| columns[i].clone()),
+        input_gain: args.input_gain,
     })
 }
 
@@ -273,65 +296,83 @@ pub fn samples(r: &Record, args: &DataArgs) -> Samples {
 
 const DECLARABLE: [&str; 4] = ["inertia", "viscous", "coulomb", "offset"];
 
+/// Where the axis is: what a term's regressors depend on.
+#[derive(Debug, Clone, Copy)]
+pub struct Point {
+    pub q: f64,
+    pub qd: f64,
+    pub qdd: f64,
+    pub load: f64,
+}
+
+/// A term's parameter names and its regressors at a point (up to two), for the value `p` of
+/// its searched parameter. The one definition of every term: the identification builds its
+/// columns from it and the simulation its forces. `None`: not a term this tool knows.
+pub fn regressors(term: &str, p: f64, x: Point) -> Option<(&'static [&'static str], [f64; 2])> {
+    let sign = x.qd.signum();
+    let pos = if x.qd > 0.0 { 1.0 } else { 0.0 };
+    let neg = if x.qd < 0.0 { 1.0 } else { 0.0 };
+    let phase = std::f64::consts::TAU * x.q / p;
+    Some(match term {
+        "inertia" => (&["mass"], [x.qdd, 0.0]),
+        "viscous" => (&["viscous"], [x.qd, 0.0]),
+        "coulomb" => (&["coulomb"], [sign, 0.0]),
+        "offset" => (&["offset"], [1.0, 0.0]),
+        "asymmetric_viscous" => (&["viscous_difference"], [x.qd * (pos - neg), 0.0]),
+        "asymmetric_coulomb" => (&["coulomb_positive", "coulomb_negative"], [pos, -neg]),
+        "stribeck" => (
+            &["stribeck_peak_minus_coulomb"],
+            [sign * (-(x.qd / p).powi(2)).exp(), 0.0],
+        ),
+        "position_ripple" => (&["ripple_sin", "ripple_cos"], [phase.sin(), phase.cos()]),
+        "position_spring" => (&["stiffness"], [x.q, 0.0]),
+        "quadratic_drag" => (&["quadratic"], [x.qd * x.qd.abs(), 0.0]),
+        "load_coulomb" => (&["coulomb_per_load"], [x.load.abs() * sign, 0.0]),
+        _ => return None,
+    })
+}
+
+/// A term's columns on the samples: its regressors at the record's rate, decimated.
+fn term_columns(s: &Samples, term: &str, p: f64) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+    if term == "load_coulomb" && !s.has_load {
+        return None;
+    }
+    let at = |k: usize| Point {
+        q: s.full_q[k],
+        qd: s.full_qd[k],
+        qdd: s.full_qdd[k],
+        load: s.full_load.as_ref().map_or(0.0, |l| l[k]),
+    };
+    let (names, _) = regressors(term, p, at(0))?;
+    let columns = (0..names.len())
+        .map(|i| {
+            if term == "offset" {
+                vec![1.0; s.index.len()]
+            } else {
+                s.column(|k| regressors(term, p, at(k)).map_or(0.0, |r| r.1[i]))
+            }
+        })
+        .collect();
+    Some((names.iter().map(|n| n.to_string()).collect(), columns))
+}
+
 /// Regressor columns of a declared term.
 fn declared_columns(s: &Samples, name: &str) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>>)> {
-    Ok(match name {
-        "inertia" => (vec!["mass".into()], vec![s.column(|k| s.full_qdd[k])]),
-        "viscous" => (vec!["viscous".into()], vec![s.column(|k| s.full_qd[k])]),
-        "coulomb" => (
-            vec!["coulomb".into()],
-            vec![s.column(|k| s.full_qd[k].signum())],
-        ),
-        "offset" => (vec!["offset".into()], vec![vec![1.0; s.index.len()]]),
-        other => {
-            return Err(BadInput(format!(
-                "--declared {other}: known terms are inertia, viscous, coulomb, offset"
-            ))
-            .into());
-        }
-    })
+    if !DECLARABLE.contains(&name) {
+        return Err(BadInput(format!(
+            "--declared {name}: known terms are inertia, viscous, coulomb, offset"
+        ))
+        .into());
+    }
+    Ok(term_columns(s, name, 1.0).unwrap_or_default())
 }
 
 /// A candidate effect's columns for one value of its searched parameter.
 fn candidate_columns(s: &Samples, effect: &str, p: f64) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
-    let v = &s.full_qd;
-    let q = &s.full_q;
-    let pos = |k: usize| if v[k] > 0.0 { 1.0 } else { 0.0 };
-    let neg = |k: usize| if v[k] < 0.0 { 1.0 } else { 0.0 };
-    Some(match effect {
-        "asymmetric_viscous" => (
-            vec!["viscous_difference".into()],
-            vec![s.column(|k| v[k] * (pos(k) - neg(k)))],
-        ),
-        "asymmetric_coulomb" => (
-            vec!["coulomb_positive".into(), "coulomb_negative".into()],
-            vec![s.column(pos), s.column(|k| -neg(k))],
-        ),
-        "stribeck" => (
-            vec!["stribeck_peak_minus_coulomb".into()],
-            vec![s.column(|k| v[k].signum() * (-(v[k] / p).powi(2)).exp())],
-        ),
-        "position_ripple" => (
-            vec!["ripple_sin".into(), "ripple_cos".into()],
-            vec![
-                s.column(|k| (std::f64::consts::TAU * q[k] / p).sin()),
-                s.column(|k| (std::f64::consts::TAU * q[k] / p).cos()),
-            ],
-        ),
-        "position_spring" => (vec!["stiffness".into()], vec![s.column(|k| q[k])]),
-        "quadratic_drag" => (
-            vec!["quadratic".into()],
-            vec![s.column(|k| v[k] * v[k].abs())],
-        ),
-        "load_coulomb" => {
-            let load = s.full_load.as_ref()?;
-            (
-                vec!["coulomb_per_load".into()],
-                vec![s.column(|k| load[k].abs() * v[k].signum())],
-            )
-        }
-        _ => return None,
-    })
+    if DECLARABLE.contains(&effect) {
+        return None;
+    }
+    term_columns(s, effect, p)
 }
 
 pub const CANDIDATES: [&str; 7] = [
@@ -437,10 +478,19 @@ pub struct Equivalent {
 
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct Errors {
-    /// 100·‖τ − τ̂‖/‖τ‖ over the used samples.
+    /// 100·‖τ − τ̂‖/‖τ‖ over the used samples (equation error).
     pub force_relerr_pct: f64,
     pub force_rms_n: f64,
     pub samples: usize,
+    /// Open-loop simulation from the recorded input, started at the first position: rms of
+    /// the position error over samples 20.. (the `nonlinear_benchmarks` protocol) [m].
+    pub sim_position_rms_m: f64,
+    /// Closed-loop simulation with the rig's controller from the recorded reference (with
+    /// `--reference`): 100·‖y − y_sim‖/‖y‖ of position and of force.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closed_loop_position_relerr_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closed_loop_force_relerr_pct: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -503,6 +553,7 @@ fn errors(cols: &[Vec<f64>], theta: &[f64], y: &[f64]) -> Errors {
         force_relerr_pct: 100.0 * (rss / norm.max(1e-300)).sqrt(),
         force_rms_n: (rss / y.len().max(1) as f64).sqrt(),
         samples: y.len(),
+        ..Errors::default()
     }
 }
 
@@ -555,6 +606,134 @@ fn search(model: &Model, s: &Samples, effect: &str) -> anyhow::Result<Option<f64
     Ok(Some((0.5 * (lo + hi)).exp()))
 }
 
+/// The identified axis, `M·q̈ = τ − F(q, q̇, load)`, with F the sum of every term but inertia.
+struct Axis {
+    mass: f64,
+    terms: Vec<(String, f64, [f64; 2])>,
+}
+
+impl Axis {
+    fn of(model: &Model, theta: &[f64], s: &Samples) -> Option<Axis> {
+        let mut mass = None;
+        let mut terms = Vec::new();
+        let mut at = 0;
+        let point = Point {
+            q: 0.0,
+            qd: 1.0,
+            qdd: 0.0,
+            load: 0.0,
+        };
+        for (term, p) in &model.terms {
+            if term == "load_coulomb" && !s.has_load {
+                continue;
+            }
+            let p = p.unwrap_or(1.0);
+            let (names, _) = regressors(term, p, point)?;
+            let n = names.len();
+            let mut t = [0.0; 2];
+            t[..n].copy_from_slice(theta.get(at..at + n)?);
+            at += n;
+            if term == "inertia" {
+                mass = Some(t[0]);
+            } else {
+                terms.push((term.clone(), p, t));
+            }
+        }
+        mass.filter(|m| *m > 0.0).map(|mass| Axis { mass, terms })
+    }
+
+    fn force(&self, q: f64, qd: f64, load: f64) -> f64 {
+        let x = Point {
+            q,
+            qd,
+            qdd: 0.0,
+            load,
+        };
+        self.terms
+            .iter()
+            .map(|(term, p, t)| {
+                regressors(term, *p, x).map_or(0.0, |(_, r)| r[0] * t[0] + r[1] * t[1])
+            })
+            .sum()
+    }
+
+    /// One sample with the drive force held, in sub-steps; at standstill the axis sticks
+    /// while the drive force stays between the friction of the two directions.
+    fn step(&self, q: &mut f64, v: &mut f64, drive: f64, load: f64, dt: f64) {
+        let sub = 20;
+        let h = dt / sub as f64;
+        for _ in 0..sub {
+            if *v == 0.0 {
+                let up = self.force(*q, f64::MIN_POSITIVE, load);
+                let down = self.force(*q, -f64::MIN_POSITIVE, load);
+                if drive > up {
+                    *v = h * (drive - up) / self.mass;
+                } else if drive < down {
+                    *v = h * (drive - down) / self.mass;
+                }
+            } else {
+                let next = *v + h * (drive - self.force(*q, *v, load)) / self.mass;
+                *v = if next * *v < 0.0 { 0.0 } else { next };
+            }
+            *q += *v * h;
+        }
+    }
+
+    fn open_loop_rms(&self, r: &Record) -> f64 {
+        let (mut q, mut v) = (r.position[0], 0.0);
+        let mut sum = 0.0;
+        let mut n = 0;
+        for k in 0..r.position.len() {
+            if k >= 20 {
+                sum += (r.position[k] - q).powi(2);
+                n += 1;
+            }
+            let load = r.load.as_ref().map_or(0.0, |l| l[k]);
+            self.step(&mut q, &mut v, r.force[k], load, r.dt_s);
+        }
+        (sum / n.max(1) as f64).sqrt()
+    }
+
+    /// Closed loop with the EMPS benchmark's cascade (gains, delay and saturation of
+    /// `hil-ctrl`), from the recorded reference: relative errors of position and force.
+    fn closed_loop(&self, r: &Record, reference: &[f64]) -> (f64, f64) {
+        let gains = hil_ctrl::cascade::CascadeGains::default();
+        let mut state = hil_ctrl::cascade::CascadeState::default();
+        let (mut q, mut v) = (r.position[0], 0.0);
+        let (mut eq, mut nq, mut ef, mut nf) = (0.0, 0.0, 0.0, 0.0);
+        for k in 0..r.position.len() {
+            let (next, out) = hil_ctrl::cascade::update(&gains, &state, q, reference[k], r.dt_s);
+            state = next;
+            let u = out.vir_v + r.input_disturbance.as_ref().map_or(0.0, |d| d[k]);
+            let drive = r.input_gain * u;
+            eq += (r.position[k] - q).powi(2);
+            nq += r.position[k].powi(2);
+            ef += (r.force[k] - drive).powi(2);
+            nf += r.force[k].powi(2);
+            let load = r.load.as_ref().map_or(0.0, |l| l[k]);
+            self.step(&mut q, &mut v, drive, load, r.dt_s);
+        }
+        (
+            100.0 * (eq / nq.max(1e-300)).sqrt(),
+            100.0 * (ef / nf.max(1e-300)).sqrt(),
+        )
+    }
+}
+
+/// Adds the simulation measures of `model` to `e`.
+fn simulate(e: &mut Errors, model: &Model, theta: &[f64], s: &Samples, r: &Record) {
+    let Some(axis) = Axis::of(model, theta, s) else {
+        e.sim_position_rms_m = f64::NAN;
+        return;
+    };
+    e.sim_position_rms_m = axis.open_loop_rms(r);
+    if let Some(reference) = &r.reference {
+        let (p, f) = axis.closed_loop(r, reference);
+        e.closed_loop_position_relerr_pct = Some(p);
+        e.closed_loop_force_relerr_pct = Some(f);
+    }
+}
+
 pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
     let path = args
         .data
@@ -566,7 +745,7 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
         )
         .into());
     }
-    let record = read_record(path, args)?;
+    let record = read_record(path, args, None)?;
     if args.cutoff_hz >= 0.5 / record.dt_s {
         return Err(BadInput(format!(
             "--cutoff-hz {}: must be below the record's Nyquist frequency {:.1} Hz",
@@ -581,7 +760,9 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
         declared_columns(&s, d)?;
         model.terms.push((d.clone(), None));
     }
-    let (names, theta, before) = fit(&model, &s)?;
+    let declared_model = model.clone();
+    let (names, theta, mut before) = fit(&model, &s)?;
+    simulate(&mut before, &declared_model, &theta, &s, &record);
     let declared_params = names.iter().cloned().zip(theta.iter().copied()).collect();
 
     let mut found = Vec::new();
@@ -676,21 +857,20 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
             ),
         });
     }
-    let (_, theta_after, after) = fit(&model, &s)?;
+    let (_, theta_after, mut after) = fit(&model, &s)?;
+    simulate(&mut after, &model, &theta_after, &s, &record);
 
     let validation = match &args.validate {
         Some(v) => {
-            let r = read_record(v, args)?;
+            let r = read_record(v, args, args.validate_input_disturbance.as_ref())?;
             let sv = samples(&r, args);
-            let declared_model = Model {
-                terms: args.declared.iter().map(|d| (d.clone(), None)).collect(),
-            };
             let (_, cols_b) = declared_model.columns(&sv)?;
             let (_, cols_a) = model.columns(&sv)?;
-            Some(Validation {
-                before: errors(&cols_b, &theta, &sv.force),
-                after: errors(&cols_a, &theta_after, &sv.force),
-            })
+            let mut before = errors(&cols_b, &theta, &sv.force);
+            let mut after = errors(&cols_a, &theta_after, &sv.force);
+            simulate(&mut before, &declared_model, &theta, &sv, &r);
+            simulate(&mut after, &model, &theta_after, &sv, &r);
+            Some(Validation { before, after })
         }
         None => None,
     };
