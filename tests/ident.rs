@@ -229,3 +229,31 @@ fn emps_identification_matches_the_benchmark_and_validates_on_the_pulses() {
     // The open-loop simulation (the black-box protocol's measure) is reported for both.
     assert!(closed(&["validation", "before", "sim_position_rms_m"]) > 0.0);
 }
+
+#[test]
+fn bad_identification_input_is_one_line_and_exit_code_2() {
+    let train = data("emps/emps_train.csv");
+    let train = train.to_str().unwrap();
+    for (args, says) in [
+        (vec!["ident"], "--data"),
+        (
+            vec!["ident", "--data", "/nonexistent/run.csv"],
+            "/nonexistent/run.csv",
+        ),
+        (vec!["ident", "--data", train, "--output", "nope"], "`nope`"),
+        (
+            vec!["ident", "--data", train, "--declared", "inertia,bogus"],
+            "bogus",
+        ),
+        (
+            vec!["ident", "--data", train, "--cutoff-hz", "900"],
+            "Nyquist",
+        ),
+    ] {
+        let out = hil(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

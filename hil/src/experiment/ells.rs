@@ -176,28 +176,13 @@ fn fundamental(y: &[f64], dt: f64, f: f64, from: usize) -> (f64, f64) {
             aty[i] += r[i] * v;
         }
     }
-    let m = solve3(ata, aty);
+    let a = hil_control::Mat::from_fn(3, 3, |i, j| ata[i][j]);
+    let b = hil_control::Mat::from_fn(3, 1, |i, _| aty[i]);
+    let m = a
+        .lu()
+        .solve(&b)
+        .unwrap_or_else(|| hil_control::Mat::zeros(3, 1));
     (m[0].hypot(m[1]), m[1].atan2(m[0]))
-}
-
-/// 3×3 linear solve by Cramer's rule (the normal equations are well conditioned over whole
-/// periods).
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(a);
-    let mut out = [0.0; 3];
-    for (c, o) in out.iter_mut().enumerate() {
-        let mut m = a;
-        for r in 0..3 {
-            m[r][c] = b[r];
-        }
-        *o = det(m) / d;
-    }
-    out
 }
 
 /// The metrics of §5.2 over every period but the first (the start from rest).

@@ -765,6 +765,12 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
     simulate(&mut before, &declared_model, &theta, &s, &record);
     let declared_params = names.iter().cloned().zip(theta.iter().copied()).collect();
 
+    // Hidden when stderr is not a terminal.
+    let progress = indicatif::ProgressBar::new_spinner();
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {msg} ({pos} candidates, {elapsed})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
     let mut found = Vec::new();
     let mut equivalent = Vec::new();
     let mut tried: Vec<&str> = Vec::new();
@@ -778,6 +784,8 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
             if tried.contains(&effect) || model.terms.iter().any(|t| t.0 == effect) {
                 continue;
             }
+            progress.set_message(format!("round {}: {effect}", found.len() + 1));
+            progress.inc(1);
             if effect == "load_coulomb" && !s.has_load {
                 continue;
             }
@@ -857,6 +865,7 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
             ),
         });
     }
+    progress.finish_and_clear();
     let (_, theta_after, mut after) = fit(&model, &s)?;
     simulate(&mut after, &model, &theta_after, &s, &record);
 
