@@ -228,7 +228,7 @@ fn to_err(e: ControlError) -> ControllerError {
 }
 
 /// `[Ad, Bd]` of `[A, B]` by the matrix exponential.
-fn zoh(a: &Mat, b: &Mat, dt: f64) -> (Mat, Mat) {
+fn zoh(a: &Mat, b: &Mat, dt: f64) -> Result<(Mat, Mat), ControllerError> {
     let sys = StateSpace {
         a: a.clone(),
         b: b.clone(),
@@ -236,8 +236,8 @@ fn zoh(a: &Mat, b: &Mat, dt: f64) -> (Mat, Mat) {
         d: Mat::zeros(1, b.ncols()),
         dt: None,
     };
-    let d = hil_control::c2d(&sys, dt).expect("positive sample time");
-    (d.a, d.b)
+    let d = hil_control::c2d(&sys, dt).map_err(to_err)?;
+    Ok((d.a, d.b))
 }
 
 /// Solves `A·Π + B·Γ + W = Π·S` with `T·Π = Y` for `Π` (n×q) and `Γ` (1×q): the regulator
@@ -294,7 +294,7 @@ impl Gains {
         let mut inputs = Mat::zeros(5, 2);
         inputs.set_column(0, &model.b.column(0));
         inputs.set_column(1, &model.b_disturbance.column(0));
-        let (ad, bdw) = zoh(&model.a, &inputs, dt_s);
+        let (ad, bdw) = zoh(&model.a, &inputs, dt_s)?;
         let bd = bdw.columns(0, 1).into_owned();
         let bw = bdw.columns(1, 1).into_owned();
         let c = model.c.clone();
