@@ -4,6 +4,26 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+/// The colours of successive lines (matplotlib's "tab10").
+pub const PALETTE: [RGBColor; 7] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+];
+
+/// A sampled signal as points against time, scaled (e.g. to µm).
+pub fn sampled(values: &[f64], dt: f64, scale: f64) -> Vec<(f64, f64)> {
+    values
+        .iter()
+        .enumerate()
+        .map(|(k, v)| (k as f64 * dt, v * scale))
+        .collect()
+}
+
 pub struct Line {
     /// Legend text, with the unit.
     pub label: String,

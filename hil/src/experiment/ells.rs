@@ -17,7 +17,7 @@ use plotters::prelude::RGBColor;
 use serde::Serialize;
 
 use super::{ExperimentArgs, Trace, trace};
-use crate::charts::{Line, draw};
+use crate::charts::{Line, draw, sampled};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Experiment {
@@ -407,15 +407,11 @@ fn markdown(r: &Report) -> String {
         let _ = writeln!(s);
     }
     let _ = writeln!(s, "## The paper's claims\n");
-    for c in &r.checks {
-        let _ = writeln!(
-            s,
-            "- **{}** {}: {}",
-            if c.holds { "holds" } else { "differs" },
-            c.claim,
-            c.evidence
-        );
-    }
+    s.push_str(&super::claims_markdown(
+        r.checks
+            .iter()
+            .map(|c| (c.holds, c.claim.as_str(), c.evidence.as_str())),
+    ));
     s
 }
 
@@ -427,11 +423,7 @@ const COLORS: [RGBColor; 4] = [
 ];
 
 fn series(values: &[f64], dt: f64) -> Vec<(f64, f64)> {
-    values
-        .iter()
-        .enumerate()
-        .map(|(k, v)| (k as f64 * dt, *v))
-        .collect()
+    sampled(values, dt, 1.0)
 }
 
 fn draw_figures(out: &Path, traces: &[(Experiment, EllsScheme, Trace)]) -> anyhow::Result<()> {

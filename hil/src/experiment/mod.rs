@@ -41,6 +41,18 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     }
 }
 
+/// A study's claims checked against the simulation, one Markdown bullet each.
+pub fn claims_markdown<'a>(claims: impl Iterator<Item = (bool, &'a str, &'a str)>) -> String {
+    claims
+        .map(|(holds, claim, evidence)| {
+            format!(
+                "- **{}** {claim}: {evidence}\n",
+                if holds { "holds" } else { "differs" }
+            )
+        })
+        .collect()
+}
+
 /// Every tick of one run: reference, sensor and command samples by signal.
 pub struct Trace {
     pub dt_s: f64,

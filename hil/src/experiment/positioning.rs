@@ -20,7 +20,7 @@ use plotters::prelude::RGBColor;
 use serde::Serialize;
 
 use super::{ExperimentArgs, Trace, trace};
-use crate::charts::{Line, draw};
+use crate::charts::{Line, PALETTE, draw, sampled};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Track {
@@ -967,27 +967,15 @@ fn markdown(r: &Report) -> String {
         );
     }
     let _ = writeln!(s, "\n## The paper's conclusions\n");
-    for c in &r.conclusions {
-        let _ = writeln!(
-            s,
-            "- **{}** {}: {}",
-            if c.holds { "holds" } else { "differs" },
-            c.claim,
-            c.evidence
-        );
-    }
+    s.push_str(&super::claims_markdown(
+        r.conclusions
+            .iter()
+            .map(|c| (c.holds, c.claim, c.evidence.as_str())),
+    ));
     s
 }
 
-const COLORS: [RGBColor; 7] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-];
+const COLORS: [RGBColor; 7] = PALETTE;
 
 #[derive(Default)]
 struct Figures {
@@ -997,14 +985,6 @@ struct Figures {
     adaptation: Option<(History, AdaptationResult)>,
     bode: Vec<BodeCurves>,
     slower: Vec<(Scheme, Track, Vec<f64>, f64)>,
-}
-
-fn series(values: &[f64], dt: f64, scale: f64) -> Vec<(f64, f64)> {
-    values
-        .iter()
-        .enumerate()
-        .map(|(k, v)| (k as f64 * dt, v * scale))
-        .collect()
 }
 
 impl Figures {
@@ -1029,7 +1009,7 @@ impl Figures {
             .map(|(i, (s, _, e, dt))| Line {
                 label: format!("{} [µm]", s.name()),
                 color: COLORS[i % COLORS.len()],
-                points: series(e, *dt, 1e6),
+                points: sampled(e, *dt, 1e6),
             })
             .collect()
     }
@@ -1103,7 +1083,7 @@ impl Figures {
                 .map(|(i, (s, _, e, dt))| Line {
                     label: format!("{} [µm]", s.name()),
                     color: COLORS[i],
-                    points: series(e, *dt, 1e6),
+                    points: sampled(e, *dt, 1e6),
                 })
                 .collect();
             chart(
@@ -1135,13 +1115,13 @@ impl Figures {
                 lines.push(Line {
                     label: "rig's friction torque [N·m]".into(),
                     color: RGBColor(0, 0, 0),
-                    points: series(truth, *dt, 1.0),
+                    points: sampled(truth, *dt, 1.0),
                 });
             }
             lines.push(Line {
                 label: format!("{} estimate [N·m]", scheme.name()),
                 color: COLORS[i + 1],
-                points: series(estimate, *dt, 1.0),
+                points: sampled(estimate, *dt, 1.0),
             });
         }
         chart(

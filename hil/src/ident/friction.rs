@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::charts::{Line, draw, heatmap};
+use crate::charts::{Line, PALETTE, draw, heatmap};
 
 #[derive(clap::Args, Debug)]
 pub struct FrictionArgs {
@@ -326,13 +326,7 @@ fn markdown(r: &FrictionReport) -> String {
     s
 }
 
-const COLORS: [RGBColor; 5] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-];
+const COLORS: [RGBColor; 7] = PALETTE;
 
 fn draw_figures(
     out: &std::path::Path,
