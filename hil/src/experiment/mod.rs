@@ -41,6 +41,25 @@ pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     }
 }
 
+/// Prints the report and writes it, with the JSON, into `--out` (and the JSON to `--json`).
+pub fn write_report(
+    args: &ExperimentArgs,
+    markdown: &str,
+    report: &impl serde::Serialize,
+) -> anyhow::Result<()> {
+    use anyhow::Context;
+    print!("{markdown}");
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let json = serde_json::to_string_pretty(report)?;
+    std::fs::write(args.out.join("results.json"), &json)?;
+    std::fs::write(args.out.join("report.md"), markdown)?;
+    if let Some(path) = &args.json {
+        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
 /// A study's claims checked against the simulation, one Markdown bullet each.
 pub fn claims_markdown<'a>(claims: impl Iterator<Item = (bool, &'a str, &'a str)>) -> String {
     claims

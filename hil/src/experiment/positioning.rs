@@ -778,15 +778,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     report.conclusions = conclusions(&report);
 
     let markdown = markdown(&report);
-    print!("{markdown}");
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(args.out.join("results.json"), &json)?;
-    std::fs::write(args.out.join("report.md"), &markdown)?;
-    if let Some(path) = &args.json {
-        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
-    }
+    super::write_report(args, &markdown, &report)?;
     if !args.no_plots {
         figures.draw(&args.out, &rig)?;
     }
