@@ -9,6 +9,7 @@
 use hil_services::Layout;
 use serde::{Deserialize, Serialize};
 
+use crate::effects::{Axis, AxisState, Effect};
 use crate::{Plant, RigError};
 
 /// Parameters; defaults are the benchmark's published IDIM-LS estimates (PDF §3.4).
@@ -28,6 +29,10 @@ pub struct EmpsParams {
     /// Encoder resolution on the load side: 2.5 mm per motor turn / 50000 counts [m].
     pub encoder_step_m: f64,
     pub initial_position_m: f64,
+    /// Effects beyond the declared model, as `hil ident --data --write-plant` writes them
+    /// (`[[rig.effects]]`). With none, the motion is solved exactly; with some, in sub-steps.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub effects: Vec<Effect>,
 }
 
 impl Default for EmpsParams {
@@ -40,6 +45,7 @@ impl Default for EmpsParams {
             drive_gain_n_v: 35.15065188248547,
             encoder_step_m: 5e-8,
             initial_position_m: 0.0,
+            effects: Vec::new(),
         }
     }
 }
@@ -73,7 +79,22 @@ impl EmpsParams {
                 return Err(RigError(format!("{name} = {v}: must be finite")));
             }
         }
+        for (i, e) in self.effects.iter().enumerate() {
+            e.validate(&format!("effects[{i}]"), self.mass_kg)
+                .map_err(RigError)?;
+        }
         Ok(())
+    }
+
+    /// The axis these parameters describe, with its effects.
+    pub fn axis(&self) -> Axis {
+        Axis {
+            mass_kg: self.mass_kg,
+            viscous_n_s_m: self.viscous_n_s_m,
+            coulomb_n: self.coulomb_n,
+            offset_n: self.offset_n,
+            effects: self.effects.clone(),
+        }
     }
 }
 
@@ -182,21 +203,28 @@ pub fn encoder(position_m: f64, step_m: f64) -> f64 {
 pub struct EmpsPlant {
     params: EmpsParams,
     state: EmpsState,
+    /// The axis with its effects, when it has any.
+    with_effects: Option<(Axis, AxisState)>,
     dt_s: f64,
     disturbance_index: Option<usize>,
+    load_index: Option<usize>,
 }
 
 impl EmpsPlant {
     pub fn new(params: EmpsParams, dt_s: f64) -> Result<Self, RigError> {
         params.validate()?;
+        let with_effects = (!params.effects.is_empty())
+            .then(|| (params.axis(), AxisState::at_rest(params.initial_position_m)));
         Ok(EmpsPlant {
             state: EmpsState {
                 position_m: params.initial_position_m,
                 velocity_m_s: 0.0,
             },
+            with_effects,
             params,
             dt_s,
             disturbance_index: None,
+            load_index: None,
         })
     }
 
@@ -217,9 +245,15 @@ impl Plant for EmpsPlant {
     fn bind_disturbances(&mut self, reference: &Layout) -> Vec<&'static str> {
         // Added to the saturated command before the drive gain, as in the benchmark's model.
         self.disturbance_index = reference.position("input_disturbance_v");
-        self.disturbance_index
-            .map(|_| vec!["input_disturbance_v"])
-            .unwrap_or_default()
+        // An external force on the carriage, positive along positive motion.
+        self.load_index = reference.position("load_force_n");
+        [
+            (self.disturbance_index, "input_disturbance_v"),
+            (self.load_index, "load_force_n"),
+        ]
+        .into_iter()
+        .filter_map(|(i, name)| i.map(|_| name))
+        .collect()
     }
 
     fn tracked_signal(&self) -> &'static str {
@@ -232,12 +266,22 @@ impl Plant for EmpsPlant {
 
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
         let disturbance_v = self.disturbance_index.map_or(0.0, |i| reference[i]);
-        self.state = step(
-            &self.params,
-            &self.state,
-            command[0] + disturbance_v,
-            self.dt_s,
-        );
+        let load_n = self.load_index.map_or(0.0, |i| reference[i]);
+        let u_v = command[0] + disturbance_v;
+        match &mut self.with_effects {
+            Some((axis, x)) => {
+                axis.step(x, self.params.drive_gain_n_v * u_v, load_n, self.dt_s);
+                self.state = EmpsState {
+                    position_m: x.position_m,
+                    velocity_m_s: x.velocity_m_s,
+                };
+            }
+            None => {
+                // The exact solution has the offset inside the drive force.
+                let load_v = load_n / self.params.drive_gain_n_v;
+                self.state = step(&self.params, &self.state, u_v + load_v, self.dt_s);
+            }
+        }
     }
 }
 

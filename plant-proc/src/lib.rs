@@ -5,6 +5,7 @@
 //! Timing contract: [`Plant::measure`] gives the sensor sample at `t_k` from the state at `t_k`;
 //! [`Plant::advance`] integrates over `[t_k, t_k+1)` holding command k constant (zero-order hold).
 
+pub mod effects;
 pub mod ells;
 pub mod emps;
 pub mod friction;

@@ -13,8 +13,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use hil_control::Mat;
+use hil_plant::effects::{self, Axis, AxisState, Effect, Point};
 use hil_refgen::table::Table;
 use hil_services::settings::BadInput;
+use metaheuristics_nature as mh;
 use serde::Serialize;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -33,10 +35,19 @@ pub struct DataArgs {
     pub input: String,
     #[arg(long, default_value_t = 1.0)]
     pub input_gain: f64,
+    /// How the recorded input acts between samples.
+    #[arg(long, value_enum, default_value = "zoh")]
+    pub input_hold: InputHold,
+    /// Whole samples between the recorded input and the force it makes (a drive's transport
+    /// delay); the hold over one sample is always accounted for. Default: the one of 0–3 that
+    /// leaves the declared model the smallest equation error.
+    #[arg(long, value_name = "N")]
+    pub input_delay_samples: Option<usize>,
     /// The measured position.
     #[arg(long, default_value = "qm_m")]
     pub output: String,
-    /// A measured external force on the axis (its friction may grow with it).
+    /// A measured external force on the axis, positive along positive motion (its friction
+    /// may grow with it).
     #[arg(long)]
     pub load: Option<String>,
     /// The structure the user believes in.
@@ -55,6 +66,15 @@ pub struct DataArgs {
     /// Exclude samples slower than this share of the record's largest speed.
     #[arg(long, default_value_t = 0.02)]
     pub min_speed_share: f64,
+    /// An effect must explain at least this share of the drive force (rms) to be reported:
+    /// below it, it is too small to matter to the loop, and on a clean record it is the
+    /// encoder's quantisation that such an effect would fit.
+    #[arg(long, default_value_t = 0.005, value_name = "SHARE")]
+    pub min_force_share: f64,
+    /// Also exclude samples this close to a slow one [ms]; default one period of the
+    /// cut-off.
+    #[arg(long, value_name = "MS")]
+    pub standstill_guard_ms: Option<f64>,
     /// The position reference of a closed-loop record: the declared and the improved models
     /// are then also simulated in closed loop with the rig's controller (the EMPS cascade).
     #[arg(long)]
@@ -65,6 +85,20 @@ pub struct DataArgs {
     pub validate_input_disturbance: Option<String>,
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Writes Markdown and PNG plots of the evidence into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Writes the improved model as a loop configuration, for `hil up --plant sim --config`.
+    #[arg(long, value_name = "FILE")]
+    pub write_plant: Option<PathBuf>,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputHold {
+    /// Held from its sample to the next (a drive's zero-order hold; the loop's contract).
+    Zoh,
+    /// Taken at its sample alone, as the EMPS benchmark's IDIM-LS does.
+    None,
 }
 
 /// A record reduced to what identification needs, at its own sample rate.
@@ -124,6 +158,13 @@ fn read_columns(path: &Path, names: &[&str]) -> anyhow::Result<(Vec<Vec<f64>>, S
             out.push(column.to_vec());
         }
         Ok((out, shown))
+    }
+}
+
+impl Record {
+    /// The external force at sample `k` (zero without `--load`).
+    pub fn load_at(&self, k: usize) -> f64 {
+        self.load.as_ref().map_or(0.0, |l| l[k])
     }
 }
 
@@ -237,6 +278,12 @@ pub struct Samples {
     index: Vec<usize>,
     anti_alias_hz: Option<f64>,
     dt_s: f64,
+    /// The band the kept samples carry: the anti-alias cut-off, or the position filter's.
+    band_hz: f64,
+    /// The position filter's cut-off [Hz].
+    cutoff_hz: f64,
+    /// The slowest speed kept [m/s].
+    min_speed: f64,
     /// Decimated: the force and the motion (for the effects' search ranges).
     pub force: Vec<f64>,
     pub q: Vec<f64>,
@@ -256,7 +303,7 @@ impl Samples {
     }
 }
 
-pub fn samples(r: &Record, args: &DataArgs) -> Samples {
+pub fn samples(r: &Record, args: &DataArgs, delay: usize) -> Samples {
     let dt = r.dt_s;
     let q = filtfilt(&r.position, args.cutoff_hz, dt);
     let n = q.len();
@@ -273,9 +320,42 @@ pub fn samples(r: &Record, args: &DataArgs) -> Samples {
     let trim = ((1.0 / (args.cutoff_hz * dt)).ceil() as usize).max(2);
     let picked: Vec<usize> = (trim..n.saturating_sub(trim)).step_by(r_dec).collect();
     let top = picked.iter().fold(0.0_f64, |m, &k| m.max(qd[k].abs()));
+    let slow: Vec<bool> = qd
+        .iter()
+        .map(|v| v.abs() <= args.min_speed_share * top)
+        .collect();
+    // Around a standstill the filters spread the stick phase, where friction is not
+    // `Fc·sign(q̇)`, over their impulse response: those samples carry the processing's smear,
+    // not the axis. One period of the position filter's cut-off is enough on the product's
+    // own simulated axis (a clean record then shows no effect; without the guard, a Stribeck
+    // curve at the speed threshold fits the smear).
+    let guard_s = args
+        .standstill_guard_ms
+        .map_or(1.0 / args.cutoff_hz, |ms| ms * 1e-3);
+    let guard = (guard_s / dt).round() as usize;
+    // Distance in samples to the nearest slow sample, both ways.
+    let mut reach = vec![usize::MAX; n];
+    let mut last = None;
+    for k in 0..n {
+        if slow[k] {
+            last = Some(k);
+        }
+        if let Some(l) = last {
+            reach[k] = k - l;
+        }
+    }
+    last = None;
+    for k in (0..n).rev() {
+        if slow[k] {
+            last = Some(k);
+        }
+        if let Some(l) = last {
+            reach[k] = reach[k].min(l - k);
+        }
+    }
     let index: Vec<usize> = picked
         .into_iter()
-        .filter(|&k| qd[k].abs() > args.min_speed_share * top)
+        .filter(|&k| !slow[k] && reach[k] > guard)
         .collect();
     let mut s = Samples {
         q: index.iter().map(|&k| q[k]).collect(),
@@ -288,68 +368,69 @@ pub fn samples(r: &Record, args: &DataArgs) -> Samples {
         index,
         anti_alias_hz,
         dt_s: dt,
+        band_hz: anti_alias_hz.unwrap_or(args.cutoff_hz),
+        cutoff_hz: args.cutoff_hz,
+        min_speed: args.min_speed_share * top,
         force: Vec::new(),
     };
-    s.force = s.column(|k| r.force[k]);
+    // The external load acts on the axis beside the drive.
+    // The drive holds its force over a sample (the loop's contract: command k acts over
+    // [t_k, t_k+1)), after the rig's own delay of `--input-delay-samples`. Central differences
+    // at k see the mean acceleration over [t_k−1, t_k+1], so the force they balance is the mean
+    // of the two held values; taking the force at k alone leaves a residual of half a sample
+    // times its rate of change, which a clean record shows as a phantom effect.
+    let held = |k: usize| -> f64 {
+        let i = k.saturating_sub(delay);
+        r.force[i] + r.load_at(k)
+    };
+    s.force = match args.input_hold {
+        InputHold::Zoh => s.column(|k| 0.5 * (held(k.saturating_sub(1)) + held(k))),
+        InputHold::None => s.column(held),
+    };
     s
 }
 
 const DECLARABLE: [&str; 4] = ["inertia", "viscous", "coulomb", "offset"];
 
-/// Where the axis is: what a term's regressors depend on.
-#[derive(Debug, Clone, Copy)]
-pub struct Point {
-    pub q: f64,
-    pub qd: f64,
-    pub qdd: f64,
-    pub load: f64,
-}
-
-/// A term's parameter names and its regressors at a point (up to two), for the value `p` of
-/// its searched parameter. The one definition of every term: the identification builds its
-/// columns from it and the simulation its forces. `None`: not a term this tool knows.
-pub fn regressors(term: &str, p: f64, x: Point) -> Option<(&'static [&'static str], [f64; 2])> {
-    let sign = x.qd.signum();
-    let pos = if x.qd > 0.0 { 1.0 } else { 0.0 };
-    let neg = if x.qd < 0.0 { 1.0 } else { 0.0 };
-    let phase = std::f64::consts::TAU * x.q / p;
-    Some(match term {
-        "inertia" => (&["mass"], [x.qdd, 0.0]),
-        "viscous" => (&["viscous"], [x.qd, 0.0]),
-        "coulomb" => (&["coulomb"], [sign, 0.0]),
-        "offset" => (&["offset"], [1.0, 0.0]),
-        "asymmetric_viscous" => (&["viscous_difference"], [x.qd * (pos - neg), 0.0]),
-        "asymmetric_coulomb" => (&["coulomb_positive", "coulomb_negative"], [pos, -neg]),
-        "stribeck" => (
-            &["stribeck_peak_minus_coulomb"],
-            [sign * (-(x.qd / p).powi(2)).exp(), 0.0],
-        ),
-        "position_ripple" => (&["ripple_sin", "ripple_cos"], [phase.sin(), phase.cos()]),
-        "position_spring" => (&["stiffness"], [x.q, 0.0]),
-        "quadratic_drag" => (&["quadratic"], [x.qd * x.qd.abs(), 0.0]),
-        "load_coulomb" => (&["coulomb_per_load"], [x.load.abs() * sign, 0.0]),
-        _ => return None,
-    })
-}
+/// The effects this tool looks for, in the order they are named when equally good.
+pub const CANDIDATES: [&str; 10] = [
+    "asymmetric_viscous",
+    "asymmetric_coulomb",
+    "stribeck",
+    "position_ripple",
+    "position_spring",
+    "quadratic_drag",
+    "load_coulomb",
+    "compliance",
+    "backlash",
+    "lugre",
+];
 
 /// A term's columns on the samples: its regressors at the record's rate, decimated.
-fn term_columns(s: &Samples, term: &str, p: f64) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+fn term_columns(s: &Samples, term: &str, shape: &[f64]) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
     if term == "load_coulomb" && !s.has_load {
         return None;
     }
+    if effects::DYNAMIC.contains(&term) {
+        let (names, full) =
+            effects::dynamic_regressors(term, shape, &s.full_q, &s.full_qd, &s.full_qdd, s.dt_s)?;
+        let columns = full.iter().map(|c| s.column(|k| c[k])).collect();
+        return Some((names.iter().map(|n| n.to_string()).collect(), columns));
+    }
+    let p = shape.first().copied().unwrap_or(1.0);
     let at = |k: usize| Point {
         q: s.full_q[k],
         qd: s.full_qd[k],
         qdd: s.full_qdd[k],
         load: s.full_load.as_ref().map_or(0.0, |l| l[k]),
     };
-    let (names, _) = regressors(term, p, at(0))?;
+    let (names, _) = effects::regressors(term, p, at(0))?;
     let columns = (0..names.len())
         .map(|i| {
             if term == "offset" {
                 vec![1.0; s.index.len()]
             } else {
-                s.column(|k| regressors(term, p, at(k)).map_or(0.0, |r| r.1[i]))
+                s.column(|k| effects::regressors(term, p, at(k)).map_or(0.0, |r| r.1[i]))
             }
         })
         .collect();
@@ -364,48 +445,65 @@ fn declared_columns(s: &Samples, name: &str) -> anyhow::Result<(Vec<String>, Vec
         ))
         .into());
     }
-    Ok(term_columns(s, name, 1.0).unwrap_or_default())
+    Ok(term_columns(s, name, &[]).unwrap_or_default())
 }
 
-/// A candidate effect's columns for one value of its searched parameter.
-fn candidate_columns(s: &Samples, effect: &str, p: f64) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
-    if DECLARABLE.contains(&effect) {
-        return None;
-    }
-    term_columns(s, effect, p)
+/// A shape parameter of an effect and the range it is searched over.
+struct Dim {
+    name: &'static str,
+    lo: f64,
+    hi: f64,
+    /// Points of the coarse grid, spaced evenly in the logarithm.
+    points: usize,
 }
 
-pub const CANDIDATES: [&str; 7] = [
-    "asymmetric_viscous",
-    "asymmetric_coulomb",
-    "stribeck",
-    "position_ripple",
-    "position_spring",
-    "quadratic_drag",
-    "load_coulomb",
-];
-
-/// The searched parameter of an effect: name and the grid it is searched over.
-fn search_grid(effect: &str, s: &Samples) -> Option<(&'static str, Vec<f64>)> {
+/// The shape parameters of an effect (none for the ones linear in their coefficients);
+/// `None` when the record cannot show the effect at all.
+fn shape_space(effect: &str, s: &Samples) -> Option<Vec<Dim>> {
     let top_speed = s.qd.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     let span =
         s.q.iter().fold(f64::MIN, |m, v| m.max(*v)) - s.q.iter().fold(f64::MAX, |m, v| m.min(*v));
-    let log_grid = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
-        (0..n)
-            .map(|i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
-            .collect()
+    let dim = |name, lo: f64, hi: f64, points| Dim {
+        name,
+        lo,
+        hi,
+        points,
     };
-    match effect {
-        // A low-speed effect: beyond a fifth of the top speed the curve would only bend the
-        // viscous line, which quadratic drag and asymmetric viscosity describe.
-        "stribeck" => Some((
-            "stribeck_speed",
-            log_grid(1e-3 * top_speed, 0.2 * top_speed, 60),
-        )),
-        // Periods from 0.2 mm (on a metre-scale axis) to a tenth of the travel.
-        "position_ripple" => Some(("period", log_grid(span * 2e-4, span / 10.0, 400))),
-        _ => None,
-    }
+    Some(match effect {
+        // Below the excluded speeds only a curve's tail would be seen, and that tail fits the
+        // smear of the filters around every reversal instead of a friction curve. Beyond a
+        // fifth of the top speed the curve would only bend the viscous line, which quadratic
+        // drag and asymmetric viscosity describe.
+        "stribeck" => vec![dim("stribeck_speed", s.min_speed, 0.2 * top_speed, 60)],
+        // A ripple is seen only where it passes the filters, at speeds below period × band:
+        // the shortest period searched is seen on at least a tenth of the samples. Shorter
+        // ones survive only near standstill and fit the filters' smear there (a clean record
+        // from the product's own simulated axis showed one at 0.23 mm without this bound).
+        "position_ripple" => {
+            let mut speeds: Vec<f64> = s.qd.iter().map(|v| v.abs()).collect();
+            speeds.sort_by(f64::total_cmp);
+            let slow = speeds.get(speeds.len() / 10).copied().unwrap_or(0.0);
+            let shortest = (slow / s.band_hz).max(span * 2e-4);
+            let longest = span / 10.0;
+            if shortest >= longest {
+                return None;
+            }
+            vec![dim("period", shortest, longest, 400)]
+        }
+        // A resonance the filtered position can show: from a tenth of the kept band up to the
+        // position filter's cut-off (above the band it still bends the response to the
+        // accelerations the band holds).
+        "compliance" => vec![
+            dim("frequency_hz", 0.1 * s.band_hz, s.cutoff_hz, 24),
+            dim("damping_ratio", 0.01, 0.7, 4),
+        ],
+        "backlash" => vec![
+            dim("gap", span * 1e-5, span * 1e-2, 20),
+            dim("contact_frequency_hz", 0.1 * s.band_hz, s.cutoff_hz, 5),
+        ],
+        "lugre" => vec![dim("presliding", span * 1e-6, span * 1e-2, 40)],
+        _ => Vec::new(),
+    })
 }
 
 struct Fit {
@@ -430,6 +528,50 @@ fn lstsq(columns: &[Vec<f64>], y: &[f64], rows: &[usize]) -> Option<Fit> {
     })
 }
 
+/// Least squares of a fixed model plus a few extra columns, fast: the model's column space is
+/// factored once, and each trial of extra columns is solved in what the model leaves.
+struct Projector {
+    /// An orthonormal basis of the model's columns (n × rank).
+    basis: Mat,
+    /// The part of the force the model does not explain.
+    residual: Mat,
+}
+
+impl Projector {
+    fn new(columns: &[Vec<f64>], y: &[f64]) -> Projector {
+        let n = y.len();
+        let y = Mat::from_column_slice(n, 1, y);
+        if columns.is_empty() {
+            return Projector {
+                basis: Mat::zeros(n, 0),
+                residual: y,
+            };
+        }
+        let a = Mat::from_fn(n, columns.len(), |i, j| columns[j][i]);
+        let svd = a.svd(true, false);
+        let top = svd.singular_values.max();
+        let u = svd.u.unwrap_or_else(|| Mat::zeros(n, 0));
+        let kept: Vec<usize> = (0..svd.singular_values.len())
+            .filter(|&i| svd.singular_values[i] > 1e-12 * top)
+            .collect();
+        let basis = Mat::from_fn(n, kept.len(), |i, j| u[(i, kept[j])]);
+        let residual = &y - &basis * (basis.transpose() * &y);
+        Projector { basis, residual }
+    }
+
+    /// The residual sum of squares of the model with `extra` columns.
+    fn rss(&self, extra: &[Vec<f64>]) -> f64 {
+        let n = self.residual.len();
+        let e = Mat::from_fn(n, extra.len(), |i, j| extra[j][i]);
+        let e = &e - &self.basis * (self.basis.transpose() * &e);
+        let svd = e.clone().svd(true, true);
+        let Ok(beta) = svd.solve(&self.residual, 1e-12) else {
+            return f64::INFINITY;
+        };
+        (&self.residual - &e * beta).norm_squared()
+    }
+}
+
 /// 5-fold cross-validation over contiguous blocks: the rms of the held-out residuals.
 fn cv_rms(columns: &[Vec<f64>], y: &[f64]) -> f64 {
     let n = y.len();
@@ -447,6 +589,13 @@ fn cv_rms(columns: &[Vec<f64>], y: &[f64]) -> f64 {
         }
     }
     (sum / n as f64).sqrt()
+}
+
+/// The Bayesian information criterion of a least-squares fit with `parameters` unknowns
+/// (shape parameters count) on `n` samples of Gaussian residual.
+fn bic(rss: f64, n: usize, parameters: usize) -> f64 {
+    let n = n as f64;
+    n * (rss / n).max(1e-300).ln() + parameters as f64 * n.ln()
 }
 
 /// Whether `extra` lies in the span of `base` on the data: its projection leaves less than
@@ -504,31 +653,33 @@ pub struct IdentReport {
     pub data: String,
     pub declared: Vec<String>,
     pub declared_params: std::collections::BTreeMap<String, f64>,
+    /// Whole samples between the input and its force, besides the hold.
+    pub input_delay_samples: usize,
     pub found: Vec<Found>,
     pub equivalent: Vec<Equivalent>,
+    /// Effects tried and turned down, with the numbers that decided it.
+    pub rejected: Vec<Found>,
     pub before: Errors,
     pub after: Errors,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub validation: Option<Validation>,
-    /// Effects of the issue's library not yet tried by this tool.
-    pub not_tried: Vec<&'static str>,
 }
 
-/// A model: its terms and the regressors they make on given samples.
+/// A model: its terms with their shape parameters.
 #[derive(Debug, Clone)]
 struct Model {
-    terms: Vec<(String, Option<f64>)>,
+    terms: Vec<(String, Vec<f64>)>,
 }
 
 impl Model {
     fn columns(&self, s: &Samples) -> anyhow::Result<(Vec<String>, Vec<Vec<f64>>)> {
         let mut names = Vec::new();
         let mut cols = Vec::new();
-        for (term, p) in &self.terms {
+        for (term, shape) in &self.terms {
             let (n, c) = if DECLARABLE.contains(&term.as_str()) {
                 declared_columns(s, term)?
             } else {
-                candidate_columns(s, term, p.unwrap_or(1.0)).ok_or_else(|| {
+                term_columns(s, term, shape).ok_or_else(|| {
                     BadInput(format!(
                         "effect `{term}` needs a column this record does not have"
                     ))
@@ -539,15 +690,43 @@ impl Model {
         }
         Ok((names, cols))
     }
+
+    /// The identified axis, or `None` without a positive mass (nothing to simulate).
+    fn axis(&self, theta: &[f64], s: &Samples) -> Option<Axis> {
+        let mut axis = Axis {
+            mass_kg: 0.0,
+            viscous_n_s_m: 0.0,
+            coulomb_n: 0.0,
+            offset_n: 0.0,
+            effects: Vec::new(),
+        };
+        let mut at = 0;
+        for (term, shape) in &self.terms {
+            let n = term_columns(s, term, shape).map_or(0, |(names, _)| names.len());
+            let c = theta.get(at..at + n)?;
+            at += n;
+            match term.as_str() {
+                "inertia" => axis.mass_kg = c[0],
+                "viscous" => axis.viscous_n_s_m = c[0],
+                "coulomb" => axis.coulomb_n = c[0],
+                "offset" => axis.offset_n = c[0],
+                _ => axis.effects.push(Effect::from_term(term, shape, c)?),
+            }
+        }
+        (axis.mass_kg > 0.0).then_some(axis)
+    }
+}
+
+fn predicted(cols: &[Vec<f64>], theta: &[f64], i: usize) -> f64 {
+    cols.iter().zip(theta).map(|(c, t)| c[i] * t).sum()
 }
 
 fn errors(cols: &[Vec<f64>], theta: &[f64], y: &[f64]) -> Errors {
     let mut rss = 0.0;
     let mut norm = 0.0;
-    for i in 0..y.len() {
-        let pred: f64 = cols.iter().zip(theta).map(|(c, t)| c[i] * t).sum();
-        rss += (y[i] - pred).powi(2);
-        norm += y[i] * y[i];
+    for (i, yi) in y.iter().enumerate() {
+        rss += (yi - predicted(cols, theta, i)).powi(2);
+        norm += yi * yi;
     }
     Errors {
         force_relerr_pct: 100.0 * (rss / norm.max(1e-300)).sqrt(),
@@ -567,174 +746,333 @@ fn fit(model: &Model, s: &Samples) -> anyhow::Result<(Vec<String>, Vec<f64>, Err
     Ok((names, f.theta, e))
 }
 
-/// The best value of a candidate's searched parameter, by residual, on the grid then refined
-/// by golden section between the grid's neighbours.
-fn search(model: &Model, s: &Samples, effect: &str) -> anyhow::Result<Option<f64>> {
-    let Some((_, grid)) = search_grid(effect, s) else {
+/// Differential evolution over a box of shape parameters.
+struct ShapeCost<'a> {
+    bounds: Vec<[f64; 2]>,
+    cost: &'a (dyn Fn(&[f64]) -> f64 + Sync + Send),
+}
+
+impl mh::Bounded for ShapeCost<'_> {
+    fn bound(&self) -> &[[f64; 2]] {
+        &self.bounds
+    }
+}
+
+impl mh::ObjFunc for ShapeCost<'_> {
+    type Ys = f64;
+    fn fitness(&self, xs: &[f64]) -> f64 {
+        (self.cost)(xs)
+    }
+}
+
+/// The best shape of a candidate, by the residual of its least squares. Coarse starts over
+/// the whole range find the basins — the best point of a grid, or, for a ripple, the highest
+/// lines of the residual's spectrum in position (a ripple's basin is as narrow as the period
+/// over the distance travelled, far finer than any grid affordable here) — then differential
+/// evolution refines around each start, in the logarithm of every parameter.
+fn search(model: &Model, s: &Samples, effect: &str) -> anyhow::Result<Option<Vec<f64>>> {
+    let Some(dims) = shape_space(effect, s) else {
         return Ok(None);
     };
+    if dims.is_empty() {
+        return Ok(Some(Vec::new()));
+    }
     let (_, base) = model.columns(s)?;
-    let all: Vec<usize> = (0..s.force.len()).collect();
-    let rss = |p: f64| -> f64 {
-        let Some((_, extra)) = candidate_columns(s, effect, p) else {
-            return f64::INFINITY;
-        };
-        let mut cols = base.clone();
-        cols.extend(extra);
-        lstsq(&cols, &s.force, &all).map_or(f64::INFINITY, |f| f.rss)
+    let projector = Projector::new(&base, &s.force);
+    let rss = |shape: &[f64]| -> f64 {
+        term_columns(s, effect, shape).map_or(f64::INFINITY, |(_, extra)| projector.rss(&extra))
     };
-    let values: Vec<f64> = grid.iter().map(|p| rss(*p)).collect();
-    let best = values
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(i, _)| i)
-        .unwrap_or(0);
-    let (mut lo, mut hi) = (
-        grid[best.saturating_sub(1)].ln(),
-        grid[(best + 1).min(grid.len() - 1)].ln(),
-    );
-    let g = 0.618_033_988_749_894_9;
-    for _ in 0..40 {
-        let (a, b) = (hi - g * (hi - lo), lo + g * (hi - lo));
-        if rss(a.exp()) < rss(b.exp()) {
-            hi = b;
-        } else {
-            lo = a;
-        }
-    }
-    Ok(Some((0.5 * (lo + hi)).exp()))
-}
-
-/// The identified axis, `M·q̈ = τ − F(q, q̇, load)`, with F the sum of every term but inertia.
-struct Axis {
-    mass: f64,
-    terms: Vec<(String, f64, [f64; 2])>,
-}
-
-impl Axis {
-    fn of(model: &Model, theta: &[f64], s: &Samples) -> Option<Axis> {
-        let mut mass = None;
-        let mut terms = Vec::new();
-        let mut at = 0;
-        let point = Point {
-            q: 0.0,
-            qd: 1.0,
-            qdd: 0.0,
-            load: 0.0,
+    // Each start: a shape and the box (in logarithms) to refine it in.
+    let starts: Vec<Vec<[f64; 2]>> = if effect == "position_ripple" {
+        ripple_starts(&dims[0], s, &projector)
+    } else {
+        let at = |d: &Dim, i: usize| -> f64 {
+            (d.lo.ln() + (d.hi / d.lo).ln() * i as f64 / (d.points - 1).max(1) as f64).exp()
         };
-        for (term, p) in &model.terms {
-            if term == "load_coulomb" && !s.has_load {
-                continue;
-            }
-            let p = p.unwrap_or(1.0);
-            let (names, _) = regressors(term, p, point)?;
-            let n = names.len();
-            let mut t = [0.0; 2];
-            t[..n].copy_from_slice(theta.get(at..at + n)?);
-            at += n;
-            if term == "inertia" {
-                mass = Some(t[0]);
-            } else {
-                terms.push((term.clone(), p, t));
+        let mut best: Option<(f64, Vec<usize>)> = None;
+        let total: usize = dims.iter().map(|d| d.points).product();
+        for flat in 0..total {
+            let mut rest = flat;
+            let index: Vec<usize> = dims
+                .iter()
+                .map(|d| {
+                    let i = rest % d.points;
+                    rest /= d.points;
+                    i
+                })
+                .collect();
+            let shape: Vec<f64> = dims.iter().zip(&index).map(|(d, &i)| at(d, i)).collect();
+            let r = rss(&shape);
+            if best.as_ref().is_none_or(|b| r < b.0) {
+                best = Some((r, index));
             }
         }
-        mass.filter(|m| *m > 0.0).map(|mass| Axis { mass, terms })
-    }
-
-    fn force(&self, q: f64, qd: f64, load: f64) -> f64 {
-        let x = Point {
-            q,
-            qd,
-            qdd: 0.0,
-            load,
-        };
-        self.terms
-            .iter()
-            .map(|(term, p, t)| {
-                regressors(term, *p, x).map_or(0.0, |(_, r)| r[0] * t[0] + r[1] * t[1])
+        best.into_iter()
+            .map(|(_, index)| {
+                dims.iter()
+                    .zip(&index)
+                    .map(|(d, &i)| {
+                        [
+                            at(d, i.saturating_sub(1)).ln(),
+                            at(d, (i + 1).min(d.points - 1)).ln(),
+                        ]
+                    })
+                    .collect()
             })
-            .sum()
-    }
-
-    /// One sample with the drive force held, in sub-steps; at standstill the axis sticks
-    /// while the drive force stays between the friction of the two directions.
-    fn step(&self, q: &mut f64, v: &mut f64, drive: f64, load: f64, dt: f64) {
-        let sub = 20;
-        let h = dt / sub as f64;
-        for _ in 0..sub {
-            if *v == 0.0 {
-                let up = self.force(*q, f64::MIN_POSITIVE, load);
-                let down = self.force(*q, -f64::MIN_POSITIVE, load);
-                if drive > up {
-                    *v = h * (drive - up) / self.mass;
-                } else if drive < down {
-                    *v = h * (drive - down) / self.mass;
-                }
-            } else {
-                let next = *v + h * (drive - self.force(*q, *v, load)) / self.mass;
-                *v = if next * *v < 0.0 { 0.0 } else { next };
-            }
-            *q += *v * h;
-        }
-    }
-
-    fn open_loop_rms(&self, r: &Record) -> f64 {
-        let (mut q, mut v) = (r.position[0], 0.0);
-        let mut sum = 0.0;
-        let mut n = 0;
-        for k in 0..r.position.len() {
-            if k >= 20 {
-                sum += (r.position[k] - q).powi(2);
-                n += 1;
-            }
-            let load = r.load.as_ref().map_or(0.0, |l| l[k]);
-            self.step(&mut q, &mut v, r.force[k], load, r.dt_s);
-        }
-        (sum / n.max(1) as f64).sqrt()
-    }
-
-    /// Closed loop with the EMPS benchmark's cascade (gains, delay and saturation of
-    /// `hil-ctrl`), from the recorded reference: relative errors of position and force.
-    fn closed_loop(&self, r: &Record, reference: &[f64]) -> (f64, f64) {
-        let gains = hil_ctrl::cascade::CascadeGains::default();
-        let mut state = hil_ctrl::cascade::CascadeState::default();
-        let (mut q, mut v) = (r.position[0], 0.0);
-        let (mut eq, mut nq, mut ef, mut nf) = (0.0, 0.0, 0.0, 0.0);
-        for k in 0..r.position.len() {
-            let (next, out) = hil_ctrl::cascade::update(&gains, &state, q, reference[k], r.dt_s);
-            state = next;
-            let u = out.vir_v + r.input_disturbance.as_ref().map_or(0.0, |d| d[k]);
-            let drive = r.input_gain * u;
-            eq += (r.position[k] - q).powi(2);
-            nq += r.position[k].powi(2);
-            ef += (r.force[k] - drive).powi(2);
-            nf += r.force[k].powi(2);
-            let load = r.load.as_ref().map_or(0.0, |l| l[k]);
-            self.step(&mut q, &mut v, drive, load, r.dt_s);
-        }
-        (
-            100.0 * (eq / nq.max(1e-300)).sqrt(),
-            100.0 * (ef / nf.max(1e-300)).sqrt(),
-        )
-    }
-}
-
-/// Adds the simulation measures of `model` to `e`.
-fn simulate(e: &mut Errors, model: &Model, theta: &[f64], s: &Samples, r: &Record) {
-    let Some(axis) = Axis::of(model, theta, s) else {
-        e.sim_position_rms_m = f64::NAN;
-        return;
+            .collect()
     };
-    e.sim_position_rms_m = axis.open_loop_rms(r);
-    if let Some(reference) = &r.reference {
-        let (p, f) = axis.closed_loop(r, reference);
-        e.closed_loop_position_relerr_pct = Some(p);
-        e.closed_loop_force_relerr_pct = Some(f);
+    let in_log = |xs: &[f64]| -> f64 {
+        let shape: Vec<f64> = xs.iter().map(|x| x.exp()).collect();
+        rss(&shape)
+    };
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for bounds in starts {
+        let centre: Vec<f64> = bounds.iter().map(|b| (0.5 * (b[0] + b[1])).exp()).collect();
+        let solver = mh::Solver::build(
+            mh::De::default(),
+            ShapeCost {
+                bounds,
+                cost: &in_log,
+            },
+        )
+        .seed(1)
+        .pop_num(8)
+        .task(|ctx| ctx.r#gen >= 12)
+        .solve();
+        let refined: Vec<f64> = solver.as_best_xs().iter().map(|x| x.exp()).collect();
+        for shape in [centre, refined] {
+            let r = rss(&shape);
+            if best.as_ref().is_none_or(|b| r < b.0) {
+                best = Some((r, shape));
+            }
+        }
     }
+    Ok(best.map(|(_, shape)| shape))
 }
 
-pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
+/// The ripple periods worth refining: the five highest lines of the spectrum in position of
+/// what the model leaves, each with a box of one line width around it.
+fn ripple_starts(dim: &Dim, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
+    // The distance travelled sets the width of a line in spatial frequency: 1/distance.
+    let travelled: f64 = s.full_q.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+    if travelled <= 0.0 {
+        return Vec::new();
+    }
+    let width = 1.0 / travelled;
+    let (lo, hi) = (1.0 / dim.hi, 1.0 / dim.lo);
+    let n = (((hi - lo) / (0.25 * width)).ceil() as usize).clamp(2, 200_000);
+    let step = (hi - lo) / (n - 1) as f64;
+    let frequencies: Vec<f64> = (0..n).map(|i| lo + step * i as f64).collect();
+    let residual: Vec<f64> = projector.residual.iter().copied().collect();
+    let amplitude = amplitude_spectrum(&s.q, &residual, lo, step, n);
+    // Local maxima, highest first, at least two line widths apart.
+    let mut peaks: Vec<usize> = (1..n - 1)
+        .filter(|&i| amplitude[i] >= amplitude[i - 1] && amplitude[i] >= amplitude[i + 1])
+        .collect();
+    peaks.sort_by(|a, b| amplitude[*b].total_cmp(&amplitude[*a]));
+    let mut chosen: Vec<f64> = Vec::new();
+    for i in peaks {
+        let f = frequencies[i];
+        if chosen.iter().all(|c| (c - f).abs() > 2.0 * width) {
+            chosen.push(f);
+        }
+        if chosen.len() == 5 {
+            break;
+        }
+    }
+    chosen
+        .into_iter()
+        .map(|f| {
+            let (f_lo, f_hi) = ((f - width).max(lo), (f + width).min(hi));
+            vec![[(1.0 / f_hi).ln(), (1.0 / f_lo).ln()]]
+        })
+        .collect()
+}
+
+/// Amplitude of the best sinusoid `a·sin(2πfx) + b·cos(2πfx)` through `y` at the evenly
+/// spaced frequencies `f = lo + i·step`, `i < n` (least squares on the samples where they are:
+/// the kept samples are not evenly spaced in time nor in position). Each sample's phasor turns
+/// by a fixed angle from one frequency to the next, so no sine is evaluated in the loop.
+pub fn amplitude_spectrum(x: &[f64], y: &[f64], lo: f64, step: f64, n: usize) -> Vec<f64> {
+    let mut sums = vec![[0.0_f64; 5]; n];
+    for (xi, yi) in x.iter().zip(y) {
+        let (mut s, mut c) = (std::f64::consts::TAU * lo * xi).sin_cos();
+        let (rs, rc) = (std::f64::consts::TAU * step * xi).sin_cos();
+        for (k, sum) in sums.iter_mut().enumerate() {
+            if k % 256 == 255 {
+                // Exact again now and then, so rounding does not pile up.
+                (s, c) = (std::f64::consts::TAU * (lo + k as f64 * step) * xi).sin_cos();
+            }
+            sum[0] += s * s;
+            sum[1] += c * c;
+            sum[2] += s * c;
+            sum[3] += s * yi;
+            sum[4] += c * yi;
+            (s, c) = (s * rc + c * rs, c * rc - s * rs);
+        }
+    }
+    sums.iter()
+        .map(|&[ss, cc, sc, sy, cy]| {
+            // Where the samples cannot tell sine from cosine (they sit near the same phase),
+            // there is no amplitude to show.
+            let det = ss * cc - sc * sc;
+            if det <= 1e-6 * ss * cc {
+                return 0.0;
+            }
+            let a = (cc * sy - sc * cy) / det;
+            let b = (ss * cy - sc * sy) / det;
+            let amplitude = a.hypot(b);
+            if amplitude.is_finite() {
+                amplitude
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Open-loop simulation from the recorded force: the positions.
+fn open_loop(axis: &Axis, r: &Record) -> Vec<f64> {
+    let mut x = AxisState::at_rest(r.position[0]);
+    (0..r.position.len())
+        .map(|k| {
+            let q = x.position_m;
+            axis.step(&mut x, r.force[k], r.load_at(k), r.dt_s);
+            q
+        })
+        .collect()
+}
+
+/// The rms position error over samples 20.. (the `nonlinear_benchmarks` protocol).
+fn open_loop_rms(r: &Record, simulated: &[f64]) -> f64 {
+    let n = r.position.len().saturating_sub(20).max(1);
+    let sum: f64 = (20..r.position.len())
+        .map(|k| (r.position[k] - simulated[k]).powi(2))
+        .sum();
+    (sum / n as f64).sqrt()
+}
+
+/// Closed loop with the EMPS benchmark's cascade (gains, delay and saturation of `hil-ctrl`),
+/// from the recorded reference: the simulated positions and drive forces.
+fn closed_loop(axis: &Axis, r: &Record, reference: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let gains = hil_ctrl::cascade::CascadeGains::default();
+    let mut state = hil_ctrl::cascade::CascadeState::default();
+    let mut x = AxisState::at_rest(r.position[0]);
+    let mut positions = Vec::with_capacity(r.position.len());
+    let mut forces = Vec::with_capacity(r.position.len());
+    for k in 0..r.position.len() {
+        let q = x.position_m;
+        let (next, out) = hil_ctrl::cascade::update(&gains, &state, q, reference[k], r.dt_s);
+        state = next;
+        let u = out.vir_v + r.input_disturbance.as_ref().map_or(0.0, |d| d[k]);
+        let drive = r.input_gain * u;
+        positions.push(q);
+        forces.push(drive);
+        axis.step(&mut x, drive, r.load_at(k), r.dt_s);
+    }
+    (positions, forces)
+}
+
+fn relerr_pct(measured: &[f64], simulated: &[f64]) -> f64 {
+    let e: f64 = measured
+        .iter()
+        .zip(simulated)
+        .map(|(m, s)| (m - s).powi(2))
+        .sum();
+    let n: f64 = measured.iter().map(|m| m * m).sum();
+    100.0 * (e / n.max(1e-300)).sqrt()
+}
+
+/// A model's simulations of a record.
+#[derive(Debug, Clone, Default)]
+pub struct Simulated {
+    pub open_loop_position: Vec<f64>,
+    pub closed_loop_position: Vec<f64>,
+    pub closed_loop_force: Vec<f64>,
+}
+
+/// Adds the simulation measures of `model` to `e` and returns the simulations.
+fn simulate(e: &mut Errors, model: &Model, theta: &[f64], s: &Samples, r: &Record) -> Simulated {
+    let Some(axis) = model.axis(theta, s) else {
+        e.sim_position_rms_m = f64::NAN;
+        return Simulated::default();
+    };
+    let mut out = Simulated {
+        open_loop_position: open_loop(&axis, r),
+        ..Simulated::default()
+    };
+    e.sim_position_rms_m = open_loop_rms(r, &out.open_loop_position);
+    if let Some(reference) = &r.reference {
+        let (p, f) = closed_loop(&axis, r, reference);
+        e.closed_loop_position_relerr_pct = Some(relerr_pct(&r.position, &p));
+        e.closed_loop_force_relerr_pct = Some(relerr_pct(&r.force, &f));
+        out.closed_loop_position = p;
+        out.closed_loop_force = f;
+    }
+    out
+}
+
+/// One record's evidence for the report: the kept samples and the residual of both models
+/// on them, and both models' simulations.
+#[derive(Debug, Clone)]
+pub struct RecordEvidence {
+    pub record: Record,
+    /// Times of the kept samples [s].
+    pub t: Vec<f64>,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub load: Option<Vec<f64>>,
+    pub residual_before: Vec<f64>,
+    pub residual_after: Vec<f64>,
+    pub before: Simulated,
+    pub after: Simulated,
+}
+
+/// What the report draws.
+#[derive(Debug, Clone)]
+pub struct Evidence {
+    pub fit: RecordEvidence,
+    pub validation: Option<RecordEvidence>,
+    /// The improved axis, as `--write-plant` writes it.
+    pub axis: Option<Axis>,
+}
+
+/// Both models on one record: the equation errors, the simulations, the residuals.
+fn compare(
+    declared: (&Model, &[f64]),
+    improved: (&Model, &[f64]),
+    s: &Samples,
+    r: &Record,
+) -> anyhow::Result<(Errors, Errors, RecordEvidence)> {
+    let (_, cols_b) = declared.0.columns(s)?;
+    let (_, cols_a) = improved.0.columns(s)?;
+    let mut before = errors(&cols_b, declared.1, &s.force);
+    let mut after = errors(&cols_a, improved.1, &s.force);
+    let sim_before = simulate(&mut before, declared.0, declared.1, s, r);
+    let sim_after = simulate(&mut after, improved.0, improved.1, s, r);
+    let residual = |cols: &[Vec<f64>], theta: &[f64]| -> Vec<f64> {
+        (0..s.force.len())
+            .map(|i| s.force[i] - predicted(cols, theta, i))
+            .collect()
+    };
+    let evidence = RecordEvidence {
+        t: s.index.iter().map(|&k| k as f64 * r.dt_s).collect(),
+        q: s.q.clone(),
+        qd: s.qd.clone(),
+        load: s
+            .full_load
+            .as_ref()
+            .map(|l| s.index.iter().map(|&k| l[k]).collect()),
+        residual_before: residual(&cols_b, declared.1),
+        residual_after: residual(&cols_a, improved.1),
+        before: sim_before,
+        after: sim_after,
+        record: r.clone(),
+    };
+    Ok((before, after, evidence))
+}
+
+pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
     let path = args
         .data
         .as_ref()
@@ -745,6 +1083,12 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
         )
         .into());
     }
+    if args
+        .standstill_guard_ms
+        .is_some_and(|g| !(g.is_finite() && g >= 0.0))
+    {
+        return Err(BadInput("--standstill-guard-ms must be zero or positive".into()).into());
+    }
     let record = read_record(path, args, None)?;
     if args.cutoff_hz >= 0.5 / record.dt_s {
         return Err(BadInput(format!(
@@ -754,15 +1098,27 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
         ))
         .into());
     }
-    let s = samples(&record, args);
     let mut model = Model { terms: Vec::new() };
     for d in &args.declared {
-        declared_columns(&s, d)?;
-        model.terms.push((d.clone(), None));
+        model.terms.push((d.clone(), Vec::new()));
     }
+    let delays = match args.input_delay_samples {
+        Some(d) => d..=d,
+        None => 0..=3,
+    };
+    let mut best: Option<(f64, usize, Samples)> = None;
+    for delay in delays {
+        let s = samples(&record, args, delay);
+        let (_, _, e) = fit(&model, &s)?;
+        if best.as_ref().is_none_or(|b| e.force_relerr_pct < b.0) {
+            best = Some((e.force_relerr_pct, delay, s));
+        }
+    }
+    let Some((_, delay, s)) = best else {
+        return Err(BadInput("no input delay to try".into()).into());
+    };
     let declared_model = model.clone();
-    let (names, theta, mut before) = fit(&model, &s)?;
-    simulate(&mut before, &declared_model, &theta, &s, &record);
+    let (names, theta, _) = fit(&model, &s)?;
     let declared_params = names.iter().cloned().zip(theta.iter().copied()).collect();
 
     // Hidden when stderr is not a terminal.
@@ -772,136 +1128,402 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<IdentReport> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
     );
     let mut found = Vec::new();
+    let mut rejected = Vec::new();
     let mut equivalent = Vec::new();
     let mut tried: Vec<&str> = Vec::new();
+    let all: Vec<usize> = (0..s.force.len()).collect();
+    let force_norm: f64 = s.force.iter().map(|f| f * f).sum();
     loop {
         let (_, base_cols) = model.columns(&s)?;
-        let base_cv = cv_rms(&base_cols, &s.force);
-        let all: Vec<usize> = (0..s.force.len()).collect();
-        let base_rss = lstsq(&base_cols, &s.force, &all).map_or(f64::INFINITY, |f| f.rss);
-        let mut scored: Vec<(f64, &str, Option<f64>, f64)> = Vec::new();
-        for effect in CANDIDATES {
-            if tried.contains(&effect) || model.terms.iter().any(|t| t.0 == effect) {
-                continue;
-            }
-            progress.set_message(format!("round {}: {effect}", found.len() + 1));
+        let base = Score {
+            cv: cv_rms(&base_cols, &s.force),
+            rss: lstsq(&base_cols, &s.force, &all).map_or(f64::INFINITY, |f| f.rss),
+            bic: 0.0,
+        };
+        let base = Score {
+            bic: bic(base.rss, all.len(), base_cols.len() + shape_count(&model)),
+            ..base
+        };
+        let pending: Vec<&'static str> = CANDIDATES
+            .into_iter()
+            .filter(|e| !tried.contains(e) && !model.terms.iter().any(|t| t.0 == *e))
+            .filter(|e| *e != "load_coulomb" || s.has_load)
+            .collect();
+        progress.set_message(format!("round {}", found.len() + 1));
+        // The candidates are independent: searched on every core, merged in their order.
+        let outcomes = in_parallel(&pending, |effect| {
+            let outcome = evaluate(&model, &s, effect, &base_cols);
             progress.inc(1);
-            if effect == "load_coulomb" && !s.has_load {
-                continue;
+            outcome
+        });
+        let mut scored: Vec<Candidate> = Vec::new();
+        for (effect, outcome) in pending.iter().zip(outcomes) {
+            match outcome? {
+                Outcome::NotOnThisRecord => {}
+                Outcome::Equivalent => {
+                    equivalent.push(Equivalent {
+                        effect: effect.to_string(),
+                        equivalent_to: format!(
+                            "{} on the moving samples (the model already spans it)",
+                            model
+                                .terms
+                                .iter()
+                                .map(|t| t.0.as_str())
+                                .collect::<Vec<_>>()
+                                .join(" + ")
+                        ),
+                    });
+                    tried.push(effect);
+                }
+                Outcome::Scored(c) => scored.push(*c),
             }
-            let p = search(&model, &s, effect)?;
-            let Some((_, extra)) = candidate_columns(&s, effect, p.unwrap_or(1.0)) else {
-                continue;
-            };
-            if spanned(&base_cols, &extra) {
-                equivalent.push(Equivalent {
-                    effect: effect.to_string(),
-                    equivalent_to: format!(
-                        "{} on the moving samples (the model already spans it)",
-                        model
-                            .terms
-                            .iter()
-                            .map(|t| t.0.as_str())
-                            .collect::<Vec<_>>()
-                            .join(" + ")
-                    ),
-                });
-                tried.push(effect);
-                continue;
-            }
-            let mut cols = base_cols.clone();
-            cols.extend(extra);
-            let cv = cv_rms(&cols, &s.force);
-            let rss = lstsq(&cols, &s.force, &all).map_or(f64::INFINITY, |f| f.rss);
-            let share = 1.0 - rss / base_rss;
-            scored.push((cv, effect, p, share));
         }
-        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let Some(&(cv, effect, p, share)) = scored.first() else {
+        scored.sort_by(|a, b| a.score.cv.total_cmp(&b.score.cv));
+        let evidence = |c: &Candidate| {
+            let share = 1.0 - c.score.rss / base.rss;
+            let force_share = ((base.rss - c.score.rss).max(0.0) / force_norm).sqrt();
+            let text = format!(
+                "explains {:.1} % of the remaining equation-error residual ({:.2} % of the \
+                 drive force, rms); 5-fold held-out rms {:.3} → {:.3} N ({:.1} % lower); BIC \
+                 {:+.1}{}",
+                share * 100.0,
+                force_share * 100.0,
+                base.cv,
+                c.score.cv,
+                (1.0 - c.score.cv / base.cv) * 100.0,
+                c.score.bic - base.bic,
+                c.unphysical
+                    .as_ref()
+                    .map_or(String::new(), |why| format!("; turned down: {why}"))
+            );
+            (share, force_share, text)
+        };
+        // Evidence, not fit alone: a significant share of the residual, a force that matters
+        // beside the drive's, held-out error that falls by more than noise would, an
+        // information criterion that pays for the parameters, and coefficients a physical axis
+        // can have.
+        let accepted = scored.iter().position(|c| {
+            let (share, force_share, _) = evidence(c);
+            c.unphysical.is_none()
+                && share >= 0.05
+                && force_share >= args.min_force_share
+                && 1.0 - c.score.cv / base.cv >= 0.02
+                && c.score.bic < base.bic
+        });
+        // The best physical candidate must also be the best by held-out error among the
+        // physical ones; an unphysical one that fits better is reported, not used.
+        let Some(best) = accepted.filter(|&i| scored[..i].iter().all(|c| c.unphysical.is_some()))
+        else {
+            for c in &scored {
+                let (share, _, text) = evidence(c);
+                rejected.push(found_entry(c, share, text, Vec::new()));
+            }
             break;
         };
+        let chosen = &scored[best];
         // Others that the data supports almost as well (90 % of the best's held-out gain)
         // are named beside it: the record cannot tell them apart.
-        let alternatives: Vec<String> = scored[1..]
+        let alternatives: Vec<String> = scored
             .iter()
-            .filter(|c| base_cv - c.0 >= 0.9 * (base_cv - cv))
-            .map(|c| c.1.to_string())
+            .enumerate()
+            .filter(|(i, c)| {
+                *i != best
+                    && c.unphysical.is_none()
+                    && base.cv - c.score.cv >= 0.9 * (base.cv - chosen.score.cv)
+            })
+            .map(|(_, c)| c.effect.to_string())
             .collect();
-        let improvement = 1.0 - cv / base_cv;
-        // Evidence, not fit alone: a significant share of the residual, and held-out error
-        // that falls by more than noise would.
-        if share < 0.05 || improvement < 0.02 {
-            break;
+        for c in scored[..best].iter() {
+            let (share, _, text) = evidence(c);
+            rejected.push(found_entry(c, share, text, Vec::new()));
         }
-        model.terms.push((effect.to_string(), p));
-        tried.push(effect);
-        let (names, theta, _) = fit(&model, &s)?;
-        let (extra_names, _) = candidate_columns(&s, effect, p.unwrap_or(1.0)).unwrap_or_default();
-        let mut params: std::collections::BTreeMap<String, f64> = names
-            .iter()
-            .zip(&theta)
-            .filter(|(n, _)| extra_names.contains(n))
-            .map(|(n, t)| (n.clone(), *t))
-            .collect();
-        if let (Some(v), Some((name, _))) = (p, search_grid(effect, &s)) {
-            params.insert(name.to_string(), v);
-        }
-        if effect == "position_ripple" {
-            let (a, b) = (params["ripple_sin"], params["ripple_cos"]);
-            params.insert("amplitude".into(), a.hypot(b));
-        }
-        found.push(Found {
-            effect: effect.to_string(),
-            params,
-            share_of_residual: share,
-            alternatives,
-            evidence: format!(
-                "explains {:.0} % of the remaining equation-error residual; 5-fold held-out rms \
-                 {:.3} → {:.3} ({:.1} % lower)",
-                share * 100.0,
-                base_cv,
-                cv,
-                improvement * 100.0
-            ),
-        });
+        let (share, _, text) = evidence(chosen);
+        found.push(found_entry(chosen, share, text, alternatives));
+        tried.push(chosen.effect);
+        model = chosen.trial.clone();
     }
     progress.finish_and_clear();
-    let (_, theta_after, mut after) = fit(&model, &s)?;
-    simulate(&mut after, &model, &theta_after, &s, &record);
+    let (_, theta_after, _) = fit(&model, &s)?;
+    let (before, after, fit_evidence) = compare(
+        (&declared_model, &theta),
+        (&model, &theta_after),
+        &s,
+        &record,
+    )?;
 
-    let validation = match &args.validate {
+    let (validation, validation_evidence) = match &args.validate {
         Some(v) => {
             let r = read_record(v, args, args.validate_input_disturbance.as_ref())?;
-            let sv = samples(&r, args);
-            let (_, cols_b) = declared_model.columns(&sv)?;
-            let (_, cols_a) = model.columns(&sv)?;
-            let mut before = errors(&cols_b, &theta, &sv.force);
-            let mut after = errors(&cols_a, &theta_after, &sv.force);
-            simulate(&mut before, &declared_model, &theta, &sv, &r);
-            simulate(&mut after, &model, &theta_after, &sv, &r);
-            Some(Validation { before, after })
+            let sv = samples(&r, args, delay);
+            let (before, after, evidence) =
+                compare((&declared_model, &theta), (&model, &theta_after), &sv, &r)?;
+            (Some(Validation { before, after }), Some(evidence))
         }
-        None => None,
+        None => (None, None),
     };
-    Ok(IdentReport {
-        data: record.name,
+    let report = IdentReport {
+        data: record.name.clone(),
         declared: args.declared.clone(),
         declared_params,
+        input_delay_samples: delay,
         found,
         equivalent,
+        rejected,
         before,
         after,
         validation,
-        not_tried: vec!["backlash", "compliance", "lugre"],
-    })
+    };
+    let evidence = Evidence {
+        axis: model.axis(&theta_after, &s),
+        fit: fit_evidence,
+        validation: validation_evidence,
+    };
+    Ok((report, evidence))
+}
+
+enum Outcome {
+    /// The record cannot show the effect (its shape's range is empty).
+    NotOnThisRecord,
+    /// The model already spans the effect's regressors.
+    Equivalent,
+    Scored(Box<Candidate>),
+}
+
+/// Runs `f` on every item, on as many threads as there are cores, last item first, and
+/// returns the results in the items' order.
+fn in_parallel<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(items.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        // From the end: the costliest candidates come last in the library.
+                        let taken = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(i) = items.len().checked_sub(taken + 1) else {
+                            break;
+                        };
+                        let item = &items[i];
+                        mine.push((i, f(item)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
+}
+
+/// One candidate on top of `model`: its best shape, and what adding it does.
+fn evaluate(
+    model: &Model,
+    s: &Samples,
+    effect: &'static str,
+    base_cols: &[Vec<f64>],
+) -> anyhow::Result<Outcome> {
+    let Some(shape) = search(model, s, effect)? else {
+        return Ok(Outcome::NotOnThisRecord);
+    };
+    let Some((extra_names, extra)) = term_columns(s, effect, &shape) else {
+        return Ok(Outcome::NotOnThisRecord);
+    };
+    if spanned(base_cols, &extra) {
+        return Ok(Outcome::Equivalent);
+    }
+    let all: Vec<usize> = (0..s.force.len()).collect();
+    let unknowns = base_cols.len() + extra.len() + shape_count(model) + shape.len();
+    let mut trial = model.clone();
+    trial.terms.push((effect.to_string(), shape.clone()));
+    let (names, theta, _) = fit(&trial, s)?;
+    let mut cols = base_cols.to_vec();
+    cols.extend(extra);
+    let rss = lstsq(&cols, &s.force, &all).map_or(f64::INFINITY, |f| f.rss);
+    let score = Score {
+        cv: cv_rms(&cols, &s.force),
+        rss,
+        bic: bic(rss, all.len(), unknowns),
+    };
+    let mut params: std::collections::BTreeMap<String, f64> = names
+        .iter()
+        .zip(&theta)
+        .filter(|(n, _)| extra_names.contains(n))
+        .map(|(n, t)| (n.clone(), *t))
+        .collect();
+    if let Some(dims) = shape_space(effect, s) {
+        for (d, v) in dims.iter().zip(&shape) {
+            params.insert(d.name.to_string(), *v);
+        }
+    }
+    derived_params(effect, &mut params);
+    let declared = |name: &str| {
+        names
+            .iter()
+            .position(|n| n == name)
+            .map_or(0.0, |i| theta[i])
+    };
+    let at_edge = shape_space(effect, s).and_then(|dims| {
+        dims.iter().zip(&shape).find_map(|(d, v)| {
+            let width = (d.hi / d.lo).ln();
+            ((v / d.lo).ln() < 0.01 * width || (d.hi / v).ln() < 0.01 * width).then(|| {
+                format!(
+                    "{} = {v:.4e} at the edge of its range [{:.4e}, {:.4e}]: no optimum inside",
+                    d.name, d.lo, d.hi
+                )
+            })
+        })
+    });
+    Ok(Outcome::Scored(Box::new(Candidate {
+        unphysical: unphysical(effect, &params, declared("mass"), declared("coulomb")).or(at_edge),
+        effect,
+        params,
+        trial,
+        score,
+    })))
+}
+
+/// A candidate's least squares, held-out error and information criterion.
+#[derive(Debug, Clone, Copy)]
+struct Score {
+    cv: f64,
+    rss: f64,
+    bic: f64,
+}
+
+struct Candidate {
+    effect: &'static str,
+    params: std::collections::BTreeMap<String, f64>,
+    trial: Model,
+    score: Score,
+    /// Why the fit cannot be the effect: coefficients no physical axis has, or a shape at
+    /// the edge of its searched range.
+    unphysical: Option<String>,
+}
+
+fn found_entry(c: &Candidate, share: f64, evidence: String, alternatives: Vec<String>) -> Found {
+    Found {
+        effect: c.effect.to_string(),
+        params: c.params.clone(),
+        share_of_residual: share,
+        alternatives,
+        evidence,
+    }
+}
+
+/// Coefficients no axis can have: a load mass that is negative or more than the whole, bristles
+/// that carry more Coulomb friction than there is, negative bristle damping. Such a fit
+/// describes something else the record holds (a delay, the processing), not this effect.
+fn unphysical(
+    effect: &str,
+    params: &std::collections::BTreeMap<String, f64>,
+    mass: f64,
+    coulomb: f64,
+) -> Option<String> {
+    let p = |k: &str| params.get(k).copied().unwrap_or(0.0);
+    match effect {
+        "compliance" | "backlash" if !(p("load_mass") > 0.0 && p("load_mass") < mass) => Some(
+            format!("load mass {:.3} kg outside (0, {mass:.3})", p("load_mass")),
+        ),
+        "lugre" if !(p("bristle_coulomb") > 0.0 && p("bristle_coulomb") <= 1.2 * coulomb) => {
+            Some(format!(
+                "bristles carry {:.3} N of a {coulomb:.3} N Coulomb level",
+                p("bristle_coulomb")
+            ))
+        }
+        "lugre" if p("bristle_damping") < 0.0 => Some(format!(
+            "bristle damping {:.3} N·s/m is negative",
+            p("bristle_damping")
+        )),
+        _ => None,
+    }
+}
+
+fn shape_count(model: &Model) -> usize {
+    model.terms.iter().map(|t| t.1.len()).sum()
+}
+
+/// Parameters a user reads more easily than the regressors' coefficients.
+fn derived_params(effect: &str, params: &mut std::collections::BTreeMap<String, f64>) {
+    match effect {
+        "position_ripple" => {
+            let (a, b) = (params["ripple_sin"], params["ripple_cos"]);
+            params.insert("amplitude".into(), a.hypot(b));
+        }
+        "lugre" => {
+            let sigma0 = params["bristle_coulomb"] / params["presliding"];
+            params.insert("sigma0".into(), sigma0);
+        }
+        "compliance" => {
+            let w = std::f64::consts::TAU * params["frequency_hz"];
+            params.insert("stiffness".into(), params["load_mass"] * w * w);
+        }
+        _ => {}
+    }
 }
 
 pub fn ident_data(args: &DataArgs) -> anyhow::Result<()> {
-    let report = identify(args)?;
+    let (report, evidence) = identify(args)?;
     let json = serde_json::to_string_pretty(&report)?;
     println!("{json}");
     if let Some(path) = &args.json {
         std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
     }
+    if let Some(path) = &args.write_plant {
+        write_plant(path, args, &report, evidence.axis.as_ref())?;
+    }
+    if let Some(dir) = &args.report {
+        super::report::write(dir, &report, &evidence)?;
+    }
+    Ok(())
+}
+
+/// Writes the improved model as a loop configuration's `[rig]`, for `hil up --config`.
+fn write_plant(
+    path: &Path,
+    args: &DataArgs,
+    report: &IdentReport,
+    axis: Option<&Axis>,
+) -> anyhow::Result<()> {
+    let axis = axis.ok_or_else(|| {
+        BadInput("--write-plant: the model has no positive mass (declare inertia)".to_string())
+    })?;
+    let params = hil_plant::emps::EmpsParams {
+        mass_kg: axis.mass_kg,
+        viscous_n_s_m: axis.viscous_n_s_m,
+        coulomb_n: axis.coulomb_n,
+        offset_n: axis.offset_n,
+        drive_gain_n_v: args.input_gain,
+        effects: axis.effects.clone(),
+        ..hil_plant::emps::EmpsParams::default()
+    };
+    let rig = hil_plant::RigConfig::Emps(params);
+    rig.build(1e-3, 0).map_err(|e| {
+        BadInput(format!(
+            "--write-plant: the identified model is not a physical axis: {e}"
+        ))
+    })?;
+    #[derive(Serialize)]
+    struct File<'a> {
+        rig: &'a hil_plant::RigConfig,
+    }
+    let body = toml::to_string(&File { rig: &rig })?;
+    let found: Vec<&str> = report.found.iter().map(|f| f.effect.as_str()).collect();
+    let text = format!(
+        "# The axis identified by `hil ident --data {}`: declared {}, found [{}].\n\
+         # Run it with: hil up --plant sim --config {}\n{body}",
+        report.data,
+        report.declared.join(","),
+        found.join(", "),
+        path.display()
+    );
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 
 pub mod data;
 pub mod friction;
+mod report;
 
 #[derive(clap::Args, Debug)]
 #[command(args_conflicts_with_subcommands = true)]

@@ -1,0 +1,335 @@
+//! `hil ident --data … --report DIR`: the evidence a control engineer looks at before
+//! believing an identified effect — the residual of the declared and of the improved model
+//! against velocity, position, load and time, its spectrum in time and in position (a ripple
+//! once per screw revolution is a line there), and the simulations beside the measurement.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+
+use super::data::{Errors, Evidence, IdentReport, RecordEvidence, amplitude_spectrum};
+use crate::charts::{self, Line, PALETTE};
+
+const BEFORE: plotters::style::RGBColor = PALETTE[0];
+const AFTER: plotters::style::RGBColor = PALETTE[1];
+const MEASURED: plotters::style::RGBColor = plotters::style::RGBColor(40, 40, 40);
+
+/// The amplitude spectrum of `y` over `x` at `n` frequencies from `lo` to `hi`, as points.
+fn spectrum(x: &[f64], y: &[f64], (lo, hi): (f64, f64), n: usize, scale: f64) -> Vec<(f64, f64)> {
+    let step = (hi - lo) / (n - 1) as f64;
+    amplitude_spectrum(x, y, lo, step, n)
+        .into_iter()
+        .enumerate()
+        .map(|(i, a)| ((lo + step * i as f64) * scale, a))
+        .collect()
+}
+
+fn pairs(x: &[f64], y: &[f64], scale_x: f64) -> Vec<(f64, f64)> {
+    x.iter().zip(y).map(|(a, b)| (a * scale_x, *b)).collect()
+}
+
+fn residuals(e: &RecordEvidence, x: &[f64], scale_x: f64) -> Vec<Line> {
+    vec![
+        Line {
+            label: "declared model [N]".into(),
+            color: BEFORE,
+            points: pairs(x, &e.residual_before, scale_x),
+        },
+        Line {
+            label: "with the effects found [N]".into(),
+            color: AFTER,
+            points: pairs(x, &e.residual_after, scale_x),
+        },
+    ]
+}
+
+/// The figures of one record, with a line for the Markdown on what each shows.
+fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> anyhow::Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    let mut figure = |name: &str, caption: &str| {
+        let file = format!("{prefix}{name}.png");
+        out.push((file.clone(), caption.to_string()));
+        dir.join(file)
+    };
+    let path = figure(
+        "residual_vs_velocity",
+        "Residual against velocity: friction that the model lacks is a curve here (a step at \
+         zero speed, a slope that differs by direction, a Stribeck dip).",
+    );
+    charts::scatter(
+        &path,
+        "equation-error residual against velocity",
+        ("velocity [mm/s]", "residual [N]"),
+        &residuals(e, &e.qd, 1e3),
+    )?;
+    let path = figure(
+        "residual_vs_position",
+        "Residual against position: a spring is a slope, a ripple a wave, a rough spot of the \
+         guide a bump.",
+    );
+    charts::scatter(
+        &path,
+        "equation-error residual against position",
+        ("position [mm]", "residual [N]"),
+        &residuals(e, &e.q, 1e3),
+    )?;
+    if let Some(load) = &e.load {
+        let path = figure(
+            "residual_vs_load",
+            "Residual against the external load: friction that grows with the load fans out \
+             here.",
+        );
+        charts::scatter(
+            &path,
+            "equation-error residual against load",
+            ("load [N]", "residual [N]"),
+            &residuals(e, load, 1.0),
+        )?;
+    }
+    let path = figure(
+        "residual_vs_time",
+        "Residual against time: drift, warm-up, and events the model does not know.",
+    );
+    charts::scatter(
+        &path,
+        "equation-error residual against time",
+        ("time [s]", "residual [N]"),
+        &residuals(e, &e.t, 1.0),
+    )?;
+
+    // Spectra of the residual: lines are periodic effects.
+    let duration = e.t.last().copied().unwrap_or(1.0) - e.t.first().copied().unwrap_or(0.0);
+    // The kept samples' spacing is the decimated sample time; their band ends below its
+    // Nyquist frequency.
+    let spacing =
+        e.t.windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|d| *d > 0.0)
+            .fold(f64::MAX, f64::min);
+    let band = 0.4 / spacing.min(1.0);
+    let hz = (2.0 / duration.max(1e-9), band);
+    let span =
+        e.q.iter().fold(f64::MIN, |m, v| m.max(*v)) - e.q.iter().fold(f64::MAX, |m, v| m.min(*v));
+    // Spatial frequencies from a tenth of the travel to 5 cycles per millimetre.
+    let per_m = (10.0 / span.max(1e-9), 5000.0);
+    for (name, caption, axis, range, x, scale) in [
+        (
+            "spectrum_time",
+            "Residual spectrum in time: a line at a fixed frequency is a vibration or a \
+             disturbance of the drive.",
+            &e.t,
+            hz,
+            "frequency [Hz]",
+            1.0,
+        ),
+        (
+            "spectrum_position",
+            "Residual spectrum in position: a line at a fixed spatial frequency is a ripple \
+             tied to the mechanism (once per screw revolution at 1/lead).",
+            &e.q,
+            per_m,
+            "spatial frequency [cycles/mm]",
+            1e-3,
+        ),
+    ] {
+        let path = figure(name, caption);
+        let lines = [
+            ("declared model", BEFORE, &e.residual_before),
+            ("with the effects found", AFTER, &e.residual_after),
+        ]
+        .into_iter()
+        .map(|(label, color, y)| Line {
+            label: format!("{label} [N]"),
+            color,
+            points: spectrum(axis, y, range, 4000, scale),
+        })
+        .collect::<Vec<_>>();
+        charts::draw(&path, &format!("{name}: residual amplitude"), x, &lines)?;
+    }
+
+    // The simulations beside the measurement.
+    let dt = e.record.dt_s;
+    if !e.before.open_loop_position.is_empty() {
+        let path = figure(
+            "open_loop_position",
+            "Open-loop simulation from the recorded drive force, both models, beside the \
+             measured position.",
+        );
+        let mut lines = vec![Line {
+            label: "measured [mm]".into(),
+            color: MEASURED,
+            points: charts::sampled(&e.record.position, dt, 1e3),
+        }];
+        for (label, color, sim) in [
+            ("declared model", BEFORE, &e.before.open_loop_position),
+            ("with the effects found", AFTER, &e.after.open_loop_position),
+        ] {
+            if !sim.is_empty() {
+                lines.push(Line {
+                    label: format!("{label} [mm]"),
+                    color,
+                    points: charts::sampled(sim, dt, 1e3),
+                });
+            }
+        }
+        charts::draw(&path, "open-loop position", "time [s]", &lines)?;
+    }
+    if !e.before.closed_loop_force.is_empty() {
+        let path = figure(
+            "closed_loop_force",
+            "Closed-loop simulation with the rig's controller from the recorded reference: \
+             the drive force it needs, beside the measured one.",
+        );
+        let mut lines = vec![Line {
+            label: "measured [N]".into(),
+            color: MEASURED,
+            points: charts::sampled(&e.record.force, dt, 1.0),
+        }];
+        for (label, color, sim) in [
+            ("declared model", BEFORE, &e.before.closed_loop_force),
+            ("with the effects found", AFTER, &e.after.closed_loop_force),
+        ] {
+            if !sim.is_empty() {
+                lines.push(Line {
+                    label: format!("{label} [N]"),
+                    color,
+                    points: charts::sampled(sim, dt, 1.0),
+                });
+            }
+        }
+        charts::draw(&path, "closed-loop drive force", "time [s]", &lines)?;
+        let path = figure(
+            "closed_loop_force_error",
+            "The closed-loop force error of both models: what the effects found take away.",
+        );
+        let lines: Vec<Line> = [
+            ("declared model", BEFORE, &e.before.closed_loop_force),
+            ("with the effects found", AFTER, &e.after.closed_loop_force),
+        ]
+        .into_iter()
+        .filter(|(_, _, sim)| !sim.is_empty())
+        .map(|(label, color, sim)| Line {
+            label: format!("{label}: measured − simulated [N]"),
+            color,
+            points: e
+                .record
+                .force
+                .iter()
+                .zip(sim.iter())
+                .enumerate()
+                .map(|(k, (m, s))| (k as f64 * dt, m - s))
+                .collect(),
+        })
+        .collect();
+        charts::draw(&path, "closed-loop force error", "time [s]", &lines)?;
+    }
+    Ok(out)
+}
+
+/// Five significant digits, whatever the magnitude.
+fn significant(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let decimals = (4 - v.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    format!("{v:.decimals$}")
+}
+
+fn errors_rows(text: &mut String, record: &str, before: &Errors, after: &Errors) {
+    let closed = |v: Option<f64>| v.map_or("—".to_string(), significant);
+    for (model, e) in [("declared", before), ("with the effects found", after)] {
+        let _ = writeln!(
+            text,
+            "| {record} | {model} | {:.2} | {:.3} | {:.3} | {} | {} |",
+            e.force_relerr_pct,
+            e.force_rms_n,
+            e.sim_position_rms_m * 1e3,
+            closed(e.closed_loop_force_relerr_pct),
+            closed(e.closed_loop_position_relerr_pct),
+        );
+    }
+}
+
+pub fn write(dir: &Path, report: &IdentReport, evidence: &Evidence) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut text = String::new();
+    let _ = writeln!(text, "# Identification of `{}`\n", report.data);
+    let _ = writeln!(
+        text,
+        "Declared model: {}. Parameters by least squares of inverse dynamics:\n",
+        report.declared.join(" + ")
+    );
+    text.push_str("| parameter | value |\n|---|---|\n");
+    for (k, v) in &report.declared_params {
+        let _ = writeln!(text, "| {k} | {v:.4} |");
+    }
+    text.push_str("\n## Effects found\n\n");
+    if report.found.is_empty() {
+        text.push_str(
+            "None: no candidate explained at least 5 % of the residual while lowering the \
+             held-out error by 2 % and the information criterion.\n",
+        );
+    } else {
+        text.push_str("| effect | parameters | share of residual | evidence | equally supported |\n|---|---|---|---|---|\n");
+        for f in &report.found {
+            let params: Vec<String> = f
+                .params
+                .iter()
+                .map(|(k, v)| format!("{k} = {}", significant(*v)))
+                .collect();
+            let _ = writeln!(
+                text,
+                "| {} | {} | {:.1} % | {} | {} |",
+                f.effect,
+                params.join(", "),
+                f.share_of_residual * 100.0,
+                f.evidence,
+                if f.alternatives.is_empty() {
+                    "—".to_string()
+                } else {
+                    f.alternatives.join(", ")
+                }
+            );
+        }
+    }
+    if !report.equivalent.is_empty() {
+        text.push_str("\nEquivalent on this record (not counted twice):\n\n");
+        for e in &report.equivalent {
+            let _ = writeln!(text, "- `{}` = {}", e.effect, e.equivalent_to);
+        }
+    }
+    if !report.rejected.is_empty() {
+        text.push_str("\nTried and turned down in the last round:\n\n");
+        for r in &report.rejected {
+            let _ = writeln!(text, "- `{}`: {}", r.effect, r.evidence);
+        }
+    }
+    text.push_str(
+        "\n## Error before and after\n\n| record | model | equation error % | force rms N | \
+         open-loop position rms mm | closed-loop force error % | closed-loop position error % \
+         |\n|---|---|---|---|---|---|---|\n",
+    );
+    errors_rows(&mut text, "fit", &report.before, &report.after);
+    if let Some(v) = &report.validation {
+        errors_rows(&mut text, "validation", &v.before, &v.after);
+    }
+    text.push_str("\n## Figures\n");
+    for (prefix, title, e) in [
+        ("fit_", "Fit record", Some(&evidence.fit)),
+        (
+            "validation_",
+            "Validation record",
+            evidence.validation.as_ref(),
+        ),
+    ] {
+        let Some(e) = e else { continue };
+        let _ = writeln!(text, "\n### {title}\n");
+        for (file, caption) in figures(dir, prefix, e)? {
+            let _ = writeln!(text, "{caption}\n\n![{file}]({file})\n");
+        }
+    }
+    let path = dir.join("report.md");
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
