@@ -31,6 +31,10 @@ enum Extra {
     Spring {
         stiffness_n_m: f64,
     },
+    /// Coulomb friction higher by this much when moving in the positive direction.
+    AsymmetricCoulomb {
+        difference_n: f64,
+    },
     /// Coulomb friction `c·|load|` on top, under a measured external load.
     LoadCoulomb {
         per_load: f64,
@@ -118,6 +122,7 @@ fn record(path: &Path, extra: Extra, seed: u64) {
                 Extra::AsymmetricViscous { difference_n_s_m } => difference_n_s_m * v.abs(),
                 Extra::QuadraticDrag { n_s2_m2 } => n_s2_m2 * v * v.abs(),
                 Extra::Spring { stiffness_n_m } => stiffness_n_m * q,
+                Extra::AsymmetricCoulomb { difference_n } => difference_n * 0.5 * (1.0 + sign),
                 Extra::LoadCoulomb { per_load } => per_load * load.abs() * sign,
                 Extra::Compliance {
                     load_kg,
@@ -371,6 +376,43 @@ fn undeclared_pre_sliding_is_found_as_lugre_with_its_bristle_stiffness() {
         },
         "presliding",
         0.3,
+    );
+}
+
+#[test]
+fn an_asymmetric_coulomb_level_is_reported_as_equivalent_to_coulomb_and_offset() {
+    let dir = scratch("ident-asymmetric-coulomb");
+    let data = dir.join("asymmetric_coulomb.csv");
+    let difference = Noise::new(20).within(4.0, 10.0);
+    record(
+        &data,
+        Extra::AsymmetricCoulomb {
+            difference_n: difference,
+        },
+        20,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    assert!(
+        report["equivalent"]
+            .as_array()
+            .is_some_and(|e| e.iter().any(|x| x["effect"] == "asymmetric_coulomb")),
+        "{report}"
+    );
+    assert!(
+        !report["found"]
+            .as_array()
+            .is_some_and(|e| e.iter().any(|x| x["effect"] == "asymmetric_coulomb")),
+        "{report}"
+    );
+    // While moving, a level d higher in one direction is d/2 of offset and d/2 of Coulomb.
+    let p = |k: &str| f(&report, &["declared_params", k]);
+    assert!(
+        (p("offset") - (-3.0 + 0.5 * difference)).abs() < 0.3,
+        "{report}"
+    );
+    assert!(
+        (p("coulomb") - (COULOMB + 0.5 * difference)).abs() < 0.3,
+        "{report}"
     );
 }
 

@@ -657,7 +657,7 @@ pub struct IdentReport {
     pub input_delay_samples: usize,
     pub found: Vec<Found>,
     pub equivalent: Vec<Equivalent>,
-    /// Effects tried and turned down, with the numbers that decided it.
+    /// The candidates of the last round, turned down, with the numbers that decided it.
     pub rejected: Vec<Found>,
     pub before: Errors,
     pub after: Errors,
@@ -1233,10 +1233,6 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
             })
             .map(|(_, c)| c.effect.to_string())
             .collect();
-        for c in scored[..best].iter() {
-            let (share, _, text) = evidence(c);
-            rejected.push(found_entry(c, share, text, Vec::new()));
-        }
         let (share, _, text) = evidence(chosen);
         found.push(found_entry(chosen, share, text, alternatives));
         tried.push(chosen.effect);
