@@ -585,6 +585,26 @@ fn bad_identification_input_is_one_line_and_exit_code_2() {
             vec!["ident", "--data", train, "--cutoff-hz", "900"],
             "Nyquist",
         ),
+        (
+            vec!["ident", "--data", train, "--standstill-guard-ms=-1"],
+            "--standstill-guard-ms",
+        ),
+        (
+            vec!["ident", "--data", train, "--input-hold", "linear"],
+            "linear",
+        ),
+        (
+            vec![
+                "ident",
+                "--data",
+                train,
+                "--declared",
+                "viscous,coulomb",
+                "--write-plant",
+                "/tmp/hil-never-written.toml",
+            ],
+            "--write-plant",
+        ),
     ] {
         let out = hil(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
