@@ -141,8 +141,11 @@ fn record(path: &Path, extra: Extra, seed: u64) {
                     let k = load_kg * (std::f64::consts::TAU * 40.0).powi(2);
                     let c = 2.0 * 0.3 * (k * load_kg).sqrt();
                     let d = q - q2;
+                    let beyond = d - 0.5 * gap_m * d.signum();
+                    // A contact only pushes.
                     let f = if d.abs() > 0.5 * gap_m {
-                        k * (d - 0.5 * gap_m * d.signum()) + c * (v - v2)
+                        (k * beyond + c * (v - v2))
+                            * f64::from(u8::from((k * beyond + c * (v - v2)) * beyond > 0.0))
                     } else {
                         0.0
                     };
@@ -224,13 +227,28 @@ fn undeclared(
         },
     );
     let found = report["found"].as_array().expect("found");
-    assert!(!found.is_empty(), "{extra:?}: nothing found: {report}");
+    assert_eq!(found.len(), 1, "{extra:?}: one effect, found {report}");
     assert_eq!(found[0]["effect"], name, "{extra:?}: {report}");
     let got = f(&found[0], &["params", key]);
     assert!(
         (got - value).abs() < tolerance * value.abs(),
         "{extra:?}: {key} {got} vs {value}"
     );
+    // The coefficient `--write-plant` writes beside the shape.
+    let coefficient = match extra {
+        Extra::Compliance { load_kg, .. } | Extra::Backlash { load_kg, .. } => {
+            Some(("load_mass", load_kg, 0.25))
+        }
+        Extra::Lugre { .. } => Some(("bristle_coulomb", COULOMB, 0.15)),
+        _ => None,
+    };
+    if let Some((name, expected, tolerance)) = coefficient {
+        let got = f(&found[0], &["params", name]);
+        assert!(
+            (got - expected).abs() < tolerance * expected,
+            "{extra:?}: {name} {got} vs {expected}"
+        );
+    }
     assert!(
         f(&report, &["after", "force_relerr_pct"])
             < 0.8 * f(&report, &["before", "force_relerr_pct"]),
@@ -542,8 +560,25 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
     // The found effects lower the closed-loop force error on both records.
     assert!(e(&["after", "closed_loop_force_relerr_pct"]) < train_force);
     assert!(e(&["validation", "after", "closed_loop_force_relerr_pct"]) < test_force);
-    // The open-loop simulation (the black-box protocol's measure) is reported for both.
-    assert!(e(&["validation", "before", "sim_position_rms_m"]) > 0.0);
+    // The open-loop simulation (the black-box protocol's measure): millimetres over 25 s of
+    // free integration (the benchmark's published parameters give 5.28 / 8.39 mm).
+    assert!(
+        (2e-3..8e-3).contains(&e(&["before", "sim_position_rms_m"])),
+        "{report}"
+    );
+    assert!((3e-3..12e-3).contains(&e(&["validation", "before", "sim_position_rms_m"])));
+    // What fits but is not physical is turned down with the reason.
+    let rejected = report["rejected"].as_array().expect("rejected");
+    let reason = |name: &str| {
+        rejected
+            .iter()
+            .find(|r| r["effect"] == name)
+            .and_then(|r| r["evidence"].as_str())
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert!(reason("compliance").contains("load mass"), "{report}");
+    assert!(reason("lugre").contains("bristles"), "{report}");
     // The report holds the evidence: Markdown that names every figure, and the figures.
     let markdown = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     for figure in [

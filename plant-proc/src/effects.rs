@@ -42,7 +42,7 @@ pub const DYNAMIC: [&str; 3] = ["compliance", "backlash", "lugre"];
 /// A pointwise term's coefficient names and its regressors at `x` (up to two), for the shape
 /// parameter `p` where it has one. `None`: not a pointwise term.
 pub fn regressors(term: &str, p: f64, x: Point) -> Option<(&'static [&'static str], [f64; 2])> {
-    let sign = x.qd.signum() * f64::from(u8::from(x.qd != 0.0));
+    let sign = sign0(x.qd);
     let pos = if x.qd > 0.0 { 1.0 } else { 0.0 };
     let neg = if x.qd < 0.0 { 1.0 } else { 0.0 };
     let phase = std::f64::consts::TAU * x.q / p;
@@ -108,9 +108,9 @@ pub fn dynamic_regressors(
             }
             let mut load = Load::at_rest(q[0], qd[0]);
             let sub = substeps(w, dt_s);
-            let mut column = Vec::with_capacity(n);
+            let mut positions = Vec::with_capacity(n);
             for k in 0..n {
-                column.push(load.acceleration(&coupling, q[k], qd[k]) - qdd[k]);
+                positions.push(load.q);
                 let next = (k + 1).min(n - 1);
                 for i in 0..sub {
                     // The measured side between samples, linearly.
@@ -119,14 +119,14 @@ pub fn dynamic_regressors(
                     load.advance(&coupling, qm, vm, dt_s / sub as f64);
                 }
             }
-            Some((&["load_mass"], vec![column]))
+            Some((&["load_mass"], vec![accelerations(&positions, qdd, dt_s)]))
         }
         ("lugre", &[presliding_m]) => {
             let mut w = 0.0;
             let mut level = Vec::with_capacity(n);
             let mut damping = Vec::with_capacity(n);
             for &v in qd {
-                level.push(w - v.signum() * f64::from(u8::from(v != 0.0)));
+                level.push(w - sign0(v));
                 damping.push(v - v.abs() * w);
                 w = bristle(w, v, dt_s, presliding_m);
             }
@@ -157,6 +157,13 @@ fn compliant_column(w: f64, zeta: f64, q: &[f64], qdd: &[f64], dt_s: f64) -> Vec
         load[i] = y0;
         (x2, x1, y2, y1) = (x1, x0, y1, y0);
     }
+    accelerations(&load, qdd, dt_s)
+}
+
+/// The load's acceleration by the central differences the measured side's has, less that:
+/// the two then average the forces over the same window.
+fn accelerations(load: &[f64], qdd: &[f64], dt_s: f64) -> Vec<f64> {
+    let n = load.len();
     (0..n)
         .map(|i| {
             if i == 0 || i + 1 == n {
@@ -168,9 +175,36 @@ fn compliant_column(w: f64, zeta: f64, q: &[f64], qdd: &[f64], dt_s: f64) -> Vec
         .collect()
 }
 
+/// How many coefficients a term has, without building its columns.
+pub fn coefficient_count(term: &str) -> Option<usize> {
+    if let Some((names, _)) = regressors(term, 1.0, Point::default()) {
+        return Some(names.len());
+    }
+    match term {
+        "compliance" | "backlash" => Some(1),
+        "lugre" => Some(2),
+        _ => None,
+    }
+}
+
 /// Sub-steps that resolve a resonance at `w` rad/s within a sample.
 fn substeps(w: f64, dt_s: f64) -> usize {
     ((w * dt_s / 0.003).ceil() as usize).clamp(1, 1000)
+}
+
+/// Bristles may carry the Coulomb level within this estimation tolerance of it: beyond, the
+/// sliding part would be negative.
+pub const BRISTLE_TOLERANCE: f64 = 1.05;
+
+/// The sign of a speed, zero at rest.
+fn sign0(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
 }
 
 /// The damping ratio of a backlash's contact once the gap is closed: steel on steel through
@@ -216,7 +250,14 @@ impl Load {
             return 0.0;
         }
         let beyond = deflection - half * deflection.signum();
-        c.w * c.w * beyond + 2.0 * c.zeta * c.w * (v_drive - self.v)
+        let a = c.w * c.w * beyond + 2.0 * c.zeta * c.w * (v_drive - self.v);
+        // A contact pushes, it cannot pull: when the bodies part faster than the spring
+        // relaxes, the damper's share stops at zero force.
+        if c.gap_m > 0.0 && a * beyond < 0.0 {
+            0.0
+        } else {
+            a
+        }
     }
 
     fn advance(&mut self, c: &Coupling, q_drive: f64, v_drive: f64, h: f64) {
@@ -501,23 +542,7 @@ impl Axis {
             qdd: 0.0,
             load,
         };
-        let sign = if v > 0.0 {
-            1.0
-        } else if v < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
-        let bristles: f64 = self
-            .effects
-            .iter()
-            .map(|e| match e {
-                Effect::Lugre {
-                    bristle_coulomb_n, ..
-                } => *bristle_coulomb_n,
-                _ => 0.0,
-            })
-            .sum();
+        let bristles = self.lugre().map_or(0.0, |(level, _, _)| level);
         let effects: f64 = self
             .effects
             .iter()
@@ -526,11 +551,26 @@ impl Axis {
                 regressors(term, p, x).map_or(0.0, |(_, r)| r[0] * c[0] + r[1] * c[1])
             })
             .sum();
-        self.viscous_n_s_m * v + (self.coulomb_n - bristles) * sign + self.offset_n + effects
+        // Within the estimate's tolerance bristles may carry a little more than the level.
+        let sliding = (self.coulomb_n - bristles).max(0.0);
+        self.viscous_n_s_m * v + sliding * sign0(v) + self.offset_n + effects
     }
 
-    /// The couplings of the loads, with their masses.
-    fn couplings(&self) -> Vec<(f64, Coupling)> {
+    /// The LuGre effect's bristle level, damping and pre-sliding distance (one at most).
+    fn lugre(&self) -> Option<(f64, f64, f64)> {
+        self.effects.iter().find_map(|e| match *e {
+            Effect::Lugre {
+                bristle_coulomb_n,
+                bristle_damping_n_s_m,
+                presliding_m,
+            } => Some((bristle_coulomb_n, bristle_damping_n_s_m, presliding_m)),
+            _ => None,
+        })
+    }
+
+    /// The couplings of the loads, with their masses (`EmpsParams` validation keeps them to
+    /// [`MAX_LOADS`]).
+    fn couplings(&self) -> impl Iterator<Item = (f64, Coupling)> + '_ {
         self.effects
             .iter()
             .filter_map(|e| match *e {
@@ -561,13 +601,25 @@ impl Axis {
                 _ => None,
             })
             .take(MAX_LOADS)
-            .collect()
     }
 
     /// One sample of `dt_s` with the drive force and the external load held; at standstill the
     /// axis sticks while the other forces stay between the friction of the two directions.
     pub fn step(&self, x: &mut AxisState, drive_n: f64, load_n: f64, dt_s: f64) {
-        let couplings = self.couplings();
+        let mut couplings = [(
+            0.0,
+            Coupling {
+                w: 0.0,
+                zeta: 0.0,
+                gap_m: 0.0,
+            },
+        ); MAX_LOADS];
+        let mut loads = 0;
+        for (slot, coupling) in couplings.iter_mut().zip(self.couplings()) {
+            *slot = coupling;
+            loads += 1;
+        }
+        let couplings = &couplings[..loads];
         let fastest = couplings.iter().fold(0.0_f64, |m, (_, c)| m.max(c.w));
         // The coupling's force is taken from the load's state at the start of a sub-step, a
         // first-order error: resonances get ten times finer sub-steps than the regressors
@@ -577,14 +629,7 @@ impl Axis {
             .min(5000);
         let h = dt_s / sub as f64;
         let motor_mass = self.mass_kg - couplings.iter().map(|(m, _)| m).sum::<f64>();
-        let lugre = self.effects.iter().find_map(|e| match *e {
-            Effect::Lugre {
-                bristle_coulomb_n,
-                bristle_damping_n_s_m,
-                presliding_m,
-            } => Some((bristle_coulomb_n, bristle_damping_n_s_m, presliding_m)),
-            _ => None,
-        });
+        let lugre = self.lugre();
         for _ in 0..sub {
             let (q, v) = (x.position_m, x.velocity_m_s);
             // Forces on the measured side from the effects' own state.
@@ -728,6 +773,36 @@ mod tests {
             let (with, without) = equation_error(effect.clone(), term, &shape);
             assert!(with < 0.1 * without, "{effect:?}: {with} vs {without}");
         }
+    }
+
+    /// Without effects the sub-stepped axis is the rig's exact piecewise solution, within the
+    /// sub-steps' error.
+    #[test]
+    fn without_effects_the_axis_follows_the_exact_solution() {
+        let p = crate::emps::EmpsParams::default();
+        let mut a = p.axis();
+        a.effects.clear();
+        let mut exact = crate::emps::EmpsState {
+            position_m: 0.0,
+            velocity_m_s: 0.0,
+        };
+        let mut x = AxisState::at_rest(0.0);
+        for k in 0..3000 {
+            // Moves both ways, stops and sticks in between.
+            let u = 2.0 * (std::f64::consts::TAU * k as f64 / 1000.0).sin();
+            exact = crate::emps::step(&p, &exact, u, 1e-3);
+            a.step(&mut x, p.drive_gain_n_v * u, 0.0, 1e-3);
+        }
+        // 20 Euler sub-steps per millisecond: a few micrometres over 35 mm and three
+        // reversals.
+        assert!(
+            (x.position_m - exact.position_m).abs() < 1e-5,
+            "{x:?} vs {exact:?}"
+        );
+        assert!(
+            (x.velocity_m_s - exact.velocity_m_s).abs() < 1e-5,
+            "{x:?} vs {exact:?}"
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@
 use hil_services::Layout;
 use serde::{Deserialize, Serialize};
 
-use crate::effects::{Axis, AxisState, Effect};
+use crate::effects::{Axis, AxisState, BRISTLE_TOLERANCE, Effect, MAX_LOADS};
 use crate::{Plant, RigError};
 
 /// Parameters; defaults are the benchmark's published IDIM-LS estimates (PDF §3.4).
@@ -29,6 +29,10 @@ pub struct EmpsParams {
     /// Encoder resolution on the load side: 2.5 mm per motor turn / 50000 counts [m].
     pub encoder_step_m: f64,
     pub initial_position_m: f64,
+    /// Ticks between a command and the drive force it makes (a drive's transport delay); the
+    /// first command acts until then.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub input_delay_samples: usize,
     /// Effects beyond the declared model, as `hil ident --data --write-plant` writes them
     /// (`[[rig.effects]]`). With none, the motion is solved exactly; with some, in sub-steps.
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -45,6 +49,7 @@ impl Default for EmpsParams {
             drive_gain_n_v: 35.15065188248547,
             encoder_step_m: 5e-8,
             initial_position_m: 0.0,
+            input_delay_samples: 0,
             effects: Vec::new(),
         }
     }
@@ -83,6 +88,49 @@ impl EmpsParams {
             e.validate(&format!("effects[{i}]"), self.mass_kg)
                 .map_err(RigError)?;
         }
+        let loads: Vec<f64> =
+            self.effects
+                .iter()
+                .filter_map(|e| match e {
+                    Effect::Compliance { load_mass_kg, .. }
+                    | Effect::Backlash { load_mass_kg, .. } => Some(*load_mass_kg),
+                    _ => None,
+                })
+                .collect();
+        if loads.len() > MAX_LOADS {
+            return Err(RigError(format!(
+                "effects: {} compliance and backlash loads, at most {MAX_LOADS}",
+                loads.len()
+            )));
+        }
+        if loads.iter().sum::<f64>() >= self.mass_kg {
+            return Err(RigError(format!(
+                "effects: the loads' masses add up to {} kg, not below mass_kg = {}",
+                loads.iter().sum::<f64>(),
+                self.mass_kg
+            )));
+        }
+        let bristles: Vec<f64> = self
+            .effects
+            .iter()
+            .filter_map(|e| match e {
+                Effect::Lugre {
+                    bristle_coulomb_n, ..
+                } => Some(*bristle_coulomb_n),
+                _ => None,
+            })
+            .collect();
+        match bristles.as_slice() {
+            [] => {}
+            [level] if *level <= BRISTLE_TOLERANCE * self.coulomb_n => {}
+            [level] => {
+                return Err(RigError(format!(
+                    "effects: lugre bristle_coulomb_n = {level} above coulomb_n = {}",
+                    self.coulomb_n
+                )));
+            }
+            _ => return Err(RigError("effects: lugre may appear once".into())),
+        }
         Ok(())
     }
 
@@ -96,6 +144,10 @@ impl EmpsParams {
             effects: self.effects.clone(),
         }
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -208,6 +260,8 @@ pub struct EmpsPlant {
     dt_s: f64,
     disturbance_index: Option<usize>,
     load_index: Option<usize>,
+    /// The commands on their way to the drive, oldest first (with an input delay).
+    in_flight: std::collections::VecDeque<f64>,
 }
 
 impl EmpsPlant {
@@ -225,6 +279,7 @@ impl EmpsPlant {
             dt_s,
             disturbance_index: None,
             load_index: None,
+            in_flight: std::collections::VecDeque::new(),
         })
     }
 
@@ -267,7 +322,15 @@ impl Plant for EmpsPlant {
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
         let disturbance_v = self.disturbance_index.map_or(0.0, |i| reference[i]);
         let load_n = self.load_index.map_or(0.0, |i| reference[i]);
-        let u_v = command[0] + disturbance_v;
+        let mut u_v = command[0] + disturbance_v;
+        if self.params.input_delay_samples > 0 {
+            if self.in_flight.is_empty() {
+                self.in_flight
+                    .extend(std::iter::repeat_n(u_v, self.params.input_delay_samples));
+            }
+            self.in_flight.push_back(u_v);
+            u_v = self.in_flight.pop_front().unwrap_or(u_v);
+        }
         match &mut self.with_effects {
             Some((axis, x)) => {
                 axis.step(x, self.params.drive_gain_n_v * u_v, load_n, self.dt_s);

@@ -118,10 +118,13 @@ fn read_columns(path: &Path, names: &[&str]) -> anyhow::Result<(Vec<Vec<f64>>, S
     let shown = path.display().to_string();
     if path.extension().is_some_and(|e| e == "mcap") {
         let rec = hil_logger::Recording::read(path).map_err(BadInput::from_display)?;
-        let mut out = Vec::new();
+        // Each column with the ticks of its stream's messages.
+        let mut picked: Vec<(&str, &[u64], &[f64])> = Vec::new();
         for name in names {
-            let column = if *name == "time_s" || *name == "t_s" {
-                rec.channels.first().map(|c| c.columns[0].clone())
+            let found = if *name == "time_s" || *name == "t_s" {
+                rec.channels
+                    .first()
+                    .map(|c| (c.stream(), c.ticks.as_slice(), c.columns[0].as_slice()))
             } else {
                 let (stream, field) = name.split_once('.').ok_or_else(|| {
                     BadInput(format!(
@@ -129,10 +132,9 @@ fn read_columns(path: &Path, names: &[&str]) -> anyhow::Result<(Vec<Vec<f64>>, S
                     ))
                 })?;
                 rec.channel(stream)
-                    .and_then(|c| c.column(field))
-                    .map(|c| c.to_vec())
+                    .and_then(|c| c.column(field).map(|v| (c.stream(), c.ticks.as_slice(), v)))
             };
-            out.push(column.ok_or_else(|| {
+            picked.push(found.ok_or_else(|| {
                 let available: Vec<String> = rec
                     .channels
                     .iter()
@@ -144,6 +146,23 @@ fn read_columns(path: &Path, names: &[&str]) -> anyhow::Result<(Vec<Vec<f64>>, S
                 ))
             })?);
         }
+        // The streams are joined on the tick: every one must hold ticks 0, 1, 2, … without a
+        // gap; a stream that ends early (a writer that died) shortens the record to it.
+        for (stream, ticks, _) in &picked {
+            if let Some(i) = ticks.iter().enumerate().position(|(i, t)| *t != i as u64) {
+                return Err(BadInput(format!(
+                    "{shown}: stream `{stream}` has tick {} where tick {i} belongs: a gap or a \
+                     repeat, the streams cannot be joined",
+                    ticks[i]
+                ))
+                .into());
+            }
+        }
+        let common = picked.iter().map(|p| p.1.len()).min().unwrap_or(0);
+        let out = picked
+            .iter()
+            .map(|(_, _, values)| values[..common].to_vec())
+            .collect();
         Ok((out, shown))
     } else {
         let table = Table::read(path).map_err(BadInput::from_display)?;
@@ -194,6 +213,20 @@ pub fn read_record(
     let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
     if !(dt.is_finite() && dt > 0.0) {
         return Err(BadInput(format!("{shown}: `{}` does not increase", args.time)).into());
+    }
+    // Identification differentiates at a fixed sample time: a record with gaps or a changing
+    // rate must be resampled first.
+    if let Some(k) = t
+        .windows(2)
+        .position(|w| ((w[1] - w[0]) - dt).abs() > 0.01 * dt)
+    {
+        return Err(BadInput(format!(
+            "{shown}: `{}` row {}: step {:.6e} s where the record's sample time is {dt:.6e} s",
+            args.time,
+            k + 2,
+            t[k + 1] - t[k]
+        ))
+        .into());
     }
     for (name, c) in names.iter().zip(&columns) {
         if let Some(i) = c.iter().position(|v| !v.is_finite()) {
@@ -280,6 +313,8 @@ pub struct Samples {
     dt_s: f64,
     /// The band the kept samples carry: the anti-alias cut-off, or the position filter's.
     band_hz: f64,
+    /// Whole samples between the input and its force, besides the hold.
+    delay: usize,
     /// The position filter's cut-off [Hz].
     cutoff_hz: f64,
     /// The slowest speed kept [m/s].
@@ -368,8 +403,9 @@ pub fn samples(r: &Record, args: &DataArgs, delay: usize) -> Samples {
         index,
         anti_alias_hz,
         dt_s: dt,
-        band_hz: anti_alias_hz.unwrap_or(args.cutoff_hz),
+        band_hz: anti_alias_hz.map_or(args.cutoff_hz, |a| a.min(args.cutoff_hz)),
         cutoff_hz: args.cutoff_hz,
+        delay,
         min_speed: args.min_speed_share * top,
         force: Vec::new(),
     };
@@ -469,7 +505,7 @@ fn shape_space(effect: &str, s: &Samples) -> Option<Vec<Dim>> {
         hi,
         points,
     };
-    Some(match effect {
+    let dims = match effect {
         // Below the excluded speeds only a curve's tail would be seen, and that tail fits the
         // smear of the filters around every reversal instead of a friction curve. Beyond a
         // fifth of the top speed the curve would only bend the viscous line, which quadratic
@@ -503,7 +539,12 @@ fn shape_space(effect: &str, s: &Samples) -> Option<Vec<Dim>> {
         ],
         "lugre" => vec![dim("presliding", span * 1e-6, span * 1e-2, 40)],
         _ => Vec::new(),
-    })
+    };
+    // A range the record cannot fill (no motion, a cut-off below the band's tenth) holds no
+    // shape to search.
+    dims.iter()
+        .all(|d| d.lo.is_finite() && d.hi.is_finite() && 0.0 < d.lo && d.lo < d.hi)
+        .then_some(dims)
 }
 
 struct Fit {
@@ -702,7 +743,10 @@ impl Model {
         };
         let mut at = 0;
         for (term, shape) in &self.terms {
-            let n = term_columns(s, term, shape).map_or(0, |(names, _)| names.len());
+            if term == "load_coulomb" && !s.has_load {
+                continue;
+            }
+            let n = effects::coefficient_count(term)?;
             let c = theta.get(at..at + n)?;
             at += n;
             match term.as_str() {
@@ -767,9 +811,10 @@ impl mh::ObjFunc for ShapeCost<'_> {
 
 /// The best shape of a candidate, by the residual of its least squares. Coarse starts over
 /// the whole range find the basins — the best point of a grid, or, for a ripple, the highest
-/// lines of the residual's spectrum in position (a ripple's basin is as narrow as the period
-/// over the distance travelled, far finer than any grid affordable here) — then differential
-/// evolution refines around each start, in the logarithm of every parameter.
+/// lines of the residual's spectrum in position (a ripple's basin is one line wide, 1/range of
+/// positions in spatial frequency: a log grid over two decades of periods steps over it) —
+/// then differential evolution refines around each start, in the logarithm of every
+/// parameter.
 fn search(model: &Model, s: &Samples, effect: &str) -> anyhow::Result<Option<Vec<f64>>> {
     let Some(dims) = shape_space(effect, s) else {
         return Ok(None);
@@ -853,12 +898,14 @@ fn search(model: &Model, s: &Samples, effect: &str) -> anyhow::Result<Option<Vec
 /// The ripple periods worth refining: the five highest lines of the spectrum in position of
 /// what the model leaves, each with a box of one line width around it.
 fn ripple_starts(dim: &Dim, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
-    // The distance travelled sets the width of a line in spatial frequency: 1/distance.
-    let travelled: f64 = s.full_q.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
-    if travelled <= 0.0 {
+    // A function of position alone is resolved by the range of positions, not by how often it
+    // is crossed: a line is 1/range wide in spatial frequency.
+    let span =
+        s.q.iter().fold(f64::MIN, |m, v| m.max(*v)) - s.q.iter().fold(f64::MAX, |m, v| m.min(*v));
+    if span <= 0.0 {
         return Vec::new();
     }
-    let width = 1.0 / travelled;
+    let width = 1.0 / span;
     let (lo, hi) = (1.0 / dim.hi, 1.0 / dim.lo);
     let n = (((hi - lo) / (0.25 * width)).ceil() as usize).clamp(2, 200_000);
     let step = (hi - lo) / (n - 1) as f64;
@@ -931,13 +978,19 @@ pub fn amplitude_spectrum(x: &[f64], y: &[f64], lo: f64, step: f64, n: usize) ->
         .collect()
 }
 
-/// Open-loop simulation from the recorded force: the positions.
-fn open_loop(axis: &Axis, r: &Record) -> Vec<f64> {
+/// Open-loop simulation from the recorded force, `delay` samples late (the first value held
+/// before it): the positions.
+fn open_loop(axis: &Axis, r: &Record, delay: usize) -> Vec<f64> {
     let mut x = AxisState::at_rest(r.position[0]);
     (0..r.position.len())
         .map(|k| {
             let q = x.position_m;
-            axis.step(&mut x, r.force[k], r.load_at(k), r.dt_s);
+            axis.step(
+                &mut x,
+                r.force[k.saturating_sub(delay)],
+                r.load_at(k),
+                r.dt_s,
+            );
             q
         })
         .collect()
@@ -954,7 +1007,7 @@ fn open_loop_rms(r: &Record, simulated: &[f64]) -> f64 {
 
 /// Closed loop with the EMPS benchmark's cascade (gains, delay and saturation of `hil-ctrl`),
 /// from the recorded reference: the simulated positions and drive forces.
-fn closed_loop(axis: &Axis, r: &Record, reference: &[f64]) -> (Vec<f64>, Vec<f64>) {
+fn closed_loop(axis: &Axis, r: &Record, reference: &[f64], delay: usize) -> (Vec<f64>, Vec<f64>) {
     let gains = hil_ctrl::cascade::CascadeGains::default();
     let mut state = hil_ctrl::cascade::CascadeState::default();
     let mut x = AxisState::at_rest(r.position[0]);
@@ -968,7 +1021,9 @@ fn closed_loop(axis: &Axis, r: &Record, reference: &[f64]) -> (Vec<f64>, Vec<f64
         let drive = r.input_gain * u;
         positions.push(q);
         forces.push(drive);
-        axis.step(&mut x, drive, r.load_at(k), r.dt_s);
+        // The drive acts `delay` samples after the controller's output.
+        let acting = forces[k.saturating_sub(delay)];
+        axis.step(&mut x, acting, r.load_at(k), r.dt_s);
     }
     (positions, forces)
 }
@@ -998,12 +1053,12 @@ fn simulate(e: &mut Errors, model: &Model, theta: &[f64], s: &Samples, r: &Recor
         return Simulated::default();
     };
     let mut out = Simulated {
-        open_loop_position: open_loop(&axis, r),
+        open_loop_position: open_loop(&axis, r, s.delay),
         ..Simulated::default()
     };
     e.sim_position_rms_m = open_loop_rms(r, &out.open_loop_position);
     if let Some(reference) = &r.reference {
-        let (p, f) = closed_loop(&axis, r, reference);
+        let (p, f) = closed_loop(&axis, r, reference, s.delay);
         e.closed_loop_position_relerr_pct = Some(relerr_pct(&r.position, &p));
         e.closed_loop_force_relerr_pct = Some(relerr_pct(&r.force, &f));
         out.closed_loop_position = p;
@@ -1089,15 +1144,24 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
     {
         return Err(BadInput("--standstill-guard-ms must be zero or positive".into()).into());
     }
-    let record = read_record(path, args, None)?;
-    if args.cutoff_hz >= 0.5 / record.dt_s {
+    // A Stribeck curve is searched between the slowest kept speed and a fifth of the top.
+    if !(args.min_speed_share > 0.0 && args.min_speed_share < 0.2) {
         return Err(BadInput(format!(
-            "--cutoff-hz {}: must be below the record's Nyquist frequency {:.1} Hz",
-            args.cutoff_hz,
-            0.5 / record.dt_s
+            "--min-speed-share {}: must be above 0 and below 0.2",
+            args.min_speed_share
         ))
         .into());
     }
+    if !(args.min_force_share.is_finite() && args.min_force_share >= 0.0) {
+        return Err(BadInput("--min-force-share must be zero or positive".into()).into());
+    }
+    for (i, term) in args.declared.iter().enumerate() {
+        if args.declared[..i].contains(term) {
+            return Err(BadInput(format!("--declared: `{term}` is named twice")).into());
+        }
+    }
+    let record = read_record(path, args, None)?;
+    check_rate(&record, args)?;
     let mut model = Model { terms: Vec::new() };
     for d in &args.declared {
         model.terms.push((d.clone(), Vec::new()));
@@ -1109,6 +1173,7 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
     let mut best: Option<(f64, usize, Samples)> = None;
     for delay in delays {
         let s = samples(&record, args, delay);
+        enough_motion(&s, &record)?;
         let (_, _, e) = fit(&model, &s)?;
         if best.as_ref().is_none_or(|b| e.force_relerr_pct < b.0) {
             best = Some((e.force_relerr_pct, delay, s));
@@ -1117,6 +1182,7 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
     let Some((_, delay, s)) = best else {
         return Err(BadInput("no input delay to try".into()).into());
     };
+    enough_motion(&s, &record)?;
     let declared_model = model.clone();
     let (names, theta, _) = fit(&model, &s)?;
     let declared_params = names.iter().cloned().zip(theta.iter().copied()).collect();
@@ -1179,44 +1245,64 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
             }
         }
         scored.sort_by(|a, b| a.score.cv.total_cmp(&b.score.cv));
-        let evidence = |c: &Candidate| {
-            let share = 1.0 - c.score.rss / base.rss;
-            let force_share = ((base.rss - c.score.rss).max(0.0) / force_norm).sqrt();
-            let text = format!(
+        let share = |c: &Candidate| 1.0 - c.score.rss / base.rss;
+        let force_share = |c: &Candidate| ((base.rss - c.score.rss).max(0.0) / force_norm).sqrt();
+        // Evidence, not fit alone: coefficients a physical axis can have, a significant share
+        // of the residual, a force that matters beside the drive's, held-out error that falls
+        // by more than noise would, and an information criterion that pays for the
+        // parameters. The first rule a candidate fails, if any.
+        let fails = |c: &Candidate| -> Option<String> {
+            if let Some(why) = &c.unphysical {
+                return Some(why.clone());
+            }
+            let held_out_gain = 1.0 - c.score.cv / base.cv;
+            if share(c) < 0.05 {
+                Some("explains less than 5 % of the residual".into())
+            } else if force_share(c) < args.min_force_share {
+                Some(format!(
+                    "explains less than {:.2} % of the drive force (--min-force-share)",
+                    args.min_force_share * 100.0
+                ))
+            } else if held_out_gain.is_nan() || held_out_gain < 0.02 {
+                Some("lowers the held-out error by less than 2 %".into())
+            } else if c.score.bic >= base.bic {
+                Some("the information criterion does not fall".into())
+            } else {
+                None
+            }
+        };
+        let evidence = |c: &Candidate, verdict: Option<&str>| {
+            format!(
                 "explains {:.1} % of the remaining equation-error residual ({:.2} % of the \
                  drive force, rms); 5-fold held-out rms {:.3} → {:.3} N ({:.1} % lower); BIC \
                  {:+.1}{}",
-                share * 100.0,
-                force_share * 100.0,
+                share(c) * 100.0,
+                force_share(c) * 100.0,
                 base.cv,
                 c.score.cv,
                 (1.0 - c.score.cv / base.cv) * 100.0,
                 c.score.bic - base.bic,
-                c.unphysical
-                    .as_ref()
-                    .map_or(String::new(), |why| format!("; turned down: {why}"))
-            );
-            (share, force_share, text)
+                verdict.map_or(String::new(), |why| format!("; turned down: {why}"))
+            )
         };
-        // Evidence, not fit alone: a significant share of the residual, a force that matters
-        // beside the drive's, held-out error that falls by more than noise would, an
-        // information criterion that pays for the parameters, and coefficients a physical axis
-        // can have.
-        let accepted = scored.iter().position(|c| {
-            let (share, force_share, _) = evidence(c);
-            c.unphysical.is_none()
-                && share >= 0.05
-                && force_share >= args.min_force_share
-                && 1.0 - c.score.cv / base.cv >= 0.02
-                && c.score.bic < base.bic
-        });
-        // The best physical candidate must also be the best by held-out error among the
-        // physical ones; an unphysical one that fits better is reported, not used.
-        let Some(best) = accepted.filter(|&i| scored[..i].iter().all(|c| c.unphysical.is_some()))
-        else {
+        // The chosen one is the best by held-out error among the physical candidates; one that
+        // fits better but is not physical is reported, not used, and a better physical one that
+        // fails a rule blocks the round (the data's best explanation is not good enough).
+        let first_physical = scored.iter().position(|c| c.unphysical.is_none());
+        let Some(best) = first_physical.filter(|&i| fails(&scored[i]).is_none()) else {
             for c in &scored {
-                let (share, _, text) = evidence(c);
-                rejected.push(found_entry(c, share, text, Vec::new()));
+                let verdict = fails(c).unwrap_or_else(|| {
+                    format!(
+                        "`{}` explains the residual better on held-out data and fails",
+                        first_physical.map_or("", |b| scored[b].effect)
+                    )
+                });
+                rejected.push(found_entry(
+                    c,
+                    share(c),
+                    evidence(c, Some(&verdict)),
+                    Vec::new(),
+                ));
             }
             break;
         };
@@ -1233,8 +1319,12 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
             })
             .map(|(_, c)| c.effect.to_string())
             .collect();
-        let (share, _, text) = evidence(chosen);
-        found.push(found_entry(chosen, share, text, alternatives));
+        found.push(found_entry(
+            chosen,
+            share(chosen),
+            evidence(chosen, None),
+            alternatives,
+        ));
         tried.push(chosen.effect);
         model = chosen.trial.clone();
     }
@@ -1250,7 +1340,9 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
     let (validation, validation_evidence) = match &args.validate {
         Some(v) => {
             let r = read_record(v, args, args.validate_input_disturbance.as_ref())?;
+            check_rate(&r, args)?;
             let sv = samples(&r, args, delay);
+            enough_motion(&sv, &r)?;
             let (before, after, evidence) =
                 compare((&declared_model, &theta), (&model, &theta_after), &sv, &r)?;
             (Some(Validation { before, after }), Some(evidence))
@@ -1378,7 +1470,7 @@ fn evaluate(
         })
     });
     Ok(Outcome::Scored(Box::new(Candidate {
-        unphysical: unphysical(effect, &params, declared("mass"), declared("coulomb")).or(at_edge),
+        unphysical: unphysical(effect, &params, declared).or(at_edge),
         effect,
         params,
         trial,
@@ -1415,20 +1507,24 @@ fn found_entry(c: &Candidate, share: f64, evidence: String, alternatives: Vec<St
 }
 
 /// Coefficients no axis can have: a load mass that is negative or more than the whole, bristles
-/// that carry more Coulomb friction than there is, negative bristle damping. Such a fit
-/// describes something else the record holds (a delay, the processing), not this effect.
+/// that carry more Coulomb friction than there is, negative bristle damping, a viscous
+/// coefficient negative in one direction, friction below zero at low speed. Such a fit describes
+/// something else the record holds (a delay, the processing), not this effect.
 fn unphysical(
     effect: &str,
     params: &std::collections::BTreeMap<String, f64>,
-    mass: f64,
-    coulomb: f64,
+    declared: impl Fn(&str) -> f64,
 ) -> Option<String> {
     let p = |k: &str| params.get(k).copied().unwrap_or(0.0);
+    let (mass, coulomb, viscous) = (declared("mass"), declared("coulomb"), declared("viscous"));
     match effect {
         "compliance" | "backlash" if !(p("load_mass") > 0.0 && p("load_mass") < mass) => Some(
             format!("load mass {:.3} kg outside (0, {mass:.3})", p("load_mass")),
         ),
-        "lugre" if !(p("bristle_coulomb") > 0.0 && p("bristle_coulomb") <= 1.2 * coulomb) => {
+        "lugre"
+            if !(p("bristle_coulomb") > 0.0
+                && p("bristle_coulomb") <= effects::BRISTLE_TOLERANCE * coulomb) =>
+        {
             Some(format!(
                 "bristles carry {:.3} N of a {coulomb:.3} N Coulomb level",
                 p("bristle_coulomb")
@@ -1438,8 +1534,47 @@ fn unphysical(
             "bristle damping {:.3} N·s/m is negative",
             p("bristle_damping")
         )),
+        "asymmetric_viscous" if p("viscous_difference").abs() >= viscous => Some(format!(
+            "a viscous difference of {:.3} makes the {viscous:.3} N·s/m viscous friction \
+             negative in one direction",
+            p("viscous_difference")
+        )),
+        "stribeck" if p("stribeck_peak_minus_coulomb") <= -coulomb => Some(format!(
+            "{:.3} N below a {coulomb:.3} N Coulomb level: friction below zero at low speed",
+            p("stribeck_peak_minus_coulomb")
+        )),
         _ => None,
     }
+}
+
+/// Inverse dynamics needs motion: a hundred kept samples at least.
+fn enough_motion(s: &Samples, r: &Record) -> anyhow::Result<()> {
+    if s.force.len() < 100 {
+        return Err(BadInput(format!(
+            "{}: {} of {} samples move faster than {:.3e} m/s outside the standstill guard: \
+             need 100",
+            r.name,
+            s.force.len(),
+            r.position.len(),
+            s.min_speed
+        ))
+        .into());
+    }
+    Ok(())
+}
+
+/// The position filter must pass below the record's Nyquist frequency.
+fn check_rate(r: &Record, args: &DataArgs) -> anyhow::Result<()> {
+    if args.cutoff_hz >= 0.5 / r.dt_s {
+        return Err(BadInput(format!(
+            "{}: --cutoff-hz {} must be below the record's Nyquist frequency {:.1} Hz",
+            r.name,
+            args.cutoff_hz,
+            0.5 / r.dt_s
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 fn shape_count(model: &Model) -> usize {
@@ -1473,7 +1608,13 @@ pub fn ident_data(args: &DataArgs) -> anyhow::Result<()> {
         std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.write_plant {
-        write_plant(path, args, &report, evidence.axis.as_ref())?;
+        write_plant(
+            path,
+            args,
+            &report,
+            evidence.axis.as_ref(),
+            evidence.fit.record.dt_s,
+        )?;
     }
     if let Some(dir) = &args.report {
         super::report::write(dir, &report, &evidence)?;
@@ -1487,6 +1628,7 @@ fn write_plant(
     args: &DataArgs,
     report: &IdentReport,
     axis: Option<&Axis>,
+    record_dt_s: f64,
 ) -> anyhow::Result<()> {
     let axis = axis.ok_or_else(|| {
         BadInput("--write-plant: the model has no positive mass (declare inertia)".to_string())
@@ -1497,11 +1639,12 @@ fn write_plant(
         coulomb_n: axis.coulomb_n,
         offset_n: axis.offset_n,
         drive_gain_n_v: args.input_gain,
+        input_delay_samples: report.input_delay_samples,
         effects: axis.effects.clone(),
         ..hil_plant::emps::EmpsParams::default()
     };
     let rig = hil_plant::RigConfig::Emps(params);
-    rig.build(1e-3, 0).map_err(|e| {
+    rig.build(record_dt_s, 0).map_err(|e| {
         BadInput(format!(
             "--write-plant: the identified model is not a physical axis: {e}"
         ))

@@ -266,10 +266,7 @@ pub fn write(dir: &Path, report: &IdentReport, evidence: &Evidence) -> anyhow::R
     }
     text.push_str("\n## Effects found\n\n");
     if report.found.is_empty() {
-        text.push_str(
-            "None: no candidate explained at least 5 % of the residual while lowering the \
-             held-out error by 2 % and the information criterion.\n",
-        );
+        text.push_str("None: every candidate was turned down; the reasons are below.\n");
     } else {
         text.push_str("| effect | parameters | share of residual | evidence | equally supported |\n|---|---|---|---|---|\n");
         for f in &report.found {
