@@ -432,6 +432,25 @@ fn an_asymmetric_coulomb_level_is_reported_as_equivalent_to_coulomb_and_offset()
         (p("coulomb") - (COULOMB + 0.5 * difference)).abs() < 0.3,
         "{report}"
     );
+    // Without an offset in the declared model the two levels are what the data shows: each
+    // direction's Coulomb level with the offset's share, Fc + d − 3 and Fc + 3.
+    let report = ident(
+        &dir,
+        &data,
+        None,
+        &["--declared", "inertia,viscous,coulomb"],
+    );
+    let found = &report["found"][0];
+    assert_eq!(found["effect"], "asymmetric_coulomb", "{report}");
+    let level = |k: &str| f(found, &["params", k]);
+    assert!(
+        (level("level_positive") - (COULOMB + difference - 3.0)).abs() < 0.3,
+        "{report}"
+    );
+    assert!(
+        (level("level_negative") - (COULOMB + 3.0)).abs() < 0.3,
+        "{report}"
+    );
 }
 
 #[test]

@@ -1451,13 +1451,13 @@ fn evaluate(
             params.insert(d.name.to_string(), *v);
         }
     }
-    derived_params(effect, &mut params);
     let declared = |name: &str| {
         names
             .iter()
             .position(|n| n == name)
             .map_or(0.0, |i| theta[i])
     };
+    derived_params(effect, &mut params, declared("coulomb"));
     let at_edge = shape_space(effect, s).and_then(|dims| {
         dims.iter().zip(&shape).find_map(|(d, v)| {
             let width = (d.hi / d.lo).ln();
@@ -1581,9 +1581,22 @@ fn shape_count(model: &Model) -> usize {
     model.terms.iter().map(|t| t.1.len()).sum()
 }
 
-/// Parameters a user reads more easily than the regressors' coefficients.
-fn derived_params(effect: &str, params: &mut std::collections::BTreeMap<String, f64>) {
+/// Parameters a user reads more easily than the regressors' coefficients; `coulomb`: the
+/// symmetric Coulomb coefficient of the same fit.
+fn derived_params(
+    effect: &str,
+    params: &mut std::collections::BTreeMap<String, f64>,
+    coulomb: f64,
+) {
     match effect {
+        // With a symmetric Coulomb term beside them the three columns span two directions, and
+        // least squares splits the level between them: only the sums are the data's.
+        "asymmetric_coulomb" => {
+            let positive = coulomb + params["coulomb_positive"];
+            let negative = coulomb + params["coulomb_negative"];
+            params.insert("level_positive".into(), positive);
+            params.insert("level_negative".into(), negative);
+        }
         "position_ripple" => {
             let (a, b) = (params["ripple_sin"], params["ripple_cos"]);
             params.insert("amplitude".into(), a.hypot(b));
