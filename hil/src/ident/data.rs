@@ -1,13 +1,15 @@
 //! `hil ident --data`: from a measured record to the effect the declared model lacks.
 //!
 //! The equation-error residual of inverse dynamics, as the EMPS benchmark's IDIM-LS computes
-//! it: position and force low-passed without phase (4th-order Butterworth, forward and
-//! backward), central differences, decimation, samples near zero speed excluded, least squares
-//! of the declared model. Candidate effects are then tried one at a time, greedily; one is
-//! accepted only if it explains a significant share of the residual and lowers the error on
-//! held-out blocks of the record (5-fold cross-validation over contiguous blocks). Effects
-//! whose regressors the model already spans on the data are reported as equivalent, not as
-//! found.
+//! it — the position low-passed without phase (4th-order Butterworth, forward and backward),
+//! central differences, every regressor and the force decimated through one zero-phase
+//! anti-alias filter, samples near standstill left out — with the drive's hold and delay
+//! accounted for; then least squares of the declared model. Candidate effects are tried one
+//! at a time, greedily, each with its shape searched; one is accepted only on evidence (a share
+//! of the residual and of the force, held-out error over contiguous blocks, an information
+//! criterion, physical coefficients). Effects whose regressors the model already spans on the
+//! data are reported as equivalent, not as found. Both models are then simulated with
+//! `hil-plant`'s `Axis`, open loop and in closed loop.
 
 use std::path::{Path, PathBuf};
 
@@ -319,7 +321,8 @@ pub struct Samples {
     cutoff_hz: f64,
     /// The slowest speed kept [m/s].
     min_speed: f64,
-    /// Decimated: the force and the motion (for the effects' search ranges).
+    /// At the kept samples: the force (anti-aliased like every regressor), and the filtered
+    /// position and speed picked there (for the effects' search ranges and the report).
     pub force: Vec<f64>,
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
