@@ -77,7 +77,7 @@ impl Noise {
 
 /// 25 s at 1 kHz of an EMPS-sized axis under a PD position loop following a two-tone
 /// reference; encoder quantised to 50 nm, command noise 5 mV, the command held over each
-/// sample. Written as the benchmark's CSV (with a measured external load `fl_N`). The effects
+/// sample. Written as the benchmark's CSV (with a measured external load in kN, `fl_kN`). The effects
 /// are integrated here, independently of the product's own plant.
 fn record(path: &Path, extra: Extra, seed: u64) {
     let (m, fv, fc, offset) = (MASS, 200.0, COULOMB, -3.0);
@@ -88,7 +88,7 @@ fn record(path: &Path, extra: Extra, seed: u64) {
     // The second body of compliance and backlash, and LuGre's bristle deflection.
     let (mut q2, mut v2, mut z) = (q, 0.0_f64, 0.0_f64);
     let mut noise = Noise::new(seed);
-    let mut text = String::from("# synthetic axis\nt_s,qm_m,vir_V,fl_N\n");
+    let mut text = String::from("# synthetic axis\nt_s,qm_m,vir_V,fl_kN\n");
     let mut previous = q;
     for k in 0..25_000 {
         let t = k as f64 * dt;
@@ -104,7 +104,7 @@ fn record(path: &Path, extra: Extra, seed: u64) {
             Extra::LoadCoulomb { .. } => 150.0 + 250.0 * (std::f64::consts::TAU * 0.13 * t).sin(),
             _ => 0.0,
         };
-        text.push_str(&format!("{t},{measured},{u},{load}\n"));
+        text.push_str(&format!("{t},{measured},{u},{}\n", load * 1e-3));
         for _ in 0..sub {
             // A smooth sign: the axis never sticks for long here, and stiction is not the test.
             let sign = (v / 1e-4).tanh();
@@ -215,7 +215,7 @@ fn undeclared(
     let (extra, value) = draw(&mut noise);
     let data = dir.join(format!("{name}.csv"));
     record(&data, extra, seed);
-    let load = ["--load", "fl_N"];
+    let load = ["--load", "fl_kN", "--load-gain", "1000"];
     let report = ident(
         &dir,
         &data,

@@ -52,6 +52,10 @@ pub struct DataArgs {
     /// may grow with it).
     #[arg(long)]
     pub load: Option<String>,
+    /// Times `--load` it is a force or torque on the axis (e.g. −lead/2π for a force on a
+    /// screw's nut seen from its motor).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub load_gain: f64,
     /// The structure the user believes in.
     #[arg(
         long,
@@ -240,7 +244,7 @@ pub fn read_record(
         dt_s: dt,
         position: columns[2].clone(),
         force: columns[1].iter().map(|v| v * args.input_gain).collect(),
-        load: optional[0].map(|i| columns[i].clone()),
+        load: optional[0].map(|i| columns[i].iter().map(|v| v * args.load_gain).collect()),
         reference: optional[1].map(|i| columns[i].clone()),
         input_disturbance: optional[2].map(|i| columns[i].clone()),
         input_gain: args.input_gain,
@@ -1135,9 +1139,15 @@ pub fn identify(args: &DataArgs) -> anyhow::Result<(IdentReport, Evidence)> {
         .data
         .as_ref()
         .ok_or_else(|| BadInput("--data FILE is required".to_string()))?;
-    if !(args.cutoff_hz > 0.0 && args.input_gain.is_finite() && args.decimate >= 1) {
+    if !(args.cutoff_hz > 0.0
+        && args.input_gain.is_finite()
+        && args.load_gain.is_finite()
+        && args.decimate >= 1)
+    {
         return Err(BadInput(
-            "--cutoff-hz must be positive, --input-gain finite, --decimate at least 1".into(),
+            "--cutoff-hz must be positive, --input-gain and --load-gain finite, --decimate at \
+             least 1"
+                .into(),
         )
         .into());
     }
