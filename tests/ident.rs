@@ -215,7 +215,15 @@ fn undeclared(
     let (extra, value) = draw(&mut noise);
     let data = dir.join(format!("{name}.csv"));
     record(&data, extra, seed);
-    let load = ["--load", "fl_kN", "--load-gain", "1000"];
+    let figures = dir.join("report");
+    let load = [
+        "--load",
+        "fl_kN",
+        "--load-gain",
+        "1000",
+        "--report",
+        figures.to_str().unwrap(),
+    ];
     let report = ident(
         &dir,
         &data,
@@ -234,6 +242,11 @@ fn undeclared(
         (got - value).abs() < tolerance * value.abs(),
         "{extra:?}: {key} {got} vs {value}"
     );
+    if matches!(extra, Extra::LoadCoulomb { .. }) {
+        // With a load, the report draws the residual against it too.
+        let png = std::fs::read(figures.join("fit_residual_vs_load.png")).expect("load figure");
+        assert!(png.starts_with(b"\x89PNG"));
+    }
     // The coefficient `--write-plant` writes beside the shape.
     let coefficient = match extra {
         Extra::Compliance { load_kg, .. } | Extra::Backlash { load_kg, .. } => {
