@@ -504,8 +504,7 @@ struct Dim {
 /// `None` when the record cannot show the effect at all.
 fn shape_space(effect: &str, s: &Samples) -> Option<Vec<Dim>> {
     let top_speed = s.qd.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-    let span =
-        s.q.iter().fold(f64::MIN, |m, v| m.max(*v)) - s.q.iter().fold(f64::MAX, |m, v| m.min(*v));
+    let span = range(&s.q);
     let dim = |name, lo: f64, hi: f64, points| Dim {
         name,
         lo,
@@ -907,8 +906,7 @@ fn search(model: &Model, s: &Samples, effect: &str) -> anyhow::Result<Option<Vec
 fn ripple_starts(dim: &Dim, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
     // A function of position alone is resolved by the range of positions, not by how often it
     // is crossed: a line is 1/range wide in spatial frequency.
-    let span =
-        s.q.iter().fold(f64::MIN, |m, v| m.max(*v)) - s.q.iter().fold(f64::MAX, |m, v| m.min(*v));
+    let span = range(&s.q);
     if span <= 0.0 {
         return Vec::new();
     }
@@ -941,6 +939,11 @@ fn ripple_starts(dim: &Dim, s: &Samples, projector: &Projector) -> Vec<Vec<[f64;
             vec![[(1.0 / f_hi).ln(), (1.0 / f_lo).ln()]]
         })
         .collect()
+}
+
+/// The span of the values, max − min.
+pub fn range(values: &[f64]) -> f64 {
+    values.iter().fold(f64::MIN, |m, v| m.max(*v)) - values.iter().fold(f64::MAX, |m, v| m.min(*v))
 }
 
 /// Amplitude of the best sinusoid `a·sin(2πfx) + b·cos(2πfx)` through `y` at the evenly

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use super::data::{Errors, Evidence, IdentReport, RecordEvidence, amplitude_spectrum};
+use super::data::{Errors, Evidence, IdentReport, RecordEvidence, amplitude_spectrum, range};
 use crate::charts::{self, Line, PALETTE};
 
 const BEFORE: plotters::style::RGBColor = PALETTE[0];
@@ -109,11 +109,10 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> anyhow::Result<Vec<(
             .fold(f64::MAX, f64::min);
     let band = 0.4 / spacing.min(1.0);
     let hz = (2.0 / duration.max(1e-9), band);
-    let span =
-        e.q.iter().fold(f64::MIN, |m, v| m.max(*v)) - e.q.iter().fold(f64::MAX, |m, v| m.min(*v));
+    let span = range(&e.q);
     // Spatial frequencies from a tenth of the travel to 5 cycles per millimetre.
     let per_m = (10.0 / span.max(1e-9), 5000.0);
-    for (name, caption, axis, range, x, scale) in [
+    for (name, caption, axis, frequencies, x, scale) in [
         (
             "spectrum_time",
             "Residual spectrum in time: a line at a fixed frequency is a vibration or a \
@@ -142,7 +141,7 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> anyhow::Result<Vec<(
         .map(|(label, color, y)| Line {
             label: format!("{label} [N]"),
             color,
-            points: spectrum(axis, y, range, 4000, scale),
+            points: spectrum(axis, y, frequencies, 4000, scale),
         })
         .collect::<Vec<_>>();
         charts::draw(&path, &format!("{name}: residual amplitude"), x, &lines)?;
