@@ -31,18 +31,24 @@ pub struct Line {
     pub points: Vec<(f64, f64)>,
 }
 
-pub fn draw(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> anyhow::Result<()> {
-    let root = BitMapBackend::new(path, (1400, 480)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (mut t0, mut t1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (t, y) in lines.iter().flat_map(|l| l.points.iter()) {
-        if y.is_finite() {
-            t0 = t0.min(*t);
-            t1 = t1.max(*t);
+/// The box around the lines' finite points: (x min, x max, y min, y max).
+fn extent(lines: &[Line]) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (x, y) in lines.iter().flat_map(|l| l.points.iter()) {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(*x);
+            x1 = x1.max(*x);
             y0 = y0.min(*y);
             y1 = y1.max(*y);
         }
     }
+    (x0, x1, y0, y1)
+}
+
+pub fn draw(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, (1400, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (t0, mut t1, y0, y1) = extent(lines);
     if t1 <= t0 {
         t1 = t0 + 1.0;
     }
@@ -148,17 +154,7 @@ pub fn scatter(
 ) -> anyhow::Result<()> {
     let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
     root.fill(&WHITE)?;
-    let finite = series
-        .iter()
-        .flat_map(|l| l.points.iter())
-        .filter(|(x, y)| x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (x, y) in finite {
-        x0 = x0.min(*x);
-        x1 = x1.max(*x);
-        y0 = y0.min(*y);
-        y1 = y1.max(*y);
-    }
+    let (x0, mut x1, y0, mut y1) = extent(series);
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
