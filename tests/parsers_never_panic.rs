@@ -4,7 +4,7 @@
 
 use hil_drive_link::frame::{FRAME_BYTES, LinkFrame, MAGIC, PROTOCOL_VERSION};
 use hil_logger::Recording;
-use hil_refgen::table::Table;
+use hil_scenarios::table::Table;
 use hil_services::settings::{LoopFile, parse_toml};
 use proptest::prelude::*;
 

@@ -7,13 +7,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use hil_ctrl::{ControllerConfig, DEFAULT_CONTROLLER};
-use hil_plant::{DEFAULT_RIG, RigConfig};
-use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_plan::Plan;
 use hil_services::clock::{request_realtime, sleep_until_ns};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
 use hil_services::{CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample};
 
@@ -56,31 +54,26 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
-    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
-    let settings = file.settings.clone();
-    let rig: RigConfig =
-        read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?;
-    let config: ControllerConfig = read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
+    let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
+    let settings = plan.settings().clone();
+    let layouts = &plan.layouts;
+    let mut controller = plan
+        .config
+        .controller
+        .build(
+            &plan.config.rig,
+            &layouts.sensor,
+            &layouts.reference,
+            settings.dt_s(),
+        )
         .map_err(BadInput::from_display)?;
-    let scenario_config: ScenarioConfig =
-        read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
-            .map_err(BadInput::from_display)?;
-    let scenario =
-        Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
-    let sensor_layout = rig
-        .build(settings.dt_s(), settings.seed)
-        .map_err(BadInput::from_display)?
-        .sensor_layout();
-    let mut controller = config
-        .build(&rig, &sensor_layout, scenario.layout(), settings.dt_s())
-        .map_err(BadInput::from_display)?;
-    let command_len = controller.command_layout().len();
+    let command_len = layouts.command.len();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, "ctrl")?;
-    let mut sensors = node.inbox::<SensorSample>(Some(sensor_layout.len()), DRAIN_BUFFER, true)?;
+    let mut sensors = node.inbox::<SensorSample>(Some(layouts.sensor.len()), DRAIN_BUFFER, true)?;
     let mut references =
-        node.inbox::<ReferenceSample>(Some(scenario.layout().len()), DRAIN_BUFFER, false)?;
+        node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;
     let mut commands = node.outbox::<CommandSample>(true)?;
 
     if settings.mode == Mode::Realtime {

@@ -20,7 +20,7 @@ use hil_drive_link::sequence::{Arrival, SequenceTracker};
 use hil_drive_link::session::{Session, Setup};
 use hil_drive_link::transport::UdpClient;
 use hil_drive_link::{DriveConfig, LinkFrame, OnFault};
-use hil_loop::{LoopConfig, LoopModels};
+use hil_plan::Plan;
 use hil_services::clock::{now_ns, request_realtime};
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 use hil_services::report::ProcessReport;
@@ -141,10 +141,8 @@ struct Bridge<'a> {
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
-    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
-    let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
-    let models = LoopModels::build(config).map_err(BadInput::from_display)?;
-    let Some(drive) = models.config.drive.clone() else {
+    let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
+    let Some(drive) = plan.config.drive.clone() else {
         return Err(BadInput(
             "the loop's configuration has no [drive] section: the bridge needs the drive's \
              address (hil up --plant bridge --drive udp://HOST:PORT)"
@@ -153,12 +151,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         .into());
     };
     let url = drive.validate().map_err(BadInput)?;
-    let settings = models.config.settings.clone();
-    let ticks = models.ticks;
+    let settings = plan.settings().clone();
+    let ticks = plan.ticks;
     let realtime = settings.mode == Mode::Realtime;
     let dt_ns = settings.dt_ns();
-    let inputs = models.plant.inputs();
-    let sensor_len = models.layouts.sensor.len();
+    let inputs = plan.inputs;
+    let sensor_len = plan.layouts.sensor.len();
     let timeout_ns = (drive.timeout_s * 1e9) as u64;
 
     let stop = StopFlag::install().context("installing signal handlers")?;
@@ -171,7 +169,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         deadline_fraction: settings.deadline_fraction,
         master_timeout_s: drive.timeout_s,
         command_len: inputs,
-        rig: models.config.rig.name().to_string(),
+        rig: plan.config.rig.name().to_string(),
         sensor_len,
     };
     // The drive is asked first: a wrong address or rig fails before the loop waits for it.
@@ -179,7 +177,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 
     let node = LoopNode::join(&settings.name, "plant")?;
     let references =
-        node.inbox::<ReferenceSample>(Some(models.layouts.reference.len()), DRAIN_BUFFER, false)?;
+        node.inbox::<ReferenceSample>(Some(plan.layouts.reference.len()), DRAIN_BUFFER, false)?;
     let commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
     let sensors = node.outbox::<SensorSample>(true)?;
     let timing = node.outbox::<TimingSample>(false)?;

@@ -4,15 +4,14 @@
 //! - [`cia402`]: the drive state machine both ends agree on;
 //! - [`transport`]: what carries frames (UDP here; EtherCAT or CAN beside it);
 //! - [`sequence`]: lost, duplicated and reordered feedback, counted exactly;
-//! - [`session`]: the bridge's side of a session (configure, enable, cycle, stop);
-//! - [`emulator`]: a drive on the far side of a socket, with a plant model behind it and
-//!   fault injection in front.
+//! - [`session`]: the bridge's side of a session (configure, enable, cycle, stop).
+//!
+//! Protocol only: the drive's side as a simulated rig is `hil-drive-emu`.
 //!
 //! `docs/drive-link.md` is the protocol as a drive implementer would read it.
 
 pub mod cia402;
 pub mod config;
-pub mod emulator;
 pub mod frame;
 pub mod sequence;
 pub mod session;

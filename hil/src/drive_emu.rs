@@ -3,10 +3,10 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use hil_drive_emu::{EmulatorOptions, FaultPlan, SessionReport, serve};
 use hil_drive_link::DriveUrl;
-use hil_drive_link::emulator::{EmulatorOptions, FaultPlan, SessionReport, serve};
 use hil_drive_link::transport::UdpServer;
-use hil_plant::{DEFAULT_RIG, RigConfig};
+use hil_rig::{DEFAULT_RIG, RigConfig};
 use hil_services::clock::request_realtime;
 use hil_services::settings::{BadInput, LoopArgs, read_section};
 use hil_services::stop::StopFlag;
@@ -71,8 +71,7 @@ pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
         seed: args.seed,
     };
     faults.validate().map_err(BadInput)?;
-    // The model must build at some rate; the bridge's Configure sets the real one.
-    rig.build(1e-3, 1).map_err(BadInput::from_display)?;
+    rig.validate().map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
     let mut link = UdpServer::bind(&url).with_context(|| format!("cannot listen on {url}"))?;
     let local = link.local_addr()?;

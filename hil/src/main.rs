@@ -8,7 +8,6 @@ mod experiment;
 mod ident;
 mod mcap_cmd;
 mod plot;
-mod run;
 mod summary;
 mod up;
 
@@ -17,7 +16,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
-use hil_loop::{LoopConfig, LoopModels};
+use hil_loop::LoopModels;
+use hil_plan::Plan;
 use hil_services::settings::{
     BadInput, LoopArgs, LoopFile, exit_with, parse_cli, require_loopback,
 };
@@ -209,30 +209,25 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn assemble(loop_args: &LoopArgs) -> anyhow::Result<LoopModels> {
-    assemble_with(loop_args, |_| Ok(()))
-}
-
-/// Assembles a loop after `adjust` has applied flags that only one command has.
-fn assemble_with(
+/// Plans a loop after `adjust` has applied flags that only one command has.
+fn plan_with(
     loop_args: &LoopArgs,
     adjust: impl FnOnce(&mut LoopFile) -> Result<(), BadInput>,
-) -> anyhow::Result<LoopModels> {
+) -> anyhow::Result<Plan> {
     let mut file = loop_args.load().map_err(BadInput::from_display)?;
     adjust(&mut file)?;
-    let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
-    Ok(LoopModels::build(config).map_err(BadInput::from_display)?)
+    Ok(Plan::of_file(&file).map_err(BadInput::from_display)?)
 }
 
 /// Creates the run directory and writes the loop's full configuration into it.
-fn prepare_run(models: &LoopModels, record: &RecordArgs) -> anyhow::Result<(PathBuf, PathBuf)> {
+fn prepare_run(plan: &Plan, record: &RecordArgs) -> anyhow::Result<(PathBuf, PathBuf)> {
     let dir = record
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(utc_stamp()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let config_path = dir.join("loop.toml");
-    std::fs::write(&config_path, models.config.to_toml())
+    std::fs::write(&config_path, plan.config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
     Ok((dir, config_path))
 }
@@ -255,15 +250,15 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
         // The bridge checks too; checking here refuses before any process starts.
         require_loopback("--viewer", url, args.allow_remote)?;
     }
-    let models = assemble_with(&args.loop_args, |file| choose_plant(&args, file))?;
-    let (dir, config_path) = prepare_run(&models, &args.record)?;
+    let plan = plan_with(&args.loop_args, |file| choose_plant(&args, file))?;
+    let (dir, config_path) = prepare_run(&plan, &args.record)?;
     let mcap = args
         .record
         .mcap
         .clone()
         .unwrap_or_else(|| dir.join("run.mcap"));
     let summary = up::up(
-        &models,
+        &plan,
         &config_path,
         &up::UpOptions {
             run_dir: dir.clone(),
@@ -336,14 +331,17 @@ fn cmd_convert(mcap: &Path, rrd: &Path) -> anyhow::Result<ExitCode> {
 }
 
 fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
-    let models = assemble(&args.loop_args)?;
-    let (dir, _) = prepare_run(&models, &args.record)?;
+    let plan = plan_with(&args.loop_args, |_| Ok(()))?;
+    let (dir, _) = prepare_run(&plan, &args.record)?;
     let mcap = args
         .record
         .mcap
         .clone()
         .unwrap_or_else(|| dir.join("run.mcap"));
-    let summary = run::run_in_process(models, Some(&mcap))?;
+    let mut summary = summary::Summary::for_plan("hil run", &plan);
+    let models = LoopModels::build(plan).map_err(BadInput::from_display)?;
+    let outcome = hil_loop::run_in_process(models, Some(&mcap))?;
+    summary.record_in_process(&outcome, &mcap);
     finish(&summary, &dir, &args.record)?;
     Ok(ExitCode::SUCCESS)
 }

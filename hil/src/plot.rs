@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use hil_logger::Recording;
-use hil_loop::views::{View, standard_views, unit};
+use hil_plan::views::{View, standard_views, unit};
 use hil_services::settings::BadInput;
 use plotters::prelude::RGBColor;
 
@@ -14,12 +14,12 @@ use crate::charts::{Line, draw};
 
 pub fn plot(mcap: &Path, out: &Path) -> anyhow::Result<ExitCode> {
     let recording = Recording::read(mcap).map_err(BadInput::from_display)?;
-    let models = recording.loop_models().map_err(BadInput::from_display)?;
-    let views = standard_views(&models.layouts, models.plant.inputs(), models.tracked);
+    let plan = recording.plan().map_err(BadInput::from_display)?;
+    let views = standard_views(&plan.layouts, plan.inputs, plan.tracked);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut written = 0;
     for (i, view) in views.iter().enumerate() {
-        let lines = lines_of(&recording, view, models.tracked);
+        let lines = lines_of(&recording, view, plan.tracked);
         if lines.iter().all(|l| l.points.is_empty()) {
             continue;
         }

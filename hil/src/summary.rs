@@ -2,8 +2,9 @@
 
 use std::collections::BTreeMap;
 
-use hil_loop::LoopModels;
-use hil_loop::metrics::Tracking;
+use hil_loop::RunOutcome;
+use hil_plan::Plan;
+use hil_plan::metrics::Tracking;
 use hil_services::stats::Percentiles;
 use serde::{Deserialize, Serialize};
 
@@ -50,18 +51,37 @@ pub struct Summary {
 }
 
 impl Summary {
-    pub fn for_loop(runner: &str, models: &LoopModels) -> Summary {
-        let c = &models.config;
+    pub fn for_plan(runner: &str, plan: &Plan) -> Summary {
+        let c = &plan.config;
         Summary {
             runner: runner.to_string(),
             loop_name: c.settings.name.clone(),
             mode: c.settings.mode.to_string(),
             rig: c.rig.name().to_string(),
             controller: c.controller.name().to_string(),
-            scenario: hil_loop::scenario_name(&c.scenario).to_string(),
+            scenario: hil_plan::scenario_name(&c.scenario).to_string(),
             rate_hz: c.settings.rate_hz,
             ..Default::default()
         }
+    }
+
+    /// What a run in one process did: every tick of every recorded stream published and logged.
+    pub fn record_in_process(&mut self, run: &RunOutcome, mcap: &std::path::Path) {
+        self.ticks = run.ticks;
+        self.wall_s = run.wall_s;
+        self.ticks_per_s = run.ticks as f64 / run.wall_s.max(1e-9);
+        self.tracking = run.tracking.clone();
+        for stream in &run.recorded {
+            self.streams.insert(
+                stream.name().to_string(),
+                StreamCounts {
+                    published: run.ticks,
+                    received: Default::default(),
+                    logged: run.ticks,
+                },
+            );
+        }
+        self.mcap = Some(mcap.display().to_string());
     }
 
     pub fn print(&self) {

@@ -12,8 +12,8 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use hil_loop::LoopModels;
-use hil_loop::metrics::Tracking;
+use hil_plan::Plan;
+use hil_plan::metrics::Tracking;
 use hil_services::ipc::LoopNode;
 use hil_services::report::ProcessReport;
 use hil_services::stats::Percentiles;
@@ -130,8 +130,8 @@ fn signal(member: &Member, sig: i32) {
     }
 }
 
-pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::Result<Summary> {
-    let settings = &models.config.settings;
+pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<Summary> {
+    let settings = plan.settings();
     let stop = StopFlag::install().context("installing signal handlers")?;
     let report = |role: &str| opts.run_dir.join(format!("{role}.json"));
     let common = |role: &str| -> Vec<String> {
@@ -179,7 +179,7 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
         plant_args.extend(["--fifo-priority".into(), "0".into()]);
     }
     // A drive behind the bridge takes the plant's place and role; nothing else changes.
-    let plant_binary = if models.config.drive.is_some() {
+    let plant_binary = if plan.config.drive.is_some() {
         "hil-drive-bridge"
     } else {
         "hil-plant"
@@ -273,7 +273,7 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
                 err,
                 "\r\x1b[2K tick {:>9}/{}  {:>9.0} ticks/s  misses {:>5}  rms error {:.3e}  {:.1} s",
                 plant_tick as u64,
-                models.ticks,
+                plan.ticks,
                 plant_rate,
                 misses as u64,
                 rms,
@@ -302,7 +302,7 @@ pub fn up(models: &LoopModels, config_path: &Path, opts: &UpOptions) -> anyhow::
             settings.name
         );
     }
-    summarise(models, opts, &members)
+    summarise(plan, opts, &members)
 }
 
 fn describe(status: ExitStatus) -> String {
@@ -314,8 +314,8 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
-fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyhow::Result<Summary> {
-    let mut summary = Summary::for_loop("hil up", models);
+fn summarise(plan: &Plan, opts: &UpOptions, members: &[Member]) -> anyhow::Result<Summary> {
+    let mut summary = Summary::for_plan("hil up", plan);
     let mut reports = Vec::new();
     for m in members {
         let path = opts.run_dir.join(format!("{}.json", m.role));
@@ -324,7 +324,7 @@ fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyho
                 .with_context(|| format!("{} left no report at {}", m.binary, path.display()))?,
         );
     }
-    let streams = models.layouts.recorded();
+    let streams = plan.recorded();
     for r in &reports {
         for (stream, n) in &r.published {
             summary.streams.entry(stream.clone()).or_default().published = *n;
@@ -383,7 +383,7 @@ fn summarise(models: &LoopModels, opts: &UpOptions, members: &[Member]) -> anyho
             summary.rrd = r.details["rrd"].as_str().map(str::to_string);
         }
     }
-    if models.config.settings.mode == Mode::Lockstep {
+    if plan.settings().mode == Mode::Lockstep {
         summary.realtime_note = None;
     }
     Ok(summary)

@@ -14,8 +14,8 @@ use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recorder;
 use hil_logger::writer::ENDED_COMPLETE;
-use hil_loop::metrics::TrackingAccumulator;
-use hil_loop::{LoopConfig, LoopModels};
+use hil_plan::Plan;
+use hil_plan::metrics::TrackingAccumulator;
 use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
 use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
@@ -47,11 +47,9 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
-    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
-    let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
-    let models = LoopModels::build(config).map_err(BadInput::from_display)?;
-    let settings = &models.config.settings;
-    let streams = models.layouts.recorded();
+    let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
+    let settings = plan.settings();
+    let streams = plan.recorded();
     let path = cli
         .mcap
         .clone()
@@ -62,19 +60,19 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // the plant's start barrier: once the loop runs, a failure elsewhere makes the supervisor
     // signal this process, and a signal interrupts an iceoryx2 service creation in progress.
     let channels: Vec<(Stream, &hil_services::Layout)> =
-        streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
-    let mut recorder = Recorder::create(&path, &settings.name, &channels, &models.metadata())
+        streams.iter().map(|&s| (s, plan.layouts.of(s))).collect();
+    let mut recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
         .map_err(BadInput::from_display)?;
     let node = LoopNode::join(&settings.name, "logger")?;
     let mut status = node.outbox::<StatusSample>(false)?;
     let mut ticks = TickAssembler::new(subscribe_all(
         &node,
-        &|s| models.layouts.of(s).len(),
+        &|s| plan.layouts.of(s).len(),
         &streams,
     )?);
 
-    let (tracked_sensor, tracked_reference) = models.tracked;
-    let mut tracking = TrackingAccumulator::new(models.plant.tracked_signal());
+    let (tracked_sensor, tracked_reference) = plan.tracked;
+    let mut tracking = TrackingAccumulator::new(&plan.tracked_signal);
     let sensor_at = streams
         .iter()
         .position(|s| *s == Stream::Sensor)
@@ -151,10 +149,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         (Some(reason), _, _) => format!("fault: {reason}"),
         (None, Some(dead), _) => format!("the {} process (pid {}) died", dead.role, dead.pid),
         (None, None, true) => "stopped by signal".to_string(),
-        (None, None, false) if ticks.end() == Some(models.ticks) => ENDED_COMPLETE.to_string(),
+        (None, None, false) if ticks.end() == Some(plan.ticks) => ENDED_COMPLETE.to_string(),
         (None, None, false) => format!(
             "ended by the plant after {loop_ticks} of {} ticks",
-            models.ticks
+            plan.ticks
         ),
     };
     recorder.finish(whole, &ended)?;

@@ -261,8 +261,8 @@ impl Recording {
 }
 
 impl Recording {
-    /// The loop that made this recording, rebuilt from its `hil.loop` metadata.
-    pub fn loop_models(&self) -> Result<hil_loop::LoopModels, RecordingError> {
+    /// The plan of the loop that made this recording, from its `hil.loop` metadata.
+    pub fn plan(&self) -> Result<hil_plan::Plan, RecordingError> {
         let bad = |detail: String| RecordingError::Mcap {
             path: self.path.clone(),
             detail,
@@ -274,7 +274,6 @@ impl Recording {
         let file: hil_services::settings::LoopFile =
             hil_services::settings::parse_toml(toml, "hil.loop config_toml")
                 .map_err(|e| bad(e.to_string()))?;
-        let config = hil_loop::LoopConfig::from_file(&file).map_err(|e| bad(e.to_string()))?;
-        hil_loop::LoopModels::build(config).map_err(|e| bad(e.to_string()))
+        hil_plan::Plan::of_file(&file).map_err(|e| bad(e.to_string()))
     }
 }

@@ -10,15 +10,12 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use hil_plant::{DEFAULT_RIG, RigConfig};
-use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_plan::Plan;
 use hil_services::clock::{now_ns, request_realtime, sleep_until_ns};
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode};
 use hil_services::report::ProcessReport;
 use hil_services::sample::TIMING_SIGNALS;
-use hil_services::settings::{
-    BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli, read_section,
-};
+use hil_services::settings::{BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
 use hil_services::{
@@ -42,30 +39,24 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
-    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
-    let settings = file.settings.clone();
-    let rig: RigConfig =
-        read_section(&file.rig, "rig", DEFAULT_RIG).map_err(BadInput::from_display)?;
-    let scenario_config: ScenarioConfig =
-        read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
-            .map_err(BadInput::from_display)?;
-    let scenario =
-        Scenario::new(&scenario_config, settings.rate_hz).map_err(BadInput::from_display)?;
-    let ticks = settings
-        .resolve_ticks(Some(scenario.natural_ticks()))
-        .unwrap_or(1);
-    let mut plant = rig
-        .build(settings.dt_s(), settings.seed)
-        .map_err(BadInput::from_display)?;
-    plant.bind_disturbances(scenario.layout());
-    let sensor_len = plant.sensor_layout().len();
-    let inputs = plant.inputs();
+    let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
+    let settings = plan.settings().clone();
+    let ticks = plan.ticks;
+    let mut plant = hil_sim::build(
+        &plan.config.rig,
+        &plan.layouts.reference,
+        settings.dt_s(),
+        settings.seed,
+    )
+    .map_err(BadInput::from_display)?;
+    let sensor_len = plan.layouts.sensor.len();
+    let inputs = plan.inputs;
     let realtime = settings.mode == Mode::Realtime;
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, "plant")?;
     let mut references =
-        node.inbox::<ReferenceSample>(Some(scenario.layout().len()), DRAIN_BUFFER, false)?;
+        node.inbox::<ReferenceSample>(Some(plan.layouts.reference.len()), DRAIN_BUFFER, false)?;
     let mut commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
     let mut sensors = node.outbox::<SensorSample>(true)?;
     let mut timing = if realtime {

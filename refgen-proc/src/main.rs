@@ -9,10 +9,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use hil_refgen::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_plan::Plan;
+use hil_scenarios::Scenario;
 use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
 use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, read_section};
+use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
 
@@ -36,17 +37,17 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
-    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
-    let config: ScenarioConfig = read_section(&file.scenario, "scenario", DEFAULT_SCENARIO)
-        .map_err(BadInput::from_display)?;
-    let scenario = Scenario::new(&config, file.settings.rate_hz).map_err(BadInput::from_display)?;
+    let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
+    let settings = plan.settings();
+    let scenario =
+        Scenario::new(&plan.config.scenario, settings.rate_hz).map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&file.settings.name, "refgen")?;
+    let node = LoopNode::join(&settings.name, "refgen")?;
     // Only the tick of the latest sensor sample matters here, but every sample must be taken
     // out of the buffer: a full buffer would hold the plant back.
     let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;
     let mut references = node.outbox::<ReferenceSample>(false)?;
-    let dt_ns = file.settings.dt_ns();
+    let dt_ns = settings.dt_ns();
     let mut values = [0.0; MAX_SIGNALS];
     let n = scenario.layout().len();
     let mut credit = 0u64; // references may be published up to, not including, this tick

@@ -8,8 +8,8 @@
 
 use std::path::Path;
 
-use hil_loop::LoopModels;
-use hil_loop::views::{Series, View, standard_views};
+use hil_plan::Plan;
+use hil_plan::views::{Series, View, standard_views};
 use hil_services::{Frame, Stream};
 use rerun::RecordingStream;
 use rerun::blueprint::{Blueprint, ContainerLike, TimeSeriesView, Vertical};
@@ -182,6 +182,6 @@ impl Batch {
 }
 
 /// The views of a loop, for the bridge and for conversion.
-pub fn views_of(models: &LoopModels) -> Vec<View> {
-    standard_views(&models.layouts, models.plant.inputs(), models.tracked)
+pub fn views_of(plan: &Plan) -> Vec<View> {
+    standard_views(&plan.layouts, plan.inputs, plan.tracked)
 }

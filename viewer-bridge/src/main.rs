@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recording;
-use hil_loop::{LoopConfig, LoopModels};
+use hil_plan::Plan;
 use hil_services::assembly::TickAssembler;
 use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
@@ -74,18 +74,16 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 }
 
 fn bridge(cli: &Cli) -> anyhow::Result<()> {
-    let file = cli.loop_args.load().map_err(BadInput::from_display)?;
-    let config = LoopConfig::from_file(&file).map_err(BadInput::from_display)?;
-    let models = LoopModels::build(config).map_err(BadInput::from_display)?;
-    let settings = &models.config.settings;
-    let views = views_of(&models);
-    let streams = models.layouts.recorded();
+    let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
+    let settings = plan.settings();
+    let views = views_of(&plan);
+    let streams = plan.recorded();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, "viewer")?;
     let mut ticks = TickAssembler::new(subscribe_all(
         &node,
-        &|s| models.layouts.of(s).len(),
+        &|s| plan.layouts.of(s).len(),
         &streams,
     )?);
     let rec = open_stream(
@@ -94,7 +92,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         cli.rrd.as_deref(),
         cli.viewer.as_deref(),
     )?;
-    let mut batch = Batch::new(&views, streams.clone(), models.tracked);
+    let mut batch = Batch::new(&views, streams.clone(), plan.tracked);
     // Every batch is one chunk per entity, and a Rerun file keeps an index entry per chunk in
     // memory until it is closed (its footer): a file alone is batched by the second, which
     // makes that growth 20 times smaller (about 0.2 MiB per minute at 1 kHz).
@@ -137,7 +135,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     batch.send(&rec)?;
     let unpaired = ticks.take_unpaired();
     for (stream, frame) in &unpaired {
-        let mut single = Batch::new(&views, vec![*stream], models.tracked);
+        let mut single = Batch::new(&views, vec![*stream], plan.tracked);
         single.push(std::slice::from_ref(frame));
         single.send(&rec)?;
     }
@@ -176,8 +174,8 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
 fn convert(cli: &Cli, mcap: &std::path::Path) -> anyhow::Result<()> {
     let recording = Recording::read(mcap).map_err(BadInput::from_display)?;
     let shown = mcap.display().to_string();
-    let models = recording.loop_models().map_err(BadInput::from_display)?;
-    let views = views_of(&models);
+    let plan = recording.plan().map_err(BadInput::from_display)?;
+    let views = views_of(&plan);
     let mut streams = Vec::new();
     let mut channels = Vec::new();
     for stream in Stream::LOGGED {
@@ -190,12 +188,12 @@ fn convert(cli: &Cli, mcap: &std::path::Path) -> anyhow::Result<()> {
         return Err(BadInput(format!("{shown}: no sensor channel")).into());
     }
     let rec = open_stream(
-        &models.config.settings.name,
+        &plan.settings().name,
         &views,
         cli.rrd.as_deref(),
         cli.viewer.as_deref(),
     )?;
-    let mut batch = Batch::new(&views, streams, models.tracked);
+    let mut batch = Batch::new(&views, streams, plan.tracked);
     let rows = channels.iter().map(|c| c.ticks.len()).min().unwrap_or(0);
     let mut frames = Vec::with_capacity(channels.len());
     let mut values = Vec::new();

@@ -6,12 +6,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Context;
-use hil_ctrl::ControllerConfig;
-use hil_ctrl::ells::{EllsGains, EllsScheme};
-use hil_loop::LoopConfig;
-use hil_plant::RigConfig;
-use hil_plant::ells::{EllsParams, RATE_HZ};
-use hil_refgen::{LoadingConfig, ScenarioConfig};
+use hil_controllers::ControllerConfig;
+use hil_controllers::ells::{EllsGains, EllsScheme};
+use hil_plan::LoopConfig;
+use hil_rig::RigConfig;
+use hil_rig::ells::{EllsNominal, EllsRig, RATE_HZ};
+use hil_scenarios::{LoadingConfig, ScenarioConfig};
 use hil_services::LoopSettings;
 use plotters::prelude::RGBColor;
 use serde::Serialize;
@@ -152,7 +152,7 @@ fn config(scheme: EllsScheme, experiment: Experiment) -> LoopConfig {
             rate_hz: RATE_HZ,
             ..LoopSettings::default()
         },
-        rig: RigConfig::Ells(EllsParams::default()),
+        rig: RigConfig::Ells(EllsRig::default()),
         controller: ControllerConfig::of_ells_scheme(scheme, EllsGains::default()),
         scenario: experiment.scenario(),
         drive: None,
@@ -211,12 +211,12 @@ pub fn metrics(t: &Trace, scheme: EllsScheme, experiment: Experiment) -> RunResu
         .zip(&truth[from..])
         .map(|(c, m)| c - m)
         .collect();
-    let mut whole = hil_loop::metrics::TrackingAccumulator::new("force_n");
+    let mut whole = hil_plan::metrics::TrackingAccumulator::new("force_n");
     for (c, m) in command.iter().zip(measured) {
         whole.push(*c, *m);
     }
     let current = t.command("current_a");
-    let limit = EllsParams::default().current_limit_a;
+    let limit = EllsNominal::default().current_limit_a;
     let zeta = (scheme == EllsScheme::Obac).then(|| {
         let hat = &t.command("zeta_hat")[from..];
         let scale = &t.sensor("true_friction_scale")[from..];
@@ -337,7 +337,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             traces.push((experiment, scheme, t));
         }
     }
-    let model = hil_ctrl::ells::EllsModel::of(&EllsParams::default(), 1.0 / RATE_HZ);
+    let model = hil_controllers::ells::EllsModel::of(&EllsNominal::default(), 1.0 / RATE_HZ);
     let report = Report {
         rig: "ells",
         rate_hz: RATE_HZ,

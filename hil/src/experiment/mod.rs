@@ -7,9 +7,8 @@ mod positioning;
 use std::path::PathBuf;
 
 use clap::ValueEnum;
-use hil_loop::{LoopConfig, LoopModels};
-
-use crate::run::run_observed;
+use hil_loop::{LoopModels, run_observed};
+use hil_plan::{LoopConfig, Plan};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Study {
@@ -105,14 +104,15 @@ impl Trace {
 
 /// Runs the loop of `config` in this process and keeps every sample.
 pub fn trace(config: LoopConfig) -> anyhow::Result<Trace> {
-    let models = LoopModels::build(config)?;
+    let models = LoopModels::build(Plan::resolve(config)?)?;
+    let layouts = &models.plan.layouts;
     let names = (
-        models.layouts.reference.names().to_vec(),
-        models.layouts.sensor.names().to_vec(),
-        models.layouts.command.names().to_vec(),
+        layouts.reference.names().to_vec(),
+        layouts.sensor.names().to_vec(),
+        layouts.command.names().to_vec(),
     );
-    let dt_s = models.config.settings.dt_s();
-    let ticks = models.ticks as usize;
+    let dt_s = models.plan.settings().dt_s();
+    let ticks = models.plan.ticks as usize;
     let columns = |n: usize| vec![Vec::with_capacity(ticks); n];
     let mut out = Trace {
         dt_s,

@@ -8,13 +8,13 @@ use std::path::Path;
 
 use anyhow::Context;
 use hil_control::{bode, margin};
-use hil_ctrl::ControllerConfig;
-use hil_ctrl::lqg::{Gains, LqgDesign, Scheme, loops_at_input};
+use hil_controllers::ControllerConfig;
+use hil_controllers::lqg::{Gains, LqgDesign, Scheme, loops_at_input};
 use hil_drive_link::DriveConfig;
-use hil_loop::LoopConfig;
-use hil_plant::RigConfig;
-use hil_plant::positioning::{PositioningParams, RATE_HZ};
-use hil_refgen::{ForceStepConfig, ScenarioConfig, TrackConfig};
+use hil_plan::LoopConfig;
+use hil_rig::RigConfig;
+use hil_rig::positioning::{PositioningRig, RATE_HZ};
+use hil_scenarios::{ForceStepConfig, ScenarioConfig, TrackConfig};
 use hil_services::LoopSettings;
 use plotters::prelude::RGBColor;
 use serde::Serialize;
@@ -210,7 +210,7 @@ const HISTORY_DECIMATION: usize = 100;
 fn config(
     scheme: Scheme,
     design: &LqgDesign,
-    rig: &PositioningParams,
+    rig: &PositioningRig,
     scenario: ScenarioConfig,
 ) -> LoopConfig {
     LoopConfig {
@@ -223,6 +223,15 @@ fn config(
         scenario,
         drive: None::<DriveConfig>,
     }
+}
+
+/// The rig with its load inertia and coupling stiffness off the nominal values the
+/// controllers are designed with.
+fn varied(rig: &PositioningRig, inertia_scale: f64, stiffness_scale: f64) -> PositioningRig {
+    let mut varied = rig.clone();
+    varied.simulated.load_inertia_scale = inertia_scale;
+    varied.simulated.stiffness_scale = stiffness_scale;
+    varied
 }
 
 fn position_error(t: &Trace) -> Vec<f64> {
@@ -310,7 +319,7 @@ fn metrics(scheme: Scheme, track: Track, t: &Trace, step_m: f64, limit_v: f64) -
 fn learn(
     scheme: Scheme,
     design: &LqgDesign,
-    rig: &PositioningParams,
+    rig: &PositioningRig,
 ) -> anyhow::Result<(AdaptationResult, History)> {
     let scenario = ScenarioConfig::Track2(TrackConfig {
         repeat: LEARNING_BATCH,
@@ -342,7 +351,7 @@ fn learn(
         d.initial_ms_minus_nm = minus[n - 1];
         repeats += LEARNING_BATCH;
     }
-    let f = &rig.friction;
+    let f = &rig.nominal.friction;
     Ok((
         AdaptationResult {
             scheme: scheme.name(),
@@ -396,9 +405,9 @@ struct BodeCurves {
 fn ltr(
     scheme: Scheme,
     design: &LqgDesign,
-    rig: &PositioningParams,
+    rig: &PositioningRig,
 ) -> anyhow::Result<(LtrResult, BodeCurves)> {
-    let gains = Gains::design(scheme, rig, design, 1.0 / RATE_HZ)?;
+    let gains = Gains::design(scheme, &rig.nominal, design, 1.0 / RATE_HZ)?;
     let (lqr, lqg) = loops_at_input(&gains, design);
     let w = omegas(gains.dt_s);
     let b_lqr = bode(&lqr, &w)?;
@@ -429,13 +438,13 @@ fn ltr(
 
 /// The disturbance-model noise that makes the disturbance observer's slowest pole two times
 /// slower than with `design` (Fig. 22), by bisection on a log scale.
-fn slower_observer(design: &LqgDesign, rig: &PositioningParams) -> anyhow::Result<f64> {
+fn slower_observer(design: &LqgDesign, rig: &PositioningRig) -> anyhow::Result<f64> {
     let slowest = |noise: f64| -> anyhow::Result<f64> {
         let d = LqgDesign {
             disturbance_noise_nm: noise,
             ..design.clone()
         };
-        let g = Gains::design(Scheme::DisturbanceFf, rig, &d, 1.0 / RATE_HZ)?;
+        let g = Gains::design(Scheme::DisturbanceFf, &rig.nominal, &d, 1.0 / RATE_HZ)?;
         Ok(g.observer_poles
             .iter()
             .map(|z| z.ln().norm())
@@ -588,10 +597,10 @@ fn fmt_ms(t: Option<f64>) -> String {
 }
 
 pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
-    let rig = PositioningParams::default();
+    let rig = PositioningRig::default();
     let design = LqgDesign::default();
-    let step_m = rig.encoder_step_m();
-    let limit = rig.servo_limit_v;
+    let step_m = rig.nominal.encoder_step_m();
+    let limit = rig.nominal.servo_limit_v;
     let mut figures = Figures::default();
 
     // The adaptive schemes learn their break-away torques first, as the study's learning phase;
@@ -651,11 +660,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         variation_runs.push((scheme, "c -20 %, m 70 %", 1.0, 0.8, 0.7));
     }
     for (scheme, label, inertia, stiffness, gain) in variation_runs {
-        let varied = PositioningParams {
-            load_inertia_scale: inertia,
-            stiffness_scale: stiffness,
-            ..rig.clone()
-        };
+        let varied = varied(&rig, inertia, stiffness);
         let d = LqgDesign {
             residual_gain: gain,
             ..design_for(scheme, &design)
@@ -677,7 +682,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
 
     let mut designs = Vec::new();
     for scheme in Scheme::ALL {
-        let g = Gains::design(scheme, &rig, &design, 1.0 / RATE_HZ)?;
+        let g = Gains::design(scheme, &rig.nominal, &design, 1.0 / RATE_HZ)?;
         designs.push(DesignResult {
             scheme: scheme.name(),
             regulator_poles: natural(&g.regulator_poles, g.dt_s),
@@ -742,11 +747,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             (tail.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / tail.len() as f64).sqrt();
         let mut worst = Outcome::Stable;
         for (_, inertia, stiffness) in variations {
-            let varied = PositioningParams {
-                load_inertia_scale: inertia,
-                stiffness_scale: stiffness,
-                ..rig.clone()
-            };
+            let varied = varied(&rig, inertia, stiffness);
             let t = trace(config(Scheme::Integral, &d, &varied, Track::Two.scenario()))?;
             let outcome = metrics(Scheme::Integral, Track::Two, &t, step_m, limit).outcome;
             worst = worst.max(outcome);
@@ -854,7 +855,7 @@ fn markdown(r: &Report) -> String {
         s,
         "Outcome from the last 0.45 s: unstable if the error grows or exceeds 1 mm peak to peak; \
          limit cycle if it keeps swinging over more than 4 encoder counts ({:.2} µm) and crosses its mean at least 4 times.\n",
-        4.0 * PositioningParams::default().encoder_step_m() * 1e6
+        4.0 * PositioningRig::default().nominal.encoder_step_m() * 1e6
     );
     let _ = writeln!(
         s,
@@ -1006,7 +1007,7 @@ impl Figures {
             .collect()
     }
 
-    fn draw(&self, out: &Path, rig: &PositioningParams) -> anyhow::Result<()> {
+    fn draw(&self, out: &Path, rig: &PositioningRig) -> anyhow::Result<()> {
         let mut written = Vec::new();
         let mut chart =
             |name: &str, title: &str, x: &str, lines: Vec<Line>| -> anyhow::Result<()> {
@@ -1149,12 +1150,12 @@ impl Figures {
                 Line {
                     label: "rig Coulomb + [N·m]".into(),
                     color: COLORS[4],
-                    points: constant(rig.friction.positive.coulomb),
+                    points: constant(rig.nominal.friction.positive.coulomb),
                 },
                 Line {
                     label: "rig Coulomb - [N·m]".into(),
                     color: COLORS[5],
-                    points: constant(-rig.friction.negative.coulomb),
+                    points: constant(-rig.nominal.friction.negative.coulomb),
                 },
             ];
             chart(

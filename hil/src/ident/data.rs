@@ -15,9 +15,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use hil_control::Mat;
-use hil_plant::effects::{self, Axis, AxisState, Effect, Point};
-use hil_refgen::table::Table;
+use hil_rig::effects::{self, Effect, Point};
+use hil_scenarios::table::Table;
 use hil_services::settings::BadInput;
+use hil_sim::axis::{Axis, AxisState};
 use metaheuristics_nature as mh;
 use serde::Serialize;
 
@@ -1018,14 +1019,14 @@ fn open_loop_rms(r: &Record, simulated: &[f64]) -> f64 {
 /// Closed loop with the EMPS benchmark's cascade (gains, delay and saturation of `hil-ctrl`),
 /// from the recorded reference: the simulated positions and drive forces.
 fn closed_loop(axis: &Axis, r: &Record, reference: &[f64], delay: usize) -> (Vec<f64>, Vec<f64>) {
-    let gains = hil_ctrl::cascade::CascadeGains::default();
-    let mut state = hil_ctrl::cascade::CascadeState::default();
+    let gains = hil_controllers::cascade::CascadeGains::default();
+    let mut state = hil_controllers::cascade::CascadeState::default();
     let mut x = AxisState::at_rest(r.position[0]);
     let mut positions = Vec::with_capacity(r.position.len());
     let mut forces = Vec::with_capacity(r.position.len());
     for k in 0..r.position.len() {
         let q = x.position_m;
-        let (next, out) = hil_ctrl::cascade::update(&gains, &state, q, reference[k], r.dt_s);
+        let (next, out) = hil_controllers::cascade::update(&gains, &state, q, reference[k], r.dt_s);
         state = next;
         let u = out.vir_v + r.input_disturbance.as_ref().map_or(0.0, |d| d[k]);
         let drive = r.input_gain * u;
@@ -1637,13 +1638,7 @@ pub fn ident_data(args: &DataArgs) -> anyhow::Result<()> {
         std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.write_plant {
-        write_plant(
-            path,
-            args,
-            &report,
-            evidence.axis.as_ref(),
-            evidence.fit.record.dt_s,
-        )?;
+        write_plant(path, args, &report, evidence.axis.as_ref())?;
     }
     if let Some(dir) = &args.report {
         super::report::write(dir, &report, &evidence)?;
@@ -1657,30 +1652,30 @@ fn write_plant(
     args: &DataArgs,
     report: &IdentReport,
     axis: Option<&Axis>,
-    record_dt_s: f64,
 ) -> anyhow::Result<()> {
     let axis = axis.ok_or_else(|| {
         BadInput("--write-plant: the model has no positive mass (declare inertia)".to_string())
     })?;
-    let params = hil_plant::emps::EmpsParams {
+    let mut emps = hil_rig::emps::EmpsRig::default();
+    emps.nominal = hil_rig::emps::EmpsNominal {
         mass_kg: axis.mass_kg,
         viscous_n_s_m: axis.viscous_n_s_m,
         coulomb_n: axis.coulomb_n,
         offset_n: axis.offset_n,
         drive_gain_n_v: args.input_gain,
         input_delay_samples: report.input_delay_samples,
-        effects: axis.effects.clone(),
-        ..hil_plant::emps::EmpsParams::default()
+        ..emps.nominal
     };
-    let rig = hil_plant::RigConfig::Emps(params);
-    rig.build(record_dt_s, 0).map_err(|e| {
+    emps.simulated.effects = axis.effects.clone();
+    let rig = hil_rig::RigConfig::Emps(emps);
+    rig.validate().map_err(|e| {
         BadInput(format!(
             "--write-plant: the identified model is not a physical axis: {e}"
         ))
     })?;
     #[derive(Serialize)]
     struct File<'a> {
-        rig: &'a hil_plant::RigConfig,
+        rig: &'a hil_rig::RigConfig,
     }
     let body = toml::to_string(&File { rig: &rig })?;
     let found: Vec<&str> = report.found.iter().map(|f| f.effect.as_str()).collect();

@@ -8,9 +8,9 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hil_plant::ells::bench::{self, BenchNoise};
-use hil_plant::ells::{EllsParams, ImprovedLuGre, LoadFriction};
+use hil_rig::ells::{EllsRig, ImprovedLuGre, LoadFriction};
 use hil_services::settings::BadInput;
+use hil_sim::ells::bench::{self, BenchNoise};
 use indicatif::{ProgressBar, ProgressStyle};
 use metaheuristics_nature as mh;
 use plotters::prelude::RGBColor;
@@ -110,7 +110,7 @@ fn fit_static(
             .map(|q| {
                 let levels = d.at(q.load_n);
                 let model = q.speed_rad_s.signum()
-                    * hil_plant::friction::stribeck(levels, q.speed_rad_s)
+                    * hil_rig::friction::stribeck(levels, q.speed_rad_s)
                     + d.sigma2 * q.speed_rad_s;
                 (q.torque_nm - model).powi(2)
             })
@@ -145,8 +145,8 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
     }
     // The identification day: the rig's friction is the model's (no drift), so that the
     // identified values can be compared with the true ones.
-    let rig = EllsParams::default();
-    let truth = rig.friction.clone();
+    let rig = EllsRig::default();
+    let truth = rig.nominal.friction.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let runs = (LOADS_N.len() * SPEEDS.len() * 2) as u64;
     let bar = ProgressBar::new(runs + 3 * args.generations);
@@ -191,7 +191,7 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
         (pts.iter()
             .map(|q| {
                 let m = q.speed_rad_s.signum()
-                    * hil_plant::friction::stribeck(d.at(q.load_n), q.speed_rad_s)
+                    * hil_rig::friction::stribeck(d.at(q.load_n), q.speed_rad_s)
                     + d.sigma2 * q.speed_rad_s;
                 (q.torque_nm - m).powi(2)
             })
@@ -267,8 +267,8 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
     }
     push("sigma0", "both", truth.sigma0, sigma0);
     push("sigma1", "both", truth.sigma1, sigma1);
-    let point_noise = (NOISE.current_sd_a * rig.torque_constant_nm_a)
-        .hypot(NOISE.force_sd_n / rig.ks())
+    let point_noise = (NOISE.current_sd_a * rig.nominal.torque_constant_nm_a)
+        .hypot(NOISE.force_sd_n / rig.nominal.ks())
         / (AVERAGE_S * BENCH_RATE_HZ).sqrt();
     let report = FrictionReport {
         parameters,
@@ -321,7 +321,7 @@ fn markdown(r: &FrictionReport) -> String {
         r.static_residual_rms_nm[1],
         r.point_noise_sd_nm,
         r.preslip_residual_rms_rad,
-        std::f64::consts::TAU / EllsParams::default().encoder_counts_per_rev
+        std::f64::consts::TAU / EllsRig::default().nominal.encoder_counts_per_rev
     );
     s
 }
@@ -349,7 +349,7 @@ fn draw_figures(
             let d = if w > 0.0 { fit_p } else { fit_n };
             curve.push((
                 w,
-                w.signum() * hil_plant::friction::stribeck(d.at(-load), w) + d.sigma2 * w,
+                w.signum() * hil_rig::friction::stribeck(d.at(-load), w) + d.sigma2 * w,
             ));
         }
         lines.push(Line {
@@ -381,7 +381,7 @@ fn draw_figures(
         (150, 60),
         |w, load| {
             let d = if w >= 0.0 { fit_p } else { fit_n };
-            w.signum() * hil_plant::friction::stribeck(d.at(load), w) + d.sigma2 * w
+            w.signum() * hil_rig::friction::stribeck(d.at(load), w) + d.sigma2 * w
         },
     )?;
     println!("{}", path.display());

@@ -23,12 +23,17 @@
 //! constant disturbance model.
 
 use hil_control::{ControlError, Mat, StateSpace, dlqe, dlqr};
-use hil_plant::positioning::PositioningParams;
+use hil_rig::positioning::PositioningNominal;
 use hil_services::Layout;
 use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::ControllerError;
+use crate::{ControllerError, Needs};
+
+pub const NEEDS: Needs = Needs {
+    sensor: &["tacho_v", "position_m"],
+    reference: &["position_m", "velocity_m_s", "acceleration_m_s2"],
+};
 
 /// Observer states: the plant's five and one disturbance state (unused by schemes without
 /// one: its gains are zero, so it stays 0). Fixed-size so that a tick does not allocate.
@@ -159,7 +164,7 @@ impl Default for LqgDesign {
 }
 
 impl LqgDesign {
-    fn validate(&self) -> Result<(), ControllerError> {
+    pub fn validate(&self) -> Result<(), ControllerError> {
         let positive = [
             ("position_sd_m", self.position_sd_m),
             ("velocity_sd_m_s", self.velocity_sd_m_s),
@@ -284,17 +289,15 @@ fn regulator(
 impl Gains {
     pub fn design(
         scheme: Scheme,
-        rig: &PositioningParams,
+        rig: &PositioningNominal,
         d: &LqgDesign,
         dt_s: f64,
     ) -> Result<Gains, ControllerError> {
         d.validate()?;
+        // Inputs [u, w]: the amplifier voltage and the load-side disturbance torque.
         let model = rig.linear_model();
         let lead = rig.lead_m_rad;
-        let mut inputs = Mat::zeros(5, 2);
-        inputs.set_column(0, &model.b.column(0));
-        inputs.set_column(1, &model.b_disturbance.column(0));
-        let (ad, bdw) = zoh(&model.a, &inputs, dt_s)?;
+        let (ad, bdw) = zoh(&model.a, &model.b, dt_s)?;
         let bd = bdw.columns(0, 1).into_owned();
         let bw = bdw.columns(1, 1).into_owned();
         let c = model.c.clone();
@@ -814,7 +817,7 @@ impl Lqg {
     pub fn new(
         scheme: Scheme,
         design: LqgDesign,
-        rig: &PositioningParams,
+        rig: &PositioningNominal,
         sensor: &Layout,
         reference: &Layout,
         dt_s: f64,
@@ -845,14 +848,6 @@ impl Lqg {
 }
 
 impl crate::Controller for Lqg {
-    fn command_layout(&self) -> Layout {
-        Layout::new(COMMAND_SIGNALS)
-    }
-
-    fn actuators(&self) -> usize {
-        1
-    }
-
     fn update(&mut self, _tick: u64, sensor: &[f64], reference: &[f64], command: &mut [f64]) {
         let input = LqgInputs {
             tacho_v: sensor[self.tacho_index],
@@ -885,7 +880,7 @@ impl crate::Controller for Lqg {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hil_plant::positioning::RATE_HZ;
+    use hil_rig::positioning::RATE_HZ;
 
     const DT: f64 = 1.0 / RATE_HZ;
 
@@ -898,7 +893,7 @@ mod tests {
         w: f64,
         reference: impl Fn(usize) -> [f64; 3],
     ) -> Vec<f64> {
-        let rig = PositioningParams::default();
+        let rig = PositioningNominal::default();
         let g = Gains::design(scheme, &rig, design, DT).unwrap();
         let (a, b, bw, c) = g.plant.clone();
         let mut x = nalgebra::DVector::zeros(5);
@@ -961,7 +956,7 @@ mod tests {
     fn the_residual_filter_recovers_a_constant_disturbance() {
         // Alone (C10) the residual filter's estimate converges to the torque itself.
         let design = LqgDesign::default();
-        let rig = PositioningParams::default();
+        let rig = PositioningNominal::default();
         let g = Gains::design(Scheme::Residual, &rig, &design, DT).unwrap();
         let (a, b, bw, c) = g.plant.clone();
         let mut x = nalgebra::DVector::zeros(5);
@@ -986,7 +981,7 @@ mod tests {
     #[test]
     fn the_compensator_matrices_reproduce_the_running_controller() {
         let design = LqgDesign::default();
-        let rig = PositioningParams::default();
+        let rig = PositioningNominal::default();
         for scheme in [Scheme::Integral, Scheme::ResidualPlusFf] {
             let g = Gains::design(scheme, &rig, &design, DT).unwrap();
             let k = compensator(&g, &design);
@@ -1021,7 +1016,7 @@ mod tests {
         let design = LqgDesign::default();
         let g = Gains::design(
             Scheme::DisturbanceFf,
-            &PositioningParams::default(),
+            &PositioningNominal::default(),
             &design,
             DT,
         )
@@ -1047,7 +1042,7 @@ mod tests {
     #[test]
     fn break_away_adapts_only_while_decelerating_inside_the_window_and_updates_at_standstill() {
         let d = window_design();
-        let lead = PositioningParams::default().lead_m_rad;
+        let lead = PositioningNominal::default().lead_m_rad;
         let window = d.adapt_window_m_s / lead;
         let mut a = initial_state(&d).adaptation;
         let start = a.ms_plus_nm;
@@ -1073,8 +1068,13 @@ mod tests {
     #[test]
     fn the_integral_does_not_wind_up_at_the_amplifier_bound() {
         let design = LqgDesign::default();
-        let g =
-            Gains::design(Scheme::Integral, &PositioningParams::default(), &design, DT).unwrap();
+        let g = Gains::design(
+            Scheme::Integral,
+            &PositioningNominal::default(),
+            &design,
+            DT,
+        )
+        .unwrap();
         let state = initial_state(&design);
         // A reference 1 mm ahead saturates the amplifier: the integral holds.
         let input = LqgInputs {
@@ -1093,7 +1093,7 @@ mod tests {
     #[test]
     fn a_deceleration_that_does_not_end_at_standstill_teaches_nothing() {
         let d = window_design();
-        let lead = PositioningParams::default().lead_m_rad;
+        let lead = PositioningNominal::default().lead_m_rad;
         let window = d.adapt_window_m_s / lead;
         let mut a = initial_state(&d).adaptation;
         for k in (50..100).rev() {

@@ -1,103 +1,12 @@
-//! Dynamic friction: the LuGre model (Canudas de Wit, Olsson, Åström, Lischinsky 1995) with
-//! direction-dependent levels and frictional memory.
-//!
-//! `ż = v − σ0·|v|·z / g(v)`, `F = σ0·z + σ1·ż + σ2·v`, with `g` and `σ2` per direction,
-//! `g(v) = Fc + (Fs − Fc)·exp(−(v_m/vs)²)`, where `v_m` is the velocity seen through a
-//! first-order lag of time constant `τ_m`: the Stribeck curve is then traversed with a delay,
-//! which is the frictional memory (hysteresis of friction against velocity) of Hess and Soom.
+//! The LuGre model in time: its bristle state advanced over a step (the parameters and the
+//! static curve are `hil_rig::friction`'s).
 //!
 //! The bristle equation is stiff at speed (`σ0·|v|/g` reaches 10⁵–10⁶ 1/s), so `z` is advanced
 //! exactly for the step's velocity, `z(h) = z∞ + (z − z∞)·e^{−a·h}`, instead of by an explicit
 //! formula that would need nanosecond steps. `ż` in `F` is the step's mean rate, so the
 //! dissipated work is consistent with the step.
 
-use serde::{Deserialize, Serialize};
-
-/// The static friction curve of one direction, as magnitudes: `g(v)` and the viscous term.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Levels {
-    pub coulomb: f64,
-    /// The peak of the Stribeck curve at zero speed (the break-away level).
-    pub stribeck_peak: f64,
-    /// σ2, viscous friction [force per unit velocity].
-    pub viscous: f64,
-    /// vs, Stribeck velocity.
-    pub stribeck_velocity: f64,
-}
-
-impl Levels {
-    fn validate(&self, prefix: &str) -> Result<(), String> {
-        let checks = [
-            ("coulomb", self.coulomb, true),
-            ("stribeck_peak", self.stribeck_peak, true),
-            ("viscous", self.viscous, false),
-            ("stribeck_velocity", self.stribeck_velocity, true),
-        ];
-        for (name, v, strictly) in checks {
-            let ok = v.is_finite() && if strictly { v > 0.0 } else { v >= 0.0 };
-            if !ok {
-                let need = if strictly {
-                    "positive"
-                } else {
-                    "zero or positive"
-                };
-                return Err(format!("{prefix}{name} = {v}: must be {need}"));
-            }
-        }
-        Ok(())
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LuGreParams {
-    /// σ0, bristle stiffness [force per unit displacement].
-    pub sigma0: f64,
-    /// σ1, bristle damping [force per unit velocity].
-    pub sigma1: f64,
-    /// τ_m, lag of the velocity that the Stribeck curve sees; 0 = no memory [s].
-    pub memory_s: f64,
-    pub positive: Levels,
-    pub negative: Levels,
-}
-
-impl LuGreParams {
-    pub fn validate(&self, prefix: &str) -> Result<(), String> {
-        for (name, v, strictly) in [
-            ("sigma0", self.sigma0, true),
-            ("sigma1", self.sigma1, false),
-            ("memory_s", self.memory_s, false),
-        ] {
-            let ok = v.is_finite() && if strictly { v > 0.0 } else { v >= 0.0 };
-            if !ok {
-                let need = if strictly {
-                    "positive"
-                } else {
-                    "zero or positive"
-                };
-                return Err(format!("{prefix}{name} = {v}: must be {need}"));
-            }
-        }
-        self.positive.validate(&format!("{prefix}positive."))?;
-        self.negative.validate(&format!("{prefix}negative."))
-    }
-
-    /// The levels for motion in the direction of `v` (`v = 0` counts as positive).
-    pub fn levels(&self, v: f64) -> Levels {
-        if v < 0.0 {
-            self.negative
-        } else {
-            self.positive
-        }
-    }
-}
-
-/// The Stribeck curve `g(v)` for the given levels, always positive.
-pub fn stribeck(levels: Levels, v: f64) -> f64 {
-    let r = v / levels.stribeck_velocity;
-    levels.coulomb + (levels.stribeck_peak - levels.coulomb) * (-r * r).exp()
-}
+use hil_rig::friction::{Levels, LuGreParams, stribeck};
 
 /// Internal state: bristle deflection and the remembered velocity.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -207,16 +116,5 @@ mod tests {
         down.reverse();
         let at = n / 10; // v = 1.0
         assert!(down[at] < up[at] - 1e-4, "{} vs {}", down[at], up[at]);
-    }
-
-    #[test]
-    fn bad_parameters_are_named() {
-        let mut p = params();
-        p.sigma0 = 0.0;
-        assert!(
-            p.validate("friction.")
-                .unwrap_err()
-                .contains("friction.sigma0")
-        );
     }
 }

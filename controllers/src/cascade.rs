@@ -6,7 +6,13 @@
 use hil_services::Layout;
 use serde::{Deserialize, Serialize};
 
-use crate::{Controller, ControllerError};
+use crate::{Controller, ControllerError, Needs};
+
+pub const COMMAND_SIGNALS: [&str; 4] = ["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"];
+pub const NEEDS: Needs = Needs {
+    sensor: &["position_m"],
+    reference: &["position_m"],
+};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -19,6 +25,27 @@ pub struct CascadeGains {
     pub saturation_v: f64,
     /// Whole samples between the computation and its application (the benchmark's unit delay).
     pub delay_samples: u32,
+}
+
+impl CascadeGains {
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        for (name, v) in [
+            ("kp_1_s", self.kp_1_s),
+            ("kv_v_s_m", self.kv_v_s_m),
+            ("saturation_v", self.saturation_v),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ControllerError(format!("{name} = {v}: must be positive")));
+            }
+        }
+        if self.delay_samples > 1 {
+            return Err(ControllerError(format!(
+                "delay_samples = {}: must be 0 or 1",
+                self.delay_samples
+            )));
+        }
+        Ok(())
+    }
 }
 
 impl Default for CascadeGains {
@@ -105,21 +132,7 @@ impl Cascade {
         reference: &Layout,
         dt_s: f64,
     ) -> Result<Self, ControllerError> {
-        for (name, v) in [
-            ("kp_1_s", gains.kp_1_s),
-            ("kv_v_s_m", gains.kv_v_s_m),
-            ("saturation_v", gains.saturation_v),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ControllerError(format!("{name} = {v}: must be positive")));
-            }
-        }
-        if gains.delay_samples > 1 {
-            return Err(ControllerError(format!(
-                "delay_samples = {}: must be 0 or 1",
-                gains.delay_samples
-            )));
-        }
+        gains.validate()?;
         let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
         Ok(Cascade {
             position_index: sensor.require("sensor", "position_m").map_err(err)?,
@@ -132,14 +145,6 @@ impl Cascade {
 }
 
 impl Controller for Cascade {
-    fn command_layout(&self) -> Layout {
-        Layout::new(["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"])
-    }
-
-    fn actuators(&self) -> usize {
-        1
-    }
-
     fn update(&mut self, _tick: u64, sensor: &[f64], reference: &[f64], command: &mut [f64]) {
         let (state, out) = update(
             &self.gains,

@@ -6,149 +6,12 @@
 //! axis sticks unless the drive force exceeds the Coulomb level. No chattering from a bare
 //! `sign()`, and no step-size parameter.
 
+use hil_rig::RigError;
+use hil_rig::emps::{EmpsNominal, EmpsRig};
 use hil_services::Layout;
-use serde::{Deserialize, Serialize};
 
-use crate::effects::{Axis, AxisState, BRISTLE_TOLERANCE, Effect, MAX_LOADS};
-use crate::{Plant, RigError};
-
-/// Parameters; defaults are the benchmark's published IDIM-LS estimates (PDF §3.4).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EmpsParams {
-    /// M1, moving mass seen on the load side [kg].
-    pub mass_kg: f64,
-    /// Fv1, viscous friction [N·s/m].
-    pub viscous_n_s_m: f64,
-    /// Fc1, Coulomb friction; also the break-away level at standstill [N].
-    pub coulomb_n: f64,
-    /// OF1, constant force offset, subtracted from the drive force [N].
-    pub offset_n: f64,
-    /// gτ, drive gain from command voltage to force [N/V].
-    pub drive_gain_n_v: f64,
-    /// Encoder resolution on the load side: 2.5 mm per motor turn / 50000 counts [m].
-    pub encoder_step_m: f64,
-    pub initial_position_m: f64,
-    /// Ticks between a command and the drive force it makes (a drive's transport delay); the
-    /// first command acts until then.
-    #[serde(skip_serializing_if = "is_zero")]
-    pub input_delay_samples: usize,
-    /// Effects beyond the declared model, as `hil ident --data --write-plant` writes them
-    /// (`[[rig.effects]]`). With none, the motion is solved exactly; with some, in sub-steps.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub effects: Vec<Effect>,
-}
-
-impl Default for EmpsParams {
-    fn default() -> Self {
-        EmpsParams {
-            mass_kg: 95.1089,
-            viscous_n_s_m: 203.5034,
-            coulomb_n: 20.3935,
-            offset_n: -3.1648,
-            drive_gain_n_v: 35.15065188248547,
-            encoder_step_m: 5e-8,
-            initial_position_m: 0.0,
-            input_delay_samples: 0,
-            effects: Vec::new(),
-        }
-    }
-}
-
-impl EmpsParams {
-    fn validate(&self) -> Result<(), RigError> {
-        let positive = [
-            ("mass_kg", self.mass_kg),
-            ("drive_gain_n_v", self.drive_gain_n_v),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(RigError(format!("{name} = {v}: must be positive")));
-            }
-        }
-        let non_negative = [
-            ("viscous_n_s_m", self.viscous_n_s_m),
-            ("coulomb_n", self.coulomb_n),
-            ("encoder_step_m", self.encoder_step_m),
-        ];
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(RigError(format!("{name} = {v}: must be zero or positive")));
-            }
-        }
-        for (name, v) in [
-            ("offset_n", self.offset_n),
-            ("initial_position_m", self.initial_position_m),
-        ] {
-            if !v.is_finite() {
-                return Err(RigError(format!("{name} = {v}: must be finite")));
-            }
-        }
-        for (i, e) in self.effects.iter().enumerate() {
-            e.validate(&format!("effects[{i}]"), self.mass_kg)
-                .map_err(RigError)?;
-        }
-        let loads: Vec<f64> =
-            self.effects
-                .iter()
-                .filter_map(|e| match e {
-                    Effect::Compliance { load_mass_kg, .. }
-                    | Effect::Backlash { load_mass_kg, .. } => Some(*load_mass_kg),
-                    _ => None,
-                })
-                .collect();
-        if loads.len() > MAX_LOADS {
-            return Err(RigError(format!(
-                "effects: {} compliance and backlash loads, at most {MAX_LOADS}",
-                loads.len()
-            )));
-        }
-        if loads.iter().sum::<f64>() >= self.mass_kg {
-            return Err(RigError(format!(
-                "effects: the loads' masses add up to {} kg, not below mass_kg = {}",
-                loads.iter().sum::<f64>(),
-                self.mass_kg
-            )));
-        }
-        let bristles: Vec<f64> = self
-            .effects
-            .iter()
-            .filter_map(|e| match e {
-                Effect::Lugre {
-                    bristle_coulomb_n, ..
-                } => Some(*bristle_coulomb_n),
-                _ => None,
-            })
-            .collect();
-        match bristles.as_slice() {
-            [] => {}
-            [level] if *level <= BRISTLE_TOLERANCE * self.coulomb_n => {}
-            [level] => {
-                return Err(RigError(format!(
-                    "effects: lugre bristle_coulomb_n = {level} above coulomb_n = {}",
-                    self.coulomb_n
-                )));
-            }
-            _ => return Err(RigError("effects: lugre may appear once".into())),
-        }
-        Ok(())
-    }
-
-    /// The axis these parameters describe, with its effects.
-    pub fn axis(&self) -> Axis {
-        Axis {
-            mass_kg: self.mass_kg,
-            viscous_n_s_m: self.viscous_n_s_m,
-            coulomb_n: self.coulomb_n,
-            offset_n: self.offset_n,
-            effects: self.effects.clone(),
-        }
-    }
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
-}
+use crate::Plant;
+use crate::axis::{Axis, AxisState};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EmpsState {
@@ -157,7 +20,7 @@ pub struct EmpsState {
 }
 
 /// The state after `dt_s` under a constant drive force `gτ·u_v` (the motion is exact).
-pub fn step(p: &EmpsParams, x: &EmpsState, u_v: f64, dt_s: f64) -> EmpsState {
+pub fn step(p: &EmpsNominal, x: &EmpsState, u_v: f64, dt_s: f64) -> EmpsState {
     let drive_n = p.drive_gain_n_v * u_v - p.offset_n;
     let (mut q, mut v) = (x.position_m, x.velocity_m_s);
     let mut remaining = dt_s;
@@ -206,7 +69,7 @@ struct Slide {
 }
 
 impl Slide {
-    fn new(p: &EmpsParams, v0: f64, force_n: f64, direction: f64) -> Slide {
+    fn new(p: &EmpsNominal, v0: f64, force_n: f64, direction: f64) -> Slide {
         Slide {
             v0,
             a: force_n / p.mass_kg,
@@ -253,7 +116,7 @@ pub fn encoder(position_m: f64, step_m: f64) -> f64 {
 }
 
 pub struct EmpsPlant {
-    params: EmpsParams,
+    rig: EmpsRig,
     state: EmpsState,
     /// The axis with its effects, when it has any.
     with_effects: Option<(Axis, AxisState)>,
@@ -265,22 +128,32 @@ pub struct EmpsPlant {
 }
 
 impl EmpsPlant {
-    pub fn new(params: EmpsParams, dt_s: f64) -> Result<Self, RigError> {
-        params.validate()?;
-        let with_effects = (!params.effects.is_empty())
-            .then(|| (params.axis(), AxisState::at_rest(params.initial_position_m)));
+    pub fn new(rig: EmpsRig, dt_s: f64) -> Result<Self, RigError> {
+        rig.validate()?;
+        let start = rig.simulated.initial_position_m;
+        let with_effects = (!rig.simulated.effects.is_empty())
+            .then(|| (Axis::of_emps(&rig), AxisState::at_rest(start)));
         Ok(EmpsPlant {
             state: EmpsState {
-                position_m: params.initial_position_m,
+                position_m: start,
                 velocity_m_s: 0.0,
             },
             with_effects,
-            params,
+            rig,
             dt_s,
             disturbance_index: None,
             load_index: None,
             in_flight: std::collections::VecDeque::new(),
         })
+    }
+
+    /// Binds the disturbances of `hil_rig::emps::DISTURBANCES` the scenario has.
+    pub fn bound(mut self, reference: &Layout) -> Self {
+        // Added to the saturated command before the drive gain, as in the benchmark's model.
+        self.disturbance_index = reference.position("input_disturbance_v");
+        // An external force on the carriage, positive along positive motion.
+        self.load_index = reference.position("load_force_n");
+        self
     }
 
     pub fn state(&self) -> EmpsState {
@@ -289,51 +162,26 @@ impl EmpsPlant {
 }
 
 impl Plant for EmpsPlant {
-    fn sensor_layout(&self) -> Layout {
-        Layout::new(["position_m"])
-    }
-
-    fn inputs(&self) -> usize {
-        1
-    }
-
-    fn bind_disturbances(&mut self, reference: &Layout) -> Vec<&'static str> {
-        // Added to the saturated command before the drive gain, as in the benchmark's model.
-        self.disturbance_index = reference.position("input_disturbance_v");
-        // An external force on the carriage, positive along positive motion.
-        self.load_index = reference.position("load_force_n");
-        [
-            (self.disturbance_index, "input_disturbance_v"),
-            (self.load_index, "load_force_n"),
-        ]
-        .into_iter()
-        .filter_map(|(i, name)| i.map(|_| name))
-        .collect()
-    }
-
-    fn tracked_signal(&self) -> &'static str {
-        "position_m"
-    }
-
     fn measure(&self, _tick: u64, out: &mut [f64]) {
-        out[0] = encoder(self.state.position_m, self.params.encoder_step_m);
+        out[0] = encoder(self.state.position_m, self.rig.nominal.encoder_step_m);
     }
 
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
+        let n = &self.rig.nominal;
         let disturbance_v = self.disturbance_index.map_or(0.0, |i| reference[i]);
         let load_n = self.load_index.map_or(0.0, |i| reference[i]);
         let mut u_v = command[0] + disturbance_v;
-        if self.params.input_delay_samples > 0 {
+        if n.input_delay_samples > 0 {
             if self.in_flight.is_empty() {
                 self.in_flight
-                    .extend(std::iter::repeat_n(u_v, self.params.input_delay_samples));
+                    .extend(std::iter::repeat_n(u_v, n.input_delay_samples));
             }
             self.in_flight.push_back(u_v);
             u_v = self.in_flight.pop_front().unwrap_or(u_v);
         }
         match &mut self.with_effects {
             Some((axis, x)) => {
-                axis.step(x, self.params.drive_gain_n_v * u_v, load_n, self.dt_s);
+                axis.step(x, n.drive_gain_n_v * u_v, load_n, self.dt_s);
                 self.state = EmpsState {
                     position_m: x.position_m,
                     velocity_m_s: x.velocity_m_s,
@@ -341,8 +189,8 @@ impl Plant for EmpsPlant {
             }
             None => {
                 // The exact solution has the offset inside the drive force.
-                let load_v = load_n / self.params.drive_gain_n_v;
-                self.state = step(&self.params, &self.state, u_v + load_v, self.dt_s);
+                let load_v = load_n / n.drive_gain_n_v;
+                self.state = step(n, &self.state, u_v + load_v, self.dt_s);
             }
         }
     }
@@ -352,8 +200,8 @@ impl Plant for EmpsPlant {
 mod tests {
     use super::*;
 
-    fn params() -> EmpsParams {
-        EmpsParams::default()
+    fn params() -> EmpsNominal {
+        EmpsNominal::default()
     }
 
     #[test]

@@ -13,17 +13,17 @@
 use std::collections::VecDeque;
 use std::net::SocketAddr;
 
-use hil_plant::{Plant, RigConfig};
-use hil_services::MAX_SIGNALS;
+use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG, MODE_CST, State};
+use hil_drive_link::frame::{FRAME_BYTES, Kind, LinkFrame, name_to_values};
+use hil_drive_link::transport::{Transport, UdpServer};
+use hil_rig::RigConfig;
 use hil_services::clock::{now_ns, sleep_until_ns};
 use hil_services::stop::StopFlag;
+use hil_services::{Layout, MAX_SIGNALS};
+use hil_sim::Plant;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-
-use crate::cia402::{DriveStateMachine, ERROR_WATCHDOG, MODE_CST};
-use crate::frame::{FRAME_BYTES, Kind, LinkFrame, name_to_values};
-use crate::transport::{Transport, UdpServer};
 
 /// Faults the emulator injects into the frames it sends (feedback and answers).
 #[derive(Debug, Clone, Default)]
@@ -207,7 +207,7 @@ pub struct EmulatorOptions {
 /// A configured session: the plant model and the drive's state.
 struct Drive {
     report: SessionReport,
-    rig: &'static str,
+    rig: String,
     plant: Box<dyn Plant>,
     sensor_len: usize,
     inputs: usize,
@@ -278,10 +278,13 @@ fn configure_drive(configure: &LinkFrame, master: SocketAddr, rig: &RigConfig) -
         return None;
     }
     // The loop's default seed: a lockstep loop through the emulator with default settings
-    // then sees the same sensor noise as `--plant sim`.
-    let plant = rig.build(cycle_ns as f64 * 1e-9, 1).ok()?;
-    let sensor_len = plant.sensor_layout().len();
-    let inputs = plant.inputs();
+    // then sees the same sensor noise as `--plant sim`. A drive takes no disturbances from the
+    // loop's scenario.
+    let no_disturbances = Layout::new(Vec::<String>::new());
+    let plant = hil_sim::build(rig, &no_disturbances, cycle_ns as f64 * 1e-9, 1).ok()?;
+    let signals = rig.signals();
+    let sensor_len = signals.sensor.len();
+    let inputs = signals.inputs.len();
     Some(Drive {
         report: SessionReport {
             session: configure.session,
@@ -291,7 +294,7 @@ fn configure_drive(configure: &LinkFrame, master: SocketAddr, rig: &RigConfig) -
             ended_by: "stop".into(),
             ..Default::default()
         },
-        rig: rig.name(),
+        rig: rig.name().to_string(),
         plant,
         sensor_len,
         inputs,
@@ -306,7 +309,7 @@ fn configure_drive(configure: &LinkFrame, master: SocketAddr, rig: &RigConfig) -
 
 /// ConfigureAck: the rig's name in the values, its sensor count in `seq`.
 fn ack_of(drive: &Drive, id: u32) -> LinkFrame {
-    let mut ack = LinkFrame::new(Kind::ConfigureAck, id).with_values(&name_to_values(drive.rig));
+    let mut ack = LinkFrame::new(Kind::ConfigureAck, id).with_values(&name_to_values(&drive.rig));
     ack.seq = drive.sensor_len as u64;
     ack.word = drive.machine.statusword();
     ack.mode = MODE_CST;
@@ -426,7 +429,7 @@ fn take_command(drive: &mut Drive, f: &LinkFrame) {
     drive.last_command = (f.stamp_ns, now_ns());
     let before = drive.machine.state();
     drive.machine.apply(f.word);
-    if before == crate::cia402::State::Fault && drive.machine.state() != before {
+    if before == State::Fault && drive.machine.state() != before {
         drive.report.fault_resets += 1;
     }
     let mut u = [0.0; MAX_SIGNALS];

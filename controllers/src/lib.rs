@@ -1,22 +1,31 @@
 //! Controllers: discrete updates at each tick, from sensor k and reference k to command k.
 //!
 //! A controller never reads a clock and never sees the plant's state: only the signals of the
-//! sensor and reference streams, bound by name when it is built. The first
-//! [`Controller::actuators`] signals of its command are what the plant applies; the rest are its
-//! internal signals (estimates, errors), logged and viewed like any other.
+//! sensor and reference streams, bound by name when it is built, and the rig's nominal
+//! parameters (`hil-rig`); this crate does not know the simulation. The leading signals of its
+//! command are the rig's inputs, by name; the rest are its internal signals (estimates,
+//! errors), logged and viewed like any other. What a controller commands and needs is known
+//! from its configuration alone ([`ControllerConfig::command_layout`],
+//! [`ControllerConfig::check`]), so that a loop can be planned without designing it.
 
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
 
-use hil_plant::RigConfig;
+use hil_rig::RigConfig;
 use hil_services::Layout;
 use serde::{Deserialize, Serialize};
 
 pub trait Controller: Send {
-    fn command_layout(&self) -> Layout;
-    fn actuators(&self) -> usize;
+    /// Command k from sensor k and reference k, in the order of the configuration's
+    /// [`ControllerConfig::command_layout`].
     fn update(&mut self, tick: u64, sensor: &[f64], reference: &[f64], command: &mut [f64]);
+}
+
+/// The signals a controller binds by name: sensor, then reference.
+pub struct Needs {
+    pub sensor: &'static [&'static str],
+    pub reference: &'static [&'static str],
 }
 
 /// `[controller]`
@@ -118,6 +127,69 @@ impl ControllerConfig {
         }
     }
 
+    /// The command this controller publishes: the rig's inputs first, then its own signals.
+    pub fn command_layout(&self) -> Layout {
+        match self {
+            ControllerConfig::Cascade(_) => Layout::new(cascade::COMMAND_SIGNALS),
+            _ if self.lqg().is_some() => Layout::new(lqg::COMMAND_SIGNALS),
+            _ => Layout::new(ells::COMMAND_SIGNALS),
+        }
+    }
+
+    /// The sensor and reference signals the controller binds.
+    pub fn needs(&self) -> Needs {
+        match self {
+            ControllerConfig::Cascade(_) => cascade::NEEDS,
+            _ if self.lqg().is_some() => lqg::NEEDS,
+            _ => ells::NEEDS,
+        }
+    }
+
+    /// Whether the controller can run on `rig` with these streams, without designing it: a
+    /// controller designed for one rig's model refuses another, and every signal it binds must
+    /// be there.
+    pub fn check(
+        &self,
+        rig: &RigConfig,
+        sensor: &Layout,
+        reference: &Layout,
+    ) -> Result<(), ControllerError> {
+        let designed_for = match self {
+            ControllerConfig::Cascade(_) => None,
+            _ if self.lqg().is_some() => Some("emps-lqg"),
+            _ => Some("ells"),
+        };
+        if let Some(kind) = designed_for
+            && rig.name() != kind
+        {
+            return Err(ControllerError(format!(
+                "`{}` is designed for rig `{kind}`, not `{}`",
+                self.name(),
+                rig.name()
+            )));
+        }
+        match self {
+            ControllerConfig::Cascade(gains) => gains.validate()?,
+            _ => {
+                if let Some((_, design)) = self.lqg() {
+                    design.validate()?;
+                }
+                if let Some((_, gains)) = self.ells() {
+                    gains.validate()?;
+                }
+            }
+        }
+        let needs = self.needs();
+        let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
+        for name in needs.sensor {
+            sensor.require("sensor", name).map_err(err)?;
+        }
+        for name in needs.reference {
+            reference.require("reference", name).map_err(err)?;
+        }
+        Ok(())
+    }
+
     pub fn build(
         &self,
         rig: &RigConfig,
@@ -125,35 +197,28 @@ impl ControllerConfig {
         reference: &Layout,
         dt_s: f64,
     ) -> Result<Box<dyn Controller>, ControllerError> {
+        self.check(rig, sensor, reference)?;
         if let Some((scheme, design)) = self.lqg() {
-            let RigConfig::EmpsLqg(params) = rig else {
-                return Err(ControllerError(format!(
-                    "`{}` is designed for rig `emps-lqg`, not `{}`",
-                    scheme.name(),
-                    rig.name()
-                )));
+            let RigConfig::EmpsLqg(rig) = rig else {
+                unreachable!("checked: an LQG scheme runs on emps-lqg");
             };
             return Ok(Box::new(lqg::Lqg::new(
                 scheme,
                 design.clone(),
-                params,
+                &rig.nominal,
                 sensor,
                 reference,
                 dt_s,
             )?));
         }
         if let Some((scheme, gains)) = self.ells() {
-            let RigConfig::Ells(params) = rig else {
-                return Err(ControllerError(format!(
-                    "`{}` is designed for rig `ells`, not `{}`",
-                    scheme.name(),
-                    rig.name()
-                )));
+            let RigConfig::Ells(rig) = rig else {
+                unreachable!("checked: a load simulator controller runs on ells");
             };
             return Ok(Box::new(ells::Ells::new(
                 scheme,
                 gains.clone(),
-                params,
+                &rig.nominal,
                 sensor,
                 reference,
                 dt_s,

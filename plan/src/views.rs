@@ -31,27 +31,9 @@ pub fn entity(stream: Stream, signal: &str) -> String {
     format!("{stream}/{signal}")
 }
 
-const UNITS: [(&str, &str); 12] = [
-    ("_m_s2", "m/s²"),
-    ("_m_s", "m/s"),
-    ("_rad_s", "rad/s"),
-    ("_rad", "rad"),
-    ("_nm", "N·m"),
-    ("_us", "µs"),
-    ("_ms", "ms"),
-    ("_m", "m"),
-    ("_n", "N"),
-    ("_v", "V"),
-    ("_a", "A"),
-    ("_deg", "°"),
-];
-
 /// The unit a signal's name ends with, for axis labels and grouping ("" when none).
 pub fn unit(signal: &str) -> &'static str {
-    UNITS
-        .iter()
-        .find(|(suffix, _)| signal.ends_with(suffix))
-        .map_or("", |(_, u)| u)
+    hil_rig::signal::unit_of(signal)
 }
 
 const REFERENCE_GRAY: [u8; 3] = [140, 140, 140];
@@ -131,7 +113,7 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
     }
     // The reference profile signals not shown against a measurement go beside the controller's
     // signals of the same unit (reference velocity beside the velocity estimate), or alone.
-    let profile: Vec<usize> = (0..hil_refgen::REFERENCE_SIGNALS.len().min(reference.len()))
+    let profile: Vec<usize> = (0..hil_scenarios::REFERENCE_SIGNALS.len().min(reference.len()))
         .filter(|&i| layouts.sensor.position(&reference[i]).is_none())
         .collect();
     for &i in &profile {
@@ -166,7 +148,7 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
             series: lines,
         });
     }
-    let disturbances: Vec<Series> = (hil_refgen::REFERENCE_SIGNALS.len()..reference.len())
+    let disturbances: Vec<Series> = (hil_scenarios::REFERENCE_SIGNALS.len()..reference.len())
         .enumerate()
         .map(|(j, i)| {
             series(

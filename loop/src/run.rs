@@ -3,20 +3,28 @@
 
 use std::path::Path;
 
-use anyhow::Context;
 use hil_logger::Recorder;
-use hil_logger::writer::ENDED_COMPLETE;
-use hil_loop::LoopModels;
-use hil_loop::metrics::TrackingAccumulator;
+use hil_logger::writer::{ENDED_COMPLETE, RecordError};
+use hil_plan::metrics::{Tracking, TrackingAccumulator};
 use hil_services::clock::now_ns;
 use hil_services::{Frame, MAX_SIGNALS, Stream};
 
-use crate::summary::{StreamCounts, Summary};
+use crate::LoopModels;
 
 /// Every tick's reference, sensor and command samples, in that order.
 pub type TickObserver<'a> = &'a mut dyn FnMut(u64, &[f64], &[f64], &[f64]);
 
-pub fn run_in_process(models: LoopModels, mcap: Option<&Path>) -> anyhow::Result<Summary> {
+/// What a run in one process did.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub ticks: u64,
+    pub wall_s: f64,
+    pub tracking: Tracking,
+    /// The streams it recorded, each with every tick (no timing stream: nothing keeps time).
+    pub recorded: Vec<Stream>,
+}
+
+pub fn run_in_process(models: LoopModels, mcap: Option<&Path>) -> Result<RunOutcome, RecordError> {
     run_observed(models, mcap, &mut |_, _, _, _| {})
 }
 
@@ -25,39 +33,40 @@ pub fn run_observed(
     mut models: LoopModels,
     mcap: Option<&Path>,
     observe: TickObserver<'_>,
-) -> anyhow::Result<Summary> {
-    let settings = models.config.settings.clone();
+) -> Result<RunOutcome, RecordError> {
+    let plan = &models.plan;
+    let settings = plan.settings().clone();
     let dt_ns = settings.dt_ns();
     // In one process there is no clock to keep and no link: no timing stream.
-    let streams: Vec<_> = models
-        .layouts
+    let streams: Vec<_> = plan
         .recorded()
         .into_iter()
-        .filter(|s| *s != hil_services::Stream::Timing)
+        .filter(|s| *s != Stream::Timing)
         .collect();
     let mut recorder = match mcap {
         Some(path) => {
-            let channels: Vec<_> = streams.iter().map(|&s| (s, models.layouts.of(s))).collect();
+            let channels: Vec<_> = streams.iter().map(|&s| (s, plan.layouts.of(s))).collect();
             Some(Recorder::create(
                 path,
                 &settings.name,
                 &channels,
-                &models.metadata(),
+                &plan.metadata(),
             )?)
         }
         None => None,
     };
     let (n_sensor, n_command, n_reference) = (
-        models.layouts.sensor.len(),
-        models.layouts.command.len(),
-        models.layouts.reference.len(),
+        plan.layouts.sensor.len(),
+        plan.layouts.command.len(),
+        plan.layouts.reference.len(),
     );
-    let inputs = models.plant.inputs();
-    let (tracked_sensor, tracked_reference) = models.tracked;
-    let mut tracking = TrackingAccumulator::new(models.plant.tracked_signal());
+    let inputs = plan.inputs;
+    let ticks = plan.ticks;
+    let (tracked_sensor, tracked_reference) = plan.tracked;
+    let mut tracking = TrackingAccumulator::new(&plan.tracked_signal);
     let (mut y, mut u, mut r) = ([0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS]);
     let start = now_ns();
-    for tick in 0..models.ticks {
+    for tick in 0..ticks {
         let time_ns = tick * dt_ns;
         models.scenario.sample(tick, &mut r);
         models.plant.measure(tick, &mut y);
@@ -77,25 +86,13 @@ pub fn run_observed(
         models.plant.advance(&u[..inputs], &r);
     }
     let wall_s = (now_ns() - start) as f64 * 1e-9;
-    let mut summary = Summary::for_loop("hil run", &models);
-    summary.ticks = models.ticks;
-    summary.wall_s = wall_s;
-    summary.ticks_per_s = models.ticks as f64 / wall_s.max(1e-9);
-    summary.tracking = tracking.result();
-    for stream in streams {
-        summary.streams.insert(
-            stream.name().to_string(),
-            StreamCounts {
-                published: models.ticks,
-                received: Default::default(),
-                logged: if recorder.is_some() { models.ticks } else { 0 },
-            },
-        );
-    }
     if let Some(rec) = recorder {
-        rec.finish(models.ticks, ENDED_COMPLETE)
-            .context("finishing the recording")?;
-        summary.mcap = mcap.map(|p| p.display().to_string());
+        rec.finish(ticks, ENDED_COMPLETE)?;
     }
-    Ok(summary)
+    Ok(RunOutcome {
+        ticks,
+        wall_s,
+        tracking: tracking.result(),
+        recorded: if mcap.is_some() { streams } else { Vec::new() },
+    })
 }

@@ -10,12 +10,17 @@
 //! sample with their inputs held, so no gain is limited by a forward-Euler step.
 
 use hil_control::{Mat, StateSpace, c2d};
-use hil_plant::ells::{EllsParams, ImprovedLuGre};
+use hil_rig::ells::{EllsNominal, ImprovedLuGre, LoadFriction};
 use hil_services::Layout;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::ControllerError;
+use crate::{ControllerError, Needs};
+
+pub const NEEDS: Needs = Needs {
+    sensor: &["force_n", "motor_speed_rad_s", "actuator_velocity_m_s"],
+    reference: &["force_n", "force_rate_n_s", "force_accel_n_s2"],
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -90,7 +95,7 @@ impl Default for EllsGains {
 }
 
 impl EllsGains {
-    fn validate(&self) -> Result<(), ControllerError> {
+    pub fn validate(&self) -> Result<(), ControllerError> {
         for (name, v) in [
             ("pid_bandwidth_hz", self.pid_bandwidth_hz),
             ("k2", self.k2),
@@ -167,7 +172,7 @@ pub struct EllsModel {
 }
 
 impl EllsModel {
-    pub fn of(rig: &EllsParams, dt_s: f64) -> EllsModel {
+    pub fn of(rig: &EllsNominal, dt_s: f64) -> EllsModel {
         EllsModel {
             j: rig.inertia_kg_m2,
             kt: rig.torque_constant_nm_a,
@@ -278,7 +283,7 @@ impl EllsController {
         // Projection bounds of ẑ: the bristle deflection at the largest break-away torque the
         // rig can reach (the current limit's force).
         let f_max = model.kt * model.current_limit_a * model.ks;
-        let peak = |d: &hil_plant::ells::LoadFriction| d.a_s * f_max + d.b_s;
+        let peak = |d: &LoadFriction| d.a_s * f_max + d.b_s;
         let z_bound = peak(&model.friction.positive).max(peak(&model.friction.negative))
             / model.friction.sigma0;
         Ok(EllsController {
@@ -437,7 +442,7 @@ impl Ells {
     pub fn new(
         scheme: EllsScheme,
         gains: EllsGains,
-        rig: &EllsParams,
+        rig: &EllsNominal,
         sensor: &Layout,
         reference: &Layout,
         dt_s: f64,
@@ -468,14 +473,6 @@ impl Ells {
 }
 
 impl crate::Controller for Ells {
-    fn command_layout(&self) -> Layout {
-        Layout::new(COMMAND_SIGNALS)
-    }
-
-    fn actuators(&self) -> usize {
-        1
-    }
-
     fn update(&mut self, _tick: u64, sensor: &[f64], reference: &[f64], command: &mut [f64]) {
         let input = EllsInputs {
             force_n: sensor[self.index[0]],
@@ -502,10 +499,10 @@ impl crate::Controller for Ells {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hil_plant::ells::RATE_HZ;
+    use hil_rig::ells::RATE_HZ;
 
     fn model() -> EllsModel {
-        EllsModel::of(&EllsParams::default(), 1.0 / RATE_HZ)
+        EllsModel::of(&EllsNominal::default(), 1.0 / RATE_HZ)
     }
 
     #[test]

@@ -1,0 +1,251 @@
+//! A loop resolved once from its configuration, before anything runs, and without building any
+//! model: every value filled in, the rate (the rig's own when none is given), the tick count,
+//! the layout of every stream, which streams are recorded, and what a recording says about the
+//! loop. Every process of a loop and `hil up` resolve the same [`Plan`] from the same file and
+//! flags, so a process started by hand and one started by `hil up` agree on every sample.
+//!
+//! The plan checks that the loop fits together by the rig's description and the controller's
+//! configuration alone: the controller's leading command signals are the rig's inputs, by
+//! name; every signal a controller binds is on its stream; a drive is not given disturbances
+//! only a simulation could apply.
+
+pub mod metrics;
+pub mod views;
+
+use std::collections::BTreeMap;
+
+use hil_controllers::{ControllerConfig, DEFAULT_CONTROLLER};
+use hil_drive_link::{DriveConfig, LINK_TIMING_SIGNALS};
+use hil_rig::{DEFAULT_RIG, RigConfig, signal};
+use hil_scenarios::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_services::sample::TIMING_SIGNALS;
+use hil_services::settings::{LoopArgs, LoopFile, read_section};
+use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Stream};
+use serde::Serialize;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct PlanError(pub String);
+
+fn bad(e: impl std::fmt::Display) -> PlanError {
+    PlanError(e.to_string())
+}
+
+/// The typed configuration of a loop, every parameter filled in.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopConfig {
+    #[serde(rename = "loop")]
+    pub settings: LoopSettings,
+    pub rig: RigConfig,
+    pub controller: ControllerConfig,
+    pub scenario: ScenarioConfig,
+    /// A drive behind the hardware bridge in the plant's place; `None`: the rig's model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drive: Option<DriveConfig>,
+}
+
+impl LoopConfig {
+    pub fn from_file(file: &LoopFile) -> Result<LoopConfig, PlanError> {
+        let rig: RigConfig = read_section(&file.rig, "rig", DEFAULT_RIG).map_err(bad)?;
+        let mut settings = file.settings.clone();
+        if !file.rate_given {
+            settings.rate_hz = rig.natural_rate_hz();
+        }
+        Ok(LoopConfig {
+            settings,
+            rig,
+            controller: read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
+                .map_err(bad)?,
+            scenario: read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?,
+            drive: if file.drive.is_empty() {
+                None
+            } else {
+                let drive: DriveConfig = toml::Value::Table(file.drive.clone())
+                    .try_into()
+                    .map_err(|e: toml::de::Error| bad(format!("[drive] {}", e.message().trim())))?;
+                drive.validate().map_err(bad)?;
+                Some(drive)
+            },
+        })
+    }
+
+    /// The whole configuration as TOML: what `hil up` hands every process, and what a
+    /// recording carries so that it can be re-run.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}"))
+    }
+}
+
+/// The signal names of every stream.
+#[derive(Debug, Clone, Serialize)]
+pub struct Layouts {
+    pub sensor: Layout,
+    pub command: Layout,
+    pub reference: Layout,
+    pub timing: Layout,
+    /// Whether the loop has a timing stream: in real-time mode, and always with a drive.
+    pub timing_recorded: bool,
+}
+
+impl Layouts {
+    pub fn of(&self, stream: Stream) -> &Layout {
+        match stream {
+            Stream::Sensor => &self.sensor,
+            Stream::Command => &self.command,
+            Stream::Reference => &self.reference,
+            Stream::Timing | Stream::Status => &self.timing,
+        }
+    }
+
+    /// The streams a recording of this loop holds.
+    pub fn recorded(&self) -> Vec<Stream> {
+        Stream::LOGGED
+            .into_iter()
+            .filter(|s| *s != Stream::Timing || self.timing_recorded)
+            .collect()
+    }
+}
+
+/// The loop as every process sees it.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub config: LoopConfig,
+    pub layouts: Layouts,
+    pub ticks: u64,
+    /// The sensor signal the tracking error is measured on.
+    pub tracked_signal: String,
+    /// (sensor index, reference index) of the tracked signal.
+    pub tracked: (usize, usize),
+    /// How many leading command signals the rig applies.
+    pub inputs: usize,
+}
+
+impl Plan {
+    /// The plan of a loop's file and flags, as every process reads them.
+    pub fn load(args: &LoopArgs) -> Result<Plan, PlanError> {
+        Plan::of_file(&args.load().map_err(bad)?)
+    }
+
+    pub fn of_file(file: &LoopFile) -> Result<Plan, PlanError> {
+        Plan::resolve(LoopConfig::from_file(file)?)
+    }
+
+    pub fn resolve(config: LoopConfig) -> Result<Plan, PlanError> {
+        let settings = &config.settings;
+        let scenario = Scenario::new(&config.scenario, settings.rate_hz).map_err(bad)?;
+        config.rig.validate().map_err(bad)?;
+        let rig = config.rig.signals();
+        let reference = scenario.layout().clone();
+        let fed: Vec<&str> = rig
+            .disturbances
+            .iter()
+            .map(String::as_str)
+            .filter(|d| reference.position(d).is_some())
+            .collect();
+        if config.drive.is_some() && !fed.is_empty() {
+            return Err(PlanError(format!(
+                "scenario `{}` feeds {} into the simulated plant; a drive cannot take it over \
+                 the link (choose a scenario without disturbance inputs)",
+                scenario_name(&config.scenario),
+                fed.join(", ")
+            )));
+        }
+        let sensor = signal::layout(&rig.sensor);
+        config
+            .controller
+            .check(&config.rig, &sensor, &reference)
+            .map_err(bad)?;
+        let command = config.controller.command_layout();
+        let inputs = rig.inputs.len();
+        if command.len() < inputs {
+            return Err(PlanError(format!(
+                "controller `{}` commands {} signals, rig `{}` needs {inputs}",
+                config.controller.name(),
+                command.len(),
+                config.rig.name(),
+            )));
+        }
+        for (given, wanted) in command.names().iter().zip(&rig.inputs) {
+            if *given != wanted.name {
+                return Err(PlanError(format!(
+                    "controller `{}` commands `{given}` where rig `{}` takes `{}`",
+                    config.controller.name(),
+                    config.rig.name(),
+                    wanted.name
+                )));
+            }
+        }
+        let tracked = (
+            sensor.require("sensor", &rig.tracked).map_err(bad)?,
+            reference.require("reference", &rig.tracked).map_err(bad)?,
+        );
+        let ticks = settings
+            .resolve_ticks(Some(scenario.natural_ticks()))
+            .unwrap_or(1);
+        let layouts = Layouts {
+            sensor,
+            command,
+            reference,
+            timing: if config.drive.is_some() {
+                Layout::new(LINK_TIMING_SIGNALS)
+            } else {
+                Layout::new(TIMING_SIGNALS)
+            },
+            timing_recorded: config.drive.is_some() || settings.mode == Mode::Realtime,
+        };
+        Ok(Plan {
+            layouts,
+            ticks,
+            tracked_signal: rig.tracked,
+            tracked,
+            inputs,
+            config,
+        })
+    }
+
+    pub fn settings(&self) -> &LoopSettings {
+        &self.config.settings
+    }
+
+    /// The streams a recording of this loop holds.
+    pub fn recorded(&self) -> Vec<Stream> {
+        self.layouts.recorded()
+    }
+
+    /// What a recording says about the loop that made it. Nothing here depends on which runner
+    /// ran the loop, so that `hil run` and `hil up --mode lockstep` write the same bytes.
+    pub fn metadata(&self) -> BTreeMap<String, String> {
+        let s = &self.config.settings;
+        BTreeMap::from([
+            ("loop".into(), s.name.clone()),
+            ("mode".into(), s.mode.to_string()),
+            ("rate_hz".into(), s.rate_hz.to_string()),
+            ("ticks".into(), self.ticks.to_string()),
+            ("rig".into(), self.config.rig.name().into()),
+            ("controller".into(), self.config.controller.name().into()),
+            (
+                "scenario".into(),
+                scenario_name(&self.config.scenario).into(),
+            ),
+            ("contract_version".into(), CONTRACT_VERSION.to_string()),
+            ("product_version".into(), env!("CARGO_PKG_VERSION").into()),
+            ("config_toml".into(), self.config.to_toml()),
+        ])
+    }
+}
+
+pub fn scenario_name(config: &ScenarioConfig) -> &'static str {
+    match config {
+        ScenarioConfig::EmpsTrain => "emps-train",
+        ScenarioConfig::EmpsPulses => "emps-pulses",
+        ScenarioConfig::Replay(_) => "replay",
+        ScenarioConfig::PointToPoint(_) => "p2p",
+        ScenarioConfig::Track1(_) => "track1",
+        ScenarioConfig::Track2(_) => "track2",
+        ScenarioConfig::ForceStep(_) => "force-step",
+        ScenarioConfig::StaticLoading(_) => "static",
+        ScenarioConfig::DynamicLoading(_) => "dynamic",
+        ScenarioConfig::OutOfPhaseLoading(_) => "out-of-phase",
+        ScenarioConfig::FrequencyLoading(_) => "frequency",
+    }
+}

@@ -1,0 +1,109 @@
+//! What a rig is, without simulating it: the signals it exchanges with the loop (each with its
+//! unit), the quantity it tracks, its natural rate, its nominal parameters with the papers'
+//! symbols, and the design models controllers are computed from.
+//!
+//! Every process of a loop reads its rig here. The simulation (`hil-sim`) is one implementation
+//! behind these signals, a drive on a link another; a controller sees only the nominal values.
+//! A simulated copy's departures from the nominal rig (noise, drift, parameter errors, effects
+//! beyond the declared model) are data of their own beside the nominal values, in the same flat
+//! `[rig]` table of a loop's file.
+
+pub mod effects;
+pub mod ells;
+pub mod emps;
+pub mod friction;
+pub mod positioning;
+pub mod signal;
+
+use serde::{Deserialize, Serialize};
+
+pub use signal::Signal;
+
+/// `[rig]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+pub enum RigConfig {
+    /// The EMPS benchmark axis (ONERA/LS2N), rigid, with Coulomb and viscous friction.
+    #[serde(rename = "emps")]
+    Emps(emps::EmpsRig),
+    /// The positioning system of the LQG friction compensation study: two masses coupled
+    /// elastically, ball screw, LuGre friction with memory, tachometer and encoder.
+    #[serde(rename = "emps-lqg")]
+    EmpsLqg(positioning::PositioningRig),
+    /// The electric linear load simulator of the OBAC study: force control against a moving
+    /// actuator under test, improved LuGre friction with load effect.
+    #[serde(rename = "ells")]
+    Ells(ells::EllsRig),
+}
+
+/// The rig of `hil up --plant sim` when none is named.
+pub const DEFAULT_RIG: &str = "emps";
+
+#[derive(Debug, thiserror::Error)]
+#[error("[rig] {0}")]
+pub struct RigError(pub String);
+
+/// What a rig exchanges with the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigSignals {
+    /// The feedback the rig publishes each tick, in order.
+    pub sensor: Vec<Signal>,
+    /// The actuator inputs it applies: the leading signals of a command, by these names.
+    pub inputs: Vec<Signal>,
+    /// The sensor signal the tracking error is measured on, against the reference's signal of
+    /// the same name.
+    pub tracked: String,
+    /// The scenario's signals the rig takes as exogenous inputs, when the scenario has them.
+    pub disturbances: Vec<String>,
+}
+
+impl RigConfig {
+    pub fn name(&self) -> &str {
+        match self {
+            RigConfig::Emps(_) => "emps",
+            RigConfig::EmpsLqg(_) => "emps-lqg",
+            RigConfig::Ells(_) => "ells",
+        }
+    }
+
+    /// The rig's own sample rate, used when the loop's configuration names none.
+    pub fn natural_rate_hz(&self) -> f64 {
+        match self {
+            RigConfig::Emps(_) => emps::RATE_HZ,
+            RigConfig::EmpsLqg(_) => positioning::RATE_HZ,
+            RigConfig::Ells(_) => ells::RATE_HZ,
+        }
+    }
+
+    pub fn signals(&self) -> RigSignals {
+        let strings = |names: &[&str]| names.iter().map(|n| n.to_string()).collect();
+        match self {
+            RigConfig::Emps(_) => RigSignals {
+                sensor: emps::EmpsRig::sensor(),
+                inputs: emps::EmpsRig::inputs(),
+                tracked: "position_m".into(),
+                disturbances: strings(&emps::DISTURBANCES),
+            },
+            RigConfig::EmpsLqg(_) => RigSignals {
+                sensor: positioning::PositioningRig::sensor(),
+                inputs: positioning::PositioningRig::inputs(),
+                tracked: "position_m".into(),
+                disturbances: strings(&positioning::DISTURBANCES),
+            },
+            RigConfig::Ells(_) => RigSignals {
+                sensor: ells::EllsRig::sensor(),
+                inputs: ells::EllsRig::inputs(),
+                tracked: "force_n".into(),
+                disturbances: strings(&ells::DISTURBANCES),
+            },
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), RigError> {
+        match self {
+            RigConfig::Emps(r) => r.validate(),
+            RigConfig::EmpsLqg(r) => r.validate(),
+            RigConfig::Ells(r) => r.validate(),
+        }
+    }
+}
