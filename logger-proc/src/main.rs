@@ -18,7 +18,8 @@ use hil_plan::Plan;
 use hil_plan::metrics::TrackingAccumulator;
 use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
-use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
+use hil_services::consumer::{SinkError, TickSink, consume};
+use hil_services::ipc::{LoopNode, Outbox, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
@@ -61,82 +62,38 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // signal this process, and a signal interrupts an iceoryx2 service creation in progress.
     let channels: Vec<(Stream, &hil_services::Layout)> =
         streams.iter().map(|&s| (s, plan.layouts.of(s))).collect();
-    let mut recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
+    let recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
         .map_err(BadInput::from_display)?;
     let node = LoopNode::join(&settings.name, "logger")?;
-    let mut status = node.outbox::<StatusSample>(false)?;
-    let mut ticks = TickAssembler::new(subscribe_all(
+    let status = node.outbox::<StatusSample>(false)?;
+    let ticks = TickAssembler::new(subscribe_all(
         &node,
         &|s| plan.layouts.of(s).len(),
         &streams,
     )?);
 
     let (tracked_sensor, tracked_reference) = plan.tracked;
-    let mut tracking = TrackingAccumulator::new(&plan.tracked_signal);
-    let sensor_at = streams
-        .iter()
-        .position(|s| *s == Stream::Sensor)
-        .unwrap_or(0);
-    let reference_at = streams
-        .iter()
-        .position(|s| *s == Stream::Reference)
-        .unwrap_or(0);
-    let mut last_status_ns = 0;
-    let mut stopped_by_signal = false;
-    let mut liveness = LivenessWatch::new(&settings.name);
-    let mut peer_died = None;
-    let mut write_error = None;
-    loop {
-        let taken = ticks.drain()?;
-        ticks.complete_ticks(|frames| {
-            for (stream, frame) in streams.iter().zip(frames) {
-                if let Err(e) = recorder.write(*stream, frame) {
-                    write_error.get_or_insert(e);
-                }
-            }
-            tracking.push(
-                frames[reference_at].values[tracked_reference],
-                frames[sensor_at].values[tracked_sensor],
-            );
-        });
-        if let Some(e) = write_error.take() {
-            return Err(e.into());
-        }
-        if ticks.all_ended() {
-            break;
-        }
-        if stop.is_set() {
-            stopped_by_signal = true;
-            break;
-        }
-        // A peer that was killed never sends its end marker: one more drain keeps what it
-        // sent, then the file is finished and the death reported.
-        if peer_died.is_some() {
-            break;
-        }
-        if taken == 0 {
-            peer_died = liveness.dead_peer();
-        }
-        let now = now_ns();
-        if now - last_status_ns > 200_000_000 {
-            last_status_ns = now;
-            let t = tracking.result();
-            status.send(Frame::new(
-                0,
-                0,
-                &[STATUS_LOGGER, ticks.ticks_complete() as f64, t.rms_error],
-            ))?;
-        }
-        if let Some(rest) = ticks.rest(taken) {
-            std::thread::sleep(rest);
-        }
-    }
-    // Whatever arrived but could not be paired into whole ticks is still written: a recording
-    // of a loop that broke keeps every sample that reached the logger.
-    let unpaired = ticks.take_unpaired();
-    for (stream, frame) in &unpaired {
-        recorder.write(*stream, frame)?;
-    }
+    let position = |stream| streams.iter().position(|s| *s == stream).unwrap_or(0);
+    let mut sink = Logged {
+        recorder,
+        streams: streams.clone(),
+        tracking: TrackingAccumulator::new(&plan.tracked_signal),
+        tracked: (
+            (position(Stream::Sensor), tracked_sensor),
+            (position(Stream::Reference), tracked_reference),
+        ),
+        status,
+        last_status_ns: 0,
+    };
+    let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
+    let Logged {
+        recorder, tracking, ..
+    } = sink;
+    let (ticks, stopped_by_signal, peer_died) = (
+        consumed.ticks,
+        consumed.stopped_by_signal,
+        consumed.peer_died,
+    );
     let counts: BTreeMap<String, u64> = recorder
         .counts()
         .iter()
@@ -166,7 +123,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             "ticks": loop_ticks,
             "whole_ticks_written": whole,
             "written": counts,
-            "unpaired_written": unpaired.len(),
+            "unpaired_written": consumed.unpaired,
             "stopped_by_signal": stopped_by_signal,
             "ended": ended,
             "rejected": ticks.rejected(),
@@ -192,3 +149,47 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 
 /// Status role code of the logger (first value of its status samples).
 const STATUS_LOGGER: f64 = 2.0;
+
+/// Whole ticks into the recording, in stream order, with the tracking error beside.
+struct Logged {
+    recorder: Recorder<std::io::BufWriter<std::fs::File>>,
+    streams: Vec<Stream>,
+    tracking: TrackingAccumulator,
+    /// (frame index, signal index) of the tracked sensor and reference signals.
+    tracked: ((usize, usize), (usize, usize)),
+    status: Outbox<StatusSample>,
+    last_status_ns: u64,
+}
+
+impl TickSink for Logged {
+    fn tick(&mut self, frames: &[Frame]) -> Result<(), SinkError> {
+        for (stream, frame) in self.streams.iter().zip(frames) {
+            self.recorder.write(*stream, frame)?;
+        }
+        let ((sensor, measured), (reference, wanted)) = self.tracked;
+        self.tracking.push(
+            frames[reference].values[wanted],
+            frames[sensor].values[measured],
+        );
+        Ok(())
+    }
+
+    fn drained(&mut self, ticks: &TickAssembler) -> Result<(), SinkError> {
+        let now = now_ns();
+        if now - self.last_status_ns > 200_000_000 {
+            self.last_status_ns = now;
+            let t = self.tracking.result();
+            self.status.send(Frame::new(
+                0,
+                0,
+                &[STATUS_LOGGER, ticks.ticks_complete() as f64, t.rms_error],
+            ))?;
+        }
+        Ok(())
+    }
+
+    fn unpaired(&mut self, stream: Stream, frame: &Frame) -> Result<(), SinkError> {
+        self.recorder.write(stream, frame)?;
+        Ok(())
+    }
+}

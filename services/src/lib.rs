@@ -7,8 +7,10 @@
 
 pub mod assembly;
 pub mod clock;
+pub mod consumer;
 pub mod ipc;
 pub mod layout;
+pub mod master;
 pub mod report;
 pub mod sample;
 pub mod settings;

@@ -11,7 +11,8 @@ use clap::Parser;
 use hil_logger::Recording;
 use hil_plan::Plan;
 use hil_services::assembly::TickAssembler;
-use hil_services::ipc::{LivenessWatch, LoopNode, subscribe_all};
+use hil_services::consumer::{SinkError, TickSink, consume};
+use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 use hil_services::stop::StopFlag;
@@ -81,7 +82,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, "viewer")?;
-    let mut ticks = TickAssembler::new(subscribe_all(
+    let ticks = TickAssembler::new(subscribe_all(
         &node,
         &|s| plan.layouts.of(s).len(),
         &streams,
@@ -92,55 +93,30 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         cli.rrd.as_deref(),
         cli.viewer.as_deref(),
     )?;
-    let mut batch = Batch::new(&views, streams.clone(), plan.tracked);
     // Every batch is one chunk per entity, and a Rerun file keeps an index entry per chunk in
     // memory until it is closed (its footer): a file alone is batched by the second, which
     // makes that growth 20 times smaller (about 0.2 MiB per minute at 1 kHz).
-    let batch_period =
+    let period =
         Duration::from_millis(
             cli.batch_ms
                 .unwrap_or(if cli.viewer.is_some() { 50 } else { 1000 }),
         );
-    let mut last_send = Instant::now();
-    let mut stopped_by_signal = false;
-    let mut liveness = LivenessWatch::new(&settings.name);
-    let mut peer_died = None;
-    loop {
-        let taken = ticks.drain()?;
-        ticks.complete_ticks(|frames| batch.push(frames));
-        // 4096 ticks keep a batch's columns small at 10 kHz while amortising each send.
-        if batch.len() >= 4096 || (!batch.is_empty() && last_send.elapsed() >= batch_period) {
-            batch.send(&rec)?;
-            last_send = Instant::now();
-        }
-        if ticks.all_ended() {
-            break;
-        }
-        if stop.is_set() {
-            stopped_by_signal = true;
-            break;
-        }
-        // A peer that was killed never sends its end marker: one more drain keeps what it
-        // sent, then the file is finished and the death reported.
-        if peer_died.is_some() {
-            break;
-        }
-        if taken == 0 {
-            peer_died = liveness.dead_peer();
-        }
-        if let Some(rest) = ticks.rest(taken) {
-            std::thread::sleep(rest);
-        }
-    }
-    batch.send(&rec)?;
-    let unpaired = ticks.take_unpaired();
-    for (stream, frame) in &unpaired {
-        let mut single = Batch::new(&views, vec![*stream], plan.tracked);
-        single.push(std::slice::from_ref(frame));
-        single.send(&rec)?;
-    }
+    let mut sink = Viewed {
+        batch: Batch::new(&views, streams.clone(), plan.tracked),
+        views: &views,
+        tracked: plan.tracked,
+        rec: &rec,
+        period,
+        last_send: Instant::now(),
+    };
+    let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
+    let (ticks, stopped_by_signal, peer_died) = (
+        consumed.ticks,
+        consumed.stopped_by_signal,
+        consumed.peer_died,
+    );
     rec.flush_blocking().context("flushing to Rerun")?;
-    let sent = batch.sent_ticks;
+    let sent = sink.batch.sent_ticks;
     if let Some(path) = &cli.report {
         let mut report = ProcessReport::new("viewer");
         for (stream, n) in ticks.received() {
@@ -150,7 +126,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
             "rrd": cli.rrd.as_ref().map(|p| p.display().to_string()),
             "viewer": cli.viewer,
             "ticks_sent": sent,
-            "unpaired_sent": unpaired.len(),
+            "unpaired_sent": consumed.unpaired,
             "stopped_by_signal": stopped_by_signal,
         });
         report
@@ -167,6 +143,46 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
             settings.name
         ),
         None => Ok(()),
+    }
+}
+
+/// Whole ticks into Rerun, in batches of at most 4096 ticks or `period`, whichever comes
+/// first (4096 ticks keep a batch's columns small at 10 kHz while amortising each send).
+struct Viewed<'a> {
+    batch: Batch,
+    views: &'a [hil_plan::views::View],
+    tracked: (usize, usize),
+    rec: &'a rerun::RecordingStream,
+    period: Duration,
+    last_send: Instant,
+}
+
+impl TickSink for Viewed<'_> {
+    fn tick(&mut self, frames: &[Frame]) -> Result<(), SinkError> {
+        self.batch.push(frames);
+        Ok(())
+    }
+
+    fn drained(&mut self, _ticks: &TickAssembler) -> Result<(), SinkError> {
+        if self.batch.len() >= 4096
+            || (!self.batch.is_empty() && self.last_send.elapsed() >= self.period)
+        {
+            self.batch.send(self.rec)?;
+            self.last_send = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), SinkError> {
+        self.batch.send(self.rec)?;
+        Ok(())
+    }
+
+    fn unpaired(&mut self, stream: Stream, frame: &Frame) -> Result<(), SinkError> {
+        let mut single = Batch::new(self.views, vec![stream], self.tracked);
+        single.push(std::slice::from_ref(frame));
+        single.send(self.rec)?;
+        Ok(())
     }
 }
 

@@ -1,0 +1,426 @@
+//! The clock master's tick, shared by the simulated plant and the drive bridge: they differ only
+//! in how sensor k arrives ([`PlantSide::sense`]) and how command k is applied
+//! ([`PlantSide::actuate`]). Everything else is here, once: the loop's ports and the start
+//! barrier, the wait for reference k and command k within the tick's deadline, what a missed,
+//! short or faulted command means, the status stream, the end markers every stream gets
+//! whatever stopped the loop (with the fault that stopped it), and the process's report.
+//!
+//! Per tick k: sense k, publish sensor k (flagged `HELD` when its feedback did not come), wait
+//! for reference k, wait for command k until the side's deadline, apply it (or the miss), and
+//! go on. A stop request ends the loop at a tick boundary; a peer that does not answer within
+//! the grace leaves the tick abandoned, which the report says.
+
+use std::time::Duration;
+
+use crate::clock::{now_ns, request_realtime};
+use crate::ipc::{Attendance, DRAIN_BUFFER, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
+use crate::report::ProcessReport;
+use crate::sample::STATUS_CLOCK_MASTER;
+use crate::settings::ClockMasterArgs;
+use crate::stats::Distribution;
+use crate::stop::StopFlag;
+use crate::{
+    CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, Role, SensorSample,
+    StatusSample, Stream, TimingSample,
+};
+
+/// An error of the side: its link, its model, its policy.
+pub type SideError = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum MasterError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// A peer broke the loop's contract (ended it, fell behind, sent a short command).
+    #[error("{0}")]
+    Loop(String),
+    #[error(transparent)]
+    Side(SideError),
+    #[error("writing the report {path}: {source}")]
+    Report {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+/// What the tick needs to know of its loop's plan.
+#[derive(Debug, Clone)]
+pub struct MasterSetup {
+    /// The program, for its messages (`hil-plant`).
+    pub program: &'static str,
+    pub loop_name: String,
+    pub realtime: bool,
+    pub rate_hz: f64,
+    pub dt_ns: u64,
+    pub deadline_fraction: f64,
+    pub ticks: u64,
+    pub sensor_len: usize,
+    pub reference_len: usize,
+    /// Leading command signals the side applies.
+    pub inputs: usize,
+    /// Whether the loop has a timing stream (real time, or always with a drive).
+    pub timing: bool,
+}
+
+/// Sensor k as it arrived.
+#[derive(Debug, Clone, Default)]
+pub struct Sensed {
+    /// The values repeat the last ones: the feedback of this tick did not come.
+    pub held: bool,
+    /// Command k must be back by then (monotonic clock); `None`: wait as long as it takes.
+    pub deadline_ns: Option<u64>,
+    /// Whether command k is applied at all: a held or stale tick's command would answer a
+    /// cycle the drive has left behind.
+    pub answer: bool,
+    /// The loop ends once this tick is complete, for this reason (a drive fault under the
+    /// `stop` policy), so that the recording shows the tick that saw it.
+    pub end_after: Option<String>,
+}
+
+/// Command k as the tick got it.
+#[derive(Debug, Clone, Copy)]
+pub struct Command<'a> {
+    pub tick: u64,
+    /// The actuator inputs; `None`: the command missed its deadline.
+    pub inputs: Option<&'a [f64]>,
+    pub reference: &'a [f64],
+    /// From sensor k's publication to command k's arrival, or the deadline when missed.
+    pub latency_ns: u64,
+    /// `Sensed::answer` of this tick.
+    pub answer: bool,
+    /// Sensor k was held.
+    pub held: bool,
+}
+
+/// The ports a side publishes on itself.
+pub struct SidePorts {
+    pub timing: Option<Outbox<TimingSample>>,
+}
+
+/// What stands in the plant's place: a simulated rig, or a drive behind a link.
+pub trait PlantSide {
+    /// In messages: "the plant", "the drive".
+    fn noun(&self) -> &'static str;
+    /// What paces the loop in real time, when it is not this process's clock.
+    fn pacer(&self) -> Option<String> {
+        None
+    }
+    /// Called once every peer has attached, before tick 0.
+    fn start(&mut self) -> Result<(), SideError> {
+        Ok(())
+    }
+    /// Sensor k into `values` (the sensor layout's length); `Ok(None)`: the loop stops here,
+    /// before tick k (a stop request while waiting for it).
+    fn sense(
+        &mut self,
+        tick: u64,
+        values: &mut [f64],
+        ports: &mut SidePorts,
+        stop: &StopFlag,
+    ) -> Result<Option<Sensed>, SideError>;
+    /// Applies command k over [t_k, t_k+1), or its miss.
+    fn actuate(&mut self, command: Command<'_>, ports: &mut SidePorts) -> Result<(), SideError>;
+    /// After the last tick, when the loop ran to its end: what must still be heard of it.
+    fn last_tick_done(&mut self, _ports: &mut SidePorts) -> Result<(), SideError> {
+        Ok(())
+    }
+    /// After the streams have ended, whatever stopped the loop (a drive is disabled here).
+    fn close(&mut self) -> Result<(), SideError> {
+        Ok(())
+    }
+    /// Deadline misses so far.
+    fn misses(&self) -> u64;
+    /// The side's figures for the report's details, beside the tick's own.
+    fn details(&self) -> serde_json::Map<String, serde_json::Value>;
+    /// One line on stderr when no report file is written: `completed` ticks, `published`
+    /// sensor samples (with an abandoned tick's).
+    fn summary_line(&self, program: &str, completed: u64, published: u64, wall_s: f64) -> String;
+}
+
+fn side_err(e: SideError) -> MasterError {
+    match e.downcast::<IpcError>() {
+        Ok(ipc) => MasterError::Ipc(*ipc),
+        Err(other) => MasterError::Side(other),
+    }
+}
+
+/// Runs the loop's ticks with `side` in the plant's place.
+pub fn run(
+    setup: &MasterSetup,
+    args: &ClockMasterArgs,
+    side: &mut dyn PlantSide,
+) -> Result<(), MasterError> {
+    let stop = StopFlag::install()
+        .map_err(|e| MasterError::Loop(format!("installing signal handlers: {e}")))?;
+    let node = LoopNode::join(&setup.loop_name, "plant")?;
+    let mut references =
+        node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?;
+    let mut commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
+    let mut sensors = node.outbox::<SensorSample>(true)?;
+    let mut ports = SidePorts {
+        timing: if setup.timing {
+            Some(node.outbox::<TimingSample>(false)?)
+        } else {
+            None
+        },
+    };
+    let mut status = node.outbox::<StatusSample>(false)?;
+    let recorders = args.recorders();
+    let mut needs = vec![
+        // controller, reference generator, recorders
+        (Stream::Sensor, 1, 2 + recorders),
+        (Stream::Command, 1, 1 + recorders),
+        (Stream::Reference, 1, 2 + recorders),
+    ];
+    if setup.timing {
+        needs.push((Stream::Timing, 1, recorders));
+    }
+    node.await_attendance(
+        &Attendance { needs },
+        Duration::from_secs_f64(args.attach_timeout),
+        &stop,
+    )
+    .map_err(MasterError::Loop)?;
+    side.start().map_err(side_err)?;
+    let grant = setup.realtime.then(|| request_realtime(args.fifo_priority));
+    if let Some(g) = &grant {
+        match side.pacer() {
+            Some(pacer) => eprintln!(
+                "{}: real-time at {} Hz, {pacer} paces: {}",
+                setup.program, setup.rate_hz, g.note
+            ),
+            None => eprintln!(
+                "{}: real-time at {} Hz: {}",
+                setup.program, setup.rate_hz, g.note
+            ),
+        }
+    }
+    let mut tick = Tick {
+        setup,
+        policy: args.wait_policy(),
+        stop: &stop,
+        references: &mut references,
+        commands: &mut commands,
+        sensors: &mut sensors,
+        status: &mut status,
+        latency: Distribution::default(),
+        wall_start_ns: now_ns(),
+        last_status_ns: 0,
+        abandoned: false,
+        fault: None,
+        completed: 0,
+    };
+    let outcome = tick.run(side, &mut ports);
+    let mut fault = tick.fault.take();
+    if let Err(MasterError::Ipc(IpcError::Frame(f))) = &outcome
+        && fault.is_none()
+    {
+        fault = Some((Role::Plant, f.clone()));
+    }
+    let (completed, abandoned, latency) = (tick.completed, tick.abandoned, tick.latency);
+    let wall_start_ns = tick.wall_start_ns;
+    // The loop's streams end whatever stopped it, so that every consumer finishes its files;
+    // a rejected sample is recorded in the end markers (the safe state: no command applied).
+    // Each end marker carries the number of samples its stream carried.
+    let dt_ns = setup.dt_ns;
+    let end = |n: u64| match &fault {
+        Some((role, f)) => Frame::end_with_fault(n, n * dt_ns, *role, f),
+        None => Frame::end(n, n * dt_ns),
+    };
+    sensors.send(end(sensors.sent()))?;
+    if let Some(t) = ports.timing.as_mut() {
+        t.send(end(t.sent()))?;
+    }
+    let closed = side.close();
+    let wall_s = now_ns().saturating_sub(wall_start_ns) as f64 * 1e-9;
+    let published = sensors.sent();
+    match &args.report {
+        None => eprintln!(
+            "{}",
+            side.summary_line(setup.program, completed, published, wall_s)
+        ),
+        Some(path) => {
+            let mut report = ProcessReport::new("plant");
+            report.published.insert("sensor".into(), published);
+            if let Some(t) = &ports.timing {
+                report.published.insert("timing".into(), t.sent());
+            }
+            report
+                .received
+                .insert("command".into(), commands.received());
+            report
+                .received
+                .insert("reference".into(), references.received());
+            report.backpressure_events = sensors.backpressure_events()
+                + ports.timing.as_ref().map_or(0, |t| t.backpressure_events());
+            let mut details = serde_json::json!({
+                "ticks": completed,
+                "wall_s": wall_s,
+                "stopped_by_signal": stop.is_set(),
+                "abandoned_tick": abandoned.then_some(completed),
+                "error": outcome.as_ref().err().map(|e| e.to_string()),
+                "late_commands": commands.late(),
+                "sensor_to_command_ns": latency.percentiles(),
+                "realtime": grant,
+            });
+            if let Some(map) = details.as_object_mut() {
+                map.extend(side.details());
+            }
+            report.details = details;
+            report.write(path).map_err(|source| MasterError::Report {
+                path: path.display().to_string(),
+                source,
+            })?;
+        }
+    }
+    outcome?;
+    closed.map_err(side_err)
+}
+
+/// The tick loop's state.
+struct Tick<'a> {
+    setup: &'a MasterSetup,
+    policy: WaitPolicy,
+    stop: &'a StopFlag,
+    references: &'a mut Inbox<ReferenceSample>,
+    commands: &'a mut Inbox<CommandSample>,
+    sensors: &'a mut Outbox<SensorSample>,
+    status: &'a mut Outbox<StatusSample>,
+    latency: Distribution,
+    wall_start_ns: u64,
+    last_status_ns: u64,
+    /// Set when a stop came while a peer did not answer within the grace: the loop ended
+    /// inside a tick whose sensor sample was published.
+    abandoned: bool,
+    /// A sample a peer rejected, recorded in the end markers.
+    fault: Option<(Role, FrameError)>,
+    completed: u64,
+}
+
+impl Tick<'_> {
+    fn run(&mut self, side: &mut dyn PlantSide, ports: &mut SidePorts) -> Result<(), MasterError> {
+        let s = self.setup;
+        let deadline_ns = (s.deadline_fraction * s.dt_ns as f64) as u64;
+        let mut y = [0.0; MAX_SIGNALS];
+        let mut reference = [0.0; MAX_SIGNALS];
+        let mut u = [0.0; MAX_SIGNALS];
+        while self.completed < s.ticks && !self.stop.is_set() {
+            let tick = self.completed;
+            let Some(sensed) = side
+                .sense(tick, &mut y[..s.sensor_len], ports, self.stop)
+                .map_err(side_err)?
+            else {
+                break;
+            };
+            let mut sensor = Frame::new(tick, tick * s.dt_ns, &y[..s.sensor_len]);
+            if sensed.held {
+                sensor.flags |= Frame::HELD;
+            }
+            self.sensors.send(sensor)?;
+            let sent_ns = now_ns();
+
+            let Some(r) = self.references.wait_in_tick(
+                &self.policy,
+                sensed.deadline_ns,
+                self.stop,
+                "reference generator",
+            )?
+            else {
+                if self.stop.is_set() {
+                    self.abandoned = true;
+                    break;
+                }
+                return Err(MasterError::Loop(format!(
+                    "the reference generator fell behind the loop's clock at tick {tick}"
+                )));
+            };
+            reference[..r.values().len()].copy_from_slice(r.values());
+
+            if s.realtime {
+                self.commands.expect_at_least(tick);
+            }
+            let command = self.commands.wait_in_tick(
+                &self.policy,
+                sensed.deadline_ns,
+                self.stop,
+                "controller",
+            )?;
+            if command.is_none() && self.stop.is_set() && !s.realtime {
+                self.abandoned = true;
+                break;
+            }
+            let (inputs, latency_ns) = match command {
+                Some(c) if c.is_end() => {
+                    if let Some(reason) = c.fault() {
+                        let v = c.values();
+                        self.fault = FrameError::from_values(&v[..5])
+                            .map(|f| (Role::from_code(v[5] as u8).unwrap_or(Role::Controller), f));
+                        return Err(MasterError::Loop(format!(
+                            "the controller ended the loop at tick {tick}: {reason}"
+                        )));
+                    }
+                    return Err(MasterError::Loop(format!(
+                        "the controller ended the loop at tick {tick}"
+                    )));
+                }
+                Some(c) => {
+                    let waited = now_ns().saturating_sub(sent_ns);
+                    self.latency.record(waited);
+                    if c.values().len() < s.inputs {
+                        return Err(MasterError::Loop(format!(
+                            "command for tick {tick} has {} signals, {} needs {}",
+                            c.values().len(),
+                            side.noun(),
+                            s.inputs
+                        )));
+                    }
+                    u[..s.inputs].copy_from_slice(&c.values()[..s.inputs]);
+                    (Some(&u[..s.inputs]), waited)
+                }
+                None => (None, deadline_ns),
+            };
+            side.actuate(
+                Command {
+                    tick,
+                    inputs,
+                    reference: &reference,
+                    latency_ns,
+                    answer: sensed.answer,
+                    held: sensed.held,
+                },
+                ports,
+            )
+            .map_err(side_err)?;
+            self.completed += 1;
+            self.publish_status(side.misses())?;
+            if let Some(reason) = sensed.end_after {
+                return Err(MasterError::Loop(reason));
+            }
+        }
+        if self.completed == s.ticks && !self.stop.is_set() {
+            side.last_tick_done(ports).map_err(side_err)?;
+        }
+        Ok(())
+    }
+
+    /// Progress for `hil up`'s status line, at most every 100 ms.
+    fn publish_status(&mut self, misses: u64) -> Result<(), IpcError> {
+        let now = now_ns();
+        if now - self.last_status_ns <= 100_000_000 {
+            return Ok(());
+        }
+        self.last_status_ns = now;
+        let ticks = self.completed;
+        let elapsed_s = (now - self.wall_start_ns) as f64 * 1e-9;
+        self.status.send(Frame::new(
+            ticks,
+            ticks * self.setup.dt_ns,
+            &[
+                STATUS_CLOCK_MASTER,
+                ticks as f64,
+                misses as f64,
+                ticks as f64 / elapsed_s.max(1e-9),
+            ],
+        ))
+    }
+}
