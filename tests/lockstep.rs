@@ -16,7 +16,7 @@ fn twenty_thousand_ticks_lose_nothing() {
     let summary = summary(&dir);
     assert_eq!(summary["ticks"], 20000);
     assert_eq!(summary["lost"], 0);
-    for stream in ["reference", "sensor", "command"] {
+    for stream in ["reference", "sensor", "truth", "command"] {
         let s = &summary["streams"][stream];
         assert_eq!(s["logged"], 20000, "{stream}: {s}");
         for (process, n) in s["received"].as_object().expect("received") {
@@ -28,7 +28,7 @@ fn twenty_thousand_ticks_lose_nothing() {
     }
     let rec = recording(&dir.join("run.mcap"));
     assert!(rec.has_summary);
-    assert_eq!(rec.channels.len(), 3);
+    assert_eq!(rec.channels.len(), 4);
     for channel in &rec.channels {
         assert!(
             channel.topic.starts_with(&format!("/hil/{name}/")),
@@ -39,7 +39,7 @@ fn twenty_thousand_ticks_lose_nothing() {
         assert_eq!(channel.ticks, expected, "{}", channel.topic);
     }
     let checked = python_check(&dir.join("run.mcap"), 20000);
-    assert_eq!(checked.matches("complete;").count(), 3, "{checked}");
+    assert_eq!(checked.matches("complete;").count(), 4, "{checked}");
 }
 
 /// `hil up --mode lockstep` and `hil run` of one configuration write the same bytes.
@@ -60,7 +60,7 @@ fn multi_process_lockstep_is_bit_identical_to_in_process() {
     hil_ok(&run);
     let a = recording(&dir.join("up/run.mcap"));
     let b = recording(&dir.join("run/run.mcap"));
-    for stream in ["sensor", "command", "reference"] {
+    for stream in ["sensor", "truth", "command", "reference"] {
         let (ca, cb) = (a.channel(stream).unwrap(), b.channel(stream).unwrap());
         assert!(!ca.payloads.is_empty());
         assert_eq!(ca.payloads.len(), cb.payloads.len(), "{stream}");

@@ -171,11 +171,27 @@ fn the_experiment_reports_every_scheme_and_the_loops_reproduce_it() {
             looped, batch,
             "{scheme} {scenario}: loop {looped:e} vs batch {batch:e}"
         );
-        // The controller's estimates are recorded beside the command, readable by others.
+        // The simulation's truth is recorded on its own stream, which only the logger reads;
+        // the controller's sensor stream holds what the rig's sensors measure.
         let rec = recording(&out.join("run.mcap"));
+        assert_eq!(
+            rec.channel("sensor").unwrap().fields,
+            ["time_s", "position_m", "tacho_v"]
+        );
+        assert_eq!(
+            rec.channel("truth").unwrap().fields,
+            ["time_s", "true_position_m", "true_friction_nm"]
+        );
+        let readers: Vec<&String> = summary["streams"]["truth"]["received"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .collect();
+        assert_eq!(readers, ["logger"], "{}", summary["streams"]["truth"]);
+        // The controller's estimates are recorded beside the command, readable by others.
         let ticks = rec.channel("command").unwrap().ticks.len() as u64;
         let checked = python_check(&out.join("run.mcap"), ticks);
-        assert_eq!(checked.matches("complete;").count(), 3, "{checked}");
+        assert_eq!(checked.matches("complete;").count(), 4, "{checked}");
     }
 }
 

@@ -28,7 +28,7 @@ fn lockstep_run_records_every_tick_in_rrd_and_mcap() {
     ]);
     let s = summary(&dir);
     assert_eq!(s["lost"], 0);
-    for stream in ["sensor", "command"] {
+    for stream in ["sensor", "truth", "command"] {
         assert_eq!(
             s["streams"][stream]["received"]["viewer"], 20000,
             "{stream}"

@@ -31,7 +31,7 @@ fn ten_kilohertz_for_a_minute_loses_no_sample() {
     let s = summary(&dir);
     assert_eq!(s["ticks"], 600_000);
     assert_eq!(s["lost"], 0);
-    for stream in ["reference", "sensor", "command", "timing"] {
+    for stream in ["reference", "sensor", "truth", "command", "timing"] {
         assert_eq!(s["streams"][stream]["logged"], 600_000, "{stream}");
         let viewed = s["streams"][stream]["received"]["viewer"].as_u64().unwrap();
         // References run ahead of the loop; the ones past its end are not ticks.

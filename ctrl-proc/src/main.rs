@@ -13,7 +13,7 @@ use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
-use hil_services::{CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, SensorSample};
+use hil_services::{CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, Role, SensorSample};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Controller process of a hil loop")]
@@ -70,7 +70,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let command_len = layouts.command.len();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, "ctrl")?;
+    let node = LoopNode::join(&settings.name, Role::Controller)?;
     let mut sensors = node.inbox::<SensorSample>(Some(layouts.sensor.len()), DRAIN_BUFFER, true)?;
     let mut references =
         node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;

@@ -27,7 +27,7 @@ use hil_services::master::{self, Command, MasterSetup, PlantSide, Sensed, SideEr
 use hil_services::settings::{BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, MAX_SIGNALS, Mode};
+use hil_services::{Frame, MAX_SIGNALS, Mode, Role};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -146,7 +146,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let dt_ns = settings.dt_ns();
     let timeout_ns = (drive.timeout_s * 1e9) as u64;
     let setup = MasterSetup {
-        program: "hil-drive-bridge",
+        role: Role::DriveBridge,
         loop_name: settings.name.clone(),
         realtime,
         rate_hz: settings.rate_hz,
@@ -158,6 +158,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         inputs: plan.inputs,
         // With a drive the timing stream says per tick what the drive applied.
         timing: true,
+        truth_len: 0,
     };
     let transport =
         UdpClient::connect(&url).with_context(|| format!("cannot open a socket to {url}"))?;

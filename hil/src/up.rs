@@ -189,7 +189,7 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         pin(&members)?;
     }
 
-    let monitor = LoopNode::join(&settings.name, "up").ok();
+    let monitor = LoopNode::join(&settings.name, hil_services::Role::Supervisor).ok();
     let mut status = monitor
         .as_ref()
         .and_then(|n| n.inbox::<StatusSample>(None, 4, false).ok());

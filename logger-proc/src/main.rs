@@ -23,7 +23,7 @@ use hil_services::ipc::{LoopNode, Outbox, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, StatusSample, Stream};
+use hil_services::{Frame, Role, StatusSample, Stream};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -64,7 +64,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         streams.iter().map(|&s| (s, plan.layouts.of(s))).collect();
     let recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
         .map_err(BadInput::from_display)?;
-    let node = LoopNode::join(&settings.name, "logger")?;
+    let node = LoopNode::join(&settings.name, Role::Logger)?;
     let status = node.outbox::<StatusSample>(false)?;
     let ticks = TickAssembler::new(subscribe_all(
         &node,

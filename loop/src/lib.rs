@@ -10,7 +10,7 @@ use hil_plan::Plan;
 use hil_scenarios::Scenario;
 use hil_sim::Plant;
 
-pub use run::{RunOutcome, TickObserver, run_in_process, run_observed};
+pub use run::{RunOutcome, TickObserver, TickSamples, run_in_process, run_observed};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]

@@ -11,8 +11,16 @@ use hil_services::{Frame, MAX_SIGNALS, Stream};
 
 use crate::LoopModels;
 
-/// Every tick's reference, sensor and command samples, in that order.
-pub type TickObserver<'a> = &'a mut dyn FnMut(u64, &[f64], &[f64], &[f64]);
+/// Every tick's samples as the loop publishes them.
+pub struct TickSamples<'a> {
+    pub tick: u64,
+    pub reference: &'a [f64],
+    pub sensor: &'a [f64],
+    pub truth: &'a [f64],
+    pub command: &'a [f64],
+}
+
+pub type TickObserver<'a> = &'a mut dyn FnMut(&TickSamples<'_>);
 
 /// What a run in one process did.
 #[derive(Debug, Clone)]
@@ -25,7 +33,7 @@ pub struct RunOutcome {
 }
 
 pub fn run_in_process(models: LoopModels, mcap: Option<&Path>) -> Result<RunOutcome, RecordError> {
-    run_observed(models, mcap, &mut |_, _, _, _| {})
+    run_observed(models, mcap, &mut |_| {})
 }
 
 /// The same run, showing each tick to `observe` (experiments read their traces this way).
@@ -55,21 +63,24 @@ pub fn run_observed(
         }
         None => None,
     };
-    let (n_sensor, n_command, n_reference) = (
+    let (n_sensor, n_command, n_reference, n_truth) = (
         plan.layouts.sensor.len(),
         plan.layouts.command.len(),
         plan.layouts.reference.len(),
+        plan.layouts.truth.len(),
     );
     let inputs = plan.inputs;
     let ticks = plan.ticks;
     let (tracked_sensor, tracked_reference) = plan.tracked;
     let mut tracking = TrackingAccumulator::new(&plan.tracked_signal);
     let (mut y, mut u, mut r) = ([0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS]);
+    let mut truth = [0.0; MAX_SIGNALS];
     let start = now_ns();
     for tick in 0..ticks {
         let time_ns = tick * dt_ns;
         models.scenario.sample(tick, &mut r);
         models.plant.measure(tick, &mut y);
+        models.plant.truth(&mut truth[..n_truth]);
         models
             .controller
             .update(tick, &y[..n_sensor], &r[..n_reference], &mut u);
@@ -79,9 +90,18 @@ pub fn run_observed(
                 &Frame::new(tick, time_ns, &r[..n_reference]),
             )?;
             rec.write(Stream::Sensor, &Frame::new(tick, time_ns, &y[..n_sensor]))?;
+            if n_truth > 0 {
+                rec.write(Stream::Truth, &Frame::new(tick, time_ns, &truth[..n_truth]))?;
+            }
             rec.write(Stream::Command, &Frame::new(tick, time_ns, &u[..n_command]))?;
         }
-        observe(tick, &r[..n_reference], &y[..n_sensor], &u[..n_command]);
+        observe(&TickSamples {
+            tick,
+            reference: &r[..n_reference],
+            sensor: &y[..n_sensor],
+            truth: &truth[..n_truth],
+            command: &u[..n_command],
+        });
         tracking.push(r[tracked_reference], y[tracked_sensor]);
         models.plant.advance(&u[..inputs], &r);
     }

@@ -20,7 +20,7 @@ use hil_rig::{DEFAULT_RIG, RigConfig, signal};
 use hil_scenarios::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::sample::TIMING_SIGNALS;
 use hil_services::settings::{LoopArgs, LoopFile, read_section};
-use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Stream};
+use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Role, Stream};
 use serde::Serialize;
 
 #[derive(Debug, thiserror::Error)]
@@ -83,6 +83,8 @@ pub struct Layouts {
     pub command: Layout,
     pub reference: Layout,
     pub timing: Layout,
+    /// The simulation's truth; empty when a drive stands in the plant's place.
+    pub truth: Layout,
     /// Whether the loop has a timing stream: in real-time mode, and always with a drive.
     pub timing_recorded: bool,
 }
@@ -94,6 +96,7 @@ impl Layouts {
             Stream::Command => &self.command,
             Stream::Reference => &self.reference,
             Stream::Timing | Stream::Status => &self.timing,
+            Stream::Truth => &self.truth,
         }
     }
 
@@ -101,7 +104,11 @@ impl Layouts {
     pub fn recorded(&self) -> Vec<Stream> {
         Stream::LOGGED
             .into_iter()
-            .filter(|s| *s != Stream::Timing || self.timing_recorded)
+            .filter(|s| match s {
+                Stream::Timing => self.timing_recorded,
+                Stream::Truth => !self.truth.is_empty(),
+                _ => true,
+            })
             .collect()
     }
 }
@@ -192,6 +199,12 @@ impl Plan {
                 Layout::new(TIMING_SIGNALS)
             },
             timing_recorded: config.drive.is_some() || settings.mode == Mode::Realtime,
+            // A drive's side has no truth to tell; only a simulation has.
+            truth: if config.drive.is_some() {
+                Layout::new(Vec::<String>::new())
+            } else {
+                signal::layout(&rig.truth)
+            },
         };
         Ok(Plan {
             layouts,
@@ -210,6 +223,26 @@ impl Plan {
     /// The streams a recording of this loop holds.
     pub fn recorded(&self) -> Vec<Stream> {
         self.layouts.recorded()
+    }
+
+    /// The streams a process of `role` subscribes to in this loop: the contract's rule
+    /// ([`Role::subscribes`]) over the streams this loop has.
+    pub fn subscriptions(&self, role: Role) -> Vec<Stream> {
+        let present = |s: &Stream| match s {
+            Stream::Status => true,
+            _ => self.recorded().contains(s),
+        };
+        [
+            Stream::Reference,
+            Stream::Sensor,
+            Stream::Truth,
+            Stream::Command,
+            Stream::Timing,
+            Stream::Status,
+        ]
+        .into_iter()
+        .filter(|s| role.subscribes(*s) && present(s))
+        .collect()
     }
 
     /// What a recording says about the loop that made it. Nothing here depends on which runner

@@ -40,6 +40,7 @@ const REFERENCE_GRAY: [u8; 3] = [140, 140, 140];
 const MEASURED_BLUE: [u8; 3] = [31, 119, 180];
 const COMMAND_ORANGE: [u8; 3] = [255, 127, 14];
 const ERROR_RED: [u8; 3] = [214, 39, 40];
+const TRUTH_GREEN: [u8; 3] = [44, 160, 44];
 const PALETTE: [[u8; 3]; 6] = [
     [44, 160, 44],
     [148, 103, 189],
@@ -70,6 +71,16 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
             measured.push(series(Stream::Reference, r, name, REFERENCE_GRAY));
         }
         measured.push(series(Stream::Sensor, i, name, MEASURED_BLUE));
+    }
+    // The simulation's truth beside what measures it (`true_position_m` beside `position_m`).
+    let truth = layouts.truth.names();
+    let beside = |i: usize| {
+        truth[i]
+            .strip_prefix("true_")
+            .is_some_and(|n| layouts.sensor.position(n).is_some())
+    };
+    for (i, name) in truth.iter().enumerate().filter(|(i, _)| beside(*i)) {
+        measured.push(series(Stream::Truth, i, name, TRUTH_GREEN));
     }
     views.push(View {
         name: "Reference vs measured".into(),
@@ -165,6 +176,23 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
             series: disturbances,
         });
     }
+    let mut truth_units: Vec<&str> = Vec::new();
+    for (i, name) in truth.iter().enumerate() {
+        if !beside(i) && !truth_units.contains(&unit(name)) {
+            truth_units.push(unit(name));
+        }
+    }
+    for u in truth_units {
+        views.push(View {
+            name: format!("Simulation truth [{u}]"),
+            series: truth
+                .iter()
+                .enumerate()
+                .filter(|(i, n)| !beside(*i) && unit(n) == u)
+                .map(|(i, n)| series(Stream::Truth, i, n, PALETTE[i % PALETTE.len()]))
+                .collect(),
+        });
+    }
     if layouts.timing_recorded {
         let timing = layouts.timing.names();
         views.push(View {
@@ -199,6 +227,7 @@ mod tests {
             command: Layout::new(["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"]),
             timing: Layout::new(hil_services::sample::TIMING_SIGNALS),
             timing_recorded: true,
+            truth: Layout::new(["true_position_m", "true_friction_nm"]),
         };
         let views = standard_views(&layouts, 1, (0, 0));
         let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
@@ -212,8 +241,18 @@ mod tests {
                 "Controller signals [m]",
                 "Reference [m/s²]",
                 "Disturbances",
+                "Simulation truth [N·m]",
                 "Timing [µs]",
                 "Deadline misses"
+            ]
+        );
+        let measured: Vec<&str> = views[0].series.iter().map(|s| s.entity.as_str()).collect();
+        assert_eq!(
+            measured,
+            [
+                "reference/position_m",
+                "sensor/position_m",
+                "truth/true_position_m"
             ]
         );
         let entities: Vec<&str> = views[2].series.iter().map(|s| s.entity.as_str()).collect();

@@ -16,7 +16,7 @@ use hil_services::sample::TIMING_SIGNALS;
 use hil_services::settings::{BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli};
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, Mode};
+use hil_services::{Frame, Mode, Role};
 use hil_sim::Plant;
 
 #[derive(Parser, Debug)]
@@ -46,7 +46,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     .map_err(BadInput::from_display)?;
     let realtime = settings.mode == Mode::Realtime;
     let setup = MasterSetup {
-        program: "hil-plant",
+        role: Role::Plant,
         loop_name: settings.name.clone(),
         realtime,
         rate_hz: settings.rate_hz,
@@ -57,6 +57,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         reference_len: plan.layouts.reference.len(),
         inputs: plan.inputs,
         timing: realtime,
+        truth_len: plan.layouts.truth.len(),
     };
     let mut side = Simulated {
         plant,
@@ -127,6 +128,10 @@ impl PlantSide for Simulated {
             answer: true,
             end_after: None,
         }))
+    }
+
+    fn truth(&self, values: &mut [f64]) {
+        self.plant.truth(values);
     }
 
     fn actuate(&mut self, command: Command<'_>, ports: &mut SidePorts) -> Result<(), SideError> {

@@ -15,7 +15,7 @@ use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, SensorSample};
+use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Reference generator process of a hil loop")]
@@ -42,7 +42,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let scenario =
         Scenario::new(&plan.config.scenario, settings.rate_hz).map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, "refgen")?;
+    let node = LoopNode::join(&settings.name, Role::ReferenceGenerator)?;
     // Only the tick of the latest sensor sample matters here, but every sample must be taken
     // out of the buffer: a full buffer would hold the plant back.
     let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;

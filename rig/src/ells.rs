@@ -270,16 +270,15 @@ pub struct EllsRig {
 
 /// The force sensor, the motor encoder (speed as the drive reports it), the tested actuator's
 /// position and speed sensors.
-pub const SENSOR: [&str; 8] = [
+pub const SENSOR: [&str; 5] = [
     "force_n",
     "motor_speed_rad_s",
     "motor_angle_rad",
     "actuator_position_m",
     "actuator_velocity_m_s",
-    "true_force_n",
-    "true_friction_nm",
-    "true_friction_scale",
 ];
+/// The force without sensor noise, the friction torque, and the drift ζ of the friction.
+pub const TRUTH: [&str; 3] = ["true_force_n", "true_friction_nm", "true_friction_scale"];
 pub const INPUTS: [&str; 1] = ["current_a"];
 /// The tested actuator's motion, which pushes the rig (both or neither).
 pub const DISTURBANCES: [&str; 2] = ["actuator_position_m", "actuator_velocity_m_s"];

@@ -64,6 +64,8 @@ pub struct EmpsRig {
 
 /// The EMPS axis's signals: the encoder, and the drive's voltage command.
 pub const SENSOR: [&str; 1] = ["position_m"];
+/// The carriage's motion, unquantised.
+pub const TRUTH: [&str; 2] = ["true_position_m", "true_velocity_m_s"];
 pub const INPUTS: [&str; 1] = ["vir_v"];
 /// Exogenous inputs from the scenario: a voltage added to the saturated command before the
 /// drive gain (the benchmark's pulses), and an external force on the carriage.

@@ -18,6 +18,7 @@ pub mod signal;
 use serde::{Deserialize, Serialize};
 
 pub use signal::Signal;
+use signal::named;
 
 /// `[rig]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,6 +49,9 @@ pub struct RigError(pub String);
 pub struct RigSignals {
     /// The feedback the rig publishes each tick, in order.
     pub sensor: Vec<Signal>,
+    /// What a simulation of the rig knows that no sensor of it measures (true position,
+    /// friction), published on the truth stream when the rig is simulated.
+    pub truth: Vec<Signal>,
     /// The actuator inputs it applies: the leading signals of a command, by these names.
     pub inputs: Vec<Signal>,
     /// The sensor signal the tracking error is measured on, against the reference's signal of
@@ -80,18 +84,21 @@ impl RigConfig {
         match self {
             RigConfig::Emps(_) => RigSignals {
                 sensor: emps::EmpsRig::sensor(),
+                truth: named(&emps::TRUTH),
                 inputs: emps::EmpsRig::inputs(),
                 tracked: "position_m".into(),
                 disturbances: strings(&emps::DISTURBANCES),
             },
             RigConfig::EmpsLqg(_) => RigSignals {
                 sensor: positioning::PositioningRig::sensor(),
+                truth: named(&positioning::TRUTH),
                 inputs: positioning::PositioningRig::inputs(),
                 tracked: "position_m".into(),
                 disturbances: strings(&positioning::DISTURBANCES),
             },
             RigConfig::Ells(_) => RigSignals {
                 sensor: ells::EllsRig::sensor(),
+                truth: named(&ells::TRUTH),
                 inputs: ells::EllsRig::inputs(),
                 tracked: "force_n".into(),
                 disturbances: strings(&ells::DISTURBANCES),

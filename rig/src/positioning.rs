@@ -132,12 +132,9 @@ pub struct PositioningRig {
 }
 
 /// The encoder on the screw as carriage position, and the tachometer on the motor.
-pub const SENSOR: [&str; 4] = [
-    "position_m",
-    "tacho_v",
-    "true_position_m",
-    "true_friction_nm",
-];
+pub const SENSOR: [&str; 2] = ["position_m", "tacho_v"];
+/// The carriage's position, unquantised, and the load-side friction torque.
+pub const TRUTH: [&str; 2] = ["true_position_m", "true_friction_nm"];
 pub const INPUTS: [&str; 1] = ["u_servo_v"];
 /// A force on the carriage.
 pub const DISTURBANCES: [&str; 1] = ["load_force_n"];

@@ -28,7 +28,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 
 use crate::clock::now_ns;
-use crate::sample::{CONTRACT_VERSION, Frame, FrameError, Sample, Stream};
+use crate::sample::{CONTRACT_VERSION, Frame, FrameError, Role, Sample, Stream};
 use crate::stop::StopFlag;
 
 /// Buffer of a subscriber that must see every sample of a stream while draining in batches.
@@ -77,6 +77,8 @@ pub enum IpcError {
     },
     #[error("stopped by signal")]
     Stopped,
+    #[error("the {role} process may not subscribe to the {stream} stream")]
+    NotSubscriber { role: &'static str, stream: Stream },
 }
 
 /// How often a process that waits without a deadline looks for dead peers. A peer that is
@@ -246,17 +248,19 @@ pub fn quiet_iceoryx_logs() {
 pub struct LoopNode {
     node: Node<ipc::Service>,
     loop_name: String,
+    role: Role,
 }
 
 impl LoopNode {
-    pub fn join(loop_name: &str, role: &str) -> Result<Self, IpcError> {
+    pub fn join(loop_name: &str, role: Role) -> Result<Self, IpcError> {
         quiet_iceoryx_logs();
+        let name = role.node_name();
         let err = |detail: String| IpcError::Node {
-            role: role.to_string(),
+            role: name.to_string(),
             detail,
         };
         let node_name =
-            NodeName::new(&format!("{loop_name}/{role}")).map_err(|e| err(e.to_string()))?;
+            NodeName::new(&format!("{loop_name}/{name}")).map_err(|e| err(e.to_string()))?;
         private_root().map_err(err)?;
         let node = NodeBuilder::new()
             .name(&node_name)
@@ -271,6 +275,7 @@ impl LoopNode {
         Ok(LoopNode {
             node,
             loop_name: loop_name.to_string(),
+            role,
         })
     }
 
@@ -391,6 +396,12 @@ impl LoopNode {
         buffer: usize,
         wake: bool,
     ) -> Result<Inbox<S>, IpcError> {
+        if !self.role.subscribes(S::STREAM) {
+            return Err(IpcError::NotSubscriber {
+                role: self.role.process(),
+                stream: S::STREAM,
+            });
+        }
         let port_err = |detail: String| IpcError::Port {
             stream: S::STREAM,
             detail,
@@ -726,6 +737,7 @@ impl LoopNode {
             Stream::Reference => self.counts::<ReferenceSample>(),
             Stream::Timing => self.counts::<TimingSample>(),
             Stream::Status => self.counts::<StatusSample>(),
+            Stream::Truth => self.counts::<TruthSample>(),
         }
     }
 
@@ -789,6 +801,7 @@ pub fn subscribe_all(
                 }
                 Stream::Timing => Lane::new(node.inbox::<TimingSample>(n, DRAIN_BUFFER, false)?),
                 Stream::Status => Lane::new(node.inbox::<StatusSample>(n, 4, false)?),
+                Stream::Truth => Lane::new(node.inbox::<TruthSample>(n, DRAIN_BUFFER, false)?),
             })
         })
         .collect()
@@ -797,7 +810,7 @@ pub fn subscribe_all(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sample::{SensorSample, Stream};
+    use crate::sample::{SensorSample, Stream, TruthSample};
     use iceoryx2::prelude::ZeroCopySend;
 
     /// What a build of another contract version would publish on the same service.
@@ -821,9 +834,9 @@ mod tests {
     #[test]
     fn a_peer_of_another_contract_version_is_refused_by_name() {
         let name = format!("tcontract{}", std::process::id());
-        let ours = LoopNode::join(&name, "ours").unwrap();
+        let ours = LoopNode::join(&name, Role::Plant).unwrap();
         let _service = ours.service::<SensorSample>().unwrap();
-        let theirs = LoopNode::join(&name, "theirs").unwrap();
+        let theirs = LoopNode::join(&name, Role::Controller).unwrap();
         let Err(err) = theirs.service::<OtherContractSensor>() else {
             panic!("a peer of another contract version opened the service");
         };
@@ -837,9 +850,43 @@ mod tests {
     }
 
     #[test]
+    fn no_controller_can_subscribe_to_the_truth() {
+        let name = format!("ttruth{}", std::process::id());
+        let ctrl = LoopNode::join(&name, Role::Controller).unwrap();
+        let Err(err) = ctrl.inbox::<TruthSample>(Some(2), 16, false) else {
+            panic!("a controller subscribed to the simulation's truth");
+        };
+        assert!(
+            matches!(
+                err,
+                IpcError::NotSubscriber {
+                    stream: Stream::Truth,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert_eq!(
+            err.to_string(),
+            "the hil-ctrl process may not subscribe to the truth stream"
+        );
+        // The recorders may; the rule is the contract's, whatever the process.
+        let logger = LoopNode::join(&name, Role::Logger).unwrap();
+        assert!(logger.inbox::<TruthSample>(Some(2), 16, false).is_ok());
+        for role in [
+            Role::Controller,
+            Role::ReferenceGenerator,
+            Role::Plant,
+            Role::DriveBridge,
+        ] {
+            assert!(!role.subscribes(Stream::Truth), "{role:?}");
+        }
+    }
+
+    #[test]
     fn a_silent_peer_is_reported_after_the_timeout() {
         let name = format!("tsilent{}", std::process::id());
-        let node = LoopNode::join(&name, "ctrl").unwrap();
+        let node = LoopNode::join(&name, Role::Controller).unwrap();
         let mut inbox = node.inbox::<SensorSample>(Some(1), 16, true).unwrap();
         let policy = WaitPolicy {
             peer_timeout: Duration::from_millis(50),

@@ -20,7 +20,7 @@ pub mod stop;
 pub use layout::Layout;
 pub use sample::{
     CONTRACT_VERSION, CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, Role,
-    SensorSample, StatusSample, Stream, TimingSample,
+    SensorSample, StatusSample, Stream, TimingSample, TruthSample,
 };
 pub use settings::{LoopSettings, Mode};
 

@@ -21,7 +21,7 @@ use crate::stats::Distribution;
 use crate::stop::StopFlag;
 use crate::{
     CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, Role, SensorSample,
-    StatusSample, Stream, TimingSample,
+    StatusSample, Stream, TimingSample, TruthSample,
 };
 
 /// An error of the side: its link, its model, its policy.
@@ -46,8 +46,8 @@ pub enum MasterError {
 /// What the tick needs to know of its loop's plan.
 #[derive(Debug, Clone)]
 pub struct MasterSetup {
-    /// The program, for its messages (`hil-plant`).
-    pub program: &'static str,
+    /// Who stands in the plant's place: `Role::Plant` or `Role::DriveBridge`.
+    pub role: Role,
     pub loop_name: String,
     pub realtime: bool,
     pub rate_hz: f64,
@@ -60,6 +60,8 @@ pub struct MasterSetup {
     pub inputs: usize,
     /// Whether the loop has a timing stream (real time, or always with a drive).
     pub timing: bool,
+    /// Signals of the truth stream; 0: none (a drive has no truth to tell).
+    pub truth_len: usize,
 }
 
 /// Sensor k as it arrived.
@@ -118,6 +120,9 @@ pub trait PlantSide {
         ports: &mut SidePorts,
         stop: &StopFlag,
     ) -> Result<Option<Sensed>, SideError>;
+    /// What the side knows of tick k beside sensor k, into `values` (the truth layout's
+    /// length); called after `sense` when the loop has a truth stream.
+    fn truth(&self, _values: &mut [f64]) {}
     /// Applies command k over [t_k, t_k+1), or its miss.
     fn actuate(&mut self, command: Command<'_>, ports: &mut SidePorts) -> Result<(), SideError>;
     /// After the last tick, when the loop ran to its end: what must still be heard of it.
@@ -152,11 +157,16 @@ pub fn run(
 ) -> Result<(), MasterError> {
     let stop = StopFlag::install()
         .map_err(|e| MasterError::Loop(format!("installing signal handlers: {e}")))?;
-    let node = LoopNode::join(&setup.loop_name, "plant")?;
+    let node = LoopNode::join(&setup.loop_name, setup.role)?;
     let mut references =
         node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?;
     let mut commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
     let mut sensors = node.outbox::<SensorSample>(true)?;
+    let mut truth = if setup.truth_len > 0 {
+        Some(node.outbox::<TruthSample>(false)?)
+    } else {
+        None
+    };
     let mut ports = SidePorts {
         timing: if setup.timing {
             Some(node.outbox::<TimingSample>(false)?)
@@ -175,6 +185,9 @@ pub fn run(
     if setup.timing {
         needs.push((Stream::Timing, 1, recorders));
     }
+    if truth.is_some() {
+        needs.push((Stream::Truth, 1, recorders));
+    }
     node.await_attendance(
         &Attendance { needs },
         Duration::from_secs_f64(args.attach_timeout),
@@ -187,11 +200,15 @@ pub fn run(
         match side.pacer() {
             Some(pacer) => eprintln!(
                 "{}: real-time at {} Hz, {pacer} paces: {}",
-                setup.program, setup.rate_hz, g.note
+                setup.role.process(),
+                setup.rate_hz,
+                g.note
             ),
             None => eprintln!(
                 "{}: real-time at {} Hz: {}",
-                setup.program, setup.rate_hz, g.note
+                setup.role.process(),
+                setup.rate_hz,
+                g.note
             ),
         }
     }
@@ -202,6 +219,7 @@ pub fn run(
         references: &mut references,
         commands: &mut commands,
         sensors: &mut sensors,
+        truth: truth.as_mut(),
         status: &mut status,
         latency: Distribution::default(),
         wall_start_ns: now_ns(),
@@ -215,7 +233,7 @@ pub fn run(
     if let Err(MasterError::Ipc(IpcError::Frame(f))) = &outcome
         && fault.is_none()
     {
-        fault = Some((Role::Plant, f.clone()));
+        fault = Some((setup.role, f.clone()));
     }
     let (completed, abandoned, latency) = (tick.completed, tick.abandoned, tick.latency);
     let wall_start_ns = tick.wall_start_ns;
@@ -228,6 +246,9 @@ pub fn run(
         None => Frame::end(n, n * dt_ns),
     };
     sensors.send(end(sensors.sent()))?;
+    if let Some(t) = truth.as_mut() {
+        t.send(end(t.sent()))?;
+    }
     if let Some(t) = ports.timing.as_mut() {
         t.send(end(t.sent()))?;
     }
@@ -237,13 +258,16 @@ pub fn run(
     match &args.report {
         None => eprintln!(
             "{}",
-            side.summary_line(setup.program, completed, published, wall_s)
+            side.summary_line(setup.role.process(), completed, published, wall_s)
         ),
         Some(path) => {
             let mut report = ProcessReport::new("plant");
             report.published.insert("sensor".into(), published);
             if let Some(t) = &ports.timing {
                 report.published.insert("timing".into(), t.sent());
+            }
+            if let Some(t) = &truth {
+                report.published.insert("truth".into(), t.sent());
             }
             report
                 .received
@@ -252,7 +276,8 @@ pub fn run(
                 .received
                 .insert("reference".into(), references.received());
             report.backpressure_events = sensors.backpressure_events()
-                + ports.timing.as_ref().map_or(0, |t| t.backpressure_events());
+                + ports.timing.as_ref().map_or(0, |t| t.backpressure_events())
+                + truth.as_ref().map_or(0, |t| t.backpressure_events());
             let mut details = serde_json::json!({
                 "ticks": completed,
                 "wall_s": wall_s,
@@ -285,6 +310,7 @@ struct Tick<'a> {
     references: &'a mut Inbox<ReferenceSample>,
     commands: &'a mut Inbox<CommandSample>,
     sensors: &'a mut Outbox<SensorSample>,
+    truth: Option<&'a mut Outbox<TruthSample>>,
     status: &'a mut Outbox<StatusSample>,
     latency: Distribution,
     wall_start_ns: u64,
@@ -318,6 +344,11 @@ impl Tick<'_> {
             }
             self.sensors.send(sensor)?;
             let sent_ns = now_ns();
+            if let Some(truth) = self.truth.as_mut() {
+                let mut t = [0.0; MAX_SIGNALS];
+                side.truth(&mut t[..s.truth_len]);
+                truth.send(Frame::new(tick, tick * s.dt_ns, &t[..s.truth_len]))?;
+            }
 
             let Some(r) = self.references.wait_in_tick(
                 &self.policy,

@@ -141,6 +141,10 @@ pub enum Role {
     Controller = 2,
     ReferenceGenerator = 3,
     DriveBridge = 4,
+    Logger = 5,
+    Viewer = 6,
+    /// `hil up`, which only watches the status stream.
+    Supervisor = 7,
 }
 
 impl Role {
@@ -150,6 +154,9 @@ impl Role {
             2 => Role::Controller,
             3 => Role::ReferenceGenerator,
             4 => Role::DriveBridge,
+            5 => Role::Logger,
+            6 => Role::Viewer,
+            7 => Role::Supervisor,
             _ => return None,
         })
     }
@@ -160,6 +167,37 @@ impl Role {
             Role::Controller => "hil-ctrl",
             Role::ReferenceGenerator => "hil-refgen",
             Role::DriveBridge => "hil-drive-bridge",
+            Role::Logger => "hil-logger",
+            Role::Viewer => "hil-viewer-bridge",
+            Role::Supervisor => "hil up",
+        }
+    }
+
+    /// The name of the process's node in its loop (`hil/<loop>/<node>`), which peers report
+    /// when it dies. A drive bridge stands in the plant's place and takes its name.
+    pub fn node_name(self) -> &'static str {
+        match self {
+            Role::Plant | Role::DriveBridge => "plant",
+            Role::Controller => "ctrl",
+            Role::ReferenceGenerator => "refgen",
+            Role::Logger => "logger",
+            Role::Viewer => "viewer",
+            Role::Supervisor => "up",
+        }
+    }
+
+    /// Whether a process of this role may subscribe to `stream`. The contract's rule, kept by
+    /// every node: only recorders see the simulation's truth, so that no controller can
+    /// compute with what a real rig would not measure.
+    pub fn subscribes(self, stream: Stream) -> bool {
+        match self {
+            Role::Plant | Role::DriveBridge => {
+                matches!(stream, Stream::Reference | Stream::Command)
+            }
+            Role::Controller => matches!(stream, Stream::Sensor | Stream::Reference),
+            Role::ReferenceGenerator => stream == Stream::Sensor,
+            Role::Logger | Role::Viewer => stream != Stream::Status,
+            Role::Supervisor => stream == Stream::Status,
         }
     }
 }
@@ -280,12 +318,17 @@ pub enum Stream {
     Reference,
     Timing,
     Status,
+    /// What a simulation knows that no sensor measures (true position, friction): recorded
+    /// and shown, never subscribed by a controller ([`Role::subscribes`]).
+    Truth,
 }
 
 impl Stream {
-    pub const LOGGED: [Stream; 4] = [
+    /// The recorded streams, in the order a recording writes each tick.
+    pub const LOGGED: [Stream; 5] = [
         Stream::Reference,
         Stream::Sensor,
+        Stream::Truth,
         Stream::Command,
         Stream::Timing,
     ];
@@ -298,6 +341,7 @@ impl Stream {
             Stream::Reference => 3,
             Stream::Timing => 4,
             Stream::Status => 5,
+            Stream::Truth => 6,
         }
     }
 
@@ -308,6 +352,7 @@ impl Stream {
             3 => Stream::Reference,
             4 => Stream::Timing,
             5 => Stream::Status,
+            6 => Stream::Truth,
             _ => return None,
         })
     }
@@ -319,6 +364,7 @@ impl Stream {
             Stream::Reference => "reference",
             Stream::Timing => "timing",
             Stream::Status => "status",
+            Stream::Truth => "truth",
         }
     }
 }
@@ -381,6 +427,12 @@ typed_sample!(
     TimingSample,
     Stream::Timing,
     "hil.contract.v1.TimingSample"
+);
+typed_sample!(
+    /// A simulated plant's truth at tick k: what it knows beside what it measures.
+    TruthSample,
+    Stream::Truth,
+    "hil.contract.v1.TruthSample"
 );
 typed_sample!(
     /// A process's progress for status displays; lossy by design and never on the critical path.

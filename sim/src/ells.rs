@@ -169,9 +169,12 @@ impl Plant for EllsPlant {
         out[2] = counts * rad_per_count;
         out[3] = x.actuator_position_m + self.noise[1];
         out[4] = self.actuator_speed + self.noise[2];
-        out[5] = force;
-        out[6] = x.friction_nm;
-        out[7] = x.friction_scale;
+    }
+
+    fn truth(&self, out: &mut [f64]) {
+        out[0] = self.force_n();
+        out[1] = self.state.friction_nm;
+        out[2] = self.state.friction_scale;
     }
 
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
@@ -337,21 +340,21 @@ mod tests {
         let start = rig.simulated.initial_force_n;
         let hold = start / (rig.nominal.ks() * rig.nominal.torque_constant_nm_a);
         let mut plant = EllsPlant::new(rig, 1.0 / RATE_HZ, 1).unwrap();
-        let mut y = [0.0; 8];
+        let (mut y, mut truth) = ([0.0; 5], [0.0; 3]);
         plant.measure(0, &mut y);
         assert!((y[0] - start).abs() < 1e-9, "{}", y[0]);
         // Holding the current that balances the load: the force stays (friction holds it).
         for _ in 0..5000 {
             plant.advance(&[hold], &[]);
         }
-        plant.measure(1, &mut y);
-        assert!((y[5] - start).abs() < 5.0, "{}", y[5]);
+        plant.truth(&mut truth);
+        assert!((truth[0] - start).abs() < 5.0, "{}", truth[0]);
         // Pushing harder than friction allows moves the nut and changes the force.
         for _ in 0..2000 {
             plant.advance(&[hold - 2.0], &[]);
         }
-        plant.measure(2, &mut y);
-        assert!(y[5] < start - 50.0, "{}", y[5]);
+        plant.truth(&mut truth);
+        assert!(truth[0] < start - 50.0, "{}", truth[0]);
     }
 
     #[test]
@@ -361,14 +364,14 @@ mod tests {
         stiffer.simulated.stiffness_scale = 1.2;
         let run = |p: &EllsRig| {
             let mut plant = EllsPlant::new(p.clone(), 1.0 / RATE_HZ, 1).unwrap();
-            let mut y = [0.0; 8];
-            plant.measure(0, &mut y);
-            let start = y[5];
+            let mut truth = [0.0; 3];
+            plant.truth(&mut truth);
+            let start = truth[0];
             for _ in 0..500 {
                 plant.advance(&[-3.0], &[]);
             }
-            plant.measure(1, &mut y);
-            (start, y[5] - start, plant.state().motor_angle_rad)
+            plant.truth(&mut truth);
+            (start, truth[0] - start, plant.state().motor_angle_rad)
         };
         let (f0, df0, a0) = run(&nominal);
         let (f1, df1, a1) = run(&stiffer);

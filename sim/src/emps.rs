@@ -166,6 +166,11 @@ impl Plant for EmpsPlant {
         out[0] = encoder(self.state.position_m, self.rig.nominal.encoder_step_m);
     }
 
+    fn truth(&self, out: &mut [f64]) {
+        out[0] = self.state.position_m;
+        out[1] = self.state.velocity_m_s;
+    }
+
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
         let n = &self.rig.nominal;
         let disturbance_v = self.disturbance_index.map_or(0.0, |i| reference[i]);

@@ -22,6 +22,8 @@ use hil_services::Layout;
 pub trait Plant: Send {
     /// Sensor sample k into `out`, in the order of the rig's sensor signals.
     fn measure(&self, tick: u64, out: &mut [f64]);
+    /// The truth at t_k into `out`, in the order of the rig's truth signals.
+    fn truth(&self, out: &mut [f64]);
     /// Integrates over one tick with the actuator inputs `command` held; `reference` is the
     /// scenario's sample k, from which the disturbances the model bound are read.
     fn advance(&mut self, command: &[f64], reference: &[f64]);

@@ -141,8 +141,11 @@ impl Plant for PositioningPlant {
         out[0] = (position / step).round() * step;
         let ripple = 1.0 + dev.tacho_ripple * (dev.tacho_ripple_per_rev * x.motor_angle_rad).sin();
         out[1] = p.tacho_gain_v_s_rad * x.motor_speed_rad_s * ripple + self.tacho_noise_v;
-        out[2] = position;
-        out[3] = x.friction_nm;
+    }
+
+    fn truth(&self, out: &mut [f64]) {
+        out[0] = self.rig.nominal.lead_m_rad * self.state.load_angle_rad;
+        out[1] = self.state.friction_nm;
     }
 
     fn advance(&mut self, command: &[f64], reference: &[f64]) {
@@ -224,7 +227,7 @@ mod tests {
         let lead = rig.nominal.lead_m_rad;
         let mut plant = PositioningPlant::new(rig, 300e-6, 1).unwrap();
         plant.state.load_angle_rad = 1.3 * step / lead;
-        let mut y = [0.0; 4];
+        let mut y = [0.0; 2];
         plant.measure(0, &mut y);
         assert!((y[0] - step).abs() < 1e-15);
     }
@@ -233,7 +236,7 @@ mod tests {
     fn the_same_seed_gives_the_same_noise() {
         let run = |seed| {
             let mut plant = PositioningPlant::new(PositioningRig::default(), 300e-6, seed).unwrap();
-            let mut y = [0.0; 4];
+            let mut y = [0.0; 2];
             for _ in 0..10 {
                 plant.advance(&[1.0], &[]);
             }

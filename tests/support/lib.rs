@@ -136,9 +136,11 @@ pub fn python_check(mcap: &Path, expected_ticks: u64) -> String {
 }
 
 /// The entities every EMPS-cascade recording shows in Rerun.
-pub const EMPS_ENTITIES: [&str; 8] = [
+pub const EMPS_ENTITIES: [&str; 10] = [
     "reference/position_m",
     "sensor/position_m",
+    "truth/true_position_m",
+    "truth/true_velocity_m_s",
     "error/position_m",
     "command/vir_v",
     "command/nu_v",

@@ -16,7 +16,7 @@ use hil_services::ipc::{LoopNode, subscribe_all};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, Stream};
+use hil_services::{Frame, Role, Stream};
 use hil_viewer::{Batch, open_stream, views_of};
 
 #[derive(Parser, Debug)]
@@ -81,7 +81,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     let streams = plan.recorded();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, "viewer")?;
+    let node = LoopNode::join(&settings.name, Role::Viewer)?;
     let ticks = TickAssembler::new(subscribe_all(
         &node,
         &|s| plan.layouts.of(s).len(),

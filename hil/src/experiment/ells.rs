@@ -191,7 +191,7 @@ pub fn metrics(t: &Trace, scheme: EllsScheme, experiment: Experiment) -> RunResu
     let from = (1.0 / f / t.dt_s).round() as usize;
     let command = t.reference("force_n");
     let measured = t.sensor("force_n");
-    let truth = t.sensor("true_force_n");
+    let truth = t.truth("true_force_n");
     let (mc, pc) = fundamental(command, t.dt_s, f, from);
     let (ml, pl) = fundamental(measured, t.dt_s, f, from);
     let mut lag = (pc - pl).to_degrees();
@@ -219,7 +219,7 @@ pub fn metrics(t: &Trace, scheme: EllsScheme, experiment: Experiment) -> RunResu
     let limit = EllsNominal::default().current_limit_a;
     let zeta = (scheme == EllsScheme::Obac).then(|| {
         let hat = &t.command("zeta_hat")[from..];
-        let scale = &t.sensor("true_friction_scale")[from..];
+        let scale = &t.truth("true_friction_scale")[from..];
         let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
         let (mh, ms) = (mean(hat), mean(scale));
         let cov: f64 = hat
@@ -458,7 +458,7 @@ fn draw_figures(out: &Path, traces: &[(Experiment, EllsScheme, Trace)]) -> anyho
         let mut lines = vec![Line {
             label: "rig's friction [N·m]".into(),
             color: COLORS[0],
-            points: series(of(EllsScheme::Obac).sensor("true_friction_nm"), nfc.dt_s),
+            points: series(of(EllsScheme::Obac).truth("true_friction_nm"), nfc.dt_s),
         }];
         for (i, s) in [EllsScheme::Ffc, EllsScheme::Obac].iter().enumerate() {
             let t = of(*s);
@@ -497,7 +497,7 @@ fn draw_figures(out: &Path, traces: &[(Experiment, EllsScheme, Trace)]) -> anyho
                 Line {
                     label: "rig's friction scale".into(),
                     color: COLORS[0],
-                    points: series(obac.sensor("true_friction_scale"), obac.dt_s),
+                    points: series(obac.truth("true_friction_scale"), obac.dt_s),
                 },
                 Line {
                     label: "ζ̂".into(),

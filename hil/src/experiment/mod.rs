@@ -7,7 +7,7 @@ mod positioning;
 use std::path::PathBuf;
 
 use clap::ValueEnum;
-use hil_loop::{LoopModels, run_observed};
+use hil_loop::{LoopModels, TickSamples, run_observed};
 use hil_plan::{LoopConfig, Plan};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -71,13 +71,14 @@ pub fn claims_markdown<'a>(claims: impl Iterator<Item = (bool, &'a str, &'a str)
         .collect()
 }
 
-/// Every tick of one run: reference, sensor and command samples by signal.
+/// Every tick of one run: reference, sensor, truth and command samples by signal.
 pub struct Trace {
     pub dt_s: f64,
     pub reference: Vec<Vec<f64>>,
     pub sensor: Vec<Vec<f64>>,
+    pub truth: Vec<Vec<f64>>,
     pub command: Vec<Vec<f64>>,
-    pub names: (Vec<String>, Vec<String>, Vec<String>),
+    pub names: (Vec<String>, Vec<String>, Vec<String>, Vec<String>),
 }
 
 impl Trace {
@@ -100,6 +101,11 @@ impl Trace {
     pub fn command(&self, name: &str) -> &[f64] {
         Self::find(&self.names.2, &self.command, name)
     }
+
+    /// A signal the simulation knows and no sensor measures.
+    pub fn truth(&self, name: &str) -> &[f64] {
+        Self::find(&self.names.3, &self.truth, name)
+    }
 }
 
 /// Runs the loop of `config` in this process and keeps every sample.
@@ -110,6 +116,7 @@ pub fn trace(config: LoopConfig) -> anyhow::Result<Trace> {
         layouts.reference.names().to_vec(),
         layouts.sensor.names().to_vec(),
         layouts.command.names().to_vec(),
+        layouts.truth.names().to_vec(),
     );
     let dt_s = models.plan.settings().dt_s();
     let ticks = models.plan.ticks as usize;
@@ -119,17 +126,19 @@ pub fn trace(config: LoopConfig) -> anyhow::Result<Trace> {
         reference: columns(names.0.len()),
         sensor: columns(names.1.len()),
         command: columns(names.2.len()),
+        truth: columns(names.3.len()),
         names,
     };
-    let mut observe = |_tick: u64, r: &[f64], y: &[f64], u: &[f64]| {
-        for (column, v) in out.reference.iter_mut().zip(r) {
-            column.push(*v);
-        }
-        for (column, v) in out.sensor.iter_mut().zip(y) {
-            column.push(*v);
-        }
-        for (column, v) in out.command.iter_mut().zip(u) {
-            column.push(*v);
+    let mut observe = |t: &TickSamples<'_>| {
+        for (columns, values) in [
+            (&mut out.reference, t.reference),
+            (&mut out.sensor, t.sensor),
+            (&mut out.truth, t.truth),
+            (&mut out.command, t.command),
+        ] {
+            for (column, v) in columns.iter_mut().zip(values) {
+                column.push(*v);
+            }
         }
     };
     run_observed(models, None, &mut observe)?;

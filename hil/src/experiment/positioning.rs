@@ -986,7 +986,7 @@ impl Figures {
             self.friction.push((
                 scheme,
                 t.command("friction_estimate_nm").to_vec(),
-                t.sensor("true_friction_nm").to_vec(),
+                t.truth("true_friction_nm").to_vec(),
                 t.dt_s,
             ));
         }
