@@ -429,3 +429,97 @@ fn bad_drive_input_is_refused_with_one_line() {
         "{err}"
     );
 }
+
+/// A drive described only by a rig file, with feedback no built-in rig has (a motor current and
+/// a winding temperature beside the position): `hil up --plant bridge` runs it against
+/// `hil drive-emu` sending that file's signals, and records them, with their units, in MCAP and
+/// `.rrd`. Lockstep through the emulator is bit-identical to `--plant sim` of the same file,
+/// which only a simulation has a truth stream for.
+#[test]
+fn a_drive_described_by_a_rig_file_is_bridged_and_recorded_with_its_own_signals() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(2);
+    let dir = scratch("drive-described");
+    let name = loop_name("described");
+    let rig_file = repo_file("docs/rigs/lab-axis.toml");
+    let rig_file = rig_file.to_str().unwrap();
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator_of(&["--config", rig_file], &report);
+    let bridge_dir = dir.join("bridge");
+    let rrd = dir.join("bridge.rrd");
+    let common = ["--config", rig_file, "--ticks", "4000", "--loop", &name];
+    let mut args = vec!["up", "--plant", "bridge", "--drive", &url, "--quiet"];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    args.extend(["--rrd", rrd.to_str().unwrap()]);
+    hil_ok(&args);
+    let session = emulator_report(emu, &report);
+    assert_eq!(session["commands"], 4000, "{session}");
+
+    let s = summary(&bridge_dir);
+    assert_eq!(s["lost"], 0);
+    assert_eq!(s["rig"], "lab-axis");
+    assert!(
+        s["link"].is_object(),
+        "the plant's place was the bridge's: {s}"
+    );
+    let rec = recording(&bridge_dir.join("run.mcap"));
+    let sensor = rec.channel("sensor").unwrap();
+    assert_eq!(
+        sensor.fields,
+        [
+            "time_s",
+            "position_m",
+            "motor_current_a",
+            "winding_temperature_c"
+        ]
+    );
+    assert!(
+        rec.channel("truth").is_none(),
+        "a drive has no truth to tell"
+    );
+    let current = sensor.column("motor_current_a").unwrap();
+    let temperature = sensor.column("winding_temperature_c").unwrap();
+    assert!(
+        current.iter().any(|i| i.abs() > 0.1),
+        "the motor drew current"
+    );
+    let warmest = temperature.iter().copied().fold(f64::MIN, f64::max);
+    assert_eq!(temperature[0], 25.0, "the winding starts at ambient");
+    assert!(
+        warmest > 25.0 && warmest < 30.0,
+        "the winding warms while the axis moves: {warmest} °C"
+    );
+    python_check(&bridge_dir.join("run.mcap"), 4000);
+    let entities = [
+        "sensor/position_m",
+        "sensor/motor_current_a",
+        "sensor/winding_temperature_c",
+        "reference/position_m",
+        "command/vir_v",
+        "timing/rtt_us",
+    ];
+    let checked = python_check_rrd(&rrd, 4000, &entities);
+    assert_eq!(
+        checked.matches("complete").count(),
+        entities.len(),
+        "{checked}"
+    );
+
+    let sim_dir = dir.join("sim");
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    for stream in ["sensor", "command", "reference"] {
+        assert!(
+            payloads(&bridge_dir, stream) == payloads(&sim_dir, stream),
+            "{stream} differs between the described drive and its simulated axis"
+        );
+    }
+    let truth = recording(&sim_dir.join("run.mcap"));
+    assert_eq!(
+        truth.channel("truth").unwrap().fields,
+        ["time_s", "true_position_m", "true_velocity_m_s"]
+    );
+}

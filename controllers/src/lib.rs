@@ -156,12 +156,10 @@ impl ControllerConfig {
     ) -> Result<(), ControllerError> {
         let designed_for = match self {
             ControllerConfig::Cascade(_) => None,
-            _ if self.lqg().is_some() => Some("emps-lqg"),
-            _ => Some("ells"),
+            _ if self.lqg().is_some() => Some(("emps-lqg", matches!(rig, RigConfig::EmpsLqg(_)))),
+            _ => Some(("ells", matches!(rig, RigConfig::Ells(_)))),
         };
-        if let Some(kind) = designed_for
-            && rig.name() != kind
-        {
+        if let Some((kind, false)) = designed_for {
             return Err(ControllerError(format!(
                 "`{}` is designed for rig `{kind}`, not `{}`",
                 self.name(),

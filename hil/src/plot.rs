@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use hil_logger::Recording;
-use hil_plan::views::{View, standard_views, unit};
+use hil_plan::views::{View, standard_views};
 use hil_services::settings::BadInput;
 use plotters::prelude::RGBColor;
 
@@ -66,7 +66,7 @@ fn lines_of(recording: &Recording, view: &View, tracked: (usize, usize)) -> Vec<
                 },
             };
             Line {
-                label: format!("{} [{}]", s.label, unit(&s.label)),
+                label: format!("{} [{}]", s.label, s.unit),
                 color,
                 points,
             }

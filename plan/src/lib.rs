@@ -282,3 +282,60 @@ pub fn scenario_name(config: &ScenarioConfig) -> &'static str {
         ScenarioConfig::FrequencyLoading(_) => "frequency",
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(rig: &str, controller: &str, scenario: &str, drive: bool) -> Result<Plan, PlanError> {
+        let mut text = format!(
+            "[rig]\nkind = \"{rig}\"\n[controller]\nkind = \"{controller}\"\n[scenario]\nkind = \"{scenario}\"\n"
+        );
+        if drive {
+            text.push_str("[drive]\nurl = \"udp://127.0.0.1:7700\"\n");
+        }
+        let file: LoopFile = hil_services::settings::parse_toml(&text, "test.toml").unwrap();
+        Plan::of_file(&file)
+    }
+
+    #[test]
+    fn every_rig_plans_at_its_own_rate_with_its_truth_for_the_recorders_only() {
+        for (rig, controller, scenario, rate_hz, truth) in [
+            ("emps", "cascade", "p2p", 1000.0, 2),
+            ("emps-lqg", "lqg", "track1", 1e9 / 300_000.0, 2),
+            ("ells", "obac", "dynamic", 5000.0, 3),
+        ] {
+            let p = plan(rig, controller, scenario, false).unwrap();
+            assert_eq!(p.settings().rate_hz, rate_hz, "{rig}");
+            assert_eq!(p.layouts.truth.len(), truth, "{rig}");
+            assert!(p.recorded().contains(&Stream::Truth), "{rig}");
+            assert_eq!(
+                p.subscriptions(Role::Controller),
+                [Stream::Reference, Stream::Sensor],
+                "{rig}"
+            );
+            assert!(p.subscriptions(Role::Logger).contains(&Stream::Truth));
+            assert!(!p.subscriptions(Role::Plant).contains(&Stream::Truth));
+        }
+    }
+
+    #[test]
+    fn a_drive_has_no_truth_and_no_disturbances() {
+        let p = plan("emps", "cascade", "p2p", true).unwrap();
+        assert!(p.layouts.truth.is_empty());
+        assert!(!p.recorded().contains(&Stream::Truth));
+        assert!(p.recorded().contains(&Stream::Timing));
+        let e = plan("emps", "cascade", "emps-pulses", true).unwrap_err().0;
+        assert!(e.contains("input_disturbance_v"), "{e}");
+    }
+
+    #[test]
+    fn a_controller_must_command_the_rigs_inputs_by_name() {
+        // The cascade binds position_m, which the positioning rig has, but commands `vir_v`
+        // where that rig's amplifier takes `u_servo_v`.
+        let e = plan("emps-lqg", "cascade", "track1", false).unwrap_err().0;
+        assert!(e.contains("`vir_v`") && e.contains("`u_servo_v`"), "{e}");
+        let e = plan("emps", "lqg", "p2p", false).unwrap_err().0;
+        assert!(e.contains("designed for rig `emps-lqg`"), "{e}");
+    }
+}

@@ -13,6 +13,7 @@ pub struct Series {
     /// Entity path in Rerun, `stream/signal`.
     pub entity: String,
     pub label: String,
+    pub unit: String,
     pub color: [u8; 3],
 }
 
@@ -50,56 +51,101 @@ const PALETTE: [[u8; 3]; 6] = [
     [23, 190, 207],
 ];
 
-/// The standard views of a loop: reference against measurement, tracking error, command
-/// (actuator signals and anything in their unit, such as the unsaturated value), the
-/// controller's other signals by unit, disturbances, and timing where the loop records it.
+/// The standard views of a loop: reference against measurement (with the simulation's truth
+/// of the same signal beside it), tracking error, the other feedback by unit, command (actuator
+/// signals and anything in their unit, such as the unsaturated value), the controller's other
+/// signals by unit, disturbances, the rest of the truth by unit, and timing where the loop
+/// records it. Units are the layouts': a described rig's own, else the names' suffixes.
 pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usize)) -> Vec<View> {
     let mut views = Vec::new();
     let sensor = layouts.sensor.names();
     let reference = layouts.reference.names();
     let command = layouts.command.names();
-    let series = |stream: Stream, index: usize, name: &str, color: [u8; 3]| Series {
-        source: Some((stream, index)),
-        entity: entity(stream, name),
-        label: format!("{stream} {name}"),
-        color,
-    };
-
-    let mut measured = Vec::new();
-    for (i, name) in sensor.iter().enumerate() {
-        if let Some(r) = layouts.reference.position(name) {
-            measured.push(series(Stream::Reference, r, name, REFERENCE_GRAY));
+    let series = |stream: Stream, index: usize, color: [u8; 3]| {
+        let layout = layouts.of(stream);
+        let name = &layout.names()[index];
+        Series {
+            source: Some((stream, index)),
+            entity: entity(stream, name),
+            label: format!("{stream} {name}"),
+            unit: layout.unit(index).to_string(),
+            color,
         }
-        measured.push(series(Stream::Sensor, i, name, MEASURED_BLUE));
-    }
+    };
     // The simulation's truth beside what measures it (`true_position_m` beside `position_m`).
     let truth = layouts.truth.names();
+    let truth_of = |sensor_name: &str| {
+        truth
+            .iter()
+            .position(|t| t.strip_prefix("true_") == Some(sensor_name))
+    };
     let beside = |i: usize| {
         truth[i]
             .strip_prefix("true_")
             .is_some_and(|n| layouts.sensor.position(n).is_some())
     };
-    for (i, name) in truth.iter().enumerate().filter(|(i, _)| beside(*i)) {
-        measured.push(series(Stream::Truth, i, name, TRUTH_GREEN));
+    let with_truth = |lines: &mut Vec<Series>, i: usize, color: [u8; 3]| {
+        lines.push(series(Stream::Sensor, i, color));
+        if let Some(t) = truth_of(&sensor[i]) {
+            lines.push(series(Stream::Truth, t, TRUTH_GREEN));
+        }
+    };
+
+    let mut measured = Vec::new();
+    let mut feedback: Vec<usize> = Vec::new();
+    for (i, name) in sensor.iter().enumerate() {
+        match layouts.reference.position(name) {
+            Some(r) => {
+                measured.push(series(Stream::Reference, r, REFERENCE_GRAY));
+                with_truth(&mut measured, i, MEASURED_BLUE);
+            }
+            None => feedback.push(i),
+        }
     }
     views.push(View {
         name: "Reference vs measured".into(),
         series: measured,
     });
-    let tracked_name = &sensor[tracked.0];
     views.push(View {
-        name: format!("Tracking error [{}]", unit(tracked_name)),
+        name: format!("Tracking error [{}]", layouts.sensor.unit(tracked.0)),
         series: vec![Series {
             source: None,
-            entity: error_entity(tracked_name),
-            label: format!("error {tracked_name}"),
+            entity: error_entity(&sensor[tracked.0]),
+            label: format!("error {}", sensor[tracked.0]),
+            unit: layouts.sensor.unit(tracked.0).to_string(),
             color: ERROR_RED,
         }],
     });
+    let mut feedback_units: Vec<&str> = Vec::new();
+    for &i in &feedback {
+        if !feedback_units.contains(&layouts.sensor.unit(i)) {
+            feedback_units.push(layouts.sensor.unit(i));
+        }
+    }
+    for u in feedback_units {
+        let mut lines = Vec::new();
+        for (j, &i) in feedback
+            .iter()
+            .filter(|&&i| layouts.sensor.unit(i) == u)
+            .enumerate()
+        {
+            let color = if j == 0 {
+                MEASURED_BLUE
+            } else {
+                PALETTE[j % PALETTE.len()]
+            };
+            with_truth(&mut lines, i, color);
+        }
+        views.push(View {
+            name: format!("Measured [{u}]"),
+            series: lines,
+        });
+    }
 
-    let actuator_units: Vec<&str> = command[..actuators].iter().map(|n| unit(n)).collect();
-    let (in_command, rest): (Vec<usize>, Vec<usize>) = (0..command.len())
-        .partition(|&i| i < actuators || actuator_units.contains(&unit(&command[i])));
+    let unit_of = |i: usize| layouts.command.unit(i);
+    let actuator_units: Vec<&str> = (0..actuators).map(unit_of).collect();
+    let (in_command, rest): (Vec<usize>, Vec<usize>) =
+        (0..command.len()).partition(|&i| i < actuators || actuator_units.contains(&unit_of(i)));
     views.push(View {
         name: format!("Command [{}]", actuator_units.join(", ")),
         series: in_command
@@ -111,13 +157,13 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
                 } else {
                     PALETTE[j % PALETTE.len()]
                 };
-                series(Stream::Command, i, &command[i], color)
+                series(Stream::Command, i, color)
             })
             .collect(),
     });
     let mut units: Vec<&str> = Vec::new();
     for &i in &rest {
-        let u = unit(&command[i]);
+        let u = unit_of(i);
         if !units.contains(&u) {
             units.push(u);
         }
@@ -128,7 +174,7 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
         .filter(|&i| layouts.sensor.position(&reference[i]).is_none())
         .collect();
     for &i in &profile {
-        let u = unit(&reference[i]);
+        let u = layouts.reference.unit(i);
         if !units.contains(&u) {
             units.push(u);
         }
@@ -136,18 +182,14 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
     for u in units {
         let mut lines: Vec<Series> = profile
             .iter()
-            .filter(|&&i| unit(&reference[i]) == u)
-            .map(|&i| series(Stream::Reference, i, &reference[i], REFERENCE_GRAY))
+            .filter(|&&i| layouts.reference.unit(i) == u)
+            .map(|&i| series(Stream::Reference, i, REFERENCE_GRAY))
             .collect();
-        let own: Vec<usize> = rest
-            .iter()
-            .copied()
-            .filter(|&i| unit(&command[i]) == u)
-            .collect();
+        let own: Vec<usize> = rest.iter().copied().filter(|&i| unit_of(i) == u).collect();
         lines.extend(
             own.iter()
                 .enumerate()
-                .map(|(j, &i)| series(Stream::Command, i, &command[i], PALETTE[j % PALETTE.len()])),
+                .map(|(j, &i)| series(Stream::Command, i, PALETTE[j % PALETTE.len()])),
         );
         let name = if own.is_empty() {
             format!("Reference [{u}]")
@@ -161,14 +203,7 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
     }
     let disturbances: Vec<Series> = (hil_scenarios::REFERENCE_SIGNALS.len()..reference.len())
         .enumerate()
-        .map(|(j, i)| {
-            series(
-                Stream::Reference,
-                i,
-                &reference[i],
-                PALETTE[j % PALETTE.len()],
-            )
-        })
+        .map(|(j, i)| series(Stream::Reference, i, PALETTE[j % PALETTE.len()]))
         .collect();
     if !disturbances.is_empty() {
         views.push(View {
@@ -177,19 +212,17 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
         });
     }
     let mut truth_units: Vec<&str> = Vec::new();
-    for (i, name) in truth.iter().enumerate() {
-        if !beside(i) && !truth_units.contains(&unit(name)) {
-            truth_units.push(unit(name));
+    for i in (0..truth.len()).filter(|&i| !beside(i)) {
+        if !truth_units.contains(&layouts.truth.unit(i)) {
+            truth_units.push(layouts.truth.unit(i));
         }
     }
     for u in truth_units {
         views.push(View {
             name: format!("Simulation truth [{u}]"),
-            series: truth
-                .iter()
-                .enumerate()
-                .filter(|(i, n)| !beside(*i) && unit(n) == u)
-                .map(|(i, n)| series(Stream::Truth, i, n, PALETTE[i % PALETTE.len()]))
+            series: (0..truth.len())
+                .filter(|&i| !beside(i) && layouts.truth.unit(i) == u)
+                .map(|i| series(Stream::Truth, i, PALETTE[i % PALETTE.len()]))
                 .collect(),
         });
     }
@@ -197,17 +230,15 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
         let timing = layouts.timing.names();
         views.push(View {
             name: "Timing [µs]".into(),
-            series: timing
-                .iter()
-                .enumerate()
-                .filter(|(_, n)| unit(n) == "µs")
-                .map(|(i, n)| series(Stream::Timing, i, n, PALETTE[i % PALETTE.len()]))
+            series: (0..timing.len())
+                .filter(|&i| layouts.timing.unit(i) == "µs")
+                .map(|i| series(Stream::Timing, i, PALETTE[i % PALETTE.len()]))
                 .collect(),
         });
         if let Some(i) = layouts.timing.position("deadline_missed") {
             views.push(View {
                 name: "Deadline misses".into(),
-                series: vec![series(Stream::Timing, i, "deadline_missed", ERROR_RED)],
+                series: vec![series(Stream::Timing, i, ERROR_RED)],
             });
         }
     }
@@ -265,5 +296,42 @@ mod tests {
         );
         assert_eq!(unit("velocity_est_m_s"), "m/s");
         assert_eq!(unit("acceleration_m_s2"), "m/s²");
+    }
+
+    #[test]
+    fn feedback_without_a_reference_is_grouped_by_its_own_unit() {
+        let layouts = Layouts {
+            sensor: Layout::with_units([
+                ("position_m".to_string(), "m".to_string()),
+                ("motor_current_a".to_string(), "A".to_string()),
+                ("winding_temperature_c".to_string(), "°C".to_string()),
+                ("phase_current_a".to_string(), "A".to_string()),
+            ]),
+            reference: Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2"]),
+            command: Layout::new(["vir_v", "nu_v"]),
+            timing: Layout::new(hil_services::sample::TIMING_SIGNALS),
+            timing_recorded: false,
+            truth: Layout::new(Vec::<String>::new()),
+        };
+        let views = standard_views(&layouts, 1, (0, 0));
+        let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "Reference vs measured",
+                "Tracking error [m]",
+                "Measured [A]",
+                "Measured [°C]",
+                "Command [V]",
+                "Reference [m/s]",
+                "Reference [m/s²]"
+            ]
+        );
+        let amperes: Vec<&str> = views[2].series.iter().map(|s| s.entity.as_str()).collect();
+        assert_eq!(
+            amperes,
+            ["sensor/motor_current_a", "sensor/phase_current_a"]
+        );
+        assert_eq!(views[3].series[0].unit, "°C");
     }
 }

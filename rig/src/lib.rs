@@ -8,6 +8,7 @@
 //! beyond the declared model) are data of their own beside the nominal values, in the same flat
 //! `[rig]` table of a loop's file.
 
+pub mod described;
 pub mod effects;
 pub mod ells;
 pub mod emps;
@@ -35,6 +36,10 @@ pub enum RigConfig {
     /// actuator under test, improved LuGre friction with load effect.
     #[serde(rename = "ells")]
     Ells(ells::EllsRig),
+    /// A rig described in the loop's file: its signals with units, rate and nominal values
+    /// (a user's own drive, with the feedback it has).
+    #[serde(rename = "described")]
+    Described(described::DescribedRig),
 }
 
 /// The rig of `hil up --plant sim` when none is named.
@@ -67,6 +72,7 @@ impl RigConfig {
             RigConfig::Emps(_) => "emps",
             RigConfig::EmpsLqg(_) => "emps-lqg",
             RigConfig::Ells(_) => "ells",
+            RigConfig::Described(r) => &r.name,
         }
     }
 
@@ -76,6 +82,7 @@ impl RigConfig {
             RigConfig::Emps(_) => emps::RATE_HZ,
             RigConfig::EmpsLqg(_) => positioning::RATE_HZ,
             RigConfig::Ells(_) => ells::RATE_HZ,
+            RigConfig::Described(r) => r.rate_hz,
         }
     }
 
@@ -103,6 +110,13 @@ impl RigConfig {
                 tracked: "force_n".into(),
                 disturbances: strings(&ells::DISTURBANCES),
             },
+            RigConfig::Described(r) => RigSignals {
+                sensor: r.sensor.clone(),
+                truth: named(&described::TRUTH),
+                inputs: r.inputs.clone(),
+                tracked: r.tracked.clone(),
+                disturbances: r.disturbances.clone(),
+            },
         }
     }
 
@@ -111,6 +125,7 @@ impl RigConfig {
             RigConfig::Emps(r) => r.validate(),
             RigConfig::EmpsLqg(r) => r.validate(),
             RigConfig::Ells(r) => r.validate(),
+            RigConfig::Described(r) => r.validate(),
         }
     }
 }

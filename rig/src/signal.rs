@@ -30,33 +30,14 @@ pub fn named(names: &[&str]) -> Vec<Signal> {
     names.iter().map(|n| Signal::named(n)).collect()
 }
 
-/// The stream layout of these signals.
+/// The stream layout of these signals, with their units.
 pub fn layout(signals: &[Signal]) -> Layout {
-    Layout::new(signals.iter().map(|s| s.name.clone()))
+    Layout::with_units(signals.iter().map(|s| (s.name.clone(), s.unit.clone())))
 }
-
-/// Name suffixes and their units, longest first where one ends another (`_m_s` before `_m`).
-const UNITS: [(&str, &str); 12] = [
-    ("_m_s2", "m/s²"),
-    ("_m_s", "m/s"),
-    ("_rad_s", "rad/s"),
-    ("_rad", "rad"),
-    ("_nm", "N·m"),
-    ("_us", "µs"),
-    ("_ms", "ms"),
-    ("_m", "m"),
-    ("_n", "N"),
-    ("_v", "V"),
-    ("_a", "A"),
-    ("_deg", "°"),
-];
 
 /// The unit a signal's name ends with ("" when none).
 pub fn unit_of(name: &str) -> &'static str {
-    UNITS
-        .iter()
-        .find(|(suffix, _)| name.ends_with(suffix))
-        .map_or("", |(_, u)| u)
+    hil_services::layout::unit_of(name)
 }
 
 /// Checks a list of signals a user wrote: names usable as MCAP fields and Rerun entities, no

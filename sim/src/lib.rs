@@ -10,6 +10,7 @@
 //! [`Plant::advance`] integrates over `[t_k, t_k+1)` holding command k constant (zero-order hold).
 
 pub mod axis;
+pub mod described;
 pub mod ells;
 pub mod emps;
 pub mod friction;
@@ -45,5 +46,56 @@ pub fn build(
         RigConfig::Ells(r) => {
             Box::new(ells::EllsPlant::new(r.clone(), dt_s, seed)?.bound(reference))
         }
+        RigConfig::Described(r) => Box::new(described::DescribedAxis::new(r, dt_s)?),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each model fills exactly its rig's sensor and truth signals: the loop hands it slices of
+    /// the rig's lengths, so a model that wrote more would panic and one that wrote fewer would
+    /// leave NaN.
+    #[test]
+    fn every_model_writes_its_rigs_signals() {
+        let described: hil_rig::described::DescribedRig = toml::from_str(
+            r#"
+            name = "lab-axis"
+            rate_hz = 1000
+            tracked = "position_m"
+            sensor = [{ name = "position_m", unit = "m" }, { name = "motor_current_a", unit = "A" }]
+            inputs = [{ name = "vir_v", unit = "V" }]
+            "#,
+        )
+        .unwrap();
+        for rig in [
+            RigConfig::Emps(Default::default()),
+            RigConfig::EmpsLqg(Default::default()),
+            RigConfig::Ells(Default::default()),
+            RigConfig::Described(described),
+        ] {
+            let signals = rig.signals();
+            let reference = Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2"]);
+            let dt_s = 1.0 / rig.natural_rate_hz();
+            let mut plant = build(&rig, &reference, dt_s, 1).unwrap();
+            let mut sensor = vec![f64::NAN; signals.sensor.len()];
+            let mut truth = vec![f64::NAN; signals.truth.len()];
+            for k in 0..10 {
+                plant.advance(&[0.5], &[0.0; 3]);
+                plant.measure(k, &mut sensor);
+                plant.truth(&mut truth);
+            }
+            assert!(
+                sensor.iter().all(|v| v.is_finite()),
+                "{}: {sensor:?}",
+                rig.name()
+            );
+            assert!(
+                truth.iter().all(|v| v.is_finite()),
+                "{}: {truth:?}",
+                rig.name()
+            );
+        }
+    }
 }

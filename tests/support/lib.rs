@@ -73,6 +73,11 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&text).expect("summary is JSON")
 }
 
+/// A file of the repository (`docs/rigs/lab-axis.toml`).
+pub fn repo_file(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
+}
+
 /// The repository's test data.
 pub fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -250,8 +255,16 @@ impl DriveHost {
         if ok { Some(host) } else { None }
     }
 
-    /// Starts `hil drive-emu --once` with `args` on this host; returns it and its drive URL.
+    /// Starts `hil drive-emu --once --rig emps` with `args` on this host; returns it and its
+    /// drive URL.
     pub fn emulator(&self, args: &[&str], report: &Path) -> (Emulator, String) {
+        let mut with_rig = vec!["--rig", "emps"];
+        with_rig.extend(args);
+        self.emulator_of(&with_rig, report)
+    }
+
+    /// Starts `hil drive-emu --once` with `args` (which name its rig) on this host.
+    pub fn emulator_of(&self, args: &[&str], report: &Path) -> (Emulator, String) {
         use std::io::BufRead;
         let mut command = match &self.namespace {
             Some(ns) => {
@@ -262,7 +275,7 @@ impl DriveHost {
             None => Command::new(bin("hil")),
         };
         let mut child = command
-            .args(["drive-emu", "--once", "--rig", "emps"])
+            .args(["drive-emu", "--once"])
             .arg("--listen")
             .arg(format!("udp://{}:0", self.address))
             .arg("--report")
