@@ -2,7 +2,6 @@
 //! parses, validates, and hands over.
 
 mod bench;
-mod charts;
 mod drive_emu;
 mod experiment;
 mod ident;

@@ -10,7 +10,7 @@ use hil_plan::views::{View, standard_views};
 use hil_services::settings::BadInput;
 use plotters::prelude::RGBColor;
 
-use crate::charts::{Line, draw};
+use hil_figures::{Line, draw};
 
 pub fn plot(mcap: &Path, out: &Path) -> anyhow::Result<ExitCode> {
     let recording = Recording::read(mcap).map_err(BadInput::from_display)?;

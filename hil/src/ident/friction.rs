@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::charts::{Line, PALETTE, draw, heatmap};
+use hil_figures::{Line, PALETTE, draw, heatmap};
 
 #[derive(clap::Args, Debug)]
 pub struct FrictionArgs {

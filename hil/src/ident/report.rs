@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::Context;
 
 use super::data::{Errors, Evidence, IdentReport, RecordEvidence, amplitude_spectrum, range};
-use crate::charts::{self, Line, PALETTE};
+use hil_figures::{self as charts, Line, PALETTE};
 
 const BEFORE: plotters::style::RGBColor = PALETTE[0];
 const AFTER: plotters::style::RGBColor = PALETTE[1];

@@ -4,23 +4,22 @@
 //! against what the simulation gives.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use hil_control::{bode, margin};
 use hil_controllers::ControllerConfig;
 use hil_controllers::lqg::{Gains, LqgDesign, Scheme, loops_at_input};
 use hil_drive_link::DriveConfig;
+use hil_figures::RGBColor;
 use hil_plan::LoopConfig;
 use hil_rig::RigConfig;
 use hil_rig::positioning::{PositioningRig, RATE_HZ};
 use hil_scenarios::{ForceStepConfig, ScenarioConfig, TrackConfig};
 use hil_services::LoopSettings;
-use plotters::prelude::RGBColor;
 use serde::Serialize;
 
-use super::{ExperimentArgs, Trace, trace};
-use crate::charts::{Line, PALETTE, draw, sampled};
+use crate::{StudyOptions, StudyResult, Trace, Written, trace};
+use hil_figures::{Line, PALETTE, draw, sampled};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Track {
@@ -320,7 +319,7 @@ fn learn(
     scheme: Scheme,
     design: &LqgDesign,
     rig: &PositioningRig,
-) -> anyhow::Result<(AdaptationResult, History)> {
+) -> StudyResult<(AdaptationResult, History)> {
     let scenario = ScenarioConfig::Track2(TrackConfig {
         repeat: LEARNING_BATCH,
         settle_s: 0.1,
@@ -380,7 +379,7 @@ struct History {
     minus: Vec<f64>,
 }
 
-fn margins_of(sys: &hil_control::StateSpace) -> anyhow::Result<LoopMargins> {
+fn margins_of(sys: &hil_control::StateSpace) -> StudyResult<LoopMargins> {
     let m = margin(sys)?;
     Ok(LoopMargins {
         gain_margin_db: 20.0 * m.gain.log10(),
@@ -406,7 +405,7 @@ fn ltr(
     scheme: Scheme,
     design: &LqgDesign,
     rig: &PositioningRig,
-) -> anyhow::Result<(LtrResult, BodeCurves)> {
+) -> StudyResult<(LtrResult, BodeCurves)> {
     let gains = Gains::design(scheme, &rig.nominal, design, 1.0 / RATE_HZ)?;
     let (lqr, lqg) = loops_at_input(&gains, design);
     let w = omegas(gains.dt_s);
@@ -438,8 +437,8 @@ fn ltr(
 
 /// The disturbance-model noise that makes the disturbance observer's slowest pole two times
 /// slower than with `design` (Fig. 22), by bisection on a log scale.
-fn slower_observer(design: &LqgDesign, rig: &PositioningRig) -> anyhow::Result<f64> {
-    let slowest = |noise: f64| -> anyhow::Result<f64> {
+fn slower_observer(design: &LqgDesign, rig: &PositioningRig) -> StudyResult<f64> {
+    let slowest = |noise: f64| -> StudyResult<f64> {
         let d = LqgDesign {
             disturbance_noise_nm: noise,
             ..design.clone()
@@ -596,7 +595,7 @@ fn fmt_ms(t: Option<f64>) -> String {
     t.map_or("never".to_string(), |t| format!("{:.1} ms", t * 1e3))
 }
 
-pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
+pub fn run(args: &StudyOptions) -> StudyResult<Written> {
     let rig = PositioningRig::default();
     let design = LqgDesign::default();
     let step_m = rig.nominal.encoder_step_m();
@@ -779,15 +778,13 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     report.conclusions = conclusions(&report);
 
     let markdown = markdown(&report);
-    super::write_report(args, &markdown, &report)?;
-    if !args.no_plots {
-        figures.draw(&args.out, &rig)?;
-    }
-    eprintln!(
-        "hil experiment emps: report, JSON and figures in {}",
-        args.out.display()
-    );
-    Ok(())
+    crate::write_report(args, &markdown, &report)?;
+    let figures = if args.plots {
+        figures.draw(&args.out, &rig)?
+    } else {
+        Vec::new()
+    };
+    Ok(Written { markdown, figures })
 }
 
 fn um(v: f64) -> String {
@@ -960,7 +957,7 @@ fn markdown(r: &Report) -> String {
         );
     }
     let _ = writeln!(s, "\n## The paper's conclusions\n");
-    s.push_str(&super::claims_markdown(
+    s.push_str(&crate::claims_markdown(
         r.conclusions
             .iter()
             .map(|c| (c.holds, c.claim, c.evidence.as_str())),
@@ -1007,16 +1004,14 @@ impl Figures {
             .collect()
     }
 
-    fn draw(&self, out: &Path, rig: &PositioningRig) -> anyhow::Result<()> {
+    fn draw(&self, out: &Path, rig: &PositioningRig) -> StudyResult<Vec<PathBuf>> {
         let mut written = Vec::new();
-        let mut chart =
-            |name: &str, title: &str, x: &str, lines: Vec<Line>| -> anyhow::Result<()> {
-                let path = out.join(name);
-                draw(&path, title, x, &lines)
-                    .with_context(|| format!("drawing {}", path.display()))?;
-                written.push(path);
-                Ok(())
-            };
+        let mut chart = |name: &str, title: &str, x: &str, lines: Vec<Line>| -> StudyResult<()> {
+            let path = out.join(name);
+            draw(&path, title, x, &lines)?;
+            written.push(path);
+            Ok(())
+        };
         let figs: [(&str, &str, &[Scheme]); 5] = [
             (
                 "fig06-lqg",
@@ -1222,9 +1217,6 @@ impl Figures {
                 ],
             )?;
         }
-        for path in written {
-            println!("{}", path.display());
-        }
-        Ok(())
+        Ok(written)
     }
 }

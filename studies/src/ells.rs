@@ -3,21 +3,20 @@
 //! figures of force tracking, friction estimates, disturbance estimates and ζ̂.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use hil_controllers::ControllerConfig;
 use hil_controllers::ells::{EllsGains, EllsScheme};
+use hil_figures::RGBColor;
 use hil_plan::LoopConfig;
 use hil_rig::RigConfig;
 use hil_rig::ells::{EllsNominal, EllsRig, RATE_HZ};
 use hil_scenarios::{LoadingConfig, ScenarioConfig};
 use hil_services::LoopSettings;
-use plotters::prelude::RGBColor;
 use serde::Serialize;
 
-use super::{ExperimentArgs, Trace, trace};
-use crate::charts::{Line, draw, sampled};
+use crate::{StudyOptions, StudyResult, Trace, Written, trace};
+use hil_figures::{Line, draw, sampled};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Experiment {
@@ -327,7 +326,7 @@ fn checks(runs: &[RunResult]) -> Vec<Check> {
     out
 }
 
-pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
+pub fn run(args: &StudyOptions) -> StudyResult<Written> {
     let mut runs = Vec::new();
     let mut traces = Vec::new();
     for experiment in Experiment::ALL {
@@ -346,15 +345,13 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         runs,
     };
     let markdown = markdown(&report);
-    super::write_report(args, &markdown, &report)?;
-    if !args.no_plots {
-        draw_figures(&args.out, &traces)?;
-    }
-    eprintln!(
-        "hil experiment ells: report, JSON and figures in {}",
-        args.out.display()
-    );
-    Ok(())
+    crate::write_report(args, &markdown, &report)?;
+    let figures = if args.plots {
+        draw_figures(&args.out, &traces)?
+    } else {
+        Vec::new()
+    };
+    Ok(Written { markdown, figures })
 }
 
 fn markdown(r: &Report) -> String {
@@ -399,7 +396,7 @@ fn markdown(r: &Report) -> String {
         let _ = writeln!(s);
     }
     let _ = writeln!(s, "## The paper's claims\n");
-    s.push_str(&super::claims_markdown(
+    s.push_str(&crate::claims_markdown(
         r.checks
             .iter()
             .map(|c| (c.holds, c.claim.as_str(), c.evidence.as_str())),
@@ -418,7 +415,10 @@ fn series(values: &[f64], dt: f64) -> Vec<(f64, f64)> {
     sampled(values, dt, 1.0)
 }
 
-fn draw_figures(out: &Path, traces: &[(Experiment, EllsScheme, Trace)]) -> anyhow::Result<()> {
+fn draw_figures(
+    out: &Path,
+    traces: &[(Experiment, EllsScheme, Trace)],
+) -> StudyResult<Vec<PathBuf>> {
     let mut written = Vec::new();
     for (figure, e) in (5..).zip(Experiment::ALL) {
         let of = |s: EllsScheme| {
@@ -443,10 +443,9 @@ fn draw_figures(out: &Path, traces: &[(Experiment, EllsScheme, Trace)]) -> anyho
             });
         }
         let name = e.name().replace('_', "-");
-        let mut chart = |file: String, title: String, lines: Vec<Line>| -> anyhow::Result<()> {
+        let mut chart = |file: String, title: String, lines: Vec<Line>| -> StudyResult<()> {
             let path = out.join(file);
-            draw(&path, &title, "time [s]", &lines)
-                .with_context(|| format!("drawing {}", path.display()))?;
+            draw(&path, &title, "time [s]", &lines)?;
             written.push(path);
             Ok(())
         };
@@ -507,8 +506,5 @@ fn draw_figures(out: &Path, traces: &[(Experiment, EllsScheme, Trace)]) -> anyho
             ],
         )?;
     }
-    for path in written {
-        println!("{}", path.display());
-    }
-    Ok(())
+    Ok(written)
 }

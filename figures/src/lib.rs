@@ -1,8 +1,25 @@
-//! Line charts as PNG files, for `hil plot` and the experiment reports.
+//! Charts as PNG files, for `hil plot`, the studies' reports and identification's evidence:
+//! lines against time, dots against a variable, a map over a grid.
 
 use std::path::Path;
 
 use plotters::prelude::*;
+
+#[derive(Debug, thiserror::Error)]
+#[error("drawing {path}: {detail}")]
+pub struct FigureError {
+    pub path: String,
+    pub detail: String,
+}
+
+type Drawn = Result<(), Box<dyn std::error::Error>>;
+
+fn named(path: &Path, drawn: Drawn) -> Result<(), FigureError> {
+    drawn.map_err(|e| FigureError {
+        path: path.display().to_string(),
+        detail: e.to_string(),
+    })
+}
 
 /// The colours of successive lines (matplotlib's "tab10").
 pub const PALETTE: [RGBColor; 7] = [
@@ -45,7 +62,12 @@ fn extent(lines: &[Line]) -> (f64, f64, f64, f64) {
     (x0, x1, y0, y1)
 }
 
-pub fn draw(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> anyhow::Result<()> {
+/// Lines against `x_desc` (usually time), with a legend.
+pub fn draw(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> Result<(), FigureError> {
+    named(path, draw_lines(path, title, x_desc, lines))
+}
+
+fn draw_lines(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> Drawn {
     let root = BitMapBackend::new(path, (1400, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let (t0, mut t1, y0, y1) = extent(lines);
@@ -96,7 +118,28 @@ pub fn heatmap(
     (x_range, y_range): (std::ops::Range<f64>, std::ops::Range<f64>),
     cells: (usize, usize),
     value: impl Fn(f64, f64) -> f64,
-) -> anyhow::Result<()> {
+) -> Result<(), FigureError> {
+    named(
+        path,
+        draw_heatmap(
+            path,
+            title,
+            (x_desc, y_desc),
+            (x_range, y_range),
+            cells,
+            value,
+        ),
+    )
+}
+
+fn draw_heatmap(
+    path: &Path,
+    title: &str,
+    (x_desc, y_desc): (&str, &str),
+    (x_range, y_range): (std::ops::Range<f64>, std::ops::Range<f64>),
+    cells: (usize, usize),
+    value: impl Fn(f64, f64) -> f64,
+) -> Drawn {
     let root = BitMapBackend::new(path, (1200, 700)).into_drawing_area();
     root.fill(&WHITE)?;
     let (nx, ny) = cells;
@@ -149,9 +192,18 @@ pub fn heatmap(
 pub fn scatter(
     path: &Path,
     title: &str,
+    axes: (&str, &str),
+    series: &[Line],
+) -> Result<(), FigureError> {
+    named(path, draw_scatter(path, title, axes, series))
+}
+
+fn draw_scatter(
+    path: &Path,
+    title: &str,
     (x_desc, y_desc): (&str, &str),
     series: &[Line],
-) -> anyhow::Result<()> {
+) -> Drawn {
     let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
     root.fill(&WHITE)?;
     let (x0, mut x1, y0, mut y1) = extent(series);
@@ -192,3 +244,4 @@ pub fn scatter(
     root.present()?;
     Ok(())
 }
+pub use plotters::style::RGBColor;

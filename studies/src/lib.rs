@@ -1,16 +1,17 @@
-//! `hil experiment`: the studies of the rigs' papers, run in process with the loop's own
-//! models (the same ones `hil up` runs), with their metrics, tables and figures.
+//! The studies of the rigs' papers (`hil experiment`), run in process with the loop's own
+//! models (the same ones `hil up` runs), with their metrics, tables and figures: the
+//! positioning rig under LQG control with friction compensation (seed 001, [`positioning`]),
+//! and the load simulator under NFC, FFC and OBAC force control (seed 000, [`ells`]).
 
-mod ells;
-mod positioning;
+pub mod ells;
+pub mod positioning;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use clap::ValueEnum;
 use hil_loop::{LoopModels, TickSamples, run_observed};
 use hil_plan::{LoopConfig, Plan};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Study {
     /// The positioning rig under LQG control with friction compensation (seed 001).
     Emps,
@@ -18,43 +19,78 @@ pub enum Study {
     Ells,
 }
 
-#[derive(clap::Args, Debug)]
-pub struct ExperimentArgs {
-    #[arg(value_enum)]
-    study: Study,
-    /// Write the results as JSON here.
-    #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
+/// Where a study writes.
+#[derive(Debug, Clone)]
+pub struct StudyOptions {
     /// Directory for the Markdown report, the JSON and the figures.
-    #[arg(long, value_name = "DIR", default_value = "experiment")]
-    out: PathBuf,
-    /// Skip drawing the figures (tables and JSON only).
-    #[arg(long)]
-    no_plots: bool,
+    pub out: PathBuf,
+    /// Also write the results as JSON here.
+    pub json: Option<PathBuf>,
+    /// Draw the figures (off: tables and JSON only).
+    pub plots: bool,
 }
 
-pub fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
-    match args.study {
-        Study::Emps => positioning::run(args),
-        Study::Ells => ells::run(args),
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    #[error(transparent)]
+    Plan(#[from] hil_plan::PlanError),
+    #[error(transparent)]
+    Build(#[from] hil_loop::BuildError),
+    #[error(transparent)]
+    Record(#[from] hil_logger::writer::RecordError),
+    #[error(transparent)]
+    Controller(#[from] hil_controllers::ControllerError),
+    #[error(transparent)]
+    Control(#[from] hil_control::ControlError),
+    #[error(transparent)]
+    Figure(#[from] hil_figures::FigureError),
+    #[error("{path}: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+pub type StudyResult<T> = Result<T, StudyError>;
+
+/// What a study wrote: its report (Markdown, also in `report.md`) and its figures.
+pub struct Written {
+    pub markdown: String,
+    pub figures: Vec<PathBuf>,
+}
+
+/// Runs the study and writes its report, JSON and figures.
+pub fn run(study: Study, options: &StudyOptions) -> StudyResult<Written> {
+    match study {
+        Study::Emps => positioning::run(options),
+        Study::Ells => ells::run(options),
     }
 }
 
-/// Prints the report and writes it, with the JSON, into `--out` (and the JSON to `--json`).
+fn write(path: &Path, contents: &[u8]) -> StudyResult<()> {
+    std::fs::write(path, contents).map_err(|source| StudyError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Writes the report, with the JSON, into `out` (and the JSON to `json`).
 pub fn write_report(
-    args: &ExperimentArgs,
+    options: &StudyOptions,
     markdown: &str,
     report: &impl serde::Serialize,
-) -> anyhow::Result<()> {
-    use anyhow::Context;
-    print!("{markdown}");
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+) -> StudyResult<()> {
+    std::fs::create_dir_all(&options.out).map_err(|source| StudyError::Write {
+        path: options.out.display().to_string(),
+        source,
+    })?;
     let json = serde_json::to_string_pretty(report)?;
-    std::fs::write(args.out.join("results.json"), &json)?;
-    std::fs::write(args.out.join("report.md"), markdown)?;
-    if let Some(path) = &args.json {
-        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    write(&options.out.join("results.json"), json.as_bytes())?;
+    write(&options.out.join("report.md"), markdown.as_bytes())?;
+    if let Some(path) = &options.json {
+        write(path, json.as_bytes())?;
     }
     Ok(())
 }
@@ -109,7 +145,7 @@ impl Trace {
 }
 
 /// Runs the loop of `config` in this process and keeps every sample.
-pub fn trace(config: LoopConfig) -> anyhow::Result<Trace> {
+pub fn trace(config: LoopConfig) -> StudyResult<Trace> {
     let models = LoopModels::build(Plan::resolve(config)?)?;
     let layouts = &models.plan.layouts;
     let names = (
