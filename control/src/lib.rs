@@ -134,6 +134,150 @@ pub fn c2d(sys: &StateSpace, dt: f64) -> Result<StateSpace, ControlError> {
     })
 }
 
+fn same_timebase(sys1: &StateSpace, sys2: &StateSpace) -> Result<Option<f64>, ControlError> {
+    if sys1.dt != sys2.dt {
+        return Err(ControlError::Invalid(format!(
+            "systems of different timebases: {:?} and {:?}",
+            sys1.dt, sys2.dt
+        )));
+    }
+    Ok(sys1.dt)
+}
+
+/// `sys2 · sys1`: the output of `sys1` drives `sys2` (python-control's `series(sys1, sys2)`),
+/// states `[x1; x2]`: `A = [A1 0; B2·C1 A2]`, `B = [B1; B2·D1]`, `C = [D2·C1 C2]`,
+/// `D = D2·D1`.
+pub fn series(sys1: &StateSpace, sys2: &StateSpace) -> Result<StateSpace, ControlError> {
+    let dt = same_timebase(sys1, sys2)?;
+    expect("series: sys2's B", &sys2.b, sys2.states(), sys1.outputs())?;
+    let (n1, n2) = (sys1.states(), sys2.states());
+    let mut a = Mat::zeros(n1 + n2, n1 + n2);
+    a.view_mut((0, 0), (n1, n1)).copy_from(&sys1.a);
+    a.view_mut((n1, 0), (n2, n1))
+        .copy_from(&(&sys2.b * &sys1.c));
+    a.view_mut((n1, n1), (n2, n2)).copy_from(&sys2.a);
+    let mut b = Mat::zeros(n1 + n2, sys1.inputs());
+    b.view_mut((0, 0), (n1, sys1.inputs())).copy_from(&sys1.b);
+    b.view_mut((n1, 0), (n2, sys1.inputs()))
+        .copy_from(&(&sys2.b * &sys1.d));
+    let mut c = Mat::zeros(sys2.outputs(), n1 + n2);
+    c.view_mut((0, 0), (sys2.outputs(), n1))
+        .copy_from(&(&sys2.d * &sys1.c));
+    c.view_mut((0, n1), (sys2.outputs(), n2)).copy_from(&sys2.c);
+    Ok(StateSpace {
+        a,
+        b,
+        c,
+        d: &sys2.d * &sys1.d,
+        dt,
+    })
+}
+
+/// `sys1` with `sys2` in its feedback path, `u1 = u + sign·y2`, `u2 = y1` (python-control's
+/// `feedback(sys1, sys2, sign)`; `sign = −1` is negative feedback), states `[x1; x2]`.
+pub fn feedback(
+    sys1: &StateSpace,
+    sys2: &StateSpace,
+    sign: f64,
+) -> Result<StateSpace, ControlError> {
+    let dt = same_timebase(sys1, sys2)?;
+    expect("feedback: sys2's B", &sys2.b, sys2.states(), sys1.outputs())?;
+    expect("feedback: sys2's C", &sys2.c, sys1.inputs(), sys2.states())?;
+    let (a1, b1, c1, d1) = (&sys1.a, &sys1.b, &sys1.c, &sys1.d);
+    let (a2, b2, c2, d2) = (&sys2.a, &sys2.b, &sys2.c, &sys2.d);
+    let (m, p) = (sys1.inputs(), sys1.outputs());
+    let f = Mat::identity(m, m) - d2 * d1 * sign;
+    let e = f.try_inverse().ok_or(ControlError::Singular(
+        "I − sign·D2·D1 of the feedback loop",
+    ))?;
+    let t1 = Mat::identity(p, p) + d1 * &e * d2 * sign;
+    let t2 = Mat::identity(m, m) + &e * d2 * d1 * sign;
+    let (n1, n2) = (sys1.states(), sys2.states());
+    let mut a = Mat::zeros(n1 + n2, n1 + n2);
+    a.view_mut((0, 0), (n1, n1))
+        .copy_from(&(a1 + b1 * &e * d2 * c1 * sign));
+    a.view_mut((0, n1), (n1, n2))
+        .copy_from(&(b1 * &e * c2 * sign));
+    a.view_mut((n1, 0), (n2, n1)).copy_from(&(b2 * &t1 * c1));
+    a.view_mut((n1, n1), (n2, n2))
+        .copy_from(&(a2 + b2 * d1 * &e * c2 * sign));
+    let mut b = Mat::zeros(n1 + n2, m);
+    b.view_mut((0, 0), (n1, m)).copy_from(&(b1 * &t2));
+    b.view_mut((n1, 0), (n2, m)).copy_from(&(b2 * d1 * &t2));
+    let mut c = Mat::zeros(p, n1 + n2);
+    c.view_mut((0, 0), (p, n1)).copy_from(&(&t1 * c1));
+    c.view_mut((0, n1), (p, n2))
+        .copy_from(&(d1 * &e * c2 * sign));
+    Ok(StateSpace {
+        a,
+        b,
+        c,
+        d: d1 * &t2,
+        dt,
+    })
+}
+
+/// The solution of the regulator equations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Regulator {
+    /// Π: the state that keeps the tracked output on the exosystem's, per exosystem state.
+    pub pi: Mat,
+    /// Γ: the input that holds it there.
+    pub gamma: Mat,
+}
+
+/// The regulator equations of output regulation (Francis 1977), single input:
+/// `A·Π + B·Γ + W = Π·S` with `T·Π = Y`, for an exosystem `ẇ = S·w` (or `w[k+1] = S·w[k]` with
+/// discrete `A`, `B`) that acts on the plant through `W`, and a tracked output `T·x` that must
+/// follow `Y·w`. With any stabilising `K`, `u = −K·x + (K·Π + Γ)·w` then tracks (or rejects)
+/// the exosystem's signals without steady-state error.
+pub fn regulator(
+    a: &Mat,
+    b: &Mat,
+    w: &Mat,
+    s: &Mat,
+    t: &Mat,
+    y: &Mat,
+) -> Result<Regulator, ControlError> {
+    let (n, q) = (a.nrows(), s.nrows());
+    expect("regulator: A", a, n, n)?;
+    expect("regulator: B", b, n, 1)?;
+    expect("regulator: W", w, n, q)?;
+    expect("regulator: S", s, q, q)?;
+    expect("regulator: T", t, 1, n)?;
+    expect("regulator: Y", y, 1, q)?;
+    let unknowns = n * q + q;
+    let mut lhs = Mat::zeros(unknowns, unknowns);
+    let mut rhs = DMatrix::zeros(unknowns, 1);
+    // Row blocks: (A Π − Π S + B Γ)[:, j] = −W[:, j]; then T Π[:, j] = Y[j].
+    for j in 0..q {
+        for i in 0..n {
+            let row = j * n + i;
+            for k in 0..n {
+                lhs[(row, j * n + k)] += a[(i, k)];
+            }
+            for l in 0..q {
+                lhs[(row, l * n + i)] -= s[(l, j)];
+            }
+            lhs[(row, n * q + j)] += b[(i, 0)];
+            rhs[(row, 0)] = -w[(i, j)];
+        }
+        let row = n * q + j;
+        for k in 0..n {
+            lhs[(row, j * n + k)] = t[(0, k)];
+        }
+        rhs[(row, 0)] = y[(0, j)];
+    }
+    let x = lhs
+        .lu()
+        .solve(&rhs)
+        .ok_or(ControlError::Singular("the regulator equations' matrix"))?;
+    Ok(Regulator {
+        pi: Mat::from_fn(n, q, |i, j| x[(j * n + i, 0)]),
+        gamma: Mat::from_fn(1, q, |_, j| x[(n * q + j, 0)]),
+    })
+}
+
 /// `[B, AB, …, A^{n-1}B]`.
 pub fn ctrb(a: &Mat, b: &Mat) -> Mat {
     let n = a.nrows();

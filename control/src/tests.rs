@@ -208,3 +208,123 @@ fn wrong_sizes_are_named() {
     .unwrap_err();
     assert_eq!(e.to_string(), "B: expected 2x1, got 3x1");
 }
+
+/// python-control 0.10 `series(s1, s2)`, `feedback(s1, s2)` and `feedback(s1, s2, sign=1)` of
+/// s1 = ss([[-1, 2], [0, -3]], [[1], [1]], [[1, 0.5]], [[0.2]]), s2 = ss(-2, 1, 3, 0.5).
+#[test]
+fn series_and_feedback_match_python_control() {
+    let s1 = ss(
+        mat(&[[-1.0, 2.0], [0.0, -3.0]]),
+        col(&[1.0, 1.0]),
+        mat(&[[1.0, 0.5]]),
+        mat(&[[0.2]]),
+    )
+    .unwrap();
+    let s2 = ss(mat(&[[-2.0]]), mat(&[[1.0]]), mat(&[[3.0]]), mat(&[[0.5]])).unwrap();
+    let s = series(&s1, &s2).unwrap();
+    close(
+        &s.a,
+        &mat(&[[-1.0, 2.0, 0.0], [0.0, -3.0, 0.0], [1.0, 0.5, -2.0]]),
+        1e-15,
+    );
+    close(&s.b, &col(&[1.0, 1.0, 0.2]), 1e-15);
+    close(&s.c, &mat(&[[0.5, 0.25, 3.0]]), 1e-15);
+    close(&s.d, &mat(&[[0.1]]), 1e-15);
+
+    let f = feedback(&s1, &s2, -1.0).unwrap();
+    close(
+        &f.a,
+        &mat(&[
+            [-1.4545454545454546, 1.7727272727272727, -2.727272727272727],
+            [-0.45454545454545453, -3.227272727272727, -2.727272727272727],
+            [0.9090909090909091, 0.45454545454545453, -2.5454545454545454],
+        ]),
+        1e-14,
+    );
+    close(
+        &f.b,
+        &col(&[0.9090909090909091, 0.9090909090909091, 0.18181818181818182]),
+        1e-14,
+    );
+    close(
+        &f.c,
+        &mat(&[[0.9090909090909091, 0.45454545454545453, -0.5454545454545454]]),
+        1e-14,
+    );
+    close(&f.d, &mat(&[[0.18181818181818182]]), 1e-14);
+    // Its DC gain and its response at 3 rad/s, as python-control computes them.
+    let dc = f.freqresp(0.0).unwrap()[(0, 0)];
+    assert!((dc.re - 0.4013157894736842).abs() < 1e-14 && dc.im.abs() < 1e-14);
+    let at3 = f.freqresp(3.0).unwrap()[(0, 0)];
+    assert!((at3.re - 0.47530953121090586).abs() < 1e-14, "{at3}");
+    assert!((at3.im + 0.18624187788586205).abs() < 1e-14, "{at3}");
+
+    let p = feedback(&s1, &s2, 1.0).unwrap();
+    close(
+        &p.a,
+        &mat(&[
+            [-0.4444444444444444, 2.2777777777777777, 3.3333333333333335],
+            [0.5555555555555556, -2.7222222222222223, 3.3333333333333335],
+            [1.1111111111111112, 0.5555555555555556, -1.3333333333333333],
+        ]),
+        1e-14,
+    );
+    close(&p.d, &mat(&[[0.22222222222222224]]), 1e-14);
+
+    let discrete = StateSpace {
+        dt: Some(0.01),
+        ..s2.clone()
+    };
+    assert!(series(&s1, &discrete).is_err(), "timebases must agree");
+}
+
+/// The regulator equations on systems whose answer is known in closed form: a double
+/// integrator following a ramp needs Π = I and no input (the ramp is its own motion), and a
+/// first-order plant rejecting a constant disturbance at zero output needs Γ = −W/B.
+#[test]
+fn the_regulator_equations_give_the_known_solutions() {
+    let a = mat(&[[0.0, 1.0], [0.0, 0.0]]);
+    let b = col(&[0.0, 1.0]);
+    let ramp = mat(&[[0.0, 1.0], [0.0, 0.0]]);
+    let r = regulator(
+        &a,
+        &b,
+        &Mat::zeros(2, 2),
+        &ramp,
+        &mat(&[[1.0, 0.0]]),
+        &mat(&[[1.0, 0.0]]),
+    )
+    .unwrap();
+    close(&r.pi, &Mat::identity(2, 2), 1e-15);
+    close(&r.gamma, &Mat::zeros(1, 2), 1e-15);
+
+    let r = regulator(
+        &mat(&[[-1.0]]),
+        &mat(&[[2.0]]),
+        &mat(&[[3.0]]),
+        &mat(&[[0.0]]),
+        &mat(&[[1.0]]),
+        &mat(&[[0.0]]),
+    )
+    .unwrap();
+    close(&r.pi, &mat(&[[0.0]]), 1e-15);
+    close(&r.gamma, &mat(&[[-1.5]]), 1e-15);
+    // A plant without an input cannot be made to follow anything: the equations are
+    // singular, and say so.
+    let dt = 0.1;
+    let s = mat(&[[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]]);
+    let ad = s.clone();
+    let bd = col(&[0.0, 0.0, 0.0]);
+    assert!(
+        regulator(
+            &ad,
+            &bd,
+            &Mat::zeros(3, 3),
+            &s,
+            &mat(&[[1.0, 0.0, 0.0]]),
+            &mat(&[[1.0, 0.0, 0.0]])
+        )
+        .is_err(),
+        "without an input there is no unique Γ"
+    );
+}

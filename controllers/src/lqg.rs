@@ -22,10 +22,10 @@
 //! track up to parabolic profiles without steady-state error. `Kd` comes the same way from the
 //! constant disturbance model.
 
-use hil_control::{ControlError, Mat, StateSpace, dlqe, dlqr};
+use hil_control::{ControlError, Mat, Regulator, StateSpace, dlqe, dlqr, regulator, series};
 use hil_rig::positioning::PositioningNominal;
 use hil_services::Layout;
-use nalgebra::{DMatrix, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::{ControllerError, Needs};
@@ -245,47 +245,6 @@ fn zoh(a: &Mat, b: &Mat, dt: f64) -> Result<(Mat, Mat), ControllerError> {
     Ok((d.a, d.b))
 }
 
-/// Solves `A·Π + B·Γ + W = Π·S` with `T·Π = Y` for `Π` (n×q) and `Γ` (1×q): the regulator
-/// equations of a linear exosystem `S` acting through `W`, with tracked output `T`.
-fn regulator(
-    a: &Mat,
-    b: &Mat,
-    w: &Mat,
-    s: &Mat,
-    t: &Mat,
-    y: &Mat,
-) -> Result<(Mat, Mat), ControllerError> {
-    let (n, q) = (a.nrows(), s.nrows());
-    let unknowns = n * q + q;
-    let mut lhs = Mat::zeros(unknowns, unknowns);
-    let mut rhs = DMatrix::zeros(unknowns, 1);
-    // Row blocks: (A Π − Π S + B Γ)[:, j] = −W[:, j]; then T Π[:, j] = Y[j].
-    for j in 0..q {
-        for i in 0..n {
-            let row = j * n + i;
-            for k in 0..n {
-                lhs[(row, j * n + k)] += a[(i, k)];
-            }
-            for l in 0..q {
-                lhs[(row, l * n + i)] -= s[(l, j)];
-            }
-            lhs[(row, n * q + j)] += b[(i, 0)];
-            rhs[(row, 0)] = -w[(i, j)];
-        }
-        let row = n * q + j;
-        for k in 0..n {
-            lhs[(row, j * n + k)] = t[(0, k)];
-        }
-        rhs[(row, 0)] = y[(0, j)];
-    }
-    let x = lhs.lu().solve(&rhs).ok_or_else(|| {
-        ControllerError("LQG design: the regulator equations are singular".into())
-    })?;
-    let pi = Mat::from_fn(n, q, |i, j| x[(j * n + i, 0)]);
-    let gamma = Mat::from_fn(1, q, |_, j| x[(n * q + j, 0)]);
-    Ok((pi, gamma))
-}
-
 impl Gains {
     pub fn design(
         scheme: Scheme,
@@ -358,25 +317,30 @@ impl Gains {
             &[1.0, dt_s, 0.5 * dt_s * dt_s, 0.0, 1.0, dt_s, 0.0, 0.0, 1.0],
         );
         let t_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, 1.0, 0.0, 0.0]);
-        let (pi, gamma) = regulator(
+        let Regulator { pi, gamma } = regulator(
             &ad,
             &bd,
             &Mat::zeros(5, 3),
             &s_ref,
             &t_pos,
             &Mat::from_row_slice(1, 3, &[1.0, 0.0, 0.0]),
-        )?;
+        )
+        .map_err(to_err)?;
         let kr_m = &kx_row * &pi + &gamma;
         let kr = [kr_m[(0, 0)], kr_m[(0, 1)], kr_m[(0, 2)]];
         // And from the constant disturbance torque.
-        let (pi_d, gamma_d) = regulator(
+        let Regulator {
+            pi: pi_d,
+            gamma: gamma_d,
+        } = regulator(
             &ad,
             &bd,
             &bw,
             &Mat::identity(1, 1),
             &t_pos,
             &Mat::zeros(1, 1),
-        )?;
+        )
+        .map_err(to_err)?;
         let kd = (&kx_row * &pi_d + &gamma_d)[(0, 0)];
 
         // LQE: fictitious noise at the plant input (LTR), the disturbance's random walk, and
@@ -751,26 +715,18 @@ pub fn compensator(g: &Gains, d: &LqgDesign) -> StateSpace {
 
 /// Open loops at the plant input, `L = −K(z)·P(z)`: with the LQG compensator, and with the
 /// LQR alone (every state measured), for Bode plots and margins.
-pub fn loops_at_input(g: &Gains, d: &LqgDesign) -> (StateSpace, StateSpace) {
+pub fn loops_at_input(g: &Gains, d: &LqgDesign) -> Result<(StateSpace, StateSpace), ControlError> {
     let (ap, bp, _, cp) = &g.plant;
-    let k = compensator(g, d);
-    let (np, nk) = (ap.nrows(), k.states());
-    let mut a = Mat::zeros(np + nk, np + nk);
-    a.view_mut((0, 0), (np, np)).copy_from(ap);
-    a.view_mut((np, 0), (nk, np)).copy_from(&(&k.b * cp));
-    a.view_mut((np, np), (nk, nk)).copy_from(&k.a);
-    let mut b = Mat::zeros(np + nk, 1);
-    b.view_mut((0, 0), (np, 1)).copy_from(bp);
-    let mut c = Mat::zeros(1, np + nk);
-    c.view_mut((0, 0), (1, np)).copy_from(&(-(&k.d * cp)));
-    c.view_mut((0, np), (1, nk)).copy_from(&(-&k.c));
-    let lqg = StateSpace {
-        a,
-        b,
-        c,
-        d: Mat::zeros(1, 1),
+    let plant = StateSpace {
+        a: ap.clone(),
+        b: bp.clone(),
+        c: cp.clone(),
+        d: Mat::zeros(2, 1),
         dt: Some(g.dt_s),
     };
+    // K·P, negated; the plant is strictly proper, so only C changes sign.
+    let mut lqg = series(&plant, &compensator(g, d))?;
+    lqg.c = -lqg.c;
     // The LQR loop: K·(zI − A)⁻¹·B, with the integrator for the integral scheme.
     let lqr = if g.scheme == Scheme::Integral {
         let mut a6 = Mat::zeros(6, 6);
@@ -800,7 +756,7 @@ pub fn loops_at_input(g: &Gains, d: &LqgDesign) -> (StateSpace, StateSpace) {
             dt: Some(g.dt_s),
         }
     };
-    (lqr, lqg)
+    Ok((lqr, lqg))
 }
 
 /// The controller of the loop.
@@ -1021,7 +977,7 @@ mod tests {
             DT,
         )
         .unwrap();
-        let (lqr, lqg) = loops_at_input(&g, &design);
+        let (lqr, lqg) = loops_at_input(&g, &design).unwrap();
         let m_lqr = hil_control::margin(&lqr).unwrap();
         let m_lqg = hil_control::margin(&lqg).unwrap();
         let wc = m_lqr.gain_crossover;

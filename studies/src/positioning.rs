@@ -407,7 +407,7 @@ fn ltr(
     rig: &PositioningRig,
 ) -> StudyResult<(LtrResult, BodeCurves)> {
     let gains = Gains::design(scheme, &rig.nominal, design, 1.0 / RATE_HZ)?;
-    let (lqr, lqg) = loops_at_input(&gains, design);
+    let (lqr, lqg) = loops_at_input(&gains, design)?;
     let w = omegas(gains.dt_s);
     let b_lqr = bode(&lqr, &w)?;
     let b_lqg = bode(&lqg, &w)?;
