@@ -250,9 +250,9 @@ fn undeclared(
     // The coefficient `--write-plant` writes beside the shape.
     let coefficient = match extra {
         Extra::Compliance { load_kg, .. } | Extra::Backlash { load_kg, .. } => {
-            Some(("load_mass", load_kg, 0.25))
+            Some(("load_mass_kg", load_kg, 0.25))
         }
-        Extra::Lugre { .. } => Some(("bristle_coulomb", COULOMB, 0.15)),
+        Extra::Lugre { .. } => Some(("bristle_coulomb_n", COULOMB, 0.15)),
         _ => None,
     };
     if let Some((name, expected, tolerance)) = coefficient {
@@ -284,7 +284,7 @@ fn an_undeclared_position_ripple_is_found_with_its_period() {
                 period_m,
             )
         },
-        "period",
+        "period_m",
         0.02,
     );
 }
@@ -304,7 +304,7 @@ fn an_undeclared_stribeck_curve_is_found_with_its_speed() {
                 speed_m_s,
             )
         },
-        "stribeck_speed",
+        "speed_m_s",
         0.15,
     );
 }
@@ -323,7 +323,7 @@ fn an_undeclared_viscous_asymmetry_is_found_with_its_size() {
                 d,
             )
         },
-        "viscous_difference",
+        "viscous_difference_n_s_m",
         0.1,
     );
 }
@@ -337,7 +337,7 @@ fn an_undeclared_spring_is_found_with_its_stiffness() {
             let k = n.within(20.0, 60.0);
             (Extra::Spring { stiffness_n_m: k }, k)
         },
-        "stiffness",
+        "stiffness_n_m",
         0.1,
     );
 }
@@ -391,7 +391,7 @@ fn an_undeclared_backlash_is_found_with_its_gap() {
                 gap_m,
             )
         },
-        "gap",
+        "gap_m",
         0.2,
     );
 }
@@ -405,7 +405,7 @@ fn undeclared_pre_sliding_is_found_as_lugre_with_its_bristle_stiffness() {
             let sigma0 = n.within(5e4, 2e5);
             (Extra::Lugre { sigma0_n_m: sigma0 }, COULOMB / sigma0)
         },
-        "presliding",
+        "presliding_m",
         0.3,
     );
 }
@@ -438,11 +438,11 @@ fn an_asymmetric_coulomb_level_is_reported_as_equivalent_to_coulomb_and_offset()
     // While moving, a level d higher in one direction is d/2 of offset and d/2 of Coulomb.
     let p = |k: &str| f(&report, &["declared_params", k]);
     assert!(
-        (p("offset") - (-3.0 + 0.5 * difference)).abs() < 0.3,
+        (p("offset_n") - (-3.0 + 0.5 * difference)).abs() < 0.3,
         "{report}"
     );
     assert!(
-        (p("coulomb") - (COULOMB + 0.5 * difference)).abs() < 0.3,
+        (p("coulomb_n") - (COULOMB + 0.5 * difference)).abs() < 0.3,
         "{report}"
     );
     // Without an offset in the declared model the two levels are what the data shows: each
@@ -457,11 +457,11 @@ fn an_asymmetric_coulomb_level_is_reported_as_equivalent_to_coulomb_and_offset()
     assert_eq!(found["effect"], "asymmetric_coulomb", "{report}");
     let level = |k: &str| f(found, &["params", k]);
     assert!(
-        (level("level_positive") - (COULOMB + difference - 3.0)).abs() < 0.3,
+        (level("level_positive_n") - (COULOMB + difference - 3.0)).abs() < 0.3,
         "{report}"
     );
     assert!(
-        (level("level_negative") - (COULOMB + 3.0)).abs() < 0.3,
+        (level("level_negative_n") - (COULOMB + 3.0)).abs() < 0.3,
         "{report}"
     );
 }
@@ -495,7 +495,7 @@ fn a_record_without_an_undeclared_effect_reports_none() {
         "{report}"
     );
     assert!(
-        (f(&report, &["declared_params", "mass"]) - MASS).abs() < 1.0,
+        (f(&report, &["declared_params", "mass_kg"]) - MASS).abs() < 1.0,
         "{report}"
     );
     assert_eq!(report["input_delay_samples"], 0, "{report}");
@@ -520,10 +520,10 @@ fn emps_with_the_benchmarks_processing_gives_its_published_estimates() {
     // The benchmark's IDIM-LS (PDF §3.4): M 95.11 kg, Fv 203.5 N·s/m, Fc 20.39 N, offset −3.16 N,
     // relative error 4.08 %.
     let p = |k: &str| f(&report, &["declared_params", k]);
-    assert!((p("mass") - 95.11).abs() < 0.5, "{report}");
-    assert!((p("viscous") - 203.5).abs() < 2.0, "{report}");
-    assert!((p("coulomb") - 20.39).abs() < 0.3, "{report}");
-    assert!((p("offset") + 3.16).abs() < 0.2, "{report}");
+    assert!((p("mass_kg") - 95.11).abs() < 0.5, "{report}");
+    assert!((p("viscous_n_s_m") - 203.5).abs() < 2.0, "{report}");
+    assert!((p("coulomb_n") - 20.39).abs() < 0.3, "{report}");
+    assert!((p("offset_n") + 3.16).abs() < 0.2, "{report}");
     let before = f(&report, &["before", "force_relerr_pct"]);
     assert!((before - 4.08).abs() < 0.3, "{before}");
 }
@@ -556,15 +556,15 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
     };
     // Viscous friction differs by direction: the benchmark's own asymmetric model has
     // Fv+ 166.7 and Fv− 240.4 N·s/m.
-    let viscous = f(&report, &["declared_params", "viscous"]);
+    let viscous = f(&report, &["declared_params", "viscous_n_s_m"]);
     let difference = f(
         effect("asymmetric_viscous"),
-        &["params", "viscous_difference"],
+        &["params", "viscous_difference_n_s_m"],
     );
     assert!((150.0..175.0).contains(&(viscous + difference)), "{report}");
     assert!((225.0..250.0).contains(&(viscous - difference)), "{report}");
     // A ripple once per motor revolution: the screw's lead, 2.5 mm.
-    let period = f(effect("position_ripple"), &["params", "period"]);
+    let period = f(effect("position_ripple"), &["params", "period_m"]);
     assert!((period - 2.5e-3).abs() < 0.01 * 2.5e-3, "{period}");
     // An offset and an asymmetric Coulomb level are the same thing while moving.
     let equivalent = report["equivalent"].as_array().expect("equivalent");
@@ -737,10 +737,10 @@ fn recordings_of_hil_up_are_identified_and_the_improved_plant_runs() {
     assert_eq!(clean["found"].as_array().map(Vec::len), Some(0), "{clean}");
     // The simulated rig's parameters (the benchmark's published estimates).
     let p = |k: &str| f(&clean, &["declared_params", k]);
-    assert!((p("mass") - 95.1089).abs() < 0.3, "{clean}");
-    assert!((p("viscous") - 203.5034).abs() < 1.0, "{clean}");
-    assert!((p("coulomb") - 20.3935).abs() < 0.2, "{clean}");
-    assert!((p("offset") + 3.1648).abs() < 0.05, "{clean}");
+    assert!((p("mass_kg") - 95.1089).abs() < 0.3, "{clean}");
+    assert!((p("viscous_n_s_m") - 203.5034).abs() < 1.0, "{clean}");
+    assert!((p("coulomb_n") - 20.3935).abs() < 0.2, "{clean}");
+    assert!((p("offset_n") + 3.1648).abs() < 0.05, "{clean}");
     assert!(f(&clean, &["before", "force_relerr_pct"]) < 0.5, "{clean}");
 
     let rig = dir.join("ripple.toml");
@@ -762,9 +762,9 @@ fn recordings_of_hil_up_are_identified_and_the_improved_plant_runs() {
         Some(&"position_ripple".into()),
         "{first}"
     );
-    let period = f(&found[0], &["params", "period"]);
+    let period = f(&found[0], &["params", "period_m"]);
     assert!((period - 2.5e-3).abs() < 2.5e-5, "{period}");
-    let amplitude = f(&found[0], &["params", "amplitude"]);
+    let amplitude = f(&found[0], &["params", "amplitude_n"]);
     assert!(
         (amplitude - 10f64.sqrt()).abs() < 0.1 * 10f64.sqrt(),
         "{amplitude}"
@@ -781,6 +781,6 @@ fn recordings_of_hil_up_are_identified_and_the_improved_plant_runs() {
     let second = ident_mcap(&dir, &dir.join("improved.mcap"), &[]);
     let again = &second["found"][0];
     assert_eq!(again["effect"], "position_ripple", "{second}");
-    let period_again = f(again, &["params", "period"]);
+    let period_again = f(again, &["params", "period_m"]);
     assert!((period_again - period).abs() < 1e-3 * period, "{second}");
 }

@@ -5,9 +5,12 @@
 //! Each effect has one definition here, used both ways. For identification: its regressors,
 //! because the force it adds is linear in its coefficients once its shape (a Stribeck speed, a
 //! ripple period, a resonance, a gap, a pre-sliding distance) is fixed. For simulation: the same
-//! force on the moving axis (`hil_sim::axis` integrates it). Pointwise effects are functions of where the axis is ([`Point`]);
+//! force on the moving axis (`hil_sim::axis` integrates it). [`EffectKind`] owns what each kind
+//! is: its coefficients and shape parameters with their units, its regressors, the range its
+//! shape is searched over, and the [`Effect`] it makes; [`DeclaredTerm`] the same for the
+//! declared model's terms. Pointwise effects are functions of where the axis is ([`Point`]);
 //! the dynamic ones (`compliance`, `backlash`, `lugre`) carry state, and their regressors come
-//! from running the measured motion through that state ([`dynamic_regressors`]).
+//! from running the measured motion through that state ([`EffectKind::dynamic_columns`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -21,121 +24,375 @@ pub struct Point {
     pub load: f64,
 }
 
-/// The declared terms and the pointwise effects, with their coefficients' names.
-pub const POINTWISE: [&str; 11] = [
-    "inertia",
-    "viscous",
-    "coulomb",
-    "offset",
-    "asymmetric_viscous",
-    "asymmetric_coulomb",
-    "stribeck",
-    "position_ripple",
-    "position_spring",
-    "quadratic_drag",
-    "load_coulomb",
-];
-
-/// The effects with state of their own.
-pub const DYNAMIC: [&str; 3] = ["compliance", "backlash", "lugre"];
-
-/// A pointwise term's coefficient names and its regressors at `x` (up to two), for the shape
-/// parameter `p` where it has one. `None`: not a pointwise term.
-pub fn regressors(term: &str, p: f64, x: Point) -> Option<(&'static [&'static str], [f64; 2])> {
-    let sign = sign0(x.qd);
-    let pos = if x.qd > 0.0 { 1.0 } else { 0.0 };
-    let neg = if x.qd < 0.0 { 1.0 } else { 0.0 };
-    let phase = std::f64::consts::TAU * x.q / p;
-    Some(match term {
-        "inertia" => (&["mass"], [x.qdd, 0.0]),
-        "viscous" => (&["viscous"], [x.qd, 0.0]),
-        "coulomb" => (&["coulomb"], [sign, 0.0]),
-        "offset" => (&["offset"], [1.0, 0.0]),
-        "asymmetric_viscous" => (&["viscous_difference"], [x.qd.abs(), 0.0]),
-        "asymmetric_coulomb" => (&["coulomb_positive", "coulomb_negative"], [pos, -neg]),
-        "stribeck" => (
-            &["stribeck_peak_minus_coulomb"],
-            [sign * (-(x.qd / p).powi(2)).exp(), 0.0],
-        ),
-        "position_ripple" => (&["ripple_sin", "ripple_cos"], [phase.sin(), phase.cos()]),
-        "position_spring" => (&["stiffness"], [x.q, 0.0]),
-        "quadratic_drag" => (&["quadratic"], [x.qd * x.qd.abs(), 0.0]),
-        "load_coulomb" => (&["coulomb_per_load"], [x.load.abs() * sign, 0.0]),
-        _ => return None,
-    })
+/// A term of the declared rigid-axis model. Its coefficient is the rig's nominal value of the
+/// same name (`hil_rig::emps::EmpsNominal`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DeclaredTerm {
+    /// `M·q̈`
+    Inertia,
+    /// `Fv·q̇`
+    Viscous,
+    /// `Fc·sign(q̇)`
+    Coulomb,
+    /// A constant force
+    Offset,
 }
 
-/// A dynamic effect's coefficient names and regressor columns over a trajectory sampled every
-/// `dt_s` (position, velocity, acceleration of the measured side), for its shape `shape`.
-///
-/// - `compliance` (shape: resonance [Hz], damping ratio): a load mass m₂ on a spring behind the
-///   measured side, which moves as `q₂ = H(s)·q` with `H = (2ζωs + ω²)/(s² + 2ζωs + ω²)`; the
-///   drive force is `M q̈ + m₂ (q̈₂ − q̈)`, M the whole moving mass.
-/// - `backlash` (shape: gap [m], contact resonance [Hz]): the same load mass, but its spring
-///   only acts once the gap is closed; while the gap is crossed the load coasts on, and the
-///   measured side moves with its own mass alone. The contact's damping ratio is fixed at
-///   [`CONTACT_DAMPING`].
-/// - `lugre` (shape: pre-sliding distance δ = Fc/σ₀ [m]): the Coulomb level carried by
-///   bristles, `ẇ = (q̇ − |q̇| w)/δ`, force `a·w + σ₁·(q̇ − |q̇| w)` in place of `a·sign(q̇)`.
-pub fn dynamic_regressors(
-    term: &str,
-    shape: &[f64],
-    q: &[f64],
-    qd: &[f64],
-    qdd: &[f64],
-    dt_s: f64,
-) -> Option<(&'static [&'static str], Vec<Vec<f64>>)> {
-    let n = q.len();
-    let coupling = match (term, shape) {
-        ("compliance", &[frequency_hz, damping_ratio]) => Some((frequency_hz, damping_ratio, 0.0)),
-        ("backlash", &[gap_m, frequency_hz]) => Some((frequency_hz, CONTACT_DAMPING, gap_m)),
-        _ => None,
-    };
-    match (term, shape) {
-        ("compliance" | "backlash", _) => {
-            let (frequency_hz, damping_ratio, gap_m) = coupling?;
-            let w = std::f64::consts::TAU * frequency_hz;
-            let coupling = Coupling {
-                w,
-                zeta: damping_ratio,
-                gap_m,
-            };
-            if gap_m == 0.0 {
-                return Some((
-                    &["load_mass"],
-                    vec![compliant_column(w, damping_ratio, q, qdd, dt_s)],
-                ));
+impl DeclaredTerm {
+    pub const ALL: [DeclaredTerm; 4] = [
+        DeclaredTerm::Inertia,
+        DeclaredTerm::Viscous,
+        DeclaredTerm::Coulomb,
+        DeclaredTerm::Offset,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DeclaredTerm::Inertia => "inertia",
+            DeclaredTerm::Viscous => "viscous",
+            DeclaredTerm::Coulomb => "coulomb",
+            DeclaredTerm::Offset => "offset",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<DeclaredTerm> {
+        DeclaredTerm::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// The coefficient, named with its unit as the rig's nominal value is.
+    pub fn parameter(self) -> &'static str {
+        match self {
+            DeclaredTerm::Inertia => "mass_kg",
+            DeclaredTerm::Viscous => "viscous_n_s_m",
+            DeclaredTerm::Coulomb => "coulomb_n",
+            DeclaredTerm::Offset => "offset_n",
+        }
+    }
+
+    pub fn regressor(self, x: Point) -> f64 {
+        match self {
+            DeclaredTerm::Inertia => x.qdd,
+            DeclaredTerm::Viscous => x.qd,
+            DeclaredTerm::Coulomb => sign0(x.qd),
+            DeclaredTerm::Offset => 1.0,
+        }
+    }
+}
+
+/// The effects beyond the declared model, by kind: what identification searches for, in the
+/// order it names them when the record supports them equally, and what `[[rig.effects]]`
+/// holds ([`Effect`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EffectKind {
+    AsymmetricViscous,
+    AsymmetricCoulomb,
+    Stribeck,
+    PositionRipple,
+    PositionSpring,
+    QuadraticDrag,
+    LoadCoulomb,
+    Compliance,
+    Backlash,
+    Lugre,
+}
+
+/// A shape parameter of an effect and the range identification searches it over.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShapeRange {
+    /// Its name, as [`Effect`]'s field (`period_m`).
+    pub name: &'static str,
+    pub lo: f64,
+    pub hi: f64,
+    /// Points of the coarse grid, spaced evenly in the logarithm.
+    pub points: usize,
+}
+
+/// What a record can show: the speeds and positions it covers and the band it carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extents {
+    /// The slowest speed kept, and the fastest [m/s].
+    pub min_speed: f64,
+    pub top_speed: f64,
+    /// The speed nine in ten kept samples exceed [m/s].
+    pub slow_speed: f64,
+    /// The range of positions [m].
+    pub position_span: f64,
+    /// The band the kept samples carry [Hz].
+    pub band_hz: f64,
+    /// The position filter's cut-off [Hz].
+    pub cutoff_hz: f64,
+}
+
+impl EffectKind {
+    pub const ALL: [EffectKind; 10] = [
+        EffectKind::AsymmetricViscous,
+        EffectKind::AsymmetricCoulomb,
+        EffectKind::Stribeck,
+        EffectKind::PositionRipple,
+        EffectKind::PositionSpring,
+        EffectKind::QuadraticDrag,
+        EffectKind::LoadCoulomb,
+        EffectKind::Compliance,
+        EffectKind::Backlash,
+        EffectKind::Lugre,
+    ];
+
+    /// Its name, as `[[rig.effects]]`'s `effect` key holds it.
+    pub fn name(self) -> &'static str {
+        match self {
+            EffectKind::AsymmetricViscous => "asymmetric_viscous",
+            EffectKind::AsymmetricCoulomb => "asymmetric_coulomb",
+            EffectKind::Stribeck => "stribeck",
+            EffectKind::PositionRipple => "position_ripple",
+            EffectKind::PositionSpring => "position_spring",
+            EffectKind::QuadraticDrag => "quadratic_drag",
+            EffectKind::LoadCoulomb => "load_coulomb",
+            EffectKind::Compliance => "compliance",
+            EffectKind::Backlash => "backlash",
+            EffectKind::Lugre => "lugre",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<EffectKind> {
+        EffectKind::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// The coefficients least squares fits, in the order of the regressors, named with their
+    /// units as [`Effect`]'s fields.
+    pub fn coefficients(self) -> &'static [&'static str] {
+        match self {
+            EffectKind::AsymmetricViscous => &["viscous_difference_n_s_m"],
+            EffectKind::AsymmetricCoulomb => &["coulomb_positive_n", "coulomb_negative_n"],
+            EffectKind::Stribeck => &["peak_minus_coulomb_n"],
+            EffectKind::PositionRipple => &["sin_n", "cos_n"],
+            EffectKind::PositionSpring => &["stiffness_n_m"],
+            EffectKind::QuadraticDrag => &["n_s2_m2"],
+            EffectKind::LoadCoulomb => &["coulomb_per_load"],
+            EffectKind::Compliance | EffectKind::Backlash => &["load_mass_kg"],
+            EffectKind::Lugre => &["bristle_coulomb_n", "bristle_damping_n_s_m"],
+        }
+    }
+
+    /// The shape parameters, which the force is not linear in and identification searches.
+    pub fn shape(self) -> &'static [&'static str] {
+        match self {
+            EffectKind::Stribeck => &["speed_m_s"],
+            EffectKind::PositionRipple => &["period_m"],
+            EffectKind::Compliance => &["frequency_hz", "damping_ratio"],
+            EffectKind::Backlash => &["gap_m", "contact_frequency_hz"],
+            EffectKind::Lugre => &["presliding_m"],
+            _ => &[],
+        }
+    }
+
+    /// Whether the effect needs a measured external load.
+    pub fn needs_load(self) -> bool {
+        self == EffectKind::LoadCoulomb
+    }
+
+    /// Whether the effect has state of its own (its regressors come from running the
+    /// measured motion through it, [`EffectKind::dynamic_columns`]).
+    pub fn is_dynamic(self) -> bool {
+        matches!(
+            self,
+            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre
+        )
+    }
+
+    /// A pointwise effect's regressors at `x` (up to two, in the order of its coefficients)
+    /// for its `shape`; `None` for the dynamic ones.
+    pub fn regressors(self, shape: &[f64], x: Point) -> Option<[f64; 2]> {
+        let sign = sign0(x.qd);
+        let p = shape.first().copied().unwrap_or(1.0);
+        Some(match self {
+            EffectKind::AsymmetricViscous => [x.qd.abs(), 0.0],
+            EffectKind::AsymmetricCoulomb => {
+                let pos = if x.qd > 0.0 { 1.0 } else { 0.0 };
+                let neg = if x.qd < 0.0 { 1.0 } else { 0.0 };
+                [pos, -neg]
             }
-            let mut load = Load::at_rest(q[0], qd[0]);
-            let sub = substeps(w, dt_s);
-            let mut positions = Vec::with_capacity(n);
-            for k in 0..n {
-                positions.push(load.q);
-                let next = (k + 1).min(n - 1);
-                for i in 0..sub {
-                    // The measured side between samples, linearly.
-                    let f = (i as f64 + 0.5) / sub as f64;
-                    let (qm, vm) = (q[k] + f * (q[next] - q[k]), qd[k] + f * (qd[next] - qd[k]));
-                    load.advance(&coupling, qm, vm, dt_s / sub as f64);
+            EffectKind::Stribeck => [sign * (-(x.qd / p).powi(2)).exp(), 0.0],
+            EffectKind::PositionRipple => {
+                let phase = std::f64::consts::TAU * x.q / p;
+                [phase.sin(), phase.cos()]
+            }
+            EffectKind::PositionSpring => [x.q, 0.0],
+            EffectKind::QuadraticDrag => [x.qd * x.qd.abs(), 0.0],
+            EffectKind::LoadCoulomb => [x.load.abs() * sign, 0.0],
+            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre => return None,
+        })
+    }
+
+    /// The effect with these shape parameters and coefficients.
+    pub fn effect(self, shape: &[f64], coefficients: &[f64]) -> Option<Effect> {
+        let c = |i: usize| coefficients.get(i).copied();
+        let s = |i: usize| shape.get(i).copied();
+        Some(match self {
+            EffectKind::AsymmetricViscous => Effect::AsymmetricViscous {
+                viscous_difference_n_s_m: c(0)?,
+            },
+            EffectKind::AsymmetricCoulomb => Effect::AsymmetricCoulomb {
+                coulomb_positive_n: c(0)?,
+                coulomb_negative_n: c(1)?,
+            },
+            EffectKind::Stribeck => Effect::Stribeck {
+                peak_minus_coulomb_n: c(0)?,
+                speed_m_s: s(0)?,
+            },
+            EffectKind::PositionRipple => Effect::PositionRipple {
+                sin_n: c(0)?,
+                cos_n: c(1)?,
+                period_m: s(0)?,
+            },
+            EffectKind::PositionSpring => Effect::PositionSpring {
+                stiffness_n_m: c(0)?,
+            },
+            EffectKind::QuadraticDrag => Effect::QuadraticDrag { n_s2_m2: c(0)? },
+            EffectKind::LoadCoulomb => Effect::LoadCoulomb {
+                coulomb_per_load: c(0)?,
+            },
+            EffectKind::Compliance => Effect::Compliance {
+                load_mass_kg: c(0)?,
+                frequency_hz: s(0)?,
+                damping_ratio: s(1)?,
+            },
+            EffectKind::Backlash => Effect::Backlash {
+                load_mass_kg: c(0)?,
+                gap_m: s(0)?,
+                contact_frequency_hz: s(1)?,
+            },
+            EffectKind::Lugre => Effect::Lugre {
+                bristle_coulomb_n: c(0)?,
+                bristle_damping_n_s_m: c(1)?,
+                presliding_m: s(0)?,
+            },
+        })
+    }
+
+    /// The range each shape parameter is searched over on a record of these extents; `None`
+    /// when the record cannot show the effect at all (an empty range).
+    pub fn shape_ranges(self, e: &Extents) -> Option<Vec<ShapeRange>> {
+        let span = e.position_span;
+        let range = |name, lo: f64, hi: f64, points| ShapeRange {
+            name,
+            lo,
+            hi,
+            points,
+        };
+        let ranges = match self {
+            // Below the excluded speeds only a curve's tail would be seen, and that tail fits
+            // the smear of the filters around every reversal instead of a friction curve.
+            // Beyond a fifth of the top speed the curve would only bend the viscous line,
+            // which quadratic drag and asymmetric viscosity describe.
+            EffectKind::Stribeck => vec![range("speed_m_s", e.min_speed, 0.2 * e.top_speed, 60)],
+            // A ripple is seen only where it passes the filters, at speeds below period × band:
+            // the shortest period searched is seen on at least a tenth of the samples. Shorter
+            // ones survive only near standstill and fit the filters' smear there (a clean
+            // record from the product's own simulated axis showed one at 0.23 mm without this
+            // bound).
+            EffectKind::PositionRipple => {
+                let shortest = (e.slow_speed / e.band_hz).max(span * 2e-4);
+                let longest = span / 10.0;
+                if shortest >= longest {
+                    return None;
                 }
+                vec![range("period_m", shortest, longest, 400)]
             }
-            Some((&["load_mass"], vec![accelerations(&positions, qdd, dt_s)]))
-        }
-        ("lugre", &[presliding_m]) => {
-            let mut w = 0.0;
-            let mut level = Vec::with_capacity(n);
-            let mut damping = Vec::with_capacity(n);
-            for &v in qd {
-                level.push(w - sign0(v));
-                damping.push(v - v.abs() * w);
-                w = bristle(w, v, dt_s, presliding_m);
+            // A resonance the filtered position can show: from a tenth of the kept band up to
+            // the position filter's cut-off (above the band it still bends the response to the
+            // accelerations the band holds).
+            EffectKind::Compliance => vec![
+                range("frequency_hz", 0.1 * e.band_hz, e.cutoff_hz, 24),
+                range("damping_ratio", 0.01, 0.7, 4),
+            ],
+            EffectKind::Backlash => vec![
+                range("gap_m", span * 1e-5, span * 1e-2, 20),
+                range("contact_frequency_hz", 0.1 * e.band_hz, e.cutoff_hz, 5),
+            ],
+            EffectKind::Lugre => vec![range("presliding_m", span * 1e-6, span * 1e-2, 40)],
+            _ => Vec::new(),
+        };
+        // A range the record cannot fill (no motion, a cut-off below the band's tenth) holds
+        // no shape to search.
+        ranges
+            .iter()
+            .all(|d| d.lo.is_finite() && d.hi.is_finite() && 0.0 < d.lo && d.lo < d.hi)
+            .then_some(ranges)
+    }
+
+    /// A dynamic effect's regressor columns over a trajectory sampled every `dt_s` (position,
+    /// velocity, acceleration of the measured side), for its `shape`; `None` for pointwise
+    /// effects or a shape of the wrong length.
+    ///
+    /// - `compliance` (shape: resonance [Hz], damping ratio): a load mass m₂ on a spring behind
+    ///   the measured side, which moves as `q₂ = H(s)·q` with `H = (2ζωs + ω²)/(s² + 2ζωs +
+    ///   ω²)`; the drive force is `M q̈ + m₂ (q̈₂ − q̈)`, M the whole moving mass.
+    /// - `backlash` (shape: gap [m], contact resonance [Hz]): the same load mass, but its
+    ///   spring only acts once the gap is closed; while the gap is crossed the load coasts on,
+    ///   and the measured side moves with its own mass alone. The contact's damping ratio is
+    ///   fixed at [`CONTACT_DAMPING`].
+    /// - `lugre` (shape: pre-sliding distance δ = Fc/σ₀ [m]): the Coulomb level carried by
+    ///   bristles, `ẇ = (q̇ − |q̇| w)/δ`, force `a·w + σ₁·(q̇ − |q̇| w)` in place of
+    ///   `a·sign(q̇)`.
+    pub fn dynamic_columns(
+        self,
+        shape: &[f64],
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        dt_s: f64,
+    ) -> Option<Vec<Vec<f64>>> {
+        let n = q.len();
+        let coupling = match (self, shape) {
+            (EffectKind::Compliance, &[frequency_hz, damping_ratio]) => {
+                Some((frequency_hz, damping_ratio, 0.0))
             }
-            Some((
-                &["bristle_coulomb", "bristle_damping"],
-                vec![level, damping],
-            ))
+            (EffectKind::Backlash, &[gap_m, frequency_hz]) => {
+                Some((frequency_hz, CONTACT_DAMPING, gap_m))
+            }
+            _ => None,
+        };
+        match (self, shape) {
+            (EffectKind::Compliance | EffectKind::Backlash, _) => {
+                let (frequency_hz, damping_ratio, gap_m) = coupling?;
+                let w = std::f64::consts::TAU * frequency_hz;
+                let coupling = Coupling {
+                    w,
+                    zeta: damping_ratio,
+                    gap_m,
+                };
+                if gap_m == 0.0 {
+                    return Some(vec![compliant_column(w, damping_ratio, q, qdd, dt_s)]);
+                }
+                let mut load = Load::at_rest(q[0], qd[0]);
+                let sub = substeps(w, dt_s);
+                let mut positions = Vec::with_capacity(n);
+                for k in 0..n {
+                    positions.push(load.q);
+                    let next = (k + 1).min(n - 1);
+                    for i in 0..sub {
+                        // The measured side between samples, linearly.
+                        let f = (i as f64 + 0.5) / sub as f64;
+                        let (qm, vm) =
+                            (q[k] + f * (q[next] - q[k]), qd[k] + f * (qd[next] - qd[k]));
+                        load.advance(&coupling, qm, vm, dt_s / sub as f64);
+                    }
+                }
+                Some(vec![accelerations(&positions, qdd, dt_s)])
+            }
+            (EffectKind::Lugre, &[presliding_m]) => {
+                let mut w = 0.0;
+                let mut level = Vec::with_capacity(n);
+                let mut damping = Vec::with_capacity(n);
+                for &v in qd {
+                    level.push(w - sign0(v));
+                    damping.push(v - v.abs() * w);
+                    w = bristle(w, v, dt_s, presliding_m);
+                }
+                Some(vec![level, damping])
+            }
+            _ => None,
         }
-        _ => None,
     }
 }
 
@@ -173,18 +430,6 @@ fn accelerations(load: &[f64], qdd: &[f64], dt_s: f64) -> Vec<f64> {
             }
         })
         .collect()
-}
-
-/// How many coefficients a term has, without building its columns.
-pub fn coefficient_count(term: &str) -> Option<usize> {
-    if let Some((names, _)) = regressors(term, 1.0, Point::default()) {
-        return Some(names.len());
-    }
-    match term {
-        "compliance" | "backlash" => Some(1),
-        "lugre" => Some(2),
-        _ => None,
-    }
 }
 
 /// Sub-steps that resolve a resonance at `w` rad/s within a sample.
@@ -319,83 +564,45 @@ pub enum Effect {
 }
 
 impl Effect {
-    /// The effect from identification's term name, shape and coefficients.
-    pub fn from_term(term: &str, shape: &[f64], theta: &[f64]) -> Option<Effect> {
-        let c = |i: usize| theta.get(i).copied();
-        let s = |i: usize| shape.get(i).copied();
-        Some(match term {
-            "asymmetric_viscous" => Effect::AsymmetricViscous {
-                viscous_difference_n_s_m: c(0)?,
-            },
-            "asymmetric_coulomb" => Effect::AsymmetricCoulomb {
-                coulomb_positive_n: c(0)?,
-                coulomb_negative_n: c(1)?,
-            },
-            "stribeck" => Effect::Stribeck {
-                peak_minus_coulomb_n: c(0)?,
-                speed_m_s: s(0)?,
-            },
-            "position_ripple" => Effect::PositionRipple {
-                sin_n: c(0)?,
-                cos_n: c(1)?,
-                period_m: s(0)?,
-            },
-            "position_spring" => Effect::PositionSpring {
-                stiffness_n_m: c(0)?,
-            },
-            "quadratic_drag" => Effect::QuadraticDrag { n_s2_m2: c(0)? },
-            "load_coulomb" => Effect::LoadCoulomb {
-                coulomb_per_load: c(0)?,
-            },
-            "compliance" => Effect::Compliance {
-                load_mass_kg: c(0)?,
-                frequency_hz: s(0)?,
-                damping_ratio: s(1)?,
-            },
-            "backlash" => Effect::Backlash {
-                load_mass_kg: c(0)?,
-                gap_m: s(0)?,
-                contact_frequency_hz: s(1)?,
-            },
-            "lugre" => Effect::Lugre {
-                bristle_coulomb_n: c(0)?,
-                bristle_damping_n_s_m: c(1)?,
-                presliding_m: s(0)?,
-            },
-            _ => return None,
-        })
+    pub fn kind(&self) -> EffectKind {
+        match self {
+            Effect::AsymmetricViscous { .. } => EffectKind::AsymmetricViscous,
+            Effect::AsymmetricCoulomb { .. } => EffectKind::AsymmetricCoulomb,
+            Effect::Stribeck { .. } => EffectKind::Stribeck,
+            Effect::PositionRipple { .. } => EffectKind::PositionRipple,
+            Effect::PositionSpring { .. } => EffectKind::PositionSpring,
+            Effect::QuadraticDrag { .. } => EffectKind::QuadraticDrag,
+            Effect::LoadCoulomb { .. } => EffectKind::LoadCoulomb,
+            Effect::Compliance { .. } => EffectKind::Compliance,
+            Effect::Backlash { .. } => EffectKind::Backlash,
+            Effect::Lugre { .. } => EffectKind::Lugre,
+        }
     }
 
-    /// The pointwise term this effect is, its shape and coefficients; `None` for the dynamic
-    /// ones.
-    pub fn pointwise(&self) -> Option<(&'static str, f64, [f64; 2])> {
+    /// A pointwise effect's kind, shape and coefficients; `None` for the dynamic ones.
+    pub fn pointwise(&self) -> Option<(EffectKind, [f64; 1], [f64; 2])> {
+        let none = [1.0];
         Some(match *self {
             Effect::AsymmetricViscous {
                 viscous_difference_n_s_m,
-            } => ("asymmetric_viscous", 1.0, [viscous_difference_n_s_m, 0.0]),
+            } => (self.kind(), none, [viscous_difference_n_s_m, 0.0]),
             Effect::AsymmetricCoulomb {
                 coulomb_positive_n,
                 coulomb_negative_n,
-            } => (
-                "asymmetric_coulomb",
-                1.0,
-                [coulomb_positive_n, coulomb_negative_n],
-            ),
+            } => (self.kind(), none, [coulomb_positive_n, coulomb_negative_n]),
             Effect::Stribeck {
                 peak_minus_coulomb_n,
                 speed_m_s,
-            } => ("stribeck", speed_m_s, [peak_minus_coulomb_n, 0.0]),
+            } => (self.kind(), [speed_m_s], [peak_minus_coulomb_n, 0.0]),
             Effect::PositionRipple {
                 sin_n,
                 cos_n,
                 period_m,
-            } => ("position_ripple", period_m, [sin_n, cos_n]),
-            Effect::PositionSpring { stiffness_n_m } => {
-                ("position_spring", 1.0, [stiffness_n_m, 0.0])
-            }
-            Effect::QuadraticDrag { n_s2_m2 } => ("quadratic_drag", 1.0, [n_s2_m2, 0.0]),
+            } => (self.kind(), [period_m], [sin_n, cos_n]),
+            Effect::PositionSpring { stiffness_n_m } => (self.kind(), none, [stiffness_n_m, 0.0]),
+            Effect::QuadraticDrag { n_s2_m2 } => (self.kind(), none, [n_s2_m2, 0.0]),
             Effect::LoadCoulomb { coulomb_per_load } => {
-                ("load_coulomb", 1.0, [coulomb_per_load, 0.0])
+                (self.kind(), none, [coulomb_per_load, 0.0])
             }
             Effect::Compliance { .. } | Effect::Backlash { .. } | Effect::Lugre { .. } => {
                 return None;
@@ -503,5 +710,83 @@ impl Effect {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One name per parameter: identification's coefficients and shape parameters are the
+    /// fields `[[rig.effects]]` writes, and each kind makes its own effect back.
+    #[test]
+    fn each_kinds_parameters_are_its_effects_fields() {
+        for kind in EffectKind::ALL {
+            let shape: Vec<f64> = (0..kind.shape().len()).map(|i| 1.0 + i as f64).collect();
+            let coefficients: Vec<f64> = (0..kind.coefficients().len())
+                .map(|i| 0.5 + i as f64)
+                .collect();
+            let effect = kind.effect(&shape, &coefficients).unwrap();
+            assert_eq!(effect.kind(), kind);
+            assert_eq!(EffectKind::from_name(kind.name()), Some(kind));
+            let table = toml::Table::try_from(&effect).unwrap();
+            let mut keys: Vec<&str> = table.keys().map(String::as_str).collect();
+            keys.sort();
+            let mut names: Vec<&str> = ["effect"]
+                .iter()
+                .chain(kind.coefficients())
+                .chain(kind.shape())
+                .copied()
+                .collect();
+            names.sort();
+            assert_eq!(keys, names, "{kind:?}");
+            assert_eq!(table["effect"].as_str(), Some(kind.name()));
+            assert_eq!(
+                kind.is_dynamic(),
+                kind.regressors(&shape, Point::default()).is_none()
+            );
+        }
+    }
+
+    #[test]
+    fn the_declared_terms_fit_the_rigs_nominal_values() {
+        let names: Vec<&str> = DeclaredTerm::ALL.iter().map(|t| t.parameter()).collect();
+        assert_eq!(names, ["mass_kg", "viscous_n_s_m", "coulomb_n", "offset_n"]);
+        let x = Point {
+            q: 0.1,
+            qd: -0.2,
+            qdd: 3.0,
+            load: 0.0,
+        };
+        let r: Vec<f64> = DeclaredTerm::ALL.iter().map(|t| t.regressor(x)).collect();
+        assert_eq!(r, [3.0, -0.2, -1.0, 1.0]);
+    }
+
+    #[test]
+    fn a_ripple_regresses_on_its_phase_in_position() {
+        let x = Point {
+            q: 0.3e-3,
+            qd: 0.1,
+            ..Point::default()
+        };
+        let [s, c] = EffectKind::PositionRipple.regressors(&[2.5e-3], x).unwrap();
+        let phase = std::f64::consts::TAU * 0.3e-3 / 2.5e-3;
+        assert_eq!((s, c), (phase.sin(), phase.cos()));
+        let extents = Extents {
+            min_speed: 1e-3,
+            top_speed: 0.2,
+            slow_speed: 0.01,
+            position_span: 0.2,
+            band_hz: 40.0,
+            cutoff_hz: 100.0,
+        };
+        let range = &EffectKind::PositionRipple.shape_ranges(&extents).unwrap()[0];
+        assert_eq!(range.name, "period_m");
+        assert!((range.lo - 2.5e-4).abs() < 1e-15 && (range.hi - 0.02).abs() < 1e-15);
+        let none = Extents {
+            position_span: 0.0,
+            ..extents
+        };
+        assert!(EffectKind::Backlash.shape_ranges(&none).is_none());
     }
 }

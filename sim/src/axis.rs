@@ -2,9 +2,7 @@
 //! sub-steps: what an `emps` rig with effects runs, and what identification simulates its
 //! models with. The effects' forces are their definitions in `hil_rig::effects`.
 
-use hil_rig::effects::{
-    CONTACT_DAMPING, Coupling, Effect, Load, MAX_LOADS, Point, bristle, regressors, sign0,
-};
+use hil_rig::effects::{CONTACT_DAMPING, Coupling, Effect, Load, MAX_LOADS, Point, bristle, sign0};
 use hil_rig::emps::EmpsRig;
 
 /// The axis with its declared friction and effects, integrated in sub-steps: what a rig with
@@ -70,8 +68,9 @@ impl Axis {
             .effects
             .iter()
             .filter_map(Effect::pointwise)
-            .map(|(term, p, c)| {
-                regressors(term, p, x).map_or(0.0, |(_, r)| r[0] * c[0] + r[1] * c[1])
+            .map(|(kind, shape, c)| {
+                kind.regressors(&shape, x)
+                    .map_or(0.0, |r| r[0] * c[0] + r[1] * c[1])
             })
             .sum();
         // Within the estimate's tolerance bristles may carry a little more than the level.
@@ -192,7 +191,7 @@ impl Axis {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hil_rig::effects::dynamic_regressors;
+    use hil_rig::effects::EffectKind;
 
     fn axis(effects: Vec<Effect>) -> Axis {
         Axis {
@@ -207,7 +206,7 @@ mod tests {
     /// The drive force an axis needs along a smooth trajectory, measured by simulating it
     /// under a force that makes it follow: compares an effect's regressors with its
     /// simulation by inverse dynamics on the simulated motion.
-    fn equation_error(effect: Effect, term: &str, shape: &[f64]) -> (f64, f64) {
+    fn equation_error(effect: Effect, shape: &[f64]) -> (f64, f64) {
         let a = axis(vec![effect.clone()]);
         let dt = 1e-3;
         let n = 6000;
@@ -230,7 +229,9 @@ mod tests {
         for k in 1..n - 1 {
             acc[k] = (q[k + 1] - 2.0 * q[k] + q[k - 1]) / (dt * dt);
         }
-        let (names, columns) = dynamic_regressors(term, shape, &q, &qd, &acc, dt).unwrap();
+        let kind = effect.kind();
+        let names = kind.coefficients();
+        let columns = kind.dynamic_columns(shape, &q, &qd, &acc, dt).unwrap();
         let coefficients: Vec<f64> = match effect {
             Effect::Compliance { load_mass_kg, .. } | Effect::Backlash { load_mass_kg, .. } => {
                 vec![load_mass_kg]
@@ -265,14 +266,13 @@ mod tests {
 
     #[test]
     fn dynamic_regressors_explain_what_the_simulation_of_the_effect_adds() {
-        for (effect, term, shape) in [
+        for (effect, shape) in [
             (
                 Effect::Compliance {
                     load_mass_kg: 30.0,
                     frequency_hz: 12.0,
                     damping_ratio: 0.05,
                 },
-                "compliance",
                 vec![12.0, 0.05],
             ),
             (
@@ -281,7 +281,6 @@ mod tests {
                     bristle_damping_n_s_m: 300.0,
                     presliding_m: 2e-4,
                 },
-                "lugre",
                 vec![2e-4],
             ),
             (
@@ -290,11 +289,10 @@ mod tests {
                     gap_m: 5e-4,
                     contact_frequency_hz: 30.0,
                 },
-                "backlash",
                 vec![5e-4, 30.0],
             ),
         ] {
-            let (with, without) = equation_error(effect.clone(), term, &shape);
+            let (with, without) = equation_error(effect.clone(), &shape);
             assert!(with < 0.1 * without, "{effect:?}: {with} vs {without}");
         }
     }
@@ -342,7 +340,7 @@ mod tests {
         let f = a.pointwise_force(q, 0.1, 0.0);
         let expected = 200.0 * 0.1 + 20.0 - 3.0 + 2.0 * phase.sin() - phase.cos();
         assert!((f - expected).abs() < 1e-12);
-        let round_trip = Effect::from_term("position_ripple", &[2.5e-3], &[2.0, -1.0]);
+        let round_trip = EffectKind::PositionRipple.effect(&[2.5e-3], &[2.0, -1.0]);
         assert_eq!(round_trip.as_ref(), a.effects.first());
     }
 

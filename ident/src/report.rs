@@ -1,19 +1,86 @@
-//! `hil ident --data … --report DIR`: the evidence a control engineer looks at before
-//! believing an identified effect — the residual of the declared and of the improved model
-//! against velocity, position, load and time, its spectrum in time and in position (a ripple
-//! once per screw revolution is a line there), and the simulations beside the measurement.
+//! What identification says: the JSON report (its keys are stable and documented in the
+//! README), the evidence a control engineer looks at before believing an effect (Markdown and
+//! figures, `--report`), and the improved model as a loop configuration (`--write-plant`).
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context;
+use hil_figures::{self as charts, Line, PALETTE, RGBColor};
+use hil_sim::axis::Axis;
+use serde::Serialize;
 
-use super::data::{Errors, Evidence, IdentReport, RecordEvidence, amplitude_spectrum, range};
-use hil_figures::{self as charts, Line, PALETTE};
+use crate::signal::{amplitude_spectrum, range};
+use crate::simulate::{Evidence, RecordEvidence};
+use crate::{IdentError, IdentOptions, IdentResult};
 
-const BEFORE: plotters::style::RGBColor = PALETTE[0];
-const AFTER: plotters::style::RGBColor = PALETTE[1];
-const MEASURED: plotters::style::RGBColor = plotters::style::RGBColor(40, 40, 40);
+/// Writes `text` to `path`, naming the file on failure.
+pub fn write(path: &Path, text: &str) -> IdentResult<()> {
+    std::fs::write(path, text).map_err(|source| IdentError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Found {
+    pub effect: String,
+    pub params: BTreeMap<String, f64>,
+    pub share_of_residual: f64,
+    /// Effects that explain the same residual about as well on this record.
+    pub alternatives: Vec<String>,
+    pub evidence: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Equivalent {
+    pub effect: String,
+    pub equivalent_to: String,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Errors {
+    /// 100·‖τ − τ̂‖/‖τ‖ over the used samples (equation error).
+    pub force_relerr_pct: f64,
+    pub force_rms_n: f64,
+    pub samples: usize,
+    /// Open-loop simulation from the recorded input, started at the first position: rms of
+    /// the position error over samples 20.. (the `nonlinear_benchmarks` protocol) [m].
+    pub sim_position_rms_m: f64,
+    /// Closed-loop simulation with the rig's controller from the recorded reference (with
+    /// `--reference`): 100·‖y − y_sim‖/‖y‖ of position and of force.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closed_loop_position_relerr_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closed_loop_force_relerr_pct: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Validation {
+    pub before: Errors,
+    pub after: Errors,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct IdentReport {
+    pub data: String,
+    pub declared: Vec<String>,
+    pub declared_params: BTreeMap<String, f64>,
+    /// Whole samples between the input and its force, besides the hold.
+    pub input_delay_samples: usize,
+    pub found: Vec<Found>,
+    pub equivalent: Vec<Equivalent>,
+    /// The candidates of the last round, turned down, with the numbers that decided it.
+    pub rejected: Vec<Found>,
+    pub before: Errors,
+    pub after: Errors,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation: Option<Validation>,
+}
+
+const BEFORE: RGBColor = PALETTE[0];
+const AFTER: RGBColor = PALETTE[1];
+const MEASURED: RGBColor = RGBColor(40, 40, 40);
 
 /// The amplitude spectrum of `y` over `x` at `n` frequencies from `lo` to `hi`, as points.
 fn spectrum(x: &[f64], y: &[f64], (lo, hi): (f64, f64), n: usize, scale: f64) -> Vec<(f64, f64)> {
@@ -45,7 +112,7 @@ fn residuals(e: &RecordEvidence, x: &[f64], scale_x: f64) -> Vec<Line> {
 }
 
 /// The figures of one record, with a line for the Markdown on what each shows.
-fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> anyhow::Result<Vec<(String, String)>> {
+fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(String, String)>> {
     let mut out = Vec::new();
     let mut figure = |name: &str, caption: &str| {
         let file = format!("{prefix}{name}.png");
@@ -250,8 +317,12 @@ fn errors_rows(text: &mut String, record: &str, before: &Errors, after: &Errors)
     }
 }
 
-pub fn write(dir: &Path, report: &IdentReport, evidence: &Evidence) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+/// The evidence as Markdown and figures in `dir`.
+pub fn write_evidence(dir: &Path, report: &IdentReport, evidence: &Evidence) -> IdentResult<()> {
+    std::fs::create_dir_all(dir).map_err(|source| IdentError::Write {
+        path: dir.display().to_string(),
+        source,
+    })?;
     let mut text = String::new();
     let _ = writeln!(text, "# Identification of `{}`\n", report.data);
     let _ = writeln!(
@@ -326,6 +397,53 @@ pub fn write(dir: &Path, report: &IdentReport, evidence: &Evidence) -> anyhow::R
         }
     }
     let path = dir.join("report.md");
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    write(&path, &text)?;
+    Ok(())
+}
+
+/// Writes the improved model as a loop configuration's `[rig]`, for `hil up --config`.
+pub fn write_plant(
+    path: &Path,
+    args: &IdentOptions,
+    report: &IdentReport,
+    axis: Option<&Axis>,
+) -> IdentResult<()> {
+    let axis = axis.ok_or_else(|| {
+        IdentError::Input(
+            "--write-plant: the model has no positive mass (declare inertia)".to_string(),
+        )
+    })?;
+    let mut emps = hil_rig::emps::EmpsRig::default();
+    emps.nominal = hil_rig::emps::EmpsNominal {
+        mass_kg: axis.mass_kg,
+        viscous_n_s_m: axis.viscous_n_s_m,
+        coulomb_n: axis.coulomb_n,
+        offset_n: axis.offset_n,
+        drive_gain_n_v: args.input_gain,
+        input_delay_samples: report.input_delay_samples,
+        ..emps.nominal
+    };
+    emps.simulated.effects = axis.effects.clone();
+    let rig = hil_rig::RigConfig::Emps(emps);
+    rig.validate().map_err(|e| {
+        IdentError::Input(format!(
+            "--write-plant: the identified model is not a physical axis: {e}"
+        ))
+    })?;
+    #[derive(Serialize)]
+    struct File<'a> {
+        rig: &'a hil_rig::RigConfig,
+    }
+    let body = toml::to_string(&File { rig: &rig })?;
+    let found: Vec<&str> = report.found.iter().map(|f| f.effect.as_str()).collect();
+    let text = format!(
+        "# The axis identified by `hil ident --data {}`: declared {}, found [{}].\n\
+         # Run it with: hil up --plant sim --config {}\n{body}",
+        report.data,
+        report.declared.join(","),
+        found.join(", "),
+        path.display()
+    );
+    write(path, &text)?;
     Ok(())
 }

@@ -5,38 +5,46 @@
 //! the pre-slip displacement, to which differential evolution fits `[σ0, σ1]` with the static
 //! parameters just found.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use hil_figures::{Line, PALETTE, RGBColor, draw, heatmap};
 use hil_rig::ells::{EllsRig, ImprovedLuGre, LoadFriction};
-use hil_services::settings::BadInput;
 use hil_sim::ells::bench::{self, BenchNoise};
-use indicatif::{ProgressBar, ProgressStyle};
 use metaheuristics_nature as mh;
-use plotters::prelude::RGBColor;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use hil_figures::{Line, PALETTE, draw, heatmap};
+use crate::report::write;
+use crate::{IdentError, IdentResult};
 
-#[derive(clap::Args, Debug)]
-pub struct FrictionArgs {
-    /// The rig whose bench is simulated (only the load simulator has this study).
-    #[arg(long, default_value = "ells")]
-    rig: String,
-    /// Write the identified and true parameters as JSON here.
-    #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
-    /// Directory for the Markdown table and the figures.
-    #[arg(long, value_name = "DIR", default_value = "ident-friction")]
-    out: PathBuf,
+/// What `hil ident friction` does.
+#[derive(Debug, Clone)]
+pub struct FrictionOptions {
+    /// Also write the identified and true parameters as JSON here.
+    pub json: Option<PathBuf>,
+    /// Directory for the Markdown table, the JSON and the figures.
+    pub out: PathBuf,
     /// Seed of the sensors' noise and of the optimiser.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub seed: u64,
     /// Generations of differential evolution per fit.
-    #[arg(long, default_value_t = 400)]
-    generations: u64,
+    pub generations: u64,
+}
+
+/// What the bench tells as it goes: the work in all, each stage, each step done.
+pub trait BenchProgress: Sync {
+    fn total(&self, _steps: u64) {}
+    fn stage(&self, _name: &'static str) {}
+    fn done(&self, _steps: u64) {}
+}
+
+impl BenchProgress for () {}
+
+/// What the identification wrote: its report (Markdown, also `report.md`) and its figures.
+pub struct FrictionWritten {
+    pub report: FrictionReport,
+    pub markdown: String,
+    pub figures: Vec<PathBuf>,
 }
 
 /// Loads of the static runs [N], and speeds, denser at low speed [rad/s].
@@ -85,7 +93,7 @@ fn fit_static(
     points: &[&StaticPoint],
     seed: u64,
     generations: u64,
-    bar: &ProgressBar,
+    bar: &dyn BenchProgress,
 ) -> LoadFriction {
     // [a_c, b_c, a_s, b_s, σ2, ω_st]
     let bound = [
@@ -119,7 +127,7 @@ fn fit_static(
     let solver = mh::Solver::build(mh::De::default(), mh::Fx::new(&bound, cost))
         .seed(seed)
         .task(|ctx| ctx.r#gen >= generations)
-        .callback(|_| bar.inc(1))
+        .callback(|_| bar.done(1))
         .solve();
     let p = solver.as_best_xs();
     LoadFriction {
@@ -132,16 +140,12 @@ fn fit_static(
     }
 }
 
-pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
-    if args.rig != "ells" {
-        return Err(BadInput(format!(
-            "--rig {}: friction identification is the load simulator's study (`ells`)",
-            args.rig
-        ))
-        .into());
-    }
+/// Runs the bench's experiments, fits the model to them, and writes report, JSON and figures.
+pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<FrictionWritten> {
     if args.generations == 0 {
-        return Err(BadInput("--generations 0: must be at least 1".into()).into());
+        return Err(IdentError::Input(
+            "--generations 0: must be at least 1".into(),
+        ));
     }
     // The identification day: the rig's friction is the model's (no drift), so that the
     // identified values can be compared with the true ones.
@@ -149,12 +153,8 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
     let truth = rig.nominal.friction.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let runs = (LOADS_N.len() * SPEEDS.len() * 2) as u64;
-    let bar = ProgressBar::new(runs + 3 * args.generations);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:24} {bar:40} {pos}/{len} {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_message("constant-speed runs");
+    bar.total(runs + 3 * args.generations);
+    bar.stage("constant-speed runs");
     let mut points = Vec::new();
     for &load in &LOADS_N {
         for &speed in &SPEEDS {
@@ -177,16 +177,16 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
                     load_n: -load,
                     torque_nm: torque,
                 });
-                bar.inc(1);
+                bar.done(1);
             }
         }
     }
-    bar.set_message("static fit, positive");
+    bar.stage("static fit, positive");
     let positive: Vec<&StaticPoint> = points.iter().filter(|p| p.speed_rad_s > 0.0).collect();
     let negative: Vec<&StaticPoint> = points.iter().filter(|p| p.speed_rad_s < 0.0).collect();
-    let fit_p = fit_static(&positive, args.seed, args.generations, &bar);
-    bar.set_message("static fit, negative");
-    let fit_n = fit_static(&negative, args.seed + 1, args.generations, &bar);
+    let fit_p = fit_static(&positive, args.seed, args.generations, bar);
+    bar.stage("static fit, negative");
+    let fit_n = fit_static(&negative, args.seed + 1, args.generations, bar);
     let residual = |pts: &[&StaticPoint], d: &LoadFriction| {
         (pts.iter()
             .map(|q| {
@@ -200,7 +200,7 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
             .sqrt()
     };
 
-    bar.set_message("pre-slip fit");
+    bar.stage("pre-slip fit");
     let ramp = 0.8 * truth.positive.b_s.min(truth.negative.b_s) / PRESLIP_S;
     let measured = bench::preslip(&rig, &truth, ramp, PRESLIP_S, 1000.0);
     let with = |sigma0: f64, sigma1: f64| ImprovedLuGre {
@@ -230,7 +230,7 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
         .pop_num(20)
         .seed(args.seed)
         .task(|ctx| ctx.r#gen >= preslip_generations)
-        .callback(|_| bar.inc(4))
+        .callback(|_| bar.done(4))
         .solve();
     let p = solver.as_best_xs();
     let (sigma0, sigma1) = (10f64.powf(p[0]), 10f64.powf(p[1]));
@@ -242,7 +242,6 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
         .sum::<f64>()
         / measured.len() as f64)
         .sqrt();
-    bar.finish_and_clear();
 
     let mut parameters = Vec::new();
     let mut push = |name: &'static str, direction: &'static str, t: f64, i: f64| {
@@ -279,17 +278,22 @@ pub fn friction(args: &FrictionArgs) -> anyhow::Result<()> {
     };
 
     let markdown = markdown(&report);
-    print!("{markdown}");
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    std::fs::write(args.out.join("report.md"), &markdown)?;
+    std::fs::create_dir_all(&args.out).map_err(|source| IdentError::Write {
+        path: args.out.display().to_string(),
+        source,
+    })?;
+    write(&args.out.join("report.md"), &markdown)?;
     let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(args.out.join("results.json"), &json)?;
+    write(&args.out.join("results.json"), &json)?;
     if let Some(path) = &args.json {
-        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+        write(path, &json)?;
     }
-    draw_figures(&args.out, &report, &fit_p, &fit_n, &measured, &fitted)?;
-    Ok(())
+    let figures = draw_figures(&args.out, &report, &fit_p, &fit_n, &measured, &fitted)?;
+    Ok(FrictionWritten {
+        report,
+        markdown,
+        figures,
+    })
 }
 
 fn markdown(r: &FrictionReport) -> String {
@@ -329,13 +333,14 @@ fn markdown(r: &FrictionReport) -> String {
 const COLORS: [RGBColor; 7] = PALETTE;
 
 fn draw_figures(
-    out: &std::path::Path,
+    out: &Path,
     r: &FrictionReport,
     fit_p: &LoadFriction,
     fit_n: &LoadFriction,
     measured: &[(f64, f64, f64)],
     fitted: &[(f64, f64, f64)],
-) -> anyhow::Result<()> {
+) -> IdentResult<Vec<PathBuf>> {
+    let mut figures = Vec::new();
     // Fig. 2a as one Stribeck curve per load: the surface's cross-sections.
     let mut lines = Vec::new();
     for (i, &load) in LOADS_N.iter().enumerate() {
@@ -384,7 +389,7 @@ fn draw_figures(
             w.signum() * hil_rig::friction::stribeck(d.at(load), w) + d.sigma2 * w
         },
     )?;
-    println!("{}", path.display());
+    figures.push(path.clone());
     let path = out.join("fig2a-friction-speed-load.png");
     draw(
         &path,
@@ -392,7 +397,7 @@ fn draw_figures(
         "motor speed [rad/s]",
         &lines,
     )?;
-    println!("{}", path.display());
+    figures.push(path.clone());
     let path = out.join("fig2b-preslip.png");
     draw(
         &path,
@@ -411,6 +416,6 @@ fn draw_figures(
             },
         ],
     )?;
-    println!("{}", path.display());
-    Ok(())
+    figures.push(path);
+    Ok(figures)
 }

@@ -1,0 +1,414 @@
+//! Identification of an axis from a measured record (`hil ident --data`): from the record to
+//! the effect the declared model lacks, with the evidence for it.
+//!
+//! The method, module by module:
+//! - [`record`]: the columns of a CSV file or an MCAP recording, checked;
+//! - [`signal`]: the equation-error samples of inverse dynamics as the EMPS benchmark's IDIM-LS
+//!   computes them (zero-phase Butterworth, central differences, parallel anti-alias
+//!   decimation, standstill left out), with the drive's hold and delay accounted for;
+//! - [`model`]: the declared terms and the effects, as regressor columns (each effect's
+//!   definition is `hil_rig::effects`'s, the one `[[rig.effects]]` simulates);
+//! - [`regression`]: least squares, held-out error over contiguous blocks, BIC;
+//! - [`search`]: each candidate's shape, over the range its kind gives for the record;
+//! - [`evidence`]: a candidate accepted only on evidence (a share of the residual and of the
+//!   force, held-out error, the information criterion, physical coefficients), greedily;
+//! - [`simulate`]: both models open loop and in closed loop with the rig's cascade;
+//! - [`report`]: the JSON report, the Markdown and figures, the improved model as a loop file;
+//! - [`friction`]: the load simulator's friction identification on its simulated bench.
+
+pub mod evidence;
+pub mod friction;
+pub mod model;
+pub mod record;
+pub mod regression;
+pub mod report;
+pub mod search;
+pub mod signal;
+pub mod simulate;
+
+use std::path::PathBuf;
+
+use hil_rig::effects::{DeclaredTerm, EffectKind};
+
+use crate::evidence::{
+    Candidate, Outcome, Round, Score, check_rate, enough_motion, evaluate, found_entry, in_parallel,
+};
+use crate::model::{Model, Term, fit};
+use crate::record::{InputHold, Record, read_record};
+use crate::regression::{bic, cv_rms, lstsq};
+use crate::report::{Equivalent, Found, IdentReport, Validation};
+use crate::signal::{Samples, samples};
+use crate::simulate::{Evidence, compare};
+
+#[derive(Debug, thiserror::Error)]
+pub enum IdentError {
+    /// What the user gave is at fault: a file, a column, an option.
+    #[error("{0}")]
+    Input(String),
+    #[error(transparent)]
+    Figure(#[from] hil_figures::FigureError),
+    #[error("writing {path}: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    #[error(transparent)]
+    Toml(#[from] toml::ser::Error),
+}
+
+impl IdentError {
+    pub fn input(e: impl std::fmt::Display) -> IdentError {
+        IdentError::Input(e.to_string())
+    }
+}
+
+pub type IdentResult<T> = Result<T, IdentError>;
+
+/// What identification reads and how; each field is the `hil ident` flag of the same name
+/// (the messages name the flags).
+#[derive(Debug, Clone)]
+pub struct IdentOptions {
+    /// The record: a CSV (header of column names, `#` comments) or an MCAP from `hil up`
+    /// (columns `<stream>.<field>`).
+    pub data: PathBuf,
+    /// A second record to validate on (the fit is not repeated on it).
+    pub validate: Option<PathBuf>,
+    pub time: String,
+    /// The drive command; times `input_gain` it is the force or torque on the axis.
+    pub input: String,
+    pub input_gain: f64,
+    /// How the recorded input acts between samples.
+    pub input_hold: InputHold,
+    /// Whole samples between the recorded input and the force it makes (a drive's transport
+    /// delay); the hold over one sample is always accounted for. `None`: the one of 0–3 that
+    /// leaves the declared model the smallest equation error.
+    pub input_delay_samples: Option<usize>,
+    /// The measured position.
+    pub output: String,
+    /// A measured external force on the axis, positive along positive motion.
+    pub load: Option<String>,
+    /// Times `load` it is a force or torque on the axis.
+    pub load_gain: f64,
+    /// The structure the user believes in.
+    pub declared: Vec<DeclaredTerm>,
+    /// Cut-off of the zero-phase low-pass filter [Hz].
+    pub cutoff_hz: f64,
+    /// Keep every n-th sample after filtering.
+    pub decimate: usize,
+    /// Exclude samples slower than this share of the record's largest speed.
+    pub min_speed_share: f64,
+    /// An effect must explain at least this share of the drive force (rms) to be reported.
+    pub min_force_share: f64,
+    /// Also exclude samples this close to a slow one [ms]; `None`: one period of the cut-off.
+    pub standstill_guard_ms: Option<f64>,
+    /// The position reference of a closed-loop record, for the closed-loop simulations.
+    pub reference: Option<String>,
+    /// A column of the validation record added to the controller's output after its
+    /// saturation, in its unit, for its closed-loop simulation (the EMPS pulses).
+    pub validate_input_disturbance: Option<String>,
+}
+
+impl IdentOptions {
+    /// The options of `hil ident --data FILE` with every other flag at its default.
+    pub fn of(data: PathBuf) -> IdentOptions {
+        IdentOptions {
+            data,
+            validate: None,
+            time: "t_s".into(),
+            input: "vir_V".into(),
+            input_gain: 1.0,
+            input_hold: InputHold::Zoh,
+            input_delay_samples: None,
+            output: "qm_m".into(),
+            load: None,
+            load_gain: 1.0,
+            declared: DeclaredTerm::ALL.to_vec(),
+            cutoff_hz: 100.0,
+            decimate: 10,
+            min_speed_share: 0.02,
+            min_force_share: 0.005,
+            standstill_guard_ms: None,
+            reference: None,
+            validate_input_disturbance: None,
+        }
+    }
+}
+
+/// The declared terms by name, as `--declared` gives them.
+pub fn parse_declared(names: &[String]) -> IdentResult<Vec<DeclaredTerm>> {
+    names
+        .iter()
+        .map(|name| {
+            DeclaredTerm::from_name(name).ok_or_else(|| {
+                IdentError::Input(format!(
+                    "--declared {name}: known terms are inertia, viscous, coulomb, offset"
+                ))
+            })
+        })
+        .collect()
+}
+
+/// What a long identification tells as it goes.
+pub trait Progress: Sync {
+    fn round(&self, _round: usize) {}
+    fn candidate(&self) {}
+}
+
+impl Progress for () {}
+
+/// Identifies the effects `args.data` holds beyond the declared model, with their evidence;
+/// `progress` hears of every round and candidate (the search takes seconds).
+pub fn identify(
+    args: &IdentOptions,
+    progress: &dyn Progress,
+) -> IdentResult<(IdentReport, Evidence)> {
+    check_options(args)?;
+    let record = read_record(&args.data, args, None)?;
+    check_rate(&record, args)?;
+    let declared = Model {
+        terms: args
+            .declared
+            .iter()
+            .map(|d| (Term::Declared(*d), Vec::new()))
+            .collect(),
+    };
+    let (delay, s) = choose_delay(&record, args, &declared)?;
+    let (names, theta, _) = fit(&declared, &s)?;
+    let declared_params = names.iter().cloned().zip(theta.iter().copied()).collect();
+    let search = greedy(declared.clone(), &s, args, progress)?;
+    let model = &search.model;
+    let (_, theta_after, _) = fit(model, &s)?;
+    let (before, after, fit_evidence) =
+        compare((&declared, &theta), (model, &theta_after), &s, &record)?;
+    let (validation, validation_evidence) = match &args.validate {
+        Some(v) => {
+            let r = read_record(v, args, args.validate_input_disturbance.as_ref())?;
+            check_rate(&r, args)?;
+            let sv = samples(&r, args, delay);
+            enough_motion(&sv, &r)?;
+            let (before, after, evidence) =
+                compare((&declared, &theta), (model, &theta_after), &sv, &r)?;
+            (Some(Validation { before, after }), Some(evidence))
+        }
+        None => (None, None),
+    };
+    let report = IdentReport {
+        data: record.name.clone(),
+        declared: args.declared.iter().map(|d| d.name().to_string()).collect(),
+        declared_params,
+        input_delay_samples: delay,
+        found: search.found,
+        equivalent: search.equivalent,
+        rejected: search.rejected,
+        before,
+        after,
+        validation,
+    };
+    let evidence = Evidence {
+        axis: model.axis(&theta_after, &s),
+        fit: fit_evidence,
+        validation: validation_evidence,
+    };
+    Ok((report, evidence))
+}
+
+/// Options a record cannot be identified with, named by their flags.
+fn check_options(args: &IdentOptions) -> IdentResult<()> {
+    if !(args.cutoff_hz > 0.0
+        && args.input_gain.is_finite()
+        && args.load_gain.is_finite()
+        && args.decimate >= 1)
+    {
+        return Err(IdentError::Input(
+            "--cutoff-hz must be positive, --input-gain and --load-gain finite, --decimate at \
+             least 1"
+                .into(),
+        ));
+    }
+    if args
+        .standstill_guard_ms
+        .is_some_and(|g| !(g.is_finite() && g >= 0.0))
+    {
+        return Err(IdentError::Input(
+            "--standstill-guard-ms must be zero or positive".into(),
+        ));
+    }
+    // A Stribeck curve is searched between the slowest kept speed and a fifth of the top.
+    if !(args.min_speed_share > 0.0 && args.min_speed_share < 0.2) {
+        return Err(IdentError::Input(format!(
+            "--min-speed-share {}: must be above 0 and below 0.2",
+            args.min_speed_share
+        )));
+    }
+    if !(args.min_force_share.is_finite() && args.min_force_share >= 0.0) {
+        return Err(IdentError::Input(
+            "--min-force-share must be zero or positive".into(),
+        ));
+    }
+    for (i, term) in args.declared.iter().enumerate() {
+        if args.declared[..i].contains(term) {
+            return Err(IdentError::Input(format!(
+                "--declared: `{}` is named twice",
+                term.name()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The input delay (0–3 samples unless given) that leaves the declared model the smallest
+/// equation error, and the samples with it.
+fn choose_delay(
+    record: &Record,
+    args: &IdentOptions,
+    model: &Model,
+) -> IdentResult<(usize, Samples)> {
+    let delays = match args.input_delay_samples {
+        Some(d) => d..=d,
+        None => 0..=3,
+    };
+    let mut best: Option<(f64, usize, Samples)> = None;
+    for delay in delays {
+        let s = samples(record, args, delay);
+        enough_motion(&s, record)?;
+        let (_, _, e) = fit(model, &s)?;
+        if best.as_ref().is_none_or(|b| e.force_relerr_pct < b.0) {
+            best = Some((e.force_relerr_pct, delay, s));
+        }
+    }
+    let Some((_, delay, s)) = best else {
+        return Err(IdentError::Input("no input delay to try".into()));
+    };
+    enough_motion(&s, record)?;
+    Ok((delay, s))
+}
+
+/// What the greedy search found, turned down and found equivalent, and the model it ended on.
+struct Search {
+    model: Model,
+    found: Vec<Found>,
+    rejected: Vec<Found>,
+    equivalent: Vec<Equivalent>,
+}
+
+/// Greedily, round by round, the candidate with the lowest held-out error is added while it
+/// passes every rule of evidence; the last round's candidates are reported with the rule each
+/// failed.
+fn greedy(
+    mut model: Model,
+    s: &Samples,
+    args: &IdentOptions,
+    progress: &dyn Progress,
+) -> IdentResult<Search> {
+    let mut found = Vec::new();
+    let mut rejected = Vec::new();
+    let mut equivalent = Vec::new();
+    let mut tried: Vec<EffectKind> = Vec::new();
+    let all: Vec<usize> = (0..s.force.len()).collect();
+    let force_norm: f64 = s.force.iter().map(|f| f * f).sum();
+    loop {
+        let (_, base_cols) = model.columns(s)?;
+        let base = Score {
+            cv: cv_rms(&base_cols, &s.force),
+            rss: lstsq(&base_cols, &s.force, &all).map_or(f64::INFINITY, |f| f.rss),
+            bic: 0.0,
+        };
+        let base = Score {
+            bic: bic(base.rss, all.len(), base_cols.len() + model.shape_count()),
+            ..base
+        };
+        let pending: Vec<EffectKind> = EffectKind::ALL
+            .into_iter()
+            .filter(|e| !tried.contains(e) && !model.terms.iter().any(|t| t.0 == Term::Effect(*e)))
+            .filter(|e| !e.needs_load() || s.has_load)
+            .collect();
+        progress.round(found.len() + 1);
+        // The candidates are independent: searched on every core, merged in their order.
+        let outcomes = in_parallel(&pending, |effect| {
+            let outcome = evaluate(&model, s, *effect, &base_cols);
+            progress.candidate();
+            outcome
+        });
+        let mut scored: Vec<Candidate> = Vec::new();
+        for (effect, outcome) in pending.iter().zip(outcomes) {
+            match outcome? {
+                Outcome::NotOnThisRecord => {}
+                Outcome::Equivalent => {
+                    equivalent.push(Equivalent {
+                        effect: effect.name().to_string(),
+                        equivalent_to: format!(
+                            "{} on the moving samples (the model already spans it)",
+                            model
+                                .terms
+                                .iter()
+                                .map(|t| t.0.name())
+                                .collect::<Vec<_>>()
+                                .join(" + ")
+                        ),
+                    });
+                    tried.push(*effect);
+                }
+                Outcome::Scored(c) => scored.push(*c),
+            }
+        }
+        scored.sort_by(|a, b| a.score.cv.total_cmp(&b.score.cv));
+        let round = Round {
+            base,
+            force_norm,
+            min_force_share: args.min_force_share,
+        };
+        let share = |c: &Candidate| round.share(c);
+        let fails = |c: &Candidate| round.fails(c);
+        let evidence = |c: &Candidate, verdict: Option<&str>| round.evidence(c, verdict);
+        // The chosen one is the best by held-out error among the physical candidates; one that
+        // fits better but is not physical is reported, not used, and a better physical one that
+        // fails a rule blocks the round (the data's best explanation is not good enough).
+        let first_physical = scored.iter().position(|c| c.unphysical.is_none());
+        let Some(best) = first_physical.filter(|&i| fails(&scored[i]).is_none()) else {
+            for c in &scored {
+                let verdict = fails(c).unwrap_or_else(|| {
+                    format!(
+                        "`{}` explains the residual better on held-out data and fails",
+                        first_physical.map_or("", |b| scored[b].effect.name())
+                    )
+                });
+                rejected.push(found_entry(
+                    c,
+                    share(c),
+                    evidence(c, Some(&verdict)),
+                    Vec::new(),
+                ));
+            }
+            break;
+        };
+        let chosen = &scored[best];
+        // Others that the data supports almost as well (90 % of the best's held-out gain)
+        // are named beside it: the record cannot tell them apart.
+        let alternatives: Vec<String> = scored
+            .iter()
+            .enumerate()
+            .filter(|(i, c)| {
+                *i != best
+                    && c.unphysical.is_none()
+                    && base.cv - c.score.cv >= 0.9 * (base.cv - chosen.score.cv)
+            })
+            .map(|(_, c)| c.effect.name().to_string())
+            .collect();
+        found.push(found_entry(
+            chosen,
+            share(chosen),
+            evidence(chosen, None),
+            alternatives,
+        ));
+        tried.push(chosen.effect);
+        model = chosen.trial.clone();
+    }
+    Ok(Search {
+        model,
+        found,
+        rejected,
+        equivalent,
+    })
+}

@@ -1,0 +1,154 @@
+//! A model of the axis: the declared terms and the effects found, each with its shape
+//! parameters; its regressor columns on the samples, its least squares, and the axis it
+//! describes for simulation.
+
+use hil_rig::effects::{DeclaredTerm, EffectKind, Point};
+use hil_sim::axis::Axis;
+
+use crate::regression::lstsq;
+use crate::report::Errors;
+use crate::signal::Samples;
+use crate::{IdentError, IdentResult};
+
+/// A term of a model: the declared rigid axis's, or an effect beyond it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Term {
+    Declared(DeclaredTerm),
+    Effect(EffectKind),
+}
+
+impl Term {
+    pub fn name(self) -> &'static str {
+        match self {
+            Term::Declared(d) => d.name(),
+            Term::Effect(e) => e.name(),
+        }
+    }
+
+    /// Its coefficients, named with their units.
+    pub fn coefficients(self) -> Vec<&'static str> {
+        match self {
+            Term::Declared(d) => vec![d.parameter()],
+            Term::Effect(e) => e.coefficients().to_vec(),
+        }
+    }
+}
+
+/// A model: its terms with their shape parameters.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub terms: Vec<(Term, Vec<f64>)>,
+}
+
+impl Model {
+    pub fn columns(&self, s: &Samples) -> IdentResult<(Vec<String>, Vec<Vec<f64>>)> {
+        let mut names = Vec::new();
+        let mut cols = Vec::new();
+        for (term, shape) in &self.terms {
+            let (n, c) = term_columns(s, *term, shape).ok_or_else(|| {
+                IdentError::Input(format!(
+                    "effect `{}` needs a column this record does not have",
+                    term.name()
+                ))
+            })?;
+            names.extend(n);
+            cols.extend(c);
+        }
+        Ok((names, cols))
+    }
+
+    /// The identified axis, or `None` without a positive mass (nothing to simulate).
+    pub fn axis(&self, theta: &[f64], s: &Samples) -> Option<Axis> {
+        let mut axis = Axis {
+            mass_kg: 0.0,
+            viscous_n_s_m: 0.0,
+            coulomb_n: 0.0,
+            offset_n: 0.0,
+            effects: Vec::new(),
+        };
+        let mut at = 0;
+        for (term, shape) in &self.terms {
+            if let Term::Effect(kind) = term
+                && kind.needs_load()
+                && !s.has_load
+            {
+                continue;
+            }
+            let n = term.coefficients().len();
+            let c = theta.get(at..at + n)?;
+            at += n;
+            match term {
+                Term::Declared(DeclaredTerm::Inertia) => axis.mass_kg = c[0],
+                Term::Declared(DeclaredTerm::Viscous) => axis.viscous_n_s_m = c[0],
+                Term::Declared(DeclaredTerm::Coulomb) => axis.coulomb_n = c[0],
+                Term::Declared(DeclaredTerm::Offset) => axis.offset_n = c[0],
+                Term::Effect(kind) => axis.effects.push(kind.effect(shape, c)?),
+            }
+        }
+        (axis.mass_kg > 0.0).then_some(axis)
+    }
+
+    /// Shape parameters of all its terms.
+    pub fn shape_count(&self) -> usize {
+        self.terms.iter().map(|t| t.1.len()).sum()
+    }
+}
+
+/// A term's columns on the samples: its regressors at the record's rate, decimated; `None`
+/// when the record lacks what it needs (a load) or the shape does not fit the term.
+pub fn term_columns(
+    s: &Samples,
+    term: Term,
+    shape: &[f64],
+) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+    let names = term.coefficients().iter().map(|n| n.to_string()).collect();
+    let at = |k: usize| Point {
+        q: s.full_q[k],
+        qd: s.full_qd[k],
+        qdd: s.full_qdd[k],
+        load: s.full_load.as_ref().map_or(0.0, |l| l[k]),
+    };
+    let columns = match term {
+        Term::Declared(DeclaredTerm::Offset) => vec![vec![1.0; s.index.len()]],
+        Term::Declared(d) => vec![s.column(|k| d.regressor(at(k)))],
+        Term::Effect(kind) if kind.needs_load() && !s.has_load => return None,
+        Term::Effect(kind) if kind.is_dynamic() => kind
+            .dynamic_columns(shape, &s.full_q, &s.full_qd, &s.full_qdd, s.dt_s)?
+            .iter()
+            .map(|c| s.column(|k| c[k]))
+            .collect(),
+        Term::Effect(kind) => (0..kind.coefficients().len())
+            .map(|i| s.column(|k| kind.regressors(shape, at(k)).map_or(0.0, |r| r[i])))
+            .collect(),
+    };
+    Some((names, columns))
+}
+
+pub fn predicted(cols: &[Vec<f64>], theta: &[f64], i: usize) -> f64 {
+    cols.iter().zip(theta).map(|(c, t)| c[i] * t).sum()
+}
+
+pub fn errors(cols: &[Vec<f64>], theta: &[f64], y: &[f64]) -> Errors {
+    let mut rss = 0.0;
+    let mut norm = 0.0;
+    for (i, yi) in y.iter().enumerate() {
+        rss += (yi - predicted(cols, theta, i)).powi(2);
+        norm += yi * yi;
+    }
+    Errors {
+        force_relerr_pct: 100.0 * (rss / norm.max(1e-300)).sqrt(),
+        force_rms_n: (rss / y.len().max(1) as f64).sqrt(),
+        samples: y.len(),
+        ..Errors::default()
+    }
+}
+
+/// Least squares of `model` on samples `s`: parameters by name and the errors.
+pub fn fit(model: &Model, s: &Samples) -> IdentResult<(Vec<String>, Vec<f64>, Errors)> {
+    let (names, cols) = model.columns(s)?;
+    let all: Vec<usize> = (0..s.force.len()).collect();
+    let f = lstsq(&cols, &s.force, &all)
+        .ok_or_else(|| IdentError::Input("too few samples for the model".to_string()))?;
+    let e = errors(&cols, &f.theta, &s.force);
+    Ok((names, f.theta, e))
+}

@@ -1,0 +1,157 @@
+//! The best shape of a candidate effect (a Stribeck speed, a ripple period, a resonance, a gap,
+//! a pre-sliding distance): coarse starts over the range its kind gives for the record, then
+//! differential evolution around each, by the residual least squares leaves.
+
+use hil_rig::effects::{EffectKind, ShapeRange};
+use metaheuristics_nature as mh;
+
+use crate::IdentResult;
+use crate::model::{Model, Term, term_columns};
+use crate::regression::Projector;
+use crate::signal::{Samples, amplitude_spectrum, range};
+
+/// Differential evolution over a box of shape parameters.
+struct ShapeCost<'a> {
+    bounds: Vec<[f64; 2]>,
+    cost: &'a (dyn Fn(&[f64]) -> f64 + Sync + Send),
+}
+
+impl mh::Bounded for ShapeCost<'_> {
+    fn bound(&self) -> &[[f64; 2]] {
+        &self.bounds
+    }
+}
+
+impl mh::ObjFunc for ShapeCost<'_> {
+    type Ys = f64;
+    fn fitness(&self, xs: &[f64]) -> f64 {
+        (self.cost)(xs)
+    }
+}
+
+/// The best shape of a candidate, by the residual of its least squares. Coarse starts over
+/// the whole range find the basins — the best point of a grid, or, for a ripple, the highest
+/// lines of the residual's spectrum in position (a ripple's basin is one line wide, 1/range of
+/// positions in spatial frequency: a log grid over two decades of periods steps over it) —
+/// then differential evolution refines around each start, in the logarithm of every
+/// parameter.
+pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Option<Vec<f64>>> {
+    let Some(dims) = effect.shape_ranges(&s.extents()) else {
+        return Ok(None);
+    };
+    if dims.is_empty() {
+        return Ok(Some(Vec::new()));
+    }
+    let (_, base) = model.columns(s)?;
+    let projector = Projector::new(&base, &s.force);
+    let rss = |shape: &[f64]| -> f64 {
+        term_columns(s, Term::Effect(effect), shape)
+            .map_or(f64::INFINITY, |(_, extra)| projector.rss(&extra))
+    };
+    // Each start: a shape and the box (in logarithms) to refine it in.
+    let starts: Vec<Vec<[f64; 2]>> = if effect == EffectKind::PositionRipple {
+        ripple_starts(&dims[0], s, &projector)
+    } else {
+        let at = |d: &ShapeRange, i: usize| -> f64 {
+            (d.lo.ln() + (d.hi / d.lo).ln() * i as f64 / (d.points - 1).max(1) as f64).exp()
+        };
+        let mut best: Option<(f64, Vec<usize>)> = None;
+        let total: usize = dims.iter().map(|d| d.points).product();
+        for flat in 0..total {
+            let mut rest = flat;
+            let index: Vec<usize> = dims
+                .iter()
+                .map(|d| {
+                    let i = rest % d.points;
+                    rest /= d.points;
+                    i
+                })
+                .collect();
+            let shape: Vec<f64> = dims.iter().zip(&index).map(|(d, &i)| at(d, i)).collect();
+            let r = rss(&shape);
+            if best.as_ref().is_none_or(|b| r < b.0) {
+                best = Some((r, index));
+            }
+        }
+        best.into_iter()
+            .map(|(_, index)| {
+                dims.iter()
+                    .zip(&index)
+                    .map(|(d, &i)| {
+                        [
+                            at(d, i.saturating_sub(1)).ln(),
+                            at(d, (i + 1).min(d.points - 1)).ln(),
+                        ]
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let in_log = |xs: &[f64]| -> f64 {
+        let shape: Vec<f64> = xs.iter().map(|x| x.exp()).collect();
+        rss(&shape)
+    };
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for bounds in starts {
+        let centre: Vec<f64> = bounds.iter().map(|b| (0.5 * (b[0] + b[1])).exp()).collect();
+        let solver = mh::Solver::build(
+            mh::De::default(),
+            ShapeCost {
+                bounds,
+                cost: &in_log,
+            },
+        )
+        .seed(1)
+        .pop_num(8)
+        .task(|ctx| ctx.r#gen >= 12)
+        .solve();
+        let refined: Vec<f64> = solver.as_best_xs().iter().map(|x| x.exp()).collect();
+        for shape in [centre, refined] {
+            let r = rss(&shape);
+            if best.as_ref().is_none_or(|b| r < b.0) {
+                best = Some((r, shape));
+            }
+        }
+    }
+    Ok(best.map(|(_, shape)| shape))
+}
+
+/// The ripple periods worth refining: the five highest lines of the spectrum in position of
+/// what the model leaves, each with a box of one line width around it.
+fn ripple_starts(dim: &ShapeRange, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
+    // A function of position alone is resolved by the range of positions, not by how often it
+    // is crossed: a line is 1/range wide in spatial frequency.
+    let span = range(&s.q);
+    if span <= 0.0 {
+        return Vec::new();
+    }
+    let width = 1.0 / span;
+    let (lo, hi) = (1.0 / dim.hi, 1.0 / dim.lo);
+    let n = (((hi - lo) / (0.25 * width)).ceil() as usize).clamp(2, 200_000);
+    let step = (hi - lo) / (n - 1) as f64;
+    let frequencies: Vec<f64> = (0..n).map(|i| lo + step * i as f64).collect();
+    let residual: Vec<f64> = projector.residual.iter().copied().collect();
+    let amplitude = amplitude_spectrum(&s.q, &residual, lo, step, n);
+    // Local maxima, highest first, at least two line widths apart.
+    let mut peaks: Vec<usize> = (1..n - 1)
+        .filter(|&i| amplitude[i] >= amplitude[i - 1] && amplitude[i] >= amplitude[i + 1])
+        .collect();
+    peaks.sort_by(|a, b| amplitude[*b].total_cmp(&amplitude[*a]));
+    let mut chosen: Vec<f64> = Vec::new();
+    for i in peaks {
+        let f = frequencies[i];
+        if chosen.iter().all(|c| (c - f).abs() > 2.0 * width) {
+            chosen.push(f);
+        }
+        if chosen.len() == 5 {
+            break;
+        }
+    }
+    chosen
+        .into_iter()
+        .map(|f| {
+            let (f_lo, f_hi) = ((f - width).max(lo), (f + width).min(hi));
+            vec![[(1.0 / f_hi).ln(), (1.0 / f_lo).ln()]]
+        })
+        .collect()
+}

@@ -1,0 +1,333 @@
+//! Signal processing of inverse dynamics, as the EMPS benchmark's IDIM-LS does it: the position
+//! low-passed without phase (4th-order Butterworth forward and backward), central
+//! differences, every regressor and the force decimated through one zero-phase anti-alias
+//! filter, samples near standstill left out, the drive's hold and delay accounted for; and the
+//! amplitude spectrum of a residual over irregularly spaced samples.
+
+use hil_rig::effects::Extents;
+
+use crate::IdentOptions;
+use crate::record::{InputHold, Record};
+
+/// A 4th-order Butterworth low-pass as two biquads (bilinear transform with pre-warping),
+/// run forward and backward (zero phase), with the signal reflected at both ends so that the
+/// edges do not ring.
+pub fn filtfilt(x: &[f64], cutoff_hz: f64, dt_s: f64) -> Vec<f64> {
+    let k = (std::f64::consts::PI * cutoff_hz * dt_s).tan();
+    // 1/Q of the two pole pairs of a 4th-order Butterworth: 2·cos(π/8), 2·cos(3π/8).
+    let sections: Vec<[f64; 5]> = [1.847_759_065_022_573_5, 0.765_366_864_730_179_8]
+        .iter()
+        .map(|&q_inv| {
+            // H(s) = 1/(s² + s/Q + 1) with s = (1 − z⁻¹)/(k(1 + z⁻¹)).
+            let norm = 1.0 / (1.0 + q_inv * k + k * k);
+            let b0 = k * k * norm;
+            [
+                b0,
+                2.0 * b0,
+                b0,
+                2.0 * (k * k - 1.0) * norm,
+                (1.0 - q_inv * k + k * k) * norm,
+            ]
+        })
+        .collect();
+    let pad = (3.0 / (cutoff_hz * dt_s)).ceil() as usize;
+    let pad = pad.min(x.len() - 1);
+    let n = x.len();
+    let mut y: Vec<f64> = (0..pad)
+        .rev()
+        .map(|i| 2.0 * x[0] - x[i + 1])
+        .chain(x.iter().copied())
+        .chain((0..pad).map(|i| 2.0 * x[n - 1] - x[n - 2 - i]))
+        .collect();
+    let run = |y: &mut Vec<f64>| {
+        for s in &sections {
+            let (mut x1, mut x2, mut y1, mut y2) = (y[0], y[0], y[0], y[0]);
+            for v in y.iter_mut() {
+                let x0 = *v;
+                let out = s[0] * x0 + s[1] * x1 + s[2] * x2 - s[3] * y1 - s[4] * y2;
+                x2 = x1;
+                x1 = x0;
+                y2 = y1;
+                y1 = out;
+                *v = out;
+            }
+        }
+    };
+    run(&mut y);
+    y.reverse();
+    run(&mut y);
+    y.reverse();
+    y[pad..pad + n].to_vec()
+}
+
+/// The span of the values, max − min.
+pub fn range(values: &[f64]) -> f64 {
+    values.iter().fold(f64::MIN, |m, v| m.max(*v)) - values.iter().fold(f64::MAX, |m, v| m.min(*v))
+}
+
+/// Amplitude of the best sinusoid `a·sin(2πfx) + b·cos(2πfx)` through `y` at the evenly
+/// spaced frequencies `f = lo + i·step`, `i < n` (least squares on the samples where they are:
+/// the kept samples are not evenly spaced in time nor in position). Each sample's phasor turns
+/// by a fixed angle from one frequency to the next, so no sine is evaluated in the loop.
+pub fn amplitude_spectrum(x: &[f64], y: &[f64], lo: f64, step: f64, n: usize) -> Vec<f64> {
+    let mut sums = vec![[0.0_f64; 5]; n];
+    for (xi, yi) in x.iter().zip(y) {
+        let (mut s, mut c) = (std::f64::consts::TAU * lo * xi).sin_cos();
+        let (rs, rc) = (std::f64::consts::TAU * step * xi).sin_cos();
+        for (k, sum) in sums.iter_mut().enumerate() {
+            if k % 256 == 255 {
+                // Exact again now and then, so rounding does not pile up.
+                (s, c) = (std::f64::consts::TAU * (lo + k as f64 * step) * xi).sin_cos();
+            }
+            sum[0] += s * s;
+            sum[1] += c * c;
+            sum[2] += s * c;
+            sum[3] += s * yi;
+            sum[4] += c * yi;
+            (s, c) = (s * rc + c * rs, c * rc - s * rs);
+        }
+    }
+    sums.iter()
+        .map(|&[ss, cc, sc, sy, cy]| {
+            // Where the samples cannot tell sine from cosine (they sit near the same phase),
+            // there is no amplitude to show.
+            let det = ss * cc - sc * sc;
+            if det <= 1e-6 * ss * cc {
+                return 0.0;
+            }
+            let a = (cc * sy - sc * cy) / det;
+            let b = (ss * cy - sc * sy) / det;
+            let amplitude = a.hypot(b);
+            if amplitude.is_finite() {
+                amplitude
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// The samples of inverse dynamics. Regressors are built at the record's rate from the
+/// filtered position and its central differences, then decimated as the force is (parallel
+/// filtering, as the benchmark's IDIM-LS does with MATLAB's `decimate`): a zero-phase low-pass
+/// below the new Nyquist frequency, then every r-th sample; samples near zero speed are left
+/// out.
+#[derive(Debug, Clone)]
+pub struct Samples {
+    pub(crate) full_q: Vec<f64>,
+    pub(crate) full_qd: Vec<f64>,
+    pub(crate) full_qdd: Vec<f64>,
+    pub(crate) full_load: Option<Vec<f64>>,
+    /// The kept samples' indices at the record's rate.
+    pub(crate) index: Vec<usize>,
+    pub(crate) anti_alias_hz: Option<f64>,
+    pub(crate) dt_s: f64,
+    /// The band the kept samples carry: the anti-alias cut-off, or the position filter's.
+    pub(crate) band_hz: f64,
+    /// Whole samples between the input and its force, besides the hold.
+    pub(crate) delay: usize,
+    /// The position filter's cut-off [Hz].
+    pub(crate) cutoff_hz: f64,
+    /// The slowest speed kept [m/s].
+    pub(crate) min_speed: f64,
+    /// At the kept samples: the force (anti-aliased like every regressor), and the filtered
+    /// position and speed picked there (for the effects' search ranges and the report).
+    pub force: Vec<f64>,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub has_load: bool,
+}
+
+impl Samples {
+    /// What the kept samples can show, for the effects' shape ranges.
+    pub fn extents(&self) -> Extents {
+        let mut speeds: Vec<f64> = self.qd.iter().map(|v| v.abs()).collect();
+        speeds.sort_by(f64::total_cmp);
+        Extents {
+            min_speed: self.min_speed,
+            top_speed: self.qd.iter().fold(0.0_f64, |m, v| m.max(v.abs())),
+            slow_speed: speeds.get(speeds.len() / 10).copied().unwrap_or(0.0),
+            position_span: range(&self.q),
+            band_hz: self.band_hz,
+            cutoff_hz: self.cutoff_hz,
+        }
+    }
+
+    /// A regressor: `f(k)` at every sample of the record, decimated like the force.
+    pub(crate) fn column(&self, f: impl Fn(usize) -> f64) -> Vec<f64> {
+        let full: Vec<f64> = (0..self.full_q.len()).map(f).collect();
+        let filtered = match self.anti_alias_hz {
+            Some(hz) => filtfilt(&full, hz, self.dt_s),
+            None => full,
+        };
+        self.index.iter().map(|&k| filtered[k]).collect()
+    }
+}
+
+/// The samples of `r` with the force `delay` samples late, processed as `args` says.
+pub fn samples(r: &Record, args: &IdentOptions, delay: usize) -> Samples {
+    let dt = r.dt_s;
+    let q = filtfilt(&r.position, args.cutoff_hz, dt);
+    let n = q.len();
+    let mut qd = vec![0.0; n];
+    let mut qdd = vec![0.0; n];
+    for k in 1..n - 1 {
+        qd[k] = (q[k + 1] - q[k - 1]) / (2.0 * dt);
+        qdd[k] = (q[k + 1] - 2.0 * q[k] + q[k - 1]) / (dt * dt);
+    }
+    let r_dec = args.decimate.max(1);
+    let anti_alias_hz = (r_dec > 1).then(|| 0.8 * 0.5 / (r_dec as f64 * dt));
+    let load = r.load.as_ref().map(|l| filtfilt(l, args.cutoff_hz, dt));
+    // The filters' edges are trimmed (about one period of the cut-off).
+    let trim = ((1.0 / (args.cutoff_hz * dt)).ceil() as usize).max(2);
+    let picked: Vec<usize> = (trim..n.saturating_sub(trim)).step_by(r_dec).collect();
+    let top = picked.iter().fold(0.0_f64, |m, &k| m.max(qd[k].abs()));
+    let slow: Vec<bool> = qd
+        .iter()
+        .map(|v| v.abs() <= args.min_speed_share * top)
+        .collect();
+    // Around a standstill the filters spread the stick phase, where friction is not
+    // `Fc·sign(q̇)`, over their impulse response: those samples carry the processing's smear,
+    // not the axis. One period of the position filter's cut-off is enough on the product's
+    // own simulated axis (a clean record then shows no effect; without the guard, a Stribeck
+    // curve at the speed threshold fits the smear).
+    let guard_s = args
+        .standstill_guard_ms
+        .map_or(1.0 / args.cutoff_hz, |ms| ms * 1e-3);
+    let guard = (guard_s / dt).round() as usize;
+    // Distance in samples to the nearest slow sample, both ways.
+    let mut reach = vec![usize::MAX; n];
+    let mut last = None;
+    for k in 0..n {
+        if slow[k] {
+            last = Some(k);
+        }
+        if let Some(l) = last {
+            reach[k] = k - l;
+        }
+    }
+    last = None;
+    for k in (0..n).rev() {
+        if slow[k] {
+            last = Some(k);
+        }
+        if let Some(l) = last {
+            reach[k] = reach[k].min(l - k);
+        }
+    }
+    let index: Vec<usize> = picked
+        .into_iter()
+        .filter(|&k| !slow[k] && reach[k] > guard)
+        .collect();
+    let mut s = Samples {
+        q: index.iter().map(|&k| q[k]).collect(),
+        qd: index.iter().map(|&k| qd[k]).collect(),
+        full_q: q,
+        full_qd: qd,
+        full_qdd: qdd,
+        has_load: load.is_some(),
+        full_load: load,
+        index,
+        anti_alias_hz,
+        dt_s: dt,
+        band_hz: anti_alias_hz.map_or(args.cutoff_hz, |a| a.min(args.cutoff_hz)),
+        cutoff_hz: args.cutoff_hz,
+        delay,
+        min_speed: args.min_speed_share * top,
+        force: Vec::new(),
+    };
+    // The external load acts on the axis beside the drive.
+    // The drive holds its force over a sample (the loop's contract: command k acts over
+    // [t_k, t_k+1)), after the rig's own delay of `--input-delay-samples`. Central differences
+    // at k see the mean acceleration over [t_k−1, t_k+1], so the force they balance is the mean
+    // of the two held values; taking the force at k alone leaves a residual of half a sample
+    // times its rate of change, which a clean record shows as a phantom effect.
+    let held = |k: usize| -> f64 {
+        let i = k.saturating_sub(delay);
+        r.force[i] + r.load_at(k)
+    };
+    s.force = match args.input_hold {
+        InputHold::Zoh => s.column(|k| 0.5 * (held(k.saturating_sub(1)) + held(k))),
+        InputHold::None => s.column(held),
+    };
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// SciPy 1.x `sosfiltfilt(butter(4, 100, fs=1000, output='sos'), x, padtype='odd',
+    /// padlen=30)` of a step, a chirp and a sawtooth, at every 20th sample and the last.
+    #[test]
+    fn the_zero_phase_butterworth_is_scipys_filtfilt() {
+        let dt = 1e-3;
+        let x: Vec<f64> = (0..400)
+            .map(|k| {
+                let kf = k as f64;
+                let step = if k >= 50 { 1.0 } else { 0.0 };
+                let chirp = 0.3 * (std::f64::consts::TAU * (5.0 + 0.2 * kf) * kf * dt).sin();
+                step + chirp + 0.05 * (((k * 37) % 11) as f64 - 5.0)
+            })
+            .collect();
+        let y = filtfilt(&x, 100.0, dt);
+        let scipy = [
+            (0, -0.2500599376826849),
+            (20, 0.28341331261264274),
+            (40, 0.028033596293590143),
+            (60, 1.0409455524788898),
+            (80, 0.7038328043935014),
+            (100, 0.9542548495716824),
+            (120, 1.0234192606917913),
+            (140, 0.8308630031404546),
+            (160, 0.9070784896881233),
+            (180, 1.1795149113692227),
+            (200, 0.9656128192385682),
+            (220, 0.774908168743585),
+            (240, 0.8717291096495768),
+            (260, 0.9544858606304876),
+            (280, 1.049038547957323),
+            (300, 0.9799184165368655),
+            (320, 0.963016108571528),
+            (340, 0.9737951193766016),
+            (360, 1.0267599171545747),
+            (380, 1.0347173194586095),
+            (399, 0.5418406193625829),
+        ];
+        for (k, want) in scipy {
+            assert!(
+                (y[k] - want).abs() < 1e-10,
+                "sample {k}: {} vs {want}",
+                y[k]
+            );
+        }
+    }
+
+    /// NumPy's least squares of `a·sin(2πfx) + b·cos(2πfx)` on 300 unevenly spaced samples of
+    /// `0.7 sin(2π3x) + 0.2 cos(2π3x) + 0.1 sin(2π5x)`, at 2, 3, 4 and 5 (x units)⁻¹.
+    #[test]
+    fn the_amplitude_spectrum_is_the_least_squares_sinusoid_at_each_frequency() {
+        let x: Vec<f64> = (0..300)
+            .map(|i| 0.013 * i as f64 + 0.002 * ((i * 7) % 5) as f64)
+            .collect();
+        let tau = std::f64::consts::TAU;
+        let y: Vec<f64> = x
+            .iter()
+            .map(|x| {
+                0.7 * (tau * 3.0 * x).sin()
+                    + 0.2 * (tau * 3.0 * x).cos()
+                    + 0.1 * (tau * 5.0 * x).sin()
+            })
+            .collect();
+        let a = amplitude_spectrum(&x, &y, 2.0, 1.0, 4);
+        let numpy = [
+            0.023502836960345285,
+            0.7261924441493269,
+            0.020860380044920405,
+            0.08761795617376991,
+        ];
+        for (got, want) in a.iter().zip(numpy) {
+            assert!((got - want).abs() < 1e-10, "{a:?}");
+        }
+    }
+}
