@@ -59,7 +59,7 @@ impl Summary {
             mode: c.settings.mode.to_string(),
             rig: c.rig.name().to_string(),
             controller: c.controller.name().to_string(),
-            scenario: hil_plan::scenario_name(&c.scenario).to_string(),
+            scenario: c.scenario.name().to_string(),
             rate_hz: c.settings.rate_hz,
             ..Default::default()
         }

@@ -153,7 +153,7 @@ impl Plan {
             return Err(PlanError(format!(
                 "scenario `{}` feeds {} into the simulated plant; a drive cannot take it over \
                  the link (choose a scenario without disturbance inputs)",
-                scenario_name(&config.scenario),
+                config.scenario.name(),
                 fed.join(", ")
             )));
         }
@@ -256,30 +256,11 @@ impl Plan {
             ("ticks".into(), self.ticks.to_string()),
             ("rig".into(), self.config.rig.name().into()),
             ("controller".into(), self.config.controller.name().into()),
-            (
-                "scenario".into(),
-                scenario_name(&self.config.scenario).into(),
-            ),
+            ("scenario".into(), self.config.scenario.name().into()),
             ("contract_version".into(), CONTRACT_VERSION.to_string()),
             ("product_version".into(), env!("CARGO_PKG_VERSION").into()),
             ("config_toml".into(), self.config.to_toml()),
         ])
-    }
-}
-
-pub fn scenario_name(config: &ScenarioConfig) -> &'static str {
-    match config {
-        ScenarioConfig::EmpsTrain => "emps-train",
-        ScenarioConfig::EmpsPulses => "emps-pulses",
-        ScenarioConfig::Replay(_) => "replay",
-        ScenarioConfig::PointToPoint(_) => "p2p",
-        ScenarioConfig::Track1(_) => "track1",
-        ScenarioConfig::Track2(_) => "track2",
-        ScenarioConfig::ForceStep(_) => "force-step",
-        ScenarioConfig::StaticLoading(_) => "static",
-        ScenarioConfig::DynamicLoading(_) => "dynamic",
-        ScenarioConfig::OutOfPhaseLoading(_) => "out-of-phase",
-        ScenarioConfig::FrequencyLoading(_) => "frequency",
     }
 }
 

@@ -67,6 +67,25 @@ pub enum ScenarioConfig {
     FrequencyLoading(LoadingConfig),
 }
 
+impl ScenarioConfig {
+    /// The scenario's kind, as `[scenario] kind` and `--scenario` name it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ScenarioConfig::EmpsTrain => "emps-train",
+            ScenarioConfig::EmpsPulses => "emps-pulses",
+            ScenarioConfig::Replay(_) => "replay",
+            ScenarioConfig::PointToPoint(_) => "p2p",
+            ScenarioConfig::Track1(_) => "track1",
+            ScenarioConfig::Track2(_) => "track2",
+            ScenarioConfig::ForceStep(_) => "force-step",
+            ScenarioConfig::StaticLoading(_) => "static",
+            ScenarioConfig::DynamicLoading(_) => "dynamic",
+            ScenarioConfig::OutOfPhaseLoading(_) => "out-of-phase",
+            ScenarioConfig::FrequencyLoading(_) => "frequency",
+        }
+    }
+}
+
 /// A load simulator experiment: the force command `centre + amplitude·sin(2πft)` and the tested
 /// actuator's speed `V·sin(2πf_a·t + φ)`. Unset motion parameters take the experiment's values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -639,6 +658,34 @@ fn interpolate(t: &[f64], y: &[f64], at: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `name()` is the kind the configuration is written with.
+    #[test]
+    fn each_scenario_is_named_as_its_configuration_kind() {
+        let loading = LoadingConfig::default();
+        let track = TrackConfig::default();
+        for config in [
+            ScenarioConfig::EmpsTrain,
+            ScenarioConfig::EmpsPulses,
+            ScenarioConfig::Replay(ReplayConfig {
+                file: "x.csv".into(),
+                time_column: default_time_column(),
+                position_column: default_position_column(),
+                disturbances: Vec::new(),
+            }),
+            ScenarioConfig::PointToPoint(PointToPointConfig::default()),
+            ScenarioConfig::Track1(track.clone()),
+            ScenarioConfig::Track2(track),
+            ScenarioConfig::ForceStep(ForceStepConfig::default()),
+            ScenarioConfig::StaticLoading(loading.clone()),
+            ScenarioConfig::DynamicLoading(loading.clone()),
+            ScenarioConfig::OutOfPhaseLoading(loading.clone()),
+            ScenarioConfig::FrequencyLoading(loading),
+        ] {
+            let json = serde_json::to_value(&config).unwrap();
+            assert_eq!(json["kind"].as_str(), Some(config.name()));
+        }
+    }
 
     const RATE: f64 = 1e9 / 300_000.0;
 
