@@ -53,6 +53,90 @@ enum Extra {
     Lugre {
         sigma0_n_m: f64,
     },
+    /// The viscous coefficient changes at this rate over the record (a rig warming up).
+    ViscousDrift {
+        n_s_m_per_s: f64,
+    },
+    /// A force periodic in time (a fan, a neighbouring machine).
+    Periodic {
+        amplitude_n: f64,
+        frequency_hz: f64,
+    },
+    /// Outside the library: a rough spot of the guide, extra friction around one position,
+    /// `A·sign(v)·exp(−((q − q0)/w)²)`.
+    RoughSpot {
+        amplitude_n: f64,
+        at_m: f64,
+        width_m: f64,
+    },
+    /// Outside the library: extra friction around one speed (a screw's critical speed),
+    /// `A·sign(v)·exp(−((|v| − v0)/w)²)`.
+    SpeedBump {
+        amplitude_n: f64,
+        speed_m_s: f64,
+        width_m_s: f64,
+    },
+}
+
+/// What the position loop follows.
+#[derive(Clone, Copy, Debug)]
+enum Profile {
+    /// Two sinusoids, 0.21 and 0.83 Hz: the axis is always moving.
+    TwoTone,
+    /// Minimum-jerk point-to-point moves with dwells, and slow constant-speed crawls between
+    /// them.
+    MovesAndCrawls { crawl_m_s: f64 },
+    /// Crawls for about 80 % of the record and fast moves only in the rest: the excitation of
+    /// an effect of fast motion is all in one stretch, shorter than a fifth of the record.
+    CrawlsThenMoves { crawl_m_s: f64, seconds: f64 },
+}
+
+impl Profile {
+    fn at(self, t: f64) -> f64 {
+        match self {
+            Profile::TwoTone => {
+                let w1 = std::f64::consts::TAU * 0.21;
+                let w2 = std::f64::consts::TAU * 0.83;
+                0.1 + 0.07 * (w1 * t).sin() + 0.015 * (w2 * t).sin()
+            }
+            Profile::CrawlsThenMoves { crawl_m_s, seconds } => {
+                // Back and forth over 2 cm at the crawl's speed, then, from a turn at the low
+                // end, fast moves of 12 cm in 1 s with half-second dwells.
+                let leg = 0.02 / crawl_m_s;
+                let moves_from = ((0.82 * seconds) / (2.0 * leg)).floor() * 2.0 * leg;
+                if t < moves_from {
+                    let c = t % (2.0 * leg);
+                    0.04 + crawl_m_s * if c < leg { c } else { 2.0 * leg - c }
+                } else {
+                    let min_jerk = |x: f64| x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+                    let c = (t - moves_from) % 3.0;
+                    match c {
+                        c if c < 0.5 => 0.04,
+                        c if c < 1.5 => 0.04 + 0.12 * min_jerk(c - 0.5),
+                        c if c < 2.0 => 0.16,
+                        c => 0.16 - 0.12 * min_jerk(c - 2.0),
+                    }
+                }
+            }
+            Profile::MovesAndCrawls { crawl_m_s } => {
+                // One cycle of 10 s: dwell, move up 0.12 m in 1 s, dwell, crawl down for 3 s,
+                // dwell, move down, dwell, crawl up.
+                let (low, high, crawl) = (0.04, 0.16, 3.0 * crawl_m_s);
+                let min_jerk = |x: f64| x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+                let c = t % 10.0;
+                match c {
+                    c if c < 0.5 => low + crawl,
+                    c if c < 1.5 => low + crawl + (high - low - crawl) * min_jerk(c - 0.5),
+                    c if c < 2.0 => high,
+                    c if c < 5.0 => high - crawl_m_s * (c - 2.0),
+                    c if c < 5.5 => high - crawl,
+                    c if c < 6.5 => high - crawl - (high - low - crawl) * min_jerk(c - 5.5),
+                    c if c < 7.0 => low,
+                    _ => low + crawl_m_s * (c - 7.0),
+                }
+            }
+        }
+    }
 }
 
 /// A small deterministic generator (the tests must not depend on rand's API): uniform in
@@ -76,92 +160,121 @@ impl Noise {
 }
 
 /// 25 s at 1 kHz of an EMPS-sized axis under a PD position loop following a two-tone
-/// reference; encoder quantised to 50 nm, command noise 5 mV, the command held over each
-/// sample. Written as the benchmark's CSV (with a measured external load in kN, `fl_kN`). The effects
-/// are integrated here, independently of the product's own plant.
+/// reference, with one effect beyond the declared model.
 fn record(path: &Path, extra: Extra, seed: u64) {
+    record_of(path, &[extra], Profile::TwoTone, 25.0, seed)
+}
+
+/// `seconds` at 1 kHz of an EMPS-sized axis under a PD position loop following `profile`;
+/// encoder quantised to 50 nm, command noise 5 mV, the command held over each sample. Written as
+/// the benchmark's CSV (with a measured external load in kN, `fl_kN`, and the reference, `qg_m`).
+/// The effects are integrated here, independently of the product's own plant.
+fn record_of(path: &Path, extras: &[Extra], profile: Profile, seconds: f64, seed: u64) {
     let (m, fv, fc, offset) = (MASS, 200.0, COULOMB, -3.0);
     let dt = 1e-3;
     let sub = 20;
     let h = dt / sub as f64;
-    let (mut q, mut v) = (0.1_f64, 0.0_f64);
+    let (mut q, mut v) = (profile.at(0.0), 0.0_f64);
     // The second body of compliance and backlash, and LuGre's bristle deflection.
     let (mut q2, mut v2, mut z) = (q, 0.0_f64, 0.0_f64);
     let mut noise = Noise::new(seed);
-    let mut text = String::from("# synthetic axis\nt_s,qm_m,vir_V,fl_kN\n");
+    let mut text = String::from("# synthetic axis\nt_s,qm_m,vir_V,fl_kN,qg_m\n");
     let mut previous = q;
-    for k in 0..25_000 {
+    // A periodic disturbance's phase, from the seed (the noise's sequence stays the records').
+    let phase = (seed as f64 * 0.618_033_988_749).fract() * std::f64::consts::TAU;
+    for k in 0..(seconds * 1000.0) as usize {
         let t = k as f64 * dt;
-        let w1 = std::f64::consts::TAU * 0.21;
-        let w2 = std::f64::consts::TAU * 0.83;
-        let reference = 0.1 + 0.07 * (w1 * t).sin() + 0.015 * (w2 * t).sin();
+        let reference = profile.at(t);
         let measured = (q / 5e-8).round() * 5e-8;
         let speed = (measured - previous) / dt;
         previous = measured;
         let u = (240.0 * (160.0 * (reference - measured) - speed)).clamp(-10.0, 10.0)
             + 0.005 * noise.next();
-        let load = match extra {
-            Extra::LoadCoulomb { .. } => 150.0 + 250.0 * (std::f64::consts::TAU * 0.13 * t).sin(),
-            _ => 0.0,
+        let load = if extras
+            .iter()
+            .any(|e| matches!(e, Extra::LoadCoulomb { .. }))
+        {
+            150.0 + 250.0 * (std::f64::consts::TAU * 0.13 * t).sin()
+        } else {
+            0.0
         };
-        text.push_str(&format!("{t},{measured},{u},{}\n", load * 1e-3));
-        for _ in 0..sub {
+        text.push_str(&format!("{t},{measured},{u},{},{reference}\n", load * 1e-3));
+        for i in 0..sub {
+            let time = t + i as f64 * h;
             // A smooth sign: the axis never sticks for long here, and stiction is not the test.
             let sign = (v / 1e-4).tanh();
             let mut coulomb = fc * sign;
             let mut motor_mass = m;
-            let extra_force = match extra {
-                Extra::None => 0.0,
-                Extra::Ripple {
-                    amplitude_n,
-                    period_m,
-                } => amplitude_n * (std::f64::consts::TAU * q / period_m).sin(),
-                Extra::Stribeck { peak_n, speed_m_s } => {
-                    peak_n * sign * (-(v / speed_m_s).powi(2)).exp()
-                }
-                Extra::AsymmetricViscous { difference_n_s_m } => difference_n_s_m * v.abs(),
-                Extra::QuadraticDrag { n_s2_m2 } => n_s2_m2 * v * v.abs(),
-                Extra::Spring { stiffness_n_m } => stiffness_n_m * q,
-                Extra::AsymmetricCoulomb { difference_n } => difference_n * 0.5 * (1.0 + sign),
-                Extra::LoadCoulomb { per_load } => per_load * load.abs() * sign,
-                Extra::Compliance {
-                    load_kg,
-                    frequency_hz,
-                } => {
-                    motor_mass = m - load_kg;
-                    let k = load_kg * (std::f64::consts::TAU * frequency_hz).powi(2);
-                    let c = 2.0 * 0.05 * (k * load_kg).sqrt();
-                    let f = k * (q - q2) + c * (v - v2);
-                    v2 += h * f / load_kg;
-                    q2 += h * v2;
-                    f
-                }
-                Extra::Backlash { load_kg, gap_m } => {
-                    motor_mass = m - load_kg;
-                    let k = load_kg * (std::f64::consts::TAU * 40.0).powi(2);
-                    let c = 2.0 * 0.3 * (k * load_kg).sqrt();
-                    let d = q - q2;
-                    let beyond = d - 0.5 * gap_m * d.signum();
-                    // A contact only pushes.
-                    let f = if d.abs() > 0.5 * gap_m {
-                        (k * beyond + c * (v - v2))
-                            * f64::from(u8::from((k * beyond + c * (v - v2)) * beyond > 0.0))
-                    } else {
-                        0.0
-                    };
-                    v2 += h * f / load_kg;
-                    q2 += h * v2;
-                    f
-                }
-                Extra::Lugre { sigma0_n_m } => {
-                    // dz/dt = v − σ0·|v|·z/Fc; friction σ0·z + σ1·dz/dt instead of Fc·sign(v).
-                    let sigma1 = 0.5 * (sigma0_n_m * m).sqrt();
-                    let dz = v - sigma0_n_m * v.abs() * z / fc;
-                    z += h * dz;
-                    coulomb = 0.0;
-                    sigma0_n_m * z + sigma1 * dz
-                }
-            };
+            let mut extra_force = 0.0;
+            for extra in extras {
+                extra_force += match *extra {
+                    Extra::None => 0.0,
+                    Extra::Ripple {
+                        amplitude_n,
+                        period_m,
+                    } => amplitude_n * (std::f64::consts::TAU * q / period_m).sin(),
+                    Extra::Stribeck { peak_n, speed_m_s } => {
+                        peak_n * sign * (-(v / speed_m_s).powi(2)).exp()
+                    }
+                    Extra::AsymmetricViscous { difference_n_s_m } => difference_n_s_m * v.abs(),
+                    Extra::QuadraticDrag { n_s2_m2 } => n_s2_m2 * v * v.abs(),
+                    Extra::Spring { stiffness_n_m } => stiffness_n_m * q,
+                    Extra::AsymmetricCoulomb { difference_n } => difference_n * 0.5 * (1.0 + sign),
+                    Extra::LoadCoulomb { per_load } => per_load * load.abs() * sign,
+                    Extra::Compliance {
+                        load_kg,
+                        frequency_hz,
+                    } => {
+                        motor_mass = m - load_kg;
+                        let k = load_kg * (std::f64::consts::TAU * frequency_hz).powi(2);
+                        let c = 2.0 * 0.05 * (k * load_kg).sqrt();
+                        let f = k * (q - q2) + c * (v - v2);
+                        v2 += h * f / load_kg;
+                        q2 += h * v2;
+                        f
+                    }
+                    Extra::Backlash { load_kg, gap_m } => {
+                        motor_mass = m - load_kg;
+                        let k = load_kg * (std::f64::consts::TAU * 40.0).powi(2);
+                        let c = 2.0 * 0.3 * (k * load_kg).sqrt();
+                        let d = q - q2;
+                        let beyond = d - 0.5 * gap_m * d.signum();
+                        // A contact only pushes.
+                        let f = if d.abs() > 0.5 * gap_m {
+                            (k * beyond + c * (v - v2))
+                                * f64::from(u8::from((k * beyond + c * (v - v2)) * beyond > 0.0))
+                        } else {
+                            0.0
+                        };
+                        v2 += h * f / load_kg;
+                        q2 += h * v2;
+                        f
+                    }
+                    Extra::Lugre { sigma0_n_m } => {
+                        // dz/dt = v − σ0·|v|·z/Fc; friction σ0·z + σ1·dz/dt instead of Fc·sign(v).
+                        let sigma1 = 0.5 * (sigma0_n_m * m).sqrt();
+                        let dz = v - sigma0_n_m * v.abs() * z / fc;
+                        z += h * dz;
+                        coulomb = 0.0;
+                        sigma0_n_m * z + sigma1 * dz
+                    }
+                    Extra::ViscousDrift { n_s_m_per_s } => n_s_m_per_s * time * v,
+                    Extra::Periodic {
+                        amplitude_n,
+                        frequency_hz,
+                    } => amplitude_n * (std::f64::consts::TAU * frequency_hz * time + phase).sin(),
+                    Extra::RoughSpot {
+                        amplitude_n,
+                        at_m,
+                        width_m,
+                    } => amplitude_n * sign * (-((q - at_m) / width_m).powi(2)).exp(),
+                    Extra::SpeedBump {
+                        amplitude_n,
+                        speed_m_s,
+                        width_m_s,
+                    } => amplitude_n * sign * (-((v.abs() - speed_m_s) / width_m_s).powi(2)).exp(),
+                };
+            }
             let a = (GAIN * u + load - fv * v - coulomb - offset - extra_force) / motor_mass;
             v += a * h;
             q += v * h;
@@ -499,6 +612,12 @@ fn a_record_without_an_undeclared_effect_reports_none() {
         "{report}"
     );
     assert_eq!(report["input_delay_samples"], 0, "{report}");
+    // No false alarm: the residual is the encoder's quantisation through the filters.
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+    assert!(
+        !entries(&report["diagnostics"], "tests").is_empty(),
+        "{report}"
+    );
 }
 
 #[test]
@@ -532,6 +651,7 @@ fn emps_with_the_benchmarks_processing_gives_its_published_estimates() {
 fn emps_effects_are_found_and_validated_on_the_pulses() {
     let dir = scratch("ident-emps");
     let out = dir.join("report");
+    let written = dir.join("improved.toml");
     let report = ident(
         &dir,
         &data("emps/emps_train.csv"),
@@ -543,6 +663,8 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
             "pulses_N",
             "--report",
             out.to_str().unwrap(),
+            "--write-plant",
+            written.to_str().unwrap(),
         ],
     );
     // The drive holds its command over the sample and acts without further delay.
@@ -576,11 +698,71 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
     );
     // Lower equation error on the fit and on the validation record.
     let e = |which: &[&str]| f(&report, which);
-    assert!(e(&["after", "force_relerr_pct"]) < 0.6 * e(&["before", "force_relerr_pct"]));
+    assert!(e(&["after", "force_relerr_pct"]) < 0.7 * e(&["before", "force_relerr_pct"]));
     assert!(
         e(&["validation", "after", "force_relerr_pct"])
             < e(&["validation", "before", "force_relerr_pct"])
     );
+    // The model written is no worse than the declared one on the record it was not fitted on,
+    // in every measure; the ripple, fitted to the training record's positions, is out of phase
+    // on the pulse record (its position zero is another motor angle) and is left out.
+    for measure in [
+        "force_relerr_pct",
+        "sim_position_rms_m",
+        "closed_loop_force_relerr_pct",
+        "closed_loop_position_relerr_pct",
+    ] {
+        assert!(
+            e(&["validation", "after", measure]) <= e(&["validation", "before", measure]),
+            "{measure}: {report}"
+        );
+    }
+    let left_out = entries(&report, "not_generalising");
+    let ripple = left_out
+        .iter()
+        .find(|n| n["effect"] == "position_ripple")
+        .unwrap_or_else(|| panic!("{report}"));
+    assert!(
+        ripple["worse"]
+            .as_array()
+            .is_some_and(|w| w.iter().any(|m| m == "force_relerr_pct")),
+        "{ripple}"
+    );
+    assert!(f(ripple, &["with", "force_relerr_pct"]) > f(ripple, &["without", "force_relerr_pct"]));
+    let plant = std::fs::read_to_string(&written).expect("written plant");
+    assert!(plant.contains("asymmetric_viscous"), "{plant}");
+    for n in left_out {
+        let name = n["effect"].as_str().expect("name");
+        assert!(!plant.contains(&format!("\"{name}\"")), "{name} in {plant}");
+    }
+    // A user who wants them all the same says so.
+    let all = dir.join("all.toml");
+    let kept = ident(
+        &dir,
+        &data("emps/emps_train.csv"),
+        Some(&data("emps/emps_test_pulses.csv")),
+        &[
+            "--reference",
+            "qg_m",
+            "--validate-input-disturbance",
+            "pulses_N",
+            "--keep-all",
+            "--write-plant",
+            all.to_str().unwrap(),
+        ],
+    );
+    let plant = std::fs::read_to_string(&all).expect("written plant");
+    assert!(plant.contains("\"position_ripple\""), "{plant}");
+    assert!(
+        entries(&kept, "not_generalising")
+            .iter()
+            .all(|n| n["kept"] == true)
+    );
+    // What the residual still holds: a line in position at about half the lead (1.24 mm,
+    // 808 cycles/m, beside the lead's second harmonic at 800), among others.
+    let line = unexplained(&report, "position_frequency").unwrap_or_else(|| panic!("{report}"));
+    let period = f(line, &["detail", "period_m"]);
+    assert!((1.2e-3..1.3e-3).contains(&period), "{line}");
     // The benchmark's own measure: closed-loop simulation with its cascade from the
     // reference (and the pulses on validation): force relative error 5.85 % (train) and
     // 8.94 % (pulses) with the published parameters; position errors of hundredths of a %.
@@ -742,6 +924,7 @@ fn recordings_of_hil_up_are_identified_and_the_improved_plant_runs() {
     assert!((p("coulomb_n") - 20.3935).abs() < 0.2, "{clean}");
     assert!((p("offset_n") + 3.1648).abs() < 0.05, "{clean}");
     assert!(f(&clean, &["before", "force_relerr_pct"]) < 0.5, "{clean}");
+    assert!(entries(&clean, "unexplained").is_empty(), "{clean}");
 
     let rig = dir.join("ripple.toml");
     std::fs::write(
@@ -783,4 +966,305 @@ fn recordings_of_hil_up_are_identified_and_the_improved_plant_runs() {
     assert_eq!(again["effect"], "position_ripple", "{second}");
     let period_again = f(again, &["params", "period_m"]);
     assert!((period_again - period).abs() < 1e-3 * period, "{second}");
+}
+
+/// The entries of a report's list (`found`, `unexplained`, ...).
+fn entries<'a>(report: &'a serde_json::Value, list: &str) -> &'a Vec<serde_json::Value> {
+    report[list]
+        .as_array()
+        .unwrap_or_else(|| panic!("{list} in {report}"))
+}
+
+/// What `unexplained` holds against `against`, if anything.
+fn unexplained<'a>(report: &'a serde_json::Value, against: &str) -> Option<&'a serde_json::Value> {
+    entries(report, "unexplained")
+        .iter()
+        .find(|u| u["against"] == against)
+}
+
+/// No effect named with a large share of the residual: what the record holds is not in the
+/// library, and the tool must not pass it off as something it is not.
+fn nothing_large_found(report: &serde_json::Value) {
+    for e in entries(report, "found") {
+        assert!(f(e, &["share_of_residual"]) < 0.2, "{e} named in {report}");
+    }
+}
+
+#[test]
+fn a_drifting_viscous_coefficient_is_found_and_without_its_candidate_shows_against_time() {
+    let dir = scratch("ident-drift");
+    let mut noise = Noise::new(41);
+    let rate = noise.within(1.0, 3.0);
+    let data = dir.join("drift.csv");
+    record_of(
+        &data,
+        &[Extra::ViscousDrift { n_s_m_per_s: rate }],
+        Profile::TwoTone,
+        25.0,
+        41,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    let found = entries(&report, "found");
+    assert_eq!(found.len(), 1, "{report}");
+    assert_eq!(found[0]["effect"], "viscous_drift", "{report}");
+    let got = f(&found[0], &["params", "n_s_m_per_s"]);
+    assert!((got - rate).abs() < 0.05 * rate, "{got} vs {rate}");
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+
+    // Without the candidate the residual still says where to look: a viscous coefficient
+    // that trends in time, at the rate drawn.
+    let report = ident(&dir, &data, None, &["--without", "viscous_drift"]);
+    nothing_large_found(&report);
+    let first = &entries(&report, "unexplained")[0];
+    assert_eq!(first["against"], "time", "{report}");
+    assert_eq!(first["test"], "parameter_trend_f", "{report}");
+    assert_eq!(first["detail"]["parameter"], "viscous_n_s_m", "{report}");
+    let trend = f(first, &["detail", "trend_per_s"]);
+    assert!((trend - rate).abs() < 0.1 * rate, "{trend} vs {rate}");
+    assert!(f(first, &["p_value"]) < 1e-6 && f(first, &["share_of_residual"]) > 0.5);
+}
+
+#[test]
+fn a_periodic_disturbance_is_found_at_its_frequency_and_without_its_candidate_shows_its_line() {
+    let dir = scratch("ident-periodic");
+    let mut noise = Noise::new(42);
+    let frequency_hz = noise.within(3.0, 20.0);
+    let amplitude_n = noise.within(2.0, 6.0);
+    let data = dir.join("periodic.csv");
+    record_of(
+        &data,
+        &[Extra::Periodic {
+            amplitude_n,
+            frequency_hz,
+        }],
+        Profile::TwoTone,
+        25.0,
+        42,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    let found = entries(&report, "found");
+    assert_eq!(found.len(), 1, "{report}");
+    assert_eq!(found[0]["effect"], "periodic_disturbance", "{report}");
+    let got = f(&found[0], &["params", "frequency_hz"]);
+    assert!(
+        (got - frequency_hz).abs() < 0.01 * frequency_hz,
+        "{got} vs {frequency_hz}"
+    );
+    let amplitude = f(&found[0], &["params", "amplitude_n"]);
+    assert!(
+        (amplitude - amplitude_n).abs() < 0.05 * amplitude_n,
+        "{amplitude}"
+    );
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+
+    let report = ident(&dir, &data, None, &["--without", "periodic_disturbance"]);
+    let first = &entries(&report, "unexplained")[0];
+    assert_eq!(first["against"], "time_frequency", "{report}");
+    let line = f(first, &["detail", "frequency_hz"]);
+    assert!(
+        (line - frequency_hz).abs() < 0.01 * frequency_hz,
+        "{line} vs {frequency_hz}"
+    );
+    assert!(f(first, &["share_of_residual"]) > 0.5, "{report}");
+}
+
+/// Two undeclared effects in one record, drawn at random: both found, the larger first.
+fn two_effects(name: &str, seed: u64, draw: impl Fn(&mut Noise) -> [(Extra, &'static str); 2]) {
+    let dir = scratch(&format!("ident-two-{name}"));
+    let mut noise = Noise::new(seed);
+    let extras = draw(&mut noise);
+    let data = dir.join(format!("{name}.csv"));
+    record_of(&data, &extras.map(|e| e.0), Profile::TwoTone, 25.0, seed);
+    let report = ident(&dir, &data, None, &[]);
+    let found: Vec<&serde_json::Value> = entries(&report, "found")
+        .iter()
+        .map(|e| &e["effect"])
+        .collect();
+    assert_eq!(found.len(), 2, "{extras:?}: {report}");
+    for (_, effect) in &extras {
+        assert!(found.iter().any(|e| *e == effect), "{effect} in {report}");
+    }
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+    assert!(
+        f(&report, &["after", "force_relerr_pct"])
+            < 0.3 * f(&report, &["before", "force_relerr_pct"]),
+        "{report}"
+    );
+}
+
+#[test]
+fn a_ripple_and_quadratic_drag_in_one_record_are_both_found() {
+    two_effects("ripple-drag", 43, |n| {
+        [
+            (
+                Extra::Ripple {
+                    amplitude_n: n.within(3.0, 6.0),
+                    period_m: n.within(2e-3, 3e-3),
+                },
+                "position_ripple",
+            ),
+            (
+                Extra::QuadraticDrag {
+                    n_s2_m2: n.within(2000.0, 3000.0),
+                },
+                "quadratic_drag",
+            ),
+        ]
+    });
+}
+
+#[test]
+fn a_periodic_disturbance_and_a_viscous_asymmetry_in_one_record_are_both_found() {
+    two_effects("periodic-asymmetry", 44, |n| {
+        [
+            (
+                Extra::Periodic {
+                    amplitude_n: n.within(2.0, 4.0),
+                    frequency_hz: n.within(4.0, 15.0),
+                },
+                "periodic_disturbance",
+            ),
+            (
+                Extra::AsymmetricViscous {
+                    difference_n_s_m: n.within(20.0, 40.0),
+                },
+                "asymmetric_viscous",
+            ),
+        ]
+    });
+}
+
+/// Effects outside the library: a rough spot of the guide (friction that rises around one
+/// position) and friction that rises around one speed (a screw's critical speed). The residual
+/// shows each against its variable, where it is, and nothing is named in its place with a
+/// large share.
+#[test]
+fn effects_outside_the_library_are_unexplained_against_their_variable_and_not_named() {
+    let dir = scratch("ident-outside");
+    let mut noise = Noise::new(45);
+    let at_m = noise.within(0.05, 0.14);
+    let data = dir.join("rough_spot.csv");
+    record_of(
+        &data,
+        &[Extra::RoughSpot {
+            amplitude_n: noise.within(4.0, 8.0),
+            at_m,
+            width_m: noise.within(0.005, 0.02),
+        }],
+        Profile::TwoTone,
+        25.0,
+        45,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    nothing_large_found(&report);
+    let first = &entries(&report, "unexplained")[0];
+    assert_eq!(first["against"], "position", "{report}");
+    assert_eq!(first["test"], "binned_friction_means_f", "{report}");
+    assert!(f(first, &["share_of_residual"]) > 0.5, "{report}");
+    let at = f(first, &["detail", "peak_at_position_m"]);
+    assert!((at - at_m).abs() < 0.01, "{at} vs {at_m}");
+
+    // Above the speeds where a Stribeck curve lives (one at 70 mm/s is fitted in part as a
+    // Stribeck curve of negative peak, 45 % of the residual: the diagnostics still show the
+    // rest against velocity).
+    let speed_m_s = noise.within(0.09, 0.13);
+    let data = dir.join("speed_bump.csv");
+    record_of(
+        &data,
+        &[Extra::SpeedBump {
+            amplitude_n: noise.within(6.0, 10.0),
+            speed_m_s,
+            width_m_s: 0.015,
+        }],
+        Profile::TwoTone,
+        25.0,
+        46,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    nothing_large_found(&report);
+    let first = &entries(&report, "unexplained")[0];
+    assert_eq!(first["against"], "velocity", "{report}");
+    assert!(f(first, &["share_of_residual"]) > 0.5, "{report}");
+    let at = f(first, &["detail", "peak_at_velocity_m_s"]).abs();
+    assert!(
+        (at - speed_m_s).abs() < 0.3 * speed_m_s,
+        "{at} vs {speed_m_s}"
+    );
+}
+
+/// A measured load given with the wrong sign, or the wrong gain: the residual follows the load,
+/// and the diagnostics say by how much its gain is off.
+#[test]
+fn a_load_of_the_wrong_sign_or_gain_shows_against_the_load_with_the_factor_it_wants() {
+    let dir = scratch("ident-load-sign");
+    let data = dir.join("load.csv");
+    record_of(
+        &data,
+        &[Extra::LoadCoulomb { per_load: 0.02 }],
+        Profile::TwoTone,
+        25.0,
+        46,
+    );
+    for (gain, factor) in [("-1000", -1.0), ("700", 1000.0 / 700.0)] {
+        let report = ident(&dir, &data, None, &["--load", "fl_kN", "--load-gain", gain]);
+        nothing_large_found(&report);
+        let load = unexplained(&report, "load").unwrap_or_else(|| panic!("{report}"));
+        assert!(f(load, &["share_of_residual"]) > 0.5, "{report}");
+        let got = f(load, &["detail", "load_gain_factor"]);
+        assert!(
+            (got - factor).abs() < 0.05 * factor.abs(),
+            "{got} vs {factor}"
+        );
+    }
+}
+
+/// Records shaped like a positioning test: minimum-jerk moves with dwells and slow crawls.
+/// Quadratic drag is found even when the fast moves are all in one stretch shorter than a
+/// fifth of the record (held-out blocks interleaved through it, not one per fold), and a
+/// Stribeck speed below the 2 %-of-top-speed exclusion is found from the crawls.
+#[test]
+fn drag_and_low_speed_friction_are_found_on_records_of_moves_and_crawls() {
+    let dir = scratch("ident-crawls");
+    let mut noise = Noise::new(47);
+    let drag = noise.within(2000.0, 3500.0);
+    let data = dir.join("drag_late.csv");
+    let late = Profile::CrawlsThenMoves {
+        crawl_m_s: 0.005,
+        seconds: 20.0,
+    };
+    record_of(
+        &data,
+        &[Extra::QuadraticDrag { n_s2_m2: drag }],
+        late,
+        20.0,
+        47,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    let found = entries(&report, "found");
+    assert_eq!(found.len(), 1, "{report}");
+    assert_eq!(found[0]["effect"], "quadratic_drag", "{report}");
+    let got = f(&found[0], &["params", "n_s2_m2"]);
+    assert!((got - drag).abs() < 0.02 * drag, "{got} vs {drag}");
+
+    let speed_m_s = noise.within(0.003, 0.005);
+    let data = dir.join("stribeck_slow.csv");
+    record_of(
+        &data,
+        &[Extra::Stribeck {
+            peak_n: noise.within(6.0, 10.0),
+            speed_m_s,
+        }],
+        Profile::MovesAndCrawls { crawl_m_s: 0.005 },
+        20.0,
+        48,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    let found = entries(&report, "found");
+    assert_eq!(found.len(), 1, "{report}");
+    assert_eq!(found[0]["effect"], "stribeck", "{report}");
+    let got = f(&found[0], &["params", "speed_m_s"]);
+    assert!(
+        (got - speed_m_s).abs() < 0.15 * speed_m_s,
+        "{got} vs {speed_m_s}"
+    );
 }

@@ -93,6 +93,14 @@ pub struct DataArgs {
     /// saturation, in its unit, for its closed-loop simulation (the EMPS pulses).
     #[arg(long)]
     pub validate_input_disturbance: Option<String>,
+    /// Candidates not to try, e.g. `--without viscous_drift,periodic_disturbance`: what the
+    /// residual holds without them shows under `unexplained`.
+    #[arg(long, value_delimiter = ',', value_name = "EFFECTS")]
+    pub without: Vec<String>,
+    /// With `--validate`: keep in the model (and in `--write-plant`) the effects that make the
+    /// validation record worse; they are still listed under `not_generalising`.
+    #[arg(long)]
+    pub keep_all: bool,
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Writes Markdown and PNG plots of the evidence into this directory.
@@ -195,6 +203,8 @@ fn options(args: &DataArgs) -> Result<IdentOptions, IdentError> {
         standstill_guard_ms: args.standstill_guard_ms,
         reference: args.reference.clone(),
         validate_input_disturbance: args.validate_input_disturbance.clone(),
+        without: hil_ident::parse_effects(&args.without)?,
+        keep_all: args.keep_all,
     })
 }
 

@@ -4,8 +4,9 @@
 
 use std::collections::BTreeMap;
 
-use hil_rig::effects::{BRISTLE_TOLERANCE, EffectKind};
+use hil_rig::effects::{BRISTLE_TOLERANCE, EffectKind, MAX_HARMONICS};
 
+use crate::diagnostics::{share_by, share_by_state};
 use crate::model::{Model, Term, fit, term_columns};
 use crate::record::Record;
 use crate::regression::{bic, cv_rms, lstsq, spanned};
@@ -103,7 +104,15 @@ pub(crate) fn evaluate(
             .position(|n| n == name)
             .map_or(0.0, |i| theta[i])
     };
-    derived_params(effect, &mut params, declared("coulomb_n"));
+    let declared_at = Declared {
+        coulomb_n: declared("coulomb_n"),
+        viscous_n_s_m: declared("viscous_n_s_m"),
+        span_s: (
+            s.t.first().copied().unwrap_or(0.0),
+            s.t.last().copied().unwrap_or(0.0),
+        ),
+    };
+    derived_params(effect, &mut params, &declared_at);
     let at_edge = ranges.and_then(|dims| {
         dims.iter().zip(&shape).find_map(|(d, v)| {
             let width = (d.hi / d.lo).ln();
@@ -115,13 +124,147 @@ pub(crate) fn evaluate(
             })
         })
     });
+    let not_a_disturbance = (effect == EffectKind::PeriodicDisturbance)
+        .then(|| {
+            motion_dependent(s, &names, &theta, &extra_names, &cols)
+                .or_else(|| not_stationary(s, base_cols, &cols[base_cols.len()..]))
+        })
+        .flatten();
     Ok(Outcome::Scored(Box::new(Candidate {
-        unphysical: unphysical(effect, &params, declared).or(at_edge),
+        unphysical: unphysical(effect, &params, declared, largest_load(s))
+            .or(at_edge)
+            .or(not_a_disturbance),
         effect,
         params,
         trial,
         score,
+        harmonic: None,
     })))
+}
+
+/// A force periodic in time that is, on this record, a function of where and how fast the axis
+/// moves is an effect of the motion at a frequency the motion has (a friction curve under a
+/// periodic reference puts lines at the motion's harmonics and their sums), not a disturbance
+/// of its own: half its variance in the means of 8 × 8 cells of position and velocity. A real
+/// disturbance, incommensurate with the motion, averages out in every cell.
+fn motion_dependent(
+    s: &Samples,
+    names: &[String],
+    theta: &[f64],
+    extra_names: &[String],
+    cols: &[Vec<f64>],
+) -> Option<String> {
+    let force: Vec<f64> = (0..s.force.len())
+        .map(|i| {
+            names
+                .iter()
+                .zip(theta)
+                .zip(cols)
+                .filter(|((n, _), _)| extra_names.contains(n))
+                .map(|((_, t), c)| t * c[i])
+                .sum()
+        })
+        .collect();
+    let share = share_by_state(&s.q, &s.qd, &force);
+    if share > 0.5 {
+        return Some(format!(
+            "{:.0} % of its force is a function of position and velocity on this record: an \
+             effect of the motion at a frequency the motion has, not a disturbance of its own",
+            share * 100.0
+        ));
+    }
+    // A disturbance that follows the measured load is the load itself, taken with the wrong
+    // gain or sign.
+    let load = s.full_load.as_ref()?;
+    let load = s.column(|k| load[k]);
+    let share = share_by(&load, &force);
+    (share > 0.5).then(|| {
+        format!(
+            "{:.0} % of its force follows the measured load: the load's gain or sign is wrong \
+             (see `unexplained` against load)",
+            share * 100.0
+        )
+    })
+}
+
+/// A disturbance periodic in time keeps its amplitude and phase (a fan, a neighbouring
+/// machine, the mains): fitted on the first and on the second half of the record, its phasors
+/// must differ by less than half the larger. A line that grows or turns over the record is
+/// the trace of something else (a coefficient that drifts, under motion of nearly that
+/// frequency).
+fn not_stationary(s: &Samples, base_cols: &[Vec<f64>], extra: &[Vec<f64>]) -> Option<String> {
+    let n = s.force.len();
+    let half = |rows: Vec<usize>| -> Option<(f64, f64)> {
+        let mut cols = base_cols.to_vec();
+        cols.extend(extra.iter().cloned());
+        let fit = lstsq(&cols, &s.force, &rows)?;
+        let at = base_cols.len();
+        Some((fit.theta[at], fit.theta[at + 1]))
+    };
+    let (a, b) = (half((0..n / 2).collect())?, half((n / 2..n).collect())?);
+    let difference = (a.0 - b.0).hypot(a.1 - b.1);
+    let larger = a.0.hypot(a.1).max(b.0.hypot(b.1));
+    (difference > 0.5 * larger).then(|| {
+        format!(
+            "not stationary: amplitude {:.3} N in the first half of the record, {:.3} N in the \
+             second, phasors {:.0} % of the larger apart",
+            a.0.hypot(a.1),
+            b.0.hypot(b.1),
+            100.0 * difference / larger
+        )
+    })
+}
+
+/// One more harmonic of the ripple the model has (the screw lead's even harmonics, a cogging
+/// shape): the same period, the next sine and cosine. `None` without a ripple, or at
+/// [`MAX_HARMONICS`].
+pub(crate) fn evaluate_harmonic(model: &Model, s: &Samples) -> IdentResult<Option<Candidate>> {
+    let Some(at) = model
+        .terms
+        .iter()
+        .position(|t| t.0 == Term::Effect(EffectKind::PositionRipple))
+    else {
+        return Ok(None);
+    };
+    let period = model.terms[at].1[0];
+    let harmonics = model.terms[at].1.get(1).map_or(1, |h| *h as usize);
+    if harmonics >= MAX_HARMONICS {
+        return Ok(None);
+    }
+    let mut trial = model.clone();
+    trial.terms[at].1 = vec![period, (harmonics + 1) as f64];
+    let (names, cols) = trial.columns(s)?;
+    let all: Vec<usize> = (0..s.force.len()).collect();
+    let Some(f) = lstsq(&cols, &s.force, &all) else {
+        return Ok(None);
+    };
+    let score = Score {
+        cv: cv_rms(&cols, &s.force),
+        rss: f.rss,
+        bic: bic(f.rss, all.len(), cols.len() + trial.shape_count()),
+    };
+    let ripple = trial.terms[at].0.coefficient_names(&trial.terms[at].1);
+    let mut params: BTreeMap<String, f64> = names
+        .iter()
+        .zip(&f.theta)
+        .filter(|(n, _)| ripple.contains(n))
+        .map(|(n, t)| (n.clone(), *t))
+        .collect();
+    params.insert("period_m".into(), period);
+    params.insert("harmonics".into(), (harmonics + 1) as f64);
+    derived_params(
+        EffectKind::PositionRipple,
+        &mut params,
+        &Declared::default(),
+    );
+    Ok(Some(Candidate {
+        effect: EffectKind::PositionRipple,
+        params,
+        trial,
+        score,
+        unphysical: None,
+        harmonic: Some(harmonics + 1),
+    }))
 }
 
 /// A candidate's least squares, held-out error and information criterion.
@@ -200,6 +343,9 @@ pub(crate) struct Candidate {
     /// Why the fit cannot be the effect: coefficients no physical axis has, or a shape at
     /// the edge of its searched range.
     pub(crate) unphysical: Option<String>,
+    /// The ripple's harmonic this candidate adds, when it adds one to the model's ripple
+    /// rather than a new effect.
+    pub(crate) harmonic: Option<usize>,
 }
 
 pub(crate) fn found_entry(
@@ -219,12 +365,13 @@ pub(crate) fn found_entry(
 
 /// Coefficients no axis can have: a load mass that is negative or more than the whole, bristles
 /// that carry more Coulomb friction than there is, negative bristle damping, a viscous
-/// coefficient negative in one direction, friction below zero at low speed. Such a fit describes
+/// coefficient negative in one direction, friction below zero at low speed, a negative drag. Such a fit describes
 /// something else the record holds (a delay, the processing), not this effect.
 fn unphysical(
     effect: EffectKind,
     params: &BTreeMap<String, f64>,
     declared: impl Fn(&str) -> f64,
+    largest_load: f64,
 ) -> Option<String> {
     let p = |k: &str| params.get(k).copied().unwrap_or(0.0);
     let (mass, coulomb, viscous) = (
@@ -265,8 +412,35 @@ fn unphysical(
             "{:.3} N below a {coulomb:.3} N Coulomb level: friction below zero at low speed",
             p("peak_minus_coulomb_n")
         )),
+        // A passive spring (a cable carrier, a bellows, a return spring) pulls the axis back;
+        // a negative one describes something else (a load taken with the wrong sign, drift).
+        EffectKind::PositionSpring if p("stiffness_n_m") < 0.0 => Some(format!(
+            "a stiffness of {:.3} N/m is negative: no passive spring pushes the axis away",
+            p("stiffness_n_m")
+        )),
+        // Friction that grows with the load cannot fall below zero at the largest load.
+        EffectKind::LoadCoulomb if coulomb + p("coulomb_per_load") * largest_load <= 0.0 => {
+            Some(format!(
+                "{:.4} per newton of load takes a {coulomb:.3} N Coulomb level below zero at \
+                 the largest load, {largest_load:.1} N",
+                p("coulomb_per_load")
+            ))
+        }
+        // A fluid's drag grows with speed; a negative one describes something else the record
+        // holds (friction that falls at some speed, a wrong gain).
+        EffectKind::QuadraticDrag if p("n_s2_m2") < 0.0 => Some(format!(
+            "a quadratic drag of {:.3} N·s²/m² is negative",
+            p("n_s2_m2")
+        )),
         _ => None,
     }
+}
+
+/// The largest magnitude of the measured load at the kept samples (0 without one).
+fn largest_load(s: &Samples) -> f64 {
+    s.full_load.as_ref().map_or(0.0, |l| {
+        s.index.iter().fold(0.0_f64, |m, &k| m.max(l[k].abs()))
+    })
 }
 
 /// Inverse dynamics needs motion: a hundred kept samples at least.
@@ -297,9 +471,19 @@ pub(crate) fn check_rate(r: &Record, args: &IdentOptions) -> IdentResult<()> {
     Ok(())
 }
 
-/// Parameters a user reads more easily than the regressors' coefficients; `coulomb`: the
-/// symmetric Coulomb coefficient of the same fit.
-fn derived_params(effect: EffectKind, params: &mut BTreeMap<String, f64>, coulomb: f64) {
+/// What derived parameters need of the same fit and record.
+#[derive(Default)]
+struct Declared {
+    /// The symmetric Coulomb and viscous coefficients beside the effect.
+    coulomb_n: f64,
+    viscous_n_s_m: f64,
+    /// The first and last kept sample's time [s].
+    span_s: (f64, f64),
+}
+
+/// Parameters a user reads more easily than the regressors' coefficients.
+fn derived_params(effect: EffectKind, params: &mut BTreeMap<String, f64>, declared: &Declared) {
+    let coulomb = declared.coulomb_n;
     let p = |params: &BTreeMap<String, f64>, k: &str| params.get(k).copied().unwrap_or(f64::NAN);
     match effect {
         // With a symmetric Coulomb term beside them the three columns span two directions, and
@@ -313,6 +497,31 @@ fn derived_params(effect: EffectKind, params: &mut BTreeMap<String, f64>, coulom
         EffectKind::PositionRipple => {
             let (a, b) = (p(params, "sin_n"), p(params, "cos_n"));
             params.insert("amplitude_n".into(), a.hypot(b));
+            for h in 2..=MAX_HARMONICS {
+                if let (Some(a), Some(b)) = (
+                    params.get(&format!("sin_{h}_n")).copied(),
+                    params.get(&format!("cos_{h}_n")).copied(),
+                ) {
+                    params.insert(format!("amplitude_{h}_n"), a.hypot(b));
+                }
+            }
+        }
+        EffectKind::PeriodicDisturbance => {
+            let (a, b) = (p(params, "sin_n"), p(params, "cos_n"));
+            params.insert("amplitude_n".into(), a.hypot(b));
+        }
+        // The viscous coefficient over the record: the declared one is its value at t = 0.
+        EffectKind::ViscousDrift => {
+            let rate = p(params, "n_s_m_per_s");
+            let (start, end) = declared.span_s;
+            params.insert(
+                "viscous_n_s_m_at_start".into(),
+                declared.viscous_n_s_m + rate * start,
+            );
+            params.insert(
+                "viscous_n_s_m_at_end".into(),
+                declared.viscous_n_s_m + rate * end,
+            );
         }
         EffectKind::Lugre => {
             let sigma0 = p(params, "bristle_coulomb_n") / p(params, "presliding_m");

@@ -16,6 +16,7 @@
 //! - [`report`]: the JSON report, the Markdown and figures, the improved model as a loop file;
 //! - [`friction`]: the load simulator's friction identification on its simulated bench.
 
+pub mod diagnostics;
 pub mod evidence;
 pub mod friction;
 pub mod model;
@@ -30,15 +31,17 @@ use std::path::PathBuf;
 
 use hil_rig::effects::{DeclaredTerm, EffectKind};
 
+use crate::diagnostics::diagnose;
 use crate::evidence::{
-    Candidate, Outcome, Round, Score, check_rate, enough_motion, evaluate, found_entry, in_parallel,
+    Candidate, Outcome, Round, Score, check_rate, enough_motion, evaluate, evaluate_harmonic,
+    found_entry, in_parallel,
 };
 use crate::model::{Model, Term, fit};
 use crate::record::{InputHold, Record, read_record};
 use crate::regression::{bic, cv_rms, lstsq};
-use crate::report::{Equivalent, Found, IdentReport, Validation};
+use crate::report::{Equivalent, Found, IdentReport, NotGeneralising, Validation};
 use crate::signal::{Samples, samples};
-use crate::simulate::{Evidence, compare};
+use crate::simulate::{Evidence, compare, measure};
 
 #[derive(Debug, thiserror::Error)]
 pub enum IdentError {
@@ -108,6 +111,10 @@ pub struct IdentOptions {
     /// A column of the validation record added to the controller's output after its
     /// saturation, in its unit, for its closed-loop simulation (the EMPS pulses).
     pub validate_input_disturbance: Option<String>,
+    /// Candidates not to try (to see what the residual says without them).
+    pub without: Vec<EffectKind>,
+    /// With `validate`: keep the effects that make the validation record worse.
+    pub keep_all: bool,
 }
 
 impl IdentOptions {
@@ -132,6 +139,8 @@ impl IdentOptions {
             standstill_guard_ms: None,
             reference: None,
             validate_input_disturbance: None,
+            without: Vec::new(),
+            keep_all: false,
         }
     }
 }
@@ -144,6 +153,21 @@ pub fn parse_declared(names: &[String]) -> IdentResult<Vec<DeclaredTerm>> {
             DeclaredTerm::from_name(name).ok_or_else(|| {
                 IdentError::Input(format!(
                     "--declared {name}: known terms are inertia, viscous, coulomb, offset"
+                ))
+            })
+        })
+        .collect()
+}
+
+/// The candidates by name, as `--without` gives them.
+pub fn parse_effects(names: &[String]) -> IdentResult<Vec<EffectKind>> {
+    names
+        .iter()
+        .map(|name| {
+            EffectKind::from_name(name).ok_or_else(|| {
+                IdentError::Input(format!(
+                    "--without {name}: known effects are {}",
+                    EffectKind::ALL.map(|e| e.name()).join(", ")
                 ))
             })
         })
@@ -178,18 +202,36 @@ pub fn identify(
     let (names, theta, _) = fit(&declared, &s)?;
     let declared_params = names.iter().cloned().zip(theta.iter().copied()).collect();
     let search = greedy(declared.clone(), &s, args, progress)?;
-    let model = &search.model;
-    let (_, theta_after, _) = fit(model, &s)?;
-    let (before, after, fit_evidence) =
-        compare((&declared, &theta), (model, &theta_after), &s, &record)?;
-    let (validation, validation_evidence) = match &args.validate {
+    let validation_record = match &args.validate {
         Some(v) => {
             let r = read_record(v, args, args.validate_input_disturbance.as_ref())?;
             check_rate(&r, args)?;
             let sv = samples(&r, args, delay);
             enough_motion(&sv, &r)?;
+            Some((r, sv))
+        }
+        None => None,
+    };
+    // What the residual still holds is judged on the record the search ran on, with
+    // everything it found.
+    let (_, theta_searched, searched_errors) = fit(&search.model, &s)?;
+    let diagnostics = diagnose(&search.model, &theta_searched, &s, &record)?;
+    let force_rms = searched_errors.force_rms_n / (searched_errors.force_relerr_pct / 100.0);
+    let unexplained = diagnostics.unexplained(force_rms);
+    let (model, not_generalising) = match &validation_record {
+        Some((r, sv)) => {
+            let (kept, judged) = generalising(&declared, &search, &s, (sv, r), args.keep_all)?;
+            (kept, Some(judged))
+        }
+        None => (search.model.clone(), None),
+    };
+    let (_, theta_after, _) = fit(&model, &s)?;
+    let (before, after, fit_evidence) =
+        compare((&declared, &theta), (&model, &theta_after), &s, &record)?;
+    let (validation, validation_evidence) = match &validation_record {
+        Some((r, sv)) => {
             let (before, after, evidence) =
-                compare((&declared, &theta), (model, &theta_after), &sv, &r)?;
+                compare((&declared, &theta), (&model, &theta_after), sv, r)?;
             (Some(Validation { before, after }), Some(evidence))
         }
         None => (None, None),
@@ -202,6 +244,9 @@ pub fn identify(
         found: search.found,
         equivalent: search.equivalent,
         rejected: search.rejected,
+        not_generalising,
+        unexplained,
+        diagnostics,
         before,
         after,
         validation,
@@ -323,6 +368,7 @@ fn greedy(
             .into_iter()
             .filter(|e| !tried.contains(e) && !model.terms.iter().any(|t| t.0 == Term::Effect(*e)))
             .filter(|e| !e.needs_load() || s.has_load)
+            .filter(|e| !args.without.contains(e))
             .collect();
         progress.round(found.len() + 1);
         // The candidates are independent: searched on every core, merged in their order.
@@ -353,6 +399,7 @@ fn greedy(
                 Outcome::Scored(c) => scored.push(*c),
             }
         }
+        scored.extend(evaluate_harmonic(&model, s)?);
         scored.sort_by(|a, b| a.score.cv.total_cmp(&b.score.cv));
         let round = Round {
             base,
@@ -396,13 +443,26 @@ fn greedy(
             })
             .map(|(_, c)| c.effect.name().to_string())
             .collect();
-        found.push(found_entry(
-            chosen,
-            share(chosen),
-            evidence(chosen, None),
-            alternatives,
-        ));
-        tried.push(chosen.effect);
+        let entry = found_entry(chosen, share(chosen), evidence(chosen, None), alternatives);
+        match chosen.harmonic {
+            // A harmonic refines the ripple already found: one effect, its evidence grown.
+            Some(h) => {
+                if let Some(ripple) = found
+                    .iter_mut()
+                    .find(|f: &&mut Found| f.effect == entry.effect)
+                {
+                    ripple.params = entry.params;
+                    ripple.share_of_residual =
+                        1.0 - (1.0 - ripple.share_of_residual) * (1.0 - entry.share_of_residual);
+                    ripple.evidence =
+                        format!("{}; harmonic {h}: {}", ripple.evidence, entry.evidence);
+                }
+            }
+            None => {
+                found.push(entry);
+                tried.push(chosen.effect);
+            }
+        }
         model = chosen.trial.clone();
     }
     Ok(Search {
@@ -411,4 +471,46 @@ fn greedy(
         rejected,
         equivalent,
     })
+}
+
+/// The effects found, in the order found, each judged on the validation record against the
+/// model of the declared terms and the effects kept before it (both fitted on the fit
+/// record): one that makes any measure worse is not generalising and is left out unless
+/// `keep_all`. The model kept, and the verdict on each one left out.
+fn generalising(
+    declared: &Model,
+    search: &Search,
+    s: &Samples,
+    (sv, rv): (&Samples, &Record),
+    keep_all: bool,
+) -> IdentResult<(Model, Vec<NotGeneralising>)> {
+    let on_validation = |m: &Model| -> IdentResult<report::Errors> {
+        let (_, theta, _) = fit(m, s)?;
+        measure(m, &theta, sv, rv)
+    };
+    let mut kept = declared.clone();
+    let mut without = on_validation(&kept)?;
+    let mut judged = Vec::new();
+    let effects = &search.model.terms[declared.terms.len()..];
+    for (term, found) in effects.iter().zip(&search.found) {
+        let mut trial = kept.clone();
+        trial.terms.push(term.clone());
+        let with = on_validation(&trial)?;
+        let worse = with.worse_than(&without);
+        if !worse.is_empty() {
+            judged.push(NotGeneralising {
+                effect: found.effect.clone(),
+                params: found.params.clone(),
+                without: without.clone(),
+                with: with.clone(),
+                worse: worse.clone(),
+                kept: keep_all,
+            });
+        }
+        if worse.is_empty() || keep_all {
+            kept = trial;
+            without = with;
+        }
+    }
+    Ok((kept, judged))
 }

@@ -25,11 +25,11 @@ impl Term {
         }
     }
 
-    /// Its coefficients, named with their units.
-    pub fn coefficients(self) -> Vec<&'static str> {
+    /// Its coefficients for this shape, named with their units.
+    pub fn coefficient_names(self, shape: &[f64]) -> Vec<String> {
         match self {
-            Term::Declared(d) => vec![d.parameter()],
-            Term::Effect(e) => e.coefficients().to_vec(),
+            Term::Declared(d) => vec![d.parameter().to_string()],
+            Term::Effect(e) => e.coefficient_names(shape),
         }
     }
 }
@@ -74,7 +74,7 @@ impl Model {
             {
                 continue;
             }
-            let n = term.coefficients().len();
+            let n = term.coefficient_names(shape).len();
             let c = theta.get(at..at + n)?;
             at += n;
             match term {
@@ -101,12 +101,13 @@ pub fn term_columns(
     term: Term,
     shape: &[f64],
 ) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
-    let names = term.coefficients().iter().map(|n| n.to_string()).collect();
+    let names = term.coefficient_names(shape);
     let at = |k: usize| Point {
         q: s.full_q[k],
         qd: s.full_qd[k],
         qdd: s.full_qdd[k],
         load: s.full_load.as_ref().map_or(0.0, |l| l[k]),
+        t: k as f64 * s.dt_s,
     };
     let columns = match term {
         Term::Declared(DeclaredTerm::Offset) => vec![vec![1.0; s.index.len()]],
@@ -117,8 +118,8 @@ pub fn term_columns(
             .iter()
             .map(|c| s.column(|k| c[k]))
             .collect(),
-        Term::Effect(kind) => (0..kind.coefficients().len())
-            .map(|i| s.column(|k| kind.regressors(shape, at(k)).map_or(0.0, |r| r[i])))
+        Term::Effect(kind) => (0..names.len())
+            .map(|i| s.column(|k| kind.regressor(shape, at(k), i)))
             .collect(),
     };
     Some((names, columns))

@@ -70,18 +70,32 @@ impl Projector {
     }
 }
 
-/// 5-fold cross-validation over contiguous blocks: the rms of the held-out residuals.
+/// Folds of the cross-validation, and the contiguous blocks each fold holds.
+const FOLDS: usize = 5;
+const BLOCKS_PER_FOLD: usize = 10;
+
+/// The fold of sample `i` of `n`: contiguous blocks (the filters correlate neighbouring
+/// samples, so a held-out sample's neighbours must be held out with it), dealt to the folds in
+/// turn. Dealt, not one stretch per fold: a record whose fast motion is all in one fifth of it
+/// would otherwise train a fold without any, and an effect that only fast motion shows (a
+/// quadratic drag) would be fitted on samples that cannot determine it and be judged on the
+/// fast ones it then mispredicts.
+fn fold_of(i: usize, n: usize) -> usize {
+    let block = i * FOLDS * BLOCKS_PER_FOLD / n.max(1);
+    block % FOLDS
+}
+
+/// 5-fold cross-validation over interleaved contiguous blocks: the rms of the held-out
+/// residuals.
 pub(crate) fn cv_rms(columns: &[Vec<f64>], y: &[f64]) -> f64 {
     let n = y.len();
-    let folds = 5;
     let mut sum = 0.0;
-    for f in 0..folds {
-        let (lo, hi) = (f * n / folds, (f + 1) * n / folds);
-        let train: Vec<usize> = (0..n).filter(|i| *i < lo || *i >= hi).collect();
+    for f in 0..FOLDS {
+        let train: Vec<usize> = (0..n).filter(|&i| fold_of(i, n) != f).collect();
         let Some(fit) = lstsq(columns, y, &train) else {
             return f64::INFINITY;
         };
-        for i in lo..hi {
+        for i in (0..n).filter(|&i| fold_of(i, n) == f) {
             let pred: f64 = columns.iter().zip(&fit.theta).map(|(c, t)| c[i] * t).sum();
             sum += (y[i] - pred).powi(2);
         }

@@ -10,6 +10,7 @@ use hil_figures::{self as charts, Line, PALETTE, RGBColor};
 use hil_sim::axis::Axis;
 use serde::Serialize;
 
+use crate::diagnostics::{Against, Diagnostics, Finding};
 use crate::signal::{amplitude_spectrum, range};
 use crate::simulate::{Evidence, RecordEvidence};
 use crate::{IdentError, IdentOptions, IdentResult};
@@ -55,10 +56,60 @@ pub struct Errors {
     pub closed_loop_force_relerr_pct: Option<f64>,
 }
 
+impl Errors {
+    /// Each measure by its JSON name, the ones the record has.
+    pub fn measures(&self) -> Vec<(&'static str, f64)> {
+        let mut m = vec![
+            ("force_relerr_pct", self.force_relerr_pct),
+            ("sim_position_rms_m", self.sim_position_rms_m),
+        ];
+        if let Some(v) = self.closed_loop_force_relerr_pct {
+            m.push(("closed_loop_force_relerr_pct", v));
+        }
+        if let Some(v) = self.closed_loop_position_relerr_pct {
+            m.push(("closed_loop_position_relerr_pct", v));
+        }
+        m
+    }
+
+    /// The measures in which `self` is worse than `than` (a measure that cannot be computed
+    /// is worse than any that can).
+    pub fn worse_than(&self, than: &Errors) -> Vec<String> {
+        self.measures()
+            .into_iter()
+            .zip(than.measures())
+            .filter(|((_, mine), (_, theirs))| {
+                !theirs.is_nan()
+                    && !matches!(
+                        mine.partial_cmp(theirs),
+                        Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+                    )
+            })
+            .map(|((name, _), _)| name.to_string())
+            .collect()
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Validation {
     pub before: Errors,
+    /// The model `--write-plant` writes: the declared one with the effects found that do not
+    /// make this record worse (all of them with `--keep-all`).
     pub after: Errors,
+}
+
+/// An effect found on the fit record that makes the validation record worse.
+#[derive(Debug, Clone, Serialize)]
+pub struct NotGeneralising {
+    pub effect: String,
+    pub params: BTreeMap<String, f64>,
+    /// The validation record's errors with the effects kept before it, without and with it.
+    pub without: Errors,
+    pub with: Errors,
+    /// The measures it makes worse, by their names in `Errors`.
+    pub worse: Vec<String>,
+    /// Whether the written model has it all the same (`--keep-all`).
+    pub kept: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -72,6 +123,15 @@ pub struct IdentReport {
     pub equivalent: Vec<Equivalent>,
     /// The candidates of the last round, turned down, with the numbers that decided it.
     pub rejected: Vec<Found>,
+    /// With `--validate`: the effects found that make the validation record worse.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub not_generalising: Option<Vec<NotGeneralising>>,
+    /// What the residual of the fit record still holds after the search, significant and
+    /// large enough to matter, most important first; empty when it is white within its bounds
+    /// and independent of every variable.
+    pub unexplained: Vec<Finding>,
+    /// Every diagnostic of that residual, with its numbers.
+    pub diagnostics: Diagnostics,
     pub before: Errors,
     pub after: Errors,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -81,6 +141,7 @@ pub struct IdentReport {
 const BEFORE: RGBColor = PALETTE[0];
 const AFTER: RGBColor = PALETTE[1];
 const MEASURED: RGBColor = RGBColor(40, 40, 40);
+const BOUND: RGBColor = RGBColor(150, 150, 150);
 
 /// The amplitude spectrum of `y` over `x` at `n` frequencies from `lo` to `hi`, as points.
 fn spectrum(x: &[f64], y: &[f64], (lo, hi): (f64, f64), n: usize, scale: f64) -> Vec<(f64, f64)> {
@@ -293,6 +354,240 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(Str
     Ok(out)
 }
 
+/// The diagnostics of the final residual, each drawn with its bound.
+fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, String)>> {
+    let c = &d.curves;
+    let mut out = Vec::new();
+    let bound = |label: &str, points: &[(f64, f64)], level: f64| -> [Line; 2] {
+        let x0 = points.first().map_or(0.0, |p| p.0);
+        let x1 = points.last().map_or(1.0, |p| p.0);
+        [
+            Line {
+                label: format!("{label} 99 % bound"),
+                color: BOUND,
+                points: vec![(x0, level), (x1, level)],
+            },
+            Line {
+                label: format!("{label} 99 % bound (lower)"),
+                color: BOUND,
+                points: vec![(x0, -level), (x1, -level)],
+            },
+        ]
+    };
+    for (name, caption, title, points, level) in [
+        (
+            "residual_autocorrelation",
+            "Autocorrelation of the final residual with the 99 % bound of a white one: beyond \
+             the filters' first lags it should stay inside.",
+            "residual autocorrelation",
+            &c.autocorrelation,
+            c.correlation_bound,
+        ),
+        (
+            "residual_input_correlation",
+            "Cross-correlation of the final residual with the drive force leading it, with its \
+             99 % bound: dynamics the model lacks correlate here.",
+            "residual × drive force cross-correlation",
+            &c.cross_correlation,
+            c.cross_correlation_bound,
+        ),
+    ] {
+        if points.is_empty() {
+            continue;
+        }
+        let file = format!("diagnostics_{name}.png");
+        let mut lines = vec![Line {
+            label: "correlation".into(),
+            color: AFTER,
+            points: points.clone(),
+        }];
+        lines.extend(bound("", points, level));
+        charts::draw(&dir.join(&file), title, "lag [s]", &lines)?;
+        out.push((file, caption.to_string()));
+    }
+    for (against, bins) in &c.binned {
+        if bins.is_empty() {
+            continue;
+        }
+        let file = format!("diagnostics_binned_{}.png", against.name());
+        let lines = vec![
+            Line {
+                label: "residual mean in the bin [N]".into(),
+                color: AFTER,
+                points: bins.iter().map(|b| (b.centre, b.mean)).collect(),
+            },
+            Line {
+                label: "99 % bound of a mean [N]".into(),
+                color: BOUND,
+                points: bins
+                    .iter()
+                    .map(|b| (b.centre, b.grand + b.spread))
+                    .collect(),
+            },
+            Line {
+                label: "99 % bound (lower) [N]".into(),
+                color: BOUND,
+                points: bins
+                    .iter()
+                    .map(|b| (b.centre, b.grand - b.spread))
+                    .collect(),
+            },
+        ];
+        let quantity = against.quantity().0.replace('_', " ");
+        charts::draw(
+            &dir.join(&file),
+            &format!("final residual by {quantity}"),
+            &against.axis(),
+            &lines,
+        )?;
+        out.push((
+            file,
+            format!(
+                "Means of the final residual in 16 equal-count bins of {quantity}, with the 99 % \
+                 bound of each mean: a curve outside it is an effect of {quantity} the model lacks."
+            ),
+        ));
+    }
+    for (against, spectrum) in &c.spectra {
+        let file = format!("diagnostics_spectrum_{}.png", against.name());
+        let lines = vec![
+            Line {
+                label: "final residual amplitude [N]".into(),
+                color: AFTER,
+                points: spectrum
+                    .iter()
+                    .map(|p| (p.frequency, p.amplitude))
+                    .collect(),
+            },
+            Line {
+                label: "a line is significant above [N]".into(),
+                color: BOUND,
+                points: spectrum.iter().map(|p| (p.frequency, p.level)).collect(),
+            },
+        ];
+        charts::draw(
+            &dir.join(&file),
+            &format!("final residual spectrum, {}", against.name()),
+            &against.axis(),
+            &lines,
+        )?;
+        out.push((
+            file,
+            format!(
+                "Spectrum of the final residual against {}, with the level a line must pass \
+                 (judged against the spectrum around it, over every line of the band).",
+                if *against == Against::PositionFrequency {
+                    "position"
+                } else {
+                    "time"
+                }
+            ),
+        ));
+    }
+    if !d.stability.is_empty() {
+        let file = "diagnostics_parameter_stability.png".to_string();
+        let mut lines: Vec<Line> = d
+            .stability
+            .iter()
+            .enumerate()
+            .map(|(i, p)| Line {
+                label: format!(
+                    "{} (window − whole record) / its standard error",
+                    p.parameter
+                ),
+                color: PALETTE[i % PALETTE.len()],
+                points: p
+                    .windows
+                    .iter()
+                    .map(|w| {
+                        (
+                            0.5 * (w.from_s + w.to_s),
+                            (w.value - p.whole_record) / w.std_error.max(1e-300),
+                        )
+                    })
+                    .collect(),
+            })
+            .collect();
+        let points: Vec<(f64, f64)> = lines.iter().flat_map(|l| l.points.clone()).collect();
+        let mut span = points.clone();
+        span.sort_by(|a, b| a.0.total_cmp(&b.0));
+        lines.extend(bound("", &span, 2.576));
+        charts::draw(
+            &dir.join(&file),
+            "coefficients re-fitted on consecutive windows",
+            "time [s]",
+            &lines,
+        )?;
+        out.push((
+            file,
+            "Every coefficient re-fitted on five consecutive windows, as its distance from the \
+             whole record's value in standard errors: a trend across the bound is a drifting \
+             parameter."
+                .to_string(),
+        ));
+    }
+    Ok(out)
+}
+
+fn diagnostics_markdown(text: &mut String, report: &IdentReport) {
+    let d = &report.diagnostics;
+    text.push_str("\n## What the residual still holds\n\n");
+    let _ = writeln!(
+        text,
+        "Final residual (the model with every effect found, on the fit record): {:.4} N rms \
+         over {} samples, correlated over {:.2} samples. Whiteness: largest autocorrelation \
+         {:.3} at {:.3} s against a 99 % bound of {:.3}; Ljung–Box beyond the filters' lags \
+         p = {:.3e} ({}).\n",
+        d.residual_rms_n,
+        d.samples,
+        d.correlation_time_samples,
+        d.whiteness.max_abs_autocorrelation,
+        d.whiteness.at_lag_s,
+        d.whiteness.bound,
+        d.whiteness.ljung_box_p,
+        if d.whiteness.white {
+            "white"
+        } else {
+            "not white"
+        },
+    );
+    if report.unexplained.is_empty() {
+        text.push_str(
+            "Unexplained: nothing significant that matters (p < 0.01 over all tests, at least \
+             2 % of the residual and 0.1 % of the drive force).\n\n",
+        );
+    } else {
+        text.push_str("Unexplained, most important first:\n\n");
+    }
+    text.push_str("| against | test | share of residual | p (Bonferroni) | detail | unexplained |\n|---|---|---|---|---|---|\n");
+    let mut tests: Vec<&Finding> = d.tests.iter().collect();
+    tests.sort_by(|a, b| b.share_of_residual.total_cmp(&a.share_of_residual));
+    for t in tests {
+        let detail: Vec<String> = t
+            .detail
+            .iter()
+            .map(|(k, v)| match v.as_f64() {
+                Some(x) => format!("{k} = {}", significant(x)),
+                None => format!("{k} = {}", v.as_str().unwrap_or_default()),
+            })
+            .collect();
+        let listed = report
+            .unexplained
+            .iter()
+            .any(|u| u.against == t.against && u.test == t.test);
+        let _ = writeln!(
+            text,
+            "| {} | {} | {:.1} % | {:.2e} | {} | {} |",
+            t.against.name(),
+            t.test.name(),
+            t.share_of_residual * 100.0,
+            t.p_value,
+            detail.join(", "),
+            if listed { "yes" } else { "" }
+        );
+    }
+}
+
 /// Five significant digits, whatever the magnitude.
 fn significant(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
@@ -381,6 +676,7 @@ pub fn write_evidence(dir: &Path, report: &IdentReport, evidence: &Evidence) -> 
     if let Some(v) = &report.validation {
         errors_rows(&mut text, "validation", &v.before, &v.after);
     }
+    diagnostics_markdown(&mut text, report);
     text.push_str("\n## Figures\n");
     for (prefix, title, e) in [
         ("fit_", "Fit record", Some(&evidence.fit)),
@@ -395,6 +691,10 @@ pub fn write_evidence(dir: &Path, report: &IdentReport, evidence: &Evidence) -> 
         for (file, caption) in figures(dir, prefix, e)? {
             let _ = writeln!(text, "{caption}\n\n![{file}]({file})\n");
         }
+    }
+    text.push_str("\n### Diagnostics of the final residual\n\n");
+    for (file, caption) in diagnostic_figures(dir, &report.diagnostics)? {
+        let _ = writeln!(text, "{caption}\n\n![{file}]({file})\n");
     }
     let path = dir.join("report.md");
     write(&path, &text)?;

@@ -30,9 +30,9 @@ impl mh::ObjFunc for ShapeCost<'_> {
 }
 
 /// The best shape of a candidate, by the residual of its least squares. Coarse starts over
-/// the whole range find the basins — the best point of a grid, or, for a ripple, the highest
-/// lines of the residual's spectrum in position (a ripple's basin is one line wide, 1/range of
-/// positions in spatial frequency: a log grid over two decades of periods steps over it) —
+/// the whole range find the basins — the best point of a grid, or, for a ripple (a periodic
+/// disturbance), the highest lines of the residual's spectrum in position (in time): such a
+/// basin is one line wide, 1/range in frequency, which a log grid over decades steps over —
 /// then differential evolution refines around each start, in the logarithm of every
 /// parameter.
 pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Option<Vec<f64>>> {
@@ -51,6 +51,8 @@ pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Opt
     // Each start: a shape and the box (in logarithms) to refine it in.
     let starts: Vec<Vec<[f64; 2]>> = if effect == EffectKind::PositionRipple {
         ripple_starts(&dims[0], s, &projector)
+    } else if effect == EffectKind::PeriodicDisturbance {
+        periodic_starts(&dims[0], s, &projector)
     } else {
         let at = |d: &ShapeRange, i: usize| -> f64 {
             (d.lo.ln() + (d.hi / d.lo).ln() * i as f64 / (d.points - 1).max(1) as f64).exp()
@@ -116,30 +118,28 @@ pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Opt
     Ok(best.map(|(_, shape)| shape))
 }
 
-/// The ripple periods worth refining: the five highest lines of the spectrum in position of
-/// what the model leaves, each with a box of one line width around it.
-fn ripple_starts(dim: &ShapeRange, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
-    // A function of position alone is resolved by the range of positions, not by how often it
-    // is crossed: a line is 1/range wide in spatial frequency.
-    let span = range(&s.q);
-    if span <= 0.0 {
+/// The frequencies worth refining: the five highest lines of the spectrum of what the model
+/// leaves against `x` (position or time), within `[lo, hi]`, at least two line widths apart. A
+/// function of `x` alone is resolved by the range of `x`, not by how often it is crossed: a
+/// line is 1/range wide.
+fn lines(x: &[f64], projector: &Projector, (lo, hi): (f64, f64)) -> Vec<(f64, f64)> {
+    let span = range(x);
+    if span <= 0.0 || lo >= hi {
         return Vec::new();
     }
     let width = 1.0 / span;
-    let (lo, hi) = (1.0 / dim.hi, 1.0 / dim.lo);
     let n = (((hi - lo) / (0.25 * width)).ceil() as usize).clamp(2, 200_000);
     let step = (hi - lo) / (n - 1) as f64;
-    let frequencies: Vec<f64> = (0..n).map(|i| lo + step * i as f64).collect();
     let residual: Vec<f64> = projector.residual.iter().copied().collect();
-    let amplitude = amplitude_spectrum(&s.q, &residual, lo, step, n);
-    // Local maxima, highest first, at least two line widths apart.
+    let amplitude = amplitude_spectrum(x, &residual, lo, step, n);
+    // Local maxima, highest first.
     let mut peaks: Vec<usize> = (1..n - 1)
         .filter(|&i| amplitude[i] >= amplitude[i - 1] && amplitude[i] >= amplitude[i + 1])
         .collect();
     peaks.sort_by(|a, b| amplitude[*b].total_cmp(&amplitude[*a]));
     let mut chosen: Vec<f64> = Vec::new();
     for i in peaks {
-        let f = frequencies[i];
+        let f = lo + step * i as f64;
         if chosen.iter().all(|c| (c - f).abs() > 2.0 * width) {
             chosen.push(f);
         }
@@ -149,9 +149,22 @@ fn ripple_starts(dim: &ShapeRange, s: &Samples, projector: &Projector) -> Vec<Ve
     }
     chosen
         .into_iter()
-        .map(|f| {
-            let (f_lo, f_hi) = ((f - width).max(lo), (f + width).min(hi));
-            vec![[(1.0 / f_hi).ln(), (1.0 / f_lo).ln()]]
-        })
+        .map(|f| ((f - width).max(lo), (f + width).min(hi)))
+        .collect()
+}
+
+/// The ripple periods worth refining, each with a box of one line width around it.
+fn ripple_starts(dim: &ShapeRange, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
+    lines(&s.q, projector, (1.0 / dim.hi, 1.0 / dim.lo))
+        .into_iter()
+        .map(|(f_lo, f_hi)| vec![[(1.0 / f_hi).ln(), (1.0 / f_lo).ln()]])
+        .collect()
+}
+
+/// The frequencies of a disturbance periodic in time worth refining, the same way in time.
+fn periodic_starts(dim: &ShapeRange, s: &Samples, projector: &Projector) -> Vec<Vec<[f64; 2]>> {
+    lines(&s.t, projector, (dim.lo, dim.hi))
+        .into_iter()
+        .map(|(f_lo, f_hi)| vec![[f_lo.ln(), f_hi.ln()]])
         .collect()
 }

@@ -135,6 +135,8 @@ pub struct Samples {
     pub force: Vec<f64>,
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
+    /// Times of the kept samples, from the record's start [s].
+    pub t: Vec<f64>,
     pub has_load: bool,
 }
 
@@ -150,6 +152,10 @@ impl Samples {
             position_span: range(&self.q),
             band_hz: self.band_hz,
             cutoff_hz: self.cutoff_hz,
+            duration_s: match (self.index.first(), self.index.last()) {
+                (Some(a), Some(b)) => (b - a) as f64 * self.dt_s,
+                _ => 0.0,
+            },
         }
     }
 
@@ -222,6 +228,7 @@ pub fn samples(r: &Record, args: &IdentOptions, delay: usize) -> Samples {
     let mut s = Samples {
         q: index.iter().map(|&k| q[k]).collect(),
         qd: index.iter().map(|&k| qd[k]).collect(),
+        t: index.iter().map(|&k| k as f64 * dt).collect(),
         full_q: q,
         full_qd: qd,
         full_qdd: qdd,

@@ -106,6 +106,14 @@ pub fn simulate(
     out
 }
 
+/// A model's measures on a record: its equation error and its simulations.
+pub fn measure(model: &Model, theta: &[f64], s: &Samples, r: &Record) -> IdentResult<Errors> {
+    let (_, cols) = model.columns(s)?;
+    let mut e = errors(&cols, theta, &s.force);
+    simulate(&mut e, model, theta, s, r);
+    Ok(e)
+}
+
 /// One record's evidence for the report: the kept samples and the residual of both models
 /// on them, and both models' simulations.
 #[derive(Debug, Clone)]

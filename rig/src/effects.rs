@@ -22,7 +22,12 @@ pub struct Point {
     pub qdd: f64,
     /// A measured external force on the axis [N].
     pub load: f64,
+    /// Time since the record's (or the run's) start [s].
+    pub t: f64,
 }
+
+/// Harmonics a position ripple may have (the first, the lead's, and three more).
+pub const MAX_HARMONICS: usize = 4;
 
 /// A term of the declared rigid-axis model. Its coefficient is the rig's nominal value of the
 /// same name (`hil_rig::emps::EmpsNominal`).
@@ -94,6 +99,8 @@ pub enum EffectKind {
     Compliance,
     Backlash,
     Lugre,
+    ViscousDrift,
+    PeriodicDisturbance,
 }
 
 /// A shape parameter of an effect and the range identification searches it over.
@@ -121,10 +128,12 @@ pub struct Extents {
     pub band_hz: f64,
     /// The position filter's cut-off [Hz].
     pub cutoff_hz: f64,
+    /// The time the kept samples span [s].
+    pub duration_s: f64,
 }
 
 impl EffectKind {
-    pub const ALL: [EffectKind; 10] = [
+    pub const ALL: [EffectKind; 12] = [
         EffectKind::AsymmetricViscous,
         EffectKind::AsymmetricCoulomb,
         EffectKind::Stribeck,
@@ -132,6 +141,8 @@ impl EffectKind {
         EffectKind::PositionSpring,
         EffectKind::QuadraticDrag,
         EffectKind::LoadCoulomb,
+        EffectKind::ViscousDrift,
+        EffectKind::PeriodicDisturbance,
         EffectKind::Compliance,
         EffectKind::Backlash,
         EffectKind::Lugre,
@@ -150,6 +161,8 @@ impl EffectKind {
             EffectKind::Compliance => "compliance",
             EffectKind::Backlash => "backlash",
             EffectKind::Lugre => "lugre",
+            EffectKind::ViscousDrift => "viscous_drift",
+            EffectKind::PeriodicDisturbance => "periodic_disturbance",
         }
     }
 
@@ -170,7 +183,22 @@ impl EffectKind {
             EffectKind::LoadCoulomb => &["coulomb_per_load"],
             EffectKind::Compliance | EffectKind::Backlash => &["load_mass_kg"],
             EffectKind::Lugre => &["bristle_coulomb_n", "bristle_damping_n_s_m"],
+            EffectKind::ViscousDrift => &["n_s_m_per_s"],
+            EffectKind::PeriodicDisturbance => &["sin_n", "cos_n"],
         }
+    }
+
+    /// The coefficients for this shape: a ripple of `h` harmonics (`shape[1]`) has a sine and
+    /// a cosine per harmonic (`sin_n`, `cos_n`, then `sin_2_n`, `cos_2_n`, …).
+    pub fn coefficient_names(self, shape: &[f64]) -> Vec<String> {
+        let base = self.coefficients().iter().map(|n| n.to_string());
+        if self != EffectKind::PositionRipple {
+            return base.collect();
+        }
+        base.chain(
+            (2..=harmonics(shape)).flat_map(|h| [format!("sin_{h}_n"), format!("cos_{h}_n")]),
+        )
+        .collect()
     }
 
     /// The shape parameters, which the force is not linear in and identification searches.
@@ -181,6 +209,7 @@ impl EffectKind {
             EffectKind::Compliance => &["frequency_hz", "damping_ratio"],
             EffectKind::Backlash => &["gap_m", "contact_frequency_hz"],
             EffectKind::Lugre => &["presliding_m"],
+            EffectKind::PeriodicDisturbance => &["frequency_hz"],
             _ => &[],
         }
     }
@@ -199,28 +228,35 @@ impl EffectKind {
         )
     }
 
-    /// A pointwise effect's regressors at `x` (up to two, in the order of its coefficients)
-    /// for its `shape`; `None` for the dynamic ones.
-    pub fn regressors(self, shape: &[f64], x: Point) -> Option<[f64; 2]> {
+    /// Regressor `i` of a pointwise effect at `x` for its `shape`, in the order of
+    /// [`EffectKind::coefficient_names`]; 0 for the dynamic ones (their columns come from
+    /// [`EffectKind::dynamic_columns`]).
+    pub fn regressor(self, shape: &[f64], x: Point, i: usize) -> f64 {
         let sign = sign0(x.qd);
         let p = shape.first().copied().unwrap_or(1.0);
-        Some(match self {
-            EffectKind::AsymmetricViscous => [x.qd.abs(), 0.0],
-            EffectKind::AsymmetricCoulomb => {
-                let pos = if x.qd > 0.0 { 1.0 } else { 0.0 };
-                let neg = if x.qd < 0.0 { 1.0 } else { 0.0 };
-                [pos, -neg]
+        let pair = |phase: f64| {
+            if i.is_multiple_of(2) {
+                phase.sin()
+            } else {
+                phase.cos()
             }
-            EffectKind::Stribeck => [sign * (-(x.qd / p).powi(2)).exp(), 0.0],
+        };
+        match self {
+            EffectKind::AsymmetricViscous => x.qd.abs(),
+            EffectKind::AsymmetricCoulomb if i == 0 => f64::from(u8::from(x.qd > 0.0)),
+            EffectKind::AsymmetricCoulomb => -f64::from(u8::from(x.qd < 0.0)),
+            EffectKind::Stribeck => sign * (-(x.qd / p).powi(2)).exp(),
             EffectKind::PositionRipple => {
-                let phase = std::f64::consts::TAU * x.q / p;
-                [phase.sin(), phase.cos()]
+                let harmonic = (i / 2 + 1) as f64;
+                pair(std::f64::consts::TAU * harmonic * x.q / p)
             }
-            EffectKind::PositionSpring => [x.q, 0.0],
-            EffectKind::QuadraticDrag => [x.qd * x.qd.abs(), 0.0],
-            EffectKind::LoadCoulomb => [x.load.abs() * sign, 0.0],
-            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre => return None,
-        })
+            EffectKind::PositionSpring => x.q,
+            EffectKind::QuadraticDrag => x.qd * x.qd.abs(),
+            EffectKind::LoadCoulomb => x.load.abs() * sign,
+            EffectKind::ViscousDrift => x.qd * x.t,
+            EffectKind::PeriodicDisturbance => pair(std::f64::consts::TAU * p * x.t),
+            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre => 0.0,
+        }
     }
 
     /// The effect with these shape parameters and coefficients.
@@ -243,6 +279,14 @@ impl EffectKind {
                 sin_n: c(0)?,
                 cos_n: c(1)?,
                 period_m: s(0)?,
+                harmonics: (1..harmonics(shape))
+                    .map(|h| {
+                        Some(Harmonic {
+                            sin_n: c(2 * h)?,
+                            cos_n: c(2 * h + 1)?,
+                        })
+                    })
+                    .collect::<Option<Vec<_>>>()?,
             },
             EffectKind::PositionSpring => Effect::PositionSpring {
                 stiffness_n_m: c(0)?,
@@ -266,6 +310,12 @@ impl EffectKind {
                 bristle_damping_n_s_m: c(1)?,
                 presliding_m: s(0)?,
             },
+            EffectKind::ViscousDrift => Effect::ViscousDrift { n_s_m_per_s: c(0)? },
+            EffectKind::PeriodicDisturbance => Effect::PeriodicDisturbance {
+                sin_n: c(0)?,
+                cos_n: c(1)?,
+                frequency_hz: s(0)?,
+            },
         })
     }
 
@@ -280,11 +330,14 @@ impl EffectKind {
             points,
         };
         let ranges = match self {
-            // Below the excluded speeds only a curve's tail would be seen, and that tail fits
-            // the smear of the filters around every reversal instead of a friction curve.
-            // Beyond a fifth of the top speed the curve would only bend the viscous line,
-            // which quadratic drag and asymmetric viscosity describe.
-            EffectKind::Stribeck => vec![range("speed_m_s", e.min_speed, 0.2 * e.top_speed, 60)],
+            // A curve whose speed lies below the slowest kept sample still shows its tail on the
+            // slow samples (exp(−(v/vs)²) is 0.1 at 1.5·vs): a third of that speed is where the
+            // tail vanishes into the noise. Beyond a fifth of the top speed the curve would
+            // only bend the viscous line, which quadratic drag and asymmetric viscosity
+            // describe.
+            EffectKind::Stribeck => {
+                vec![range("speed_m_s", e.min_speed / 3.0, 0.2 * e.top_speed, 60)]
+            }
             // A ripple is seen only where it passes the filters, at speeds below period × band:
             // the shortest period searched is seen on at least a tenth of the samples. Shorter
             // ones survive only near standstill and fit the filters' smear there (a clean
@@ -310,6 +363,11 @@ impl EffectKind {
                 range("contact_frequency_hz", 0.1 * e.band_hz, e.cutoff_hz, 5),
             ],
             EffectKind::Lugre => vec![range("presliding_m", span * 1e-6, span * 1e-2, 40)],
+            // A disturbance periodic in time: from three periods over the record up to the
+            // band the samples carry (its lines are searched like a ripple's, in time).
+            EffectKind::PeriodicDisturbance => {
+                vec![range("frequency_hz", 3.0 / e.duration_s, e.band_hz, 400)]
+            }
             _ => Vec::new(),
         };
         // A range the record cannot fill (no motion, a cut-off below the band's tenth) holds
@@ -514,6 +572,21 @@ impl Load {
 /// Loads behind couplings an axis can carry (one per `compliance` or `backlash` effect).
 pub const MAX_LOADS: usize = 4;
 
+/// The harmonics of a ripple's shape (`shape[1]`, one when absent).
+fn harmonics(shape: &[f64]) -> usize {
+    shape
+        .get(1)
+        .map_or(1, |h| (*h as usize).clamp(1, MAX_HARMONICS))
+}
+
+/// A ripple's harmonic beyond the first: `a·sin(2πhq/p) + b·cos(2πhq/p)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Harmonic {
+    pub sin_n: f64,
+    pub cos_n: f64,
+}
+
 /// An effect with its coefficients, as `[[rig.effects]]` holds it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "effect", rename_all = "snake_case", deny_unknown_fields)]
@@ -530,11 +603,14 @@ pub enum Effect {
         peak_minus_coulomb_n: f64,
         speed_m_s: f64,
     },
-    /// A force periodic in position (cogging, screw lead): `a·sin(2πq/p) + b·cos(2πq/p)`.
+    /// A force periodic in position (cogging, screw lead): `a·sin(2πq/p) + b·cos(2πq/p)`,
+    /// and its harmonics 2, 3, … in order.
     PositionRipple {
         sin_n: f64,
         cos_n: f64,
         period_m: f64,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        harmonics: Vec<Harmonic>,
     },
     /// A spring to the position origin (a cable chain, a bellows): `k·q`.
     PositionSpring { stiffness_n_m: f64 },
@@ -561,6 +637,16 @@ pub enum Effect {
         bristle_damping_n_s_m: f64,
         presliding_m: f64,
     },
+    /// Viscous friction that changes at a constant rate over the run (a rig warming up):
+    /// `r·t·q̇`, t from the start, on top of the declared `Fv·q̇`.
+    ViscousDrift { n_s_m_per_s: f64 },
+    /// A force periodic in time (a fan, a neighbouring machine, a mains ripple):
+    /// `a·sin(2πft) + b·cos(2πft)`, t from the start.
+    PeriodicDisturbance {
+        sin_n: f64,
+        cos_n: f64,
+        frequency_hz: f64,
+    },
 }
 
 impl Effect {
@@ -576,38 +662,52 @@ impl Effect {
             Effect::Compliance { .. } => EffectKind::Compliance,
             Effect::Backlash { .. } => EffectKind::Backlash,
             Effect::Lugre { .. } => EffectKind::Lugre,
+            Effect::ViscousDrift { .. } => EffectKind::ViscousDrift,
+            Effect::PeriodicDisturbance { .. } => EffectKind::PeriodicDisturbance,
         }
     }
 
-    /// A pointwise effect's kind, shape and coefficients; `None` for the dynamic ones.
-    pub fn pointwise(&self) -> Option<(EffectKind, [f64; 1], [f64; 2])> {
-        let none = [1.0];
-        Some(match *self {
+    /// The force a pointwise effect adds at `x`: its coefficients times its regressors (the
+    /// definitions identification fits); 0 for the dynamic ones, whose force comes from their
+    /// state.
+    pub fn pointwise_force(&self, x: Point) -> f64 {
+        let kind = self.kind();
+        let r = |shape: &[f64], i: usize| kind.regressor(shape, x, i);
+        match self {
             Effect::AsymmetricViscous {
                 viscous_difference_n_s_m,
-            } => (self.kind(), none, [viscous_difference_n_s_m, 0.0]),
+            } => r(&[], 0) * viscous_difference_n_s_m,
             Effect::AsymmetricCoulomb {
                 coulomb_positive_n,
                 coulomb_negative_n,
-            } => (self.kind(), none, [coulomb_positive_n, coulomb_negative_n]),
+            } => r(&[], 0) * coulomb_positive_n + r(&[], 1) * coulomb_negative_n,
             Effect::Stribeck {
                 peak_minus_coulomb_n,
                 speed_m_s,
-            } => (self.kind(), [speed_m_s], [peak_minus_coulomb_n, 0.0]),
+            } => r(&[*speed_m_s], 0) * peak_minus_coulomb_n,
             Effect::PositionRipple {
                 sin_n,
                 cos_n,
                 period_m,
-            } => (self.kind(), [period_m], [sin_n, cos_n]),
-            Effect::PositionSpring { stiffness_n_m } => (self.kind(), none, [stiffness_n_m, 0.0]),
-            Effect::QuadraticDrag { n_s2_m2 } => (self.kind(), none, [n_s2_m2, 0.0]),
-            Effect::LoadCoulomb { coulomb_per_load } => {
-                (self.kind(), none, [coulomb_per_load, 0.0])
+                harmonics,
+            } => {
+                let shape = [*period_m, (1 + harmonics.len()) as f64];
+                let first = r(&shape, 0) * sin_n + r(&shape, 1) * cos_n;
+                harmonics.iter().enumerate().fold(first, |f, (j, h)| {
+                    f + r(&shape, 2 * j + 2) * h.sin_n + r(&shape, 2 * j + 3) * h.cos_n
+                })
             }
-            Effect::Compliance { .. } | Effect::Backlash { .. } | Effect::Lugre { .. } => {
-                return None;
-            }
-        })
+            Effect::PositionSpring { stiffness_n_m } => r(&[], 0) * stiffness_n_m,
+            Effect::QuadraticDrag { n_s2_m2 } => r(&[], 0) * n_s2_m2,
+            Effect::LoadCoulomb { coulomb_per_load } => r(&[], 0) * coulomb_per_load,
+            Effect::ViscousDrift { n_s_m_per_s } => r(&[], 0) * n_s_m_per_s,
+            Effect::PeriodicDisturbance {
+                sin_n,
+                cos_n,
+                frequency_hz,
+            } => r(&[*frequency_hz], 0) * sin_n + r(&[*frequency_hz], 1) * cos_n,
+            Effect::Compliance { .. } | Effect::Backlash { .. } | Effect::Lugre { .. } => 0.0,
+        }
     }
 
     /// The mass of the load a `compliance` or `backlash` effect hangs behind the axis.
@@ -623,7 +723,7 @@ impl Effect {
     pub fn validate(&self, at: &str, mass_kg: f64) -> Result<(), String> {
         let mut positive = Vec::new();
         let mut finite = Vec::new();
-        match *self {
+        match self.clone() {
             Effect::AsymmetricViscous {
                 viscous_difference_n_s_m,
             } => finite.push(("viscous_difference_n_s_m", viscous_difference_n_s_m)),
@@ -645,9 +745,25 @@ impl Effect {
                 sin_n,
                 cos_n,
                 period_m,
+                harmonics,
             } => {
                 finite.extend([("sin_n", sin_n), ("cos_n", cos_n)]);
                 positive.push(("period_m", period_m));
+                if harmonics.len() >= MAX_HARMONICS {
+                    return Err(format!(
+                        "{at}.harmonics: {} beyond the first, at most {}",
+                        harmonics.len(),
+                        MAX_HARMONICS - 1
+                    ));
+                }
+                if harmonics
+                    .iter()
+                    .any(|h| !(h.sin_n.is_finite() && h.cos_n.is_finite()))
+                {
+                    return Err(format!(
+                        "{at}.harmonics: every sin_n and cos_n must be finite"
+                    ));
+                }
             }
             Effect::PositionSpring { stiffness_n_m } => {
                 finite.push(("stiffness_n_m", stiffness_n_m))
@@ -690,6 +806,15 @@ impl Effect {
                 ]);
                 positive.push(("presliding_m", presliding_m));
             }
+            Effect::ViscousDrift { n_s_m_per_s } => finite.push(("n_s_m_per_s", n_s_m_per_s)),
+            Effect::PeriodicDisturbance {
+                sin_n,
+                cos_n,
+                frequency_hz,
+            } => {
+                finite.extend([("sin_n", sin_n), ("cos_n", cos_n)]);
+                positive.push(("frequency_hz", frequency_hz));
+            }
         }
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -701,8 +826,7 @@ impl Effect {
                 return Err(format!("{at}.{name} = {v}: must be finite"));
             }
         }
-        if let Effect::Compliance { load_mass_kg, .. } | Effect::Backlash { load_mass_kg, .. } =
-            *self
+        if let Some(load_mass_kg) = self.load_mass_kg()
             && load_mass_kg >= mass_kg
         {
             return Err(format!(
@@ -741,10 +865,6 @@ mod tests {
             names.sort();
             assert_eq!(keys, names, "{kind:?}");
             assert_eq!(table["effect"].as_str(), Some(kind.name()));
-            assert_eq!(
-                kind.is_dynamic(),
-                kind.regressors(&shape, Point::default()).is_none()
-            );
         }
     }
 
@@ -756,7 +876,7 @@ mod tests {
             q: 0.1,
             qd: -0.2,
             qdd: 3.0,
-            load: 0.0,
+            ..Point::default()
         };
         let r: Vec<f64> = DeclaredTerm::ALL.iter().map(|t| t.regressor(x)).collect();
         assert_eq!(r, [3.0, -0.2, -1.0, 1.0]);
@@ -769,9 +889,16 @@ mod tests {
             qd: 0.1,
             ..Point::default()
         };
-        let [s, c] = EffectKind::PositionRipple.regressors(&[2.5e-3], x).unwrap();
+        let ripple = EffectKind::PositionRipple;
         let phase = std::f64::consts::TAU * 0.3e-3 / 2.5e-3;
-        assert_eq!((s, c), (phase.sin(), phase.cos()));
+        assert_eq!(ripple.regressor(&[2.5e-3], x, 0), phase.sin());
+        assert_eq!(ripple.regressor(&[2.5e-3], x, 1), phase.cos());
+        // With harmonics: the second's phase is twice the first's.
+        assert_eq!(ripple.regressor(&[2.5e-3, 2.0], x, 3), (2.0 * phase).cos());
+        assert_eq!(
+            ripple.coefficient_names(&[2.5e-3, 2.0]),
+            ["sin_n", "cos_n", "sin_2_n", "cos_2_n"]
+        );
         let extents = Extents {
             min_speed: 1e-3,
             top_speed: 0.2,
@@ -779,6 +906,7 @@ mod tests {
             position_span: 0.2,
             band_hz: 40.0,
             cutoff_hz: 100.0,
+            duration_s: 25.0,
         };
         let range = &EffectKind::PositionRipple.shape_ranges(&extents).unwrap()[0];
         assert_eq!(range.name, "period_m");

@@ -26,6 +26,8 @@ pub struct AxisState {
     loads: [Load; MAX_LOADS],
     /// The normalised bristle deflection (−1…1 while sliding).
     bristle: f64,
+    /// Time since the start [s]: effects that drift or recur in time read it.
+    time_s: f64,
 }
 
 impl AxisState {
@@ -56,23 +58,16 @@ impl Axis {
 
     /// The friction of the declared terms and the pointwise effects at speed `v`, including the
     /// Coulomb part not carried by bristles.
-    fn pointwise_force(&self, q: f64, v: f64, load: f64) -> f64 {
+    fn pointwise_force(&self, q: f64, v: f64, load: f64, t: f64) -> f64 {
         let x = Point {
             q,
             qd: v,
             qdd: 0.0,
             load,
+            t,
         };
         let bristles = self.lugre().map_or(0.0, |(level, _, _)| level);
-        let effects: f64 = self
-            .effects
-            .iter()
-            .filter_map(Effect::pointwise)
-            .map(|(kind, shape, c)| {
-                kind.regressors(&shape, x)
-                    .map_or(0.0, |r| r[0] * c[0] + r[1] * c[1])
-            })
-            .sum();
+        let effects: f64 = self.effects.iter().map(|e| e.pointwise_force(x)).sum();
         // Within the estimate's tolerance bristles may carry a little more than the level.
         let sliding = (self.coulomb_n - bristles).max(0.0);
         self.viscous_n_s_m * v + sliding * sign0(v) + self.offset_n + effects
@@ -152,8 +147,10 @@ impl Axis {
         let h = dt_s / sub as f64;
         let motor_mass = self.mass_kg - couplings.iter().map(|(m, _)| m).sum::<f64>();
         let lugre = self.lugre();
-        for _ in 0..sub {
+        let start_s = x.time_s;
+        for i in 0..sub {
             let (q, v) = (x.position_m, x.velocity_m_s);
+            let t = start_s + i as f64 * h;
             // Forces on the measured side from the effects' own state.
             let mut other: f64 = couplings
                 .iter()
@@ -165,15 +162,15 @@ impl Axis {
             }
             let net = drive_n + load_n - other;
             if v == 0.0 {
-                let up = self.pointwise_force(q, f64::MIN_POSITIVE, load_n);
-                let down = self.pointwise_force(q, -f64::MIN_POSITIVE, load_n);
+                let up = self.pointwise_force(q, f64::MIN_POSITIVE, load_n, t);
+                let down = self.pointwise_force(q, -f64::MIN_POSITIVE, load_n, t);
                 if net > up {
                     x.velocity_m_s = h * (net - up) / motor_mass;
                 } else if net < down {
                     x.velocity_m_s = h * (net - down) / motor_mass;
                 }
             } else {
-                let next = v + h * (net - self.pointwise_force(q, v, load_n)) / motor_mass;
+                let next = v + h * (net - self.pointwise_force(q, v, load_n, t)) / motor_mass;
                 x.velocity_m_s = if next * v < 0.0 { 0.0 } else { next };
             }
             x.position_m += x.velocity_m_s * h;
@@ -185,6 +182,7 @@ impl Axis {
                 x.bristle = bristle(x.bristle, 0.5 * (v + v_after), h, presliding_m);
             }
         }
+        x.time_s = start_s + dt_s;
     }
 }
 
@@ -333,11 +331,12 @@ mod tests {
             sin_n: 2.0,
             cos_n: -1.0,
             period_m: 2.5e-3,
+            harmonics: Vec::new(),
         };
         let a = axis(vec![ripple]);
         let q = 0.3e-3;
         let phase = std::f64::consts::TAU * q / 2.5e-3;
-        let f = a.pointwise_force(q, 0.1, 0.0);
+        let f = a.pointwise_force(q, 0.1, 0.0, 0.0);
         let expected = 200.0 * 0.1 + 20.0 - 3.0 + 2.0 * phase.sin() - phase.cos();
         assert!((f - expected).abs() < 1e-12);
         let round_trip = EffectKind::PositionRipple.effect(&[2.5e-3], &[2.0, -1.0]);
