@@ -1268,3 +1268,68 @@ fn drag_and_low_speed_friction_are_found_on_records_of_moves_and_crawls() {
         "{got} vs {speed_m_s}"
     );
 }
+
+/// The ripple's second harmonic (the screw's lead twice per revolution) is one more pair of
+/// coefficients of the same `position_ripple`, not a second effect.
+#[test]
+fn a_ripple_with_its_second_harmonic_is_one_ripple_with_two_harmonics() {
+    let dir = scratch("ident-harmonic");
+    let mut noise = Noise::new(49);
+    let period_m = noise.within(2e-3, 3e-3);
+    let (first, second) = (noise.within(3.0, 6.0), noise.within(1.5, 3.0));
+    let data = dir.join("harmonic.csv");
+    record_of(
+        &data,
+        &[
+            Extra::Ripple {
+                amplitude_n: first,
+                period_m,
+            },
+            Extra::Ripple {
+                amplitude_n: second,
+                period_m: period_m / 2.0,
+            },
+        ],
+        Profile::TwoTone,
+        25.0,
+        49,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    let found = entries(&report, "found");
+    assert_eq!(found.len(), 1, "{report}");
+    assert_eq!(found[0]["effect"], "position_ripple", "{report}");
+    assert_eq!(f(&found[0], &["params", "harmonics"]), 2.0, "{report}");
+    let got = f(&found[0], &["params", "amplitude_2_n"]);
+    assert!((got - second).abs() < 0.1 * second, "{got} vs {second}");
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+}
+
+/// The two candidates the diagnostics point to are rig effects too: a rig with a periodic
+/// disturbance and a drifting viscous coefficient runs under `hil up`, and its recording gives
+/// both back.
+#[test]
+fn a_rig_with_a_periodic_disturbance_and_a_viscous_drift_runs_and_is_identified() {
+    let dir = scratch("ident-rig-effects");
+    let rig = dir.join("disturbed.toml");
+    std::fs::write(
+        &rig,
+        "[rig]\nkind = \"emps\"\n\n[[rig.effects]]\neffect = \"periodic_disturbance\"\n\
+         sin_n = 2.0\ncos_n = 1.0\nfrequency_hz = 5.3\n\n[[rig.effects]]\n\
+         effect = \"viscous_drift\"\nn_s_m_per_s = 1.5\n",
+    )
+    .unwrap();
+    let report = ident_mcap(&dir, &up(&dir, "disturbed", Some(&rig)), &[]);
+    let found = entries(&report, "found");
+    let effect = |name: &str| {
+        found
+            .iter()
+            .find(|e| e["effect"] == name)
+            .unwrap_or_else(|| panic!("{name} in {report}"))
+    };
+    let periodic = effect("periodic_disturbance");
+    assert!((f(periodic, &["params", "frequency_hz"]) - 5.3).abs() < 0.01 * 5.3);
+    assert!((f(periodic, &["params", "amplitude_n"]) - 5f64.sqrt()).abs() < 0.05 * 5f64.sqrt());
+    let drift = f(effect("viscous_drift"), &["params", "n_s_m_per_s"]);
+    assert!((drift - 1.5).abs() < 0.05 * 1.5, "{drift}");
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+}
