@@ -265,7 +265,8 @@ struct Variables {
 
 /// Runs every test on the residual `model` (fitted on `s`, coefficients `theta`) leaves.
 pub fn diagnose(model: &Model, theta: &[f64], s: &Samples, r: &Record) -> IdentResult<Diagnostics> {
-    let (names, columns) = model.columns(s)?;
+    let (_, columns) = model.columns(s)?;
+    let names = model.qualified_names();
     let residual: Vec<f64> = (0..s.force.len())
         .map(|i| s.force[i] - predicted(&columns, theta, i))
         .collect();
@@ -837,6 +838,18 @@ fn standard_errors(columns: &[Vec<f64>], rows: &[usize], rss: f64, tau: f64) -> 
 mod tests {
     use super::*;
 
+    /// `n` draws uniform in [−0.5, 0.5) from a xorshift generator.
+    fn uniform(state: &mut u64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| {
+                *state ^= *state << 13;
+                *state ^= *state >> 7;
+                *state ^= *state << 17;
+                (*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect()
+    }
+
     /// `scipy.stats.f.sf` and `chi2.sf`.
     #[test]
     fn distribution_tails_are_scipys() {
@@ -910,15 +923,7 @@ mod tests {
     fn a_line_is_found_at_its_frequency_and_noise_has_none() {
         let n = 3000;
         let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
-        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
-        let noise: Vec<f64> = (0..n)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-            })
-            .collect();
+        let noise = uniform(&mut 0x9E37_79B9_7F4A_7C15_u64, n);
         let band = (0.2, 40.0);
         let (quiet, _, independent) =
             spectral_line(Against::TimeFrequency, &t, &noise, band, None).expect("a spectrum");
@@ -947,14 +952,7 @@ mod tests {
         let draws = 200;
         let alarms = (0..draws)
             .filter(|_| {
-                let noise: Vec<f64> = (0..n)
-                    .map(|_| {
-                        state ^= state << 13;
-                        state ^= state >> 7;
-                        state ^= state << 17;
-                        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-                    })
-                    .collect();
+                let noise = uniform(&mut state, n);
                 let (line, _, _) =
                     spectral_line(Against::TimeFrequency, &t, &noise, (0.2, 20.0), None)
                         .expect("a spectrum");

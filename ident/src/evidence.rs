@@ -67,7 +67,7 @@ pub(crate) fn evaluate(
     let Some(shape) = search(model, s, effect)? else {
         return Ok(Outcome::NotOnThisRecord);
     };
-    let Some((extra_names, extra)) = term_columns(s, Term::Effect(effect), &shape) else {
+    let Some((_, extra)) = term_columns(s, Term::Effect(effect), &shape) else {
         return Ok(Outcome::NotOnThisRecord);
     };
     if spanned(base_cols, &extra) {
@@ -86,10 +86,10 @@ pub(crate) fn evaluate(
         rss,
         bic: bic(rss, all.len(), unknowns),
     };
-    let mut params: BTreeMap<String, f64> = names
+    let mine = trial.coefficients_of(trial.terms.len() - 1);
+    let mut params: BTreeMap<String, f64> = names[mine.clone()]
         .iter()
-        .zip(&theta)
-        .filter(|(n, _)| extra_names.contains(n))
+        .zip(&theta[mine])
         .map(|(n, t)| (n.clone(), *t))
         .collect();
     let ranges = effect.shape_ranges(&s.extents());
@@ -126,7 +126,8 @@ pub(crate) fn evaluate(
     });
     let not_a_disturbance = (effect == EffectKind::PeriodicDisturbance)
         .then(|| {
-            motion_dependent(s, &names, &theta, &extra_names, &cols)
+            let mine = trial.coefficients_of(trial.terms.len() - 1);
+            motion_dependent(s, &theta[mine.clone()], &cols[mine])
                 .or_else(|| not_stationary(s, base_cols, &cols[base_cols.len()..]))
         })
         .flatten();
@@ -147,23 +148,9 @@ pub(crate) fn evaluate(
 /// periodic reference puts lines at the motion's harmonics and their sums), not a disturbance
 /// of its own: half its variance in the means of 8 × 8 cells of position and velocity. A real
 /// disturbance, incommensurate with the motion, averages out in every cell.
-fn motion_dependent(
-    s: &Samples,
-    names: &[String],
-    theta: &[f64],
-    extra_names: &[String],
-    cols: &[Vec<f64>],
-) -> Option<String> {
+fn motion_dependent(s: &Samples, theta: &[f64], cols: &[Vec<f64>]) -> Option<String> {
     let force: Vec<f64> = (0..s.force.len())
-        .map(|i| {
-            names
-                .iter()
-                .zip(theta)
-                .zip(cols)
-                .filter(|((n, _), _)| extra_names.contains(n))
-                .map(|((_, t), c)| t * c[i])
-                .sum()
-        })
+        .map(|i| theta.iter().zip(cols).map(|(t, c)| t * c[i]).sum())
         .collect();
     let share = share_by_state(&s.q, &s.qd, &force);
     if share > 0.5 {
@@ -243,11 +230,10 @@ pub(crate) fn evaluate_harmonic(model: &Model, s: &Samples) -> IdentResult<Optio
         rss: f.rss,
         bic: bic(f.rss, all.len(), cols.len() + trial.shape_count()),
     };
-    let ripple = trial.terms[at].0.coefficient_names(&trial.terms[at].1);
-    let mut params: BTreeMap<String, f64> = names
+    let ripple = trial.coefficients_of(at);
+    let mut params: BTreeMap<String, f64> = names[ripple.clone()]
         .iter()
-        .zip(&f.theta)
-        .filter(|(n, _)| ripple.contains(n))
+        .zip(&f.theta[ripple])
         .map(|(n, t)| (n.clone(), *t))
         .collect();
     params.insert("period_m".into(), period);

@@ -88,6 +88,29 @@ impl Model {
         (axis.mass_kg > 0.0).then_some(axis)
     }
 
+    /// Where the coefficients of term `at` lie among the model's (the names of two effects'
+    /// coefficients may be the same: a ripple's and a periodic disturbance's `sin_n`).
+    pub fn coefficients_of(&self, at: usize) -> std::ops::Range<usize> {
+        let count = |t: &(Term, Vec<f64>)| t.0.coefficient_names(&t.1).len();
+        let start: usize = self.terms[..at].iter().map(count).sum();
+        start..start + self.terms.get(at).map_or(0, count)
+    }
+
+    /// Every coefficient's name, an effect's prefixed with the effect's (`position_ripple.sin_n`).
+    pub fn qualified_names(&self) -> Vec<String> {
+        self.terms
+            .iter()
+            .flat_map(|(term, shape)| {
+                term.coefficient_names(shape)
+                    .into_iter()
+                    .map(move |n| match term {
+                        Term::Declared(_) => n,
+                        Term::Effect(e) => format!("{}.{n}", e.name()),
+                    })
+            })
+            .collect()
+    }
+
     /// Shape parameters of all its terms.
     pub fn shape_count(&self) -> usize {
         self.terms.iter().map(|t| t.1.len()).sum()

@@ -10,7 +10,7 @@ use hil_figures::{self as charts, Line, PALETTE, RGBColor};
 use hil_sim::axis::Axis;
 use serde::Serialize;
 
-use crate::diagnostics::{Against, Diagnostics, Finding};
+use crate::diagnostics::{Against, Curves, Diagnostics, Finding, Stability};
 use crate::signal::{amplitude_spectrum, range};
 use crate::simulate::{Evidence, RecordEvidence};
 use crate::{IdentError, IdentOptions, IdentResult};
@@ -355,25 +355,37 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(Str
 }
 
 /// The diagnostics of the final residual, each drawn with its bound.
+/// A level and its negative across the points' span, as two bound lines.
+fn bounds(points: &[(f64, f64)], level: f64) -> [Line; 2] {
+    let x0 = points.first().map_or(0.0, |p| p.0);
+    let x1 = points.last().map_or(1.0, |p| p.0);
+    [
+        Line {
+            label: "99 % bound".into(),
+            color: BOUND,
+            points: vec![(x0, level), (x1, level)],
+        },
+        Line {
+            label: "99 % bound (lower)".into(),
+            color: BOUND,
+            points: vec![(x0, -level), (x1, -level)],
+        },
+    ]
+}
+
 fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, String)>> {
-    let c = &d.curves;
     let mut out = Vec::new();
-    let bound = |label: &str, points: &[(f64, f64)], level: f64| -> [Line; 2] {
-        let x0 = points.first().map_or(0.0, |p| p.0);
-        let x1 = points.last().map_or(1.0, |p| p.0);
-        [
-            Line {
-                label: format!("{label} 99 % bound"),
-                color: BOUND,
-                points: vec![(x0, level), (x1, level)],
-            },
-            Line {
-                label: format!("{label} 99 % bound (lower)"),
-                color: BOUND,
-                points: vec![(x0, -level), (x1, -level)],
-            },
-        ]
-    };
+    correlation_figures(dir, &d.curves, &mut out)?;
+    binned_figures(dir, &d.curves, &mut out)?;
+    spectrum_figures(dir, &d.curves, &mut out)?;
+    stability_figure(dir, &d.stability, &mut out)?;
+    Ok(out)
+}
+
+type Figures = Vec<(String, String)>;
+
+/// The residual's autocorrelation and its cross-correlation with the drive force.
+fn correlation_figures(dir: &Path, c: &Curves, out: &mut Figures) -> IdentResult<()> {
     for (name, caption, title, points, level) in [
         (
             "residual_autocorrelation",
@@ -401,10 +413,15 @@ fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, S
             color: AFTER,
             points: points.clone(),
         }];
-        lines.extend(bound("", points, level));
+        lines.extend(bounds(points, level));
         charts::draw(&dir.join(&file), title, "lag [s]", &lines)?;
         out.push((file, caption.to_string()));
     }
+    Ok(())
+}
+
+/// The residual's means in bins of every variable.
+fn binned_figures(dir: &Path, c: &Curves, out: &mut Figures) -> IdentResult<()> {
     for (against, bins) in &c.binned {
         if bins.is_empty() {
             continue;
@@ -448,6 +465,11 @@ fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, S
             ),
         ));
     }
+    Ok(())
+}
+
+/// The residual's spectra in time and in position.
+fn spectrum_figures(dir: &Path, c: &Curves, out: &mut Figures) -> IdentResult<()> {
     for (against, spectrum) in &c.spectra {
         let file = format!("diagnostics_spectrum_{}.png", against.name());
         let lines = vec![
@@ -484,10 +506,14 @@ fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, S
             ),
         ));
     }
-    if !d.stability.is_empty() {
+    Ok(())
+}
+
+/// Every coefficient re-fitted on consecutive windows.
+fn stability_figure(dir: &Path, stability: &[Stability], out: &mut Figures) -> IdentResult<()> {
+    if !stability.is_empty() {
         let file = "diagnostics_parameter_stability.png".to_string();
-        let mut lines: Vec<Line> = d
-            .stability
+        let mut lines: Vec<Line> = stability
             .iter()
             .enumerate()
             .map(|(i, p)| Line {
@@ -511,7 +537,7 @@ fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, S
         let points: Vec<(f64, f64)> = lines.iter().flat_map(|l| l.points.clone()).collect();
         let mut span = points.clone();
         span.sort_by(|a, b| a.0.total_cmp(&b.0));
-        lines.extend(bound("", &span, 2.576));
+        lines.extend(bounds(&span, 2.576));
         charts::draw(
             &dir.join(&file),
             "coefficients re-fitted on consecutive windows",
@@ -526,7 +552,7 @@ fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, S
                 .to_string(),
         ));
     }
-    Ok(out)
+    Ok(())
 }
 
 fn diagnostics_markdown(text: &mut String, report: &IdentReport) {
