@@ -176,3 +176,35 @@ pub fn fit(model: &Model, s: &Samples) -> IdentResult<(Vec<String>, Vec<f64>, Er
     let e = errors(&cols, &f.theta, &s.force);
     Ok((names, f.theta, e))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two effects may name a coefficient alike; each one's are found by position.
+    #[test]
+    fn each_terms_coefficients_are_found_by_position_and_named_with_their_effect() {
+        let model = Model {
+            terms: vec![
+                (Term::Declared(DeclaredTerm::Inertia), Vec::new()),
+                (Term::Effect(EffectKind::PositionRipple), vec![2.5e-3, 2.0]),
+                (Term::Effect(EffectKind::PeriodicDisturbance), vec![5.3]),
+            ],
+        };
+        assert_eq!(model.coefficients_of(0), 0..1);
+        assert_eq!(model.coefficients_of(1), 1..5);
+        assert_eq!(model.coefficients_of(2), 5..7);
+        assert_eq!(
+            model.qualified_names(),
+            [
+                "mass_kg",
+                "position_ripple.sin_n",
+                "position_ripple.cos_n",
+                "position_ripple.sin_2_n",
+                "position_ripple.cos_2_n",
+                "periodic_disturbance.sin_n",
+                "periodic_disturbance.cos_n",
+            ]
+        );
+    }
+}
