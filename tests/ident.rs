@@ -69,6 +69,11 @@ enum Extra {
         at_m: f64,
         width_m: f64,
     },
+    /// A smooth friction profile along the travel: `sign(v)·(a·cos(πq/L) + b·q/L)`.
+    Profile {
+        cos_n: f64,
+        linear_n: f64,
+    },
     /// Outside the library: extra friction around one speed (a screw's critical speed),
     /// `A·sign(v)·exp(−((|v| − v0)/w)²)`.
     SpeedBump {
@@ -263,6 +268,10 @@ fn record_of(path: &Path, extras: &[Extra], profile: Profile, seconds: f64, seed
                         amplitude_n,
                         frequency_hz,
                     } => amplitude_n * (std::f64::consts::TAU * frequency_hz * time + phase).sin(),
+                    Extra::Profile { cos_n, linear_n } => {
+                        let x = q / 0.2;
+                        sign * (cos_n * (std::f64::consts::PI * x).cos() + linear_n * x)
+                    }
                     Extra::RoughSpot {
                         amplitude_n,
                         at_m,
@@ -758,11 +767,19 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
             .iter()
             .all(|n| n["kept"] == true)
     );
-    // What the residual still holds: a line in position at about half the lead (1.24 mm,
-    // 808 cycles/m, beside the lead's second harmonic at 800), among others.
-    let line = unexplained(&report, "position_frequency").unwrap_or_else(|| panic!("{report}"));
-    let period = f(line, &["detail", "period_m"]);
-    assert!((1.2e-3..1.3e-3).contains(&period), "{line}");
+    // Friction along the travel is found and holds on the pulse record: the model written
+    // has it.
+    assert!(effect("position_coulomb")["share_of_residual"].as_f64() > Some(0.1));
+    assert!(report_has_written(&written, "position_coulomb"));
+    // What the residual still holds is listed with its evidence.
+    let left = entries(&report, "unexplained");
+    assert!(!left.is_empty(), "{report}");
+    for u in left {
+        assert!(
+            f(u, &["p_value"]) < 0.01 && f(u, &["share_of_residual"]) >= 0.02,
+            "{u}"
+        );
+    }
     // The benchmark's own measure: closed-loop simulation with its cascade from the
     // reference (and the pulses on validation): force relative error 5.85 % (train) and
     // 8.94 % (pulses) with the published parameters; position errors of hundredths of a %.
@@ -792,7 +809,7 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
             .to_string()
     };
     assert!(reason("compliance").contains("load mass"), "{report}");
-    assert!(reason("lugre").contains("bristles"), "{report}");
+    assert!(reason("lugre").contains("turned down"), "{report}");
     // The report holds the evidence: Markdown that names every figure, and the figures.
     let markdown = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     for figure in [
@@ -968,6 +985,13 @@ fn recordings_of_hil_up_are_identified_and_the_improved_plant_runs() {
     assert!((period_again - period).abs() < 1e-3 * period, "{second}");
 }
 
+/// Whether the loop file `--write-plant` wrote has this effect.
+fn report_has_written(path: &Path, effect: &str) -> bool {
+    std::fs::read_to_string(path)
+        .expect("written plant")
+        .contains(&format!("effect = \"{effect}\""))
+}
+
 /// The entries of a report's list (`found`, `unexplained`, ...).
 fn entries<'a>(report: &'a serde_json::Value, list: &str) -> &'a Vec<serde_json::Value> {
     report[list]
@@ -1134,39 +1158,14 @@ fn a_periodic_disturbance_and_a_viscous_asymmetry_in_one_record_are_both_found()
     });
 }
 
-/// Effects outside the library: a rough spot of the guide (friction that rises around one
-/// position) and friction that rises around one speed (a screw's critical speed). The residual
-/// shows each against its variable, where it is, and nothing is named in its place with a
-/// large share.
+/// Friction that rises around one speed (a screw's critical speed) is no effect of the library:
+/// the residual shows it against velocity, where it is, and nothing is named in its place with
+/// a large share. (At 70 mm/s, nearer the speeds of a Stribeck curve, 45 % of it is fitted as
+/// a Stribeck curve of negative peak; the rest still shows against velocity.)
 #[test]
-fn effects_outside_the_library_are_unexplained_against_their_variable_and_not_named() {
+fn an_effect_outside_the_library_is_unexplained_against_its_variable_and_not_named() {
     let dir = scratch("ident-outside");
     let mut noise = Noise::new(45);
-    let at_m = noise.within(0.05, 0.14);
-    let data = dir.join("rough_spot.csv");
-    record_of(
-        &data,
-        &[Extra::RoughSpot {
-            amplitude_n: noise.within(4.0, 8.0),
-            at_m,
-            width_m: noise.within(0.005, 0.02),
-        }],
-        Profile::TwoTone,
-        25.0,
-        45,
-    );
-    let report = ident(&dir, &data, None, &[]);
-    nothing_large_found(&report);
-    let first = &entries(&report, "unexplained")[0];
-    assert_eq!(first["against"], "position", "{report}");
-    assert_eq!(first["test"], "binned_friction_means_f", "{report}");
-    assert!(f(first, &["share_of_residual"]) > 0.5, "{report}");
-    let at = f(first, &["detail", "peak_at_position_m"]);
-    assert!((at - at_m).abs() < 0.01, "{at} vs {at_m}");
-
-    // Above the speeds where a Stribeck curve lives (one at 70 mm/s is fitted in part as a
-    // Stribeck curve of negative peak, 45 % of the residual: the diagnostics still show the
-    // rest against velocity).
     let speed_m_s = noise.within(0.09, 0.13);
     let data = dir.join("speed_bump.csv");
     record_of(
@@ -1190,6 +1189,95 @@ fn effects_outside_the_library_are_unexplained_against_their_variable_and_not_na
         (at - speed_m_s).abs() < 0.3 * speed_m_s,
         "{at} vs {speed_m_s}"
     );
+}
+
+/// A found `position_coulomb`'s profile at `q`: its Legendre coefficients over [from, to].
+fn profile_at(effect: &serde_json::Value, q: f64) -> f64 {
+    let p = |k: &str| f(effect, &["params", k]);
+    let x = (2.0 * (q - p("from_m")) / (p("to_m") - p("from_m")) - 1.0).clamp(-1.0, 1.0);
+    let legendre = [
+        x,
+        0.5 * (3.0 * x * x - 1.0),
+        0.5 * (5.0 * x.powi(3) - 3.0 * x),
+        0.125 * (35.0 * x.powi(4) - 30.0 * x * x + 3.0),
+    ];
+    (1..=4)
+        .map(|k| p(&format!("profile_{k}_n")) * legendre[k - 1])
+        .sum()
+}
+
+/// Friction that changes smoothly along the travel is found as a profile, which follows the
+/// true one (its shape: the constant part is the declared Coulomb level's).
+#[test]
+fn a_friction_profile_along_the_travel_is_found_as_position_coulomb() {
+    let dir = scratch("ident-profile");
+    let mut noise = Noise::new(51);
+    let (cos_n, linear_n) = (noise.within(2.0, 4.0), noise.within(-3.0, 3.0));
+    let data = dir.join("profile.csv");
+    record_of(
+        &data,
+        &[Extra::Profile { cos_n, linear_n }],
+        Profile::TwoTone,
+        25.0,
+        51,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    let found = entries(&report, "found");
+    assert_eq!(found.len(), 1, "{report}");
+    assert_eq!(found[0]["effect"], "position_coulomb", "{report}");
+    let truth = |q: f64| {
+        let x = q / 0.2;
+        cos_n * (std::f64::consts::PI * x).cos() + linear_n * x
+    };
+    let (from, to) = (
+        f(&found[0], &["params", "from_m"]),
+        f(&found[0], &["params", "to_m"]),
+    );
+    let at: Vec<f64> = (0..=20)
+        .map(|i| from + (to - from) * i as f64 / 20.0)
+        .collect();
+    let mean = |g: &dyn Fn(f64) -> f64| at.iter().map(|q| g(*q)).sum::<f64>() / at.len() as f64;
+    let (found_mean, true_mean) = (mean(&|q| profile_at(&found[0], q)), mean(&truth));
+    let span = at.iter().map(|q| truth(*q)).fold(f64::MIN, f64::max)
+        - at.iter().map(|q| truth(*q)).fold(f64::MAX, f64::min);
+    for q in &at {
+        let (got, want) = (
+            profile_at(&found[0], *q) - found_mean,
+            truth(*q) - true_mean,
+        );
+        assert!((got - want).abs() < 0.1 * span, "at {q}: {got} vs {want}");
+    }
+    assert!(entries(&report, "unexplained").is_empty(), "{report}");
+}
+
+/// A rough spot of the guide, narrower than a profile of degree 4 can follow: the profile is
+/// named, and what it cannot follow still shows against position, where the spot is.
+#[test]
+fn a_rough_spot_narrower_than_a_profile_still_shows_against_position() {
+    let dir = scratch("ident-rough");
+    let mut noise = Noise::new(52);
+    let at_m = noise.within(0.05, 0.14);
+    let data = dir.join("rough_spot.csv");
+    record_of(
+        &data,
+        &[Extra::RoughSpot {
+            amplitude_n: noise.within(4.0, 8.0),
+            at_m,
+            width_m: noise.within(0.004, 0.008),
+        }],
+        Profile::TwoTone,
+        25.0,
+        52,
+    );
+    let report = ident(&dir, &data, None, &[]);
+    for e in entries(&report, "found") {
+        assert_eq!(e["effect"], "position_coulomb", "{report}");
+    }
+    let position = unexplained(&report, "position").unwrap_or_else(|| panic!("{report}"));
+    assert_eq!(position["test"], "binned_friction_means_f", "{report}");
+    assert!(f(position, &["share_of_residual"]) > 0.3, "{report}");
+    let at = f(position, &["detail", "peak_at_position_m"]);
+    assert!((at - at_m).abs() < 0.01, "{at} vs {at_m}");
 }
 
 /// A measured load given with the wrong sign, or the wrong gain: the residual follows the load,

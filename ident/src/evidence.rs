@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use hil_rig::effects::{BRISTLE_TOLERANCE, EffectKind, MAX_HARMONICS};
+use hil_rig::effects::{BRISTLE_TOLERANCE, EffectKind, MAX_HARMONICS, legendre};
 
 use crate::diagnostics::{share_by, share_by_state};
 use crate::model::{Model, Term, fit, term_columns};
@@ -92,12 +92,10 @@ pub(crate) fn evaluate(
         .zip(&theta[mine])
         .map(|(n, t)| (n.clone(), *t))
         .collect();
-    let ranges = effect.shape_ranges(&s.extents());
-    if let Some(dims) = &ranges {
-        for (d, v) in dims.iter().zip(&shape) {
-            params.insert(d.name.to_string(), *v);
-        }
+    for (name, v) in effect.shape().iter().zip(&shape) {
+        params.insert(name.to_string(), *v);
     }
+    let ranges = effect.shape_ranges(&s.extents());
     let declared = |name: &str| {
         names
             .iter()
@@ -404,6 +402,24 @@ fn unphysical(
             "a stiffness of {:.3} N/m is negative: no passive spring pushes the axis away",
             p("stiffness_n_m")
         )),
+        // A friction profile cannot take the Coulomb level below zero anywhere on the travel.
+        EffectKind::PositionCoulomb => {
+            let lowest = (0..=200)
+                .map(|i| {
+                    let x = -1.0 + 0.01 * i as f64;
+                    coulomb
+                        + (1..=4)
+                            .map(|k| p(&format!("profile_{k}_n")) * legendre(k, x))
+                            .sum::<f64>()
+                })
+                .fold(f64::INFINITY, f64::min);
+            (lowest <= 0.0).then(|| {
+                format!(
+                    "the profile takes a {coulomb:.3} N Coulomb level to {lowest:.3} N on the \
+                     travel: friction below zero"
+                )
+            })
+        }
         // Friction that grows with the load cannot fall below zero at the largest load.
         EffectKind::LoadCoulomb if coulomb + p("coulomb_per_load") * largest_load <= 0.0 => {
             Some(format!(

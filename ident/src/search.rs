@@ -36,6 +36,9 @@ impl mh::ObjFunc for ShapeCost<'_> {
 /// then differential evolution refines around each start, in the logarithm of every
 /// parameter.
 pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Option<Vec<f64>>> {
+    if let Some(fixed) = effect.fixed_shape(&s.extents()) {
+        return Ok(Some(fixed));
+    }
     let Some(dims) = effect.shape_ranges(&s.extents()) else {
         return Ok(None);
     };

@@ -150,6 +150,8 @@ impl Samples {
             top_speed: self.qd.iter().fold(0.0_f64, |m, v| m.max(v.abs())),
             slow_speed: speeds.get(speeds.len() / 10).copied().unwrap_or(0.0),
             position_span: range(&self.q),
+            position_from: self.q.iter().copied().fold(f64::INFINITY, f64::min),
+            position_to: self.q.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             band_hz: self.band_hz,
             cutoff_hz: self.cutoff_hz,
             duration_s: match (self.index.first(), self.index.last()) {

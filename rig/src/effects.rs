@@ -101,6 +101,7 @@ pub enum EffectKind {
     Lugre,
     ViscousDrift,
     PeriodicDisturbance,
+    PositionCoulomb,
 }
 
 /// A shape parameter of an effect and the range identification searches it over.
@@ -122,8 +123,10 @@ pub struct Extents {
     pub top_speed: f64,
     /// The speed nine in ten kept samples exceed [m/s].
     pub slow_speed: f64,
-    /// The range of positions [m].
+    /// The range of positions [m], and its ends.
     pub position_span: f64,
+    pub position_from: f64,
+    pub position_to: f64,
     /// The band the kept samples carry [Hz].
     pub band_hz: f64,
     /// The position filter's cut-off [Hz].
@@ -133,7 +136,7 @@ pub struct Extents {
 }
 
 impl EffectKind {
-    pub const ALL: [EffectKind; 12] = [
+    pub const ALL: [EffectKind; 13] = [
         EffectKind::AsymmetricViscous,
         EffectKind::AsymmetricCoulomb,
         EffectKind::Stribeck,
@@ -143,6 +146,7 @@ impl EffectKind {
         EffectKind::LoadCoulomb,
         EffectKind::ViscousDrift,
         EffectKind::PeriodicDisturbance,
+        EffectKind::PositionCoulomb,
         EffectKind::Compliance,
         EffectKind::Backlash,
         EffectKind::Lugre,
@@ -163,6 +167,7 @@ impl EffectKind {
             EffectKind::Lugre => "lugre",
             EffectKind::ViscousDrift => "viscous_drift",
             EffectKind::PeriodicDisturbance => "periodic_disturbance",
+            EffectKind::PositionCoulomb => "position_coulomb",
         }
     }
 
@@ -185,6 +190,9 @@ impl EffectKind {
             EffectKind::Lugre => &["bristle_coulomb_n", "bristle_damping_n_s_m"],
             EffectKind::ViscousDrift => &["n_s_m_per_s"],
             EffectKind::PeriodicDisturbance => &["sin_n", "cos_n"],
+            EffectKind::PositionCoulomb => {
+                &["profile_1_n", "profile_2_n", "profile_3_n", "profile_4_n"]
+            }
         }
     }
 
@@ -210,6 +218,7 @@ impl EffectKind {
             EffectKind::Backlash => &["gap_m", "contact_frequency_hz"],
             EffectKind::Lugre => &["presliding_m"],
             EffectKind::PeriodicDisturbance => &["frequency_hz"],
+            EffectKind::PositionCoulomb => &["from_m", "to_m"],
             _ => &[],
         }
     }
@@ -255,6 +264,10 @@ impl EffectKind {
             EffectKind::LoadCoulomb => x.load.abs() * sign,
             EffectKind::ViscousDrift => x.qd * x.t,
             EffectKind::PeriodicDisturbance => pair(std::f64::consts::TAU * p * x.t),
+            EffectKind::PositionCoulomb => {
+                let to = shape.get(1).copied().unwrap_or(p + 1.0);
+                sign * legendre(i + 1, along(x.q, p, to))
+            }
             EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre => 0.0,
         }
     }
@@ -316,7 +329,22 @@ impl EffectKind {
                 cos_n: c(1)?,
                 frequency_hz: s(0)?,
             },
+            EffectKind::PositionCoulomb => Effect::PositionCoulomb {
+                profile_1_n: c(0)?,
+                profile_2_n: c(1)?,
+                profile_3_n: c(2)?,
+                profile_4_n: c(3)?,
+                from_m: s(0)?,
+                to_m: s(1)?,
+            },
         })
+    }
+
+    /// The shape a record fixes rather than identification searches: a friction profile spans
+    /// the travel the record covers. `None` for the kinds whose shape is searched.
+    pub fn fixed_shape(self, e: &Extents) -> Option<Vec<f64>> {
+        (self == EffectKind::PositionCoulomb && e.position_to > e.position_from)
+            .then(|| vec![e.position_from, e.position_to])
     }
 
     /// The range each shape parameter is searched over on a record of these extents; `None`
@@ -499,6 +527,27 @@ fn substeps(w: f64, dt_s: f64) -> usize {
 /// sliding part would be negative.
 pub const BRISTLE_TOLERANCE: f64 = 1.05;
 
+/// The position mapped from [from, to] onto [−1, 1], held at the ends beyond.
+fn along(q: f64, from: f64, to: f64) -> f64 {
+    (2.0 * (q - from) / (to - from) - 1.0).clamp(-1.0, 1.0)
+}
+
+/// The Legendre polynomial of degree `n` at `x` (Bonnet's recursion).
+pub fn legendre(n: usize, x: f64) -> f64 {
+    let (mut previous, mut current) = (1.0, x);
+    if n == 0 {
+        return previous;
+    }
+    for k in 1..n {
+        let k = k as f64;
+        (previous, current) = (
+            current,
+            ((2.0 * k + 1.0) * x * current - k * previous) / (k + 1.0),
+        );
+    }
+    current
+}
+
 /// The sign of a speed, zero at rest.
 pub fn sign0(v: f64) -> f64 {
     if v > 0.0 {
@@ -647,6 +696,17 @@ pub enum Effect {
         cos_n: f64,
         frequency_hz: f64,
     },
+    /// A Coulomb level that changes along the travel (a guide's or a screw's friction profile):
+    /// `sign(q̇)·Σ cₖ·Pₖ(x)`, Pₖ the Legendre polynomials of degree 1–4 and `x` the position
+    /// mapped from [from, to] onto [−1, 1] (held at the ends beyond).
+    PositionCoulomb {
+        profile_1_n: f64,
+        profile_2_n: f64,
+        profile_3_n: f64,
+        profile_4_n: f64,
+        from_m: f64,
+        to_m: f64,
+    },
 }
 
 impl Effect {
@@ -664,6 +724,7 @@ impl Effect {
             Effect::Lugre { .. } => EffectKind::Lugre,
             Effect::ViscousDrift { .. } => EffectKind::ViscousDrift,
             Effect::PeriodicDisturbance { .. } => EffectKind::PeriodicDisturbance,
+            Effect::PositionCoulomb { .. } => EffectKind::PositionCoulomb,
         }
     }
 
@@ -706,6 +767,18 @@ impl Effect {
                 cos_n,
                 frequency_hz,
             } => r(&[*frequency_hz], 0) * sin_n + r(&[*frequency_hz], 1) * cos_n,
+            Effect::PositionCoulomb {
+                profile_1_n,
+                profile_2_n,
+                profile_3_n,
+                profile_4_n,
+                from_m,
+                to_m,
+            } => [profile_1_n, profile_2_n, profile_3_n, profile_4_n]
+                .iter()
+                .enumerate()
+                .map(|(i, c)| r(&[*from_m, *to_m], i) * *c)
+                .sum(),
             Effect::Compliance { .. } | Effect::Backlash { .. } | Effect::Lugre { .. } => 0.0,
         }
     }
@@ -815,6 +888,28 @@ impl Effect {
                 finite.extend([("sin_n", sin_n), ("cos_n", cos_n)]);
                 positive.push(("frequency_hz", frequency_hz));
             }
+            Effect::PositionCoulomb {
+                profile_1_n,
+                profile_2_n,
+                profile_3_n,
+                profile_4_n,
+                from_m,
+                to_m,
+            } => {
+                finite.extend([
+                    ("profile_1_n", profile_1_n),
+                    ("profile_2_n", profile_2_n),
+                    ("profile_3_n", profile_3_n),
+                    ("profile_4_n", profile_4_n),
+                    ("from_m", from_m),
+                    ("to_m", to_m),
+                ]);
+                if to_m <= from_m {
+                    return Err(format!(
+                        "{at}.to_m = {to_m}: must be beyond from_m = {from_m}"
+                    ));
+                }
+            }
         }
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -868,6 +963,28 @@ mod tests {
         }
     }
 
+    /// `scipy.special.eval_legendre(n, 0.37)` for n = 0–4.
+    #[test]
+    fn legendre_polynomials_are_scipys() {
+        let want = [1.0, 0.37, -0.29465, -0.4283675, -0.05638045625];
+        for (n, w) in want.iter().enumerate() {
+            assert!((legendre(n, 0.37) - w).abs() < 1e-12, "P{n}");
+        }
+        // A friction profile over [0.1, 0.3]: its regressors are the polynomials at the mapped
+        // position, signed by the motion, and held at the ends beyond.
+        let kind = EffectKind::PositionCoulomb;
+        let at = |q: f64, qd: f64| Point {
+            q,
+            qd,
+            ..Point::default()
+        };
+        let shape = [0.1, 0.3];
+        assert!((kind.regressor(&shape, at(0.237, 1.0), 1) - legendre(2, 0.37)).abs() < 1e-12);
+        assert!((kind.regressor(&shape, at(0.237, -1.0), 0) + 0.37).abs() < 1e-12);
+        assert_eq!(kind.regressor(&shape, at(0.5, 1.0), 3), 1.0);
+        assert_eq!(kind.regressor(&shape, at(-0.5, 1.0), 0), -1.0);
+    }
+
     #[test]
     fn the_declared_terms_fit_the_rigs_nominal_values() {
         let names: Vec<&str> = DeclaredTerm::ALL.iter().map(|t| t.parameter()).collect();
@@ -904,6 +1021,8 @@ mod tests {
             top_speed: 0.2,
             slow_speed: 0.01,
             position_span: 0.2,
+            position_from: 0.0,
+            position_to: 0.2,
             band_hz: 40.0,
             cutoff_hz: 100.0,
             duration_s: 25.0,
