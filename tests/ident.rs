@@ -780,6 +780,15 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
             "{u}"
         );
     }
+    // The model written runs under `hil up`, and its recording gives the same two effects back
+    // and nothing else.
+    let again = ident_mcap(&dir, &up(&dir, "emps-improved", Some(&written)), &[]);
+    let names: Vec<&serde_json::Value> = entries(&again, "found")
+        .iter()
+        .map(|e| &e["effect"])
+        .collect();
+    assert_eq!(names, ["asymmetric_viscous", "position_coulomb"], "{again}");
+    assert!(entries(&again, "unexplained").is_empty(), "{again}");
     // The benchmark's own measure: closed-loop simulation with its cascade from the
     // reference (and the pulses on validation): force relative error 5.85 % (train) and
     // 8.94 % (pulses) with the published parameters; position errors of hundredths of a %.

@@ -761,13 +761,28 @@ pub fn write_plant(
         rig: &'a hil_rig::RigConfig,
     }
     let body = toml::to_string(&File { rig: &rig })?;
-    let found: Vec<&str> = report.found.iter().map(|f| f.effect.as_str()).collect();
+    let written: Vec<&str> = axis.effects.iter().map(|e| e.kind().name()).collect();
+    let left_out: Vec<&str> = report
+        .not_generalising
+        .iter()
+        .flatten()
+        .filter(|n| !n.kept)
+        .map(|n| n.effect.as_str())
+        .collect();
+    let left_out = if left_out.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "\n# Found but left out, worse on the validation record: [{}].",
+            left_out.join(", ")
+        )
+    };
     let text = format!(
-        "# The axis identified by `hil ident --data {}`: declared {}, found [{}].\n\
+        "# The axis identified by `hil ident --data {}`: declared {}, with [{}].{left_out}\n\
          # Run it with: hil up --plant sim --config {}\n{body}",
         report.data,
         report.declared.join(","),
-        found.join(", "),
+        written.join(", "),
         path.display()
     );
     write(path, &text)?;
