@@ -385,3 +385,66 @@ fn another_user_cannot_reach_a_running_loop() {
     assert!(running.wait().unwrap().success());
     assert_eq!(summary(&dir)["lost"], 0);
 }
+
+/// A real-time loop whose reference generator falls behind the clock (started by hand with no
+/// lookahead, so it cannot keep up) ends with one line from the plant naming it; the other
+/// processes end without a panic and the recording of the ticks before stays readable.
+#[test]
+fn a_reference_generator_behind_the_clock_ends_the_loop_with_one_line() {
+    let _serial = one_at_a_time();
+    let dir = scratch("fault-refgen-behind");
+    let mcap = dir.join("run.mcap");
+    let name = loop_name("behind");
+    let flags = [
+        "--loop",
+        &name,
+        "--mode",
+        "realtime",
+        "--rate-hz",
+        "1000",
+        "--ticks",
+        "5000",
+        "--scenario",
+        "p2p",
+        "--fifo-priority",
+        "0",
+    ];
+    let start = |binary: &str, extra: &[&str]| {
+        Command::new(bin(binary))
+            .args(flags)
+            .args(extra)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{binary}: {e}"))
+    };
+    let logger = Command::new(bin("hil-logger"))
+        .args(&flags[..10])
+        .args(["--mcap", mcap.to_str().unwrap()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start hil-logger");
+    let refgen = start("hil-refgen", &["--lookahead", "0"]);
+    let ctrl = start("hil-ctrl", &[]);
+    let plant = start("hil-plant", &[]);
+    let plant = plant.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&plant.stderr);
+    assert_eq!(plant.status.code(), Some(1), "{said}");
+    let line = said.lines().last().unwrap_or_default();
+    assert!(
+        line.contains("the reference generator fell behind the loop's clock at tick"),
+        "{said}"
+    );
+    for (binary, child) in [
+        ("hil-refgen", refgen),
+        ("hil-ctrl", ctrl),
+        ("hil-logger", logger),
+    ] {
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{binary}: {err}");
+        assert!(out.status.code().is_some(), "{binary} was killed: {err}");
+    }
+    let rec = recording(&mcap);
+    assert!(rec.has_summary, "the logger finalised the recording");
+    every_channel_whole_from_tick_0(&rec);
+}

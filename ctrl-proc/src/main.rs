@@ -147,6 +147,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             Err(IpcError::Stopped) => break,
             Err(e) => return Err(end_on_fault(&mut commands, e, sensor.tick, dt_ns)),
         };
+        if reference.is_end() {
+            // The generator ends its stream only when the loop ends (the plant's end marker
+            // or its fault); the clock master reports why, so this side just ends too.
+            commands.send(Frame::end(sensor.tick, sensor.time_ns))?;
+            break;
+        }
         controller.update(sensor.tick, sensor.values(), reference.values(), &mut u);
         let mut command = Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]);
         match inject {

@@ -161,7 +161,11 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         }
         members.push(spawn("viewer", "hil-viewer-bridge", &args)?);
     }
-    members.push(spawn("refgen", "hil-refgen", &common("refgen"))?);
+    let mut refgen_args = common("refgen");
+    if !opts.rt_priority {
+        refgen_args.extend(["--fifo-priority".into(), "0".into()]);
+    }
+    members.push(spawn("refgen", "hil-refgen", &refgen_args)?);
     let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
     let mut ctrl_args = common("ctrl");
     ctrl_args.extend(hot_spin.clone());

@@ -89,10 +89,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let Logged {
         recorder, tracking, ..
     } = sink;
-    let (ticks, stopped_by_signal, peer_died) = (
+    let (ticks, stopped_by_signal, peer_lost) = (
         consumed.ticks,
         consumed.stopped_by_signal,
-        consumed.peer_died,
+        consumed.peer_lost,
     );
     let counts: BTreeMap<String, u64> = recorder
         .counts()
@@ -102,9 +102,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let whole = ticks.ticks_complete();
     let loop_ticks = ticks.end().unwrap_or(whole);
     let fault = ticks.fault();
-    let ended = match (&fault, &peer_died, stopped_by_signal) {
+    let ended = match (&fault, &peer_lost, stopped_by_signal) {
         (Some(reason), _, _) => format!("fault: {reason}"),
-        (None, Some(dead), _) => format!("the {} process (pid {}) died", dead.role, dead.pid),
+        (None, Some(lost), _) => lost.to_string(),
         (None, None, true) => "stopped by signal".to_string(),
         (None, None, false) if ticks.end() == Some(plan.ticks) => ENDED_COMPLETE.to_string(),
         (None, None, false) => format!(
@@ -135,12 +135,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     } else {
         eprintln!("hil-logger: {whole} ticks written to {}", path.display());
     }
-    match peer_died {
-        Some(dead) => anyhow::bail!(
-            "the {} process (pid {}) of loop `{}` died; {} is finished with {whole} whole ticks",
-            dead.role,
-            dead.pid,
-            settings.name,
+    match peer_lost {
+        Some(lost) => anyhow::bail!(
+            "{}; {} is finished with {whole} whole ticks",
+            lost.in_loop(&settings.name),
             path.display()
         ),
         None => Ok(()),

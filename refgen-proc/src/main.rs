@@ -1,8 +1,10 @@
 //! `hil-refgen`: the reference generator process of a loop.
 //!
-//! It publishes reference k (with the scenario's disturbances) ahead of the loop, at most
-//! `--lookahead` ticks beyond the last sensor tick it has seen, so that the controller never
-//! waits for it and it never needs a core of its own: it sleeps between batches.
+//! It publishes reference k (with the scenario's disturbances) ahead of the loop, at most a
+//! lookahead beyond the last sensor tick it has seen, so that the controller never waits for
+//! it and it never needs a core of its own: it sleeps between batches. The lookahead is a span
+//! of time, not of ticks: what it must ride out is the longest the machine may keep it off a
+//! core, which does not shrink as the rate grows.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -11,8 +13,10 @@ use anyhow::Context;
 use clap::Parser;
 use hil_plan::Plan;
 use hil_scenarios::Scenario;
+use hil_services::clock::request_realtime;
 use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
 use hil_services::report::ProcessReport;
+use hil_services::settings::Mode;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample};
@@ -22,9 +26,14 @@ use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample};
 struct Cli {
     #[command(flatten)]
     loop_args: LoopArgs,
-    /// Ticks published ahead of the last sensor tick seen.
-    #[arg(long, default_value_t = 1024)]
-    lookahead: u64,
+    /// Ticks published ahead of the last sensor tick seen (default: a quarter second of the
+    /// loop's ticks, at least 1024, at most half a subscriber's buffer).
+    #[arg(long)]
+    lookahead: Option<u64>,
+    /// SCHED_FIFO priority in real-time mode, below the plant's and the controller's: it only
+    /// has to stay ahead, but a loop spinning on both cores would otherwise starve it.
+    #[arg(long, default_value_t = 60)]
+    fifo_priority: i32,
     /// Write this process's counts as JSON here when it ends.
     #[arg(long, value_name = "FILE")]
     report: Option<std::path::PathBuf>,
@@ -48,6 +57,15 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;
     let mut references = node.outbox::<ReferenceSample>(false)?;
     let dt_ns = settings.dt_ns();
+    let lookahead = cli
+        .lookahead
+        .unwrap_or_else(|| default_lookahead(settings.rate_hz));
+    if settings.mode == Mode::Realtime && cli.fifo_priority > 0 {
+        let grant = request_realtime(cli.fifo_priority);
+        if grant.fifo_priority.is_none() {
+            eprintln!("hil-refgen: {}", grant.note);
+        }
+    }
     let mut values = [0.0; MAX_SIGNALS];
     let n = scenario.layout().len();
     let mut credit = 0u64; // references may be published up to, not including, this tick
@@ -60,7 +78,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 end_tick = Some(frame.tick);
             } else {
                 seen_sensor = true;
-                credit = frame.tick + 1 + cli.lookahead;
+                credit = frame.tick + 1 + lookahead;
             }
         }
         if end_tick.is_some() {
@@ -80,8 +98,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         if stop.is_set() {
             break;
         }
-        // The lookahead (1024 ticks by default) covers this rest up to 500 k ticks/s; waking
-        // more often would only preempt the critical path.
+        // The lookahead covers this rest many times over; waking more often would only
+        // preempt the critical path.
         std::thread::sleep(Duration::from_millis(2));
     }
     if let Some(path) = &cli.report {
@@ -96,4 +114,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+fn default_lookahead(rate_hz: f64) -> u64 {
+    let quarter_second = (rate_hz / 4.0).ceil() as u64;
+    quarter_second.clamp(1024, DRAIN_BUFFER as u64 / 2)
 }

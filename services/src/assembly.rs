@@ -10,7 +10,7 @@ use crate::sample::{Frame, Sample, Stream};
 /// A subscriber of one stream and the frames taken from it but not yet assembled.
 pub struct Lane {
     stream: Stream,
-    drain: Box<dyn FnMut() -> Result<Option<Frame>, IpcError>>,
+    source: Box<dyn LaneSource>,
     queue: VecDeque<Frame>,
     end: Option<u64>,
     /// Why the stream ended, when its producer stopped on a rejected sample.
@@ -20,11 +20,27 @@ pub struct Lane {
     received: u64,
 }
 
+/// The subscriber behind a lane, with its sample type erased.
+trait LaneSource {
+    fn try_next(&mut self) -> Result<Option<Frame>, IpcError>;
+    fn producer_left(&self) -> bool;
+}
+
+impl<S: Sample> LaneSource for Inbox<S> {
+    fn try_next(&mut self) -> Result<Option<Frame>, IpcError> {
+        Inbox::try_next(self)
+    }
+
+    fn producer_left(&self) -> bool {
+        Inbox::producer_left(self)
+    }
+}
+
 impl Lane {
-    pub fn new<S: Sample>(mut inbox: Inbox<S>) -> Lane {
+    pub fn new<S: Sample>(inbox: Inbox<S>) -> Lane {
         Lane {
             stream: S::STREAM,
-            drain: Box::new(move || inbox.try_next()),
+            source: Box::new(inbox),
             queue: VecDeque::new(),
             end: None,
             fault: None,
@@ -60,6 +76,15 @@ impl TickAssembler {
         TickAssembler { lanes, next: 0 }
     }
 
+    /// A stream that has not ended though its producer is gone: it will never end. Call it
+    /// after a drain that took nothing.
+    pub fn abandoned(&self) -> Option<Stream> {
+        self.lanes
+            .iter()
+            .find(|l| l.end.is_none() && l.source.producer_left())
+            .map(|l| l.stream)
+    }
+
     pub fn streams(&self) -> Vec<Stream> {
         self.lanes.iter().map(|l| l.stream).collect()
     }
@@ -72,7 +97,7 @@ impl TickAssembler {
                 continue;
             }
             loop {
-                let frame = match (lane.drain)() {
+                let frame = match lane.source.try_next() {
                     Ok(Some(frame)) => frame,
                     Ok(None) => break,
                     // What came before stays; the stream ends at the bad sample, which the

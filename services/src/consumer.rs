@@ -6,7 +6,7 @@
 //! on too: a recording of a loop that broke keeps every sample that reached it.
 
 use crate::assembly::TickAssembler;
-use crate::ipc::{DeadPeer, IpcError, LivenessWatch};
+use crate::ipc::{IpcError, LivenessWatch, LostPeer};
 use crate::stop::StopFlag;
 use crate::{Frame, Stream};
 
@@ -41,8 +41,8 @@ pub trait TickSink {
 pub struct Consumed {
     pub ticks: TickAssembler,
     pub stopped_by_signal: bool,
-    /// A peer of the loop that died without ending its streams.
-    pub peer_died: Option<DeadPeer>,
+    /// A peer of the loop that died or left without ending its streams.
+    pub peer_lost: Option<LostPeer>,
     /// Samples handed on unpaired.
     pub unpaired: usize,
 }
@@ -56,7 +56,7 @@ pub fn consume(
 ) -> Result<Consumed, ConsumeError> {
     let mut stopped_by_signal = false;
     let mut liveness = LivenessWatch::new(loop_name);
-    let mut peer_died = None;
+    let mut peer_lost = None;
     let mut failed: Option<SinkError> = None;
     loop {
         let taken = ticks.drain()?;
@@ -80,11 +80,11 @@ pub fn consume(
         }
         // A peer that was killed never sends its end marker: one more drain keeps what it
         // sent, then the sink finishes and the death is reported.
-        if peer_died.is_some() {
+        if peer_lost.is_some() {
             break;
         }
         if taken == 0 {
-            peer_died = liveness.dead_peer();
+            peer_lost = liveness.lost_peer(|| ticks.abandoned());
         }
         if let Some(rest) = ticks.rest(taken) {
             std::thread::sleep(rest);
@@ -98,7 +98,7 @@ pub fn consume(
     Ok(Consumed {
         ticks,
         stopped_by_signal,
-        peer_died,
+        peer_lost,
         unpaired: unpaired.len(),
     })
 }

@@ -75,6 +75,16 @@ pub enum IpcError {
         stream: Stream,
         tick: u64,
     },
+    #[error(
+        "the {producer} left loop `{loop_name}` without ending the {stream} stream while this \
+         process waited for tick {tick}"
+    )]
+    PeerLeft {
+        loop_name: String,
+        producer: &'static str,
+        stream: Stream,
+        tick: u64,
+    },
     #[error("stopped by signal")]
     Stopped,
     #[error("the {role} process may not subscribe to the {stream} stream")]
@@ -91,6 +101,43 @@ pub const LIVENESS_CHECK: Duration = Duration::from_millis(100);
 pub struct DeadPeer {
     pub role: String,
     pub pid: i64,
+}
+
+/// A peer a loop lost: killed or crashed (its node is left behind, dead), or gone without
+/// ending a stream it published (a process that failed and exited without its end marker).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LostPeer {
+    Died(DeadPeer),
+    Left { stream: Stream },
+}
+
+impl std::fmt::Display for LostPeer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LostPeer::Died(dead) => write!(f, "the {} process (pid {}) died", dead.role, dead.pid),
+            LostPeer::Left { stream } => {
+                write!(
+                    f,
+                    "the producer of the {stream} stream left without ending it"
+                )
+            }
+        }
+    }
+}
+
+impl LostPeer {
+    /// The loss, naming the loop: what a recorder's last line says.
+    pub fn in_loop(&self, loop_name: &str) -> String {
+        match self {
+            LostPeer::Died(dead) => format!(
+                "the {} process (pid {}) of loop `{loop_name}` died",
+                dead.role, dead.pid
+            ),
+            LostPeer::Left { stream } => format!(
+                "the producer of the {stream} stream left loop `{loop_name}` without ending it"
+            ),
+        }
+    }
 }
 
 /// Looks for dead peers at most every [`LIVENESS_CHECK`], for loops that poll.
@@ -110,12 +157,24 @@ impl LivenessWatch {
 
     /// A dead peer, if it is time to look and there is one.
     pub fn dead_peer(&mut self) -> Option<DeadPeer> {
+        self.lost_peer(|| None).and_then(|lost| match lost {
+            LostPeer::Died(dead) => Some(dead),
+            LostPeer::Left { .. } => None,
+        })
+    }
+
+    /// A dead peer or, failing that, a stream whose producer left (`left` names it), if it is
+    /// time to look.
+    pub fn lost_peer(&mut self, left: impl FnOnce() -> Option<Stream>) -> Option<LostPeer> {
         let now = now_ns();
         if now < self.next_check_ns {
             return None;
         }
         self.next_check_ns = now + LIVENESS_CHECK.as_nanos() as u64;
-        dead_peers(&self.loop_name).into_iter().next()
+        if let Some(dead) = dead_peers(&self.loop_name).into_iter().next() {
+            return Some(LostPeer::Died(dead));
+        }
+        left().map(|stream| LostPeer::Left { stream })
     }
 }
 
@@ -424,6 +483,7 @@ impl LoopNode {
         };
         Ok(Inbox {
             subscriber,
+            service,
             listener,
             loop_name: self.loop_name.clone(),
             next_tick: 0,
@@ -580,6 +640,7 @@ pub fn wait_for<T>(
 
 pub struct Inbox<S: Sample> {
     subscriber: Subscriber<ipc::Service, S, ()>,
+    service: PubSubService<ipc::Service, S, ()>,
     listener: Option<Listener<ipc::Service>>,
     loop_name: String,
     next_tick: u64,
@@ -637,19 +698,25 @@ impl<S: Sample> Inbox<S> {
         let mut watch = LivenessWatch::new(&self.loop_name);
         let outcome = wait_for(policy, deadline_ns, stop, listener.as_ref(), || {
             let got = self.try_next()?;
-            if got.is_none()
-                && deadline_ns.is_none()
-                && let Some(dead) = watch.dead_peer()
-            {
-                return Err(IpcError::PeerDied {
+            if got.is_some() || deadline_ns.is_some() {
+                return Ok(got);
+            }
+            match watch.lost_peer(|| self.producer_left().then_some(S::STREAM)) {
+                Some(LostPeer::Died(dead)) => Err(IpcError::PeerDied {
                     loop_name: self.loop_name.clone(),
                     peer: dead.role,
                     pid: dead.pid,
                     stream: S::STREAM,
                     tick: self.next_tick,
-                });
+                }),
+                Some(LostPeer::Left { .. }) => Err(IpcError::PeerLeft {
+                    loop_name: self.loop_name.clone(),
+                    producer,
+                    stream: S::STREAM,
+                    tick: self.next_tick,
+                }),
+                None => Ok(None),
             }
-            Ok(got)
         });
         self.listener = listener;
         match outcome? {
@@ -683,6 +750,14 @@ impl<S: Sample> Inbox<S> {
             }
             other => other,
         }
+    }
+
+    /// The stream's producer has gone without its end marker: frames came, the stream has not
+    /// ended, and no publisher is left. Only meaningful once the subscriber is drained.
+    pub fn producer_left(&self) -> bool {
+        self.received > 0
+            && !self.ended
+            && self.service.dynamic_config().number_of_publishers() == 0
     }
 
     /// From now on frames older than `tick` are late arrivals: they are dropped and counted in
@@ -897,5 +972,37 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("is the plant running?"), "{err}");
+    }
+
+    /// A producer that goes without its end marker (a process that failed on its way out):
+    /// the wait ends naming the stream, instead of waiting for an end that cannot come.
+    #[test]
+    fn a_producer_that_left_without_ending_its_stream_ends_the_wait() {
+        let name = format!("tleft{}", std::process::id());
+        let ctrl = LoopNode::join(&name, Role::Controller).unwrap();
+        let mut inbox = ctrl.inbox::<SensorSample>(Some(1), 16, false).unwrap();
+        let plant = LoopNode::join(&name, Role::Plant).unwrap();
+        let mut outbox = plant.outbox::<SensorSample>(false).unwrap();
+        outbox.send(Frame::new(0, 0, &[1.0])).unwrap();
+        outbox.send(Frame::new(1, 1000, &[2.0])).unwrap();
+        assert!(!inbox.producer_left(), "nothing received yet");
+        let policy = WaitPolicy::default();
+        let never = StopFlag::never();
+        for tick in [0, 1] {
+            let frame = inbox.wait_next(&policy, None, &never, "plant").unwrap();
+            assert_eq!(frame.map(|f| f.tick), Some(tick));
+        }
+        assert!(!inbox.producer_left(), "the producer is still there");
+        drop(outbox);
+        assert!(inbox.producer_left());
+        let err = inbox.wait_next(&policy, None, &never, "plant").unwrap_err();
+        assert!(matches!(err, IpcError::PeerLeft { tick: 2, .. }), "{err}");
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "the plant left loop `{name}` without ending the sensor stream while this \
+                 process waited for tick 2"
+            )
+        );
     }
 }

@@ -365,6 +365,11 @@ impl Tick<'_> {
                     "the reference generator fell behind the loop's clock at tick {tick}"
                 )));
             };
+            if r.is_end() {
+                return Err(MasterError::Loop(format!(
+                    "the reference generator ended its stream at tick {tick}, before the loop's end"
+                )));
+            }
             reference[..r.values().len()].copy_from_slice(r.values());
 
             if s.realtime {

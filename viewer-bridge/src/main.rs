@@ -110,10 +110,10 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         last_send: Instant::now(),
     };
     let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
-    let (ticks, stopped_by_signal, peer_died) = (
+    let (ticks, stopped_by_signal, peer_lost) = (
         consumed.ticks,
         consumed.stopped_by_signal,
-        consumed.peer_died,
+        consumed.peer_lost,
     );
     rec.flush_blocking().context("flushing to Rerun")?;
     let sent = sink.batch.sent_ticks;
@@ -135,12 +135,10 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     } else {
         eprintln!("hil-viewer-bridge: {sent} ticks sent to Rerun");
     }
-    match peer_died {
-        Some(dead) => anyhow::bail!(
-            "the {} process (pid {}) of loop `{}` died; {sent} ticks were sent to Rerun",
-            dead.role,
-            dead.pid,
-            settings.name
+    match peer_lost {
+        Some(lost) => anyhow::bail!(
+            "{}; {sent} ticks were sent to Rerun",
+            lost.in_loop(&settings.name)
         ),
         None => Ok(()),
     }
