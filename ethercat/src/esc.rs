@@ -1,0 +1,656 @@
+//! An EtherCAT SubDevice controller (ESC) in software: the 64 KiB address space a MainDevice
+//! reads and writes, with the registers it uses at start-up (ETG.1000.4 §6, ETG.1000.6 §5),
+//! the SII interface, sync managers with mailbox handshakes, FMMUs for logical addressing,
+//! the AL state machine with its status codes, distributed-clock time registers, and the
+//! CoE SDO server on the mailbox. What the device *does* with its process data is an
+//! [`Application`]'s.
+//!
+//! Every datagram of a frame is served in order; mailbox requests, AL transitions and new
+//! outputs are handled when the frame has passed, as a device's firmware would see them
+//! after the ESC.
+
+use hil_services::clock::now_ns;
+
+use crate::coe;
+use crate::od::{self, Mapped, Mapping, ObjectDictionary};
+use crate::sii::{self, Identity, SiiLayout, SyncManagerInfo};
+use crate::wire::{self, Command, Datagram, WireError};
+
+/// AL states (ETG.1000.6, Table 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum AlState {
+    Init = 1,
+    PreOp = 2,
+    Bootstrap = 3,
+    SafeOp = 4,
+    Op = 8,
+}
+
+impl AlState {
+    pub fn from_code(code: u8) -> Option<AlState> {
+        Some(match code {
+            1 => AlState::Init,
+            2 => AlState::PreOp,
+            3 => AlState::Bootstrap,
+            4 => AlState::SafeOp,
+            8 => AlState::Op,
+            _ => return None,
+        })
+    }
+}
+
+impl std::fmt::Display for AlState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            AlState::Init => "INIT",
+            AlState::PreOp => "PRE-OP",
+            AlState::Bootstrap => "BOOT",
+            AlState::SafeOp => "SAFE-OP",
+            AlState::Op => "OP",
+        })
+    }
+}
+
+/// AL status codes (ETG.1000.6, Table 11) the device refuses a transition with.
+pub mod al_code {
+    pub const INVALID_STATE_CHANGE: u16 = 0x0011;
+    pub const UNKNOWN_STATE: u16 = 0x0012;
+    pub const BOOTSTRAP_NOT_SUPPORTED: u16 = 0x0013;
+    pub const INVALID_MAILBOX_CONFIG: u16 = 0x0016;
+    pub const SYNC_WATCHDOG: u16 = 0x001B;
+    pub const INVALID_OUTPUT_CONFIG: u16 = 0x001D;
+    pub const INVALID_INPUT_CONFIG: u16 = 0x001E;
+}
+
+/// What the device does with its process data.
+pub trait Application {
+    /// New outputs came (decoded into the dictionary's RxPDO objects); `operational` is
+    /// true in OP only. Sets the TxPDO objects the next read returns.
+    fn outputs(&mut self, od: &mut ObjectDictionary, operational: bool);
+    /// The AL state changed; on SAFE-OP the TxPDO objects set here are the first inputs.
+    fn state_changed(&mut self, od: &mut ObjectDictionary, state: AlState);
+}
+
+/// The fixed memory layout of this device.
+pub const MAILBOX_OUT: u16 = 0x1000;
+pub const MAILBOX_IN: u16 = 0x1080;
+pub const MAILBOX_BYTES: u16 = 128;
+pub const OUTPUTS: u16 = 0x1100;
+pub const INPUTS: u16 = 0x1200;
+/// Process data per direction, at most.
+pub const PROCESS_BYTES: usize = 0x100;
+
+const SM_COUNT: usize = 16;
+const FMMU_COUNT: usize = 16;
+const REG_FEATURES: usize = 0x0008;
+const REG_STATION: usize = 0x0010;
+const REG_DL_STATUS: usize = 0x0110;
+const REG_AL_CONTROL: usize = 0x0120;
+const REG_AL_STATUS: usize = 0x0130;
+const REG_AL_CODE: usize = 0x0134;
+const REG_SII_CONTROL: usize = 0x0502;
+const REG_SII_ADDRESS: usize = 0x0504;
+const REG_SII_DATA: usize = 0x0508;
+const REG_FMMU: usize = 0x0600;
+const REG_SM: usize = 0x0800;
+const REG_DC_RECEIVE: usize = 0x0900;
+const REG_DC_SYSTEM_TIME: usize = 0x0910;
+const REG_DC_RECEIVE_EPU: usize = 0x0918;
+const REG_DC_OFFSET: usize = 0x0920;
+/// SII status after every command: 8-byte reads, never busy, no error.
+const SII_IDLE: u16 = 0x0040;
+
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EscCounts {
+    pub frames: u64,
+    /// Frames refused as malformed (not answered).
+    pub malformed: u64,
+    pub mailbox_requests: u64,
+    /// Mailbox requests that were not CoE SDO requests (not answered).
+    pub mailbox_refused: u64,
+    pub output_writes: u64,
+    /// AL transitions refused, with the code of the last.
+    pub refused_transitions: u64,
+    pub last_al_code: u16,
+}
+
+pub struct EscConfig {
+    pub identity: Identity,
+    pub name: String,
+    /// Advertise distributed clocks (64-bit system time).
+    pub dc: bool,
+}
+
+pub struct Esc<A: Application> {
+    mem: Box<[u8]>,
+    sii: Vec<u16>,
+    pub od: ObjectDictionary,
+    pub app: A,
+    state: AlState,
+    error: bool,
+    mailbox_full: [bool; SM_COUNT],
+    mailbox_request: bool,
+    outputs_written: bool,
+    outputs_image: Vec<Mapped>,
+    inputs_image: Vec<Mapped>,
+    pub counts: EscCounts,
+}
+
+/// The device's sync managers as its SII describes them.
+pub fn sync_managers() -> [SyncManagerInfo; 4] {
+    let sm = |start, len, control, kind| SyncManagerInfo {
+        start,
+        len,
+        control,
+        enable: 1,
+        kind,
+    };
+    [
+        sm(MAILBOX_OUT, MAILBOX_BYTES, 0x26, 1),
+        sm(MAILBOX_IN, MAILBOX_BYTES, 0x22, 2),
+        sm(OUTPUTS, 0, 0x64, 3),
+        sm(INPUTS, 0, 0x20, 4),
+    ]
+}
+
+#[derive(Debug, Clone, Copy)]
+struct SmRegister {
+    start: u16,
+    len: u16,
+    enabled: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct FmmuRegister {
+    logical: u32,
+    len: u16,
+    physical: u16,
+    read: bool,
+    write: bool,
+    active: bool,
+}
+
+impl<A: Application> Esc<A> {
+    pub fn new(config: &EscConfig, od: ObjectDictionary, app: A) -> Self {
+        let [mailbox_out, mailbox_in, outputs, inputs] = sync_managers();
+        let sii = sii::build(&SiiLayout {
+            identity: config.identity,
+            name: &config.name,
+            mailbox_out,
+            mailbox_in,
+            outputs,
+            inputs,
+        });
+        let mut esc = Esc {
+            mem: vec![0u8; 0x1_0000].into_boxed_slice(),
+            sii,
+            od,
+            app,
+            state: AlState::Init,
+            error: false,
+            mailbox_full: [false; SM_COUNT],
+            mailbox_request: false,
+            outputs_written: false,
+            outputs_image: Vec::new(),
+            inputs_image: Vec::new(),
+            counts: EscCounts::default(),
+        };
+        // ESC information: type, revision, build, 16 FMMUs, 16 SMs, 60 KiB RAM, 4 ports.
+        esc.mem[..8].copy_from_slice(&[0x11, 0x00, 0x01, 0x00, 16, 16, 60, 0x0F]);
+        let features: u16 = if config.dc { 0x0004 | 0x0008 } else { 0 };
+        esc.put_u16(REG_FEATURES, features);
+        // Port 0 has a link and communication, ports 1–3 are closed: a line's last device.
+        esc.put_u16(REG_DL_STATUS, 0x5613);
+        esc.put_u16(REG_SII_CONTROL, SII_IDLE);
+        esc.set_status(AlState::Init, false, 0);
+        esc
+    }
+
+    pub fn state(&self) -> AlState {
+        self.state
+    }
+
+    pub fn station_address(&self) -> u16 {
+        self.get_u16(REG_STATION)
+    }
+
+    /// Serves one received frame in place; the reply is the same bytes, with the source MAC
+    /// marked as a SubDevice's (the locally administered bit). A malformed frame is refused
+    /// whole: it is not answered, as a real ESC would drop it.
+    pub fn process(&mut self, frame: &mut [u8]) -> Result<(), WireError> {
+        let list = match wire::datagrams(frame) {
+            Ok(list) => list,
+            Err(e) => {
+                self.counts.malformed += 1;
+                return Err(e);
+            }
+        };
+        self.counts.frames += 1;
+        for d in &list {
+            self.datagram(frame, d);
+        }
+        self.after_frame();
+        frame[6] |= 0x02;
+        Ok(())
+    }
+
+    fn datagram(&mut self, frame: &mut [u8], d: &Datagram) {
+        let data = d.data_at..d.data_at + d.len;
+        let station = self.station_address();
+        let (addressed, auto_increment) = match d.command {
+            Command::Nop => return,
+            Command::Aprd | Command::Apwr | Command::Aprw | Command::Armw => (d.adp == 0, true),
+            Command::Fprd | Command::Fpwr | Command::Fprw | Command::Frmw => {
+                (d.adp == station, false)
+            }
+            Command::Brd | Command::Bwr | Command::Brw => (true, true),
+            Command::Lrd | Command::Lwr | Command::Lrw => {
+                self.logical(frame, d);
+                return;
+            }
+        };
+        if auto_increment {
+            let at = d.adp_at();
+            let adp = d.adp.wrapping_add(1);
+            frame[at..at + 2].copy_from_slice(&adp.to_le_bytes());
+        }
+        let address = usize::from(d.ado);
+        let (read, write) = match d.command {
+            Command::Aprd | Command::Fprd | Command::Brd => (addressed, false),
+            Command::Apwr | Command::Fpwr | Command::Bwr => (false, addressed),
+            Command::Aprw | Command::Fprw | Command::Brw => (addressed, addressed),
+            // Read-multiple-write: the addressed device reads, every other one writes.
+            Command::Armw | Command::Frmw => (addressed, !addressed),
+            _ => (false, false),
+        };
+        let mut wkc = 0;
+        let incoming = frame[data.clone()].to_vec();
+        if read && let Some(bytes) = self.read(address, d.len) {
+            if d.command == Command::Brd {
+                for (out, b) in frame[data.clone()].iter_mut().zip(&bytes) {
+                    *out |= b;
+                }
+            } else {
+                frame[data.clone()].copy_from_slice(&bytes);
+            }
+            wkc += 1;
+        }
+        if write && self.write(address, &incoming) {
+            wkc += if read { 2 } else { 1 };
+        }
+        wire::add_wkc(frame, d, wkc);
+    }
+
+    /// LRD/LWR/LRW through the FMMUs: +1 if any reading FMMU matched, +2 (LRW; +1 for LWR) if
+    /// any writing one did.
+    fn logical(&mut self, frame: &mut [u8], d: &Datagram) {
+        let start = u64::from(d.logical());
+        let end = start + d.len as u64;
+        let reads = matches!(d.command, Command::Lrd | Command::Lrw);
+        let writes = matches!(d.command, Command::Lwr | Command::Lrw);
+        let (mut read_hit, mut write_hit) = (false, false);
+        let mut pending = Vec::new();
+        for n in 0..FMMU_COUNT {
+            let f = self.fmmu(n);
+            if !f.active || f.len == 0 {
+                continue;
+            }
+            let (fs, fe) = (
+                u64::from(f.logical),
+                u64::from(f.logical) + u64::from(f.len),
+            );
+            let (from, to) = (start.max(fs), end.min(fe));
+            if from >= to {
+                continue;
+            }
+            let phys = usize::from(f.physical) + (from - fs) as usize;
+            let n_bytes = (to - from) as usize;
+            let at = d.data_at + (from - start) as usize;
+            if phys + n_bytes > self.mem.len() {
+                continue;
+            }
+            if f.read && reads {
+                frame[at..at + n_bytes].copy_from_slice(&self.mem[phys..phys + n_bytes]);
+                read_hit = true;
+            }
+            if f.write && writes {
+                pending.push((phys, frame[at..at + n_bytes].to_vec()));
+                write_hit = true;
+            }
+        }
+        for (phys, bytes) in pending {
+            self.mem[phys..phys + bytes.len()].copy_from_slice(&bytes);
+            self.outputs_written = true;
+        }
+        let wkc = u16::from(read_hit)
+            + match (write_hit, d.command) {
+                (true, Command::Lrw) => 2,
+                (true, _) => 1,
+                _ => 0,
+            };
+        wire::add_wkc(frame, d, wkc);
+    }
+
+    /// The bytes at `address`, or `None` where the device gives no access (an empty read
+    /// mailbox, the write mailbox, beyond the address space).
+    fn read(&mut self, address: usize, len: usize) -> Option<Vec<u8>> {
+        let end = address.checked_add(len)?;
+        if end > self.mem.len() {
+            return None;
+        }
+        for n in [0usize, 1] {
+            let sm = self.sm(n);
+            if !sm.enabled || sm.len == 0 {
+                continue;
+            }
+            let (s, e) = (
+                usize::from(sm.start),
+                usize::from(sm.start) + usize::from(sm.len),
+            );
+            if address < e && end > s {
+                if n == 0 || !self.mailbox_full[1] {
+                    return None;
+                }
+                if end >= e {
+                    self.mailbox_full[1] = false;
+                }
+            }
+        }
+        if address < REG_DC_RECEIVE_EPU && end > REG_DC_SYSTEM_TIME {
+            let t = self.system_time();
+            self.mem[REG_DC_SYSTEM_TIME..REG_DC_SYSTEM_TIME + 8].copy_from_slice(&t.to_le_bytes());
+        }
+        for n in 0..SM_COUNT {
+            let status = if self.mailbox_full[n] { 0x08 } else { 0x00 };
+            self.mem[REG_SM + 8 * n + 5] = status;
+        }
+        Some(self.mem[address..end].to_vec())
+    }
+
+    /// Writes what the MainDevice may write; `false` where the device gives no access.
+    fn write(&mut self, address: usize, data: &[u8]) -> bool {
+        let Some(end) = address.checked_add(data.len()) else {
+            return false;
+        };
+        if end > self.mem.len() {
+            return false;
+        }
+        for n in [0usize, 1] {
+            let sm = self.sm(n);
+            if !sm.enabled || sm.len == 0 {
+                continue;
+            }
+            let (s, e) = (
+                usize::from(sm.start),
+                usize::from(sm.start) + usize::from(sm.len),
+            );
+            if address < e && end > s {
+                if n == 1 || self.mailbox_full[0] {
+                    return false;
+                }
+                if end >= e {
+                    self.mailbox_full[0] = true;
+                    self.mailbox_request = true;
+                }
+            }
+        }
+        for (i, &b) in data.iter().enumerate() {
+            let a = address + i;
+            if !read_only(a) {
+                self.mem[a] = b;
+            }
+        }
+        let touches = |from: usize, to: usize| address < to && end > from;
+        if touches(REG_SM, REG_SM + 8 * SM_COUNT) {
+            // A sync manager configured anew starts with an empty mailbox.
+            for n in 0..SM_COUNT {
+                if touches(REG_SM + 8 * n, REG_SM + 8 * n + 8) {
+                    self.mailbox_full[n] = false;
+                }
+            }
+        }
+        let outputs = self.sm(2);
+        if outputs.enabled
+            && touches(
+                usize::from(outputs.start),
+                usize::from(outputs.start) + usize::from(outputs.len),
+            )
+        {
+            self.outputs_written = true;
+        }
+        if touches(REG_SII_CONTROL + 1, REG_SII_CONTROL + 2) {
+            self.sii_command();
+        }
+        if touches(REG_DC_RECEIVE, REG_DC_RECEIVE + 4) {
+            self.latch_receive_times();
+        }
+        if touches(REG_AL_CONTROL, REG_AL_CONTROL + 2) {
+            let control = self.get_u16(REG_AL_CONTROL);
+            self.al_control(control);
+        }
+        true
+    }
+
+    fn sii_command(&mut self) {
+        let control = self.get_u16(REG_SII_CONTROL);
+        if (control >> 8) & 0x07 == 0x01 {
+            let word = self.get_u32(REG_SII_ADDRESS);
+            let bytes = sii::read(&self.sii, word, 8);
+            self.mem[REG_SII_DATA..REG_SII_DATA + 8].copy_from_slice(&bytes);
+        }
+        // Writes and reloads are not served: the image is the device's own.
+        self.put_u16(REG_SII_CONTROL, SII_IDLE);
+    }
+
+    /// The device's clock is the machine's monotonic clock, so it needs no drift correction;
+    /// its system time is that plus the offset the MainDevice wrote.
+    fn system_time(&self) -> u64 {
+        let offset = i64::from_le_bytes(
+            self.mem[REG_DC_OFFSET..REG_DC_OFFSET + 8]
+                .try_into()
+                .unwrap_or([0; 8]),
+        );
+        now_ns().wrapping_add_signed(offset)
+    }
+
+    fn latch_receive_times(&mut self) {
+        let t = now_ns();
+        for port in 0..4 {
+            let at = REG_DC_RECEIVE + 4 * port;
+            self.mem[at..at + 4].copy_from_slice(&(t as u32).to_le_bytes());
+        }
+        self.mem[REG_DC_RECEIVE_EPU..REG_DC_RECEIVE_EPU + 8].copy_from_slice(&t.to_le_bytes());
+    }
+
+    fn al_control(&mut self, control: u16) {
+        let acknowledge = control & 0x0010 != 0;
+        if self.error && !acknowledge {
+            return;
+        }
+        let requested = (control & 0x000F) as u8;
+        match self.transition(requested) {
+            Ok(state) => {
+                let changed = state != self.state;
+                self.state = state;
+                self.set_status(state, false, 0);
+                if changed {
+                    self.enter(state);
+                }
+            }
+            Err(code) => {
+                self.counts.refused_transitions += 1;
+                self.counts.last_al_code = code;
+                self.set_status(self.state, true, code);
+            }
+        }
+    }
+
+    /// The state a request leads to, or the AL status code it is refused with.
+    fn transition(&mut self, requested: u8) -> Result<AlState, u16> {
+        use AlState::*;
+        let to = AlState::from_code(requested).ok_or(al_code::UNKNOWN_STATE)?;
+        match (self.state, to) {
+            (from, to) if from == to => Ok(to),
+            (_, Init) => Ok(Init),
+            (_, Bootstrap) => Err(al_code::BOOTSTRAP_NOT_SUPPORTED),
+            (Init, PreOp) => self.check_mailboxes().map(|()| PreOp),
+            (SafeOp | Op, PreOp) => Ok(PreOp),
+            (PreOp, SafeOp) => self.configure_process_data().map(|()| SafeOp),
+            (Op, SafeOp) => Ok(SafeOp),
+            (SafeOp, Op) => Ok(Op),
+            _ => Err(al_code::INVALID_STATE_CHANGE),
+        }
+    }
+
+    fn check_mailboxes(&self) -> Result<(), u16> {
+        let expected = sync_managers();
+        for n in [0usize, 1] {
+            let sm = self.sm(n);
+            if !(sm.enabled && sm.start == expected[n].start && sm.len == expected[n].len) {
+                return Err(al_code::INVALID_MAILBOX_CONFIG);
+            }
+        }
+        Ok(())
+    }
+
+    /// PRE-OP → SAFE-OP: the PDO mapping must be valid and the process data sync managers
+    /// must hold exactly its bytes.
+    fn configure_process_data(&mut self) -> Result<(), u16> {
+        let outputs = od::process_image(&self.od, 0x1C12, 0x1600, Mapping::Rx)
+            .map_err(|_| al_code::INVALID_OUTPUT_CONFIG)?;
+        let inputs = od::process_image(&self.od, 0x1C13, 0x1A00, Mapping::Tx)
+            .map_err(|_| al_code::INVALID_INPUT_CONFIG)?;
+        for (n, image, start, code) in [
+            (2, &outputs, OUTPUTS, al_code::INVALID_OUTPUT_CONFIG),
+            (3, &inputs, INPUTS, al_code::INVALID_INPUT_CONFIG),
+        ] {
+            let bytes = od::image_bytes(image);
+            let sm = self.sm(n);
+            if bytes > PROCESS_BYTES
+                || usize::from(sm.len) != bytes
+                || (bytes > 0 && (!sm.enabled || sm.start != start))
+            {
+                return Err(code);
+            }
+        }
+        self.outputs_image = outputs;
+        self.inputs_image = inputs;
+        Ok(())
+    }
+
+    fn enter(&mut self, state: AlState) {
+        if state <= AlState::PreOp {
+            self.outputs_image.clear();
+            self.inputs_image.clear();
+        }
+        if state == AlState::Init {
+            self.mailbox_full = [false; SM_COUNT];
+            self.mailbox_request = false;
+        }
+        self.app.state_changed(&mut self.od, state);
+        if state >= AlState::SafeOp {
+            self.encode_inputs();
+        }
+    }
+
+    fn after_frame(&mut self) {
+        if std::mem::take(&mut self.mailbox_request) && self.mailbox_full[0] {
+            self.mailbox_full[0] = false;
+            self.counts.mailbox_requests += 1;
+            let request = self.window(MAILBOX_OUT, MAILBOX_BYTES).to_vec();
+            let pre_op = self.state == AlState::PreOp;
+            match coe::serve(&request, usize::from(MAILBOX_BYTES), &mut self.od, pre_op) {
+                Ok(response) => {
+                    let at = usize::from(MAILBOX_IN);
+                    let n = response.len().min(usize::from(MAILBOX_BYTES));
+                    self.mem[at..at + n].copy_from_slice(&response[..n]);
+                    self.mailbox_full[1] = true;
+                }
+                Err(_) => self.counts.mailbox_refused += 1,
+            }
+        }
+        if std::mem::take(&mut self.outputs_written) && self.state >= AlState::SafeOp {
+            self.counts.output_writes += 1;
+            let mut at = usize::from(OUTPUTS);
+            for m in &self.outputs_image {
+                let n = usize::from(m.bits) / 8;
+                let value = self.mem[at..at + n].to_vec();
+                self.od.set(m.index, m.sub, &value);
+                at += n;
+            }
+            self.app.outputs(&mut self.od, self.state == AlState::Op);
+            self.encode_inputs();
+        }
+    }
+
+    fn encode_inputs(&mut self) {
+        let mut at = usize::from(INPUTS);
+        for m in &self.inputs_image {
+            let n = usize::from(m.bits) / 8;
+            if let Ok(value) = self.od.read(m.index, m.sub) {
+                self.mem[at..at + n].copy_from_slice(&value[..n]);
+            }
+            at += n;
+        }
+    }
+
+    fn window(&self, start: u16, len: u16) -> &[u8] {
+        &self.mem[usize::from(start)..usize::from(start) + usize::from(len)]
+    }
+
+    fn sm(&self, n: usize) -> SmRegister {
+        let at = REG_SM + 8 * n;
+        SmRegister {
+            start: self.get_u16(at),
+            len: self.get_u16(at + 2),
+            enabled: self.mem[at + 6] & 0x01 != 0,
+        }
+    }
+
+    fn fmmu(&self, n: usize) -> FmmuRegister {
+        let at = REG_FMMU + 16 * n;
+        let kind = self.mem[at + 11];
+        FmmuRegister {
+            logical: self.get_u32(at),
+            len: self.get_u16(at + 4),
+            physical: self.get_u16(at + 8),
+            read: kind & 0x01 != 0,
+            write: kind & 0x02 != 0,
+            active: self.mem[at + 12] & 0x01 != 0,
+        }
+    }
+
+    fn set_status(&mut self, state: AlState, error: bool, code: u16) {
+        self.error = error;
+        let status = state as u16 | if error { 0x0010 } else { 0 };
+        self.put_u16(REG_AL_STATUS, status);
+        self.put_u16(REG_AL_CODE, code);
+    }
+
+    fn get_u16(&self, at: usize) -> u16 {
+        u16::from_le_bytes([self.mem[at], self.mem[at + 1]])
+    }
+
+    fn get_u32(&self, at: usize) -> u32 {
+        u32::from_le_bytes([
+            self.mem[at],
+            self.mem[at + 1],
+            self.mem[at + 2],
+            self.mem[at + 3],
+        ])
+    }
+
+    fn put_u16(&mut self, at: usize, v: u16) {
+        self.mem[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    }
+}
+
+/// Registers the MainDevice cannot write: ESC information, DL and AL status, sync manager
+/// status bytes, and the time registers that writes only trigger.
+fn read_only(a: usize) -> bool {
+    a < 0x0010
+        || (REG_DL_STATUS..REG_DL_STATUS + 2).contains(&a)
+        || (REG_AL_STATUS..REG_AL_STATUS + 6).contains(&a)
+        || (REG_SM..REG_SM + 8 * SM_COUNT).contains(&a) && (a - REG_SM) % 8 == 5
+        || (REG_DC_RECEIVE..REG_DC_OFFSET).contains(&a)
+}

@@ -1,0 +1,19 @@
+//! EtherCAT for hil, the SubDevice's side: what a MainDevice sees of a drive on the bus.
+//!
+//! - [`wire`]: frames and datagrams, checked whole before they are served;
+//! - [`esc`]: the SubDevice controller in software (registers, SII, sync managers, FMMUs, AL
+//!   state machine, distributed-clock time, mailbox) around an [`esc::Application`];
+//! - [`od`], [`coe`]: the object dictionary and its SDO server;
+//! - [`sii`]: the EEPROM image;
+//! - [`servo`]: the CiA 402 servo's objects and the mapping a loop uses;
+//! - [`socket`]: a raw Ethernet socket for EtherType 0x88A4 on one interface.
+//!
+//! The MainDevice is `ethercrab`'s, in the drive bridge; nothing here links it.
+
+pub mod coe;
+pub mod esc;
+pub mod od;
+pub mod servo;
+pub mod sii;
+pub mod socket;
+pub mod wire;

@@ -1,0 +1,415 @@
+//! A CANopen object dictionary (CiA 301) as a SubDevice holds it: entries by index and
+//! subindex, each with a data type, an access right and whether it may be mapped into a PDO.
+//! Values are kept as their little-endian bytes, the form in which SDOs and PDOs carry them.
+
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DataType {
+    U8,
+    U16,
+    U32,
+    I8,
+    I16,
+    I32,
+    I64,
+    F64,
+    /// A VISIBLE_STRING of this many bytes.
+    Text(usize),
+}
+
+impl DataType {
+    pub fn bytes(self) -> usize {
+        match self {
+            DataType::U8 | DataType::I8 => 1,
+            DataType::U16 | DataType::I16 => 2,
+            DataType::U32 | DataType::I32 => 4,
+            DataType::I64 | DataType::F64 => 8,
+            DataType::Text(n) => n,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    ReadOnly,
+    ReadWrite,
+    /// Writable in PRE-OP only (PDO mapping and assignment, CiA 301 §7.4.8).
+    ReadWritePreOp,
+}
+
+/// Whether an entry may be mapped, and into which direction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mapping {
+    None,
+    /// Into the RxPDO (MainDevice → SubDevice: outputs).
+    Rx,
+    /// Into the TxPDO (SubDevice → MainDevice: inputs).
+    Tx,
+}
+
+/// What an entry is, apart from its value.
+#[derive(Debug, Clone, Copy)]
+pub struct Object {
+    pub name: &'static str,
+    pub data_type: DataType,
+    pub access: Access,
+    pub mapping: Mapping,
+}
+
+impl Object {
+    pub const fn new(
+        name: &'static str,
+        data_type: DataType,
+        access: Access,
+        mapping: Mapping,
+    ) -> Object {
+        Object {
+            name,
+            data_type,
+            access,
+            mapping,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Entry {
+    pub name: &'static str,
+    pub data_type: DataType,
+    pub access: Access,
+    pub mapping: Mapping,
+    value: Vec<u8>,
+}
+
+/// SDO abort codes (CiA 301, Table 22) the server answers with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Abort {
+    UnsupportedAccess,
+    WriteOnly,
+    ReadOnly,
+    NoObject,
+    LengthMismatch,
+    NoSubindex,
+    ValueRange,
+    DeviceState,
+    Toggle,
+    UnknownCommand,
+}
+
+impl Abort {
+    pub fn code(self) -> u32 {
+        match self {
+            Abort::Toggle => 0x0503_0000,
+            Abort::UnknownCommand => 0x0504_0001,
+            Abort::UnsupportedAccess => 0x0601_0000,
+            Abort::WriteOnly => 0x0601_0001,
+            Abort::ReadOnly => 0x0601_0002,
+            Abort::NoObject => 0x0602_0000,
+            Abort::LengthMismatch => 0x0607_0010,
+            Abort::NoSubindex => 0x0609_0011,
+            Abort::ValueRange => 0x0609_0030,
+            Abort::DeviceState => 0x0800_0022,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ObjectDictionary {
+    entries: BTreeMap<(u16, u8), Entry>,
+}
+
+impl ObjectDictionary {
+    pub fn insert(&mut self, index: u16, sub: u8, object: Object, value: &[u8]) {
+        let mut bytes = vec![0u8; object.data_type.bytes()];
+        let n = value.len().min(bytes.len());
+        bytes[..n].copy_from_slice(&value[..n]);
+        self.entries.insert(
+            (index, sub),
+            Entry {
+                name: object.name,
+                data_type: object.data_type,
+                access: object.access,
+                mapping: object.mapping,
+                value: bytes,
+            },
+        );
+    }
+
+    pub fn entry(&self, index: u16, sub: u8) -> Option<&Entry> {
+        self.entries.get(&(index, sub))
+    }
+
+    fn lookup(&self, index: u16, sub: u8) -> Result<&Entry, Abort> {
+        match self.entries.get(&(index, sub)) {
+            Some(e) => Ok(e),
+            None if self
+                .entries
+                .range((index, 0)..=(index, u8::MAX))
+                .next()
+                .is_some() =>
+            {
+                Err(Abort::NoSubindex)
+            }
+            None => Err(Abort::NoObject),
+        }
+    }
+
+    /// The bytes of an entry, as an SDO upload reads it.
+    pub fn read(&self, index: u16, sub: u8) -> Result<&[u8], Abort> {
+        Ok(&self.lookup(index, sub)?.value)
+    }
+
+    /// An SDO download: access and length checked; `pre_op` says whether the device is in
+    /// PRE-OP (where the PDO configuration may change).
+    pub fn write(&mut self, index: u16, sub: u8, data: &[u8], pre_op: bool) -> Result<(), Abort> {
+        let entry = self.lookup(index, sub)?;
+        match entry.access {
+            Access::ReadOnly => return Err(Abort::ReadOnly),
+            Access::ReadWritePreOp if !pre_op => return Err(Abort::DeviceState),
+            _ => {}
+        }
+        let size = entry.data_type.bytes();
+        if data.len() < size || data[size..].iter().any(|&b| b != 0) {
+            return Err(Abort::LengthMismatch);
+        }
+        self.set(index, sub, &data[..size]);
+        Ok(())
+    }
+
+    /// Sets a value from the device's side (no access check); unknown entries are ignored.
+    pub fn set(&mut self, index: u16, sub: u8, value: &[u8]) {
+        if let Some(e) = self.entries.get_mut(&(index, sub)) {
+            let n = value.len().min(e.value.len());
+            e.value[..n].copy_from_slice(&value[..n]);
+        }
+    }
+
+    pub fn u8(&self, index: u16, sub: u8) -> u8 {
+        self.read(index, sub).map_or(0, |b| b[0])
+    }
+
+    pub fn u16(&self, index: u16, sub: u8) -> u16 {
+        self.read(index, sub)
+            .ok()
+            .and_then(|b| b.get(..2))
+            .map_or(0, |b| u16::from_le_bytes([b[0], b[1]]))
+    }
+
+    pub fn u32(&self, index: u16, sub: u8) -> u32 {
+        self.read(index, sub)
+            .ok()
+            .and_then(|b| b.get(..4))
+            .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    pub fn f64(&self, index: u16, sub: u8) -> f64 {
+        self.read(index, sub)
+            .ok()
+            .and_then(|b| b.get(..8))
+            .map_or(0.0, |b| {
+                let mut w = [0u8; 8];
+                w.copy_from_slice(b);
+                f64::from_le_bytes(w)
+            })
+    }
+}
+
+/// One mapped entry of a PDO: `index << 16 | sub << 8 | bits` (CiA 301 §7.4.8.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mapped {
+    pub index: u16,
+    pub sub: u8,
+    pub bits: u8,
+}
+
+impl Mapped {
+    pub fn from_word(word: u32) -> Mapped {
+        Mapped {
+            index: (word >> 16) as u16,
+            sub: (word >> 8) as u8,
+            bits: word as u8,
+        }
+    }
+
+    pub fn word(self) -> u32 {
+        (u32::from(self.index) << 16) | (u32::from(self.sub) << 8) | u32::from(self.bits)
+    }
+}
+
+/// Why a PDO configuration cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MappingError {
+    #[error("PDO {pdo:#06x} maps {index:#06x}:{sub:02x}, which the device does not have")]
+    NoObject { pdo: u16, index: u16, sub: u8 },
+    #[error("PDO {pdo:#06x} maps {index:#06x}:{sub:02x}, which cannot be mapped there")]
+    NotMappable { pdo: u16, index: u16, sub: u8 },
+    #[error("PDO {pdo:#06x} maps {index:#06x}:{sub:02x} with {bits} bits, the object has {has}")]
+    Bits {
+        pdo: u16,
+        index: u16,
+        sub: u8,
+        bits: u8,
+        has: usize,
+    },
+    #[error("{assign:#06x} assigns PDO {pdo:#06x}, the device has {expected:#06x} only")]
+    Assign {
+        assign: u16,
+        pdo: u16,
+        expected: u16,
+    },
+}
+
+/// The entries the PDO assigned to `assign` (0x1C12 outputs, 0x1C13 inputs) maps, checked
+/// against the dictionary: the process image of that direction, in order.
+pub fn process_image(
+    od: &ObjectDictionary,
+    assign: u16,
+    pdo: u16,
+    direction: Mapping,
+) -> Result<Vec<Mapped>, MappingError> {
+    let mut image = Vec::new();
+    for i in 1..=od.u8(assign, 0) {
+        let assigned = od.u16(assign, i);
+        if assigned != pdo {
+            return Err(MappingError::Assign {
+                assign,
+                pdo: assigned,
+                expected: pdo,
+            });
+        }
+        for j in 1..=od.u8(pdo, 0) {
+            let m = Mapped::from_word(od.u32(pdo, j));
+            let Some(entry) = od.entry(m.index, m.sub) else {
+                return Err(MappingError::NoObject {
+                    pdo,
+                    index: m.index,
+                    sub: m.sub,
+                });
+            };
+            if entry.mapping != direction {
+                return Err(MappingError::NotMappable {
+                    pdo,
+                    index: m.index,
+                    sub: m.sub,
+                });
+            }
+            if usize::from(m.bits) != 8 * entry.data_type.bytes() {
+                return Err(MappingError::Bits {
+                    pdo,
+                    index: m.index,
+                    sub: m.sub,
+                    bits: m.bits,
+                    has: 8 * entry.data_type.bytes(),
+                });
+            }
+            image.push(m);
+        }
+    }
+    Ok(image)
+}
+
+/// Bytes of a process image.
+pub fn image_bytes(image: &[Mapped]) -> usize {
+    image.iter().map(|m| usize::from(m.bits) / 8).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dictionary() -> ObjectDictionary {
+        let mut od = ObjectDictionary::default();
+        od.insert(
+            0x6040,
+            0,
+            Object::new("controlword", DataType::U16, Access::ReadWrite, Mapping::Rx),
+            &[],
+        );
+        od.insert(
+            0x6041,
+            0,
+            Object::new("statusword", DataType::U16, Access::ReadOnly, Mapping::Tx),
+            &[0x40, 0x02],
+        );
+        od.insert(
+            0x1600,
+            0,
+            Object::new("count", DataType::U8, Access::ReadWritePreOp, Mapping::None),
+            &[1],
+        );
+        od.insert(
+            0x1600,
+            1,
+            Object::new(
+                "entry 1",
+                DataType::U32,
+                Access::ReadWritePreOp,
+                Mapping::None,
+            ),
+            &0x6040_0010u32.to_le_bytes(),
+        );
+        od.insert(
+            0x1C12,
+            0,
+            Object::new("count", DataType::U8, Access::ReadWritePreOp, Mapping::None),
+            &[1],
+        );
+        od.insert(
+            0x1C12,
+            1,
+            Object::new("pdo", DataType::U16, Access::ReadWritePreOp, Mapping::None),
+            &0x1600u16.to_le_bytes(),
+        );
+        od
+    }
+
+    #[test]
+    fn sdo_access_follows_the_access_rights_and_sizes() {
+        let mut od = dictionary();
+        assert_eq!(od.u16(0x6041, 0), 0x0240);
+        assert_eq!(od.write(0x6041, 0, &[0, 0], true), Err(Abort::ReadOnly));
+        assert_eq!(
+            od.write(0x6040, 0, &[0x0F], true),
+            Err(Abort::LengthMismatch)
+        );
+        assert_eq!(od.write(0x6040, 0, &[0x0F, 0, 0, 0], true), Ok(()));
+        assert_eq!(od.u16(0x6040, 0), 0x000F);
+        assert_eq!(
+            od.write(0x6040, 0, &[0x0F, 0, 1, 0], true),
+            Err(Abort::LengthMismatch)
+        );
+        assert_eq!(od.read(0x6042, 0), Err(Abort::NoObject));
+        assert_eq!(od.read(0x6040, 1), Err(Abort::NoSubindex));
+        assert_eq!(od.write(0x1600, 0, &[0], false), Err(Abort::DeviceState));
+        assert_eq!(Abort::NoObject.code(), 0x0602_0000);
+    }
+
+    #[test]
+    fn a_mapping_is_checked_against_the_dictionary() {
+        let mut od = dictionary();
+        let image = process_image(&od, 0x1C12, 0x1600, Mapping::Rx).unwrap();
+        assert_eq!(image, vec![Mapped::from_word(0x6040_0010)]);
+        assert_eq!(image_bytes(&image), 2);
+        assert_eq!(Mapped::from_word(0x6040_0010).word(), 0x6040_0010);
+        od.set(0x1600, 1, &0x6041_0010u32.to_le_bytes());
+        assert!(matches!(
+            process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
+            Err(MappingError::NotMappable { index: 0x6041, .. })
+        ));
+        od.set(0x1600, 1, &0x6040_0020u32.to_le_bytes());
+        assert!(matches!(
+            process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
+            Err(MappingError::Bits {
+                bits: 32,
+                has: 16,
+                ..
+            })
+        ));
+        od.set(0x1C12, 1, &0x1601u16.to_le_bytes());
+        assert!(matches!(
+            process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
+            Err(MappingError::Assign { pdo: 0x1601, .. })
+        ));
+    }
+}
