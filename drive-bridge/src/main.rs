@@ -11,6 +11,8 @@
 //! is sent again, so that the run is the same as with the simulated plant. The tick itself is
 //! `hil_services::master`'s; this is how feedback k arrives and how command k leaves.
 
+mod ethercat;
+
 use std::collections::VecDeque;
 use std::process::ExitCode;
 
@@ -160,8 +162,28 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         timing: true,
         truth_len: 0,
     };
+    let addr = match &url {
+        hil_drive_link::DriveUrl::Udp(addr) => *addr,
+        hil_drive_link::DriveUrl::Ethercat { interface } => {
+            let bus = ethercat::BusSetup {
+                interface: interface.clone(),
+                rig: plan.config.rig.name().to_string(),
+                sensor_len: setup.sensor_len,
+                inputs: plan.inputs,
+                dt_ns,
+                realtime,
+                deadline_fraction: settings.deadline_fraction,
+                drive,
+            };
+            // The bus is brought to OP first: a missing drive fails before the loop waits.
+            let mut side =
+                ethercat::EthercatDrive::open(bus).map_err(|e| anyhow::anyhow!("{e}"))?;
+            master::run(&setup, &cli.master, &mut side)?;
+            return Ok(());
+        }
+    };
     let transport =
-        UdpClient::connect(&url).with_context(|| format!("cannot open a socket to {url}"))?;
+        UdpClient::connect(addr).with_context(|| format!("cannot open a socket to {url}"))?;
     let link = Setup {
         cycle_ns: dt_ns,
         lockstep: !realtime,

@@ -10,6 +10,8 @@
 //! Lockstep: feedback k+1 is sent when command k arrives; a repeated command k is answered
 //! with the same feedback k+1 again, so that a lost frame costs time, not samples.
 
+pub mod ethercat;
+
 use std::collections::VecDeque;
 use std::net::SocketAddr;
 

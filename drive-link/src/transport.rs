@@ -10,11 +10,12 @@ use hil_services::clock::now_ns;
 
 use crate::frame::FRAME_BYTES;
 
-/// Where a drive is: `udp://HOST:PORT`.
+/// Where a drive is: `udp://HOST:PORT` (this project's drive link) or `ethercat://IFACE` (an
+/// EtherCAT bus on a network interface, the bridge its MainDevice).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct DriveUrl {
-    pub scheme: String,
-    pub addr: SocketAddr,
+pub enum DriveUrl {
+    Udp(SocketAddr),
+    Ethercat { interface: String },
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -24,8 +25,17 @@ pub struct UrlError {
     pub reason: String,
 }
 
+/// Linux interface names: at most 15 bytes, no slash, no whitespace.
+fn valid_interface(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 15
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_graphic() && b != b'/' && b != b':')
+}
+
 impl DriveUrl {
-    /// The address a drive listens on; port 0 lets the system choose one.
+    /// The address a UDP drive listens on; port 0 lets the system choose one.
     pub fn parse_listen(url: &str) -> Result<DriveUrl, UrlError> {
         Self::parse_with(url, true)
     }
@@ -41,11 +51,22 @@ impl DriveUrl {
         };
         let (scheme, rest) = url
             .split_once("://")
-            .ok_or_else(|| bad("expected udp://HOST:PORT"))?;
-        if scheme != "udp" {
-            return Err(bad(&format!(
-                "link `{scheme}` is not built in; this build has udp"
-            )));
+            .ok_or_else(|| bad("expected udp://HOST:PORT or ethercat://IFACE"))?;
+        match scheme {
+            "udp" => {}
+            "ethercat" if !any_port => {
+                if !valid_interface(rest) {
+                    return Err(bad(&format!("`{rest}` is not a network interface name")));
+                }
+                return Ok(DriveUrl::Ethercat {
+                    interface: rest.to_string(),
+                });
+            }
+            _ => {
+                return Err(bad(&format!(
+                    "link `{scheme}` is not built in; this build has udp and ethercat"
+                )));
+            }
         }
         let addr = rest
             .to_socket_addrs()
@@ -55,16 +76,16 @@ impl DriveUrl {
         if addr.port() == 0 && !any_port {
             return Err(bad("port 0 is not a drive's port"));
         }
-        Ok(DriveUrl {
-            scheme: scheme.to_string(),
-            addr,
-        })
+        Ok(DriveUrl::Udp(addr))
     }
 }
 
 impl std::fmt::Display for DriveUrl {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}://{}", self.scheme, self.addr)
+        match self {
+            DriveUrl::Udp(addr) => write!(f, "udp://{addr}"),
+            DriveUrl::Ethercat { interface } => write!(f, "ethercat://{interface}"),
+        }
     }
 }
 
@@ -86,20 +107,17 @@ pub struct UdpClient {
 }
 
 impl UdpClient {
-    pub fn connect(url: &DriveUrl) -> io::Result<UdpClient> {
-        let local: SocketAddr = if url.addr.is_ipv4() {
+    pub fn connect(addr: SocketAddr) -> io::Result<UdpClient> {
+        let local: SocketAddr = if addr.is_ipv4() {
             "0.0.0.0:0".parse().expect("literal address")
         } else {
             "[::]:0".parse().expect("literal address")
         };
         let socket = UdpSocket::bind(local)?;
         // connect() makes the kernel drop datagrams from anyone but the drive.
-        socket.connect(url.addr)?;
+        socket.connect(addr)?;
         socket.set_nonblocking(true)?;
-        Ok(UdpClient {
-            socket,
-            peer: url.addr,
-        })
+        Ok(UdpClient { socket, peer: addr })
     }
 }
 
@@ -110,8 +128,8 @@ pub struct UdpServer {
 }
 
 impl UdpServer {
-    pub fn bind(url: &DriveUrl) -> io::Result<UdpServer> {
-        let socket = UdpSocket::bind(url.addr)?;
+    pub fn bind(addr: SocketAddr) -> io::Result<UdpServer> {
+        let socket = UdpSocket::bind(addr)?;
         socket.set_nonblocking(true)?;
         Ok(UdpServer { socket, peer: None })
     }
@@ -243,8 +261,17 @@ mod tests {
     #[test]
     fn urls_name_what_is_wrong() {
         assert!(DriveUrl::parse("udp://127.0.0.1:7700").is_ok());
+        assert_eq!(
+            DriveUrl::parse("ethercat://veth-ecat0").unwrap(),
+            DriveUrl::Ethercat {
+                interface: "veth-ecat0".into()
+            }
+        );
         for (url, says) in [
             ("127.0.0.1:7700", "expected udp://"),
+            ("ethercat://", "not a network interface"),
+            ("ethercat://a/b", "not a network interface"),
+            ("ethercat://much-too-long-name", "not a network interface"),
             ("can://can0", "not built in"),
             ("udp://127.0.0.1:0", "port 0"),
             ("udp://no-such-host.invalid:7700", "cannot resolve"),
@@ -257,10 +284,12 @@ mod tests {
 
     #[test]
     fn a_frame_crosses_a_real_socket_and_a_deadline_ends_a_wait() {
-        let mut server =
-            UdpServer::bind(&DriveUrl::parse_listen("udp://127.0.0.1:0").unwrap()).unwrap();
+        let mut server = UdpServer::bind("127.0.0.1:0".parse().unwrap()).unwrap();
         let url = DriveUrl::parse(&format!("udp://{}", server.local_addr().unwrap())).unwrap();
-        let mut client = UdpClient::connect(&url).unwrap();
+        let DriveUrl::Udp(addr) = url else {
+            panic!("{url} is not udp")
+        };
+        let mut client = UdpClient::connect(addr).unwrap();
         let frame = [7u8; FRAME_BYTES];
         client.send(&frame).unwrap();
         let mut buf = [0u8; 512];

@@ -10,6 +10,40 @@ use hil_services::clock::now_ns;
 
 use crate::wire::ETHERTYPE;
 
+/// What ended a [`RawSocket::recv_or_wake`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Woken {
+    Frame(usize),
+    Wake,
+    Timeout,
+}
+
+/// An eventfd: what another thread signals to end a wait.
+pub struct WakeFd(OwnedFd);
+
+impl WakeFd {
+    pub fn new() -> io::Result<WakeFd> {
+        // SAFETY: plain eventfd(2) call; the result is checked.
+        let fd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
+        if fd < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        // SAFETY: `fd` is a fresh descriptor this function owns.
+        Ok(WakeFd(unsafe { OwnedFd::from_raw_fd(fd) }))
+    }
+
+    pub fn signal(&self) {
+        let one = 1u64.to_ne_bytes();
+        // SAFETY: writes 8 bytes from a buffer of 8 bytes to an eventfd.
+        unsafe { libc::write(self.0.as_raw_fd(), one.as_ptr().cast(), 8) };
+    }
+
+    pub fn fd(&self) -> std::os::fd::BorrowedFd<'_> {
+        use std::os::fd::AsFd;
+        self.0.as_fd()
+    }
+}
+
 pub struct RawSocket {
     fd: OwnedFd,
     interface: String,
@@ -69,6 +103,56 @@ impl RawSocket {
 
     pub fn interface(&self) -> &str {
         &self.interface
+    }
+
+    /// Waits until a frame is there or `wake` (an eventfd) is signalled, until `deadline_ns`;
+    /// takes the frame or the wake-up.
+    pub fn recv_or_wake(
+        &self,
+        buf: &mut [u8],
+        wake: std::os::fd::BorrowedFd<'_>,
+        deadline_ns: u64,
+    ) -> io::Result<Woken> {
+        if let Some(n) = self.recv(buf, None)? {
+            return Ok(Woken::Frame(n));
+        }
+        let left = deadline_ns.saturating_sub(now_ns());
+        let mut fds = [
+            libc::pollfd {
+                fd: self.fd.as_raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            },
+            libc::pollfd {
+                fd: wake.as_raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            },
+        ];
+        let timeout = libc::timespec {
+            tv_sec: (left / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: two valid pollfds and a valid timespec, no signal mask change.
+        let r = unsafe { libc::ppoll(fds.as_mut_ptr(), 2, &timeout, std::ptr::null()) };
+        if r < 0 {
+            let e = io::Error::last_os_error();
+            return if e.kind() == io::ErrorKind::Interrupted {
+                Ok(Woken::Timeout)
+            } else {
+                Err(e)
+            };
+        }
+        if fds[1].revents & libc::POLLIN != 0 {
+            let mut count = [0u8; 8];
+            // SAFETY: reads the 8-byte counter of an eventfd into a buffer of 8 bytes.
+            unsafe { libc::read(wake.as_raw_fd(), count.as_mut_ptr().cast(), 8) };
+            return Ok(Woken::Wake);
+        }
+        match self.recv(buf, None)? {
+            Some(n) => Ok(Woken::Frame(n)),
+            None => Ok(Woken::Timeout),
+        }
     }
 
     pub fn send(&self, frame: &[u8]) -> io::Result<()> {

@@ -3,9 +3,11 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use hil_drive_emu::ethercat::{EthercatFaults, EthercatReport};
 use hil_drive_emu::{EmulatorOptions, FaultPlan, SessionReport, serve};
 use hil_drive_link::DriveUrl;
 use hil_drive_link::transport::UdpServer;
+use hil_ethercat::socket::RawSocket;
 use hil_rig::{DEFAULT_RIG, RigConfig};
 use hil_services::clock::request_realtime;
 use hil_services::settings::{BadInput, LoopArgs, read_section};
@@ -13,9 +15,18 @@ use hil_services::stop::StopFlag;
 
 #[derive(clap::Args, Debug)]
 pub struct DriveEmuArgs {
-    /// Where to listen, e.g. udp://0.0.0.0:7700 (port 0: any free port, printed at start).
-    #[arg(long, value_name = "URL")]
-    listen: String,
+    /// Where to listen, e.g. udp://0.0.0.0:7700 (port 0: any free port, printed at start) ...
+    #[arg(
+        long,
+        value_name = "URL",
+        required_unless_present = "ethercat",
+        conflicts_with = "ethercat"
+    )]
+    listen: Option<String>,
+    /// ... or be an EtherCAT SubDevice on this network interface (needs CAP_NET_RAW), e.g.
+    /// one end of a veth pair whose other end the bridge's MainDevice uses.
+    #[arg(long, value_name = "IFACE")]
+    ethercat: Option<String>,
     /// The rig behind the drive (its model with default parameters) ...
     #[arg(long, value_name = "NAME")]
     rig: Option<String>,
@@ -37,11 +48,19 @@ pub struct DriveEmuArgs {
     /// Plus a uniformly distributed extra delay up to this.
     #[arg(long, default_value_t = 0.0, value_name = "US")]
     jitter_us: f64,
-    /// From this cycle on the link is dead both ways for --stall-cycles cycles.
+    /// From this cycle on the link is dead both ways for --stall-cycles cycles (EtherCAT: the
+    /// drive answers none of that many frames).
     #[arg(long, value_name = "CYCLE")]
     stall_at: Option<u64>,
     #[arg(long, default_value_t = 0, value_name = "N")]
     stall_cycles: u64,
+    /// EtherCAT: the drive faults at this cycle with --fault-code (torque off until a fault
+    /// reset and a new enable).
+    #[arg(long, value_name = "CYCLE")]
+    fault_at: Option<u64>,
+    /// CiA 402 error code (0x603F) of that fault, e.g. 0x2310 (overcurrent).
+    #[arg(long, default_value = "0x2310", value_parser = parse_u16, value_name = "CODE")]
+    fault_code: u16,
     /// Seed of the fault injection.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -56,9 +75,26 @@ pub struct DriveEmuArgs {
     fifo_priority: i32,
 }
 
+fn parse_u16(text: &str) -> Result<u16, String> {
+    let parsed = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
+        Some(hex) => u16::from_str_radix(hex, 16),
+        None => text.parse(),
+    };
+    parsed.map_err(|_| format!("`{text}` is not a 16-bit code (e.g. 0x2310)"))
+}
+
 pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
-    let url =
-        DriveUrl::parse_listen(&args.listen).map_err(|e| BadInput(format!("--listen: {e}")))?;
+    if let Some(interface) = &args.ethercat {
+        return ethercat_drive(args, interface);
+    }
+    let listen = args.listen.as_deref().unwrap_or_default();
+    let url = DriveUrl::parse_listen(listen).map_err(|e| BadInput(format!("--listen: {e}")))?;
+    let DriveUrl::Udp(addr) = url else {
+        return Err(BadInput(format!(
+            "--listen {url}: use --ethercat IFACE for an EtherCAT drive"
+        ))
+        .into());
+    };
     let rig = rig_of(args)?;
     let faults = FaultPlan {
         drop: args.drop,
@@ -73,7 +109,7 @@ pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
     faults.validate().map_err(BadInput)?;
     rig.validate().map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let mut link = UdpServer::bind(&url).with_context(|| format!("cannot listen on {url}"))?;
+    let mut link = UdpServer::bind(addr).with_context(|| format!("cannot listen on {url}"))?;
     let local = link.local_addr()?;
     let grant = (args.fifo_priority > 0).then(|| request_realtime(args.fifo_priority));
     eprintln!(
@@ -118,6 +154,73 @@ pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
         }
     });
     result.with_context(|| format!("drive link on udp://{local}"))
+}
+
+/// The drive as an EtherCAT SubDevice on `interface`.
+fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
+    let rig = rig_of(args)?;
+    rig.validate().map_err(BadInput::from_display)?;
+    if !(0.0..=1.0).contains(&args.drop) {
+        return Err(BadInput(format!(
+            "--drop {}: a probability is between 0 and 1",
+            args.drop
+        ))
+        .into());
+    }
+    let faults = EthercatFaults {
+        drop: args.drop,
+        stall_at: args.stall_at,
+        stall_frames: args.stall_cycles,
+        fault_at: args.fault_at,
+        fault_code: args.fault_code,
+        seed: args.seed,
+    };
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let socket =
+        RawSocket::open(interface).map_err(|e| BadInput(format!("--ethercat {interface}: {e}")))?;
+    let grant = (args.fifo_priority > 0).then(|| request_realtime(args.fifo_priority));
+    eprintln!(
+        "hil drive-emu: rig `{}` as an EtherCAT servo on ethercat://{interface}{}",
+        rig.name(),
+        grant.map(|g| format!(" ({})", g.note)).unwrap_or_default()
+    );
+    let report_path = args.report.clone();
+    let mut last = None;
+    let result = hil_drive_emu::ethercat::serve(&socket, rig, &faults, args.once, &stop, |r| {
+        if let Some(path) = &report_path
+            && let Err(e) = write_ethercat_report(path, r)
+        {
+            eprintln!("hil drive-emu: cannot write {}: {e}", path.display());
+        }
+        last = Some(r.clone());
+    });
+    if let Some(r) = last {
+        eprintln!(
+            "hil drive-emu: ethercat://{interface}: {} frames ({} malformed), {} mailbox requests, \
+             {} cycles, {} reads, reached OP: {}; injected {} dropped, {} stalled frames, {} \
+             faults ({} resets); ended by {}",
+            r.frames,
+            r.malformed,
+            r.mailbox_requests,
+            r.cycles,
+            r.reads,
+            r.reached_op,
+            r.dropped.len(),
+            r.stalled_frames,
+            r.faults.len(),
+            r.fault_resets,
+            r.ended_by
+        );
+    }
+    result.with_context(|| format!("EtherCAT drive on {interface}"))
+}
+
+fn write_ethercat_report(path: &std::path::Path, report: &EthercatReport) -> std::io::Result<()> {
+    let json = serde_json::to_vec_pretty(&serde_json::json!({ "ethercat": report }))
+        .map_err(std::io::Error::other)?;
+    let tmp = path.with_extension("json.part");
+    std::fs::write(&tmp, json)?;
+    std::fs::rename(tmp, path)
 }
 
 fn rig_of(args: &DriveEmuArgs) -> anyhow::Result<RigConfig> {

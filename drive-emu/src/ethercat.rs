@@ -1,0 +1,276 @@
+//! The emulated drive on EtherCAT: a CiA 402 servo SubDevice (`hil_ethercat::esc`) whose
+//! application is a rig's plant model. It runs synchronous with the SM2 event (0x1C32:01 =
+//! 1): each new output image is one drive cycle, so the MainDevice's cycle is the drive's.
+//! When the outputs carry the command cycle (0x2000), a cycle runs only for the command of
+//! the cycle the drive is in: a repeated frame is applied once, and a loop through the drive
+//! is sample-exact. Per cycle k: the controlword moves the state machine; if enabled, the
+//! inputs drive the plant over `[t_k, t_k+1)`; then the actual values of cycle k+1 are set.
+
+use hil_drive_link::cia402::DriveStateMachine;
+use hil_ethercat::esc::{AlState, Application, Esc, EscConfig};
+use hil_ethercat::od::ObjectDictionary;
+use hil_ethercat::servo::{self, NO_CYCLE};
+use hil_ethercat::socket::RawSocket;
+use hil_ethercat::wire;
+use hil_rig::RigConfig;
+use hil_services::clock::now_ns;
+use hil_services::stop::StopFlag;
+use hil_services::{Layout, MAX_SIGNALS};
+use hil_sim::Plant;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+/// Faults the EtherCAT drive injects.
+#[derive(Debug, Clone, Default)]
+pub struct EthercatFaults {
+    /// Probability that a frame is lost on its way to the drive (neither served nor
+    /// answered: the MainDevice times out on it).
+    pub drop: f64,
+    /// From this drive cycle on, the drive answers nothing for `stall_cycles` frames.
+    pub stall_at: Option<u64>,
+    pub stall_frames: u64,
+    /// At this cycle the drive faults with `fault_code` (CiA 402 fault, torque off).
+    pub fault_at: Option<u64>,
+    pub fault_code: u16,
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct EthercatReport {
+    pub interface: String,
+    pub frames: u64,
+    pub malformed: u64,
+    pub mailbox_requests: u64,
+    pub cycles: u64,
+    /// Output images that carried the command of the cycle just run again: the MainDevice's
+    /// feedback reads, and its retransmissions.
+    pub reads: u64,
+    pub refused_transitions: u64,
+    pub last_al_code: u16,
+    pub reached_op: bool,
+    /// Frames lost by injection, by the drive cycle they were lost in.
+    pub dropped: Vec<u64>,
+    pub stalled_frames: u64,
+    pub faults: Vec<u64>,
+    pub fault_resets: u64,
+    pub ended_by: String,
+}
+
+/// The servo behind the ESC.
+pub struct ServoDrive {
+    rig: RigConfig,
+    plant: Option<Box<dyn Plant>>,
+    sensor_len: usize,
+    inputs: usize,
+    machine: DriveStateMachine,
+    cycle: u64,
+    applied: u32,
+    fault_at: Option<(u64, u16)>,
+    pub report: EthercatReport,
+}
+
+impl ServoDrive {
+    pub fn new(rig: RigConfig, fault_at: Option<(u64, u16)>) -> ServoDrive {
+        let signals = rig.signals();
+        ServoDrive {
+            sensor_len: signals.sensor.len(),
+            inputs: signals.inputs.len(),
+            rig,
+            plant: None,
+            machine: DriveStateMachine::default(),
+            cycle: 0,
+            applied: NO_CYCLE,
+            fault_at,
+            report: EthercatReport::default(),
+        }
+    }
+
+    fn publish(&self, od: &mut ObjectDictionary) {
+        let mut y = [0.0; MAX_SIGNALS];
+        if let Some(plant) = &self.plant {
+            plant.measure(self.cycle, &mut y[..self.sensor_len]);
+        }
+        od.set(
+            servo::STATUSWORD,
+            0,
+            &self.machine.statusword().to_le_bytes(),
+        );
+        od.set(
+            servo::ERROR_CODE,
+            0,
+            &self.machine.error_code().to_le_bytes(),
+        );
+        od.set(servo::FEEDBACK_CYCLE, 0, &(self.cycle as u32).to_le_bytes());
+        od.set(servo::APPLIED_CYCLE, 0, &self.applied.to_le_bytes());
+        for (i, v) in y[..self.sensor_len].iter().enumerate() {
+            od.set(servo::SENSOR_SIGNALS, i as u8 + 1, &v.to_le_bytes());
+        }
+    }
+
+    /// The plant at the cycle time the MainDevice set (0x1C32:02), with the loop's default
+    /// seed: a lockstep loop then sees the sensor noise of `--plant sim`.
+    fn build_plant(&mut self, od: &ObjectDictionary) {
+        let cycle_ns = od
+            .u32(servo::SM2_PARAMETERS, 2)
+            .clamp(10_000, 1_000_000_000);
+        let no_disturbances = Layout::new(Vec::<String>::new());
+        self.plant =
+            hil_sim::build(&self.rig, &no_disturbances, f64::from(cycle_ns) * 1e-9, 1).ok();
+        self.cycle = 0;
+        self.applied = NO_CYCLE;
+        self.machine = DriveStateMachine::default();
+    }
+}
+
+impl Application for ServoDrive {
+    fn outputs(&mut self, od: &mut ObjectDictionary, operational: bool) {
+        if !operational || self.plant.is_none() {
+            return;
+        }
+        // The state machine follows the controlword of every output image, as a drive's does;
+        // the plant moves only for the command of the cycle the drive is in.
+        let before = self.machine.state();
+        self.machine.apply(od.u16(servo::CONTROLWORD, 0));
+        if before == hil_drive_link::cia402::State::Fault && self.machine.state() != before {
+            self.report.fault_resets += 1;
+        }
+        let command_cycle = od.u32(servo::COMMAND_CYCLE, 0);
+        if command_cycle != self.cycle as u32 {
+            if command_cycle.wrapping_add(1) == self.cycle as u32 {
+                self.report.reads += 1;
+            }
+            self.publish(od);
+            return;
+        }
+        if let Some((at, code)) = self.fault_at
+            && at == self.cycle
+        {
+            self.machine.fault(code);
+            self.report.faults.push(self.cycle);
+        }
+        let mut u = [0.0; MAX_SIGNALS];
+        if self.machine.torque_enabled() {
+            for (i, v) in u[..self.inputs].iter_mut().enumerate() {
+                *v = od.f64(servo::COMMAND_INPUTS, i as u8 + 1);
+            }
+            self.applied = self.cycle as u32;
+        } else {
+            self.applied = NO_CYCLE;
+        }
+        if let Some(plant) = self.plant.as_mut() {
+            plant.advance(&u[..self.inputs], &[]);
+        }
+        self.cycle += 1;
+        self.report.cycles += 1;
+        self.publish(od);
+    }
+
+    fn state_changed(&mut self, od: &mut ObjectDictionary, state: AlState) {
+        match state {
+            AlState::SafeOp if self.plant.is_none() || self.cycle == 0 => {
+                self.build_plant(od);
+                self.publish(od);
+            }
+            AlState::Op => self.report.reached_op = true,
+            // Out of the cyclic states the drive is off; a new start builds a new plant.
+            AlState::Init | AlState::PreOp => {
+                self.plant = None;
+                self.machine = DriveStateMachine::default();
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Serves frames on `socket` until stopped or, with `once`, until the MainDevice that took
+/// the drive to OP leaves it (takes the bus back to PRE-OP or INIT) or falls silent for 2 s.
+/// `on_report` gets the counts every second and at the end, so that a killed emulator leaves
+/// its last state.
+pub fn serve(
+    socket: &RawSocket,
+    rig: RigConfig,
+    faults: &EthercatFaults,
+    once: bool,
+    stop: &StopFlag,
+    mut on_report: impl FnMut(&EthercatReport),
+) -> std::io::Result<()> {
+    let signals = rig.signals();
+    let name = format!("hil emulated servo ({})", rig.name());
+    let od = servo::dictionary(
+        servo::EMULATED,
+        &name,
+        signals.sensor.len(),
+        signals.inputs.len(),
+    );
+    let config = EscConfig {
+        identity: servo::EMULATED,
+        name,
+        dc: true,
+    };
+    let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
+    let mut esc = Esc::new(&config, od, ServoDrive::new(rig, fault_at));
+    esc.app.report.interface = socket.interface().to_string();
+    let mut rng = ChaCha8Rng::seed_from_u64(faults.seed);
+    let mut buf = vec![0u8; 2048];
+    let mut next_report = now_ns() + 1_000_000_000;
+    let mut stalled = 0u64;
+    let mut heard_ns = now_ns();
+    let mut ended_by = "stopped";
+    while !stop.is_set() {
+        let got = socket.recv(&mut buf, Some(now_ns() + 100_000_000))?;
+        if once && esc.app.report.reached_op {
+            if esc.state() <= AlState::PreOp {
+                ended_by = "the MainDevice took the drive out of the cyclic states";
+                break;
+            }
+            if now_ns().saturating_sub(heard_ns) > 2_000_000_000 {
+                ended_by = "the MainDevice fell silent";
+                break;
+            }
+        }
+        if now_ns() >= next_report {
+            snapshot(&mut esc);
+            on_report(&esc.app.report);
+            next_report = now_ns() + 1_000_000_000;
+        }
+        let Some(n) = got else { continue };
+        heard_ns = now_ns();
+        let frame = &mut buf[..n];
+        // Only frames from a MainDevice: a SubDevice's reply has the locally administered bit.
+        if n < wire::ETHERNET_HEADER || frame[6] & 0x02 != 0 {
+            continue;
+        }
+        let cycle = esc.app.cycle;
+        if esc.state() == AlState::Op
+            && let Some(at) = faults.stall_at
+            && cycle >= at
+            && stalled < faults.stall_frames
+        {
+            stalled += 1;
+            esc.app.report.stalled_frames = stalled;
+            continue;
+        }
+        if faults.drop > 0.0 && esc.state() == AlState::Op && rng.random::<f64>() < faults.drop {
+            esc.app.report.dropped.push(cycle);
+            continue;
+        }
+        if esc.process(frame).is_ok() {
+            socket.send(frame)?;
+        }
+    }
+    snapshot(&mut esc);
+    esc.app.report.ended_by = ended_by.into();
+    on_report(&esc.app.report);
+    Ok(())
+}
+
+fn snapshot(esc: &mut Esc<ServoDrive>) {
+    let counts = esc.counts.clone();
+    let r = &mut esc.app.report;
+    r.frames = counts.frames;
+    r.malformed = counts.malformed;
+    r.mailbox_requests = counts.mailbox_requests;
+    r.refused_transitions = counts.refused_transitions;
+    r.last_al_code = counts.last_al_code;
+}
