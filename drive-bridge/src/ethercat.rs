@@ -54,6 +54,8 @@ pub struct BusSetup {
     pub realtime: bool,
     pub deadline_fraction: f64,
     pub drive: DriveConfig,
+    /// SCHED_FIFO priority of the frame thread in real time (it is on the critical path).
+    pub fifo_priority: Option<i32>,
 }
 
 /// Counts of the bus, as the summary reports them.
@@ -160,6 +162,10 @@ pub struct EthercatDrive {
     last_values: [f64; MAX_SIGNALS],
     last_feedback: Option<Feedback>,
     origin_ns: u64,
+    /// Commands the loop gave the drive (one per tick).
+    ticks: u64,
+    /// Real time: ticks in a row whose exchange was lost.
+    silent_ticks: u32,
     draft: Option<Draft>,
     late_us: f64,
 }
@@ -199,8 +205,14 @@ impl EthercatDrive {
         let md: &'static MainDevice<'static> =
             Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
         let late_replies = Arc::new(AtomicU64::new(0));
-        spawn_tx_rx(socket, tx, rx, Arc::clone(&late_replies))
-            .map_err(|e| format!("{link}: starting the frame thread: {e}"))?;
+        spawn_tx_rx(
+            socket,
+            tx,
+            rx,
+            Arc::clone(&late_replies),
+            setup.fifo_priority,
+        )
+        .map_err(|e| format!("{link}: starting the frame thread: {e}"))?;
         let group = smol::block_on(
             md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now),
         )
@@ -254,6 +266,8 @@ impl EthercatDrive {
             last_values: [0.0; MAX_SIGNALS],
             last_feedback: None,
             origin_ns: 0,
+            ticks: 0,
+            silent_ticks: 0,
             draft: None,
             late_us: 0.0,
         })
@@ -497,6 +511,7 @@ fn spawn_tx_rx(
     mut tx: PduTx<'static>,
     mut rx: PduRx<'static>,
     late: Arc<AtomicU64>,
+    fifo_priority: Option<i32>,
 ) -> std::io::Result<()> {
     let waker = Arc::new(EventWaker(WakeFd::new()?));
     let started = Arc::new(AtomicBool::new(false));
@@ -504,6 +519,12 @@ fn spawn_tx_rx(
     std::thread::Builder::new()
         .name("ethercat-frames".into())
         .spawn(move || {
+            if let Some(priority) = fifo_priority {
+                let grant = hil_services::clock::request_realtime(priority);
+                if grant.fifo_priority.is_none() {
+                    eprintln!("hil-drive-bridge: frame thread: {}", grant.note);
+                }
+            }
             let wake = std::task::Waker::from(Arc::clone(&waker));
             tx.replace_waker(&wake);
             ready.store(true, Ordering::Release);
@@ -591,6 +612,25 @@ impl PlantSide for EthercatDrive {
             }
             self.late_us = late as f64 * 1e-3;
             let got = self.exchange(word)?;
+            self.silent_ticks = if got.is_some() {
+                0
+            } else {
+                self.silent_ticks + 1
+            };
+            if self.silent_ticks >= self.setup.drive.watchdog_cycles {
+                let after = tick.saturating_sub(u64::from(self.silent_ticks));
+                return Err(match self.setup.drive.on_fault {
+                    OnFault::Stop => format!(
+                        "no feedback from the drive at {} for {} cycles after tick {after}",
+                        self.counts.link, self.silent_ticks
+                    ),
+                    OnFault::Recover => format!(
+                        "the drive at {} stayed silent for {} cycles after tick {after}",
+                        self.counts.link, self.silent_ticks
+                    ),
+                }
+                .into());
+            }
             let fresh = match (&got, &self.last_feedback) {
                 (Some(f), Some(last)) => tick == 0 || f.cycle != last.cycle,
                 (Some(_), None) => true,
@@ -661,6 +701,7 @@ impl PlantSide for EthercatDrive {
             None => self.counts.not_sent += 1,
         }
         self.command.0 = cycle;
+        self.ticks += 1;
         let sent = now_ns();
         let word = self.state.towards_enabled();
         let _ = self.exchange(word)?;
@@ -680,6 +721,9 @@ impl PlantSide for EthercatDrive {
         };
         let word = self.state.towards_enabled();
         let next = self.exchange(word)?;
+        if next.is_some() {
+            self.last_feedback = next;
+        }
         self.complete(draft, next.as_ref(), ports)
     }
 
@@ -687,8 +731,7 @@ impl PlantSide for EthercatDrive {
         // Torque off, then the bus back to INIT: the drive leaves the cyclic states.
         let _ = self.exchange(controlword::SHUTDOWN);
         if let Some(f) = self.last_feedback {
-            let ticks = self.counts.exchanges / 2;
-            self.counts.drive_cycle_lag = ticks as i64 - i64::from(f.cycle);
+            self.counts.drive_cycle_lag = self.ticks as i64 - i64::from(f.cycle);
         }
         self.finish_counts();
         let group = std::mem::take(&mut self.group);

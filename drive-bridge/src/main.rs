@@ -174,6 +174,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 realtime,
                 deadline_fraction: settings.deadline_fraction,
                 drive,
+                fifo_priority: (realtime && cli.master.fifo_priority > 0)
+                    .then_some(cli.master.fifo_priority),
             };
             // The bus is brought to OP first: a missing drive fails before the loop waits.
             let mut side =

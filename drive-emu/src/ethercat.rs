@@ -184,7 +184,7 @@ impl Application for ServoDrive {
 }
 
 /// Serves frames on `socket` until stopped or, with `once`, until the MainDevice that took
-/// the drive to OP leaves it (takes the bus back to PRE-OP or INIT) or falls silent for 2 s.
+/// the drive to OP takes the bus back to INIT or falls silent for 2 s.
 /// `on_report` gets the counts every second and at the end, so that a killed emulator leaves
 /// its last state.
 pub fn serve(
@@ -220,8 +220,9 @@ pub fn serve(
     while !stop.is_set() {
         let got = socket.recv(&mut buf, Some(now_ns() + 100_000_000))?;
         if once && esc.app.report.reached_op {
-            if esc.state() <= AlState::PreOp {
-                ended_by = "the MainDevice took the drive out of the cyclic states";
+            // It still polls the AL status after its request: answer until it is quiet.
+            if esc.state() == AlState::Init && now_ns().saturating_sub(heard_ns) > 300_000_000 {
+                ended_by = "the MainDevice took the bus back to INIT";
                 break;
             }
             if now_ns().saturating_sub(heard_ns) > 2_000_000_000 {

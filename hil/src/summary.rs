@@ -151,20 +151,40 @@ impl Summary {
         if let Some(link) = &self.link {
             let n = |k: &str| link[k].as_u64().unwrap_or(0);
             let faults = link["faults"].as_array().map_or(0, |f| f.len());
-            println!(
-                "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
+            if link.get("exchanges").is_some() {
+                // An EtherCAT bus: exchanges of process data, not frames of the drive link.
+                println!(
+                    "  drive {} ({}): exchanges {}  lost {}  late replies {}  WKC errors {}  \
+                     held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  recoveries {}",
+                    link["link"].as_str().unwrap_or("?"),
+                    link["subdevice"].as_str().unwrap_or("?"),
+                    n("exchanges"),
+                    n("lost"),
+                    n("late_replies"),
+                    n("wkc_errors"),
+                    n("held"),
+                    n("retransmissions"),
+                    n("not_sent"),
+                    link["drive_cycle_lag"].as_i64().unwrap_or(0),
+                    faults,
+                    n("recoveries")
+                );
+            } else {
+                println!(
+                    "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
                  retransmitted {}  drive missed {}  faults {}  recoveries {}",
-                link["link"].as_str().unwrap_or("?"),
-                n("held"),
-                n("lost"),
-                n("duplicated"),
-                n("reordered"),
-                n("late"),
-                n("retransmissions"),
-                n("drive_missed"),
-                faults,
-                n("recoveries")
-            );
+                    link["link"].as_str().unwrap_or("?"),
+                    n("held"),
+                    n("lost"),
+                    n("duplicated"),
+                    n("reordered"),
+                    n("late"),
+                    n("retransmissions"),
+                    n("drive_missed"),
+                    faults,
+                    n("recoveries")
+                );
+            }
             let rtt = &link["rtt_ns"];
             let us = |k: &str| rtt[k].as_f64().unwrap_or(0.0) * 1e-3;
             println!(

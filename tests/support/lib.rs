@@ -362,3 +362,78 @@ pub fn find_process(binary: &str, marker: &str) -> Option<i32> {
     }
     None
 }
+
+/// An EtherCAT bus for the tests: a veth pair whose inner end lives in a network namespace,
+/// where the emulated drive is the SubDevice; the bridge's MainDevice uses the outer end.
+/// Needs root (raw sockets, namespaces); `None` without.
+pub struct EthercatBus {
+    namespace: String,
+    /// The MainDevice's interface.
+    pub interface: String,
+    inner: String,
+}
+
+impl EthercatBus {
+    /// `slot` keeps the interfaces of tests that run at once apart.
+    pub fn new(slot: u8) -> Option<EthercatBus> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { geteuid() } != 0 {
+            return None;
+        }
+        let name = format!("hec{}s{slot}", std::process::id() % 100_000);
+        let (outer, inner) = (format!("{name}a"), format!("{name}b"));
+        let ip = |args: &[&str]| {
+            Command::new("ip")
+                .args(args)
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        let ok = ip(&["netns", "add", &name])
+            && ip(&[
+                "link", "add", &outer, "type", "veth", "peer", "name", &inner,
+            ])
+            && ip(&["link", "set", &inner, "netns", &name])
+            && ip(&["link", "set", &outer, "up"])
+            && ip(&["netns", "exec", &name, "ip", "link", "set", &inner, "up"]);
+        let bus = EthercatBus {
+            namespace: name,
+            interface: outer,
+            inner,
+        };
+        ok.then_some(bus)
+    }
+
+    pub fn url(&self) -> String {
+        format!("ethercat://{}", self.interface)
+    }
+
+    /// Starts `hil drive-emu --once --ethercat` with `args` (which may name its rig; emps
+    /// otherwise) on the bus's inner end.
+    pub fn emulator(&self, args: &[&str], report: &Path) -> Emulator {
+        let mut command = Command::new("ip");
+        command
+            .args(["netns", "exec", &self.namespace])
+            .arg(bin("hil"))
+            .args(["drive-emu", "--once", "--ethercat", &self.inner])
+            .arg("--report")
+            .arg(report);
+        if !args.iter().any(|a| *a == "--rig" || *a == "--config") {
+            command.args(["--rig", "emps"]);
+        }
+        let child = command
+            .args(args)
+            .spawn()
+            .expect("start hil drive-emu --ethercat");
+        // The SubDevice answers once its socket is open; the bridge's scan retries nothing.
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        Emulator(child)
+    }
+}
+
+impl Drop for EthercatBus {
+    fn drop(&mut self) {
+        let _ = Command::new("ip")
+            .args(["netns", "delete", &self.namespace])
+            .status();
+    }
+}

@@ -1,0 +1,285 @@
+//! A drive on EtherCAT: `hil up --plant bridge --drive ethercat://IFACE` (ethercrab's
+//! MainDevice) against `hil drive-emu --ethercat` (an emulated CiA 402 servo SubDevice) on a
+//! veth pair into a network namespace. The controller, reference generator and logger are the
+//! processes of every other loop. Needs root (raw sockets, namespaces), as CI runs.
+
+use std::path::Path;
+use std::time::Duration;
+
+use hil_tests::*;
+
+/// Real-time loops share two cores: one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The bus of a test, or `None` (said on stderr) where it cannot exist: not root.
+fn bus(slot: u8) -> Option<EthercatBus> {
+    let bus = EthercatBus::new(slot);
+    if bus.is_none() {
+        eprintln!("skipped: an EtherCAT bus on a veth pair needs root");
+    }
+    bus
+}
+
+/// What the emulated drive reported when it ended (`--once`).
+fn drive_report(mut emu: Emulator, report: &Path) -> serde_json::Value {
+    assert!(
+        emu.wait_for_exit(Duration::from_secs(20)),
+        "the emulated drive did not end"
+    );
+    let text = std::fs::read(report).expect("drive report");
+    let v: serde_json::Value = serde_json::from_slice(&text).expect("report is JSON");
+    v["ethercat"].clone()
+}
+
+fn payloads(dir: &Path, stream: &str) -> Vec<Vec<u8>> {
+    recording(&dir.join("run.mcap"))
+        .channel(stream)
+        .unwrap_or_else(|| panic!("no {stream} channel"))
+        .payloads
+        .clone()
+}
+
+#[test]
+fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_lost_frames() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(1) else { return };
+    let dir = scratch("ethercat-lockstep");
+    let name = loop_name("ecat-lockstep");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&["--drop", "0.01", "--seed", "5"], &report);
+    let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
+    let url = bus.url();
+    let common = ["--scenario", "p2p", "--ticks", "4000", "--loop", &name];
+    let mut args = vec!["up", "--plant", "bridge", "--drive", &url, "--quiet"];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    let drive = drive_report(emu, &report);
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+
+    for stream in ["sensor", "command", "reference"] {
+        let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
+        assert_eq!(a.len(), 4000, "{stream}");
+        assert!(
+            a == b,
+            "{stream} differs between the EtherCAT drive and the model"
+        );
+    }
+    let s = summary(&bridge_dir);
+    let link = &s["link"];
+    println!("lockstep over EtherCAT: {link}\ndrive: {drive}");
+    assert_eq!(drive["reached_op"], true);
+    assert_eq!(drive["cycles"], 4000, "one drive cycle per tick");
+    assert_eq!(s["lost"], 0);
+    let dropped = drive["dropped"].as_array().expect("dropped list").len() as u64;
+    assert!(dropped > 20, "about 80 frames are dropped: {dropped}");
+    assert_eq!(
+        link["lost"].as_u64(),
+        Some(dropped),
+        "every lost frame counted"
+    );
+    assert_eq!(link["retransmissions"].as_u64(), Some(dropped));
+    assert_eq!(link["wkc_errors"], 0);
+    assert_eq!(link["late_replies"], 0);
+    assert_eq!(drive["malformed"], 0);
+}
+
+#[test]
+fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(2) else { return };
+    let dir = scratch("ethercat-realtime");
+    let name = loop_name("ecat-rt");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&[], &report);
+    let out = dir.join("run");
+    let url = bus.url();
+    hil_ok(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--mode",
+        "realtime",
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "3",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let drive = drive_report(emu, &report);
+    let s = summary(&out);
+    let link = &s["link"];
+    println!("1 kHz over EtherCAT: {link}\ndrive: {drive}");
+    assert_eq!(s["ticks"], 3000);
+    assert_eq!(s["lost"], 0, "every tick is recorded");
+    assert_eq!(link["lost"], 0, "no frame lost on an undisturbed link");
+    assert_eq!(link["held"], 0);
+    assert_eq!(link["wkc_errors"], 0);
+    assert_eq!(link["exchanges"].as_u64().map(|n| n >= 6000), Some(true));
+    assert!(link["rtt_ns"]["count"].as_u64().unwrap() >= 6000);
+    // Every command the controller gave reached the drive (a missed deadline holds the last
+    // one, which still runs the drive's cycle).
+    assert_eq!(link["drive_cycle_lag"], 0, "{link}");
+    let timing = recording(&out.join("run.mcap"));
+    let rtt = timing.channel("timing").unwrap().column("rtt_us").unwrap();
+    assert_eq!(rtt.len(), 3000);
+    assert!(
+        rtt.iter().all(|&r| r > 0.0),
+        "every tick's round trip measured"
+    );
+}
+
+#[test]
+fn a_drive_fault_over_ethercat_stops_the_loop_or_is_recovered() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(3) else { return };
+    let url = bus.url();
+    for policy in ["stop", "recover"] {
+        let dir = scratch(&format!("ethercat-fault-{policy}"));
+        let report = dir.join("emu.json");
+        let emu = bus.emulator(&["--fault-at", "500", "--fault-code", "0x2310"], &report);
+        let out = dir.join("run");
+        let name = loop_name(&format!("ecat-fault-{policy}"));
+        let result = hil(&[
+            "up",
+            "--plant",
+            "bridge",
+            "--drive",
+            &url,
+            "--on-fault",
+            policy,
+            "--scenario",
+            "p2p",
+            "--ticks",
+            "1500",
+            "--loop",
+            &name,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&result.stderr);
+        let drive = drive_report(emu, &report);
+        println!("{policy}: {err}\ndrive: {drive}");
+        assert!(err.contains("drive fault 0x2310"), "{err}");
+        let rec = recording(&out.join("run.mcap"));
+        assert!(rec.has_summary, "the recording is finalised");
+        let ticks = rec.channel("sensor").unwrap().ticks.len();
+        if policy == "stop" {
+            assert_eq!(result.status.code(), Some(1), "{err}");
+            let line = err.lines().last().unwrap_or_default();
+            assert!(line.contains("hil-drive-bridge (pid"), "{line}");
+            assert!(
+                err.contains("left operation enabled at tick 501: fault, error code 0x2310"),
+                "{err}"
+            );
+            assert_eq!(ticks, 502, "the tick that saw the fault is recorded");
+        } else {
+            assert!(result.status.success(), "{err}");
+            assert_eq!(drive["fault_resets"], 1, "{drive}");
+            let s = summary(&out);
+            assert_eq!(s["link"]["recoveries"], 1, "{}", s["link"]);
+            assert_eq!(s["link"]["faults"][0]["error_code"], 0x2310);
+            assert_eq!(ticks, 1500);
+        }
+    }
+}
+
+#[test]
+fn a_silent_ethercat_drive_ends_the_loop_with_one_line() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(4) else { return };
+    let dir = scratch("ethercat-silent");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&["--stall-at", "300", "--stall-cycles", "1000000"], &report);
+    let out = dir.join("run");
+    let url = bus.url();
+    let name = loop_name("ecat-silent");
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--mode",
+        "realtime",
+        "--scenario",
+        "p2p",
+        "--duration",
+        "5",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    drop(emu);
+    let _ = drive_report;
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "no feedback from the drive at {url} for 100 cycles"
+        )),
+        "{err}"
+    );
+    let line = err.lines().last().unwrap_or_default();
+    assert!(line.contains("hil-drive-bridge (pid"), "{line}");
+    let rec = recording(&out.join("run.mcap"));
+    assert!(rec.has_summary, "the logger finalised the recording");
+    let ticks = rec.channel("sensor").unwrap().ticks.len();
+    assert!((300..=402).contains(&ticks), "{ticks} ticks recorded");
+}
+
+#[test]
+fn a_bus_without_a_drive_is_refused_with_one_line() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(5) else { return };
+    let dir = scratch("ethercat-nodrive");
+    let url = bus.url();
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--ticks",
+        "100",
+        "--loop",
+        &loop_name("ecat-none"),
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(err.contains(&format!("{url}: scanning the bus")), "{err}");
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        "ethercat://no-such-if0",
+        "--ticks",
+        "100",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(err.contains("no network interface `no-such-if0`"), "{err}");
+}
