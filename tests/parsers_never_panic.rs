@@ -1,12 +1,55 @@
 //! Property tests over the readers of user input (a fuzzing stand-in that runs in CI): the CSV
-//! reader, the configuration parser, the MCAP reader and the drive-link frame decoder return a
-//! value or an error for any input, never panic, and their errors are one line.
+//! reader, the configuration parser, the MCAP reader, the drive-link frame decoder and the
+//! emulated EtherCAT SubDevice return a value or an error for any input, never panic, and
+//! their errors are one line.
 
 use hil_drive_link::frame::{FRAME_BYTES, LinkFrame, MAGIC, PROTOCOL_VERSION};
 use hil_logger::Recording;
 use hil_scenarios::table::Table;
 use hil_services::settings::{LoopFile, parse_toml};
 use proptest::prelude::*;
+
+use hil_ethercat::esc::{AlState, Application, Esc, EscConfig};
+use hil_ethercat::od::ObjectDictionary;
+use hil_ethercat::{servo, wire};
+
+/// A SubDevice whose application does nothing: the ESC, SII, mailbox and SDO server are what
+/// is under test.
+struct Idle;
+
+impl Application for Idle {
+    fn outputs(&mut self, _od: &mut ObjectDictionary, _operational: bool) {}
+    fn state_changed(&mut self, _od: &mut ObjectDictionary, _state: AlState) {}
+}
+
+fn subdevice() -> Esc<Idle> {
+    let od = servo::dictionary(servo::EMULATED, "fuzzed servo", 4, 1);
+    let config = EscConfig {
+        identity: servo::EMULATED,
+        name: "fuzzed servo".into(),
+        dc: true,
+    };
+    Esc::new(&config, od, Idle)
+}
+
+/// A datagram of any command to any address, with data, as a MainDevice could send it.
+fn datagram() -> impl Strategy<Value = (u8, u8, u16, u16, Vec<u8>)> {
+    (
+        0u8..16,
+        any::<u8>(),
+        prop_oneof![Just(0u16), Just(0x1000u16), any::<u16>()],
+        prop_oneof![
+            0x0000u16..0x0140,
+            0x0500u16..0x0510,
+            0x0600u16..0x0700,
+            0x0800u16..0x0880,
+            0x0900u16..0x09B0,
+            0x1000u16..0x1300,
+            any::<u16>(),
+        ],
+        proptest::collection::vec(any::<u8>(), 0..160),
+    )
+}
 
 /// 3000 cases per property in CI; `HIL_FUZZ_CASES=1000000` for a long run.
 fn fuzz_cases() -> u32 {
@@ -73,6 +116,51 @@ proptest! {
     ) {
         if let Err(e) = LinkFrame::decode(&bytes) {
             prop_assert!(one_line(&e), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_ethercat_subdevice_survives_arbitrary_frames(
+        bytes in proptest::collection::vec(any::<u8>(), 0..600),
+    ) {
+        let mut esc = subdevice();
+        let mut frame = bytes.clone();
+        if let Err(e) = esc.process(&mut frame) {
+            prop_assert!(one_line(&e), "{e}");
+            prop_assert_eq!(frame, bytes, "a refused frame is not touched");
+        }
+    }
+
+    /// Well-formed frames of any datagrams, sequences of them and damaged copies: the device
+    /// answers or refuses each, whatever state earlier frames left it in (AL requests, SII
+    /// commands, sync manager and FMMU set-ups, mailbox requests of any content).
+    #[test]
+    fn the_ethercat_subdevice_survives_any_sequence_of_datagrams(
+        frames in proptest::collection::vec(
+            (proptest::collection::vec(datagram(), 1..5), proptest::option::of((0usize..400, any::<u8>()))),
+            1..12,
+        ),
+    ) {
+        let mut esc = subdevice();
+        for (datagrams, damage) in frames {
+            let list: Vec<(wire::Command, u8, u16, u16, &[u8])> = datagrams
+                .iter()
+                .filter_map(|(code, idx, adp, ado, data)| {
+                    wire::Command::from_code(*code).map(|c| (c, *idx, *adp, *ado, data.as_slice()))
+                })
+                .collect();
+            if list.is_empty() {
+                continue;
+            }
+            let mut frame = wire::build([0x10; 6], &list);
+            if let Some((at, value)) = damage {
+                let i = at % frame.len();
+                frame[i] = value;
+            }
+            match esc.process(&mut frame) {
+                Ok(()) => prop_assert_eq!(frame[6] & 0x02, 0x02, "a reply is marked as a SubDevice's"),
+                Err(e) => prop_assert!(one_line(&e), "{e}"),
+            }
         }
     }
 

@@ -654,3 +654,245 @@ fn read_only(a: usize) -> bool {
         || (REG_SM..REG_SM + 8 * SM_COUNT).contains(&a) && (a - REG_SM) % 8 == 5
         || (REG_DC_RECEIVE..REG_DC_OFFSET).contains(&a)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::servo;
+    use crate::wire::{build, datagrams};
+
+    /// Echoes output image writes into the statusword so that a test sees them come back.
+    #[derive(Default)]
+    struct Echo {
+        outputs: u32,
+        states: Vec<AlState>,
+    }
+
+    impl Application for Echo {
+        fn outputs(&mut self, od: &mut ObjectDictionary, operational: bool) {
+            if operational {
+                self.outputs += 1;
+                let word = od.u16(servo::CONTROLWORD, 0);
+                od.set(servo::STATUSWORD, 0, &word.to_le_bytes());
+            }
+        }
+        fn state_changed(&mut self, od: &mut ObjectDictionary, state: AlState) {
+            self.states.push(state);
+            od.set(servo::STATUSWORD, 0, &0x0250u16.to_le_bytes());
+        }
+    }
+
+    const STATION: u16 = 0x1000;
+
+    fn device() -> Esc<Echo> {
+        let od = servo::dictionary(servo::EMULATED, "test servo", 1, 1);
+        let config = EscConfig {
+            identity: servo::EMULATED,
+            name: "test servo".into(),
+            dc: false,
+        };
+        let mut esc = Esc::new(&config, od, Echo::default());
+        let mut f = build(
+            [0x10; 6],
+            &[(
+                Command::Apwr,
+                0,
+                0,
+                REG_STATION as u16,
+                &STATION.to_le_bytes(),
+            )],
+        );
+        esc.process(&mut f).unwrap();
+        esc
+    }
+
+    /// One datagram to the device; its data and working counter.
+    fn send(esc: &mut Esc<Echo>, cmd: Command, ado: u16, data: &[u8]) -> (Vec<u8>, u16) {
+        let adp = match cmd {
+            Command::Lrw | Command::Lrd | Command::Lwr => 0,
+            _ => STATION,
+        };
+        let mut f = build([0x10; 6], &[(cmd, 1, adp, ado, data)]);
+        esc.process(&mut f).unwrap();
+        let d = datagrams(&f).unwrap()[0];
+        let wkc = u16::from_le_bytes([f[d.wkc_at()], f[d.wkc_at() + 1]]);
+        (f[d.data_at..d.data_at + d.len].to_vec(), wkc)
+    }
+
+    fn al(esc: &mut Esc<Echo>, control: u16) -> (u16, u16) {
+        send(
+            esc,
+            Command::Fpwr,
+            REG_AL_CONTROL as u16,
+            &control.to_le_bytes(),
+        );
+        let (status, _) = send(esc, Command::Fprd, REG_AL_STATUS as u16, &[0; 6]);
+        (
+            u16::from_le_bytes([status[0], status[1]]),
+            u16::from_le_bytes([status[4], status[5]]),
+        )
+    }
+
+    fn sm(esc: &mut Esc<Echo>, n: u16, start: u16, len: u16, control: u8) {
+        let mut b = start.to_le_bytes().to_vec();
+        b.extend_from_slice(&len.to_le_bytes());
+        b.extend_from_slice(&[control, 0, u8::from(len > 0), 0]);
+        send(esc, Command::Fpwr, 0x0800 + 8 * n, &b);
+    }
+
+    fn fmmu(esc: &mut Esc<Echo>, n: u16, logical: u32, len: u16, physical: u16, kind: u8) {
+        let mut b = logical.to_le_bytes().to_vec();
+        b.extend_from_slice(&len.to_le_bytes());
+        b.extend_from_slice(&[0, 7]);
+        b.extend_from_slice(&physical.to_le_bytes());
+        b.extend_from_slice(&[0, kind, 1, 0, 0, 0]);
+        send(esc, Command::Fpwr, 0x0600 + 16 * n, &b);
+    }
+
+    fn mailboxes(esc: &mut Esc<Echo>) {
+        sm(esc, 0, MAILBOX_OUT, MAILBOX_BYTES, 0x26);
+        sm(esc, 1, MAILBOX_IN, MAILBOX_BYTES, 0x22);
+    }
+
+    #[test]
+    fn a_broadcast_read_counts_the_device_and_addresses_stick() {
+        let mut esc = device();
+        let mut f = build([0x10; 6], &[(Command::Brd, 0, 0, 0, &[0])]);
+        esc.process(&mut f).unwrap();
+        let d = datagrams(&f).unwrap()[0];
+        assert_eq!(f[d.data_at], 0x11, "ESC type ORed in");
+        assert_eq!(wire::wkc_of(&f, 0), Some(1));
+        assert_eq!(u16::from_le_bytes([f[d.adp_at()], f[d.adp_at() + 1]]), 1);
+        assert_eq!(f[6], 0x12, "source MAC marked as a SubDevice's");
+        assert_eq!(esc.station_address(), STATION);
+        let (_, wkc) = send(&mut esc, Command::Fprd, 0x0130, &[0, 0]);
+        assert_eq!(wkc, 1);
+        // Another station address is not this device.
+        let mut f = build([0x10; 6], &[(Command::Fprd, 0, 0x1001, 0x0130, &[0, 0])]);
+        esc.process(&mut f).unwrap();
+        assert_eq!(wire::wkc_of(&f, 0), Some(0));
+    }
+
+    #[test]
+    fn the_sii_hands_out_the_identity_eight_bytes_at_a_time() {
+        let mut esc = device();
+        send(
+            &mut esc,
+            Command::Fpwr,
+            0x0502,
+            &[0x00, 0x01, 0x08, 0x00, 0, 0],
+        );
+        let (status, _) = send(&mut esc, Command::Fprd, 0x0502, &[0, 0]);
+        assert_eq!(
+            u16::from_le_bytes([status[0], status[1]]),
+            0x0040,
+            "8-byte reads, idle"
+        );
+        let (data, wkc) = send(&mut esc, Command::Fprd, 0x0508, &[0; 8]);
+        assert_eq!(wkc, 1);
+        assert_eq!(&data[..4], &servo::EMULATED.vendor.to_le_bytes());
+        assert_eq!(&data[4..], &servo::EMULATED.product.to_le_bytes());
+    }
+
+    #[test]
+    fn transitions_are_refused_with_their_al_status_codes() {
+        let mut esc = device();
+        // No mailbox configured: PRE-OP is refused, and the error holds until acknowledged.
+        assert_eq!(
+            al(&mut esc, 0x0002),
+            (0x0011, al_code::INVALID_MAILBOX_CONFIG)
+        );
+        mailboxes(&mut esc);
+        assert_eq!(
+            al(&mut esc, 0x0002),
+            (0x0011, al_code::INVALID_MAILBOX_CONFIG)
+        );
+        assert_eq!(al(&mut esc, 0x0012), (0x0002, 0));
+        assert_eq!(
+            al(&mut esc, 0x0003),
+            (0x0012, al_code::BOOTSTRAP_NOT_SUPPORTED)
+        );
+        assert_eq!(al(&mut esc, 0x0015), (0x0012, al_code::UNKNOWN_STATE));
+        assert_eq!(
+            al(&mut esc, 0x0018),
+            (0x0012, al_code::INVALID_STATE_CHANGE)
+        );
+        // SAFE-OP needs the process data sync managers to hold the mapped bytes exactly.
+        assert_eq!(
+            al(&mut esc, 0x0014),
+            (0x0012, al_code::INVALID_OUTPUT_CONFIG)
+        );
+        assert_eq!(
+            esc.counts.refused_transitions, 5,
+            "the unacknowledged request was ignored"
+        );
+        assert_eq!(
+            al(&mut esc, 0x0011),
+            (0x0001, 0),
+            "INIT with acknowledge is always taken"
+        );
+        assert_eq!(esc.state(), AlState::Init);
+    }
+
+    #[test]
+    fn an_sdo_travels_through_the_mailbox_handshake() {
+        let mut esc = device();
+        mailboxes(&mut esc);
+        al(&mut esc, 0x0002);
+        let mut request = vec![0u8; usize::from(MAILBOX_BYTES)];
+        request[..16].copy_from_slice(&[
+            0x0A, 0, 0, 0, 0, 0x13, 0, 0x20, 0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0,
+        ]);
+        let (_, wkc) = send(&mut esc, Command::Fpwr, MAILBOX_OUT, &request);
+        assert_eq!(wkc, 1);
+        let (status, _) = send(&mut esc, Command::Fprd, 0x080D, &[0]);
+        assert_eq!(status[0] & 0x08, 0x08, "the answer is in the read mailbox");
+        let (answer, wkc) = send(&mut esc, Command::Fprd, MAILBOX_IN, &request);
+        assert_eq!(wkc, 1);
+        assert_eq!(answer[8], 0x43, "expedited upload of 4 bytes");
+        assert_eq!(&answer[12..16], &servo::EMULATED.vendor.to_le_bytes());
+        let (status, _) = send(&mut esc, Command::Fprd, 0x080D, &[0]);
+        assert_eq!(status[0] & 0x08, 0, "reading the last byte empties it");
+        let (_, wkc) = send(&mut esc, Command::Fprd, MAILBOX_IN, &request);
+        assert_eq!(wkc, 0, "an empty mailbox gives no access");
+    }
+
+    #[test]
+    fn process_data_crosses_the_fmmus_with_a_working_counter_of_three() {
+        let mut esc = device();
+        mailboxes(&mut esc);
+        al(&mut esc, 0x0002);
+        // The default mapping of one input, one sensor: 14 bytes out, 20 in.
+        let (out_bytes, in_bytes) = (2 + 4 + 8u16, 2 + 2 + 4 + 4 + 8u16);
+        sm(&mut esc, 2, OUTPUTS, out_bytes, 0x64);
+        sm(&mut esc, 3, INPUTS, in_bytes, 0x20);
+        fmmu(&mut esc, 0, u32::from(in_bytes), out_bytes, OUTPUTS, 0x02);
+        fmmu(&mut esc, 1, 0, in_bytes, INPUTS, 0x01);
+        assert_eq!(al(&mut esc, 0x0004), (0x0004, 0));
+        assert_eq!(al(&mut esc, 0x0008), (0x0008, 0));
+        assert_eq!(
+            esc.app.states,
+            vec![AlState::PreOp, AlState::SafeOp, AlState::Op]
+        );
+        let mut image = vec![0u8; usize::from(in_bytes + out_bytes)];
+        image[usize::from(in_bytes)..usize::from(in_bytes) + 2]
+            .copy_from_slice(&0x000Fu16.to_le_bytes());
+        let (first, wkc) = send(&mut esc, Command::Lrw, 0, &image);
+        assert_eq!(wkc, 3);
+        assert_eq!(
+            &first[..2],
+            &0x0250u16.to_le_bytes(),
+            "inputs as before this write"
+        );
+        let (second, _) = send(&mut esc, Command::Lrw, 0, &image);
+        assert_eq!(
+            &second[..2],
+            &0x000Fu16.to_le_bytes(),
+            "the write came back"
+        );
+        assert_eq!(esc.app.outputs, 2);
+        // Back to INIT: the cyclic set-up is gone.
+        al(&mut esc, 0x0001);
+        assert_eq!(esc.state(), AlState::Init);
+    }
+}
