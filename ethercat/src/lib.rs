@@ -6,12 +6,14 @@
 //! - [`od`], [`coe`]: the object dictionary and its SDO server;
 //! - [`sii`]: the EEPROM image;
 //! - [`servo`]: the CiA 402 servo's objects and the mapping a loop uses;
-//! - [`socket`]: a raw Ethernet socket for EtherType 0x88A4 on one interface.
-//!
-//! The MainDevice is `ethercrab`'s, in the drive bridge; nothing here links it.
+//! - [`socket`]: a raw Ethernet socket for EtherType 0x88A4 on one interface;
+//! - [`maindevice`] (feature `maindevice`): the bus on `ethercrab`'s MainDevice, for the
+//!   bridge and the benchmarks. The emulated drive does not link it.
 
 pub mod coe;
 pub mod esc;
+#[cfg(feature = "maindevice")]
+pub mod maindevice;
 pub mod od;
 pub mod servo;
 pub mod sii;

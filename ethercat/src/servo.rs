@@ -38,6 +38,8 @@ pub const SENSOR_SIGNALS: u16 = 0x2100;
 /// The rig's command inputs, :01.. in its layout's order, REAL64 (RxPDO).
 pub const COMMAND_INPUTS: u16 = 0x2200;
 pub const NO_CYCLE: u32 = u32::MAX;
+/// 0x6060: cyclic synchronous torque.
+pub const MODE_CST: i8 = 10;
 /// 0x1C32:01: synchronous with the SM2 event (each new output image is a cycle).
 pub const SYNC_SM2: u16 = 0x0001;
 /// Mapping entries a PDO object offers.

@@ -1,0 +1,447 @@
+//! The MainDevice's side (feature `maindevice`): an EtherCAT bus with one drive, on
+//! `ethercrab`. [`Bus::open`] scans the bus, checks the drive carries the loop's signals, maps
+//! the loop's PDOs ([`servo::default_mapping`]), sets the cycle time and brings the bus to OP;
+//! [`Bus::exchange`] is one process data exchange; [`Bus::close`] takes the bus back to INIT.
+//!
+//! Frames travel on this crate's own frame thread, not ethercrab's task: a reply that comes
+//! after its timeout is counted and dropped here, where ethercrab's task would end.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use ethercrab::subdevice_group::Op;
+use ethercrab::{
+    MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup,
+    Timeouts,
+};
+use hil_services::clock::{now_ns, request_realtime};
+
+use crate::od::Mapped;
+use crate::servo;
+use crate::socket::{RawSocket, WakeFd, Woken};
+
+const MAX_SUBDEVICES: usize = 2;
+const MAX_PDI: usize = 512;
+const MAX_FRAMES: usize = 16;
+/// One frame slot, Ethernet header included: within a 1500-byte MTU.
+const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
+static PDU_STORAGE: PduStorage<MAX_FRAMES, MAX_PDU_DATA> = PduStorage::new();
+/// One SubDevice with inputs and outputs: +1 for the read, +2 for the write of the LRW.
+pub const EXPECTED_WKC: u16 = 3;
+
+type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, ethercrab::DefaultLock, Op>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("ethercat://{interface}: {source}")]
+    Socket {
+        interface: String,
+        source: std::io::Error,
+    },
+    #[error("ethercat://{interface}: {what}: {detail}")]
+    Bus {
+        interface: String,
+        what: &'static str,
+        detail: String,
+    },
+    #[error("ethercat://{interface}: {reason}")]
+    Drive { interface: String, reason: String },
+}
+
+/// How to open the bus, and what the loop needs of its drive.
+#[derive(Debug, Clone)]
+pub struct BusOptions {
+    pub interface: String,
+    pub sensors: usize,
+    pub inputs: usize,
+    pub cycle_ns: u64,
+    /// A frame not back within this is lost (one timeout serves start-up and the cycle:
+    /// ethercrab has one per MainDevice).
+    pub pdu_timeout: Duration,
+    pub state_timeout: Duration,
+    /// SCHED_FIFO priority of the frame thread (it is on the loop's critical path).
+    pub fifo_priority: Option<i32>,
+    /// An emulated drive must say it stands for this rig (its name ends in `(rig)`).
+    pub rig: String,
+}
+
+/// What the MainDevice writes in one exchange.
+#[derive(Debug, Clone, Copy)]
+pub struct Outputs<'a> {
+    pub controlword: u16,
+    pub command_cycle: u32,
+    pub inputs: &'a [f64],
+}
+
+/// What one exchange brought back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Feedback {
+    pub statusword: u16,
+    pub error_code: u16,
+    pub cycle: u32,
+    pub applied: u32,
+    pub working_counter: u16,
+}
+
+/// Where the loop's values lie in the process images.
+struct Layout {
+    controlword: usize,
+    command_cycle: usize,
+    inputs: Vec<usize>,
+    statusword: usize,
+    error_code: usize,
+    feedback_cycle: usize,
+    applied_cycle: usize,
+    sensors: Vec<usize>,
+}
+
+impl Layout {
+    fn of(rx: &[Mapped], tx: &[Mapped]) -> Option<Layout> {
+        let at = |image: &[Mapped], index, sub| servo::offset_of(image, index, sub).map(|o| o.0);
+        let inputs = (1..=rx.len() as u8)
+            .map_while(|s| at(rx, servo::COMMAND_INPUTS, s))
+            .collect();
+        let sensors = (1..=tx.len() as u8)
+            .map_while(|s| at(tx, servo::SENSOR_SIGNALS, s))
+            .collect();
+        Some(Layout {
+            controlword: at(rx, servo::CONTROLWORD, 0)?,
+            command_cycle: at(rx, servo::COMMAND_CYCLE, 0)?,
+            inputs,
+            statusword: at(tx, servo::STATUSWORD, 0)?,
+            error_code: at(tx, servo::ERROR_CODE, 0)?,
+            feedback_cycle: at(tx, servo::FEEDBACK_CYCLE, 0)?,
+            applied_cycle: at(tx, servo::APPLIED_CYCLE, 0)?,
+            sensors,
+        })
+    }
+}
+
+pub struct Bus {
+    interface: String,
+    md: &'static MainDevice<'static>,
+    group: Group,
+    layout: Layout,
+    late_replies: Arc<AtomicU64>,
+    /// The drive's name and identity, for summaries.
+    pub subdevice: String,
+}
+
+impl Bus {
+    pub fn open(options: &BusOptions) -> Result<Bus, BusError> {
+        let interface = options.interface.clone();
+        let bus = |what: &'static str| {
+            let interface = interface.clone();
+            move |e: ethercrab::error::Error| BusError::Bus {
+                interface,
+                what,
+                detail: e.to_string(),
+            }
+        };
+        let drive = |reason: String| BusError::Drive {
+            interface: interface.clone(),
+            reason,
+        };
+        let socket = RawSocket::open(&interface).map_err(|source| BusError::Socket {
+            interface: interface.clone(),
+            source,
+        })?;
+        let (tx, rx, pdu_loop) = PDU_STORAGE
+            .try_split()
+            .map_err(|_| drive("the bus is already open in this process".into()))?;
+        let timeouts = Timeouts {
+            state_transition: options.state_timeout,
+            pdu: options.pdu_timeout,
+            eeprom: Duration::from_millis(200),
+            wait_loop_delay: Duration::from_millis(1),
+            mailbox_echo: Duration::from_millis(500),
+            mailbox_response: Duration::from_millis(2000),
+        };
+        let config = MainDeviceConfig {
+            dc_static_sync_iterations: 0,
+            retry_behaviour: RetryBehaviour::None,
+        };
+        // The storage is static and split once: the MainDevice lives as long as the process.
+        let md: &'static MainDevice<'static> =
+            Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
+        let late_replies = Arc::new(AtomicU64::new(0));
+        spawn_frame_thread(
+            socket,
+            tx,
+            rx,
+            Arc::clone(&late_replies),
+            options.fifo_priority,
+        )
+        .map_err(|source| BusError::Socket {
+            interface: interface.clone(),
+            source,
+        })?;
+        let group = smol::block_on(
+            md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now),
+        )
+        .map_err(bus("scanning the bus"))?;
+        if group.is_empty() {
+            return Err(drive("no EtherCAT SubDevice answers on the bus".into()));
+        }
+        let subdevice = {
+            let sd = group.subdevice(md, 0).map_err(bus("the first SubDevice"))?;
+            let name = sd.name().to_string();
+            let id = sd.identity();
+            if id.vendor_id == servo::EMULATED.vendor
+                && !name.ends_with(&format!("({})", options.rig))
+            {
+                return Err(drive(format!(
+                    "the drive is `{name}`, the loop is configured for rig `{}`",
+                    options.rig
+                )));
+            }
+            smol::block_on(configure(&sd, options)).map_err(|e| match e {
+                Configure::Bus(what, e) => bus(what)(e),
+                Configure::Signals(reason) => drive(reason),
+            })?;
+            format!(
+                "{name} (vendor {:#010x}, product {:#010x})",
+                id.vendor_id, id.product_id
+            )
+        };
+        let group = smol::block_on(group.into_op(md)).map_err(bus("bringing the bus to OP"))?;
+        let (rx_map, tx_map) = servo::default_mapping(options.sensors, options.inputs);
+        let layout = Layout::of(&rx_map, &tx_map)
+            .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
+        Ok(Bus {
+            interface,
+            md,
+            group,
+            layout,
+            late_replies,
+            subdevice,
+        })
+    }
+
+    /// One process data exchange; `None`: the frame was lost (no reply within the PDU
+    /// timeout). The sensor signals go to `sensors`.
+    pub fn exchange(
+        &mut self,
+        outputs: &Outputs<'_>,
+        sensors: &mut [f64],
+    ) -> Result<Option<Feedback>, BusError> {
+        let err = |what: &'static str, e: ethercrab::error::Error| BusError::Bus {
+            interface: self.interface.clone(),
+            what,
+            detail: e.to_string(),
+        };
+        {
+            let sd = self
+                .group
+                .subdevice(self.md, 0)
+                .map_err(|e| err("the drive", e))?;
+            let mut io = sd.io_raw_mut();
+            let out = io.outputs();
+            let l = &self.layout;
+            put(out, l.controlword, &outputs.controlword.to_le_bytes());
+            put(out, l.command_cycle, &outputs.command_cycle.to_le_bytes());
+            for (&at, v) in l.inputs.iter().zip(outputs.inputs) {
+                put(out, at, &v.to_le_bytes());
+            }
+        }
+        let response = match smol::block_on(self.group.tx_rx(self.md)) {
+            Ok(r) => r,
+            Err(ethercrab::error::Error::Timeout(_)) => return Ok(None),
+            Err(e) => return Err(err("exchanging process data", e)),
+        };
+        let sd = self
+            .group
+            .subdevice(self.md, 0)
+            .map_err(|e| err("the drive", e))?;
+        let io = sd.io_raw();
+        let input = io.inputs();
+        let l = &self.layout;
+        for (&at, v) in l.sensors.iter().zip(sensors.iter_mut()) {
+            *v = get_f64(input, at);
+        }
+        Ok(Some(Feedback {
+            statusword: get_u16(input, l.statusword),
+            error_code: get_u16(input, l.error_code),
+            cycle: get_u32(input, l.feedback_cycle),
+            applied: get_u32(input, l.applied_cycle),
+            working_counter: response.working_counter,
+        }))
+    }
+
+    /// Replies that came after their exchange had timed out (dropped).
+    pub fn late_replies(&self) -> u64 {
+        self.late_replies.load(Ordering::Relaxed)
+    }
+
+    /// Takes the bus back to INIT.
+    pub fn close(self) -> Result<(), BusError> {
+        let md = self.md;
+        smol::block_on(async {
+            self.group
+                .into_safe_op(md)
+                .await?
+                .into_pre_op(md)
+                .await?
+                .into_init(md)
+                .await
+        })
+        .map(|_| ())
+        .map_err(|e| BusError::Bus {
+            interface: self.interface.clone(),
+            what: "taking the bus back to INIT",
+            detail: e.to_string(),
+        })
+    }
+}
+
+enum Configure {
+    Bus(&'static str, ethercrab::error::Error),
+    Signals(String),
+}
+
+/// PRE-OP: checks the drive carries the loop's signals, maps the loop's PDOs and sets the
+/// cycle time and mode.
+async fn configure<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    options: &BusOptions,
+) -> Result<(), Configure>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    let bus = |what| move |e| Configure::Bus(what, e);
+    let sensors: u8 = sd.sdo_read(servo::SENSOR_SIGNALS, 0).await.map_err(bus(
+        "reading 0x2100:00 (sensor signals; the drive needs the hil objects)",
+    ))?;
+    let inputs: u8 = sd.sdo_read(servo::COMMAND_INPUTS, 0).await.map_err(bus(
+        "reading 0x2200:00 (command inputs; the drive needs the hil objects)",
+    ))?;
+    if usize::from(sensors) != options.sensors || usize::from(inputs) < options.inputs {
+        return Err(Configure::Signals(format!(
+            "the drive reports {sensors} feedback signals and {inputs} command inputs, rig `{}` \
+             has {} and {}",
+            options.rig, options.sensors, options.inputs
+        )));
+    }
+    let (rx, tx) = servo::default_mapping(options.sensors, options.inputs);
+    for (assign, pdo, image) in [
+        (servo::RXPDO_ASSIGN, servo::RXPDO, &rx),
+        (servo::TXPDO_ASSIGN, servo::TXPDO, &tx),
+    ] {
+        let map = bus("writing the PDO mapping");
+        sd.sdo_write(assign, 0, 0u8).await.map_err(map)?;
+        sd.sdo_write(pdo, 0, 0u8).await.map_err(map)?;
+        for (i, m) in image.iter().enumerate() {
+            sd.sdo_write(pdo, i as u8 + 1, m.word())
+                .await
+                .map_err(map)?;
+        }
+        sd.sdo_write(pdo, 0, image.len() as u8).await.map_err(map)?;
+        sd.sdo_write(assign, 1, pdo).await.map_err(map)?;
+        sd.sdo_write(assign, 0, 1u8).await.map_err(map)?;
+    }
+    let sync = bus("writing the sync manager parameters (0x1C32)");
+    sd.sdo_write(servo::SM2_PARAMETERS, 1, servo::SYNC_SM2)
+        .await
+        .map_err(sync)?;
+    sd.sdo_write(servo::SM2_PARAMETERS, 2, options.cycle_ns as u32)
+        .await
+        .map_err(sync)?;
+    sd.sdo_write(servo::MODES_OF_OPERATION, 0, servo::MODE_CST)
+        .await
+        .map_err(bus("writing the mode of operation (0x6060)"))?;
+    Ok(())
+}
+
+fn put(buf: &mut [u8], at: usize, bytes: &[u8]) {
+    if let Some(dst) = buf.get_mut(at..at + bytes.len()) {
+        dst.copy_from_slice(bytes);
+    }
+}
+
+fn get_u16(buf: &[u8], at: usize) -> u16 {
+    buf.get(at..at + 2)
+        .map_or(0, |b| u16::from_le_bytes([b[0], b[1]]))
+}
+
+fn get_u32(buf: &[u8], at: usize) -> u32 {
+    buf.get(at..at + 4)
+        .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
+fn get_f64(buf: &[u8], at: usize) -> f64 {
+    buf.get(at..at + 8).map_or(0.0, |b| {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(b);
+        f64::from_le_bytes(w)
+    })
+}
+
+/// Wakes the frame thread when ethercrab has a frame to send.
+struct EventWaker(WakeFd);
+
+impl std::task::Wake for EventWaker {
+    fn wake(self: Arc<Self>) {
+        self.0.signal();
+    }
+
+    fn wake_by_ref(self: &Arc<Self>) {
+        self.0.signal();
+    }
+}
+
+/// The frame thread: sends what ethercrab queues, hands it what comes back. A reply ethercrab
+/// no longer waits for (it came after its timeout) is counted in `late` and dropped.
+fn spawn_frame_thread(
+    socket: RawSocket,
+    mut tx: PduTx<'static>,
+    mut rx: PduRx<'static>,
+    late: Arc<AtomicU64>,
+    fifo_priority: Option<i32>,
+) -> std::io::Result<()> {
+    let waker = Arc::new(EventWaker(WakeFd::new()?));
+    let started = Arc::new(AtomicBool::new(false));
+    let ready = Arc::clone(&started);
+    std::thread::Builder::new()
+        .name("ethercat-frames".into())
+        .spawn(move || {
+            if let Some(priority) = fifo_priority {
+                let grant = request_realtime(priority);
+                if grant.fifo_priority.is_none() {
+                    eprintln!("ethercat frame thread: {}", grant.note);
+                }
+            }
+            let wake = std::task::Waker::from(Arc::clone(&waker));
+            ready.store(true, Ordering::Release);
+            let mut buf = vec![0u8; 1536];
+            loop {
+                // ethercrab takes the waker when it wakes it: register it again every round.
+                tx.replace_waker(&wake);
+                if tx.should_exit() {
+                    return;
+                }
+                while let Some(frame) = tx.next_sendable_frame() {
+                    // A frame that cannot be sent times out on ethercrab's side: lost.
+                    let _ = frame.send_blocking(|bytes| {
+                        socket
+                            .send(bytes)
+                            .map(|()| bytes.len())
+                            .map_err(|_| ethercrab::error::Error::SendFrame)
+                    });
+                }
+                match socket.recv_or_wake(&mut buf, waker.0.fd(), now_ns() + 100_000_000) {
+                    Ok(Woken::Frame(n)) => {
+                        if rx.receive_frame(&buf[..n]).is_err() {
+                            late.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    Ok(Woken::Wake | Woken::Timeout) => {}
+                    Err(_) => std::thread::sleep(Duration::from_millis(1)),
+                }
+            }
+        })?;
+    while !started.load(Ordering::Acquire) {
+        std::thread::yield_now();
+    }
+    Ok(())
+}
