@@ -5,6 +5,7 @@
 //! lockstep loop of `hil up` against `hil run` and the raw transports; real-time pacing at
 //! 1 kHz and 10 kHz with and without SCHED_FIFO and pinning.
 
+mod drive_link;
 pub mod pingpong;
 
 use std::path::{Path, PathBuf};
@@ -108,6 +109,20 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             ));
             histograms.push((size, transport.name(), d));
         }
+    }
+    if drive_link::available() {
+        eprintln!("bench: drive link over a veth pair, UDP and EtherCAT, {rounds} round trips");
+        for (name, bytes, d) in drive_link::measure(rounds).context("the drive link bench")? {
+            rows.push(Row::new(
+                "drive_link",
+                name,
+                bytes,
+                "round_trip",
+                d.percentiles(),
+            ));
+        }
+    } else {
+        eprintln!("bench: drive link over a veth pair skipped: it needs root");
     }
     let loop_ticks = if args.quick { 20_000 } else { 200_000 };
     rows.extend(loop_scenario(&args.out, loop_ticks, Wait::Product)?);
@@ -407,6 +422,16 @@ fn print_ratios(rows: &[Row]) {
         return;
     };
     let ratio = |a: u64, b: u64| a as f64 / (b.max(1)) as f64;
+    if let (Some(ecat), Some(udp)) = (
+        rows.iter().find(|r| r.transport == "ethercat_veth"),
+        rows.iter().find(|r| r.transport == "udp_veth"),
+    ) {
+        println!(
+            "EtherCAT exchange / UDP drive-link frame over the same veth pair: p50 {:.2}, p99 {:.2}",
+            ratio(ecat.p50_ns, udp.p50_ns),
+            ratio(ecat.p99_ns, udp.p99_ns)
+        );
+    }
     println!(
         "full loop p50 / iceoryx2 busy-poll ping-pong p50 (64 B): {:.2}  (goal ≤ 2)",
         ratio(lp.p50_ns, poll.p50_ns)

@@ -403,7 +403,8 @@ pub fn echo(
             Ok(())
         }
         Transport::UdpBlock => {
-            let socket = UdpSocket::bind("127.0.0.1:0")?;
+            // Any local address: the measuring side may be across a veth pair.
+            let socket = UdpSocket::bind("0.0.0.0:0")?;
             socket.connect(peer.context("--peer is required")?)?;
             socket.send(b"hello")?;
             let mut buf = vec![0u8; size.max(8)];
