@@ -282,4 +282,27 @@ fn a_bus_without_a_drive_is_refused_with_one_line() {
     let err = String::from_utf8_lossy(&result.stderr);
     assert_eq!(result.status.code(), Some(1), "{err}");
     assert!(err.contains("no network interface `no-such-if0`"), "{err}");
+    // The drive's side: a bad interface or address is refused before anything runs.
+    for (args, says) in [
+        (
+            vec!["--ethercat", "no-such-if0"],
+            "--ethercat no-such-if0: no network interface `no-such-if0`",
+        ),
+        (
+            vec!["--listen", "ethercat://x0"],
+            "an EtherCAT drive takes --ethercat IFACE",
+        ),
+        (
+            vec!["--ethercat", "x0", "--drop", "2"],
+            "--drop 2: a probability",
+        ),
+    ] {
+        let mut all = vec!["drive-emu", "--rig", "emps"];
+        all.extend(args);
+        let result = hil(&all);
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(2), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(says), "{err}");
+    }
 }

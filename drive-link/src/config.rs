@@ -18,7 +18,7 @@ pub enum OnFault {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriveConfig {
-    /// `udp://HOST:PORT` of the drive.
+    /// `udp://HOST:PORT` of the drive, or `ethercat://IFACE` of its bus.
     pub url: String,
     /// The drive faults after this many cycles without a command; the bridge calls the link
     /// silent after as many cycles without feedback. 100 at 1 kHz is the 100 ms of an
@@ -49,7 +49,10 @@ impl Default for DriveConfig {
 impl DriveConfig {
     pub fn validate(&self) -> Result<DriveUrl, String> {
         if self.url.is_empty() {
-            return Err("[drive] url: missing (e.g. udp://192.168.1.50:7700)".to_string());
+            return Err(
+                "[drive] url: missing (e.g. udp://192.168.1.50:7700 or ethercat://eth1)"
+                    .to_string(),
+            );
         }
         let url = DriveUrl::parse(&self.url).map_err(|e| format!("[drive] url: {e}"))?;
         if !(2..=10_000).contains(&self.watchdog_cycles) {

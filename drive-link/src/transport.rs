@@ -54,7 +54,12 @@ impl DriveUrl {
             .ok_or_else(|| bad("expected udp://HOST:PORT or ethercat://IFACE"))?;
         match scheme {
             "udp" => {}
-            "ethercat" if !any_port => {
+            "ethercat" if any_port => {
+                return Err(bad(
+                    "a UDP drive listens on udp://HOST:PORT; an EtherCAT drive takes --ethercat IFACE",
+                ));
+            }
+            "ethercat" => {
                 if !valid_interface(rest) {
                     return Err(bad(&format!("`{rest}` is not a network interface name")));
                 }

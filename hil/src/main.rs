@@ -66,8 +66,9 @@ enum Commands {
         #[arg(long)]
         peer: Option<String>,
     },
-    /// A drive emulator behind a real socket: the rig's plant model, the CiA 402 state
-    /// machine, a command watchdog and fault injection (the stand-in for a real drive).
+    /// A drive emulator behind a real socket (UDP drive link, or an EtherCAT SubDevice on an
+    /// interface): the rig's plant model, the CiA 402 state machine, a command watchdog and
+    /// fault injection (the stand-in for a real drive).
     DriveEmu(drive_emu::DriveEmuArgs),
     /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
     Experiment(experiment::ExperimentArgs),
@@ -115,7 +116,8 @@ struct UpArgs {
     /// What stands in for the plant.
     #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
     plant: PlantKind,
-    /// The drive behind the bridge, e.g. udp://192.168.1.50:7700 (sets [drive] url).
+    /// The drive behind the bridge, e.g. udp://192.168.1.50:7700 or ethercat://eth1 (sets
+    /// [drive] url).
     #[arg(long, value_name = "URL")]
     drive: Option<String>,
     /// What the bridge does when the drive faults (sets [drive] on_fault).
@@ -304,7 +306,7 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
             }
             if file.drive.get("url").is_none() {
                 return Err(BadInput(
-                    "--plant bridge needs --drive udp://HOST:PORT or a [drive] url".to_string(),
+                    "--plant bridge needs --drive udp://HOST:PORT or ethercat://IFACE, or a [drive] url".to_string(),
                 ));
             }
         }
