@@ -80,14 +80,18 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
     assert_eq!(s["lost"], 0);
     let dropped = drive["dropped"].as_array().expect("dropped list").len() as u64;
     assert!(dropped > 20, "about 80 frames are dropped: {dropped}");
+    // Every exchange without a reply in time is repeated; of those, the ones never answered
+    // are exactly the frames the drive lost (a reply later than the timeout, on a busy
+    // machine, is counted apart).
+    let timeouts = link["timeouts"].as_u64().unwrap();
+    assert_eq!(link["retransmissions"].as_u64(), Some(timeouts));
     assert_eq!(
         link["lost"].as_u64(),
         Some(dropped),
         "every lost frame counted"
     );
-    assert_eq!(link["retransmissions"].as_u64(), Some(dropped));
+    assert_eq!(timeouts, dropped + link["late_replies"].as_u64().unwrap());
     assert_eq!(link["wkc_errors"], 0);
-    assert_eq!(link["late_replies"], 0);
     assert_eq!(drive["malformed"], 0);
 }
 
@@ -126,6 +130,7 @@ fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
     assert_eq!(s["ticks"], 3000);
     assert_eq!(s["lost"], 0, "every tick is recorded");
     assert_eq!(link["lost"], 0, "no frame lost on an undisturbed link");
+    assert_eq!(link["timeouts"], 0, "{link}");
     assert_eq!(link["held"], 0);
     assert_eq!(link["wkc_errors"], 0);
     assert_eq!(link["exchanges"].as_u64().map(|n| n >= 6000), Some(true));
@@ -305,4 +310,56 @@ fn a_bus_without_a_drive_is_refused_with_one_line() {
         assert_eq!(err.lines().count(), 1, "{err}");
         assert!(err.contains(says), "{err}");
     }
+}
+
+unsafe extern "C" {
+    fn kill(pid: i32, sig: i32) -> i32;
+}
+
+/// The bridge is killed mid-loop: the drive, left without commands, faults on its process data
+/// watchdog (0x8130, torque off) and drops to SAFE-OP with AL code 0x001B, as a MainDevice
+/// coming back reads it.
+#[test]
+fn a_killed_bridge_leaves_the_ethercat_drive_faulted_by_its_watchdog() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(6) else { return };
+    let dir = scratch("ethercat-killed");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&[], &report);
+    let out = dir.join("run");
+    let url = bus.url();
+    let name = loop_name("ecat-killed");
+    let child = std::process::Command::new(bin("hil"))
+        .args([
+            "up", "--plant", "bridge", "--drive", &url, "--mode", "realtime",
+        ])
+        .args([
+            "--scenario",
+            "p2p",
+            "--duration",
+            "30",
+            "--loop",
+            &name,
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start hil up");
+    std::thread::sleep(Duration::from_millis(2500));
+    let marker = out.display().to_string();
+    let pid = find_process("hil-drive-bridge", &marker).expect("the bridge runs");
+    // SAFETY: kill(2) of a process this test started (through hil up).
+    unsafe { kill(pid, 9) };
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    let drive = drive_report(emu, &report);
+    println!("killed bridge: {drive}");
+    assert_eq!(drive["watchdog_faults"], 1, "{drive}");
+    assert_eq!(drive["last_al_code"], 0x001B, "{drive}");
+    assert_eq!(drive["ended_by"], "the MainDevice fell silent");
+    let rec = recording(&out.join("run.mcap"));
+    assert!(rec.has_summary, "the recording is finalised");
 }

@@ -44,10 +44,13 @@ struct BusCounts {
     subdevice: String,
     /// Process data exchanges (two per tick).
     exchanges: u64,
-    /// Exchanges whose frame did not come back within the PDU timeout.
-    lost: u64,
-    /// Replies that came after their timeout (dropped).
+    /// Exchanges whose frame did not come back within the PDU timeout (each is repeated in
+    /// lockstep, held in real time).
+    timeouts: u64,
+    /// Of those, replies that came after their timeout (dropped).
     late_replies: u64,
+    /// Of those, frames never answered: lost on the bus or by the drive.
+    lost: u64,
     /// Exchanges whose working counter was not 3.
     wkc_errors: u64,
     /// Ticks that went on with the sensor sample held (real time: a lost exchange).
@@ -162,7 +165,7 @@ impl EthercatDrive {
         let Some(feedback) =
             bus.exchange(&outputs, &mut self.last_values[..self.setup.sensor_len])?
         else {
-            self.counts.lost += 1;
+            self.counts.timeouts += 1;
             return Ok(None);
         };
         self.rtt.record(now_ns() - sent);
@@ -233,11 +236,11 @@ impl EthercatDrive {
                 f64::from(error),
                 f64::from(u8::from(d.held)),
                 c.held as f64,
-                0.0,
-                0.0,
+                c.timeouts as f64,
                 self.bus.as_ref().map_or(0, Bus::late_replies) as f64,
                 c.wkc_errors as f64,
                 c.retransmissions as f64,
+                next.map_or(-1.0, |f| f64::from(f.cycle)),
             ],
         );
         if missed {
@@ -251,6 +254,10 @@ impl EthercatDrive {
 
     fn finish_counts(&mut self) {
         self.counts.late_replies = self.bus.as_ref().map_or(0, Bus::late_replies);
+        self.counts.lost = self
+            .counts
+            .timeouts
+            .saturating_sub(self.counts.late_replies);
         self.counts.rtt_ns = self.rtt.percentiles();
         self.counts.cycle_late_ns = self.cycle_late.percentiles();
     }
@@ -266,6 +273,14 @@ impl PlantSide for EthercatDrive {
     }
 
     fn start(&mut self) -> Result<(), SideError> {
+        // The drive gives up on a silent bridge after the watchdog's cycles, as over UDP; in
+        // lockstep nothing is real time, and a slow tick is no fault.
+        let watchdog = self.setup.realtime.then(|| {
+            Duration::from_nanos(u64::from(self.setup.drive.watchdog_cycles) * self.setup.dt_ns)
+        });
+        if let Some(bus) = self.bus.as_mut() {
+            bus.set_watchdog(watchdog)?;
+        }
         let until = now_ns() + self.timeout_ns();
         while now_ns() < until {
             let word = self.state.towards_enabled();

@@ -6,8 +6,8 @@
 //! is sample-exact. Per cycle k: the controlword moves the state machine; if enabled, the
 //! inputs drive the plant over `[t_k, t_k+1)`; then the actual values of cycle k+1 are set.
 
-use hil_drive_link::cia402::DriveStateMachine;
-use hil_ethercat::esc::{AlState, Application, Esc, EscConfig};
+use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG};
+use hil_ethercat::esc::{AlState, Application, Esc, EscConfig, al_code};
 use hil_ethercat::od::ObjectDictionary;
 use hil_ethercat::servo::{self, NO_CYCLE};
 use hil_ethercat::socket::RawSocket;
@@ -54,6 +54,7 @@ pub struct EthercatReport {
     pub stalled_frames: u64,
     pub faults: Vec<u64>,
     pub fault_resets: u64,
+    pub watchdog_faults: u64,
     pub ended_by: String,
 }
 
@@ -183,6 +184,19 @@ impl Application for ServoDrive {
     }
 }
 
+impl ServoDrive {
+    /// The process data watchdog expired: an enabled drive faults (torque off).
+    fn watchdog_fault(&mut self, od: &mut ObjectDictionary) {
+        if !self.machine.torque_enabled() {
+            return;
+        }
+        self.machine.fault(ERROR_WATCHDOG);
+        self.applied = NO_CYCLE;
+        self.report.watchdog_faults += 1;
+        self.publish(od);
+    }
+}
+
 /// Serves frames on `socket` until stopped or, with `once`, until the MainDevice that took
 /// the drive to OP takes the bus back to INIT or falls silent for 2 s.
 /// `on_report` gets the counts every second and at the end, so that a killed emulator leaves
@@ -218,7 +232,12 @@ pub fn serve(
     let mut heard_ns = now_ns();
     let mut ended_by = "stopped";
     while !stop.is_set() {
-        let got = socket.recv(&mut buf, Some(now_ns() + 100_000_000))?;
+        let got = socket.recv(&mut buf, Some(now_ns() + 10_000_000))?;
+        if esc.watchdog_expired() {
+            let Esc { od, app, .. } = &mut esc;
+            app.watchdog_fault(od);
+            esc.drop_to(AlState::SafeOp, al_code::SYNC_WATCHDOG);
+        }
         if once && esc.app.report.reached_op {
             // It still polls the AL status after its request: answer until it is quiet.
             if esc.state() == AlState::Init && now_ns().saturating_sub(heard_ns) > 300_000_000 {
@@ -243,11 +262,10 @@ pub fn serve(
             continue;
         }
         let cycle = esc.app.cycle;
-        if esc.state() == AlState::Op
-            && let Some(at) = faults.stall_at
-            && cycle >= at
-            && stalled < faults.stall_frames
-        {
+        // A stall, once begun, holds whatever state the drive falls into meanwhile.
+        let stalling = stalled > 0
+            || (esc.state() == AlState::Op && faults.stall_at.is_some_and(|at| cycle >= at));
+        if stalling && stalled < faults.stall_frames {
             stalled += 1;
             esc.app.report.stalled_frames = stalled;
             continue;

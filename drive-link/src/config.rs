@@ -102,6 +102,35 @@ pub const LINK_TIMING_SIGNALS: [&str; 14] = [
     "retransmissions_total",
 ];
 
+/// Signals of the timing stream of a loop whose drive is on an EtherCAT bus: per tick, how the
+/// bus and the drive did. Cumulative counts end in `_total`.
+pub const ETHERCAT_TIMING_SIGNALS: [&str; 14] = [
+    "cycle_late_us",
+    "latency_us",
+    "deadline_missed",
+    "applied_command_tick",
+    "rtt_us",
+    "statusword",
+    "error_code",
+    "feedback_held",
+    "held_total",
+    "timeouts_total",
+    "late_replies_total",
+    "wkc_errors_total",
+    "retransmissions_total",
+    "drive_cycle",
+];
+
+impl DriveConfig {
+    /// The timing stream's signals for this drive's link.
+    pub fn timing_signals(&self) -> &'static [&'static str] {
+        match DriveUrl::parse(&self.url) {
+            Ok(DriveUrl::Ethercat { .. }) => &ETHERCAT_TIMING_SIGNALS,
+            _ => &LINK_TIMING_SIGNALS,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

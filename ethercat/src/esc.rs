@@ -88,6 +88,8 @@ const REG_DL_STATUS: usize = 0x0110;
 const REG_AL_CONTROL: usize = 0x0120;
 const REG_AL_STATUS: usize = 0x0130;
 const REG_AL_CODE: usize = 0x0134;
+const REG_WATCHDOG_DIVIDER: usize = 0x0400;
+const REG_PD_WATCHDOG: usize = 0x0420;
 const REG_SII_CONTROL: usize = 0x0502;
 const REG_SII_ADDRESS: usize = 0x0504;
 const REG_SII_DATA: usize = 0x0508;
@@ -133,6 +135,8 @@ pub struct Esc<A: Application> {
     outputs_written: bool,
     outputs_image: Vec<Mapped>,
     inputs_image: Vec<Mapped>,
+    /// When outputs were last written in OP (the process data watchdog's reference).
+    last_outputs_ns: u64,
     pub counts: EscCounts,
 }
 
@@ -193,6 +197,7 @@ impl<A: Application> Esc<A> {
             outputs_written: false,
             outputs_image: Vec::new(),
             inputs_image: Vec::new(),
+            last_outputs_ns: 0,
             counts: EscCounts::default(),
         };
         // ESC information: type, revision, build, 16 FMMUs, 16 SMs, 60 KiB RAM, 4 ports.
@@ -202,6 +207,9 @@ impl<A: Application> Esc<A> {
         // Port 0 has a link and communication, ports 1–3 are closed: a line's last device.
         esc.put_u16(REG_DL_STATUS, 0x5613);
         esc.put_u16(REG_SII_CONTROL, SII_IDLE);
+        // Power-on watchdog: 100 µs units ((2498 + 2) × 40 ns), 1000 of them: 100 ms.
+        esc.put_u16(REG_WATCHDOG_DIVIDER, 2498);
+        esc.put_u16(REG_PD_WATCHDOG, 1000);
         esc.set_status(AlState::Init, false, 0);
         esc
     }
@@ -232,6 +240,33 @@ impl<A: Application> Esc<A> {
         self.after_frame();
         frame[6] |= 0x02;
         Ok(())
+    }
+
+    /// The process data watchdog as the MainDevice set it (0x0400 divider, 0x0420 time;
+    /// ETG.1000.4 §6.3): `None` when disabled (time 0).
+    pub fn watchdog_ns(&self) -> Option<u64> {
+        let unit_ns = (u64::from(self.get_u16(REG_WATCHDOG_DIVIDER)) + 2) * 40;
+        let time = u64::from(self.get_u16(REG_PD_WATCHDOG));
+        (time > 0).then_some(unit_ns * time)
+    }
+
+    /// Whether the process data watchdog expired: in OP, no output image for its time.
+    pub fn watchdog_expired(&self) -> bool {
+        self.state == AlState::Op
+            && self
+                .watchdog_ns()
+                .is_some_and(|limit| now_ns().saturating_sub(self.last_outputs_ns) > limit)
+    }
+
+    /// The device's own fault (its process data watchdog, ETG.1000.6 §5.3.3): it drops to
+    /// `state` with the error flag and `code`, as a MainDevice then reads in AL status.
+    pub fn drop_to(&mut self, state: AlState, code: u16) {
+        if state < self.state {
+            self.state = state;
+            self.enter(state);
+        }
+        self.counts.last_al_code = code;
+        self.set_status(self.state, true, code);
     }
 
     fn datagram(&mut self, frame: &mut [u8], d: &Datagram) {
@@ -547,6 +582,8 @@ impl<A: Application> Esc<A> {
             self.mailbox_full = [false; SM_COUNT];
             self.mailbox_request = false;
         }
+        // The watchdog runs from the moment the device enters OP.
+        self.last_outputs_ns = now_ns();
         self.app.state_changed(&mut self.od, state);
         if state >= AlState::SafeOp {
             self.encode_inputs();
@@ -571,6 +608,7 @@ impl<A: Application> Esc<A> {
         }
         if std::mem::take(&mut self.outputs_written) && self.state >= AlState::SafeOp {
             self.counts.output_writes += 1;
+            self.last_outputs_ns = now_ns();
             let mut at = usize::from(OUTPUTS);
             for m in &self.outputs_image {
                 let n = usize::from(m.bits) / 8;
@@ -894,5 +932,38 @@ mod tests {
         // Back to INIT: the cyclic set-up is gone.
         al(&mut esc, 0x0001);
         assert_eq!(esc.state(), AlState::Init);
+    }
+
+    #[test]
+    fn the_process_data_watchdog_is_the_masters_to_set() {
+        let mut esc = device();
+        assert_eq!(
+            esc.watchdog_ns(),
+            Some(100_000_000),
+            "power-on: 1000 × 100 µs"
+        );
+        send(
+            &mut esc,
+            Command::Fpwr,
+            REG_PD_WATCHDOG as u16,
+            &0u16.to_le_bytes(),
+        );
+        assert_eq!(esc.watchdog_ns(), None, "0 turns it off");
+        send(
+            &mut esc,
+            Command::Fpwr,
+            REG_PD_WATCHDOG as u16,
+            &20u16.to_le_bytes(),
+        );
+        assert_eq!(esc.watchdog_ns(), Some(2_000_000));
+        assert!(!esc.watchdog_expired(), "only OP has a watchdog");
+        esc.drop_to(AlState::Init, al_code::SYNC_WATCHDOG);
+        let (status, _) = send(&mut esc, Command::Fprd, REG_AL_STATUS as u16, &[0; 6]);
+        assert_eq!(
+            &status[..2],
+            &0x0011u16.to_le_bytes(),
+            "INIT with the error flag"
+        );
+        assert_eq!(&status[4..6], &al_code::SYNC_WATCHDOG.to_le_bytes());
     }
 }

@@ -29,6 +29,8 @@ const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 static PDU_STORAGE: PduStorage<MAX_FRAMES, MAX_PDU_DATA> = PduStorage::new();
 /// One SubDevice with inputs and outputs: +1 for the read, +2 for the write of the LRW.
 pub const EXPECTED_WKC: u16 = 3;
+/// The process data watchdog time register (ETG.1000.4 §6.3).
+const WATCHDOG_TIME: u16 = 0x0420;
 
 type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, ethercrab::DefaultLock, Op>;
 
@@ -196,6 +198,9 @@ impl Bus {
                     options.rig
                 )));
             }
+            // Off until the cycle starts: the loop's other processes may take a while to attach.
+            smol::block_on(sd.register_write(WATCHDOG_TIME, 0u16))
+                .map_err(bus("writing the process data watchdog (0x0420)"))?;
             smol::block_on(configure(&sd, options)).map_err(|e| match e {
                 Configure::Bus(what, e) => bus(what)(e),
                 Configure::Signals(reason) => drive(reason),
@@ -267,6 +272,31 @@ impl Bus {
             applied: get_u32(input, l.applied_cycle),
             working_counter: response.working_counter,
         }))
+    }
+
+    /// Sets the drive's process data watchdog (0x0420, in the 100 µs units of the default
+    /// divider): no output image for this long faults the drive. `None` turns it off.
+    pub fn set_watchdog(&mut self, watchdog: Option<Duration>) -> Result<(), BusError> {
+        let units = watchdog.map_or(0, |w| {
+            u16::try_from(w.as_micros().div_ceil(100))
+                .unwrap_or(u16::MAX)
+                .max(1)
+        });
+        let sd = self
+            .group
+            .subdevice(self.md, 0)
+            .map_err(|e| BusError::Bus {
+                interface: self.interface.clone(),
+                what: "the drive",
+                detail: e.to_string(),
+            })?;
+        smol::block_on(sd.register_write(WATCHDOG_TIME, units))
+            .map(|_| ())
+            .map_err(|e| BusError::Bus {
+                interface: self.interface.clone(),
+                what: "writing the process data watchdog (0x0420)",
+                detail: e.to_string(),
+            })
     }
 
     /// Replies that came after their exchange had timed out (dropped).

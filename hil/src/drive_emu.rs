@@ -198,7 +198,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
         eprintln!(
             "hil drive-emu: ethercat://{interface}: {} frames ({} malformed), {} mailbox requests, \
              {} cycles, {} reads, reached OP: {}; injected {} dropped, {} stalled frames, {} \
-             faults ({} resets); ended by {}",
+             faults ({} resets), {} watchdog faults; ended by {}",
             r.frames,
             r.malformed,
             r.mailbox_requests,
@@ -209,6 +209,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
             r.stalled_frames,
             r.faults.len(),
             r.fault_resets,
+            r.watchdog_faults,
             r.ended_by
         );
     }

@@ -154,11 +154,13 @@ impl Summary {
             if link.get("exchanges").is_some() {
                 // An EtherCAT bus: exchanges of process data, not frames of the drive link.
                 println!(
-                    "  drive {} ({}): exchanges {}  lost {}  late replies {}  WKC errors {}  \
-                     held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  recoveries {}",
+                    "  drive {} ({}): exchanges {}  timeouts {} (lost {})  late replies {}  \
+                     WKC errors {}  held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  \
+                     recoveries {}",
                     link["link"].as_str().unwrap_or("?"),
                     link["subdevice"].as_str().unwrap_or("?"),
                     n("exchanges"),
+                    n("timeouts"),
                     n("lost"),
                     n("late_replies"),
                     n("wkc_errors"),

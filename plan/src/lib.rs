@@ -15,7 +15,7 @@ pub mod views;
 use std::collections::BTreeMap;
 
 use hil_controllers::{ControllerConfig, DEFAULT_CONTROLLER};
-use hil_drive_link::{DriveConfig, LINK_TIMING_SIGNALS};
+use hil_drive_link::DriveConfig;
 use hil_rig::{DEFAULT_RIG, RigConfig, signal};
 use hil_scenarios::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
 use hil_services::sample::TIMING_SIGNALS;
@@ -193,8 +193,8 @@ impl Plan {
             sensor,
             command,
             reference,
-            timing: if config.drive.is_some() {
-                Layout::new(LINK_TIMING_SIGNALS)
+            timing: if let Some(drive) = &config.drive {
+                Layout::new(drive.timing_signals().to_vec())
             } else {
                 Layout::new(TIMING_SIGNALS)
             },
