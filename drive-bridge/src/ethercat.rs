@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::{DriveConfig, OnFault};
-use hil_ethercat::maindevice::{Bus, BusOptions, EXPECTED_WKC, Feedback, Outputs};
+use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, Outputs};
 use hil_ethercat::servo::NO_CYCLE;
 use hil_services::clock::{now_ns, sleep_until_ns};
 use hil_services::master::{Command, PlantSide, Sensed, SideError, SidePorts};
@@ -27,8 +27,9 @@ use hil_services::{Frame, MAX_SIGNALS};
 pub struct BusSetup {
     pub interface: String,
     pub rig: String,
-    pub sensor_len: usize,
-    pub inputs: usize,
+    /// What carries each sensor signal and each input, in the rig's layout order.
+    pub sensors: Vec<Carrier>,
+    pub inputs: Vec<Carrier>,
     pub dt_ns: u64,
     pub realtime: bool,
     pub deadline_fraction: f64,
@@ -98,6 +99,9 @@ pub struct EthercatDrive {
     command: (u32, [f64; MAX_SIGNALS]),
     last_values: [f64; MAX_SIGNALS],
     last_feedback: Option<Feedback>,
+    /// The cycle the drive is in, as far as the bridge knows: the last feedback's, or one past
+    /// a command of that cycle whose frame came back (the drive ran it).
+    drive_cycle: u32,
     origin_ns: u64,
     /// Commands the loop gave the drive (one per tick).
     ticks: u64,
@@ -119,8 +123,8 @@ impl EthercatDrive {
         };
         let bus = Bus::open(&BusOptions {
             interface: setup.interface.clone(),
-            sensors: setup.sensor_len,
-            inputs: setup.inputs,
+            sensors: setup.sensors.clone(),
+            inputs: setup.inputs.clone(),
             cycle_ns: setup.dt_ns,
             pdu_timeout,
             state_timeout: Duration::from_secs_f64(setup.drive.timeout_s.max(1.0)),
@@ -141,6 +145,7 @@ impl EthercatDrive {
             command: (NO_CYCLE, [0.0; MAX_SIGNALS]),
             last_values: [0.0; MAX_SIGNALS],
             last_feedback: None,
+            drive_cycle: 0,
             origin_ns: 0,
             ticks: 0,
             silent_ticks: 0,
@@ -158,13 +163,12 @@ impl EthercatDrive {
         let outputs = Outputs {
             controlword: word,
             command_cycle: self.command.0,
-            inputs: &self.command.1[..self.setup.inputs],
+            inputs: &self.command.1[..self.setup.inputs.len()],
         };
         self.counts.exchanges += 1;
         let sent = now_ns();
-        let Some(feedback) =
-            bus.exchange(&outputs, &mut self.last_values[..self.setup.sensor_len])?
-        else {
+        let sensors = self.setup.sensors.len();
+        let Some(feedback) = bus.exchange(&outputs, &mut self.last_values[..sensors])? else {
             self.counts.timeouts += 1;
             return Ok(None);
         };
@@ -376,6 +380,7 @@ impl PlantSide for EthercatDrive {
         let end_after = match feedback {
             Some(f) => {
                 self.last_feedback = Some(f);
+                self.drive_cycle = f.cycle;
                 self.observe_state(tick, &f)
             }
             None => None,
@@ -396,7 +401,7 @@ impl PlantSide for EthercatDrive {
         // The drive runs the cycle it is in: in lockstep that is the tick; in real time it lags
         // the tick by the commands it never got.
         let cycle = if self.setup.realtime {
-            self.last_feedback.map_or(0, |f| f.cycle)
+            self.drive_cycle
         } else {
             command.tick as u32
         };
@@ -411,7 +416,12 @@ impl PlantSide for EthercatDrive {
         self.ticks += 1;
         let sent = now_ns();
         let word = self.state.towards_enabled();
-        let _ = self.exchange(word)?;
+        // Its reply shows the inputs from before the command: the cycle it was for.
+        if let Some(f) = self.exchange(word)?
+            && f.cycle == cycle
+        {
+            self.drive_cycle = cycle.wrapping_add(1);
+        }
         self.draft = Some(Draft {
             tick: command.tick,
             late_us: self.late_us,

@@ -165,11 +165,20 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let addr = match &url {
         hil_drive_link::DriveUrl::Udp(addr) => *addr,
         hil_drive_link::DriveUrl::Ethercat { interface } => {
+            use hil_ethercat::servo;
+            let inputs = &plan.layouts.command.names()[..plan.inputs];
             let bus = ethercat::BusSetup {
                 interface: interface.clone(),
                 rig: plan.config.rig.name().to_string(),
-                sensor_len: setup.sensor_len,
-                inputs: plan.inputs,
+                sensors: servo::carriers(
+                    &drive.sensor,
+                    plan.layouts.sensor.names(),
+                    servo::sensor_real64,
+                    "sensor signal",
+                )
+                .map_err(BadInput)?,
+                inputs: servo::carriers(&drive.inputs, inputs, servo::input_real64, "input")
+                    .map_err(BadInput)?,
                 dt_ns,
                 realtime,
                 deadline_fraction: settings.deadline_fraction,

@@ -9,7 +9,7 @@
 use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG};
 use hil_ethercat::esc::{AlState, Application, Esc, EscConfig, al_code};
 use hil_ethercat::od::ObjectDictionary;
-use hil_ethercat::servo::{self, NO_CYCLE};
+use hil_ethercat::servo::{self, Carrier, NO_CYCLE};
 use hil_ethercat::socket::RawSocket;
 use hil_ethercat::wire;
 use hil_rig::RigConfig;
@@ -68,13 +68,23 @@ pub struct ServoDrive {
     cycle: u64,
     applied: u32,
     fault_at: Option<(u64, u16)>,
+    /// What carries each sensor signal and input beside the REAL64 objects (`[drive]`).
+    sensors: Vec<Carrier>,
+    inputs_from: Vec<Carrier>,
     pub report: EthercatReport,
 }
 
 impl ServoDrive {
-    pub fn new(rig: RigConfig, fault_at: Option<(u64, u16)>) -> ServoDrive {
+    pub fn new(
+        rig: RigConfig,
+        fault_at: Option<(u64, u16)>,
+        sensors: Vec<Carrier>,
+        inputs_from: Vec<Carrier>,
+    ) -> ServoDrive {
         let signals = rig.signals();
         ServoDrive {
+            sensors,
+            inputs_from,
             sensor_len: signals.sensor.len(),
             inputs: signals.inputs.len(),
             rig,
@@ -106,6 +116,10 @@ impl ServoDrive {
         od.set(servo::APPLIED_CYCLE, 0, &self.applied.to_le_bytes());
         for (i, v) in y[..self.sensor_len].iter().enumerate() {
             od.set(servo::SENSOR_SIGNALS, i as u8 + 1, &v.to_le_bytes());
+            // The object the rig file names for it too, in its type and scale.
+            if let Some(c) = self.sensors.get(i) {
+                od.set(c.object.index, c.object.sub, &c.kind.encode(*v, c.scale));
+            }
         }
     }
 
@@ -153,7 +167,15 @@ impl Application for ServoDrive {
         let mut u = [0.0; MAX_SIGNALS];
         if self.machine.torque_enabled() {
             for (i, v) in u[..self.inputs].iter_mut().enumerate() {
-                *v = od.f64(servo::COMMAND_INPUTS, i as u8 + 1);
+                let c = self
+                    .inputs_from
+                    .get(i)
+                    .copied()
+                    .unwrap_or(Carrier::real64(servo::input_real64(i as u8 + 1)));
+                *v = match od.read(c.object.index, c.object.sub) {
+                    Ok(bytes) => c.kind.decode(bytes, c.scale),
+                    Err(_) => 0.0,
+                };
             }
             self.applied = self.cycle as u32;
         } else {
@@ -204,6 +226,7 @@ impl ServoDrive {
 pub fn serve(
     socket: &RawSocket,
     rig: RigConfig,
+    carriers: (Vec<Carrier>, Vec<Carrier>),
     faults: &EthercatFaults,
     once: bool,
     stop: &StopFlag,
@@ -223,7 +246,8 @@ pub fn serve(
         dc: true,
     };
     let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
-    let mut esc = Esc::new(&config, od, ServoDrive::new(rig, fault_at));
+    let (sensors, inputs) = carriers;
+    let mut esc = Esc::new(&config, od, ServoDrive::new(rig, fault_at, sensors, inputs));
     esc.app.report.interface = socket.interface().to_string();
     let mut rng = ChaCha8Rng::seed_from_u64(faults.seed);
     let mut buf = vec![0u8; 2048];

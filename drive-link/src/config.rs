@@ -15,6 +15,107 @@ pub enum OnFault {
     Recover,
 }
 
+/// The data type of a drive object a signal travels in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectType {
+    I16,
+    I32,
+    U16,
+    U32,
+    F64,
+}
+
+impl ObjectType {
+    pub fn bits(self) -> u8 {
+        match self {
+            ObjectType::I16 | ObjectType::U16 => 16,
+            ObjectType::I32 | ObjectType::U32 => 32,
+            ObjectType::F64 => 64,
+        }
+    }
+
+    /// The SI value `raw × scale` of the object's little-endian bytes.
+    pub fn decode(self, bytes: &[u8], scale: f64) -> f64 {
+        let b = |n: usize| bytes.get(..n).unwrap_or(&[0; 8][..n]);
+        let raw = match self {
+            ObjectType::I16 => f64::from(i16::from_le_bytes(b(2).try_into().unwrap_or([0; 2]))),
+            ObjectType::U16 => f64::from(u16::from_le_bytes(b(2).try_into().unwrap_or([0; 2]))),
+            ObjectType::I32 => f64::from(i32::from_le_bytes(b(4).try_into().unwrap_or([0; 4]))),
+            ObjectType::U32 => f64::from(u32::from_le_bytes(b(4).try_into().unwrap_or([0; 4]))),
+            ObjectType::F64 => f64::from_le_bytes(b(8).try_into().unwrap_or([0; 8])),
+        };
+        raw * scale
+    }
+
+    /// The object's bytes for SI value `value`: `value / scale`, rounded and saturated to the
+    /// type's range (a REAL64 carries it exactly).
+    pub fn encode(self, value: f64, scale: f64) -> Vec<u8> {
+        let raw = value / scale;
+        let int = |lo: f64, hi: f64| raw.round().clamp(lo, hi);
+        match self {
+            ObjectType::I16 => (int(-32768.0, 32767.0) as i16).to_le_bytes().to_vec(),
+            ObjectType::U16 => (int(0.0, 65535.0) as u16).to_le_bytes().to_vec(),
+            ObjectType::I32 => (int(-2147483648.0, 2147483647.0) as i32)
+                .to_le_bytes()
+                .to_vec(),
+            ObjectType::U32 => (int(0.0, 4294967295.0) as u32).to_le_bytes().to_vec(),
+            ObjectType::F64 => raw.to_le_bytes().to_vec(),
+        }
+    }
+}
+
+/// Which drive object carries one of the rig's signals, and its scale: SI value = raw × scale
+/// (e.g. position actual 0x6064 in counts of 1 µm: `scale = 1e-6`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectMap {
+    pub signal: String,
+    /// `0xINDEX:SUB`, e.g. `0x6064:00`.
+    pub object: String,
+    #[serde(rename = "type")]
+    pub kind: ObjectType,
+    #[serde(default = "unit_scale")]
+    pub scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
+}
+
+impl ObjectMap {
+    /// Index and subindex.
+    pub fn address(&self) -> Result<(u16, u8), String> {
+        let bad = || {
+            format!(
+                "[drive] object `{}` of {}: expected 0xINDEX:SUB, e.g. 0x6064:00",
+                self.object, self.signal
+            )
+        };
+        let (index, sub) = self.object.split_once(':').ok_or_else(bad)?;
+        let hex = |t: &str| {
+            t.strip_prefix("0x")
+                .or_else(|| t.strip_prefix("0X"))
+                .unwrap_or(t)
+                .to_string()
+        };
+        let index = u16::from_str_radix(&hex(index), 16).map_err(|_| bad())?;
+        let sub = u8::from_str_radix(&hex(sub), 16).map_err(|_| bad())?;
+        Ok((index, sub))
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        self.address()?;
+        if !(self.scale.is_finite() && self.scale != 0.0) {
+            return Err(format!(
+                "[drive] scale {} of {}: must be finite and not 0",
+                self.scale, self.signal
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriveConfig {
@@ -31,6 +132,12 @@ pub struct DriveConfig {
     pub timeout_s: f64,
     /// A feedback frame later than this fraction of a cycle after its expected arrival is late.
     pub late_fraction: f64,
+    /// EtherCAT: the objects that carry the rig's sensor signals (`[[drive.sensor]]`), in
+    /// place of the REAL64 objects 0x2100:01…; signals not listed keep those.
+    pub sensor: Vec<ObjectMap>,
+    /// EtherCAT: the objects that carry the rig's inputs (`[[drive.inputs]]`), in place of the
+    /// REAL64 objects 0x2200:01….
+    pub inputs: Vec<ObjectMap>,
 }
 
 impl Default for DriveConfig {
@@ -42,6 +149,8 @@ impl Default for DriveConfig {
             resend_ms: 5.0,
             timeout_s: 2.0,
             late_fraction: 0.5,
+            sensor: Vec::new(),
+            inputs: Vec::new(),
         }
     }
 }
@@ -71,6 +180,16 @@ impl DriveConfig {
             return Err(format!(
                 "[drive] timeout_s {}: must be in (0, 3600]",
                 self.timeout_s
+            ));
+        }
+        for map in self.sensor.iter().chain(&self.inputs) {
+            map.validate()?;
+        }
+        let maps_objects = !(self.sensor.is_empty() && self.inputs.is_empty());
+        let ethercat = matches!(url, DriveUrl::Ethercat { .. });
+        if maps_objects && !ethercat {
+            return Err(format!(
+                "[drive] sensor/inputs objects: only an EtherCAT drive maps objects, {url} is not one"
             ));
         }
         if !(self.late_fraction > 0.0 && self.late_fraction <= 1.0) {
@@ -169,5 +288,70 @@ mod tests {
             let e = c.validate().unwrap_err();
             assert!(e.contains(field), "{e}");
         }
+    }
+
+    #[test]
+    fn objects_scale_to_si_units_rounded_and_saturated() {
+        // 0.1 µm counts: 12.34567 mm is 123 456.7 counts, stored as 123 457.
+        let bytes = ObjectType::I32.encode(0.01234567, 1e-7);
+        assert_eq!(bytes, 123_457i32.to_le_bytes());
+        let back = ObjectType::I32.decode(&bytes, 1e-7);
+        assert!((back - 0.0123457).abs() < 1e-15, "{back}");
+        assert_eq!(
+            ObjectType::I16.encode(40.0, 0.001),
+            32767i16.to_le_bytes(),
+            "saturated"
+        );
+        assert_eq!(ObjectType::U16.encode(-1.0, 1.0), 0u16.to_le_bytes());
+        assert_eq!(
+            ObjectType::I16.decode(&(-1000i16).to_le_bytes(), 0.001),
+            -1.0
+        );
+        let exact = 0.1 + 0.2;
+        assert_eq!(
+            ObjectType::F64.decode(&ObjectType::F64.encode(exact, 1.0), 1.0),
+            exact
+        );
+        assert_eq!(
+            ObjectType::U32.decode(&[1], 1.0),
+            0.0,
+            "short bytes read as 0"
+        );
+    }
+
+    #[test]
+    fn object_maps_name_what_is_wrong() {
+        let map = |object: &str, scale: f64| ObjectMap {
+            signal: "position_m".into(),
+            object: object.into(),
+            kind: ObjectType::I32,
+            scale,
+        };
+        assert_eq!(map("0x6064:00", 1e-7).address(), Ok((0x6064, 0)));
+        assert_eq!(map("6041:1A", 1.0).address(), Ok((0x6041, 0x1A)));
+        for (m, says) in [
+            (map("0x6064", 1.0), "expected 0xINDEX:SUB"),
+            (map("0x6064:100", 1.0), "expected 0xINDEX:SUB"),
+            (map("0x6064:00", 0.0), "scale 0 of position_m"),
+        ] {
+            let e = m.validate().unwrap_err();
+            assert!(e.contains(says), "{e}");
+        }
+        let udp = DriveConfig {
+            url: "udp://127.0.0.1:7700".into(),
+            sensor: vec![map("0x6064:00", 1e-7)],
+            ..Default::default()
+        };
+        assert!(
+            udp.validate()
+                .unwrap_err()
+                .contains("only an EtherCAT drive maps objects")
+        );
+        let ecat = DriveConfig {
+            url: "ethercat://eth1".into(),
+            ..udp
+        };
+        assert!(ecat.validate().is_ok());
+        assert_eq!(ecat.timing_signals()[0], "cycle_late_us");
     }
 }

@@ -17,6 +17,8 @@ pub mod sequence;
 pub mod session;
 pub mod transport;
 
-pub use config::{DriveConfig, ETHERCAT_TIMING_SIGNALS, LINK_TIMING_SIGNALS, OnFault};
+pub use config::{
+    DriveConfig, ETHERCAT_TIMING_SIGNALS, LINK_TIMING_SIGNALS, ObjectMap, ObjectType, OnFault,
+};
 pub use frame::{DecodeError, FRAME_BYTES, Kind, LinkFrame};
 pub use transport::{DriveUrl, Transport};

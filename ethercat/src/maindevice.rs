@@ -19,6 +19,7 @@ use hil_services::clock::{now_ns, request_realtime};
 
 use crate::od::Mapped;
 use crate::servo;
+pub use crate::servo::Carrier;
 use crate::socket::{RawSocket, WakeFd, Woken};
 
 const MAX_SUBDEVICES: usize = 2;
@@ -55,8 +56,9 @@ pub enum BusError {
 #[derive(Debug, Clone)]
 pub struct BusOptions {
     pub interface: String,
-    pub sensors: usize,
-    pub inputs: usize,
+    /// What carries each sensor signal and each input, in the rig's layout order.
+    pub sensors: Vec<Carrier>,
+    pub inputs: Vec<Carrier>,
     pub cycle_ns: u64,
     /// A frame not back within this is lost (one timeout serves start-up and the cycle:
     /// ethercrab has one per MainDevice).
@@ -90,23 +92,25 @@ pub struct Feedback {
 struct Layout {
     controlword: usize,
     command_cycle: usize,
-    inputs: Vec<usize>,
+    inputs: Vec<(usize, Carrier)>,
     statusword: usize,
     error_code: usize,
     feedback_cycle: usize,
     applied_cycle: usize,
-    sensors: Vec<usize>,
+    sensors: Vec<(usize, Carrier)>,
 }
 
 impl Layout {
-    fn of(rx: &[Mapped], tx: &[Mapped]) -> Option<Layout> {
+    fn of(rx: &[Mapped], tx: &[Mapped], options: &BusOptions) -> Option<Layout> {
         let at = |image: &[Mapped], index, sub| servo::offset_of(image, index, sub).map(|o| o.0);
-        let inputs = (1..=rx.len() as u8)
-            .map_while(|s| at(rx, servo::COMMAND_INPUTS, s))
-            .collect();
-        let sensors = (1..=tx.len() as u8)
-            .map_while(|s| at(tx, servo::SENSOR_SIGNALS, s))
-            .collect();
+        let place = |image: &[Mapped], carriers: &[Carrier]| -> Option<Vec<(usize, Carrier)>> {
+            carriers
+                .iter()
+                .map(|c| Some((at(image, c.object.index, c.object.sub)?, *c)))
+                .collect()
+        };
+        let inputs = place(rx, &options.inputs)?;
+        let sensors = place(tx, &options.sensors)?;
         Some(Layout {
             controlword: at(rx, servo::CONTROLWORD, 0)?,
             command_cycle: at(rx, servo::COMMAND_CYCLE, 0)?,
@@ -211,8 +215,8 @@ impl Bus {
             )
         };
         let group = smol::block_on(group.into_op(md)).map_err(bus("bringing the bus to OP"))?;
-        let (rx_map, tx_map) = servo::default_mapping(options.sensors, options.inputs);
-        let layout = Layout::of(&rx_map, &tx_map)
+        let (rx_map, tx_map) = loop_mapping(options);
+        let layout = Layout::of(&rx_map, &tx_map, options)
             .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
         Ok(Bus {
             interface,
@@ -246,8 +250,8 @@ impl Bus {
             let l = &self.layout;
             put(out, l.controlword, &outputs.controlword.to_le_bytes());
             put(out, l.command_cycle, &outputs.command_cycle.to_le_bytes());
-            for (&at, v) in l.inputs.iter().zip(outputs.inputs) {
-                put(out, at, &v.to_le_bytes());
+            for ((at, carrier), v) in l.inputs.iter().zip(outputs.inputs) {
+                put(out, *at, &carrier.kind.encode(*v, carrier.scale));
             }
         }
         let response = match smol::block_on(self.group.tx_rx(self.md)) {
@@ -262,8 +266,11 @@ impl Bus {
         let io = sd.io_raw();
         let input = io.inputs();
         let l = &self.layout;
-        for (&at, v) in l.sensors.iter().zip(sensors.iter_mut()) {
-            *v = get_f64(input, at);
+        for ((at, carrier), v) in l.sensors.iter().zip(sensors.iter_mut()) {
+            let n = usize::from(carrier.kind.bits() / 8);
+            *v = carrier
+                .kind
+                .decode(input.get(*at..*at + n).unwrap_or(&[]), carrier.scale);
         }
         Ok(Some(Feedback {
             statusword: get_u16(input, l.statusword),
@@ -346,14 +353,16 @@ where
     let inputs: u8 = sd.sdo_read(servo::COMMAND_INPUTS, 0).await.map_err(bus(
         "reading 0x2200:00 (command inputs; the drive needs the hil objects)",
     ))?;
-    if usize::from(sensors) != options.sensors || usize::from(inputs) < options.inputs {
+    if usize::from(sensors) != options.sensors.len() || usize::from(inputs) < options.inputs.len() {
         return Err(Configure::Signals(format!(
             "the drive reports {sensors} feedback signals and {inputs} command inputs, rig `{}` \
              has {} and {}",
-            options.rig, options.sensors, options.inputs
+            options.rig,
+            options.sensors.len(),
+            options.inputs.len()
         )));
     }
-    let (rx, tx) = servo::default_mapping(options.sensors, options.inputs);
+    let (rx, tx) = loop_mapping(options);
     for (assign, pdo, image) in [
         (servo::RXPDO_ASSIGN, servo::RXPDO, &rx),
         (servo::TXPDO_ASSIGN, servo::TXPDO, &tx),
@@ -399,12 +408,10 @@ fn get_u32(buf: &[u8], at: usize) -> u32 {
         .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
 }
 
-fn get_f64(buf: &[u8], at: usize) -> f64 {
-    buf.get(at..at + 8).map_or(0.0, |b| {
-        let mut w = [0u8; 8];
-        w.copy_from_slice(b);
-        f64::from_le_bytes(w)
-    })
+/// The loop's PDOs: the cycle objects and what carries each signal.
+fn loop_mapping(options: &BusOptions) -> (Vec<Mapped>, Vec<Mapped>) {
+    let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
+    servo::mapping(&objects(&options.sensors), &objects(&options.inputs))
 }
 
 /// Wakes the frame thread when ethercrab has a frame to send.

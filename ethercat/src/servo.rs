@@ -4,6 +4,8 @@
 //! REAL64 in SI units and the cycle each sample belongs to, so that a loop through the drive
 //! is sample-exact.
 
+use hil_drive_link::{ObjectMap, ObjectType};
+
 use crate::od::{Access, DataType, Mapped, Mapping, Object, ObjectDictionary};
 use crate::sii::Identity;
 
@@ -26,6 +28,7 @@ pub const POSITION_ACTUAL: u16 = 0x6064;
 pub const VELOCITY_ACTUAL: u16 = 0x606C;
 pub const TARGET_TORQUE: u16 = 0x6071;
 pub const TORQUE_ACTUAL: u16 = 0x6077;
+pub const CURRENT_ACTUAL: u16 = 0x6078;
 pub const SUPPORTED_MODES: u16 = 0x6502;
 /// The tick a command answers (RxPDO), UNSIGNED32.
 pub const COMMAND_CYCLE: u16 = 0x2000;
@@ -218,6 +221,12 @@ pub fn dictionary(
         Object::new("torque actual value", I16, ReadOnly, Tx),
         &[],
     );
+    od.insert(
+        CURRENT_ACTUAL,
+        0,
+        Object::new("current actual value", I16, ReadOnly, Tx),
+        &[],
+    );
     // Cyclic synchronous torque (bit 9).
     od.insert(
         SUPPORTED_MODES,
@@ -274,20 +283,103 @@ pub fn dictionary(
     od
 }
 
-/// The mapping a loop uses: outputs controlword, command cycle and the command inputs;
-/// inputs statusword, error code, feedback and applied cycles and the sensor signals.
+/// The mapping a loop uses when every signal travels as REAL64: see [`mapping`].
 pub fn default_mapping(sensors: usize, inputs: usize) -> (Vec<Mapped>, Vec<Mapped>) {
+    let rx: Vec<Mapped> = (1..=inputs as u8).map(input_real64).collect();
+    let tx: Vec<Mapped> = (1..=sensors as u8).map(sensor_real64).collect();
+    mapping(&tx, &rx)
+}
+
+/// The REAL64 object that carries sensor signal `sub` (1-based).
+pub fn sensor_real64(sub: u8) -> Mapped {
+    Mapped {
+        index: SENSOR_SIGNALS,
+        sub,
+        bits: 64,
+    }
+}
+
+/// The REAL64 object that carries command input `sub` (1-based).
+pub fn input_real64(sub: u8) -> Mapped {
+    Mapped {
+        index: COMMAND_INPUTS,
+        sub,
+        bits: 64,
+    }
+}
+
+/// The mapping a loop uses: outputs controlword, command cycle and the objects carrying the
+/// rig's inputs (in its layout's order); inputs statusword, error code, feedback and applied
+/// cycles and the objects carrying the rig's sensor signals.
+pub fn mapping(sensor_objects: &[Mapped], input_objects: &[Mapped]) -> (Vec<Mapped>, Vec<Mapped>) {
     let m = |index, sub, bits| Mapped { index, sub, bits };
     let mut rx = vec![m(CONTROLWORD, 0, 16), m(COMMAND_CYCLE, 0, 32)];
-    rx.extend((1..=inputs as u8).map(|sub| m(COMMAND_INPUTS, sub, 64)));
+    rx.extend_from_slice(input_objects);
     let mut tx = vec![
         m(STATUSWORD, 0, 16),
         m(ERROR_CODE, 0, 16),
         m(FEEDBACK_CYCLE, 0, 32),
         m(APPLIED_CYCLE, 0, 32),
     ];
-    tx.extend((1..=sensors as u8).map(|sub| m(SENSOR_SIGNALS, sub, 64)));
+    tx.extend_from_slice(sensor_objects);
     (rx, tx)
+}
+
+/// The drive object that carries one of the loop's signals, its type and scale (SI value =
+/// raw × scale).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Carrier {
+    pub object: Mapped,
+    pub kind: ObjectType,
+    pub scale: f64,
+}
+
+impl Carrier {
+    /// The REAL64 object of the hil objects, exact.
+    pub fn real64(object: Mapped) -> Carrier {
+        Carrier {
+            object,
+            kind: ObjectType::F64,
+            scale: 1.0,
+        }
+    }
+}
+
+/// What carries each of `names` (a rig's sensor signals or inputs, in order): the object
+/// `maps` gives it (`[[drive.sensor]]`, `[[drive.inputs]]`), else the REAL64 object `real64`
+/// makes of its 1-based position. A map naming no signal of `names` is an error.
+pub fn carriers(
+    maps: &[ObjectMap],
+    names: &[String],
+    real64: fn(u8) -> Mapped,
+    what: &str,
+) -> Result<Vec<Carrier>, String> {
+    if let Some(stray) = maps.iter().find(|m| !names.contains(&m.signal)) {
+        return Err(format!(
+            "[drive] {what} `{}`: the rig has no such {what} (it has {})",
+            stray.signal,
+            names.join(", ")
+        ));
+    }
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| match maps.iter().find(|m| &m.signal == name) {
+            Some(m) => {
+                let (index, sub) = m.address()?;
+                Ok(Carrier {
+                    object: Mapped {
+                        index,
+                        sub,
+                        bits: m.kind.bits(),
+                    },
+                    kind: m.kind,
+                    scale: m.scale,
+                })
+            }
+            None => Ok(Carrier::real64(real64(i as u8 + 1))),
+        })
+        .collect()
 }
 
 /// Where an object lies in a process image, and its size in bytes.
@@ -319,5 +411,34 @@ mod tests {
         assert_eq!(offset_of(&tx, SENSOR_SIGNALS, 2), Some((12 + 8, 8)));
         assert_eq!(offset_of(&rx, TARGET_TORQUE, 0), None);
         assert_eq!(od.u32(DEVICE_TYPE, 0), 0x0002_0192);
+    }
+
+    #[test]
+    fn a_rig_file_puts_a_signal_in_a_standard_object() {
+        let maps = vec![hil_drive_link::ObjectMap {
+            signal: "b".into(),
+            object: "0x6064:00".into(),
+            kind: ObjectType::I32,
+            scale: 1e-7,
+        }];
+        let names = vec!["a".to_string(), "b".to_string()];
+        let c = carriers(&maps, &names, sensor_real64, "sensor signal").unwrap();
+        assert_eq!(c[0], Carrier::real64(sensor_real64(1)));
+        assert_eq!(c[1].object, Mapped::from_word(0x6064_0020));
+        assert_eq!(c[1].scale, 1e-7);
+        let (_, tx) = mapping(&[c[0].object, c[1].object], &[]);
+        let od = dictionary(EMULATED, "drive", 2, 1);
+        let mut od = od;
+        od.set(TXPDO, 0, &[tx.len() as u8]);
+        for (i, m) in tx.iter().enumerate() {
+            od.set(TXPDO, i as u8 + 1, &m.word().to_le_bytes());
+        }
+        assert!(process_image(&od, TXPDO_ASSIGN, TXPDO, Mapping::Tx).is_ok());
+        let stray = carriers(&maps, &["a".to_string()], sensor_real64, "sensor signal");
+        assert!(
+            stray
+                .unwrap_err()
+                .contains("sensor signal `b`: the rig has no such")
+        );
     }
 }

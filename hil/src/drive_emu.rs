@@ -5,8 +5,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use hil_drive_emu::ethercat::{EthercatFaults, EthercatReport};
 use hil_drive_emu::{EmulatorOptions, FaultPlan, SessionReport, serve};
+use hil_drive_link::DriveConfig;
 use hil_drive_link::DriveUrl;
 use hil_drive_link::transport::UdpServer;
+use hil_ethercat::servo::{self, Carrier};
 use hil_ethercat::socket::RawSocket;
 use hil_rig::{DEFAULT_RIG, RigConfig};
 use hil_services::clock::request_realtime;
@@ -160,6 +162,7 @@ pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
 fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
     let rig = rig_of(args)?;
     rig.validate().map_err(BadInput::from_display)?;
+    let carriers = carriers_of(args, &rig)?;
     if !(0.0..=1.0).contains(&args.drop) {
         return Err(BadInput(format!(
             "--drop {}: a probability is between 0 and 1",
@@ -186,14 +189,15 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
     );
     let report_path = args.report.clone();
     let mut last = None;
-    let result = hil_drive_emu::ethercat::serve(&socket, rig, &faults, args.once, &stop, |r| {
-        if let Some(path) = &report_path
-            && let Err(e) = write_ethercat_report(path, r)
-        {
-            eprintln!("hil drive-emu: cannot write {}: {e}", path.display());
-        }
-        last = Some(r.clone());
-    });
+    let result =
+        hil_drive_emu::ethercat::serve(&socket, rig, carriers, &faults, args.once, &stop, |r| {
+            if let Some(path) = &report_path
+                && let Err(e) = write_ethercat_report(path, r)
+            {
+                eprintln!("hil drive-emu: cannot write {}: {e}", path.display());
+            }
+            last = Some(r.clone());
+        });
     if let Some(r) = last {
         eprintln!(
             "hil drive-emu: ethercat://{interface}: {} frames ({} malformed), {} mailbox requests, \
@@ -222,6 +226,43 @@ fn write_ethercat_report(path: &std::path::Path, report: &EthercatReport) -> std
     let tmp = path.with_extension("json.part");
     std::fs::write(&tmp, json)?;
     std::fs::rename(tmp, path)
+}
+
+/// The objects the configuration's `[drive]` names for the rig's signals, as the bridge of
+/// the same file maps them.
+fn carriers_of(
+    args: &DriveEmuArgs,
+    rig: &RigConfig,
+) -> anyhow::Result<(Vec<Carrier>, Vec<Carrier>)> {
+    let loop_args = LoopArgs {
+        config: args.config.clone(),
+        ..Default::default()
+    };
+    let file = loop_args.load().map_err(BadInput::from_display)?;
+    let drive: DriveConfig = if file.drive.is_empty() {
+        DriveConfig::default()
+    } else {
+        toml::Value::Table(file.drive.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| BadInput(format!("[drive] {}", e.message().trim())))?
+    };
+    let signals = rig.signals();
+    let names = |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
+    let sensors = servo::carriers(
+        &drive.sensor,
+        &names(&signals.sensor),
+        servo::sensor_real64,
+        "sensor signal",
+    )
+    .map_err(BadInput)?;
+    let inputs = servo::carriers(
+        &drive.inputs,
+        &names(&signals.inputs),
+        servo::input_real64,
+        "input",
+    )
+    .map_err(BadInput)?;
+    Ok((sensors, inputs))
 }
 
 fn rig_of(args: &DriveEmuArgs) -> anyhow::Result<RigConfig> {

@@ -157,6 +157,22 @@ impl Plan {
                 fed.join(", ")
             )));
         }
+        if let Some(drive) = &config.drive {
+            let names =
+                |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
+            for (maps, names, what) in [
+                (&drive.sensor, names(&rig.sensor), "sensor signal"),
+                (&drive.inputs, names(&rig.inputs), "input"),
+            ] {
+                if let Some(stray) = maps.iter().find(|m| !names.contains(&m.signal)) {
+                    return Err(PlanError(format!(
+                        "[drive] {what} `{}`: the rig has no such {what} (it has {})",
+                        stray.signal,
+                        names.join(", ")
+                    )));
+                }
+            }
+        }
         let sensor = signal::layout(&rig.sensor);
         config
             .controller

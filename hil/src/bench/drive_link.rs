@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use hil_ethercat::maindevice::{Bus, BusOptions, Outputs};
+use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, Outputs};
 use hil_ethercat::servo::NO_CYCLE;
 use hil_services::clock::now_ns;
 use hil_services::stats::Distribution;
@@ -196,10 +196,13 @@ fn ethercat(
     std::thread::sleep(Duration::from_millis(300));
     let signals = hil_rig::RigConfig::Emps(Default::default()).signals();
     let (sensors, inputs) = (signals.sensor.len(), signals.inputs.len());
+    let real64 = |n: usize, object: fn(u8) -> hil_ethercat::od::Mapped| {
+        (1..=n as u8).map(|i| Carrier::real64(object(i))).collect()
+    };
     let mut bus = Bus::open(&BusOptions {
         interface: pair.outer.clone(),
-        sensors,
-        inputs,
+        sensors: real64(sensors, hil_ethercat::servo::sensor_real64),
+        inputs: real64(inputs, hil_ethercat::servo::input_real64),
         cycle_ns: 1_000_000,
         pdu_timeout: Duration::from_millis(100),
         state_timeout: Duration::from_secs(5),
