@@ -62,19 +62,12 @@ struct BusCounts {
     not_sent: u64,
     /// Real time: loop ticks minus drive cycles at the end (commands the drive never got).
     drive_cycle_lag: i64,
-    faults: Vec<FaultEvent>,
-    recoveries: u64,
+    #[serde(flatten)]
+    log: crate::drive_state::FaultLog,
     /// Exchange round trip.
     rtt_ns: Percentiles,
     /// Real time: start of the tick's first exchange after its scheduled time.
     cycle_late_ns: Percentiles,
-}
-
-#[derive(Debug, Clone, serde::Serialize)]
-struct FaultEvent {
-    tick: u64,
-    error_code: u16,
-    state: String,
 }
 
 /// The tick's timing, completed when the next feedback says what the drive applied.
@@ -183,30 +176,12 @@ impl EthercatDrive {
     /// after one is a recovery. Returns why the loop must end, by policy.
     fn observe_state(&mut self, tick: u64, f: &Feedback) -> Option<String> {
         let state = State::from_statusword(f.statusword);
-        let was = self.state;
-        self.state = state;
-        let faulted = matches!(state, State::Fault | State::FaultReactionActive);
-        if faulted && !matches!(was, State::Fault | State::FaultReactionActive) {
-            self.counts.faults.push(FaultEvent {
-                tick,
-                error_code: f.error_code,
-                state: state.to_string(),
-            });
-            eprintln!(
-                "hil-drive-bridge: drive fault {:#06x} ({state}) at tick {tick}",
-                f.error_code
-            );
-        }
-        if state == State::OperationEnabled && was != State::OperationEnabled {
-            self.counts.recoveries += 1;
-            eprintln!("hil-drive-bridge: drive enabled again at tick {tick}");
-        }
-        (state != State::OperationEnabled && self.setup.drive.on_fault == OnFault::Stop).then(|| {
-            format!(
-                "the drive at {} left operation enabled at tick {tick}: {state}, error code {:#06x}",
-                self.counts.link, f.error_code
-            )
-        })
+        let was = std::mem::replace(&mut self.state, state);
+        let link = self.counts.link.clone();
+        let policy = self.setup.drive.on_fault;
+        self.counts
+            .log
+            .observe(was, state, tick, f.error_code, policy, &link)
     }
 
     fn timeout_ns(&self) -> u64 {
@@ -489,8 +464,8 @@ impl PlantSide for EthercatDrive {
             c.wkc_errors,
             c.held,
             c.retransmissions,
-            c.faults.len(),
-            c.recoveries,
+            c.log.faults.len(),
+            c.log.recoveries,
             c.rtt_ns.p50_ns as f64 * 1e-3,
             c.rtt_ns.p99_ns as f64 * 1e-3,
         )

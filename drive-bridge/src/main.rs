@@ -11,6 +11,7 @@
 //! is sent again, so that the run is the same as with the simulated plant. The tick itself is
 //! `hil_services::master`'s; this is how feedback k arrives and how command k leaves.
 
+mod drive_state;
 mod ethercat;
 
 use std::collections::VecDeque;
@@ -77,19 +78,12 @@ struct LinkCounts {
     /// Feedback that was already overtaken by a newer frame when the bridge read it (the
     /// bridge was behind): published, but not answered.
     stale: u64,
-    faults: Vec<FaultEvent>,
-    recoveries: u64,
+    #[serde(flatten)]
+    log: drive_state::FaultLog,
     /// Times the drive fell silent for `watchdog_cycles` cycles.
     silences: u64,
     rtt_ns: hil_services::stats::Percentiles,
     feedback_late_ns: hil_services::stats::Percentiles,
-}
-
-#[derive(Debug, Clone, serde::Serialize)]
-struct FaultEvent {
-    tick: u64,
-    error_code: u16,
-    state: String,
 }
 
 /// The timing record of a tick, completed when the next feedback tells what the drive did.
@@ -447,8 +441,8 @@ impl PlantSide for Drive {
             c.late,
             c.retransmissions,
             c.drive_missed,
-            c.faults.len(),
-            c.recoveries
+            c.log.faults.len(),
+            c.log.recoveries
         )
     }
 }
@@ -541,30 +535,11 @@ impl Drive {
     /// tick is complete (so that the recording shows the tick that saw it).
     fn observe_state(&mut self, tick: u64, f: &LinkFrame) -> Option<String> {
         let state = State::from_statusword(f.word);
-        let was = self.state;
-        self.state = state;
-        let faulted = matches!(state, State::Fault | State::FaultReactionActive);
-        if faulted && !matches!(was, State::Fault | State::FaultReactionActive) {
-            self.counts.faults.push(FaultEvent {
-                tick,
-                error_code: f.error_code,
-                state: state.to_string(),
-            });
-            eprintln!(
-                "hil-drive-bridge: drive fault {:#06x} ({state}) at tick {tick}",
-                f.error_code
-            );
-        }
-        if state == State::OperationEnabled && was != State::OperationEnabled {
-            self.counts.recoveries += 1;
-            eprintln!("hil-drive-bridge: drive enabled again at tick {tick}");
-        }
-        (state != State::OperationEnabled && self.drive.on_fault == OnFault::Stop).then(|| {
-            format!(
-                "the drive at {} left operation enabled at tick {tick}: {state}, error code {:#06x}",
-                self.counts.link, f.error_code
-            )
-        })
+        let was = std::mem::replace(&mut self.state, state);
+        let link = self.counts.link.clone();
+        self.counts
+            .log
+            .observe(was, state, tick, f.error_code, self.drive.on_fault, &link)
     }
 
     /// Publishes a tick's timing once the next feedback says what the drive applied.

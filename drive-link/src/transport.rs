@@ -4,9 +4,8 @@
 
 use std::io;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
-use std::os::fd::AsRawFd;
 
-use hil_services::clock::now_ns;
+use hil_services::clock::{now_ns, wait_readable};
 
 use crate::frame::FRAME_BYTES;
 
@@ -159,14 +158,13 @@ impl UdpServer {
 }
 
 /// Receives one datagram from a non-blocking socket, waiting until `deadline_ns` (`None`:
-/// only what is there). The wait is `ppoll`, whose timeout is a high-resolution timer:
-/// `SO_RCVTIMEO` counts in scheduler ticks and overslept a 1 kHz drive's deadline by
-/// milliseconds.
+/// only what is there).
 fn recv_until<T>(
     socket: &UdpSocket,
     deadline_ns: Option<u64>,
     mut recv: impl FnMut(&UdpSocket) -> io::Result<T>,
 ) -> io::Result<Option<T>> {
+    use std::os::fd::AsFd;
     loop {
         match recv(socket) {
             Ok(v) => return Ok(Some(v)),
@@ -176,27 +174,10 @@ fn recv_until<T>(
         let Some(deadline) = deadline_ns else {
             return Ok(None);
         };
-        let left = deadline.saturating_sub(now_ns());
-        if left == 0 {
+        if now_ns() >= deadline {
             return Ok(None);
         }
-        let mut fd = libc::pollfd {
-            fd: socket.as_raw_fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let timeout = libc::timespec {
-            tv_sec: (left / 1_000_000_000) as libc::time_t,
-            tv_nsec: (left % 1_000_000_000) as libc::c_long,
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let r = unsafe { libc::ppoll(&mut fd, 1, &timeout, std::ptr::null()) };
-        if r < 0 {
-            let e = io::Error::last_os_error();
-            if e.kind() != io::ErrorKind::Interrupted {
-                return Err(e);
-            }
-        }
+        wait_readable([socket.as_fd()], deadline)?;
     }
 }
 

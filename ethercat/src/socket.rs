@@ -4,9 +4,9 @@
 
 use std::ffi::CString;
 use std::io;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::os::fd::{AsFd, AsRawFd, FromRawFd, OwnedFd};
 
-use hil_services::clock::now_ns;
+use hil_services::clock::{now_ns, wait_readable};
 
 use crate::wire::ETHERTYPE;
 
@@ -116,34 +116,8 @@ impl RawSocket {
         if let Some(n) = self.recv(buf, None)? {
             return Ok(Woken::Frame(n));
         }
-        let left = deadline_ns.saturating_sub(now_ns());
-        let mut fds = [
-            libc::pollfd {
-                fd: self.fd.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            },
-            libc::pollfd {
-                fd: wake.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            },
-        ];
-        let timeout = libc::timespec {
-            tv_sec: (left / 1_000_000_000) as libc::time_t,
-            tv_nsec: (left % 1_000_000_000) as libc::c_long,
-        };
-        // SAFETY: two valid pollfds and a valid timespec, no signal mask change.
-        let r = unsafe { libc::ppoll(fds.as_mut_ptr(), 2, &timeout, std::ptr::null()) };
-        if r < 0 {
-            let e = io::Error::last_os_error();
-            return if e.kind() == io::ErrorKind::Interrupted {
-                Ok(Woken::Timeout)
-            } else {
-                Err(e)
-            };
-        }
-        if fds[1].revents & libc::POLLIN != 0 {
+        let [_, woken] = wait_readable([self.fd.as_fd(), wake], deadline_ns)?;
+        if woken {
             let mut count = [0u8; 8];
             // SAFETY: reads the 8-byte counter of an eventfd into a buffer of 8 bytes.
             unsafe { libc::read(wake.as_raw_fd(), count.as_mut_ptr().cast(), 8) };
@@ -184,27 +158,10 @@ impl RawSocket {
             let Some(deadline) = deadline_ns else {
                 return Ok(None);
             };
-            let left = deadline.saturating_sub(now_ns());
-            if left == 0 {
+            if now_ns() >= deadline {
                 return Ok(None);
             }
-            let mut fd = libc::pollfd {
-                fd: self.fd.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            };
-            let timeout = libc::timespec {
-                tv_sec: (left / 1_000_000_000) as libc::time_t,
-                tv_nsec: (left % 1_000_000_000) as libc::c_long,
-            };
-            // SAFETY: one valid pollfd and timespec, no signal mask change.
-            let r = unsafe { libc::ppoll(&mut fd, 1, &timeout, std::ptr::null()) };
-            if r < 0 {
-                let e = io::Error::last_os_error();
-                if e.kind() != io::ErrorKind::Interrupted {
-                    return Err(e);
-                }
-            }
+            wait_readable([self.fd.as_fd()], deadline)?;
         }
     }
 }

@@ -34,6 +34,44 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     }
 }
 
+/// Waits until one of `fds` is readable or `CLOCK_MONOTONIC` passes `deadline_ns`, and says
+/// which are (none at the deadline, or when a signal interrupts the wait: callers loop). The
+/// wait is `ppoll`, whose timeout is a high-resolution timer: `SO_RCVTIMEO` counts in
+/// scheduler ticks and oversleeps a 1 kHz cycle's deadline by milliseconds.
+pub fn wait_readable<const N: usize>(
+    fds: [std::os::fd::BorrowedFd<'_>; N],
+    deadline_ns: u64,
+) -> std::io::Result<[bool; N]> {
+    use std::os::fd::AsRawFd;
+    let left = deadline_ns.saturating_sub(now_ns());
+    let mut polled = fds.map(|fd| libc::pollfd {
+        fd: fd.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    });
+    let timeout = libc::timespec {
+        tv_sec: (left / 1_000_000_000) as libc::time_t,
+        tv_nsec: (left % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: N valid pollfds and a valid timespec, no signal mask change.
+    let r = unsafe {
+        libc::ppoll(
+            polled.as_mut_ptr(),
+            N as libc::nfds_t,
+            &timeout,
+            std::ptr::null(),
+        )
+    };
+    if r < 0 {
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(e);
+        }
+        return Ok([false; N]);
+    }
+    Ok(polled.map(|p| p.revents & libc::POLLIN != 0))
+}
+
 /// What the process may ask of the scheduler, and what it got.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RealtimeGrant {
