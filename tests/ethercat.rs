@@ -288,7 +288,8 @@ fn a_bus_without_a_drive_is_refused_with_one_line() {
         dir.to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&result.stderr);
-    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert_eq!(result.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("no network interface `no-such-if0`"), "{err}");
     // The drive's side: a bad interface or address is refused before anything runs.
     for (args, says) in [

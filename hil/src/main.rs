@@ -304,10 +304,22 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
                 file.drive
                     .insert("on_fault".into(), toml::Value::String(policy.clone()));
             }
-            if file.drive.get("url").is_none() {
+            let Some(url) = file.drive.get("url").and_then(|u| u.as_str()) else {
                 return Err(BadInput(
                     "--plant bridge needs --drive udp://HOST:PORT or ethercat://IFACE, or a [drive] url".to_string(),
                 ));
+            };
+            // The bus is on this machine, where `hil up` starts the bridge: a missing
+            // interface is bad input, not a failure of the loop.
+            if let Ok(hil_drive_link::DriveUrl::Ethercat { interface }) =
+                hil_drive_link::DriveUrl::parse(url)
+                && !std::path::Path::new("/sys/class/net")
+                    .join(&interface)
+                    .exists()
+            {
+                return Err(BadInput(format!(
+                    "--drive {url}: no network interface `{interface}` on this machine"
+                )));
             }
         }
     }
