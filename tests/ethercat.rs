@@ -351,9 +351,23 @@ fn a_killed_bridge_leaves_the_ethercat_drive_faulted_by_its_watchdog() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("start hil up");
-    std::thread::sleep(Duration::from_millis(2500));
+    // Killed once it cycles: the bus is up and the drive enabled (the timing stream's file
+    // grows only then, so wait for the process and then for a while of cycling).
     let marker = out.display().to_string();
-    let pid = find_process("hil-drive-bridge", &marker).expect("the bridge runs");
+    let until = std::time::Instant::now() + Duration::from_secs(20);
+    let mut pid = None;
+    while pid.is_none() && std::time::Instant::now() < until {
+        pid = find_process("hil-drive-bridge", &marker);
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(2500));
+    let Some(pid) = pid.filter(|_| find_process("hil-drive-bridge", &marker).is_some()) else {
+        let result = child.wait_with_output().unwrap();
+        panic!(
+            "the bridge did not run: {}",
+            String::from_utf8_lossy(&result.stderr)
+        );
+    };
     // SAFETY: kill(2) of a process this test started (through hil up).
     unsafe { kill(pid, 9) };
     let result = child.wait_with_output().unwrap();

@@ -420,12 +420,27 @@ impl EthercatBus {
         if !args.iter().any(|a| *a == "--rig" || *a == "--config") {
             command.args(["--rig", "emps"]);
         }
-        let child = command
+        use std::io::BufRead;
+        let mut child = command
             .args(args)
+            .stderr(std::process::Stdio::piped())
             .spawn()
             .expect("start hil drive-emu --ethercat");
-        // The SubDevice answers once its socket is open; the bridge's scan retries nothing.
-        std::thread::sleep(std::time::Duration::from_millis(300));
+        // The SubDevice answers once its socket is open, which its first line says; the
+        // bridge's scan retries nothing.
+        let stderr = child.stderr.take().expect("piped stderr");
+        let mut lines = std::io::BufReader::new(stderr).lines();
+        let first = lines.next().and_then(Result::ok).unwrap_or_default();
+        eprintln!("{first}");
+        assert!(
+            first.contains("as an EtherCAT servo on"),
+            "the emulated drive did not start: {first}"
+        );
+        std::thread::spawn(move || {
+            for line in lines.map_while(Result::ok) {
+                eprintln!("{line}");
+            }
+        });
         Emulator(child)
     }
 }
