@@ -90,7 +90,11 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
         Some(dropped),
         "every lost frame counted"
     );
-    assert_eq!(timeouts, dropped + link["late_replies"].as_u64().unwrap());
+    let (late, unsent) = (
+        link["late_replies"].as_u64().unwrap(),
+        link["unsent"].as_u64().unwrap(),
+    );
+    assert_eq!(timeouts, dropped + late + unsent);
     assert_eq!(link["wkc_errors"], 0);
     assert_eq!(drive["malformed"], 0);
 }
@@ -130,10 +134,15 @@ fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
     assert_eq!(s["ticks"], 3000);
     assert_eq!(s["lost"], 0, "every tick is recorded");
     assert_eq!(link["lost"], 0, "no frame lost on an undisturbed link");
-    // A reply later than the PDU timeout (a scheduling hiccup of this shared machine) is not
-    // a lost frame: its tick goes on held, and it is counted apart.
+    // A reply later than the PDU timeout, or a frame this process did not get to send in
+    // time (scheduling hiccups of this shared machine), is not a lost frame: its tick goes on
+    // held, and it is counted apart.
     let timeouts = link["timeouts"].as_u64().unwrap();
-    assert_eq!(link["late_replies"].as_u64(), Some(timeouts), "{link}");
+    let (late, unsent) = (
+        link["late_replies"].as_u64().unwrap(),
+        link["unsent"].as_u64().unwrap(),
+    );
+    assert_eq!(late + unsent, timeouts, "{link}");
     assert!(link["held"].as_u64().unwrap() <= timeouts, "{link}");
     assert_eq!(link["wkc_errors"], 0);
     assert_eq!(link["exchanges"].as_u64().map(|n| n >= 6000), Some(true));

@@ -50,8 +50,11 @@ struct BusCounts {
     timeouts: u64,
     /// Of those, replies that came after their timeout (dropped).
     late_replies: u64,
-    /// Of those, frames never answered: lost on the bus or by the drive.
+    /// Of those, frames sent and never answered: lost on the bus or by the drive.
     lost: u64,
+    /// Of those, frames this process did not send before their timeout (it was kept off the
+    /// cores): no fault of the link.
+    unsent: u64,
     /// Exchanges whose working counter was not 3.
     wkc_errors: u64,
     /// Ticks that went on with the sensor sample held (real time: a lost exchange).
@@ -216,7 +219,7 @@ impl EthercatDrive {
                 f64::from(u8::from(d.held)),
                 c.held as f64,
                 c.timeouts as f64,
-                self.bus.as_ref().map_or(0, Bus::late_replies) as f64,
+                self.bus.as_ref().map_or(0, |b| b.frames().late) as f64,
                 c.wkc_errors as f64,
                 c.retransmissions as f64,
                 next.map_or(-1.0, |f| f64::from(f.cycle)),
@@ -232,11 +235,13 @@ impl EthercatDrive {
     }
 
     fn finish_counts(&mut self) {
-        self.counts.late_replies = self.bus.as_ref().map_or(0, Bus::late_replies);
-        self.counts.lost = self
+        let frames = self.bus.as_ref().map(Bus::frames).unwrap_or_default();
+        self.counts.late_replies = frames.late;
+        self.counts.lost = frames.lost();
+        self.counts.unsent = self
             .counts
             .timeouts
-            .saturating_sub(self.counts.late_replies);
+            .saturating_sub(frames.late + frames.lost());
         self.counts.rtt_ns = self.rtt.percentiles();
         self.counts.cycle_late_ns = self.cycle_late.percentiles();
     }

@@ -129,7 +129,7 @@ pub struct Bus {
     md: &'static MainDevice<'static>,
     group: Group,
     layout: Layout,
-    late_replies: Arc<AtomicU64>,
+    frames: Arc<FrameCounts>,
     /// The drive's name and identity, for summaries.
     pub subdevice: String,
 }
@@ -171,18 +171,13 @@ impl Bus {
         // The storage is static and split once: the MainDevice lives as long as the process.
         let md: &'static MainDevice<'static> =
             Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
-        let late_replies = Arc::new(AtomicU64::new(0));
-        spawn_frame_thread(
-            socket,
-            tx,
-            rx,
-            Arc::clone(&late_replies),
-            options.fifo_priority,
-        )
-        .map_err(|source| BusError::Socket {
-            interface: interface.clone(),
-            source,
-        })?;
+        let frames = Arc::new(FrameCounts::default());
+        spawn_frame_thread(socket, tx, rx, Arc::clone(&frames), options.fifo_priority).map_err(
+            |source| BusError::Socket {
+                interface: interface.clone(),
+                source,
+            },
+        )?;
         let group = smol::block_on(
             md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now),
         )
@@ -223,7 +218,7 @@ impl Bus {
             md,
             group,
             layout,
-            late_replies,
+            frames,
             subdevice,
         })
     }
@@ -306,9 +301,13 @@ impl Bus {
             })
     }
 
-    /// Replies that came after their exchange had timed out (dropped).
-    pub fn late_replies(&self) -> u64 {
-        self.late_replies.load(Ordering::Relaxed)
+    /// What the frame thread counted so far.
+    pub fn frames(&self) -> FrameTally {
+        FrameTally {
+            sent: self.frames.sent.load(Ordering::Relaxed),
+            replies: self.frames.replies.load(Ordering::Relaxed),
+            late: self.frames.late.load(Ordering::Relaxed),
+        }
     }
 
     /// Takes the bus back to INIT.
@@ -414,6 +413,30 @@ fn loop_mapping(options: &BusOptions) -> (Vec<Mapped>, Vec<Mapped>) {
     servo::mapping(&objects(&options.sensors), &objects(&options.inputs))
 }
 
+/// The frame thread's counts, shared with the bus.
+#[derive(Debug, Default)]
+struct FrameCounts {
+    sent: AtomicU64,
+    replies: AtomicU64,
+    late: AtomicU64,
+}
+
+/// Frames sent and replies received on the bus since it was opened; `late` replies came after
+/// their exchange had timed out and were dropped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameTally {
+    pub sent: u64,
+    pub replies: u64,
+    pub late: u64,
+}
+
+impl FrameTally {
+    /// Frames sent that no reply ever answered: lost on the bus or by the drive.
+    pub fn lost(&self) -> u64 {
+        self.sent.saturating_sub(self.replies)
+    }
+}
+
 /// Wakes the frame thread when ethercrab has a frame to send.
 struct EventWaker(WakeFd);
 
@@ -433,7 +456,7 @@ fn spawn_frame_thread(
     socket: RawSocket,
     mut tx: PduTx<'static>,
     mut rx: PduRx<'static>,
-    late: Arc<AtomicU64>,
+    counts: Arc<FrameCounts>,
     fifo_priority: Option<i32>,
 ) -> std::io::Result<()> {
     let waker = Arc::new(EventWaker(WakeFd::new()?));
@@ -459,17 +482,21 @@ fn spawn_frame_thread(
                 }
                 while let Some(frame) = tx.next_sendable_frame() {
                     // A frame that cannot be sent times out on ethercrab's side: lost.
-                    let _ = frame.send_blocking(|bytes| {
+                    let sent = frame.send_blocking(|bytes| {
                         socket
                             .send(bytes)
                             .map(|()| bytes.len())
                             .map_err(|_| ethercrab::error::Error::SendFrame)
                     });
+                    if sent.is_ok() {
+                        counts.sent.fetch_add(1, Ordering::Relaxed);
+                    }
                 }
                 match socket.recv_or_wake(&mut buf, waker.0.fd(), now_ns() + 100_000_000) {
                     Ok(Woken::Frame(n)) => {
+                        counts.replies.fetch_add(1, Ordering::Relaxed);
                         if rx.receive_frame(&buf[..n]).is_err() {
-                            late.fetch_add(1, Ordering::Relaxed);
+                            counts.late.fetch_add(1, Ordering::Relaxed);
                         }
                     }
                     Ok(Woken::Wake | Woken::Timeout) => {}

@@ -154,7 +154,7 @@ impl Summary {
             if link.get("exchanges").is_some() {
                 // An EtherCAT bus: exchanges of process data, not frames of the drive link.
                 println!(
-                    "  drive {} ({}): exchanges {}  timeouts {} (lost {})  late replies {}  \
+                    "  drive {} ({}): exchanges {}  timeouts {} (lost {}, unsent {})  late replies {}  \
                      WKC errors {}  held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  \
                      recoveries {}",
                     link["link"].as_str().unwrap_or("?"),
@@ -162,6 +162,7 @@ impl Summary {
                     n("exchanges"),
                     n("timeouts"),
                     n("lost"),
+                    n("unsent"),
                     n("late_replies"),
                     n("wkc_errors"),
                     n("held"),
