@@ -341,10 +341,23 @@ fn a_killed_bridge_leaves_the_drive_faulted_by_its_watchdog() {
     // Killed once the loop runs (its status line is not shown: the recording grows).
     let pid = find_process("hil-drive-bridge", &out.display().to_string());
     let until = std::time::Instant::now() + Duration::from_secs(20);
+    let mut child = Some(child);
     while std::fs::metadata(out.join("run.mcap")).map_or(0, |m| m.len()) < 300_000 {
-        assert!(std::time::Instant::now() < until, "the loop did not start");
+        let ended = child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
+            .is_some();
+        if ended || std::time::Instant::now() >= until {
+            let result = child.take().unwrap().wait_with_output().unwrap();
+            let session = emulator_report(emu, &report);
+            panic!(
+                "the loop did not start (or ended first): {}\nemulator: {session}",
+                String::from_utf8_lossy(&result.stderr)
+            );
+        }
         std::thread::sleep(Duration::from_millis(50));
     }
+    let child = child.take().unwrap();
     let pid = pid
         .or_else(|| find_process("hil-drive-bridge", &out.display().to_string()))
         .expect("the bridge is running");
