@@ -374,14 +374,9 @@ impl<A: Application> Esc<A> {
             return None;
         }
         for n in [0usize, 1] {
-            let sm = self.sm(n);
-            if !sm.enabled || sm.len == 0 {
+            let Some((s, e)) = self.mailbox_window(n) else {
                 continue;
-            }
-            let (s, e) = (
-                usize::from(sm.start),
-                usize::from(sm.start) + usize::from(sm.len),
-            );
+            };
             if address < e && end > s {
                 if n == 0 || !self.mailbox_full[1] {
                     return None;
@@ -411,14 +406,9 @@ impl<A: Application> Esc<A> {
             return false;
         }
         for n in [0usize, 1] {
-            let sm = self.sm(n);
-            if !sm.enabled || sm.len == 0 {
+            let Some((s, e)) = self.mailbox_window(n) else {
                 continue;
-            }
-            let (s, e) = (
-                usize::from(sm.start),
-                usize::from(sm.start) + usize::from(sm.len),
-            );
+            };
             if address < e && end > s {
                 if n == 1 || self.mailbox_full[0] {
                     return false;
@@ -630,6 +620,15 @@ impl<A: Application> Esc<A> {
             }
             at += n;
         }
+    }
+
+    /// The address range of mailbox sync manager `n` (0 out, 1 in), when it is enabled.
+    fn mailbox_window(&self, n: usize) -> Option<(usize, usize)> {
+        let sm = self.sm(n);
+        (sm.enabled && sm.len > 0).then(|| {
+            let start = usize::from(sm.start);
+            (start, start + usize::from(sm.len))
+        })
     }
 
     fn window(&self, start: u16, len: u16) -> &[u8] {
