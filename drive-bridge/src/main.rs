@@ -155,6 +155,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         // With a drive the timing stream says per tick what the drive applied.
         timing: true,
         truth_len: 0,
+        attendance: plan.attendance(cli.master.logger, cli.master.extra_subscribers),
     };
     let addr = match &url {
         hil_drive_link::DriveUrl::Udp(addr) => *addr,

@@ -9,6 +9,7 @@
 //! name; every signal a controller binds is on its stream; a drive is not given disturbances
 //! only a simulation could apply.
 
+pub mod hosts;
 pub mod metrics;
 pub mod views;
 
@@ -22,6 +23,8 @@ use hil_services::sample::TIMING_SIGNALS;
 use hil_services::settings::{LoopArgs, LoopFile, read_section};
 use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Role, Stream};
 use serde::Serialize;
+
+use crate::hosts::{Crossings, Host, HostLayout};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -42,6 +45,10 @@ pub struct LoopConfig {
     /// A drive behind the hardware bridge in the plant's place; `None`: the rig's model.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub drive: Option<DriveConfig>,
+    /// Where the processes run when the loop spans machines; `None`: all on one host. Not
+    /// part of what the loop computes, so not part of what a recording says.
+    #[serde(skip)]
+    pub hosts: Option<HostLayout>,
 }
 
 impl LoopConfig {
@@ -66,12 +73,23 @@ impl LoopConfig {
                 drive.validate().map_err(bad)?;
                 Some(drive)
             },
+            hosts: HostLayout::from_tables(&file.hosts, &file.gateway)?,
         })
     }
 
-    /// The whole configuration as TOML: what `hil up` hands every process, and what a
-    /// recording carries so that it can be re-run.
+    /// The whole configuration as TOML: what `hil up` hands every process.
     pub fn to_toml(&self) -> String {
+        let mut text = self.recorded_toml();
+        if let Some(hosts) = &self.hosts {
+            text.push('\n');
+            text.push_str(&hosts.to_toml());
+        }
+        text
+    }
+
+    /// What a recording carries so that the loop can be re-run: everything but where its
+    /// processes ran.
+    pub fn recorded_toml(&self) -> String {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}"))
     }
 }
@@ -222,14 +240,18 @@ impl Plan {
                 signal::layout(&rig.truth)
             },
         };
-        Ok(Plan {
+        let plan = Plan {
             layouts,
             ticks,
             tracked_signal: rig.tracked,
             tracked,
             inputs,
             config,
-        })
+        };
+        if let Some(hosts) = &plan.config.hosts {
+            hosts.check_routes(&|_| true, &|r| plan.subscriptions(r))?;
+        }
+        Ok(plan)
     }
 
     pub fn settings(&self) -> &LoopSettings {
@@ -261,6 +283,61 @@ impl Plan {
         .collect()
     }
 
+    /// What the clock master's start barrier waits for on its host: per stream, publishers
+    /// and subscribers. `logger` and `viewers` say which recorders take part where the layout
+    /// does not place them elsewhere; a stream that crosses to another host counts its gateway
+    /// as one subscriber, which attaches only once every process on that host has.
+    pub fn attendance(&self, logger: bool, viewers: usize) -> Vec<(Stream, usize, usize)> {
+        let local = |role: Role| match &self.config.hosts {
+            Some(hosts) => hosts.is_hub(hosts.host_of(role)),
+            None => true,
+        };
+        let exported = |stream: Stream| match &self.config.hosts {
+            Some(hosts) => self
+                .crossings(hosts.hub(), logger, viewers > 0)
+                .exports
+                .contains(&stream),
+            None => false,
+        };
+        let consumers = [
+            (Role::Plant, 1),
+            (Role::Controller, 1),
+            (Role::ReferenceGenerator, 1),
+            (Role::Logger, usize::from(logger)),
+            (Role::Viewer, viewers),
+        ];
+        self.recorded()
+            .into_iter()
+            .map(|stream| {
+                let here: usize = consumers
+                    .iter()
+                    .filter(|(role, _)| local(*role) && self.subscriptions(*role).contains(&stream))
+                    .map(|(_, n)| n)
+                    .sum();
+                (stream, 1, here + usize::from(exported(stream)))
+            })
+            .collect()
+    }
+
+    /// What crosses at `host` of the loop's layout. On the hub, `logger` and `viewer` say
+    /// whether the recorders the layout places nowhere take part; elsewhere, what the layout
+    /// places there runs.
+    pub fn crossings(&self, host: &Host, logger: bool, viewer: bool) -> Crossings {
+        let Some(hosts) = &self.config.hosts else {
+            return Crossings {
+                exports: Vec::new(),
+                imports: Vec::new(),
+            };
+        };
+        let placed = |role: Role| hosts.hosts().iter().any(|h| h.runs.contains(&role));
+        let takes_part = |role: Role| match role {
+            Role::Logger => logger || placed(role),
+            Role::Viewer => viewer || placed(role),
+            _ => true,
+        };
+        hosts.crossings(host, &takes_part, &|r| self.subscriptions(r))
+    }
+
     /// What a recording says about the loop that made it. Nothing here depends on which runner
     /// ran the loop, so that `hil run` and `hil up --mode lockstep` write the same bytes.
     pub fn metadata(&self) -> BTreeMap<String, String> {
@@ -275,7 +352,7 @@ impl Plan {
             ("scenario".into(), self.config.scenario.name().into()),
             ("contract_version".into(), CONTRACT_VERSION.to_string()),
             ("product_version".into(), env!("CARGO_PKG_VERSION").into()),
-            ("config_toml".into(), self.config.to_toml()),
+            ("config_toml".into(), self.config.recorded_toml()),
         ])
     }
 }

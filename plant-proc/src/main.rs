@@ -58,6 +58,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         inputs: plan.inputs,
         timing: realtime,
         truth_len: plan.layouts.truth.len(),
+        attendance: plan.attendance(cli.master.logger, cli.master.extra_subscribers),
     };
     let mut side = Simulated {
         plant,

@@ -19,7 +19,8 @@ pub mod stop;
 
 pub use layout::Layout;
 pub use sample::{
-    CONTRACT_VERSION, CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, Role,
+    CONTRACT_VERSION, CommandSample, EndFault, Frame, FrameError, HostName, MAX_SIGNALS,
+    ReferenceSample, Role,
     SensorSample, StatusSample, Stream, TimingSample, TruthSample,
 };
 pub use settings::{LoopSettings, Mode};

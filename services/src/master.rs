@@ -20,7 +20,7 @@ use crate::settings::ClockMasterArgs;
 use crate::stats::Distribution;
 use crate::stop::StopFlag;
 use crate::{
-    CommandSample, Frame, FrameError, MAX_SIGNALS, ReferenceSample, Role, SensorSample,
+    CommandSample, EndFault, Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample,
     StatusSample, Stream, TimingSample, TruthSample,
 };
 
@@ -62,6 +62,9 @@ pub struct MasterSetup {
     pub timing: bool,
     /// Signals of the truth stream; 0: none (a drive has no truth to tell).
     pub truth_len: usize,
+    /// The start barrier: per stream, the publishers and subscribers to wait for on this host
+    /// (the plan's `attendance`).
+    pub attendance: Vec<(Stream, usize, usize)>,
 }
 
 /// Sensor k as it arrived.
@@ -175,21 +178,10 @@ pub fn run(
         },
     };
     let mut status = node.outbox::<StatusSample>(false)?;
-    let recorders = args.recorders();
-    let mut needs = vec![
-        // controller, reference generator, recorders
-        (Stream::Sensor, 1, 2 + recorders),
-        (Stream::Command, 1, 1 + recorders),
-        (Stream::Reference, 1, 2 + recorders),
-    ];
-    if setup.timing {
-        needs.push((Stream::Timing, 1, recorders));
-    }
-    if truth.is_some() {
-        needs.push((Stream::Truth, 1, recorders));
-    }
     node.await_attendance(
-        &Attendance { needs },
+        &Attendance {
+            needs: setup.attendance.clone(),
+        },
         Duration::from_secs_f64(args.attach_timeout),
         &stop,
     )
@@ -233,7 +225,10 @@ pub fn run(
     if let Err(MasterError::Ipc(IpcError::Frame(f))) = &outcome
         && fault.is_none()
     {
-        fault = Some((setup.role, f.clone()));
+        fault = Some(EndFault::Rejected {
+            role: setup.role,
+            error: f.clone(),
+        });
     }
     let (completed, abandoned, latency) = (tick.completed, tick.abandoned, tick.latency);
     let wall_start_ns = tick.wall_start_ns;
@@ -242,7 +237,7 @@ pub fn run(
     // Each end marker carries the number of samples its stream carried.
     let dt_ns = setup.dt_ns;
     let end = |n: u64| match &fault {
-        Some((role, f)) => Frame::end_with_fault(n, n * dt_ns, *role, f),
+        Some(f) => Frame::end_with(n, n * dt_ns, f),
         None => Frame::end(n, n * dt_ns),
     };
     sensors.send(end(sensors.sent()))?;
@@ -318,8 +313,9 @@ struct Tick<'a> {
     /// Set when a stop came while a peer did not answer within the grace: the loop ended
     /// inside a tick whose sensor sample was published.
     abandoned: bool,
-    /// A sample a peer rejected, recorded in the end markers.
-    fault: Option<(Role, FrameError)>,
+    /// Why a peer ended the loop (a sample it rejected, a link it lost), recorded in the end
+    /// markers.
+    fault: Option<EndFault>,
     completed: u64,
 }
 
@@ -366,6 +362,11 @@ impl Tick<'_> {
                 )));
             };
             if r.is_end() {
+                if let Some(fault) = r.end_fault() {
+                    let message = format!("the reference stream ended at tick {tick}: {fault}");
+                    self.fault = Some(fault);
+                    return Err(MasterError::Loop(message));
+                }
                 return Err(MasterError::Loop(format!(
                     "the reference generator ended its stream at tick {tick}, before the loop's end"
                 )));
@@ -387,13 +388,15 @@ impl Tick<'_> {
             }
             let (inputs, latency_ns) = match command {
                 Some(c) if c.is_end() => {
-                    if let Some(reason) = c.fault() {
-                        let v = c.values();
-                        self.fault = FrameError::from_values(&v[..5])
-                            .map(|f| (Role::from_code(v[5] as u8).unwrap_or(Role::Controller), f));
-                        return Err(MasterError::Loop(format!(
-                            "the controller ended the loop at tick {tick}: {reason}"
-                        )));
+                    if let Some(fault) = c.end_fault() {
+                        let message = match &fault {
+                            EndFault::Rejected { .. } => {
+                                format!("the controller ended the loop at tick {tick}: {fault}")
+                            }
+                            _ => format!("the command stream ended at tick {tick}: {fault}"),
+                        };
+                        self.fault = Some(fault);
+                        return Err(MasterError::Loop(message));
                     }
                     return Err(MasterError::Loop(format!(
                         "the controller ended the loop at tick {tick}"

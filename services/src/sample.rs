@@ -134,7 +134,7 @@ impl FrameError {
 }
 
 /// The processes of a loop, as fault records name them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 #[repr(u8)]
 pub enum Role {
     Plant = 1,
@@ -145,6 +145,8 @@ pub enum Role {
     Viewer = 6,
     /// `hil up`, which only watches the status stream.
     Supervisor = 7,
+    /// `hil-gateway`, which carries a loop's streams to and from another host.
+    Gateway = 8,
 }
 
 impl Role {
@@ -157,6 +159,7 @@ impl Role {
             5 => Role::Logger,
             6 => Role::Viewer,
             7 => Role::Supervisor,
+            8 => Role::Gateway,
             _ => return None,
         })
     }
@@ -170,6 +173,7 @@ impl Role {
             Role::Logger => "hil-logger",
             Role::Viewer => "hil-viewer-bridge",
             Role::Supervisor => "hil up",
+            Role::Gateway => "hil-gateway",
         }
     }
 
@@ -183,6 +187,7 @@ impl Role {
             Role::Logger => "logger",
             Role::Viewer => "viewer",
             Role::Supervisor => "up",
+            Role::Gateway => "gateway",
         }
     }
 
@@ -198,6 +203,9 @@ impl Role {
             Role::ReferenceGenerator => stream == Stream::Sensor,
             Role::Logger | Role::Viewer => stream != Stream::Status,
             Role::Supervisor => stream == Stream::Status,
+            // It hands every sample on unread to the same stream on another host, where the
+            // contract's rule applies again.
+            Role::Gateway => stream != Stream::Status,
         }
     }
 }
@@ -234,22 +242,34 @@ impl Frame {
 
     /// An end marker that records why the loop stopped: `role` (a [`Role`]) rejected a sample.
     pub fn end_with_fault(tick: u64, time_ns: u64, role: Role, error: &FrameError) -> Self {
-        let mut values = error.to_values().to_vec();
-        values.push(f64::from(role as u8));
-        let mut frame = Frame::new(tick, time_ns, &values);
+        Frame::end_with(
+            tick,
+            time_ns,
+            &EndFault::Rejected {
+                role,
+                error: error.clone(),
+            },
+        )
+    }
+
+    /// An end marker that records why the stream ended before the loop's end.
+    pub fn end_with(tick: u64, time_ns: u64, fault: &EndFault) -> Self {
+        let mut frame = Frame::new(tick, time_ns, &fault.to_values());
         frame.flags = Frame::END | Frame::FAULT;
         frame
     }
 
-    /// The fault an end marker carries, as a sentence naming the process and the sample.
-    pub fn fault(&self) -> Option<String> {
-        if self.flags & Frame::FAULT == 0 || self.len < 6 {
+    /// The fault an end marker carries.
+    pub fn end_fault(&self) -> Option<EndFault> {
+        if self.flags & Frame::FAULT == 0 {
             return None;
         }
-        let v = self.values();
-        let error = FrameError::from_values(&v[..5])?;
-        let role = Role::from_code(v[5] as u8).map_or("a process", Role::process);
-        Some(format!("{role} rejected a sample: {error}"))
+        EndFault::from_values(self.values())
+    }
+
+    /// The fault an end marker carries, as a sentence naming the process and the sample.
+    pub fn fault(&self) -> Option<String> {
+        self.end_fault().map(|f| f.to_string())
     }
 
     pub fn is_end(&self) -> bool {
@@ -310,6 +330,137 @@ impl Frame {
     }
 }
 
+/// Why a stream ended before the loop's end, as its end marker carries it (values only, so
+/// that it crosses shared memory and the network alike).
+#[derive(Debug, Clone, PartialEq)]
+pub enum EndFault {
+    /// `role` rejected a sample that broke the contract.
+    Rejected { role: Role, error: FrameError },
+    /// The gateway lost its link to `host`: the stream ends where its samples stopped coming.
+    LinkLost { host: HostName },
+    /// Samples `from..to` of the stream never reached this host from `host`: the stream ends
+    /// before the gap, so that no reader is shown a silent one.
+    Missed { host: HostName, from: u64, to: u64 },
+}
+
+const LINK_LOST: f64 = 10.0;
+const MISSED: f64 = 11.0;
+
+impl EndFault {
+    pub fn to_values(&self) -> Vec<f64> {
+        match self {
+            EndFault::Rejected { role, error } => {
+                let mut v = error.to_values().to_vec();
+                v.push(f64::from(*role as u8));
+                v
+            }
+            EndFault::LinkLost { host } => {
+                let mut v = vec![LINK_LOST];
+                v.extend(host.to_values());
+                v
+            }
+            EndFault::Missed { host, from, to } => {
+                let mut v = vec![MISSED, *from as f64, *to as f64];
+                v.extend(host.to_values());
+                v
+            }
+        }
+    }
+
+    pub fn from_values(v: &[f64]) -> Option<EndFault> {
+        match *v.first()? {
+            LINK_LOST => Some(EndFault::LinkLost {
+                host: HostName::from_values(v.get(1..4)?)?,
+            }),
+            MISSED => Some(EndFault::Missed {
+                from: *v.get(1)? as u64,
+                to: *v.get(2)? as u64,
+                host: HostName::from_values(v.get(3..6)?)?,
+            }),
+            _ => {
+                let error = FrameError::from_values(v.get(..5)?)?;
+                let role = Role::from_code(*v.get(5)? as u8)?;
+                Some(EndFault::Rejected { role, error })
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for EndFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EndFault::Rejected { role, error } => {
+                write!(f, "{} rejected a sample: {error}", role.process())
+            }
+            EndFault::LinkLost { host } => {
+                write!(f, "hil-gateway lost the link to host `{host}`")
+            }
+            EndFault::Missed { host, from, to } => write!(
+                f,
+                "ticks {from} to {} never arrived from host `{host}`",
+                to.saturating_sub(1)
+            ),
+        }
+    }
+}
+
+/// The name of a host of a loop (`[hosts.<name>]`): letters, digits, '-' and '_', at most
+/// [`HostName::MAX_LEN`] of them, so that an end marker can carry it in three values.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct HostName(String);
+
+impl HostName {
+    pub const MAX_LEN: usize = 18;
+
+    pub fn new(name: &str) -> Result<HostName, String> {
+        if (1..=Self::MAX_LEN).contains(&name.len())
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            Ok(HostName(name.to_string()))
+        } else {
+            Err(format!(
+                "host name `{name}`: use 1-{} letters, digits, '-' or '_'",
+                Self::MAX_LEN
+            ))
+        }
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// Six bytes per value, each value an integer below 2^48: exact in an f64, and finite.
+    fn to_values(&self) -> [f64; 3] {
+        let mut bytes = [0u8; Self::MAX_LEN];
+        bytes[..self.0.len()].copy_from_slice(self.0.as_bytes());
+        std::array::from_fn(|i| {
+            let mut word = [0u8; 8];
+            word[..6].copy_from_slice(&bytes[i * 6..i * 6 + 6]);
+            u64::from_le_bytes(word) as f64
+        })
+    }
+
+    fn from_values(v: &[f64]) -> Option<HostName> {
+        let mut bytes = Vec::with_capacity(Self::MAX_LEN);
+        for &x in v {
+            if !(x >= 0.0 && x < (1u64 << 48) as f64) {
+                return None;
+            }
+            bytes.extend_from_slice(&(x as u64).to_le_bytes()[..6]);
+        }
+        let name = std::str::from_utf8(&bytes).ok()?.trim_end_matches('\0');
+        HostName::new(name).ok()
+    }
+}
+
+impl std::fmt::Display for HostName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
 /// The streams of a loop. Each is one iceoryx2 service `hil/<loop>/<stream>`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Stream {
@@ -332,6 +483,16 @@ impl Stream {
         Stream::Command,
         Stream::Timing,
     ];
+
+    /// The process that publishes the stream (the status stream has several; the clock
+    /// master's is the one a supervisor reads).
+    pub fn producer(self) -> Role {
+        match self {
+            Stream::Sensor | Stream::Timing | Stream::Truth | Stream::Status => Role::Plant,
+            Stream::Command => Role::Controller,
+            Stream::Reference => Role::ReferenceGenerator,
+        }
+    }
 
     /// A small number per stream, for fault records.
     pub fn code(self) -> u8 {
@@ -510,6 +671,34 @@ mod tests {
             );
         }
         assert_eq!(Frame::end(3, 0).fault(), None);
+    }
+
+    #[test]
+    fn a_lost_link_and_a_gap_cross_an_end_marker_with_the_host_named() {
+        let desk = HostName::new("desk-2_b").unwrap();
+        let longest = HostName::new("abcdefghijklmnopqr").unwrap();
+        for fault in [
+            EndFault::LinkLost { host: desk.clone() },
+            EndFault::LinkLost {
+                host: longest.clone(),
+            },
+            EndFault::Missed {
+                host: longest,
+                from: 1200,
+                to: 1450,
+            },
+        ] {
+            let end = Frame::end_with(77, 0, &fault);
+            end.check(Stream::Sensor, 77, None).unwrap();
+            assert_eq!(end.end_fault(), Some(fault));
+        }
+        assert_eq!(
+            Frame::end_with(3, 0, &EndFault::LinkLost { host: desk }).fault(),
+            Some("hil-gateway lost the link to host `desk-2_b`".to_string())
+        );
+        assert!(HostName::new("abcdefghijklmnopqrs").is_err());
+        assert!(HostName::new("a.b").is_err());
+        assert!(HostName::new("").is_err());
     }
 
     #[test]

@@ -131,6 +131,12 @@ pub struct LoopFile {
     /// Present when a drive stands in for the plant (read by the drive link crate).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub drive: toml::Table,
+    /// Present when the loop spans machines: where each process runs (read by the plan).
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub hosts: toml::Table,
+    /// How the gateways of a loop across machines talk (read by the plan).
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub gateway: toml::Table,
     /// Whether the file or a flag set `rate_hz`; when not, the rig's own rate applies.
     #[serde(skip)]
     pub rate_given: bool,
@@ -270,11 +276,6 @@ pub struct ClockMasterArgs {
 }
 
 impl ClockMasterArgs {
-    /// Subscribers of each logged stream besides the loop's own processes.
-    pub fn recorders(&self) -> usize {
-        usize::from(self.logger) + self.extra_subscribers
-    }
-
     pub fn wait_policy(&self) -> crate::ipc::WaitPolicy {
         crate::ipc::WaitPolicy {
             spin: std::time::Duration::from_micros(self.spin_us),
