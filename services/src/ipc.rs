@@ -754,6 +754,12 @@ impl<S: Sample> Inbox<S> {
 
     /// The stream's producer has gone without its end marker: frames came, the stream has not
     /// ended, and no publisher is left. Only meaningful once the subscriber is drained.
+    /// Publishers of the stream attached now (a producer attaches its publisher last, once
+    /// its own subscribers are in place).
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
     pub fn producer_left(&self) -> bool {
         self.received > 0
             && !self.ended

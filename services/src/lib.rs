@@ -20,8 +20,7 @@ pub mod stop;
 pub use layout::Layout;
 pub use sample::{
     CONTRACT_VERSION, CommandSample, EndFault, Frame, FrameError, HostName, MAX_SIGNALS,
-    ReferenceSample, Role,
-    SensorSample, StatusSample, Stream, TimingSample, TruthSample,
+    ReferenceSample, Role, SensorSample, StatusSample, Stream, TimingSample, TruthSample,
 };
 pub use settings::{LoopSettings, Mode};
 

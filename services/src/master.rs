@@ -20,8 +20,8 @@ use crate::settings::ClockMasterArgs;
 use crate::stats::Distribution;
 use crate::stop::StopFlag;
 use crate::{
-    CommandSample, EndFault, Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample,
-    StatusSample, Stream, TimingSample, TruthSample,
+    CommandSample, EndFault, Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, StatusSample,
+    Stream, TimingSample, TruthSample,
 };
 
 /// An error of the side: its link, its model, its policy.

@@ -341,10 +341,14 @@ pub enum EndFault {
     /// Samples `from..to` of the stream never reached this host from `host`: the stream ends
     /// before the gap, so that no reader is shown a silent one.
     Missed { host: HostName, from: u64, to: u64 },
+    /// The stream's producer on `host` died or left without ending it; the host's gateway
+    /// ends it for the other hosts.
+    ProducerLost { host: HostName, role: Role },
 }
 
 const LINK_LOST: f64 = 10.0;
 const MISSED: f64 = 11.0;
+const PRODUCER_LOST: f64 = 12.0;
 
 impl EndFault {
     pub fn to_values(&self) -> Vec<f64> {
@@ -364,6 +368,11 @@ impl EndFault {
                 v.extend(host.to_values());
                 v
             }
+            EndFault::ProducerLost { host, role } => {
+                let mut v = vec![PRODUCER_LOST, f64::from(*role as u8)];
+                v.extend(host.to_values());
+                v
+            }
         }
     }
 
@@ -376,6 +385,10 @@ impl EndFault {
                 from: *v.get(1)? as u64,
                 to: *v.get(2)? as u64,
                 host: HostName::from_values(v.get(3..6)?)?,
+            }),
+            PRODUCER_LOST => Some(EndFault::ProducerLost {
+                role: Role::from_code(*v.get(1)? as u8)?,
+                host: HostName::from_values(v.get(2..5)?)?,
             }),
             _ => {
                 let error = FrameError::from_values(v.get(..5)?)?;
@@ -399,6 +412,11 @@ impl std::fmt::Display for EndFault {
                 f,
                 "ticks {from} to {} never arrived from host `{host}`",
                 to.saturating_sub(1)
+            ),
+            EndFault::ProducerLost { host, role } => write!(
+                f,
+                "the {} process on host `{host}` is gone without ending its stream",
+                role.process()
             ),
         }
     }
@@ -683,9 +701,13 @@ mod tests {
                 host: longest.clone(),
             },
             EndFault::Missed {
-                host: longest,
+                host: longest.clone(),
                 from: 1200,
                 to: 1450,
+            },
+            EndFault::ProducerLost {
+                host: longest,
+                role: Role::Controller,
             },
         ] {
             let end = Frame::end_with(77, 0, &fault);

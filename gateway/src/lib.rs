@@ -1,0 +1,950 @@
+//! `hil-gateway`: what one host's processes publish on its iceoryx2 services appears on the same
+//! services of the other hosts of the loop, over a Zenoh session, with the contract kept.
+//!
+//! - **Each tick once, in order, nothing lost.** One reliable link per pair of hosts (TCP or
+//!   TLS), every stream on one priority so that it keeps its order, congestion control that
+//!   blocks instead of dropping; the receiving gateway checks every sample's tick before it
+//!   publishes it, and a gap ends the stream saying which ticks never came
+//!   ([`EndFault::Missed`]), so that no reader is shown a silent one.
+//! - **The start barrier spans hosts.** A host other than the hub publishes and subscribes at
+//!   once, and holds a liveliness token (`ready`) once every process there has attached. The
+//!   hub's gateway attaches its own ports only when every such host is ready; the clock
+//!   master counts the gateway as one subscriber of each stream that leaves the hub, so tick 0
+//!   waits for the whole loop.
+//! - **A lost link ends the loop.** A host's token disappears when its gateway dies or the
+//!   link is silent for the lease; the gateways that see it end the streams they import with
+//!   [`EndFault::LinkLost`] (recordings end complete, saying why) and exit with one line. A
+//!   producer that dies on one host ends its streams on the others ([`EndFault::ProducerLost`]).
+//! - **Closing.** A gateway puts `done` once every stream it imports has ended, and exits once
+//!   its exports have ended too and every peer has said `done`.
+
+pub mod link;
+pub mod wire;
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use crossbeam::channel::{self, Receiver, Sender};
+use hil_plan::Plan;
+use hil_plan::hosts::{Host, HostLayout};
+use hil_services::clock::now_ns;
+use hil_services::ipc::{
+    DRAIN_BUFFER, Inbox, IpcError, LivenessWatch, LoopNode, LostPeer, Outbox, WaitPolicy,
+};
+use hil_services::stats::{Distribution, Percentiles};
+use hil_services::stop::StopFlag;
+use hil_services::{
+    CommandSample, EndFault, Frame, HostName, ReferenceSample, Role, SensorSample, Stream,
+    TimingSample, TruthSample,
+};
+use zenoh::Wait;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+
+use crate::link::Keys;
+
+/// Samples in flight between the network and the host's shared memory: a subscriber's buffer.
+const IN_FLIGHT: usize = DRAIN_BUFFER;
+/// A put that waits longer than this for the link is counted as backpressure.
+const BLOCKED_PUT_NS: u64 = 1_000_000;
+
+#[derive(Debug, thiserror::Error)]
+pub enum GatewayError {
+    /// The layout or the command line is at fault.
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Link(#[from] link::LinkError),
+    #[error("cannot open the link of host `{host}` ({endpoint}): {detail}")]
+    Open {
+        host: String,
+        endpoint: String,
+        detail: String,
+    },
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("{0}")]
+    Attach(String),
+    #[error("lost the link to host `{host}` ({endpoint}) {when}")]
+    LinkLost {
+        host: String,
+        endpoint: String,
+        when: String,
+    },
+    #[error("the {stream} stream from host `{host}`: {fault}")]
+    Import {
+        stream: Stream,
+        host: String,
+        fault: EndFault,
+    },
+    #[error("stopped by signal")]
+    Stopped,
+}
+
+fn zenoh_err(e: impl std::fmt::Display) -> GatewayError {
+    GatewayError::Zenoh(e.to_string())
+}
+
+/// Who this gateway is.
+#[derive(Debug, Clone)]
+pub struct GatewayOptions {
+    pub host: String,
+    /// On the hub: whether the recorders the layout places nowhere take part (they run on the
+    /// hub then, and what crosses does not change for them).
+    pub logger: bool,
+    pub viewer: bool,
+}
+
+/// What a gateway counted.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct GatewayReport {
+    pub host: String,
+    pub endpoint: String,
+    /// Samples sent to other hosts per stream, end markers not counted.
+    pub forwarded: BTreeMap<String, u64>,
+    /// Samples received from other hosts and published here, end markers not counted.
+    pub imported: BTreeMap<String, u64>,
+    /// Publications here that found a subscriber's buffer full and waited.
+    pub backpressure_events: u64,
+    /// Puts that waited at least 1 ms for the link (its queue was full): backpressure from the
+    /// network, never a drop.
+    pub blocked_puts: u64,
+    pub put_ns: Percentiles,
+}
+
+impl GatewayReport {
+    fn take(&mut self, counts: ImportCounts) {
+        self.imported = counts.imported;
+        self.backpressure_events = counts.backpressure_events;
+    }
+}
+
+/// A stream's iceoryx2 publisher, its sample type erased.
+trait Port {
+    fn send(&mut self, frame: Frame) -> Result<(), IpcError>;
+    fn subscribers(&self) -> usize;
+    fn backpressure_events(&self) -> u64;
+}
+
+impl<S: hil_services::sample::Sample> Port for Outbox<S> {
+    fn send(&mut self, frame: Frame) -> Result<(), IpcError> {
+        Outbox::send(self, frame)
+    }
+    fn subscribers(&self) -> usize {
+        Outbox::subscribers(self)
+    }
+    fn backpressure_events(&self) -> u64 {
+        Outbox::backpressure_events(self)
+    }
+}
+
+/// A stream's iceoryx2 subscriber, its sample type erased.
+trait Source {
+    fn try_next(&mut self) -> Result<Option<Frame>, IpcError>;
+    fn wait_next(&mut self, until_ns: u64, stop: &StopFlag) -> Result<Option<Frame>, IpcError>;
+    fn publishers(&self) -> usize;
+    fn producer_left(&self) -> bool;
+}
+
+impl<S: hil_services::sample::Sample> Source for Inbox<S> {
+    fn try_next(&mut self) -> Result<Option<Frame>, IpcError> {
+        Inbox::try_next(self)
+    }
+    fn wait_next(&mut self, until_ns: u64, stop: &StopFlag) -> Result<Option<Frame>, IpcError> {
+        Inbox::wait_next(
+            self,
+            &WaitPolicy::default(),
+            Some(until_ns),
+            stop,
+            "producer",
+        )
+    }
+    fn publishers(&self) -> usize {
+        Inbox::publishers(self)
+    }
+    fn producer_left(&self) -> bool {
+        Inbox::producer_left(self)
+    }
+}
+
+/// The streams that wake their consumer on every sample (the critical path's).
+fn wakes(stream: Stream) -> bool {
+    matches!(stream, Stream::Sensor | Stream::Command)
+}
+
+fn port(node: &LoopNode, stream: Stream) -> Result<Box<dyn Port>, IpcError> {
+    let wake = wakes(stream);
+    Ok(match stream {
+        Stream::Sensor => Box::new(node.outbox::<SensorSample>(wake)?),
+        Stream::Command => Box::new(node.outbox::<CommandSample>(wake)?),
+        Stream::Reference => Box::new(node.outbox::<ReferenceSample>(wake)?),
+        Stream::Timing => Box::new(node.outbox::<TimingSample>(wake)?),
+        Stream::Truth => Box::new(node.outbox::<TruthSample>(wake)?),
+        Stream::Status => unreachable!("the status stream stays on its host"),
+    })
+}
+
+fn source(node: &LoopNode, stream: Stream, signals: usize) -> Result<Box<dyn Source>, IpcError> {
+    let (n, wake) = (Some(signals), wakes(stream));
+    Ok(match stream {
+        Stream::Sensor => Box::new(node.inbox::<SensorSample>(n, DRAIN_BUFFER, wake)?),
+        Stream::Command => Box::new(node.inbox::<CommandSample>(n, DRAIN_BUFFER, wake)?),
+        Stream::Reference => Box::new(node.inbox::<ReferenceSample>(n, DRAIN_BUFFER, wake)?),
+        Stream::Timing => Box::new(node.inbox::<TimingSample>(n, DRAIN_BUFFER, wake)?),
+        Stream::Truth => Box::new(node.inbox::<TruthSample>(n, DRAIN_BUFFER, wake)?),
+        Stream::Status => unreachable!("the status stream stays on its host"),
+    })
+}
+
+/// What the network side hands the import thread.
+enum Incoming {
+    Frame(Stream, Frame),
+    Garbled(Stream, wire::WireError),
+}
+
+/// What the Zenoh callbacks tell the main thread about the other gateways.
+enum PeerEvent {
+    Ready(String),
+    Gone(String),
+    Done(String),
+}
+
+/// What the import thread counted.
+#[derive(Debug, Clone, Default)]
+struct ImportCounts {
+    imported: BTreeMap<String, u64>,
+    backpressure_events: u64,
+}
+
+/// What the import thread tells the main thread.
+enum ImportNews {
+    Attached,
+    Ended(ImportCounts),
+    Failed(GatewayError, ImportCounts),
+}
+
+/// The other hosts this gateway exchanges streams with: every host with something crossing,
+/// seen from the hub; the hub, seen from any other host.
+fn peers<'a>(
+    plan: &Plan,
+    layout: &'a HostLayout,
+    host: &Host,
+    opts: &GatewayOptions,
+) -> Vec<&'a Host> {
+    if layout.is_hub(host) {
+        layout
+            .hosts()
+            .iter()
+            .filter(|h| h.name != host.name)
+            .filter(|h| {
+                let c = plan.crossings(h, opts.logger, opts.viewer);
+                !c.exports.is_empty() || !c.imports.is_empty()
+            })
+            .collect()
+    } else {
+        vec![layout.hub()]
+    }
+}
+
+/// Runs the gateway of `opts.host` until the loop has ended on every host, or fails.
+pub fn run(
+    plan: &Plan,
+    opts: &GatewayOptions,
+    stop: &StopFlag,
+) -> Result<GatewayReport, GatewayError> {
+    let layout = plan.config.hosts.as_ref().ok_or_else(|| {
+        GatewayError::Setup(
+            "the loop has no [hosts.<name>] layout: a loop on one host needs no gateway".into(),
+        )
+    })?;
+    let host = layout
+        .host(&opts.host)
+        .map_err(|e| GatewayError::Setup(e.to_string()))?;
+    let hub = layout.is_hub(host);
+    let crossings = plan.crossings(host, opts.logger, opts.viewer);
+    if crossings.exports.is_empty() && crossings.imports.is_empty() {
+        return Err(GatewayError::Setup(format!(
+            "no stream of loop `{}` crosses at host `{}`: it needs no gateway",
+            plan.settings().name,
+            host.name
+        )));
+    }
+    let peers = peers(plan, layout, host, opts);
+    let keys = Keys::new(&plan.settings().name);
+    let config = link::config(layout, host)?;
+    let session = zenoh::open(config).wait().map_err(|e| GatewayError::Open {
+        host: host.name.to_string(),
+        endpoint: host.endpoint.to_string(),
+        detail: if hub {
+            e.to_string()
+        } else {
+            format!(
+                "{e} (is the gateway of host `{}` listening at {}?)",
+                layout.hub().name,
+                layout.hub().endpoint
+            )
+        },
+    })?;
+
+    // Subscriptions first, so that nothing a peer sends once it sees this host ready is missed.
+    let (incoming_tx, incoming) = channel::bounded::<Incoming>(IN_FLIGHT);
+    let mut data_subscribers = Vec::new();
+    for &(stream, _) in &crossings.imports {
+        let tx = incoming_tx.clone();
+        data_subscribers.push(
+            session
+                .declare_subscriber(keys.stream(stream))
+                .callback(move |sample| {
+                    let item = match wire::decode(&sample.payload().to_bytes()) {
+                        Ok(frame) => Incoming::Frame(stream, frame),
+                        Err(e) => Incoming::Garbled(stream, e),
+                    };
+                    // Blocks while the host's consumers are behind: backpressure reaches the
+                    // sender through the link instead of a drop here.
+                    let _ = tx.send(item);
+                })
+                .wait()
+                .map_err(zenoh_err)?,
+        );
+    }
+    drop(incoming_tx);
+    let (peer_tx, peer_events) = channel::unbounded::<PeerEvent>();
+    let ready_keys = keys.clone();
+    let ready_tx = peer_tx.clone();
+    let _ready_subscriber = session
+        .liveliness()
+        .declare_subscriber(keys.all_ready())
+        .history(true)
+        .callback(move |sample| {
+            if let Some(h) = ready_keys.host_in(sample.key_expr().as_str()) {
+                let _ = ready_tx.send(match sample.kind() {
+                    SampleKind::Put => PeerEvent::Ready(h.to_string()),
+                    SampleKind::Delete => PeerEvent::Gone(h.to_string()),
+                });
+            }
+        })
+        .wait()
+        .map_err(zenoh_err)?;
+    let done_keys = keys.clone();
+    let _done_subscriber = session
+        .declare_subscriber(keys.all_done())
+        .callback(move |sample| {
+            if let Some(h) = done_keys.host_in(sample.key_expr().as_str()) {
+                let _ = peer_tx.send(PeerEvent::Done(h.to_string()));
+            }
+        })
+        .wait()
+        .map_err(zenoh_err)?;
+    let mut publishers = BTreeMap::new();
+    for &stream in &crossings.exports {
+        publishers.insert(
+            stream,
+            session
+                .declare_publisher(keys.stream(stream))
+                .congestion_control(CongestionControl::Block)
+                .priority(Priority::RealTime)
+                .express(true)
+                .wait()
+                .map_err(zenoh_err)?,
+        );
+    }
+
+    let mut peer_state = PeerState::new(&peers);
+    let attach_by = Instant::now() + Duration::from_secs_f64(layout.gateway.attach_timeout_s);
+    let node = LoopNode::join(&plan.settings().name, Role::Gateway)?;
+    let signals = |s: Stream| plan.layouts.of(s).len();
+    let (news_tx, news) = channel::unbounded::<ImportNews>();
+    let (abort_tx, abort_rx) = channel::bounded::<EndFault>(1);
+    let import_plan = ImportPlan {
+        loop_name: plan.settings().name.clone(),
+        streams: crossings
+            .imports
+            .iter()
+            .map(|&(s, n)| (s, n, signals(s), layout.host_of(s.producer()).name.clone()))
+            .collect(),
+        // The hub's processes wait at the clock master's barrier; elsewhere the gateway waits
+        // for them before it says its host is ready.
+        wait_for_consumers: !hub,
+        attach_by,
+    };
+
+    let mut sources: Vec<(Stream, Box<dyn Source>, bool)> = Vec::new();
+    let mut importer = None;
+    let start_imports = || {
+        let plan = import_plan.clone();
+        let (incoming, abort, news) = (incoming.clone(), abort_rx.clone(), news_tx.clone());
+        std::thread::Builder::new()
+            .name("hil-gateway-import".into())
+            .spawn(move || {
+                let mut counts = ImportCounts::default();
+                let outcome = import(&plan, &incoming, &abort, &news, &mut counts);
+                let _ = news.send(match outcome {
+                    Ok(()) => ImportNews::Ended(counts),
+                    Err(e) => ImportNews::Failed(e, counts),
+                });
+            })
+            .map_err(|e| GatewayError::Setup(format!("cannot start the import thread: {e}")))
+    };
+    let mut imports_attached = crossings.imports.is_empty();
+    if hub {
+        peer_state.await_ready(&peer_events, attach_by, stop, layout)?;
+        if !crossings.imports.is_empty() {
+            importer = Some(start_imports()?);
+        }
+        for &stream in &crossings.exports {
+            sources.push((stream, source(&node, stream, signals(stream))?, false));
+        }
+    } else {
+        if !crossings.imports.is_empty() {
+            importer = Some(start_imports()?);
+        }
+        for &stream in &crossings.exports {
+            sources.push((stream, source(&node, stream, signals(stream))?, false));
+        }
+    }
+    // Every stream leaving this host has its producer attached, every stream arriving its
+    // consumers: this host's side of the loop is in place.
+    loop {
+        while let Ok(n) = news.try_recv() {
+            match n {
+                ImportNews::Attached => imports_attached = true,
+                ImportNews::Failed(e, _) => return Err(e),
+                ImportNews::Ended(_) => {}
+            }
+        }
+        let producers = sources.iter().all(|(_, s, _)| s.publishers() > 0);
+        if imports_attached && (producers || hub) {
+            break;
+        }
+        if stop.is_set() {
+            return Err(GatewayError::Stopped);
+        }
+        if Instant::now() > attach_by {
+            let missing: Vec<&str> = sources
+                .iter()
+                .filter(|(_, s, _)| s.publishers() == 0)
+                .map(|(stream, _, _)| stream.name())
+                .collect();
+            return Err(GatewayError::Attach(format!(
+                "the processes of host `{}` did not attach within {:.0} s{}",
+                host.name,
+                layout.gateway.attach_timeout_s,
+                if missing.is_empty() {
+                    " (consumers of the streams from other hosts)".to_string()
+                } else {
+                    format!(" (no producer of {})", missing.join(", "))
+                }
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let _token = session
+        .liveliness()
+        .declare_token(keys.ready(host.name.as_str()))
+        .wait()
+        .map_err(zenoh_err)?;
+    if !hub {
+        peer_state.await_ready(&peer_events, attach_by, stop, layout)?;
+    }
+
+    let mut report = GatewayReport {
+        host: host.name.to_string(),
+        endpoint: host.endpoint.to_string(),
+        ..Default::default()
+    };
+    let outcome = forward(
+        &mut Forwarding {
+            sources: &mut sources,
+            publishers: &publishers,
+            session: &session,
+            keys: &keys,
+            host,
+            layout,
+            peers: &mut peer_state,
+            peer_events: &peer_events,
+            news: &news,
+            imports_ended: crossings.imports.is_empty(),
+            report: &mut report,
+            put_ns: Distribution::default(),
+            stop,
+        },
+        &node,
+    );
+    if outcome.is_err() {
+        // The streams arriving here end saying why, so that this host's recordings are
+        // complete up to the fault.
+        let fault = match &outcome {
+            Err(GatewayError::LinkLost { host, .. }) => HostName::new(host)
+                .ok()
+                .map(|host| EndFault::LinkLost { host }),
+            _ => None,
+        };
+        if let Some(fault) = fault {
+            let _ = abort_tx.try_send(fault);
+        }
+    }
+    drop(abort_tx);
+    if let Some(importer) = importer {
+        let _ = importer.join();
+    }
+    let mut outcome = outcome;
+    while let Ok(n) = news.try_recv() {
+        match n {
+            ImportNews::Ended(counts) => report.take(counts),
+            ImportNews::Failed(e, counts) => {
+                report.take(counts);
+                if outcome.is_ok() {
+                    outcome = Err(e);
+                }
+            }
+            ImportNews::Attached => {}
+        }
+    }
+    let _ = session.close().wait();
+    outcome.map(|()| report)
+}
+
+#[derive(Clone)]
+struct ImportPlan {
+    loop_name: String,
+    /// Stream, its consumers on this host, its signals, the host it comes from.
+    streams: Vec<(Stream, usize, usize, HostName)>,
+    wait_for_consumers: bool,
+    attach_by: Instant,
+}
+
+/// The import thread: publishes every sample from the network on this host's service, in
+/// order, checked. It owns its node and ports (iceoryx2 ports stay on the thread that made
+/// them).
+fn import(
+    plan: &ImportPlan,
+    incoming: &Receiver<Incoming>,
+    abort: &Receiver<EndFault>,
+    news: &Sender<ImportNews>,
+    counts: &mut ImportCounts,
+) -> Result<(), GatewayError> {
+    let node = LoopNode::join(&plan.loop_name, Role::Gateway)?;
+    let mut lanes = Vec::new();
+    for (stream, consumers, signals, from) in &plan.streams {
+        lanes.push(ImportLane {
+            stream: *stream,
+            port: port(&node, *stream)?,
+            consumers: *consumers,
+            signals: *signals,
+            from: from.clone(),
+            next: 0,
+            ended: false,
+        });
+    }
+    if plan.wait_for_consumers {
+        while !lanes.iter().all(|l| l.port.subscribers() >= l.consumers) {
+            if Instant::now() > plan.attach_by || !abort.is_empty() {
+                let missing: Vec<String> = lanes
+                    .iter()
+                    .filter(|l| l.port.subscribers() < l.consumers)
+                    .map(|l| format!("{}: {}/{}", l.stream, l.port.subscribers(), l.consumers))
+                    .collect();
+                return Err(GatewayError::Attach(format!(
+                    "the consumers on this host did not attach ({} subscribers)",
+                    missing.join(", ")
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    let _ = news.send(ImportNews::Attached);
+    let outcome = import_until_ended(&mut lanes, incoming, abort);
+    for lane in &lanes {
+        counts.imported.insert(lane.stream.name().into(), lane.next);
+        counts.backpressure_events += lane.port.backpressure_events();
+    }
+    outcome
+}
+
+struct ImportLane {
+    stream: Stream,
+    port: Box<dyn Port>,
+    consumers: usize,
+    signals: usize,
+    from: HostName,
+    next: u64,
+    ended: bool,
+}
+
+impl ImportLane {
+    fn end(&mut self, fault: &EndFault) {
+        if !self.ended {
+            let _ = self.port.send(Frame::end_with(self.next, 0, fault));
+            self.ended = true;
+        }
+    }
+}
+
+fn import_until_ended(
+    lanes: &mut [ImportLane],
+    incoming: &Receiver<Incoming>,
+    abort: &Receiver<EndFault>,
+) -> Result<(), GatewayError> {
+    while !lanes.iter().all(|l| l.ended) {
+        crossbeam::select! {
+            recv(incoming) -> item => {
+                let (stream, frame) = match item {
+                    Ok(Incoming::Frame(stream, frame)) => (stream, frame),
+                    Ok(Incoming::Garbled(stream, e)) => {
+                        let from = lane_of(lanes, stream).from.clone();
+                        for lane in lanes.iter_mut() {
+                            lane.end(&EndFault::LinkLost { host: from.clone() });
+                        }
+                        return Err(GatewayError::Setup(format!(
+                            "a malformed {stream} sample from host `{from}` ({e}): is every \
+                             host on this build of hil?"
+                        )));
+                    }
+                    // The session closed under the subscriptions.
+                    Err(_) => return Ok(()),
+                };
+                let lane = lane_of(lanes, stream);
+                if let Err(fault) = admit(&frame, lane.next, lane.signals, stream, &lane.from) {
+                    let host = lane.from.to_string();
+                    for lane in lanes.iter_mut() {
+                        lane.end(&fault);
+                    }
+                    return Err(GatewayError::Import { stream, host, fault });
+                }
+                lane.port.send(frame)?;
+                if frame.is_end() {
+                    lane.ended = true;
+                } else {
+                    lane.next += 1;
+                }
+            }
+            recv(abort) -> fault => {
+                if let Ok(fault) = fault {
+                    for lane in lanes.iter_mut() {
+                        lane.end(&fault);
+                    }
+                }
+                return Ok(());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn lane_of(lanes: &mut [ImportLane], stream: Stream) -> &mut ImportLane {
+    lanes
+        .iter_mut()
+        .find(|l| l.stream == stream)
+        .expect("only imported streams are subscribed")
+}
+
+/// Whether a sample from the network may be published: the next tick of its stream (or its end
+/// marker), of the layout's length, every value finite. A sample ahead of the next tick means
+/// samples went missing: the stream ends before the gap, saying which.
+fn admit(
+    frame: &Frame,
+    next: u64,
+    signals: usize,
+    stream: Stream,
+    from: &HostName,
+) -> Result<(), EndFault> {
+    if !frame.is_end() && frame.tick > next {
+        return Err(EndFault::Missed {
+            host: from.clone(),
+            from: next,
+            to: frame.tick,
+        });
+    }
+    frame
+        .check(stream, next, Some(signals))
+        .map_err(|error| EndFault::Rejected {
+            role: Role::Gateway,
+            error,
+        })
+}
+
+/// What the main thread knows of the other gateways.
+struct PeerState {
+    /// Peer host → (ready, done).
+    peers: BTreeMap<String, (bool, bool)>,
+}
+
+impl PeerState {
+    fn new(peers: &[&Host]) -> PeerState {
+        PeerState {
+            peers: peers
+                .iter()
+                .map(|h| (h.name.to_string(), (false, false)))
+                .collect(),
+        }
+    }
+
+    /// Applies an event; a peer gone before it said `done` is a lost link.
+    fn apply(&mut self, event: PeerEvent) -> Result<(), String> {
+        match event {
+            PeerEvent::Ready(h) => {
+                if let Some(p) = self.peers.get_mut(&h) {
+                    p.0 = true;
+                }
+            }
+            PeerEvent::Done(h) => {
+                if let Some(p) = self.peers.get_mut(&h) {
+                    p.1 = true;
+                }
+            }
+            PeerEvent::Gone(h) => {
+                if let Some(&(ready, done)) = self.peers.get(&h)
+                    && ready
+                    && !done
+                {
+                    return Err(h);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn all_ready(&self) -> bool {
+        self.peers.values().all(|p| p.0)
+    }
+
+    fn all_done(&self) -> bool {
+        self.peers.values().all(|p| p.1)
+    }
+
+    fn await_ready(
+        &mut self,
+        events: &Receiver<PeerEvent>,
+        until: Instant,
+        stop: &StopFlag,
+        layout: &HostLayout,
+    ) -> Result<(), GatewayError> {
+        while !self.all_ready() {
+            match events.recv_timeout(Duration::from_millis(20)) {
+                Ok(event) => {
+                    if let Err(h) = self.apply(event) {
+                        return Err(lost(layout, &h, "before the loop started".into()));
+                    }
+                }
+                Err(channel::RecvTimeoutError::Timeout) => {}
+                Err(channel::RecvTimeoutError::Disconnected) => {
+                    return Err(GatewayError::Zenoh("the session closed".into()));
+                }
+            }
+            if stop.is_set() {
+                return Err(GatewayError::Stopped);
+            }
+            if Instant::now() > until {
+                let waiting: Vec<String> = self
+                    .peers
+                    .iter()
+                    .filter(|(_, p)| !p.0)
+                    .map(|(h, _)| {
+                        let endpoint = layout.host(h).map(|h| h.endpoint.to_string());
+                        format!("`{h}` ({})", endpoint.unwrap_or_default())
+                    })
+                    .collect();
+                return Err(GatewayError::Attach(format!(
+                    "host {} did not get ready within {:.0} s: start `hil up --host NAME` there",
+                    waiting.join(", "),
+                    layout.gateway.attach_timeout_s
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn lost(layout: &HostLayout, host: &str, when: String) -> GatewayError {
+    GatewayError::LinkLost {
+        host: host.to_string(),
+        endpoint: layout
+            .host(host)
+            .map(|h| h.endpoint.to_string())
+            .unwrap_or_default(),
+        when,
+    }
+}
+
+struct Forwarding<'a> {
+    sources: &'a mut Vec<(Stream, Box<dyn Source>, bool)>,
+    publishers: &'a BTreeMap<Stream, zenoh::pubsub::Publisher<'static>>,
+    session: &'a zenoh::Session,
+    keys: &'a Keys,
+    host: &'a Host,
+    layout: &'a HostLayout,
+    peers: &'a mut PeerState,
+    peer_events: &'a Receiver<PeerEvent>,
+    news: &'a Receiver<ImportNews>,
+    imports_ended: bool,
+    report: &'a mut GatewayReport,
+    put_ns: Distribution,
+    stop: &'a StopFlag,
+}
+
+/// The main thread's loop: sends every sample of the streams leaving this host, watches the
+/// peers and the import thread, and closes when the loop has ended everywhere.
+fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> {
+    let mut bytes = Vec::with_capacity(wire::MAX_ENCODED);
+    let mut liveness = LivenessWatch::new(node.loop_name());
+    // The stream whose samples wake this thread: the critical path's, when it leaves here.
+    let primary = f
+        .sources
+        .iter()
+        .position(|(s, _, _)| *s == Stream::Sensor)
+        .or_else(|| f.sources.iter().position(|(s, _, _)| *s == Stream::Command));
+    let mut done_sent = false;
+    let mut last_forwarded: BTreeMap<Stream, u64> = BTreeMap::new();
+    loop {
+        let mut taken = 0usize;
+        if let Some(i) = primary
+            && !f.sources[i].2
+        {
+            let until = now_ns() + 1_000_000;
+            if let Some(frame) = f.sources[i].1.wait_next(until, f.stop)? {
+                taken += 1;
+                f.send(i, &frame, &mut bytes)?;
+                last_forwarded.insert(f.sources[i].0, frame.tick);
+            }
+        }
+        for i in 0..f.sources.len() {
+            while !f.sources[i].2
+                && let Some(frame) = f.sources[i].1.try_next()?
+            {
+                taken += 1;
+                f.send(i, &frame, &mut bytes)?;
+                last_forwarded.insert(f.sources[i].0, frame.tick);
+            }
+        }
+        while let Ok(event) = f.peer_events.try_recv() {
+            if let Err(h) = f.peers.apply(event) {
+                let when = match last_forwarded.iter().next_back() {
+                    Some((stream, tick)) => format!("after {stream} tick {tick}"),
+                    None => "before the first sample".to_string(),
+                };
+                return Err(lost(f.layout, &h, when));
+            }
+        }
+        while let Ok(n) = f.news.try_recv() {
+            match n {
+                ImportNews::Ended(counts) => {
+                    f.imports_ended = true;
+                    f.report.take(counts);
+                }
+                ImportNews::Failed(e, counts) => {
+                    f.report.take(counts);
+                    return Err(e);
+                }
+                ImportNews::Attached => {}
+            }
+        }
+        if taken == 0
+            && f.sources.iter().any(|s| !s.2)
+            && let Some(lost) = liveness.lost_peer(|| {
+                f.sources
+                    .iter()
+                    .find(|(_, s, ended)| !ended && s.producer_left())
+                    .map(|(stream, _, _)| *stream)
+            })
+        {
+            f.end_exports_for(&lost, &mut bytes)?;
+        }
+        let exports_ended = f.sources.iter().all(|s| s.2);
+        if exports_ended && f.imports_ended && !done_sent {
+            f.session
+                .put(f.keys.done(f.host.name.as_str()), Vec::<u8>::new())
+                .congestion_control(CongestionControl::Block)
+                .priority(Priority::RealTime)
+                .wait()
+                .map_err(zenoh_err)?;
+            done_sent = true;
+        }
+        if done_sent && f.peers.all_done() {
+            f.report.put_ns = f.put_ns.percentiles();
+            return Ok(());
+        }
+        if f.stop.is_set() && !done_sent {
+            return Err(GatewayError::Stopped);
+        }
+        if primary.is_none() || exports_ended {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
+
+impl Forwarding<'_> {
+    fn send(&mut self, i: usize, frame: &Frame, bytes: &mut Vec<u8>) -> Result<(), GatewayError> {
+        let stream = self.sources[i].0;
+        wire::encode(frame, bytes);
+        let start = now_ns();
+        self.publishers[&stream]
+            .put(bytes.as_slice())
+            .wait()
+            .map_err(zenoh_err)?;
+        let waited = now_ns().saturating_sub(start);
+        self.put_ns.record(waited);
+        if waited >= BLOCKED_PUT_NS {
+            self.report.blocked_puts += 1;
+        }
+        if frame.is_end() {
+            self.sources[i].2 = true;
+        } else {
+            *self
+                .report
+                .forwarded
+                .entry(stream.name().into())
+                .or_default() += 1;
+        }
+        Ok(())
+    }
+
+    /// A producer on this host is gone: its streams end on the other hosts, saying so.
+    fn end_exports_for(
+        &mut self,
+        lost: &LostPeer,
+        bytes: &mut Vec<u8>,
+    ) -> Result<(), GatewayError> {
+        let role = match lost {
+            LostPeer::Died(dead) => [
+                Role::Plant,
+                Role::Controller,
+                Role::ReferenceGenerator,
+                Role::Logger,
+                Role::Viewer,
+            ]
+            .into_iter()
+            .find(|r| r.node_name() == dead.role),
+            LostPeer::Left { stream } => Some(stream.producer()),
+        };
+        let Some(role) = role else { return Ok(()) };
+        let fault = EndFault::ProducerLost {
+            host: self.host.name.clone(),
+            role,
+        };
+        eprintln!(
+            "hil-gateway: {lost} on host `{}`; ending its streams on the other hosts",
+            self.host.name
+        );
+        for i in 0..self.sources.len() {
+            let (stream, _, ended) = &self.sources[i];
+            if *ended || stream.producer() != role {
+                continue;
+            }
+            let next = *self.report.forwarded.get(stream.name()).unwrap_or(&0);
+            self.send(i, &Frame::end_with(next, 0, &fault), bytes)?;
+        }
+        Ok(())
+    }
+}
+
+/// The report of the process, for `hil up`'s summary.
+pub fn process_report(report: &GatewayReport) -> hil_services::report::ProcessReport {
+    let mut r = hil_services::report::ProcessReport::new("gateway");
+    r.published = report.imported.clone();
+    r.received = report.forwarded.clone();
+    r.backpressure_events = report.backpressure_events;
+    r.details = serde_json::to_value(report).unwrap_or_default();
+    r
+}
