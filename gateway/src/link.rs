@@ -1,6 +1,7 @@
 //! The Zenoh session of a host's gateway, configured from the loop's host layout alone: no
 //! scouting of any kind, one listening endpoint on the hub, one connection from every other
-//! host to the hub, one protocol, and with TLS mutual authentication against the layout's CA.
+//! host to the hub, one protocol, and on QUIC TLS 1.3 mutual authentication against the
+//! layout's CA.
 //! A peer that has no certificate of that CA cannot open a session, so it can neither read nor
 //! publish a loop's samples.
 
@@ -128,11 +129,11 @@ pub fn settings(layout: &HostLayout, host: &Host) -> Result<Vec<(String, String)
         ),
         ("adminspace/enabled".into(), "false".into()),
     ];
-    if protocol == LinkProtocol::Tls {
+    if protocol == LinkProtocol::Quic {
         let (Some(tls), Some(ca)) = (&host.tls, &layout.gateway.ca) else {
             return Err(LinkError::Config {
                 key: "transport/link/tls".into(),
-                detail: format!("host `{}` has a tls endpoint without its files", host.name),
+                detail: format!("host `{}` has a quic endpoint without its files", host.name),
             });
         };
         let cert = readable(&tls.certificate)?;
@@ -223,7 +224,7 @@ mod tests {
     }
 
     #[test]
-    fn tls_needs_its_files_and_turns_mutual_authentication_on() {
+    fn quic_needs_its_files_and_turns_mutual_authentication_on() {
         let dir = std::env::temp_dir().join(format!("hil-gw-link-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         for f in ["ca.pem", "t.pem", "t.key", "d.pem"] {
@@ -233,12 +234,12 @@ mod tests {
         let l = layout(&format!(
             r#"
             [hosts.target]
-            endpoint = "tls/10.77.0.1:7447"
+            endpoint = "quic/10.77.0.1:7447"
             runs = ["plant"]
             certificate = "{d}/t.pem"
             private_key = "{d}/t.key"
             [hosts.desk]
-            endpoint = "tls/10.77.0.2:7447"
+            endpoint = "quic/10.77.0.2:7447"
             runs = ["logger"]
             certificate = "{d}/d.pem"
             private_key = "{d}/d.key"
@@ -248,7 +249,7 @@ mod tests {
         ));
         let hub = settings(&l, l.hub()).unwrap();
         assert_eq!(value(&hub, "transport/link/tls/enable_mtls"), "true");
-        assert_eq!(value(&hub, "transport/link/protocols"), r#"["tls"]"#);
+        assert_eq!(value(&hub, "transport/link/protocols"), r#"["quic"]"#);
         assert!(value(&hub, "transport/link/tls/root_ca_certificate").contains("ca.pem"));
         let e = settings(&l, l.host("desk").unwrap())
             .unwrap_err()

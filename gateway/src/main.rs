@@ -8,6 +8,8 @@ use anyhow::Context;
 use clap::Parser;
 use hil_gateway::{GatewayError, GatewayOptions};
 use hil_plan::Plan;
+use hil_services::Mode;
+use hil_services::clock::request_realtime;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
 
@@ -28,12 +30,20 @@ struct Cli {
     /// On the plant's host: whether a viewer bridge runs there without the layout placing it.
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     viewer: bool,
+    /// SCHED_FIFO priority in real-time mode, for this process and the Zenoh threads it
+    /// starts (they inherit it): below the plant's and the controller's, above the reference
+    /// generator's, since a remote controller's every command passes through here.
+    #[arg(long, default_value_t = 70)]
+    fifo_priority: i32,
     /// Write this process's counts as JSON here when it ends.
     #[arg(long, value_name = "FILE")]
     report: Option<std::path::PathBuf>,
 }
 
 fn main() -> ExitCode {
+    // Zenoh's own diagnostics, on RUST_LOG (e.g. RUST_LOG=zenoh_transport=debug); errors only
+    // otherwise.
+    zenoh::init_log_from_env_or("error");
     let cli: Cli = parse_cli();
     let result = run(&cli);
     exit_with("hil-gateway", result.as_ref().err().map(|e| e.as_ref()))
@@ -42,6 +52,12 @@ fn main() -> ExitCode {
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
+    if plan.settings().mode == Mode::Realtime && cli.fifo_priority > 0 {
+        let grant = request_realtime(cli.fifo_priority);
+        if grant.fifo_priority.is_none() {
+            eprintln!("hil-gateway: {}", grant.note);
+        }
+    }
     let opts = GatewayOptions {
         host: cli.host.clone(),
         logger: cli.logger,

@@ -146,6 +146,10 @@ struct UpArgs {
     /// others, so that the loop's wake-ups do not cross cores.
     #[arg(long)]
     pin: bool,
+    /// This host, when the loop's file places its processes on several ([hosts.<name>]):
+    /// starts the processes placed here and the gateway to the others.
+    #[arg(long, value_name = "NAME")]
+    host: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -272,6 +276,7 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
             rt_priority: !args.no_rt_priority,
             hot_spin_us: args.hot_spin_us,
             pin: args.pin,
+            host: args.host.clone(),
         },
     )?;
     finish(&summary, &dir, &args.record)?;

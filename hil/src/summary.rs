@@ -48,6 +48,9 @@ pub struct Summary {
     /// docs/drive-link.md), as the bridge reported it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub link: Option<serde_json::Value>,
+    /// With processes on other hosts: what this host's gateway counted, as it reported it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gateway: Option<serde_json::Value>,
 }
 
 impl Summary {
@@ -198,10 +201,32 @@ impl Summary {
                 us("max_ns")
             );
         }
-        println!(
-            "  tracking {}: rms {:.3e}  max {:.3e}  final {:.3e}",
-            t.signal, t.rms_error, t.max_abs_error, t.final_error
-        );
+        if let Some(g) = &self.gateway {
+            let counts = |k: &str| {
+                g[k].as_object().map_or(String::new(), |m| {
+                    m.iter()
+                        .map(|(s, n)| format!("{s} {n}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+            };
+            println!(
+                "  gateway of host `{}` ({}): sent {}  received {}  blocked puts {}  put p99 {:.1} µs",
+                g["host"].as_str().unwrap_or("?"),
+                g["endpoint"].as_str().unwrap_or("?"),
+                counts("forwarded"),
+                counts("imported"),
+                g["blocked_puts"].as_u64().unwrap_or(0),
+                g["put_ns"]["p99_ns"].as_f64().unwrap_or(0.0) * 1e-3
+            );
+        }
+        // Measured by the logger: a host without one has no tracking figures.
+        if !t.signal.is_empty() {
+            println!(
+                "  tracking {}: rms {:.3e}  max {:.3e}  final {:.3e}",
+                t.signal, t.rms_error, t.max_abs_error, t.final_error
+            );
+        }
         if let Some(m) = &self.mcap {
             println!("  recording {m}");
         }

@@ -16,9 +16,10 @@ use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
 use hil_services::ipc::LoopNode;
 use hil_services::report::ProcessReport;
+use hil_services::settings::BadInput;
 use hil_services::stats::Percentiles;
 use hil_services::stop::StopFlag;
-use hil_services::{Mode, StatusSample};
+use hil_services::{Mode, Role, StatusSample};
 use std::os::unix::process::CommandExt;
 
 use crate::summary::Summary;
@@ -38,6 +39,8 @@ pub struct UpOptions {
     pub pin: bool,
     /// Pure spinning before yielding, for plant and controller.
     pub hot_spin_us: u64,
+    /// This host, when the loop's layout spans several (`[hosts.<name>]`).
+    pub host: Option<String>,
 }
 
 impl UpOptions {
@@ -142,13 +145,25 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
             report(role).display().to_string(),
         ]
     };
+    let here = Placement::of(plan, opts)?;
     let mut members = Vec::new();
-    if opts.logger {
+    if here.gateway {
+        let mut args = common("gateway");
+        let host = opts.host.clone().unwrap_or_default();
+        args.extend(["--host".into(), host]);
+        args.extend(["--logger".into(), opts.logger.to_string()]);
+        args.extend(["--viewer".into(), opts.bridge().to_string()]);
+        if !opts.rt_priority {
+            args.extend(["--fifo-priority".into(), "0".into()]);
+        }
+        members.push(spawn("gateway", "hil-gateway", &args)?);
+    }
+    if here.logger {
         let mut args = common("logger");
         args.extend(["--mcap".into(), opts.mcap.display().to_string()]);
         members.push(spawn("logger", "hil-logger", &args)?);
     }
-    if opts.bridge() {
+    if here.viewer {
         let mut args = common("viewer");
         if let Some(rrd) = &opts.rrd {
             args.extend(["--rrd".into(), rrd.display().to_string()]);
@@ -161,34 +176,40 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         }
         members.push(spawn("viewer", "hil-viewer-bridge", &args)?);
     }
-    let mut refgen_args = common("refgen");
-    if !opts.rt_priority {
-        refgen_args.extend(["--fifo-priority".into(), "0".into()]);
+    if here.refgen {
+        let mut refgen_args = common("refgen");
+        if !opts.rt_priority {
+            refgen_args.extend(["--fifo-priority".into(), "0".into()]);
+        }
+        members.push(spawn("refgen", "hil-refgen", &refgen_args)?);
     }
-    members.push(spawn("refgen", "hil-refgen", &refgen_args)?);
     let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
-    let mut ctrl_args = common("ctrl");
-    ctrl_args.extend(hot_spin.clone());
-    if !opts.rt_priority {
-        ctrl_args.extend(["--fifo-priority".into(), "0".into()]);
+    if here.ctrl {
+        let mut ctrl_args = common("ctrl");
+        ctrl_args.extend(hot_spin.clone());
+        if !opts.rt_priority {
+            ctrl_args.extend(["--fifo-priority".into(), "0".into()]);
+        }
+        members.push(spawn("ctrl", "hil-ctrl", &ctrl_args)?);
     }
-    members.push(spawn("ctrl", "hil-ctrl", &ctrl_args)?);
-    let mut plant_args = common("plant");
-    plant_args.extend(hot_spin);
-    plant_args.extend(["--logger".into(), opts.logger.to_string()]);
-    if opts.bridge() {
-        plant_args.extend(["--extra-subscribers".into(), "1".into()]);
+    if here.plant {
+        let mut plant_args = common("plant");
+        plant_args.extend(hot_spin);
+        plant_args.extend(["--logger".into(), opts.logger.to_string()]);
+        if opts.bridge() {
+            plant_args.extend(["--extra-subscribers".into(), "1".into()]);
+        }
+        if !opts.rt_priority {
+            plant_args.extend(["--fifo-priority".into(), "0".into()]);
+        }
+        // A drive behind the bridge takes the plant's place and role; nothing else changes.
+        let plant_binary = if plan.config.drive.is_some() {
+            "hil-drive-bridge"
+        } else {
+            "hil-plant"
+        };
+        members.push(spawn("plant", plant_binary, &plant_args)?);
     }
-    if !opts.rt_priority {
-        plant_args.extend(["--fifo-priority".into(), "0".into()]);
-    }
-    // A drive behind the bridge takes the plant's place and role; nothing else changes.
-    let plant_binary = if plan.config.drive.is_some() {
-        "hil-drive-bridge"
-    } else {
-        "hil-plant"
-    };
-    members.push(spawn("plant", plant_binary, &plant_args)?);
     if opts.pin {
         pin(&members)?;
     }
@@ -206,8 +227,11 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     loop {
         if stop.is_set() && !forwarded_stop {
             forwarded_stop = true;
-            if let Some(plant) = members.iter().find(|m| m.role == "plant") {
-                signal(plant, libc::SIGINT);
+            match members.iter().find(|m| m.role == "plant") {
+                Some(plant) => signal(plant, libc::SIGINT),
+                // A host without the clock stops its part; its gateway's going ends the loop
+                // on the others, saying so.
+                None => members.iter().for_each(|m| signal(m, libc::SIGINT)),
             }
         }
         // Peers notice a dead process too and exit with an error of their own; the one that
@@ -238,8 +262,20 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
                 .filter(|&i| members[i].role == "plant")
                 .chain((0..members.len()).filter(|&i| members[i].role != "plant"))
                 .collect();
+            // A gateway that has not failed may be about to tell why (a link silent for its
+            // lease is lost): it gets that long to say so before it is stopped.
+            let gateway_grace = plan.config.hosts.as_ref().map_or(Duration::ZERO, |h| {
+                Duration::from_millis(2 * h.gateway.lease_ms + 500)
+            });
             for i in plant_first {
                 let m = &mut members[i];
+                if m.role == "gateway" {
+                    let deadline = Instant::now() + gateway_grace;
+                    while m.exit.is_none() && Instant::now() < deadline {
+                        m.exit = m.child.try_wait()?;
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                }
                 signal(m, libc::SIGTERM);
                 let deadline = Instant::now() + Duration::from_secs(3);
                 while m.exit.is_none() && Instant::now() < deadline {
@@ -296,7 +332,7 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
             .ok()
             .and_then(|r| r.details["ticks"].as_u64())
             .unwrap_or(plant_tick as u64);
-        let kept = if opts.logger {
+        let kept = if here.logger {
             format!("; recording {} finalised", opts.mcap.display())
         } else {
             String::new()
@@ -306,7 +342,62 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
             settings.name
         );
     }
-    summarise(plan, opts, &members)
+    summarise(plan, opts, &here, &members, started.elapsed().as_secs_f64())
+}
+
+/// Which of the loop's processes run on this host: all of them, or the layout's share.
+pub struct Placement {
+    plant: bool,
+    ctrl: bool,
+    refgen: bool,
+    logger: bool,
+    viewer: bool,
+    gateway: bool,
+}
+
+impl Placement {
+    fn of(plan: &Plan, opts: &UpOptions) -> anyhow::Result<Placement> {
+        let Some(layout) = &plan.config.hosts else {
+            if let Some(host) = &opts.host {
+                bail!(BadInput(format!(
+                    "--host {host}: the loop has no [hosts.<name>] layout; it runs on one host"
+                )));
+            }
+            return Ok(Placement {
+                plant: true,
+                ctrl: true,
+                refgen: true,
+                logger: opts.logger,
+                viewer: opts.bridge(),
+                gateway: false,
+            });
+        };
+        let Some(name) = &opts.host else {
+            bail!(BadInput(format!(
+                "the loop runs on hosts {}: say which one this is with --host NAME",
+                layout.names().join(", ")
+            )));
+        };
+        let host = layout.host(name).map_err(BadInput::from_display)?;
+        let placed = |role: Role| layout.hosts().iter().any(|h| h.runs.contains(&role));
+        let here = |role: Role| layout.runs_on(host, role);
+        let recorder = |role: Role, wanted: bool| here(role) && (placed(role) || wanted);
+        let viewer = recorder(Role::Viewer, opts.bridge());
+        if viewer && !opts.bridge() {
+            bail!(BadInput(format!(
+                "the layout places the viewer bridge on host `{name}`: give --rrd FILE or --viewer URL"
+            )));
+        }
+        let crossings = plan.crossings(host, opts.logger, opts.bridge());
+        Ok(Placement {
+            plant: here(Role::Plant),
+            ctrl: here(Role::Controller),
+            refgen: here(Role::ReferenceGenerator),
+            logger: recorder(Role::Logger, opts.logger),
+            viewer,
+            gateway: !crossings.exports.is_empty() || !crossings.imports.is_empty(),
+        })
+    }
 }
 
 fn describe(status: ExitStatus) -> String {
@@ -318,7 +409,13 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
-fn summarise(plan: &Plan, opts: &UpOptions, members: &[Member]) -> anyhow::Result<Summary> {
+fn summarise(
+    plan: &Plan,
+    opts: &UpOptions,
+    here: &Placement,
+    members: &[Member],
+    wall_s: f64,
+) -> anyhow::Result<Summary> {
     let mut summary = Summary::for_plan("hil up", plan);
     let mut reports = Vec::new();
     for m in members {
@@ -366,18 +463,28 @@ fn summarise(plan: &Plan, opts: &UpOptions, members: &[Member]) -> anyhow::Resul
                 }
                 summary.mcap = d["mcap"].as_str().map(str::to_string);
             }
+            "gateway" => summary.gateway = Some(d.clone()),
             _ => {}
         }
+    }
+    if !here.plant {
+        // The clock runs on another host: this host's recording says how many ticks it ran,
+        // and the supervisor how long its part took.
+        summary.ticks = summary.streams.get("sensor").map_or(0, |s| {
+            s.logged
+                .max(s.received.values().copied().max().unwrap_or(0))
+        });
+        summary.wall_s = wall_s;
     }
     summary.ticks_per_s = summary.ticks as f64 / summary.wall_s.max(1e-9);
     // Every recorded stream must hold every tick the plant ran, in the MCAP file and in the
     // viewer bridge alike.
     for s in &streams {
         let counts = summary.streams.get(s.name()).cloned().unwrap_or_default();
-        if opts.logger {
+        if here.logger {
             summary.lost += summary.ticks.saturating_sub(counts.logged);
         }
-        if opts.bridge() {
+        if here.viewer {
             let viewed = counts.received.get("viewer").copied().unwrap_or(0);
             summary.lost += summary.ticks.saturating_sub(viewed);
         }

@@ -3,13 +3,13 @@
 //!
 //! ```toml
 //! [hosts.target]                    # the real-time target: the loop's clock
-//! endpoint = "tls/10.77.0.1:7447"
+//! endpoint = "quic/10.77.0.1:7447"
 //! runs = ["plant", "ctrl"]
-//! certificate = "certs/target.pem"  # tls endpoints: this host's certificate and key
+//! certificate = "certs/target.pem"  # quic endpoints: this host's certificate and key
 //! private_key = "certs/target.key"
 //!
 //! [hosts.desk]                      # a workstation: records, shows, schedules
-//! endpoint = "tls/10.77.0.2:7447"
+//! endpoint = "quic/10.77.0.2:7447"
 //! runs = ["logger", "viewer", "refgen"]
 //! certificate = "certs/desk.pem"
 //! private_key = "certs/desk.key"
@@ -47,20 +47,23 @@ const PLACEABLE: [Role; 5] = [
 pub enum LinkProtocol {
     /// Plain TCP: for a bench network that nothing else can reach.
     Tcp,
-    /// TLS with mutual authentication: only hosts with a certificate of the layout's CA.
-    Tls,
+    /// QUIC: TLS 1.3 with mutual authentication, so only hosts with a certificate of the
+    /// layout's CA can open a session. (Zenoh's `tls` link shares one TLS connection between
+    /// its reader and writer, eclipse-zenoh/zenoh#2557, and broke within a second of a loop's
+    /// two-way traffic here: it is refused.)
+    Quic,
 }
 
 impl LinkProtocol {
     pub fn name(self) -> &'static str {
         match self {
             LinkProtocol::Tcp => "tcp",
-            LinkProtocol::Tls => "tls",
+            LinkProtocol::Quic => "quic",
         }
     }
 }
 
-/// A gateway's address: `tcp/IP:PORT` or `tls/IP:PORT` (Zenoh's locator syntax, restricted
+/// A gateway's address: `tcp/IP:PORT` or `quic/IP:PORT` (Zenoh's locator syntax, restricted
 /// to what a bench needs: no multicast, no scouting, one explicit address).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Endpoint {
@@ -70,11 +73,17 @@ pub struct Endpoint {
 
 impl Endpoint {
     pub fn parse(text: &str) -> Result<Endpoint, String> {
-        let bad = || format!("endpoint `{text}`: expected tcp/IP:PORT or tls/IP:PORT");
+        let bad = || format!("endpoint `{text}`: expected tcp/IP:PORT or quic/IP:PORT");
         let (protocol, addr) = text.split_once('/').ok_or_else(bad)?;
         let protocol = match protocol {
             "tcp" => LinkProtocol::Tcp,
-            "tls" => LinkProtocol::Tls,
+            "quic" => LinkProtocol::Quic,
+            "tls" => {
+                return Err(format!(
+                    "endpoint `{text}`: use quic/ for authenticated links (Zenoh's tls link \
+                     breaks under two-way traffic, eclipse-zenoh/zenoh#2557)"
+                ));
+            }
             _ => return Err(bad()),
         };
         let addr: SocketAddr = addr.parse().map_err(|_| bad())?;
@@ -94,7 +103,7 @@ impl std::fmt::Display for Endpoint {
     }
 }
 
-/// A host's certificate and key for TLS links.
+/// A host's certificate and key for QUIC links.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TlsIdentity {
     pub certificate: PathBuf,
@@ -113,7 +122,7 @@ pub struct Host {
 /// `[gateway]`: how the gateways talk.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GatewaySettings {
-    /// The certificate authority of the layout's hosts (TLS only).
+    /// The certificate authority of the layout's hosts (QUIC only).
     pub ca: Option<PathBuf>,
     /// A link silent this long is lost: the bound on noticing a cable pulled or a host gone.
     pub lease_ms: u64,
@@ -221,19 +230,19 @@ impl HostLayout {
                 runs.push(role);
             }
             let tls = match (endpoint.protocol, entry.certificate, entry.private_key) {
-                (LinkProtocol::Tls, Some(certificate), Some(private_key)) => Some(TlsIdentity {
+                (LinkProtocol::Quic, Some(certificate), Some(private_key)) => Some(TlsIdentity {
                     certificate: absolute(&certificate),
                     private_key: absolute(&private_key),
                 }),
-                (LinkProtocol::Tls, _, _) => {
+                (LinkProtocol::Quic, _, _) => {
                     return Err(here(
-                        "a tls endpoint needs this host's `certificate` and `private_key`".into(),
+                        "a quic endpoint needs this host's `certificate` and `private_key`".into(),
                     ));
                 }
                 (LinkProtocol::Tcp, None, None) => None,
                 (LinkProtocol::Tcp, _, _) => {
                     return Err(here(
-                        "`certificate` and `private_key` are for tls endpoints; this one is tcp"
+                        "`certificate` and `private_key` are for quic endpoints; this one is tcp"
                             .into(),
                     ));
                 }
@@ -273,11 +282,13 @@ impl HostLayout {
         let settings = GatewaySettings {
             ca: gateway.ca.as_deref().map(absolute),
             lease_ms: gateway.lease_ms.unwrap_or(defaults.lease_ms),
-            attach_timeout_s: gateway.attach_timeout_s.unwrap_or(defaults.attach_timeout_s),
+            attach_timeout_s: gateway
+                .attach_timeout_s
+                .unwrap_or(defaults.attach_timeout_s),
         };
-        if protocol == LinkProtocol::Tls && settings.ca.is_none() {
+        if protocol == LinkProtocol::Quic && settings.ca.is_none() {
             return Err(PlanError(
-                "[gateway] tls endpoints need `ca`, the authority of the hosts' certificates"
+                "[gateway] quic endpoints need `ca`, the authority of the hosts' certificates"
                     .into(),
             ));
         }
@@ -513,7 +524,11 @@ mod tests {
         // sensor: refgen, logger, viewer; truth and command: logger, viewer.
         assert_eq!(
             at_desk.imports,
-            [(Stream::Sensor, 3), (Stream::Truth, 2), (Stream::Command, 2)]
+            [
+                (Stream::Sensor, 3),
+                (Stream::Truth, 2),
+                (Stream::Command, 2)
+            ]
         );
         let target = l.hub();
         let at_target = l.crossings(target, &all, &subscriptions);
@@ -527,7 +542,11 @@ mod tests {
         let no_viewer = |r: Role| r != Role::Viewer;
         assert_eq!(
             l.crossings(desk, &no_viewer, &subscriptions).imports,
-            [(Stream::Sensor, 2), (Stream::Truth, 1), (Stream::Command, 1)]
+            [
+                (Stream::Sensor, 2),
+                (Stream::Truth, 1),
+                (Stream::Command, 1)
+            ]
         );
         l.check_routes(&all, &subscriptions).unwrap();
     }
@@ -603,17 +622,17 @@ mod tests {
                 "placed on host `a` too",
             ),
             (
-                "[hosts.a]\nendpoint = \"tls/10.0.0.1:7447\"\nruns = [\"plant\"]\n",
+                "[hosts.a]\nendpoint = \"quic/10.0.0.1:7447\"\nruns = [\"plant\"]\n",
                 "needs this host's `certificate`",
             ),
             (
-                "[hosts.a]\nendpoint = \"tls/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
+                "[hosts.a]\nendpoint = \"quic/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
                  certificate = \"a.pem\"\nprivate_key = \"a.key\"\n",
                 "need `ca`",
             ),
             (
                 "[hosts.a]\nendpoint = \"tcp/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
-                 [hosts.b]\nendpoint = \"tls/10.0.0.2:7447\"\n\
+                 [hosts.b]\nendpoint = \"quic/10.0.0.2:7447\"\n\
                  certificate = \"a.pem\"\nprivate_key = \"a.key\"\n",
                 "one protocol",
             ),
@@ -627,6 +646,10 @@ mod tests {
                 "lease_ms 5",
             ),
             ("[gateway]\nlease_ms = 500\n", "without [hosts.<name>]"),
+            (
+                "[hosts.a]\nendpoint = \"tls/10.0.0.1:7447\"\nruns = [\"plant\"]\n",
+                "use quic/",
+            ),
         ] {
             let e = layout(text).unwrap_err().0;
             assert!(e.contains(wanted), "{text}: {e}");

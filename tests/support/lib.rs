@@ -452,3 +452,59 @@ impl Drop for EthercatBus {
             .status();
     }
 }
+
+/// Hosts for the multi-host tests (`scripts/hosts.sh`): `target` (10.77.0.1, and 10.77.1.1
+/// towards the rogue), `desk` (10.77.0.2) and `rogue` (10.77.1.3), each its own network, IPC
+/// and mount namespace with a private `/dev/shm`. Needs root; `None` without.
+pub struct Hosts {
+    tag: String,
+}
+
+impl Hosts {
+    /// `slot` keeps the namespaces of tests that run at once apart.
+    pub fn new(slot: u8) -> Option<Hosts> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { geteuid() } != 0 {
+            return None;
+        }
+        let tag = format!("mh{}s{slot}", std::process::id() % 100_000);
+        let hosts = Hosts { tag };
+        let _ = hosts.script(&["down"]);
+        hosts.script(&["up"]).then_some(hosts)
+    }
+
+    fn script(&self, args: &[&str]) -> bool {
+        Command::new(repo_file("scripts/hosts.sh"))
+            .arg(args[0])
+            .arg(&self.tag)
+            .args(&args[1..])
+            .env("HIL_HOSTS_DIR", self.dir())
+            .output()
+            .is_ok_and(|o| o.status.success())
+    }
+
+    fn dir(&self) -> PathBuf {
+        std::env::temp_dir().join("hil-hosts")
+    }
+
+    /// `program` with `args` on `host`.
+    pub fn command(&self, host: &str, program: &Path) -> Command {
+        let mut command = Command::new(repo_file("scripts/hosts.sh"));
+        command
+            .args(["run", &self.tag, host])
+            .arg(program)
+            .env("HIL_HOSTS_DIR", self.dir());
+        command
+    }
+
+    /// Takes the target–desk link down or up.
+    pub fn link(&self, up: bool) {
+        assert!(self.script(&["link", if up { "up" } else { "down" }]));
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        let _ = self.script(&["down"]);
+    }
+}
