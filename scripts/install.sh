@@ -11,7 +11,7 @@ cargo build --release --workspace --bins
 target="$CARGO_TARGET_DIR"
 bindir="${HIL_BIN_DIR:-$HOME/.cargo/bin}"
 mkdir -p "$bindir"
-for bin in hil hil-plant hil-drive-bridge hil-ctrl hil-refgen hil-logger hil-viewer-bridge; do
+for bin in hil hil-plant hil-drive-bridge hil-ctrl hil-refgen hil-logger hil-viewer-bridge hil-gateway; do
   ln -sf "$(realpath "$target/release/$bin")" "$bindir/$bin"
 done
 echo "hil binaries linked into $bindir"

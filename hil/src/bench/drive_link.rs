@@ -15,16 +15,16 @@ use hil_services::clock::now_ns;
 use hil_services::stats::Distribution;
 
 /// A veth pair whose inner end is in its own namespace; deleted with it.
-struct VethPair {
+pub(super) struct VethPair {
     namespace: String,
     outer: String,
     inner: String,
-    here: String,
-    there: String,
+    pub(super) here: String,
+    pub(super) there: String,
 }
 
 impl VethPair {
-    fn new() -> anyhow::Result<VethPair> {
+    pub(super) fn new() -> anyhow::Result<VethPair> {
         let id = std::process::id() % 100_000;
         let namespace = format!("hilb{id}");
         let (outer, inner) = (format!("hilb{id}a"), format!("hilb{id}b"));
@@ -89,6 +89,39 @@ impl VethPair {
     }
 }
 
+impl VethPair {
+    /// `hil` with `args` inside the namespace as another host: its own IPC namespace, its own
+    /// `/dev/shm` and `TMPDIR`, so that nothing reaches this side but through the network.
+    pub(super) fn spawn_host(
+        &self,
+        args: &[String],
+        tmp: &std::path::Path,
+    ) -> anyhow::Result<std::process::Child> {
+        let exe = std::env::current_exe().context("locating the hil binary")?;
+        std::fs::create_dir_all(tmp)?;
+        Command::new("ip")
+            .args(["netns", "exec", &self.namespace])
+            .args([
+                "unshare",
+                "--ipc",
+                "--mount",
+                "--propagation",
+                "private",
+                "sh",
+                "-c",
+            ])
+            .arg(r#"mount -t tmpfs -o mode=1777 hil-shm /dev/shm && TMPDIR="$0" exec "$@""#)
+            .arg(tmp)
+            .arg(exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("starting a host in the namespace")
+    }
+}
+
 impl Drop for VethPair {
     fn drop(&mut self) {
         let _ = Command::new("ip")
@@ -132,7 +165,17 @@ fn udp(
     rounds: u64,
     warmup: u64,
 ) -> anyhow::Result<(&'static str, usize, Distribution)> {
-    const FRAME: usize = hil_drive_link::FRAME_BYTES;
+    let rtt = udp_round_trips(pair, hil_drive_link::FRAME_BYTES, rounds, warmup)?;
+    Ok(("udp_veth", hil_drive_link::FRAME_BYTES, rtt))
+}
+
+/// Round trips of `size`-byte datagrams to an echo on the pair's other side (blocking sockets).
+pub(super) fn udp_round_trips(
+    pair: &VethPair,
+    size: usize,
+    rounds: u64,
+    warmup: u64,
+) -> anyhow::Result<Distribution> {
     let socket = UdpSocket::bind(format!("{}:0", pair.here))?;
     let mine = socket.local_addr()?;
     let args: Vec<String> = [
@@ -140,7 +183,7 @@ fn udp(
         "--transport",
         "udp-block",
         "--size",
-        &FRAME.to_string(),
+        &size.to_string(),
         "--name",
         "veth",
         "--rounds",
@@ -162,7 +205,7 @@ fn udp(
     for i in 0..rounds + warmup {
         let t0 = now_ns();
         buf[..8].copy_from_slice(&i.to_le_bytes());
-        socket.send(&buf[..FRAME])?;
+        socket.send(&buf[..size])?;
         socket.recv(&mut buf)?;
         if i >= warmup {
             rtt.record(now_ns() - t0);
@@ -171,7 +214,7 @@ fn udp(
     if !child.wait()?.success() {
         bail!("the UDP echo failed");
     }
-    Ok(("udp_veth", FRAME, rtt))
+    Ok(rtt)
 }
 
 fn ethercat(

@@ -5,6 +5,7 @@
 //! lockstep loop of `hil up` against `hil run` and the raw transports; real-time pacing at
 //! 1 kHz and 10 kHz with and without SCHED_FIFO and pinning.
 
+mod cross_host;
 mod drive_link;
 pub mod pingpong;
 
@@ -123,6 +124,12 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         }
     } else {
         eprintln!("bench: drive link over a veth pair skipped: it needs root");
+    }
+    if cross_host::available() {
+        eprintln!("bench: across hosts over a veth pair, UDP echo and a remote controller");
+        rows.extend(cross_host::rows(&args.out, args.quick).context("the cross-host bench")?);
+    } else {
+        eprintln!("bench: across hosts skipped: it needs root");
     }
     let loop_ticks = if args.quick { 20_000 } else { 200_000 };
     rows.extend(loop_scenario(&args.out, loop_ticks, Wait::Product)?);
@@ -430,6 +437,19 @@ fn print_ratios(rows: &[Row]) {
             "EtherCAT exchange / UDP drive-link frame over the same veth pair: p50 {:.2}, p99 {:.2}",
             ratio(ecat.p50_ns, udp.p50_ns),
             ratio(ecat.p99_ns, udp.p99_ns)
+        );
+    }
+    let measure = |r: &Row, m: &str| r.extra.get("measure").and_then(|v| v.as_str()) == Some(m);
+    if let (Some(gw), Some(udp)) = (
+        rows.iter()
+            .find(|r| r.transport == "zenoh_gateway" && measure(r, "round_trip")),
+        find("cross_host", "udp_block", 64),
+    ) {
+        println!(
+            "remote controller's round trip through the gateways / UDP echo (64 B) over the same \
+             veth pair: p50 {:.2}, p99 {:.2}",
+            ratio(gw.p50_ns, udp.p50_ns),
+            ratio(gw.p99_ns, udp.p99_ns)
         );
     }
     println!(
