@@ -400,3 +400,84 @@ fn a_killed_gateway_ends_the_loop_on_both_hosts() {
     let (gaps, repeats) = rec.channel("sensor").unwrap().gaps_and_repeats();
     assert!(gaps.is_empty() && repeats == 0);
 }
+
+#[test]
+fn a_layout_needs_its_host_named_and_a_one_host_loop_refuses_one() {
+    let dir = scratch("mh-cli");
+    let config = layout(&dir, "mh-cli", "ticks = 10", "\"plant\"", "\"ctrl\"", "tcp");
+    let config = config.to_str().unwrap();
+    for (args, wanted) in [
+        (
+            vec!["up", "--config", config],
+            "the loop runs on hosts desk, target: say which one this is with --host NAME",
+        ),
+        (
+            vec!["up", "--config", config, "--host", "lab"],
+            "no host `lab` in [hosts] (it has desk, target)",
+        ),
+        (
+            vec!["up", "--ticks", "10", "--host", "desk"],
+            "--host desk: the loop has no [hosts.<name>] layout",
+        ),
+    ] {
+        let out = hil_tests::hil(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(wanted), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+}
+
+#[test]
+fn a_certificate_of_the_authority_for_a_machine_outside_the_layout_gets_nothing() {
+    let hosts = hosts_or_skip!(7);
+    let dir = scratch("mh-stranger");
+    // The layout's own authority signs a certificate for a machine the layout does not name:
+    // its session is let in, and access control gives it nothing of the loop.
+    certificates(
+        &dir,
+        "certs",
+        &["target=10.77.0.1", "desk=10.77.0.2", "stranger=10.77.1.3"],
+    );
+    let config = layout(
+        &dir,
+        "mh-stranger",
+        "ticks = 3000",
+        "\"plant\"",
+        "\"ctrl\"",
+        "quic",
+    );
+    let stranger_config = dir.join("stranger.toml");
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace(
+            &format!("{}/certs/desk.", dir.display()),
+            &format!("{}/certs/stranger.", dir.display()),
+        )
+        .replace("attach_timeout_s = 30", "attach_timeout_s = 6");
+    std::fs::write(&stranger_config, text).unwrap();
+    let target = up(&hosts, "target", &config, &dir.join("target"), &[]);
+    // It runs the desk's part whole (a controller and its gateway), so that only the access
+    // control stands between it and the loop.
+    let stranger = hosts
+        .command("rogue", &bin("hil"))
+        .args(["up", "--quiet", "--host", "desk", "--config"])
+        .arg(&stranger_config)
+        .arg("--out")
+        .arg(dir.join("stranger"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+        .wait_with_output()
+        .unwrap();
+    let line = String::from_utf8_lossy(&stranger.stderr);
+    eprintln!("[stranger] {line}");
+    assert!(!stranger.status.success());
+    assert!(line.contains("did not get ready"), "{line}");
+    let desk = up(&hosts, "desk", &config, &dir.join("desk"), &[]);
+    let target = finish(target, "target");
+    let desk = finish(desk, "desk");
+    assert!(target.status.success() && desk.status.success());
+    let local = local_run(&config, &dir);
+    assert!(std::fs::read(dir.join("target/run.mcap")).unwrap() == std::fs::read(&local).unwrap());
+}

@@ -262,7 +262,6 @@ pub fn run(
     let host = layout
         .host(&opts.host)
         .map_err(|e| GatewayError::Setup(e.to_string()))?;
-    let hub = layout.is_hub(host);
     let crossings = plan.crossings(host, opts.logger, opts.viewer);
     if crossings.exports.is_empty() && crossings.imports.is_empty() {
         return Err(GatewayError::Setup(format!(
@@ -271,184 +270,50 @@ pub fn run(
             host.name
         )));
     }
-    let peers = peers(plan, layout, host, opts);
     let keys = Keys::new(&plan.settings().name);
-    let config = link::config(layout, host)?;
-    let session = zenoh::open(config).wait().map_err(|e| GatewayError::Open {
-        host: host.name.to_string(),
-        endpoint: host.endpoint.to_string(),
-        detail: if hub {
-            e.to_string()
-        } else {
-            format!(
-                "{e} (is the gateway of host `{}` listening at {}?)",
-                layout.hub().name,
-                layout.hub().endpoint
-            )
-        },
-    })?;
-
-    // Subscriptions first, so that nothing a peer sends once it sees this host ready is missed.
-    let (incoming_tx, incoming) = channel::bounded::<Incoming>(IN_FLIGHT);
-    let mut data_subscribers = Vec::new();
-    for &(stream, _) in &crossings.imports {
-        let tx = incoming_tx.clone();
-        data_subscribers.push(
-            session
-                .declare_subscriber(keys.stream(stream))
-                .callback(move |sample| {
-                    let item = match wire::decode(&sample.payload().to_bytes()) {
-                        Ok(frame) => Incoming::Frame(stream, frame),
-                        Err(e) => Incoming::Garbled(stream, e),
-                    };
-                    // Blocks while the host's consumers are behind: backpressure reaches the
-                    // sender through the link instead of a drop here.
-                    let _ = tx.send(item);
-                })
-                .wait()
-                .map_err(zenoh_err)?,
-        );
-    }
-    drop(incoming_tx);
-    let (peer_tx, peer_events) = channel::unbounded::<PeerEvent>();
-    let ready_keys = keys.clone();
-    let ready_tx = peer_tx.clone();
-    let _ready_subscriber = session
-        .liveliness()
-        .declare_subscriber(keys.all_ready())
-        .history(true)
-        .callback(move |sample| {
-            if let Some(h) = ready_keys.host_in(sample.key_expr().as_str()) {
-                let _ = ready_tx.send(match sample.kind() {
-                    SampleKind::Put => PeerEvent::Ready(h.to_string()),
-                    SampleKind::Delete => PeerEvent::Gone(h.to_string()),
-                });
-            }
-        })
-        .wait()
-        .map_err(zenoh_err)?;
-    let done_keys = keys.clone();
-    let _done_subscriber = session
-        .declare_subscriber(keys.all_done())
-        .callback(move |sample| {
-            if let Some(h) = done_keys.host_in(sample.key_expr().as_str()) {
-                let _ = peer_tx.send(PeerEvent::Done(h.to_string()));
-            }
-        })
-        .wait()
-        .map_err(zenoh_err)?;
-    let mut publishers = BTreeMap::new();
-    for &stream in &crossings.exports {
-        publishers.insert(
-            stream,
-            session
-                .declare_publisher(keys.stream(stream))
-                .congestion_control(CongestionControl::Block)
-                .priority(Priority::RealTime)
-                .express(true)
-                .wait()
-                .map_err(zenoh_err)?,
-        );
-    }
-
-    let mut peer_state = PeerState::new(&peers);
+    let link = Link::open(layout, host, &keys, &crossings)?;
+    let mut peers = PeerState::new(&peers(plan, layout, host, opts));
     let attach_by = Instant::now() + Duration::from_secs_f64(layout.gateway.attach_timeout_s);
     let node = LoopNode::join(&plan.settings().name, Role::Gateway)?;
-    let signals = |s: Stream| plan.layouts.of(s).len();
     let (news_tx, news) = channel::unbounded::<ImportNews>();
     let (abort_tx, abort_rx) = channel::bounded::<EndFault>(1);
-    let import_plan = ImportPlan {
-        loop_name: plan.settings().name.clone(),
-        streams: crossings
-            .imports
-            .iter()
-            .map(|&(s, n)| (s, n, signals(s), layout.host_of(s.producer()).name.clone()))
-            .collect(),
-        // The hub's processes wait at the clock master's barrier; elsewhere the gateway waits
-        // for them before it says its host is ready.
-        wait_for_consumers: !hub,
-        attach_by,
-    };
-
-    let mut sources: Vec<(Stream, Box<dyn Source>, bool)> = Vec::new();
-    let mut importer = None;
-    let start_imports = || {
-        let plan = import_plan.clone();
-        let (incoming, abort, news) = (incoming.clone(), abort_rx.clone(), news_tx.clone());
-        std::thread::Builder::new()
-            .name("hil-gateway-import".into())
-            .spawn(move || {
-                let mut counts = ImportCounts::default();
-                let outcome = import(&plan, &incoming, &abort, &news, &mut counts);
-                let _ = news.send(match outcome {
-                    Ok(()) => ImportNews::Ended(counts),
-                    Err(e) => ImportNews::Failed(e, counts),
-                });
-            })
-            .map_err(|e| GatewayError::Setup(format!("cannot start the import thread: {e}")))
-    };
-    let mut imports_attached = crossings.imports.is_empty();
-    if hub {
-        peer_state.await_ready(&peer_events, attach_by, stop, layout)?;
-        if !crossings.imports.is_empty() {
-            importer = Some(start_imports()?);
-        }
-        for &stream in &crossings.exports {
-            sources.push((stream, source(&node, stream, signals(stream))?, false));
-        }
-    } else {
-        if !crossings.imports.is_empty() {
-            importer = Some(start_imports()?);
-        }
-        for &stream in &crossings.exports {
-            sources.push((stream, source(&node, stream, signals(stream))?, false));
-        }
-    }
-    // Every stream leaving this host has its producer attached, every stream arriving its
-    // consumers: this host's side of the loop is in place.
-    loop {
-        while let Ok(n) = news.try_recv() {
-            match n {
-                ImportNews::Attached => imports_attached = true,
-                ImportNews::Failed(e, _) => return Err(e),
-                ImportNews::Ended(_) => {}
-            }
-        }
-        let producers = sources.iter().all(|(_, s, _)| s.publishers() > 0);
-        if imports_attached && (producers || hub) {
-            break;
-        }
-        if stop.is_set() {
-            return Err(GatewayError::Stopped);
-        }
-        if Instant::now() > attach_by {
-            let missing: Vec<&str> = sources
+    let importer = Importer {
+        plan: ImportPlan {
+            loop_name: plan.settings().name.clone(),
+            streams: crossings
+                .imports
                 .iter()
-                .filter(|(_, s, _)| s.publishers() == 0)
-                .map(|(stream, _, _)| stream.name())
-                .collect();
-            return Err(GatewayError::Attach(format!(
-                "the processes of host `{}` did not attach within {:.0} s{}",
-                host.name,
-                layout.gateway.attach_timeout_s,
-                if missing.is_empty() {
-                    " (consumers of the streams from other hosts)".to_string()
-                } else {
-                    format!(" (no producer of {})", missing.join(", "))
-                }
-            )));
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let _token = session
-        .liveliness()
-        .declare_token(keys.ready(host.name.as_str()))
-        .wait()
-        .map_err(zenoh_err)?;
-    if !hub {
-        peer_state.await_ready(&peer_events, attach_by, stop, layout)?;
-    }
-
+                .map(|&(s, n)| {
+                    let from = layout.host_of(s.producer()).name.clone();
+                    (s, n, plan.layouts.of(s).len(), from)
+                })
+                .collect(),
+            // The hub's processes wait at the clock master's barrier; elsewhere the gateway
+            // waits for them before it says its host is ready.
+            wait_for_consumers: !layout.is_hub(host),
+            attach_by,
+        },
+        incoming: link.incoming.clone(),
+        abort: abort_rx,
+        news: news_tx,
+    };
+    let attached = attach(
+        &Attaching {
+            plan,
+            exports: &crossings.exports,
+            layout,
+            host,
+            node: &node,
+            link: &link,
+            keys: &keys,
+            importer: &importer,
+            news: &news,
+            attach_by,
+            stop,
+        },
+        &mut peers,
+    )?;
+    let mut sources = attached.sources;
     let mut report = GatewayReport {
         host: host.name.to_string(),
         endpoint: host.endpoint.to_string(),
@@ -457,13 +322,13 @@ pub fn run(
     let outcome = forward(
         &mut Forwarding {
             sources: &mut sources,
-            publishers: &publishers,
-            session: &session,
+            publishers: &link.publishers,
+            session: &link.session,
             keys: &keys,
             host,
             layout,
-            peers: &mut peer_state,
-            peer_events: &peer_events,
+            peers: &mut peers,
+            peer_events: &link.peer_events,
             news: &news,
             imports_ended: crossings.imports.is_empty(),
             report: &mut report,
@@ -472,22 +337,16 @@ pub fn run(
         },
         &node,
     );
-    if outcome.is_err() {
+    if let Err(GatewayError::LinkLost { host, .. }) = &outcome
+        && let Ok(host) = HostName::new(host)
+    {
         // The streams arriving here end saying why, so that this host's recordings are
         // complete up to the fault.
-        let fault = match &outcome {
-            Err(GatewayError::LinkLost { host, .. }) => HostName::new(host)
-                .ok()
-                .map(|host| EndFault::LinkLost { host }),
-            _ => None,
-        };
-        if let Some(fault) = fault {
-            let _ = abort_tx.try_send(fault);
-        }
+        let _ = abort_tx.try_send(EndFault::LinkLost { host });
     }
     drop(abort_tx);
-    if let Some(importer) = importer {
-        let _ = importer.join();
+    if let Some(thread) = attached.import_thread {
+        let _ = thread.join();
     }
     let mut outcome = outcome;
     while let Ok(n) = news.try_recv() {
@@ -502,8 +361,235 @@ pub fn run(
             ImportNews::Attached => {}
         }
     }
-    let _ = session.close().wait();
+    let _ = link.session.close().wait();
     outcome.map(|()| report)
+}
+
+/// The host's Zenoh session and what it declared: a subscriber per stream arriving here (into
+/// `incoming`), the other gateways' `ready` tokens and `done` messages (into `peer_events`), a
+/// publisher per stream leaving.
+struct Link {
+    session: zenoh::Session,
+    publishers: BTreeMap<Stream, zenoh::pubsub::Publisher<'static>>,
+    incoming: Receiver<Incoming>,
+    peer_events: Receiver<PeerEvent>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl Link {
+    fn open(
+        layout: &HostLayout,
+        host: &Host,
+        keys: &Keys,
+        crossings: &hil_plan::hosts::Crossings,
+    ) -> Result<Link, GatewayError> {
+        let config = link::config(layout, host, keys.loop_name())?;
+        let session = zenoh::open(config).wait().map_err(|e| GatewayError::Open {
+            host: host.name.to_string(),
+            endpoint: host.endpoint.to_string(),
+            detail: if layout.is_hub(host) {
+                e.to_string()
+            } else {
+                format!(
+                    "{e} (is the gateway of host `{}` listening at {}?)",
+                    layout.hub().name,
+                    layout.hub().endpoint
+                )
+            },
+        })?;
+        // Subscriptions first, so that nothing a peer sends once it sees this host ready is
+        // missed.
+        let (incoming_tx, incoming) = channel::bounded::<Incoming>(IN_FLIGHT);
+        let mut subscribers = Vec::new();
+        for &(stream, _) in &crossings.imports {
+            let tx = incoming_tx.clone();
+            subscribers.push(
+                session
+                    .declare_subscriber(keys.stream(stream))
+                    .callback(move |sample| {
+                        let item = match wire::decode(&sample.payload().to_bytes()) {
+                            Ok(frame) => Incoming::Frame(stream, frame),
+                            Err(e) => Incoming::Garbled(stream, e),
+                        };
+                        // Blocks while the host's consumers are behind: backpressure reaches
+                        // the sender through the link instead of a drop here.
+                        let _ = tx.send(item);
+                    })
+                    .wait()
+                    .map_err(zenoh_err)?,
+            );
+        }
+        let (peer_tx, peer_events) = channel::unbounded::<PeerEvent>();
+        let (ready_keys, ready_tx) = (keys.clone(), peer_tx.clone());
+        subscribers.push(
+            session
+                .liveliness()
+                .declare_subscriber(keys.all_ready())
+                .history(true)
+                .callback(move |sample| {
+                    if let Some(h) = ready_keys.host_in(sample.key_expr().as_str()) {
+                        let _ = ready_tx.send(match sample.kind() {
+                            SampleKind::Put => PeerEvent::Ready(h.to_string()),
+                            SampleKind::Delete => PeerEvent::Gone(h.to_string()),
+                        });
+                    }
+                })
+                .wait()
+                .map_err(zenoh_err)?,
+        );
+        let done_keys = keys.clone();
+        subscribers.push(
+            session
+                .declare_subscriber(keys.all_done())
+                .callback(move |sample| {
+                    if let Some(h) = done_keys.host_in(sample.key_expr().as_str()) {
+                        let _ = peer_tx.send(PeerEvent::Done(h.to_string()));
+                    }
+                })
+                .wait()
+                .map_err(zenoh_err)?,
+        );
+        let mut publishers = BTreeMap::new();
+        for &stream in &crossings.exports {
+            publishers.insert(
+                stream,
+                session
+                    .declare_publisher(keys.stream(stream))
+                    .congestion_control(CongestionControl::Block)
+                    .priority(Priority::RealTime)
+                    .express(true)
+                    .wait()
+                    .map_err(zenoh_err)?,
+            );
+        }
+        Ok(Link {
+            session,
+            publishers,
+            incoming,
+            peer_events,
+            _subscribers: subscribers,
+        })
+    }
+}
+
+/// What the import thread is started with.
+struct Importer {
+    plan: ImportPlan,
+    incoming: Receiver<Incoming>,
+    abort: Receiver<EndFault>,
+    news: Sender<ImportNews>,
+}
+
+impl Importer {
+    fn start(&self) -> Result<std::thread::JoinHandle<()>, GatewayError> {
+        let plan = self.plan.clone();
+        let (incoming, abort, news) =
+            (self.incoming.clone(), self.abort.clone(), self.news.clone());
+        std::thread::Builder::new()
+            .name("hil-gateway-import".into())
+            .spawn(move || {
+                let mut counts = ImportCounts::default();
+                let outcome = import(&plan, &incoming, &abort, &news, &mut counts);
+                let _ = news.send(match outcome {
+                    Ok(()) => ImportNews::Ended(counts),
+                    Err(e) => ImportNews::Failed(e, counts),
+                });
+            })
+            .map_err(|e| GatewayError::Setup(format!("cannot start the import thread: {e}")))
+    }
+}
+
+struct Attaching<'a> {
+    plan: &'a Plan,
+    exports: &'a [Stream],
+    layout: &'a HostLayout,
+    host: &'a Host,
+    node: &'a LoopNode,
+    link: &'a Link,
+    keys: &'a Keys,
+    importer: &'a Importer,
+    news: &'a Receiver<ImportNews>,
+    attach_by: Instant,
+    stop: &'a StopFlag,
+}
+
+/// This host's side of the loop, attached.
+struct Attached {
+    sources: Vec<(Stream, Box<dyn Source>, bool)>,
+    import_thread: Option<std::thread::JoinHandle<()>>,
+    _ready: zenoh::liveliness::LivelinessToken,
+}
+
+/// The start barrier across hosts. The hub attaches its ports once every other host is
+/// ready; any other host attaches at once and is ready when its processes are.
+fn attach(a: &Attaching<'_>, peers: &mut PeerState) -> Result<Attached, GatewayError> {
+    let hub = a.layout.is_hub(a.host);
+    let imports = !a.importer.plan.streams.is_empty();
+    if hub {
+        peers.await_ready(&a.link.peer_events, a.attach_by, a.stop, a.layout)?;
+    }
+    let import_thread = if imports {
+        Some(a.importer.start()?)
+    } else {
+        None
+    };
+    let mut sources: Vec<(Stream, Box<dyn Source>, bool)> = Vec::new();
+    for &stream in a.exports {
+        let signals = a.plan.layouts.of(stream).len();
+        sources.push((stream, source(a.node, stream, signals)?, false));
+    }
+    // Every stream leaving this host has its producer attached, every stream arriving its
+    // consumers: this host's side of the loop is in place.
+    let mut imports_attached = !imports;
+    loop {
+        while let Ok(n) = a.news.try_recv() {
+            match n {
+                ImportNews::Attached => imports_attached = true,
+                ImportNews::Failed(e, _) => return Err(e),
+                ImportNews::Ended(_) => {}
+            }
+        }
+        let producers = sources.iter().all(|(_, s, _)| s.publishers() > 0);
+        if imports_attached && (producers || hub) {
+            break;
+        }
+        if a.stop.is_set() {
+            return Err(GatewayError::Stopped);
+        }
+        if Instant::now() > a.attach_by {
+            let missing: Vec<&str> = sources
+                .iter()
+                .filter(|(_, s, _)| s.publishers() == 0)
+                .map(|(stream, _, _)| stream.name())
+                .collect();
+            return Err(GatewayError::Attach(format!(
+                "the processes of host `{}` did not attach within {:.0} s{}",
+                a.host.name,
+                a.layout.gateway.attach_timeout_s,
+                if missing.is_empty() {
+                    " (consumers of the streams from other hosts)".to_string()
+                } else {
+                    format!(" (no producer of {})", missing.join(", "))
+                }
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let ready = a
+        .link
+        .session
+        .liveliness()
+        .declare_token(a.keys.ready(a.host.name.as_str()))
+        .wait()
+        .map_err(zenoh_err)?;
+    if !hub {
+        peers.await_ready(&a.link.peer_events, a.attach_by, a.stop, a.layout)?;
+    }
+    Ok(Attached {
+        sources,
+        import_thread,
+        _ready: ready,
+    })
 }
 
 #[derive(Clone)]
@@ -947,4 +1033,89 @@ pub fn process_report(report: &GatewayReport) -> hil_services::report::ProcessRe
     r.backpressure_events = report.backpressure_events;
     r.details = serde_json::to_value(report).unwrap_or_default();
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn desk() -> HostName {
+        HostName::new("desk").unwrap()
+    }
+
+    #[test]
+    fn a_sample_ahead_of_the_next_tick_ends_the_stream_naming_the_ticks_that_never_came() {
+        let next = 1200;
+        assert_eq!(
+            admit(
+                &Frame::new(1200, 0, &[1.0]),
+                next,
+                1,
+                Stream::Sensor,
+                &desk()
+            ),
+            Ok(())
+        );
+        assert_eq!(
+            admit(
+                &Frame::new(1450, 0, &[1.0]),
+                next,
+                1,
+                Stream::Sensor,
+                &desk()
+            ),
+            Err(EndFault::Missed {
+                host: desk(),
+                from: 1200,
+                to: 1450
+            })
+        );
+        // Behind, wrong length, not finite: refused as the contract refuses any sample.
+        for (frame, signals) in [
+            (Frame::new(1199, 0, &[1.0]), 1),
+            (Frame::new(1200, 0, &[1.0, 2.0]), 1),
+            (Frame::new(1200, 0, &[f64::NAN]), 1),
+        ] {
+            assert!(matches!(
+                admit(&frame, next, signals, Stream::Sensor, &desk()),
+                Err(EndFault::Rejected {
+                    role: Role::Gateway,
+                    ..
+                })
+            ));
+        }
+        // An end marker carries the count of samples, whatever its tick.
+        assert_eq!(
+            admit(&Frame::end(1200, 0), next, 1, Stream::Sensor, &desk()),
+            Ok(())
+        );
+    }
+
+    fn peers() -> PeerState {
+        PeerState {
+            peers: BTreeMap::from([("desk".to_string(), (false, false))]),
+        }
+    }
+
+    #[test]
+    fn a_peer_gone_before_it_said_done_is_a_lost_link_and_after_it_is_not() {
+        let mut p = peers();
+        // Gone before it was ever ready: not yet a peer of the running loop.
+        assert_eq!(p.apply(PeerEvent::Gone("desk".into())), Ok(()));
+        assert_eq!(p.apply(PeerEvent::Ready("desk".into())), Ok(()));
+        assert!(p.all_ready() && !p.all_done());
+        assert_eq!(
+            p.apply(PeerEvent::Gone("desk".into())),
+            Err("desk".to_string())
+        );
+        let mut p = peers();
+        p.apply(PeerEvent::Ready("desk".into())).unwrap();
+        p.apply(PeerEvent::Done("desk".into())).unwrap();
+        assert_eq!(p.apply(PeerEvent::Gone("desk".into())), Ok(()));
+        assert!(p.all_done());
+        // Another loop's or an unknown host's events change nothing.
+        let mut p = peers();
+        p.apply(PeerEvent::Ready("lab".into())).unwrap();
+        assert!(!p.all_ready());
+    }
 }

@@ -30,6 +30,10 @@ impl Keys {
         }
     }
 
+    pub fn loop_name(&self) -> &str {
+        self.prefix.strip_prefix("hil/").unwrap_or(&self.prefix)
+    }
+
     pub fn stream(&self, stream: Stream) -> String {
         format!("{}/stream/{}", self.prefix, stream.name())
     }
@@ -74,7 +78,11 @@ fn readable(path: &std::path::Path) -> Result<String, LinkError> {
 }
 
 /// The session configuration of `host`'s gateway, as (key, JSON5 value) pairs.
-pub fn settings(layout: &HostLayout, host: &Host) -> Result<Vec<(String, String)>, LinkError> {
+pub fn settings(
+    layout: &HostLayout,
+    host: &Host,
+    loop_name: &str,
+) -> Result<Vec<(String, String)>, LinkError> {
     let endpoints = |hosts: Vec<&Host>| {
         let list: Vec<String> = hosts
             .iter()
@@ -152,14 +160,44 @@ pub fn settings(layout: &HostLayout, host: &Host) -> Result<Vec<(String, String)
             ("transport/link/tls/listen_private_key".into(), key.clone()),
             ("transport/link/tls/connect_certificate".into(), cert),
             ("transport/link/tls/connect_private_key".into(), key),
+            ("access_control".into(), access_control(layout, loop_name)),
         ]);
     }
     Ok(s)
 }
 
-pub fn config(layout: &HostLayout, host: &Host) -> Result<zenoh::Config, LinkError> {
+/// Zenoh's access control on top of the CA: a session is let in by any certificate of the
+/// layout's authority, but only the layout's hosts (certificate common name = host name, as
+/// `scripts/certs.sh` writes them) may send or receive anything of the loop; everything else
+/// is denied both ways.
+fn access_control(layout: &HostLayout, loop_name: &str) -> String {
+    let names: Vec<&str> = layout.names();
+    serde_json::json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": [{
+            "id": "loop",
+            "messages": [
+                "put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                "liveliness_token", "liveliness_query", "declare_liveliness_subscriber",
+            ],
+            "flows": ["egress", "ingress"],
+            "permission": "allow",
+            "key_exprs": [format!("hil/{loop_name}/**")],
+        }],
+        "subjects": [{ "id": "hosts", "cert_common_names": names }],
+        "policies": [{ "rules": ["loop"], "subjects": ["hosts"] }],
+    })
+    .to_string()
+}
+
+pub fn config(
+    layout: &HostLayout,
+    host: &Host,
+    loop_name: &str,
+) -> Result<zenoh::Config, LinkError> {
     let mut config = zenoh::Config::default();
-    for (key, value) in settings(layout, host)? {
+    for (key, value) in settings(layout, host, loop_name)? {
         config
             .insert_json5(&key, &value)
             .map_err(|e| LinkError::Config {
@@ -203,8 +241,8 @@ mod tests {
     #[test]
     fn only_the_hub_listens_and_nothing_scouts() {
         let l = layout(TCP);
-        let hub = settings(&l, l.hub()).unwrap();
-        let desk = settings(&l, l.host("desk").unwrap()).unwrap();
+        let hub = settings(&l, l.hub(), "bench").unwrap();
+        let desk = settings(&l, l.host("desk").unwrap(), "bench").unwrap();
         assert_eq!(value(&hub, "listen/endpoints"), r#"["tcp/10.77.0.1:7447"]"#);
         assert_eq!(value(&hub, "connect/endpoints"), "[]");
         assert_eq!(value(&desk, "listen/endpoints"), "[]");
@@ -219,8 +257,8 @@ mod tests {
             assert_eq!(value(s, "transport/link/tx/lease"), "500");
         }
         // Zenoh takes every key as given.
-        config(&l, l.hub()).unwrap();
-        config(&l, l.host("desk").unwrap()).unwrap();
+        config(&l, l.hub(), "bench").unwrap();
+        config(&l, l.host("desk").unwrap(), "bench").unwrap();
     }
 
     #[test]
@@ -247,11 +285,28 @@ mod tests {
             ca = "{d}/ca.pem"
         "#
         ));
-        let hub = settings(&l, l.hub()).unwrap();
+        let hub = settings(&l, l.hub(), "bench").unwrap();
         assert_eq!(value(&hub, "transport/link/tls/enable_mtls"), "true");
         assert_eq!(value(&hub, "transport/link/protocols"), r#"["quic"]"#);
         assert!(value(&hub, "transport/link/tls/root_ca_certificate").contains("ca.pem"));
-        let e = settings(&l, l.host("desk").unwrap())
+        let acl: serde_json::Value = serde_json::from_str(value(&hub, "access_control")).unwrap();
+        assert_eq!(acl["default_permission"], "deny");
+        assert_eq!(
+            acl["subjects"][0]["cert_common_names"],
+            serde_json::json!(["desk", "target"])
+        );
+        assert_eq!(
+            acl["rules"][0]["key_exprs"],
+            serde_json::json!(["hil/bench/**"])
+        );
+        // The ACL's keys are Zenoh's.
+        let mut with_files = settings(&l, l.hub(), "bench").unwrap();
+        with_files.retain(|(k, _)| !k.starts_with("transport/link/tls"));
+        let mut config = zenoh::Config::default();
+        for (k, v) in with_files {
+            config.insert_json5(&k, &v).unwrap();
+        }
+        let e = settings(&l, l.host("desk").unwrap(), "bench")
             .unwrap_err()
             .to_string();
         assert!(e.contains("d.key") && e.contains("No such file"), "{e}");
