@@ -109,6 +109,25 @@ fn local_run(config: &Path, dir: &Path) -> PathBuf {
     out.join("run.mcap")
 }
 
+/// Both hosts' `hil up`, the desk's started first; both must succeed.
+fn run_both(hosts: &Hosts, config: &Path, dir: &Path) {
+    let desk = up(hosts, "desk", config, &dir.join("desk"), &[]);
+    let target = up(hosts, "target", config, &dir.join("target"), &[]);
+    let target = finish(target, "target");
+    let desk = finish(desk, "desk");
+    assert!(target.status.success() && desk.status.success());
+}
+
+/// The recording made across hosts is the one `hil run` makes of the same file.
+fn assert_same_as_hil_run(recorded: &Path, config: &Path, dir: &Path) {
+    let local = local_run(config, dir);
+    assert!(
+        std::fs::read(recorded).unwrap() == std::fs::read(&local).unwrap(),
+        "{} differs from the recording made in one process",
+        recorded.display()
+    );
+}
+
 macro_rules! hosts_or_skip {
     ($slot:expr) => {
         match Hosts::new($slot) {
@@ -145,12 +164,7 @@ fn observers_on_another_host_record_the_bytes_a_local_logger_records() {
     let target = finish(target, "target");
     let desk = finish(desk, "desk");
     assert!(target.status.success() && desk.status.success());
-    let local = local_run(&config, &dir);
-    let remote = dir.join("desk/run.mcap");
-    assert!(
-        std::fs::read(&remote).unwrap() == std::fs::read(&local).unwrap(),
-        "the desk's recording differs from the one made in one process"
-    );
+    assert_same_as_hil_run(&dir.join("desk/run.mcap"), &config, &dir);
     let s = summary(&dir.join("desk"));
     assert_eq!(s["lost"], 0, "{s}");
     assert_eq!(s["ticks"], 3000, "{s}");
@@ -177,16 +191,9 @@ fn a_controller_on_another_host_over_quic_is_bit_identical_to_hil_run() {
         "\"ctrl\"",
         "quic",
     );
-    let desk = up(&hosts, "desk", &config, &dir.join("desk"), &[]);
-    let target = up(&hosts, "target", &config, &dir.join("target"), &[]);
-    let target = finish(target, "target");
-    let desk = finish(desk, "desk");
-    assert!(target.status.success() && desk.status.success());
-    let local = local_run(&config, &dir);
-    assert!(
-        std::fs::read(dir.join("target/run.mcap")).unwrap() == std::fs::read(&local).unwrap(),
-        "commands computed on the other host differ from the ones computed in one process"
-    );
+    run_both(&hosts, &config, &dir);
+    // Commands computed on the other host are the ones computed in one process.
+    assert_same_as_hil_run(&dir.join("target/run.mcap"), &config, &dir);
     let d = summary(&dir.join("desk"));
     assert_eq!(d["gateway"]["forwarded"]["command"], 3000, "{d}");
 }
@@ -242,8 +249,7 @@ fn a_peer_without_a_certificate_of_the_layouts_authority_can_neither_read_nor_pu
     let target = finish(target, "target");
     let desk = finish(desk, "desk");
     assert!(target.status.success() && desk.status.success());
-    let local = local_run(&config, &dir);
-    assert!(std::fs::read(dir.join("target/run.mcap")).unwrap() == std::fs::read(&local).unwrap());
+    assert_same_as_hil_run(&dir.join("target/run.mcap"), &config, &dir);
 }
 
 #[test]
@@ -258,11 +264,7 @@ fn a_kilohertz_loop_with_its_controller_on_another_host_reports_the_round_trip()
         "\"ctrl\"",
         "tcp",
     );
-    let desk = up(&hosts, "desk", &config, &dir.join("desk"), &[]);
-    let target = up(&hosts, "target", &config, &dir.join("target"), &[]);
-    let target = finish(target, "target");
-    let desk = finish(desk, "desk");
-    assert!(target.status.success() && desk.status.success());
+    run_both(&hosts, &config, &dir);
     let s = summary(&dir.join("target"));
     eprintln!(
         "cross-host round trip (sensor k → command k): p50 {} µs, p99 {} µs, max {} µs; {} misses of {} ticks",
@@ -478,6 +480,5 @@ fn a_certificate_of_the_authority_for_a_machine_outside_the_layout_gets_nothing(
     let target = finish(target, "target");
     let desk = finish(desk, "desk");
     assert!(target.status.success() && desk.status.success());
-    let local = local_run(&config, &dir);
-    assert!(std::fs::read(dir.join("target/run.mcap")).unwrap() == std::fs::read(&local).unwrap());
+    assert_same_as_hil_run(&dir.join("target/run.mcap"), &config, &dir);
 }

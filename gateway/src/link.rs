@@ -213,14 +213,7 @@ mod tests {
     use super::*;
 
     fn layout(text: &str) -> HostLayout {
-        let table: toml::Table = text.parse().unwrap();
-        let hosts = table["hosts"].as_table().unwrap();
-        let empty = toml::Table::new();
-        let gateway = table
-            .get("gateway")
-            .and_then(|g| g.as_table())
-            .unwrap_or(&empty);
-        HostLayout::from_tables(hosts, gateway).unwrap().unwrap()
+        HostLayout::from_text(text).unwrap().unwrap()
     }
 
     const TCP: &str = r#"

@@ -311,6 +311,21 @@ impl HostLayout {
         }))
     }
 
+    /// The layout of a loop file's text (its `[hosts.*]` and `[gateway]` tables).
+    pub fn from_text(text: &str) -> Result<Option<HostLayout>, PlanError> {
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| PlanError(e.message().trim().to_string()))?;
+        let section = |name: &str| {
+            table
+                .get(name)
+                .and_then(|v| v.as_table())
+                .cloned()
+                .unwrap_or_default()
+        };
+        HostLayout::from_tables(&section("hosts"), &section("gateway"))
+    }
+
     pub fn hosts(&self) -> &[Host] {
         &self.hosts
     }
@@ -478,17 +493,7 @@ mod tests {
     use super::*;
 
     fn layout(text: &str) -> Result<Option<HostLayout>, PlanError> {
-        let table: toml::Table = text.parse().unwrap();
-        let empty = toml::Table::new();
-        let hosts = table
-            .get("hosts")
-            .and_then(|v| v.as_table())
-            .unwrap_or(&empty);
-        let gateway = table
-            .get("gateway")
-            .and_then(|v| v.as_table())
-            .unwrap_or(&empty);
-        HostLayout::from_tables(hosts, gateway)
+        HostLayout::from_text(text)
     }
 
     const TWO_HOSTS: &str = r#"
