@@ -482,3 +482,42 @@ fn a_certificate_of_the_authority_for_a_machine_outside_the_layout_gets_nothing(
     assert!(target.status.success() && desk.status.success());
     assert_same_as_hil_run(&dir.join("target/run.mcap"), &config, &dir);
 }
+
+#[test]
+fn hosts_started_with_different_plans_refuse_each_other_before_the_loop_starts() {
+    let hosts = hosts_or_skip!(8);
+    let dir = scratch("mh-other-plan");
+    let config = layout(
+        &dir,
+        "mh-other-plan",
+        "ticks = 3000",
+        "\"plant\"",
+        "\"ctrl\"",
+        "tcp",
+    );
+    let desk = up(
+        &hosts,
+        "desk",
+        &config,
+        &dir.join("desk"),
+        &["--ticks", "2000"],
+    );
+    let target = up(&hosts, "target", &config, &dir.join("target"), &[]);
+    let (target, _) = finish_within(target, "target", Duration::from_secs(20));
+    let (desk, _) = finish_within(desk, "desk", Duration::from_secs(20));
+    for (host, out) in [("target", &target), ("desk", &desk)] {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{host}");
+        assert!(
+            err.contains("resolved another plan of this loop"),
+            "{host}: {err}"
+        );
+    }
+    // Nothing ran: no tick was recorded.
+    assert!(
+        !dir.join("target/run.mcap").exists()
+            || recording(&dir.join("target/run.mcap"))
+                .channel("sensor")
+                .is_none_or(|c| c.ticks.is_empty())
+    );
+}

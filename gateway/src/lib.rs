@@ -206,7 +206,8 @@ enum Incoming {
 
 /// What the Zenoh callbacks tell the main thread about the other gateways.
 enum PeerEvent {
-    Ready(String),
+    /// A host's side is attached, with the fingerprint of the plan it resolved.
+    Ready(String, String),
     Gone(String),
     Done(String),
 }
@@ -272,7 +273,7 @@ pub fn run(
     }
     let keys = Keys::new(&plan.settings().name);
     let link = Link::open(layout, host, &keys, &crossings)?;
-    let mut peers = PeerState::new(&peers(plan, layout, host, opts));
+    let mut peers = PeerState::new(&peers(plan, layout, host, opts), &plan.fingerprint());
     let attach_by = Instant::now() + Duration::from_secs_f64(layout.gateway.attach_timeout_s);
     let node = LoopNode::join(&plan.settings().name, Role::Gateway)?;
     let (news_tx, news) = channel::unbounded::<ImportNews>();
@@ -427,9 +428,13 @@ impl Link {
                 .declare_subscriber(keys.all_ready())
                 .history(true)
                 .callback(move |sample| {
-                    if let Some(h) = ready_keys.host_in(sample.key_expr().as_str()) {
+                    let key = sample.key_expr().as_str();
+                    if let Some(h) = ready_keys.host_in(key) {
+                        let fingerprint = ready_keys.fingerprint_in(key).unwrap_or("");
                         let _ = ready_tx.send(match sample.kind() {
-                            SampleKind::Put => PeerEvent::Ready(h.to_string()),
+                            SampleKind::Put => {
+                                PeerEvent::Ready(h.to_string(), fingerprint.to_string())
+                            }
                             SampleKind::Delete => PeerEvent::Gone(h.to_string()),
                         });
                     }
@@ -525,8 +530,19 @@ struct Attached {
 fn attach(a: &Attaching<'_>, peers: &mut PeerState) -> Result<Attached, GatewayError> {
     let hub = a.layout.is_hub(a.host);
     let imports = !a.importer.plan.streams.is_empty();
-    if hub {
-        peers.await_ready(&a.link.peer_events, a.attach_by, a.stop, a.layout)?;
+    if hub && let Err(e) = peers.await_ready(&a.link.peer_events, a.attach_by, a.stop, a.layout) {
+        if matches!(e, GatewayError::Setup(_)) {
+            // Another plan: the hub's token names its own, so that the other host refuses too
+            // instead of waiting for a hub that will not come.
+            let _token = a
+                .link
+                .session
+                .liveliness()
+                .declare_token(a.keys.ready(a.host.name.as_str(), &a.plan.fingerprint()))
+                .wait();
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        return Err(e);
     }
     let import_thread = if imports {
         Some(a.importer.start()?)
@@ -579,7 +595,7 @@ fn attach(a: &Attaching<'_>, peers: &mut PeerState) -> Result<Attached, GatewayE
         .link
         .session
         .liveliness()
-        .declare_token(a.keys.ready(a.host.name.as_str()))
+        .declare_token(a.keys.ready(a.host.name.as_str(), &a.plan.fingerprint()))
         .wait()
         .map_err(zenoh_err)?;
     if !hub {
@@ -755,23 +771,38 @@ fn admit(
 struct PeerState {
     /// Peer host → (ready, done).
     peers: BTreeMap<String, (bool, bool)>,
+    /// This host's plan, which every peer's must be.
+    fingerprint: String,
+}
+
+/// What is wrong with a peer.
+#[derive(Debug, PartialEq)]
+enum PeerTrouble {
+    /// Gone before it said `done`: the link or the host is lost.
+    Lost(String),
+    /// It resolved another plan of the loop (another file, other flags).
+    OtherPlan { host: String, theirs: String },
 }
 
 impl PeerState {
-    fn new(peers: &[&Host]) -> PeerState {
+    fn new(peers: &[&Host], fingerprint: &str) -> PeerState {
         PeerState {
             peers: peers
                 .iter()
                 .map(|h| (h.name.to_string(), (false, false)))
                 .collect(),
+            fingerprint: fingerprint.to_string(),
         }
     }
 
     /// Applies an event; a peer gone before it said `done` is a lost link.
-    fn apply(&mut self, event: PeerEvent) -> Result<(), String> {
+    fn apply(&mut self, event: PeerEvent) -> Result<(), PeerTrouble> {
         match event {
-            PeerEvent::Ready(h) => {
+            PeerEvent::Ready(h, theirs) => {
                 if let Some(p) = self.peers.get_mut(&h) {
+                    if theirs != self.fingerprint {
+                        return Err(PeerTrouble::OtherPlan { host: h, theirs });
+                    }
                     p.0 = true;
                 }
             }
@@ -785,7 +816,7 @@ impl PeerState {
                     && ready
                     && !done
                 {
-                    return Err(h);
+                    return Err(PeerTrouble::Lost(h));
                 }
             }
         }
@@ -810,8 +841,8 @@ impl PeerState {
         while !self.all_ready() {
             match events.recv_timeout(Duration::from_millis(20)) {
                 Ok(event) => {
-                    if let Err(h) = self.apply(event) {
-                        return Err(lost(layout, &h, "before the loop started".into()));
+                    if let Err(trouble) = self.apply(event) {
+                        return Err(self.error(trouble, layout, "before the loop started".into()));
                     }
                 }
                 Err(channel::RecvTimeoutError::Timeout) => {}
@@ -840,6 +871,19 @@ impl PeerState {
             }
         }
         Ok(())
+    }
+}
+
+impl PeerState {
+    fn error(&self, trouble: PeerTrouble, layout: &HostLayout, when: String) -> GatewayError {
+        match trouble {
+            PeerTrouble::Lost(h) => lost(layout, &h, when),
+            PeerTrouble::OtherPlan { host, theirs } => GatewayError::Setup(format!(
+                "host `{host}` resolved another plan of this loop (fingerprint {theirs}, this \
+                 host's {}): start every host with the same file and flags",
+                self.fingerprint
+            )),
+        }
     }
 }
 
@@ -905,12 +949,12 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
             }
         }
         while let Ok(event) = f.peer_events.try_recv() {
-            if let Err(h) = f.peers.apply(event) {
+            if let Err(trouble) = f.peers.apply(event) {
                 let when = match last_forwarded.iter().next_back() {
                     Some((stream, tick)) => format!("after {stream} tick {tick}"),
                     None => "before the first sample".to_string(),
                 };
-                return Err(lost(f.layout, &h, when));
+                return Err(f.peers.error(trouble, f.layout, when));
             }
         }
         while let Ok(n) = f.news.try_recv() {
@@ -1094,6 +1138,7 @@ mod tests {
     fn peers() -> PeerState {
         PeerState {
             peers: BTreeMap::from([("desk".to_string(), (false, false))]),
+            fingerprint: "00ff".into(),
         }
     }
 
@@ -1102,20 +1147,35 @@ mod tests {
         let mut p = peers();
         // Gone before it was ever ready: not yet a peer of the running loop.
         assert_eq!(p.apply(PeerEvent::Gone("desk".into())), Ok(()));
-        assert_eq!(p.apply(PeerEvent::Ready("desk".into())), Ok(()));
+        assert_eq!(
+            p.apply(PeerEvent::Ready("desk".into(), "00ff".into())),
+            Ok(())
+        );
         assert!(p.all_ready() && !p.all_done());
         assert_eq!(
             p.apply(PeerEvent::Gone("desk".into())),
-            Err("desk".to_string())
+            Err(PeerTrouble::Lost("desk".into()))
         );
         let mut p = peers();
-        p.apply(PeerEvent::Ready("desk".into())).unwrap();
+        p.apply(PeerEvent::Ready("desk".into(), "00ff".into()))
+            .unwrap();
         p.apply(PeerEvent::Done("desk".into())).unwrap();
         assert_eq!(p.apply(PeerEvent::Gone("desk".into())), Ok(()));
         assert!(p.all_done());
+        // A peer of another plan is refused before it counts as ready.
+        let mut p = peers();
+        assert_eq!(
+            p.apply(PeerEvent::Ready("desk".into(), "abcd".into())),
+            Err(PeerTrouble::OtherPlan {
+                host: "desk".into(),
+                theirs: "abcd".into()
+            })
+        );
+        assert!(!p.all_ready());
         // Another loop's or an unknown host's events change nothing.
         let mut p = peers();
-        p.apply(PeerEvent::Ready("lab".into())).unwrap();
+        p.apply(PeerEvent::Ready("lab".into(), "00ff".into()))
+            .unwrap();
         assert!(!p.all_ready());
     }
 }

@@ -40,12 +40,19 @@ impl Keys {
 
     /// A host's gateway holds this liveliness token while its side of the loop is attached;
     /// its disappearance is how the others learn that the host or the link is gone.
-    pub fn ready(&self, host: &str) -> String {
-        format!("{}/gateway/{host}/ready", self.prefix)
+    /// The token names the plan the host resolved (`Plan::fingerprint`), so that hosts started
+    /// with different files or flags find out before the loop starts.
+    pub fn ready(&self, host: &str, fingerprint: &str) -> String {
+        format!("{}/gateway/{host}/ready/{fingerprint}", self.prefix)
     }
 
     pub fn all_ready(&self) -> String {
-        format!("{}/gateway/*/ready", self.prefix)
+        format!("{}/gateway/*/ready/*", self.prefix)
+    }
+
+    /// The plan fingerprint in a `ready` key.
+    pub fn fingerprint_in<'a>(&self, key: &'a str) -> Option<&'a str> {
+        key.rsplit_once("/ready/").map(|(_, f)| f)
     }
 
     /// A host's gateway puts this once every stream it imports has ended: it needs nothing
@@ -310,7 +317,10 @@ mod tests {
     fn keys_name_the_loop_the_stream_and_the_host() {
         let k = Keys::new("bench");
         assert_eq!(k.stream(Stream::Sensor), "hil/bench/stream/sensor");
-        assert_eq!(k.ready("desk"), "hil/bench/gateway/desk/ready");
+        let ready = k.ready("desk", "00ff");
+        assert_eq!(ready, "hil/bench/gateway/desk/ready/00ff");
+        assert_eq!(k.host_in(&ready), Some("desk"));
+        assert_eq!(k.fingerprint_in(&ready), Some("00ff"));
         assert_eq!(k.host_in("hil/bench/gateway/desk/done"), Some("desk"));
         assert_eq!(k.host_in("hil/other/gateway/desk/done"), None);
     }

@@ -314,10 +314,13 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
                     "--plant bridge needs --drive udp://HOST:PORT or ethercat://IFACE, or a [drive] url".to_string(),
                 ));
             };
-            // The bus is on this machine, where `hil up` starts the bridge: a missing
-            // interface is bad input, not a failure of the loop.
+            // The bus is on the machine where `hil up` starts the bridge: a missing interface
+            // there is bad input, not a failure of the loop. Another host of the layout only
+            // needs the same plan.
+            let bridge_here = args.host.is_none() || bridge_on(file, args.host.as_deref());
             if let Ok(hil_drive_link::DriveUrl::Ethercat { interface }) =
                 hil_drive_link::DriveUrl::parse(url)
+                && bridge_here
                 && !std::path::Path::new("/sys/class/net")
                     .join(&interface)
                     .exists()
@@ -329,6 +332,17 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
         }
     }
     Ok(())
+}
+
+/// Whether the layout of `file` runs the plant (the bridge) on `host`.
+fn bridge_on(file: &LoopFile, host: Option<&str>) -> bool {
+    let Some(host) = host else { return true };
+    match hil_plan::hosts::HostLayout::from_tables(&file.hosts, &file.gateway) {
+        Ok(Some(layout)) => layout
+            .host(host)
+            .is_ok_and(|h| layout.runs_on(h, hil_services::Role::Plant)),
+        _ => true,
+    }
 }
 
 fn cmd_convert(mcap: &Path, rrd: &Path) -> anyhow::Result<ExitCode> {

@@ -338,6 +338,18 @@ impl Plan {
         hosts.crossings(host, &takes_part, &|r| self.subscriptions(r))
     }
 
+    /// A short digest of what the loop computes (its configuration as recorded): processes
+    /// on several hosts compare it before the loop starts, since each host resolves the plan
+    /// from its own file and flags. FNV-1a, 64 bits, as hex.
+    pub fn fingerprint(&self) -> String {
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        for byte in self.config.recorded_toml().bytes() {
+            hash ^= u64::from(byte);
+            hash = hash.wrapping_mul(0x0100_0000_01b3);
+        }
+        format!("{hash:016x}")
+    }
+
     /// What a recording says about the loop that made it. Nothing here depends on which runner
     /// ran the loop, so that `hil run` and `hil up --mode lockstep` write the same bytes.
     pub fn metadata(&self) -> BTreeMap<String, String> {
@@ -391,6 +403,28 @@ mod tests {
             assert!(p.subscriptions(Role::Logger).contains(&Stream::Truth));
             assert!(!p.subscriptions(Role::Plant).contains(&Stream::Truth));
         }
+    }
+
+    #[test]
+    fn the_fingerprint_tells_plans_apart_and_ignores_where_processes_run() {
+        let a = plan("emps", "cascade", "p2p", false).unwrap();
+        assert_eq!(
+            a.fingerprint(),
+            plan("emps", "cascade", "p2p", false).unwrap().fingerprint()
+        );
+        assert_ne!(
+            a.fingerprint(),
+            plan("emps", "cascade", "p2p", true).unwrap().fingerprint()
+        );
+        let text = "[hosts.a]\nendpoint = \"tcp/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
+                    [scenario]\nkind = \"p2p\"\n";
+        let file: LoopFile = hil_services::settings::parse_toml(text, "t.toml").unwrap();
+        assert_eq!(Plan::of_file(&file).unwrap().fingerprint(), a.fingerprint());
+        // FNV-1a of the empty input is its offset basis.
+        assert_eq!(
+            format!("{:016x}", 0xcbf2_9ce4_8422_2325u64),
+            "cbf29ce484222325"
+        );
     }
 
     #[test]
