@@ -88,7 +88,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         ..WaitPolicy::default()
     };
     let first = WaitPolicy {
-        peer_timeout: Duration::from_secs_f64(cli.attach_timeout),
+        peer_timeout: Duration::from_secs_f64(plan.attach_timeout_s(cli.attach_timeout)),
         ..running
     };
     let realtime = settings.mode == Mode::Realtime;

@@ -141,6 +141,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let realtime = settings.mode == Mode::Realtime;
     let dt_ns = settings.dt_ns();
     let timeout_ns = (drive.timeout_s * 1e9) as u64;
+    let mut master_args = cli.master.clone();
+    master_args.attach_timeout = plan.attach_timeout_s(master_args.attach_timeout);
     let setup = MasterSetup {
         role: Role::DriveBridge,
         loop_name: settings.name.clone(),
@@ -184,7 +186,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             // The bus is brought to OP first: a missing drive fails before the loop waits.
             let mut side =
                 ethercat::EthercatDrive::open(bus).map_err(|e| anyhow::anyhow!("{e}"))?;
-            master::run(&setup, &cli.master, &mut side)?;
+            master::run(&setup, &master_args, &mut side)?;
             return Ok(());
         }
     };
@@ -227,7 +229,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         late_us: 0.0,
         drive,
     };
-    master::run(&setup, &cli.master, &mut side)?;
+    master::run(&setup, &master_args, &mut side)?;
     Ok(())
 }
 

@@ -338,6 +338,15 @@ impl Plan {
         hosts.crossings(host, &takes_part, &|r| self.subscriptions(r))
     }
 
+    /// How long a process waits for its peers before tick 0, given its own flag: across hosts,
+    /// at least the layout's `attach_timeout_s`, since the other machines are started by hand.
+    pub fn attach_timeout_s(&self, given: f64) -> f64 {
+        self.config
+            .hosts
+            .as_ref()
+            .map_or(given, |h| given.max(h.gateway.attach_timeout_s))
+    }
+
     /// A short digest of what the loop computes (its configuration as recorded): processes
     /// on several hosts compare it before the loop starts, since each host resolves the plan
     /// from its own file and flags. FNV-1a, 64 bits, as hex.
@@ -425,6 +434,18 @@ mod tests {
             format!("{:016x}", 0xcbf2_9ce4_8422_2325u64),
             "cbf29ce484222325"
         );
+    }
+
+    #[test]
+    fn across_hosts_every_process_waits_for_its_peers_at_least_the_layouts_attach_timeout() {
+        let one_host = plan("emps", "cascade", "p2p", false).unwrap();
+        assert_eq!(one_host.attach_timeout_s(30.0), 30.0);
+        let text = "[hosts.a]\nendpoint = \"tcp/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
+                    [gateway]\nattach_timeout_s = 300\n";
+        let file: LoopFile = hil_services::settings::parse_toml(text, "t.toml").unwrap();
+        let layout = Plan::of_file(&file).unwrap();
+        assert_eq!(layout.attach_timeout_s(30.0), 300.0);
+        assert_eq!(layout.attach_timeout_s(600.0), 600.0);
     }
 
     #[test]

@@ -73,7 +73,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         misses: 0,
         wake_late: Distribution::default(),
     };
-    master::run(&setup, &cli.master, &mut side)?;
+    let mut args = cli.master.clone();
+    args.attach_timeout = plan.attach_timeout_s(args.attach_timeout);
+    master::run(&setup, &args, &mut side)?;
     Ok(())
 }
 
