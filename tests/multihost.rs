@@ -118,6 +118,14 @@ fn run_both(hosts: &Hosts, config: &Path, dir: &Path) {
     assert!(target.status.success() && desk.status.success());
 }
 
+/// The real desk joins a target that is already waiting for it; both must succeed.
+fn join_with_the_desk(hosts: &Hosts, target: Child, config: &Path, dir: &Path) {
+    let desk = up(hosts, "desk", config, &dir.join("desk"), &[]);
+    let target = finish(target, "target");
+    let desk = finish(desk, "desk");
+    assert!(target.status.success() && desk.status.success());
+}
+
 /// The recording made across hosts is the one `hil run` makes of the same file.
 fn assert_same_as_hil_run(recorded: &Path, config: &Path, dir: &Path) {
     let local = local_run(config, dir);
@@ -245,10 +253,7 @@ fn a_peer_without_a_certificate_of_the_layouts_authority_can_neither_read_nor_pu
         "{rogue_line}"
     );
     // Meanwhile the loop waited for its real desk, and runs untouched once it comes.
-    let desk = up(&hosts, "desk", &config, &dir.join("desk"), &[]);
-    let target = finish(target, "target");
-    let desk = finish(desk, "desk");
-    assert!(target.status.success() && desk.status.success());
+    join_with_the_desk(&hosts, target, &config, &dir);
     assert_same_as_hil_run(&dir.join("target/run.mcap"), &config, &dir);
 }
 
@@ -476,10 +481,7 @@ fn a_certificate_of_the_authority_for_a_machine_outside_the_layout_gets_nothing(
     eprintln!("[stranger] {line}");
     assert!(!stranger.status.success());
     assert!(line.contains("did not get ready"), "{line}");
-    let desk = up(&hosts, "desk", &config, &dir.join("desk"), &[]);
-    let target = finish(target, "target");
-    let desk = finish(desk, "desk");
-    assert!(target.status.success() && desk.status.success());
+    join_with_the_desk(&hosts, target, &config, &dir);
     assert_same_as_hil_run(&dir.join("target/run.mcap"), &config, &dir);
 }
 
