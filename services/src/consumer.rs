@@ -72,6 +72,11 @@ pub fn consume(
         }
         sink.drained(&ticks).map_err(ConsumeError::Sink)?;
         if ticks.all_ended() {
+            // A producer that ended its stream and then left, between a drain and the look
+            // for lost peers, lost nothing: the drain after it found the end marker.
+            if matches!(peer_lost, Some(LostPeer::Left { .. })) {
+                peer_lost = None;
+            }
             break;
         }
         if stop.is_set() {
