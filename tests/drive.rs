@@ -316,6 +316,10 @@ fn a_killed_bridge_leaves_the_drive_faulted_by_its_watchdog() {
     let report = dir.join("emu.json");
     let (emu, url) = host.emulator(&[], &report);
     let out = dir.join("run");
+    // A watchdog of a second: its fault must come from the kill, not from a loaded machine
+    // keeping the bridge off the cores for the default 100 cycles (seen once in CI).
+    let config = dir.join("watchdog.toml");
+    std::fs::write(&config, "[drive]\nwatchdog_cycles = 1000\n").unwrap();
     let child = std::process::Command::new(bin("hil"))
         .args([
             "up",
@@ -323,6 +327,8 @@ fn a_killed_bridge_leaves_the_drive_faulted_by_its_watchdog() {
             "bridge",
             "--drive",
             &url,
+            "--config",
+            config.to_str().unwrap(),
             "--mode",
             "realtime",
             "--scenario",

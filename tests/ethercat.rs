@@ -147,9 +147,11 @@ fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
     assert_eq!(link["wkc_errors"], 0);
     assert_eq!(link["exchanges"].as_u64().map(|n| n >= 6000), Some(true));
     assert!(link["rtt_ns"]["count"].as_u64().unwrap() >= 6000);
-    // Every command the controller gave reached the drive (a missed deadline holds the last
-    // one, which still runs the drive's cycle).
-    assert_eq!(link["drive_cycle_lag"], 0, "{link}");
+    // Every command the bridge put on the wire ran a drive cycle (a missed deadline holds the
+    // last command, which still runs one); only a frame this process never sent in time leaves
+    // the drive a cycle behind (seen once in CI: 2 unsent, lag 1).
+    let lag = link["drive_cycle_lag"].as_i64().unwrap();
+    assert!((0..=unsent as i64).contains(&lag), "{link}");
     let timing = recording(&out.join("run.mcap"));
     let rtt = timing.channel("timing").unwrap().column("rtt_us").unwrap();
     assert_eq!(rtt.len(), 3000);
