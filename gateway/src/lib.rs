@@ -939,15 +939,7 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
                 last_forwarded.insert(f.sources[i].0, frame.tick);
             }
         }
-        for i in 0..f.sources.len() {
-            while !f.sources[i].2
-                && let Some(frame) = f.sources[i].1.try_next()?
-            {
-                taken += 1;
-                f.send(i, &frame, &mut bytes)?;
-                last_forwarded.insert(f.sources[i].0, frame.tick);
-            }
-        }
+        taken += f.drain(&mut bytes, &mut last_forwarded)?;
         while let Ok(event) = f.peer_events.try_recv() {
             if let Err(trouble) = f.peers.apply(event) {
                 let when = match last_forwarded.iter().next_back() {
@@ -979,7 +971,18 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
                     .map(|(stream, _, _)| *stream)
             })
         {
-            f.end_exports_for(&lost, &mut bytes)?;
+            // A producer that sent its end marker and left between the drain above and this
+            // look is not lost: the marker waits in the buffer (seen once in CI).
+            f.drain(&mut bytes, &mut last_forwarded)?;
+            let ended_after_all = match &lost {
+                LostPeer::Left { stream } => {
+                    f.sources.iter().any(|(s, _, ended)| s == stream && *ended)
+                }
+                LostPeer::Died(_) => false,
+            };
+            if !ended_after_all {
+                f.end_exports_for(&lost, &mut bytes)?;
+            }
         }
         let exports_ended = f.sources.iter().all(|s| s.2);
         if exports_ended && f.imports_ended && !done_sent {
@@ -1005,6 +1008,25 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
 }
 
 impl Forwarding<'_> {
+    /// Forwards every sample waiting on this host's streams; returns how many.
+    fn drain(
+        &mut self,
+        bytes: &mut Vec<u8>,
+        last_forwarded: &mut BTreeMap<Stream, u64>,
+    ) -> Result<usize, GatewayError> {
+        let mut taken = 0;
+        for i in 0..self.sources.len() {
+            while !self.sources[i].2
+                && let Some(frame) = self.sources[i].1.try_next()?
+            {
+                taken += 1;
+                self.send(i, &frame, bytes)?;
+                last_forwarded.insert(self.sources[i].0, frame.tick);
+            }
+        }
+        Ok(taken)
+    }
+
     fn send(&mut self, i: usize, frame: &Frame, bytes: &mut Vec<u8>) -> Result<(), GatewayError> {
         let stream = self.sources[i].0;
         wire::encode(frame, bytes);
