@@ -45,6 +45,25 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
         "{latency}"
     );
 
+    // Each miss is set beside the host's steal, and each process says what it cost.
+    let stolen = s["misses_steal"]
+        .as_u64()
+        .expect("misses_steal in real time");
+    assert!(stolen <= misses, "{stolen} of {misses} misses");
+    assert!(s["host_steal_ms"].as_u64().is_some(), "{s}");
+    for role in ["plant", "ctrl", "refgen", "logger"] {
+        let p = &s["processes"][role];
+        assert!(p["pid"].as_u64().unwrap() > 0, "{role}: {p}");
+        assert!(p["involuntary_switches"].as_u64().is_some(), "{role}: {p}");
+    }
+    assert!(s["processes"]["plant"]["cpu_s"].as_f64().unwrap() > 0.0);
+    assert!(
+        s["processes"]["plant"]["voluntary_switches"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
+
     let rec = recording(&dir.join("run.mcap"));
     let timing = rec.channel("timing").expect("timing channel");
     assert_eq!(timing.ticks.len(), 2000);

@@ -18,6 +18,17 @@ pub struct StreamCounts {
     pub logged: u64,
 }
 
+/// What one process of the loop cost the host.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ProcessFigures {
+    pub pid: u32,
+    /// User and system CPU time over the run.
+    pub cpu_s: f64,
+    /// Times it was preempted (by the host or by the loop's other processes).
+    pub involuntary_switches: u64,
+    pub voluntary_switches: u64,
+}
+
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Summary {
     pub runner: String,
@@ -36,11 +47,21 @@ pub struct Summary {
     /// Samples of recorded ticks that are not in the recording, over all streams.
     pub lost: u64,
     pub deadline_misses: u64,
+    /// Of the deadline misses, those within a step of the host's steal counter (the hypervisor
+    /// took the CPU): the host's, not the loop's. `None`: not real time, or no steal counter.
+    #[serde(default)]
+    pub misses_steal: Option<u64>,
+    /// CPU time the hypervisor took from the machine over the run, all CPUs.
+    #[serde(default)]
+    pub host_steal_ms: Option<u64>,
     pub late_commands: u64,
     pub backpressure_events: u64,
     pub wake_lateness_ns: Percentiles,
     pub sensor_to_command_ns: Percentiles,
     pub realtime_note: Option<String>,
+    /// Each process of this host's part, by role.
+    #[serde(default)]
+    pub processes: BTreeMap<String, ProcessFigures>,
     pub tracking: Tracking,
     pub mcap: Option<String>,
     pub rrd: Option<String>,
@@ -120,10 +141,29 @@ impl Summary {
         if self.mode == "realtime" {
             let w = &self.wake_lateness_ns;
             let l = &self.sensor_to_command_ns;
+            let steal = match (self.misses_steal, self.host_steal_ms) {
+                (Some(n), Some(ms)) => {
+                    format!(", {n} while the host stole CPU time ({ms} ms stolen in all)")
+                }
+                _ => String::new(),
+            };
             println!(
-                "  deadline misses {} (late commands {})",
+                "  deadline misses {}{steal} (late commands {})",
                 self.deadline_misses, self.late_commands
             );
+            if !self.processes.is_empty() {
+                let each: Vec<String> = self
+                    .processes
+                    .iter()
+                    .map(|(role, p)| {
+                        format!(
+                            "{role} {:.2} s / {} preempted",
+                            p.cpu_s, p.involuntary_switches
+                        )
+                    })
+                    .collect();
+                println!("  CPU and preemptions: {}", each.join(", "));
+            }
             println!(
                 "  {}   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
                 if self.link.is_some() {

@@ -22,7 +22,7 @@ use hil_services::stop::StopFlag;
 use hil_services::{Mode, Role, StatusSample};
 use std::os::unix::process::CommandExt;
 
-use crate::summary::Summary;
+use crate::summary::{ProcessFigures, Summary};
 
 pub struct UpOptions {
     pub run_dir: PathBuf,
@@ -439,6 +439,15 @@ fn summarise(
                 .insert(r.process.clone(), *n);
         }
         summary.backpressure_events += r.backpressure_events;
+        summary.processes.insert(
+            r.process.clone(),
+            ProcessFigures {
+                pid: r.pid,
+                cpu_s: r.cpu_user_s + r.cpu_system_s,
+                involuntary_switches: r.involuntary_switches,
+                voluntary_switches: r.voluntary_switches,
+            },
+        );
         let d = &r.details;
         match r.process.as_str() {
             "plant" => {
@@ -446,6 +455,8 @@ fn summarise(
                 summary.wall_s = d["wall_s"].as_f64().unwrap_or(0.0);
                 summary.stopped_by_signal = d["stopped_by_signal"].as_bool().unwrap_or(false);
                 summary.deadline_misses = d["deadline_misses"].as_u64().unwrap_or(0);
+                summary.misses_steal = d["misses_steal"].as_u64();
+                summary.host_steal_ms = d["host_steal_ms"].as_u64();
                 summary.late_commands = d["late_commands"].as_u64().unwrap_or(0);
                 summary.wake_lateness_ns = percentiles(&d["wake_lateness_ns"]);
                 summary.sensor_to_command_ns = percentiles(&d["sensor_to_command_ns"]);

@@ -8,6 +8,7 @@
 pub mod assembly;
 pub mod clock;
 pub mod consumer;
+pub mod host_load;
 pub mod ipc;
 pub mod layout;
 pub mod master;
@@ -16,6 +17,7 @@ pub mod sample;
 pub mod settings;
 pub mod stats;
 pub mod stop;
+pub mod waveform;
 
 pub use layout::Layout;
 pub use sample::{

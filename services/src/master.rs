@@ -187,6 +187,13 @@ pub fn run(
     )
     .map_err(MasterError::Loop)?;
     side.start().map_err(side_err)?;
+    // In real time every miss is looked at beside the host's steal; a watch that cannot start
+    // leaves the misses unattributed, which the report says.
+    let steal_watch = if setup.realtime {
+        crate::host_load::StealWatch::start().ok()
+    } else {
+        None
+    };
     let grant = setup.realtime.then(|| request_realtime(args.fifo_priority));
     if let Some(g) = &grant {
         match side.pacer() {
@@ -219,6 +226,12 @@ pub fn run(
         abandoned: false,
         fault: None,
         completed: 0,
+        // Room for a tenth of the ticks missing, so that a miss rarely allocates in the loop.
+        misses_ns: Vec::with_capacity(if setup.realtime {
+            (setup.ticks / 10).min(1 << 16) as usize
+        } else {
+            0
+        }),
     };
     let outcome = tick.run(side, &mut ports);
     let mut fault = tick.fault.take();
@@ -231,6 +244,11 @@ pub fn run(
         });
     }
     let (completed, abandoned, latency) = (tick.completed, tick.abandoned, tick.latency);
+    let steal = steal_watch.map(crate::host_load::StealWatch::finish);
+    let misses_steal = steal
+        .as_ref()
+        .filter(|t| t.readable)
+        .map(|t| t.count_coinciding(&tick.misses_ns, setup.dt_ns));
     let wall_start_ns = tick.wall_start_ns;
     // The loop's streams end whatever stopped it, so that every consumer finishes its files;
     // a rejected sample is recorded in the end markers (the safe state: no command applied).
@@ -282,6 +300,8 @@ pub fn run(
                 "late_commands": commands.late(),
                 "sensor_to_command_ns": latency.percentiles(),
                 "realtime": grant,
+                "misses_steal": misses_steal,
+                "host_steal_ms": steal.as_ref().filter(|t| t.readable).map(|t| t.stolen_ms()),
             });
             if let Some(map) = details.as_object_mut() {
                 map.extend(side.details());
@@ -317,6 +337,8 @@ struct Tick<'a> {
     /// markers.
     fault: Option<EndFault>,
     completed: u64,
+    /// When each deadline was missed (monotonic clock), to be set beside the host's steal.
+    misses_ns: Vec<u64>,
 }
 
 impl Tick<'_> {
@@ -416,7 +438,12 @@ impl Tick<'_> {
                     u[..s.inputs].copy_from_slice(&c.values()[..s.inputs]);
                     (Some(&u[..s.inputs]), waited)
                 }
-                None => (None, deadline_ns),
+                None => {
+                    if s.realtime {
+                        self.misses_ns.push(now_ns());
+                    }
+                    (None, deadline_ns)
+                }
             };
             side.actuate(
                 Command {

@@ -21,6 +21,12 @@ pub struct ProcessReport {
     pub cpu_user_s: f64,
     #[serde(default)]
     pub cpu_system_s: f64,
+    /// Context switches of all its threads: it waited (voluntary), it was preempted
+    /// (involuntary, by another task of the host or of the loop).
+    #[serde(default)]
+    pub voluntary_switches: u64,
+    #[serde(default)]
+    pub involuntary_switches: u64,
     /// Role-specific figures (timing distributions, tracking metrics).
     #[serde(default)]
     pub details: serde_json::Value,
@@ -38,6 +44,8 @@ impl ProcessReport {
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
         let mut report = self.clone();
         (report.cpu_user_s, report.cpu_system_s) = cpu_seconds();
+        (report.voluntary_switches, report.involuntary_switches) =
+            crate::host_load::context_switches();
         let json = serde_json::to_vec_pretty(&report).map_err(std::io::Error::other)?;
         // Written whole to a temporary name and renamed, so a reader never sees half a report.
         let tmp = path.with_extension("json.part");

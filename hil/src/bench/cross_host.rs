@@ -75,6 +75,7 @@ pub fn rows(out: &Path, quick: bool) -> anyhow::Result<Vec<Row>> {
     );
     row.ticks_per_s = Some(rt.ticks_per_s);
     row.misses = Some(rt.misses);
+    row.misses_steal = rt.misses_steal;
     row.extra.insert("measure".into(), "loop_realtime".into());
     row.extra.insert("rate_hz".into(), 1000.into());
     rows.push(row);
@@ -85,6 +86,7 @@ struct LoopFigures {
     round_trip: hil_services::stats::Percentiles,
     ticks_per_s: f64,
     misses: u64,
+    misses_steal: Option<u64>,
     sensor_signals: usize,
 }
 
@@ -151,6 +153,7 @@ fn remote_controller(
         round_trip: serde_json::from_value(summary["sensor_to_command_ns"].clone())?,
         ticks_per_s: summary["ticks_per_s"].as_f64().unwrap_or(0.0),
         misses: summary["deadline_misses"].as_u64().unwrap_or(0),
+        misses_steal: summary["misses_steal"].as_u64(),
         sensor_signals: plan.layouts.sensor.len(),
     })
 }

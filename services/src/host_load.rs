@@ -1,0 +1,228 @@
+//! What the host did to the loop beside the loop itself: the time the hypervisor took from the
+//! machine's CPUs (steal) and the preemptions a process suffered, so that a deadline miss can be
+//! told apart as the host's or the loop's.
+//!
+//! Linux shows steal only in `/proc/stat`, per CPU, in units of `USER_HZ` (10 ms): the counter
+//! steps when the stolen time adds up to another 10 ms, at the scheduler tick after it happened.
+//! A watch thread reads it every [`STEAL_READ_PERIOD`] and keeps the intervals between two reads
+//! in which it stepped; a miss *coincides with steal* when such an interval lies within
+//! [`STEAL_SLACK`] of the tick it missed (see [`StealTrace::coincides`]).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use crate::clock::now_ns;
+
+/// How often the watch reads `/proc/stat` (one read costs a few tens of µs of a core).
+pub const STEAL_READ_PERIOD: Duration = Duration::from_millis(2);
+
+/// How far from a miss a step of the steal counter still counts as its cause: one unit of the
+/// counter, since it steps only when the stolen time reaches the next 10 ms.
+pub const STEAL_SLACK: Duration = Duration::from_millis(10);
+
+/// Milliseconds per unit of `/proc/stat` (`USER_HZ` is 100 on every Linux architecture).
+const MS_PER_USER_HZ: u64 = 10;
+
+/// The machine's steal counter over all CPUs, in units of `USER_HZ`: the eighth value of the
+/// `cpu` line of `/proc/stat`. `None` where the line does not have it (no `/proc`, an old
+/// kernel).
+pub fn parse_steal(proc_stat: &str) -> Option<u64> {
+    let line = proc_stat.lines().find(|l| l.starts_with("cpu "))?;
+    line.split_whitespace().nth(8)?.parse().ok()
+}
+
+fn read_steal() -> Option<u64> {
+    parse_steal(&std::fs::read_to_string("/proc/stat").ok()?)
+}
+
+/// An interval between two reads in which the steal counter stepped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StealStep {
+    /// The read before the step and the read that saw it (monotonic clock).
+    pub from_ns: u64,
+    pub to_ns: u64,
+    /// Units of `USER_HZ` stolen in between.
+    pub units: u64,
+}
+
+/// The steal seen over a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StealTrace {
+    pub steps: Vec<StealStep>,
+    /// Whether the counter could be read at all.
+    pub readable: bool,
+}
+
+impl StealTrace {
+    /// The machine's stolen CPU time over the run, all CPUs together.
+    pub fn stolen_ms(&self) -> u64 {
+        self.steps.iter().map(|s| s.units).sum::<u64>() * MS_PER_USER_HZ
+    }
+
+    /// Whether the tick that missed its deadline at `miss_ns`, having started at
+    /// `miss_ns - tick_ns`, overlaps a step of the steal counter widened by [`STEAL_SLACK`]
+    /// on either side.
+    pub fn coincides(&self, miss_ns: u64, tick_ns: u64) -> bool {
+        let slack = STEAL_SLACK.as_nanos() as u64;
+        let start = miss_ns.saturating_sub(tick_ns).saturating_sub(slack);
+        let end = miss_ns.saturating_add(slack);
+        self.steps
+            .iter()
+            .any(|s| s.to_ns >= start && s.from_ns <= end)
+    }
+
+    /// Of the misses at these times, how many coincide with steal.
+    pub fn count_coinciding(&self, misses_ns: &[u64], tick_ns: u64) -> u64 {
+        misses_ns
+            .iter()
+            .filter(|&&m| self.coincides(m, tick_ns))
+            .count() as u64
+    }
+}
+
+/// A thread reading the steal counter until it is finished.
+pub struct StealWatch {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<StealTrace>,
+}
+
+impl StealWatch {
+    /// Starts watching; the thread runs at the process's normal priority, so that it never takes
+    /// a core from the loop's real-time threads.
+    pub fn start() -> std::io::Result<StealWatch> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("steal-watch".into())
+            .spawn(move || watch(&flag))?;
+        Ok(StealWatch { stop, thread })
+    }
+
+    pub fn finish(self) -> StealTrace {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap_or_default()
+    }
+}
+
+fn watch(stop: &AtomicBool) -> StealTrace {
+    let Some(mut last) = read_steal() else {
+        return StealTrace::default();
+    };
+    let mut trace = StealTrace {
+        steps: Vec::new(),
+        readable: true,
+    };
+    let mut last_ns = now_ns();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(STEAL_READ_PERIOD);
+        let Some(now) = read_steal() else { break };
+        let now_at = now_ns();
+        if now > last {
+            trace.steps.push(StealStep {
+                from_ns: last_ns,
+                to_ns: now_at,
+                units: now - last,
+            });
+        }
+        (last, last_ns) = (now, now_at);
+    }
+    trace
+}
+
+/// Context switches of this process so far, all its threads: voluntary (it waited) and
+/// involuntary (it was preempted).
+pub fn context_switches() -> (u64, u64) {
+    // SAFETY: getrusage fills the struct we pass; RUSAGE_SELF always exists.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    (usage.ru_nvcsw as u64, usage.ru_nivcsw as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // The first lines of /proc/stat as a 6.x kernel prints them.
+    const PROC_STAT: &str = "cpu  1341552 0 112909 736683 8207 0 3342 3521 0 0\n\
+        cpu0 655684 0 54153 387424 3051 0 1118 1776 0 0\n\
+        cpu1 685868 0 58755 349258 5155 0 2224 1744 0 0\nintr 1 2 3\n";
+
+    #[test]
+    fn steal_is_the_eighth_value_of_the_cpu_line() {
+        assert_eq!(parse_steal(PROC_STAT), Some(3521));
+        // Per-CPU lines are not the machine's total.
+        assert_eq!(parse_steal("cpu0 1 2 3 4 5 6 7 8 9\n"), None);
+        assert_eq!(parse_steal("cpu  1 2 3 4 5 6 7\n"), None, "no steal column");
+        assert_eq!(parse_steal("cpu  1 2 3 4 5 6 7 x\n"), None);
+    }
+
+    fn trace(steps: &[(u64, u64, u64)]) -> StealTrace {
+        StealTrace {
+            steps: steps
+                .iter()
+                .map(|&(from_ns, to_ns, units)| StealStep {
+                    from_ns,
+                    to_ns,
+                    units,
+                })
+                .collect(),
+            readable: true,
+        }
+    }
+
+    #[test]
+    fn a_miss_coincides_with_a_step_within_the_slack_of_its_tick() {
+        let ms = 1_000_000;
+        // Steal stepped between the reads at 100 ms and 102 ms; ticks of 1 ms.
+        let t = trace(&[(100 * ms, 102 * ms, 1)]);
+        assert!(t.coincides(101 * ms, ms), "inside the step");
+        assert!(
+            t.coincides(111 * ms, ms),
+            "the tick began 10 ms after the step"
+        );
+        assert!(!t.coincides(114 * ms, ms), "3 ms beyond the slack");
+        assert!(
+            t.coincides(90 * ms, ms),
+            "the step came within 10 ms after the miss"
+        );
+        assert!(!t.coincides(89 * ms, ms));
+        // A longer tick reaches further back.
+        assert!(t.coincides(120 * ms, 10 * ms));
+        assert_eq!(
+            t.count_coinciding(&[50 * ms, 101 * ms, 111 * ms, 200 * ms], ms),
+            2
+        );
+        assert_eq!(t.stolen_ms(), 10);
+    }
+
+    #[test]
+    fn no_steal_means_no_miss_is_the_hosts() {
+        let t = trace(&[]);
+        assert!(!t.coincides(5_000_000, 1_000_000));
+        assert_eq!(t.stolen_ms(), 0);
+        assert_eq!(trace(&[(0, 1, 2), (5, 9, 3)]).stolen_ms(), 50);
+    }
+
+    #[test]
+    fn the_watch_reads_this_machine_and_stops() {
+        let watch = StealWatch::start().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        let trace = watch.finish();
+        assert_eq!(trace.readable, read_steal().is_some());
+        assert!(
+            trace
+                .steps
+                .iter()
+                .all(|s| s.from_ns < s.to_ns && s.units > 0)
+        );
+    }
+
+    #[test]
+    fn a_process_that_sleeps_switches_voluntarily() {
+        let (before, _) = context_switches();
+        std::thread::sleep(Duration::from_millis(2));
+        let (after, _) = context_switches();
+        assert!(after > before);
+    }
+}
