@@ -53,6 +53,8 @@ pub enum IpcError {
     Port { stream: Stream, detail: String },
     #[error("event listener: {0}")]
     Listener(String),
+    #[error("waveform stream: {0}")]
+    Waveform(String),
     #[error(transparent)]
     Frame(#[from] FrameError),
     #[error(

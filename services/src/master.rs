@@ -360,8 +360,11 @@ impl Tick<'_> {
             if sensed.held {
                 sensor.flags |= Frame::HELD;
             }
-            self.sensors.send(sensor)?;
+            // Taken before the send, as a ping-pong's clock starts: a plant preempted right
+            // after its send (the woken consumer may take its core) would otherwise measure
+            // less than the round trip.
             let sent_ns = now_ns();
+            self.sensors.send(sensor)?;
             if let Some(truth) = self.truth.as_mut() {
                 let mut t = [0.0; MAX_SIGNALS];
                 side.truth(&mut t[..s.truth_len]);

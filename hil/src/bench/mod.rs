@@ -1,11 +1,15 @@
 //! `hil bench`: latency and throughput on this machine, every figure beside a baseline measured
 //! in the same run (the machines are shared and noisy; only ratios within one run hold).
 //!
-//! Scenarios: ping-pong between two processes over each transport, 64 B and 1 KiB; the full
-//! lockstep loop of `hil up` against `hil run` and the raw transports; real-time pacing at
-//! 1 kHz and 10 kHz with and without SCHED_FIFO and pinning.
+//! Scenarios: ping-pong between two processes over each transport and over dora-rs (the peer
+//! framework, when `scripts/peers.sh` installed it), 64 B to 1 MiB; the full lockstep loop of
+//! `hil up` against `hil run` and the raw transports; real-time pacing at 1 kHz and 10 kHz with
+//! and without SCHED_FIFO and pinning; N axes side by side at 1 kHz; the drive links and the
+//! cross-host gateway over veth pairs (as root).
 
+mod axes;
 mod cross_host;
+mod dora;
 mod drive_link;
 pub mod pingpong;
 
@@ -48,6 +52,8 @@ pub struct Row {
     pub count: u64,
     pub ticks_per_s: Option<f64>,
     pub misses: Option<u64>,
+    /// Of the misses, those that coincide with the host's steal (real-time rows).
+    pub misses_steal: Option<u64>,
     /// What the percentiles measure.
     pub metric: String,
     #[serde(flatten)]
@@ -69,11 +75,16 @@ impl Row {
             count: p.count,
             ticks_per_s: None,
             misses: None,
+            misses_steal: None,
             metric: metric.into(),
             extra: Default::default(),
         }
     }
 }
+
+/// Message sizes of the ping-pong rows: a sample, a large sample, and two waveform blocks,
+/// where copying transports fall behind shared memory.
+const PINGPONG_SIZES: [usize; 4] = [64, 1024, 64 << 10, 1 << 20];
 
 fn hil_exe() -> anyhow::Result<PathBuf> {
     std::env::current_exe().context("locating the hil binary")
@@ -93,8 +104,12 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             .context("starting the echo process")
     };
     let mut histograms: Vec<(usize, &'static str, Distribution)> = Vec::new();
-    for size in [64usize, 1024] {
-        for transport in Transport::ALL {
+    // The peer framework, when scripts/peers.sh has installed it.
+    let dora_peer = dora::find();
+    for size in PINGPONG_SIZES {
+        // A mebibyte through a socket takes a thousand times a sample's round trip.
+        let rounds = if size > 1024 { rounds / 10 } else { rounds };
+        for transport in Transport::ALL.into_iter().filter(|t| t.carries(size)) {
             eprintln!(
                 "bench: ping-pong {} {size} B, {rounds} round trips",
                 transport.name()
@@ -109,6 +124,23 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                 d.percentiles(),
             ));
             histograms.push((size, transport.name(), d));
+        }
+        match &dora_peer {
+            Ok(peer) => {
+                eprintln!("bench: ping-pong dora {size} B, {rounds} round trips");
+                let d = dora::ping(peer, size, rounds, &args.out.join(format!("dora-{size}")))
+                    .with_context(|| format!("ping-pong over dora, {size} B"))?;
+                rows.push(Row::new(
+                    "pingpong",
+                    "dora",
+                    size,
+                    "round_trip",
+                    d.percentiles(),
+                ));
+                histograms.push((size, "dora", d));
+            }
+            Err(why) if size == PINGPONG_SIZES[0] => eprintln!("bench: dora skipped: {why}"),
+            Err(_) => {}
         }
     }
     if drive_link::available() {
@@ -140,9 +172,17 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             rows.push(realtime_scenario(&args.out, rate, seconds, fifo, pinned)?);
         }
     }
+    let axes_seconds = if args.quick { 2.0 } else { 60.0 };
+    for &n in axes::counts(args.quick) {
+        eprintln!(
+            "bench: {n} axes side by side at {} Hz in real time for {axes_seconds} s",
+            axes::RATE_HZ
+        );
+        rows.push(axes::measure(&args.out, n, axes_seconds)?);
+    }
     print_table(&rows);
     print_ratios(&rows);
-    for size in [64usize, 1024] {
+    for size in PINGPONG_SIZES {
         let path = args.out.join(format!("pingpong-{size}B.png"));
         let series: Vec<(&str, &Distribution)> = histograms
             .iter()
@@ -347,6 +387,9 @@ fn realtime_scenario(
     );
     row.ticks_per_s = s["ticks_per_s"].as_f64();
     row.misses = s["deadline_misses"].as_u64();
+    row.misses_steal = s["misses_steal"].as_u64();
+    row.extra
+        .insert("host_steal_ms".into(), s["host_steal_ms"].clone());
     let latency = percentiles(&s["sensor_to_command_ns"]);
     row.extra.insert("rate_hz".into(), json!(rate));
     row.extra.insert("fifo_requested".into(), json!(fifo));
@@ -367,7 +410,7 @@ fn us(ns: u64) -> String {
 
 fn print_table(rows: &[Row]) {
     println!(
-        "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7}",
+        "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6}",
         "scenario",
         "transport",
         "bytes",
@@ -379,15 +422,18 @@ fn print_table(rows: &[Row]) {
         "p99.9 µs",
         "max µs",
         "ticks/s",
-        "misses"
+        "misses",
+        "steal"
     );
     for r in rows {
         let label = match (
+            r.extra.get("axes").and_then(|n| n.as_u64()),
             r.extra.get("rate_hz"),
             r.extra.get("fifo_requested"),
             r.extra.get("pinned"),
         ) {
-            (Some(rate), Some(fifo), Some(pin)) => format!(
+            (Some(axes), ..) => format!("wake_lateness {axes} axes"),
+            (None, Some(rate), Some(fifo), Some(pin)) => format!(
                 "{} {}Hz{}{}",
                 r.metric,
                 rate.as_f64().unwrap_or(0.0) as u64,
@@ -397,7 +443,7 @@ fn print_table(rows: &[Row]) {
             _ => r.metric.clone(),
         };
         println!(
-            "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7}",
+            "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6}",
             r.scenario,
             r.transport,
             r.payload_bytes,
@@ -410,6 +456,7 @@ fn print_table(rows: &[Row]) {
             us(r.max_ns),
             r.ticks_per_s.map_or("-".into(), |t| format!("{t:.0}")),
             r.misses.map_or("-".into(), |m| m.to_string()),
+            r.misses_steal.map_or("-".into(), |m| m.to_string()),
         );
     }
 }
@@ -452,6 +499,31 @@ fn print_ratios(rows: &[Row]) {
             ratio(gw.p99_ns, udp.p99_ns)
         );
     }
+    for size in PINGPONG_SIZES {
+        if let (Some(hil), Some(dora)) = (
+            find("pingpong", "iceoryx2_hil", size),
+            find("pingpong", "dora", size),
+        ) {
+            println!(
+                "ping-pong {size} B: dora / hil (iceoryx2_hil): p50 {:.2}, p99 {:.2}",
+                ratio(dora.p50_ns, hil.p50_ns),
+                ratio(dora.p99_ns, hil.p99_ns)
+            );
+        }
+    }
+    if let (Some(shm), Some(uds), Some(small)) = (
+        find("pingpong", "iceoryx2_hil", 1 << 20),
+        find("pingpong", "uds_stream", 1 << 20),
+        find("pingpong", "iceoryx2_hil", 64),
+    ) {
+        println!(
+            "1 MiB round trip: Unix stream socket / iceoryx2: p50 {:.1}, p99 {:.1}; \
+             iceoryx2 1 MiB / 64 B: p50 {:.2}",
+            ratio(uds.p50_ns, shm.p50_ns),
+            ratio(uds.p99_ns, shm.p99_ns),
+            ratio(shm.p50_ns, small.p50_ns)
+        );
+    }
     println!(
         "full loop p50 / iceoryx2 busy-poll ping-pong p50 (64 B): {:.2}  (goal ≤ 2)",
         ratio(lp.p50_ns, poll.p50_ns)
@@ -466,6 +538,15 @@ fn print_ratios(rows: &[Row]) {
             "full loop ticks/s / in-process ticks/s: {:.3}",
             lp.ticks_per_s.unwrap_or(0.0) / inproc.ticks_per_s.unwrap_or(1.0).max(1e-9)
         );
+    }
+    if let Some((axes, seconds)) = axes::largest_clean(rows) {
+        println!(
+            "axes at {} Hz in real time: up to {axes} side by side without a miss of the loop's \
+             own making over {seconds} s",
+            axes::RATE_HZ
+        );
+    } else if rows.iter().any(|r| r.scenario == "axes") {
+        println!("axes: even one axis missed deadlines that the host's steal does not explain");
     }
     if let Some(shares) = lp.extra.get("cpu_share_of_wall") {
         println!("full loop CPU time per wall second, by process: {shares}");
@@ -536,6 +617,8 @@ fn draw_histogram(
         RGBColor(214, 39, 40),
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(23, 190, 207),
     ];
     for (i, (name, points)) in lines.into_iter().enumerate() {
         let color = palette[i % palette.len()];

@@ -1,10 +1,17 @@
 //! Ping-pong between two processes: the round trip of one sample and its echo, over iceoryx2
 //! (busy-poll, event wake-up, the product's spin-then-block) and over sockets (Unix datagram,
-//! blocking and polling; UDP loopback, blocking). The echo side is `hil bench-peer`, a second
-//! process started by the measuring one.
+//! blocking and polling; Unix stream, blocking; UDP loopback, blocking). The echo side is
+//! `hil bench-peer`, a second process started by the measuring one.
+//!
+//! Up to 1 KiB a message is one fixed-size sample; above, it is a waveform block
+//! ([`hil_services::waveform`]) that each side writes in place in shared memory and only
+//! stamps with its sequence number, as a producer of a block writes it once where it lies. A
+//! socket copies the whole block into the kernel and out again in each direction; datagram
+//! sockets do not carry 64 KiB at all, so large blocks go over the Unix stream socket.
 
+use std::io::{Read, Write};
 use std::net::UdpSocket;
-use std::os::unix::net::UnixDatagram;
+use std::os::unix::net::{UnixDatagram, UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -15,6 +22,7 @@ use hil_services::ipc::{
 };
 use hil_services::stats::Distribution;
 use hil_services::stop::StopFlag;
+use hil_services::waveform::{self, WaveformHeader, WaveformPublisher};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -35,17 +43,29 @@ pub enum Transport {
     UdsPoll,
     /// UDP on the loopback interface, blocking receive.
     UdpBlock,
+    /// Unix stream socket, blocking receive: carries blocks of any size.
+    UdsStream,
 }
 
 impl Transport {
-    pub const ALL: [Transport; 6] = [
+    pub const ALL: [Transport; 7] = [
         Transport::Iceoryx2Poll,
         Transport::Iceoryx2Event,
         Transport::Iceoryx2Hil,
         Transport::UdsBlock,
         Transport::UdsPoll,
         Transport::UdpBlock,
+        Transport::UdsStream,
     ];
+
+    /// Whether one message of `size` bytes fits the transport (datagrams stop short of 64 KiB
+    /// with the kernel's default buffers).
+    pub fn carries(self, size: usize) -> bool {
+        match self {
+            Transport::UdsBlock | Transport::UdsPoll | Transport::UdpBlock => size <= 1024,
+            _ => true,
+        }
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -55,6 +75,7 @@ impl Transport {
             Transport::UdsBlock => "uds_block",
             Transport::UdsPoll => "uds_poll",
             Transport::UdpBlock => "udp_block",
+            Transport::UdsStream => "uds_stream",
         }
     }
 
@@ -66,6 +87,7 @@ impl Transport {
             Transport::UdsBlock => "uds-block",
             Transport::UdsPoll => "uds-poll",
             Transport::UdpBlock => "udp-block",
+            Transport::UdsStream => "uds-stream",
         }
     }
 }
@@ -113,7 +135,50 @@ impl Payload for Payload1024 {
     }
 }
 
-/// One side's ports of an iceoryx2 ping-pong.
+/// What the ping-pong loop needs of one side's iceoryx2 ports, whatever the message.
+trait IoxPorts {
+    fn send(&self, seq: u64, notify: bool) -> anyhow::Result<()>;
+    fn poll(&self) -> Result<Option<u64>, IpcError>;
+    fn listener(&self) -> &Listener<ipc::Service>;
+    /// Whether the other side subscribes to what this one sends.
+    fn peer_attached(&self) -> bool;
+}
+
+fn iox_error(e: &dyn std::fmt::Debug) -> anyhow::Error {
+    anyhow::anyhow!("iceoryx2: {e:?}")
+}
+
+fn iox_node() -> anyhow::Result<Node<ipc::Service>> {
+    quiet_iceoryx_logs();
+    hil_services::ipc::private_root().map_err(anyhow::Error::msg)?;
+    NodeBuilder::new()
+        .config(&iceoryx_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|x| iox_error(&x))
+}
+
+fn bench_service(name: &str, topic: &str) -> anyhow::Result<ServiceName> {
+    format!("hilbench/{name}/{topic}")
+        .as_str()
+        .try_into()
+        .map_err(|x| iox_error(&x))
+}
+
+type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn event_service(
+    node: &Node<ipc::Service>,
+    name: &str,
+    topic: &str,
+) -> anyhow::Result<EventService> {
+    node.service_builder(&bench_service(name, topic)?)
+        .event()
+        .open_or_create()
+        .map_err(|x| iox_error(&x))
+}
+
+/// One side's ports of a ping-pong of fixed-size samples.
 struct IoxSide<P: Payload> {
     publisher: Publisher<ipc::Service, P, ()>,
     subscriber: Subscriber<ipc::Service, P, ()>,
@@ -124,95 +189,176 @@ struct IoxSide<P: Payload> {
 }
 
 fn iox_side<P: Payload>(name: &str, send: &str, receive: &str) -> anyhow::Result<IoxSide<P>> {
-    quiet_iceoryx_logs();
-    let e = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
-    hil_services::ipc::private_root().map_err(anyhow::Error::msg)?;
-    let node = NodeBuilder::new()
-        .config(&iceoryx_config())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|x| e(&x))?;
+    let node = iox_node()?;
     let open = |topic: &str| -> anyhow::Result<_> {
-        let service: ServiceName = format!("hilbench/{name}/{topic}")
-            .as_str()
-            .try_into()
-            .map_err(|x| e(&x))?;
         let pubsub = node
-            .service_builder(&service)
+            .service_builder(&bench_service(name, topic)?)
             .publish_subscribe::<P>()
             .subscriber_max_buffer_size(4)
             .open_or_create()
-            .map_err(|x| e(&x))?;
-        let event = node
-            .service_builder(&service)
-            .event()
-            .open_or_create()
-            .map_err(|x| e(&x))?;
-        Ok((pubsub, event))
+            .map_err(|x| iox_error(&x))?;
+        Ok((pubsub, event_service(&node, name, topic)?))
     };
     let (incoming, incoming_event) = open(receive)?;
     let (outgoing, outgoing_event) = open(send)?;
     Ok(IoxSide {
-        subscriber: incoming.subscriber_builder().create().map_err(|x| e(&x))?,
+        subscriber: incoming
+            .subscriber_builder()
+            .create()
+            .map_err(|x| iox_error(&x))?,
         listener: incoming_event
             .listener_builder()
             .create()
-            .map_err(|x| e(&x))?,
-        publisher: outgoing.publisher_builder().create().map_err(|x| e(&x))?,
+            .map_err(|x| iox_error(&x))?,
+        publisher: outgoing
+            .publisher_builder()
+            .create()
+            .map_err(|x| iox_error(&x))?,
         notifier: outgoing_event
             .notifier_builder()
             .create()
-            .map_err(|x| e(&x))?,
+            .map_err(|x| iox_error(&x))?,
         outgoing,
         _node: node,
     })
 }
 
-impl<P: Payload> IoxSide<P> {
+impl<P: Payload> IoxPorts for IoxSide<P> {
     fn send(&self, seq: u64, notify: bool) -> anyhow::Result<()> {
-        let slot = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let slot = self.publisher.loan_uninit().map_err(|e| iox_error(&e))?;
         slot.write_payload(P::with_seq(seq))
             .send()
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            .map_err(|e| iox_error(&e))?;
         if notify {
-            self.notifier
-                .notify()
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            self.notifier.notify().map_err(|e| iox_error(&e))?;
         }
         Ok(())
     }
 
-    fn receive(&self, transport: Transport) -> anyhow::Result<u64> {
-        let poll = || -> Result<Option<u64>, IpcError> {
-            self.subscriber
-                .receive()
-                .map(|s| s.map(|s| s.payload().seq()))
-                .map_err(|e| IpcError::Listener(format!("{e:?}")))
-        };
-        let never = StopFlag::never();
-        let policy = match transport {
-            Transport::Iceoryx2Poll => WaitPolicy {
-                hot_spin: Duration::from_secs(3600),
-                spin: Duration::from_secs(3600),
-                ..WaitPolicy::default()
-            },
-            Transport::Iceoryx2Event => WaitPolicy {
-                hot_spin: Duration::ZERO,
-                spin: Duration::ZERO,
-                ..WaitPolicy::default()
-            },
-            _ => WaitPolicy::default(),
-        };
-        match wait_for(&policy, None, &never, Some(&self.listener), poll)? {
-            Waited::Got(seq) => Ok(seq),
-            _ => bail!("the echo process went silent"),
-        }
+    fn poll(&self) -> Result<Option<u64>, IpcError> {
+        self.subscriber
+            .receive()
+            .map(|s| s.map(|s| s.payload().seq()))
+            .map_err(|e| IpcError::Listener(format!("{e:?}")))
+    }
+
+    fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    fn peer_attached(&self) -> bool {
+        self.outgoing.dynamic_config().number_of_subscribers() > 0
     }
 }
 
+/// One side's ports of a ping-pong of waveform blocks: each side stamps its block's header
+/// and leaves the values where they lie.
+struct WaveSide {
+    publisher: WaveformPublisher,
+    subscriber: Subscriber<ipc::Service, [f64], WaveformHeader>,
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
+    outgoing: waveform::WaveformService,
+    values: u32,
+    _node: Node<ipc::Service>,
+}
+
+fn wave_side(name: &str, send: &str, receive: &str, bytes: usize) -> anyhow::Result<WaveSide> {
+    let node = iox_node()?;
+    let values = bytes / std::mem::size_of::<f64>();
+    let topic = |t: &str| format!("hilbench/{name}/{t}");
+    let incoming = waveform::open(&node, &topic(receive), 4)?;
+    let outgoing = waveform::open(&node, &topic(send), 4)?;
+    Ok(WaveSide {
+        publisher: waveform::publisher(&outgoing, values)?,
+        subscriber: incoming
+            .subscriber_builder()
+            .create()
+            .map_err(|x| iox_error(&x))?,
+        notifier: event_service(&node, name, send)?
+            .notifier_builder()
+            .create()
+            .map_err(|x| iox_error(&x))?,
+        listener: event_service(&node, name, receive)?
+            .listener_builder()
+            .create()
+            .map_err(|x| iox_error(&x))?,
+        outgoing,
+        values: u32::try_from(values).context("block too large")?,
+        _node: node,
+    })
+}
+
+impl IoxPorts for WaveSide {
+    fn send(&self, seq: u64, notify: bool) -> anyhow::Result<()> {
+        let block = waveform::loan(
+            &self.publisher,
+            WaveformHeader {
+                tick: seq,
+                time_ns: 0,
+                channels: 1,
+                samples_per_channel: self.values,
+            },
+        )?;
+        block.send().map_err(|e| iox_error(&e))?;
+        if notify {
+            self.notifier.notify().map_err(|e| iox_error(&e))?;
+        }
+        Ok(())
+    }
+
+    fn poll(&self) -> Result<Option<u64>, IpcError> {
+        self.subscriber
+            .receive()
+            .map(|s| s.map(|s| s.user_header().tick))
+            .map_err(|e| IpcError::Listener(format!("{e:?}")))
+    }
+
+    fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    fn peer_attached(&self) -> bool {
+        self.outgoing.dynamic_config().number_of_subscribers() > 0
+    }
+}
+
+/// The next sequence number from the other side, waited for as `transport` waits.
+fn iox_receive(side: &dyn IoxPorts, transport: Transport) -> anyhow::Result<u64> {
+    let never = StopFlag::never();
+    let policy = match transport {
+        Transport::Iceoryx2Poll => WaitPolicy {
+            hot_spin: Duration::from_secs(3600),
+            spin: Duration::from_secs(3600),
+            ..WaitPolicy::default()
+        },
+        Transport::Iceoryx2Event => WaitPolicy {
+            hot_spin: Duration::ZERO,
+            spin: Duration::ZERO,
+            ..WaitPolicy::default()
+        },
+        _ => WaitPolicy::default(),
+    };
+    match wait_for(&policy, None, &never, Some(side.listener()), || side.poll())? {
+        Waited::Got(seq) => Ok(seq),
+        _ => bail!("the echo process went silent"),
+    }
+}
+
+/// Opens this side's ports for messages of `size` bytes: fixed samples up to 1 KiB, waveform
+/// blocks above.
+fn iox_ports(
+    name: &str,
+    send: &str,
+    receive: &str,
+    size: usize,
+) -> anyhow::Result<Box<dyn IoxPorts>> {
+    Ok(match size {
+        0..=64 => Box::new(iox_side::<Payload64>(name, send, receive)?),
+        65..=1024 => Box::new(iox_side::<Payload1024>(name, send, receive)?),
+        _ => Box::new(wave_side(name, send, receive, size)?),
+    })
+}
 fn uds_path(name: &str, side: &str) -> PathBuf {
     std::env::temp_dir().join(format!("hilbench-{name}-{side}.sock"))
 }
@@ -250,41 +396,43 @@ pub fn ping(
     let mut child;
     match transport {
         Transport::Iceoryx2Poll | Transport::Iceoryx2Event | Transport::Iceoryx2Hil => {
-            fn run<P: Payload>(
-                name: &str,
-                transport: Transport,
-                total: u64,
-                measure: &mut dyn FnMut(u64, u64),
-                child: &mut dyn FnMut() -> anyhow::Result<std::process::Child>,
-            ) -> anyhow::Result<std::process::Child> {
-                let side = iox_side::<P>(name, "ping", "pong")?;
-                let c = child()?;
-                // The echo side is ready when it subscribes to our pings.
-                let start = std::time::Instant::now();
-                while side.outgoing.dynamic_config().number_of_subscribers() == 0 {
-                    if start.elapsed() > Duration::from_secs(10) {
-                        bail!("the echo process did not attach");
-                    }
-                    std::thread::sleep(Duration::from_millis(1));
+            let side = iox_ports(&name, "ping", "pong", size)?;
+            child = peer(&args(&[]))?;
+            // The echo side is ready when it subscribes to our pings.
+            let start = std::time::Instant::now();
+            while !side.peer_attached() {
+                if start.elapsed() > Duration::from_secs(10) {
+                    bail!("the echo process did not attach");
                 }
-                let notify = transport != Transport::Iceoryx2Poll;
-                for i in 0..total {
-                    let t0 = now_ns();
-                    side.send(i, notify)?;
-                    let seq = side.receive(transport)?;
-                    if seq != i {
-                        bail!("echo {seq} for ping {i}");
-                    }
-                    measure(i, t0);
-                }
-                Ok(c)
+                std::thread::sleep(Duration::from_millis(1));
             }
-            let mut spawn = || peer(&args(&[]));
-            child = if size <= 64 {
-                run::<Payload64>(&name, transport, rounds + warmup, &mut measure, &mut spawn)?
-            } else {
-                run::<Payload1024>(&name, transport, rounds + warmup, &mut measure, &mut spawn)?
-            };
+            let notify = transport != Transport::Iceoryx2Poll;
+            for i in 0..rounds + warmup {
+                let t0 = now_ns();
+                side.send(i, notify)?;
+                let seq = iox_receive(side.as_ref(), transport)?;
+                if seq != i {
+                    bail!("echo {seq} for ping {i}");
+                }
+                measure(i, t0);
+            }
+        }
+        Transport::UdsStream => {
+            let mine = uds_path(&name, "ping");
+            let _ = std::fs::remove_file(&mine);
+            let listener = UnixListener::bind(&mine).context("binding the ping socket")?;
+            child = peer(&args(&["--peer", &mine.display().to_string()]))?;
+            let (mut stream, _) = listener.accept().context("waiting for the echo process")?;
+            stream.set_read_timeout(Some(Duration::from_secs(10)))?;
+            let mut buf = vec![0u8; size.max(8)];
+            for i in 0..rounds + warmup {
+                let t0 = now_ns();
+                buf[..8].copy_from_slice(&i.to_le_bytes());
+                stream.write_all(&buf[..size.max(8)])?;
+                stream.read_exact(&mut buf[..size.max(8)])?;
+                measure(i, t0);
+            }
+            let _ = std::fs::remove_file(&mine);
         }
         Transport::UdsBlock | Transport::UdsPoll => {
             let mine = uds_path(&name, "ping");
@@ -357,24 +505,22 @@ pub fn echo(
 ) -> anyhow::Result<()> {
     match transport {
         Transport::Iceoryx2Poll | Transport::Iceoryx2Event | Transport::Iceoryx2Hil => {
-            fn run<P: Payload>(
-                name: &str,
-                transport: Transport,
-                rounds: u64,
-            ) -> anyhow::Result<()> {
-                let side = iox_side::<P>(name, "pong", "ping")?;
-                let notify = transport != Transport::Iceoryx2Poll;
-                for _ in 0..rounds {
-                    let seq = side.receive(transport)?;
-                    side.send(seq, notify)?;
-                }
-                Ok(())
+            let side = iox_ports(name, "pong", "ping", size)?;
+            let notify = transport != Transport::Iceoryx2Poll;
+            for _ in 0..rounds {
+                let seq = iox_receive(side.as_ref(), transport)?;
+                side.send(seq, notify)?;
             }
-            if size <= 64 {
-                run::<Payload64>(name, transport, rounds)
-            } else {
-                run::<Payload1024>(name, transport, rounds)
+            Ok(())
+        }
+        Transport::UdsStream => {
+            let mut stream = UnixStream::connect(peer.context("--peer is required")?)?;
+            let mut buf = vec![0u8; size.max(8)];
+            for _ in 0..rounds {
+                stream.read_exact(&mut buf)?;
+                stream.write_all(&buf)?;
             }
+            Ok(())
         }
         Transport::UdsBlock | Transport::UdsPoll => {
             let target = Path::new(peer.context("--peer is required")?);

@@ -1,0 +1,175 @@
+//! How many axes one target carries: N loops side by side, each a whole `hil up` (plant,
+//! controller, reference generator, logger and, when installed, the viewer bridge) at 1 kHz in
+//! real time, for N = 1, 2, 4, 8, 16. Each loop is one axis of a bench with its own recording;
+//! what they share is the machine's two cores. Per N: ticks, misses (and how many of them the
+//! host's steal explains), the worst axis's wake-up lateness, and CPU time per process.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use anyhow::{Context, bail};
+use hil_services::stats::Percentiles;
+use serde_json::json;
+
+use super::{Row, read_json};
+
+pub const RATE_HZ: f64 = 1000.0;
+
+/// The axis counts measured; a quick run stops at four.
+pub fn counts(quick: bool) -> &'static [usize] {
+    if quick { &[1, 2, 4] } else { &[1, 2, 4, 8, 16] }
+}
+
+/// One row for `axes` loops running `seconds` side by side.
+pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
+    let dir = out.join(format!("axes-{axes}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bridge = crate::up::product_binary("hil-viewer-bridge").is_file();
+    let exe = super::hil_exe()?;
+    let mut children = Vec::new();
+    for axis in 1..=axes {
+        let axis_dir = dir.join(format!("axis-{axis}"));
+        let mut args: Vec<String> = [
+            "up",
+            "--plant",
+            "sim",
+            "--mode",
+            "realtime",
+            "--rate-hz",
+            &RATE_HZ.to_string(),
+            "--duration",
+            &seconds.to_string(),
+            "--scenario",
+            "p2p",
+            "--quiet",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        args.extend([
+            "--loop".into(),
+            format!("bax{}n{axes}a{axis}", std::process::id() % 10_000),
+            "--out".into(),
+            axis_dir.display().to_string(),
+        ]);
+        if bridge {
+            args.extend([
+                "--rrd".into(),
+                axis_dir.join("run.rrd").display().to_string(),
+            ]);
+        }
+        let child = Command::new(&exe)
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("starting axis {axis} of {axes}"))?;
+        children.push((axis, axis_dir, child));
+    }
+    let mut per_axis = Vec::new();
+    let (mut ticks, mut misses, mut misses_steal, mut lost) = (0u64, 0u64, 0u64, 0u64);
+    let mut steal_known = true;
+    let mut worst = Percentiles::default();
+    let mut cpu_by_role: std::collections::BTreeMap<String, (f64, u64)> = Default::default();
+    let mut preempted_by_role: std::collections::BTreeMap<String, u64> = Default::default();
+    let mut failures = Vec::new();
+    for (axis, axis_dir, child) in children {
+        let result = child.wait_with_output()?;
+        if !result.status.success() {
+            let err = String::from_utf8_lossy(&result.stderr);
+            failures.push(format!(
+                "axis {axis}: {}",
+                err.lines().last().unwrap_or("failed without a word")
+            ));
+            continue;
+        }
+        let s = read_json(&axis_dir.join("summary.json"))?;
+        let axis_misses = s["deadline_misses"].as_u64().unwrap_or(0);
+        let axis_steal = s["misses_steal"].as_u64();
+        steal_known &= axis_steal.is_some();
+        let lateness: Percentiles =
+            serde_json::from_value(s["wake_lateness_ns"].clone()).unwrap_or_default();
+        if lateness.p99_ns >= worst.p99_ns {
+            worst = lateness;
+        }
+        ticks += s["ticks"].as_u64().unwrap_or(0);
+        misses += axis_misses;
+        misses_steal += axis_steal.unwrap_or(0);
+        lost += s["lost"].as_u64().unwrap_or(0);
+        if let Some(processes) = s["processes"].as_object() {
+            for (role, p) in processes {
+                let entry = cpu_by_role.entry(role.clone()).or_default();
+                entry.0 += p["cpu_s"].as_f64().unwrap_or(0.0);
+                entry.1 += 1;
+                *preempted_by_role.entry(role.clone()).or_default() +=
+                    p["involuntary_switches"].as_u64().unwrap_or(0);
+            }
+        }
+        per_axis.push(json!({
+            "axis": axis,
+            "ticks": s["ticks"],
+            "misses": axis_misses,
+            "misses_steal": axis_steal,
+            "wake_lateness_p99_ns": lateness.p99_ns,
+            "lost": s["lost"],
+        }));
+    }
+    if !failures.is_empty() {
+        bail!("{axes} axes side by side: {}", failures.join("; "));
+    }
+    let mut row = Row::new(
+        "axes",
+        "iceoryx2_hil",
+        std::mem::size_of::<hil_services::Frame>(),
+        "wake_lateness_worst_axis",
+        worst,
+    );
+    row.ticks_per_s = Some(ticks as f64 / seconds);
+    row.misses = Some(misses);
+    row.misses_steal = steal_known.then_some(misses_steal);
+    let cpu: serde_json::Map<String, serde_json::Value> = cpu_by_role
+        .iter()
+        .map(|(role, (s, n))| (role.clone(), json!(s / (*n).max(1) as f64 / seconds)))
+        .collect();
+    row.extra.insert("axes".into(), json!(axes));
+    row.extra.insert("rate_hz".into(), json!(RATE_HZ));
+    row.extra.insert("seconds".into(), json!(seconds));
+    row.extra.insert("viewer_bridge".into(), json!(bridge));
+    row.extra.insert("lost".into(), json!(lost));
+    row.extra.insert(
+        "loop_caused_misses".into(),
+        json!(misses.saturating_sub(misses_steal)),
+    );
+    row.extra.insert(
+        "cpu_share_per_process".into(),
+        serde_json::Value::Object(cpu),
+    );
+    row.extra
+        .insert("preempted_by_role".into(), json!(preempted_by_role));
+    row.extra.insert("per_axis".into(), json!(per_axis));
+    Ok(row)
+}
+
+/// The most axes that ran, like every smaller count measured, without a miss of the loop's own
+/// making and without a lost sample; and over how long.
+pub fn largest_clean(rows: &[Row]) -> Option<(u64, f64)> {
+    let mut runs: Vec<(u64, f64, bool)> = rows
+        .iter()
+        .filter(|r| r.scenario == "axes")
+        .filter_map(|r| {
+            let clean = r.misses? <= r.misses_steal.unwrap_or(0)
+                && r.extra.get("lost").and_then(|l| l.as_u64()) == Some(0);
+            Some((
+                r.extra.get("axes")?.as_u64()?,
+                r.extra.get("seconds")?.as_f64()?,
+                clean,
+            ))
+        })
+        .collect();
+    runs.sort_by_key(|r| r.0);
+    runs.iter()
+        .take_while(|r| r.2)
+        .last()
+        .map(|&(n, seconds, _)| (n, seconds))
+}
