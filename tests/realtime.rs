@@ -70,6 +70,20 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
     let missed = timing.column("deadline_missed").unwrap();
     let recorded_misses = missed.iter().filter(|&&m| m == 1.0).count() as u64;
     assert_eq!(recorded_misses, misses, "every miss is recorded");
+    // With SCHED_FIFO, a miss whose tick woke the plant more than half the 800 µs budget late
+    // is the host's, and the recording shows which ticks those were.
+    let loop_own = s["misses_loop"].as_u64().unwrap();
+    assert!(loop_own <= misses);
+    if let Some(held_off) = s["misses_held_off"].as_u64() {
+        let woke = timing.column("wake_late_us").unwrap();
+        let recorded_held_off = missed
+            .iter()
+            .zip(woke)
+            .filter(|&(&m, &w)| m == 1.0 && w > 400.0)
+            .count() as u64;
+        assert_eq!(held_off, recorded_held_off);
+        assert!(loop_own + held_off + stolen >= misses, "{s}");
+    }
     // A held tick applies the last command that arrived in time (-1: none yet, zero input).
     let applied = timing.column("applied_command_tick").unwrap();
     for (k, (&m, &a)) in missed.iter().zip(applied).enumerate() {

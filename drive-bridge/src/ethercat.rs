@@ -374,6 +374,7 @@ impl PlantSide for EthercatDrive {
             deadline_ns,
             answer: true,
             end_after,
+            late_ns: (self.late_us * 1e3) as u64,
         }))
     }
 

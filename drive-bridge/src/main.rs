@@ -332,6 +332,7 @@ impl PlantSide for Drive {
             deadline_ns,
             answer: !held && !stale,
             end_after,
+            late_ns: (self.late_us * 1e3) as u64,
         }))
     }
 

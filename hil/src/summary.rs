@@ -24,7 +24,8 @@ pub struct ProcessFigures {
     pub pid: u32,
     /// User and system CPU time over the run.
     pub cpu_s: f64,
-    /// Times it was preempted (by the host or by the loop's other processes).
+    /// Times it left the CPU while runnable: preempted (by the host or the loop's other
+    /// processes), or yielding to another task while it spun.
     pub involuntary_switches: u64,
     pub voluntary_switches: u64,
 }
@@ -51,6 +52,13 @@ pub struct Summary {
     /// took the CPU): the host's, not the loop's. `None`: not real time, or no steal counter.
     #[serde(default)]
     pub misses_steal: Option<u64>,
+    /// Of the deadline misses, those whose tick woke the SCHED_FIFO clock master more than
+    /// half the command's budget late (held off by the kernel or the hypervisor).
+    #[serde(default)]
+    pub misses_held_off: Option<u64>,
+    /// The misses neither of those explain: the loop's own.
+    #[serde(default)]
+    pub misses_loop: Option<u64>,
     /// CPU time the hypervisor took from the machine over the run, all CPUs.
     #[serde(default)]
     pub host_steal_ms: Option<u64>,
@@ -141,12 +149,16 @@ impl Summary {
         if self.mode == "realtime" {
             let w = &self.wake_lateness_ns;
             let l = &self.sensor_to_command_ns;
-            let steal = match (self.misses_steal, self.host_steal_ms) {
-                (Some(n), Some(ms)) => {
-                    format!(", {n} while the host stole CPU time ({ms} ms stolen in all)")
-                }
-                _ => String::new(),
-            };
+            let mut steal = String::new();
+            if let (Some(n), Some(ms)) = (self.misses_steal, self.host_steal_ms) {
+                steal += &format!(", {n} while the host stole CPU time ({ms} ms stolen in all)");
+            }
+            if let Some(n) = self.misses_held_off {
+                steal += &format!(", {n} with the clock master held off");
+            }
+            if let Some(n) = self.misses_loop {
+                steal += &format!(", {n} the loop's own");
+            }
             println!(
                 "  deadline misses {}{steal} (late commands {})",
                 self.deadline_misses, self.late_commands
@@ -157,12 +169,12 @@ impl Summary {
                     .iter()
                     .map(|(role, p)| {
                         format!(
-                            "{role} {:.2} s / {} preempted",
+                            "{role} {:.2} s, {} involuntary",
                             p.cpu_s, p.involuntary_switches
                         )
                     })
                     .collect();
-                println!("  CPU and preemptions: {}", each.join(", "));
+                println!("  CPU time and involuntary switches: {}", each.join(", "));
             }
             println!(
                 "  {}   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",

@@ -456,6 +456,8 @@ fn summarise(
                 summary.stopped_by_signal = d["stopped_by_signal"].as_bool().unwrap_or(false);
                 summary.deadline_misses = d["deadline_misses"].as_u64().unwrap_or(0);
                 summary.misses_steal = d["misses_steal"].as_u64();
+                summary.misses_held_off = d["misses_held_off"].as_u64();
+                summary.misses_loop = d["misses_loop"].as_u64();
                 summary.host_steal_ms = d["host_steal_ms"].as_u64();
                 summary.late_commands = d["late_commands"].as_u64().unwrap_or(0);
                 summary.wake_lateness_ns = percentiles(&d["wake_lateness_ns"]);

@@ -130,6 +130,7 @@ impl PlantSide for Simulated {
             deadline_ns: paced.then_some(t_k + self.deadline_ns),
             answer: true,
             end_after: None,
+            late_ns: self.late_ns,
         }))
     }
 

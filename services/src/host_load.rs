@@ -81,6 +81,47 @@ impl StealTrace {
     }
 }
 
+/// A deadline the loop missed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Miss {
+    /// When the wait for the command gave up (monotonic clock).
+    pub at_ns: u64,
+    /// How late the tick's pace woke the clock master.
+    pub woke_late_ns: u64,
+}
+
+/// Whose the misses were. A miss is the host's when it coincides with a step of the steal
+/// counter, or when the clock master, running SCHED_FIFO above every other process of the
+/// loop, woke more than half the command's budget late: only the kernel, its interrupts or
+/// the hypervisor hold such a task off, and the controller was left too little of the tick.
+/// The rest are the loop's own.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Attribution {
+    /// Coinciding with steal; `None` without a readable steal counter.
+    pub steal: Option<u64>,
+    /// The clock master held off; `None` when it did not run SCHED_FIFO (then another process
+    /// of the loop may have held it off).
+    pub held_off: Option<u64>,
+    /// Neither.
+    pub loop_caused: u64,
+}
+
+pub fn attribute(
+    misses: &[Miss],
+    steal: Option<&StealTrace>,
+    fifo: bool,
+    budget_ns: u64,
+    tick_ns: u64,
+) -> Attribution {
+    let stolen = |m: &Miss| steal.is_some_and(|t| t.coincides(m.at_ns, tick_ns));
+    let held_off = |m: &Miss| fifo && m.woke_late_ns > budget_ns / 2;
+    Attribution {
+        steal: steal.map(|_| misses.iter().filter(|m| stolen(m)).count() as u64),
+        held_off: fifo.then(|| misses.iter().filter(|m| held_off(m)).count() as u64),
+        loop_caused: misses.iter().filter(|m| !stolen(m) && !held_off(m)).count() as u64,
+    }
+}
+
 /// A thread reading the steal counter until it is finished.
 pub struct StealWatch {
     stop: Arc<AtomicBool>,
@@ -194,6 +235,34 @@ mod tests {
             2
         );
         assert_eq!(t.stolen_ms(), 10);
+    }
+
+    #[test]
+    fn a_miss_is_the_hosts_when_stolen_or_when_the_fifo_clock_master_woke_too_late() {
+        let ms = 1_000_000;
+        let t = trace(&[(100 * ms, 102 * ms, 1)]);
+        let miss = |at_ms: u64, late_us: u64| Miss {
+            at_ns: at_ms * ms,
+            woke_late_ns: late_us * 1000,
+        };
+        // Budget 800 µs: woken more than 400 µs late is held off.
+        let misses = [
+            miss(101, 10),
+            miss(300, 900),
+            miss(400, 401),
+            miss(500, 399),
+            miss(101, 950),
+        ];
+        let a = attribute(&misses, Some(&t), true, 800_000, ms);
+        assert_eq!(a.steal, Some(2));
+        assert_eq!(a.held_off, Some(3));
+        // Counted once when both: the one at 101 ms woken 950 µs late.
+        assert_eq!(a.loop_caused, 1, "only the tick that woke 399 µs late");
+        // Without SCHED_FIFO a late wake may be the loop's own doing.
+        let a = attribute(&misses, Some(&t), false, 800_000, ms);
+        assert_eq!((a.held_off, a.loop_caused), (None, 3));
+        let a = attribute(&misses, None, true, 800_000, ms);
+        assert_eq!((a.steal, a.held_off, a.loop_caused), (None, Some(3), 2));
     }
 
     #[test]

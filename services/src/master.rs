@@ -80,6 +80,8 @@ pub struct Sensed {
     /// The loop ends once this tick is complete, for this reason (a drive fault under the
     /// `stop` policy), so that the recording shows the tick that saw it.
     pub end_after: Option<String>,
+    /// How late this tick's pace woke the clock master (real time; 0 in lockstep).
+    pub late_ns: u64,
 }
 
 /// Command k as the tick got it.
@@ -227,7 +229,7 @@ pub fn run(
         fault: None,
         completed: 0,
         // Room for a tenth of the ticks missing, so that a miss rarely allocates in the loop.
-        misses_ns: Vec::with_capacity(if setup.realtime {
+        misses: Vec::with_capacity(if setup.realtime {
             (setup.ticks / 10).min(1 << 16) as usize
         } else {
             0
@@ -245,10 +247,15 @@ pub fn run(
     }
     let (completed, abandoned, latency) = (tick.completed, tick.abandoned, tick.latency);
     let steal = steal_watch.map(crate::host_load::StealWatch::finish);
-    let misses_steal = steal
-        .as_ref()
-        .filter(|t| t.readable)
-        .map(|t| t.count_coinciding(&tick.misses_ns, setup.dt_ns));
+    let fifo = grant.as_ref().is_some_and(|g| g.fifo_priority.is_some());
+    let budget_ns = (setup.deadline_fraction * setup.dt_ns as f64) as u64;
+    let attribution = crate::host_load::attribute(
+        &tick.misses,
+        steal.as_ref().filter(|t| t.readable),
+        fifo,
+        budget_ns,
+        setup.dt_ns,
+    );
     let wall_start_ns = tick.wall_start_ns;
     // The loop's streams end whatever stopped it, so that every consumer finishes its files;
     // a rejected sample is recorded in the end markers (the safe state: no command applied).
@@ -300,7 +307,9 @@ pub fn run(
                 "late_commands": commands.late(),
                 "sensor_to_command_ns": latency.percentiles(),
                 "realtime": grant,
-                "misses_steal": misses_steal,
+                "misses_steal": attribution.steal,
+                "misses_held_off": attribution.held_off,
+                "misses_loop": attribution.loop_caused,
                 "host_steal_ms": steal.as_ref().filter(|t| t.readable).map(|t| t.stolen_ms()),
             });
             if let Some(map) = details.as_object_mut() {
@@ -337,8 +346,8 @@ struct Tick<'a> {
     /// markers.
     fault: Option<EndFault>,
     completed: u64,
-    /// When each deadline was missed (monotonic clock), to be set beside the host's steal.
-    misses_ns: Vec<u64>,
+    /// Each deadline missed: when, and how late its tick woke the clock master.
+    misses: Vec<crate::host_load::Miss>,
 }
 
 impl Tick<'_> {
@@ -443,7 +452,10 @@ impl Tick<'_> {
                 }
                 None => {
                     if s.realtime {
-                        self.misses_ns.push(now_ns());
+                        self.misses.push(crate::host_load::Miss {
+                            at_ns: now_ns(),
+                            woke_late_ns: sensed.late_ns,
+                        });
                     }
                     (None, deadline_ns)
                 }

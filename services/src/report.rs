@@ -21,8 +21,8 @@ pub struct ProcessReport {
     pub cpu_user_s: f64,
     #[serde(default)]
     pub cpu_system_s: f64,
-    /// Context switches of all its threads: it waited (voluntary), it was preempted
-    /// (involuntary, by another task of the host or of the loop).
+    /// Context switches of all its threads: it waited (voluntary), or it left the CPU while
+    /// runnable (involuntary: preempted, or a yield that let another task run).
     #[serde(default)]
     pub voluntary_switches: u64,
     #[serde(default)]

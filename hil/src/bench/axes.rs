@@ -69,19 +69,29 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
     }
     let mut per_axis = Vec::new();
     let (mut ticks, mut misses, mut misses_steal, mut lost) = (0u64, 0u64, 0u64, 0u64);
+    let (mut held_off, mut loop_caused) = (0u64, 0u64);
     let mut steal_known = true;
     let mut worst = Percentiles::default();
     let mut cpu_by_role: std::collections::BTreeMap<String, (f64, u64)> = Default::default();
-    let mut preempted_by_role: std::collections::BTreeMap<String, u64> = Default::default();
+    let mut switches_by_role: std::collections::BTreeMap<String, u64> = Default::default();
     let mut failures = Vec::new();
     for (axis, axis_dir, child) in children {
         let result = child.wait_with_output()?;
         if !result.status.success() {
-            let err = String::from_utf8_lossy(&result.stderr);
-            failures.push(format!(
-                "axis {axis}: {}",
-                err.lines().last().unwrap_or("failed without a word")
-            ));
+            // The plant's own reason says more than the supervisor's line (which process).
+            let plant = hil_services::report::ProcessReport::read(&axis_dir.join("plant.json"));
+            let why = match plant
+                .ok()
+                .and_then(|p| p.details["error"].as_str().map(String::from))
+            {
+                Some(error) => error,
+                None => String::from_utf8_lossy(&result.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("failed without a word")
+                    .to_string(),
+            };
+            failures.push(format!("axis {axis}: {why}"));
             continue;
         }
         let s = read_json(&axis_dir.join("summary.json"))?;
@@ -96,13 +106,15 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
         ticks += s["ticks"].as_u64().unwrap_or(0);
         misses += axis_misses;
         misses_steal += axis_steal.unwrap_or(0);
+        held_off += s["misses_held_off"].as_u64().unwrap_or(0);
+        loop_caused += s["misses_loop"].as_u64().unwrap_or(axis_misses);
         lost += s["lost"].as_u64().unwrap_or(0);
         if let Some(processes) = s["processes"].as_object() {
             for (role, p) in processes {
                 let entry = cpu_by_role.entry(role.clone()).or_default();
                 entry.0 += p["cpu_s"].as_f64().unwrap_or(0.0);
                 entry.1 += 1;
-                *preempted_by_role.entry(role.clone()).or_default() +=
+                *switches_by_role.entry(role.clone()).or_default() +=
                     p["involuntary_switches"].as_u64().unwrap_or(0);
             }
         }
@@ -111,11 +123,16 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
             "ticks": s["ticks"],
             "misses": axis_misses,
             "misses_steal": axis_steal,
+            "misses_held_off": s["misses_held_off"],
+            "misses_loop": s["misses_loop"],
             "wake_lateness_p99_ns": lateness.p99_ns,
             "lost": s["lost"],
         }));
     }
-    if !failures.is_empty() {
+    // An axis that ends early is a result of this count (an overloaded machine: a reference
+    // generator kept off the cores ends its loop), not a failure of the bench; only a count at
+    // which no axis ran at all is.
+    if per_axis.is_empty() {
         bail!("{axes} axes side by side: {}", failures.join("; "));
     }
     let mut row = Row::new(
@@ -137,17 +154,20 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
     row.extra.insert("seconds".into(), json!(seconds));
     row.extra.insert("viewer_bridge".into(), json!(bridge));
     row.extra.insert("lost".into(), json!(lost));
-    row.extra.insert(
-        "loop_caused_misses".into(),
-        json!(misses.saturating_sub(misses_steal)),
-    );
+    row.extra.insert("misses_held_off".into(), json!(held_off));
+    row.extra.insert("misses_loop".into(), json!(loop_caused));
     row.extra.insert(
         "cpu_share_per_process".into(),
         serde_json::Value::Object(cpu),
     );
-    row.extra
-        .insert("preempted_by_role".into(), json!(preempted_by_role));
+    row.extra.insert(
+        "involuntary_switches_by_role".into(),
+        json!(switches_by_role),
+    );
     row.extra.insert("per_axis".into(), json!(per_axis));
+    row.extra
+        .insert("failed_axes".into(), json!(failures.len()));
+    row.extra.insert("failures".into(), json!(failures));
     Ok(row)
 }
 
@@ -158,8 +178,9 @@ pub fn largest_clean(rows: &[Row]) -> Option<(u64, f64)> {
         .iter()
         .filter(|r| r.scenario == "axes")
         .filter_map(|r| {
-            let clean = r.misses? <= r.misses_steal.unwrap_or(0)
-                && r.extra.get("lost").and_then(|l| l.as_u64()) == Some(0);
+            let clean = r.extra.get("misses_loop")?.as_u64()? == 0
+                && r.extra.get("lost").and_then(|l| l.as_u64()) == Some(0)
+                && r.extra.get("failed_axes").and_then(|l| l.as_u64()) == Some(0);
             Some((
                 r.extra.get("axes")?.as_u64()?,
                 r.extra.get("seconds")?.as_f64()?,

@@ -164,8 +164,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         eprintln!("bench: across hosts skipped: it needs root");
     }
     let loop_ticks = if args.quick { 20_000 } else { 200_000 };
-    rows.extend(loop_scenario(&args.out, loop_ticks, Wait::Product)?);
-    rows.extend(loop_scenario(&args.out, loop_ticks, Wait::PureSpin)?);
+    for wait in Wait::ALL {
+        rows.extend(loop_scenario(&args.out, loop_ticks, wait)?);
+    }
     let seconds = if args.quick { 1.0 } else { 10.0 };
     for rate in [1000.0, 10_000.0] {
         for (fifo, pinned) in [(true, false), (false, false), (true, true)] {
@@ -226,13 +227,40 @@ fn percentiles(v: &serde_json::Value) -> Percentiles {
     serde_json::from_value(v.clone()).unwrap_or_default()
 }
 
-/// How plant and controller wait in a loop run.
+/// How plant and controller wait in a loop run, and who else shares the cores.
 #[derive(Clone, Copy, PartialEq)]
 enum Wait {
-    /// The product's strategy: spin with yields, then block.
+    /// The product's strategy: spin with yields, then block on the event (whose notification
+    /// iceoryx2 already sends only to a listener that consumed the last one, so a spinning
+    /// peer costs the sender no syscall).
     Product,
-    /// The same with pure spinning instead of yields: the effect of yielding, shown.
+    /// Spin without yields for 5 µs first, then as the product: the other strategy, kept
+    /// selectable (`--hot-spin-us 5`).
+    HotFirst,
+    /// Pure spinning instead of yields: the effect of yielding, shown.
     PureSpin,
+    /// The product's wait without logger and viewer bridge: what the recorders cost the loop
+    /// on two cores.
+    NoRecorders,
+}
+
+impl Wait {
+    const ALL: [Wait; 4] = [
+        Wait::Product,
+        Wait::HotFirst,
+        Wait::PureSpin,
+        Wait::NoRecorders,
+    ];
+
+    /// The row's transport name and the hot spin in µs.
+    fn label(self) -> (&'static str, &'static str) {
+        match self {
+            Wait::Product => ("iceoryx2_hil", "0"),
+            Wait::HotFirst => ("iceoryx2_hil_hot_spin_5us", "5"),
+            Wait::PureSpin => ("iceoryx2_hil_pure_spin", "20"),
+            Wait::NoRecorders => ("iceoryx2_hil_no_recorders", "0"),
+        }
+    }
 }
 
 /// The full lockstep loop (plant, controller, reference generator, logger, and the viewer
@@ -240,10 +268,7 @@ enum Wait {
 /// configuration.
 fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>> {
     let n = ticks.to_string();
-    let (label, hot) = match wait {
-        Wait::Product => ("iceoryx2_hil", "0"),
-        Wait::PureSpin => ("iceoryx2_hil_pure_spin", "20"),
-    };
+    let (label, hot) = wait.label();
     let up_dir = out.join(format!("loop-up-{label}"));
     let run_dir = out.join("loop-run");
     let name = format!("bench{}", std::process::id());
@@ -266,9 +291,13 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
     let up_out = up_dir.display().to_string();
     up.extend(["--out", &up_out]);
     let rrd = up_dir.join("run.rrd").display().to_string();
-    let bridge = crate::up::product_binary("hil-viewer-bridge").is_file();
+    let bridge =
+        wait != Wait::NoRecorders && crate::up::product_binary("hil-viewer-bridge").is_file();
     if bridge {
         up.extend(["--rrd", &rrd]);
+    }
+    if wait == Wait::NoRecorders {
+        up.push("--no-logger");
     }
     eprintln!(
         "bench: full lockstep loop ({label}), {ticks} ticks{}",
@@ -287,6 +316,8 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
     row.misses = Some(0);
     row.extra.insert("lost".into(), s["lost"].clone());
     row.extra.insert("viewer_bridge".into(), json!(bridge));
+    row.extra
+        .insert("logger".into(), json!(wait != Wait::NoRecorders));
     let wall = s["wall_s"].as_f64().unwrap_or(1.0).max(1e-9);
     let mut shares = serde_json::Map::new();
     for role in ["plant", "ctrl", "refgen", "logger", "viewer"] {
@@ -301,7 +332,7 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
         "cpu_share_of_wall".into(),
         serde_json::Value::Object(shares),
     );
-    if wait == Wait::PureSpin {
+    if wait != Wait::Product {
         return Ok(vec![row]);
     }
     let run_out = run_dir.display().to_string();
@@ -390,6 +421,10 @@ fn realtime_scenario(
     row.misses_steal = s["misses_steal"].as_u64();
     row.extra
         .insert("host_steal_ms".into(), s["host_steal_ms"].clone());
+    row.extra
+        .insert("misses_held_off".into(), s["misses_held_off"].clone());
+    row.extra
+        .insert("misses_loop".into(), s["misses_loop"].clone());
     let latency = percentiles(&s["sensor_to_command_ns"]);
     row.extra.insert("rate_hz".into(), json!(rate));
     row.extra.insert("fifo_requested".into(), json!(fifo));
@@ -410,7 +445,7 @@ fn us(ns: u64) -> String {
 
 fn print_table(rows: &[Row]) {
     println!(
-        "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6}",
+        "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6} {:>6}",
         "scenario",
         "transport",
         "bytes",
@@ -423,7 +458,8 @@ fn print_table(rows: &[Row]) {
         "max µs",
         "ticks/s",
         "misses",
-        "steal"
+        "steal",
+        "own"
     );
     for r in rows {
         let label = match (
@@ -443,7 +479,7 @@ fn print_table(rows: &[Row]) {
             _ => r.metric.clone(),
         };
         println!(
-            "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6}",
+            "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6} {:>6}",
             r.scenario,
             r.transport,
             r.payload_bytes,
@@ -457,6 +493,10 @@ fn print_table(rows: &[Row]) {
             r.ticks_per_s.map_or("-".into(), |t| format!("{t:.0}")),
             r.misses.map_or("-".into(), |m| m.to_string()),
             r.misses_steal.map_or("-".into(), |m| m.to_string()),
+            r.extra
+                .get("misses_loop")
+                .and_then(|m| m.as_u64())
+                .map_or("-".into(), |m| m.to_string()),
         );
     }
 }
@@ -528,6 +568,19 @@ fn print_ratios(rows: &[Row]) {
         "full loop p50 / iceoryx2 busy-poll ping-pong p50 (64 B): {:.2}  (goal ≤ 2)",
         ratio(lp.p50_ns, poll.p50_ns)
     );
+    for other in rows
+        .iter()
+        .filter(|r| r.scenario == "loop" && r.transport.starts_with("iceoryx2_hil_"))
+    {
+        println!(
+            "  {}: p50 / ping-pong p50 {:.2}, p99 {:.1} µs (product's {:.1} µs), {:.0} ticks/s",
+            other.transport,
+            ratio(other.p50_ns, poll.p50_ns),
+            other.p99_ns as f64 * 1e-3,
+            lp.p99_ns as f64 * 1e-3,
+            other.ticks_per_s.unwrap_or(0.0)
+        );
+    }
     println!(
         "full loop / Unix-socket ping-pong (64 B): p50 {:.2}, p99 {:.2}  (goal < 1)",
         ratio(lp.p50_ns, uds.p50_ns),
@@ -546,7 +599,10 @@ fn print_ratios(rows: &[Row]) {
             axes::RATE_HZ
         );
     } else if rows.iter().any(|r| r.scenario == "axes") {
-        println!("axes: even one axis missed deadlines that the host's steal does not explain");
+        println!(
+            "axes: even one axis missed deadlines that neither the host's steal nor a held-off \
+             clock master explain"
+        );
     }
     if let Some(shares) = lp.extra.get("cpu_share_of_wall") {
         println!("full loop CPU time per wall second, by process: {shares}");
