@@ -7,6 +7,7 @@ mod experiment;
 mod ident;
 mod mcap_cmd;
 mod plot;
+mod status;
 mod summary;
 mod up;
 
@@ -36,6 +37,8 @@ struct Cli {
 enum Commands {
     /// Start a loop of separate processes (plant, controller, reference generator, logger).
     Up(UpArgs),
+    /// The running loops of this user; with --loop, its processes, streams and clock.
+    Status(status::StatusArgs),
     /// Run the same loop in this one process, without IPC: the reference implementation.
     Run(RunArgs),
     /// Inspect MCAP recordings.
@@ -190,6 +193,7 @@ fn main() -> ExitCode {
 fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Commands::Up(args) => cmd_up(args),
+        Commands::Status(args) => status::status(&args).map(|()| ExitCode::SUCCESS),
         Commands::Run(args) => cmd_run(args),
         Commands::Mcap {
             command: McapCommands::Info { file, json },

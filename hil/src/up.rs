@@ -16,6 +16,7 @@ use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
 use hil_services::ipc::LoopNode;
 use hil_services::report::ProcessReport;
+use hil_services::sample::StatusReport;
 use hil_services::settings::BadInput;
 use hil_services::stats::Percentiles;
 use hil_services::stop::StopFlag;
@@ -294,15 +295,14 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         }
         if let Some(inbox) = status.as_mut() {
             while let Ok(Some(frame)) = inbox.try_next() {
-                let v = frame.values();
-                match v.first().copied() {
-                    Some(1.0) if v.len() >= 4 => {
-                        plant_tick = v[1];
-                        misses = v[2];
-                        plant_rate = v[3];
-                    }
-                    Some(2.0) if v.len() >= 3 => rms = v[2],
-                    _ => {}
+                match StatusReport::of(&frame) {
+                    Some(StatusReport::ClockMaster {
+                        ticks,
+                        misses: m,
+                        ticks_per_s,
+                    }) => (plant_tick, misses, plant_rate) = (ticks, m, ticks_per_s),
+                    Some(StatusReport::Logger { tracking_rms, .. }) => rms = tracking_rms,
+                    None => {}
                 }
             }
         }

@@ -21,6 +21,7 @@ use hil_services::clock::now_ns;
 use hil_services::consumer::{SinkError, TickSink, consume};
 use hil_services::ipc::{LoopNode, Outbox, subscribe_all};
 use hil_services::report::ProcessReport;
+use hil_services::sample::StatusReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, Role, StatusSample, Stream};
@@ -145,9 +146,6 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     }
 }
 
-/// Status role code of the logger (first value of its status samples).
-const STATUS_LOGGER: f64 = 2.0;
-
 /// Whole ticks into the recording, in stream order, with the tracking error beside.
 struct Logged {
     recorder: Recorder<std::io::BufWriter<std::fs::File>>,
@@ -180,7 +178,11 @@ impl TickSink for Logged {
             self.status.send(Frame::new(
                 0,
                 0,
-                &[STATUS_LOGGER, ticks.ticks_complete() as f64, t.rms_error],
+                &StatusReport::Logger {
+                    ticks: ticks.ticks_complete() as f64,
+                    tracking_rms: t.rms_error,
+                }
+                .values(),
             ))?;
         }
         Ok(())

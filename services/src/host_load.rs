@@ -171,6 +171,40 @@ fn watch(stop: &AtomicBool) -> StealTrace {
     trace
 }
 
+/// What `/proc/<pid>/stat` says of a process: its scheduler state and CPU time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcStat {
+    /// `R` running, `S` sleeping, `D` waiting on I/O, `Z` zombie, `T` stopped, …
+    pub state: char,
+    /// User and system time, in units of `USER_HZ`.
+    pub cpu_units: u64,
+}
+
+impl ProcStat {
+    pub fn cpu_s(&self) -> f64 {
+        self.cpu_units as f64 * MS_PER_USER_HZ as f64 * 1e-3
+    }
+}
+
+/// Parses a `/proc/<pid>/stat` line. The command name (second field) is in parentheses and may
+/// itself hold spaces and parentheses, so the fields are counted from its last `)`.
+pub fn parse_proc_stat(line: &str) -> Option<ProcStat> {
+    let rest = &line[line.rfind(')')? + 1..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // After the name: state is field 3 of the line, utime 14 and stime 15.
+    let state = fields.first()?.chars().next()?;
+    let utime: u64 = fields.get(11)?.parse().ok()?;
+    let stime: u64 = fields.get(12)?.parse().ok()?;
+    Some(ProcStat {
+        state,
+        cpu_units: utime + stime,
+    })
+}
+
+pub fn proc_stat(pid: i64) -> Option<ProcStat> {
+    parse_proc_stat(&std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?)
+}
+
 /// Context switches of this process so far, all its threads: voluntary (it waited) and
 /// involuntary (it was preempted).
 pub fn context_switches() -> (u64, u64) {
@@ -285,6 +319,27 @@ mod tests {
                 .iter()
                 .all(|s| s.from_ns < s.to_ns && s.units > 0)
         );
+    }
+
+    #[test]
+    fn proc_stat_is_read_past_a_name_with_spaces_and_parentheses() {
+        // proc(5): pid (comm) state ppid pgrp session tty_nr tpgid flags minflt cminflt
+        // majflt cmajflt utime stime …
+        let line = "4242 (hil (x) y) S 1 4242 4242 0 -1 4194560 900 0 0 0 125 37 0 0 20 0 3 0 100 \
+                    0 0";
+        assert_eq!(
+            parse_proc_stat(line),
+            Some(ProcStat {
+                state: 'S',
+                cpu_units: 162
+            })
+        );
+        assert!((parse_proc_stat(line).unwrap().cpu_s() - 1.62).abs() < 1e-12);
+        assert_eq!(parse_proc_stat("4242 (cut short) R 1 2"), None);
+        // This process (its main thread waits for the test threads): a state and a CPU time.
+        let me = proc_stat(i64::from(std::process::id())).unwrap();
+        assert!("RSD".contains(me.state), "{me:?}");
+        assert_eq!(proc_stat(-1), None);
     }
 
     #[test]

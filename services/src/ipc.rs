@@ -180,6 +180,48 @@ impl LivenessWatch {
     }
 }
 
+/// A process of a running loop, as iceoryx2's node list shows it.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Member {
+    pub loop_name: String,
+    /// The node's name in its loop (`plant`, `ctrl`, … `up` for a supervisor).
+    pub node: String,
+    pub pid: i64,
+    /// False: killed or crashed, its node left behind.
+    pub alive: bool,
+}
+
+/// The processes of every loop of this user, alive or dead, by loop (node names
+/// `<loop>/<node>`); nodes without a loop's name (tools, tests) are left out.
+pub fn loop_members() -> std::collections::BTreeMap<String, Vec<Member>> {
+    let mut loops: std::collections::BTreeMap<String, Vec<Member>> = Default::default();
+    let _ = Node::<ipc::Service>::list(&iceoryx_config(), |state| {
+        let (details, alive) = match &state {
+            NodeState::Alive(view) => (view.details(), true),
+            NodeState::Dead(view) => (view.details(), false),
+            _ => return CallbackProgression::Continue,
+        };
+        if let Some(details) = details
+            && let Some((loop_name, node)) = details.name().as_str().rsplit_once('/')
+        {
+            loops
+                .entry(loop_name.to_string())
+                .or_default()
+                .push(Member {
+                    loop_name: loop_name.to_string(),
+                    node: node.to_string(),
+                    pid: i64::from(details.process_id().value()),
+                    alive,
+                });
+        }
+        CallbackProgression::Continue
+    });
+    for members in loops.values_mut() {
+        members.sort();
+    }
+    loops
+}
+
 /// The dead nodes of loop `loop_name` (those that did not leave: killed, crashed).
 pub fn dead_peers(loop_name: &str) -> Vec<DeadPeer> {
     let prefix = format!("{loop_name}/");
@@ -378,6 +420,47 @@ impl LoopNode {
                 detail: format!("{other:?}"),
             },
         })
+    }
+
+    /// Publishers and subscribers of each of the loop's streams that exists now; opens only
+    /// services that exist, so that looking creates nothing.
+    pub fn port_counts(&self) -> Vec<(Stream, usize, usize)> {
+        let mut existing = Vec::new();
+        let _ = ipc::Service::list(&iceoryx_config(), |service| {
+            existing.push(service.static_details.name().as_str().to_string());
+            CallbackProgression::Continue
+        });
+        let mut counts = Vec::new();
+        for stream in [
+            Stream::Sensor,
+            Stream::Command,
+            Stream::Reference,
+            Stream::Timing,
+            Stream::Truth,
+            Stream::Status,
+        ] {
+            if !existing.contains(&service_name(&self.loop_name, stream)) {
+                continue;
+            }
+            let ports = match stream {
+                Stream::Sensor => self.ports::<crate::SensorSample>(),
+                Stream::Command => self.ports::<crate::CommandSample>(),
+                Stream::Reference => self.ports::<crate::ReferenceSample>(),
+                Stream::Timing => self.ports::<crate::TimingSample>(),
+                Stream::Truth => self.ports::<crate::TruthSample>(),
+                Stream::Status => self.ports::<crate::StatusSample>(),
+            };
+            if let Some((publishers, subscribers)) = ports {
+                counts.push((stream, publishers, subscribers));
+            }
+        }
+        counts
+    }
+
+    fn ports<S: Sample>(&self) -> Option<(usize, usize)> {
+        let service = self.service::<S>().ok()?;
+        let d = service.dynamic_config();
+        Some((d.number_of_publishers(), d.number_of_subscribers()))
     }
 
     fn event_service(

@@ -15,7 +15,7 @@ use std::time::Duration;
 use crate::clock::{now_ns, request_realtime};
 use crate::ipc::{Attendance, DRAIN_BUFFER, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 use crate::report::ProcessReport;
-use crate::sample::STATUS_CLOCK_MASTER;
+use crate::sample::StatusReport;
 use crate::settings::ClockMasterArgs;
 use crate::stats::Distribution;
 use crate::stop::StopFlag;
@@ -493,15 +493,15 @@ impl Tick<'_> {
         self.last_status_ns = now;
         let ticks = self.completed;
         let elapsed_s = (now - self.wall_start_ns) as f64 * 1e-9;
+        let report = StatusReport::ClockMaster {
+            ticks: ticks as f64,
+            misses: misses as f64,
+            ticks_per_s: ticks as f64 / elapsed_s.max(1e-9),
+        };
         self.status.send(Frame::new(
             ticks,
             ticks * self.setup.dt_ns,
-            &[
-                STATUS_CLOCK_MASTER,
-                ticks as f64,
-                misses as f64,
-                ticks as f64 / elapsed_s.max(1e-9),
-            ],
+            &report.values(),
         ))
     }
 }

@@ -620,8 +620,58 @@ typed_sample!(
     "hil.contract.v1.StatusSample"
 );
 
-/// Role code (first value) of the clock master's status samples: tick, misses, ticks/s follow.
-pub const STATUS_CLOCK_MASTER: f64 = 1.0;
+/// What a status sample says, by who sent it (the first value is the sender's code).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StatusReport {
+    /// The clock master: ticks completed, deadline misses, ticks per second so far.
+    ClockMaster {
+        ticks: f64,
+        misses: f64,
+        ticks_per_s: f64,
+    },
+    /// The logger: whole ticks written, the tracking error's RMS so far.
+    Logger { ticks: f64, tracking_rms: f64 },
+}
+
+impl StatusReport {
+    const CLOCK_MASTER: f64 = 1.0;
+    const LOGGER: f64 = 2.0;
+
+    /// The report of a status sample; `None` for a sender this build does not know.
+    pub fn of(frame: &Frame) -> Option<StatusReport> {
+        match frame.values() {
+            [code, ticks, misses, ticks_per_s, ..] if *code == Self::CLOCK_MASTER => {
+                Some(StatusReport::ClockMaster {
+                    ticks: *ticks,
+                    misses: *misses,
+                    ticks_per_s: *ticks_per_s,
+                })
+            }
+            [code, ticks, tracking_rms, ..] if *code == Self::LOGGER => {
+                Some(StatusReport::Logger {
+                    ticks: *ticks,
+                    tracking_rms: *tracking_rms,
+                })
+            }
+            _ => None,
+        }
+    }
+
+    /// The status sample's values.
+    pub fn values(&self) -> Vec<f64> {
+        match *self {
+            StatusReport::ClockMaster {
+                ticks,
+                misses,
+                ticks_per_s,
+            } => vec![Self::CLOCK_MASTER, ticks, misses, ticks_per_s],
+            StatusReport::Logger {
+                ticks,
+                tracking_rms,
+            } => vec![Self::LOGGER, ticks, tracking_rms],
+        }
+    }
+}
 
 /// Signals of a timing sample, in order.
 pub const TIMING_SIGNALS: [&str; 4] = [
@@ -634,6 +684,33 @@ pub const TIMING_SIGNALS: [&str; 4] = [
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_status_report_reads_back_from_its_sample_and_unknown_senders_are_none() {
+        for report in [
+            StatusReport::ClockMaster {
+                ticks: 1200.0,
+                misses: 3.0,
+                ticks_per_s: 999.5,
+            },
+            StatusReport::Logger {
+                ticks: 1100.0,
+                tracking_rms: 2.5e-6,
+            },
+        ] {
+            let frame = Frame::new(7, 7_000_000, &report.values());
+            assert_eq!(StatusReport::of(&frame), Some(report));
+        }
+        assert_eq!(
+            StatusReport::of(&Frame::new(0, 0, &[9.0, 1.0, 2.0, 3.0])),
+            None
+        );
+        assert_eq!(
+            StatusReport::of(&Frame::new(0, 0, &[1.0, 2.0])),
+            None,
+            "too short"
+        );
+    }
 
     #[test]
     fn check_rejects_nan_order_and_length() {

@@ -1,0 +1,113 @@
+//! `hil status` looks into a running loop without holding it back.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use hil_tests::*;
+
+fn look(name: &str) -> Option<serde_json::Value> {
+    let out = Command::new(bin("hil"))
+        .args(["status", "--loop", name, "--json"])
+        .output()
+        .unwrap();
+    out.status
+        .success()
+        .then(|| serde_json::from_slice(&out.stdout).expect("status --json is JSON"))
+}
+
+#[test]
+fn status_shows_a_running_real_time_loop_advancing_and_holds_nothing_back() {
+    let dir = scratch("status");
+    let name = loop_name("status");
+    let up = Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--mode",
+            "realtime",
+            "--rate-hz",
+            "1000",
+            "--duration",
+            "5",
+            "--loop",
+            &name,
+            "--quiet",
+            "--out",
+        ])
+        .arg(&dir)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The first look that sees the clock running.
+    let until = Instant::now() + Duration::from_secs(15);
+    let first = loop {
+        if let Some(v) = look(&name)
+            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > 0)
+        {
+            break v;
+        }
+        assert!(
+            Instant::now() < until,
+            "hil status never saw loop {name} run"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let second = look(&name).expect("the loop still runs");
+    println!("{}", serde_json::to_string_pretty(&second).unwrap());
+    let ticks = |v: &serde_json::Value| v["clock"]["ticks"].as_u64().unwrap();
+    assert!(ticks(&second) > ticks(&first), "{first}\n{second}");
+    assert!(second["clock"]["ticks_per_s"].as_f64().unwrap() > 500.0);
+    for node in ["plant", "ctrl", "refgen", "logger"] {
+        let p = second["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["node"] == node)
+            .unwrap_or_else(|| panic!("no {node} in {second}"));
+        assert_eq!(p["alive"], true, "{p}");
+        assert!(p["pid"].as_i64().unwrap() > 0);
+        assert!(p["cpu_s"].as_f64().is_some(), "{p}");
+    }
+    let stream = |name: &str| {
+        second["streams"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["stream"] == name)
+            .cloned()
+            .unwrap_or_else(|| panic!("no {name} stream in {second}"))
+    };
+    // Sensor: the plant publishes; controller, reference generator and logger subscribe.
+    assert_eq!(stream("sensor")["publishers"], 1);
+    assert_eq!(stream("sensor")["subscribers"], 3);
+    assert_eq!(stream("command")["publishers"], 1);
+    assert!(second["logger"]["ticks_written"].as_u64().unwrap() > 0);
+    // Every loop of this user, this one among them.
+    let all = Command::new(bin("hil"))
+        .args(["status", "--json"])
+        .output()
+        .unwrap();
+    let all: serde_json::Value = serde_json::from_slice(&all.stdout).unwrap();
+    assert!(all[&name].as_array().is_some_and(|p| p.len() >= 4), "{all}");
+
+    let result = up.wait_with_output().unwrap();
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let s = summary(&dir);
+    assert_eq!(s["ticks"], 5000);
+    assert_eq!(s["lost"], 0, "looking held nothing back");
+    // Once it has ended: one line, exit 2.
+    let gone = Command::new(bin("hil"))
+        .args(["status", "--loop", &name])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&gone.stderr);
+    assert_eq!(gone.status.code(), Some(2), "{err}");
+    assert!(err.contains("no running loop"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}
