@@ -14,8 +14,9 @@ use std::time::Duration;
 
 use crate::clock::now_ns;
 
-/// How often the watch reads `/proc/stat` (one read costs a few tens of µs of a core).
-pub const STEAL_READ_PERIOD: Duration = Duration::from_millis(2);
+/// How often the watch reads `/proc/stat`: as often as the counter can step (one read costs
+/// about 30 µs of a core here, which every loop of a multi-axis target pays).
+pub const STEAL_READ_PERIOD: Duration = Duration::from_millis(10);
 
 /// How far from a miss a step of the steal counter still counts as its cause: one unit of the
 /// counter, since it steps only when the stolen time reaches the next 10 ms.
