@@ -48,6 +48,16 @@ pub struct Line {
     pub points: Vec<(f64, f64)>,
 }
 
+/// A tick label as a plain number with as many decimals as an axis spanning `span` needs to
+/// tell its ticks apart (plotters puts eight to ten on it): `-1100`, `0.25`, `0.0012`, never
+/// `-1.100e3`. Callers scale their data to a unit that keeps the numbers short (µm, ms).
+pub fn tick_label(value: f64, span: f64) -> String {
+    let step = (span.abs() / 8.0).max(f64::MIN_POSITIVE);
+    let decimals = (-step.log10().floor()).clamp(0.0, 9.0) as usize;
+    // `+ 0.0` turns a negative zero into a positive one: no "-0" tick.
+    format!("{:.*}", decimals, value + 0.0)
+}
+
 /// The box around the lines' finite points: (x min, x max, y min, y max).
 fn extent(lines: &[Line]) -> (f64, f64, f64, f64) {
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -81,10 +91,12 @@ fn draw_lines(path: &Path, title: &str, x_desc: &str, lines: &[Line]) -> Drawn {
         .x_label_area_size(40)
         .y_label_area_size(90)
         .build_cartesian_2d(t0..t1, (y0 - pad)..(y1 + pad))?;
+    let (x_span, y_span) = (t1 - t0, y1 - y0 + 2.0 * pad);
     chart
         .configure_mesh()
         .x_desc(x_desc)
-        .y_label_formatter(&|v| format!("{v:.3e}"))
+        .x_label_formatter(&|v| tick_label(*v, x_span))
+        .y_label_formatter(&|v| tick_label(*v, y_span))
         .draw()?;
     for line in lines {
         let color = line.color;
@@ -165,11 +177,14 @@ fn draw_heatmap(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(x_range, y_range)?;
+        .build_cartesian_2d(x_range.clone(), y_range.clone())?;
+    let (x_span, y_span) = (x_range.end - x_range.start, y_range.end - y_range.start);
     chart
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
+        .x_label_formatter(&|v| tick_label(*v, x_span))
+        .y_label_formatter(&|v| tick_label(*v, y_span))
         .draw()?;
     chart.draw_series(grid.iter().map(|&(x, y, v)| {
         let s = (v / top).clamp(-1.0, 1.0);
@@ -223,6 +238,8 @@ fn draw_scatter(
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
+        .x_label_formatter(&|v| tick_label(*v, x1 - x0))
+        .y_label_formatter(&|v| tick_label(*v, y1 - y0))
         .draw()?;
     for line in series {
         let color = line.color;
@@ -245,3 +262,28 @@ fn draw_scatter(
     Ok(())
 }
 pub use plotters::style::RGBColor;
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn tick_labels_are_plain_numbers_with_the_decimals_their_axis_needs() {
+        // A force axis from -1200 N to 0: ticks every 100 or 200.
+        assert_eq!(tick_label(-1100.0, 1200.0), "-1100");
+        assert_eq!(tick_label(-100.0, 1200.0), "-100");
+        assert_eq!(tick_label(0.0, 1200.0), "0");
+        assert_eq!(tick_label(-0.0, 1200.0), "0", "no negative zero");
+        // Seconds over 0.5 s, micrometres over 0.02.
+        assert_eq!(tick_label(0.25, 0.5), "0.25");
+        assert_eq!(tick_label(0.125, 0.5), "0.12");
+        assert_eq!(tick_label(0.0125, 0.02), "0.013");
+        assert_eq!(tick_label(42.0, 100.0), "42");
+        assert_eq!(tick_label(7.5, 30.0), "8", "ticks 3 apart need no decimals");
+        // Ten seconds of a run (a hair short of 10): whole seconds.
+        assert_eq!(tick_label(1.0, 9.999), "1");
+        assert_eq!(tick_label(0.0008, 0.0018), "0.0008");
+        // Degenerate spans still give a number.
+        assert_eq!(tick_label(3.0, 0.0), "3.000000000");
+    }
+}
