@@ -178,12 +178,45 @@ fn event_service(
         .map_err(|x| iox_error(&x))
 }
 
+/// One side's wake-up ports, whatever the message: it notifies the other side's listener after
+/// a send, and blocks on its own.
+struct Wake {
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
+}
+
+impl Wake {
+    fn open(
+        node: &Node<ipc::Service>,
+        name: &str,
+        send: &str,
+        receive: &str,
+    ) -> anyhow::Result<Wake> {
+        Ok(Wake {
+            notifier: event_service(node, name, send)?
+                .notifier_builder()
+                .create()
+                .map_err(|x| iox_error(&x))?,
+            listener: event_service(node, name, receive)?
+                .listener_builder()
+                .create()
+                .map_err(|x| iox_error(&x))?,
+        })
+    }
+
+    fn sent(&self, notify: bool) -> anyhow::Result<()> {
+        if notify {
+            self.notifier.notify().map_err(|e| iox_error(&e))?;
+        }
+        Ok(())
+    }
+}
+
 /// One side's ports of a ping-pong of fixed-size samples.
 struct IoxSide<P: Payload> {
     publisher: Publisher<ipc::Service, P, ()>,
     subscriber: Subscriber<ipc::Service, P, ()>,
-    notifier: Notifier<ipc::Service>,
-    listener: Listener<ipc::Service>,
+    wake: Wake,
     _node: Node<ipc::Service>,
     outgoing: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, P, ()>,
 }
@@ -191,31 +224,23 @@ struct IoxSide<P: Payload> {
 fn iox_side<P: Payload>(name: &str, send: &str, receive: &str) -> anyhow::Result<IoxSide<P>> {
     let node = iox_node()?;
     let open = |topic: &str| -> anyhow::Result<_> {
-        let pubsub = node
-            .service_builder(&bench_service(name, topic)?)
+        node.service_builder(&bench_service(name, topic)?)
             .publish_subscribe::<P>()
             .subscriber_max_buffer_size(4)
             .open_or_create()
-            .map_err(|x| iox_error(&x))?;
-        Ok((pubsub, event_service(&node, name, topic)?))
+            .map_err(|x| iox_error(&x))
     };
-    let (incoming, incoming_event) = open(receive)?;
-    let (outgoing, outgoing_event) = open(send)?;
+    let incoming = open(receive)?;
+    let outgoing = open(send)?;
     Ok(IoxSide {
         subscriber: incoming
             .subscriber_builder()
             .create()
             .map_err(|x| iox_error(&x))?,
-        listener: incoming_event
-            .listener_builder()
-            .create()
-            .map_err(|x| iox_error(&x))?,
+        // Listening before publishing, so that the peer sees this side ready to be woken.
+        wake: Wake::open(&node, name, send, receive)?,
         publisher: outgoing
             .publisher_builder()
-            .create()
-            .map_err(|x| iox_error(&x))?,
-        notifier: outgoing_event
-            .notifier_builder()
             .create()
             .map_err(|x| iox_error(&x))?,
         outgoing,
@@ -229,10 +254,7 @@ impl<P: Payload> IoxPorts for IoxSide<P> {
         slot.write_payload(P::with_seq(seq))
             .send()
             .map_err(|e| iox_error(&e))?;
-        if notify {
-            self.notifier.notify().map_err(|e| iox_error(&e))?;
-        }
-        Ok(())
+        self.wake.sent(notify)
     }
 
     fn poll(&self) -> Result<Option<u64>, IpcError> {
@@ -243,7 +265,7 @@ impl<P: Payload> IoxPorts for IoxSide<P> {
     }
 
     fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+        &self.wake.listener
     }
 
     fn peer_attached(&self) -> bool {
@@ -256,8 +278,7 @@ impl<P: Payload> IoxPorts for IoxSide<P> {
 struct WaveSide {
     publisher: WaveformPublisher,
     subscriber: Subscriber<ipc::Service, [f64], WaveformHeader>,
-    notifier: Notifier<ipc::Service>,
-    listener: Listener<ipc::Service>,
+    wake: Wake,
     outgoing: waveform::WaveformService,
     values: u32,
     _node: Node<ipc::Service>,
@@ -275,14 +296,7 @@ fn wave_side(name: &str, send: &str, receive: &str, bytes: usize) -> anyhow::Res
             .subscriber_builder()
             .create()
             .map_err(|x| iox_error(&x))?,
-        notifier: event_service(&node, name, send)?
-            .notifier_builder()
-            .create()
-            .map_err(|x| iox_error(&x))?,
-        listener: event_service(&node, name, receive)?
-            .listener_builder()
-            .create()
-            .map_err(|x| iox_error(&x))?,
+        wake: Wake::open(&node, name, send, receive)?,
         outgoing,
         values: u32::try_from(values).context("block too large")?,
         _node: node,
@@ -301,10 +315,7 @@ impl IoxPorts for WaveSide {
             },
         )?;
         block.send().map_err(|e| iox_error(&e))?;
-        if notify {
-            self.notifier.notify().map_err(|e| iox_error(&e))?;
-        }
-        Ok(())
+        self.wake.sent(notify)
     }
 
     fn poll(&self) -> Result<Option<u64>, IpcError> {
@@ -315,7 +326,7 @@ impl IoxPorts for WaveSide {
     }
 
     fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+        &self.wake.listener
     }
 
     fn peer_attached(&self) -> bool {
