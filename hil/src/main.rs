@@ -7,6 +7,7 @@ mod experiment;
 mod ident;
 mod mcap_cmd;
 mod plot;
+mod replay;
 mod status;
 mod summary;
 mod up;
@@ -77,6 +78,9 @@ enum Commands {
     Experiment(experiment::ExperimentArgs),
     /// Identify a model: from a measured record (`--data`), or a rig's simulated bench.
     Ident(ident::IdentArgs),
+    /// Feed a recording's sensor and reference streams into a controller process and compare
+    /// its commands with the recorded ones (regression of a controller change).
+    Replay(replay::ReplayArgs),
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,
@@ -205,6 +209,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Ident(args) => ident::ident(&args).map(|()| ExitCode::SUCCESS),
         Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
+        Commands::Replay(args) => replay::replay(&args),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),
         Commands::BenchPeer {
@@ -383,7 +388,7 @@ fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// `YYYYMMDD-HHMMSS` in UTC, for run directories that sort by time.
-fn utc_stamp() -> String {
+pub(crate) fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())

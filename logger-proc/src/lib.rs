@@ -8,6 +8,7 @@
 
 pub mod reader;
 pub mod recover;
+pub mod replay;
 pub mod writer;
 
 pub use reader::{Recording, RecordingError};

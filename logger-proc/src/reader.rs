@@ -271,9 +271,11 @@ impl Recording {
             .loop_metadata()
             .and_then(|m| m.get("config_toml"))
             .ok_or_else(|| bad("no hil.loop metadata with the loop's configuration".into()))?;
-        let file: hil_services::settings::LoopFile =
+        let mut file: hil_services::settings::LoopFile =
             hil_services::settings::parse_toml(toml, "hil.loop config_toml")
                 .map_err(|e| bad(e.to_string()))?;
+        // A recorded configuration is resolved: its rate is the loop's, whatever the rig's own.
+        file.rate_given = true;
         hil_plan::Plan::of_file(&file).map_err(|e| bad(e.to_string()))
     }
 }

@@ -147,6 +147,9 @@ pub enum Role {
     Supervisor = 7,
     /// `hil-gateway`, which carries a loop's streams to and from another host.
     Gateway = 8,
+    /// `hil replay`: the clock master of a loop without a plant, feeding recorded sensor and
+    /// reference samples to a controller.
+    Replay = 9,
 }
 
 impl Role {
@@ -160,6 +163,7 @@ impl Role {
             6 => Role::Viewer,
             7 => Role::Supervisor,
             8 => Role::Gateway,
+            9 => Role::Replay,
             _ => return None,
         })
     }
@@ -174,6 +178,7 @@ impl Role {
             Role::Viewer => "hil-viewer-bridge",
             Role::Supervisor => "hil up",
             Role::Gateway => "hil-gateway",
+            Role::Replay => "hil replay",
         }
     }
 
@@ -188,6 +193,7 @@ impl Role {
             Role::Viewer => "viewer",
             Role::Supervisor => "up",
             Role::Gateway => "gateway",
+            Role::Replay => "replay",
         }
     }
 
@@ -206,6 +212,7 @@ impl Role {
             // It hands every sample on unread to the same stream on another host, where the
             // contract's rule applies again.
             Role::Gateway => stream != Stream::Status,
+            Role::Replay => stream == Stream::Command,
         }
     }
 }

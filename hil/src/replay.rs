@@ -1,0 +1,376 @@
+//! `hil replay`: a recording's sensor and reference samples, tick by tick, into a real
+//! controller process over the loop's services, with no plant; its commands against the
+//! recorded ones.
+//!
+//! This process is the loop's clock master in lockstep: reference k, then sensor k, then it
+//! waits for command k. The controller cannot tell a replay from a plant, so a replay of the
+//! controller that made a recording repeats it bit for bit, and a changed one shows where it
+//! departs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use hil_logger::Recorder;
+use hil_logger::replay::{Divergence, RecordedLoop};
+use hil_logger::writer::ENDED_COMPLETE;
+use hil_plan::Plan;
+use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
+use hil_services::settings::{BadInput, LoopFile, parse_toml, read_loop_file};
+use hil_services::stop::StopFlag;
+use hil_services::{CommandSample, Frame, Mode, ReferenceSample, Role, SensorSample, Stream};
+
+#[derive(clap::Args, Debug)]
+pub struct ReplayArgs {
+    /// The recording to replay (an MCAP file of `hil up`, `hil run` or a drive bridge's loop).
+    mcap: PathBuf,
+    /// Replay through the `[controller]` of this file instead of the recording's (the rig,
+    /// scenario and rate stay the recording's).
+    #[arg(long, value_name = "FILE", conflicts_with = "controller")]
+    config: Option<PathBuf>,
+    /// Replay through this controller, with its default parameters.
+    #[arg(long, value_name = "NAME")]
+    controller: Option<String>,
+    /// Directory for the replay's configuration and recording (default runs/replay-<UTC time>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Write `{"ticks", "first_differing_tick", "max_abs_difference", "not_compared"}` here.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Exit with 1 when any command differs from the recorded one (for regression scripts).
+    #[arg(long)]
+    check: bool,
+    /// Print only errors.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
+    let recording = hil_logger::Recording::read(&args.mcap).map_err(BadInput::from_display)?;
+    let loop_name = format!("replay-{}", std::process::id());
+    let (plan, recorded_controller) = replay_plan(&recording, args, &loop_name)?;
+    let recorded_plan = recording.plan().map_err(BadInput::from_display)?;
+    let recorded = RecordedLoop::of(
+        &recording,
+        plan.layouts.sensor.len(),
+        plan.layouts.reference.len(),
+        recorded_plan.layouts.command.len(),
+    )
+    .map_err(BadInput::from_display)?;
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(format!("replay-{}", crate::utc_stamp())));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let config_path = dir.join("loop.toml");
+    std::fs::write(&config_path, plan.config.to_toml())
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    let mcap = dir.join("replay.mcap");
+
+    let mut divergence = Divergence::new(&recorded.command.signals, &names(&plan.layouts.command));
+    let fed = feed(
+        &plan,
+        &config_path,
+        &recorded,
+        &mcap,
+        &args.mcap,
+        &mut divergence,
+    )?;
+    let json = serde_json::to_vec_pretty(&divergence.to_json())?;
+    std::fs::write(dir.join("replay.json"), &json)?;
+    if let Some(path) = &args.json {
+        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !args.quiet {
+        print_outcome(args, &plan, recorded_controller, &divergence, &fed, &dir);
+    }
+    if let Some(reason) = fed.stopped {
+        anyhow::bail!(
+            "{reason} after {} of {} ticks",
+            divergence.ticks,
+            recorded.ticks
+        );
+    }
+    Ok(match divergence.first_differing_tick {
+        Some(k) if args.check => {
+            eprintln!("hil replay: the commands differ from the recording from tick {k} on");
+            ExitCode::from(1)
+        }
+        _ => ExitCode::SUCCESS,
+    })
+}
+
+/// The recording's loop, renamed, in lockstep, through the controller asked for. Returns
+/// whether that is the recording's own controller.
+fn replay_plan(
+    recording: &hil_logger::Recording,
+    args: &ReplayArgs,
+    loop_name: &str,
+) -> anyhow::Result<(Plan, bool)> {
+    let toml = recording
+        .loop_metadata()
+        .and_then(|m| m.get("config_toml"))
+        .ok_or_else(|| {
+            BadInput(format!(
+                "{}: no hil.loop metadata with the loop's configuration",
+                args.mcap.display()
+            ))
+        })?;
+    let mut file: LoopFile =
+        parse_toml(toml, "hil.loop config_toml").map_err(BadInput::from_display)?;
+    // The recorded configuration is resolved: its rate is the loop's, whatever the rig's own.
+    file.rate_given = true;
+    let recorded_controller = file.controller.clone();
+    if let Some(path) = &args.config {
+        let other = read_loop_file(path).map_err(BadInput::from_display)?;
+        if other.controller.is_empty() {
+            return Err(BadInput(format!(
+                "{}: no [controller] to replay through",
+                path.display()
+            ))
+            .into());
+        }
+        file.controller = other.controller;
+    }
+    if let Some(kind) = &args.controller {
+        file.controller.clear();
+        file.controller
+            .insert("kind".into(), toml::Value::String(kind.clone()));
+    }
+    file.settings.name = loop_name.to_string();
+    file.settings.mode = Mode::Lockstep;
+    file.hosts.clear();
+    file.gateway.clear();
+    let own = file.controller == recorded_controller;
+    let plan = Plan::of_file(&file).map_err(BadInput::from_display)?;
+    Ok((plan, own))
+}
+
+fn names(layout: &hil_services::Layout) -> Vec<String> {
+    layout.names().to_vec()
+}
+
+/// How the feeding ended.
+struct Fed {
+    /// Why it ended before the recording's last tick.
+    stopped: Option<String>,
+    elapsed: Duration,
+}
+
+/// Starts the controller, feeds it every recorded tick, compares and records its commands.
+fn feed(
+    plan: &Plan,
+    config_path: &Path,
+    recorded: &RecordedLoop,
+    mcap: &Path,
+    source: &Path,
+    divergence: &mut Divergence,
+) -> anyhow::Result<Fed> {
+    let settings = plan.settings();
+    let stop = StopFlag::install().context("installing signal handlers")?;
+    let mut metadata = plan.metadata();
+    metadata.insert("replay_of".into(), source.display().to_string());
+    let layouts = &plan.layouts;
+    let channels = [
+        (Stream::Reference, &layouts.reference),
+        (Stream::Sensor, &layouts.sensor),
+        (Stream::Command, &layouts.command),
+    ];
+    let mut recorder = Recorder::create(mcap, &settings.name, &channels, &metadata)
+        .map_err(BadInput::from_display)?;
+    let node = LoopNode::join(&settings.name, Role::Replay)?;
+    let mut references = node.outbox::<ReferenceSample>(false)?;
+    let mut sensors = node.outbox::<SensorSample>(true)?;
+    let mut commands =
+        node.inbox::<CommandSample>(Some(layouts.command.len()), DRAIN_BUFFER, true)?;
+    let mut ctrl = Controller::start(config_path)?;
+    let attendance = Attendance {
+        needs: vec![
+            (Stream::Sensor, 1, 1),
+            (Stream::Reference, 1, 1),
+            (Stream::Command, 1, 1),
+        ],
+    };
+    ctrl.await_attach(&node, &attendance, &stop)?;
+
+    let started = Instant::now();
+    let dt_ns = settings.dt_ns();
+    let policy = WaitPolicy::default();
+    let mut stopped = None;
+    let mut tick = 0;
+    while tick < recorded.ticks {
+        let k = tick as usize;
+        let time_ns = tick * dt_ns;
+        let reference = Frame::new(tick, time_ns, &recorded.reference.values[k]);
+        let sensor = Frame::new(tick, time_ns, &recorded.sensor.values[k]);
+        references.send(reference)?;
+        sensors.send(sensor)?;
+        let command = match commands.wait_next(&policy, None, &stop, "controller") {
+            Ok(Some(frame)) if !frame.is_end() => frame,
+            Ok(_) => {
+                stopped = Some("the controller ended its command stream".to_string());
+                break;
+            }
+            Err(IpcError::Stopped) => {
+                stopped = Some("stopped by signal".to_string());
+                break;
+            }
+            Err(e) => {
+                stopped = Some(e.to_string());
+                break;
+            }
+        };
+        divergence.push(tick, &recorded.command.values[k], command.values());
+        recorder.write(Stream::Reference, &reference)?;
+        recorder.write(Stream::Sensor, &sensor)?;
+        recorder.write(Stream::Command, &command)?;
+        tick += 1;
+    }
+    let elapsed = started.elapsed();
+    let end_ns = tick * dt_ns;
+    let _ = references.send(Frame::end(tick, end_ns));
+    let _ = sensors.send(Frame::end(tick, end_ns));
+    let exit = ctrl.finish();
+    let ended = match (&stopped, &exit) {
+        (Some(reason), _) => reason.clone(),
+        (None, Err(e)) => e.to_string(),
+        (None, Ok(())) => ENDED_COMPLETE.to_string(),
+    };
+    recorder.finish(tick, &ended)?;
+    if stopped.is_none() {
+        exit?;
+    } else if let Err(e) = exit {
+        stopped = Some(format!("{}; {e}", stopped.unwrap_or_default()));
+    }
+    Ok(Fed { stopped, elapsed })
+}
+
+/// The controller process of the replay.
+struct Controller {
+    child: Child,
+}
+
+impl Controller {
+    fn start(config_path: &Path) -> anyhow::Result<Controller> {
+        let path = crate::up::product_binary("hil-ctrl");
+        let child = Command::new(&path)
+            .arg("--config")
+            .arg(config_path)
+            .args(["--fifo-priority", "0"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .with_context(|| format!("cannot start hil-ctrl ({})", path.display()))?;
+        Ok(Controller { child })
+    }
+
+    /// The start barrier, watching the controller: one that fails to start is reported at
+    /// once, not after the barrier's timeout.
+    fn await_attach(
+        &mut self,
+        node: &LoopNode,
+        attendance: &Attendance,
+        stop: &StopFlag,
+    ) -> anyhow::Result<()> {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                anyhow::bail!("hil-ctrl ended before it attached ({status})");
+            }
+            match node.await_attendance(attendance, Duration::from_millis(100), stop) {
+                Ok(()) => return Ok(()),
+                Err(e) if stop.is_set() || Instant::now() > deadline => anyhow::bail!(e),
+                Err(_) => {}
+            }
+        }
+    }
+
+    /// Waits for the controller to end after its streams ended.
+    fn finish(mut self) -> anyhow::Result<()> {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                return if status.success() {
+                    Ok(())
+                } else {
+                    Err(anyhow::anyhow!("hil-ctrl ended with {status}"))
+                };
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                anyhow::bail!("hil-ctrl did not end within 10 s of the replay's end");
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+fn print_outcome(
+    args: &ReplayArgs,
+    plan: &Plan,
+    own_controller: bool,
+    divergence: &Divergence,
+    fed: &Fed,
+    dir: &Path,
+) {
+    let through = if own_controller {
+        "its own controller".to_string()
+    } else {
+        format!("controller `{}`", plan.config.controller.name())
+    };
+    println!(
+        "hil replay: {} ticks of {} through {through} in {:.2} s",
+        divergence.ticks,
+        args.mcap.display(),
+        fed.elapsed.as_secs_f64()
+    );
+    match divergence.first_differing_tick {
+        None => println!(
+            "  commands identical to the recording, bit for bit ({} signals compared)",
+            divergence.max_abs_difference.len()
+        ),
+        Some(k) => {
+            println!(
+                "  first differing tick {k} (t = {:.4} s)",
+                k as f64 * plan.settings().dt_s()
+            );
+            let command = &plan.layouts.command;
+            let mut same = Vec::new();
+            for (signal, d) in &divergence.max_abs_difference {
+                if *d == 0.0 {
+                    same.push(signal.as_str());
+                    continue;
+                }
+                let unit = command
+                    .position(signal)
+                    .map(|i| command.unit(i))
+                    .filter(|u| !u.is_empty())
+                    .map(|u| format!(" {u}"))
+                    .unwrap_or_default();
+                println!("  largest difference {signal}: {}{unit}", magnitude(*d));
+            }
+            if !same.is_empty() {
+                println!("  identical throughout: {}", same.join(", "));
+            }
+        }
+    }
+    if !divergence.not_compared.is_empty() {
+        println!(
+            "  not compared (in one command only): {}",
+            divergence.not_compared.join(", ")
+        );
+    }
+    println!("  replay recorded in {}", dir.join("replay.mcap").display());
+}
+
+/// A difference as a reader wants it: plain decimals where they fit, else scientific.
+fn magnitude(d: f64) -> String {
+    if (1e-3..1e6).contains(&d) {
+        format!("{d:.6}")
+    } else {
+        format!("{d:.3e}")
+    }
+}
