@@ -6,6 +6,7 @@
 use hil_services::Layout;
 use serde::{Deserialize, Serialize};
 
+use crate::parameters::{self, ParameterError, Tunable, positive};
 use crate::{Controller, ControllerError, Needs};
 
 pub const COMMAND_SIGNALS: [&str; 4] = ["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"];
@@ -13,6 +14,14 @@ pub const NEEDS: Needs = Needs {
     sensor: &["position_m"],
     reference: &["position_m"],
 };
+
+/// What `hil set` may change in a running cascade. The bounds keep a typo from reaching the
+/// drive: the benchmark's gains are about 160 1/s and 243 V·s/m, its drive takes ±10 V.
+pub const PARAMETERS: [Tunable<CascadeGains>; 3] = [
+    positive("kp_1_s", "1/s", 1000.0, |g| &mut g.kp_1_s),
+    positive("kv_v_s_m", "V·s/m", 1000.0, |g| &mut g.kv_v_s_m),
+    positive("saturation_v", "V", 10.0, |g| &mut g.saturation_v),
+];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -161,6 +170,12 @@ impl Controller for Cascade {
             out.position_error_m,
         ]);
     }
+
+    fn set_parameter(&mut self, index: usize, value: f64) -> Result<f64, ParameterError> {
+        let (gains, old) = parameters::changed(&PARAMETERS, &self.gains, index, value)?;
+        self.gains = gains;
+        Ok(old)
+    }
 }
 
 #[cfg(test)]
@@ -196,5 +211,27 @@ mod tests {
         let (_, o2) = update(&g, &x, 2e-4, 0.0, dt);
         // qf: 0.5e-4 → 1.5e-4: v = 0.1 m/s
         assert!((o2.velocity_est_m_s - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_gain_changed_between_ticks_acts_from_the_next_update_and_keeps_the_state() {
+        let layout = Layout::new(["position_m"]);
+        let mut c = Cascade::new(CascadeGains::default(), &layout, &layout, 1e-3).unwrap();
+        let mut out = [0.0; 4];
+        for k in 0..10 {
+            c.update(k, &[k as f64 * 1e-5], &[1e-3], &mut out);
+        }
+        let before = c.state;
+        assert_eq!(c.set_parameter(0, 200.0), Ok(160.18));
+        c.update(10, &[1e-4], &[1e-3], &mut out);
+        let stiffer = CascadeGains {
+            kp_1_s: 200.0,
+            ..CascadeGains::default()
+        };
+        let (_, expected) = update(&stiffer, &before, 1e-4, 1e-3, 1e-3);
+        assert_eq!(out[1], expected.nu_v, "the new kp on the state the old one left");
+        assert!(c.set_parameter(0, 5000.0).is_err());
+        assert!(c.set_parameter(2, 12.0).is_err(), "beyond the drive's ±10 V");
+        assert_eq!(c.gains, stiffer, "a refused change changes nothing");
     }
 }

@@ -15,6 +15,7 @@ use hil_services::Layout;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
+use crate::parameters::{self, ParameterError, Tunable, positive, within};
 use crate::{ControllerError, Needs};
 
 pub const NEEDS: Needs = Needs {
@@ -41,6 +42,20 @@ impl EllsScheme {
         }
     }
 }
+
+/// What `hil set` may change in a running load simulator controller; the filters they feed
+/// are discretised again, the observers' and adaptation's state kept.
+pub const PARAMETERS: [Tunable<EllsGains>; 9] = [
+    positive("pid_bandwidth_hz", "Hz", 100.0, |g| &mut g.pid_bandwidth_hz),
+    positive("k1", "1/s", 1e4, |g| &mut g.k1),
+    positive("k2", "1/s", 1e5, |g| &mut g.k2),
+    within("k3", "", 0.0, 1e3, |g| &mut g.k3),
+    within("lambda0", "", 0.0, 1e3, |g| &mut g.lambda0),
+    within("zeta_gain", "", 0.0, 1e3, |g| &mut g.zeta_gain),
+    positive("tau_s", "s", 1.0, |g| &mut g.tau_s),
+    positive("omega_c", "rad/s", 1e5, |g| &mut g.omega_c),
+    positive("omega_0", "rad/s", 1e5, |g| &mut g.omega_0),
+];
 
 /// Gains: §5.2's where the paper gives them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -493,6 +508,20 @@ impl crate::Controller for Ells {
             o.virtual_speed_rad_s,
             o.speed_error_rad_s,
         ]);
+    }
+
+    fn set_parameter(&mut self, index: usize, value: f64) -> Result<f64, ParameterError> {
+        let c = &self.controller;
+        let (gains, old) = parameters::changed(&PARAMETERS, &c.gains, index, value)?;
+        let spec = PARAMETERS[index].spec;
+        self.controller = EllsController::new(c.scheme, gains, c.model.clone()).map_err(|e| {
+            ParameterError::Refused {
+                name: spec.name,
+                value,
+                reason: e.0,
+            }
+        })?;
+        Ok(old)
     }
 }
 

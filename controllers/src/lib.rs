@@ -11,6 +11,9 @@
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
+pub mod parameters;
+
+pub use parameters::{ParameterError, ParameterSpec};
 
 use hil_rig::RigConfig;
 use hil_services::Layout;
@@ -20,6 +23,9 @@ pub trait Controller: Send {
     /// Command k from sensor k and reference k, in the order of the configuration's
     /// [`ControllerConfig::command_layout`].
     fn update(&mut self, tick: u64, sensor: &[f64], reference: &[f64], command: &mut [f64]);
+    /// Parameter `index` of [`ControllerConfig::parameters`] from the next update on, keeping
+    /// the controller's state; returns the value it replaces. Refused: nothing changed.
+    fn set_parameter(&mut self, index: usize, value: f64) -> Result<f64, ParameterError>;
 }
 
 /// The signals a controller binds by name: sensor, then reference.
@@ -125,6 +131,50 @@ impl ControllerConfig {
             S::NonlinearAdaptive => ControllerConfig::NonlinearAdaptive(design),
             S::NonlinearObserver => ControllerConfig::NonlinearObserver(design),
         }
+    }
+
+    /// What a running controller of this configuration can change, in index order.
+    pub fn parameters(&self) -> Vec<ParameterSpec> {
+        match self {
+            ControllerConfig::Cascade(_) => parameters::specs(&cascade::PARAMETERS),
+            _ if self.lqg().is_some() => parameters::specs(&lqg::PARAMETERS),
+            _ => parameters::specs(&ells::PARAMETERS),
+        }
+    }
+
+    /// The index of the parameter `name`, or why there is none.
+    pub fn parameter(&self, name: &str) -> Result<(usize, ParameterSpec), ParameterError> {
+        let all = self.parameters();
+        all.iter()
+            .position(|p| p.name == name)
+            .map(|i| (i, all[i]))
+            .ok_or_else(|| ParameterError::Unknown {
+                controller: self.name(),
+                name: name.to_string(),
+                known: all.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
+            })
+    }
+
+    /// This configuration with parameter `index` set to `value` (checked against its range):
+    /// what a loop that applied the change would be started with.
+    pub fn with_parameter(&self, index: usize, value: f64) -> Result<ControllerConfig, ParameterError> {
+        let mut next = self.clone();
+        match &mut next {
+            ControllerConfig::Cascade(g) => *g = parameters::changed(&cascade::PARAMETERS, g, index, value)?.0,
+            ControllerConfig::Nfc(g) | ControllerConfig::Ffc(g) | ControllerConfig::Obac(g) => {
+                *g = parameters::changed(&ells::PARAMETERS, g, index, value)?.0
+            }
+            ControllerConfig::Lqg(d)
+            | ControllerConfig::Integral(d)
+            | ControllerConfig::DisturbanceFf(d)
+            | ControllerConfig::Residual(d)
+            | ControllerConfig::ResidualPlusFf(d)
+            | ControllerConfig::NonlinearAdaptive(d)
+            | ControllerConfig::NonlinearObserver(d) => {
+                *d = parameters::changed(&lqg::PARAMETERS, d, index, value)?.0
+            }
+        }
+        Ok(next)
     }
 
     /// The command this controller publishes: the rig's inputs first, then its own signals.

@@ -28,6 +28,7 @@ use hil_services::Layout;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
+use crate::parameters::{self, ParameterError, Tunable, positive, within};
 use crate::{ControllerError, Needs};
 
 pub const NEEDS: Needs = Needs {
@@ -759,10 +760,24 @@ pub fn loops_at_input(g: &Gains, d: &LqgDesign) -> Result<(StateSpace, StateSpac
     Ok((lqr, lqg))
 }
 
+/// What `hil set` may change in a running LQG controller: the weights redesign the regulator
+/// and the estimator (a Riccati solution at the tick boundary), the estimates carry on.
+pub const PARAMETERS: [Tunable<LqgDesign>; 5] = [
+    positive("position_sd_m", "m", 1.0, |d| &mut d.position_sd_m),
+    positive("control_sd_v", "V", 100.0, |d| &mut d.control_sd_v),
+    within("residual_gain", "", 0.0, 2.0, |d| &mut d.residual_gain),
+    positive("adapt_window_m_s", "m/s", 1.0, |d| &mut d.adapt_window_m_s),
+    positive("adapt_time_constant_s", "s", 100.0, |d| &mut d.adapt_time_constant_s),
+];
+
 /// The controller of the loop.
 pub struct Lqg {
     gains: Gains,
     design: LqgDesign,
+    /// What a redesign needs besides the design.
+    scheme: Scheme,
+    rig: PositioningNominal,
+    dt_s: f64,
     state: LqgState,
     tacho_index: usize,
     position_index: usize,
@@ -795,6 +810,9 @@ impl Lqg {
             state: initial_state(&design),
             gains,
             design,
+            scheme,
+            rig: rig.clone(),
+            dt_s,
         })
     }
 
@@ -830,6 +848,20 @@ impl crate::Controller for Lqg {
             o.ms_minus_nm,
             o.integral_m_s,
         ]);
+    }
+
+    fn set_parameter(&mut self, index: usize, value: f64) -> Result<f64, ParameterError> {
+        let (design, old) = parameters::changed(&PARAMETERS, &self.design, index, value)?;
+        let spec = PARAMETERS[index].spec;
+        let refused = |e: ControllerError| ParameterError::Refused {
+            name: spec.name,
+            value,
+            reason: e.0,
+        };
+        design.validate().map_err(refused)?;
+        self.gains = Gains::design(self.scheme, &self.rig, &design, self.dt_s).map_err(refused)?;
+        self.design = design;
+        Ok(old)
     }
 }
 
@@ -1072,5 +1104,46 @@ mod tests {
         assert_eq!(friction_model(&a, 0.0, 1e-3), a.ms_plus_nm);
         assert_eq!(friction_model(&a, 0.0, -1e-3), a.ms_minus_nm);
         assert_eq!(friction_model(&a, 0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn a_weight_changed_at_run_time_redesigns_and_keeps_the_estimates() {
+        use crate::Controller;
+        let layout_s = Layout::new(["tacho_v", "position_m"]);
+        let layout_r = Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2"]);
+        let build = || {
+            Lqg::new(
+                Scheme::NonlinearObserver,
+                LqgDesign::default(),
+                &PositioningNominal::default(),
+                &layout_s,
+                &layout_r,
+                DT,
+            )
+            .unwrap()
+        };
+        let (mut a, mut b, mut c) = (build(), build(), build());
+        let (mut ua, mut ub, mut uc) = ([0.0; 16], [0.0; 16], [0.0; 16]);
+        for k in 0..400u64 {
+            if k == 200 {
+                // The same value again: the redesign is deterministic and the state stays.
+                assert_eq!(b.set_parameter(2, 1.0), Ok(1.0));
+                assert_eq!(c.set_parameter(0, 4.0e-5), Ok(2.0e-5));
+            }
+            let t = k as f64 * DT;
+            // Close to the reference, so that the command stays inside ±10 V.
+            let sensor = [0.0, 1e-6 * (t * 30.0).sin()];
+            let reference = [0.0, 0.0, 0.0];
+            a.update(k, &sensor, &reference, &mut ua);
+            b.update(k, &sensor, &reference, &mut ub);
+            c.update(k, &sensor, &reference, &mut uc);
+            assert_eq!(ua, ub, "tick {k}");
+            if k < 200 {
+                assert_eq!(ua, uc, "tick {k}: nothing changes before the change");
+            }
+        }
+        assert!(ua[0].abs() < 10.0, "unsaturated: {}", ua[0]);
+        assert_ne!(ua[0], uc[0], "another position weight commands otherwise");
+        assert!(c.set_parameter(1, 0.0).is_err());
     }
 }
