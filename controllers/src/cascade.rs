@@ -229,9 +229,15 @@ mod tests {
             ..CascadeGains::default()
         };
         let (_, expected) = update(&stiffer, &before, 1e-4, 1e-3, 1e-3);
-        assert_eq!(out[1], expected.nu_v, "the new kp on the state the old one left");
+        assert_eq!(
+            out[1], expected.nu_v,
+            "the new kp on the state the old one left"
+        );
         assert!(c.set_parameter(0, 5000.0).is_err());
-        assert!(c.set_parameter(2, 12.0).is_err(), "beyond the drive's ±10 V");
+        assert!(
+            c.set_parameter(2, 12.0).is_err(),
+            "beyond the drive's ±10 V"
+        );
         assert_eq!(c.gains, stiffer, "a refused change changes nothing");
     }
 }

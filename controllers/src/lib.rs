@@ -157,10 +157,16 @@ impl ControllerConfig {
 
     /// This configuration with parameter `index` set to `value` (checked against its range):
     /// what a loop that applied the change would be started with.
-    pub fn with_parameter(&self, index: usize, value: f64) -> Result<ControllerConfig, ParameterError> {
+    pub fn with_parameter(
+        &self,
+        index: usize,
+        value: f64,
+    ) -> Result<ControllerConfig, ParameterError> {
         let mut next = self.clone();
         match &mut next {
-            ControllerConfig::Cascade(g) => *g = parameters::changed(&cascade::PARAMETERS, g, index, value)?.0,
+            ControllerConfig::Cascade(g) => {
+                *g = parameters::changed(&cascade::PARAMETERS, g, index, value)?.0
+            }
             ControllerConfig::Nfc(g) | ControllerConfig::Ffc(g) | ControllerConfig::Obac(g) => {
                 *g = parameters::changed(&ells::PARAMETERS, g, index, value)?.0
             }

@@ -767,7 +767,9 @@ pub const PARAMETERS: [Tunable<LqgDesign>; 5] = [
     positive("control_sd_v", "V", 100.0, |d| &mut d.control_sd_v),
     within("residual_gain", "", 0.0, 2.0, |d| &mut d.residual_gain),
     positive("adapt_window_m_s", "m/s", 1.0, |d| &mut d.adapt_window_m_s),
-    positive("adapt_time_constant_s", "s", 100.0, |d| &mut d.adapt_time_constant_s),
+    positive("adapt_time_constant_s", "s", 100.0, |d| {
+        &mut d.adapt_time_constant_s
+    }),
 ];
 
 /// The controller of the loop.

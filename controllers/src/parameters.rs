@@ -204,10 +204,19 @@ mod tests {
 
     #[test]
     fn a_change_gives_the_new_configuration_and_the_old_value_and_leaves_the_rest() {
-        let g = Gains { kp: 100.0, leak: 0.5 };
+        let g = Gains {
+            kp: 100.0,
+            leak: 0.5,
+        };
         let (next, old) = changed(&TABLE, &g, 0, 150.0).unwrap();
         assert_eq!(old, 100.0);
-        assert_eq!(next, Gains { kp: 150.0, leak: 0.5 });
+        assert_eq!(
+            next,
+            Gains {
+                kp: 150.0,
+                leak: 0.5
+            }
+        );
         assert_eq!(value_of(&TABLE, &next, 0), 150.0);
         assert!(changed(&TABLE, &g, 1, 2.0).is_err());
     }

@@ -8,8 +8,10 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use hil_plan::Plan;
+use hil_plan::schedule::Tuning;
 use hil_services::clock::{request_realtime, sleep_until_ns};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
+use hil_services::parameters;
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
@@ -75,6 +77,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut references =
         node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;
     let mut commands = node.outbox::<CommandSample>(true)?;
+    let requests = node.parameter_requests_in()?;
+    let changes = node.parameter_changes_out()?;
+    let mut tuning = Tuning::new(&plan.config.controller, &plan.config.schedule);
 
     if settings.mode == Mode::Realtime {
         let grant = request_realtime(cli.fifo_priority);
@@ -152,6 +157,22 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             // or its fault); the clock master reports why, so this side just ends too.
             commands.send(Frame::end(sensor.tick, sensor.time_ns))?;
             break;
+        }
+        while let Some(request) = parameters::receive(&requests)? {
+            if let Some(refused) = tuning.request(request, sensor.tick) {
+                parameters::send(&changes, refused)?;
+            }
+        }
+        // Published before the tick's command: a recorder that has the command has the change.
+        for change in tuning.apply(sensor.tick, controller.as_mut()) {
+            if !change.applied() && change.request == 0 {
+                eprintln!(
+                    "hil-ctrl: [[schedule]] tick {}: {}",
+                    change.tick,
+                    change.refusal.as_str()
+                );
+            }
+            parameters::send(&changes, change)?;
         }
         controller.update(sensor.tick, sensor.values(), reference.values(), &mut u);
         let mut command = Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]);

@@ -8,6 +8,7 @@ mod ident;
 mod mcap_cmd;
 mod plot;
 mod replay;
+mod set;
 mod status;
 mod summary;
 mod up;
@@ -40,6 +41,8 @@ enum Commands {
     Up(UpArgs),
     /// The running loops of this user; with --loop, its processes, streams and clock.
     Status(status::StatusArgs),
+    /// Change a controller parameter of a running loop at a tick boundary (`ctrl.kp_1_s=150`).
+    Set(set::SetArgs),
     /// Run the same loop in this one process, without IPC: the reference implementation.
     Run(RunArgs),
     /// Inspect MCAP recordings.
@@ -210,6 +213,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
         Commands::Replay(args) => replay::replay(&args),
+        Commands::Set(args) => set::set(&args),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),
         Commands::BenchPeer {

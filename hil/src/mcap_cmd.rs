@@ -34,6 +34,14 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
                 "has_summary": recording.has_summary,
                 "metadata": recording.metadata,
                 "channels": channels,
+                "parameters": recording.parameters.iter().map(|p| serde_json::json!({
+                    "tick": p.tick,
+                    "name": p.name,
+                    "old": p.old,
+                    "new": p.new,
+                    "unit": p.unit,
+                    "source": p.source,
+                })).collect::<Vec<_>>(),
             }))?
         );
     } else {
@@ -71,6 +79,12 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
                 gaps,
                 j["repeated_ticks"],
                 c.fields.join(",")
+            );
+        }
+        for p in &recording.parameters {
+            println!(
+                "  parameter at tick {}: {} {} → {} {} ({})",
+                p.tick, p.name, p.old, p.new, p.unit, p.source
             );
         }
     }

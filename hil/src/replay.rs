@@ -14,9 +14,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use hil_logger::Recorder;
 use hil_logger::replay::{Divergence, RecordedLoop};
-use hil_logger::writer::ENDED_COMPLETE;
+use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_plan::Plan;
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
+use hil_services::parameters::{self, ChangeSource};
 use hil_services::settings::{BadInput, LoopFile, parse_toml, read_loop_file};
 use hil_services::stop::StopFlag;
 use hil_services::{CommandSample, Frame, Mode, ReferenceSample, Role, SensorSample, Stream};
@@ -122,6 +123,7 @@ fn replay_plan(
     // The recorded configuration is resolved: its rate is the loop's, whatever the rig's own.
     file.rate_given = true;
     let recorded_controller = file.controller.clone();
+    // A schedule names its controller's parameters: another controller comes with its own.
     if let Some(path) = &args.config {
         let other = read_loop_file(path).map_err(BadInput::from_display)?;
         if other.controller.is_empty() {
@@ -132,17 +134,39 @@ fn replay_plan(
             .into());
         }
         file.controller = other.controller;
+        file.schedule = other.schedule;
     }
     if let Some(kind) = &args.controller {
         file.controller.clear();
         file.controller
             .insert("kind".into(), toml::Value::String(kind.clone()));
+        file.schedule.clear();
     }
     file.settings.name = loop_name.to_string();
     file.settings.mode = Mode::Lockstep;
     file.hosts.clear();
     file.gateway.clear();
     let own = file.controller == recorded_controller;
+    // What `hil set` changed while the recording ran is replayed at the same ticks, after
+    // that tick's scheduled changes (as the controller made them).
+    let mut live = recording
+        .parameters
+        .iter()
+        .filter(|p| p.source == ChangeSource::Request(1).name())
+        .peekable();
+    if own {
+        for change in live {
+            file.schedule.push(toml::Table::from_iter([
+                ("tick".to_string(), toml::Value::Integer(change.tick as i64)),
+                (change.name.clone(), toml::Value::Float(change.new)),
+            ]));
+        }
+    } else if live.peek().is_some() && !args.quiet {
+        eprintln!(
+            "hil replay: the changes made with hil set while the recording ran are not replayed \
+             through another controller"
+        );
+    }
     let plan = Plan::of_file(&file).map_err(BadInput::from_display)?;
     Ok((plan, own))
 }
@@ -184,6 +208,7 @@ fn feed(
     let mut sensors = node.outbox::<SensorSample>(true)?;
     let mut commands =
         node.inbox::<CommandSample>(Some(layouts.command.len()), DRAIN_BUFFER, true)?;
+    let changes = node.parameter_changes_in()?;
     let mut ctrl = Controller::start(config_path)?;
     let attendance = Attendance {
         needs: vec![
@@ -222,6 +247,12 @@ fn feed(
             }
         };
         divergence.push(tick, &recorded.command.values[k], command.values());
+        // The controller published its changes of this tick before the command.
+        while let Some(change) = parameters::receive(&changes)? {
+            if change.applied() {
+                recorder.write_parameter(&ParameterRecord::of(&change, dt_ns))?;
+            }
+        }
         recorder.write(Stream::Reference, &reference)?;
         recorder.write(Stream::Sensor, &sensor)?;
         recorder.write(Stream::Command, &command)?;

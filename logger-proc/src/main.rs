@@ -13,13 +13,14 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recorder;
-use hil_logger::writer::ENDED_COMPLETE;
+use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_plan::Plan;
 use hil_plan::metrics::TrackingAccumulator;
 use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
 use hil_services::consumer::{SinkError, TickSink, consume};
 use hil_services::ipc::{LoopNode, Outbox, subscribe_all};
+use hil_services::parameters::{self, ChangeSubscriber, ParameterChange};
 use hil_services::report::ProcessReport;
 use hil_services::sample::StatusReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
@@ -67,6 +68,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         .map_err(BadInput::from_display)?;
     let node = LoopNode::join(&settings.name, Role::Logger)?;
     let status = node.outbox::<StatusSample>(false)?;
+    // Before the streams' subscriptions, which release the start barrier: no change the
+    // controller makes can come before this subscriber exists.
+    let changes = node.parameter_changes_in()?;
     let ticks = TickAssembler::new(subscribe_all(
         &node,
         &|s| plan.layouts.of(s).len(),
@@ -85,6 +89,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         ),
         status,
         last_status_ns: 0,
+        changes,
+        pending_changes: Vec::new(),
+        dt_ns: settings.dt_ns(),
     };
     let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
     let Logged {
@@ -155,10 +162,32 @@ struct Logged {
     tracked: ((usize, usize), (usize, usize)),
     status: Outbox<StatusSample>,
     last_status_ns: u64,
+    changes: ChangeSubscriber,
+    /// Changes received for ticks not yet written.
+    pending_changes: Vec<ParameterChange>,
+    dt_ns: u64,
+}
+
+impl Logged {
+    /// The changes made up to `tick`, before its frames: where `hil run` writes them.
+    fn write_changes(&mut self, tick: u64) -> Result<(), SinkError> {
+        while let Some(change) = parameters::receive(&self.changes)? {
+            if change.applied() {
+                self.pending_changes.push(change);
+            }
+        }
+        let due = self.pending_changes.partition_point(|c| c.tick <= tick);
+        for change in self.pending_changes.drain(..due) {
+            self.recorder
+                .write_parameter(&ParameterRecord::of(&change, self.dt_ns))?;
+        }
+        Ok(())
+    }
 }
 
 impl TickSink for Logged {
     fn tick(&mut self, frames: &[Frame]) -> Result<(), SinkError> {
+        self.write_changes(frames[0].tick)?;
         for (stream, frame) in self.streams.iter().zip(frames) {
             self.recorder.write(*stream, frame)?;
         }
@@ -186,6 +215,10 @@ impl TickSink for Logged {
             ))?;
         }
         Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), SinkError> {
+        self.write_changes(u64::MAX)
     }
 
     fn unpaired(&mut self, stream: Stream, frame: &Frame) -> Result<(), SinkError> {

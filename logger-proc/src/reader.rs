@@ -161,6 +161,8 @@ pub struct Recording {
     pub channels: Vec<Channel>,
     /// Whether the file ends with a summary and index (a crashed writer leaves none).
     pub has_summary: bool,
+    /// The parameter changes, in the order recorded.
+    pub parameters: Vec<crate::writer::ParameterRecord>,
 }
 
 impl Recording {
@@ -200,6 +202,19 @@ impl Recording {
         }
         for message in mcap::MessageStream::new(bytes).map_err(mcap_err)? {
             let message = message.map_err(mcap_err)?;
+            if message.channel.topic.ends_with("/parameters") {
+                let change =
+                    decode_parameter(&message.data).ok_or_else(|| RecordingError::Message {
+                        path: path.to_string(),
+                        topic: message.channel.topic.clone(),
+                        detail: format!(
+                            "a parameter change of {} bytes that does not decode",
+                            message.data.len()
+                        ),
+                    })?;
+                recording.parameters.push(change);
+                continue;
+            }
             let index = *by_channel.entry(message.channel.id).or_insert_with(|| {
                 let schema = message
                     .channel
@@ -260,6 +275,34 @@ impl Recording {
     }
 }
 
+/// A parameter change's CDR message (see [`crate::writer::PARAMETERS_SCHEMA`]).
+fn decode_parameter(data: &[u8]) -> Option<crate::writer::ParameterRecord> {
+    if data.get(..4)? != crate::writer::CDR_LITTLE_ENDIAN {
+        return None;
+    }
+    let body = &data[4..];
+    let word = |at: usize| -> Option<[u8; 8]> { body.get(at..at + 8)?.try_into().ok() };
+    let mut at: usize = 32;
+    let mut text = || -> Option<String> {
+        at = at.next_multiple_of(4);
+        let len = u32::from_le_bytes(body.get(at..at + 4)?.try_into().ok()?) as usize;
+        let bytes = body.get(at + 4..at + 4 + len)?;
+        at += 4 + len;
+        let (nul, chars) = bytes.split_last()?;
+        (*nul == 0).then(|| String::from_utf8(chars.to_vec()).ok())?
+    };
+    let (name, unit, source) = (text()?, text()?, text()?);
+    Some(crate::writer::ParameterRecord {
+        tick: u64::from_le_bytes(word(0)?),
+        time_ns: (f64::from_le_bytes(word(8)?) * 1e9).round() as u64,
+        old: f64::from_le_bytes(word(16)?),
+        new: f64::from_le_bytes(word(24)?),
+        name,
+        unit,
+        source,
+    })
+}
+
 impl Recording {
     /// The plan of the loop that made this recording, from its `hil.loop` metadata.
     pub fn plan(&self) -> Result<hil_plan::Plan, RecordingError> {
@@ -277,5 +320,38 @@ impl Recording {
         // A recorded configuration is resolved: its rate is the loop's, whatever the rig's own.
         file.rate_given = true;
         hil_plan::Plan::of_file(&file).map_err(|e| bad(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::writer::ParameterRecord;
+
+    #[test]
+    fn a_parameter_change_reads_back_as_written_whatever_its_strings_lengths() {
+        for (name, unit) in [
+            ("ctrl.kp_1_s", "1/s"),
+            ("ctrl.k3", ""),
+            ("ctrl.kv_v_s_m", "V·s/m"),
+        ] {
+            let change = ParameterRecord {
+                tick: 2000,
+                time_ns: 2_000_000_000,
+                name: name.into(),
+                old: 160.18,
+                new: 200.0,
+                unit: unit.into(),
+                source: "hil set".into(),
+            };
+            let mut bytes = Vec::new();
+            change.encode(&mut bytes);
+            assert_eq!(decode_parameter(&bytes), Some(change.clone()), "{name}");
+            assert_eq!(
+                decode_parameter(&bytes[..bytes.len() - 1]),
+                None,
+                "truncated"
+            );
+        }
     }
 }

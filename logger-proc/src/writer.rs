@@ -55,9 +55,73 @@ pub fn schema_text(layout: &Layout) -> String {
     text
 }
 
+/// The topic of a loop's parameter changes: one message per change made.
+pub fn parameters_topic(loop_name: &str) -> String {
+    format!("/hil/{loop_name}/parameters")
+}
+
+/// Floats first, then the strings: no CDR padding between fields.
+pub const PARAMETERS_SCHEMA: &str = "uint64 tick\nfloat64 time_s\nfloat64 old\nfloat64 new\n\
+                                     string name\nstring unit\nstring source\n";
+
+/// A parameter change as a recording holds it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParameterRecord {
+    /// The change acts from this tick's command on.
+    pub tick: u64,
+    pub time_ns: u64,
+    /// `ctrl.<parameter>`
+    pub name: String,
+    pub old: f64,
+    pub new: f64,
+    pub unit: String,
+    /// `schedule` or `hil set`
+    pub source: String,
+}
+
+impl ParameterRecord {
+    /// A change the controller made, at its tick's time.
+    pub fn of(change: &hil_services::parameters::ParameterChange, dt_ns: u64) -> Self {
+        ParameterRecord {
+            tick: change.tick,
+            time_ns: change.tick * dt_ns,
+            name: change.name.as_str().to_string(),
+            old: change.old,
+            new: change.new,
+            unit: change.unit.as_str().to_string(),
+            source: change.source().name().to_string(),
+        }
+    }
+
+    /// The CDR message, encapsulation header first, into `out`.
+    pub fn encode(&self, out: &mut Vec<u8>) {
+        out.clear();
+        out.extend_from_slice(&CDR_LITTLE_ENDIAN);
+        out.extend_from_slice(&self.tick.to_le_bytes());
+        out.extend_from_slice(&(self.time_ns as f64 * 1e-9).to_le_bytes());
+        out.extend_from_slice(&self.old.to_le_bytes());
+        out.extend_from_slice(&self.new.to_le_bytes());
+        for (i, text) in [&self.name, &self.unit, &self.source]
+            .into_iter()
+            .enumerate()
+        {
+            if i > 0 {
+                // A CDR string's length is 4-aligned from the start of the message.
+                while !(out.len() - 4).is_multiple_of(4) {
+                    out.push(0);
+                }
+            }
+            out.extend_from_slice(&(text.len() as u32 + 1).to_le_bytes());
+            out.extend_from_slice(text.as_bytes());
+            out.push(0);
+        }
+    }
+}
+
 pub struct Recorder<W: Write + Seek> {
     writer: mcap::Writer<W>,
     channels: BTreeMap<Stream, (u16, usize)>,
+    parameters: u16,
     sequence: u32,
     buffer: Vec<u8>,
     path: String,
@@ -115,6 +179,21 @@ impl<W: Write + Seek> Recorder<W> {
                 .map_err(mcap_err)?;
             channels.insert(*stream, (channel, layout.len()));
         }
+        let schema = writer
+            .add_schema(
+                "hil_msgs/msg/Parameter",
+                "ros2msg",
+                PARAMETERS_SCHEMA.as_bytes(),
+            )
+            .map_err(mcap_err)?;
+        let parameters = writer
+            .add_channel(
+                schema,
+                &parameters_topic(loop_name),
+                "cdr",
+                &BTreeMap::new(),
+            )
+            .map_err(mcap_err)?;
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: "hil.loop".to_string(),
@@ -124,6 +203,7 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(Recorder {
             writer,
             channels,
+            parameters,
             sequence: 0,
             buffer: Vec::with_capacity(8 * 20),
             path: path.to_string(),
@@ -161,6 +241,24 @@ impl<W: Write + Seek> Recorder<W> {
             })?;
         *self.counts.entry(stream).or_default() += 1;
         Ok(())
+    }
+
+    /// A change of a parameter, before the frames of its tick.
+    pub fn write_parameter(&mut self, change: &ParameterRecord) -> Result<(), RecordError> {
+        change.encode(&mut self.buffer);
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: self.parameters,
+            sequence: self.sequence,
+            log_time: change.time_ns,
+            publish_time: change.time_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, &self.buffer)
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
     }
 
     /// Messages written per stream so far.

@@ -4,8 +4,9 @@
 use std::path::Path;
 
 use hil_logger::Recorder;
-use hil_logger::writer::{ENDED_COMPLETE, RecordError};
+use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord, RecordError};
 use hil_plan::metrics::{Tracking, TrackingAccumulator};
+use hil_plan::schedule::Tuning;
 use hil_services::clock::now_ns;
 use hil_services::{Frame, MAX_SIGNALS, Stream};
 
@@ -75,12 +76,23 @@ pub fn run_observed(
     let mut tracking = TrackingAccumulator::new(&plan.tracked_signal);
     let (mut y, mut u, mut r) = ([0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS]);
     let mut truth = [0.0; MAX_SIGNALS];
+    let mut tuning = Tuning::new(&plan.config.controller, &plan.config.schedule);
     let start = now_ns();
     for tick in 0..ticks {
         let time_ns = tick * dt_ns;
         models.scenario.sample(tick, &mut r);
         models.plant.measure(tick, &mut y);
         models.plant.truth(&mut truth[..n_truth]);
+        for change in tuning.apply(tick, models.controller.as_mut()) {
+            match (change.applied(), recorder.as_mut()) {
+                (true, Some(rec)) => rec.write_parameter(&ParameterRecord::of(&change, dt_ns))?,
+                (true, None) => {}
+                (false, _) => eprintln!(
+                    "hil run: [[schedule]] tick {tick}: {}",
+                    change.refusal.as_str()
+                ),
+            }
+        }
         models
             .controller
             .update(tick, &y[..n_sensor], &r[..n_reference], &mut u);

@@ -11,6 +11,7 @@
 
 pub mod hosts;
 pub mod metrics;
+pub mod schedule;
 pub mod views;
 
 use std::collections::BTreeMap;
@@ -25,6 +26,7 @@ use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Role, Stream};
 use serde::Serialize;
 
 use crate::hosts::{Crossings, Host, HostLayout};
+use crate::schedule::Schedule;
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -49,6 +51,9 @@ pub struct LoopConfig {
     /// part of what the loop computes, so not part of what a recording says.
     #[serde(skip)]
     pub hosts: Option<HostLayout>,
+    /// Parameter changes at given ticks; part of what the loop computes, so recorded.
+    #[serde(skip_serializing_if = "Schedule::is_empty")]
+    pub schedule: Schedule,
 }
 
 impl LoopConfig {
@@ -58,11 +63,13 @@ impl LoopConfig {
         if !file.rate_given {
             settings.rate_hz = rig.natural_rate_hz();
         }
+        let controller: ControllerConfig =
+            read_section(&file.controller, "controller", DEFAULT_CONTROLLER).map_err(bad)?;
         Ok(LoopConfig {
             settings,
             rig,
-            controller: read_section(&file.controller, "controller", DEFAULT_CONTROLLER)
-                .map_err(bad)?,
+            schedule: Schedule::of_tables(&file.schedule, &controller)?,
+            controller,
             scenario: read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?,
             drive: if file.drive.is_empty() {
                 None
@@ -223,6 +230,7 @@ impl Plan {
         let ticks = settings
             .resolve_ticks(Some(scenario.natural_ticks()))
             .unwrap_or(1);
+        config.schedule.check_ticks(ticks)?;
         let layouts = Layouts {
             sensor,
             command,

@@ -386,6 +386,10 @@ impl LoopNode {
         &self.loop_name
     }
 
+    pub(crate) fn iceoryx_node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
     pub fn service<S: Sample>(&self) -> Result<PubSubService<ipc::Service, S, ()>, IpcError> {
         let service = service_name(&self.loop_name, S::STREAM);
         let name: ServiceName = service.as_str().try_into().map_err(|e| IpcError::Service {

@@ -12,6 +12,7 @@ pub mod host_load;
 pub mod ipc;
 pub mod layout;
 pub mod master;
+pub mod parameters;
 pub mod report;
 pub mod sample;
 pub mod settings;

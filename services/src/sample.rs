@@ -150,6 +150,8 @@ pub enum Role {
     /// `hil replay`: the clock master of a loop without a plant, feeding recorded sensor and
     /// reference samples to a controller.
     Replay = 9,
+    /// `hil set`, which asks the controller for parameter changes.
+    Operator = 10,
 }
 
 impl Role {
@@ -164,6 +166,7 @@ impl Role {
             7 => Role::Supervisor,
             8 => Role::Gateway,
             9 => Role::Replay,
+            10 => Role::Operator,
             _ => return None,
         })
     }
@@ -179,6 +182,7 @@ impl Role {
             Role::Supervisor => "hil up",
             Role::Gateway => "hil-gateway",
             Role::Replay => "hil replay",
+            Role::Operator => "hil set",
         }
     }
 
@@ -194,6 +198,7 @@ impl Role {
             Role::Supervisor => "up",
             Role::Gateway => "gateway",
             Role::Replay => "replay",
+            Role::Operator => "set",
         }
     }
 
@@ -213,6 +218,7 @@ impl Role {
             // contract's rule applies again.
             Role::Gateway => stream != Stream::Status,
             Role::Replay => stream == Stream::Command,
+            Role::Operator => stream == Stream::Status,
         }
     }
 }

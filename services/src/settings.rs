@@ -137,6 +137,9 @@ pub struct LoopFile {
     /// How the gateways of a loop across machines talk (read by the plan).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub gateway: toml::Table,
+    /// Parameter changes at given ticks (`[[schedule]]`, read by the plan).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub schedule: Vec<toml::Table>,
     /// Whether the file or a flag set `rate_hz`; when not, the rig's own rate applies.
     #[serde(skip)]
     pub rate_given: bool,

@@ -222,6 +222,7 @@ fn config(
         scenario,
         drive: None::<DriveConfig>,
         hosts: None,
+        schedule: Default::default(),
     }
 }
 

@@ -1,6 +1,8 @@
 """Reads a Rerun file with Rerun's own Python SDK (rerun-sdk of the version the bridge is built
 with) and checks it: the file verifies with `rerun rrd verify`, every expected entity is there,
-and each holds one scalar row per tick 0..N-1 on the `tick` timeline, also on `time`."""
+and each holds one scalar row per tick 0..N-1 on the `tick` timeline, also on `time`. Events
+(parameter changes: a scalar on `parameters/<name>`, a line on `parameters/log`) are listed with
+their ticks."""
 import json
 import subprocess
 import sys
@@ -18,6 +20,7 @@ def main(path: str, expected_ticks: int, entities: list[str], live: bool) -> int
             return 1
     ticks: dict[str, list[int]] = {}
     timelines: dict[str, set[str]] = {}
+    events: dict[str, list] = {}
     reader = rrx.RrdReader(path)
     if not live and not reader.blueprints():
         print("no blueprint in the file")
@@ -28,6 +31,13 @@ def main(path: str, expected_ticks: int, entities: list[str], live: bool) -> int
         entity = chunk.entity_path.lstrip("/")
         batch = chunk.to_record_batch()
         if "tick" not in batch.schema.names:
+            continue
+        rows = batch.column("tick").to_pylist()
+        if entity.startswith("parameters/"):
+            column = "TextLog:text" if "TextLog:text" in batch.schema.names else "Scalars:scalars"
+            values = batch.column(column).to_pylist()
+            events.setdefault(entity, []).extend(
+                [t, v[0] if isinstance(v, list) else v] for t, v in zip(rows, values))
             continue
         scalars = batch.column("Scalars:scalars").to_pylist()
         if any(len(s) != 1 for s in scalars):
@@ -43,7 +53,7 @@ def main(path: str, expected_ticks: int, entities: list[str], live: bool) -> int
         failed |= not ok or missing_time
         print(f"{entity}: {len(seen)} rows, {'complete' if ok else 'INCOMPLETE'}"
               f"{', NO time timeline' if missing_time else ''}")
-    print(json.dumps({"entities": sorted(ticks)}))
+    print(json.dumps({"entities": sorted(ticks), "events": events}))
     return 1 if failed else 0
 
 

@@ -181,6 +181,46 @@ impl Batch {
     }
 }
 
+/// A parameter change: its new value on `parameters/<name>` (a step in the plot) and a line in
+/// `parameters/log`, at the tick it took effect.
+pub fn log_parameter(
+    rec: &RecordingStream,
+    change: &hil_logger::writer::ParameterRecord,
+) -> Result<(), ViewerError> {
+    let timelines = |ticks: i64, secs: f64| {
+        [
+            rerun::TimeColumn::new_sequence("tick", [ticks]),
+            rerun::TimeColumn::new_duration_secs("time", [secs]),
+        ]
+    };
+    let (tick, secs) = (change.tick as i64, change.time_ns as f64 * 1e-9);
+    rec.send_columns(
+        format!("parameters/{}", change.name),
+        timelines(tick, secs),
+        rerun::Scalars::new([change.new])
+            .columns_of_unit_batches()
+            .map_err(rerun_err)?,
+    )
+    .map_err(rerun_err)?;
+    let unit = if change.unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {}", change.unit)
+    };
+    let line = format!(
+        "{}: {} → {}{unit} ({})",
+        change.name, change.old, change.new, change.source
+    );
+    rec.send_columns(
+        "parameters/log",
+        timelines(tick, secs),
+        rerun::TextLog::new(line)
+            .columns_of_unit_batches()
+            .map_err(rerun_err)?,
+    )
+    .map_err(rerun_err)
+}
+
 /// The views of a loop, for the bridge and for conversion.
 pub fn views_of(plan: &Plan) -> Vec<View> {
     standard_views(&plan.layouts, plan.inputs, plan.tracked)

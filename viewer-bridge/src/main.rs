@@ -9,15 +9,17 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use hil_logger::Recording;
+use hil_logger::writer::ParameterRecord;
 use hil_plan::Plan;
 use hil_services::assembly::TickAssembler;
 use hil_services::consumer::{SinkError, TickSink, consume};
 use hil_services::ipc::{LoopNode, subscribe_all};
+use hil_services::parameters::{self, ChangeSubscriber};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 use hil_services::stop::StopFlag;
 use hil_services::{Frame, Role, Stream};
-use hil_viewer::{Batch, open_stream, views_of};
+use hil_viewer::{Batch, log_parameter, open_stream, views_of};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -82,6 +84,8 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, Role::Viewer)?;
+    // Before the streams' subscriptions release the start barrier (see the logger).
+    let changes = node.parameter_changes_in()?;
     let ticks = TickAssembler::new(subscribe_all(
         &node,
         &|s| plan.layouts.of(s).len(),
@@ -108,6 +112,8 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         rec: &rec,
         period,
         last_send: Instant::now(),
+        changes,
+        dt_ns: settings.dt_ns(),
     };
     let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
     let (ticks, stopped_by_signal, peer_lost) = (
@@ -153,6 +159,19 @@ struct Viewed<'a> {
     rec: &'a rerun::RecordingStream,
     period: Duration,
     last_send: Instant,
+    changes: ChangeSubscriber,
+    dt_ns: u64,
+}
+
+impl Viewed<'_> {
+    fn log_changes(&mut self) -> Result<(), SinkError> {
+        while let Some(change) = parameters::receive(&self.changes)? {
+            if change.applied() {
+                log_parameter(self.rec, &ParameterRecord::of(&change, self.dt_ns))?;
+            }
+        }
+        Ok(())
+    }
 }
 
 impl TickSink for Viewed<'_> {
@@ -162,6 +181,7 @@ impl TickSink for Viewed<'_> {
     }
 
     fn drained(&mut self, _ticks: &TickAssembler) -> Result<(), SinkError> {
+        self.log_changes()?;
         if self.batch.len() >= 4096
             || (!self.batch.is_empty() && self.last_send.elapsed() >= self.period)
         {
@@ -172,6 +192,7 @@ impl TickSink for Viewed<'_> {
     }
 
     fn flush(&mut self) -> Result<(), SinkError> {
+        self.log_changes()?;
         self.batch.send(self.rec)?;
         Ok(())
     }
@@ -225,6 +246,9 @@ fn convert(cli: &Cli, mcap: &std::path::Path) -> anyhow::Result<()> {
         }
     }
     batch.send(&rec)?;
+    for change in &recording.parameters {
+        log_parameter(&rec, change)?;
+    }
     rec.flush_blocking().context("flushing to Rerun")?;
     eprintln!("hil-viewer-bridge: {rows} ticks of {shown} converted");
     Ok(())

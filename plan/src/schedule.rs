@@ -1,0 +1,379 @@
+//! Parameter names of a loop (`ctrl.<parameter>`) and the loop's `[[schedule]]`: parameter
+//! changes at given ticks, applied by the controller at those tick boundaries in every kind of
+//! run, so that a scheduled lockstep loop records the same bytes in `hil up` and `hil run`.
+//!
+//! ```toml
+//! [[schedule]]
+//! tick = 2000
+//! "ctrl.kp_1_s" = 200.0
+//! ```
+
+use hil_controllers::{Controller, ControllerConfig, ParameterSpec};
+use hil_services::parameters::{NEXT_TICK, ParameterChange, ParameterRequest, Text};
+use serde::ser::{SerializeMap, SerializeSeq};
+
+use crate::PlanError;
+
+/// Parameter names start with their owner: the controller's with `ctrl.`.
+pub const CONTROLLER_PREFIX: &str = "ctrl.";
+
+/// A parameter of the loop by its full name: its index in the controller's table and its spec.
+pub fn parameter(
+    controller: &ControllerConfig,
+    full_name: &str,
+) -> Result<(usize, ParameterSpec), String> {
+    let Some(name) = full_name.strip_prefix(CONTROLLER_PREFIX) else {
+        return Err(format!(
+            "`{full_name}`: parameters are named {CONTROLLER_PREFIX}<name> (the controller's)"
+        ));
+    };
+    controller.parameter(name).map_err(|e| e.to_string())
+}
+
+/// One change of the schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduledChange {
+    pub tick: u64,
+    /// `ctrl.<parameter>`
+    pub parameter: String,
+    /// In the controller's parameter table.
+    pub index: usize,
+    pub value: f64,
+}
+
+/// The schedule, in tick order (changes of one tick in the order written).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Schedule(pub Vec<ScheduledChange>);
+
+impl Schedule {
+    /// Reads `[[schedule]]` tables against the controller's parameters.
+    pub fn of_tables(
+        tables: &[toml::Table],
+        controller: &ControllerConfig,
+    ) -> Result<Schedule, PlanError> {
+        let mut changes = Vec::new();
+        for (n, table) in tables.iter().enumerate() {
+            let at =
+                |message: String| PlanError(format!("[[schedule]] entry {}: {message}", n + 1));
+            let tick = match table.get("tick") {
+                Some(toml::Value::Integer(t)) if *t >= 0 => *t as u64,
+                Some(other) => return Err(at(format!("tick = {other}: must be a tick number"))),
+                None => return Err(at("no `tick`".into())),
+            };
+            if table.len() == 1 {
+                return Err(at(format!("tick {tick} changes nothing")));
+            }
+            for (name, value) in table.iter().filter(|(k, _)| *k != "tick") {
+                let value = match value {
+                    toml::Value::Float(v) => *v,
+                    toml::Value::Integer(v) => *v as f64,
+                    other => return Err(at(format!("{name} = {other}: must be a number"))),
+                };
+                let (index, spec) = parameter(controller, name).map_err(at)?;
+                spec.check(value, None).map_err(|e| at(e.to_string()))?;
+                changes.push(ScheduledChange {
+                    tick,
+                    parameter: name.clone(),
+                    index,
+                    value,
+                });
+            }
+        }
+        changes.sort_by_key(|c| c.tick);
+        Ok(Schedule(changes))
+    }
+
+    /// Every change within a loop of `ticks` ticks.
+    pub fn check_ticks(&self, ticks: u64) -> Result<(), PlanError> {
+        match self.0.iter().find(|c| c.tick >= ticks) {
+            Some(c) => Err(PlanError(format!(
+                "[[schedule]] tick {} ({}): the loop runs ticks 0..{ticks}",
+                c.tick, c.parameter
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The changes of `tick`, given a cursor that has passed every earlier one.
+    pub fn due<'a>(&'a self, cursor: &mut usize, tick: u64) -> &'a [ScheduledChange] {
+        let start = *cursor;
+        while *cursor < self.0.len() && self.0[*cursor].tick <= tick {
+            *cursor += 1;
+        }
+        &self.0[start..*cursor]
+    }
+}
+
+/// As it was read: one table per tick, `tick` first.
+impl serde::Serialize for Schedule {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let by_tick: Vec<&[ScheduledChange]> = self.0.chunk_by(|a, b| a.tick == b.tick).collect();
+        let mut seq = serializer.serialize_seq(Some(by_tick.len()))?;
+        for changes in by_tick {
+            seq.serialize_element(&Entry(changes))?;
+        }
+        seq.end()
+    }
+}
+
+struct Entry<'a>(&'a [ScheduledChange]);
+
+impl serde::Serialize for Entry<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(self.0.len() + 1))?;
+        map.serialize_entry("tick", &self.0[0].tick)?;
+        for c in self.0 {
+            map.serialize_entry(&c.parameter, &c.value)?;
+        }
+        map.end()
+    }
+}
+
+/// The controller's side of parameter changes: the schedule's at their ticks, requests at the
+/// tick they name or the next one. One place for every kind of run, so that they agree.
+pub struct Tuning {
+    controller: ControllerConfig,
+    schedule: Schedule,
+    cursor: usize,
+    /// Requests for a later tick, in arrival order.
+    pending: Vec<ParameterRequest>,
+}
+
+impl Tuning {
+    pub fn new(controller: &ControllerConfig, schedule: &Schedule) -> Tuning {
+        Tuning {
+            controller: controller.clone(),
+            schedule: schedule.clone(),
+            cursor: 0,
+            pending: Vec::new(),
+        }
+    }
+
+    /// A request that arrived before tick `next_tick`'s update: refused at once when it is
+    /// bad or names a tick already past, else kept for its tick.
+    pub fn request(
+        &mut self,
+        request: ParameterRequest,
+        next_tick: u64,
+    ) -> Option<ParameterChange> {
+        let refuse = |reason: String| {
+            let mut change = answer(&request, next_tick);
+            change.refusal = Text::new(&reason);
+            Some(change)
+        };
+        let (_, spec) = match parameter(&self.controller, request.name.as_str()) {
+            Ok(found) => found,
+            Err(reason) => return refuse(reason),
+        };
+        let unit = request.unit.as_str();
+        if let Err(e) = spec.check(request.value, (!unit.is_empty()).then_some(unit)) {
+            return refuse(e.to_string());
+        }
+        if request.at_tick != NEXT_TICK && request.at_tick < next_tick {
+            return refuse(format!(
+                "tick {} has passed (the controller is at tick {next_tick})",
+                request.at_tick
+            ));
+        }
+        self.pending.push(request);
+        None
+    }
+
+    /// Applies what is due at `tick`, before its update: the schedule's changes, then the
+    /// requests in arrival order. Returns every change made or refused, for the record.
+    pub fn apply(&mut self, tick: u64, controller: &mut dyn Controller) -> Vec<ParameterChange> {
+        let mut changes = Vec::new();
+        for c in self.schedule.due(&mut self.cursor, tick) {
+            let mut change = ParameterChange {
+                tick,
+                new: c.value,
+                name: Text::new(&c.parameter),
+                unit: Text::new(self.controller.parameters()[c.index].unit),
+                ..ParameterChange::default()
+            };
+            set(controller, c.index, &mut change);
+            changes.push(change);
+        }
+        let (due, later): (Vec<_>, Vec<_>) = self
+            .pending
+            .drain(..)
+            .partition(|r| r.at_tick == NEXT_TICK || r.at_tick <= tick);
+        self.pending = later;
+        for request in due {
+            let mut change = answer(&request, tick);
+            if let Ok((index, spec)) = parameter(&self.controller, request.name.as_str()) {
+                change.unit = Text::new(spec.unit);
+                set(controller, index, &mut change);
+            }
+            changes.push(change);
+        }
+        changes
+    }
+}
+
+fn answer(request: &ParameterRequest, tick: u64) -> ParameterChange {
+    ParameterChange {
+        request: request.id,
+        tick,
+        new: request.value,
+        name: request.name,
+        unit: request.unit,
+        ..ParameterChange::default()
+    }
+}
+
+fn set(controller: &mut dyn Controller, index: usize, change: &mut ParameterChange) {
+    match controller.set_parameter(index, change.new) {
+        Ok(old) => {
+            change.old = old;
+            change.applied = 1;
+        }
+        Err(e) => change.refusal = Text::new(&e.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tables(text: &str) -> Vec<toml::Table> {
+        #[derive(serde::Deserialize)]
+        struct F {
+            schedule: Vec<toml::Table>,
+        }
+        toml::from_str::<F>(text).unwrap().schedule
+    }
+
+    fn cascade() -> ControllerConfig {
+        ControllerConfig::Cascade(Default::default())
+    }
+
+    #[test]
+    fn a_schedule_is_read_in_tick_order_and_written_back_the_same() {
+        let text = "[[schedule]]\ntick = 300\n\"ctrl.kp_1_s\" = 150.0\n\n\
+                    [[schedule]]\ntick = 100\n\"ctrl.kv_v_s_m\" = 200\n\"ctrl.saturation_v\" = 5.0\n";
+        let s = Schedule::of_tables(&tables(text), &cascade()).unwrap();
+        let ticks: Vec<_> = s.0.iter().map(|c| (c.tick, c.index, c.value)).collect();
+        assert_eq!(ticks, [(100, 1, 200.0), (100, 2, 5.0), (300, 0, 150.0)]);
+        #[derive(serde::Serialize)]
+        struct F<'a> {
+            schedule: &'a Schedule,
+        }
+        let back = toml::to_string(&F { schedule: &s }).unwrap();
+        assert_eq!(Schedule::of_tables(&tables(&back), &cascade()).unwrap(), s);
+        let mut cursor = 0;
+        assert!(s.due(&mut cursor, 99).is_empty());
+        assert_eq!(s.due(&mut cursor, 100).len(), 2);
+        assert!(s.due(&mut cursor, 299).is_empty());
+        assert_eq!(s.due(&mut cursor, 300)[0].parameter, "ctrl.kp_1_s");
+    }
+
+    #[test]
+    fn a_bad_entry_is_refused_with_its_number_and_reason() {
+        for (text, expected) in [
+            (
+                "[[schedule]]\n\"ctrl.kp_1_s\" = 1.0\n",
+                "entry 1: no `tick`",
+            ),
+            (
+                "[[schedule]]\ntick = 5\n\"ctrl.kp_1_s\" = 5000.0\n",
+                "kp_1_s = 5000: outside 0 < kp_1_s ≤ 1000 1/s",
+            ),
+            (
+                "[[schedule]]\ntick = 5\n\"ctrl.kq\" = 5.0\n",
+                "has no parameter `kq` (it has: kp_1_s, kv_v_s_m, saturation_v)",
+            ),
+            (
+                "[[schedule]]\ntick = 5\n\"kp_1_s\" = 5.0\n",
+                "parameters are named ctrl.<name>",
+            ),
+            (
+                "[[schedule]]\ntick = 5\n\"ctrl.kp_1_s\" = \"fast\"\n",
+                "must be a number",
+            ),
+            ("[[schedule]]\ntick = 5\n", "changes nothing"),
+        ] {
+            let err = Schedule::of_tables(&tables(text), &cascade()).unwrap_err();
+            assert!(err.0.contains(expected), "{text}: {err}");
+        }
+        let late = tables("[[schedule]]\ntick = 5000\n\"ctrl.kp_1_s\" = 1.0\n");
+        let err = Schedule::of_tables(&late, &cascade())
+            .unwrap()
+            .check_ticks(1000)
+            .unwrap_err();
+        assert_eq!(
+            err.0,
+            "[[schedule]] tick 5000 (ctrl.kp_1_s): the loop runs ticks 0..1000"
+        );
+    }
+
+    fn request(id: u64, name: &str, value: f64, at_tick: u64) -> ParameterRequest {
+        ParameterRequest {
+            id,
+            at_tick,
+            value,
+            name: Text::new(name),
+            unit: Text::default(),
+        }
+    }
+
+    #[test]
+    fn tuning_applies_the_schedule_then_requests_at_their_ticks_and_refuses_bad_ones() {
+        let config = cascade();
+        let layout = hil_services::Layout::new(["position_m"]);
+        let mut controller = config
+            .build(
+                &hil_rig::RigConfig::Emps(Default::default()),
+                &layout,
+                &layout,
+                1e-3,
+            )
+            .unwrap();
+        let text = "[[schedule]]\ntick = 3\n\"ctrl.kp_1_s\" = 150.0\n";
+        let schedule = Schedule::of_tables(&tables(text), &config).unwrap();
+        let mut tuning = Tuning::new(&config, &schedule);
+        assert!(
+            tuning
+                .request(request(1, "ctrl.kp_1_s", 170.0, 5), 0)
+                .is_none()
+        );
+        assert!(
+            tuning
+                .request(request(2, "ctrl.kv_v_s_m", 250.0, NEXT_TICK), 0)
+                .is_none()
+        );
+        let refused = tuning
+            .request(request(3, "ctrl.kp_1_s", -1.0, NEXT_TICK), 0)
+            .unwrap();
+        assert!(!refused.applied());
+        assert!(
+            refused.refusal.as_str().contains("outside 0 < kp_1_s"),
+            "{refused:?}"
+        );
+        let mut late = request(4, "ctrl.kp_1_s", 1.0, 0);
+        late.unit = Text::new("1/s");
+        let refused = tuning.request(late, 2).unwrap();
+        assert!(
+            refused.refusal.as_str().contains("tick 0 has passed"),
+            "{refused:?}"
+        );
+
+        let applied = tuning.apply(0, controller.as_mut());
+        assert_eq!(applied.len(), 1);
+        assert_eq!(
+            (applied[0].request, applied[0].old, applied[0].new),
+            (2, 243.45, 250.0)
+        );
+        assert!(tuning.apply(1, controller.as_mut()).is_empty());
+        let at3 = tuning.apply(3, controller.as_mut());
+        assert_eq!((at3[0].request, at3[0].old, at3[0].new), (0, 160.18, 150.0));
+        assert_eq!(at3[0].unit.as_str(), "1/s");
+        let at5 = tuning.apply(5, controller.as_mut());
+        assert_eq!((at5[0].request, at5[0].tick, at5[0].old), (1, 5, 150.0));
+        assert!(at5[0].applied());
+    }
+}

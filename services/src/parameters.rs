@@ -1,0 +1,286 @@
+//! Parameter changes of a running loop, beside the per-tick streams: `hil set` asks on
+//! `hil/<loop>/parameter_requests`, the controller answers on `hil/<loop>/parameters` with every
+//! change it made (asked for or scheduled) or refused, naming the tick it took effect. The logger
+//! records the changes; any `hil set` sees its answer.
+//!
+//! These samples are events, not ticks: a stream of them is sparse and carries names, so they are
+//! their own types rather than [`crate::Frame`]s.
+
+use std::time::Duration;
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::ipc::{IpcError, LoopNode};
+
+/// `at_tick` of a request that takes effect at the next tick boundary.
+pub const NEXT_TICK: u64 = u64::MAX;
+
+/// Fixed-size UTF-8 text, NUL padded, for names and reasons in shared memory.
+#[derive(Clone, Copy, PartialEq, Eq)]
+#[repr(C)]
+pub struct Text<const N: usize>([u8; N]);
+
+// SAFETY: plain bytes: no pointers, no heap, the same layout in every process.
+unsafe impl<const N: usize> ZeroCopySend for Text<N> {}
+
+impl<const N: usize> Text<N> {
+    /// `s`, cut at a character boundary if it does not fit.
+    pub fn new(s: &str) -> Self {
+        let mut bytes = [0u8; N];
+        let mut end = s.len().min(N);
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        bytes[..end].copy_from_slice(&s.as_bytes()[..end]);
+        Text(bytes)
+    }
+
+    pub fn as_str(&self) -> &str {
+        let end = self.0.iter().position(|b| *b == 0).unwrap_or(N);
+        std::str::from_utf8(&self.0[..end]).unwrap_or("")
+    }
+}
+
+impl<const N: usize> Default for Text<N> {
+    fn default() -> Self {
+        Text([0; N])
+    }
+}
+
+impl<const N: usize> std::fmt::Debug for Text<N> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+/// `hil set ctrl.kp_1_s=150`: set `name` to `value` at `at_tick` ([`NEXT_TICK`]: the next one).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hil.contract.v1.ParameterRequest")]
+pub struct ParameterRequest {
+    /// Chosen by the requester, answered in [`ParameterChange::request`]; never 0.
+    pub id: u64,
+    pub at_tick: u64,
+    pub value: f64,
+    /// `ctrl.<parameter>`
+    pub name: Text<48>,
+    /// The unit the value is given in; empty: the parameter's own.
+    pub unit: Text<16>,
+}
+
+/// Where a change came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChangeSource {
+    /// The loop's `[[schedule]]`.
+    Schedule,
+    /// A request while the loop ran (`hil set`), with its id.
+    Request(u64),
+}
+
+impl ChangeSource {
+    /// The name a recording gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ChangeSource::Schedule => "schedule",
+            ChangeSource::Request(_) => "hil set",
+        }
+    }
+}
+
+/// A change the controller made at `tick`, from the update of that tick on, or refused.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("hil.contract.v1.ParameterChange")]
+pub struct ParameterChange {
+    /// The request answered; 0: a change of the schedule.
+    pub request: u64,
+    pub tick: u64,
+    pub old: f64,
+    pub new: f64,
+    /// 1: made; 0: refused for `refusal`, nothing changed.
+    pub applied: u32,
+    pub name: Text<48>,
+    pub unit: Text<16>,
+    pub refusal: Text<160>,
+}
+
+impl ParameterChange {
+    pub fn source(&self) -> ChangeSource {
+        match self.request {
+            0 => ChangeSource::Schedule,
+            id => ChangeSource::Request(id),
+        }
+    }
+
+    pub fn applied(&self) -> bool {
+        self.applied == 1
+    }
+}
+
+const REQUESTS: &str = "parameter_requests";
+const CHANGES: &str = "parameters";
+/// Changes are rare; a consumer drains them every millisecond or so.
+const BUFFER: usize = 64;
+/// A consumer that has not drained 64 changes in this long is not draining.
+const STALL: Duration = Duration::from_millis(500);
+
+pub type RequestPublisher = Publisher<ipc::Service, ParameterRequest, ()>;
+pub type RequestSubscriber = Subscriber<ipc::Service, ParameterRequest, ()>;
+pub type ChangePublisher = Publisher<ipc::Service, ParameterChange, ()>;
+pub type ChangeSubscriber = Subscriber<ipc::Service, ParameterChange, ()>;
+
+fn port_err(what: &str, e: impl std::fmt::Debug) -> IpcError {
+    IpcError::Service {
+        service: what.to_string(),
+        detail: format!("{e:?}"),
+    }
+}
+
+impl LoopNode {
+    fn parameter_service<T: std::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        stream: &str,
+        lossy: bool,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        IpcError,
+    > {
+        let service = format!("hil/{}/{stream}", self.loop_name());
+        let name: ServiceName = service
+            .as_str()
+            .try_into()
+            .map_err(|e| port_err(&service, e))?;
+        self.iceoryx_node()
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(lossy)
+            .subscriber_max_buffer_size(BUFFER)
+            .history_size(0)
+            .max_publishers(8)
+            .max_subscribers(8)
+            .open_or_create()
+            .map_err(|e| port_err(&service, e))
+    }
+
+    /// `hil set`'s side: requests out.
+    pub fn parameter_requests_out(&self) -> Result<RequestPublisher, IpcError> {
+        // A request nobody drains (the controller is gone) is dropped, not waited on: the
+        // requester sees no answer and says so.
+        self.parameter_service::<ParameterRequest>(REQUESTS, true)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_err(REQUESTS, e))
+    }
+
+    /// The controller's side: requests in.
+    pub fn parameter_requests_in(&self) -> Result<RequestSubscriber, IpcError> {
+        self.parameter_service::<ParameterRequest>(REQUESTS, true)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_err(REQUESTS, e))
+    }
+
+    /// The controller's side: every change out. The recorder must not miss one, so a full
+    /// consumer is waited for (briefly: changes are rare), never overwritten.
+    pub fn parameter_changes_out(&self) -> Result<ChangePublisher, IpcError> {
+        self.parameter_service::<ParameterChange>(CHANGES, false)?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(|info: &iceoryx2::port::BackpressureInfo| {
+                if info.elapsed_time > STALL {
+                    iceoryx2::port::BackpressureAction::DiscardDataAndFail
+                } else {
+                    std::thread::yield_now();
+                    iceoryx2::port::BackpressureAction::Retry
+                }
+            })
+            .create()
+            .map_err(|e| port_err(CHANGES, e))
+    }
+
+    /// The recorders' and `hil set`'s side: changes in.
+    pub fn parameter_changes_in(&self) -> Result<ChangeSubscriber, IpcError> {
+        self.parameter_service::<ParameterChange>(CHANGES, false)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_err(CHANGES, e))
+    }
+}
+
+/// Sends one event sample.
+pub fn send<T: std::fmt::Debug + Copy + ZeroCopySend>(
+    publisher: &Publisher<ipc::Service, T, ()>,
+    value: T,
+) -> Result<(), IpcError> {
+    let sample = publisher
+        .loan_uninit()
+        .map_err(|e| port_err("parameters", e))?;
+    sample
+        .write_payload(value)
+        .send()
+        .map_err(|e| port_err("parameters", e))?;
+    Ok(())
+}
+
+/// The next event sample waiting, if any.
+pub fn receive<T: std::fmt::Debug + Copy + ZeroCopySend>(
+    subscriber: &Subscriber<ipc::Service, T, ()>,
+) -> Result<Option<T>, IpcError> {
+    match subscriber.receive() {
+        Ok(Some(sample)) => Ok(Some(*sample)),
+        Ok(None) => Ok(None),
+        Err(e) => Err(port_err("parameters", e)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_keeps_what_fits_and_cuts_at_a_character_boundary() {
+        assert_eq!(Text::<16>::new("ctrl.kp_1_s").as_str(), "ctrl.kp_1_s");
+        assert_eq!(Text::<4>::new("V·s/m").as_str(), "V·s");
+        assert_eq!(Text::<3>::new("V·s/m").as_str(), "V·");
+        assert_eq!(Text::<2>::new("V·s/m").as_str(), "V");
+        assert_eq!(Text::<8>::default().as_str(), "");
+    }
+
+    #[test]
+    fn a_change_goes_from_the_controller_to_every_consumer() {
+        let name = format!("params-unit-{}", std::process::id());
+        let ctrl = LoopNode::join(&name, crate::Role::Controller).unwrap();
+        let logger = LoopNode::join(&name, crate::Role::Logger).unwrap();
+        let requests_in = ctrl.parameter_requests_in().unwrap();
+        let changes_out = ctrl.parameter_changes_out().unwrap();
+        let requests_out = logger.parameter_requests_out().unwrap();
+        let changes_in = logger.parameter_changes_in().unwrap();
+        let request = ParameterRequest {
+            id: 7,
+            at_tick: NEXT_TICK,
+            value: 150.0,
+            name: Text::new("ctrl.kp_1_s"),
+            unit: Text::new("1/s"),
+        };
+        send(&requests_out, request).unwrap();
+        let got = receive(&requests_in).unwrap().expect("the request arrived");
+        assert_eq!(got, request);
+        let change = ParameterChange {
+            request: got.id,
+            tick: 12,
+            old: 160.18,
+            new: got.value,
+            applied: 1,
+            name: got.name,
+            unit: got.unit,
+            refusal: Text::default(),
+        };
+        send(&changes_out, change).unwrap();
+        let seen = receive(&changes_in).unwrap().expect("the change arrived");
+        assert_eq!(seen, change);
+        assert_eq!(seen.source(), ChangeSource::Request(7));
+        assert!(receive(&changes_in).unwrap().is_none());
+    }
+}
