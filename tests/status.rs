@@ -70,6 +70,42 @@ fn status_shows_a_running_real_time_loop_advancing_and_holds_nothing_back() {
         assert!(p["pid"].as_i64().unwrap() > 0);
         assert!(p["cpu_s"].as_f64().is_some(), "{p}");
     }
+    let stream_of = |look: &serde_json::Value, name: &str| {
+        look["streams"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["stream"] == name)
+            .cloned()
+            .unwrap_or_else(|| panic!("no {name} stream in {look}"))
+    };
+    // Every stream advances between the looks, at about the loop's rate.
+    for name in ["sensor", "truth", "timing", "command", "reference"] {
+        let (a, b) = (stream_of(&first, name), stream_of(&second, name));
+        let sent = |s: &serde_json::Value| s["sent"].as_u64();
+        assert!(sent(&b) > sent(&a), "{name}: {a} then {b}");
+        let rate = b["rate_hz"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{name}: {b}"));
+        assert!((500.0..2000.0).contains(&rate), "{name}: {b}");
+    }
+    let timing = &second["timing"];
+    let wake = |q: &str| timing[format!("wake_late_{q}_us")].as_f64().unwrap_or(-1.0);
+    assert!(
+        0.0 < wake("p50") && wake("p50") <= wake("p99") && wake("p99") <= wake("max"),
+        "{timing}"
+    );
+    assert!(
+        timing["sensor_to_command_p50_us"].as_f64().unwrap_or(0.0) > 0.0,
+        "{timing}"
+    );
+    for name in ["command", "reference"] {
+        assert!(
+            stream_of(&second, name)["backpressure_events"]
+                .as_u64()
+                .is_some()
+        );
+    }
     let stream = |name: &str| {
         second["streams"]
             .as_array()

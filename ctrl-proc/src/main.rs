@@ -12,10 +12,12 @@ use hil_plan::schedule::Tuning;
 use hil_services::clock::{request_realtime, sleep_until_ns};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
 use hil_services::parameters;
-use hil_services::report::ProcessReport;
+use hil_services::report::{ProcessReport, ProgressReports};
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
-use hil_services::{CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, Role, SensorSample};
+use hil_services::{
+    CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, Role, SensorSample, Stream,
+};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Controller process of a hil loop")]
@@ -80,6 +82,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let requests = node.parameter_requests_in()?;
     let changes = node.parameter_changes_out()?;
     let mut tuning = Tuning::new(&plan.config.controller, &plan.config.schedule);
+    let mut progress = ProgressReports::new(&node, Stream::Command)?;
 
     if settings.mode == Mode::Realtime {
         let grant = request_realtime(cli.fifo_priority);
@@ -182,6 +185,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             _ => {}
         }
         commands.send(command)?;
+        progress.sent(commands.sent(), commands.backpressure_events())?;
     }
     if let Some(path) = &cli.report {
         let mut report = ProcessReport::new("ctrl");

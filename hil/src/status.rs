@@ -3,6 +3,7 @@
 //! loop's status stream (lossy by design). It never subscribes to a data stream, so it cannot
 //! hold a loop back.
 
+use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
@@ -11,7 +12,7 @@ use hil_services::host_load::proc_stat;
 use hil_services::ipc::{LoopNode, Member, loop_members};
 use hil_services::sample::StatusReport;
 use hil_services::stop::StopFlag;
-use hil_services::{Role, StatusSample};
+use hil_services::{Role, StatusSample, Stream};
 use serde::Serialize;
 
 use hil_services::settings::BadInput;
@@ -48,6 +49,52 @@ struct StreamStatus {
     stream: &'static str,
     publishers: usize,
     subscribers: usize,
+    /// Samples its publisher had sent at its last report (the clock master's for the sensor,
+    /// truth and timing streams, which carry one sample per tick); `None`: no report yet.
+    sent: Option<u64>,
+    /// Samples per second between the first and the last report of the look.
+    rate_hz: Option<f64>,
+    /// Sends that waited for a full subscriber, so far (controller, reference generator).
+    backpressure_events: Option<u64>,
+}
+
+/// What a look saw of one stream's publisher: (sent at, samples sent) of its first and last
+/// report, and the waits. The reports carry their send time (the machine's monotonic clock):
+/// a look's first report may have waited in the buffer.
+#[derive(Debug, Clone, Copy)]
+struct Progress {
+    first: (u64, f64),
+    last: (u64, f64),
+    backpressure_events: Option<f64>,
+}
+
+impl Progress {
+    fn seen(
+        entry: &mut Option<Progress>,
+        stamp_ns: u64,
+        sent: f64,
+        backpressure_events: Option<f64>,
+    ) {
+        let now = (stamp_ns, sent);
+        match entry {
+            Some(p) => {
+                p.last = now;
+                p.backpressure_events = backpressure_events;
+            }
+            None => {
+                *entry = Some(Progress {
+                    first: now,
+                    last: now,
+                    backpressure_events,
+                })
+            }
+        }
+    }
+
+    fn rate_hz(&self) -> Option<f64> {
+        let dt = self.last.0.saturating_sub(self.first.0) as f64 * 1e-9;
+        (dt > 0.05).then(|| (self.last.1 - self.first.1) / dt)
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -55,6 +102,16 @@ struct ClockStatus {
     ticks: u64,
     misses: u64,
     ticks_per_s: f64,
+}
+
+/// The clock master's timing so far, µs.
+#[derive(Debug, Serialize)]
+struct TimingStatus {
+    wake_late_p50_us: f64,
+    wake_late_p99_us: f64,
+    wake_late_max_us: f64,
+    sensor_to_command_p50_us: f64,
+    sensor_to_command_p99_us: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -71,6 +128,8 @@ struct LoopStatus {
     streams: Vec<StreamStatus>,
     /// The clock master's last status sample; `None` before it published one.
     clock: Option<ClockStatus>,
+    /// `None` before the clock master reported it.
+    timing: Option<TimingStatus>,
     logger: Option<LoggerStatus>,
 }
 
@@ -179,7 +238,12 @@ fn look(name: &str) -> anyhow::Result<LoopStatus> {
         .map_err(|e| anyhow::anyhow!("joining loop `{name}`: {e}"))?;
     let before: Vec<_> = members.iter().map(|m| proc_stat(m.pid)).collect();
     let started = Instant::now();
-    let (clock, logger) = last_reports(&node)?;
+    let Reports {
+        clock,
+        timing,
+        logger,
+        progress,
+    } = last_reports(&node)?;
     let wall = started.elapsed().as_secs_f64();
     let processes = members
         .iter()
@@ -205,23 +269,39 @@ fn look(name: &str) -> anyhow::Result<LoopStatus> {
         streams: node
             .port_counts()
             .into_iter()
-            .map(|(stream, publishers, subscribers)| StreamStatus {
-                stream: stream.name(),
-                publishers,
-                subscribers,
+            .map(|(stream, publishers, subscribers)| {
+                let seen = progress.get(&stream);
+                StreamStatus {
+                    stream: stream.name(),
+                    publishers,
+                    subscribers,
+                    sent: seen.map(|p| p.last.1 as u64),
+                    rate_hz: seen.and_then(Progress::rate_hz),
+                    backpressure_events: seen.and_then(|p| p.backpressure_events).map(|b| b as u64),
+                }
             })
             .collect(),
         clock,
+        timing,
         logger,
     })
 }
 
-/// The latest clock master's and logger's status samples within [`LOOK`].
-fn last_reports(node: &LoopNode) -> anyhow::Result<(Option<ClockStatus>, Option<LoggerStatus>)> {
+struct Reports {
+    clock: Option<ClockStatus>,
+    timing: Option<TimingStatus>,
+    logger: Option<LoggerStatus>,
+    progress: BTreeMap<Stream, Progress>,
+}
+
+/// The latest clock master's and logger's status samples within [`LOOK`], and each stream's
+/// progress over it.
+fn last_reports(node: &LoopNode) -> anyhow::Result<Reports> {
     let mut inbox = node
-        .inbox::<StatusSample>(None, 4, false)
+        .inbox::<StatusSample>(None, 16, false)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (mut clock, mut logger) = (None, None);
+    let (mut clock, mut logger, mut timing) = (None, None, None);
+    let mut progress: BTreeMap<Stream, Option<Progress>> = BTreeMap::new();
     let until = Instant::now() + LOOK;
     while Instant::now() < until {
         while let Some(frame) = inbox.try_next().map_err(|e| anyhow::anyhow!("{e}"))? {
@@ -235,8 +315,37 @@ fn last_reports(node: &LoopNode) -> anyhow::Result<(Option<ClockStatus>, Option<
                         ticks: ticks as u64,
                         misses: misses as u64,
                         ticks_per_s,
+                    });
+                    for stream in [Stream::Sensor, Stream::Truth, Stream::Timing] {
+                        let entry = progress.entry(stream).or_default();
+                        Progress::seen(entry, frame.stamp_ns, ticks, None);
+                    }
+                }
+                Some(StatusReport::ClockTiming {
+                    wake_p50_us,
+                    wake_p99_us,
+                    wake_max_us,
+                    latency_p50_us,
+                    latency_p99_us,
+                }) => {
+                    timing = Some(TimingStatus {
+                        wake_late_p50_us: wake_p50_us,
+                        wake_late_p99_us: wake_p99_us,
+                        wake_late_max_us: wake_max_us,
+                        sensor_to_command_p50_us: latency_p50_us,
+                        sensor_to_command_p99_us: latency_p99_us,
                     })
                 }
+                Some(StatusReport::Publisher {
+                    stream,
+                    sent,
+                    backpressure_events,
+                }) => Progress::seen(
+                    progress.entry(stream).or_default(),
+                    frame.stamp_ns,
+                    sent,
+                    Some(backpressure_events),
+                ),
                 Some(StatusReport::Logger {
                     ticks,
                     tracking_rms,
@@ -251,7 +360,16 @@ fn last_reports(node: &LoopNode) -> anyhow::Result<(Option<ClockStatus>, Option<
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    Ok((clock, logger))
+    let progress = progress
+        .into_iter()
+        .filter_map(|(s, p)| Some((s, p?)))
+        .collect();
+    Ok(Reports {
+        clock,
+        timing,
+        logger,
+        progress,
+    })
 }
 
 fn loop_table(v: &LoopStatus) -> String {
@@ -262,6 +380,16 @@ fn loop_table(v: &LoopStatus) -> String {
             c.ticks, c.ticks_per_s, c.misses
         )),
         None => lines.push("  clock: no status yet (the loop is starting)".into()),
+    }
+    if let Some(t) = &v.timing {
+        lines.push(format!(
+            "  timing: woke late p50 {:.0} µs  p99 {:.0} µs  max {:.0} µs;  sensor → command p50 {:.1} µs  p99 {:.1} µs",
+            t.wake_late_p50_us,
+            t.wake_late_p99_us,
+            t.wake_late_max_us,
+            t.sensor_to_command_p50_us,
+            t.sensor_to_command_p99_us
+        ));
     }
     if let Some(l) = &v.logger {
         lines.push(format!(
@@ -287,13 +415,19 @@ fn loop_table(v: &LoopStatus) -> String {
         ));
     }
     lines.push(format!(
-        "  {:<10} {:>10} {:>11}",
-        "stream", "publishers", "subscribers"
+        "  {:<10} {:>10} {:>11} {:>9} {:>9} {:>12}",
+        "stream", "publishers", "subscribers", "sent", "per s", "backpressure"
     ));
+    let or_dash = |v: Option<String>| v.unwrap_or_else(|| "-".into());
     for s in &v.streams {
         lines.push(format!(
-            "  {:<10} {:>10} {:>11}",
-            s.stream, s.publishers, s.subscribers
+            "  {:<10} {:>10} {:>11} {:>9} {:>9} {:>12}",
+            s.stream,
+            s.publishers,
+            s.subscribers,
+            or_dash(s.sent.map(|n| n.to_string())),
+            or_dash(s.rate_hz.map(|r| format!("{r:.0}"))),
+            or_dash(s.backpressure_events.map(|n| n.to_string())),
         ));
     }
     lines.join("\n")

@@ -218,7 +218,7 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     let monitor = LoopNode::join(&settings.name, hil_services::Role::Supervisor).ok();
     let mut status = monitor
         .as_ref()
-        .and_then(|n| n.inbox::<StatusSample>(None, 4, false).ok());
+        .and_then(|n| n.inbox::<StatusSample>(None, 16, false).ok());
     let show = !opts.quiet && std::io::stderr().is_terminal();
     let started = Instant::now();
     let (mut plant_tick, mut plant_rate, mut misses, mut rms) = (0.0, 0.0, 0.0, f64::NAN);
@@ -302,7 +302,8 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
                         ticks_per_s,
                     }) => (plant_tick, misses, plant_rate) = (ticks, m, ticks_per_s),
                     Some(StatusReport::Logger { tracking_rms, .. }) => rms = tracking_rms,
-                    None => {}
+                    Some(StatusReport::Publisher { .. } | StatusReport::ClockTiming { .. })
+                    | None => {}
                 }
             }
         }

@@ -15,11 +15,11 @@ use hil_plan::Plan;
 use hil_scenarios::Scenario;
 use hil_services::clock::request_realtime;
 use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
-use hil_services::report::ProcessReport;
+use hil_services::report::{ProcessReport, ProgressReports};
 use hil_services::settings::Mode;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample};
+use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, Stream};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Reference generator process of a hil loop")]
@@ -56,6 +56,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // out of the buffer: a full buffer would hold the plant back.
     let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;
     let mut references = node.outbox::<ReferenceSample>(false)?;
+    let mut progress = ProgressReports::new(&node, Stream::Reference)?;
     let dt_ns = settings.dt_ns();
     let lookahead = cli
         .lookahead
@@ -92,6 +93,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             while next < credit {
                 scenario.sample(next, &mut values);
                 references.send(Frame::new(next, next * dt_ns, &values[..n]))?;
+                progress.sent(references.sent(), references.backpressure_events())?;
                 next += 1;
             }
         }

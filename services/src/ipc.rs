@@ -405,7 +405,8 @@ impl LoopNode {
         let builder = if S::STREAM == Stream::Status {
             builder
                 .enable_safe_overflow(true)
-                .subscriber_max_buffer_size(4)
+                // Every publisher of the loop reports about ten times a second.
+                .subscriber_max_buffer_size(16)
                 .history_size(1)
                 .max_publishers(8)
         } else {
@@ -970,7 +971,7 @@ pub fn subscribe_all(
                     Lane::new(node.inbox::<CommandSample>(n, DRAIN_BUFFER, false)?)
                 }
                 Stream::Timing => Lane::new(node.inbox::<TimingSample>(n, DRAIN_BUFFER, false)?),
-                Stream::Status => Lane::new(node.inbox::<StatusSample>(n, 4, false)?),
+                Stream::Status => Lane::new(node.inbox::<StatusSample>(n, 16, false)?),
                 Stream::Truth => Lane::new(node.inbox::<TruthSample>(n, DRAIN_BUFFER, false)?),
             })
         })

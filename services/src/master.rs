@@ -223,6 +223,7 @@ pub fn run(
         truth: truth.as_mut(),
         status: &mut status,
         latency: Distribution::default(),
+        wake: Distribution::default(),
         wall_start_ns: now_ns(),
         last_status_ns: 0,
         abandoned: false,
@@ -337,6 +338,8 @@ struct Tick<'a> {
     truth: Option<&'a mut Outbox<TruthSample>>,
     status: &'a mut Outbox<StatusSample>,
     latency: Distribution,
+    /// How late each tick woke the clock master (real time; zero in lockstep).
+    wake: Distribution,
     wall_start_ns: u64,
     last_status_ns: u64,
     /// Set when a stop came while a peer did not answer within the grace: the loop ended
@@ -365,6 +368,9 @@ impl Tick<'_> {
             else {
                 break;
             };
+            if s.realtime {
+                self.wake.record(sensed.late_ns);
+            }
             let mut sensor = Frame::new(tick, tick * s.dt_ns, &y[..s.sensor_len]);
             if sensed.held {
                 sensor.flags |= Frame::HELD;
@@ -502,6 +508,20 @@ impl Tick<'_> {
             ticks,
             ticks * self.setup.dt_ns,
             &report.values(),
+        ))?;
+        let (wake, latency) = (self.wake.percentiles(), self.latency.percentiles());
+        let us = |ns: u64| ns as f64 * 1e-3;
+        let timing = StatusReport::ClockTiming {
+            wake_p50_us: us(wake.p50_ns),
+            wake_p99_us: us(wake.p99_ns),
+            wake_max_us: us(wake.max_ns),
+            latency_p50_us: us(latency.p50_ns),
+            latency_p99_us: us(latency.p99_ns),
+        };
+        self.status.send(Frame::new(
+            ticks,
+            ticks * self.setup.dt_ns,
+            &timing.values(),
         ))
     }
 }

@@ -67,3 +67,47 @@ pub fn cpu_seconds() -> (f64, f64) {
     let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     (secs(usage.ru_utime), secs(usage.ru_stime))
 }
+
+/// A publisher's progress on the status stream, about ten times a second: a look from outside
+/// (`hil status`) sees the stream advance without subscribing to it. The clock is read only
+/// every 64 ticks, and only to pace the reports.
+pub struct ProgressReports {
+    status: crate::ipc::Outbox<crate::StatusSample>,
+    stream: crate::Stream,
+    last_ns: u64,
+}
+
+impl ProgressReports {
+    pub fn new(
+        node: &crate::ipc::LoopNode,
+        stream: crate::Stream,
+    ) -> Result<Self, crate::ipc::IpcError> {
+        Ok(ProgressReports {
+            status: node.outbox::<crate::StatusSample>(false)?,
+            stream,
+            last_ns: 0,
+        })
+    }
+
+    /// After a send: reports `sent` and `backpressure_events` when 100 ms have passed.
+    pub fn sent(
+        &mut self,
+        sent: u64,
+        backpressure_events: u64,
+    ) -> Result<(), crate::ipc::IpcError> {
+        if sent % 64 != 1 {
+            return Ok(());
+        }
+        let now = crate::clock::now_ns();
+        if now.saturating_sub(self.last_ns) < 100_000_000 {
+            return Ok(());
+        }
+        self.last_ns = now;
+        let report = crate::sample::StatusReport::Publisher {
+            stream: self.stream,
+            sent: sent as f64,
+            backpressure_events: backpressure_events as f64,
+        };
+        self.status.send(crate::Frame::new(0, 0, &report.values()))
+    }
+}

@@ -644,11 +644,29 @@ pub enum StatusReport {
     },
     /// The logger: whole ticks written, the tracking error's RMS so far.
     Logger { ticks: f64, tracking_rms: f64 },
+    /// The clock master's timing so far: how late its ticks woke (real time) and the
+    /// sensor → command latency, percentiles in µs.
+    ClockTiming {
+        wake_p50_us: f64,
+        wake_p99_us: f64,
+        wake_max_us: f64,
+        latency_p50_us: f64,
+        latency_p99_us: f64,
+    },
+    /// A stream's publisher other than the clock master (controller, reference generator):
+    /// samples sent so far and sends that waited for a full subscriber (backpressure).
+    Publisher {
+        stream: Stream,
+        sent: f64,
+        backpressure_events: f64,
+    },
 }
 
 impl StatusReport {
     const CLOCK_MASTER: f64 = 1.0;
     const LOGGER: f64 = 2.0;
+    const PUBLISHER: f64 = 3.0;
+    const CLOCK_TIMING: f64 = 4.0;
 
     /// The report of a status sample; `None` for a sender this build does not know.
     pub fn of(frame: &Frame) -> Option<StatusReport> {
@@ -664,6 +682,28 @@ impl StatusReport {
                 Some(StatusReport::Logger {
                     ticks: *ticks,
                     tracking_rms: *tracking_rms,
+                })
+            }
+            [
+                code,
+                wake_p50,
+                wake_p99,
+                wake_max,
+                latency_p50,
+                latency_p99,
+                ..,
+            ] if *code == Self::CLOCK_TIMING => Some(StatusReport::ClockTiming {
+                wake_p50_us: *wake_p50,
+                wake_p99_us: *wake_p99,
+                wake_max_us: *wake_max,
+                latency_p50_us: *latency_p50,
+                latency_p99_us: *latency_p99,
+            }),
+            [code, stream, sent, backpressure_events, ..] if *code == Self::PUBLISHER => {
+                Some(StatusReport::Publisher {
+                    stream: Stream::from_code(*stream as u8)?,
+                    sent: *sent,
+                    backpressure_events: *backpressure_events,
                 })
             }
             _ => None,
@@ -682,6 +722,30 @@ impl StatusReport {
                 ticks,
                 tracking_rms,
             } => vec![Self::LOGGER, ticks, tracking_rms],
+            StatusReport::ClockTiming {
+                wake_p50_us,
+                wake_p99_us,
+                wake_max_us,
+                latency_p50_us,
+                latency_p99_us,
+            } => vec![
+                Self::CLOCK_TIMING,
+                wake_p50_us,
+                wake_p99_us,
+                wake_max_us,
+                latency_p50_us,
+                latency_p99_us,
+            ],
+            StatusReport::Publisher {
+                stream,
+                sent,
+                backpressure_events,
+            } => vec![
+                Self::PUBLISHER,
+                f64::from(stream.code()),
+                sent,
+                backpressure_events,
+            ],
         }
     }
 }
@@ -709,6 +773,18 @@ mod tests {
             StatusReport::Logger {
                 ticks: 1100.0,
                 tracking_rms: 2.5e-6,
+            },
+            StatusReport::Publisher {
+                stream: Stream::Command,
+                sent: 1199.0,
+                backpressure_events: 2.0,
+            },
+            StatusReport::ClockTiming {
+                wake_p50_us: 12.0,
+                wake_p99_us: 80.5,
+                wake_max_us: 410.0,
+                latency_p50_us: 5.5,
+                latency_p99_us: 40.0,
             },
         ] {
             let frame = Frame::new(7, 7_000_000, &report.values());
