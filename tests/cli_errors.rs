@@ -89,3 +89,63 @@ fn a_truncated_recording_is_reported() {
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     fails_with(&["mcap", "info", cut.to_str().unwrap()], "cut.mcap");
 }
+
+#[test]
+fn a_loop_runs_before_the_viewer_bridge_is_built_and_one_that_needs_it_says_how_to_finish() {
+    let dir = scratch("no-bridge");
+    // The loop's binaries alone, as install.sh links them before it builds the viewer bridge.
+    for binary in ["hil", "hil-plant", "hil-ctrl", "hil-refgen", "hil-logger"] {
+        let target = dir.join(binary);
+        if std::fs::hard_link(bin(binary), &target).is_err() {
+            std::fs::copy(bin(binary), &target).unwrap();
+        }
+    }
+    let hil = |args: &[&str]| {
+        std::process::Command::new(dir.join("hil"))
+            .args(args)
+            .env("PATH", "/usr/bin:/bin")
+            .output()
+            .unwrap()
+    };
+    let rrd = dir.join("run.rrd");
+    let out = hil(&[
+        "up",
+        "--plant",
+        "sim",
+        "--ticks",
+        "500",
+        "--rrd",
+        rrd.to_str().unwrap(),
+        "--out",
+        dir.join("with-rrd").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains(
+            "--rrd needs hil-viewer-bridge, which is not built yet: run ./scripts/install.sh"
+        ),
+        "{err}"
+    );
+    assert!(!rrd.exists(), "nothing started");
+    let name = loop_name("no-bridge");
+    let out = hil(&[
+        "up",
+        "--plant",
+        "sim",
+        "--ticks",
+        "500",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        dir.join("plain").to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&dir.join("plain"))["ticks"], 500);
+}

@@ -59,11 +59,30 @@ struct Member {
 
 /// A binary of the product: beside the running `hil`, else on PATH.
 pub fn product_binary(name: &str) -> PathBuf {
-    std::env::current_exe()
+    installed(name).unwrap_or_else(|| PathBuf::from(name))
+}
+
+/// Where binary `name` of the product is, if it is installed: beside `hil`, or on PATH.
+pub fn installed(name: &str) -> Option<PathBuf> {
+    let beside = std::env::current_exe()
         .ok()
-        .and_then(|exe| exe.parent().map(|dir| dir.join(name)))
-        .filter(|p| p.is_file())
-        .unwrap_or_else(|| PathBuf::from(name))
+        .and_then(|exe| exe.parent().map(|dir| dir.join(name)));
+    let on_path = std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|paths| std::env::split_paths(&paths).collect::<Vec<_>>())
+        .map(|dir| dir.join(name));
+    beside.into_iter().chain(on_path).find(|p| p.is_file())
+}
+
+/// The viewer bridge is built last (it links Rerun): a loop that needs it before the install
+/// has finished is told so before any process starts.
+pub fn require_viewer_bridge(flag: &str) -> Result<(), BadInput> {
+    match installed("hil-viewer-bridge") {
+        Some(_) => Ok(()),
+        None => Err(BadInput(format!(
+            "{flag} needs hil-viewer-bridge, which is not built yet: run ./scripts/install.sh to finish the install (it builds the viewer bridge last)"
+        ))),
+    }
 }
 
 fn spawn(role: &'static str, binary: &'static str, args: &[String]) -> anyhow::Result<Member> {
@@ -147,6 +166,13 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         ]
     };
     let here = Placement::of(plan, opts)?;
+    if here.viewer {
+        require_viewer_bridge(if opts.rrd.is_some() {
+            "--rrd"
+        } else {
+            "--viewer"
+        })?;
+    }
     let mut members = Vec::new();
     if here.gateway {
         let mut args = common("gateway");

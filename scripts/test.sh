@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The README's test command. It builds into the same directory as install.sh, so that it reuses
+# the first command's build, and runs the tests' independent Python readers (mcap, Rerun) from
+# a virtual environment of their own: a Debian or Ubuntu system Python refuses pip installs
+# (PEP 668). Extra arguments go to `cargo test`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/deps.sh
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hil-target}"
+venv="${HIL_VENV:-$HOME/.cache/hil-venv}"
+if [ ! -x "$venv/bin/python3" ]; then
+  # System site packages: readers already installed for this Python are used as they are.
+  python3 -m venv --system-site-packages "$venv"
+fi
+"$venv/bin/python3" -m pip install --quiet --disable-pip-version-check -r tests/requirements.txt
+export PATH="$venv/bin:$PATH"
+# Rerun's CLI asks to send usage data; a test machine may have no network for it.
+rerun analytics disable >/dev/null 2>&1 || true
+cargo test --release --workspace "$@"
