@@ -542,3 +542,77 @@ fn a_drive_described_by_a_rig_file_is_bridged_and_recorded_with_its_own_signals(
         ["time_s", "true_position_m", "true_velocity_m_s"]
     );
 }
+
+#[test]
+fn hil_stop_quick_stops_the_drive_over_udp_and_the_recording_says_where() {
+    let _serial = one_at_a_time();
+    let host = DriveHost::new(8);
+    let dir = scratch("drive-quick-stop");
+    let name = loop_name("drive-qs");
+    let report = dir.join("emu.json");
+    let (emu, url) = host.emulator(&[], &report);
+    let out = dir.join("run");
+    let up = std::process::Command::new(bin("hil"))
+        .args([
+            "up", "--plant", "bridge", "--drive", &url, "--mode", "realtime",
+        ])
+        .args([
+            "--scenario",
+            "emps-train",
+            "--duration",
+            "20",
+            "--loop",
+            &name,
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    // Well into the loop, as `hil status` sees it.
+    let until = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let look = std::process::Command::new(bin("hil"))
+            .args(["status", "--loop", &name, "--json"])
+            .output()
+            .unwrap();
+        let ticks = serde_json::from_slice::<serde_json::Value>(&look.stdout)
+            .ok()
+            .and_then(|v| v["clock"]["ticks"].as_u64());
+        if ticks.is_some_and(|t| t > 1000) {
+            break;
+        }
+        assert!(std::time::Instant::now() < until, "the loop did not run");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    hil_ok(&["stop", "--loop", &name]);
+    let result = up.wait_with_output().unwrap();
+    assert!(result.status.success(), "{:?}", result.status);
+    let session = emulator_report(emu, &report);
+    let s = summary(&out);
+    println!("quick stop over UDP: {}\nemulator: {session}", s["link"]);
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert_eq!(s["lost"], 0, "every tick before the stop is recorded");
+    assert_eq!(
+        s["link"]["quick_stop"],
+        serde_json::json!([
+            "operation enabled",
+            "quick stop active",
+            "switch on disabled"
+        ]),
+        "{}",
+        s["link"]
+    );
+    let began = session["quick_stops"].as_array().unwrap();
+    assert_eq!(began.len(), 1, "{session}");
+    assert!(
+        began[0].as_u64().unwrap() >= ticks,
+        "after the loop's last tick: {session}"
+    );
+    assert_eq!(session["quick_stops_completed"], 1);
+    let rec = recording(&out.join("run.mcap"));
+    assert_eq!(
+        rec.metadata["hil.end"]["ended"],
+        format!("quick stop at tick {ticks}: the drive was sent the CiA 402 quick stop")
+    );
+}

@@ -479,3 +479,90 @@ fn a_rig_file_maps_signals_to_standard_objects_with_their_scales() {
         "{err}"
     );
 }
+
+/// Waits until loop `name` has run `tick` ticks, as `hil status` sees it.
+fn wait_for_tick(name: &str, tick: u64) {
+    let until = std::time::Instant::now() + Duration::from_secs(30);
+    while std::time::Instant::now() < until {
+        let out = std::process::Command::new(bin("hil"))
+            .args(["status", "--loop", name, "--json"])
+            .output()
+            .unwrap();
+        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout)
+            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > tick)
+        {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("loop {name} did not reach tick {tick}");
+}
+
+#[test]
+fn hil_stop_quick_stops_the_ethercat_drive_and_the_recording_says_where() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(6) else { return };
+    let dir = scratch("ethercat-quick-stop");
+    let name = loop_name("ecat-qs");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&[], &report);
+    let out = dir.join("run");
+    let url = bus.url();
+    let up = std::process::Command::new(bin("hil"))
+        .args([
+            "up", "--plant", "bridge", "--drive", &url, "--mode", "realtime",
+        ])
+        .args([
+            "--scenario",
+            "emps-train",
+            "--duration",
+            "20",
+            "--loop",
+            &name,
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    wait_for_tick(&name, 1000);
+    let stopped = hil_ok(&["stop", "--loop", &name]);
+    assert!(String::from_utf8_lossy(&stopped.stdout).contains("stopped"));
+    let result = up.wait_with_output().unwrap();
+    assert!(
+        result.status.success(),
+        "hil up after a quick stop: {:?}",
+        result.status
+    );
+    let drive = drive_report(emu, &report);
+    let s = summary(&out);
+    println!("quick stop over EtherCAT: {}\ndrive: {drive}", s["link"]);
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert!((1000..20_000).contains(&ticks), "{ticks}");
+    assert_eq!(s["lost"], 0, "every tick before the stop is recorded");
+    // The drive went from operation enabled through quick stop active to switch on disabled,
+    // once, at the stop (each exchange's feedback is from before its controlword).
+    assert_eq!(
+        s["link"]["quick_stop"],
+        serde_json::json!([
+            "operation enabled",
+            "quick stop active",
+            "switch on disabled"
+        ]),
+        "{}",
+        s["link"]
+    );
+    let began = drive["quick_stops"].as_array().unwrap();
+    assert_eq!(began.len(), 1, "{drive}");
+    assert!(
+        began[0].as_u64().unwrap() >= ticks,
+        "after the last tick: {drive}"
+    );
+    assert_eq!(drive["quick_stops_completed"], 1);
+    let rec = recording(&out.join("run.mcap"));
+    assert_eq!(
+        rec.metadata["hil.end"]["ended"],
+        format!("quick stop at tick {ticks}: the drive was sent the CiA 402 quick stop")
+    );
+    assert_eq!(rec.channel("command").unwrap().ticks.len() as u64, ticks);
+}

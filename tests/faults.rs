@@ -448,3 +448,39 @@ fn a_reference_generator_behind_the_clock_ends_the_loop_with_one_line() {
     assert!(rec.has_summary, "the logger finalised the recording");
     every_channel_whole_from_tick_0(&rec);
 }
+
+#[test]
+fn hil_stop_ends_a_running_loop_at_a_tick_and_the_recording_says_it_was_a_quick_stop() {
+    let dir = scratch("hil-stop");
+    let name = loop_name("hil-stop");
+    let mut up = std::process::Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--mode",
+            "realtime",
+            "--duration",
+            "20",
+        ])
+        .args(["--loop", &name, "--quiet", "--out"])
+        .arg(&dir)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    hil_ok(&["stop", "--loop", &name]);
+    assert!(up.wait().unwrap().success());
+    let rec = recording(&dir.join("run.mcap"));
+    let ticks: u64 = rec.metadata["hil.end"]["ticks"].parse().unwrap();
+    assert_eq!(
+        rec.metadata["hil.end"]["ended"],
+        format!("quick stop at tick {ticks}")
+    );
+    assert!(ticks > 100 && ticks < 20_000, "{ticks}");
+    assert_eq!(rec.channel("command").unwrap().ticks.len() as u64, ticks);
+    assert_eq!(summary(&dir)["lost"], 0);
+    // Nothing runs any more: a second stop is refused in one line.
+    let again = hil(&["stop", "--loop", &name]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("no running loop"));
+}

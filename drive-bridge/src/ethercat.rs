@@ -65,6 +65,8 @@ struct BusCounts {
     not_sent: u64,
     /// Real time: loop ticks minus drive cycles at the end (commands the drive never got).
     drive_cycle_lag: i64,
+    /// A quick stop: the drive's states after it, in order (`None`: the loop ended otherwise).
+    quick_stop: Option<Vec<String>>,
     #[serde(flatten)]
     log: crate::drive_state::FaultLog,
     /// Exchange round trip.
@@ -231,6 +233,17 @@ impl EthercatDrive {
         }
         if let Some(timing) = ports.timing.as_mut() {
             timing.send(frame)?;
+        }
+        Ok(())
+    }
+
+    fn close_bus(&mut self) -> Result<(), SideError> {
+        if let Some(f) = self.last_feedback {
+            self.counts.drive_cycle_lag = self.ticks as i64 - i64::from(f.cycle);
+        }
+        self.finish_counts();
+        if let Some(bus) = self.bus.take() {
+            bus.close()?;
         }
         Ok(())
     }
@@ -429,14 +442,32 @@ impl PlantSide for EthercatDrive {
     fn close(&mut self) -> Result<(), SideError> {
         // Torque off, then the bus back to INIT: the drive leaves the cyclic states.
         let _ = self.exchange(controlword::SHUTDOWN);
-        if let Some(f) = self.last_feedback {
-            self.counts.drive_cycle_lag = self.ticks as i64 - i64::from(f.cycle);
+        self.close_bus()
+    }
+
+    fn quick_stop(&mut self) -> Result<(), SideError> {
+        // CiA 402 quick stop (controlword 0x0002, transition 11), held cycle after cycle until
+        // the drive says the stop is complete (switch on disabled, transition 12), for at most
+        // the link's timeout; then the bus back to INIT.
+        let until = now_ns() + self.timeout_ns();
+        let mut next = now_ns();
+        let mut seen = Vec::new();
+        while now_ns() < until {
+            sleep_until_ns(next);
+            next += self.setup.dt_ns;
+            let Some(f) = self.exchange(controlword::QUICK_STOP)? else {
+                continue;
+            };
+            let state = State::from_statusword(f.statusword);
+            if seen.last() != Some(&state) {
+                seen.push(state);
+            }
+            if state == State::SwitchOnDisabled || state == State::Fault {
+                break;
+            }
         }
-        self.finish_counts();
-        if let Some(bus) = self.bus.take() {
-            bus.close()?;
-        }
-        Ok(())
+        self.counts.quick_stop = Some(seen.iter().map(|s| s.to_string()).collect());
+        self.close_bus()
     }
 
     fn misses(&self) -> u64 {

@@ -19,7 +19,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use hil_drive_link::cia402::State;
+use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::sequence::{Arrival, SequenceTracker};
 use hil_drive_link::session::{Session, Setup};
 use hil_drive_link::transport::UdpClient;
@@ -57,6 +57,8 @@ fn main() -> ExitCode {
 #[derive(Debug, Default, serde::Serialize)]
 struct LinkCounts {
     link: String,
+    /// A quick stop: the drive's states after it, in order (`None`: the loop ended otherwise).
+    quick_stop: Option<Vec<String>>,
     /// Ticks whose feedback did not come in time: the loop went on with the sample held.
     held: u64,
     /// Of those, the frames that never came at all.
@@ -388,6 +390,51 @@ impl PlantSide for Drive {
             self.note_drive_counts(f);
         }
         self.complete(draft, next.as_ref(), ports)
+    }
+
+    fn quick_stop(&mut self) -> Result<(), SideError> {
+        // CiA 402 quick stop (controlword 0x0002) in the commands answering the drive's next
+        // feedback frames, until it reports the stop complete (switch on disabled) or the
+        // link's timeout passes; then the session ends as usual. In lockstep the drive waits
+        // for the command of the cycle it is in, so that command goes first.
+        let timeout_ns = (self.drive.timeout_s * 1e9) as u64;
+        let until = now_ns() + timeout_ns;
+        let mut seen: Vec<State> = Vec::new();
+        let mut cycle = self.tracker.expected().saturating_sub(1);
+        if !self.realtime {
+            self.session
+                .send_command(cycle, controlword::QUICK_STOP, &[])?;
+        }
+        while now_ns() < until {
+            let got = match self.backlog.pop_front().or_else(|| self.ahead.take()) {
+                Some(f) => Some(f),
+                None => self
+                    .session
+                    .next_feedback(Some((now_ns() + 100_000_000).min(until)))?,
+            };
+            let Some((f, _)) = got else {
+                if !self.realtime {
+                    self.session
+                        .send_command(cycle, controlword::QUICK_STOP, &[])?;
+                }
+                continue;
+            };
+            if f.seq < cycle {
+                continue;
+            }
+            cycle = f.seq;
+            let state = State::from_statusword(f.word);
+            if seen.last() != Some(&state) {
+                seen.push(state);
+            }
+            if state == State::SwitchOnDisabled || state == State::Fault {
+                break;
+            }
+            self.session
+                .send_command(cycle, controlword::QUICK_STOP, &[])?;
+        }
+        self.counts.quick_stop = Some(seen.iter().map(|s| s.to_string()).collect());
+        self.close()
     }
 
     fn close(&mut self) -> Result<(), SideError> {

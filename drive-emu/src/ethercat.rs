@@ -55,6 +55,10 @@ pub struct EthercatReport {
     pub faults: Vec<u64>,
     pub fault_resets: u64,
     pub watchdog_faults: u64,
+    /// Cycles at which a quick stop began (transition 11), and quick stops completed
+    /// (quick stop active → switch on disabled, transition 12).
+    pub quick_stops: Vec<u64>,
+    pub quick_stops_completed: u64,
     pub ended_by: String,
 }
 
@@ -147,8 +151,18 @@ impl Application for ServoDrive {
         // the plant moves only for the command of the cycle the drive is in.
         let before = self.machine.state();
         self.machine.apply(od.u16(servo::CONTROLWORD, 0));
-        if before == hil_drive_link::cia402::State::Fault && self.machine.state() != before {
+        use hil_drive_link::cia402::State;
+        let after = self.machine.state();
+        if before == State::Fault && after != before {
             self.report.fault_resets += 1;
+        }
+        match (before, after) {
+            (State::QuickStopActive, State::QuickStopActive) => {}
+            (_, State::QuickStopActive) => self.report.quick_stops.push(self.cycle),
+            (State::QuickStopActive, State::SwitchOnDisabled) => {
+                self.report.quick_stops_completed += 1
+            }
+            _ => {}
         }
         let command_cycle = od.u32(servo::COMMAND_CYCLE, 0);
         if command_cycle != self.cycle as u32 {

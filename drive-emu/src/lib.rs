@@ -98,6 +98,10 @@ pub struct SessionReport {
     pub corrupt: u64,
     pub watchdog_faults: u64,
     pub fault_resets: u64,
+    /// Cycles at which a quick stop began (transition 11), and quick stops completed
+    /// (quick stop active → switch on disabled, transition 12).
+    pub quick_stops: Vec<u64>,
+    pub quick_stops_completed: u64,
     pub ended_by: String,
     pub injected: Injected,
 }
@@ -431,8 +435,17 @@ fn take_command(drive: &mut Drive, f: &LinkFrame) {
     drive.last_command = (f.stamp_ns, now_ns());
     let before = drive.machine.state();
     drive.machine.apply(f.word);
-    if before == State::Fault && drive.machine.state() != before {
+    let after = drive.machine.state();
+    if before == State::Fault && after != before {
         drive.report.fault_resets += 1;
+    }
+    match (before, after) {
+        (State::QuickStopActive, State::QuickStopActive) => {}
+        (_, State::QuickStopActive) => drive.report.quick_stops.push(f.seq),
+        (State::QuickStopActive, State::SwitchOnDisabled) => {
+            drive.report.quick_stops_completed += 1
+        }
+        _ => {}
     }
     let mut u = [0.0; MAX_SIGNALS];
     if drive.machine.torque_enabled() {

@@ -10,6 +10,7 @@ mod plot;
 mod replay;
 mod set;
 mod status;
+mod stop;
 mod summary;
 mod up;
 
@@ -41,6 +42,9 @@ enum Commands {
     Up(UpArgs),
     /// The running loops of this user; with --loop, its processes, streams and clock.
     Status(status::StatusArgs),
+    /// Quick stop of a running loop: it stops at the next tick and a drive is sent the CiA 402
+    /// quick stop (as a second Ctrl-C at `hil up` does).
+    Stop(stop::StopArgs),
     /// Change a controller parameter of a running loop at a tick boundary (`ctrl.kp_1_s=150`).
     Set(set::SetArgs),
     /// Run the same loop in this one process, without IPC: the reference implementation.
@@ -214,6 +218,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
         Commands::Replay(args) => replay::replay(&args),
         Commands::Set(args) => set::set(&args),
+        Commands::Stop(args) => stop::stop(&args),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),
         Commands::BenchPeer {

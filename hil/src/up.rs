@@ -19,7 +19,7 @@ use hil_services::report::ProcessReport;
 use hil_services::sample::StatusReport;
 use hil_services::settings::BadInput;
 use hil_services::stats::Percentiles;
-use hil_services::stop::StopFlag;
+use hil_services::stop::{QUICK_STOP_SIGNAL, StopCount, StopFlag};
 use hil_services::{Mode, Role, StatusSample};
 use std::os::unix::process::CommandExt;
 
@@ -156,6 +156,7 @@ fn signal(member: &Member, sig: i32) {
 pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<Summary> {
     let settings = plan.settings();
     let stop = StopFlag::install().context("installing signal handlers")?;
+    let stops = StopCount::install().context("installing signal handlers")?;
     let report = |role: &str| opts.run_dir.join(format!("{role}.json"));
     let common = |role: &str| -> Vec<String> {
         vec![
@@ -249,13 +250,26 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     let started = Instant::now();
     let (mut plant_tick, mut plant_rate, mut misses, mut rms) = (0.0, 0.0, 0.0, f64::NAN);
     let mut forwarded_stop = false;
+    let mut forwarded_quick = false;
     let mut failure: Option<String> = None;
     let mut last_line = Instant::now();
     loop {
-        if stop.is_set() && !forwarded_stop {
+        // A second Ctrl-C asks for a quick stop: the clock master stops the loop and sends a
+        // drive the CiA 402 quick stop (a quick stop is a stop too, so it is sent alone).
+        let quick = stops.get() >= 2;
+        if stop.is_set() && (!forwarded_stop || (quick && !forwarded_quick)) {
+            let sig = if quick {
+                QUICK_STOP_SIGNAL
+            } else {
+                libc::SIGINT
+            };
             forwarded_stop = true;
+            forwarded_quick |= quick;
+            if quick && !opts.quiet {
+                eprintln!("\nhil up: quick stop: the drive is sent the CiA 402 quick stop");
+            }
             match members.iter().find(|m| m.role == "plant") {
-                Some(plant) => signal(plant, libc::SIGINT),
+                Some(plant) => signal(plant, sig),
                 // A host without the clock stops its part; its gateway's going ends the loop
                 // on the others, saying so.
                 None => members.iter().for_each(|m| signal(m, libc::SIGINT)),

@@ -113,6 +113,15 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let ended = match (&fault, &peer_lost, stopped_by_signal) {
         (Some(reason), _, _) => format!("fault: {reason}"),
         (None, Some(lost), _) => lost.to_string(),
+        (None, None, _) if ticks.stopped() == Some(true) => match plan.config.drive {
+            Some(_) => format!(
+                "quick stop at tick {loop_ticks}: the drive was sent the CiA 402 quick stop"
+            ),
+            None => format!("quick stop at tick {loop_ticks}"),
+        },
+        (None, None, _) if ticks.stopped() == Some(false) => {
+            format!("stopped by signal at tick {loop_ticks}")
+        }
         (None, None, true) => "stopped by signal".to_string(),
         (None, None, false) if ticks.end() == Some(plan.ticks) => ENDED_COMPLETE.to_string(),
         (None, None, false) => format!(

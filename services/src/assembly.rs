@@ -17,6 +17,8 @@ pub struct Lane {
     fault: Option<String>,
     /// A sample of this stream broke the contract here: the lane ends there.
     rejected: Option<String>,
+    /// The producer was stopped: `Some(true)` a quick stop.
+    stopped: Option<bool>,
     received: u64,
 }
 
@@ -44,6 +46,7 @@ impl Lane {
             queue: VecDeque::new(),
             end: None,
             fault: None,
+            stopped: None,
             rejected: None,
             received: 0,
         }
@@ -113,6 +116,7 @@ impl TickAssembler {
                 if frame.is_end() {
                     lane.end = Some(frame.tick);
                     lane.fault = frame.fault();
+                    lane.stopped = frame.stopped();
                 } else {
                     lane.received += 1;
                     lane.queue.push_back(frame);
@@ -142,6 +146,14 @@ impl TickAssembler {
         } else {
             std::time::Duration::from_micros(200)
         })
+    }
+
+    /// Whether a stop ended the loop, from the plant's end marker: `Some(true)` a quick stop.
+    pub fn stopped(&self) -> Option<bool> {
+        self.lanes
+            .iter()
+            .find(|l| l.stream == Stream::Sensor)
+            .and_then(|l| l.stopped)
     }
 
     /// The loop's length, once the plant has ended it.

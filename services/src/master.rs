@@ -138,6 +138,11 @@ pub trait PlantSide {
     fn close(&mut self) -> Result<(), SideError> {
         Ok(())
     }
+    /// The end of the loop by a quick stop: a drive is sent the CiA 402 quick stop and
+    /// brought to a halt before the link closes. A side without a drive just closes.
+    fn quick_stop(&mut self) -> Result<(), SideError> {
+        self.close()
+    }
     /// Deadline misses so far.
     fn misses(&self) -> u64;
     /// The side's figures for the report's details, beside the tick's own.
@@ -262,9 +267,16 @@ pub fn run(
     // a rejected sample is recorded in the end markers (the safe state: no command applied).
     // Each end marker carries the number of samples its stream carried.
     let dt_ns = setup.dt_ns;
+    let quick = stop.is_quick();
     let end = |n: u64| match &fault {
         Some(f) => Frame::end_with(n, n * dt_ns, f),
-        None => Frame::end(n, n * dt_ns),
+        None => {
+            let mut marker = Frame::end(n, n * dt_ns);
+            if stop.is_set() {
+                marker.flags |= Frame::STOPPED | if quick { Frame::QUICK_STOP } else { 0 };
+            }
+            marker
+        }
     };
     sensors.send(end(sensors.sent()))?;
     if let Some(t) = truth.as_mut() {
@@ -273,7 +285,11 @@ pub fn run(
     if let Some(t) = ports.timing.as_mut() {
         t.send(end(t.sent()))?;
     }
-    let closed = side.close();
+    let closed = if quick {
+        side.quick_stop()
+    } else {
+        side.close()
+    };
     let wall_s = now_ns().saturating_sub(wall_start_ns) as f64 * 1e-9;
     let published = sensors.sent();
     match &args.report {
@@ -303,6 +319,7 @@ pub fn run(
                 "ticks": completed,
                 "wall_s": wall_s,
                 "stopped_by_signal": stop.is_set(),
+                "quick_stop": quick,
                 "abandoned_tick": abandoned.then_some(completed),
                 "error": outcome.as_ref().err().map(|e| e.to_string()),
                 "late_commands": commands.late(),
@@ -484,7 +501,11 @@ impl Tick<'_> {
                 return Err(MasterError::Loop(reason));
             }
         }
-        if self.completed == s.ticks && !self.stop.is_set() {
+        // A stop at a tick boundary ends a whole loop too: its last tick's timing is told.
+        if self.completed > 0
+            && !self.abandoned
+            && (self.completed == s.ticks || self.stop.is_set())
+        {
             side.last_tick_done(ports).map_err(side_err)?;
         }
         Ok(())

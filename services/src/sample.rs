@@ -233,6 +233,10 @@ impl Frame {
     /// End markers only: the stream ended because a process rejected a sample that broke the
     /// contract; the values say who and what ([`FrameError::to_values`]).
     pub const FAULT: u32 = 4;
+    /// End markers only: the loop was stopped (a signal) at this tick boundary.
+    pub const STOPPED: u32 = 8;
+    /// End markers only, with `STOPPED`: a quick stop; a drive was sent the CiA 402 quick stop.
+    pub const QUICK_STOP: u32 = 16;
 
     pub fn new(tick: u64, time_ns: u64, values: &[f64]) -> Self {
         let mut frame = Frame {
@@ -287,6 +291,12 @@ impl Frame {
 
     pub fn is_end(&self) -> bool {
         self.flags & Frame::END != 0
+    }
+
+    /// How a stop ended the loop, from an end marker: `Some(true)` a quick stop.
+    pub fn stopped(&self) -> Option<bool> {
+        (self.is_end() && self.flags & Frame::STOPPED != 0)
+            .then_some(self.flags & Frame::QUICK_STOP != 0)
     }
 
     pub fn values(&self) -> &[f64] {
