@@ -569,22 +569,7 @@ fn hil_stop_quick_stops_the_drive_over_udp_and_the_recording_says_where() {
         .arg(&out)
         .spawn()
         .unwrap();
-    // Well into the loop, as `hil status` sees it.
-    let until = std::time::Instant::now() + Duration::from_secs(30);
-    loop {
-        let look = std::process::Command::new(bin("hil"))
-            .args(["status", "--loop", &name, "--json"])
-            .output()
-            .unwrap();
-        let ticks = serde_json::from_slice::<serde_json::Value>(&look.stdout)
-            .ok()
-            .and_then(|v| v["clock"]["ticks"].as_u64());
-        if ticks.is_some_and(|t| t > 1000) {
-            break;
-        }
-        assert!(std::time::Instant::now() < until, "the loop did not run");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_tick(&name, 1000);
     hil_ok(&["stop", "--loop", &name]);
     let result = up.wait_with_output().unwrap();
     assert!(result.status.success(), "{:?}", result.status);

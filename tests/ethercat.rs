@@ -480,24 +480,6 @@ fn a_rig_file_maps_signals_to_standard_objects_with_their_scales() {
     );
 }
 
-/// Waits until loop `name` has run `tick` ticks, as `hil status` sees it.
-fn wait_for_tick(name: &str, tick: u64) {
-    let until = std::time::Instant::now() + Duration::from_secs(30);
-    while std::time::Instant::now() < until {
-        let out = std::process::Command::new(bin("hil"))
-            .args(["status", "--loop", name, "--json"])
-            .output()
-            .unwrap();
-        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout)
-            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > tick)
-        {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    panic!("loop {name} did not reach tick {tick}");
-}
-
 #[test]
 fn hil_stop_quick_stops_the_ethercat_drive_and_the_recording_says_where() {
     let _serial = one_at_a_time();

@@ -5,31 +5,12 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use hil_tests::*;
 
 /// The cascade's law `ν = kv·(kp·e − v̂)`, evaluated as the controller does.
 fn nu(kp: f64, kv: f64, error: f64, velocity: f64) -> f64 {
     kv * (kp * error - velocity)
-}
-
-/// Waits until `hil status` sees loop `name` past `tick`.
-fn wait_for_tick(name: &str, tick: u64) {
-    let until = Instant::now() + Duration::from_secs(30);
-    while Instant::now() < until {
-        let out = Command::new(bin("hil"))
-            .args(["status", "--loop", name, "--json"])
-            .output()
-            .unwrap();
-        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout)
-            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > tick)
-        {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    panic!("loop {name} did not reach tick {tick}");
 }
 
 #[test]

@@ -64,6 +64,24 @@ pub fn hil_ok(args: &[&str]) -> Output {
     out
 }
 
+/// Waits until `hil status` sees loop `name` past `tick` (a running loop, well started).
+pub fn wait_for_tick(name: &str, tick: u64) {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while std::time::Instant::now() < until {
+        let out = Command::new(bin("hil"))
+            .args(["status", "--loop", name, "--json"])
+            .output()
+            .expect("run hil status");
+        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout)
+            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > tick)
+        {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    panic!("loop {name} did not reach tick {tick}");
+}
+
 pub fn recording(path: &Path) -> Recording {
     Recording::read(path).unwrap_or_else(|e| panic!("{e}"))
 }
