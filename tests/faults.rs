@@ -346,7 +346,10 @@ fn another_user_cannot_reach_a_running_loop() {
             [ -e "$f" ] || continue
             tried=$((tried+1))
             cat "$f" > /dev/null 2>&1 && { echo "read $f"; reached=$((reached+1)); }
-            printf x 2> /dev/null >> "$f" && { echo "wrote $f"; reached=$((reached+1)); }
+            # nocreat: a segment another loop removed after the glob must not be made anew
+            # (as nobody's own file) and taken for one of ours.
+            printf x | dd of="$f" conv=notrunc,nocreat oflag=append status=none 2> /dev/null \
+                && { echo "wrote $f"; reached=$((reached+1)); }
         done
         for d in "$ROOT" "$ROOT/iceoryx2" "$ROOT/iceoryx2/services"; do
             tried=$((tried+1))
