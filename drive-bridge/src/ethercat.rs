@@ -114,7 +114,7 @@ impl EthercatDrive {
     pub fn open(setup: BusSetup) -> Result<EthercatDrive, SideError> {
         // Real time: a lost frame costs a few ticks, not more. Lockstep: long enough that a
         // busy machine's late reply is rare (a late reply is dropped, its exchange repeated).
-        let cycle_timeout = if setup.realtime {
+        let pdu_timeout = if setup.realtime {
             Duration::from_nanos((4 * setup.dt_ns).max(5_000_000))
         } else {
             Duration::from_millis(20)
@@ -124,8 +124,7 @@ impl EthercatDrive {
             sensors: setup.sensors.clone(),
             inputs: setup.inputs.clone(),
             cycle_ns: setup.dt_ns,
-            cycle_timeout,
-            setup_timeout: Duration::from_millis(200),
+            pdu_timeout,
             state_timeout: Duration::from_secs_f64(setup.drive.timeout_s.max(1.0)),
             fifo_priority: setup.fifo_priority,
             rig: setup.rig.clone(),

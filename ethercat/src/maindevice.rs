@@ -60,12 +60,9 @@ pub struct BusOptions {
     pub sensors: Vec<Carrier>,
     pub inputs: Vec<Carrier>,
     pub cycle_ns: u64,
-    /// A cyclic exchange whose frame is not back within this is lost.
-    pub cycle_timeout: Duration,
-    /// Every other frame (scanning, configuration, state changes) may take this long: a busy
-    /// machine holds a drive off for longer than a cycle now and then, and bring-up has no
-    /// deadline to keep (ethercrab's one PDU timeout per MainDevice is this one).
-    pub setup_timeout: Duration,
+    /// A frame not back within this is lost (one timeout serves start-up and the cycle:
+    /// ethercrab has one per MainDevice).
+    pub pdu_timeout: Duration,
     pub state_timeout: Duration,
     /// SCHED_FIFO priority of the frame thread (it is on the loop's critical path).
     pub fifo_priority: Option<i32>,
@@ -133,7 +130,6 @@ pub struct Bus {
     group: Group,
     layout: Layout,
     frames: Arc<FrameCounts>,
-    cycle_timeout: Duration,
     /// The drive's name and identity, for summaries.
     pub subdevice: String,
 }
@@ -162,7 +158,7 @@ impl Bus {
             .map_err(|_| drive("the bus is already open in this process".into()))?;
         let timeouts = Timeouts {
             state_transition: options.state_timeout,
-            pdu: options.setup_timeout,
+            pdu: options.pdu_timeout,
             eeprom: Duration::from_millis(200),
             wait_loop_delay: Duration::from_millis(1),
             mailbox_echo: Duration::from_millis(500),
@@ -223,7 +219,6 @@ impl Bus {
             group,
             layout,
             frames,
-            cycle_timeout: options.cycle_timeout,
             subdevice,
         })
     }
@@ -254,20 +249,10 @@ impl Bus {
                 put(out, *at, &carrier.kind.encode(*v, carrier.scale));
             }
         }
-        // Dropping ethercrab's exchange at the deadline releases its frame slot; a reply that
-        // comes after it is counted late by the frame thread.
-        let deadline = self.cycle_timeout;
-        let exchanged = smol::block_on(smol::future::or(
-            async { Some(self.group.tx_rx(self.md).await) },
-            async {
-                smol::Timer::after(deadline).await;
-                None
-            },
-        ));
-        let response = match exchanged {
-            Some(Ok(r)) => r,
-            None | Some(Err(ethercrab::error::Error::Timeout(_))) => return Ok(None),
-            Some(Err(e)) => return Err(err("exchanging process data", e)),
+        let response = match smol::block_on(self.group.tx_rx(self.md)) {
+            Ok(r) => r,
+            Err(ethercrab::error::Error::Timeout(_)) => return Ok(None),
+            Err(e) => return Err(err("exchanging process data", e)),
         };
         let sd = self
             .group
