@@ -7,6 +7,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/deps.sh
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hil-target}"
+# An install whose background part still builds holds the build directory: wait for it, saying
+# so (cargo would wait too, silently).
+if [ "$(cat "$CARGO_TARGET_DIR/hil-install.status" 2>/dev/null)" = running ]; then
+  ./scripts/install.sh --wait || true
+fi
 venv="${HIL_VENV:-$HOME/.cache/hil-venv}"
 if [ ! -x "$venv/bin/python3" ]; then
   # System site packages: readers already installed for this Python are used as they are.

@@ -90,25 +90,39 @@ fn a_truncated_recording_is_reported() {
     fails_with(&["mcap", "info", cut.to_str().unwrap()], "cut.mcap");
 }
 
+/// The loop's binaries alone, as install.sh links them before it builds the rest in the
+/// background: a plain loop runs; one that needs the viewer bridge or the drive bridge says in
+/// one line what is missing and how to get it — waiting for the background part while it runs,
+/// running the install when none does — and starts nothing.
 #[test]
-fn a_loop_runs_before_the_viewer_bridge_is_built_and_one_that_needs_it_says_how_to_finish() {
+fn a_loop_runs_before_the_install_has_finished_and_one_that_needs_more_says_how_to_get_it() {
     let dir = scratch("no-bridge");
-    // The loop's binaries alone, as install.sh links them before it builds the viewer bridge.
+    // Laid out like install.sh's build directory: binaries in release/, its state beside.
+    let release = dir.join("release");
+    std::fs::create_dir_all(&release).unwrap();
     for binary in ["hil", "hil-plant", "hil-ctrl", "hil-refgen", "hil-logger"] {
-        let target = dir.join(binary);
+        let target = release.join(binary);
         if std::fs::hard_link(bin(binary), &target).is_err() {
             std::fs::copy(bin(binary), &target).unwrap();
         }
     }
     let hil = |args: &[&str]| {
-        std::process::Command::new(dir.join("hil"))
+        std::process::Command::new(release.join("hil"))
             .args(args)
             .env("PATH", "/usr/bin:/bin")
             .output()
             .unwrap()
     };
+    let refused = |args: &[&str], says: &str| {
+        let out = hil(args);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(says), "{err}");
+    };
     let rrd = dir.join("run.rrd");
-    let out = hil(&[
+    let rrd_out = dir.join("with-rrd");
+    let with_rrd = [
         "up",
         "--plant",
         "sim",
@@ -117,16 +131,31 @@ fn a_loop_runs_before_the_viewer_bridge_is_built_and_one_that_needs_it_says_how_
         "--rrd",
         rrd.to_str().unwrap(),
         "--out",
-        dir.join("with-rrd").to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(
-        err.contains(
-            "--rrd needs hil-viewer-bridge, which is not built yet: run ./scripts/install.sh"
+        rrd_out.to_str().unwrap(),
+    ];
+    refused(
+        &with_rrd,
+        "--rrd needs hil-viewer-bridge, which is not built yet: run ./scripts/install.sh",
+    );
+    std::fs::write(dir.join("hil-install.status"), "running\n").unwrap();
+    refused(
+        &with_rrd,
+        &format!(
+            "--rrd needs hil-viewer-bridge, which the install is still building in the background (log: {}); ./scripts/install.sh --wait waits for it",
+            dir.join("hil-install.log").display()
         ),
-        "{err}"
+    );
+    refused(
+        &[
+            "up",
+            "--plant",
+            "bridge",
+            "--drive",
+            "udp://127.0.0.1:9",
+            "--out",
+            dir.join("with-drive").to_str().unwrap(),
+        ],
+        "a drive in the plant's place needs hil-drive-bridge, which the install is still building",
     );
     assert!(!rrd.exists(), "nothing started");
     let name = loop_name("no-bridge");

@@ -81,26 +81,176 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
     }
 }
 
-/// The logger itself is killed: what it wrote stays recoverable, and `hil mcap recover`
-/// rebuilds summary and index around every complete message.
+/// A tick in `range` that differs from run to run: the kill must not always land on the same
+/// point of a chunk or of a drain.
+fn random_tick(range: std::ops::Range<u64>) -> u64 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as u64;
+    range.start + nanos % (range.end - range.start)
+}
+
+/// The logger is killed at a random tick of a running loop: `hil up` starts another in its place,
+/// which continues in `run.1.mcap` from what the loop's publishers retained. Together the two
+/// files hold every tick of every stream, the overlap is the same samples, the first file is
+/// recovered in place, and the loop itself never noticed (lost 0, exit 0). In real time (5 kHz,
+/// so that the kill comes after the retained window and the second file cannot simply start at
+/// tick 0) and in lockstep (where the loop waits on the dead logger's full buffers until the new
+/// one is there).
 #[test]
-fn a_killed_logger_leaves_a_recoverable_recording() {
+fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
+    let _serial = one_at_a_time();
+    let cases: [(&str, &[&str], u64, std::ops::Range<u64>); 2] = [
+        (
+            "realtime",
+            &["--mode", "realtime", "--rate-hz", "5000"],
+            30_000,
+            17_000..24_000,
+        ),
+        ("lockstep", &[], 600_000, 100_000..400_000),
+    ];
+    for (mode, flags, ticks, kill_range) in cases {
+        let dir = scratch(&format!("fault-logger-{mode}"));
+        let out = dir.display().to_string();
+        let name = loop_name(&format!("logger-{mode}"));
+        let child = Command::new(bin("hil"))
+            .args(["up", "--plant", "sim", "--scenario", "p2p", "--quiet"])
+            .args([
+                "--ticks",
+                &ticks.to_string(),
+                "--loop",
+                &name,
+                "--out",
+                &out,
+            ])
+            .args(flags)
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start hil up");
+        let kill_at = random_tick(kill_range);
+        wait_for_tick(&name, kill_at);
+        let pid = find_process("hil-logger", &out).expect("logger running");
+        // SAFETY: kill(2) of a process this test started (through hil up).
+        unsafe { kill(pid, 9) };
+        let result = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&result.stderr);
+        println!("{mode}: logger killed past tick {kill_at}: {err}");
+        assert_eq!(result.status.code(), Some(0), "{err}");
+        assert!(
+            err.contains(&format!(
+                "hil-logger (pid {pid}) was killed by signal 9; hil-logger (pid"
+            )),
+            "{err}"
+        );
+        assert!(err.contains("continues the recording in"), "{err}");
+
+        let first = recording(&dir.join("run.mcap"));
+        assert!(
+            first.has_summary,
+            "the dead logger's file is recovered in place"
+        );
+        every_channel_whole_from_tick_0(&first);
+        let second = recording(&dir.join("run.1.mcap"));
+        assert!(second.has_summary, "the new logger finished its file");
+        assert_eq!(second.metadata["hil.continues"]["file"], "run.mcap");
+        let start: u64 = second.metadata["hil.end"]["first_tick"].parse().unwrap();
+        assert!(
+            start > 0,
+            "{mode}: the retained window did not reach back to tick 0"
+        );
+        for channel in &second.channels {
+            let (gaps, repeats) = channel.gaps_and_repeats();
+            assert!(
+                gaps.is_empty() && repeats == 0,
+                "{}: {gaps:?}",
+                channel.topic
+            );
+            assert_eq!(channel.ticks.first(), Some(&start), "{}", channel.topic);
+        }
+        let merged = hil_logger::parts::Merged::of(&[first.clone(), second.clone()]);
+        assert_eq!(merged.streams.len(), first.channels.len());
+        for (stream, channel) in &merged.streams {
+            assert!(
+                channel.missing(ticks).is_empty(),
+                "{mode} {stream}: ticks missing across the files: {:?} (first file to {:?}, second from {start})",
+                channel.missing(ticks),
+                first.channel(stream).and_then(|c| c.ticks.last())
+            );
+            assert!(channel.overlap > 0, "{stream}: the files overlap");
+            assert_eq!(
+                channel.disagreements, 0,
+                "{stream}: the overlap is the same samples"
+            );
+        }
+        let s = summary(&dir);
+        assert_eq!(s["ticks"], ticks);
+        assert_eq!(s["lost"], 0, "{s}");
+        assert_eq!(s["part_disagreements"], 0);
+        assert_eq!(s["recording_parts"].as_array().map(Vec::len), Some(2));
+        assert_eq!(s["tracking"]["samples"], ticks, "tracking over both files");
+        for file in ["run.mcap", "run.1.mcap"] {
+            let info = hil(&["mcap", "info", dir.join(file).to_str().unwrap()]);
+            assert!(
+                info.status.success(),
+                "{file}: {}",
+                String::from_utf8_lossy(&info.stdout)
+            );
+        }
+        println!(
+            "{mode}: run.mcap ticks 0..{:?}, run.1.mcap from {start}",
+            first.channel("sensor").and_then(|c| c.ticks.last())
+        );
+    }
+}
+
+/// A logger that keeps dying has a cause a restart will not remove: after three restarts the
+/// next death fails the loop, naming the logger, and its file stays recoverable — `hil mcap
+/// recover` rebuilds summary and index around every complete message.
+#[test]
+fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
     let _serial = one_at_a_time();
     let dir = scratch("fault-logger");
     let out = dir.display().to_string();
-    let child = endless_loop(&loop_name("logger"), &out, true);
-    std::thread::sleep(Duration::from_millis(2000));
-    let pid = find_process("hil-logger", &out).expect("logger running");
-    // SAFETY: kill(2) of a process this test started (through hil up).
-    unsafe { kill(pid, 9) };
+    let name = loop_name("logger");
+    let child = endless_loop(&name, &out, true);
+    let mut killed = Vec::new();
+    for death in 0..4 {
+        wait_for_tick(&name, 50_000 * (death + 1));
+        let pid = (0..200)
+            .find_map(|_| {
+                let pid = find_process("hil-logger", &out).filter(|p| !killed.contains(p));
+                if pid.is_none() {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                pid
+            })
+            .expect("a logger running");
+        // Let the new logger write a chunk or more of its own.
+        std::thread::sleep(Duration::from_millis(500));
+        // SAFETY: kill(2) of a process this test started (through hil up).
+        unsafe { kill(pid, 9) };
+        killed.push(pid);
+    }
     let result = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&result.stderr);
     assert_eq!(result.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains(&format!("hil-logger (pid {pid}) was killed by signal 9")),
+    assert_eq!(
+        err.matches("continues the recording in").count(),
+        3,
         "{err}"
     );
-    let broken = dir.join("run.mcap");
+    let last = killed[3];
+    assert!(
+        err.lines()
+            .last()
+            .is_some_and(|l| l.contains(&format!("hil-logger (pid {last}) was killed by signal 9"))),
+        "{err}"
+    );
+    for part in ["run.mcap", "run.1.mcap", "run.2.mcap"] {
+        assert!(recording(&dir.join(part)).has_summary, "{part} recovered");
+    }
+    let broken = dir.join("run.3.mcap");
     // A killed writer leaves an unterminated file; the strict reader says so.
     assert_eq!(
         hil(&["mcap", "info", broken.to_str().unwrap()])
@@ -119,15 +269,35 @@ fn a_killed_logger_leaves_a_recoverable_recording() {
     let rec = recording(&fixed);
     assert!(rec.has_summary);
     assert!(rec.loop_metadata().is_some(), "metadata kept");
-    let plant_ticks = summary_ticks(&dir);
-    every_channel_whole_from_tick_0(&rec);
+    assert_eq!(rec.metadata["hil.continues"]["file"], "run.2.mcap");
     for channel in &rec.channels {
+        let (gaps, repeats) = channel.gaps_and_repeats();
+        assert!(
+            gaps.is_empty() && repeats == 0,
+            "{}: {gaps:?}",
+            channel.topic
+        );
         assert!(channel.ticks.len() > 1000, "{}", channel.topic);
     }
-    let kept = rec.channel("sensor").unwrap().ticks.len() as u64;
+    let plant_ticks = summary_ticks(&dir);
+    let merged = hil_logger::parts::Merged::of(&[
+        recording(&dir.join("run.mcap")),
+        recording(&dir.join("run.1.mcap")),
+        recording(&dir.join("run.2.mcap")),
+        rec,
+    ]);
+    let sensor = merged.stream("sensor").unwrap();
     println!(
-        "logger killed: plant ran {plant_ticks} ticks, {kept} recovered ({} not flushed)",
-        plant_ticks.saturating_sub(kept)
+        "logger killed four times: plant ran {plant_ticks} ticks, {} recorded in four files, missing {:?}",
+        sensor.held(plant_ticks),
+        sensor.missing(plant_ticks)
+    );
+    // Only the last death loses what its logger had not flushed: the ticks at the end.
+    let missing = sensor.missing(plant_ticks);
+    assert!(missing.len() <= 1, "{missing:?}");
+    assert!(
+        missing.iter().all(|&(_, to)| to == plant_ticks - 1),
+        "{missing:?}"
     );
     assert!(
         hil(&["mcap", "info", fixed.to_str().unwrap()])

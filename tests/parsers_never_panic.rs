@@ -211,7 +211,7 @@ fn valid_recording() -> &'static [u8] {
                 rec.write(Stream::Sensor, &Frame::new(k, k * 1000, &[k as f64, 1.0]))
                     .unwrap();
             }
-            rec.finish(2000, "complete").unwrap();
+            rec.finish(2000, "complete", None).unwrap();
         }
         sink.into_inner()
     })

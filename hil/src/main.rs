@@ -365,7 +365,7 @@ fn bridge_on(file: &LoopFile, host: Option<&str>) -> bool {
 
 fn cmd_convert(mcap: &Path, rrd: &Path) -> anyhow::Result<ExitCode> {
     // Rerun lives in the viewer bridge alone, so `hil` itself stays quick to build.
-    up::require_viewer_bridge("hil convert")?;
+    up::require_installed("hil-viewer-bridge", "hil convert")?;
     let bridge = up::product_binary("hil-viewer-bridge");
     let status = std::process::Command::new(&bridge)
         .arg("--from-mcap")

@@ -5,17 +5,32 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use hil_logger::Recording;
+use hil_logger::writer::CONTINUES;
 use hil_services::settings::BadInput;
 
 pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
     let recording = Recording::read(path).map_err(BadInput::from_display)?;
+    // A recording starts at tick 0; one that continues a dead logger's file starts where every
+    // stream still held its samples, the same tick for all.
+    let continues = recording
+        .metadata
+        .get(CONTINUES)
+        .and_then(|m| m.get("file"));
+    let start = match continues {
+        Some(_) => recording
+            .channels
+            .iter()
+            .filter_map(|c| c.ticks.first().copied())
+            .max(),
+        None => Some(0),
+    };
     let mut channels = Vec::new();
     let mut incomplete = false;
     for c in &recording.channels {
         let (gaps, repeats) = c.gaps_and_repeats();
         let first = c.ticks.first().copied();
         let last = c.ticks.last().copied();
-        incomplete |= !gaps.is_empty() || repeats > 0 || first.is_some_and(|f| f != 0);
+        incomplete |= !gaps.is_empty() || repeats > 0 || first.is_some_and(|f| Some(f) != start);
         channels.push(serde_json::json!({
             "topic": c.topic,
             "schema": c.schema.lines().collect::<Vec<_>>(),
@@ -66,6 +81,11 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
                 get("scenario"),
                 get("rate_hz"),
                 get("contract_version")
+            );
+        }
+        if let (Some(earlier), Some(start)) = (continues, start) {
+            println!(
+                "  continues {earlier} from tick {start} (its logger died while the loop ran)"
             );
         }
         for (c, j) in recording.channels.iter().zip(&channels) {

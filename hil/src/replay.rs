@@ -268,7 +268,7 @@ fn feed(
         (None, Err(e)) => e.to_string(),
         (None, Ok(())) => ENDED_COMPLETE.to_string(),
     };
-    recorder.finish(tick, &ended)?;
+    recorder.finish(tick, &ended, None)?;
     if stopped.is_none() {
         exit?;
     } else if let Err(e) = exit {

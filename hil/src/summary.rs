@@ -72,6 +72,13 @@ pub struct Summary {
     pub processes: BTreeMap<String, ProcessFigures>,
     pub tracking: Tracking,
     pub mcap: Option<String>,
+    /// The recording's files in order when the logger died and another continued (`mcap` is
+    /// the first); the counts above are of all of them together.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recording_parts: Vec<String>,
+    /// Ticks that two parts both hold with different samples (none, if the continuation works).
+    #[serde(default)]
+    pub part_disagreements: u64,
     pub rrd: Option<String>,
     /// With a drive in the plant's place: what the bridge counted on the link (see
     /// docs/drive-link.md), as the bridge reported it.
@@ -279,8 +286,14 @@ impl Summary {
                 t.signal, t.rms_error, t.max_abs_error, t.final_error
             );
         }
-        if let Some(m) = &self.mcap {
-            println!("  recording {m}");
+        match (&self.mcap, self.recording_parts.split_first()) {
+            (_, Some((first, rest))) if !rest.is_empty() => println!(
+                "  recording {first}, continued in {} (the logger died; the parts overlap, {} ticks disagree)",
+                rest.join(", "),
+                self.part_disagreements
+            ),
+            (Some(m), _) => println!("  recording {m}"),
+            (None, _) => {}
         }
         if let Some(r) = &self.rrd {
             println!("  rerun file {r}");

@@ -12,6 +12,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use hil_logger::parts::{Merged, part_path};
 use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
 use hil_services::ipc::LoopNode;
@@ -20,7 +21,7 @@ use hil_services::sample::StatusReport;
 use hil_services::settings::BadInput;
 use hil_services::stats::Percentiles;
 use hil_services::stop::{QUICK_STOP_SIGNAL, StopCount, StopFlag};
-use hil_services::{Mode, Role, StatusSample};
+use hil_services::{Mode, Role, StatusSample, Stream};
 use std::os::unix::process::CommandExt;
 
 use crate::summary::{ProcessFigures, Summary};
@@ -74,15 +75,29 @@ pub fn installed(name: &str) -> Option<PathBuf> {
     beside.into_iter().chain(on_path).find(|p| p.is_file())
 }
 
-/// The viewer bridge is built last (it links Rerun): a loop that needs it before the install
-/// has finished is told so before any process starts.
-pub fn require_viewer_bridge(flag: &str) -> Result<(), BadInput> {
-    match installed("hil-viewer-bridge") {
-        Some(_) => Ok(()),
-        None => Err(BadInput(format!(
-            "{flag} needs hil-viewer-bridge, which is not built yet: run ./scripts/install.sh to finish the install (it builds the viewer bridge last)"
-        ))),
+/// `install.sh` builds the drive bridge, the gateway and the viewer bridge after the loop's own
+/// binaries, in the background: a loop that needs one of them before it is linked is told so,
+/// and how to wait for it, before any process starts.
+pub fn require_installed(binary: &str, needed_by: &str) -> Result<(), BadInput> {
+    if installed(binary).is_some() {
+        return Ok(());
     }
+    // install.sh keeps its background part's state beside the build, which holds this binary.
+    let build = std::env::current_exe()
+        .ok()
+        .and_then(|exe| Some(exe.parent()?.parent()?.to_path_buf()));
+    let building = build.as_ref().is_some_and(|dir| {
+        std::fs::read_to_string(dir.join("hil-install.status")).is_ok_and(|s| s.trim() == "running")
+    });
+    Err(BadInput(match (building, build) {
+        (true, Some(dir)) => format!(
+            "{needed_by} needs {binary}, which the install is still building in the background (log: {}); ./scripts/install.sh --wait waits for it",
+            dir.join("hil-install.log").display()
+        ),
+        _ => format!(
+            "{needed_by} needs {binary}, which is not built yet: run ./scripts/install.sh to finish the install (it builds the drive bridge, the gateway and the viewer bridge last)"
+        ),
+    }))
 }
 
 fn spawn(role: &'static str, binary: &'static str, args: &[String]) -> anyhow::Result<Member> {
@@ -168,11 +183,18 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     };
     let here = Placement::of(plan, opts)?;
     if here.viewer {
-        require_viewer_bridge(if opts.rrd.is_some() {
+        let flag = if opts.rrd.is_some() {
             "--rrd"
         } else {
             "--viewer"
-        })?;
+        };
+        require_installed("hil-viewer-bridge", flag)?;
+    }
+    if here.plant && plan.config.drive.is_some() {
+        require_installed("hil-drive-bridge", "a drive in the plant's place")?;
+    }
+    if here.gateway {
+        require_installed("hil-gateway", "a loop across hosts")?;
     }
     let mut members = Vec::new();
     if here.gateway {
@@ -186,10 +208,22 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         }
         members.push(spawn("gateway", "hil-gateway", &args)?);
     }
-    if here.logger {
+    let logger_args = |part: usize| {
         let mut args = common("logger");
-        args.extend(["--mcap".into(), opts.mcap.display().to_string()]);
-        members.push(spawn("logger", "hil-logger", &args)?);
+        args.extend([
+            "--mcap".into(),
+            part_path(&opts.mcap, part).display().to_string(),
+        ]);
+        if part > 0 {
+            let earlier = part_path(&opts.mcap, part - 1);
+            args.extend(["--continues".into(), earlier.display().to_string()]);
+        }
+        args
+    };
+    // The recording's files: one, unless the logger died and another continued.
+    let mut parts = 1;
+    if here.logger {
+        members.push(spawn("logger", "hil-logger", &logger_args(0))?);
     }
     if here.viewer {
         let mut args = common("viewer");
@@ -278,11 +312,25 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         // Peers notice a dead process too and exit with an error of their own; the one that
         // was killed is the cause, so it is named first when both are seen at once.
         let mut ended = Vec::new();
-        for m in members.iter_mut() {
+        for i in 0..members.len() {
+            let m = &mut members[i];
             if m.exit.is_none()
                 && let Some(status) = m.child.try_wait()?
             {
                 m.exit = Some(status);
+                if m.role == "logger" && logger_restartable(status, parts, &members) {
+                    let dead = format!("{} (pid {})", members[i].binary, members[i].child.id());
+                    members[i] = spawn("logger", "hil-logger", &logger_args(parts))?;
+                    eprintln!(
+                        "hil up: {dead} {}; hil-logger (pid {}) continues the recording in {}",
+                        describe(status),
+                        members[i].child.id(),
+                        part_path(&opts.mcap, parts).display()
+                    );
+                    parts += 1;
+                    continue;
+                }
+                let m = &members[i];
                 if !status.success() {
                     use std::os::unix::process::ExitStatusExt;
                     ended.push((
@@ -367,6 +415,8 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     if show {
         eprint!("\r\x1b[2K");
     }
+    let parts: Vec<PathBuf> = (0..parts).map(|n| part_path(&opts.mcap, n)).collect();
+    recover_dead_parts(&parts)?;
     if let Some(f) = failure {
         // The plant's own count is exact; the status line's is up to 100 ms old.
         let last_tick = ProcessReport::read(&opts.run_dir.join("plant.json"))
@@ -383,7 +433,76 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
             settings.name
         );
     }
-    summarise(plan, opts, &here, &members, started.elapsed().as_secs_f64())
+    let mut summary = summarise(plan, opts, &here, &members, started.elapsed().as_secs_f64())?;
+    if parts.len() > 1 {
+        merge_parts(plan, &parts, &mut summary)?;
+    }
+    Ok(summary)
+}
+
+/// How often `hil up` starts a new logger in a dead one's place during one run: a logger that
+/// keeps dying has a cause a restart does not remove.
+const LOGGER_RESTARTS: usize = 3;
+
+/// A logger that was killed or crashed (not one that failed with an error of its own, which
+/// would fail again) while every other process still runs is replaced.
+fn logger_restartable(status: ExitStatus, parts: usize, members: &[Member]) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    status.signal().is_some()
+        && parts <= LOGGER_RESTARTS
+        && members
+            .iter()
+            .all(|m| m.role == "logger" || m.exit.is_none())
+}
+
+/// Each part whose logger died (all but the last) gets the summary and index its writer never
+/// wrote, in place: every complete message is kept.
+fn recover_dead_parts(parts: &[PathBuf]) -> anyhow::Result<()> {
+    for part in &parts[..parts.len().saturating_sub(1)] {
+        let whole = part.with_extension("mcap.recovering");
+        hil_logger::recover(part, &whole)
+            .with_context(|| format!("recovering {}", part.display()))?;
+        std::fs::rename(&whole, part)
+            .with_context(|| format!("replacing {} by its recovered copy", part.display()))?;
+    }
+    Ok(())
+}
+
+/// The summary of a recording in parts: what every part holds together, the tracking error
+/// over all of it.
+fn merge_parts(plan: &Plan, parts: &[PathBuf], summary: &mut Summary) -> anyhow::Result<()> {
+    let recordings = parts
+        .iter()
+        .map(|p| hil_logger::Recording::read(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let merged = Merged::of(&recordings);
+    for stream in plan.recorded() {
+        let held = merged
+            .stream(stream.name())
+            .map_or(0, |m| m.held(summary.ticks));
+        let counts = summary
+            .streams
+            .entry(stream.name().to_string())
+            .or_default();
+        // The last part's own count was taken as the recording's; the parts' together replace it.
+        let (alone, together) = (
+            summary.ticks.saturating_sub(counts.logged),
+            summary.ticks.saturating_sub(held),
+        );
+        summary.lost = summary.lost.saturating_sub(alone) + together;
+        counts.logged = held;
+        if let Some(m) = merged.stream(stream.name()) {
+            summary.part_disagreements += m.disagreements;
+        }
+    }
+    let (sensor, reference) = plan.tracked;
+    summary.tracking = merged.tracking(
+        &plan.tracked_signal,
+        (Stream::Sensor.name(), sensor),
+        (Stream::Reference.name(), reference),
+    );
+    summary.recording_parts = parts.iter().map(|p| p.display().to_string()).collect();
+    Ok(())
 }
 
 /// Which of the loop's processes run on this host: all of them, or the layout's share.

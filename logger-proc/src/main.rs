@@ -19,7 +19,7 @@ use hil_plan::metrics::TrackingAccumulator;
 use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
 use hil_services::consumer::{SinkError, TickSink, consume};
-use hil_services::ipc::{LoopNode, Outbox, subscribe_all};
+use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, Outbox, subscribe_all};
 use hil_services::parameters::{self, ChangeSubscriber, ParameterChange};
 use hil_services::report::ProcessReport;
 use hil_services::sample::StatusReport;
@@ -41,6 +41,11 @@ struct Cli {
     /// Write this process's counts and the tracking metrics as JSON here when it ends.
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
+    /// Join the running loop in the place of a logger that died while writing FILE: this
+    /// recording starts with what the loop's publishers retained, from the first tick every
+    /// stream still holds (at or before the first one FILE lacks).
+    #[arg(long, value_name = "FILE")]
+    continues: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -64,18 +69,34 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // signal this process, and a signal interrupts an iceoryx2 service creation in progress.
     let channels: Vec<(Stream, &hil_services::Layout)> =
         streams.iter().map(|&s| (s, plan.layouts.of(s))).collect();
-    let recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
+    let mut recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
         .map_err(BadInput::from_display)?;
-    let node = LoopNode::join(&settings.name, Role::Logger)?;
+    let resumed = cli.continues.is_some();
+    if let Some(earlier) = &cli.continues {
+        // The parts of a recording lie side by side: the name finds it wherever they are moved.
+        let name = earlier.file_name().unwrap_or(earlier.as_os_str());
+        recorder.write_continuation(&name.to_string_lossy())?;
+    }
+    let signals = |s| plan.layouts.of(s).len();
+    let (node, changes, ticks) = if resumed {
+        // The dead logger's node stays until this one's subscribers exist (see `Joining`).
+        let node = LoopNode::join_beside_dead(&settings.name, Role::Logger)?;
+        let changes = node.parameter_changes_in_resumed()?;
+        let lanes = subscribe_all(&node, &signals, &streams, Joining::Resume)?;
+        node.cleanup_dead_nodes();
+        (node, changes, TickAssembler::resuming(lanes))
+    } else {
+        let node = LoopNode::join(&settings.name, Role::Logger)?;
+        // Before the streams' subscriptions, which release the start barrier: no change the
+        // controller makes can come before this subscriber exists.
+        let changes = node.parameter_changes_in()?;
+        let start = Joining::Start {
+            buffer: DRAIN_BUFFER,
+        };
+        let lanes = subscribe_all(&node, &signals, &streams, start)?;
+        (node, changes, TickAssembler::new(lanes))
+    };
     let status = node.outbox::<StatusSample>(false)?;
-    // Before the streams' subscriptions, which release the start barrier: no change the
-    // controller makes can come before this subscriber exists.
-    let changes = node.parameter_changes_in()?;
-    let ticks = TickAssembler::new(subscribe_all(
-        &node,
-        &|s| plan.layouts.of(s).len(),
-        &streams,
-    )?);
 
     let (tracked_sensor, tracked_reference) = plan.tracked;
     let position = |stream| streams.iter().position(|s| *s == stream).unwrap_or(0);
@@ -91,6 +112,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         last_status_ns: 0,
         changes,
         pending_changes: Vec::new(),
+        first_tick: (!resumed).then_some(0),
         dt_ns: settings.dt_ns(),
     };
     let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
@@ -129,7 +151,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             plan.ticks
         ),
     };
-    recorder.finish(whole, &ended)?;
+    let first_tick = ticks.first_tick();
+    let written = whole - first_tick.unwrap_or(whole);
+    recorder.finish(whole, &ended, first_tick.filter(|_| resumed))?;
     if let Some(report_path) = &cli.report {
         let mut report = ProcessReport::new("logger");
         for (stream, n) in ticks.received() {
@@ -138,7 +162,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         report.details = serde_json::json!({
             "mcap": path.display().to_string(),
             "ticks": loop_ticks,
-            "whole_ticks_written": whole,
+            "first_tick": first_tick,
+            "continues": cli.continues.as_ref().map(|p| p.display().to_string()),
+            "whole_ticks_written": written,
             "written": counts,
             "unpaired_written": consumed.unpaired,
             "stopped_by_signal": stopped_by_signal,
@@ -150,11 +176,11 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .write(report_path)
             .with_context(|| format!("writing {}", report_path.display()))?;
     } else {
-        eprintln!("hil-logger: {whole} ticks written to {}", path.display());
+        eprintln!("hil-logger: {written} ticks written to {}", path.display());
     }
     match peer_lost {
         Some(lost) => anyhow::bail!(
-            "{}; {} is finished with {whole} whole ticks",
+            "{}; {} is finished with {written} whole ticks",
             lost.in_loop(&settings.name),
             path.display()
         ),
@@ -174,6 +200,8 @@ struct Logged {
     changes: ChangeSubscriber,
     /// Changes received for ticks not yet written.
     pending_changes: Vec<ParameterChange>,
+    /// The first tick written (0, unless this logger continues a dead one's recording).
+    first_tick: Option<u64>,
     dt_ns: u64,
 }
 
@@ -185,6 +213,10 @@ impl Logged {
                 self.pending_changes.push(change);
             }
         }
+        // A resumed logger receives the changes its predecessor may already have written: only
+        // those from its own first tick on are this file's.
+        let first = *self.first_tick.get_or_insert(tick);
+        self.pending_changes.retain(|c| c.tick >= first);
         let due = self.pending_changes.partition_point(|c| c.tick <= tick);
         for change in self.pending_changes.drain(..due) {
             self.recorder

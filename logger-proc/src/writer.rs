@@ -24,9 +24,12 @@ pub enum RecordError {
     NoChannel { path: String, stream: Stream },
 }
 
-/// Target size of a compressed chunk. Smaller chunks bound what a crash can lose; larger ones
-/// compress better. 256 KiB is about two seconds of a 10 kHz loop's four streams.
+/// Target size of a chunk before compression. Smaller chunks bound what a crash can lose; larger
+/// ones compress better. 256 KiB is about 1400 ticks of the EMPS loop's four streams.
 const CHUNK_BYTES: u64 = 256 * 1024;
+
+/// Metadata of a recording that continues another (`file`), whose logger died.
+pub const CONTINUES: &str = "hil.continues";
 
 pub const CDR_LITTLE_ENDIAN: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
@@ -268,16 +271,40 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Records how the loop ended (metadata `hil.end`: `ticks`, `ended`), writes the summary and
     /// index that let readers seek, and flushes.
-    pub fn finish(mut self, ticks: u64, ended: &str) -> Result<(), RecordError> {
+    /// Says that this recording continues `earlier`, whose logger died while the loop ran.
+    pub fn write_continuation(&mut self, earlier: &str) -> Result<(), RecordError> {
+        self.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: CONTINUES.to_string(),
+                metadata: BTreeMap::from([("file".to_string(), earlier.to_string())]),
+            })
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    /// Ends the recording: `ticks` is the tick after the last whole one, `first_tick` where a
+    /// continuation began.
+    pub fn finish(
+        mut self,
+        ticks: u64,
+        ended: &str,
+        first_tick: Option<u64>,
+    ) -> Result<(), RecordError> {
         let path = self.path.clone();
         let mcap_err = |source| RecordError::Mcap { path, source };
+        let mut end = BTreeMap::from([
+            ("ticks".to_string(), ticks.to_string()),
+            ("ended".to_string(), ended.to_string()),
+        ]);
+        if let Some(first) = first_tick {
+            end.insert("first_tick".to_string(), first.to_string());
+        }
         self.writer
             .write_metadata(&mcap::records::Metadata {
                 name: "hil.end".to_string(),
-                metadata: BTreeMap::from([
-                    ("ticks".to_string(), ticks.to_string()),
-                    ("ended".to_string(), ended.to_string()),
-                ]),
+                metadata: end,
             })
             .map_err(|source| RecordError::Mcap {
                 path: self.path.clone(),

@@ -119,7 +119,7 @@ pub fn run_observed(
     }
     let wall_s = (now_ns() - start) as f64 * 1e-9;
     if let Some(rec) = recorder {
-        rec.finish(ticks, ENDED_COMPLETE)?;
+        rec.finish(ticks, ENDED_COMPLETE, None)?;
     }
     Ok(RunOutcome {
         ticks,

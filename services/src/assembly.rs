@@ -69,6 +69,8 @@ pub const REST: std::time::Duration = std::time::Duration::from_millis(10);
 pub struct TickAssembler {
     lanes: Vec<Lane>,
     next: u64,
+    /// The first tick handed out; `None` while a resumed assembler has not found it yet.
+    first: Option<u64>,
 }
 
 impl TickAssembler {
@@ -76,7 +78,46 @@ impl TickAssembler {
     /// whose end marker gives the loop's length.
     pub fn new(lanes: Vec<Lane>) -> Self {
         debug_assert!(lanes.iter().any(|l| l.stream == Stream::Sensor));
-        TickAssembler { lanes, next: 0 }
+        TickAssembler {
+            lanes,
+            next: 0,
+            first: Some(0),
+        }
+    }
+
+    /// For lanes that joined a running loop ([`crate::ipc::Joining::Resume`]): the first tick
+    /// handed out is the first one every stream still holds; earlier frames are dropped.
+    pub fn resuming(lanes: Vec<Lane>) -> Self {
+        TickAssembler {
+            first: None,
+            ..Self::new(lanes)
+        }
+    }
+
+    /// The first tick handed out (0 unless resumed), once known.
+    pub fn first_tick(&self) -> Option<u64> {
+        self.first
+    }
+
+    /// A resumed assembler starts once every stream has delivered a frame, at the latest of
+    /// their first ticks: the earliest tick that can be whole.
+    fn find_first(&mut self) -> Option<u64> {
+        if self.first.is_none() {
+            let fronts: Option<Vec<u64>> = self
+                .lanes
+                .iter()
+                .map(|l| l.queue.front().map(|f| f.tick))
+                .collect();
+            let start = fronts?.into_iter().max()?;
+            for lane in self.lanes.iter_mut() {
+                while lane.queue.front().is_some_and(|f| f.tick < start) {
+                    lane.queue.pop_front();
+                }
+            }
+            self.first = Some(start);
+            self.next = start;
+        }
+        self.first
     }
 
     /// A stream that has not ended though its producer is gone: it will never end. Call it
@@ -167,6 +208,9 @@ impl TickAssembler {
     /// Hands out each complete tick's frames, in lane order, and returns how many ticks.
     /// Ticks at or past the loop's end (references published ahead) are never complete.
     pub fn complete_ticks(&mut self, mut each: impl FnMut(&[Frame])) -> usize {
+        if self.find_first().is_none() {
+            return 0;
+        }
         let end = self.end();
         let mut frames = Vec::with_capacity(self.lanes.len());
         let mut n = 0;
@@ -209,7 +253,7 @@ impl TickAssembler {
         self.lanes.iter().all(|l| l.end.is_some())
     }
 
-    /// Ticks handed out so far.
+    /// The tick after the last one handed out: from tick 0, the number of ticks handed out.
     pub fn ticks_complete(&self) -> u64 {
         self.next
     }

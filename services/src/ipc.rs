@@ -33,6 +33,15 @@ use crate::stop::StopFlag;
 
 /// Buffer of a subscriber that must see every sample of a stream while draining in batches.
 pub const DRAIN_BUFFER: usize = 8192;
+/// Samples each publisher of a logged stream keeps after sending them, for a logger started in
+/// a dead one's place (see [`Joining::Resume`]). It must cover what the dead logger held in its
+/// buffers (a full drain buffer: publishers wait on it until its node is cleaned up), what it
+/// had taken but not flushed (one chunk, about 1400 ticks), the reference's lookahead (at most
+/// `DRAIN_BUFFER / 2`) and the new logger's own start; twice the drain buffer does.
+pub const RETAINED: usize = 2 * DRAIN_BUFFER;
+/// Of the retained samples, what a resumed logger asks for: its buffer keeps room for the
+/// samples sent while it starts its first drain, so that no publisher waits on it.
+const RESUMED_HISTORY: usize = RETAINED - DRAIN_BUFFER / 4;
 /// How long a publisher waits for a full subscriber before calling it stalled.
 pub const STALL_TIMEOUT: Duration = Duration::from_secs(5);
 const MAX_SUBSCRIBERS: usize = 6;
@@ -222,7 +231,9 @@ pub fn loop_members() -> std::collections::BTreeMap<String, Vec<Member>> {
     loops
 }
 
-/// The dead nodes of loop `loop_name` (those that did not leave: killed, crashed).
+/// The dead nodes of loop `loop_name` (those that did not leave: killed, crashed) that the loop
+/// cannot run without. A dead logger is not one: nothing waits for it, and its supervisor
+/// starts another in its place (publishers wait on its full buffers until then).
 pub fn dead_peers(loop_name: &str) -> Vec<DeadPeer> {
     let prefix = format!("{loop_name}/");
     let mut dead = Vec::new();
@@ -230,6 +241,7 @@ pub fn dead_peers(loop_name: &str) -> Vec<DeadPeer> {
         if let NodeState::Dead(view) = state
             && let Some(details) = view.details()
             && let Some(role) = details.name().as_str().strip_prefix(&prefix)
+            && role != Role::Logger.node_name()
         {
             dead.push(DeadPeer {
                 role: role.to_string(),
@@ -354,8 +366,29 @@ pub struct LoopNode {
     role: Role,
 }
 
+/// How a recorder joins a loop: before it starts, or in the place of one that died while it ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Joining {
+    /// Before the start barrier: every stream is received from tick 0, with this buffer.
+    Start { buffer: usize },
+    /// A running loop whose logger died: each subscriber asks its publisher for the samples it
+    /// retained ([`RETAINED`]) and the recording goes on from the first tick every stream still
+    /// holds. The dead logger's node is left in place until these subscribers exist, because
+    /// its full buffers are what keeps a lockstep loop from running on unrecorded.
+    Resume,
+}
+
 impl LoopNode {
     pub fn join(loop_name: &str, role: Role) -> Result<Self, IpcError> {
+        let node = Self::join_beside_dead(loop_name, role)?;
+        // Dead peers of earlier runs would count as attached and hold shared memory.
+        node.cleanup_dead_nodes();
+        Ok(node)
+    }
+
+    /// Joins without cleaning up dead nodes (see [`Joining::Resume`]); the caller does it with
+    /// [`LoopNode::cleanup_dead_nodes`] once its ports exist.
+    pub fn join_beside_dead(loop_name: &str, role: Role) -> Result<Self, IpcError> {
         quiet_iceoryx_logs();
         let name = role.node_name();
         let err = |detail: String| IpcError::Node {
@@ -373,13 +406,17 @@ impl LoopNode {
             .create::<ipc::Service>()
             .map_err(|e| err(format!("{e:?}")))?;
         close_global_segment();
-        // Dead peers of earlier runs would count as attached and hold shared memory.
-        node.try_cleanup_dead_nodes();
         Ok(LoopNode {
             node,
             loop_name: loop_name.to_string(),
             role,
         })
+    }
+
+    /// Removes this user's dead nodes and their ports: publishers stop waiting on a dead
+    /// subscriber's full buffer.
+    pub fn cleanup_dead_nodes(&self) {
+        self.node.try_cleanup_dead_nodes();
     }
 
     pub fn loop_name(&self) -> &str {
@@ -412,8 +449,8 @@ impl LoopNode {
         } else {
             builder
                 .enable_safe_overflow(false)
-                .subscriber_max_buffer_size(DRAIN_BUFFER)
-                .history_size(0)
+                .subscriber_max_buffer_size(RETAINED)
+                .history_size(RETAINED)
                 .max_publishers(2)
         };
         builder.open_or_create().map_err(|e| match e {
@@ -545,6 +582,24 @@ impl LoopNode {
         buffer: usize,
         wake: bool,
     ) -> Result<Inbox<S>, IpcError> {
+        self.subscribe(signals, buffer.min(DRAIN_BUFFER), 0, wake)
+    }
+
+    /// A subscriber that receives what the publishers retained (see [`Joining::Resume`]) and
+    /// takes the first frame's tick as its start.
+    pub fn resumed_inbox<S: Sample>(&self, signals: Option<usize>) -> Result<Inbox<S>, IpcError> {
+        let mut inbox = self.subscribe(signals, RETAINED, RESUMED_HISTORY, false)?;
+        inbox.resumed = true;
+        Ok(inbox)
+    }
+
+    fn subscribe<S: Sample>(
+        &self,
+        signals: Option<usize>,
+        buffer: usize,
+        history: usize,
+        wake: bool,
+    ) -> Result<Inbox<S>, IpcError> {
         if !self.role.subscribes(S::STREAM) {
             return Err(IpcError::NotSubscriber {
                 role: self.role.process(),
@@ -556,9 +611,16 @@ impl LoopNode {
             detail,
         };
         let service = self.service::<S>()?;
+        // The status stream retains one sample, the others none unless asked for.
+        let history = if S::STREAM == Stream::Status {
+            1
+        } else {
+            history
+        };
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(buffer.min(DRAIN_BUFFER))
+            .buffer_size(buffer)
+            .history_request(history)
             .create()
             .map_err(|e| port_err(format!("{e:?}")))?;
         let listener = if wake {
@@ -582,6 +644,7 @@ impl LoopNode {
             ended: false,
             accept_late: false,
             late: 0,
+            resumed: false,
         })
     }
 }
@@ -740,6 +803,8 @@ pub struct Inbox<S: Sample> {
     ended: bool,
     accept_late: bool,
     late: u64,
+    /// Joined a running loop: the first frame's tick is where this subscriber starts.
+    resumed: bool,
 }
 
 impl<S: Sample> Inbox<S> {
@@ -758,6 +823,9 @@ impl<S: Sample> Inbox<S> {
             // Lossy by design, from several publishers: only the content is checked.
             frame.check(S::STREAM, frame.tick, None)?;
             return Ok(Some(frame));
+        }
+        if self.resumed && self.received == 0 && !self.ended {
+            self.next_tick = frame.tick;
         }
         if frame.tick < self.next_tick && self.accept_late && !frame.is_end() {
             self.late += 1;
@@ -955,25 +1023,32 @@ pub fn subscribe_all(
     node: &LoopNode,
     signals: &dyn Fn(Stream) -> usize,
     streams: &[Stream],
+    joining: Joining,
 ) -> Result<Vec<crate::assembly::Lane>, IpcError> {
     use crate::assembly::Lane;
     use crate::sample::*;
+    fn lane<S: Sample>(
+        node: &LoopNode,
+        signals: Option<usize>,
+        joining: Joining,
+    ) -> Result<Lane, IpcError> {
+        Ok(Lane::new(match joining {
+            Joining::Start { buffer } => node.inbox::<S>(signals, buffer, false)?,
+            Joining::Resume => node.resumed_inbox::<S>(signals)?,
+        }))
+    }
     streams
         .iter()
         .map(|&stream| {
             let n = Some(signals(stream));
-            Ok(match stream {
-                Stream::Reference => {
-                    Lane::new(node.inbox::<ReferenceSample>(n, DRAIN_BUFFER, false)?)
-                }
-                Stream::Sensor => Lane::new(node.inbox::<SensorSample>(n, DRAIN_BUFFER, false)?),
-                Stream::Command => {
-                    Lane::new(node.inbox::<CommandSample>(n, DRAIN_BUFFER, false)?)
-                }
-                Stream::Timing => Lane::new(node.inbox::<TimingSample>(n, DRAIN_BUFFER, false)?),
-                Stream::Status => Lane::new(node.inbox::<StatusSample>(n, 16, false)?),
-                Stream::Truth => Lane::new(node.inbox::<TruthSample>(n, DRAIN_BUFFER, false)?),
-            })
+            match stream {
+                Stream::Reference => lane::<ReferenceSample>(node, n, joining),
+                Stream::Sensor => lane::<SensorSample>(node, n, joining),
+                Stream::Command => lane::<CommandSample>(node, n, joining),
+                Stream::Timing => lane::<TimingSample>(node, n, joining),
+                Stream::Status => Ok(Lane::new(node.inbox::<StatusSample>(n, 16, false)?)),
+                Stream::Truth => lane::<TruthSample>(node, n, joining),
+            }
         })
         .collect()
 }
@@ -1052,6 +1127,45 @@ mod tests {
         ] {
             assert!(!role.subscribes(Stream::Truth), "{role:?}");
         }
+    }
+
+    /// What a logger started in a dead one's place relies on: the publishers retained their
+    /// last samples, a resumed subscriber receives them from its first frame's tick on, in order,
+    /// and a subscriber of the loop's own processes that joins late receives none of them.
+    #[test]
+    fn a_resumed_subscriber_receives_what_the_publisher_retained() {
+        let name = format!("tresume{}", std::process::id());
+        let plant = LoopNode::join(&name, Role::Plant).unwrap();
+        let mut outbox = plant.outbox::<SensorSample>(false).unwrap();
+        let sent = RETAINED as u64 + 5000;
+        for tick in 0..sent {
+            outbox
+                .send(Frame::new(tick, tick * 1000, &[tick as f64]))
+                .unwrap();
+        }
+        let logger = LoopNode::join_beside_dead(&name, Role::Logger).unwrap();
+        let mut resumed = logger.resumed_inbox::<SensorSample>(Some(1)).unwrap();
+        let ctrl = LoopNode::join(&name, Role::Controller).unwrap();
+        let mut late = ctrl.inbox::<SensorSample>(Some(1), 16, false).unwrap();
+        // A subscriber is connected, and handed the history, on the publisher's next send.
+        outbox
+            .send(Frame::new(sent, sent * 1000, &[sent as f64]))
+            .unwrap();
+        let mut ticks = Vec::new();
+        while let Some(frame) = resumed.try_next().unwrap() {
+            assert_eq!(frame.values[0], frame.tick as f64);
+            ticks.push(frame.tick);
+        }
+        // The history as it was before that send, then the sample sent.
+        let first = sent - RESUMED_HISTORY as u64;
+        assert_eq!(ticks, (first..=sent).collect::<Vec<_>>());
+        late.expect_at_least(sent);
+        let frame = late
+            .try_next()
+            .unwrap()
+            .expect("the sample sent after it joined");
+        assert_eq!(frame.tick, sent);
+        assert_eq!(late.late(), 0, "no history for the loop's own subscribers");
     }
 
     #[test]

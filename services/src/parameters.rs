@@ -157,7 +157,8 @@ impl LoopNode {
             .publish_subscribe::<T>()
             .enable_safe_overflow(lossy)
             .subscriber_max_buffer_size(BUFFER)
-            .history_size(0)
+            // Changes are retained for a logger that takes a dead one's place.
+            .history_size(if lossy { 0 } else { BUFFER })
             .max_publishers(8)
             .max_subscribers(8)
             .open_or_create()
@@ -200,10 +201,20 @@ impl LoopNode {
             .map_err(|e| port_err(CHANGES, e))
     }
 
-    /// The recorders' and `hil set`'s side: changes in.
+    /// The recorders' and `hil set`'s side: changes in, from now on.
     pub fn parameter_changes_in(&self) -> Result<ChangeSubscriber, IpcError> {
         self.parameter_service::<ParameterChange>(CHANGES, false)?
             .subscriber_builder()
+            .history_request(0)
+            .create()
+            .map_err(|e| port_err(CHANGES, e))
+    }
+
+    /// A logger in a dead one's place: the last changes the controller made, then every new one.
+    pub fn parameter_changes_in_resumed(&self) -> Result<ChangeSubscriber, IpcError> {
+        self.parameter_service::<ParameterChange>(CHANGES, false)?
+            .subscriber_builder()
+            .history_request(BUFFER)
             .create()
             .map_err(|e| port_err(CHANGES, e))
     }

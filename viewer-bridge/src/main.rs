@@ -13,7 +13,7 @@ use hil_logger::writer::ParameterRecord;
 use hil_plan::Plan;
 use hil_services::assembly::TickAssembler;
 use hil_services::consumer::{SinkError, TickSink, consume};
-use hil_services::ipc::{LoopNode, subscribe_all};
+use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, subscribe_all};
 use hil_services::parameters::{self, ChangeSubscriber};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
@@ -90,6 +90,9 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         &node,
         &|s| plan.layouts.of(s).len(),
         &streams,
+        Joining::Start {
+            buffer: DRAIN_BUFFER,
+        },
     )?);
     let rec = open_stream(
         &settings.name,
