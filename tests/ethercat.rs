@@ -99,6 +99,53 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
     assert_eq!(drive["malformed"], 0);
 }
 
+/// A frame of the way to OP goes unanswered — what a machine too busy to answer within the
+/// cycle's PDU timeout (5 ms at 1 kHz) looks like to the MainDevice. The bridge takes the bus
+/// from the start again, says so in its counts, and the loop runs whole.
+#[test]
+fn a_frame_lost_on_the_way_to_op_starts_the_bring_up_again() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(8) else { return };
+    let dir = scratch("ethercat-bring-up");
+    let name = loop_name("ecat-bring-up");
+    let report = dir.join("emu.json");
+    // Frame 12 lies in the scan, frame 40 in the configuration's SDO writes.
+    for lost in ["12", "40"] {
+        let emu = bus.emulator(&["--lose-bring-up-frame", lost], &report);
+        let out = dir.join(format!("run-{lost}"));
+        let url = bus.url();
+        hil_ok(&[
+            "up",
+            "--plant",
+            "bridge",
+            "--drive",
+            &url,
+            "--mode",
+            "realtime",
+            "--ticks",
+            "1500",
+            "--loop",
+            &name,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let drive = drive_report(emu, &report);
+        let s = summary(&out);
+        let link = &s["link"];
+        println!("frame {lost} of the bring-up lost: {link}\ndrive: {drive}");
+        assert_eq!(
+            drive["dropped_bring_up"],
+            serde_json::json!([lost.parse::<u64>().unwrap()])
+        );
+        assert_eq!(link["bring_up_retries"], 1, "{link}");
+        assert_eq!(link["lost"], 1, "the one frame the drive left unanswered");
+        assert_eq!(drive["reached_op"], true);
+        assert_eq!(s["ticks"], 1500);
+        assert_eq!(s["lost"], 0, "every tick is recorded");
+    }
+}
+
 #[test]
 fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
     let _serial = one_at_a_time();

@@ -115,6 +115,18 @@ fn status_shows_a_running_real_time_loop_advancing_and_holds_nothing_back() {
             .cloned()
             .unwrap_or_else(|| panic!("no {name} stream in {second}"))
     };
+    // The logger tells how full its buffers got: a few milliseconds of the loop per drain,
+    // far from the size at which a publisher would wait.
+    for name in ["sensor", "truth", "timing", "command", "reference"] {
+        let s = stream(name);
+        let logger = s["buffers"]
+            .as_array()
+            .and_then(|b| b.iter().find(|b| b["consumer"] == "logger"))
+            .unwrap_or_else(|| panic!("{name}: no logger buffer in {s}"));
+        assert_eq!(logger["capacity"], 8192, "{s}");
+        let peak = logger["peak"].as_u64().unwrap();
+        assert!((1..4096).contains(&peak), "{name}: {s}");
+    }
     // Sensor: the plant publishes; controller, reference generator and logger subscribe.
     assert_eq!(stream("sensor")["publishers"], 1);
     assert_eq!(stream("sensor")["subscribers"], 3);

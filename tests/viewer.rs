@@ -131,11 +131,22 @@ fn a_live_viewer_receives_every_tick() {
         .unwrap()
         .port();
     let saved = dir.join("live.rrd");
-    let mut server = std::process::Command::new("rerun")
+    let mut server = std::process::Command::new("rerun");
+    server
         .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
         .arg(&saved)
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    // Tests started from a background job (`./scripts/test.sh &`, nohup) inherit SIGINT
+    // ignored, and so would Rerun's server, which then never ends on the SIGINT below.
+    // SAFETY: signal(2) is async-signal-safe; it only restores the default disposition.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut server, || {
+            signal(2, 0);
+            Ok(())
+        });
+    }
+    let mut server = server
         .spawn()
         .expect("rerun from rerun-sdk (tests/requirements.txt)");
     let listening = (0..200).any(|_| {
@@ -168,4 +179,6 @@ fn a_live_viewer_receives_every_tick() {
 
 unsafe extern "C" {
     fn kill(pid: i32, sig: i32) -> i32;
+    /// `handler` 0 is SIG_DFL.
+    fn signal(sig: i32, handler: usize) -> usize;
 }

@@ -43,6 +43,8 @@ pub struct BusSetup {
 struct BusCounts {
     link: String,
     subdevice: String,
+    /// Times the way to OP started again after one of its frames timed out.
+    bring_up_retries: u32,
     /// Process data exchanges (two per tick).
     exchanges: u64,
     /// Exchanges whose frame did not come back within the PDU timeout (each is repeated in
@@ -133,6 +135,7 @@ impl EthercatDrive {
             counts: BusCounts {
                 link: format!("ethercat://{}", setup.interface),
                 subdevice: bus.subdevice.clone(),
+                bring_up_retries: bus.bring_up_retries(),
                 ..Default::default()
             },
             setup,

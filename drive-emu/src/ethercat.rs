@@ -33,6 +33,9 @@ pub struct EthercatFaults {
     /// At this cycle the drive faults with `fault_code` (CiA 402 fault, torque off).
     pub fault_at: Option<u64>,
     pub fault_code: u16,
+    /// The drive answers not the n-th frame it gets before it is in OP (from 1): a frame of the
+    /// MainDevice's way to OP is lost, as on a machine too busy to answer in time.
+    pub lose_bring_up_frame: Option<u64>,
     pub seed: u64,
 }
 
@@ -51,6 +54,8 @@ pub struct EthercatReport {
     pub reached_op: bool,
     /// Frames lost by injection, by the drive cycle they were lost in.
     pub dropped: Vec<u64>,
+    /// Frames before OP lost by injection, by their number among those frames.
+    pub dropped_bring_up: Vec<u64>,
     pub stalled_frames: u64,
     pub faults: Vec<u64>,
     pub fault_resets: u64,
@@ -267,6 +272,7 @@ pub fn serve(
     let mut buf = vec![0u8; 2048];
     let mut next_report = now_ns() + 1_000_000_000;
     let mut stalled = 0u64;
+    let mut before_op = 0u64;
     let mut heard_ns = now_ns();
     let mut ended_by = "stopped";
     while !stop.is_set() {
@@ -307,6 +313,13 @@ pub fn serve(
             stalled += 1;
             esc.app.report.stalled_frames = stalled;
             continue;
+        }
+        if esc.state() != AlState::Op && !esc.app.report.reached_op {
+            before_op += 1;
+            if faults.lose_bring_up_frame == Some(before_op) {
+                esc.app.report.dropped_bring_up.push(before_op);
+                continue;
+            }
         }
         if faults.drop > 0.0 && esc.state() == AlState::Op && rng.random::<f64>() < faults.drop {
             esc.app.report.dropped.push(cycle);

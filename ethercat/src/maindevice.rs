@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
+use ethercrab::error::TimeoutError;
 use ethercrab::subdevice_group::Op;
 use ethercrab::{
     MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup,
@@ -132,6 +133,7 @@ pub struct Bus {
     frames: Arc<FrameCounts>,
     /// The drive's name and identity, for summaries.
     pub subdevice: String,
+    bring_up_retries: u32,
 }
 
 impl Bus {
@@ -168,9 +170,6 @@ impl Bus {
             dc_static_sync_iterations: 0,
             retry_behaviour: RetryBehaviour::None,
         };
-        // The storage is static and split once: the MainDevice lives as long as the process.
-        let md: &'static MainDevice<'static> =
-            Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, config)));
         let frames = Arc::new(FrameCounts::default());
         spawn_frame_thread(socket, tx, rx, Arc::clone(&frames), options.fifo_priority).map_err(
             |source| BusError::Socket {
@@ -178,49 +177,50 @@ impl Bus {
                 source,
             },
         )?;
-        let group = smol::block_on(
-            md.init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now),
-        )
-        .map_err(bus("scanning the bus"))?;
-        if group.is_empty() {
-            return Err(drive("no EtherCAT SubDevice answers on the bus".into()));
-        }
-        let subdevice = {
-            let sd = group.subdevice(md, 0).map_err(bus("the first SubDevice"))?;
-            let name = sd.name().to_string();
-            let id = sd.identity();
-            if id.vendor_id == servo::EMULATED.vendor
-                && !name.ends_with(&format!("({})", options.rig))
-            {
-                return Err(drive(format!(
-                    "the drive is `{name}`, the loop is configured for rig `{}`",
-                    options.rig
-                )));
+        // The bus's one PDU timeout is the cycle's, a few milliseconds; on a busy machine one
+        // frame of the way to OP can take longer. Bring-up is a sequence of one PDU at a time,
+        // so a timed-out one leaves nothing in flight once its timeout has passed: the bus is
+        // then taken from the start again with a new MainDevice on the same storage and frame
+        // thread (a new scan takes every SubDevice back to INIT first).
+        let mut pdu_loop = pdu_loop;
+        let mut retries = 0;
+        loop {
+            let md = Box::new(MainDevice::new(pdu_loop, timeouts, config));
+            match smol::block_on(bring_up(&md, options)) {
+                Ok((group, subdevice)) => {
+                    // The MainDevice lives as long as the process: the storage is static.
+                    let md: &'static MainDevice<'static> = Box::leak(md);
+                    let (rx_map, tx_map) = loop_mapping(options);
+                    let layout = Layout::of(&rx_map, &tx_map, options)
+                        .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
+                    return Ok(Bus {
+                        interface,
+                        md,
+                        group,
+                        layout,
+                        frames,
+                        subdevice,
+                        bring_up_retries: retries,
+                    });
+                }
+                Err(BringUp::Bus(_, ethercrab::error::Error::Timeout(TimeoutError::Pdu)))
+                    if retries < BRING_UP_ATTEMPTS - 1 =>
+                {
+                    retries += 1;
+                    std::thread::sleep(options.pdu_timeout);
+                    // SAFETY: the failed attempt's group went with its error and is never used
+                    // again; nothing is in flight (its one PDU has timed out).
+                    pdu_loop = unsafe { (*md).release() };
+                }
+                Err(BringUp::Bus(what, e)) => return Err(bus(what)(e)),
+                Err(BringUp::Drive(reason)) => return Err(drive(reason)),
             }
-            // Off until the cycle starts: the loop's other processes may take a while to attach.
-            smol::block_on(sd.register_write(WATCHDOG_TIME, 0u16))
-                .map_err(bus("writing the process data watchdog (0x0420)"))?;
-            smol::block_on(configure(&sd, options)).map_err(|e| match e {
-                Configure::Bus(what, e) => bus(what)(e),
-                Configure::Signals(reason) => drive(reason),
-            })?;
-            format!(
-                "{name} (vendor {:#010x}, product {:#010x})",
-                id.vendor_id, id.product_id
-            )
-        };
-        let group = smol::block_on(group.into_op(md)).map_err(bus("bringing the bus to OP"))?;
-        let (rx_map, tx_map) = loop_mapping(options);
-        let layout = Layout::of(&rx_map, &tx_map, options)
-            .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
-        Ok(Bus {
-            interface,
-            md,
-            group,
-            layout,
-            frames,
-            subdevice,
-        })
+        }
+    }
+
+    /// How often bring-up started again after a PDU timeout.
+    pub fn bring_up_retries(&self) -> u32 {
+        self.bring_up_retries
     }
 
     /// One process data exchange; `None`: the frame was lost (no reply within the PDU
@@ -329,6 +329,59 @@ impl Bus {
             detail: e.to_string(),
         })
     }
+}
+
+/// How often [`Bus::open`] tries to bring the bus to OP when a PDU times out on the way.
+const BRING_UP_ATTEMPTS: u32 = 3;
+
+/// Why bringing the bus to OP failed: the bus (a PDU), or the drive (what it is or carries).
+enum BringUp {
+    Bus(&'static str, ethercrab::error::Error),
+    Drive(String),
+}
+
+/// Scans the bus, checks the drive, maps the loop's PDOs and takes the bus to OP; the group
+/// in OP and the drive's name and identity.
+async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(Group, String), BringUp> {
+    let bus = |what| move |e| BringUp::Bus(what, e);
+    let group = md
+        .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
+        .await
+        .map_err(bus("scanning the bus"))?;
+    if group.is_empty() {
+        return Err(BringUp::Drive(
+            "no EtherCAT SubDevice answers on the bus".into(),
+        ));
+    }
+    let subdevice = {
+        let sd = group.subdevice(md, 0).map_err(bus("the first SubDevice"))?;
+        let name = sd.name().to_string();
+        let id = sd.identity();
+        if id.vendor_id == servo::EMULATED.vendor && !name.ends_with(&format!("({})", options.rig))
+        {
+            return Err(BringUp::Drive(format!(
+                "the drive is `{name}`, the loop is configured for rig `{}`",
+                options.rig
+            )));
+        }
+        // Off until the cycle starts: the loop's other processes may take a while to attach.
+        sd.register_write(WATCHDOG_TIME, 0u16)
+            .await
+            .map_err(bus("writing the process data watchdog (0x0420)"))?;
+        configure(&sd, options).await.map_err(|e| match e {
+            Configure::Bus(what, e) => BringUp::Bus(what, e),
+            Configure::Signals(reason) => BringUp::Drive(reason),
+        })?;
+        format!(
+            "{name} (vendor {:#010x}, product {:#010x})",
+            id.vendor_id, id.product_id
+        )
+    };
+    let group = group
+        .into_op(md)
+        .await
+        .map_err(bus("bringing the bus to OP"))?;
+    Ok((group, subdevice))
 }
 
 enum Configure {

@@ -63,6 +63,10 @@ pub struct DriveEmuArgs {
     /// CiA 402 error code (0x603F) of that fault, e.g. 0x2310 (overcurrent).
     #[arg(long, default_value = "0x2310", value_parser = parse_u16, value_name = "CODE")]
     fault_code: u16,
+    /// EtherCAT: the drive does not answer the N-th frame (from 1) of the MainDevice's way to
+    /// OP, as a machine too busy to answer in time would not.
+    #[arg(long, value_name = "N")]
+    lose_bring_up_frame: Option<u64>,
     /// Seed of the fault injection.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -176,6 +180,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
         stall_frames: args.stall_cycles,
         fault_at: args.fault_at,
         fault_code: args.fault_code,
+        lose_bring_up_frame: args.lose_bring_up_frame,
         seed: args.seed,
     };
     let stop = StopFlag::install().context("installing signal handlers")?;

@@ -56,6 +56,16 @@ struct StreamStatus {
     rate_hz: Option<f64>,
     /// Sends that waited for a full subscriber, so far (controller, reference generator).
     backpressure_events: Option<u64>,
+    /// The batch consumers' buffers (logger, viewer bridge): the most samples each found
+    /// waiting at one drain during the look, of its buffer's size.
+    buffers: Vec<BufferFill>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct BufferFill {
+    consumer: &'static str,
+    peak: u64,
+    capacity: u64,
 }
 
 /// What a look saw of one stream's publisher: (sent at, samples sent) of its first and last
@@ -243,6 +253,7 @@ fn look(name: &str) -> anyhow::Result<LoopStatus> {
         timing,
         logger,
         progress,
+        buffers,
     } = last_reports(&node)?;
     let wall = started.elapsed().as_secs_f64();
     let processes = members
@@ -278,6 +289,11 @@ fn look(name: &str) -> anyhow::Result<LoopStatus> {
                     sent: seen.map(|p| p.last.1 as u64),
                     rate_hz: seen.and_then(Progress::rate_hz),
                     backpressure_events: seen.and_then(|p| p.backpressure_events).map(|b| b as u64),
+                    buffers: buffers
+                        .iter()
+                        .filter(|((_, s), _)| *s == stream)
+                        .map(|(_, fill)| fill.clone())
+                        .collect(),
                 }
             })
             .collect(),
@@ -292,6 +308,8 @@ struct Reports {
     timing: Option<TimingStatus>,
     logger: Option<LoggerStatus>,
     progress: BTreeMap<Stream, Progress>,
+    /// The highest peak each consumer reported per stream during the look.
+    buffers: BTreeMap<(Role, Stream), BufferFill>,
 }
 
 /// The latest clock master's and logger's status samples within [`LOOK`], and each stream's
@@ -302,6 +320,7 @@ fn last_reports(node: &LoopNode) -> anyhow::Result<Reports> {
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let (mut clock, mut logger, mut timing) = (None, None, None);
     let mut progress: BTreeMap<Stream, Option<Progress>> = BTreeMap::new();
+    let mut buffers: BTreeMap<(Role, Stream), BufferFill> = BTreeMap::new();
     let until = Instant::now() + LOOK;
     while Instant::now() < until {
         while let Some(frame) = inbox.try_next().map_err(|e| anyhow::anyhow!("{e}"))? {
@@ -346,6 +365,19 @@ fn last_reports(node: &LoopNode) -> anyhow::Result<Reports> {
                     sent,
                     Some(backpressure_events),
                 ),
+                Some(StatusReport::Buffer {
+                    consumer,
+                    stream,
+                    peak,
+                    capacity,
+                }) => {
+                    let fill = buffers.entry((consumer, stream)).or_insert(BufferFill {
+                        consumer: consumer.node_name(),
+                        peak: 0,
+                        capacity: capacity as u64,
+                    });
+                    fill.peak = fill.peak.max(peak as u64);
+                }
                 Some(StatusReport::Logger {
                     ticks,
                     tracking_rms,
@@ -369,6 +401,7 @@ fn last_reports(node: &LoopNode) -> anyhow::Result<Reports> {
         timing,
         logger,
         progress,
+        buffers,
     })
 }
 
@@ -415,19 +448,29 @@ fn loop_table(v: &LoopStatus) -> String {
         ));
     }
     lines.push(format!(
-        "  {:<10} {:>10} {:>11} {:>9} {:>9} {:>12}",
-        "stream", "publishers", "subscribers", "sent", "per s", "backpressure"
+        "  {:<10} {:>10} {:>11} {:>9} {:>9} {:>12}  {}",
+        "stream", "publishers", "subscribers", "sent", "per s", "backpressure", "buffer peak"
     ));
     let or_dash = |v: Option<String>| v.unwrap_or_else(|| "-".into());
     for s in &v.streams {
+        let fills: Vec<String> = s
+            .buffers
+            .iter()
+            .map(|b| format!("{} {}/{}", b.consumer, b.peak, b.capacity))
+            .collect();
         lines.push(format!(
-            "  {:<10} {:>10} {:>11} {:>9} {:>9} {:>12}",
+            "  {:<10} {:>10} {:>11} {:>9} {:>9} {:>12}  {}",
             s.stream,
             s.publishers,
             s.subscribers,
             or_dash(s.sent.map(|n| n.to_string())),
             or_dash(s.rate_hz.map(|r| format!("{r:.0}"))),
             or_dash(s.backpressure_events.map(|n| n.to_string())),
+            if fills.is_empty() {
+                "-".to_string()
+            } else {
+                fills.join("  ")
+            },
         ));
     }
     lines.join("\n")

@@ -390,7 +390,11 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
                         ticks_per_s,
                     }) => (plant_tick, misses, plant_rate) = (ticks, m, ticks_per_s),
                     Some(StatusReport::Logger { tracking_rms, .. }) => rms = tracking_rms,
-                    Some(StatusReport::Publisher { .. } | StatusReport::ClockTiming { .. })
+                    Some(
+                        StatusReport::Publisher { .. }
+                        | StatusReport::ClockTiming { .. }
+                        | StatusReport::Buffer { .. },
+                    )
                     | None => {}
                 }
             }

@@ -18,7 +18,7 @@ use hil_plan::Plan;
 use hil_plan::metrics::TrackingAccumulator;
 use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
-use hil_services::consumer::{SinkError, TickSink, consume};
+use hil_services::consumer::{SinkError, TickSink, consume, report_buffers};
 use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, Outbox, subscribe_all};
 use hil_services::parameters::{self, ChangeSubscriber, ParameterChange};
 use hil_services::report::ProcessReport;
@@ -78,15 +78,18 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         recorder.write_continuation(&name.to_string_lossy())?;
     }
     let signals = |s| plan.layouts.of(s).len();
-    let (node, changes, ticks) = if resumed {
+    // The node lives as long as its ports.
+    let (_node, status, changes, ticks) = if resumed {
         // The dead logger's node stays until this one's subscribers exist (see `Joining`).
         let node = LoopNode::join_beside_dead(&settings.name, Role::Logger)?;
+        let status = node.outbox::<StatusSample>(false)?;
         let changes = node.parameter_changes_in_resumed()?;
         let lanes = subscribe_all(&node, &signals, &streams, Joining::Resume)?;
         node.cleanup_dead_nodes();
-        (node, changes, TickAssembler::resuming(lanes))
+        (node, status, changes, TickAssembler::resuming(lanes))
     } else {
         let node = LoopNode::join(&settings.name, Role::Logger)?;
+        let status = node.outbox::<StatusSample>(false)?;
         // Before the streams' subscriptions, which release the start barrier: no change the
         // controller makes can come before this subscriber exists.
         let changes = node.parameter_changes_in()?;
@@ -94,9 +97,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             buffer: DRAIN_BUFFER,
         };
         let lanes = subscribe_all(&node, &signals, &streams, start)?;
-        (node, changes, TickAssembler::new(lanes))
+        (node, status, changes, TickAssembler::new(lanes))
     };
-    let status = node.outbox::<StatusSample>(false)?;
 
     let (tracked_sensor, tracked_reference) = plan.tracked;
     let position = |stream| streams.iter().position(|s| *s == stream).unwrap_or(0);
@@ -240,10 +242,11 @@ impl TickSink for Logged {
         Ok(())
     }
 
-    fn drained(&mut self, ticks: &TickAssembler) -> Result<(), SinkError> {
+    fn drained(&mut self, ticks: &mut TickAssembler) -> Result<(), SinkError> {
         let now = now_ns();
         if now - self.last_status_ns > 200_000_000 {
             self.last_status_ns = now;
+            report_buffers(Role::Logger, ticks, &mut self.status)?;
             let t = self.tracking.result();
             self.status.send(Frame::new(
                 0,

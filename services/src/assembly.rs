@@ -20,6 +20,10 @@ pub struct Lane {
     /// The producer was stopped: `Some(true)` a quick stop.
     stopped: Option<bool>,
     received: u64,
+    /// The subscriber's buffer, and the most frames found waiting in it at one drain since
+    /// [`TickAssembler::take_peaks`]: how close this consumer came to making its producer wait.
+    capacity: usize,
+    peak: usize,
 }
 
 /// The subscriber behind a lane, with its sample type erased.
@@ -41,6 +45,8 @@ impl<S: Sample> LaneSource for Inbox<S> {
 impl Lane {
     pub fn new<S: Sample>(inbox: Inbox<S>) -> Lane {
         Lane {
+            capacity: inbox.capacity(),
+            peak: 0,
             stream: S::STREAM,
             source: Box::new(inbox),
             queue: VecDeque::new(),
@@ -140,6 +146,7 @@ impl TickAssembler {
             if lane.rejected.is_some() {
                 continue;
             }
+            let mut waiting = 0;
             loop {
                 let frame = match lane.source.try_next() {
                     Ok(Some(frame)) => frame,
@@ -154,6 +161,7 @@ impl TickAssembler {
                     Err(e) => return Err(e),
                 };
                 taken += 1;
+                waiting += 1;
                 if frame.is_end() {
                     lane.end = Some(frame.tick);
                     lane.fault = frame.fault();
@@ -163,6 +171,7 @@ impl TickAssembler {
                     lane.queue.push_back(frame);
                 }
             }
+            lane.peak = lane.peak.max(waiting);
         }
         Ok(taken)
     }
@@ -271,6 +280,15 @@ impl TickAssembler {
             );
         }
         rest
+    }
+
+    /// Per stream: the most frames found waiting at one drain since the last call, and the
+    /// subscriber's buffer size; the peaks start again from zero.
+    pub fn take_peaks(&mut self) -> Vec<(Stream, usize, usize)> {
+        self.lanes
+            .iter_mut()
+            .map(|l| (l.stream, std::mem::take(&mut l.peak), l.capacity))
+            .collect()
     }
 
     pub fn received(&self) -> Vec<(Stream, u64)> {

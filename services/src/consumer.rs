@@ -6,9 +6,10 @@
 //! on too: a recording of a loop that broke keeps every sample that reached it.
 
 use crate::assembly::TickAssembler;
-use crate::ipc::{IpcError, LivenessWatch, LostPeer};
+use crate::ipc::{IpcError, LivenessWatch, LostPeer, Outbox};
+use crate::sample::StatusReport;
 use crate::stop::StopFlag;
-use crate::{Frame, Stream};
+use crate::{Frame, Role, StatusSample, Stream};
 
 /// An error of the sink: its file, its viewer.
 pub type SinkError = Box<dyn std::error::Error + Send + Sync>;
@@ -26,7 +27,7 @@ pub trait TickSink {
     /// A whole tick: one frame per stream, in the assembler's stream order.
     fn tick(&mut self, frames: &[Frame]) -> Result<(), SinkError>;
     /// After each drain, with what has been assembled so far (status, time-based batches).
-    fn drained(&mut self, _ticks: &TickAssembler) -> Result<(), SinkError> {
+    fn drained(&mut self, _ticks: &mut TickAssembler) -> Result<(), SinkError> {
         Ok(())
     }
     /// Once the loop has ended, before the unpaired samples: what is still batched goes out.
@@ -35,6 +36,25 @@ pub trait TickSink {
     }
     /// A sample that could not be paired into a whole tick.
     fn unpaired(&mut self, stream: Stream, frame: &Frame) -> Result<(), SinkError>;
+}
+
+/// Tells `hil status` how full `consumer`'s buffers have been since its last report (see
+/// [`StatusReport::Buffer`]): one status sample per stream.
+pub fn report_buffers(
+    consumer: Role,
+    ticks: &mut TickAssembler,
+    status: &mut Outbox<StatusSample>,
+) -> Result<(), IpcError> {
+    for (stream, peak, capacity) in ticks.take_peaks() {
+        let report = StatusReport::Buffer {
+            consumer,
+            stream,
+            peak: peak as f64,
+            capacity: capacity as f64,
+        };
+        status.send(Frame::new(0, 0, &report.values()))?;
+    }
+    Ok(())
 }
 
 /// How the drain loop ended.
@@ -70,7 +90,7 @@ pub fn consume(
         if let Some(e) = failed.take() {
             return Err(ConsumeError::Sink(e));
         }
-        sink.drained(&ticks).map_err(ConsumeError::Sink)?;
+        sink.drained(&mut ticks).map_err(ConsumeError::Sink)?;
         if ticks.all_ended() {
             // A producer that ended its stream and then left, between a drain and the look
             // for lost peers, lost nothing: the drain after it found the end marker.

@@ -931,6 +931,11 @@ impl<S: Sample> Inbox<S> {
         self.next_tick = self.next_tick.max(tick);
     }
 
+    /// The subscriber's buffer: samples it holds before its publishers wait (or, lossy, drop).
+    pub fn capacity(&self) -> usize {
+        self.subscriber.buffer_size()
+    }
+
     /// Frames dropped because they arrived after their tick had passed.
     pub fn late(&self) -> u64 {
         self.late

@@ -670,6 +670,15 @@ pub enum StatusReport {
         sent: f64,
         backpressure_events: f64,
     },
+    /// A batch consumer's subscriber of one stream (logger, viewer bridge): the most samples it
+    /// found waiting at one drain since its last report, and its buffer's size. A peak that
+    /// reaches the size makes the stream's publisher wait.
+    Buffer {
+        consumer: Role,
+        stream: Stream,
+        peak: f64,
+        capacity: f64,
+    },
 }
 
 impl StatusReport {
@@ -677,6 +686,7 @@ impl StatusReport {
     const LOGGER: f64 = 2.0;
     const PUBLISHER: f64 = 3.0;
     const CLOCK_TIMING: f64 = 4.0;
+    const BUFFER: f64 = 5.0;
 
     /// The report of a status sample; `None` for a sender this build does not know.
     pub fn of(frame: &Frame) -> Option<StatusReport> {
@@ -714,6 +724,14 @@ impl StatusReport {
                     stream: Stream::from_code(*stream as u8)?,
                     sent: *sent,
                     backpressure_events: *backpressure_events,
+                })
+            }
+            [code, consumer, stream, peak, capacity, ..] if *code == Self::BUFFER => {
+                Some(StatusReport::Buffer {
+                    consumer: Role::from_code(*consumer as u8)?,
+                    stream: Stream::from_code(*stream as u8)?,
+                    peak: *peak,
+                    capacity: *capacity,
                 })
             }
             _ => None,
@@ -756,6 +774,18 @@ impl StatusReport {
                 sent,
                 backpressure_events,
             ],
+            StatusReport::Buffer {
+                consumer,
+                stream,
+                peak,
+                capacity,
+            } => vec![
+                Self::BUFFER,
+                f64::from(consumer as u8),
+                f64::from(stream.code()),
+                peak,
+                capacity,
+            ],
         }
     }
 }
@@ -795,6 +825,12 @@ mod tests {
                 wake_max_us: 410.0,
                 latency_p50_us: 5.5,
                 latency_p99_us: 40.0,
+            },
+            StatusReport::Buffer {
+                consumer: Role::Viewer,
+                stream: Stream::Timing,
+                peak: 37.0,
+                capacity: 8192.0,
             },
         ] {
             let frame = Frame::new(7, 7_000_000, &report.values());

@@ -12,13 +12,13 @@ use hil_logger::Recording;
 use hil_logger::writer::ParameterRecord;
 use hil_plan::Plan;
 use hil_services::assembly::TickAssembler;
-use hil_services::consumer::{SinkError, TickSink, consume};
-use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, subscribe_all};
+use hil_services::consumer::{SinkError, TickSink, consume, report_buffers};
+use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, Outbox, subscribe_all};
 use hil_services::parameters::{self, ChangeSubscriber};
 use hil_services::report::ProcessReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
 use hil_services::stop::StopFlag;
-use hil_services::{Frame, Role, Stream};
+use hil_services::{Frame, Role, StatusSample, Stream};
 use hil_viewer::{Batch, log_parameter, open_stream, views_of};
 
 #[derive(Parser, Debug)]
@@ -85,6 +85,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, Role::Viewer)?;
     // Before the streams' subscriptions release the start barrier (see the logger).
+    let status = node.outbox::<StatusSample>(false)?;
     let changes = node.parameter_changes_in()?;
     let ticks = TickAssembler::new(subscribe_all(
         &node,
@@ -117,6 +118,8 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
         last_send: Instant::now(),
         changes,
         dt_ns: settings.dt_ns(),
+        status,
+        last_status: Instant::now(),
     };
     let consumed = consume(ticks, &settings.name, &stop, &mut sink)?;
     let (ticks, stopped_by_signal, peer_lost) = (
@@ -164,6 +167,8 @@ struct Viewed<'a> {
     last_send: Instant,
     changes: ChangeSubscriber,
     dt_ns: u64,
+    status: Outbox<StatusSample>,
+    last_status: Instant,
 }
 
 impl Viewed<'_> {
@@ -183,8 +188,12 @@ impl TickSink for Viewed<'_> {
         Ok(())
     }
 
-    fn drained(&mut self, _ticks: &TickAssembler) -> Result<(), SinkError> {
+    fn drained(&mut self, ticks: &mut TickAssembler) -> Result<(), SinkError> {
         self.log_changes()?;
+        if self.last_status.elapsed() >= Duration::from_millis(200) {
+            self.last_status = Instant::now();
+            report_buffers(Role::Viewer, ticks, &mut self.status)?;
+        }
         if self.batch.len() >= 4096
             || (!self.batch.is_empty() && self.last_send.elapsed() >= self.period)
         {
