@@ -35,6 +35,17 @@ fn drive_report(mut emu: Emulator, report: &Path) -> serde_json::Value {
     v["ethercat"].clone()
 }
 
+/// `hil up` of a real-time loop through the bridge to the drive at `url`; its summary.
+fn realtime_loop(url: &str, name: &str, out: &Path, length: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "up", "--plant", "bridge", "--drive", url, "--mode", "realtime",
+    ];
+    args.extend(length);
+    args.extend(["--loop", name, "--quiet", "--out", out.to_str().unwrap()]);
+    hil_ok(&args);
+    summary(out)
+}
+
 fn payloads(dir: &Path, stream: &str) -> Vec<Vec<u8>> {
     recording(&dir.join("run.mcap"))
         .channel(stream)
@@ -113,25 +124,8 @@ fn a_frame_lost_on_the_way_to_op_starts_the_bring_up_again() {
     for lost in ["12", "40"] {
         let emu = bus.emulator(&["--lose-bring-up-frame", lost], &report);
         let out = dir.join(format!("run-{lost}"));
-        let url = bus.url();
-        hil_ok(&[
-            "up",
-            "--plant",
-            "bridge",
-            "--drive",
-            &url,
-            "--mode",
-            "realtime",
-            "--ticks",
-            "1500",
-            "--loop",
-            &name,
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let s = realtime_loop(&bus.url(), &name, &out, &["--ticks", "1500"]);
         let drive = drive_report(emu, &report);
-        let s = summary(&out);
         let link = &s["link"];
         println!("frame {lost} of the bring-up lost: {link}\ndrive: {drive}");
         assert_eq!(
@@ -155,27 +149,9 @@ fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
     let report = dir.join("emu.json");
     let emu = bus.emulator(&[], &report);
     let out = dir.join("run");
-    let url = bus.url();
-    hil_ok(&[
-        "up",
-        "--plant",
-        "bridge",
-        "--drive",
-        &url,
-        "--mode",
-        "realtime",
-        "--scenario",
-        "emps-train",
-        "--duration",
-        "3",
-        "--loop",
-        &name,
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let length = ["--scenario", "emps-train", "--duration", "3"];
+    let s = realtime_loop(&bus.url(), &name, &out, &length);
     let drive = drive_report(emu, &report);
-    let s = summary(&out);
     let link = &s["link"];
     println!("1 kHz over EtherCAT: {link}\ndrive: {drive}");
     assert_eq!(s["ticks"], 3000);

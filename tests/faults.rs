@@ -159,15 +159,7 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
             start > 0,
             "{mode}: the retained window did not reach back to tick 0"
         );
-        for channel in &second.channels {
-            let (gaps, repeats) = channel.gaps_and_repeats();
-            assert!(
-                gaps.is_empty() && repeats == 0,
-                "{}: {gaps:?}",
-                channel.topic
-            );
-            assert_eq!(channel.ticks.first(), Some(&start), "{}", channel.topic);
-        }
+        every_channel_whole_from(&second, Some(start));
         let merged = hil_logger::parts::Merged::of(&[first.clone(), second.clone()]);
         assert_eq!(merged.streams.len(), first.channels.len());
         for (stream, channel) in &merged.streams {
@@ -270,13 +262,8 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
     assert!(rec.has_summary);
     assert!(rec.loop_metadata().is_some(), "metadata kept");
     assert_eq!(rec.metadata["hil.continues"]["file"], "run.2.mcap");
+    every_channel_whole_from(&rec, None);
     for channel in &rec.channels {
-        let (gaps, repeats) = channel.gaps_and_repeats();
-        assert!(
-            gaps.is_empty() && repeats == 0,
-            "{}: {gaps:?}",
-            channel.topic
-        );
         assert!(channel.ticks.len() > 1000, "{}", channel.topic);
     }
     let plant_ticks = summary_ticks(&dir);
@@ -308,6 +295,11 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
 
 /// Every channel of a recording starts at tick 0 and has no gap and no repeat.
 fn every_channel_whole_from_tick_0(rec: &hil_logger::Recording) {
+    every_channel_whole_from(rec, Some(0));
+}
+
+/// Every channel has no gap and no repeat, and starts at `first` (anywhere, if `None`).
+fn every_channel_whole_from(rec: &hil_logger::Recording, first: Option<u64>) {
     for channel in &rec.channels {
         let (gaps, repeats) = channel.gaps_and_repeats();
         assert!(
@@ -315,7 +307,9 @@ fn every_channel_whole_from_tick_0(rec: &hil_logger::Recording) {
             "{}: {gaps:?}",
             channel.topic
         );
-        assert_eq!(channel.ticks.first(), Some(&0), "{}", channel.topic);
+        if let Some(first) = first {
+            assert_eq!(channel.ticks.first(), Some(&first), "{}", channel.topic);
+        }
     }
 }
 

@@ -278,13 +278,18 @@ impl PlantSide for EthercatDrive {
         let watchdog = self.setup.realtime.then(|| {
             Duration::from_nanos(u64::from(self.setup.drive.watchdog_cycles) * self.setup.dt_ns)
         });
-        if let Some(bus) = self.bus.as_mut() {
-            bus.set_watchdog(watchdog)?;
-        }
         let until = now_ns() + self.timeout_ns();
+        let (exchanges, timeouts) = (self.counts.exchanges, self.counts.timeouts);
+        let mut armed = false;
         while now_ns() < until {
             let word = self.state.towards_enabled();
             if let Some(f) = self.exchange(word)? {
+                // Armed right after an output image: an ESC whose watchdog counts from the
+                // last one (written at bring-up, maybe seconds ago) would expire it at once.
+                if !armed && let Some(bus) = self.bus.as_mut() {
+                    bus.set_watchdog(watchdog)?;
+                    armed = true;
+                }
                 self.state = State::from_statusword(f.statusword);
                 self.last_feedback = Some(f);
                 if self.state == State::OperationEnabled {
@@ -294,9 +299,15 @@ impl PlantSide for EthercatDrive {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+        let statusword = self.last_feedback.map(|f| f.statusword);
         Err(format!(
-            "{}: the drive does not reach operation enabled within {:.1} s",
-            self.counts.link, self.setup.drive.timeout_s
+            "{}: the drive does not reach operation enabled within {:.1} s (it stays {}, statusword {}; {} exchanges, {} without a reply)",
+            self.counts.link,
+            self.setup.drive.timeout_s,
+            self.state,
+            statusword.map_or("never read".into(), |w| format!("{w:#06x}")),
+            self.counts.exchanges - exchanges,
+            self.counts.timeouts - timeouts,
         )
         .into())
     }

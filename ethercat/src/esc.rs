@@ -449,6 +449,13 @@ impl<A: Application> Esc<A> {
         if touches(REG_DC_RECEIVE, REG_DC_RECEIVE + 4) {
             self.latch_receive_times();
         }
+        if touches(REG_WATCHDOG_DIVIDER, REG_WATCHDOG_DIVIDER + 2)
+            || touches(REG_PD_WATCHDOG, REG_PD_WATCHDOG + 2)
+        {
+            // A watchdog counts from when it is set, not from an output image written while
+            // it was off (seconds before, when the loop's processes were still attaching).
+            self.last_outputs_ns = now_ns();
+        }
         if touches(REG_AL_CONTROL, REG_AL_CONTROL + 2) {
             let control = self.get_u16(REG_AL_CONTROL);
             self.al_control(control);
@@ -933,6 +940,34 @@ mod tests {
         assert_eq!(esc.state(), AlState::Init);
     }
 
+    /// A MainDevice that keeps the watchdog off until its cycle starts (as the bridge does
+    /// while the loop's processes attach) and then sets it: the watchdog counts from there,
+    /// not from the last output image, seconds before. It counted from that image once, and
+    /// a loop slow to attach found its drive dropped to SAFE-OP before the first cycle.
+    #[test]
+    fn a_watchdog_counts_from_when_it_is_set() {
+        let mut esc = device();
+        mailboxes(&mut esc);
+        al(&mut esc, 0x0002);
+        let (out_bytes, in_bytes) = (2 + 4 + 8u16, 2 + 2 + 4 + 4 + 8u16);
+        sm(&mut esc, 2, OUTPUTS, out_bytes, 0x64);
+        sm(&mut esc, 3, INPUTS, in_bytes, 0x20);
+        fmmu(&mut esc, 0, u32::from(in_bytes), out_bytes, OUTPUTS, 0x02);
+        fmmu(&mut esc, 1, 0, in_bytes, INPUTS, 0x01);
+        let off = 0u16.to_le_bytes();
+        send(&mut esc, Command::Fpwr, REG_PD_WATCHDOG as u16, &off);
+        al(&mut esc, 0x0004);
+        al(&mut esc, 0x0008);
+        assert_eq!(esc.state(), AlState::Op);
+        esc.last_outputs_ns = now_ns() - 5_000_000_000;
+        assert!(!esc.watchdog_expired(), "off");
+        let two_ms = 20u16.to_le_bytes();
+        send(&mut esc, Command::Fpwr, REG_PD_WATCHDOG as u16, &two_ms);
+        assert!(!esc.watchdog_expired(), "counting from when it was set");
+        esc.last_outputs_ns = now_ns() - 3_000_000;
+        assert!(esc.watchdog_expired(), "3 ms without an output image");
+    }
+
     #[test]
     fn the_process_data_watchdog_is_the_masters_to_set() {
         let mut esc = device();
@@ -956,6 +991,7 @@ mod tests {
         );
         assert_eq!(esc.watchdog_ns(), Some(2_000_000));
         assert!(!esc.watchdog_expired(), "only OP has a watchdog");
+
         esc.drop_to(AlState::Init, al_code::SYNC_WATCHDOG);
         let (status, _) = send(&mut esc, Command::Fprd, REG_AL_STATUS as u16, &[0; 6]);
         assert_eq!(

@@ -203,10 +203,14 @@ impl Bus {
                         bring_up_retries: retries,
                     });
                 }
-                Err(BringUp::Bus(_, ethercrab::error::Error::Timeout(TimeoutError::Pdu)))
+                Err(BringUp::Bus(what, ethercrab::error::Error::Timeout(TimeoutError::Pdu)))
                     if retries < BRING_UP_ATTEMPTS - 1 =>
                 {
                     retries += 1;
+                    eprintln!(
+                        "ethercat://{interface}: {what}: a frame timed out; bringing the bus up again ({retries} of {})",
+                        BRING_UP_ATTEMPTS - 1
+                    );
                     std::thread::sleep(options.pdu_timeout);
                     // SAFETY: the failed attempt's group went with its error and is never used
                     // again; nothing is in flight (its one PDU has timed out).
