@@ -321,6 +321,9 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
                 if m.role == "logger" && logger_restartable(status, parts, &members) {
                     let dead = format!("{} (pid {})", members[i].binary, members[i].child.id());
                     members[i] = spawn("logger", "hil-logger", &logger_args(parts))?;
+                    if opts.pin {
+                        pin(std::slice::from_ref(&members[i]))?;
+                    }
                     eprintln!(
                         "hil up: {dead} {}; hil-logger (pid {}) continues the recording in {}",
                         describe(status),
