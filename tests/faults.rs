@@ -616,6 +616,42 @@ fn a_reference_generator_behind_the_clock_ends_the_loop_with_one_line() {
     every_channel_whole_from_tick_0(&rec);
 }
 
+/// Ctrl-C at `hil up` (SIGINT to it alone: its children run in their own process group)
+/// stops the loop at a tick boundary, every tick up to it recorded, and the recording says so.
+#[test]
+fn ctrl_c_at_hil_up_stops_the_loop_at_a_tick_and_the_recording_says_where() {
+    let dir = scratch("ctrl-c");
+    let name = loop_name("ctrl-c");
+    let up = std::process::Command::new(bin("hil"))
+        .args([
+            "up",
+            "--plant",
+            "sim",
+            "--mode",
+            "realtime",
+            "--duration",
+            "20",
+        ])
+        .args(["--loop", &name, "--quiet", "--out"])
+        .arg(&dir)
+        .spawn()
+        .unwrap();
+    wait_for_tick(&name, 500);
+    // SAFETY: kill(2) of a process this test started.
+    unsafe { kill(up.id() as i32, 2) };
+    let out = up.wait_with_output().unwrap();
+    assert!(out.status.success(), "{:?}", out.status);
+    let rec = recording(&dir.join("run.mcap"));
+    let ticks: u64 = rec.metadata["hil.end"]["ticks"].parse().unwrap();
+    assert_eq!(
+        rec.metadata["hil.end"]["ended"],
+        format!("stopped by signal at tick {ticks}")
+    );
+    assert!(ticks > 500 && ticks < 20_000, "{ticks}");
+    assert_eq!(rec.channel("command").unwrap().ticks.len() as u64, ticks);
+    assert_eq!(summary(&dir)["lost"], 0);
+}
+
 #[test]
 fn hil_stop_ends_a_running_loop_at_a_tick_and_the_recording_says_it_was_a_quick_stop() {
     let dir = scratch("hil-stop");
