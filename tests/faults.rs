@@ -616,74 +616,52 @@ fn a_reference_generator_behind_the_clock_ends_the_loop_with_one_line() {
     every_channel_whole_from_tick_0(&rec);
 }
 
-/// Ctrl-C at `hil up` (SIGINT to it alone: its children run in their own process group)
-/// stops the loop at a tick boundary, every tick up to it recorded, and the recording says so.
-#[test]
-fn ctrl_c_at_hil_up_stops_the_loop_at_a_tick_and_the_recording_says_where() {
-    let dir = scratch("ctrl-c");
-    let name = loop_name("ctrl-c");
+/// A 1 kHz real-time loop that `stop` (given `hil up`'s pid and the loop's name) ends once it
+/// is past tick 500: `hil up` ends well, every tick up to the stop is recorded whole, and the
+/// recording's `hil.end` says `{ended} at tick K` at its last tick.
+fn a_running_loop_stopped_by(test: &str, ended: &str, stop: impl FnOnce(u32, &str)) {
+    let dir = scratch(test);
+    let name = loop_name(test);
     let up = std::process::Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--mode",
-            "realtime",
-            "--duration",
-            "20",
-        ])
-        .args(["--loop", &name, "--quiet", "--out"])
+        .args(["up", "--plant", "sim", "--mode", "realtime"])
+        .args(["--duration", "20", "--loop", &name, "--quiet", "--out"])
         .arg(&dir)
         .spawn()
         .unwrap();
     wait_for_tick(&name, 500);
-    // SAFETY: kill(2) of a process this test started.
-    unsafe { kill(up.id() as i32, 2) };
+    stop(up.id(), &name);
     let out = up.wait_with_output().unwrap();
     assert!(out.status.success(), "{:?}", out.status);
     let rec = recording(&dir.join("run.mcap"));
     let ticks: u64 = rec.metadata["hil.end"]["ticks"].parse().unwrap();
     assert_eq!(
         rec.metadata["hil.end"]["ended"],
-        format!("stopped by signal at tick {ticks}")
+        format!("{ended} at tick {ticks}")
     );
     assert!(ticks > 500 && ticks < 20_000, "{ticks}");
     assert_eq!(rec.channel("command").unwrap().ticks.len() as u64, ticks);
     assert_eq!(summary(&dir)["lost"], 0);
 }
 
+/// Ctrl-C at `hil up` (SIGINT to it alone: its children run in their own process group)
+/// stops the loop at a tick boundary.
+#[test]
+fn ctrl_c_at_hil_up_stops_the_loop_at_a_tick_and_the_recording_says_where() {
+    a_running_loop_stopped_by("ctrl-c", "stopped by signal", |pid, _| {
+        // SAFETY: kill(2) of a process this test started.
+        unsafe { kill(pid as i32, 2) };
+    });
+}
+
 #[test]
 fn hil_stop_ends_a_running_loop_at_a_tick_and_the_recording_says_it_was_a_quick_stop() {
-    let dir = scratch("hil-stop");
-    let name = loop_name("hil-stop");
-    let mut up = std::process::Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--mode",
-            "realtime",
-            "--duration",
-            "20",
-        ])
-        .args(["--loop", &name, "--quiet", "--out"])
-        .arg(&dir)
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    hil_ok(&["stop", "--loop", &name]);
-    assert!(up.wait().unwrap().success());
-    let rec = recording(&dir.join("run.mcap"));
-    let ticks: u64 = rec.metadata["hil.end"]["ticks"].parse().unwrap();
-    assert_eq!(
-        rec.metadata["hil.end"]["ended"],
-        format!("quick stop at tick {ticks}")
-    );
-    assert!(ticks > 100 && ticks < 20_000, "{ticks}");
-    assert_eq!(rec.channel("command").unwrap().ticks.len() as u64, ticks);
-    assert_eq!(summary(&dir)["lost"], 0);
+    let mut stopped = String::new();
+    a_running_loop_stopped_by("hil-stop", "quick stop", |_, name| {
+        hil_ok(&["stop", "--loop", name]);
+        stopped = name.to_string();
+    });
     // Nothing runs any more: a second stop is refused in one line.
-    let again = hil(&["stop", "--loop", &name]);
+    let again = hil(&["stop", "--loop", &stopped]);
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("no running loop"));
 }

@@ -901,17 +901,26 @@ mod tests {
         assert_eq!(wkc, 0, "an empty mailbox gives no access");
     }
 
-    #[test]
-    fn process_data_crosses_the_fmmus_with_a_working_counter_of_three() {
+    /// The default mapping of one input, one sensor: 14 bytes out, 20 in.
+    const OUT_BYTES: u16 = 2 + 4 + 8;
+    const IN_BYTES: u16 = 2 + 2 + 4 + 4 + 8;
+
+    /// PRE-OP with the sync managers and FMMUs of the default mapping: ready for SAFE-OP.
+    fn process_data_configured() -> Esc<Echo> {
         let mut esc = device();
         mailboxes(&mut esc);
         al(&mut esc, 0x0002);
-        // The default mapping of one input, one sensor: 14 bytes out, 20 in.
-        let (out_bytes, in_bytes) = (2 + 4 + 8u16, 2 + 2 + 4 + 4 + 8u16);
-        sm(&mut esc, 2, OUTPUTS, out_bytes, 0x64);
-        sm(&mut esc, 3, INPUTS, in_bytes, 0x20);
-        fmmu(&mut esc, 0, u32::from(in_bytes), out_bytes, OUTPUTS, 0x02);
-        fmmu(&mut esc, 1, 0, in_bytes, INPUTS, 0x01);
+        sm(&mut esc, 2, OUTPUTS, OUT_BYTES, 0x64);
+        sm(&mut esc, 3, INPUTS, IN_BYTES, 0x20);
+        fmmu(&mut esc, 0, u32::from(IN_BYTES), OUT_BYTES, OUTPUTS, 0x02);
+        fmmu(&mut esc, 1, 0, IN_BYTES, INPUTS, 0x01);
+        esc
+    }
+
+    #[test]
+    fn process_data_crosses_the_fmmus_with_a_working_counter_of_three() {
+        let mut esc = process_data_configured();
+        let (out_bytes, in_bytes) = (OUT_BYTES, IN_BYTES);
         assert_eq!(al(&mut esc, 0x0004), (0x0004, 0));
         assert_eq!(al(&mut esc, 0x0008), (0x0008, 0));
         assert_eq!(
@@ -946,14 +955,7 @@ mod tests {
     /// a loop slow to attach found its drive dropped to SAFE-OP before the first cycle.
     #[test]
     fn a_watchdog_counts_from_when_it_is_set() {
-        let mut esc = device();
-        mailboxes(&mut esc);
-        al(&mut esc, 0x0002);
-        let (out_bytes, in_bytes) = (2 + 4 + 8u16, 2 + 2 + 4 + 4 + 8u16);
-        sm(&mut esc, 2, OUTPUTS, out_bytes, 0x64);
-        sm(&mut esc, 3, INPUTS, in_bytes, 0x20);
-        fmmu(&mut esc, 0, u32::from(in_bytes), out_bytes, OUTPUTS, 0x02);
-        fmmu(&mut esc, 1, 0, in_bytes, INPUTS, 0x01);
+        let mut esc = process_data_configured();
         let off = 0u16.to_le_bytes();
         send(&mut esc, Command::Fpwr, REG_PD_WATCHDOG as u16, &off);
         al(&mut esc, 0x0004);
