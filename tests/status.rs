@@ -106,15 +106,7 @@ fn status_shows_a_running_real_time_loop_advancing_and_holds_nothing_back() {
                 .is_some()
         );
     }
-    let stream = |name: &str| {
-        second["streams"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|s| s["stream"] == name)
-            .cloned()
-            .unwrap_or_else(|| panic!("no {name} stream in {second}"))
-    };
+    let stream = |name: &str| stream_of(&second, name);
     // The logger tells how full its buffers got: a few milliseconds of the loop per drain,
     // far from the size at which a publisher would wait.
     for name in ["sensor", "truth", "timing", "command", "reference"] {

@@ -58,12 +58,9 @@ pub struct EthercatReport {
     pub dropped_bring_up: Vec<u64>,
     pub stalled_frames: u64,
     pub faults: Vec<u64>,
-    pub fault_resets: u64,
     pub watchdog_faults: u64,
-    /// Cycles at which a quick stop began (transition 11), and quick stops completed
-    /// (quick stop active → switch on disabled, transition 12).
-    pub quick_stops: Vec<u64>,
-    pub quick_stops_completed: u64,
+    #[serde(flatten)]
+    pub changes: crate::StateChanges,
     pub ended_by: String,
 }
 
@@ -156,19 +153,8 @@ impl Application for ServoDrive {
         // the plant moves only for the command of the cycle the drive is in.
         let before = self.machine.state();
         self.machine.apply(od.u16(servo::CONTROLWORD, 0));
-        use hil_drive_link::cia402::State;
         let after = self.machine.state();
-        if before == State::Fault && after != before {
-            self.report.fault_resets += 1;
-        }
-        match (before, after) {
-            (State::QuickStopActive, State::QuickStopActive) => {}
-            (_, State::QuickStopActive) => self.report.quick_stops.push(self.cycle),
-            (State::QuickStopActive, State::SwitchOnDisabled) => {
-                self.report.quick_stops_completed += 1
-            }
-            _ => {}
-        }
+        self.report.changes.observe(before, after, self.cycle);
         let command_cycle = od.u32(servo::COMMAND_CYCLE, 0);
         if command_cycle != self.cycle as u32 {
             if command_cycle.wrapping_add(1) == self.cycle as u32 {

@@ -97,13 +97,33 @@ pub struct SessionReport {
     pub repeated: u64,
     pub corrupt: u64,
     pub watchdog_faults: u64,
+    #[serde(flatten)]
+    pub changes: StateChanges,
+    pub ended_by: String,
+    pub injected: Injected,
+}
+
+/// The CiA 402 transitions an emulated drive reports, whatever its link.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StateChanges {
     pub fault_resets: u64,
     /// Cycles at which a quick stop began (transition 11), and quick stops completed
     /// (quick stop active → switch on disabled, transition 12).
     pub quick_stops: Vec<u64>,
     pub quick_stops_completed: u64,
-    pub ended_by: String,
-    pub injected: Injected,
+}
+
+impl StateChanges {
+    /// Counts what a controlword took the drive from `before` to `after` in `cycle`.
+    pub fn observe(&mut self, before: State, after: State, cycle: u64) {
+        match (before, after) {
+            (State::Fault, after) if after != State::Fault => self.fault_resets += 1,
+            (State::QuickStopActive, State::QuickStopActive) => {}
+            (_, State::QuickStopActive) => self.quick_stops.push(cycle),
+            (State::QuickStopActive, State::SwitchOnDisabled) => self.quick_stops_completed += 1,
+            _ => {}
+        }
+    }
 }
 
 /// Holds frames for their injected delay and reorders them.
@@ -436,17 +456,7 @@ fn take_command(drive: &mut Drive, f: &LinkFrame) {
     let before = drive.machine.state();
     drive.machine.apply(f.word);
     let after = drive.machine.state();
-    if before == State::Fault && after != before {
-        drive.report.fault_resets += 1;
-    }
-    match (before, after) {
-        (State::QuickStopActive, State::QuickStopActive) => {}
-        (_, State::QuickStopActive) => drive.report.quick_stops.push(f.seq),
-        (State::QuickStopActive, State::SwitchOnDisabled) => {
-            drive.report.quick_stops_completed += 1
-        }
-        _ => {}
-    }
+    drive.report.changes.observe(before, after, f.seq);
     let mut u = [0.0; MAX_SIGNALS];
     if drive.machine.torque_enabled() {
         let n = f.values().len().min(drive.inputs);

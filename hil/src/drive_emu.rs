@@ -143,7 +143,7 @@ pub fn drive_emu(args: &DriveEmuArgs) -> anyhow::Result<()> {
             s.late,
             s.repeated,
             s.watchdog_faults,
-            s.fault_resets,
+            s.changes.fault_resets,
             s.injected.dropped.len(),
             s.injected.duplicated.len(),
             s.injected.reordered.len(),
@@ -217,7 +217,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
             r.dropped.len(),
             r.stalled_frames,
             r.faults.len(),
-            r.fault_resets,
+            r.changes.fault_resets,
             r.watchdog_faults,
             r.ended_by
         );
