@@ -6,6 +6,7 @@
 use std::path::Path;
 use std::time::Duration;
 
+use hil_drive_link::cia402::State;
 use hil_tests::*;
 
 /// Real-time loops share two cores: one at a time, or each would make the others miss.
@@ -261,18 +262,54 @@ fn the_drive_watchdog_trips_when_commands_stop_and_the_bridge_recovers() {
     assert!(err.contains("drive fault 0x8130"), "{err}");
     // The recording shows the fault in the statusword and the drive enabled again after.
     let rec = recording(&out.join("run.mcap"));
-    let words = rec.channel("timing").unwrap().column("statusword").unwrap();
+    let timing = rec.channel("timing").unwrap();
+    let words = timing.column("statusword").unwrap();
     let fault_bit = |w: f64| (w as u16) & 0x0008 != 0;
     let first_fault = words.iter().position(|&w| fault_bit(w)).expect("a fault");
     let enabled_again = words[first_fault..]
         .iter()
         .position(|&w| (w as u16) & 0x006F == 0x0027)
         .expect("enabled again");
-    // Four transitions (reset, shutdown, switch on, enable), one per cycle, plus any cycle
-    // whose command came late on a busy machine.
+    // The bridge walks the drive back through CiA 402 in order (a tick without feedback has no
+    // statusword).
+    let held = timing.column("feedback_held").unwrap();
+    let states: Vec<State> = (first_fault..=first_fault + enabled_again)
+        .filter(|&k| held[k] == 0.0)
+        .map(|k| State::from_statusword(words[k] as u16))
+        .collect();
+    let mut walked = states.clone();
+    walked.dedup();
+    assert_eq!(
+        walked,
+        [
+            State::Fault,
+            State::SwitchOnDisabled,
+            State::ReadyToSwitchOn,
+            State::SwitchedOn,
+            State::OperationEnabled
+        ]
+    );
+    // One tick to see the fault, then four transitions (reset, shutdown, switch on, enable),
+    // one per cycle, plus every tick of that stretch whose feedback came late or not at all
+    // (the link catching up after the stall) and every tick whose command missed the loop's
+    // deadline, so that the bridge sent the drive nothing (on a busy machine; only their
+    // count over the run is known).
+    let rose = |column: &str, k: usize| {
+        let total = timing.column(column).unwrap();
+        k > 0 && total[k] > total[k - 1]
+    };
+    let disturbed = (first_fault..first_fault + enabled_again)
+        .filter(|&k| held[k] == 1.0 || rose("late_total", k) || rose("drive_late_total", k))
+        .count();
+    let not_sent = link["not_sent"].as_u64().expect("not_sent") as usize;
+    println!(
+        "re-enabled {enabled_again} ticks after the fault, {disturbed} of them disturbed, \
+         {not_sent} commands not sent in the run"
+    );
     assert!(
-        enabled_again <= 20,
-        "re-enabled {enabled_again} ticks after the fault"
+        enabled_again <= 1 + 4 + disturbed + not_sent,
+        "re-enabled {enabled_again} ticks after the fault, {disturbed} of them disturbed, \
+         {not_sent} commands not sent in the run: {states:?}"
     );
     assert_eq!(rec.channel("sensor").unwrap().ticks.len(), 2000);
 }
