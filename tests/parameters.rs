@@ -57,12 +57,7 @@ fn a_gain_set_on_a_running_real_time_loop_acts_from_the_acknowledged_tick_on() {
 
     let out = hil_ok(&["set", "--loop", &name, "ctrl.kp_1_s=200"]);
     let answer = String::from_utf8_lossy(&out.stdout).to_string();
-    let tick: u64 = answer
-        .trim()
-        .rsplit(' ')
-        .next()
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no tick in `{answer}`"));
+    let tick = acknowledged_tick(&answer);
     assert!(
         answer.starts_with("ctrl.kp_1_s: 160.18 → 200 1/s from tick"),
         "{answer}"
@@ -137,12 +132,148 @@ fn a_gain_set_on_a_running_real_time_loop_acts_from_the_acknowledged_tick_on() {
     assert_eq!(again.parameters[0].tick, tick);
 }
 
+/// The tick at the end of `hil set`'s answer (`… from tick K`).
+fn acknowledged_tick(answer: &str) -> u64 {
+    answer
+        .trim()
+        .rsplit(' ')
+        .next()
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no tick in `{answer}`"))
+}
+
+#[test]
+fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowledged_tick() {
+    let dir = scratch("set-ref");
+    let name = loop_name("set-ref");
+    let run = dir.join("run");
+    let length = ["--scenario", "emps-train", "--duration", "4"];
+    let mut up = Command::new(bin("hil"))
+        .args(["up", "--plant", "sim", "--mode", "realtime"])
+        .args(length)
+        .args(["--loop", &name, "--quiet"])
+        .arg("--out")
+        .arg(&run)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_tick(&name, 1000);
+
+    for (assignment, expected) in [
+        ("ref.scale=3", "scale = 3: outside 0 ≤ scale ≤ 2"),
+        ("ref.offset_m=0.01 N", "offset_m is in m, not N"),
+        (
+            "ref.offset_n=5",
+            "the reference generator has no parameter `offset_n`",
+        ),
+    ] {
+        let out = hil(&["set", "--loop", &name, assignment]);
+        assert_eq!(out.status.code(), Some(2), "{assignment}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(expected), "{assignment}: {err}");
+    }
+    // The generator runs ahead of the loop: a tick the loop has not reached may be out already.
+    let out = hil(&["set", "--loop", &name, "--at-tick", "1000", "ref.scale=1.5"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tick 1000 is published already"));
+
+    let out = hil_ok(&["set", "--loop", &name, "ref.offset_m=0.02"]);
+    let answer = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        answer.starts_with("ref.offset_m: 0 → 0.02 m from tick"),
+        "{answer}"
+    );
+    let tick = acknowledged_tick(&answer);
+    assert!(tick > 1000, "{answer}: the first tick not published yet");
+    assert!(up.wait().unwrap().success());
+    let s = summary(&run);
+    assert_eq!(
+        (s["ticks"].as_u64(), s["lost"].as_u64()),
+        (Some(4000), Some(0))
+    );
+
+    // The same scenario unshaped, in process: the recorded reference is it up to the tick
+    // before, and it plus the offset from the tick on; its derivatives are untouched.
+    let plain = dir.join("plain");
+    hil_ok(
+        &["run"]
+            .into_iter()
+            .chain(length)
+            .chain(["--loop", &name, "--quiet", "--out", plain.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+    );
+    let (shaped, unshaped) = (
+        recording(&run.join("run.mcap")),
+        recording(&plain.join("run.mcap")),
+    );
+    let column = |rec: &hil_logger::Recording, signal: &str| {
+        rec.channel("reference")
+            .unwrap()
+            .column(signal)
+            .unwrap()
+            .to_vec()
+    };
+    let (q, q0) = (
+        column(&shaped, "position_m"),
+        column(&unshaped, "position_m"),
+    );
+    let k = tick as usize;
+    assert_eq!(q.len(), 4000);
+    for i in 0..q.len() {
+        let expected = if i < k { q0[i] } else { q0[i] + 0.02 };
+        assert_eq!(q[i], expected, "tick {i} (offset from {k})");
+    }
+    assert_eq!(
+        column(&shaped, "velocity_m_s"),
+        column(&unshaped, "velocity_m_s")
+    );
+    let p: Vec<_> = shaped
+        .parameters
+        .iter()
+        .map(|p| {
+            (
+                p.tick,
+                p.name.as_str(),
+                p.old,
+                p.new,
+                p.unit.as_str(),
+                p.source.as_str(),
+            )
+        })
+        .collect();
+    assert_eq!(p, [(tick, "ref.offset_m", 0.0, 0.02, "m", "hil set")]);
+    // The controller saw the step: its position error jumps by the offset at the tick.
+    let e = shaped
+        .channel("command")
+        .unwrap()
+        .column("position_error_m")
+        .unwrap();
+    assert!(
+        (e[k] - e[k - 1] - 0.02).abs() < 2e-3,
+        "{} → {}",
+        e[k - 1],
+        e[k]
+    );
+    // `--check` fails unless a replay, fed the recorded (shaped) reference, gives the same
+    // commands bit for bit.
+    let replayed = dir.join("replay");
+    let mcap = run.join("run.mcap");
+    hil_ok(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--out",
+        replayed.to_str().unwrap(),
+        "--check",
+    ]);
+}
+
 fn schedule_file(dir: &Path) -> std::path::PathBuf {
     let path = dir.join("scheduled.toml");
     std::fs::write(
         &path,
         "[loop]\nticks = 5000\n[scenario]\nkind = \"emps-train\"\n\
-         [[schedule]]\ntick = 1500\n\"ctrl.kp_1_s\" = 220.0\n\n\
+         [[schedule]]\ntick = 1500\n\"ctrl.kp_1_s\" = 220.0\n\"ref.offset_m\" = 0.01\n\n\
          [[schedule]]\ntick = 3000\n\"ctrl.kv_v_s_m\" = 200.0\n\"ctrl.saturation_v\" = 8.0\n",
     )
     .unwrap();
@@ -191,6 +322,7 @@ fn a_schedule_gives_the_same_bytes_from_hil_up_and_hil_run() {
     assert_eq!(
         changes,
         [
+            (1500, "ref.offset_m", 0.0, 0.01, "schedule"),
             (1500, "ctrl.kp_1_s", 160.18, 220.0, "schedule"),
             (3000, "ctrl.kv_v_s_m", 243.45, 200.0, "schedule"),
             (3000, "ctrl.saturation_v", 10.0, 8.0, "schedule"),

@@ -11,8 +11,7 @@
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
-pub mod parameters;
-
+pub use hil_services::tunable as parameters;
 pub use parameters::{ParameterError, ParameterSpec};
 
 use hil_rig::RigConfig;
@@ -149,7 +148,7 @@ impl ControllerConfig {
             .position(|p| p.name == name)
             .map(|i| (i, all[i]))
             .ok_or_else(|| ParameterError::Unknown {
-                controller: self.name(),
+                owner: format!("controller `{}`", self.name()),
                 name: name.to_string(),
                 known: all.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
             })

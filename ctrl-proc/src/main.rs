@@ -8,10 +8,10 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use hil_plan::Plan;
-use hil_plan::schedule::Tuning;
+use hil_plan::schedule::{Asked, Tuning};
 use hil_services::clock::{request_realtime, sleep_until_ns};
 use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
-use hil_services::parameters;
+use hil_services::parameters::{self, ParameterOwner};
 use hil_services::report::{ProcessReport, ProgressReports};
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
 use hil_services::stop::StopFlag;
@@ -81,7 +81,11 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut commands = node.outbox::<CommandSample>(true)?;
     let requests = node.parameter_requests_in()?;
     let changes = node.parameter_changes_out()?;
-    let mut tuning = Tuning::new(&plan.config.controller, &plan.config.schedule);
+    let mut tuning = Tuning::new(
+        ParameterOwner::Controller,
+        &plan.config.parameters(),
+        &plan.config.schedule,
+    );
     let mut progress = ProgressReports::new(&node, Stream::Command)?;
 
     if settings.mode == Mode::Realtime {
@@ -162,12 +166,13 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             break;
         }
         while let Some(request) = parameters::receive(&requests)? {
-            if let Some(refused) = tuning.request(request, sensor.tick) {
-                parameters::send(&changes, refused)?;
+            if let Asked::Refused(refused) = tuning.request(request, sensor.tick) {
+                parameters::send(&changes, *refused)?;
             }
         }
         // Published before the tick's command: a recorder that has the command has the change.
-        for change in tuning.apply(sensor.tick, controller.as_mut()) {
+        let changed = tuning.apply(sensor.tick, &mut |i, v| controller.set_parameter(i, v));
+        for change in changed {
             if !change.applied() && change.request == 0 {
                 eprintln!(
                     "hil-ctrl: [[schedule]] tick {}: {}",

@@ -103,8 +103,13 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
         }
         for p in &recording.parameters {
             println!(
-                "  parameter at tick {}: {} {} → {} {} ({})",
-                p.tick, p.name, p.old, p.new, p.unit, p.source
+                "  parameter at tick {}: {} {} → {}{} ({})",
+                p.tick,
+                p.name,
+                p.old,
+                p.new,
+                crate::set::unit_suffix(&p.unit),
+                p.source
             );
         }
     }

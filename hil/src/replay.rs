@@ -17,7 +17,7 @@ use hil_logger::replay::{Divergence, RecordedLoop};
 use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_plan::Plan;
 use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
-use hil_services::parameters::{self, ChangeSource};
+use hil_services::parameters::{self, ChangeSource, ParameterOwner};
 use hil_services::settings::{BadInput, LoopFile, parse_toml, read_loop_file};
 use hil_services::stop::StopFlag;
 use hil_services::{CommandSample, Frame, Mode, ReferenceSample, Role, SensorSample, Stream};
@@ -147,12 +147,16 @@ fn replay_plan(
     file.hosts.clear();
     file.gateway.clear();
     let own = file.controller == recorded_controller;
-    // What `hil set` changed while the recording ran is replayed at the same ticks, after
-    // that tick's scheduled changes (as the controller made them).
+    // What `hil set` changed in the controller while the recording ran is replayed at the same
+    // ticks, after that tick's scheduled changes (as the controller made them); the reference
+    // generator's changes are in the recorded reference.
     let mut live = recording
         .parameters
         .iter()
-        .filter(|p| p.source == ChangeSource::Request(1).name())
+        .filter(|p| {
+            p.source == ChangeSource::Request(1).name()
+                && ParameterOwner::of(&p.name).is_some_and(|(o, _)| o == ParameterOwner::Controller)
+        })
         .peekable();
     if own {
         for change in live {

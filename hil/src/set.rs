@@ -1,24 +1,29 @@
-//! `hil set ctrl.kp_1_s=150`: a parameter change in a running loop, made by its controller at a
-//! tick boundary and answered with that tick (or refused, with nothing changed).
+//! `hil set ctrl.kp_1_s=150`: a parameter change in a running loop, made by its owner (the
+//! controller; `ref.` names the reference generator) at a tick boundary and answered with that
+//! tick (or refused, with nothing changed).
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use hil_services::Role;
 use hil_services::ipc::{LoopNode, loop_members};
-use hil_services::parameters::{self, NEXT_TICK, ParameterChange, ParameterRequest, Text};
+use hil_services::parameters::{
+    self, NEXT_TICK, ParameterChange, ParameterOwner, ParameterRequest, Text,
+};
 use hil_services::settings::BadInput;
 
 #[derive(clap::Args, Debug)]
 pub struct SetArgs {
-    /// `ctrl.<parameter>=<value>[ <unit>]`, e.g. `ctrl.kp_1_s=150` or `"ctrl.kp_1_s=150 1/s"`;
-    /// each is checked and made on its own, in order.
+    /// `ctrl.<parameter>=<value>[ <unit>]`, e.g. `ctrl.kp_1_s=150` or `"ctrl.kp_1_s=150 1/s"`,
+    /// or the reference generator's `ref.<parameter>=…` (`ref.offset_m=0.01`); each is checked
+    /// and made on its own, in order.
     #[arg(required = true, value_name = "NAME=VALUE")]
     assignments: Vec<String>,
     /// The loop (default: the one loop running).
     #[arg(long = "loop", value_name = "NAME")]
     loop_name: Option<String>,
-    /// Make the change at this tick's boundary (default: the next one the controller reaches).
+    /// Make the change at this tick's boundary (default: the next one its owner reaches: the
+    /// controller's next update, the first reference not yet published).
     #[arg(long, value_name = "TICK")]
     at_tick: Option<u64>,
     /// How long to wait for the controller's answer.
@@ -37,7 +42,7 @@ struct Assignment {
 fn parse_assignment(text: &str) -> Result<Assignment, BadInput> {
     let bad = |why: &str| {
         BadInput(format!(
-            "`{text}`: {why} (expected ctrl.<parameter>=<value>[ <unit>])"
+            "`{text}`: {why} (expected ctrl.<parameter>=<value>[ <unit>] or ref.<parameter>=…)"
         ))
     };
     let (name, value) = text.split_once('=').ok_or_else(|| bad("no `=`"))?;
@@ -99,7 +104,8 @@ pub fn set(args: &SetArgs) -> anyhow::Result<ExitCode> {
                 refused = true;
             }
             None => anyhow::bail!(
-                "no answer from the controller of loop `{loop_name}` within {} s ({} not set)",
+                "no answer from the {} of loop `{loop_name}` within {} s ({} not set)",
+                ParameterOwner::of(&a.name).map_or("controller", |(owner, _)| owner.noun()),
                 args.timeout,
                 a.name
             ),
@@ -112,7 +118,8 @@ pub fn set(args: &SetArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-fn unit_suffix(unit: &str) -> String {
+/// ` 1/s`, or nothing for a parameter without a unit.
+pub(crate) fn unit_suffix(unit: &str) -> String {
     if unit.is_empty() {
         String::new()
     } else {

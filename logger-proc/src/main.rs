@@ -20,7 +20,7 @@ use hil_services::assembly::TickAssembler;
 use hil_services::clock::now_ns;
 use hil_services::consumer::{SinkError, TickSink, consume, report_buffers};
 use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, Outbox, subscribe_all};
-use hil_services::parameters::{self, ChangeSubscriber, ParameterChange};
+use hil_services::parameters::{self, ChangeSubscriber, ParameterChange, ParameterOwner};
 use hil_services::report::ProcessReport;
 use hil_services::sample::StatusReport;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
@@ -215,6 +215,10 @@ impl Logged {
                 self.pending_changes.push(change);
             }
         }
+        // Two owners publish changes, the reference generator up to its lookahead ahead of the
+        // controller, and a subscriber's samples are in order per publisher only: ordered here
+        // as `hil run` writes them (stable, so one owner's changes of a tick keep their order).
+        self.pending_changes.sort_by_key(ParameterOwner::order_of);
         // A resumed logger receives the changes its predecessor may already have written: only
         // those from its own first tick on are this file's.
         let first = *self.first_tick.get_or_insert(tick);

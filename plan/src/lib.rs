@@ -26,7 +26,7 @@ use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Role, Stream};
 use serde::Serialize;
 
 use crate::hosts::{Crossings, Host, HostLayout};
-use crate::schedule::Schedule;
+use crate::schedule::{LoopParameters, Schedule};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -65,12 +65,15 @@ impl LoopConfig {
         }
         let controller: ControllerConfig =
             read_section(&file.controller, "controller", DEFAULT_CONTROLLER).map_err(bad)?;
+        let scenario: ScenarioConfig =
+            read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?;
+        let parameters = LoopParameters::new(&controller, &scenario);
         Ok(LoopConfig {
             settings,
             rig,
-            schedule: Schedule::of_tables(&file.schedule, &controller)?,
+            schedule: Schedule::of_tables(&file.schedule, &parameters)?,
             controller,
-            scenario: read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?,
+            scenario,
             drive: if file.drive.is_empty() {
                 None
             } else {
@@ -82,6 +85,11 @@ impl LoopConfig {
             },
             hosts: HostLayout::from_tables(&file.hosts, &file.gateway)?,
         })
+    }
+
+    /// Every parameter `hil set` and `[[schedule]]` can change.
+    pub fn parameters(&self) -> LoopParameters {
+        LoopParameters::new(&self.controller, &self.scenario)
     }
 
     /// The whole configuration as TOML: what `hil up` hands every process.

@@ -1,42 +1,79 @@
-//! Parameter names of a loop (`ctrl.<parameter>`) and the loop's `[[schedule]]`: parameter
-//! changes at given ticks, applied by the controller at those tick boundaries in every kind of
-//! run, so that a scheduled lockstep loop records the same bytes in `hil up` and `hil run`.
+//! Parameter names of a loop (`ctrl.<parameter>`, `ref.<parameter>`) and the loop's
+//! `[[schedule]]`: parameter changes at given ticks, applied by their owners at those tick
+//! boundaries in every kind of run, so that a scheduled lockstep loop records the same bytes in
+//! `hil up` and `hil run`.
 //!
 //! ```toml
 //! [[schedule]]
 //! tick = 2000
 //! "ctrl.kp_1_s" = 200.0
+//! "ref.offset_m" = 0.01
 //! ```
 
-use hil_controllers::{Controller, ControllerConfig, ParameterSpec};
-use hil_services::parameters::{NEXT_TICK, ParameterChange, ParameterRequest, Text};
+use hil_controllers::{ControllerConfig, ParameterError, ParameterSpec};
+use hil_scenarios::ScenarioConfig;
+use hil_scenarios::shaping::Tracked;
+use hil_services::parameters::{
+    NEXT_TICK, ParameterChange, ParameterOwner, ParameterRequest, Text,
+};
 use serde::ser::{SerializeMap, SerializeSeq};
 
 use crate::PlanError;
 
-/// Parameter names start with their owner: the controller's with `ctrl.`.
-pub const CONTROLLER_PREFIX: &str = "ctrl.";
+/// Every parameter of a loop: its controller's and its reference generator's.
+#[derive(Debug, Clone)]
+pub struct LoopParameters {
+    controller: ControllerConfig,
+    tracked: Tracked,
+}
 
-/// A parameter of the loop by its full name: its index in the controller's table and its spec.
-pub fn parameter(
-    controller: &ControllerConfig,
-    full_name: &str,
-) -> Result<(usize, ParameterSpec), String> {
-    let Some(name) = full_name.strip_prefix(CONTROLLER_PREFIX) else {
-        return Err(format!(
-            "`{full_name}`: parameters are named {CONTROLLER_PREFIX}<name> (the controller's)"
-        ));
-    };
-    controller.parameter(name).map_err(|e| e.to_string())
+/// A parameter of the loop, found by its full name.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Parameter {
+    pub owner: ParameterOwner,
+    /// In its owner's table.
+    pub index: usize,
+    pub spec: ParameterSpec,
+}
+
+impl LoopParameters {
+    pub fn new(controller: &ControllerConfig, scenario: &ScenarioConfig) -> LoopParameters {
+        LoopParameters {
+            controller: controller.clone(),
+            tracked: scenario.tracked(),
+        }
+    }
+
+    /// The parameter `full_name`, or why there is none.
+    pub fn find(&self, full_name: &str) -> Result<Parameter, String> {
+        let Some((owner, name)) = ParameterOwner::of(full_name) else {
+            return Err(format!(
+                "`{full_name}`: parameters are named ctrl.<name> (the controller's) or \
+                 ref.<name> (the reference generator's)"
+            ));
+        };
+        let found = match owner {
+            ParameterOwner::Controller => self.controller.parameter(name),
+            ParameterOwner::ReferenceGenerator => self.tracked.parameter(name),
+        };
+        let (index, spec) = found.map_err(|e| e.to_string())?;
+        Ok(Parameter { owner, index, spec })
+    }
+
+    /// The quantity the reference generator's offset is in.
+    pub fn tracked(&self) -> Tracked {
+        self.tracked
+    }
 }
 
 /// One change of the schedule.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScheduledChange {
     pub tick: u64,
-    /// `ctrl.<parameter>`
+    /// `ctrl.<parameter>` or `ref.<parameter>`
     pub parameter: String,
-    /// In the controller's parameter table.
+    pub owner: ParameterOwner,
+    /// In its owner's table.
     pub index: usize,
     pub value: f64,
 }
@@ -46,10 +83,10 @@ pub struct ScheduledChange {
 pub struct Schedule(pub Vec<ScheduledChange>);
 
 impl Schedule {
-    /// Reads `[[schedule]]` tables against the controller's parameters.
+    /// Reads `[[schedule]]` tables against the loop's parameters.
     pub fn of_tables(
         tables: &[toml::Table],
-        controller: &ControllerConfig,
+        parameters: &LoopParameters,
     ) -> Result<Schedule, PlanError> {
         let mut changes = Vec::new();
         for (n, table) in tables.iter().enumerate() {
@@ -69,12 +106,16 @@ impl Schedule {
                     toml::Value::Integer(v) => *v as f64,
                     other => return Err(at(format!("{name} = {other}: must be a number"))),
                 };
-                let (index, spec) = parameter(controller, name).map_err(at)?;
-                spec.check(value, None).map_err(|e| at(e.to_string()))?;
+                let found = parameters.find(name).map_err(at)?;
+                found
+                    .spec
+                    .check(value, None)
+                    .map_err(|e| at(e.to_string()))?;
                 changes.push(ScheduledChange {
                     tick,
                     parameter: name.clone(),
-                    index,
+                    owner: found.owner,
+                    index: found.index,
                     value,
                 });
             }
@@ -133,69 +174,101 @@ impl serde::Serialize for Entry<'_> {
     }
 }
 
-/// The controller's side of parameter changes: the schedule's at their ticks, requests at the
-/// tick they name or the next one. One place for every kind of run, so that they agree.
+/// What became of a request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Asked {
+    /// Kept for its tick.
+    Pending,
+    /// Bad, or for a tick past: the answer, nothing changed.
+    Refused(Box<ParameterChange>),
+    /// Another owner's: it answers.
+    NotOurs,
+}
+
+/// One owner's side of parameter changes: the schedule's at their ticks, requests at the tick
+/// they name or the next one. One place for every kind of run, so that they agree.
 pub struct Tuning {
-    controller: ControllerConfig,
+    owner: ParameterOwner,
+    parameters: LoopParameters,
+    /// The owner's part of the loop's schedule.
     schedule: Schedule,
     cursor: usize,
     /// Requests for a later tick, in arrival order.
     pending: Vec<ParameterRequest>,
 }
 
+/// Makes a change: parameter `index` of the owner's table to `value`; the value it replaces.
+pub type SetParameter<'a> = dyn FnMut(usize, f64) -> Result<f64, ParameterError> + 'a;
+
 impl Tuning {
-    pub fn new(controller: &ControllerConfig, schedule: &Schedule) -> Tuning {
+    pub fn new(owner: ParameterOwner, parameters: &LoopParameters, schedule: &Schedule) -> Tuning {
+        let own = schedule.0.iter().filter(|c| c.owner == owner).cloned();
         Tuning {
-            controller: controller.clone(),
-            schedule: schedule.clone(),
+            owner,
+            parameters: parameters.clone(),
+            schedule: Schedule(own.collect()),
             cursor: 0,
             pending: Vec::new(),
         }
     }
 
-    /// A request that arrived before tick `next_tick`'s update: refused at once when it is
-    /// bad or names a tick already past, else kept for its tick.
-    pub fn request(
-        &mut self,
-        request: ParameterRequest,
-        next_tick: u64,
-    ) -> Option<ParameterChange> {
+    /// A request that arrived before tick `next_tick` was made (the controller's update, the
+    /// reference generator's sample): refused at once when it is bad or names a tick already
+    /// past, else kept for its tick.
+    pub fn request(&mut self, request: ParameterRequest, next_tick: u64) -> Asked {
+        if !self.owner.answers(request.name.as_str()) {
+            return Asked::NotOurs;
+        }
         let refuse = |reason: String| {
             let mut change = answer(&request, next_tick);
             change.refusal = Text::new(&reason);
-            Some(change)
+            Asked::Refused(Box::new(change))
         };
-        let (_, spec) = match parameter(&self.controller, request.name.as_str()) {
+        let found = match self.parameters.find(request.name.as_str()) {
             Ok(found) => found,
             Err(reason) => return refuse(reason),
         };
         let unit = request.unit.as_str();
-        if let Err(e) = spec.check(request.value, (!unit.is_empty()).then_some(unit)) {
+        if let Err(e) = found
+            .spec
+            .check(request.value, (!unit.is_empty()).then_some(unit))
+        {
             return refuse(e.to_string());
         }
         if request.at_tick != NEXT_TICK && request.at_tick < next_tick {
-            return refuse(format!(
-                "tick {} has passed (the controller is at tick {next_tick})",
-                request.at_tick
-            ));
+            return refuse(match self.owner {
+                ParameterOwner::Controller => format!(
+                    "tick {} has passed (the controller is at tick {next_tick})",
+                    request.at_tick
+                ),
+                ParameterOwner::ReferenceGenerator => format!(
+                    "tick {} is published already (the reference generator, ahead of the loop \
+                     by its lookahead, is at tick {next_tick})",
+                    request.at_tick
+                ),
+            });
         }
         self.pending.push(request);
-        None
+        Asked::Pending
     }
 
-    /// Applies what is due at `tick`, before its update: the schedule's changes, then the
+    /// Applies what is due at `tick`, before it is made: the schedule's changes, then the
     /// requests in arrival order. Returns every change made or refused, for the record.
-    pub fn apply(&mut self, tick: u64, controller: &mut dyn Controller) -> Vec<ParameterChange> {
+    pub fn apply(&mut self, tick: u64, set: &mut SetParameter<'_>) -> Vec<ParameterChange> {
         let mut changes = Vec::new();
         for c in self.schedule.due(&mut self.cursor, tick) {
+            let unit = self
+                .parameters
+                .find(&c.parameter)
+                .map_or("", |found| found.spec.unit);
             let mut change = ParameterChange {
                 tick,
                 new: c.value,
                 name: Text::new(&c.parameter),
-                unit: Text::new(self.controller.parameters()[c.index].unit),
+                unit: Text::new(unit),
                 ..ParameterChange::default()
             };
-            set(controller, c.index, &mut change);
+            make(set, c.index, &mut change);
             changes.push(change);
         }
         let (due, later): (Vec<_>, Vec<_>) = self
@@ -205,9 +278,9 @@ impl Tuning {
         self.pending = later;
         for request in due {
             let mut change = answer(&request, tick);
-            if let Ok((index, spec)) = parameter(&self.controller, request.name.as_str()) {
-                change.unit = Text::new(spec.unit);
-                set(controller, index, &mut change);
+            if let Ok(found) = self.parameters.find(request.name.as_str()) {
+                change.unit = Text::new(found.spec.unit);
+                make(set, found.index, &mut change);
             }
             changes.push(change);
         }
@@ -226,8 +299,8 @@ fn answer(request: &ParameterRequest, tick: u64) -> ParameterChange {
     }
 }
 
-fn set(controller: &mut dyn Controller, index: usize, change: &mut ParameterChange) {
-    match controller.set_parameter(index, change.new) {
+fn make(set: &mut SetParameter<'_>, index: usize, change: &mut ParameterChange) {
+    match set(index, change.new) {
         Ok(old) => {
             change.old = old;
             change.applied = 1;
@@ -248,8 +321,11 @@ mod tests {
         toml::from_str::<F>(text).unwrap().schedule
     }
 
-    fn cascade() -> ControllerConfig {
-        ControllerConfig::Cascade(Default::default())
+    fn cascade() -> LoopParameters {
+        LoopParameters::new(
+            &ControllerConfig::Cascade(Default::default()),
+            &ScenarioConfig::EmpsTrain,
+        )
     }
 
     #[test]
@@ -289,13 +365,21 @@ mod tests {
             ),
             (
                 "[[schedule]]\ntick = 5\n\"kp_1_s\" = 5.0\n",
-                "parameters are named ctrl.<name>",
+                "parameters are named ctrl.<name> (the controller's) or ref.<name>",
             ),
             (
                 "[[schedule]]\ntick = 5\n\"ctrl.kp_1_s\" = \"fast\"\n",
                 "must be a number",
             ),
             ("[[schedule]]\ntick = 5\n", "changes nothing"),
+            (
+                "[[schedule]]\ntick = 5\n\"ref.scale\" = 3.0\n",
+                "entry 1: scale = 3: outside 0 ≤ scale ≤ 2",
+            ),
+            (
+                "[[schedule]]\ntick = 5\n\"ref.offset_n\" = 3.0\n",
+                "the reference generator has no parameter `offset_n`",
+            ),
         ] {
             let err = Schedule::of_tables(&tables(text), &cascade()).unwrap_err();
             assert!(err.0.contains(expected), "{text}: {err}");
@@ -323,7 +407,7 @@ mod tests {
 
     #[test]
     fn tuning_applies_the_schedule_then_requests_at_their_ticks_and_refuses_bad_ones() {
-        let config = cascade();
+        let config = ControllerConfig::Cascade(Default::default());
         let layout = hil_services::Layout::new(["position_m"]);
         let mut controller = config
             .build(
@@ -333,22 +417,27 @@ mod tests {
                 1e-3,
             )
             .unwrap();
-        let text = "[[schedule]]\ntick = 3\n\"ctrl.kp_1_s\" = 150.0\n";
-        let schedule = Schedule::of_tables(&tables(text), &config).unwrap();
-        let mut tuning = Tuning::new(&config, &schedule);
-        assert!(
-            tuning
-                .request(request(1, "ctrl.kp_1_s", 170.0, 5), 0)
-                .is_none()
+        let mut set = |i, v| controller.set_parameter(i, v);
+        let text = "[[schedule]]\ntick = 3\n\"ctrl.kp_1_s\" = 150.0\n\"ref.offset_m\" = 0.1\n";
+        let schedule = Schedule::of_tables(&tables(text), &cascade()).unwrap();
+        let mut tuning = Tuning::new(ParameterOwner::Controller, &cascade(), &schedule);
+        assert_eq!(
+            tuning.request(request(1, "ctrl.kp_1_s", 170.0, 5), 0),
+            Asked::Pending
         );
-        assert!(
-            tuning
-                .request(request(2, "ctrl.kv_v_s_m", 250.0, NEXT_TICK), 0)
-                .is_none()
+        assert_eq!(
+            tuning.request(request(2, "ctrl.kv_v_s_m", 250.0, NEXT_TICK), 0),
+            Asked::Pending
         );
-        let refused = tuning
-            .request(request(3, "ctrl.kp_1_s", -1.0, NEXT_TICK), 0)
-            .unwrap();
+        assert_eq!(
+            tuning.request(request(9, "ref.scale", 1.5, NEXT_TICK), 0),
+            Asked::NotOurs,
+            "the reference generator's"
+        );
+        let Asked::Refused(refused) = tuning.request(request(3, "ctrl.kp_1_s", -1.0, NEXT_TICK), 0)
+        else {
+            panic!("a gain out of range is refused");
+        };
         assert!(!refused.applied());
         assert!(
             refused.refusal.as_str().contains("outside 0 < kp_1_s"),
@@ -356,24 +445,105 @@ mod tests {
         );
         let mut late = request(4, "ctrl.kp_1_s", 1.0, 0);
         late.unit = Text::new("1/s");
-        let refused = tuning.request(late, 2).unwrap();
+        let Asked::Refused(refused) = tuning.request(late, 2) else {
+            panic!("a tick past is refused");
+        };
         assert!(
             refused.refusal.as_str().contains("tick 0 has passed"),
             "{refused:?}"
         );
+        let Asked::Refused(unowned) = tuning.request(request(5, "kp_1_s", 1.0, NEXT_TICK), 2)
+        else {
+            panic!("the controller answers for a name without an owner");
+        };
+        assert!(unowned.refusal.as_str().contains("parameters are named"));
 
-        let applied = tuning.apply(0, controller.as_mut());
+        let applied = tuning.apply(0, &mut set);
         assert_eq!(applied.len(), 1);
         assert_eq!(
             (applied[0].request, applied[0].old, applied[0].new),
             (2, 243.45, 250.0)
         );
-        assert!(tuning.apply(1, controller.as_mut()).is_empty());
-        let at3 = tuning.apply(3, controller.as_mut());
+        assert!(tuning.apply(1, &mut set).is_empty());
+        let at3 = tuning.apply(3, &mut set);
+        assert_eq!(
+            at3.len(),
+            1,
+            "the schedule's ref. change is not the controller's"
+        );
         assert_eq!((at3[0].request, at3[0].old, at3[0].new), (0, 160.18, 150.0));
         assert_eq!(at3[0].unit.as_str(), "1/s");
-        let at5 = tuning.apply(5, controller.as_mut());
+        let at5 = tuning.apply(5, &mut set);
         assert_eq!((at5[0].request, at5[0].tick, at5[0].old), (1, 5, 150.0));
         assert!(at5[0].applied());
+    }
+
+    #[test]
+    fn the_reference_generator_makes_its_changes_at_ticks_it_has_not_published() {
+        use hil_scenarios::shaping::Shaping;
+        let text = "[[schedule]]\ntick = 3\n\"ctrl.kp_1_s\" = 150.0\n\"ref.offset_m\" = 0.1\n";
+        let schedule = Schedule::of_tables(&tables(text), &cascade()).unwrap();
+        let mut tuning = Tuning::new(ParameterOwner::ReferenceGenerator, &cascade(), &schedule);
+        let mut shaping = Shaping::IDENTITY;
+        let tracked = cascade().tracked();
+        let mut set = |i, v| tracked.set(&mut shaping, i, v);
+        assert_eq!(
+            tuning.request(request(1, "ctrl.kp_1_s", 170.0, NEXT_TICK), 0),
+            Asked::NotOurs
+        );
+        assert_eq!(
+            tuning.request(request(2, "kp_1_s", 170.0, NEXT_TICK), 0),
+            Asked::NotOurs,
+            "the controller refuses a name without an owner"
+        );
+        let Asked::Refused(published) = tuning.request(request(3, "ref.scale", 0.5, 1000), 1024)
+        else {
+            panic!("a tick published already is refused");
+        };
+        assert!(
+            published
+                .refusal
+                .as_str()
+                .contains("tick 1000 is published already"),
+            "{published:?}"
+        );
+        let Asked::Refused(wrong) = tuning.request(request(4, "ref.offset_n", 5.0, NEXT_TICK), 0)
+        else {
+            panic!("a force offset on a position reference is refused");
+        };
+        assert!(
+            wrong
+                .refusal
+                .as_str()
+                .contains("has no parameter `offset_n`")
+        );
+        assert_eq!(
+            tuning.request(request(5, "ref.scale", 0.5, NEXT_TICK), 0),
+            Asked::Pending
+        );
+        let at0 = tuning.apply(0, &mut set);
+        assert_eq!(
+            (at0[0].name.as_str(), at0[0].old, at0[0].new),
+            ("ref.scale", 1.0, 0.5)
+        );
+        let at3 = tuning.apply(3, &mut set);
+        assert_eq!(at3.len(), 1);
+        assert_eq!(
+            (
+                at3[0].name.as_str(),
+                at3[0].unit.as_str(),
+                at3[0].old,
+                at3[0].new
+            ),
+            ("ref.offset_m", "m", 0.0, 0.1)
+        );
+        assert_eq!(
+            shaping,
+            Shaping {
+                scale: 0.5,
+                offset: 0.1,
+                disturbance_scale: 1.0
+            }
+        );
     }
 }

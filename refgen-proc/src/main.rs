@@ -5,6 +5,10 @@
 //! it and it never needs a core of its own: it sleeps between batches. The lookahead is a span
 //! of time, not of ticks: what it must ride out is the longest the machine may keep it off a
 //! core, which does not shrink as the rate grows.
+//!
+//! Its parameters (`ref.scale`, `ref.offset_m`, ...: a shaping of the scenario) change at the
+//! first tick it has not published yet: a `hil set` takes effect up to the lookahead after the
+//! loop's tick and is acknowledged with that tick; a `[[schedule]]` change at its own tick.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -12,9 +16,12 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use hil_plan::Plan;
+use hil_plan::schedule::{Asked, Tuning};
 use hil_scenarios::Scenario;
+use hil_scenarios::shaping::Shaping;
 use hil_services::clock::request_realtime;
 use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
+use hil_services::parameters::{self, ParameterOwner};
 use hil_services::report::{ProcessReport, ProgressReports};
 use hil_services::settings::Mode;
 use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
@@ -57,6 +64,16 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;
     let mut references = node.outbox::<ReferenceSample>(false)?;
     let mut progress = ProgressReports::new(&node, Stream::Reference)?;
+    let requests = node.parameter_requests_in()?;
+    let changes = node.parameter_changes_out()?;
+    let loop_parameters = plan.config.parameters();
+    let mut tuning = Tuning::new(
+        ParameterOwner::ReferenceGenerator,
+        &loop_parameters,
+        &plan.config.schedule,
+    );
+    let tracked = loop_parameters.tracked();
+    let mut shaping = Shaping::IDENTITY;
     let dt_ns = settings.dt_ns();
     let lookahead = cli
         .lookahead
@@ -88,10 +105,28 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             references.send(Frame::end(next, next * dt_ns))?;
             break;
         }
+        while let Some(request) = parameters::receive(&requests)? {
+            if let Asked::Refused(refused) = tuning.request(request, next) {
+                parameters::send(&changes, *refused)?;
+            }
+        }
         // Before tick 0 the barrier guarantees every consumer is attached once sensor 0 is out.
         if seen_sensor {
             while next < credit {
+                // Published before the tick's reference: a recorder that has the reference has
+                // the change.
+                for change in tuning.apply(next, &mut |i, v| tracked.set(&mut shaping, i, v)) {
+                    if !change.applied() && change.request == 0 {
+                        eprintln!(
+                            "hil-refgen: [[schedule]] tick {}: {}",
+                            change.tick,
+                            change.refusal.as_str()
+                        );
+                    }
+                    parameters::send(&changes, change)?;
+                }
                 scenario.sample(next, &mut values);
+                shaping.apply(&mut values[..n]);
                 references.send(Frame::new(next, next * dt_ns, &values[..n]))?;
                 progress.sent(references.sent(), references.backpressure_events())?;
                 next += 1;

@@ -6,6 +6,7 @@
 //! force_rate_n_s, force_accel_n_s2`), then its disturbances by name; plants bind to the
 //! disturbances they know and ignore the others.
 
+pub mod shaping;
 pub mod table;
 
 use std::path::PathBuf;
@@ -68,6 +69,17 @@ pub enum ScenarioConfig {
 }
 
 impl ScenarioConfig {
+    /// The quantity its reference tracks: the load simulator's experiments track a force.
+    pub fn tracked(&self) -> shaping::Tracked {
+        match self {
+            ScenarioConfig::StaticLoading(_)
+            | ScenarioConfig::DynamicLoading(_)
+            | ScenarioConfig::OutOfPhaseLoading(_)
+            | ScenarioConfig::FrequencyLoading(_) => shaping::Tracked::Force,
+            _ => shaping::Tracked::Position,
+        }
+    }
+
     /// The scenario's kind, as `[scenario] kind` and `--scenario` name it.
     pub fn name(&self) -> &'static str {
         match self {
@@ -684,6 +696,16 @@ mod tests {
         ] {
             let json = serde_json::to_value(&config).unwrap();
             assert_eq!(json["kind"].as_str(), Some(config.name()));
+            // What the shaping's offset is in: the unit of the first reference signal.
+            if let Ok(scenario) = Scenario::new(&config, RATE) {
+                let first = &scenario.layout().names()[0];
+                let in_newtons = first.ends_with("_n");
+                assert_eq!(
+                    config.tracked() == shaping::Tracked::Force,
+                    in_newtons,
+                    "{first}"
+                );
+            }
         }
     }
 

@@ -18,6 +18,7 @@ pub mod sample;
 pub mod settings;
 pub mod stats;
 pub mod stop;
+pub mod tunable;
 pub mod waveform;
 
 pub use layout::Layout;

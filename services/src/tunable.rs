@@ -1,7 +1,8 @@
-//! Parameters a running controller can change: each is a field of the controller's
-//! configuration with a declared unit and range. A change takes effect at a tick boundary and
-//! keeps the controller's state (integrators, observers, adaptation); what the field feeds
-//! (a discretised filter, an LQG design) is derived again from the changed configuration.
+//! Parameters a running loop can change: each is a field of a controller's configuration (or
+//! of the reference generator's shaping) with a declared unit and range. A change takes effect
+//! at a tick boundary and keeps the controller's state (integrators, observers, adaptation);
+//! what the field feeds (a discretised filter, an LQG design) is derived again from the
+//! changed configuration.
 
 /// A parameter's name, unit and accepted values `min (<|≤) value ≤ max`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,9 +19,10 @@ pub struct ParameterSpec {
 /// Why a change was refused; nothing changed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParameterError {
-    #[error("controller `{controller}` has no parameter `{name}` (it has: {known})")]
+    /// `owner`: "controller `cascade`", "the reference generator".
+    #[error("{owner} has no parameter `{name}` (it has: {known})")]
     Unknown {
-        controller: &'static str,
+        owner: String,
         name: String,
         known: String,
     },
