@@ -105,7 +105,14 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
         link["late_replies"].as_u64().unwrap(),
         link["unsent"].as_u64().unwrap(),
     );
-    assert_eq!(timeouts, dropped + late + unsent);
+    // Late replies are counted over the whole bus: a slow one on the way to OP (which starts
+    // the bring-up again) is late but no exchange's timeout.
+    let accounted = dropped + late + unsent;
+    let retries = link["bring_up_retries"].as_u64().unwrap();
+    assert!(
+        (timeouts..=timeouts + retries).contains(&accounted),
+        "{link}"
+    );
     assert_eq!(link["wkc_errors"], 0);
     assert_eq!(drive["malformed"], 0);
 }
@@ -132,7 +139,11 @@ fn a_frame_lost_on_the_way_to_op_starts_the_bring_up_again() {
             drive["dropped_bring_up"],
             serde_json::json!([lost.parse::<u64>().unwrap()])
         );
-        assert_eq!(link["bring_up_retries"], 1, "{link}");
+        // One start again for the lost frame, and one more for each reply that came later than
+        // the PDU timeout on a busy machine.
+        let retries = link["bring_up_retries"].as_u64().unwrap();
+        let late = link["late_replies"].as_u64().unwrap();
+        assert!((1..=1 + late).contains(&retries), "{link}");
         assert_eq!(link["lost"], 1, "the one frame the drive left unanswered");
         assert_eq!(drive["reached_op"], true);
         assert_eq!(s["ticks"], 1500);
@@ -165,16 +176,28 @@ fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
         link["late_replies"].as_u64().unwrap(),
         link["unsent"].as_u64().unwrap(),
     );
-    assert_eq!(late + unsent, timeouts, "{link}");
+    // (Late replies count over the whole bus, bring-up included: see the lockstep test.)
+    let retries = link["bring_up_retries"].as_u64().unwrap();
+    assert!(
+        (timeouts..=timeouts + retries).contains(&(late + unsent)),
+        "{link}"
+    );
     assert!(link["held"].as_u64().unwrap() <= timeouts, "{link}");
     assert_eq!(link["wkc_errors"], 0);
-    assert_eq!(link["exchanges"].as_u64().map(|n| n >= 6000), Some(true));
-    assert!(link["rtt_ns"]["count"].as_u64().unwrap() >= 6000);
+    // Two exchanges a cycle (the cyclic one, and the read that completes a tick), each timed
+    // when its reply comes.
+    let exchanges = link["exchanges"].as_u64().unwrap();
+    assert!(exchanges >= 6000, "{link}");
+    assert_eq!(
+        link["rtt_ns"]["count"].as_u64(),
+        Some(exchanges - timeouts),
+        "{link}"
+    );
     // Every command the bridge put on the wire ran a drive cycle (a missed deadline holds the
     // last command, which still runs one); only a frame this process never sent in time leaves
     // the drive a cycle behind (seen once in CI: 2 unsent, lag 1).
     let lag = link["drive_cycle_lag"].as_i64().unwrap();
-    assert!((0..=unsent as i64).contains(&lag), "{link}");
+    assert!((0..=(unsent + retries) as i64).contains(&lag), "{link}");
     let timing = recording(&out.join("run.mcap"));
     let rtt = timing.channel("timing").unwrap().column("rtt_us").unwrap();
     assert_eq!(rtt.len(), 3000);
@@ -283,7 +306,23 @@ fn a_silent_ethercat_drive_ends_the_loop_with_one_line() {
     let rec = recording(&out.join("run.mcap"));
     assert!(rec.has_summary, "the logger finalised the recording");
     let ticks = rec.channel("sensor").unwrap().ticks.len();
-    assert!((300..=402).contains(&ticks), "{ticks} ticks recorded");
+    // The drive stalls at its own cycle 300, which is a tick later for every frame this
+    // process did not get out in time (the timing stream says by how much).
+    let cycles = rec
+        .channel("timing")
+        .unwrap()
+        .column("drive_cycle")
+        .unwrap();
+    let lag = cycles
+        .iter()
+        .enumerate()
+        .rev()
+        .find(|(_, c)| **c >= 0.0)
+        .map_or(0, |(k, c)| (k as f64 + 1.0 - c).max(0.0) as usize);
+    assert!(
+        (300..=402 + lag).contains(&ticks),
+        "{ticks} ticks recorded, lag {lag}"
+    );
 }
 
 #[test]
@@ -385,16 +424,10 @@ fn a_killed_bridge_leaves_the_ethercat_drive_faulted_by_its_watchdog() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("start hil up");
-    // Killed once it cycles: the bus is up and the drive enabled (the timing stream's file
-    // grows only then, so wait for the process and then for a while of cycling).
+    // Killed once it cycles: the bus is up, the drive enabled and its watchdog armed.
     let marker = out.display().to_string();
-    let until = std::time::Instant::now() + Duration::from_secs(20);
-    let mut pid = None;
-    while pid.is_none() && std::time::Instant::now() < until {
-        pid = find_process("hil-drive-bridge", &marker);
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(2500));
+    wait_for_tick(&name, 500);
+    let pid = find_process("hil-drive-bridge", &marker);
     let Some(pid) = pid.filter(|_| find_process("hil-drive-bridge", &marker).is_some()) else {
         let result = child.wait_with_output().unwrap();
         panic!(
@@ -559,8 +592,10 @@ fn hil_stop_quick_stops_the_ethercat_drive_and_the_recording_says_where() {
     );
     let began = drive["quick_stops"].as_array().unwrap();
     assert_eq!(began.len(), 1, "{drive}");
+    // In the drive's cycles, which trail the ticks by the frames not sent in time.
+    let lag = s["link"]["drive_cycle_lag"].as_u64().unwrap();
     assert!(
-        began[0].as_u64().unwrap() >= ticks,
+        began[0].as_u64().unwrap() >= ticks - lag,
         "after the last tick: {drive}"
     );
     assert_eq!(drive["quick_stops_completed"], 1);

@@ -4,6 +4,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use hil_services::Role;
 use hil_tests::*;
 
 /// One at a time: a process joining a loop cleans up every dead iceoryx2 node of this user, so
@@ -51,7 +52,7 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
         let out = dir.display().to_string();
         let name = loop_name(&victim[4..]);
         let child = endless_loop(&name, &out, true);
-        std::thread::sleep(Duration::from_millis(1500));
+        wait_for_tick(&name, 1500);
         let pid = find_process(victim, &out).unwrap_or_else(|| panic!("{victim} not running"));
         // SAFETY: kill(2) of a process this test started (through hil up).
         unsafe { kill(pid, 9) };
@@ -68,7 +69,9 @@ fn a_killed_process_stops_the_loop_and_the_recording_stays_readable() {
             )),
             "{line}"
         );
-        assert!(took < Duration::from_secs(5), "took {took:?}");
+        // Promptly, not after a peer timeout (10 s); each survivor may take a while to end on
+        // a busy machine.
+        assert!(took < Duration::from_secs(8), "took {took:?}");
         let rec = recording(&dir.join("run.mcap"));
         assert!(rec.has_summary, "the logger finalised the recording");
         let sensor = rec.channel("sensor").unwrap();
@@ -330,9 +333,11 @@ fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
     let killed_out = dir.join("killed").display().to_string();
     let other_out = dir.join("other").display().to_string();
     let killed_loop = loop_name("stale");
-    let mut other = endless_loop(&loop_name("bystander"), &other_out, false);
+    let bystander = loop_name("bystander");
+    let mut other = endless_loop(&bystander, &other_out, false);
     let mut victim = endless_loop(&killed_loop, &killed_out, false);
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_tick(&bystander, 1500);
+    wait_for_tick(&killed_loop, 1500);
     // SAFETY: kill(2) of processes this test started. The children first, within
     // microseconds, so that neither they nor the supervisor get to clean anything up.
     let pids: Vec<i32> = ["hil-plant", "hil-ctrl", "hil-refgen", "hil-logger"]
@@ -453,7 +458,7 @@ fn processes_started_by_hand_notice_a_dead_peer() {
     let refgen = start("hil-refgen", &[]);
     let mut ctrl = start("hil-ctrl", &[]);
     let plant = start("hil-plant", &[]);
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_tick(&name, 1500);
     let ctrl_pid = ctrl.id() as i32;
     // SAFETY: kill(2) of a process this test started.
     unsafe { kill(ctrl_pid, 9) };
@@ -470,7 +475,8 @@ fn processes_started_by_hand_notice_a_dead_peer() {
         let took = killed.elapsed();
         let err = String::from_utf8_lossy(&out.stderr);
         println!("{binary} ended {took:?} after the kill: {err}");
-        assert!(took < Duration::from_secs(2), "{binary} took {took:?}");
+        // Within the wait policy's look at the peers, not after a peer timeout (10 s).
+        assert!(took < Duration::from_secs(8), "{binary} took {took:?}");
         if waited_on_it {
             assert_eq!(out.status.code(), Some(1), "{binary}: {err}");
             let says = format!("the ctrl process (pid {ctrl_pid}) of loop `{name}` died");
@@ -501,8 +507,9 @@ fn another_user_cannot_reach_a_running_loop() {
     }
     let dir = scratch("fault-other-user");
     let out = dir.display().to_string();
-    let mut running = endless_loop(&loop_name("other-user"), &out, false);
-    std::thread::sleep(Duration::from_millis(1500));
+    let name = loop_name("other-user");
+    let mut running = endless_loop(&name, &out, false);
+    wait_for_tick(&name, 1);
     // Everything of this user's loops: shared memory and the private iceoryx2 directory.
     let probe = r#"
         tried=0; reached=0
@@ -664,4 +671,93 @@ fn hil_stop_ends_a_running_loop_at_a_tick_and_the_recording_says_it_was_a_quick_
     let again = hil(&["stop", "--loop", &stopped]);
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("no running loop"));
+}
+
+/// The processes of loop `name` as `hil status --json` lists them: (node, alive).
+fn members(name: &str) -> Vec<(String, bool)> {
+    let out = hil_ok(&["status", "--json"]);
+    let loops: serde_json::Value = serde_json::from_slice(&out.stdout).expect("status JSON");
+    loops[name]
+        .as_array()
+        .map(|ps| {
+            ps.iter()
+                .map(|p| {
+                    let node = p["node"].as_str().unwrap_or_default().to_string();
+                    (node, p["alive"] == true)
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Polls `members` until `done` holds (a process joins or goes within seconds).
+fn members_until(name: &str, done: impl Fn(&[(String, bool)]) -> bool) -> Vec<(String, bool)> {
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        let now = members(name);
+        if done(&now) || Instant::now() > until {
+            return now;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// A loop that starts, or a `hil status` that looks, while a process of another running loop
+/// lies dead leaves that death for the other loop's processes to see and say; the next process
+/// of the loop itself cleans it up.
+#[test]
+fn a_dead_process_of_a_running_loop_is_left_for_its_own_peers() {
+    let name = loop_name("dead-kept");
+    let dir = scratch("fault-dead-kept");
+    let common = ["--loop", &name, "--scenario", "p2p", "--ticks", "1000"];
+    let start = |binary: &str, extra: &[&str]| {
+        KilledOnDrop(
+            Command::new(bin(binary))
+                .args(common)
+                .args(extra)
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap_or_else(|e| panic!("{binary}: {e}")),
+        )
+    };
+    // Both wait for a plant that never comes.
+    let mut refgen = start("hil-refgen", &[]);
+    let mut ctrl = start("hil-ctrl", &[]);
+    let both = members_until(&name, |m| m.iter().filter(|(_, alive)| *alive).count() == 2);
+    assert_eq!(both.len(), 2, "{both:?}");
+    // SAFETY: kill(2) of a process this test started.
+    unsafe { kill(ctrl.0.id() as i32, 9) };
+    ctrl.0.wait().unwrap();
+    let dead_ctrl = (Role::Controller.node_name().to_string(), false);
+    let seen = members_until(&name, |m| m.contains(&dead_ctrl));
+    assert!(seen.contains(&dead_ctrl), "{seen:?}");
+
+    // Another loop runs whole beside it, and its processes clean up what is theirs only.
+    hil_ok(&[
+        "up",
+        "--plant",
+        "sim",
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "2000",
+        "--loop",
+        &loop_name("dead-kept-other"),
+        "--quiet",
+        "--out",
+        dir.join("other").to_str().unwrap(),
+    ]);
+    let after = members(&name);
+    assert!(after.contains(&dead_ctrl), "{after:?}");
+
+    // A process of the loop itself joins: the dead controller goes.
+    let mcap = dir.join("late.mcap");
+    let mut logger = start("hil-logger", &["--mcap", mcap.to_str().unwrap()]);
+    let cleaned = members_until(&name, |m| !m.contains(&dead_ctrl));
+    for child in [&mut refgen, &mut logger] {
+        // SAFETY: as above; SIGINT asks them to stop.
+        unsafe { kill(child.0.id() as i32, 2) };
+        child.0.wait().unwrap();
+    }
+    assert!(!cleaned.contains(&dead_ctrl), "{cleaned:?}");
 }

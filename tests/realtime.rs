@@ -122,7 +122,7 @@ fn interrupt_stops_on_a_tick_boundary_with_a_complete_recording() {
         .args(["--loop", &name, "--out", &out, "--quiet"])
         .spawn()
         .expect("start hil up");
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    wait_for_tick(&name, 200);
     // SAFETY: kill(2) on our own child.
     unsafe { libc_kill(child.id() as i32, 2) };
     let status = child.wait().unwrap();

@@ -200,6 +200,11 @@ pub struct Member {
     pub alive: bool,
 }
 
+/// The loop of a node named `<loop>/<node>`; a node of no loop is its own.
+fn loop_of(node_name: &str) -> &str {
+    node_name.rsplit_once('/').map_or(node_name, |(l, _)| l)
+}
+
 /// The processes of every loop of this user, alive or dead, by loop (node names
 /// `<loop>/<node>`); nodes without a loop's name (tools, tests) are left out.
 pub fn loop_members() -> std::collections::BTreeMap<String, Vec<Member>> {
@@ -268,8 +273,13 @@ pub fn iceoryx_config() -> Config {
         .get_or_init(|| {
             let mut config = Config::default();
             // A killed peer's node must stay visible as dead until every surviving process of
-            // its loop has seen it (and said so); the next process that joins cleans it up.
+            // its loop has seen it (and said so), and a dead logger's ports until the one that
+            // takes its place has its own: iceoryx2 cleans every dead node of the machine when
+            // any node is created or any service opened, so that is off, and
+            // `LoopNode::cleanup_dead_nodes` cleans what may go.
             config.global.node.cleanup_dead_nodes_on_destruction = false;
+            config.global.node.cleanup_dead_nodes_on_creation = false;
+            config.global.service.cleanup_dead_nodes_on_open = false;
             if let Ok(prefix) = FileName::new(shm_prefix().as_bytes()) {
                 config.global.prefix = prefix;
             }
@@ -381,8 +391,12 @@ pub enum Joining {
 impl LoopNode {
     pub fn join(loop_name: &str, role: Role) -> Result<Self, IpcError> {
         let node = Self::join_beside_dead(loop_name, role)?;
-        // Dead peers of earlier runs would count as attached and hold shared memory.
-        node.cleanup_dead_nodes();
+        // Dead peers of earlier runs would count as attached and hold shared memory. Who only
+        // looks at a running loop (`hil status`, `hil set`) leaves its dead for its processes
+        // to report.
+        if !matches!(role, Role::Supervisor | Role::Operator) {
+            node.cleanup_dead_nodes();
+        }
         Ok(node)
     }
 
@@ -415,8 +429,36 @@ impl LoopNode {
 
     /// Removes this user's dead nodes and their ports: publishers stop waiting on a dead
     /// subscriber's full buffer.
+    /// Removes the resources of this loop's dead nodes, and of every loop (or tool) none of
+    /// whose nodes is alive; never a dead node of another running loop, whose processes may
+    /// not have seen it yet.
     pub fn cleanup_dead_nodes(&self) {
-        self.node.try_cleanup_dead_nodes();
+        let mut dead = Vec::new();
+        let mut running = std::collections::BTreeSet::new();
+        let _ = Node::<ipc::Service>::list(&iceoryx_config(), |state| {
+            match state {
+                NodeState::Alive(view) => {
+                    if let Some(details) = view.details() {
+                        running.insert(loop_of(details.name().as_str()).to_string());
+                    }
+                }
+                NodeState::Dead(view) => dead.push(view),
+                _ => {}
+            }
+            CallbackProgression::Continue
+        });
+        for view in dead {
+            let owner = view
+                .details()
+                .as_ref()
+                .map(|d| loop_of(d.name().as_str()).to_string());
+            let ours = owner.as_deref() == Some(self.loop_name.as_str());
+            let abandoned = owner.is_none_or(|l| !running.contains(&l));
+            if ours || abandoned {
+                // Another process cleaning it at the same time is as good.
+                let _ = view.blocking_remove_stale_resources(Duration::ZERO);
+            }
+        }
     }
 
     pub fn loop_name(&self) -> &str {

@@ -320,14 +320,18 @@ impl DriveHost {
                 eprintln!("{line}");
             }
         });
-        (Emulator(child), url)
+        (KilledOnDrop(child), url)
     }
 }
 
-/// A running emulator, killed if the test ends (or fails) before it exits by itself.
-pub struct Emulator(pub std::process::Child);
+/// A process a test started, killed if the test ends (or fails) before it exits by itself:
+/// a child left running would hold the test's output pipe open.
+pub struct KilledOnDrop(pub std::process::Child);
 
-impl Emulator {
+/// A running drive emulator.
+pub type Emulator = KilledOnDrop;
+
+impl KilledOnDrop {
     /// Waits up to `limit` for it to exit by itself.
     pub fn wait_for_exit(&mut self, limit: std::time::Duration) -> bool {
         let until = std::time::Instant::now() + limit;
@@ -341,7 +345,7 @@ impl Emulator {
     }
 }
 
-impl Drop for Emulator {
+impl Drop for KilledOnDrop {
     fn drop(&mut self) {
         if matches!(self.0.try_wait(), Ok(None)) {
             let _ = self.0.kill();
@@ -459,7 +463,7 @@ impl EthercatBus {
                 eprintln!("{line}");
             }
         });
-        Emulator(child)
+        KilledOnDrop(child)
     }
 }
 
