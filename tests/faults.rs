@@ -196,6 +196,47 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
             "{mode}: run.mcap ticks 0..{:?}, run.1.mcap from {start}",
             first.channel("sensor").and_then(|c| c.ticks.last())
         );
+
+        // Joined, the parts are one recording from tick 0; in lockstep, the very bytes of the
+        // same loop run in one process.
+        let whole = dir.join("whole.mcap");
+        let joined = hil_ok(&[
+            "mcap",
+            "join",
+            dir.join("run.mcap").to_str().unwrap(),
+            "--out",
+            whole.to_str().unwrap(),
+        ]);
+        let said = String::from_utf8_lossy(&joined.stdout);
+        assert!(
+            said.contains("2 parts") && said.contains(&format!("ticks 0..{ticks}")),
+            "{said}"
+        );
+        let one = recording(&whole);
+        every_channel_whole_from_tick_0(&one);
+        assert_eq!(one.channel("sensor").unwrap().ticks.len() as u64, ticks);
+        // And the reference reader (Python's `mcap`) reads it whole.
+        python_check(&whole, ticks);
+        if mode == "lockstep" {
+            let in_process = dir.join("in-process");
+            hil_ok(&[
+                "run",
+                "--scenario",
+                "p2p",
+                "--quiet",
+                "--ticks",
+                &ticks.to_string(),
+                "--loop",
+                &name,
+                "--out",
+                in_process.to_str().unwrap(),
+            ]);
+            assert!(
+                std::fs::read(&whole).unwrap()
+                    == std::fs::read(in_process.join("run.mcap")).unwrap(),
+                "the joined parts differ from hil run's recording"
+            );
+        }
     }
 }
 

@@ -191,6 +191,17 @@ enum McapCommands {
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
     },
+    /// Join a recording's parts (its logger died and another continued in `run.1.mcap`, ...)
+    /// into one file, as a logger that never died would have written it.
+    Join {
+        /// The first part, then its continuations in order; the first alone: it and every
+        /// `<name>.N.mcap` beside it.
+        #[arg(required = true, value_name = "PART")]
+        parts: Vec<PathBuf>,
+        /// The joined recording.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -212,6 +223,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Mcap {
             command: McapCommands::Recover { file, out },
         } => mcap_cmd::recover(&file, out.as_deref()),
+        Commands::Mcap {
+            command: McapCommands::Join { parts, out },
+        } => mcap_cmd::join(&parts, &out),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
         Commands::Ident(args) => ident::ident(&args).map(|()| ExitCode::SUCCESS),
         Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),

@@ -1,7 +1,8 @@
 //! `hil mcap info`: what a recording holds, per channel, and whether any tick is missing;
-//! `hil mcap recover`: a recording whose writer died, made whole again.
+//! `hil mcap recover`: a recording whose writer died, made whole again; `hil mcap join`: a
+//! recording's parts in one file.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use hil_logger::Recording;
@@ -140,4 +141,43 @@ pub fn recover(path: &Path, out: Option<&Path>) -> anyhow::Result<ExitCode> {
         println!("  {topic:<28} {n:>9} msgs");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `hil mcap join`: see [`hil_logger::join`]. Exit 1 when some tick is in no part (what the
+/// parts hold is written all the same).
+pub fn join(parts: &[PathBuf], out: &Path) -> anyhow::Result<ExitCode> {
+    let parts = match parts {
+        [first] if !first.exists() => {
+            return Err(BadInput(format!("{}: no such file", first.display())).into());
+        }
+        [first] => hil_logger::join::parts_of(first),
+        many => many.to_vec(),
+    };
+    let same = |a: &Path, b: &Path| {
+        a == b
+            || a.canonicalize()
+                .ok()
+                .is_some_and(|a| b.canonicalize().ok() == Some(a))
+    };
+    if parts.iter().any(|p| same(p, out)) {
+        return Err(BadInput(format!("--out {}: is one of the parts", out.display())).into());
+    }
+    let joined = hil_logger::join::join(&parts, out).map_err(BadInput::from_display)?;
+    let names: Vec<String> = parts.iter().map(|p| p.display().to_string()).collect();
+    println!(
+        "{} parts ({}) joined into {}: ticks 0..{}, ended {}",
+        parts.len(),
+        names.join(", "),
+        out.display(),
+        joined.ticks,
+        joined.ended
+    );
+    for (from, to) in &joined.missing {
+        eprintln!("hil mcap join: ticks {from}..={to} are in no part");
+    }
+    Ok(if joined.missing.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

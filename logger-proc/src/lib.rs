@@ -6,6 +6,7 @@
 //! `float64` per signal of the stream's layout. Log and publish time are the tick's time of
 //! validity, so a lockstep recording is a pure function of its configuration.
 
+pub mod join;
 pub mod parts;
 pub mod reader;
 pub mod recover;

@@ -276,7 +276,7 @@ impl Recording {
 }
 
 /// A parameter change's CDR message (see [`crate::writer::PARAMETERS_SCHEMA`]).
-fn decode_parameter(data: &[u8]) -> Option<crate::writer::ParameterRecord> {
+pub(crate) fn decode_parameter(data: &[u8]) -> Option<crate::writer::ParameterRecord> {
     if data.get(..4)? != crate::writer::CDR_LITTLE_ENDIAN {
         return None;
     }
