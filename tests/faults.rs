@@ -215,9 +215,11 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
         let one = recording(&whole);
         every_channel_whole_from_tick_0(&one);
         assert_eq!(one.channel("sensor").unwrap().ticks.len() as u64, ticks);
-        // And the reference reader (Python's `mcap`) reads it whole.
-        python_check(&whole, ticks);
-        if mode == "lockstep" {
+        if mode == "realtime" {
+            // The reference reader (Python's `mcap`) reads it whole (600000 ticks would take
+            // it half a minute; that file is checked byte for byte below).
+            python_check(&whole, ticks);
+        } else {
             let in_process = dir.join("in-process");
             hil_ok(&[
                 "run",
