@@ -107,8 +107,10 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
     let cases: [(&str, &[&str], u64, std::ops::Range<u64>); 2] = [
         (
             "realtime",
+            // 8 s: a kill as late as the window's end, plus a poll of `hil status` or two on
+            // a busy machine, still lands well before the loop's end.
             &["--mode", "realtime", "--rate-hz", "5000"],
-            30_000,
+            40_000,
             17_000..24_000,
         ),
         ("lockstep", &[], 600_000, 100_000..400_000),

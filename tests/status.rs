@@ -84,9 +84,12 @@ fn status_shows_a_running_real_time_loop_advancing_and_holds_nothing_back() {
         let (a, b) = (stream_of(&first, name), stream_of(&second, name));
         let sent = |s: &serde_json::Value| s["sent"].as_u64();
         assert!(sent(&b) > sent(&a), "{name}: {a} then {b}");
+        // A look tells a rate once it saw two reports of the publisher, which a look held
+        // off the cores on a busy machine may not: one of the two looks will.
         let rate = b["rate_hz"]
             .as_f64()
-            .unwrap_or_else(|| panic!("{name}: {b}"));
+            .or(a["rate_hz"].as_f64())
+            .unwrap_or_else(|| panic!("{name}: {a} then {b}"));
         assert!((500.0..2000.0).contains(&rate), "{name}: {b}");
     }
     let timing = &second["timing"];
