@@ -240,6 +240,21 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
                     == std::fs::read(in_process.join("run.mcap")).unwrap(),
                 "the joined parts differ from hil run's recording"
             );
+            // A replay of the parts joins them and gives the recorded commands, bit for bit.
+            let replayed = dir.join("replay");
+            let out = hil_ok(&[
+                "replay",
+                dir.join("run.mcap").to_str().unwrap(),
+                "--out",
+                replayed.to_str().unwrap(),
+                "--check",
+            ]);
+            let said = String::from_utf8_lossy(&out.stdout);
+            assert!(said.contains("is in 2 parts; joined into"), "{said}");
+            let result: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(replayed.join("replay.json")).unwrap())
+                    .unwrap();
+            assert_eq!(result["ticks"], ticks, "{result}");
         }
     }
 }

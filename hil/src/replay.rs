@@ -48,7 +48,13 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
-    let recording = hil_logger::Recording::read(&args.mcap).map_err(BadInput::from_display)?;
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(format!("replay-{}", crate::utc_stamp())));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let source = whole_recording(&args.mcap, &dir, args.quiet)?;
+    let recording = hil_logger::Recording::read(&source).map_err(BadInput::from_display)?;
     let loop_name = format!("replay-{}", std::process::id());
     let (plan, recorded_controller) = replay_plan(&recording, args, &loop_name)?;
     let recorded_plan = recording.plan().map_err(BadInput::from_display)?;
@@ -59,11 +65,6 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         recorded_plan.layouts.command.len(),
     )
     .map_err(BadInput::from_display)?;
-    let dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("runs").join(format!("replay-{}", crate::utc_stamp())));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let config_path = dir.join("loop.toml");
     std::fs::write(&config_path, plan.config.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
@@ -75,7 +76,7 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         &config_path,
         &recorded,
         &mcap,
-        &args.mcap,
+        &source,
         &mut divergence,
     )?;
     let json = serde_json::to_vec_pretty(&divergence.to_json())?;
@@ -100,6 +101,34 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         }
         _ => ExitCode::SUCCESS,
     })
+}
+
+/// The recording to replay: `mcap` itself, or, when its logger died and others continued it
+/// (`run.1.mcap`, ...), its parts joined into `dir`.
+fn whole_recording(mcap: &Path, dir: &Path, quiet: bool) -> anyhow::Result<PathBuf> {
+    let parts = hil_logger::join::parts_of(mcap);
+    if parts.len() < 2 {
+        return Ok(mcap.to_path_buf());
+    }
+    let joined_path = dir.join("joined.mcap");
+    let joined = hil_logger::join::join(&parts, &joined_path).map_err(BadInput::from_display)?;
+    if let Some((from, to)) = joined.missing.first() {
+        return Err(BadInput(format!(
+            "{}: ticks {from}..={to} are in none of its {} parts",
+            mcap.display(),
+            parts.len()
+        ))
+        .into());
+    }
+    if !quiet {
+        println!(
+            "hil replay: {} is in {} parts; joined into {}",
+            mcap.display(),
+            parts.len(),
+            joined_path.display()
+        );
+    }
+    Ok(joined_path)
 }
 
 /// The recording's loop, renamed, in lockstep, through the controller asked for. Returns
