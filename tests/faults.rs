@@ -259,6 +259,47 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
     }
 }
 
+/// With `[loop] logger_restart = false` the publishers retain nothing (a loop's shared memory is
+/// 52 MB instead of 119 MB), and a logger that dies ends the loop, named, as any process does.
+#[test]
+fn without_logger_restart_a_dead_logger_ends_the_loop() {
+    let _serial = one_at_a_time();
+    let dir = scratch("fault-logger-off");
+    let config = dir.join("loop.toml");
+    std::fs::write(&config, "[loop]\nlogger_restart = false\n").unwrap();
+    let out = dir.join("run");
+    let name = loop_name("logger-off");
+    let child = Command::new(bin("hil"))
+        .args(["up", "--plant", "sim", "--scenario", "p2p", "--quiet"])
+        .args(["--ticks", "100000000", "--loop", &name])
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start hil up");
+    wait_for_tick(&name, 50_000);
+    let marker = out.display().to_string();
+    let pid = find_process("hil-logger", &marker).expect("logger running");
+    // SAFETY: kill(2) of a process this test started (through hil up).
+    unsafe { kill(pid, 9) };
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(!err.contains("continues the recording"), "{err}");
+    assert!(
+        err.lines()
+            .last()
+            .is_some_and(|l| l.contains(&format!("hil-logger (pid {pid}) was killed by signal 9"))),
+        "{err}"
+    );
+    assert!(!out.join("run.1.mcap").exists());
+    // The recording says it was made so; the dead logger's file is for `hil mcap recover`.
+    let recorded = std::fs::read_to_string(out.join("loop.toml")).unwrap();
+    assert!(recorded.contains("logger_restart = false"), "{recorded}");
+}
+
 /// A logger that keeps dying has a cause a restart will not remove: after three restarts the
 /// next death fails the loop, naming the logger, and its file stays recoverable — `hil mcap
 /// recover` rebuilds summary and index around every complete message.

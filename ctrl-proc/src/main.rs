@@ -74,7 +74,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let command_len = layouts.command.len();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, Role::Controller)?;
+    let node = LoopNode::join(&settings.name, Role::Controller)?.retaining(settings.retention());
     let mut sensors = node.inbox::<SensorSample>(Some(layouts.sensor.len()), DRAIN_BUFFER, true)?;
     let mut references =
         node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;

@@ -148,6 +148,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let setup = MasterSetup {
         role: Role::DriveBridge,
         loop_name: settings.name.clone(),
+        retention: settings.retention(),
         realtime,
         rate_hz: settings.rate_hz,
         dt_ns,

@@ -275,12 +275,14 @@ pub fn run(
     let link = Link::open(layout, host, &keys, &crossings)?;
     let mut peers = PeerState::new(&peers(plan, layout, host, opts), &plan.fingerprint());
     let attach_by = Instant::now() + Duration::from_secs_f64(layout.gateway.attach_timeout_s);
-    let node = LoopNode::join(&plan.settings().name, Role::Gateway)?;
+    let node = LoopNode::join(&plan.settings().name, Role::Gateway)?
+        .retaining(plan.settings().retention());
     let (news_tx, news) = channel::unbounded::<ImportNews>();
     let (abort_tx, abort_rx) = channel::bounded::<EndFault>(1);
     let importer = Importer {
         plan: ImportPlan {
             loop_name: plan.settings().name.clone(),
+            retention: plan.settings().retention(),
             streams: crossings
                 .imports
                 .iter()
@@ -611,6 +613,7 @@ fn attach(a: &Attaching<'_>, peers: &mut PeerState) -> Result<Attached, GatewayE
 #[derive(Clone)]
 struct ImportPlan {
     loop_name: String,
+    retention: hil_services::ipc::Retention,
     /// Stream, its consumers on this host, its signals, the host it comes from.
     streams: Vec<(Stream, usize, usize, HostName)>,
     wait_for_consumers: bool,
@@ -627,7 +630,7 @@ fn import(
     news: &Sender<ImportNews>,
     counts: &mut ImportCounts,
 ) -> Result<(), GatewayError> {
-    let node = LoopNode::join(&plan.loop_name, Role::Gateway)?;
+    let node = LoopNode::join(&plan.loop_name, Role::Gateway)?.retaining(plan.retention);
     let mut lanes = Vec::new();
     for (stream, consumers, signals, from) in &plan.streams {
         lanes.push(ImportLane {

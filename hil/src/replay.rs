@@ -236,7 +236,7 @@ fn feed(
     ];
     let mut recorder = Recorder::create(mcap, &settings.name, &channels, &metadata)
         .map_err(BadInput::from_display)?;
-    let node = LoopNode::join(&settings.name, Role::Replay)?;
+    let node = LoopNode::join(&settings.name, Role::Replay)?.retaining(settings.retention());
     let mut references = node.outbox::<ReferenceSample>(false)?;
     let mut sensors = node.outbox::<SensorSample>(true)?;
     let mut commands =

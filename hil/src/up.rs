@@ -318,7 +318,10 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
                 && let Some(status) = m.child.try_wait()?
             {
                 m.exit = Some(status);
-                if m.role == "logger" && logger_restartable(status, parts, &members) {
+                if m.role == "logger"
+                    && settings.logger_restart
+                    && logger_restartable(status, parts, &members)
+                {
                     let dead = format!("{} (pid {})", members[i].binary, members[i].child.id());
                     members[i] = spawn("logger", "hil-logger", &logger_args(parts))?;
                     if opts.pin {

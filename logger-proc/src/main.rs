@@ -81,14 +81,15 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // The node lives as long as its ports.
     let (_node, status, changes, ticks) = if resumed {
         // The dead logger's node stays until this one's subscribers exist (see `Joining`).
-        let node = LoopNode::join_beside_dead(&settings.name, Role::Logger)?;
+        let node = LoopNode::join_beside_dead(&settings.name, Role::Logger)?
+            .retaining(settings.retention());
         let status = node.outbox::<StatusSample>(false)?;
         let changes = node.parameter_changes_in_resumed()?;
         let lanes = subscribe_all(&node, &signals, &streams, Joining::Resume)?;
         node.cleanup_dead_nodes();
         (node, status, changes, TickAssembler::resuming(lanes))
     } else {
-        let node = LoopNode::join(&settings.name, Role::Logger)?;
+        let node = LoopNode::join(&settings.name, Role::Logger)?.retaining(settings.retention());
         let status = node.outbox::<StatusSample>(false)?;
         // Before the streams' subscriptions, which release the start barrier: no change the
         // controller makes can come before this subscriber exists.

@@ -48,6 +48,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let setup = MasterSetup {
         role: Role::Plant,
         loop_name: settings.name.clone(),
+        retention: settings.retention(),
         realtime,
         rate_hz: settings.rate_hz,
         dt_ns: settings.dt_ns(),

@@ -58,7 +58,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let scenario =
         Scenario::new(&plan.config.scenario, settings.rate_hz).map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, Role::ReferenceGenerator)?;
+    let node =
+        LoopNode::join(&settings.name, Role::ReferenceGenerator)?.retaining(settings.retention());
     // Only the tick of the latest sensor sample matters here, but every sample must be taken
     // out of the buffer: a full buffer would hold the plant back.
     let mut sensors = node.inbox::<SensorSample>(None, DRAIN_BUFFER, false)?;

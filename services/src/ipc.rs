@@ -42,6 +42,35 @@ pub const RETAINED: usize = 2 * DRAIN_BUFFER;
 /// Of the retained samples, what a resumed logger asks for: its buffer keeps room for the
 /// samples sent while it starts its first drain, so that no publisher waits on it.
 const RESUMED_HISTORY: usize = RETAINED - DRAIN_BUFFER / 4;
+
+/// Whether a loop's publishers retain what they sent, for a logger in a dead one's place
+/// (`[loop] logger_restart`). Every process of a loop must agree: the first to open a stream's
+/// service sizes it, and a later one asking for more is refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Retention {
+    /// [`RETAINED`] samples per publisher: a loop's shared memory is about 119 MB.
+    #[default]
+    ForLoggerRestart,
+    /// None, and subscriber buffers of [`DRAIN_BUFFER`]: about 52 MB; a logger that dies ends
+    /// the loop.
+    Off,
+}
+
+impl Retention {
+    fn buffer(self) -> usize {
+        match self {
+            Retention::ForLoggerRestart => RETAINED,
+            Retention::Off => DRAIN_BUFFER,
+        }
+    }
+
+    fn history(self) -> usize {
+        match self {
+            Retention::ForLoggerRestart => RETAINED,
+            Retention::Off => 0,
+        }
+    }
+}
 /// How long a publisher waits for a full subscriber before calling it stalled.
 pub const STALL_TIMEOUT: Duration = Duration::from_secs(5);
 const MAX_SUBSCRIBERS: usize = 6;
@@ -374,6 +403,7 @@ pub struct LoopNode {
     node: Node<ipc::Service>,
     loop_name: String,
     role: Role,
+    retention: Retention,
 }
 
 /// How a recorder joins a loop: before it starts, or in the place of one that died while it ran.
@@ -424,14 +454,20 @@ impl LoopNode {
             node,
             loop_name: loop_name.to_string(),
             role,
+            retention: Retention::default(),
         })
     }
 
-    /// Removes this user's dead nodes and their ports: publishers stop waiting on a dead
-    /// subscriber's full buffer.
-    /// Removes the resources of this loop's dead nodes, and of every loop (or tool) none of
-    /// whose nodes is alive; never a dead node of another running loop, whose processes may
-    /// not have seen it yet.
+    /// The loop's retention (its `[loop] logger_restart`), before any stream is opened.
+    pub fn retaining(mut self, retention: Retention) -> Self {
+        self.retention = retention;
+        self
+    }
+
+    /// Removes the resources of this loop's dead nodes (their ports: publishers stop waiting
+    /// on a dead subscriber's full buffer), and of every loop (or tool) none of whose nodes is
+    /// alive; never a dead node of another running loop, whose processes may not have seen it
+    /// yet.
     pub fn cleanup_dead_nodes(&self) {
         let mut dead = Vec::new();
         let mut running = std::collections::BTreeSet::new();
@@ -491,8 +527,8 @@ impl LoopNode {
         } else {
             builder
                 .enable_safe_overflow(false)
-                .subscriber_max_buffer_size(RETAINED)
-                .history_size(RETAINED)
+                .subscriber_max_buffer_size(self.retention.buffer())
+                .history_size(self.retention.history())
                 .max_publishers(2)
         };
         builder.open_or_create().map_err(|e| match e {
@@ -542,7 +578,17 @@ impl LoopNode {
     }
 
     fn ports<S: Sample>(&self) -> Option<(usize, usize)> {
-        let service = self.service::<S>().ok()?;
+        // Opened as it is, whatever the loop's retention: asking for none of its attributes.
+        let name: ServiceName = service_name(&self.loop_name, S::STREAM)
+            .as_str()
+            .try_into()
+            .ok()?;
+        let service = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<S>()
+            .open()
+            .ok()?;
         let d = service.dynamic_config();
         Some((d.number_of_publishers(), d.number_of_subscribers()))
     }
@@ -630,6 +676,12 @@ impl LoopNode {
     /// A subscriber that receives what the publishers retained (see [`Joining::Resume`]) and
     /// takes the first frame's tick as its start.
     pub fn resumed_inbox<S: Sample>(&self, signals: Option<usize>) -> Result<Inbox<S>, IpcError> {
+        if self.retention == Retention::Off {
+            return Err(IpcError::Service {
+                service: service_name(&self.loop_name, S::STREAM),
+                detail: "its publishers retain nothing ([loop] logger_restart = false)".into(),
+            });
+        }
         let mut inbox = self.subscribe(signals, RETAINED, RESUMED_HISTORY, false)?;
         inbox.resumed = true;
         Ok(inbox)

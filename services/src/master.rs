@@ -49,6 +49,7 @@ pub struct MasterSetup {
     /// Who stands in the plant's place: `Role::Plant` or `Role::DriveBridge`.
     pub role: Role,
     pub loop_name: String,
+    pub retention: crate::ipc::Retention,
     pub realtime: bool,
     pub rate_hz: f64,
     pub dt_ns: u64,
@@ -167,7 +168,7 @@ pub fn run(
 ) -> Result<(), MasterError> {
     let stop = StopFlag::install()
         .map_err(|e| MasterError::Loop(format!("installing signal handlers: {e}")))?;
-    let node = LoopNode::join(&setup.loop_name, setup.role)?;
+    let node = LoopNode::join(&setup.loop_name, setup.role)?.retaining(setup.retention);
     let mut references =
         node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?;
     let mut commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;

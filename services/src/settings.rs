@@ -46,6 +46,15 @@ pub struct LoopSettings {
     /// Real-time mode: a command must arrive within this fraction of the period after the
     /// sensor sample, or the plant holds the previous command for that tick.
     pub deadline_fraction: f64,
+    /// The publishers retain what they sent so that `hil up` can put a logger in a dead one's
+    /// place; off, a loop takes about 52 MB of shared memory instead of 119 MB, and a logger
+    /// that dies ends the loop. Not part of what the loop computes: recorded only when off.
+    #[serde(skip_serializing_if = "is_true")]
+    pub logger_restart: bool,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 impl Default for LoopSettings {
@@ -58,6 +67,7 @@ impl Default for LoopSettings {
             duration_s: None,
             seed: 1,
             deadline_fraction: 0.8,
+            logger_restart: true,
         }
     }
 }
@@ -65,6 +75,14 @@ impl Default for LoopSettings {
 impl LoopSettings {
     pub fn dt_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    pub fn retention(&self) -> crate::ipc::Retention {
+        if self.logger_restart {
+            crate::ipc::Retention::ForLoggerRestart
+        } else {
+            crate::ipc::Retention::Off
+        }
     }
 
     pub fn dt_s(&self) -> f64 {

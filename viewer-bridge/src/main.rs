@@ -83,7 +83,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     let streams = plan.recorded();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, Role::Viewer)?;
+    let node = LoopNode::join(&settings.name, Role::Viewer)?.retaining(settings.retention());
     // Before the streams' subscriptions release the start barrier (see the logger).
     let status = node.outbox::<StatusSample>(false)?;
     let changes = node.parameter_changes_in()?;
