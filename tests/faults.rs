@@ -23,6 +23,26 @@ unsafe extern "C" {
 
 /// `hil up` of a loop that runs until something stops it; `capture_stderr` keeps its last
 /// words for the test.
+/// A point-to-point loop `name` of `ticks` ticks, run to its end.
+fn loop_to_its_end(name: &str, ticks: u64, out: &std::path::Path) {
+    let ticks = ticks.to_string();
+    let out = out.display().to_string();
+    hil_ok(&[
+        "up",
+        "--plant",
+        "sim",
+        "--scenario",
+        "p2p",
+        "--ticks",
+        &ticks,
+        "--loop",
+        name,
+        "--out",
+        &out,
+        "--quiet",
+    ]);
+}
+
 fn endless_loop(name: &str, out: &str, capture_stderr: bool) -> std::process::Child {
     Command::new(bin("hil"))
         .args([
@@ -450,21 +470,7 @@ fn stale_resources_of_a_killed_loop_are_cleaned_without_touching_another() {
     }
     unsafe { kill(victim.id() as i32, 9) };
     victim.wait().unwrap();
-    let again = dir.join("again").display().to_string();
-    hil_ok(&[
-        "up",
-        "--plant",
-        "sim",
-        "--scenario",
-        "p2p",
-        "--ticks",
-        "20000",
-        "--loop",
-        &killed_loop,
-        "--out",
-        &again,
-        "--quiet",
-    ]);
+    loop_to_its_end(&killed_loop, 20_000, &dir.join("again"));
     assert_eq!(summary(&dir.join("again"))["lost"], 0);
     // SAFETY: as above; SIGINT asks the other loop to stop on a tick boundary.
     unsafe { kill(other.id() as i32, 2) };
@@ -834,20 +840,7 @@ fn a_dead_process_of_a_running_loop_is_left_for_its_own_peers() {
     assert!(seen.contains(&dead_ctrl), "{seen:?}");
 
     // Another loop runs whole beside it, and its processes clean up what is theirs only.
-    hil_ok(&[
-        "up",
-        "--plant",
-        "sim",
-        "--scenario",
-        "p2p",
-        "--ticks",
-        "2000",
-        "--loop",
-        &loop_name("dead-kept-other"),
-        "--quiet",
-        "--out",
-        dir.join("other").to_str().unwrap(),
-    ]);
+    loop_to_its_end(&loop_name("dead-kept-other"), 2000, &dir.join("other"));
     let after = members(&name);
     assert!(after.contains(&dead_ctrl), "{after:?}");
 

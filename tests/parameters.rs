@@ -40,17 +40,14 @@ fn a_gain_set_on_a_running_real_time_loop_acts_from_the_acknowledged_tick_on() {
     wait_for_tick(&name, 1000);
 
     // Refused: out of range, wrong unit, unknown name, a tick already past. One line each.
-    for (assignment, expected) in [
-        ("ctrl.kp_1_s=5000", "outside 0 < kp_1_s ≤ 1000 1/s"),
-        ("ctrl.kp_1_s=200 rad/s", "kp_1_s is in 1/s, not rad/s"),
-        ("ctrl.kq=3", "has no parameter `kq`"),
-    ] {
-        let out = hil(&["set", "--loop", &name, assignment]);
-        assert_eq!(out.status.code(), Some(2), "{assignment}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-        assert!(err.contains(expected), "{assignment}: {err}");
-    }
+    refused_in_one_line(
+        &name,
+        &[
+            ("ctrl.kp_1_s=5000", "outside 0 < kp_1_s ≤ 1000 1/s"),
+            ("ctrl.kp_1_s=200 rad/s", "kp_1_s is in 1/s, not rad/s"),
+            ("ctrl.kq=3", "has no parameter `kq`"),
+        ],
+    );
     let out = hil(&["set", "--loop", &name, "--at-tick", "10", "ctrl.kp_1_s=200"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("tick 10 has passed"));
@@ -132,6 +129,17 @@ fn a_gain_set_on_a_running_real_time_loop_acts_from_the_acknowledged_tick_on() {
     assert_eq!(again.parameters[0].tick, tick);
 }
 
+/// Each assignment refused by `hil set` on loop `name` with exit 2 and one line saying `why`.
+fn refused_in_one_line(name: &str, refusals: &[(&str, &str)]) {
+    for (assignment, why) in refusals {
+        let out = hil(&["set", "--loop", name, assignment]);
+        assert_eq!(out.status.code(), Some(2), "{assignment}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(why), "{assignment}: {err}");
+    }
+}
+
 /// The tick at the end of `hil set`'s answer (`… from tick K`).
 fn acknowledged_tick(answer: &str) -> u64 {
     answer
@@ -159,20 +167,17 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
         .unwrap();
     wait_for_tick(&name, 1000);
 
-    for (assignment, expected) in [
-        ("ref.scale=3", "scale = 3: outside 0 ≤ scale ≤ 2"),
-        ("ref.offset_m=0.01 N", "offset_m is in m, not N"),
-        (
-            "ref.offset_n=5",
-            "the reference generator has no parameter `offset_n`",
-        ),
-    ] {
-        let out = hil(&["set", "--loop", &name, assignment]);
-        assert_eq!(out.status.code(), Some(2), "{assignment}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-        assert!(err.contains(expected), "{assignment}: {err}");
-    }
+    refused_in_one_line(
+        &name,
+        &[
+            ("ref.scale=3", "scale = 3: outside 0 ≤ scale ≤ 2"),
+            ("ref.offset_m=0.01 N", "offset_m is in m, not N"),
+            (
+                "ref.offset_n=5",
+                "the reference generator has no parameter `offset_n`",
+            ),
+        ],
+    );
     // The generator runs ahead of the loop: a tick the loop has not reached may be out already.
     let out = hil(&["set", "--loop", &name, "--at-tick", "1000", "ref.scale=1.5"]);
     assert_eq!(out.status.code(), Some(2));

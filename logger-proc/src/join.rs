@@ -15,17 +15,12 @@ use mcap::records::Record;
 use crate::parts::part_path;
 use crate::reader::{decode_parameter, plausible_prefix};
 use crate::writer::{CDR_LITTLE_ENDIAN, CONTINUES, parameters_topic};
-use crate::{RecordError, Recorder};
+use crate::{RecordError, Recorder, RecordingError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JoinError {
-    #[error("{path}: cannot read: {source}")]
-    Read {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("{path}: not a readable MCAP file: {detail}")]
-    Mcap { path: String, detail: String },
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
     /// A part that does not fit the others (which continues which, their channels, its end).
     #[error("{path}: {detail}")]
     Part { path: String, detail: String },
@@ -76,15 +71,16 @@ struct Part {
 impl Part {
     fn read(path: &Path) -> Result<Part, JoinError> {
         let shown = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| JoinError::Read {
+        let bytes = std::fs::read(path).map_err(|source| RecordingError::Read {
             path: shown.clone(),
             source,
         })?;
         if let (_, Some(detail)) = plausible_prefix(&bytes) {
-            return Err(JoinError::Mcap {
+            return Err(RecordingError::Mcap {
                 path: shown,
                 detail,
-            });
+            }
+            .into());
         }
         let mut part = Part {
             path: shown,
@@ -216,7 +212,7 @@ fn each_record(
     bytes: &[u8],
     mut each: impl FnMut(Record<'_>) -> Result<(), &'static str>,
 ) -> Result<(), JoinError> {
-    let mcap_err = |detail: String| JoinError::Mcap {
+    let mcap_err = |detail: String| RecordingError::Mcap {
         path: path.to_string(),
         detail,
     };
