@@ -21,40 +21,30 @@ unsafe extern "C" {
     fn geteuid() -> u32;
 }
 
-/// `hil up` of a loop that runs until something stops it; `capture_stderr` keeps its last
-/// words for the test.
-/// A point-to-point loop `name` of `ticks` ticks, run to its end.
-fn loop_to_its_end(name: &str, ticks: u64, out: &std::path::Path) {
-    let ticks = ticks.to_string();
-    let out = out.display().to_string();
-    hil_ok(&[
-        "up",
-        "--plant",
-        "sim",
-        "--scenario",
-        "p2p",
-        "--ticks",
-        &ticks,
-        "--loop",
-        name,
-        "--out",
-        &out,
-        "--quiet",
-    ]);
+/// `hil up` of a point-to-point loop `name` of `ticks` ticks, recorded in `out`.
+fn p2p_loop(name: &str, ticks: u64, out: &str) -> Command {
+    let mut up = Command::new(bin("hil"));
+    up.args(["up", "--plant", "sim", "--scenario", "p2p", "--quiet"])
+        .args(["--ticks", &ticks.to_string(), "--loop", name, "--out", out]);
+    up
 }
 
+/// A point-to-point loop `name` of `ticks` ticks, run to its end.
+fn loop_to_its_end(name: &str, ticks: u64, out: &std::path::Path) {
+    let result = p2p_loop(name, ticks, &out.display().to_string())
+        .output()
+        .expect("start hil up");
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+}
+
+/// `hil up` of a loop that runs until something stops it; `capture_stderr` keeps its last
+/// words for the test.
 fn endless_loop(name: &str, out: &str, capture_stderr: bool) -> std::process::Child {
-    Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--scenario",
-            "p2p",
-            "--ticks",
-            "100000000",
-        ])
-        .args(["--loop", name, "--out", out, "--quiet"])
+    p2p_loop(name, 100_000_000, out)
         .stderr(if capture_stderr {
             Stdio::piped()
         } else {
@@ -139,16 +129,7 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
         let dir = scratch(&format!("fault-logger-{mode}"));
         let out = dir.display().to_string();
         let name = loop_name(&format!("logger-{mode}"));
-        let child = Command::new(bin("hil"))
-            .args(["up", "--plant", "sim", "--scenario", "p2p", "--quiet"])
-            .args([
-                "--ticks",
-                &ticks.to_string(),
-                "--loop",
-                &name,
-                "--out",
-                &out,
-            ])
+        let child = p2p_loop(&name, ticks, &out)
             .args(flags)
             .stderr(Stdio::piped())
             .spawn()
@@ -289,13 +270,9 @@ fn without_logger_restart_a_dead_logger_ends_the_loop() {
     std::fs::write(&config, "[loop]\nlogger_restart = false\n").unwrap();
     let out = dir.join("run");
     let name = loop_name("logger-off");
-    let child = Command::new(bin("hil"))
-        .args(["up", "--plant", "sim", "--scenario", "p2p", "--quiet"])
-        .args(["--ticks", "100000000", "--loop", &name])
+    let child = p2p_loop(&name, 100_000_000, &out.display().to_string())
         .arg("--config")
         .arg(&config)
-        .arg("--out")
-        .arg(&out)
         .stderr(Stdio::piped())
         .spawn()
         .expect("start hil up");

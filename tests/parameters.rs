@@ -19,22 +19,9 @@ fn a_gain_set_on_a_running_real_time_loop_acts_from_the_acknowledged_tick_on() {
     let name = loop_name("set-live");
     let run = dir.join("run");
     let rrd = dir.join("run.rrd");
-    let mut up = Command::new(bin("hil"))
-        .args([
-            "up",
-            "--plant",
-            "sim",
-            "--mode",
-            "realtime",
-            "--duration",
-            "5",
-        ])
-        .args(["--scenario", "emps-train", "--loop", &name, "--quiet"])
-        .arg("--out")
-        .arg(&run)
+    let mut up = realtime_loop(&name, &run, &["--duration", "5"])
         .arg("--rrd")
         .arg(&rrd)
-        .stdout(Stdio::null())
         .spawn()
         .unwrap();
     wait_for_tick(&name, 1000);
@@ -129,6 +116,18 @@ fn a_gain_set_on_a_running_real_time_loop_acts_from_the_acknowledged_tick_on() {
     assert_eq!(again.parameters[0].tick, tick);
 }
 
+/// `hil up` of the EMPS axis tracking its benchmark reference in real time, recorded in `run`.
+fn realtime_loop(name: &str, run: &Path, length: &[&str]) -> Command {
+    let mut up = Command::new(bin("hil"));
+    up.args(["up", "--plant", "sim", "--mode", "realtime"])
+        .args(["--scenario", "emps-train", "--loop", name, "--quiet"])
+        .args(length)
+        .arg("--out")
+        .arg(run)
+        .stdout(Stdio::null());
+    up
+}
+
 /// Each assignment refused by `hil set` on loop `name` with exit 2 and one line saying `why`.
 fn refused_in_one_line(name: &str, refusals: &[(&str, &str)]) {
     for (assignment, why) in refusals {
@@ -156,15 +155,7 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
     let name = loop_name("set-ref");
     let run = dir.join("run");
     let length = ["--scenario", "emps-train", "--duration", "4"];
-    let mut up = Command::new(bin("hil"))
-        .args(["up", "--plant", "sim", "--mode", "realtime"])
-        .args(length)
-        .args(["--loop", &name, "--quiet"])
-        .arg("--out")
-        .arg(&run)
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut up = realtime_loop(&name, &run, &length[2..]).spawn().unwrap();
     wait_for_tick(&name, 1000);
 
     refused_in_one_line(
