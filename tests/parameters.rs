@@ -155,7 +155,14 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
     let name = loop_name("set-ref");
     let run = dir.join("run");
     let length = ["--scenario", "emps-train", "--duration", "4"];
-    let mut up = realtime_loop(&name, &run, &length[2..]).spawn().unwrap();
+    // 0.2 s ahead instead of the default 1.024 s at 1 kHz: a change comes sooner.
+    let config = dir.join("lookahead.toml");
+    std::fs::write(&config, "[loop]\nreference_lookahead_s = 0.2\n").unwrap();
+    let mut up = realtime_loop(&name, &run, &length[2..])
+        .arg("--config")
+        .arg(&config)
+        .spawn()
+        .unwrap();
     wait_for_tick(&name, 1000);
 
     refused_in_one_line(
@@ -182,6 +189,16 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
     );
     let tick = acknowledged_tick(&answer);
     assert!(tick > 1000, "{answer}: the first tick not published yet");
+    // At most the lookahead past the last sensor tick the generator had seen, which the loop's
+    // status reports (every 100 ms) have passed a while after.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let status = hil_ok(&["status", "--loop", &name, "--json"]);
+    let status: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
+    let loop_tick = status["clock"]["ticks"].as_u64().expect("the loop's tick");
+    assert!(
+        tick <= loop_tick + 1 + 200,
+        "{answer}: more than the lookahead past tick {loop_tick}"
+    );
     assert!(up.wait().unwrap().success());
     let s = summary(&run);
     assert_eq!(

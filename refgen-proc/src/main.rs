@@ -33,8 +33,9 @@ use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, Stre
 struct Cli {
     #[command(flatten)]
     loop_args: LoopArgs,
-    /// Ticks published ahead of the last sensor tick seen (default: a quarter second of the
-    /// loop's ticks, at least 1024, at most half a subscriber's buffer).
+    /// Ticks published ahead of the last sensor tick seen (default: `[loop]
+    /// reference_lookahead_s`, else a quarter second of the loop's ticks, at least 1024, at
+    /// most half a subscriber's buffer).
     #[arg(long)]
     lookahead: Option<u64>,
     /// SCHED_FIFO priority in real-time mode, below the plant's and the controller's: it only
@@ -78,7 +79,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let dt_ns = settings.dt_ns();
     let lookahead = cli
         .lookahead
-        .unwrap_or_else(|| default_lookahead(settings.rate_hz));
+        .unwrap_or_else(|| settings.reference_lookahead_ticks());
     if settings.mode == Mode::Realtime && cli.fifo_priority > 0 {
         let grant = request_realtime(cli.fifo_priority);
         if grant.fifo_priority.is_none() {
@@ -152,9 +153,4 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
-}
-
-fn default_lookahead(rate_hz: f64) -> u64 {
-    let quarter_second = (rate_hz / 4.0).ceil() as u64;
-    quarter_second.clamp(1024, DRAIN_BUFFER as u64 / 2)
 }

@@ -51,6 +51,12 @@ pub struct LoopSettings {
     /// that dies ends the loop. Not part of what the loop computes: recorded only when off.
     #[serde(skip_serializing_if = "is_true")]
     pub logger_restart: bool,
+    /// How far ahead of the loop the reference generator publishes [s] (default: a quarter
+    /// second, at least 1024 ticks). Shorter, a `hil set ref.…` takes effect sooner; too short
+    /// for this machine, and a generator held off its core lets the loop overtake it, which
+    /// ends the loop ("the reference generator fell behind the loop's clock").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_lookahead_s: Option<f64>,
 }
 
 fn is_true(b: &bool) -> bool {
@@ -68,6 +74,7 @@ impl Default for LoopSettings {
             seed: 1,
             deadline_fraction: 0.8,
             logger_restart: true,
+            reference_lookahead_s: None,
         }
     }
 }
@@ -82,6 +89,16 @@ impl LoopSettings {
             crate::ipc::Retention::ForLoggerRestart
         } else {
             crate::ipc::Retention::Off
+        }
+    }
+
+    /// Ticks the reference generator publishes ahead of the last sensor tick it has seen: at
+    /// most half a subscriber's buffer, so that the loop's consumers always have room for them.
+    pub fn reference_lookahead_ticks(&self) -> u64 {
+        let most = crate::ipc::DRAIN_BUFFER as u64 / 2;
+        match self.reference_lookahead_s {
+            Some(s) => ((s * self.rate_hz).ceil() as u64).clamp(1, most),
+            None => ((self.rate_hz / 4.0).ceil() as u64).clamp(1024, most),
         }
     }
 
@@ -116,6 +133,11 @@ impl LoopSettings {
         }
         if self.ticks == Some(0) {
             return Err("loop.ticks 0: must be at least 1".to_string());
+        }
+        if let Some(s) = self.reference_lookahead_s
+            && !(s.is_finite() && s > 0.0)
+        {
+            return Err(format!("loop.reference_lookahead_s {s}: must be positive"));
         }
         if !(self.deadline_fraction > 0.0 && self.deadline_fraction <= 1.0) {
             return Err(format!(
@@ -441,6 +463,24 @@ pub fn read_section<T: DeserializeOwned>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_reference_lookahead_is_a_span_of_time_within_half_a_buffer() {
+        let at = |rate_hz: f64, s: Option<f64>| LoopSettings {
+            rate_hz,
+            reference_lookahead_s: s,
+            ..LoopSettings::default()
+        };
+        // A quarter second, at least 1024 ticks, at most 4096 (half of 8192).
+        assert_eq!(at(1000.0, None).reference_lookahead_ticks(), 1024);
+        assert_eq!(at(10_000.0, None).reference_lookahead_ticks(), 2500);
+        assert_eq!(at(40_000.0, None).reference_lookahead_ticks(), 4096);
+        assert_eq!(at(1000.0, Some(0.2)).reference_lookahead_ticks(), 200);
+        assert_eq!(at(1000.0, Some(1e-6)).reference_lookahead_ticks(), 1);
+        assert_eq!(at(1000.0, Some(60.0)).reference_lookahead_ticks(), 4096);
+        assert!(at(1000.0, Some(0.0)).validate().is_err());
+        assert!(at(1000.0, Some(f64::NAN)).validate().is_err());
+    }
 
     #[test]
     fn flags_override_the_file_and_a_new_kind_replaces_its_section() {
