@@ -776,7 +776,13 @@ struct PeerState {
     peers: BTreeMap<String, (bool, bool)>,
     /// This host's plan, which every peer's must be.
     fingerprint: String,
+    /// Peers whose token ended before their `done` came, after this host said its own.
+    gone_early: BTreeMap<String, Instant>,
 }
+
+/// How long a peer gone at the loop's end may take to be heard saying `done`: the two travel
+/// apart (a put, and the end of a liveliness token), and the token's end may come first.
+const DONE_GRACE: Duration = Duration::from_secs(1);
 
 /// What is wrong with a peer.
 #[derive(Debug, PartialEq)]
@@ -795,7 +801,30 @@ impl PeerState {
                 .map(|h| (h.name.to_string(), (false, false)))
                 .collect(),
             fingerprint: fingerprint.to_string(),
+            gone_early: BTreeMap::new(),
         }
+    }
+
+    /// Applies an event once this host has said `done`: a peer that leaves then has said it
+    /// too, or will be heard saying it within [`DONE_GRACE`] (see [`PeerState::overdue`]).
+    fn apply_after_done(&mut self, event: PeerEvent, now: Instant) -> Result<(), PeerTrouble> {
+        match self.apply(event) {
+            Err(PeerTrouble::Lost(h)) => {
+                self.gone_early.entry(h).or_insert(now);
+                Ok(())
+            }
+            other => other,
+        }
+    }
+
+    /// A peer gone early that has not said `done` within the grace: lost after all.
+    fn overdue(&self, now: Instant) -> Option<PeerTrouble> {
+        self.gone_early
+            .iter()
+            .find(|(h, at)| {
+                !self.peers.get(*h).is_some_and(|p| p.1) && now.duration_since(**at) > DONE_GRACE
+            })
+            .map(|(h, _)| PeerTrouble::Lost(h.clone()))
     }
 
     /// Applies an event; a peer gone before it said `done` is a lost link.
@@ -943,14 +972,25 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
             }
         }
         taken += f.drain(&mut bytes, &mut last_forwarded)?;
+        let now = Instant::now();
+        let mut trouble = None;
         while let Ok(event) = f.peer_events.try_recv() {
-            if let Err(trouble) = f.peers.apply(event) {
-                let when = match last_forwarded.iter().next_back() {
-                    Some((stream, tick)) => format!("after {stream} tick {tick}"),
-                    None => "before the first sample".to_string(),
-                };
-                return Err(f.peers.error(trouble, f.layout, when));
+            let applied = if done_sent {
+                f.peers.apply_after_done(event, now)
+            } else {
+                f.peers.apply(event)
+            };
+            if let Err(t) = applied {
+                trouble = Some(t);
+                break;
             }
+        }
+        if let Some(trouble) = trouble.or_else(|| f.peers.overdue(now)) {
+            let when = match last_forwarded.iter().next_back() {
+                Some((stream, tick)) => format!("after {stream} tick {tick}"),
+                None => "before the first sample".to_string(),
+            };
+            return Err(f.peers.error(trouble, f.layout, when));
         }
         while let Ok(n) = f.news.try_recv() {
             match n {
@@ -1164,7 +1204,38 @@ mod tests {
         PeerState {
             peers: BTreeMap::from([("desk".to_string(), (false, false))]),
             fingerprint: "00ff".into(),
+            gone_early: BTreeMap::new(),
         }
+    }
+
+    #[test]
+    fn at_the_end_a_peer_may_leave_before_its_done_is_heard_but_not_for_long() {
+        let start = Instant::now();
+        let mut p = peers();
+        p.apply(PeerEvent::Ready("desk".into(), "00ff".into()))
+            .unwrap();
+        assert_eq!(
+            p.apply_after_done(PeerEvent::Gone("desk".into()), start),
+            Ok(())
+        );
+        assert_eq!(p.overdue(start + Duration::from_millis(100)), None);
+        p.apply_after_done(
+            PeerEvent::Done("desk".into()),
+            start + Duration::from_millis(5),
+        )
+        .unwrap();
+        assert!(p.all_done());
+        assert_eq!(p.overdue(start + 2 * DONE_GRACE), None);
+
+        let mut p = peers();
+        p.apply(PeerEvent::Ready("desk".into(), "00ff".into()))
+            .unwrap();
+        p.apply_after_done(PeerEvent::Gone("desk".into()), start)
+            .unwrap();
+        assert_eq!(
+            p.overdue(start + 2 * DONE_GRACE),
+            Some(PeerTrouble::Lost("desk".into()))
+        );
     }
 
     #[test]
