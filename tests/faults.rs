@@ -4,7 +4,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use hil_services::Role;
+use hil_contract::Role;
 use hil_tests::*;
 
 /// One at a time: a process joining a loop cleans up every dead iceoryx2 node of this user, so

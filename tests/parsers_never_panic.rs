@@ -5,8 +5,8 @@
 
 use hil_drive_link::frame::{FRAME_BYTES, LinkFrame, MAGIC, PROTOCOL_VERSION};
 use hil_logger::Recording;
+use hil_plan::settings::{LoopFile, parse_toml};
 use hil_scenarios::table::Table;
-use hil_services::settings::{LoopFile, parse_toml};
 use proptest::prelude::*;
 
 use hil_ethercat::esc::{AlState, Application, Esc, EscConfig};
@@ -181,7 +181,7 @@ proptest! {
         bytes.extend_from_slice(&crc.to_le_bytes());
         match LinkFrame::decode(&bytes) {
             Ok(frame) => {
-                prop_assert!(frame.values().len() <= hil_services::MAX_SIGNALS);
+                prop_assert!(frame.values().len() <= hil_contract::MAX_SIGNALS);
                 prop_assert!(frame.values().iter().all(|v| v.is_finite()));
                 prop_assert_eq!(LinkFrame::decode(&frame.encode()), Ok(frame));
             }
@@ -195,7 +195,7 @@ fn valid_recording() -> &'static [u8] {
     use std::sync::OnceLock;
     static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
     BYTES.get_or_init(|| {
-        use hil_services::{Frame, Layout, Stream};
+        use hil_contract::{Frame, Layout, Stream};
         let layout = Layout::new(["position_m", "velocity_m_s"]);
         let mut sink = std::io::Cursor::new(Vec::new());
         {

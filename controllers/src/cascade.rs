@@ -3,7 +3,7 @@
 //! filter of the encoder, a one-sample computation delay and ±10 V saturation (benchmark PDF,
 //! and the authors' Simulink model).
 
-use hil_services::Layout;
+use hil_contract::Layout;
 use serde::{Deserialize, Serialize};
 
 use crate::parameters::{self, ParameterError, Tunable, positive};
@@ -142,7 +142,7 @@ impl Cascade {
         dt_s: f64,
     ) -> Result<Self, ControllerError> {
         gains.validate()?;
-        let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
+        let err = |e: hil_contract::layout::MissingSignal| ControllerError(e.to_string());
         Ok(Cascade {
             position_index: sensor.require("sensor", "position_m").map_err(err)?,
             reference_index: reference.require("reference", "position_m").map_err(err)?,

@@ -9,9 +9,9 @@
 //! dynamics of the controller (filter, ESO, dynamic surface, ẑ) are advanced exactly over the
 //! sample with their inputs held, so no gain is limited by a forward-Euler step.
 
+use hil_contract::Layout;
 use hil_control::{Mat, StateSpace, c2d};
 use hil_rig::ells::{EllsNominal, ImprovedLuGre, LoadFriction};
-use hil_services::Layout;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -463,7 +463,7 @@ impl Ells {
         dt_s: f64,
     ) -> Result<Ells, ControllerError> {
         let controller = EllsController::new(scheme, gains, EllsModel::of(rig, dt_s))?;
-        let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
+        let err = |e: hil_contract::layout::MissingSignal| ControllerError(e.to_string());
         Ok(Ells {
             state: controller.initial_state(),
             controller,

@@ -11,11 +11,11 @@
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
-pub use hil_services::tunable as parameters;
+pub use hil_contract::tunable as parameters;
 pub use parameters::{ParameterError, ParameterSpec};
 
+use hil_contract::Layout;
 use hil_rig::RigConfig;
-use hil_services::Layout;
 use serde::{Deserialize, Serialize};
 
 pub trait Controller: Send {
@@ -233,7 +233,7 @@ impl ControllerConfig {
             }
         }
         let needs = self.needs();
-        let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
+        let err = |e: hil_contract::layout::MissingSignal| ControllerError(e.to_string());
         for name in needs.sensor {
             sensor.require("sensor", name).map_err(err)?;
         }

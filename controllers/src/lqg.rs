@@ -22,9 +22,9 @@
 //! track up to parabolic profiles without steady-state error. `Kd` comes the same way from the
 //! constant disturbance model.
 
+use hil_contract::Layout;
 use hil_control::{ControlError, Mat, Regulator, StateSpace, dlqe, dlqr, regulator, series};
 use hil_rig::positioning::PositioningNominal;
-use hil_services::Layout;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -796,7 +796,7 @@ impl Lqg {
         dt_s: f64,
     ) -> Result<Lqg, ControllerError> {
         let gains = Gains::design(scheme, rig, &design, dt_s)?;
-        let err = |e: hil_services::layout::MissingSignal| ControllerError(e.to_string());
+        let err = |e: hil_contract::layout::MissingSignal| ControllerError(e.to_string());
         Ok(Lqg {
             tacho_index: sensor.require("sensor", "tacho_v").map_err(err)?,
             position_index: sensor.require("sensor", "position_m").map_err(err)?,

@@ -7,17 +7,20 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use hil_plan::Plan;
-use hil_plan::schedule::{Asked, Tuning};
-use hil_services::clock::{request_realtime, sleep_until_ns};
-use hil_services::ipc::{DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
-use hil_services::parameters::{self, ParameterOwner};
-use hil_services::report::{ProcessReport, ProgressReports};
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
-use hil_services::stop::StopFlag;
-use hil_services::{
-    CommandSample, Frame, MAX_SIGNALS, Mode, ReferenceSample, Role, SensorSample, Stream,
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{
+    CommandSample, Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, Stream,
 };
+use hil_plan::Plan;
+use hil_plan::settings::LoopArgs;
+use hil_plan::settings::Mode;
+use hil_runtime::cli::{BadInput, exit_with, parse_cli};
+use hil_runtime::report::{ProcessReport, ProgressReports};
+use hil_runtime::step::ControllerStep;
+use hil_transport::clock::{request_realtime, sleep_until_ns};
+use hil_transport::parameters;
+use hil_transport::stop::StopFlag;
+use hil_transport::{IpcError, LoopNode, WaitPolicy};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Controller process of a hil loop")]
@@ -61,17 +64,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
     let settings = plan.settings().clone();
     let layouts = &plan.layouts;
-    let mut controller = plan
-        .config
-        .controller
-        .build(
-            &plan.config.rig,
-            &layouts.sensor,
-            &layouts.reference,
-            settings.dt_s(),
-        )
-        .map_err(BadInput::from_display)?;
-    let command_len = layouts.command.len();
+    let mut step = ControllerStep::new(&plan, "hil-ctrl").map_err(BadInput::from_display)?;
+    let command_len = step.command_len();
 
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node = LoopNode::join(&settings.name, Role::Controller)?.retaining(settings.retention());
@@ -81,11 +75,6 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut commands = node.outbox::<CommandSample>(true)?;
     let requests = node.parameter_requests_in()?;
     let changes = node.parameter_changes_out()?;
-    let mut tuning = Tuning::new(
-        ParameterOwner::Controller,
-        &plan.config.parameters(),
-        &plan.config.schedule,
-    );
     let mut progress = ProgressReports::new(&node, Stream::Command)?;
 
     if settings.mode == Mode::Realtime {
@@ -166,23 +155,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             break;
         }
         while let Some(request) = parameters::receive(&requests)? {
-            if let Asked::Refused(refused) = tuning.request(request, sensor.tick) {
-                parameters::send(&changes, *refused)?;
+            if let Some(refused) = step.request(request, sensor.tick) {
+                parameters::send(&changes, refused)?;
             }
         }
         // Published before the tick's command: a recorder that has the command has the change.
-        let changed = tuning.apply(sensor.tick, &mut |i, v| controller.set_parameter(i, v));
-        for change in changed {
-            if !change.applied() && change.request == 0 {
-                eprintln!(
-                    "hil-ctrl: [[schedule]] tick {}: {}",
-                    change.tick,
-                    change.refusal.as_str()
-                );
-            }
+        for change in step.step(sensor.tick, sensor.values(), reference.values(), &mut u) {
             parameters::send(&changes, change)?;
         }
-        controller.update(sensor.tick, sensor.values(), reference.values(), &mut u);
         let mut command = Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]);
         match inject {
             Some(Injection::Nan(at)) if at == sensor.tick => command.values[0] = f64::NAN,
@@ -210,7 +190,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
 /// A rejected sample: the command stream ends with the fault recorded in its end marker, so
 /// that the plant stops applying commands and the recording says why; then the error.
 fn end_on_fault(
-    commands: &mut hil_services::ipc::Outbox<hil_services::CommandSample>,
+    commands: &mut hil_transport::Outbox<hil_contract::CommandSample>,
     error: IpcError,
     tick: u64,
     dt_ns: u64,
@@ -219,7 +199,7 @@ fn end_on_fault(
         let _ = commands.send(Frame::end_with_fault(
             commands.sent(),
             tick * dt_ns,
-            hil_services::Role::Controller,
+            hil_contract::Role::Controller,
             fault,
         ));
     }

@@ -13,15 +13,15 @@
 
 use std::time::Duration;
 
+use hil_contract::{Frame, MAX_SIGNALS};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::{DriveConfig, OnFault};
 use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, Outputs};
 use hil_ethercat::servo::NO_CYCLE;
-use hil_services::clock::{now_ns, sleep_until_ns};
-use hil_services::master::{Command, PlantSide, Sensed, SideError, SidePorts};
-use hil_services::stats::{Distribution, Percentiles};
-use hil_services::stop::StopFlag;
-use hil_services::{Frame, MAX_SIGNALS};
+use hil_runtime::master::{Command, PlantSide, Sensed, SideError, SidePorts};
+use hil_runtime::stats::{Distribution, Percentiles};
+use hil_transport::clock::{now_ns, sleep_until_ns};
+use hil_transport::stop::StopFlag;
 
 /// What the loop needs of the bus.
 pub struct BusSetup {

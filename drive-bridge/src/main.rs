@@ -9,7 +9,7 @@
 //! The timing stream records per tick what the drive applied, the round trip, the statusword
 //! and the running counts. In lockstep mode the drive waits for each command and a lost frame
 //! is sent again, so that the run is the same as with the simulated plant. The tick itself is
-//! `hil_services::master`'s; this is how feedback k arrives and how command k leaves.
+//! `hil_runtime::master`'s; this is how feedback k arrives and how command k leaves.
 
 mod drive_state;
 mod ethercat;
@@ -19,18 +19,20 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
+use hil_contract::{Frame, MAX_SIGNALS, Role};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::sequence::{Arrival, SequenceTracker};
 use hil_drive_link::session::{Session, Setup};
 use hil_drive_link::transport::UdpClient;
 use hil_drive_link::{DriveConfig, LinkFrame, OnFault};
 use hil_plan::Plan;
-use hil_services::clock::now_ns;
-use hil_services::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
-use hil_services::settings::{BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli};
-use hil_services::stats::Distribution;
-use hil_services::stop::StopFlag;
-use hil_services::{Frame, MAX_SIGNALS, Mode, Role};
+use hil_plan::settings::LoopArgs;
+use hil_plan::settings::Mode;
+use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
+use hil_runtime::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
+use hil_runtime::stats::Distribution;
+use hil_transport::clock::now_ns;
+use hil_transport::stop::StopFlag;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -84,8 +86,8 @@ struct LinkCounts {
     log: drive_state::FaultLog,
     /// Times the drive fell silent for `watchdog_cycles` cycles.
     silences: u64,
-    rtt_ns: hil_services::stats::Percentiles,
-    feedback_late_ns: hil_services::stats::Percentiles,
+    rtt_ns: hil_runtime::stats::Percentiles,
+    feedback_late_ns: hil_runtime::stats::Percentiles,
 }
 
 /// The timing record of a tick, completed when the next feedback tells what the drive did.
@@ -143,25 +145,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let realtime = settings.mode == Mode::Realtime;
     let dt_ns = settings.dt_ns();
     let timeout_ns = (drive.timeout_s * 1e9) as u64;
-    let mut master_args = cli.master.clone();
-    master_args.attach_timeout = plan.attach_timeout_s(master_args.attach_timeout);
-    let setup = MasterSetup {
-        role: Role::DriveBridge,
-        loop_name: settings.name.clone(),
-        retention: settings.retention(),
-        realtime,
-        rate_hz: settings.rate_hz,
-        dt_ns,
-        deadline_fraction: settings.deadline_fraction,
-        ticks: plan.ticks,
-        sensor_len: plan.layouts.sensor.len(),
-        reference_len: plan.layouts.reference.len(),
-        inputs: plan.inputs,
-        // With a drive the timing stream says per tick what the drive applied.
-        timing: true,
-        truth_len: 0,
-        attendance: plan.attendance(cli.master.logger, cli.master.extra_subscribers),
-    };
+    let setup = MasterSetup::from_plan(&plan, Role::DriveBridge, &cli.master);
     let addr = match &url {
         hil_drive_link::DriveUrl::Udp(addr) => *addr,
         hil_drive_link::DriveUrl::Ethercat { interface } => {
@@ -189,7 +173,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             // The bus is brought to OP first: a missing drive fails before the loop waits.
             let mut side =
                 ethercat::EthercatDrive::open(bus).map_err(|e| anyhow::anyhow!("{e}"))?;
-            master::run(&setup, &master_args, &mut side)?;
+            master::run(&setup, &cli.master, &mut side)?;
             return Ok(());
         }
     };
@@ -232,7 +216,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         late_us: 0.0,
         drive,
     };
-    master::run(&setup, &master_args, &mut side)?;
+    master::run(&setup, &cli.master, &mut side)?;
     Ok(())
 }
 

@@ -6,6 +6,7 @@
 //! is sample-exact. Per cycle k: the controlword moves the state machine; if enabled, the
 //! inputs drive the plant over `[t_k, t_k+1)`; then the actual values of cycle k+1 are set.
 
+use hil_contract::{Layout, MAX_SIGNALS};
 use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG};
 use hil_ethercat::esc::{AlState, Application, Esc, EscConfig, al_code};
 use hil_ethercat::od::ObjectDictionary;
@@ -13,10 +14,9 @@ use hil_ethercat::servo::{self, Carrier, NO_CYCLE};
 use hil_ethercat::socket::RawSocket;
 use hil_ethercat::wire;
 use hil_rig::RigConfig;
-use hil_services::clock::now_ns;
-use hil_services::stop::StopFlag;
-use hil_services::{Layout, MAX_SIGNALS};
 use hil_sim::Plant;
+use hil_transport::clock::now_ns;
+use hil_transport::stop::StopFlag;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;

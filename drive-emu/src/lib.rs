@@ -15,14 +15,14 @@ pub mod ethercat;
 use std::collections::VecDeque;
 use std::net::SocketAddr;
 
+use hil_contract::{Layout, MAX_SIGNALS};
 use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG, MODE_CST, State};
 use hil_drive_link::frame::{FRAME_BYTES, Kind, LinkFrame, name_to_values};
 use hil_drive_link::transport::{Transport, UdpServer};
 use hil_rig::RigConfig;
-use hil_services::clock::{now_ns, sleep_until_ns};
-use hil_services::stop::StopFlag;
-use hil_services::{Layout, MAX_SIGNALS};
 use hil_sim::Plant;
+use hil_transport::clock::{now_ns, sleep_until_ns};
+use hil_transport::stop::StopFlag;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;

@@ -2,7 +2,7 @@
 //! kind uses the same layout so that a decoder has one path to get right and a fuzzer one
 //! surface to cover; `docs/drive-link.md` gives the meaning of each field per kind.
 
-use hil_services::MAX_SIGNALS;
+use hil_contract::MAX_SIGNALS;
 
 pub const MAGIC: [u8; 4] = *b"HILD";
 pub const PROTOCOL_VERSION: u8 = 1;

@@ -4,7 +4,7 @@
 //! not for this end are counted and dropped here; what a feedback frame means for the loop
 //! (which tick, held or fresh) is the caller's business.
 
-use hil_services::clock::now_ns;
+use hil_transport::clock::now_ns;
 
 use crate::cia402::{MODE_CST, State};
 use crate::frame::{Kind, LinkFrame, name_from_values};

@@ -5,7 +5,7 @@
 use std::io;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 
-use hil_services::clock::{now_ns, wait_readable};
+use hil_transport::clock::{now_ns, wait_readable};
 
 use crate::frame::FRAME_BYTES;
 

@@ -9,7 +9,7 @@
 //! outputs are handled when the frame has passed, as a device's firmware would see them
 //! after the ESC.
 
-use hil_services::clock::now_ns;
+use hil_transport::clock::now_ns;
 
 use crate::coe;
 use crate::od::{self, Mapped, Mapping, ObjectDictionary};

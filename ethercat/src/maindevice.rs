@@ -16,7 +16,7 @@ use ethercrab::{
     MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup,
     Timeouts,
 };
-use hil_services::clock::{now_ns, request_realtime};
+use hil_transport::clock::{now_ns, request_realtime};
 
 use crate::od::Mapped;
 use crate::servo;

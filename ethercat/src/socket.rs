@@ -6,7 +6,7 @@ use std::ffi::CString;
 use std::io;
 use std::os::fd::{AsFd, AsRawFd, FromRawFd, OwnedFd};
 
-use hil_services::clock::{now_ns, wait_readable};
+use hil_transport::clock::{now_ns, wait_readable};
 
 use crate::wire::ETHERTYPE;
 

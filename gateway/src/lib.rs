@@ -25,18 +25,17 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, Sender};
-use hil_plan::Plan;
-use hil_plan::hosts::{Host, HostLayout};
-use hil_services::clock::now_ns;
-use hil_services::ipc::{
-    DRAIN_BUFFER, Inbox, IpcError, LivenessWatch, LoopNode, LostPeer, Outbox, WaitPolicy,
-};
-use hil_services::stats::{Distribution, Percentiles};
-use hil_services::stop::StopFlag;
-use hil_services::{
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{
     CommandSample, EndFault, Frame, HostName, ReferenceSample, Role, SensorSample, Stream,
     TimingSample, TruthSample,
 };
+use hil_plan::Plan;
+use hil_plan::hosts::{Host, HostLayout};
+use hil_runtime::stats::{Distribution, Percentiles};
+use hil_transport::clock::now_ns;
+use hil_transport::stop::StopFlag;
+use hil_transport::{Inbox, IpcError, LivenessWatch, LoopNode, LostPeer, Outbox, WaitPolicy};
 use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
@@ -128,7 +127,7 @@ trait Port {
     fn backpressure_events(&self) -> u64;
 }
 
-impl<S: hil_services::sample::Sample> Port for Outbox<S> {
+impl<S: hil_contract::sample::Sample> Port for Outbox<S> {
     fn send(&mut self, frame: Frame) -> Result<(), IpcError> {
         Outbox::send(self, frame)
     }
@@ -148,7 +147,7 @@ trait Source {
     fn producer_left(&self) -> bool;
 }
 
-impl<S: hil_services::sample::Sample> Source for Inbox<S> {
+impl<S: hil_contract::sample::Sample> Source for Inbox<S> {
     fn try_next(&mut self) -> Result<Option<Frame>, IpcError> {
         Inbox::try_next(self)
     }
@@ -613,7 +612,7 @@ fn attach(a: &Attaching<'_>, peers: &mut PeerState) -> Result<Attached, GatewayE
 #[derive(Clone)]
 struct ImportPlan {
     loop_name: String,
-    retention: hil_services::ipc::Retention,
+    retention: hil_contract::sizing::Retention,
     /// Stream, its consumers on this host, its signals, the host it comes from.
     streams: Vec<(Stream, usize, usize, HostName)>,
     wait_for_consumers: bool,
@@ -1135,8 +1134,8 @@ impl Forwarding<'_> {
 }
 
 /// The report of the process, for `hil up`'s summary.
-pub fn process_report(report: &GatewayReport) -> hil_services::report::ProcessReport {
-    let mut r = hil_services::report::ProcessReport::new("gateway");
+pub fn process_report(report: &GatewayReport) -> hil_runtime::report::ProcessReport {
+    let mut r = hil_runtime::report::ProcessReport::new("gateway");
     r.published = report.imported.clone();
     r.received = report.forwarded.clone();
     r.backpressure_events = report.backpressure_events;

@@ -5,8 +5,8 @@
 //! A peer that has no certificate of that CA cannot open a session, so it can neither read nor
 //! publish a loop's samples.
 
+use hil_contract::Stream;
 use hil_plan::hosts::{Host, HostLayout, LinkProtocol};
-use hil_services::Stream;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {

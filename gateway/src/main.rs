@@ -8,10 +8,11 @@ use anyhow::Context;
 use clap::Parser;
 use hil_gateway::{GatewayError, GatewayOptions};
 use hil_plan::Plan;
-use hil_services::Mode;
-use hil_services::clock::request_realtime;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
-use hil_services::stop::StopFlag;
+use hil_plan::settings::LoopArgs;
+use hil_plan::settings::Mode;
+use hil_runtime::cli::{BadInput, exit_with, parse_cli};
+use hil_transport::clock::request_realtime;
+use hil_transport::stop::StopFlag;
 
 #[derive(Parser, Debug)]
 #[command(

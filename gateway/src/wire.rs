@@ -4,7 +4,7 @@
 //!
 //! `tick: u64 | time_ns: u64 | flags: u32 | len: u8 | values: len × f64`
 
-use hil_services::{Frame, MAX_SIGNALS};
+use hil_contract::{Frame, MAX_SIGNALS};
 
 const HEADER: usize = 8 + 8 + 4 + 1;
 

@@ -10,10 +10,11 @@ use hil_drive_link::DriveUrl;
 use hil_drive_link::transport::UdpServer;
 use hil_ethercat::servo::{self, Carrier};
 use hil_ethercat::socket::RawSocket;
+use hil_plan::settings::{LoopArgs, read_section};
 use hil_rig::{DEFAULT_RIG, RigConfig};
-use hil_services::clock::request_realtime;
-use hil_services::settings::{BadInput, LoopArgs, read_section};
-use hil_services::stop::StopFlag;
+use hil_runtime::cli::BadInput;
+use hil_transport::clock::request_realtime;
+use hil_transport::stop::StopFlag;
 
 #[derive(clap::Args, Debug)]
 pub struct DriveEmuArgs {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use hil_ident::friction::{BenchProgress, FrictionOptions};
 use hil_ident::record::InputHold;
 use hil_ident::{IdentError, IdentOptions, Progress};
-use hil_services::settings::BadInput;
+use hil_runtime::cli::BadInput;
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(clap::Args, Debug)]

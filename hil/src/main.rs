@@ -21,9 +21,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use hil_loop::LoopModels;
 use hil_plan::Plan;
-use hil_services::settings::{
-    BadInput, LoopArgs, LoopFile, exit_with, parse_cli, require_loopback,
-};
+use hil_plan::settings::{LoopArgs, LoopFile};
+use hil_runtime::cli::{BadInput, exit_with, parse_cli, require_loopback};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -152,8 +151,8 @@ struct UpArgs {
     /// Real-time mode: do not ask for SCHED_FIFO (normal scheduling).
     #[arg(long)]
     no_rt_priority: bool,
-    /// Plant and controller spin without yielding this long before they yield (see README,
-    /// "The wait strategy").
+    /// Plant and controller spin without yielding this long before they yield (see
+    /// docs/performance.md, "The wait strategy").
     #[arg(long, default_value_t = 0, value_name = "US")]
     hot_spin_us: u64,
     /// Pin the critical path (plant, controller) to the last core and everything else to the
@@ -372,7 +371,7 @@ fn bridge_on(file: &LoopFile, host: Option<&str>) -> bool {
     match hil_plan::hosts::HostLayout::from_tables(&file.hosts, &file.gateway) {
         Ok(Some(layout)) => layout
             .host(host)
-            .is_ok_and(|h| layout.runs_on(h, hil_services::Role::Plant)),
+            .is_ok_and(|h| layout.runs_on(h, hil_contract::Role::Plant)),
         _ => true,
     }
 }

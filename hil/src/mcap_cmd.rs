@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use hil_logger::Recording;
 use hil_logger::writer::CONTINUES;
-use hil_services::settings::BadInput;
+use hil_runtime::cli::BadInput;
 
 pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
     let recording = Recording::read(path).map_err(BadInput::from_display)?;

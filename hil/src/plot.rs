@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use hil_logger::Recording;
 use hil_plan::views::{View, standard_views};
-use hil_services::settings::BadInput;
+use hil_runtime::cli::BadInput;
 use plotters::prelude::RGBColor;
 
 use hil_figures::{Line, draw};

@@ -12,15 +12,19 @@ use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use hil_contract::parameters::{ChangeSource, ParameterOwner};
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{CommandSample, Frame, ReferenceSample, Role, SensorSample, Stream};
 use hil_logger::Recorder;
 use hil_logger::replay::{Divergence, RecordedLoop};
 use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_plan::Plan;
-use hil_services::ipc::{Attendance, DRAIN_BUFFER, IpcError, LoopNode, WaitPolicy};
-use hil_services::parameters::{self, ChangeSource, ParameterOwner};
-use hil_services::settings::{BadInput, LoopFile, parse_toml, read_loop_file};
-use hil_services::stop::StopFlag;
-use hil_services::{CommandSample, Frame, Mode, ReferenceSample, Role, SensorSample, Stream};
+use hil_plan::settings::Mode;
+use hil_plan::settings::{LoopFile, parse_toml, read_loop_file};
+use hil_runtime::cli::BadInput;
+use hil_transport::parameters;
+use hil_transport::stop::StopFlag;
+use hil_transport::{Attendance, IpcError, LoopNode, WaitPolicy};
 
 #[derive(clap::Args, Debug)]
 pub struct ReplayArgs {
@@ -204,7 +208,7 @@ fn replay_plan(
     Ok((plan, own))
 }
 
-fn names(layout: &hil_services::Layout) -> Vec<String> {
+fn names(layout: &hil_contract::Layout) -> Vec<String> {
     layout.names().to_vec()
 }
 

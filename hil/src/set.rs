@@ -5,12 +5,13 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use hil_services::Role;
-use hil_services::ipc::{LoopNode, loop_members};
-use hil_services::parameters::{
-    self, NEXT_TICK, ParameterChange, ParameterOwner, ParameterRequest, Text,
+use hil_contract::Role;
+use hil_contract::parameters::{
+    NEXT_TICK, ParameterChange, ParameterOwner, ParameterRequest, Text,
 };
-use hil_services::settings::BadInput;
+use hil_runtime::cli::BadInput;
+use hil_transport::parameters;
+use hil_transport::{LoopNode, loop_members};
 
 #[derive(clap::Args, Debug)]
 pub struct SetArgs {

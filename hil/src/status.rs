@@ -8,14 +8,14 @@ use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use hil_services::host_load::proc_stat;
-use hil_services::ipc::{LoopNode, Member, loop_members};
-use hil_services::sample::StatusReport;
-use hil_services::stop::StopFlag;
-use hil_services::{Role, StatusSample, Stream};
+use hil_contract::sample::StatusReport;
+use hil_contract::{Role, StatusSample, Stream};
+use hil_runtime::host_load::proc_stat;
+use hil_transport::stop::StopFlag;
+use hil_transport::{LoopNode, Member, loop_members};
 use serde::Serialize;
 
-use hil_services::settings::BadInput;
+use hil_runtime::cli::BadInput;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct StatusArgs {

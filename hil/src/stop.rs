@@ -5,10 +5,10 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use hil_services::Role;
-use hil_services::ipc::loop_members;
-use hil_services::settings::BadInput;
-use hil_services::stop::QUICK_STOP_SIGNAL;
+use hil_contract::Role;
+use hil_runtime::cli::BadInput;
+use hil_transport::loop_members;
+use hil_transport::stop::QUICK_STOP_SIGNAL;
 
 #[derive(clap::Args, Debug)]
 pub struct StopArgs {

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use hil_loop::RunOutcome;
 use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
-use hil_services::stats::Percentiles;
+use hil_runtime::stats::Percentiles;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]

@@ -12,16 +12,17 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use hil_contract::sample::StatusReport;
+use hil_contract::{Role, StatusSample, Stream};
 use hil_logger::parts::{Merged, part_path};
 use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
-use hil_services::ipc::LoopNode;
-use hil_services::report::ProcessReport;
-use hil_services::sample::StatusReport;
-use hil_services::settings::BadInput;
-use hil_services::stats::Percentiles;
-use hil_services::stop::{QUICK_STOP_SIGNAL, StopCount, StopFlag};
-use hil_services::{Mode, Role, StatusSample, Stream};
+use hil_plan::settings::Mode;
+use hil_runtime::cli::BadInput;
+use hil_runtime::report::ProcessReport;
+use hil_runtime::stats::Percentiles;
+use hil_transport::LoopNode;
+use hil_transport::stop::{QUICK_STOP_SIGNAL, StopCount, StopFlag};
 use std::os::unix::process::CommandExt;
 
 use crate::summary::{ProcessFigures, Summary};
@@ -276,7 +277,7 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         pin(&members)?;
     }
 
-    let monitor = LoopNode::join(&settings.name, hil_services::Role::Supervisor).ok();
+    let monitor = LoopNode::join(&settings.name, hil_contract::Role::Supervisor).ok();
     let mut status = monitor
         .as_ref()
         .and_then(|n| n.inbox::<StatusSample>(None, 16, false).ok());

@@ -1,5 +1,5 @@
-//! What identification says: the JSON report (its keys are stable and documented in the
-//! README), the evidence a control engineer looks at before believing an effect (Markdown and
+//! What identification says: the JSON report (its keys are stable and documented in
+//! docs/ident.md), the evidence a control engineer looks at before believing an effect (Markdown and
 //! figures, `--report`), and the improved model as a loop configuration (`--write-plant`).
 
 use std::collections::BTreeMap;

@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use hil_services::{Frame, Layout, MAX_SIGNALS, Stream};
+use hil_contract::{Frame, Layout, MAX_SIGNALS, Stream};
 
 use mcap::read::ChunkFlattener;
 use mcap::records::Record;

@@ -12,20 +12,23 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
+use hil_contract::parameters::{ParameterChange, ParameterOwner};
+use hil_contract::sample::StatusReport;
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{Frame, Role, StatusSample, Stream};
 use hil_logger::Recorder;
 use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_plan::Plan;
 use hil_plan::metrics::TrackingAccumulator;
-use hil_services::assembly::TickAssembler;
-use hil_services::clock::now_ns;
-use hil_services::consumer::{SinkError, TickSink, consume, report_buffers};
-use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, Outbox, subscribe_all};
-use hil_services::parameters::{self, ChangeSubscriber, ParameterChange, ParameterOwner};
-use hil_services::report::ProcessReport;
-use hil_services::sample::StatusReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
-use hil_services::stop::StopFlag;
-use hil_services::{Frame, Role, StatusSample, Stream};
+use hil_plan::settings::LoopArgs;
+use hil_runtime::cli::{BadInput, exit_with, parse_cli};
+use hil_runtime::consumer::{SinkError, TickSink, consume, report_buffers};
+use hil_runtime::report::ProcessReport;
+use hil_transport::assembly::TickAssembler;
+use hil_transport::clock::now_ns;
+use hil_transport::parameters::{self, ChangeSubscriber};
+use hil_transport::stop::StopFlag;
+use hil_transport::{Joining, LoopNode, Outbox, assembly::subscribe_all};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -67,7 +70,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     // The file and every service but the recorded ones exist before the subscriptions release
     // the plant's start barrier: once the loop runs, a failure elsewhere makes the supervisor
     // signal this process, and a signal interrupts an iceoryx2 service creation in progress.
-    let channels: Vec<(Stream, &hil_services::Layout)> =
+    let channels: Vec<(Stream, &hil_contract::Layout)> =
         streams.iter().map(|&s| (s, plan.layouts.of(s))).collect();
     let mut recorder = Recorder::create(&path, &settings.name, &channels, &plan.metadata())
         .map_err(BadInput::from_display)?;

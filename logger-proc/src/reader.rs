@@ -314,8 +314,8 @@ impl Recording {
             .loop_metadata()
             .and_then(|m| m.get("config_toml"))
             .ok_or_else(|| bad("no hil.loop metadata with the loop's configuration".into()))?;
-        let mut file: hil_services::settings::LoopFile =
-            hil_services::settings::parse_toml(toml, "hil.loop config_toml")
+        let mut file: hil_plan::settings::LoopFile =
+            hil_plan::settings::parse_toml(toml, "hil.loop config_toml")
                 .map_err(|e| bad(e.to_string()))?;
         // A recorded configuration is resolved: its rate is the loop's, whatever the rig's own.
         file.rate_given = true;

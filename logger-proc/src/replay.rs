@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use hil_services::Stream;
+use hil_contract::Stream;
 
 use crate::reader::{Channel, Recording};
 

@@ -5,7 +5,7 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
 
-use hil_services::{Frame, Layout, Stream};
+use hil_contract::{Frame, Layout, Stream};
 use mcap::records::MessageHeader;
 
 #[derive(Debug, thiserror::Error)]
@@ -84,7 +84,7 @@ pub struct ParameterRecord {
 
 impl ParameterRecord {
     /// A change the controller made, at its tick's time.
-    pub fn of(change: &hil_services::parameters::ParameterChange, dt_ns: u64) -> Self {
+    pub fn of(change: &hil_contract::parameters::ParameterChange, dt_ns: u64) -> Self {
         ParameterRecord {
             tick: change.tick,
             time_ns: change.tick * dt_ns,

@@ -1,3 +1,3 @@
 //! The `hil-logger` binary keeps the command-line contract of every process.
 
-hil_services::process_cli_tests!(env!("CARGO_BIN_EXE_hil-logger"));
+hil_runtime::process_cli_tests!(env!("CARGO_BIN_EXE_hil-logger"));

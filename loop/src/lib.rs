@@ -5,9 +5,8 @@
 
 pub mod run;
 
-use hil_controllers::Controller;
 use hil_plan::Plan;
-use hil_scenarios::Scenario;
+use hil_runtime::step::{ControllerStep, ReferenceStep};
 use hil_sim::Plant;
 
 pub use run::{RunOutcome, TickObserver, TickSamples, run_in_process, run_observed};
@@ -16,43 +15,33 @@ pub use run::{RunOutcome, TickObserver, TickSamples, run_in_process, run_observe
 #[error("{0}")]
 pub struct BuildError(pub String);
 
-/// A plan with its models: the simulated plant, the designed controller, the scenario.
+/// A plan with its models: the simulated plant, and the controller's and the reference
+/// generator's steps, the same the processes run.
 pub struct LoopModels {
     pub plan: Plan,
     pub plant: Box<dyn Plant>,
-    pub controller: Box<dyn Controller>,
-    pub scenario: Scenario,
+    pub controller: ControllerStep,
+    pub reference: ReferenceStep,
 }
 
 impl LoopModels {
     pub fn build(plan: Plan) -> Result<LoopModels, BuildError> {
         let bad = |e: &dyn std::fmt::Display| BuildError(e.to_string());
         let settings = plan.settings();
-        let dt_s = settings.dt_s();
-        let scenario =
-            Scenario::new(&plan.config.scenario, settings.rate_hz).map_err(|e| bad(&e))?;
         let plant = hil_sim::build(
             &plan.config.rig,
             &plan.layouts.reference,
-            dt_s,
+            settings.dt_s(),
             settings.seed,
         )
         .map_err(|e| bad(&e))?;
-        let controller = plan
-            .config
-            .controller
-            .build(
-                &plan.config.rig,
-                &plan.layouts.sensor,
-                &plan.layouts.reference,
-                dt_s,
-            )
-            .map_err(|e| bad(&e))?;
+        let controller = ControllerStep::new(&plan, "hil run").map_err(|e| bad(&e))?;
+        let reference = ReferenceStep::new(&plan, "hil run").map_err(|e| bad(&e))?;
         Ok(LoopModels {
             plan,
             plant,
             controller,
-            scenario,
+            reference,
         })
     }
 }

@@ -3,14 +3,11 @@
 
 use std::path::Path;
 
+use hil_contract::{Frame, MAX_SIGNALS, Stream};
 use hil_logger::Recorder;
 use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord, RecordError};
 use hil_plan::metrics::{Tracking, TrackingAccumulator};
-use hil_plan::schedule::Tuning;
-use hil_scenarios::shaping::Shaping;
-use hil_services::clock::now_ns;
-use hil_services::parameters::ParameterOwner;
-use hil_services::{Frame, MAX_SIGNALS, Stream};
+use hil_transport::clock::now_ns;
 
 use crate::LoopModels;
 
@@ -78,39 +75,25 @@ pub fn run_observed(
     let mut tracking = TrackingAccumulator::new(&plan.tracked_signal);
     let (mut y, mut u, mut r) = ([0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS], [0.0; MAX_SIGNALS]);
     let mut truth = [0.0; MAX_SIGNALS];
-    let parameters = plan.config.parameters();
-    let schedule = &plan.config.schedule;
-    let mut tuning = Tuning::new(ParameterOwner::Controller, &parameters, schedule);
-    let mut reference_tuning =
-        Tuning::new(ParameterOwner::ReferenceGenerator, &parameters, schedule);
-    let tracked = parameters.tracked();
-    let mut shaping = Shaping::IDENTITY;
     let start = now_ns();
     for tick in 0..ticks {
         let time_ns = tick * dt_ns;
         // A tick's reference is made before the controller's update: its changes come first,
         // as the logger orders them.
-        let reference_changes =
-            reference_tuning.apply(tick, &mut |i, v| tracked.set(&mut shaping, i, v));
-        models.scenario.sample(tick, &mut r);
-        shaping.apply(&mut r[..n_reference]);
+        let reference_changes = models.reference.step(tick, &mut r);
         models.plant.measure(tick, &mut y);
         models.plant.truth(&mut truth[..n_truth]);
-        let controller = &mut models.controller;
-        let controller_changes = tuning.apply(tick, &mut |i, v| controller.set_parameter(i, v));
-        for change in reference_changes.into_iter().chain(controller_changes) {
-            match (change.applied(), recorder.as_mut()) {
-                (true, Some(rec)) => rec.write_parameter(&ParameterRecord::of(&change, dt_ns))?,
-                (true, None) => {}
-                (false, _) => eprintln!(
-                    "hil run: [[schedule]] tick {tick}: {}",
-                    change.refusal.as_str()
-                ),
+        let controller_changes =
+            models
+                .controller
+                .step(tick, &y[..n_sensor], &r[..n_reference], &mut u);
+        if let Some(rec) = recorder.as_mut() {
+            for change in reference_changes.iter().chain(&controller_changes) {
+                if change.applied() {
+                    rec.write_parameter(&ParameterRecord::of(change, dt_ns))?;
+                }
             }
         }
-        models
-            .controller
-            .update(tick, &y[..n_sensor], &r[..n_reference], &mut u);
         if let Some(rec) = recorder.as_mut() {
             rec.write(
                 Stream::Reference,

@@ -27,7 +27,7 @@ use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use hil_services::{HostName, Role, Stream};
+use hil_contract::{HostName, Role, Stream};
 use serde::{Deserialize, Serialize};
 
 use crate::PlanError;

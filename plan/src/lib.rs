@@ -12,17 +12,20 @@
 pub mod hosts;
 pub mod metrics;
 pub mod schedule;
+pub mod settings;
 pub mod views;
+
+pub use settings::{LoopArgs, LoopSettings, Mode};
 
 use std::collections::BTreeMap;
 
+use crate::settings::{LoopFile, read_section};
+use hil_contract::sample::TIMING_SIGNALS;
+use hil_contract::{CONTRACT_VERSION, Layout, Role, Stream};
 use hil_controllers::{ControllerConfig, DEFAULT_CONTROLLER};
 use hil_drive_link::DriveConfig;
 use hil_rig::{DEFAULT_RIG, RigConfig, signal};
 use hil_scenarios::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
-use hil_services::sample::TIMING_SIGNALS;
-use hil_services::settings::{LoopArgs, LoopFile, read_section};
-use hil_services::{CONTRACT_VERSION, Layout, LoopSettings, Mode, Role, Stream};
 use serde::Serialize;
 
 use crate::hosts::{Crossings, Host, HostLayout};
@@ -405,7 +408,7 @@ mod tests {
         if drive {
             text.push_str("[drive]\nurl = \"udp://127.0.0.1:7700\"\n");
         }
-        let file: LoopFile = hil_services::settings::parse_toml(&text, "test.toml").unwrap();
+        let file: LoopFile = crate::settings::parse_toml(&text, "test.toml").unwrap();
         Plan::of_file(&file)
     }
 
@@ -443,7 +446,7 @@ mod tests {
         );
         let text = "[hosts.a]\nendpoint = \"tcp/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
                     [scenario]\nkind = \"p2p\"\n";
-        let file: LoopFile = hil_services::settings::parse_toml(text, "t.toml").unwrap();
+        let file: LoopFile = crate::settings::parse_toml(text, "t.toml").unwrap();
         assert_eq!(Plan::of_file(&file).unwrap().fingerprint(), a.fingerprint());
         // FNV-1a of the empty input is its offset basis.
         assert_eq!(
@@ -458,7 +461,7 @@ mod tests {
         assert_eq!(one_host.attach_timeout_s(30.0), 30.0);
         let text = "[hosts.a]\nendpoint = \"tcp/10.0.0.1:7447\"\nruns = [\"plant\"]\n\
                     [gateway]\nattach_timeout_s = 300\n";
-        let file: LoopFile = hil_services::settings::parse_toml(text, "t.toml").unwrap();
+        let file: LoopFile = crate::settings::parse_toml(text, "t.toml").unwrap();
         let layout = Plan::of_file(&file).unwrap();
         assert_eq!(layout.attach_timeout_s(30.0), 300.0);
         assert_eq!(layout.attach_timeout_s(600.0), 600.0);

@@ -1,7 +1,7 @@
 //! How a control engineer reads a run: which signals go into which time-series view. The
 //! Rerun blueprint and the PNG plots are both drawn from this one description.
 
-use hil_services::Stream;
+use hil_contract::Stream;
 
 use crate::Layouts;
 
@@ -248,7 +248,7 @@ pub fn standard_views(layouts: &Layouts, actuators: usize, tracked: (usize, usiz
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hil_services::Layout;
+    use hil_contract::Layout;
 
     #[test]
     fn the_views_group_signals_by_role_and_unit() {
@@ -256,7 +256,7 @@ mod tests {
             sensor: Layout::new(["position_m"]),
             reference: Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2", "pulse_v"]),
             command: Layout::new(["vir_v", "nu_v", "velocity_est_m_s", "position_error_m"]),
-            timing: Layout::new(hil_services::sample::TIMING_SIGNALS),
+            timing: Layout::new(hil_contract::sample::TIMING_SIGNALS),
             timing_recorded: true,
             truth: Layout::new(["true_position_m", "true_friction_nm"]),
         };
@@ -309,7 +309,7 @@ mod tests {
             ]),
             reference: Layout::new(["position_m", "velocity_m_s", "acceleration_m_s2"]),
             command: Layout::new(["vir_v", "nu_v"]),
-            timing: Layout::new(hil_services::sample::TIMING_SIGNALS),
+            timing: Layout::new(hil_contract::sample::TIMING_SIGNALS),
             timing_recorded: false,
             truth: Layout::new(Vec::<String>::new()),
         };

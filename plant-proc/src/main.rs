@@ -3,21 +3,23 @@
 //! Sensor k comes from the model's state at t_k; command k is integrated over [t_k, t_k+1).
 //! Lockstep waits as long as it takes; real-time mode wakes on an absolute clock, gives the
 //! command until `deadline_fraction` of the period, and on a miss holds the previous command,
-//! counts it and records it on the timing stream. The tick itself is `hil_services::master`'s.
+//! counts it and records it on the timing stream. The tick itself is `hil_runtime::master`'s.
 
 use std::process::ExitCode;
 
 use clap::Parser;
+use hil_contract::MAX_SIGNALS;
+use hil_contract::sample::TIMING_SIGNALS;
+use hil_contract::{Frame, Role};
 use hil_plan::Plan;
-use hil_services::MAX_SIGNALS;
-use hil_services::clock::{now_ns, sleep_until_ns};
-use hil_services::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
-use hil_services::sample::TIMING_SIGNALS;
-use hil_services::settings::{BadInput, ClockMasterArgs, LoopArgs, exit_with, parse_cli};
-use hil_services::stats::Distribution;
-use hil_services::stop::StopFlag;
-use hil_services::{Frame, Mode, Role};
+use hil_plan::settings::LoopArgs;
+use hil_plan::settings::Mode;
+use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
+use hil_runtime::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
+use hil_runtime::stats::Distribution;
 use hil_sim::Plant;
+use hil_transport::clock::{now_ns, sleep_until_ns};
+use hil_transport::stop::StopFlag;
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Plant process of a hil loop (the clock master)")]
@@ -44,26 +46,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         settings.seed,
     )
     .map_err(BadInput::from_display)?;
-    let realtime = settings.mode == Mode::Realtime;
-    let setup = MasterSetup {
-        role: Role::Plant,
-        loop_name: settings.name.clone(),
-        retention: settings.retention(),
-        realtime,
-        rate_hz: settings.rate_hz,
-        dt_ns: settings.dt_ns(),
-        deadline_fraction: settings.deadline_fraction,
-        ticks: plan.ticks,
-        sensor_len: plan.layouts.sensor.len(),
-        reference_len: plan.layouts.reference.len(),
-        inputs: plan.inputs,
-        timing: realtime,
-        truth_len: plan.layouts.truth.len(),
-        attendance: plan.attendance(cli.master.logger, cli.master.extra_subscribers),
-    };
+    let setup = MasterSetup::from_plan(&plan, Role::Plant, &cli.master);
     let mut side = Simulated {
         plant,
-        realtime,
+        realtime: setup.realtime,
         dt_ns: setup.dt_ns,
         deadline_ns: (settings.deadline_fraction * setup.dt_ns as f64) as u64,
         inputs: plan.inputs,
@@ -74,9 +60,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         misses: 0,
         wake_late: Distribution::default(),
     };
-    let mut args = cli.master.clone();
-    args.attach_timeout = plan.attach_timeout_s(args.attach_timeout);
-    master::run(&setup, &args, &mut side)?;
+    master::run(&setup, &cli.master, &mut side)?;
     Ok(())
 }
 

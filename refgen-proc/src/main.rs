@@ -15,18 +15,18 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, Stream};
 use hil_plan::Plan;
-use hil_plan::schedule::{Asked, Tuning};
-use hil_scenarios::Scenario;
-use hil_scenarios::shaping::Shaping;
-use hil_services::clock::request_realtime;
-use hil_services::ipc::{DRAIN_BUFFER, LoopNode};
-use hil_services::parameters::{self, ParameterOwner};
-use hil_services::report::{ProcessReport, ProgressReports};
-use hil_services::settings::Mode;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli};
-use hil_services::stop::StopFlag;
-use hil_services::{Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, Stream};
+use hil_plan::settings::LoopArgs;
+use hil_plan::settings::Mode;
+use hil_runtime::cli::{BadInput, exit_with, parse_cli};
+use hil_runtime::report::{ProcessReport, ProgressReports};
+use hil_runtime::step::ReferenceStep;
+use hil_transport::LoopNode;
+use hil_transport::clock::request_realtime;
+use hil_transport::parameters;
+use hil_transport::stop::StopFlag;
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Reference generator process of a hil loop")]
@@ -56,8 +56,7 @@ fn main() -> ExitCode {
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
     let settings = plan.settings();
-    let scenario =
-        Scenario::new(&plan.config.scenario, settings.rate_hz).map_err(BadInput::from_display)?;
+    let mut step = ReferenceStep::new(&plan, "hil-refgen").map_err(BadInput::from_display)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
     let node =
         LoopNode::join(&settings.name, Role::ReferenceGenerator)?.retaining(settings.retention());
@@ -68,14 +67,6 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let mut progress = ProgressReports::new(&node, Stream::Reference)?;
     let requests = node.parameter_requests_in()?;
     let changes = node.parameter_changes_out()?;
-    let loop_parameters = plan.config.parameters();
-    let mut tuning = Tuning::new(
-        ParameterOwner::ReferenceGenerator,
-        &loop_parameters,
-        &plan.config.schedule,
-    );
-    let tracked = loop_parameters.tracked();
-    let mut shaping = Shaping::IDENTITY;
     let dt_ns = settings.dt_ns();
     let lookahead = cli
         .lookahead
@@ -87,7 +78,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         }
     }
     let mut values = [0.0; MAX_SIGNALS];
-    let n = scenario.layout().len();
+    let n = step.len();
     let mut credit = 0u64; // references may be published up to, not including, this tick
     let mut seen_sensor = false;
     let mut next = 0u64;
@@ -108,8 +99,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             break;
         }
         while let Some(request) = parameters::receive(&requests)? {
-            if let Asked::Refused(refused) = tuning.request(request, next) {
-                parameters::send(&changes, *refused)?;
+            if let Some(refused) = step.request(request, next) {
+                parameters::send(&changes, refused)?;
             }
         }
         // Before tick 0 the barrier guarantees every consumer is attached once sensor 0 is out.
@@ -117,18 +108,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             while next < credit {
                 // Published before the tick's reference: a recorder that has the reference has
                 // the change.
-                for change in tuning.apply(next, &mut |i, v| tracked.set(&mut shaping, i, v)) {
-                    if !change.applied() && change.request == 0 {
-                        eprintln!(
-                            "hil-refgen: [[schedule]] tick {}: {}",
-                            change.tick,
-                            change.refusal.as_str()
-                        );
-                    }
+                for change in step.step(next, &mut values) {
                     parameters::send(&changes, change)?;
                 }
-                scenario.sample(next, &mut values);
-                shaping.apply(&mut values[..n]);
                 references.send(Frame::new(next, next * dt_ns, &values[..n]))?;
                 progress.sent(references.sent(), references.backpressure_events())?;
                 next += 1;

@@ -1,3 +1,3 @@
 //! The `hil-refgen` binary keeps the command-line contract of every process.
 
-hil_services::process_cli_tests!(env!("CARGO_BIN_EXE_hil-refgen"));
+hil_runtime::process_cli_tests!(env!("CARGO_BIN_EXE_hil-refgen"));

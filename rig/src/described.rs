@@ -87,7 +87,7 @@ impl DescribedRig {
                 self.rate_hz
             ));
         }
-        let max = hil_services::MAX_SIGNALS;
+        let max = hil_contract::MAX_SIGNALS;
         for (stream, signals) in [("sensor", &self.sensor), ("inputs", &self.inputs)] {
             if signals.is_empty() {
                 return err(format!("{stream}: at least one signal"));

@@ -4,7 +4,7 @@
 //! unit follows from it; a rig described in a file gives each unit explicitly, so that a
 //! drive's `winding_temperature_c` reads as °C in every plot.
 
-use hil_services::Layout;
+use hil_contract::Layout;
 use serde::{Deserialize, Serialize};
 
 /// One signal of a stream.
@@ -37,7 +37,7 @@ pub fn layout(signals: &[Signal]) -> Layout {
 
 /// The unit a signal's name ends with ("" when none).
 pub fn unit_of(name: &str) -> &'static str {
-    hil_services::layout::unit_of(name)
+    hil_contract::layout::unit_of(name)
 }
 
 /// Checks a list of signals a user wrote: names usable as MCAP fields and Rerun entities, no

@@ -11,7 +11,7 @@ pub mod table;
 
 use std::path::PathBuf;
 
-use hil_services::Layout;
+use hil_contract::Layout;
 use serde::{Deserialize, Serialize};
 
 use table::{Table, TableError};

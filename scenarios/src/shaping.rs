@@ -6,7 +6,7 @@
 //! `scale·q̈`, and every disturbance `disturbance_scale·d`. An offset steps the tracked quantity
 //! and leaves its derivatives (the feed-forward) alone, as a set-point step does.
 
-use hil_services::tunable::{self, ParameterError, ParameterSpec, Tunable, within};
+use hil_contract::tunable::{self, ParameterError, ParameterSpec, Tunable, within};
 
 use crate::REFERENCE_SIGNALS;
 

@@ -19,9 +19,9 @@
 
 use std::f64::consts::TAU;
 
+use hil_contract::Layout;
 use hil_rig::RigError;
 use hil_rig::ells::{EllsRig, ImprovedLuGre};
-use hil_services::Layout;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

@@ -6,9 +6,9 @@
 //! axis sticks unless the drive force exceeds the Coulomb level. No chattering from a bare
 //! `sign()`, and no step-size parameter.
 
+use hil_contract::Layout;
 use hil_rig::RigError;
 use hil_rig::emps::{EmpsNominal, EmpsRig};
-use hil_services::Layout;
 
 use crate::Plant;
 use crate::axis::{Axis, AxisState};

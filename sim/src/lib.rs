@@ -16,8 +16,8 @@ pub mod emps;
 pub mod friction;
 pub mod positioning;
 
+use hil_contract::Layout;
 use hil_rig::{RigConfig, RigError};
-use hil_services::Layout;
 
 /// A simulated rig as the loop drives it.
 pub trait Plant: Send {

@@ -17,9 +17,9 @@
 //! counts. Every parameter the paper does not give is chosen here and documented in
 //! `docs/rigs/positioning.md`, with the figure of the paper it was matched to.
 
+use hil_contract::Layout;
 use hil_rig::RigError;
 use hil_rig::positioning::PositioningRig;
-use hil_services::Layout;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

@@ -9,10 +9,10 @@ use hil_controllers::ControllerConfig;
 use hil_controllers::ells::{EllsGains, EllsScheme};
 use hil_figures::RGBColor;
 use hil_plan::LoopConfig;
+use hil_plan::settings::LoopSettings;
 use hil_rig::RigConfig;
 use hil_rig::ells::{EllsNominal, EllsRig, RATE_HZ};
 use hil_scenarios::{LoadingConfig, ScenarioConfig};
-use hil_services::LoopSettings;
 use serde::Serialize;
 
 use crate::{StudyOptions, StudyResult, Trace, Written, trace};

@@ -12,10 +12,10 @@ use hil_controllers::lqg::{Gains, LqgDesign, Scheme, loops_at_input};
 use hil_drive_link::DriveConfig;
 use hil_figures::RGBColor;
 use hil_plan::LoopConfig;
+use hil_plan::settings::LoopSettings;
 use hil_rig::RigConfig;
 use hil_rig::positioning::{PositioningRig, RATE_HZ};
 use hil_scenarios::{ForceStepConfig, ScenarioConfig, TrackConfig};
-use hil_services::LoopSettings;
 use serde::Serialize;
 
 use crate::{StudyOptions, StudyResult, Trace, Written, trace};

@@ -1,6 +1,6 @@
 //! Every signal of a loop into Rerun: a `.rrd` file, a live viewer, or both.
 //!
-//! Samples arrive as whole ticks (see `hil_services::assembly`) and are batched into columns:
+//! Samples arrive as whole ticks (see `hil_transport::assembly`) and are batched into columns:
 //! one `send_columns` per entity per batch, on a `tick` sequence timeline and a `time`
 //! duration timeline. Entity paths are `stream/signal`, with the unit in the signal's name, and
 //! `error/<tracked signal>` for the tracking error. The blueprint, built from the loop's
@@ -8,9 +8,9 @@
 
 use std::path::Path;
 
+use hil_contract::{Frame, Stream};
 use hil_plan::Plan;
 use hil_plan::views::{Series, View, standard_views};
-use hil_services::{Frame, Stream};
 use rerun::RecordingStream;
 use rerun::blueprint::{Blueprint, ContainerLike, TimeSeriesView, Vertical};
 

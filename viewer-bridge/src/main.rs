@@ -8,17 +8,19 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{Frame, Role, StatusSample, Stream};
 use hil_logger::Recording;
 use hil_logger::writer::ParameterRecord;
 use hil_plan::Plan;
-use hil_services::assembly::TickAssembler;
-use hil_services::consumer::{SinkError, TickSink, consume, report_buffers};
-use hil_services::ipc::{DRAIN_BUFFER, Joining, LoopNode, Outbox, subscribe_all};
-use hil_services::parameters::{self, ChangeSubscriber};
-use hil_services::report::ProcessReport;
-use hil_services::settings::{BadInput, LoopArgs, exit_with, parse_cli, require_loopback};
-use hil_services::stop::StopFlag;
-use hil_services::{Frame, Role, StatusSample, Stream};
+use hil_plan::settings::LoopArgs;
+use hil_runtime::cli::{BadInput, exit_with, parse_cli, require_loopback};
+use hil_runtime::consumer::{SinkError, TickSink, consume, report_buffers};
+use hil_runtime::report::ProcessReport;
+use hil_transport::assembly::TickAssembler;
+use hil_transport::parameters::{self, ChangeSubscriber};
+use hil_transport::stop::StopFlag;
+use hil_transport::{Joining, LoopNode, Outbox, assembly::subscribe_all};
 use hil_viewer::{Batch, log_parameter, open_stream, views_of};
 
 #[derive(Parser, Debug)]

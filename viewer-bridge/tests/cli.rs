@@ -1,3 +1,3 @@
 //! The `hil-viewer-bridge` binary keeps the command-line contract of every process.
 
-hil_services::process_cli_tests!(env!("CARGO_BIN_EXE_hil-viewer-bridge"));
+hil_runtime::process_cli_tests!(env!("CARGO_BIN_EXE_hil-viewer-bridge"));

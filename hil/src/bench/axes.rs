@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 
 use anyhow::{Context, bail};
-use hil_services::stats::Percentiles;
+use hil_runtime::stats::Percentiles;
 use serde_json::json;
 
 use super::{Row, read_json};
@@ -79,7 +79,7 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
         let result = child.wait_with_output()?;
         if !result.status.success() {
             // The plant's own reason says more than the supervisor's line (which process).
-            let plant = hil_services::report::ProcessReport::read(&axis_dir.join("plant.json"));
+            let plant = hil_runtime::report::ProcessReport::read(&axis_dir.join("plant.json"));
             let why = match plant
                 .ok()
                 .and_then(|p| p.details["error"].as_str().map(String::from))
@@ -138,7 +138,7 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
     let mut row = Row::new(
         "axes",
         "iceoryx2_hil",
-        std::mem::size_of::<hil_services::Frame>(),
+        std::mem::size_of::<hil_contract::Frame>(),
         "wake_lateness_worst_axis",
         worst,
     );

@@ -83,7 +83,7 @@ pub fn rows(out: &Path, quick: bool) -> anyhow::Result<Vec<Row>> {
 }
 
 struct LoopFigures {
-    round_trip: hil_services::stats::Percentiles,
+    round_trip: hil_runtime::stats::Percentiles,
     ticks_per_s: f64,
     misses: u64,
     misses_steal: Option<u64>,
@@ -144,7 +144,7 @@ fn remote_controller(
     }
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("target/summary.json"))?)?;
-    let plan = hil_plan::Plan::load(&hil_services::settings::LoopArgs {
+    let plan = hil_plan::Plan::load(&hil_plan::settings::LoopArgs {
         config: Some(config),
         ..Default::default()
     })

@@ -30,7 +30,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use hil_services::stats::Distribution;
+use hil_runtime::stats::Distribution;
 
 /// The dataflow: ping's output feeds pong, pong's feeds ping. Its placeholders take JSON strings,
 /// which YAML reads as double-quoted scalars.

@@ -11,8 +11,8 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, Outputs};
 use hil_ethercat::servo::NO_CYCLE;
-use hil_services::clock::now_ns;
-use hil_services::stats::Distribution;
+use hil_runtime::stats::Distribution;
+use hil_transport::clock::now_ns;
 
 /// A veth pair whose inner end is in its own namespace; deleted with it.
 pub(super) struct VethPair {

@@ -17,8 +17,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use anyhow::{Context, bail};
-use hil_services::report::ProcessReport;
-use hil_services::stats::{Distribution, Percentiles};
+use hil_runtime::report::ProcessReport;
+use hil_runtime::stats::{Distribution, Percentiles};
 use plotters::prelude::*;
 use serde::Serialize;
 use serde_json::json;
@@ -308,7 +308,7 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
     let mut row = Row::new(
         "loop",
         label,
-        std::mem::size_of::<hil_services::Frame>(),
+        std::mem::size_of::<hil_contract::Frame>(),
         "sensor_to_command",
         percentiles(&s["sensor_to_command_ns"]),
     );
@@ -412,7 +412,7 @@ fn realtime_scenario(
     let mut row = Row::new(
         "realtime",
         "iceoryx2_hil",
-        std::mem::size_of::<hil_services::Frame>(),
+        std::mem::size_of::<hil_contract::Frame>(),
         "wake_lateness",
         percentiles(&s["wake_lateness_ns"]),
     );

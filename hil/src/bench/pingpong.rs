@@ -4,7 +4,7 @@
 //! `hil bench-peer`, a second process started by the measuring one.
 //!
 //! Up to 1 KiB a message is one fixed-size sample; above, it is a waveform block
-//! ([`hil_services::waveform`]) that each side writes in place in shared memory and only
+//! ([`hil_transport::waveform`]) that each side writes in place in shared memory and only
 //! stamps with its sequence number, as a producer of a block writes it once where it lies. A
 //! socket copies the whole block into the kernel and out again in each direction; datagram
 //! sockets do not carry 64 KiB at all, so large blocks go over the Unix stream socket.
@@ -16,13 +16,12 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use hil_services::clock::now_ns;
-use hil_services::ipc::{
-    IpcError, WaitPolicy, Waited, iceoryx_config, quiet_iceoryx_logs, wait_for,
-};
-use hil_services::stats::Distribution;
-use hil_services::stop::StopFlag;
-use hil_services::waveform::{self, WaveformHeader, WaveformPublisher};
+use hil_contract::waveform::WaveformHeader;
+use hil_runtime::stats::Distribution;
+use hil_transport::clock::now_ns;
+use hil_transport::stop::StopFlag;
+use hil_transport::waveform::{self, WaveformPublisher};
+use hil_transport::{IpcError, WaitPolicy, Waited, iceoryx_config, quiet_iceoryx_logs, wait_for};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -150,7 +149,7 @@ fn iox_error(e: &dyn std::fmt::Debug) -> anyhow::Error {
 
 fn iox_node() -> anyhow::Result<Node<ipc::Service>> {
     quiet_iceoryx_logs();
-    hil_services::ipc::private_root().map_err(anyhow::Error::msg)?;
+    hil_transport::private_root().map_err(anyhow::Error::msg)?;
     NodeBuilder::new()
         .config(&iceoryx_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)

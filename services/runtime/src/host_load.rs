@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::clock::now_ns;
+use hil_transport::clock::now_ns;
 
 /// How often the watch reads `/proc/stat`: as often as the counter can step (one read costs
 /// about 30 µs of a core here, which every loop of a multi-axis target pays).

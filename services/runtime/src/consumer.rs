@@ -5,11 +5,11 @@
 //! kept). Samples that cannot be paired into whole ticks (a broken loop's last ones) are handed
 //! on too: a recording of a loop that broke keeps every sample that reached it.
 
-use crate::assembly::TickAssembler;
-use crate::ipc::{IpcError, LivenessWatch, LostPeer, Outbox};
-use crate::sample::StatusReport;
-use crate::stop::StopFlag;
-use crate::{Frame, Role, StatusSample, Stream};
+use hil_contract::sample::StatusReport;
+use hil_contract::{Frame, Role, StatusSample, Stream};
+use hil_transport::assembly::TickAssembler;
+use hil_transport::stop::StopFlag;
+use hil_transport::{IpcError, LivenessWatch, LostPeer, Outbox};
 
 /// An error of the sink: its file, its viewer.
 pub type SinkError = Box<dyn std::error::Error + Send + Sync>;

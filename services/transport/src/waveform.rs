@@ -11,30 +11,9 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
-use crate::ipc::IpcError;
+use hil_contract::waveform::WaveformHeader;
 
-/// What a block is: the tick it belongs to and its shape, channels × samples per channel,
-/// stored channel after channel.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("hil.WaveformHeader.v1")]
-pub struct WaveformHeader {
-    pub tick: u64,
-    pub time_ns: u64,
-    pub channels: u32,
-    pub samples_per_channel: u32,
-}
-
-impl WaveformHeader {
-    /// Values the block holds.
-    pub fn len(&self) -> usize {
-        self.channels as usize * self.samples_per_channel as usize
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
+use crate::error::IpcError;
 
 pub type WaveformService = PortFactory<ipc::Service, [f64], WaveformHeader>;
 pub type WaveformPublisher = Publisher<ipc::Service, [f64], WaveformHeader>;
@@ -96,10 +75,10 @@ mod tests {
 
     #[test]
     fn a_block_arrives_whole_with_its_header_in_another_port() {
-        crate::ipc::quiet_iceoryx_logs();
-        crate::ipc::private_root().unwrap();
+        crate::quiet_iceoryx_logs();
+        crate::private_root().unwrap();
         let node = NodeBuilder::new()
-            .config(&crate::ipc::iceoryx_config())
+            .config(&crate::iceoryx_config())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .unwrap();

@@ -72,18 +72,18 @@ pub fn cpu_seconds() -> (f64, f64) {
 /// (`hil status`) sees the stream advance without subscribing to it. The clock is read only
 /// every 64 ticks, and only to pace the reports.
 pub struct ProgressReports {
-    status: crate::ipc::Outbox<crate::StatusSample>,
-    stream: crate::Stream,
+    status: hil_transport::Outbox<hil_contract::StatusSample>,
+    stream: hil_contract::Stream,
     last_ns: u64,
 }
 
 impl ProgressReports {
     pub fn new(
-        node: &crate::ipc::LoopNode,
-        stream: crate::Stream,
-    ) -> Result<Self, crate::ipc::IpcError> {
+        node: &hil_transport::LoopNode,
+        stream: hil_contract::Stream,
+    ) -> Result<Self, hil_transport::IpcError> {
         Ok(ProgressReports {
-            status: node.outbox::<crate::StatusSample>(false)?,
+            status: node.outbox::<hil_contract::StatusSample>(false)?,
             stream,
             last_ns: 0,
         })
@@ -94,20 +94,21 @@ impl ProgressReports {
         &mut self,
         sent: u64,
         backpressure_events: u64,
-    ) -> Result<(), crate::ipc::IpcError> {
+    ) -> Result<(), hil_transport::IpcError> {
         if sent % 64 != 1 {
             return Ok(());
         }
-        let now = crate::clock::now_ns();
+        let now = hil_transport::clock::now_ns();
         if now.saturating_sub(self.last_ns) < 100_000_000 {
             return Ok(());
         }
         self.last_ns = now;
-        let report = crate::sample::StatusReport::Publisher {
+        let report = hil_contract::sample::StatusReport::Publisher {
             stream: self.stream,
             sent: sent as f64,
             backpressure_events: backpressure_events as f64,
         };
-        self.status.send(crate::Frame::new(0, 0, &report.values()))
+        self.status
+            .send(hil_contract::Frame::new(0, 0, &report.values()))
     }
 }

@@ -1,32 +1,19 @@
-//! The sample contract between the processes of a loop, and the iceoryx2 plumbing that carries it.
-//!
-//! Every process of a loop (plant, controller, reference generator, logger, bridges) depends on
-//! this crate and on nothing else to talk to its peers. A sample is a tick, the tick's time and a
-//! fixed-size vector of named signals; what the names are is declared by the model that produces
-//! the stream (see [`layout`]), so the bytes on the wire never change shape between rigs.
+//! The runtime of a loop's processes, above the plan: the clock master's tick (`master`, shared
+//! by the simulated plant and the drive bridge, its setup made from the plan), the recorders'
+//! drain loop (`consumer`), process reports and the status stream's progress (`report`),
+//! latency statistics (`stats`), the host's load beside the misses (`host_load`), the step of
+//! each owner of a tick (`step`: the controller's and the reference generator's, with their
+//! parameter changes through `tuning`), and the edge every binary shares (`cli`: one line and
+//! exit code 2 for bad input, the clock master's flags).
 
-pub mod assembly;
-pub mod clock;
+pub mod cli;
 pub mod consumer;
 pub mod host_load;
-pub mod ipc;
-pub mod layout;
 pub mod master;
-pub mod parameters;
 pub mod report;
-pub mod sample;
-pub mod settings;
 pub mod stats;
-pub mod stop;
-pub mod tunable;
-pub mod waveform;
-
-pub use layout::Layout;
-pub use sample::{
-    CONTRACT_VERSION, CommandSample, EndFault, Frame, FrameError, HostName, MAX_SIGNALS,
-    ReferenceSample, Role, SensorSample, StatusSample, Stream, TimingSample, TruthSample,
-};
-pub use settings::{LoopSettings, Mode};
+pub mod step;
+pub mod tuning;
 
 /// The command-line contract every process binary keeps, as tests: `--help` lists the shared
 /// loop flags, and bad configuration exits with code 2 and one line. Each process crate invokes

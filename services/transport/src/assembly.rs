@@ -4,8 +4,8 @@
 
 use std::collections::VecDeque;
 
-use crate::ipc::{Inbox, IpcError};
-use crate::sample::{Frame, Sample, Stream};
+use crate::{Inbox, IpcError, Joining, LoopNode};
+use hil_contract::sample::{Frame, Sample, Stream};
 
 /// A subscriber of one stream and the frames taken from it but not yet assembled.
 pub struct Lane {
@@ -91,7 +91,7 @@ impl TickAssembler {
         }
     }
 
-    /// For lanes that joined a running loop ([`crate::ipc::Joining::Resume`]): the first tick
+    /// For lanes that joined a running loop ([`crate::Joining::Resume`]): the first tick
     /// handed out is the first one every stream still holds; earlier frames are dropped.
     pub fn resuming(lanes: Vec<Lane>) -> Self {
         TickAssembler {
@@ -184,7 +184,7 @@ impl TickAssembler {
     /// on a receive, and a loop short enough to end within one rest would otherwise take its
     /// samples with it when its producer exits.
     pub fn rest(&self, taken: usize) -> Option<std::time::Duration> {
-        if taken >= crate::ipc::DRAIN_BUFFER / 8 {
+        if taken >= hil_contract::sizing::DRAIN_BUFFER / 8 {
             return None;
         }
         let connected = self
@@ -294,4 +294,40 @@ impl TickAssembler {
     pub fn received(&self) -> Vec<(Stream, u64)> {
         self.lanes.iter().map(|l| (l.stream, l.received)).collect()
     }
+}
+
+/// Subscribes to each of `streams` with a drain buffer, in order, for a consumer that records
+/// or displays every sample (logger, viewer bridge). `signals` gives each stream's length.
+pub fn subscribe_all(
+    node: &LoopNode,
+    signals: &dyn Fn(Stream) -> usize,
+    streams: &[Stream],
+    joining: Joining,
+) -> Result<Vec<crate::assembly::Lane>, IpcError> {
+    use crate::assembly::Lane;
+    use hil_contract::sample::*;
+    fn lane<S: Sample>(
+        node: &LoopNode,
+        signals: Option<usize>,
+        joining: Joining,
+    ) -> Result<Lane, IpcError> {
+        Ok(Lane::new(match joining {
+            Joining::Start { buffer } => node.inbox::<S>(signals, buffer, false)?,
+            Joining::Resume => node.resumed_inbox::<S>(signals)?,
+        }))
+    }
+    streams
+        .iter()
+        .map(|&stream| {
+            let n = Some(signals(stream));
+            match stream {
+                Stream::Reference => lane::<ReferenceSample>(node, n, joining),
+                Stream::Sensor => lane::<SensorSample>(node, n, joining),
+                Stream::Command => lane::<CommandSample>(node, n, joining),
+                Stream::Timing => lane::<TimingSample>(node, n, joining),
+                Stream::Status => Ok(Lane::new(node.inbox::<StatusSample>(n, 16, false)?)),
+                Stream::Truth => lane::<TruthSample>(node, n, joining),
+            }
+        })
+        .collect()
 }

@@ -12,17 +12,19 @@
 
 use std::time::Duration;
 
-use crate::clock::{now_ns, request_realtime};
-use crate::ipc::{Attendance, DRAIN_BUFFER, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
+use crate::cli::ClockMasterArgs;
 use crate::report::ProcessReport;
-use crate::sample::StatusReport;
-use crate::settings::ClockMasterArgs;
 use crate::stats::Distribution;
-use crate::stop::StopFlag;
-use crate::{
+use hil_contract::sample::StatusReport;
+use hil_contract::sizing::DRAIN_BUFFER;
+use hil_contract::{
     CommandSample, EndFault, Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, StatusSample,
     Stream, TimingSample, TruthSample,
 };
+use hil_plan::{Mode, Plan};
+use hil_transport::clock::{now_ns, request_realtime};
+use hil_transport::stop::StopFlag;
+use hil_transport::{Attendance, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 
 /// An error of the side: its link, its model, its policy.
 pub type SideError = Box<dyn std::error::Error + Send + Sync>;
@@ -43,13 +45,14 @@ pub enum MasterError {
     },
 }
 
-/// What the tick needs to know of its loop's plan.
+/// What the tick needs to know of its loop's plan, made from the plan in one place
+/// ([`MasterSetup::from_plan`]) for whichever process stands in the plant's place.
 #[derive(Debug, Clone)]
 pub struct MasterSetup {
     /// Who stands in the plant's place: `Role::Plant` or `Role::DriveBridge`.
     pub role: Role,
     pub loop_name: String,
-    pub retention: crate::ipc::Retention,
+    pub retention: hil_contract::sizing::Retention,
     pub realtime: bool,
     pub rate_hz: f64,
     pub dt_ns: u64,
@@ -66,6 +69,38 @@ pub struct MasterSetup {
     /// The start barrier: per stream, the publishers and subscribers to wait for on this host
     /// (the plan's `attendance`).
     pub attendance: Vec<(Stream, usize, usize)>,
+    /// How long the start barrier waits for the other processes: the flag's, or a layout
+    /// across hosts' own when longer (other machines are started by hand).
+    pub attach_timeout_s: f64,
+}
+
+impl MasterSetup {
+    /// The tick's view of `plan` for the process in the plant's place (`Role::Plant` or
+    /// `Role::DriveBridge`), with the clock master's flags.
+    pub fn from_plan(plan: &Plan, role: Role, args: &ClockMasterArgs) -> MasterSetup {
+        let settings = plan.settings();
+        let realtime = settings.mode == Mode::Realtime;
+        let drive = role == Role::DriveBridge;
+        MasterSetup {
+            role,
+            loop_name: settings.name.clone(),
+            retention: settings.retention(),
+            realtime,
+            rate_hz: settings.rate_hz,
+            dt_ns: settings.dt_ns(),
+            deadline_fraction: settings.deadline_fraction,
+            ticks: plan.ticks,
+            sensor_len: plan.layouts.sensor.len(),
+            reference_len: plan.layouts.reference.len(),
+            inputs: plan.inputs,
+            // With a drive the timing stream says per tick what the drive applied; a
+            // simulation has one only when a clock paces it.
+            timing: drive || realtime,
+            truth_len: if drive { 0 } else { plan.layouts.truth.len() },
+            attendance: plan.attendance(args.logger, args.extra_subscribers),
+            attach_timeout_s: plan.attach_timeout_s(args.attach_timeout),
+        }
+    }
 }
 
 /// Sensor k as it arrived.
@@ -190,7 +225,7 @@ pub fn run(
         &Attendance {
             needs: setup.attendance.clone(),
         },
-        Duration::from_secs_f64(args.attach_timeout),
+        Duration::from_secs_f64(setup.attach_timeout_s),
         &stop,
     )
     .map_err(MasterError::Loop)?;
