@@ -23,7 +23,7 @@ log="$target/hil-install.log"
 status="$target/hil-install.status"
 lock="$target/hil-install.lock"
 loop_bins=(hil hil-plant hil-ctrl hil-refgen hil-logger)
-rest_bins=(hil-drive-bridge hil-gateway hil-viewer-bridge)
+rest_bins=(hil-drive-bridge hil-gateway hil-viewer-bridge hil-bench)
 
 link() {
   for bin in "$@"; do

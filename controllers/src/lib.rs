@@ -64,9 +64,6 @@ pub enum ControllerConfig {
     Obac(ells::EllsGains),
 }
 
-/// The controller of `hil up --plant sim` when none is named.
-pub const DEFAULT_CONTROLLER: &str = "cascade";
-
 #[derive(Debug, thiserror::Error)]
 #[error("[controller] {0}")]
 pub struct ControllerError(pub String);

@@ -1,7 +1,6 @@
 //! `hil`: the command of the product. Thin glue over the library crates: each subcommand
 //! parses, validates, and hands over.
 
-mod bench;
 mod drive_emu;
 mod experiment;
 mod ident;
@@ -60,21 +59,12 @@ enum Commands {
         /// The Rerun file to write.
         rrd: PathBuf,
     },
-    /// Latency and throughput benchmarks, each beside its baseline in the same run.
-    Bench(bench::BenchArgs),
-    /// The echo side of a ping-pong benchmark (started by `hil bench`).
-    #[command(hide = true)]
-    BenchPeer {
-        #[arg(long, value_enum)]
-        transport: bench::pingpong::Transport,
-        #[arg(long)]
-        size: usize,
-        #[arg(long)]
-        name: String,
-        #[arg(long)]
-        rounds: u64,
-        #[arg(long)]
-        peer: Option<String>,
+    /// Latency and throughput benchmarks, each beside its baseline in the same run (`hil-bench`;
+    /// `hil bench --help` lists its options).
+    #[command(disable_help_flag = true)]
+    Bench {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
     },
     /// A drive emulator behind a real socket (UDP drive link, or an EtherCAT SubDevice on an
     /// interface): the rig's plant model, the CiA 402 state machine, a command watchdog and
@@ -233,15 +223,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Set(args) => set::set(&args),
         Commands::Stop(args) => stop::stop(&args),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
-        Commands::Bench(args) => bench::bench(&args).map(|()| ExitCode::SUCCESS),
-        Commands::BenchPeer {
-            transport,
-            size,
-            name,
-            rounds,
-            peer,
-        } => bench::pingpong::echo(transport, size, &name, rounds, peer.as_deref())
-            .map(|()| ExitCode::SUCCESS),
+        Commands::Bench { args } => cmd_bench(&args),
     }
 }
 
@@ -379,7 +361,7 @@ fn bridge_on(file: &LoopFile, host: Option<&str>) -> bool {
 fn cmd_convert(mcap: &Path, rrd: &Path) -> anyhow::Result<ExitCode> {
     // Rerun lives in the viewer bridge alone, so `hil` itself stays quick to build.
     up::require_installed("hil-viewer-bridge", "hil convert")?;
-    let bridge = up::product_binary("hil-viewer-bridge");
+    let bridge = hil_runtime::cli::product_binary("hil-viewer-bridge");
     let status = std::process::Command::new(&bridge)
         .arg("--from-mcap")
         .arg(mcap)
@@ -433,4 +415,19 @@ pub(crate) fn utc_stamp() -> String {
         rem % 3600 / 60,
         rem % 60
     )
+}
+
+/// `hil bench` is the bench's own binary, installed beside `hil` by the install's background
+/// part: its build (plots, the EtherCAT MainDevice) stays out of the loop's first build.
+fn cmd_bench(args: &[std::ffi::OsString]) -> anyhow::Result<ExitCode> {
+    up::require_installed("hil-bench", "hil bench")?;
+    let status = std::process::Command::new(hil_runtime::cli::product_binary("hil-bench"))
+        .args(args)
+        .status()
+        .context("starting hil-bench")?;
+    Ok(match status.code() {
+        Some(0) => ExitCode::SUCCESS,
+        Some(code) => ExitCode::from(u8::try_from(code).unwrap_or(1)),
+        None => ExitCode::from(1),
+    })
 }

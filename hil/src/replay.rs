@@ -321,7 +321,7 @@ struct Controller {
 
 impl Controller {
     fn start(config_path: &Path) -> anyhow::Result<Controller> {
-        let path = crate::up::product_binary("hil-ctrl");
+        let path = hil_runtime::cli::product_binary("hil-ctrl");
         let child = Command::new(&path)
             .arg("--config")
             .arg(config_path)

@@ -19,6 +19,7 @@ use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
 use hil_plan::settings::Mode;
 use hil_runtime::cli::BadInput;
+use hil_runtime::cli::{installed, product_binary};
 use hil_runtime::report::ProcessReport;
 use hil_runtime::stats::Percentiles;
 use hil_transport::LoopNode;
@@ -57,23 +58,6 @@ struct Member {
     binary: &'static str,
     child: Child,
     exit: Option<ExitStatus>,
-}
-
-/// A binary of the product: beside the running `hil`, else on PATH.
-pub fn product_binary(name: &str) -> PathBuf {
-    installed(name).unwrap_or_else(|| PathBuf::from(name))
-}
-
-/// Where binary `name` of the product is, if it is installed: beside `hil`, or on PATH.
-pub fn installed(name: &str) -> Option<PathBuf> {
-    let beside = std::env::current_exe()
-        .ok()
-        .and_then(|exe| exe.parent().map(|dir| dir.join(name)));
-    let on_path = std::env::var_os("PATH")
-        .into_iter()
-        .flat_map(|paths| std::env::split_paths(&paths).collect::<Vec<_>>())
-        .map(|dir| dir.join(name));
-    beside.into_iter().chain(on_path).find(|p| p.is_file())
 }
 
 /// `install.sh` builds the drive bridge, the gateway and the viewer bridge after the loop's own

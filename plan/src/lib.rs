@@ -22,10 +22,10 @@ use std::collections::BTreeMap;
 use crate::settings::{LoopFile, read_section};
 use hil_contract::sample::TIMING_SIGNALS;
 use hil_contract::{CONTRACT_VERSION, Layout, Role, Stream};
-use hil_controllers::{ControllerConfig, DEFAULT_CONTROLLER};
+use hil_controllers::ControllerConfig;
 use hil_drive_link::DriveConfig;
 use hil_rig::{DEFAULT_RIG, RigConfig, signal};
-use hil_scenarios::{DEFAULT_SCENARIO, Scenario, ScenarioConfig};
+use hil_scenarios::{Scenario, ScenarioConfig};
 use serde::Serialize;
 
 use crate::hosts::{Crossings, Host, HostLayout};
@@ -67,9 +67,9 @@ impl LoopConfig {
             settings.rate_hz = rig.natural_rate_hz();
         }
         let controller: ControllerConfig =
-            read_section(&file.controller, "controller", DEFAULT_CONTROLLER).map_err(bad)?;
+            read_section(&file.controller, "controller", rig.default_controller()).map_err(bad)?;
         let scenario: ScenarioConfig =
-            read_section(&file.scenario, "scenario", DEFAULT_SCENARIO).map_err(bad)?;
+            read_section(&file.scenario, "scenario", rig.default_scenario()).map_err(bad)?;
         let parameters = LoopParameters::new(&controller, &scenario);
         Ok(LoopConfig {
             settings,
@@ -485,5 +485,31 @@ mod tests {
         assert!(e.contains("`vir_v`") && e.contains("`u_servo_v`"), "{e}");
         let e = plan("emps", "lqg", "p2p", false).unwrap_err().0;
         assert!(e.contains("designed for rig `emps-lqg`"), "{e}");
+    }
+
+    /// `hil up --rig X` alone: every rig runs with the controller and scenario its study uses,
+    /// and a described rig with the ones its file names.
+    #[test]
+    fn a_rig_alone_runs_with_its_own_controller_and_scenario() {
+        for (rig, controller, scenario) in [
+            ("emps", "cascade", "emps-train"),
+            ("emps-lqg", "lqg", "track1"),
+            ("ells", "obac", "dynamic"),
+        ] {
+            let args = LoopArgs {
+                rig: Some(rig.to_string()),
+                ..LoopArgs::default()
+            };
+            let plan = Plan::load(&args).unwrap_or_else(|e| panic!("--rig {rig}: {e}"));
+            assert_eq!(plan.config.controller.name(), controller, "--rig {rig}");
+            assert_eq!(plan.config.scenario.name(), scenario, "--rig {rig}");
+        }
+        let text = "[rig]\nkind = \"described\"\nname = \"lab-axis\"\nrate_hz = 1000\n\
+                    tracked = \"position_m\"\nsensor = [{ name = \"position_m\", unit = \"m\" }]\n\
+                    inputs = [{ name = \"vir_v\", unit = \"V\" }]\ndefault_scenario = \"p2p\"\n";
+        let file: LoopFile = crate::settings::parse_toml(text, "t.toml").unwrap();
+        let plan = Plan::of_file(&file).unwrap();
+        assert_eq!(plan.config.controller.name(), "cascade");
+        assert_eq!(plan.config.scenario.name(), "p2p");
     }
 }

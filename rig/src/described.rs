@@ -53,6 +53,12 @@ pub struct DescribedRig {
     /// Nominal values by name, the unit as suffix.
     #[serde(default)]
     pub nominal: BTreeMap<String, f64>,
+    /// The controller a loop of this rig runs when it names none (default `cascade`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub default_controller: Option<String>,
+    /// The scenario a loop of this rig runs when it names none (default `emps-train`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub default_scenario: Option<String>,
 }
 
 /// What a simulated axis behind a described rig knows beside its sensors.

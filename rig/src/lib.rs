@@ -77,6 +77,28 @@ impl RigConfig {
     }
 
     /// The rig's own sample rate, used when the loop's configuration names none.
+    /// The controller a loop of this rig runs when it names none: the design of the rig's
+    /// study (the benchmark's cascade, the LQG the positioning schemes are built on, the load
+    /// simulator's OBAC), or what a described rig's file names.
+    pub fn default_controller(&self) -> &str {
+        match self {
+            RigConfig::Emps(_) => "cascade",
+            RigConfig::EmpsLqg(_) => "lqg",
+            RigConfig::Ells(_) => "obac",
+            RigConfig::Described(r) => r.default_controller.as_deref().unwrap_or("cascade"),
+        }
+    }
+
+    /// The scenario a loop of this rig runs when it names none.
+    pub fn default_scenario(&self) -> &str {
+        match self {
+            RigConfig::Emps(_) => "emps-train",
+            RigConfig::EmpsLqg(_) => "track1",
+            RigConfig::Ells(_) => "dynamic",
+            RigConfig::Described(r) => r.default_scenario.as_deref().unwrap_or("emps-train"),
+        }
+    }
+
     pub fn natural_rate_hz(&self) -> f64 {
         match self {
             RigConfig::Emps(_) => emps::RATE_HZ,

@@ -22,9 +22,6 @@ pub const EMPS_TRAIN_CSV: &str = include_str!("../../tests/data/emps/emps_train.
 /// The benchmark's validation record: the same reference plus voltage pulses.
 pub const EMPS_PULSES_CSV: &str = include_str!("../../tests/data/emps/emps_test_pulses.csv");
 
-/// The scenario of `hil up --plant sim` when none is named.
-pub const DEFAULT_SCENARIO: &str = "emps-train";
-
 pub const REFERENCE_SIGNALS: [&str; 3] = ["position_m", "velocity_m_s", "acceleration_m_s2"];
 
 /// `[scenario]`

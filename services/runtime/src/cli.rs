@@ -132,6 +132,24 @@ impl ClockMasterArgs {
     }
 }
 
+/// A binary of the product: beside the running one, else on PATH.
+pub fn product_binary(name: &str) -> PathBuf {
+    installed(name).unwrap_or_else(|| PathBuf::from(name))
+}
+
+/// Where binary `name` of the product is, if it is installed: beside the running binary (as
+/// `install.sh` links them all into one directory), or on PATH.
+pub fn installed(name: &str) -> Option<PathBuf> {
+    let beside = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|dir| dir.join(name)));
+    let on_path = std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|paths| std::env::split_paths(&paths).collect::<Vec<_>>())
+        .map(|dir| dir.join(name));
+    beside.into_iter().chain(on_path).find(|p| p.is_file())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

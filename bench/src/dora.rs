@@ -34,7 +34,7 @@ use hil_runtime::stats::Distribution;
 
 /// The dataflow: ping's output feeds pong, pong's feeds ping. Its placeholders take JSON strings,
 /// which YAML reads as double-quoted scalars.
-const TEMPLATE: &str = include_str!("../../../peers/dora/dataflow.yml.in");
+const TEMPLATE: &str = include_str!("../../peers/dora/dataflow.yml.in");
 
 /// Bytes of the header, the sequence number, at the start of every message.
 const HEADER: usize = 8;

@@ -24,7 +24,7 @@ pub fn counts(quick: bool) -> &'static [usize] {
 pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
     let dir = out.join(format!("axes-{axes}"));
     let _ = std::fs::remove_dir_all(&dir);
-    let bridge = crate::up::product_binary("hil-viewer-bridge").is_file();
+    let bridge = hil_runtime::cli::product_binary("hil-viewer-bridge").is_file();
     let exe = super::hil_exe()?;
     let mut children = Vec::new();
     for axis in 1..=axes {

@@ -1,4 +1,4 @@
-//! `hil bench`: latency and throughput on this machine, every figure beside a baseline measured
+//! `hil-bench` (run as `hil bench`): latency and throughput on this machine, every figure beside a baseline measured
 //! in the same run (the machines are shared and noisy; only ratios within one run hold).
 //!
 //! Scenarios: ping-pong between two processes over each transport and over dora-rs (the peer
@@ -23,7 +23,55 @@ use plotters::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
+use hil_runtime::cli::{exit_with, parse_cli, product_binary};
 use pingpong::Transport;
+
+#[derive(clap::Parser, Debug)]
+#[command(
+    name = "hil bench",
+    version,
+    about = "Latency and throughput benchmarks, each beside its baseline in the same run",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(flatten)]
+    bench: BenchArgs,
+    #[command(subcommand)]
+    peer: Option<Peer>,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum Peer {
+    /// The echo side of a ping-pong benchmark (started by the measuring process).
+    #[command(hide = true)]
+    BenchPeer {
+        #[arg(long, value_enum)]
+        transport: pingpong::Transport,
+        #[arg(long)]
+        size: usize,
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        rounds: u64,
+        #[arg(long)]
+        peer: Option<String>,
+    },
+}
+
+fn main() -> std::process::ExitCode {
+    let cli: Cli = parse_cli();
+    let result = match cli.peer {
+        Some(Peer::BenchPeer {
+            transport,
+            size,
+            name,
+            rounds,
+            peer,
+        }) => pingpong::echo(transport, size, &name, rounds, peer.as_deref()),
+        None => bench(&cli.bench),
+    };
+    exit_with("hil bench", result.as_ref().err().map(|e| e.as_ref()))
+}
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
@@ -86,8 +134,19 @@ impl Row {
 /// where copying transports fall behind shared memory.
 const PINGPONG_SIZES: [usize; 4] = [64, 1024, 64 << 10, 1 << 20];
 
+/// The `hil` command whose loops the bench measures: the one installed beside this binary.
 fn hil_exe() -> anyhow::Result<PathBuf> {
-    std::env::current_exe().context("locating the hil binary")
+    let hil = product_binary("hil");
+    if hil.is_file() {
+        Ok(hil)
+    } else {
+        bail!("no `hil` binary beside hil-bench or on PATH (./scripts/install.sh links both)")
+    }
+}
+
+/// This binary, for the echo side of a ping-pong.
+fn peer_exe() -> anyhow::Result<PathBuf> {
+    std::env::current_exe().context("locating the hil-bench binary")
 }
 
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
@@ -95,7 +154,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut rows = Vec::new();
     let rounds = if args.quick { 2_000 } else { 50_000 };
-    let exe = hil_exe()?;
+    let exe = peer_exe()?;
     let peer = |a: &[String]| -> anyhow::Result<std::process::Child> {
         Command::new(&exe)
             .args(a)
@@ -291,8 +350,7 @@ fn loop_scenario(out: &Path, ticks: u64, wait: Wait) -> anyhow::Result<Vec<Row>>
     let up_out = up_dir.display().to_string();
     up.extend(["--out", &up_out]);
     let rrd = up_dir.join("run.rrd").display().to_string();
-    let bridge =
-        wait != Wait::NoRecorders && crate::up::product_binary("hil-viewer-bridge").is_file();
+    let bridge = wait != Wait::NoRecorders && product_binary("hil-viewer-bridge").is_file();
     if bridge {
         up.extend(["--rrd", &rrd]);
     }

@@ -75,9 +75,8 @@ impl VethPair {
         Ok(pair)
     }
 
-    /// `hil` with `args` inside the namespace.
-    fn spawn(&self, args: &[String]) -> anyhow::Result<std::process::Child> {
-        let exe = std::env::current_exe().context("locating the hil binary")?;
+    /// `exe` with `args` inside the namespace.
+    fn spawn(&self, exe: &std::path::Path, args: &[String]) -> anyhow::Result<std::process::Child> {
         Command::new("ip")
             .args(["netns", "exec", &self.namespace])
             .arg(exe)
@@ -97,7 +96,7 @@ impl VethPair {
         args: &[String],
         tmp: &std::path::Path,
     ) -> anyhow::Result<std::process::Child> {
-        let exe = std::env::current_exe().context("locating the hil binary")?;
+        let exe = super::hil_exe()?;
         std::fs::create_dir_all(tmp)?;
         Command::new("ip")
             .args(["netns", "exec", &self.namespace])
@@ -194,7 +193,7 @@ pub(super) fn udp_round_trips(
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let mut child = pair.spawn(&args)?;
+    let mut child = pair.spawn(&super::peer_exe()?, &args)?;
     socket.set_read_timeout(Some(Duration::from_secs(10)))?;
     let mut buf = [0u8; 2048];
     let (_, from) = socket
@@ -235,7 +234,7 @@ fn ethercat(
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let mut child = pair.spawn(&args)?;
+    let mut child = pair.spawn(&super::hil_exe()?, &args)?;
     std::thread::sleep(Duration::from_millis(300));
     let signals = hil_rig::RigConfig::Emps(Default::default()).signals();
     let (sensors, inputs) = (signals.sensor.len(), signals.inputs.len());
