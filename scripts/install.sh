@@ -4,8 +4,9 @@
 #
 # In two parts, so that a new machine reaches a running loop early: first, in the foreground,
 # the binaries of a loop on one host (hil, plant, controller, reference generator, logger);
-# then the rest — the drive bridge (EtherCAT's ethercrab), the gateway (Zenoh) and the viewer
-# bridge (Rerun's tree, most of the build) — in the background, logged, so that
+# then the rest — the drive bridge (EtherCAT's ethercrab), the gateway (Zenoh), the viewer
+# bridge (Rerun's tree, most of the build), the bench and the lab's commands (plots,
+# identification) — in the background, logged, so that
 # `./scripts/install.sh && hil up --plant sim` runs the loop while they build.
 #
 #   install.sh               the loop's binaries, then the rest in the background
@@ -23,7 +24,7 @@ log="$target/hil-install.log"
 status="$target/hil-install.status"
 lock="$target/hil-install.lock"
 loop_bins=(hil hil-plant hil-ctrl hil-refgen hil-logger)
-rest_bins=(hil-drive-bridge hil-gateway hil-viewer-bridge hil-bench)
+rest_bins=(hil-drive-bridge hil-gateway hil-viewer-bridge hil-bench hil-lab)
 
 link() {
   for bin in "$@"; do
@@ -71,7 +72,7 @@ mkdir -p "$bindir" "$target"
 # A background part still building holds the build directory; this one waits for it.
 build "${loop_bins[@]}"
 if [ "$mode" = --foreground ]; then
-  echo "hil: the loop's binaries are linked into $bindir; building the drive bridge, the gateway and the viewer bridge (Rerun) next" >&2
+  echo "hil: the loop's binaries are linked into $bindir; building the drive bridge, the gateway, the viewer bridge (Rerun), the bench and the lab next" >&2
   build "${rest_bins[@]}"
   echo 0 >"$status"
   echo "hil: every binary is linked into $bindir" >&2
@@ -86,6 +87,6 @@ setsid "$0" --rest </dev/null >"$log" 2>&1 &
 exec 9>&-
 cat >&2 <<EOF
 hil: the loop's binaries are linked into $bindir: \`hil up --plant sim\` works now.
-hil: the drive bridge, the gateway and the viewer bridge (Rerun) are building in the background
+hil: the drive bridge, the gateway, the viewer bridge (Rerun), the bench and the lab are building in the background
 hil: (log: $log; \`./scripts/install.sh --wait\` waits for them; the tests wait by themselves).
 EOF

@@ -2,10 +2,7 @@
 //! parses, validates, and hands over.
 
 mod drive_emu;
-mod experiment;
-mod ident;
 mod mcap_cmd;
-mod plot;
 mod replay;
 mod set;
 mod status;
@@ -15,6 +12,8 @@ mod up;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+use std::ffi::OsString;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
@@ -64,25 +63,32 @@ enum Commands {
     #[command(disable_help_flag = true)]
     Bench {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<std::ffi::OsString>,
+        args: Vec<OsString>,
     },
     /// A drive emulator behind a real socket (UDP drive link, or an EtherCAT SubDevice on an
     /// interface): the rig's plant model, the CiA 402 state machine, a command watchdog and
     /// fault injection (the stand-in for a real drive).
     DriveEmu(drive_emu::DriveEmuArgs),
     /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
-    Experiment(experiment::ExperimentArgs),
+    #[command(disable_help_flag = true)]
+    Experiment {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// Identify a model: from a measured record (`--data`), or a rig's simulated bench.
-    Ident(ident::IdentArgs),
+    #[command(disable_help_flag = true)]
+    Ident {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// Feed a recording's sensor and reference streams into a controller process and compare
     /// its commands with the recorded ones (regression of a controller change).
     Replay(replay::ReplayArgs),
     /// Draw the standard views of a recording as PNG files.
+    #[command(disable_help_flag = true)]
     Plot {
-        mcap: PathBuf,
-        /// Directory for the pictures.
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
     },
 }
 
@@ -216,14 +222,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             command: McapCommands::Join { parts, out },
         } => mcap_cmd::join(&parts, &out),
         Commands::Convert { mcap, rrd } => cmd_convert(&mcap, &rrd),
-        Commands::Ident(args) => ident::ident(&args).map(|()| ExitCode::SUCCESS),
-        Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
-        Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
+        Commands::Ident { args } => run_product("hil-lab", "hil ident", Some("ident"), &args),
+        Commands::Experiment { args } => {
+            run_product("hil-lab", "hil experiment", Some("experiment"), &args)
+        }
+        Commands::Plot { args } => run_product("hil-lab", "hil plot", Some("plot"), &args),
         Commands::Replay(args) => replay::replay(&args),
         Commands::Set(args) => set::set(&args),
         Commands::Stop(args) => stop::stop(&args),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
-        Commands::Bench { args } => cmd_bench(&args),
+        Commands::Bench { args } => run_product("hil-bench", "hil bench", None, &args),
     }
 }
 
@@ -417,14 +425,22 @@ pub(crate) fn utc_stamp() -> String {
     )
 }
 
-/// `hil bench` is the bench's own binary, installed beside `hil` by the install's background
-/// part: its build (plots, the EtherCAT MainDevice) stays out of the loop's first build.
-fn cmd_bench(args: &[std::ffi::OsString]) -> anyhow::Result<ExitCode> {
-    up::require_installed("hil-bench", "hil bench")?;
-    let status = std::process::Command::new(hil_runtime::cli::product_binary("hil-bench"))
+/// A command whose work is another binary of the product, installed beside `hil` by the
+/// install's background part (`hil bench`: hil-bench; `hil ident`, `hil experiment`,
+/// `hil plot`: hil-lab), so that their builds (plots, fonts, statistics, the EtherCAT
+/// MainDevice) stay out of the loop's first build. Its arguments and exit code pass through.
+fn run_product(
+    binary: &str,
+    needed_by: &str,
+    subcommand: Option<&str>,
+    args: &[OsString],
+) -> anyhow::Result<ExitCode> {
+    up::require_installed(binary, needed_by)?;
+    let status = std::process::Command::new(hil_runtime::cli::product_binary(binary))
+        .args(subcommand)
         .args(args)
         .status()
-        .context("starting hil-bench")?;
+        .with_context(|| format!("starting {binary}"))?;
     Ok(match status.code() {
         Some(0) => ExitCode::SUCCESS,
         Some(code) => ExitCode::from(u8::try_from(code).unwrap_or(1)),

@@ -60,9 +60,9 @@ struct Member {
     exit: Option<ExitStatus>,
 }
 
-/// `install.sh` builds the drive bridge, the gateway and the viewer bridge after the loop's own
-/// binaries, in the background: a loop that needs one of them before it is linked is told so,
-/// and how to wait for it, before any process starts.
+/// `install.sh` builds the drive bridge, the gateway, the viewer bridge, the bench and the lab
+/// after the loop's own binaries, in the background: a command that needs one of them before it
+/// is linked is told so, and how to wait for it, before any process starts.
 pub fn require_installed(binary: &str, needed_by: &str) -> Result<(), BadInput> {
     if installed(binary).is_some() {
         return Ok(());
@@ -80,7 +80,7 @@ pub fn require_installed(binary: &str, needed_by: &str) -> Result<(), BadInput> 
             dir.join("hil-install.log").display()
         ),
         _ => format!(
-            "{needed_by} needs {binary}, which is not built yet: run ./scripts/install.sh to finish the install (it builds the drive bridge, the gateway and the viewer bridge last)"
+            "{needed_by} needs {binary}, which is not built yet: run ./scripts/install.sh to finish the install (it builds the drive bridge, the gateway, the viewer bridge, the bench and the lab last)"
         ),
     }))
 }
