@@ -80,10 +80,10 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
         if !result.status.success() {
             // The plant's own reason says more than the supervisor's line (which process).
             let plant = hil_runtime::report::ProcessReport::read(&axis_dir.join("plant.json"));
-            let why = match plant
-                .ok()
-                .and_then(|p| p.details["error"].as_str().map(String::from))
-            {
+            let why = match plant.ok().and_then(|p| match p.details {
+                hil_runtime::report::Details::ClockMaster(m) => m.error,
+                _ => None,
+            }) {
                 Some(error) => error,
                 None => String::from_utf8_lossy(&result.stderr)
                     .lines()

@@ -15,7 +15,7 @@ use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
 use hil_plan::settings::Mode;
 use hil_runtime::cli::{BadInput, exit_with, parse_cli};
-use hil_runtime::report::{ProcessReport, ProgressReports};
+use hil_runtime::report::{Details, ProcessReport, ProgressReports};
 use hil_runtime::step::ControllerStep;
 use hil_transport::clock::{request_realtime, sleep_until_ns};
 use hil_transport::parameters;
@@ -173,12 +173,12 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         progress.sent(commands.sent(), commands.backpressure_events())?;
     }
     if let Some(path) = &cli.report {
-        let mut report = ProcessReport::new("ctrl");
-        report.published.insert("command".into(), commands.sent());
-        report.received.insert("sensor".into(), sensors.received());
+        let mut report = ProcessReport::new(Role::Controller, Details::Counts);
+        report.published.insert(Stream::Command, commands.sent());
+        report.received.insert(Stream::Sensor, sensors.received());
         report
             .received
-            .insert("reference".into(), references.received());
+            .insert(Stream::Reference, references.received());
         report.backpressure_events = commands.backpressure_events();
         report
             .write(path)

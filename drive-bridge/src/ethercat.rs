@@ -19,6 +19,7 @@ use hil_drive_link::{DriveConfig, OnFault};
 use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, Outputs};
 use hil_ethercat::servo::NO_CYCLE;
 use hil_runtime::master::{Command, PlantSide, Sensed, SideError, SidePorts};
+use hil_runtime::report::SideReport;
 use hil_runtime::stats::{Distribution, Percentiles};
 use hil_transport::clock::{now_ns, sleep_until_ns};
 use hil_transport::stop::StopFlag;
@@ -487,18 +488,12 @@ impl PlantSide for EthercatDrive {
         self.counts.not_sent
     }
 
-    fn details(&self) -> serde_json::Map<String, serde_json::Value> {
-        let mut map = serde_json::Map::new();
-        map.insert("deadline_misses".into(), self.counts.not_sent.into());
-        map.insert(
-            "wake_lateness_ns".into(),
-            serde_json::to_value(self.counts.cycle_late_ns).unwrap_or_default(),
-        );
-        map.insert(
-            "link".into(),
-            serde_json::to_value(&self.counts).unwrap_or_default(),
-        );
-        map
+    fn report(&self) -> SideReport {
+        SideReport {
+            deadline_misses: self.counts.not_sent,
+            wake_lateness_ns: self.counts.cycle_late_ns,
+            link: serde_json::to_value(&self.counts).ok(),
+        }
     }
 
     fn summary_line(&self, program: &str, _completed: u64, published: u64, wall_s: f64) -> String {

@@ -30,6 +30,7 @@ use hil_plan::settings::LoopArgs;
 use hil_plan::settings::Mode;
 use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
 use hil_runtime::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
+use hil_runtime::report::SideReport;
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::now_ns;
 use hil_transport::stop::StopFlag;
@@ -448,19 +449,13 @@ impl PlantSide for Drive {
         self.counts.drive_missed
     }
 
-    fn details(&self) -> serde_json::Map<String, serde_json::Value> {
-        let mut map = serde_json::Map::new();
+    fn report(&self) -> SideReport {
         // The drive's own count is exact; the per-tick flags count unknown ticks as missed.
-        map.insert("deadline_misses".into(), self.counts.drive_missed.into());
-        map.insert(
-            "wake_lateness_ns".into(),
-            serde_json::to_value(self.counts.feedback_late_ns).unwrap_or_default(),
-        );
-        map.insert(
-            "link".into(),
-            serde_json::to_value(&self.counts).unwrap_or_default(),
-        );
-        map
+        SideReport {
+            deadline_misses: self.counts.drive_missed,
+            wake_lateness_ns: self.counts.feedback_late_ns,
+            link: serde_json::to_value(&self.counts).ok(),
+        }
     }
 
     fn summary_line(&self, program: &str, _completed: u64, published: u64, wall_s: f64) -> String {

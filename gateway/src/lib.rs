@@ -102,9 +102,9 @@ pub struct GatewayReport {
     pub host: String,
     pub endpoint: String,
     /// Samples sent to other hosts per stream, end markers not counted.
-    pub forwarded: BTreeMap<String, u64>,
+    pub forwarded: BTreeMap<Stream, u64>,
     /// Samples received from other hosts and published here, end markers not counted.
-    pub imported: BTreeMap<String, u64>,
+    pub imported: BTreeMap<Stream, u64>,
     /// Publications here that found a subscriber's buffer full and waited.
     pub backpressure_events: u64,
     /// Puts that waited at least 1 ms for the link (its queue was full): backpressure from the
@@ -214,7 +214,7 @@ enum PeerEvent {
 /// What the import thread counted.
 #[derive(Debug, Clone, Default)]
 struct ImportCounts {
-    imported: BTreeMap<String, u64>,
+    imported: BTreeMap<Stream, u64>,
     backpressure_events: u64,
 }
 
@@ -661,7 +661,7 @@ fn import(
     let _ = news.send(ImportNews::Attached);
     let outcome = import_until_ended(&mut lanes, incoming, abort);
     for lane in &lanes {
-        counts.imported.insert(lane.stream.name().into(), lane.next);
+        counts.imported.insert(lane.stream, lane.next);
         counts.backpressure_events += lane.port.backpressure_events();
     }
     outcome
@@ -1085,11 +1085,7 @@ impl Forwarding<'_> {
         if frame.is_end() {
             self.sources[i].2 = true;
         } else {
-            *self
-                .report
-                .forwarded
-                .entry(stream.name().into())
-                .or_default() += 1;
+            *self.report.forwarded.entry(stream).or_default() += 1;
         }
         Ok(())
     }
@@ -1126,7 +1122,7 @@ impl Forwarding<'_> {
             if *ended || stream.producer() != role {
                 continue;
             }
-            let next = *self.report.forwarded.get(stream.name()).unwrap_or(&0);
+            let next = *self.report.forwarded.get(stream).unwrap_or(&0);
             self.send(i, &Frame::end_with(next, 0, &fault), bytes)?;
         }
         Ok(())
@@ -1135,11 +1131,13 @@ impl Forwarding<'_> {
 
 /// The report of the process, for `hil up`'s summary.
 pub fn process_report(report: &GatewayReport) -> hil_runtime::report::ProcessReport {
-    let mut r = hil_runtime::report::ProcessReport::new("gateway");
+    let mut r = hil_runtime::report::ProcessReport::new(
+        Role::Gateway,
+        hil_runtime::report::Details::Gateway(serde_json::to_value(report).unwrap_or_default()),
+    );
     r.published = report.imported.clone();
     r.received = report.forwarded.clone();
     r.backpressure_events = report.backpressure_events;
-    r.details = serde_json::to_value(report).unwrap_or_default();
     r
 }
 

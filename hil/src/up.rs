@@ -16,12 +16,10 @@ use hil_contract::sample::StatusReport;
 use hil_contract::{Role, StatusSample, Stream};
 use hil_logger::parts::{Merged, part_path};
 use hil_plan::Plan;
-use hil_plan::metrics::Tracking;
 use hil_plan::settings::Mode;
 use hil_runtime::cli::BadInput;
 use hil_runtime::cli::{installed, product_binary};
-use hil_runtime::report::ProcessReport;
-use hil_runtime::stats::Percentiles;
+use hil_runtime::report::{Details, ProcessReport};
 use hil_transport::LoopNode;
 use hil_transport::stop::{QUICK_STOP_SIGNAL, StopCount, StopFlag};
 use std::os::unix::process::CommandExt;
@@ -416,7 +414,10 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         // The plant's own count is exact; the status line's is up to 100 ms old.
         let last_tick = ProcessReport::read(&opts.run_dir.join("plant.json"))
             .ok()
-            .and_then(|r| r.details["ticks"].as_u64())
+            .and_then(|r| match r.details {
+                Details::ClockMaster(m) => Some(m.ticks),
+                _ => None,
+            })
             .unwrap_or(plant_tick as u64);
         let kept = if here.logger {
             format!("; recording {} finalised", opts.mcap.display())
@@ -583,12 +584,16 @@ fn summarise(
     let streams = plan.recorded();
     for r in &reports {
         for (stream, n) in &r.published {
-            summary.streams.entry(stream.clone()).or_default().published = *n;
+            summary
+                .streams
+                .entry(stream.name().to_string())
+                .or_default()
+                .published = *n;
         }
         for (stream, n) in &r.received {
             summary
                 .streams
-                .entry(stream.clone())
+                .entry(stream.name().to_string())
                 .or_default()
                 .received
                 .insert(r.process.clone(), *n);
@@ -603,36 +608,36 @@ fn summarise(
                 voluntary_switches: r.voluntary_switches,
             },
         );
-        let d = &r.details;
-        match r.process.as_str() {
-            "plant" => {
-                summary.ticks = d["ticks"].as_u64().unwrap_or(0);
-                summary.wall_s = d["wall_s"].as_f64().unwrap_or(0.0);
-                summary.stopped_by_signal = d["stopped_by_signal"].as_bool().unwrap_or(false);
-                summary.deadline_misses = d["deadline_misses"].as_u64().unwrap_or(0);
-                summary.misses_steal = d["misses_steal"].as_u64();
-                summary.misses_held_off = d["misses_held_off"].as_u64();
-                summary.misses_loop = d["misses_loop"].as_u64();
-                summary.host_steal_ms = d["host_steal_ms"].as_u64();
-                summary.late_commands = d["late_commands"].as_u64().unwrap_or(0);
-                summary.wake_lateness_ns = percentiles(&d["wake_lateness_ns"]);
-                summary.sensor_to_command_ns = percentiles(&d["sensor_to_command_ns"]);
-                summary.realtime_note = d["realtime"]["note"].as_str().map(str::to_string);
-                summary.link = d.get("link").cloned();
+        match &r.details {
+            Details::ClockMaster(m) => {
+                summary.ticks = m.ticks;
+                summary.wall_s = m.wall_s;
+                summary.stopped_by_signal = m.stopped_by_signal;
+                summary.deadline_misses = m.side.deadline_misses;
+                summary.misses_steal = m.misses_steal;
+                summary.misses_held_off = m.misses_held_off;
+                summary.misses_loop = Some(m.misses_loop);
+                summary.host_steal_ms = m.host_steal_ms;
+                summary.late_commands = m.late_commands;
+                summary.wake_lateness_ns = m.side.wake_lateness_ns;
+                summary.sensor_to_command_ns = m.sensor_to_command_ns;
+                summary.realtime_note = m.realtime.as_ref().map(|g| g.note.clone());
+                summary.link = m.side.link.clone();
             }
-            "logger" => {
-                summary.tracking =
-                    serde_json::from_value::<Tracking>(d["tracking"].clone()).unwrap_or_default();
-                if let Some(written) = d["written"].as_object() {
-                    for (stream, n) in written {
-                        summary.streams.entry(stream.clone()).or_default().logged =
-                            n.as_u64().unwrap_or(0);
-                    }
+            Details::Logger(l) => {
+                summary.tracking = l.tracking.clone();
+                for (stream, n) in &l.written {
+                    summary
+                        .streams
+                        .entry(stream.name().to_string())
+                        .or_default()
+                        .logged = *n;
                 }
-                summary.mcap = d["mcap"].as_str().map(str::to_string);
+                summary.mcap = Some(l.mcap.clone());
             }
-            "gateway" => summary.gateway = Some(d.clone()),
-            _ => {}
+            Details::Viewer(v) => summary.rrd = v.rrd.clone(),
+            Details::Gateway(g) => summary.gateway = Some(g.clone()),
+            Details::Counts => {}
         }
     }
     if !here.plant {
@@ -657,17 +662,8 @@ fn summarise(
             summary.lost += summary.ticks.saturating_sub(viewed);
         }
     }
-    for r in &reports {
-        if r.process == "viewer" {
-            summary.rrd = r.details["rrd"].as_str().map(str::to_string);
-        }
-    }
     if plan.settings().mode == Mode::Lockstep {
         summary.realtime_note = None;
     }
     Ok(summary)
-}
-
-fn percentiles(v: &serde_json::Value) -> Percentiles {
-    serde_json::from_value(v.clone()).unwrap_or_default()
 }

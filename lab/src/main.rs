@@ -30,7 +30,7 @@ enum Commands {
     /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
     Experiment(experiment::ExperimentArgs),
     /// Identify a model: from a measured record (`--data`), or a rig's simulated bench.
-    Ident(ident::IdentArgs),
+    Ident(Box<ident::IdentArgs>),
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,

@@ -23,7 +23,7 @@ use hil_plan::metrics::TrackingAccumulator;
 use hil_plan::settings::LoopArgs;
 use hil_runtime::cli::{BadInput, exit_with, parse_cli};
 use hil_runtime::consumer::{SinkError, TickSink, consume, report_buffers};
-use hil_runtime::report::ProcessReport;
+use hil_runtime::report::{Details, LoggerReport, ProcessReport};
 use hil_transport::assembly::TickAssembler;
 use hil_transport::clock::now_ns;
 use hil_transport::parameters::{self, ChangeSubscriber};
@@ -130,11 +130,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         consumed.stopped_by_signal,
         consumed.peer_lost,
     );
-    let counts: BTreeMap<String, u64> = recorder
-        .counts()
-        .iter()
-        .map(|(s, n)| (s.name().to_string(), *n))
-        .collect();
+    let counts: BTreeMap<Stream, u64> = recorder.counts().iter().map(|(s, n)| (*s, *n)).collect();
     let whole = ticks.ticks_complete();
     let loop_ticks = ticks.end().unwrap_or(whole);
     let fault = ticks.fault();
@@ -161,23 +157,23 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     let written = whole - first_tick.unwrap_or(whole);
     recorder.finish(whole, &ended, first_tick.filter(|_| resumed))?;
     if let Some(report_path) = &cli.report {
-        let mut report = ProcessReport::new("logger");
-        for (stream, n) in ticks.received() {
-            report.received.insert(stream.name().into(), n);
-        }
-        report.details = serde_json::json!({
-            "mcap": path.display().to_string(),
-            "ticks": loop_ticks,
-            "first_tick": first_tick,
-            "continues": cli.continues.as_ref().map(|p| p.display().to_string()),
-            "whole_ticks_written": written,
-            "written": counts,
-            "unpaired_written": consumed.unpaired,
-            "stopped_by_signal": stopped_by_signal,
-            "ended": ended,
-            "rejected": ticks.rejected(),
-            "tracking": tracking.result(),
-        });
+        let mut report = ProcessReport::new(
+            Role::Logger,
+            Details::Logger(Box::new(LoggerReport {
+                mcap: path.display().to_string(),
+                ticks: loop_ticks,
+                first_tick,
+                continues: cli.continues.as_ref().map(|p| p.display().to_string()),
+                whole_ticks_written: written,
+                written: counts,
+                unpaired_written: consumed.unpaired as u64,
+                stopped_by_signal,
+                ended,
+                rejected: ticks.rejected(),
+                tracking: tracking.result(),
+            })),
+        );
+        report.received.extend(ticks.received());
         report
             .write(report_path)
             .with_context(|| format!("writing {}", report_path.display()))?;

@@ -13,9 +13,9 @@ use hil_contract::sample::TIMING_SIGNALS;
 use hil_contract::{Frame, Role};
 use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
-use hil_plan::settings::Mode;
 use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
 use hil_runtime::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
+use hil_runtime::report::SideReport;
 use hil_runtime::stats::Distribution;
 use hil_sim::Plant;
 use hil_transport::clock::{now_ns, sleep_until_ns};
@@ -161,14 +161,12 @@ impl PlantSide for Simulated {
         self.misses
     }
 
-    fn details(&self) -> serde_json::Map<String, serde_json::Value> {
-        let mut map = serde_json::Map::new();
-        map.insert("deadline_misses".into(), self.misses.into());
-        map.insert(
-            "wake_lateness_ns".into(),
-            serde_json::to_value(self.wake_late.percentiles()).unwrap_or_default(),
-        );
-        map
+    fn report(&self) -> SideReport {
+        SideReport {
+            deadline_misses: self.misses,
+            wake_lateness_ns: self.wake_late.percentiles(),
+            link: None,
+        }
     }
 
     fn summary_line(&self, program: &str, completed: u64, _published: u64, wall_s: f64) -> String {

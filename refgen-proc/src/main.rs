@@ -21,7 +21,7 @@ use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
 use hil_plan::settings::Mode;
 use hil_runtime::cli::{BadInput, exit_with, parse_cli};
-use hil_runtime::report::{ProcessReport, ProgressReports};
+use hil_runtime::report::{Details, ProcessReport, ProgressReports};
 use hil_runtime::step::ReferenceStep;
 use hil_transport::LoopNode;
 use hil_transport::clock::request_realtime;
@@ -124,11 +124,11 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(2));
     }
     if let Some(path) = &cli.report {
-        let mut report = ProcessReport::new("refgen");
+        let mut report = ProcessReport::new(Role::ReferenceGenerator, Details::Counts);
         report
             .published
-            .insert("reference".into(), references.sent());
-        report.received.insert("sensor".into(), sensors.received());
+            .insert(Stream::Reference, references.sent());
+        report.received.insert(Stream::Sensor, sensors.received());
         report.backpressure_events = references.backpressure_events();
         report
             .write(path)

@@ -16,7 +16,7 @@ use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
 use hil_runtime::cli::{BadInput, exit_with, parse_cli, require_loopback};
 use hil_runtime::consumer::{SinkError, TickSink, consume, report_buffers};
-use hil_runtime::report::ProcessReport;
+use hil_runtime::report::{Details, ProcessReport, ViewerReport};
 use hil_transport::assembly::TickAssembler;
 use hil_transport::parameters::{self, ChangeSubscriber};
 use hil_transport::stop::StopFlag;
@@ -132,17 +132,17 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
     rec.flush_blocking().context("flushing to Rerun")?;
     let sent = sink.batch.sent_ticks;
     if let Some(path) = &cli.report {
-        let mut report = ProcessReport::new("viewer");
-        for (stream, n) in ticks.received() {
-            report.received.insert(stream.name().into(), n);
-        }
-        report.details = serde_json::json!({
-            "rrd": cli.rrd.as_ref().map(|p| p.display().to_string()),
-            "viewer": cli.viewer,
-            "ticks_sent": sent,
-            "unpaired_sent": consumed.unpaired,
-            "stopped_by_signal": stopped_by_signal,
-        });
+        let mut report = ProcessReport::new(
+            Role::Viewer,
+            Details::Viewer(ViewerReport {
+                rrd: cli.rrd.as_ref().map(|p| p.display().to_string()),
+                viewer: cli.viewer.clone(),
+                ticks_sent: sent,
+                unpaired_sent: consumed.unpaired as u64,
+                stopped_by_signal,
+            }),
+        );
+        report.received.extend(ticks.received());
         report
             .write(path)
             .with_context(|| format!("writing {}", path.display()))?;

@@ -503,7 +503,10 @@ impl std::fmt::Display for HostName {
 }
 
 /// The streams of a loop. Each is one iceoryx2 service `hil/<loop>/<stream>`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
 pub enum Stream {
     Sensor,
     Command,

@@ -13,7 +13,7 @@
 use std::time::Duration;
 
 use crate::cli::ClockMasterArgs;
-use crate::report::ProcessReport;
+use crate::report::{ClockMasterReport, Details, ProcessReport, SideReport};
 use crate::stats::Distribution;
 use hil_contract::sample::StatusReport;
 use hil_contract::sizing::DRAIN_BUFFER;
@@ -181,8 +181,8 @@ pub trait PlantSide {
     }
     /// Deadline misses so far.
     fn misses(&self) -> u64;
-    /// The side's figures for the report's details, beside the tick's own.
-    fn details(&self) -> serde_json::Map<String, serde_json::Value>;
+    /// The side's figures for the report, beside the tick's own.
+    fn report(&self) -> SideReport;
     /// One line on stderr when no report file is written: `completed` ticks, `published`
     /// sensor samples (with an abandoned tick's).
     fn summary_line(&self, program: &str, completed: u64, published: u64, wall_s: f64) -> String;
@@ -334,42 +334,37 @@ pub fn run(
             side.summary_line(setup.role.process(), completed, published, wall_s)
         ),
         Some(path) => {
-            let mut report = ProcessReport::new("plant");
-            report.published.insert("sensor".into(), published);
+            let mut report = ProcessReport::new(setup.role, Details::Counts);
+            report.published.insert(Stream::Sensor, published);
             if let Some(t) = &ports.timing {
-                report.published.insert("timing".into(), t.sent());
+                report.published.insert(Stream::Timing, t.sent());
             }
             if let Some(t) = &truth {
-                report.published.insert("truth".into(), t.sent());
+                report.published.insert(Stream::Truth, t.sent());
             }
+            report.received.insert(Stream::Command, commands.received());
             report
                 .received
-                .insert("command".into(), commands.received());
-            report
-                .received
-                .insert("reference".into(), references.received());
+                .insert(Stream::Reference, references.received());
             report.backpressure_events = sensors.backpressure_events()
                 + ports.timing.as_ref().map_or(0, |t| t.backpressure_events())
                 + truth.as_ref().map_or(0, |t| t.backpressure_events());
-            let mut details = serde_json::json!({
-                "ticks": completed,
-                "wall_s": wall_s,
-                "stopped_by_signal": stop.is_set(),
-                "quick_stop": quick,
-                "abandoned_tick": abandoned.then_some(completed),
-                "error": outcome.as_ref().err().map(|e| e.to_string()),
-                "late_commands": commands.late(),
-                "sensor_to_command_ns": latency.percentiles(),
-                "realtime": grant,
-                "misses_steal": attribution.steal,
-                "misses_held_off": attribution.held_off,
-                "misses_loop": attribution.loop_caused,
-                "host_steal_ms": steal.as_ref().filter(|t| t.readable).map(|t| t.stolen_ms()),
-            });
-            if let Some(map) = details.as_object_mut() {
-                map.extend(side.details());
-            }
-            report.details = details;
+            report.details = Details::ClockMaster(Box::new(ClockMasterReport {
+                ticks: completed,
+                wall_s,
+                stopped_by_signal: stop.is_set(),
+                quick_stop: quick,
+                abandoned_tick: abandoned.then_some(completed),
+                error: outcome.as_ref().err().map(|e| e.to_string()),
+                late_commands: commands.late(),
+                sensor_to_command_ns: latency.percentiles(),
+                realtime: grant,
+                misses_steal: attribution.steal,
+                misses_held_off: attribution.held_off,
+                misses_loop: attribution.loop_caused,
+                host_steal_ms: steal.as_ref().filter(|t| t.readable).map(|t| t.stolen_ms()),
+                side: side.report(),
+            }));
             report.write(path).map_err(|source| MasterError::Report {
                 path: path.display().to_string(),
                 source,

@@ -73,7 +73,7 @@ pub fn wait_readable<const N: usize>(
 }
 
 /// What the process may ask of the scheduler, and what it got.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct RealtimeGrant {
     pub fifo_priority: Option<i32>,
     pub memory_locked: bool,
