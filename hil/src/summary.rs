@@ -124,7 +124,6 @@ impl Summary {
     }
 
     pub fn print(&self) {
-        let t = &self.tracking;
         println!(
             "{} {} loop `{}`: {} ticks in {:.3} s ({:.0} ticks/s){}",
             self.runner,
@@ -154,51 +153,7 @@ impl Summary {
             self.lost, self.backpressure_events
         );
         if self.mode == "realtime" {
-            let w = &self.wake_lateness_ns;
-            let l = &self.sensor_to_command_ns;
-            let mut steal = String::new();
-            if let (Some(n), Some(ms)) = (self.misses_steal, self.host_steal_ms) {
-                steal += &format!(", {n} while the host stole CPU time ({ms} ms stolen in all)");
-            }
-            if let Some(n) = self.misses_held_off {
-                steal += &format!(", {n} with the clock master held off");
-            }
-            if let Some(n) = self.misses_loop {
-                steal += &format!(", {n} the loop's own");
-            }
-            println!(
-                "  deadline misses {}{steal} (late commands {})",
-                self.deadline_misses, self.late_commands
-            );
-            if !self.processes.is_empty() {
-                let each: Vec<String> = self
-                    .processes
-                    .iter()
-                    .map(|(role, p)| {
-                        format!(
-                            "{role} {:.2} s, {} involuntary",
-                            p.cpu_s, p.involuntary_switches
-                        )
-                    })
-                    .collect();
-                println!("  CPU time and involuntary switches: {}", each.join(", "));
-            }
-            println!(
-                "  {}   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
-                if self.link.is_some() {
-                    "feedback lateness"
-                } else {
-                    "wake-up lateness "
-                },
-                w.p50_ns as f64 * 1e-3,
-                w.p99_ns as f64 * 1e-3,
-                w.p999_ns as f64 * 1e-3,
-                w.max_ns as f64 * 1e-3
-            );
-            if let Some(note) = &self.realtime_note {
-                println!("  scheduling: {note}");
-            }
-            let _ = l;
+            self.print_realtime();
         }
         let l = &self.sensor_to_command_ns;
         if l.count > 0 {
@@ -211,74 +166,64 @@ impl Summary {
             );
         }
         if let Some(link) = &self.link {
-            let n = |k: &str| link[k].as_u64().unwrap_or(0);
-            let faults = link["faults"].as_array().map_or(0, |f| f.len());
-            if link.get("exchanges").is_some() {
-                // An EtherCAT bus: exchanges of process data, not frames of the drive link.
-                println!(
-                    "  drive {} ({}): exchanges {}  timeouts {} (lost {}, unsent {})  late replies {}  \
-                     WKC errors {}  held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  \
-                     recoveries {}",
-                    link["link"].as_str().unwrap_or("?"),
-                    link["subdevice"].as_str().unwrap_or("?"),
-                    n("exchanges"),
-                    n("timeouts"),
-                    n("lost"),
-                    n("unsent"),
-                    n("late_replies"),
-                    n("wkc_errors"),
-                    n("held"),
-                    n("retransmissions"),
-                    n("not_sent"),
-                    link["drive_cycle_lag"].as_i64().unwrap_or(0),
-                    faults,
-                    n("recoveries")
-                );
-            } else {
-                println!(
-                    "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
-                 retransmitted {}  drive missed {}  faults {}  recoveries {}",
-                    link["link"].as_str().unwrap_or("?"),
-                    n("held"),
-                    n("lost"),
-                    n("duplicated"),
-                    n("reordered"),
-                    n("late"),
-                    n("retransmissions"),
-                    n("drive_missed"),
-                    faults,
-                    n("recoveries")
-                );
-            }
-            let rtt = &link["rtt_ns"];
-            let us = |k: &str| rtt[k].as_f64().unwrap_or(0.0) * 1e-3;
-            println!(
-                "  link round trip    p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
-                us("p50_ns"),
-                us("p99_ns"),
-                us("p999_ns"),
-                us("max_ns")
-            );
+            print_link(link);
         }
         if let Some(g) = &self.gateway {
-            let counts = |k: &str| {
-                g[k].as_object().map_or(String::new(), |m| {
-                    m.iter()
-                        .map(|(s, n)| format!("{s} {n}"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                })
-            };
-            println!(
-                "  gateway of host `{}` ({}): sent {}  received {}  blocked puts {}  put p99 {:.1} µs",
-                g["host"].as_str().unwrap_or("?"),
-                g["endpoint"].as_str().unwrap_or("?"),
-                counts("forwarded"),
-                counts("imported"),
-                g["blocked_puts"].as_u64().unwrap_or(0),
-                g["put_ns"]["p99_ns"].as_f64().unwrap_or(0.0) * 1e-3
-            );
+            print_gateway(g);
         }
+        self.print_results();
+    }
+
+    /// Deadline misses and who caused them, the processes' CPU time, the pace's lateness.
+    fn print_realtime(&self) {
+        let w = &self.wake_lateness_ns;
+        let mut steal = String::new();
+        if let (Some(n), Some(ms)) = (self.misses_steal, self.host_steal_ms) {
+            steal += &format!(", {n} while the host stole CPU time ({ms} ms stolen in all)");
+        }
+        if let Some(n) = self.misses_held_off {
+            steal += &format!(", {n} with the clock master held off");
+        }
+        if let Some(n) = self.misses_loop {
+            steal += &format!(", {n} the loop's own");
+        }
+        println!(
+            "  deadline misses {}{steal} (late commands {})",
+            self.deadline_misses, self.late_commands
+        );
+        if !self.processes.is_empty() {
+            let each: Vec<String> = self
+                .processes
+                .iter()
+                .map(|(role, p)| {
+                    format!(
+                        "{role} {:.2} s, {} involuntary",
+                        p.cpu_s, p.involuntary_switches
+                    )
+                })
+                .collect();
+            println!("  CPU time and involuntary switches: {}", each.join(", "));
+        }
+        println!(
+            "  {}   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+            if self.link.is_some() {
+                "feedback lateness"
+            } else {
+                "wake-up lateness "
+            },
+            w.p50_ns as f64 * 1e-3,
+            w.p99_ns as f64 * 1e-3,
+            w.p999_ns as f64 * 1e-3,
+            w.max_ns as f64 * 1e-3
+        );
+        if let Some(note) = &self.realtime_note {
+            println!("  scheduling: {note}");
+        }
+    }
+
+    /// Tracking and the files the run wrote.
+    fn print_results(&self) {
+        let t = &self.tracking;
         // Measured by the logger: a host without one has no tracking figures.
         if !t.signal.is_empty() {
             println!(
@@ -299,4 +244,78 @@ impl Summary {
             println!("  rerun file {r}");
         }
     }
+}
+
+/// A drive link's counts, as the bridge reported them: an EtherCAT bus's exchanges, or the UDP
+/// drive link's frames.
+fn print_link(link: &serde_json::Value) {
+    let n = |k: &str| link[k].as_u64().unwrap_or(0);
+    let faults = link["faults"].as_array().map_or(0, |f| f.len());
+    if link.get("exchanges").is_some() {
+        // An EtherCAT bus: exchanges of process data, not frames of the drive link.
+        println!(
+            "  drive {} ({}): exchanges {}  timeouts {} (lost {}, unsent {})  late replies {}  \
+                 WKC errors {}  held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  \
+                 recoveries {}",
+            link["link"].as_str().unwrap_or("?"),
+            link["subdevice"].as_str().unwrap_or("?"),
+            n("exchanges"),
+            n("timeouts"),
+            n("lost"),
+            n("unsent"),
+            n("late_replies"),
+            n("wkc_errors"),
+            n("held"),
+            n("retransmissions"),
+            n("not_sent"),
+            link["drive_cycle_lag"].as_i64().unwrap_or(0),
+            faults,
+            n("recoveries")
+        );
+    } else {
+        println!(
+            "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
+             retransmitted {}  drive missed {}  faults {}  recoveries {}",
+            link["link"].as_str().unwrap_or("?"),
+            n("held"),
+            n("lost"),
+            n("duplicated"),
+            n("reordered"),
+            n("late"),
+            n("retransmissions"),
+            n("drive_missed"),
+            faults,
+            n("recoveries")
+        );
+    }
+    let rtt = &link["rtt_ns"];
+    let us = |k: &str| rtt[k].as_f64().unwrap_or(0.0) * 1e-3;
+    println!(
+        "  link round trip    p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+        us("p50_ns"),
+        us("p99_ns"),
+        us("p999_ns"),
+        us("max_ns")
+    );
+}
+
+/// What this host's gateway counted.
+fn print_gateway(g: &serde_json::Value) {
+    let counts = |k: &str| {
+        g[k].as_object().map_or(String::new(), |m| {
+            m.iter()
+                .map(|(s, n)| format!("{s} {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+    };
+    println!(
+        "  gateway of host `{}` ({}): sent {}  received {}  blocked puts {}  put p99 {:.1} µs",
+        g["host"].as_str().unwrap_or("?"),
+        g["endpoint"].as_str().unwrap_or("?"),
+        counts("forwarded"),
+        counts("imported"),
+        g["blocked_puts"].as_u64().unwrap_or(0),
+        g["put_ns"]["p99_ns"].as_f64().unwrap_or(0.0) * 1e-3
+    );
 }

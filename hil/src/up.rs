@@ -20,8 +20,8 @@ use hil_plan::settings::Mode;
 use hil_runtime::cli::BadInput;
 use hil_runtime::cli::{installed, product_binary};
 use hil_runtime::report::{Details, ProcessReport};
-use hil_transport::LoopNode;
 use hil_transport::stop::{QUICK_STOP_SIGNAL, StopCount, StopFlag};
+use hil_transport::{Inbox, LoopNode};
 use std::os::unix::process::CommandExt;
 
 use crate::summary::{ProcessFigures, Summary};
@@ -52,7 +52,7 @@ impl UpOptions {
 }
 
 struct Member {
-    role: &'static str,
+    role: Role,
     binary: &'static str,
     child: Child,
     exit: Option<ExitStatus>,
@@ -83,7 +83,7 @@ pub fn require_installed(binary: &str, needed_by: &str) -> Result<(), BadInput> 
     }))
 }
 
-fn spawn(role: &'static str, binary: &'static str, args: &[String]) -> anyhow::Result<Member> {
+fn spawn(role: Role, binary: &'static str, args: &[String]) -> anyhow::Result<Member> {
     let path = product_binary(binary);
     let mut command = Command::new(&path);
     command
@@ -124,7 +124,7 @@ fn pin(members: &[Member]) -> anyhow::Result<()> {
         // SAFETY: cpu_set_t is plain data; CPU_SET/sched_setaffinity get valid arguments.
         unsafe {
             let mut set: libc::cpu_set_t = std::mem::zeroed();
-            if m.role == "plant" || m.role == "ctrl" {
+            if m.role.is_clock_master() || m.role == Role::Controller {
                 libc::CPU_SET(cores - 1, &mut set);
             } else {
                 for c in 0..cores - 1 {
@@ -151,274 +151,39 @@ fn signal(member: &Member, sig: i32) {
     }
 }
 
+/// Where the process in `role` writes its report: `<run dir>/<node name>.json` (a drive
+/// bridge in the plant's place writes `plant.json`).
+fn report_path(opts: &UpOptions, role: Role) -> PathBuf {
+    opts.run_dir.join(format!("{}.json", role.node_name()))
+}
+
 pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<Summary> {
     let settings = plan.settings();
     let stop = StopFlag::install().context("installing signal handlers")?;
     let stops = StopCount::install().context("installing signal handlers")?;
-    let report = |role: &str| opts.run_dir.join(format!("{role}.json"));
-    let common = |role: &str| -> Vec<String> {
-        vec![
-            "--config".into(),
-            config_path.display().to_string(),
-            "--report".into(),
-            report(role).display().to_string(),
-        ]
-    };
     let here = Placement::of(plan, opts)?;
-    if here.viewer {
-        let flag = if opts.rrd.is_some() {
-            "--rrd"
-        } else {
-            "--viewer"
-        };
-        require_installed("hil-viewer-bridge", flag)?;
-    }
-    if here.plant && plan.config.drive.is_some() {
-        require_installed("hil-drive-bridge", "a drive in the plant's place")?;
-    }
-    if here.gateway {
-        require_installed("hil-gateway", "a loop across hosts")?;
-    }
-    let mut members = Vec::new();
-    if here.gateway {
-        let mut args = common("gateway");
-        let host = opts.host.clone().unwrap_or_default();
-        args.extend(["--host".into(), host]);
-        args.extend(["--logger".into(), opts.logger.to_string()]);
-        args.extend(["--viewer".into(), opts.bridge().to_string()]);
-        if !opts.rt_priority {
-            args.extend(["--fifo-priority".into(), "0".into()]);
-        }
-        members.push(spawn("gateway", "hil-gateway", &args)?);
-    }
-    let logger_args = |part: usize| {
-        let mut args = common("logger");
-        args.extend([
-            "--mcap".into(),
-            part_path(&opts.mcap, part).display().to_string(),
-        ]);
-        if part > 0 {
-            let earlier = part_path(&opts.mcap, part - 1);
-            args.extend(["--continues".into(), earlier.display().to_string()]);
-        }
-        args
+    require_binaries(plan, &here, opts)?;
+    let launch = Launch {
+        plan,
+        config_path,
+        opts,
     };
-    // The recording's files: one, unless the logger died and another continued.
-    let mut parts = 1;
-    if here.logger {
-        members.push(spawn("logger", "hil-logger", &logger_args(0))?);
-    }
-    if here.viewer {
-        let mut args = common("viewer");
-        if let Some(rrd) = &opts.rrd {
-            args.extend(["--rrd".into(), rrd.display().to_string()]);
-        }
-        if let Some(url) = &opts.viewer {
-            args.extend(["--viewer".into(), url.clone()]);
-        }
-        if opts.allow_remote {
-            args.push("--allow-remote".into());
-        }
-        members.push(spawn("viewer", "hil-viewer-bridge", &args)?);
-    }
-    if here.refgen {
-        let mut refgen_args = common("refgen");
-        if !opts.rt_priority {
-            refgen_args.extend(["--fifo-priority".into(), "0".into()]);
-        }
-        members.push(spawn("refgen", "hil-refgen", &refgen_args)?);
-    }
-    let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
-    if here.ctrl {
-        let mut ctrl_args = common("ctrl");
-        ctrl_args.extend(hot_spin.clone());
-        if !opts.rt_priority {
-            ctrl_args.extend(["--fifo-priority".into(), "0".into()]);
-        }
-        members.push(spawn("ctrl", "hil-ctrl", &ctrl_args)?);
-    }
-    if here.plant {
-        let mut plant_args = common("plant");
-        plant_args.extend(hot_spin);
-        plant_args.extend(["--logger".into(), opts.logger.to_string()]);
-        if opts.bridge() {
-            plant_args.extend(["--extra-subscribers".into(), "1".into()]);
-        }
-        if !opts.rt_priority {
-            plant_args.extend(["--fifo-priority".into(), "0".into()]);
-        }
-        // A drive behind the bridge takes the plant's place and role; nothing else changes.
-        let plant_binary = if plan.config.drive.is_some() {
-            "hil-drive-bridge"
-        } else {
-            "hil-plant"
-        };
-        members.push(spawn("plant", plant_binary, &plant_args)?);
-    }
-    if opts.pin {
-        pin(&members)?;
-    }
-
-    let monitor = LoopNode::join(&settings.name, hil_contract::Role::Supervisor).ok();
-    let mut status = monitor
-        .as_ref()
-        .and_then(|n| n.inbox::<StatusSample>(None, 16, false).ok());
-    let show = !opts.quiet && std::io::stderr().is_terminal();
+    let mut members = launch.start(&here)?;
     let started = Instant::now();
-    let (mut plant_tick, mut plant_rate, mut misses, mut rms) = (0.0, 0.0, 0.0, f64::NAN);
-    let mut forwarded_stop = false;
-    let mut forwarded_quick = false;
-    let mut failure: Option<String> = None;
-    let mut last_line = Instant::now();
-    loop {
-        // A second Ctrl-C asks for a quick stop: the clock master stops the loop and sends a
-        // drive the CiA 402 quick stop (a quick stop is a stop too, so it is sent alone).
-        let quick = stops.get() >= 2;
-        if stop.is_set() && (!forwarded_stop || (quick && !forwarded_quick)) {
-            let sig = if quick {
-                QUICK_STOP_SIGNAL
-            } else {
-                libc::SIGINT
-            };
-            forwarded_stop = true;
-            forwarded_quick |= quick;
-            if quick && !opts.quiet {
-                eprintln!("\nhil up: quick stop: the drive is sent the CiA 402 quick stop");
-            }
-            match members.iter().find(|m| m.role == "plant") {
-                Some(plant) => signal(plant, sig),
-                // A host without the clock stops its part; its gateway's going ends the loop
-                // on the others, saying so.
-                None => members.iter().for_each(|m| signal(m, libc::SIGINT)),
-            }
-        }
-        // Peers notice a dead process too and exit with an error of their own; the one that
-        // was killed is the cause, so it is named first when both are seen at once.
-        let mut ended = Vec::new();
-        for i in 0..members.len() {
-            let m = &mut members[i];
-            if m.exit.is_none()
-                && let Some(status) = m.child.try_wait()?
-            {
-                m.exit = Some(status);
-                if m.role == "logger"
-                    && settings.logger_restart
-                    && logger_restartable(status, parts, &members)
-                {
-                    let dead = format!("{} (pid {})", members[i].binary, members[i].child.id());
-                    members[i] = spawn("logger", "hil-logger", &logger_args(parts))?;
-                    if opts.pin {
-                        pin(std::slice::from_ref(&members[i]))?;
-                    }
-                    eprintln!(
-                        "hil up: {dead} {}; hil-logger (pid {}) continues the recording in {}",
-                        describe(status),
-                        members[i].child.id(),
-                        part_path(&opts.mcap, parts).display()
-                    );
-                    parts += 1;
-                    continue;
-                }
-                let m = &members[i];
-                if !status.success() {
-                    use std::os::unix::process::ExitStatusExt;
-                    ended.push((
-                        status.signal().is_none(),
-                        format!("{} (pid {}) {}", m.binary, m.child.id(), describe(status)),
-                    ));
-                }
-            }
-        }
-        ended.sort();
-        if failure.is_none() {
-            failure = ended.into_iter().next().map(|(_, what)| what);
-        }
-        if failure.is_some() {
-            // The plant first, so that the loop stops applying commands and ends its streams;
-            // then the others, which drain what the plant sent and finalise their files.
-            let plant_first: Vec<usize> = (0..members.len())
-                .filter(|&i| members[i].role == "plant")
-                .chain((0..members.len()).filter(|&i| members[i].role != "plant"))
-                .collect();
-            // A gateway that has not failed may be about to tell why (a link silent for its
-            // lease is lost): it gets that long to say so before it is stopped.
-            let gateway_grace = plan.config.hosts.as_ref().map_or(Duration::ZERO, |h| {
-                Duration::from_millis(2 * h.gateway.lease_ms + 500)
-            });
-            for i in plant_first {
-                let m = &mut members[i];
-                if m.role == "gateway" {
-                    let deadline = Instant::now() + gateway_grace;
-                    while m.exit.is_none() && Instant::now() < deadline {
-                        m.exit = m.child.try_wait()?;
-                        std::thread::sleep(Duration::from_millis(5));
-                    }
-                }
-                signal(m, libc::SIGTERM);
-                let deadline = Instant::now() + Duration::from_secs(3);
-                while m.exit.is_none() && Instant::now() < deadline {
-                    m.exit = m.child.try_wait()?;
-                    std::thread::sleep(Duration::from_millis(5));
-                }
-                if m.exit.is_none() {
-                    signal(m, libc::SIGKILL);
-                    m.exit = Some(m.child.wait()?);
-                }
-            }
-            break;
-        }
-        if members.iter().all(|m| m.exit.is_some()) {
-            break;
-        }
-        if let Some(inbox) = status.as_mut() {
-            while let Ok(Some(frame)) = inbox.try_next() {
-                match StatusReport::of(&frame) {
-                    Some(StatusReport::ClockMaster {
-                        ticks,
-                        misses: m,
-                        ticks_per_s,
-                    }) => (plant_tick, misses, plant_rate) = (ticks, m, ticks_per_s),
-                    Some(StatusReport::Logger { tracking_rms, .. }) => rms = tracking_rms,
-                    Some(
-                        StatusReport::Publisher { .. }
-                        | StatusReport::ClockTiming { .. }
-                        | StatusReport::Buffer { .. },
-                    )
-                    | None => {}
-                }
-            }
-        }
-        if show && last_line.elapsed() > Duration::from_millis(200) {
-            last_line = Instant::now();
-            let mut err = std::io::stderr();
-            let _ = write!(
-                err,
-                "\r\x1b[2K tick {:>9}/{}  {:>9.0} ticks/s  misses {:>5}  rms error {:.3e}  {:.1} s",
-                plant_tick as u64,
-                plan.ticks,
-                plant_rate,
-                misses as u64,
-                rms,
-                started.elapsed().as_secs_f64()
-            );
-            let _ = err.flush();
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    if show {
-        eprint!("\r\x1b[2K");
-    }
-    let parts: Vec<PathBuf> = (0..parts).map(|n| part_path(&opts.mcap, n)).collect();
+    let watched = launch.watch(&mut members, &stop, &stops)?;
+    let parts: Vec<PathBuf> = (0..watched.parts)
+        .map(|n| part_path(&opts.mcap, n))
+        .collect();
     recover_dead_parts(&parts)?;
-    if let Some(f) = failure {
+    if let Some(f) = watched.failure {
         // The plant's own count is exact; the status line's is up to 100 ms old.
-        let last_tick = ProcessReport::read(&opts.run_dir.join("plant.json"))
+        let last_tick = ProcessReport::read(&report_path(opts, Role::Plant))
             .ok()
             .and_then(|r| match r.details {
                 Details::ClockMaster(m) => Some(m.ticks),
                 _ => None,
             })
-            .unwrap_or(plant_tick as u64);
+            .unwrap_or(watched.last_tick);
         let kept = if here.logger {
             format!("; recording {} finalised", opts.mcap.display())
         } else {
@@ -436,6 +201,377 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     Ok(summary)
 }
 
+/// What this host's part needs beyond the loop's own binaries, which the install's background
+/// part may not have linked yet: said before any process starts.
+fn require_binaries(plan: &Plan, here: &Placement, opts: &UpOptions) -> Result<(), BadInput> {
+    if here.viewer {
+        let flag = if opts.rrd.is_some() {
+            "--rrd"
+        } else {
+            "--viewer"
+        };
+        require_installed("hil-viewer-bridge", flag)?;
+    }
+    if here.plant && plan.config.drive.is_some() {
+        require_installed("hil-drive-bridge", "a drive in the plant's place")?;
+    }
+    if here.gateway {
+        require_installed("hil-gateway", "a loop across hosts")?;
+    }
+    Ok(())
+}
+
+/// How `hil up` ended watching its processes.
+struct Watched {
+    /// The first process that failed, named, if one did.
+    failure: Option<String>,
+    /// The recording's files: one, unless the logger died and another continued.
+    parts: usize,
+    /// The clock master's last tick seen on the status stream.
+    last_tick: u64,
+}
+
+/// The processes of this host's part of a loop, started from one plan and one set of options.
+struct Launch<'a> {
+    plan: &'a Plan,
+    config_path: &'a Path,
+    opts: &'a UpOptions,
+}
+
+impl Launch<'_> {
+    /// Every process's arguments start with the loop's file and its report.
+    fn common(&self, role: Role) -> Vec<String> {
+        vec![
+            "--config".into(),
+            self.config_path.display().to_string(),
+            "--report".into(),
+            report_path(self.opts, role).display().to_string(),
+        ]
+    }
+
+    /// The arguments of the logger writing part `part` of the recording.
+    fn logger_args(&self, part: usize) -> Vec<String> {
+        let mut args = self.common(Role::Logger);
+        args.extend([
+            "--mcap".into(),
+            part_path(&self.opts.mcap, part).display().to_string(),
+        ]);
+        if part > 0 {
+            let earlier = part_path(&self.opts.mcap, part - 1);
+            args.extend(["--continues".into(), earlier.display().to_string()]);
+        }
+        args
+    }
+
+    /// Starts this host's processes, consumers first and the clock master last (it waits for
+    /// everyone at the start barrier anyway, but then the barrier is rarely waited at), and
+    /// pins them when asked.
+    fn start(&self, here: &Placement) -> anyhow::Result<Vec<Member>> {
+        let opts = self.opts;
+        let no_fifo = || -> Vec<String> {
+            if opts.rt_priority {
+                Vec::new()
+            } else {
+                vec!["--fifo-priority".into(), "0".into()]
+            }
+        };
+        let mut members = Vec::new();
+        if here.gateway {
+            let mut args = self.common(Role::Gateway);
+            let host = opts.host.clone().unwrap_or_default();
+            args.extend(["--host".into(), host]);
+            args.extend(["--logger".into(), opts.logger.to_string()]);
+            args.extend(["--viewer".into(), opts.bridge().to_string()]);
+            args.extend(no_fifo());
+            members.push(spawn(Role::Gateway, "hil-gateway", &args)?);
+        }
+        if here.logger {
+            members.push(spawn(Role::Logger, "hil-logger", &self.logger_args(0))?);
+        }
+        if here.viewer {
+            let mut args = self.common(Role::Viewer);
+            if let Some(rrd) = &opts.rrd {
+                args.extend(["--rrd".into(), rrd.display().to_string()]);
+            }
+            if let Some(url) = &opts.viewer {
+                args.extend(["--viewer".into(), url.clone()]);
+            }
+            if opts.allow_remote {
+                args.push("--allow-remote".into());
+            }
+            members.push(spawn(Role::Viewer, "hil-viewer-bridge", &args)?);
+        }
+        if here.refgen {
+            let mut args = self.common(Role::ReferenceGenerator);
+            args.extend(no_fifo());
+            members.push(spawn(Role::ReferenceGenerator, "hil-refgen", &args)?);
+        }
+        let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
+        if here.ctrl {
+            let mut args = self.common(Role::Controller);
+            args.extend(hot_spin.clone());
+            args.extend(no_fifo());
+            members.push(spawn(Role::Controller, "hil-ctrl", &args)?);
+        }
+        if here.plant {
+            // A drive behind the bridge takes the plant's place; nothing else changes.
+            let (role, binary) = if self.plan.config.drive.is_some() {
+                (Role::DriveBridge, "hil-drive-bridge")
+            } else {
+                (Role::Plant, "hil-plant")
+            };
+            let mut args = self.common(role);
+            args.extend(hot_spin);
+            args.extend(["--logger".into(), opts.logger.to_string()]);
+            if opts.bridge() {
+                args.extend(["--extra-subscribers".into(), "1".into()]);
+            }
+            args.extend(no_fifo());
+            members.push(spawn(role, binary, &args)?);
+        }
+        if opts.pin {
+            pin(&members)?;
+        }
+        Ok(members)
+    }
+
+    /// Watches the processes until they have all ended or one has failed: forwards a stop
+    /// (a second Ctrl-C as a quick stop) to the clock master, puts a new logger in a dead
+    /// one's place, stops everyone in order on a failure, and shows the loop's progress.
+    fn watch(
+        &self,
+        members: &mut [Member],
+        stop: &StopFlag,
+        stops: &StopCount,
+    ) -> anyhow::Result<Watched> {
+        let (plan, opts) = (self.plan, self.opts);
+        let mut progress = Progress::new(plan, opts);
+        let mut forwarded = Forwarded::default();
+        let mut parts = 1;
+        let mut failure: Option<String> = None;
+        loop {
+            forwarded.stop(members, stop, stops, opts.quiet);
+            let ended = self.reap(members, &mut parts)?;
+            if failure.is_none() {
+                failure = ended;
+            }
+            if failure.is_some() {
+                stop_in_order(plan, members)?;
+                break;
+            }
+            if members.iter().all(|m| m.exit.is_some()) {
+                break;
+            }
+            progress.update();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        progress.clear();
+        Ok(Watched {
+            failure,
+            parts,
+            last_tick: progress.plant_tick as u64,
+        })
+    }
+
+    /// Takes the exit status of every process that ended; a killed logger is replaced by one
+    /// that continues the recording in the next part. Returns the failed process that caused
+    /// the others' errors, if any: peers notice a dead process too and exit with an error of
+    /// their own, so one killed by a signal is named before one that exited with a code.
+    fn reap(&self, members: &mut [Member], parts: &mut usize) -> anyhow::Result<Option<String>> {
+        let settings = self.plan.settings();
+        let mut ended = Vec::new();
+        for i in 0..members.len() {
+            let m = &mut members[i];
+            if m.exit.is_some() {
+                continue;
+            }
+            let Some(status) = m.child.try_wait()? else {
+                continue;
+            };
+            m.exit = Some(status);
+            if m.role == Role::Logger
+                && settings.logger_restart
+                && logger_restartable(status, *parts, members)
+            {
+                let dead = format!("{} (pid {})", members[i].binary, members[i].child.id());
+                members[i] = spawn(Role::Logger, "hil-logger", &self.logger_args(*parts))?;
+                if self.opts.pin {
+                    pin(std::slice::from_ref(&members[i]))?;
+                }
+                eprintln!(
+                    "hil up: {dead} {}; hil-logger (pid {}) continues the recording in {}",
+                    describe(status),
+                    members[i].child.id(),
+                    part_path(&self.opts.mcap, *parts).display()
+                );
+                *parts += 1;
+                continue;
+            }
+            let m = &members[i];
+            if !status.success() {
+                use std::os::unix::process::ExitStatusExt;
+                ended.push((
+                    status.signal().is_none(),
+                    format!("{} (pid {}) {}", m.binary, m.child.id(), describe(status)),
+                ));
+            }
+        }
+        ended.sort();
+        Ok(ended.into_iter().next().map(|(_, what)| what))
+    }
+}
+
+/// The stop signals `hil up` has passed on to the loop.
+#[derive(Default)]
+struct Forwarded {
+    stop: bool,
+    quick: bool,
+}
+
+impl Forwarded {
+    /// A stop asked of `hil up` goes to the clock master, which ends the loop at a tick
+    /// boundary; a second Ctrl-C asks for a quick stop (the clock master sends a drive the
+    /// CiA 402 quick stop; a quick stop is a stop too, so it is sent alone).
+    fn stop(&mut self, members: &[Member], stop: &StopFlag, stops: &StopCount, quiet: bool) {
+        let quick = stops.get() >= 2;
+        if !stop.is_set() || (self.stop && (!quick || self.quick)) {
+            return;
+        }
+        let sig = if quick {
+            QUICK_STOP_SIGNAL
+        } else {
+            libc::SIGINT
+        };
+        self.stop = true;
+        self.quick |= quick;
+        if quick && !quiet {
+            eprintln!("\nhil up: quick stop: the drive is sent the CiA 402 quick stop");
+        }
+        match members.iter().find(|m| m.role.is_clock_master()) {
+            Some(plant) => signal(plant, sig),
+            // A host without the clock stops its part; its gateway's going ends the loop on
+            // the others, saying so.
+            None => members.iter().for_each(|m| signal(m, libc::SIGINT)),
+        }
+    }
+}
+
+/// After a failure: the clock master first, so that the loop stops applying commands and ends
+/// its streams; then the others, which drain what it sent and finalise their files.
+fn stop_in_order(plan: &Plan, members: &mut [Member]) -> anyhow::Result<()> {
+    let plant_first: Vec<usize> = (0..members.len())
+        .filter(|&i| members[i].role.is_clock_master())
+        .chain((0..members.len()).filter(|&i| !members[i].role.is_clock_master()))
+        .collect();
+    // A gateway that has not failed may be about to tell why (a link silent for its lease is
+    // lost): it gets that long to say so before it is stopped.
+    let gateway_grace = plan.config.hosts.as_ref().map_or(Duration::ZERO, |h| {
+        Duration::from_millis(2 * h.gateway.lease_ms + 500)
+    });
+    for i in plant_first {
+        let m = &mut members[i];
+        if m.role == Role::Gateway {
+            let deadline = Instant::now() + gateway_grace;
+            while m.exit.is_none() && Instant::now() < deadline {
+                m.exit = m.child.try_wait()?;
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        signal(m, libc::SIGTERM);
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while m.exit.is_none() && Instant::now() < deadline {
+            m.exit = m.child.try_wait()?;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if m.exit.is_none() {
+            signal(m, libc::SIGKILL);
+            m.exit = Some(m.child.wait()?);
+        }
+    }
+    Ok(())
+}
+
+/// The one-line progress of a running loop on a terminal, from the status stream.
+struct Progress {
+    status: Option<Inbox<StatusSample>>,
+    /// Kept so that the status subscriber stays attached.
+    _monitor: Option<LoopNode>,
+    show: bool,
+    ticks: u64,
+    started: Instant,
+    last_line: Instant,
+    plant_tick: f64,
+    plant_rate: f64,
+    misses: f64,
+    rms: f64,
+}
+
+impl Progress {
+    fn new(plan: &Plan, opts: &UpOptions) -> Progress {
+        let monitor = LoopNode::join(&plan.settings().name, Role::Supervisor).ok();
+        let status = monitor
+            .as_ref()
+            .and_then(|n| n.inbox::<StatusSample>(None, 16, false).ok());
+        Progress {
+            status,
+            _monitor: monitor,
+            show: !opts.quiet && std::io::stderr().is_terminal(),
+            ticks: plan.ticks,
+            started: Instant::now(),
+            last_line: Instant::now(),
+            plant_tick: 0.0,
+            plant_rate: 0.0,
+            misses: 0.0,
+            rms: f64::NAN,
+        }
+    }
+
+    fn update(&mut self) {
+        if let Some(inbox) = self.status.as_mut() {
+            while let Ok(Some(frame)) = inbox.try_next() {
+                match StatusReport::of(&frame) {
+                    Some(StatusReport::ClockMaster {
+                        ticks,
+                        misses,
+                        ticks_per_s,
+                    }) => {
+                        (self.plant_tick, self.misses, self.plant_rate) =
+                            (ticks, misses, ticks_per_s)
+                    }
+                    Some(StatusReport::Logger { tracking_rms, .. }) => self.rms = tracking_rms,
+                    Some(
+                        StatusReport::Publisher { .. }
+                        | StatusReport::ClockTiming { .. }
+                        | StatusReport::Buffer { .. },
+                    )
+                    | None => {}
+                }
+            }
+        }
+        if self.show && self.last_line.elapsed() > Duration::from_millis(200) {
+            self.last_line = Instant::now();
+            let mut err = std::io::stderr();
+            let _ = write!(
+                err,
+                "\r\x1b[2K tick {:>9}/{}  {:>9.0} ticks/s  misses {:>5}  rms error {:.3e}  {:.1} s",
+                self.plant_tick as u64,
+                self.ticks,
+                self.plant_rate,
+                self.misses as u64,
+                self.rms,
+                self.started.elapsed().as_secs_f64()
+            );
+            let _ = err.flush();
+        }
+    }
+
+    fn clear(&self) {
+        if self.show {
+            eprint!("\r\x1b[2K");
+        }
+    }
+}
+
 /// How often `hil up` starts a new logger in a dead one's place during one run: a logger that
 /// keeps dying has a cause a restart does not remove.
 const LOGGER_RESTARTS: usize = 3;
@@ -448,7 +584,7 @@ fn logger_restartable(status: ExitStatus, parts: usize, members: &[Member]) -> b
         && parts <= LOGGER_RESTARTS
         && members
             .iter()
-            .all(|m| m.role == "logger" || m.exit.is_none())
+            .all(|m| m.role == Role::Logger || m.exit.is_none())
 }
 
 /// Each part whose logger died (all but the last) gets the summary and index its writer never
@@ -575,7 +711,7 @@ fn summarise(
     let mut summary = Summary::for_plan("hil up", plan);
     let mut reports = Vec::new();
     for m in members {
-        let path = opts.run_dir.join(format!("{}.json", m.role));
+        let path = report_path(opts, m.role);
         reports.push(
             ProcessReport::read(&path)
                 .with_context(|| format!("{} left no report at {}", m.binary, path.display()))?,

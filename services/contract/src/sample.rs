@@ -186,6 +186,12 @@ impl Role {
         }
     }
 
+    /// Whether the process is the loop's clock master: the plant, or a drive bridge in its
+    /// place.
+    pub fn is_clock_master(self) -> bool {
+        matches!(self, Role::Plant | Role::DriveBridge)
+    }
+
     /// The name of the process's node in its loop (`hil/<loop>/<node>`), which peers report
     /// when it dies. A drive bridge stands in the plant's place and takes its name.
     pub fn node_name(self) -> &'static str {
