@@ -22,7 +22,7 @@ use hil_contract::{
     Stream, TimingSample, TruthSample,
 };
 use hil_plan::{Mode, Plan};
-use hil_transport::clock::{now_ns, request_realtime};
+use hil_transport::clock::{RealtimeGrant, now_ns, request_realtime};
 use hil_transport::stop::StopFlag;
 use hil_transport::{Attendance, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 
@@ -203,32 +203,7 @@ pub fn run(
 ) -> Result<(), MasterError> {
     let stop = StopFlag::install()
         .map_err(|e| MasterError::Loop(format!("installing signal handlers: {e}")))?;
-    let node = LoopNode::join(&setup.loop_name, setup.role)?.retaining(setup.retention);
-    let mut references =
-        node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?;
-    let mut commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
-    let mut sensors = node.outbox::<SensorSample>(true)?;
-    let mut truth = if setup.truth_len > 0 {
-        Some(node.outbox::<TruthSample>(false)?)
-    } else {
-        None
-    };
-    let mut ports = SidePorts {
-        timing: if setup.timing {
-            Some(node.outbox::<TimingSample>(false)?)
-        } else {
-            None
-        },
-    };
-    let mut status = node.outbox::<StatusSample>(false)?;
-    node.await_attendance(
-        &Attendance {
-            needs: setup.attendance.clone(),
-        },
-        Duration::from_secs_f64(setup.attach_timeout_s),
-        &stop,
-    )
-    .map_err(MasterError::Loop)?;
+    let mut ports = MasterPorts::open(setup, &stop)?;
     side.start().map_err(side_err)?;
     // In real time every miss is looked at beside the host's steal; a watch that cannot start
     // leaves the misses unattributed, which the report says.
@@ -239,30 +214,17 @@ pub fn run(
     };
     let grant = setup.realtime.then(|| request_realtime(args.fifo_priority));
     if let Some(g) = &grant {
-        match side.pacer() {
-            Some(pacer) => eprintln!(
-                "{}: real-time at {} Hz, {pacer} paces: {}",
-                setup.role.process(),
-                setup.rate_hz,
-                g.note
-            ),
-            None => eprintln!(
-                "{}: real-time at {} Hz: {}",
-                setup.role.process(),
-                setup.rate_hz,
-                g.note
-            ),
-        }
+        announce_realtime(setup, side, g);
     }
     let mut tick = Tick {
         setup,
         policy: args.wait_policy(),
         stop: &stop,
-        references: &mut references,
-        commands: &mut commands,
-        sensors: &mut sensors,
-        truth: truth.as_mut(),
-        status: &mut status,
+        references: &mut ports.references,
+        commands: &mut ports.commands,
+        sensors: &mut ports.sensors,
+        truth: ports.truth.as_mut(),
+        status: &mut ports.status,
         latency: Distribution::default(),
         wake: Distribution::default(),
         wall_start_ns: now_ns(),
@@ -277,7 +239,7 @@ pub fn run(
             0
         }),
     };
-    let outcome = tick.run(side, &mut ports);
+    let outcome = tick.run(side, &mut ports.side);
     let mut fault = tick.fault.take();
     if let Err(MasterError::Ipc(IpcError::Frame(f))) = &outcome
         && fault.is_none()
@@ -299,56 +261,22 @@ pub fn run(
         setup.dt_ns,
     );
     let wall_start_ns = tick.wall_start_ns;
-    // The loop's streams end whatever stopped it, so that every consumer finishes its files;
-    // a rejected sample is recorded in the end markers (the safe state: no command applied).
-    // Each end marker carries the number of samples its stream carried.
-    let dt_ns = setup.dt_ns;
     let quick = stop.is_quick();
-    let end = |n: u64| match &fault {
-        Some(f) => Frame::end_with(n, n * dt_ns, f),
-        None => {
-            let mut marker = Frame::end(n, n * dt_ns);
-            if stop.is_set() {
-                marker.flags |= Frame::STOPPED | if quick { Frame::QUICK_STOP } else { 0 };
-            }
-            marker
-        }
-    };
-    sensors.send(end(sensors.sent()))?;
-    if let Some(t) = truth.as_mut() {
-        t.send(end(t.sent()))?;
-    }
-    if let Some(t) = ports.timing.as_mut() {
-        t.send(end(t.sent()))?;
-    }
+    ports.end_streams(setup.dt_ns, fault.as_ref(), stop.is_set(), quick)?;
     let closed = if quick {
         side.quick_stop()
     } else {
         side.close()
     };
     let wall_s = now_ns().saturating_sub(wall_start_ns) as f64 * 1e-9;
-    let published = sensors.sent();
+    let published = ports.sensors.sent();
     match &args.report {
         None => eprintln!(
             "{}",
             side.summary_line(setup.role.process(), completed, published, wall_s)
         ),
         Some(path) => {
-            let mut report = ProcessReport::new(setup.role, Details::Counts);
-            report.published.insert(Stream::Sensor, published);
-            if let Some(t) = &ports.timing {
-                report.published.insert(Stream::Timing, t.sent());
-            }
-            if let Some(t) = &truth {
-                report.published.insert(Stream::Truth, t.sent());
-            }
-            report.received.insert(Stream::Command, commands.received());
-            report
-                .received
-                .insert(Stream::Reference, references.received());
-            report.backpressure_events = sensors.backpressure_events()
-                + ports.timing.as_ref().map_or(0, |t| t.backpressure_events())
-                + truth.as_ref().map_or(0, |t| t.backpressure_events());
+            let mut report = ports.report(setup.role);
             report.details = Details::ClockMaster(Box::new(ClockMasterReport {
                 ticks: completed,
                 wall_s,
@@ -356,7 +284,7 @@ pub fn run(
                 quick_stop: quick,
                 abandoned_tick: abandoned.then_some(completed),
                 error: outcome.as_ref().err().map(|e| e.to_string()),
-                late_commands: commands.late(),
+                late_commands: ports.commands.late(),
                 sensor_to_command_ns: latency.percentiles(),
                 realtime: grant,
                 misses_steal: attribution.steal,
@@ -373,6 +301,133 @@ pub fn run(
     }
     outcome?;
     closed.map_err(side_err)
+}
+
+fn announce_realtime(setup: &MasterSetup, side: &dyn PlantSide, grant: &RealtimeGrant) {
+    match side.pacer() {
+        Some(pacer) => eprintln!(
+            "{}: real-time at {} Hz, {pacer} paces: {}",
+            setup.role.process(),
+            setup.rate_hz,
+            grant.note
+        ),
+        None => eprintln!(
+            "{}: real-time at {} Hz: {}",
+            setup.role.process(),
+            setup.rate_hz,
+            grant.note
+        ),
+    }
+}
+
+/// The clock master's ports, opened subscribers first (a peer that sees a publisher knows the
+/// process is attached), then held until every consumer of the loop has attached.
+struct MasterPorts {
+    references: Inbox<ReferenceSample>,
+    commands: Inbox<CommandSample>,
+    sensors: Outbox<SensorSample>,
+    truth: Option<Outbox<TruthSample>>,
+    side: SidePorts,
+    status: Outbox<StatusSample>,
+    /// Dropped after the ports (fields drop in order), as the node outlived them before.
+    _node: LoopNode,
+}
+
+impl MasterPorts {
+    fn open(setup: &MasterSetup, stop: &StopFlag) -> Result<MasterPorts, MasterError> {
+        let node = LoopNode::join(&setup.loop_name, setup.role)?.retaining(setup.retention);
+        let references =
+            node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?;
+        let commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
+        let sensors = node.outbox::<SensorSample>(true)?;
+        let truth = if setup.truth_len > 0 {
+            Some(node.outbox::<TruthSample>(false)?)
+        } else {
+            None
+        };
+        let side = SidePorts {
+            timing: if setup.timing {
+                Some(node.outbox::<TimingSample>(false)?)
+            } else {
+                None
+            },
+        };
+        let status = node.outbox::<StatusSample>(false)?;
+        node.await_attendance(
+            &Attendance {
+                needs: setup.attendance.clone(),
+            },
+            Duration::from_secs_f64(setup.attach_timeout_s),
+            stop,
+        )
+        .map_err(MasterError::Loop)?;
+        Ok(MasterPorts {
+            references,
+            commands,
+            sensors,
+            truth,
+            side,
+            status,
+            _node: node,
+        })
+    }
+
+    /// The loop's streams end whatever stopped it, so that every consumer finishes its files;
+    /// a rejected sample is recorded in the end markers (the safe state: no command applied),
+    /// a stop flags them `STOPPED` (and `QUICK_STOP`). Each end marker carries the number of
+    /// samples its stream carried.
+    fn end_streams(
+        &mut self,
+        dt_ns: u64,
+        fault: Option<&EndFault>,
+        stopped: bool,
+        quick: bool,
+    ) -> Result<(), IpcError> {
+        let end = |n: u64| match fault {
+            Some(f) => Frame::end_with(n, n * dt_ns, f),
+            None => {
+                let mut marker = Frame::end(n, n * dt_ns);
+                if stopped {
+                    marker.flags |= Frame::STOPPED | if quick { Frame::QUICK_STOP } else { 0 };
+                }
+                marker
+            }
+        };
+        self.sensors.send(end(self.sensors.sent()))?;
+        if let Some(t) = self.truth.as_mut() {
+            t.send(end(t.sent()))?;
+        }
+        if let Some(t) = self.side.timing.as_mut() {
+            t.send(end(t.sent()))?;
+        }
+        Ok(())
+    }
+
+    /// The process's counts, per stream.
+    fn report(&self, role: Role) -> ProcessReport {
+        let mut report = ProcessReport::new(role, Details::Counts);
+        report.published.insert(Stream::Sensor, self.sensors.sent());
+        if let Some(t) = &self.side.timing {
+            report.published.insert(Stream::Timing, t.sent());
+        }
+        if let Some(t) = &self.truth {
+            report.published.insert(Stream::Truth, t.sent());
+        }
+        report
+            .received
+            .insert(Stream::Command, self.commands.received());
+        report
+            .received
+            .insert(Stream::Reference, self.references.received());
+        report.backpressure_events = self.sensors.backpressure_events()
+            + self
+                .side
+                .timing
+                .as_ref()
+                .map_or(0, |t| t.backpressure_events())
+            + self.truth.as_ref().map_or(0, |t| t.backpressure_events());
+        report
+    }
 }
 
 /// The tick loop's state.
