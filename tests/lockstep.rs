@@ -76,6 +76,45 @@ fn multi_process_lockstep_is_bit_identical_to_in_process() {
     assert!(bytes_up == bytes_run, "whole files differ");
 }
 
+/// Every rig, named alone (`--rig X`: its own controller and scenario) or described in a file:
+/// a lockstep `hil up` writes the same bytes as `hil run` of the same loop.
+#[test]
+fn every_rig_alone_runs_and_lockstep_is_bit_identical_to_in_process() {
+    let lab_axis = format!("{}/../docs/rigs/lab-axis.toml", env!("CARGO_MANIFEST_DIR"));
+    for (label, loop_args) in [
+        ("emps-lqg", vec!["--rig", "emps-lqg"]),
+        ("ells", vec!["--rig", "ells"]),
+        ("lab-axis", vec!["--config", lab_axis.as_str()]),
+    ] {
+        let dir = scratch(&format!("every-rig-{label}"));
+        let name = loop_name(&format!("rig-{label}"));
+        let (up_dir, run_dir) = (dir.join("up"), dir.join("run"));
+        let (up_dir, run_dir) = (up_dir.display().to_string(), run_dir.display().to_string());
+        let mut common = vec!["--loop", name.as_str(), "--ticks", "3000", "--quiet"];
+        common.extend(&loop_args);
+        let mut up = vec![
+            "up", "--plant", "sim", "--mode", "lockstep", "--out", &up_dir,
+        ];
+        up.extend(&common);
+        let mut run = vec!["run", "--out", &run_dir];
+        run.extend(&common);
+        hil_ok(&up);
+        hil_ok(&run);
+        let bytes_up = std::fs::read(dir.join("up/run.mcap")).unwrap();
+        let bytes_run = std::fs::read(dir.join("run/run.mcap")).unwrap();
+        let recording = recording(&dir.join("up/run.mcap"));
+        assert_eq!(
+            recording.channel("command").map(|c| c.payloads.len()),
+            Some(3000),
+            "{label}: every tick commanded"
+        );
+        assert!(
+            bytes_up == bytes_run,
+            "{label}: hil up and hil run recordings differ"
+        );
+    }
+}
+
 /// Two loops with different names run at the same time and neither disturbs the other: each
 /// produces exactly what it produces alone.
 #[test]

@@ -632,3 +632,6 @@ impl Tick<'_> {
         ))
     }
 }
+#[cfg(test)]
+#[path = "master_tests.rs"]
+mod tests;
