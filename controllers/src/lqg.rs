@@ -247,6 +247,9 @@ fn zoh(a: &Mat, b: &Mat, dt: f64) -> Result<(Mat, Mat), ControllerError> {
 }
 
 impl Gains {
+    /// Every gain of `scheme` for the rig's nominal model at the loop's period `dt_s`, stage by
+    /// stage: the plant discretised, the LQR, the feedforwards, the LQE, the residual filter,
+    /// and the observer copied into the fixed-size matrices a tick uses.
     pub fn design(
         scheme: Scheme,
         rig: &PositioningNominal,
@@ -262,103 +265,206 @@ impl Gains {
         let bw = bdw.columns(1, 1).into_owned();
         let c = model.c.clone();
 
-        // LQR: the carriage's position, velocity and acceleration, each as a row of states.
-        let (jl, cs, dc) = (
-            rig.load_inertia_kg_m2,
-            rig.coupling_stiffness_nm_rad,
-            rig.coupling_damping_nm_s_rad,
-        );
-        let visc = 0.5 * (rig.friction.positive.viscous + rig.friction.negative.viscous);
-        let z_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, lead, 0.0, 0.0]);
-        let z_vel = Mat::from_row_slice(1, 5, &[0.0, 0.0, 0.0, lead, 0.0]);
-        let z_acc = Mat::from_row_slice(
-            1,
-            5,
-            &[
-                lead * cs / jl,
-                lead * dc / jl,
-                -lead * cs / jl,
-                -lead * (dc + visc) / jl,
-                0.0,
-            ],
-        );
-        let weight = |z: &Mat, sd: f64| z.transpose() * z / (sd * sd);
-        let q = weight(&z_pos, d.position_sd_m)
-            + weight(&z_vel, d.velocity_sd_m_s)
-            + weight(&z_acc, d.acceleration_sd_m_s2);
-        let r = Mat::from_element(1, 1, 1.0 / (d.control_sd_v * d.control_sd_v));
-        let (kx, ki, regulator_poles) = if scheme == Scheme::Integral {
-            // xI[k+1] = xI[k] + dt·(φl − φr): the integral of the position error [rad·s].
-            let mut a6 = Mat::zeros(6, 6);
-            a6.view_mut((0, 0), (5, 5)).copy_from(&ad);
-            a6[(5, 2)] = dt_s;
-            a6[(5, 5)] = 1.0;
-            let mut b6 = Mat::zeros(6, 1);
-            b6.view_mut((0, 0), (5, 1)).copy_from(&bd);
-            let mut q6 = Mat::zeros(6, 6);
-            q6.view_mut((0, 0), (5, 5)).copy_from(&q);
-            let sd_rad_s = d.integral_sd_m_s / lead;
-            q6[(5, 5)] = 1.0 / (sd_rad_s * sd_rad_s);
-            let lqr = dlqr(&a6, &b6, &q6, &r).map_err(to_err)?;
-            let mut kx = [0.0; 5];
-            kx.copy_from_slice(&lqr.k.as_slice()[..5]);
-            (kx, lqr.k[(0, 5)], lqr.poles)
-        } else {
-            let lqr = dlqr(&ad, &bd, &q, &r).map_err(to_err)?;
-            let mut kx = [0.0; 5];
-            kx.copy_from_slice(lqr.k.as_slice());
-            (kx, 0.0, lqr.poles)
-        };
+        let StateFeedback {
+            kx,
+            ki,
+            poles: regulator_poles,
+        } = state_feedback(scheme, rig, d, &ad, &bd, dt_s)?;
         let kx_row = Mat::from_row_slice(1, 5, &kx);
+        let (kr, kd) = feedforward(&ad, &bd, &bw, &kx_row, dt_s)?;
 
-        // Feedforward from the reference model (triple integrator, exact for parabolas).
-        let s_ref = Mat::from_row_slice(
-            3,
-            3,
-            &[1.0, dt_s, 0.5 * dt_s * dt_s, 0.0, 1.0, dt_s, 0.0, 0.0, 1.0],
-        );
-        let t_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, 1.0, 0.0, 0.0]);
-        let Regulator { pi, gamma } = regulator(
-            &ad,
-            &bd,
-            &Mat::zeros(5, 3),
-            &s_ref,
-            &t_pos,
-            &Mat::from_row_slice(1, 3, &[1.0, 0.0, 0.0]),
-        )
-        .map_err(to_err)?;
-        let kr_m = &kx_row * &pi + &gamma;
-        let kr = [kr_m[(0, 0)], kr_m[(0, 1)], kr_m[(0, 2)]];
-        // And from the constant disturbance torque.
-        let Regulator {
-            pi: pi_d,
-            gamma: gamma_d,
-        } = regulator(
-            &ad,
-            &bd,
-            &bw,
-            &Mat::identity(1, 1),
-            &t_pos,
-            &Mat::zeros(1, 1),
-        )
-        .map_err(to_err)?;
-        let kd = (&kx_row * &pi_d + &gamma_d)[(0, 0)];
-
-        // LQE: fictitious noise at the plant input (LTR), the disturbance's random walk, and
-        // the real sensor noise (tachometer; encoder quantisation).
         let disturbance = scheme.disturbance_state();
+        let observer = Observer::design(disturbance, &ad, &bd, &bw, &c, rig, d)?;
+        let residual_filter = residual_filter(scheme, &observer, &ad, &bw, &c, d.residual_gain)?;
+        let fixed = observer.fixed_size(disturbance, &bw, &c);
+        Ok(Gains {
+            scheme,
+            dt_s,
+            plant: (ad, bd, bw, c),
+            kx,
+            ki,
+            kr,
+            kd: if disturbance || scheme.residual() {
+                kd
+            } else {
+                0.0
+            },
+            a: fixed.a,
+            b: fixed.b,
+            e: fixed.e,
+            c: fixed.c,
+            m: fixed.m,
+            residual_filter,
+            lead_m_rad: lead,
+            servo_gain_nm_v: rig.servo_gain_nm_v,
+            servo_limit_v: rig.servo_limit_v,
+            regulator_poles,
+            observer_poles: observer.lqe.poles,
+        })
+    }
+}
+
+/// The LQR's weights `(Q, R)`: the carriage's position, velocity and acceleration, each as a
+/// row of states, weighted by the reciprocal square of its allowed standard deviation, as is
+/// the control signal.
+fn lqr_weights(rig: &PositioningNominal, d: &LqgDesign) -> (Mat, Mat) {
+    let lead = rig.lead_m_rad;
+    let (jl, cs, dc) = (
+        rig.load_inertia_kg_m2,
+        rig.coupling_stiffness_nm_rad,
+        rig.coupling_damping_nm_s_rad,
+    );
+    let visc = 0.5 * (rig.friction.positive.viscous + rig.friction.negative.viscous);
+    let z_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, lead, 0.0, 0.0]);
+    let z_vel = Mat::from_row_slice(1, 5, &[0.0, 0.0, 0.0, lead, 0.0]);
+    let z_acc = Mat::from_row_slice(
+        1,
+        5,
+        &[
+            lead * cs / jl,
+            lead * dc / jl,
+            -lead * cs / jl,
+            -lead * (dc + visc) / jl,
+            0.0,
+        ],
+    );
+    let weight = |z: &Mat, sd: f64| z.transpose() * z / (sd * sd);
+    let q = weight(&z_pos, d.position_sd_m)
+        + weight(&z_vel, d.velocity_sd_m_s)
+        + weight(&z_acc, d.acceleration_sd_m_s2);
+    let r = Mat::from_element(1, 1, 1.0 / (d.control_sd_v * d.control_sd_v));
+    (q, r)
+}
+
+/// The LQR's state feedback: `Kx` of the plant states, `KI` of the position error integral
+/// (the integral scheme's sixth state; 0 for the others), and the regulator's closed-loop
+/// poles.
+struct StateFeedback {
+    kx: [f64; 5],
+    ki: f64,
+    poles: Vec<nalgebra::Complex<f64>>,
+}
+
+fn state_feedback(
+    scheme: Scheme,
+    rig: &PositioningNominal,
+    d: &LqgDesign,
+    ad: &Mat,
+    bd: &Mat,
+    dt_s: f64,
+) -> Result<StateFeedback, ControllerError> {
+    let lead = rig.lead_m_rad;
+    let (q, r) = lqr_weights(rig, d);
+    if scheme == Scheme::Integral {
+        // xI[k+1] = xI[k] + dt·(φl − φr): the integral of the position error [rad·s].
+        let mut a6 = Mat::zeros(6, 6);
+        a6.view_mut((0, 0), (5, 5)).copy_from(ad);
+        a6[(5, 2)] = dt_s;
+        a6[(5, 5)] = 1.0;
+        let mut b6 = Mat::zeros(6, 1);
+        b6.view_mut((0, 0), (5, 1)).copy_from(bd);
+        let mut q6 = Mat::zeros(6, 6);
+        q6.view_mut((0, 0), (5, 5)).copy_from(&q);
+        let sd_rad_s = d.integral_sd_m_s / lead;
+        q6[(5, 5)] = 1.0 / (sd_rad_s * sd_rad_s);
+        let lqr = dlqr(&a6, &b6, &q6, &r).map_err(to_err)?;
+        let mut kx = [0.0; 5];
+        kx.copy_from_slice(&lqr.k.as_slice()[..5]);
+        Ok(StateFeedback {
+            kx,
+            ki: lqr.k[(0, 5)],
+            poles: lqr.poles,
+        })
+    } else {
+        let lqr = dlqr(ad, bd, &q, &r).map_err(to_err)?;
+        let mut kx = [0.0; 5];
+        kx.copy_from_slice(lqr.k.as_slice());
+        Ok(StateFeedback {
+            kx,
+            ki: 0.0,
+            poles: lqr.poles,
+        })
+    }
+}
+
+/// The reference feedforward `Kr` (of screw angle, speed, acceleration) from the reference
+/// model, a triple integrator that is exact for parabolas, and the disturbance torque's `Kd`
+/// from the constant disturbance model: `K = Kx·Π + Γ` of each regulator equation.
+fn feedforward(
+    ad: &Mat,
+    bd: &Mat,
+    bw: &Mat,
+    kx_row: &Mat,
+    dt_s: f64,
+) -> Result<([f64; 3], f64), ControllerError> {
+    let s_ref = Mat::from_row_slice(
+        3,
+        3,
+        &[1.0, dt_s, 0.5 * dt_s * dt_s, 0.0, 1.0, dt_s, 0.0, 0.0, 1.0],
+    );
+    let t_pos = Mat::from_row_slice(1, 5, &[0.0, 0.0, 1.0, 0.0, 0.0]);
+    let Regulator { pi, gamma } = regulator(
+        ad,
+        bd,
+        &Mat::zeros(5, 3),
+        &s_ref,
+        &t_pos,
+        &Mat::from_row_slice(1, 3, &[1.0, 0.0, 0.0]),
+    )
+    .map_err(to_err)?;
+    let kr_m = kx_row * &pi + &gamma;
+    let kr = [kr_m[(0, 0)], kr_m[(0, 1)], kr_m[(0, 2)]];
+    // And from the constant disturbance torque.
+    let Regulator {
+        pi: pi_d,
+        gamma: gamma_d,
+    } = regulator(ad, bd, bw, &Mat::identity(1, 1), &t_pos, &Mat::zeros(1, 1)).map_err(to_err)?;
+    let kd = (kx_row * &pi_d + &gamma_d)[(0, 0)];
+    Ok((kr, kd))
+}
+
+/// The observer at its designed size `n`: the plant's five states, and the disturbance's
+/// when the scheme has one.
+struct Observer {
+    n: usize,
+    a: Mat,
+    b: Mat,
+    lqe: hil_control::Lqe,
+}
+
+/// The observer in the fixed-size matrices of [`Gains`], so that a tick does not allocate.
+struct FixedObserver {
+    a: SMatrix<f64, NO, NO>,
+    b: Vo,
+    e: Vo,
+    c: SMatrix<f64, 2, NO>,
+    m: SMatrix<f64, NO, 2>,
+}
+
+impl Observer {
+    /// LQE: fictitious noise at the plant input (LTR), the disturbance's random walk, and the
+    /// real sensor noise (tachometer; encoder quantisation).
+    fn design(
+        disturbance: bool,
+        ad: &Mat,
+        bd: &Mat,
+        bw: &Mat,
+        c: &Mat,
+        rig: &PositioningNominal,
+        d: &LqgDesign,
+    ) -> Result<Observer, ControllerError> {
         let n = if disturbance { 6 } else { 5 };
         let mut a_o = Mat::zeros(n, n);
-        a_o.view_mut((0, 0), (5, 5)).copy_from(&ad);
+        a_o.view_mut((0, 0), (5, 5)).copy_from(ad);
         let mut b_o = Mat::zeros(n, 1);
-        b_o.view_mut((0, 0), (5, 1)).copy_from(&bd);
+        b_o.view_mut((0, 0), (5, 1)).copy_from(bd);
         let mut c_o = Mat::zeros(2, n);
-        c_o.view_mut((0, 0), (2, 5)).copy_from(&c);
+        c_o.view_mut((0, 0), (2, 5)).copy_from(c);
         let mut g = Mat::zeros(n, if disturbance { 2 } else { 1 });
-        g.view_mut((0, 0), (5, 1)).copy_from(&bd);
+        g.view_mut((0, 0), (5, 1)).copy_from(bd);
         let mut qn = Mat::from_element(1, 1, d.input_noise_v * d.input_noise_v);
         if disturbance {
-            a_o.view_mut((0, 5), (5, 1)).copy_from(&bw);
+            a_o.view_mut((0, 5), (5, 1)).copy_from(bw);
             a_o[(5, 5)] = 1.0;
             g[(5, 1)] = 1.0;
             qn = Mat::from_diagonal(&nalgebra::DVector::from_column_slice(&[
@@ -372,30 +478,18 @@ impl Gains {
             encoder_sd * encoder_sd,
         ]));
         let lqe = dlqe(&a_o, &g, &c_o, &qn, &rn).map_err(to_err)?;
+        Ok(Observer {
+            n,
+            a: a_o,
+            b: b_o,
+            lqe,
+        })
+    }
 
-        // The disturbance filter, for the discrete predictor: a constant torque w leaves the
-        // estimation error e = (I − A + Lp C)⁻¹ Bw w and the residuals N w = C e. Alone, the
-        // filter is N's left inverse over both residuals (C10); with the disturbance model,
-        // only the position residual, with the plant rows Lp of the augmented gain (3)-(4).
-        let residual_filter = if scheme.residual() {
-            let l_pred = &a_o * &lqe.l;
-            let l_p = l_pred.rows(0, 5).into_owned();
-            let err = (Mat::identity(5, 5) - &ad + &l_p * &c)
-                .lu()
-                .solve(&bw)
-                .ok_or_else(|| ControllerError("LQG design: residual filter singular".into()))?;
-            let n = &c * err;
-            let filter = if scheme == Scheme::Residual {
-                let ntn = (n.transpose() * &n)[(0, 0)];
-                [n[(0, 0)] / ntn, n[(1, 0)] / ntn]
-            } else {
-                [0.0, 1.0 / n[(1, 0)]]
-            };
-            filter.map(|v| v * d.residual_gain)
-        } else {
-            [0.0, 0.0]
-        };
-
+    /// The observer copied into the fixed-size matrices; a scheme without a disturbance state
+    /// keeps the sixth at 0.
+    fn fixed_size(&self, disturbance: bool, bw: &Mat, c: &Mat) -> FixedObserver {
+        let n = self.n;
         let mut a = SMatrix::<f64, NO, NO>::zeros();
         let mut b = Vo::zeros();
         let mut e = Vo::zeros();
@@ -403,11 +497,11 @@ impl Gains {
         let mut m = SMatrix::<f64, NO, 2>::zeros();
         for i in 0..n {
             for j in 0..n {
-                a[(i, j)] = a_o[(i, j)];
+                a[(i, j)] = self.a[(i, j)];
             }
-            b[i] = b_o[(i, 0)];
-            m[(i, 0)] = lqe.l[(i, 0)];
-            m[(i, 1)] = lqe.l[(i, 1)];
+            b[i] = self.b[(i, 0)];
+            m[(i, 0)] = self.lqe.l[(i, 0)];
+            m[(i, 1)] = self.lqe.l[(i, 1)];
         }
         for i in 0..5 {
             e[i] = bw[(i, 0)];
@@ -420,31 +514,40 @@ impl Gains {
         if !disturbance {
             a[(5, 5)] = 1.0; // the unused disturbance state stays 0
         }
-        Ok(Gains {
-            scheme,
-            dt_s,
-            plant: (ad, bd, bw, c),
-            kx,
-            ki,
-            kr,
-            kd: if disturbance || scheme.residual() {
-                kd
-            } else {
-                0.0
-            },
-            a,
-            b,
-            e,
-            c: cm,
-            m,
-            residual_filter,
-            lead_m_rad: lead,
-            servo_gain_nm_v: rig.servo_gain_nm_v,
-            servo_limit_v: rig.servo_limit_v,
-            regulator_poles,
-            observer_poles: lqe.poles,
-        })
+        FixedObserver { a, b, e, c: cm, m }
     }
+}
+
+/// The disturbance filter, for the discrete predictor: a constant torque w leaves the
+/// estimation error e = (I − A + Lp C)⁻¹ Bw w and the residuals N w = C e. Alone, the filter
+/// is N's left inverse over both residuals (C10); with the disturbance model, only the
+/// position residual, with the plant rows Lp of the augmented gain (3)-(4). Zero for the
+/// schemes without one.
+fn residual_filter(
+    scheme: Scheme,
+    observer: &Observer,
+    ad: &Mat,
+    bw: &Mat,
+    c: &Mat,
+    residual_gain: f64,
+) -> Result<[f64; 2], ControllerError> {
+    if !scheme.residual() {
+        return Ok([0.0, 0.0]);
+    }
+    let l_pred = &observer.a * &observer.lqe.l;
+    let l_p = l_pred.rows(0, 5).into_owned();
+    let err = (Mat::identity(5, 5) - ad + &l_p * c)
+        .lu()
+        .solve(bw)
+        .ok_or_else(|| ControllerError("LQG design: residual filter singular".into()))?;
+    let n = c * err;
+    let filter = if scheme == Scheme::Residual {
+        let ntn = (n.transpose() * &n)[(0, 0)];
+        [n[(0, 0)] / ntn, n[(1, 0)] / ntn]
+    } else {
+        [0.0, 1.0 / n[(1, 0)]]
+    };
+    Ok(filter.map(|v| v * residual_gain))
 }
 
 /// The compensator's state between ticks.

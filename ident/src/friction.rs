@@ -155,6 +155,52 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
     let runs = (LOADS_N.len() * SPEEDS.len() * 2) as u64;
     bar.total(runs + 3 * args.generations);
     bar.stage("constant-speed runs");
+    let points = constant_speed_runs(&rig, &truth, &mut rng, bar);
+    bar.stage("static fit, positive");
+    let positive: Vec<&StaticPoint> = points.iter().filter(|p| p.speed_rad_s > 0.0).collect();
+    let negative: Vec<&StaticPoint> = points.iter().filter(|p| p.speed_rad_s < 0.0).collect();
+    let fit_p = fit_static(&positive, args.seed, args.generations, bar);
+    bar.stage("static fit, negative");
+    let fit_n = fit_static(&negative, args.seed + 1, args.generations, bar);
+
+    bar.stage("pre-slip fit");
+    let preslip = fit_preslip(&rig, &truth, (fit_p, fit_n), args, bar);
+
+    let report = FrictionReport {
+        parameters: parameters(&truth, &fit_p, &fit_n, preslip.sigma0, preslip.sigma1),
+        static_residual_rms_nm: [
+            static_residual_rms(&positive, &fit_p),
+            static_residual_rms(&negative, &fit_n),
+        ],
+        point_noise_sd_nm: point_noise_sd(&rig),
+        preslip_residual_rms_rad: preslip.residual_rms_rad,
+        points,
+    };
+
+    let markdown = markdown(&report);
+    write_report(args, &markdown, &report)?;
+    let figures = draw_figures(
+        &args.out,
+        &report,
+        &fit_p,
+        &fit_n,
+        &preslip.measured,
+        &preslip.fitted,
+    )?;
+    Ok(FrictionWritten {
+        report,
+        markdown,
+        figures,
+    })
+}
+
+/// The static curve: one averaged torque per load, speed and direction.
+fn constant_speed_runs(
+    rig: &EllsRig,
+    truth: &ImprovedLuGre,
+    rng: &mut ChaCha8Rng,
+    bar: &dyn BenchProgress,
+) -> Vec<StaticPoint> {
     let mut points = Vec::new();
     for &load in &LOADS_N {
         for &speed in &SPEEDS {
@@ -163,14 +209,14 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
                 // Long enough for the bristles to settle: many times g/(σ0·|ω|).
                 let settle = (20.0 * 0.6 / (truth.sigma0 * speed)).clamp(0.05, 2.0);
                 let torque = bench::constant_speed(
-                    &rig,
+                    rig,
                     w,
                     -load,
                     settle,
                     AVERAGE_S,
                     BENCH_RATE_HZ,
                     NOISE,
-                    &mut rng,
+                    rng,
                 );
                 points.push(StaticPoint {
                     speed_rad_s: w,
@@ -181,28 +227,44 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
             }
         }
     }
-    bar.stage("static fit, positive");
-    let positive: Vec<&StaticPoint> = points.iter().filter(|p| p.speed_rad_s > 0.0).collect();
-    let negative: Vec<&StaticPoint> = points.iter().filter(|p| p.speed_rad_s < 0.0).collect();
-    let fit_p = fit_static(&positive, args.seed, args.generations, bar);
-    bar.stage("static fit, negative");
-    let fit_n = fit_static(&negative, args.seed + 1, args.generations, bar);
-    let residual = |pts: &[&StaticPoint], d: &LoadFriction| {
-        (pts.iter()
-            .map(|q| {
-                let m = q.speed_rad_s.signum()
-                    * hil_rig::friction::stribeck(d.at(q.load_n), q.speed_rad_s)
-                    + d.sigma2 * q.speed_rad_s;
-                (q.torque_nm - m).powi(2)
-            })
-            .sum::<f64>()
-            / pts.len() as f64)
-            .sqrt()
-    };
+    points
+}
 
-    bar.stage("pre-slip fit");
+/// Rms of one direction's static fit residual [N·m].
+fn static_residual_rms(pts: &[&StaticPoint], d: &LoadFriction) -> f64 {
+    (pts.iter()
+        .map(|q| {
+            let m = q.speed_rad_s.signum()
+                * hil_rig::friction::stribeck(d.at(q.load_n), q.speed_rad_s)
+                + d.sigma2 * q.speed_rad_s;
+            (q.torque_nm - m).powi(2)
+        })
+        .sum::<f64>()
+        / pts.len() as f64)
+        .sqrt()
+}
+
+/// The pre-slip test and its fit: the displacement measured under the ramp and the fitted
+/// model's, as `bench::preslip` gives them, the fitted `σ0`, `σ1`, and the residual's rms.
+struct Preslip {
+    measured: Vec<(f64, f64, f64)>,
+    fitted: Vec<(f64, f64, f64)>,
+    sigma0: f64,
+    sigma1: f64,
+    residual_rms_rad: f64,
+}
+
+/// Fits `[σ0, σ1]` to the pre-slip displacement under a slow torque ramp, with the static
+/// parameters just found.
+fn fit_preslip(
+    rig: &EllsRig,
+    truth: &ImprovedLuGre,
+    (fit_p, fit_n): (LoadFriction, LoadFriction),
+    args: &FrictionOptions,
+    bar: &dyn BenchProgress,
+) -> Preslip {
     let ramp = 0.8 * truth.positive.b_s.min(truth.negative.b_s) / PRESLIP_S;
-    let measured = bench::preslip(&rig, &truth, ramp, PRESLIP_S, 1000.0);
+    let measured = bench::preslip(rig, truth, ramp, PRESLIP_S, 1000.0);
     let with = |sigma0: f64, sigma1: f64| ImprovedLuGre {
         sigma0,
         sigma1,
@@ -213,7 +275,7 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
     let bound = [[1.0, 4.0], [-2.0, 1.0]];
     let cost = |p: &[f64; 2]| -> f64 {
         let model = bench::preslip(
-            &rig,
+            rig,
             &with(10f64.powf(p[0]), 10f64.powf(p[1])),
             ramp,
             PRESLIP_S,
@@ -226,23 +288,43 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
             .sum()
     };
     let preslip_generations = (args.generations / 4).max(1);
-    let solver = mh::Solver::build(mh::De::default(), mh::Fx::new(&bound, cost))
-        .pop_num(20)
-        .seed(args.seed)
-        .task(|ctx| ctx.r#gen >= preslip_generations)
-        .callback(|_| bar.done(4))
-        .solve();
-    let p = solver.as_best_xs();
-    let (sigma0, sigma1) = (10f64.powf(p[0]), 10f64.powf(p[1]));
-    let fitted = bench::preslip(&rig, &with(sigma0, sigma1), ramp, PRESLIP_S, 1000.0);
-    let preslip_rms = (fitted
+    // The solver borrows `measured` through its cost: it ends here, so that `measured` can go
+    // into the result.
+    let (sigma0, sigma1) = {
+        let solver = mh::Solver::build(mh::De::default(), mh::Fx::new(&bound, cost))
+            .pop_num(20)
+            .seed(args.seed)
+            .task(|ctx| ctx.r#gen >= preslip_generations)
+            .callback(|_| bar.done(4))
+            .solve();
+        let p = solver.as_best_xs();
+        (10f64.powf(p[0]), 10f64.powf(p[1]))
+    };
+    let fitted = bench::preslip(rig, &with(sigma0, sigma1), ramp, PRESLIP_S, 1000.0);
+    let residual_rms_rad = (fitted
         .iter()
         .zip(&measured)
         .map(|(a, b)| (a.2 - b.2).powi(2))
         .sum::<f64>()
         / measured.len() as f64)
         .sqrt();
+    Preslip {
+        measured,
+        fitted,
+        sigma0,
+        sigma1,
+        residual_rms_rad,
+    }
+}
 
+/// Table 1: every parameter, true and identified, per direction, then the two shared ones.
+fn parameters(
+    truth: &ImprovedLuGre,
+    fit_p: &LoadFriction,
+    fit_n: &LoadFriction,
+    sigma0: f64,
+    sigma1: f64,
+) -> Vec<Parameter> {
     let mut parameters = Vec::new();
     let mut push = |name: &'static str, direction: &'static str, t: f64, i: f64| {
         parameters.push(Parameter {
@@ -254,8 +336,8 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
         });
     };
     for (dir, t, i) in [
-        ("positive", &truth.positive, &fit_p),
-        ("negative", &truth.negative, &fit_n),
+        ("positive", &truth.positive, fit_p),
+        ("negative", &truth.negative, fit_n),
     ] {
         push("a_c", dir, t.a_c, i.a_c);
         push("b_c", dir, t.b_c, i.b_c);
@@ -266,34 +348,35 @@ pub fn friction(args: &FrictionOptions, bar: &dyn BenchProgress) -> IdentResult<
     }
     push("sigma0", "both", truth.sigma0, sigma0);
     push("sigma1", "both", truth.sigma1, sigma1);
-    let point_noise = (NOISE.current_sd_a * rig.nominal.torque_constant_nm_a)
-        .hypot(NOISE.force_sd_n / rig.nominal.ks())
-        / (AVERAGE_S * BENCH_RATE_HZ).sqrt();
-    let report = FrictionReport {
-        parameters,
-        static_residual_rms_nm: [residual(&positive, &fit_p), residual(&negative, &fit_n)],
-        point_noise_sd_nm: point_noise,
-        preslip_residual_rms_rad: preslip_rms,
-        points,
-    };
+    parameters
+}
 
-    let markdown = markdown(&report);
+/// The torque noise the sensors leave in each averaged point [N·m]: the measure the static
+/// fit's residual is judged against.
+fn point_noise_sd(rig: &EllsRig) -> f64 {
+    (NOISE.current_sd_a * rig.nominal.torque_constant_nm_a)
+        .hypot(NOISE.force_sd_n / rig.nominal.ks())
+        / (AVERAGE_S * BENCH_RATE_HZ).sqrt()
+}
+
+/// `report.md` and `results.json` in the output directory, and the JSON also where `--json`
+/// asks.
+fn write_report(
+    args: &FrictionOptions,
+    markdown: &str,
+    report: &FrictionReport,
+) -> IdentResult<()> {
     std::fs::create_dir_all(&args.out).map_err(|source| IdentError::Write {
         path: args.out.display().to_string(),
         source,
     })?;
-    write(&args.out.join("report.md"), &markdown)?;
-    let json = serde_json::to_string_pretty(&report)?;
+    write(&args.out.join("report.md"), markdown)?;
+    let json = serde_json::to_string_pretty(report)?;
     write(&args.out.join("results.json"), &json)?;
     if let Some(path) = &args.json {
         write(path, &json)?;
     }
-    let figures = draw_figures(&args.out, &report, &fit_p, &fit_n, &measured, &fitted)?;
-    Ok(FrictionWritten {
-        report,
-        markdown,
-        figures,
-    })
+    Ok(())
 }
 
 fn markdown(r: &FrictionReport) -> String {

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use hil_figures::{self as charts, Line, PALETTE, RGBColor};
 use hil_sim::axis::Axis;
@@ -172,113 +172,149 @@ fn residuals(e: &RecordEvidence, x: &[f64], scale_x: f64) -> Vec<Line> {
     ]
 }
 
-/// The figures of one record, with a line for the Markdown on what each shows.
-fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(String, String)>> {
-    let mut out = Vec::new();
-    let mut figure = |name: &str, caption: &str| {
-        let file = format!("{prefix}{name}.png");
-        out.push((file.clone(), caption.to_string()));
-        dir.join(file)
+/// The figures of one record, with a line for the Markdown on what each shows: the residual
+/// against each variable, its spectra, and the simulations beside the measurement.
+fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Figures> {
+    let mut figures = RecordFigures {
+        dir,
+        prefix,
+        out: Vec::new(),
     };
-    let path = figure(
-        "residual_vs_velocity",
-        "Residual against velocity: friction that the model lacks is a curve here (a step at \
-         zero speed, a slope that differs by direction, a Stribeck dip).",
-    );
-    charts::scatter(
-        &path,
-        "equation-error residual against velocity",
-        ("velocity [mm/s]", "residual [N]"),
-        &residuals(e, &e.qd, 1e3),
-    )?;
-    let path = figure(
-        "residual_vs_position",
-        "Residual against position: a spring is a slope, a ripple a wave, a rough spot of the \
-         guide a bump.",
-    );
-    charts::scatter(
-        &path,
-        "equation-error residual against position",
-        ("position [mm]", "residual [N]"),
-        &residuals(e, &e.q, 1e3),
-    )?;
-    if let Some(load) = &e.load {
-        let path = figure(
-            "residual_vs_load",
-            "Residual against the external load: friction that grows with the load fans out \
-             here.",
+    figures.residual_scatters(e)?;
+    figures.residual_spectra(e)?;
+    if !e.before.open_loop_position.is_empty() {
+        figures.open_loop_position(e)?;
+    }
+    if !e.before.closed_loop_force.is_empty() {
+        figures.closed_loop_force(e)?;
+    }
+    Ok(figures.out)
+}
+
+/// Where one record's figures go (`prefix` tells the fit record's from the validation
+/// record's), and the file and caption of each, in the order they are drawn.
+struct RecordFigures<'a> {
+    dir: &'a Path,
+    prefix: &'a str,
+    out: Figures,
+}
+
+impl RecordFigures<'_> {
+    /// The path of the figure `name`, its file and caption noted for the Markdown.
+    fn figure(&mut self, name: &str, caption: &str) -> PathBuf {
+        let file = format!("{}{name}.png", self.prefix);
+        self.out.push((file.clone(), caption.to_string()));
+        self.dir.join(file)
+    }
+
+    /// The residual, before and after, against velocity, position, the load if the record
+    /// has one, and time.
+    fn residual_scatters(&mut self, e: &RecordEvidence) -> IdentResult<()> {
+        let path = self.figure(
+            "residual_vs_velocity",
+            "Residual against velocity: friction that the model lacks is a curve here (a step at \
+             zero speed, a slope that differs by direction, a Stribeck dip).",
         );
         charts::scatter(
             &path,
-            "equation-error residual against load",
-            ("load [N]", "residual [N]"),
-            &residuals(e, load, 1.0),
+            "equation-error residual against velocity",
+            ("velocity [mm/s]", "residual [N]"),
+            &residuals(e, &e.qd, 1e3),
         )?;
-    }
-    let path = figure(
-        "residual_vs_time",
-        "Residual against time: drift, warm-up, and events the model does not know.",
-    );
-    charts::scatter(
-        &path,
-        "equation-error residual against time",
-        ("time [s]", "residual [N]"),
-        &residuals(e, &e.t, 1.0),
-    )?;
-
-    // Spectra of the residual: lines are periodic effects.
-    let duration = e.t.last().copied().unwrap_or(1.0) - e.t.first().copied().unwrap_or(0.0);
-    // The kept samples' spacing is the decimated sample time; their band ends below its
-    // Nyquist frequency.
-    let spacing =
-        e.t.windows(2)
-            .map(|w| w[1] - w[0])
-            .filter(|d| *d > 0.0)
-            .fold(f64::MAX, f64::min);
-    let band = 0.4 / spacing.min(1.0);
-    let hz = (2.0 / duration.max(1e-9), band);
-    let span = range(&e.q);
-    // Spatial frequencies from a tenth of the travel to 5 cycles per millimetre.
-    let per_m = (10.0 / span.max(1e-9), 5000.0);
-    for (name, caption, axis, frequencies, x, scale) in [
-        (
-            "spectrum_time",
-            "Residual spectrum in time: a line at a fixed frequency is a vibration or a \
-             disturbance of the drive.",
-            &e.t,
-            hz,
-            "frequency [Hz]",
-            1.0,
-        ),
-        (
-            "spectrum_position",
-            "Residual spectrum in position: a line at a fixed spatial frequency is a ripple \
-             tied to the mechanism (once per screw revolution at 1/lead).",
-            &e.q,
-            per_m,
-            "spatial frequency [cycles/mm]",
-            1e-3,
-        ),
-    ] {
-        let path = figure(name, caption);
-        let lines = [
-            ("declared model", BEFORE, &e.residual_before),
-            ("with the effects found", AFTER, &e.residual_after),
-        ]
-        .into_iter()
-        .map(|(label, color, y)| Line {
-            label: format!("{label} [N]"),
-            color,
-            points: spectrum(axis, y, frequencies, 4000, scale),
-        })
-        .collect::<Vec<_>>();
-        charts::draw(&path, &format!("{name}: residual amplitude"), x, &lines)?;
+        let path = self.figure(
+            "residual_vs_position",
+            "Residual against position: a spring is a slope, a ripple a wave, a rough spot of the \
+             guide a bump.",
+        );
+        charts::scatter(
+            &path,
+            "equation-error residual against position",
+            ("position [mm]", "residual [N]"),
+            &residuals(e, &e.q, 1e3),
+        )?;
+        if let Some(load) = &e.load {
+            let path = self.figure(
+                "residual_vs_load",
+                "Residual against the external load: friction that grows with the load fans out \
+                 here.",
+            );
+            charts::scatter(
+                &path,
+                "equation-error residual against load",
+                ("load [N]", "residual [N]"),
+                &residuals(e, load, 1.0),
+            )?;
+        }
+        let path = self.figure(
+            "residual_vs_time",
+            "Residual against time: drift, warm-up, and events the model does not know.",
+        );
+        charts::scatter(
+            &path,
+            "equation-error residual against time",
+            ("time [s]", "residual [N]"),
+            &residuals(e, &e.t, 1.0),
+        )?;
+        Ok(())
     }
 
-    // The simulations beside the measurement.
-    let dt = e.record.dt_s;
-    if !e.before.open_loop_position.is_empty() {
-        let path = figure(
+    /// Spectra of the residual in time and in position: lines are periodic effects.
+    fn residual_spectra(&mut self, e: &RecordEvidence) -> IdentResult<()> {
+        let duration = e.t.last().copied().unwrap_or(1.0) - e.t.first().copied().unwrap_or(0.0);
+        // The kept samples' spacing is the decimated sample time; their band ends below its
+        // Nyquist frequency.
+        let spacing =
+            e.t.windows(2)
+                .map(|w| w[1] - w[0])
+                .filter(|d| *d > 0.0)
+                .fold(f64::MAX, f64::min);
+        let band = 0.4 / spacing.min(1.0);
+        let hz = (2.0 / duration.max(1e-9), band);
+        let span = range(&e.q);
+        // Spatial frequencies from a tenth of the travel to 5 cycles per millimetre.
+        let per_m = (10.0 / span.max(1e-9), 5000.0);
+        for (name, caption, axis, frequencies, x, scale) in [
+            (
+                "spectrum_time",
+                "Residual spectrum in time: a line at a fixed frequency is a vibration or a \
+                 disturbance of the drive.",
+                &e.t,
+                hz,
+                "frequency [Hz]",
+                1.0,
+            ),
+            (
+                "spectrum_position",
+                "Residual spectrum in position: a line at a fixed spatial frequency is a ripple \
+                 tied to the mechanism (once per screw revolution at 1/lead).",
+                &e.q,
+                per_m,
+                "spatial frequency [cycles/mm]",
+                1e-3,
+            ),
+        ] {
+            let path = self.figure(name, caption);
+            let lines = [
+                ("declared model", BEFORE, &e.residual_before),
+                ("with the effects found", AFTER, &e.residual_after),
+            ]
+            .into_iter()
+            .map(|(label, color, y)| Line {
+                label: format!("{label} [N]"),
+                color,
+                points: spectrum(axis, y, frequencies, 4000, scale),
+            })
+            .collect::<Vec<_>>();
+            charts::draw(&path, &format!("{name}: residual amplitude"), x, &lines)?;
+        }
+        Ok(())
+    }
+
+    /// The open-loop simulations of both models from the recorded drive force, beside the
+    /// measured position.
+    fn open_loop_position(&mut self, e: &RecordEvidence) -> IdentResult<()> {
+        let dt = e.record.dt_s;
+        let path = self.figure(
             "open_loop_position",
             "Open-loop simulation from the recorded drive force, both models, beside the \
              measured position.",
@@ -301,9 +337,14 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(Str
             }
         }
         charts::draw(&path, "open-loop position", "time [s]", &lines)?;
+        Ok(())
     }
-    if !e.before.closed_loop_force.is_empty() {
-        let path = figure(
+
+    /// The closed-loop simulations of both models from the recorded reference: the drive force
+    /// beside the measured one, and the error of each.
+    fn closed_loop_force(&mut self, e: &RecordEvidence) -> IdentResult<()> {
+        let dt = e.record.dt_s;
+        let path = self.figure(
             "closed_loop_force",
             "Closed-loop simulation with the rig's controller from the recorded reference: \
              the drive force it needs, beside the measured one.",
@@ -326,7 +367,7 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(Str
             }
         }
         charts::draw(&path, "closed-loop drive force", "time [s]", &lines)?;
-        let path = figure(
+        let path = self.figure(
             "closed_loop_force_error",
             "The closed-loop force error of both models: what the effects found take away.",
         );
@@ -350,11 +391,10 @@ fn figures(dir: &Path, prefix: &str, e: &RecordEvidence) -> IdentResult<Vec<(Str
         })
         .collect();
         charts::draw(&path, "closed-loop force error", "time [s]", &lines)?;
+        Ok(())
     }
-    Ok(out)
 }
 
-/// The diagnostics of the final residual, each drawn with its bound.
 /// A level and its negative across the points' span, as two bound lines.
 fn bounds(points: &[(f64, f64)], level: f64) -> [Line; 2] {
     let x0 = points.first().map_or(0.0, |p| p.0);
@@ -373,6 +413,7 @@ fn bounds(points: &[(f64, f64)], level: f64) -> [Line; 2] {
     ]
 }
 
+/// The diagnostics of the final residual, each drawn with its bound.
 fn diagnostic_figures(dir: &Path, d: &Diagnostics) -> IdentResult<Vec<(String, String)>> {
     let mut out = Vec::new();
     correlation_figures(dir, &d.curves, &mut out)?;

@@ -597,6 +597,28 @@ fn fmt_ms(t: Option<f64>) -> String {
     t.map_or("never".to_string(), |t| format!("{:.1} ms", t * 1e3))
 }
 
+/// The ±20 % variations of the rig's load inertia and coupling stiffness, as (label, inertia
+/// scale, stiffness scale): the robustness runs and the integral sweep's worst case.
+const VARIATIONS: [(&str, f64, f64); 4] = [
+    ("Jl -20 %", 0.8, 1.0),
+    ("Jl +20 %", 1.2, 1.0),
+    ("c -20 %", 1.0, 0.8),
+    ("c +20 %", 1.0, 1.2),
+];
+
+/// What the study's runs share: the rig, the default design, the encoder step and amplifier
+/// bound the measures need, and the break-away torques the adaptive schemes learned.
+struct Study {
+    rig: PositioningRig,
+    design: LqgDesign,
+    step_m: f64,
+    limit: f64,
+    learned: Learned,
+}
+
+/// Per adaptive scheme, the break-away torques (M_s+, M_s-) it learned.
+type Learned = Vec<(Scheme, f64, f64)>;
+
 pub fn run(args: &StudyOptions) -> StudyResult<Written> {
     let rig = PositioningRig::default();
     let design = LqgDesign::default();
@@ -606,163 +628,20 @@ pub fn run(args: &StudyOptions) -> StudyResult<Written> {
 
     // The adaptive schemes learn their break-away torques first, as the study's learning phase;
     // their track runs start from what they learned.
-    let mut adaptation = Vec::new();
-    let mut learned = Vec::new();
-    for scheme in [Scheme::NonlinearAdaptive, Scheme::NonlinearObserver] {
-        let (result, t) = learn(scheme, &design, &rig)?;
-        learned.push((
-            scheme,
-            result.learned_ms_plus_nm,
-            result.learned_ms_minus_nm,
-        ));
-        if scheme == Scheme::NonlinearAdaptive {
-            figures.adaptation = Some((t, result.clone()));
-        }
-        adaptation.push(result);
-    }
-    let design_for = |scheme: Scheme, base: &LqgDesign| -> LqgDesign {
-        let mut d = base.clone();
-        if let Some((_, plus, minus)) = learned.iter().find(|l| l.0 == scheme) {
-            d.initial_ms_plus_nm = *plus;
-            d.initial_ms_minus_nm = *minus;
-        }
-        d
+    let (adaptation, learned) = learning_phase(&design, &rig, &mut figures)?;
+    let study = Study {
+        rig,
+        design,
+        step_m,
+        limit,
+        learned,
     };
-
-    let mut runs = Vec::new();
-    for scheme in Scheme::ALL {
-        for track in Track::ALL {
-            let t = trace(config(
-                scheme,
-                &design_for(scheme, &design),
-                &rig,
-                track.scenario(),
-            ))?;
-            runs.push(metrics(scheme, track, &t, step_m, limit));
-            figures.keep(scheme, track, t);
-        }
-    }
-
-    let mut robustness = Vec::new();
-    let variations: [(&str, f64, f64); 4] = [
-        ("Jl -20 %", 0.8, 1.0),
-        ("Jl +20 %", 1.2, 1.0),
-        ("c -20 %", 1.0, 0.8),
-        ("c +20 %", 1.0, 1.2),
-    ];
-    let mut variation_runs: Vec<(Scheme, &str, f64, f64, f64)> = Vec::new();
-    for scheme in Scheme::ALL {
-        for (label, inertia, stiffness) in variations {
-            variation_runs.push((scheme, label, inertia, stiffness, 1.0));
-        }
-    }
-    // §2.3: the residual filter gain reduced to 70 % to restabilise the softer coupling.
-    for scheme in [Scheme::Residual, Scheme::ResidualPlusFf] {
-        variation_runs.push((scheme, "c -20 %, m 70 %", 1.0, 0.8, 0.7));
-    }
-    for (scheme, label, inertia, stiffness, gain) in variation_runs {
-        let varied = varied(&rig, inertia, stiffness);
-        let d = LqgDesign {
-            residual_gain: gain,
-            ..design_for(scheme, &design)
-        };
-        let t = trace(config(scheme, &d, &varied, Track::Two.scenario()))?;
-        let r = metrics(scheme, Track::Two, &t, step_m, limit);
-        robustness.push(RobustnessResult {
-            scheme: scheme.name(),
-            variation: label.to_string(),
-            load_inertia_scale: inertia,
-            stiffness_scale: stiffness,
-            residual_gain: gain,
-            outcome: r.outcome,
-            peak_error_m: r.peak_error_m,
-            window_ptp_m: r.window_ptp_m,
-            window_crossings: r.window_crossings,
-        });
-    }
-
-    let mut designs = Vec::new();
-    for scheme in Scheme::ALL {
-        let g = Gains::design(scheme, &rig.nominal, &design, 1.0 / RATE_HZ)?;
-        designs.push(DesignResult {
-            scheme: scheme.name(),
-            regulator_poles: natural(&g.regulator_poles, g.dt_s),
-            observer_poles: natural(&g.observer_poles, g.dt_s),
-            kd_v_per_nm: g.kd,
-            residual_filter: g.residual_filter,
-        });
-    }
-
-    let mut ltr_results = Vec::new();
-    for scheme in [
-        Scheme::Lqg,
-        Scheme::Integral,
-        Scheme::DisturbanceFf,
-        Scheme::Residual,
-        Scheme::ResidualPlusFf,
-    ] {
-        let (result, curves) = ltr(scheme, &design, &rig)?;
-        ltr_results.push(result);
-        figures.bode.push(curves);
-    }
-
-    let slow_noise = slower_observer(&design, &rig)?;
-    let slow = LqgDesign {
-        disturbance_noise_nm: slow_noise,
-        ..design.clone()
-    };
-    let mut slower = Vec::new();
-    for scheme in [Scheme::DisturbanceFf, Scheme::NonlinearAdaptive] {
-        for track in [Track::One, Track::Two] {
-            let t = trace(config(
-                scheme,
-                &design_for(scheme, &slow),
-                &rig,
-                track.scenario(),
-            ))?;
-            slower.push(metrics(scheme, track, &t, step_m, limit));
-            figures
-                .slower
-                .push((scheme, track, position_error(&t), t.dt_s));
-        }
-    }
-
-    let mut integral_sweep = Vec::new();
-    for sd in [2e-8, 1e-7, 2e-7, 1e-6, 5e-6] {
-        let d = LqgDesign {
-            integral_sd_m_s: sd,
-            ..design.clone()
-        };
-        let force = trace(config(
-            Scheme::Integral,
-            &d,
-            &rig,
-            Track::ForceStep.scenario(),
-        ))?;
-        let force = metrics(Scheme::Integral, Track::ForceStep, &force, step_m, limit);
-        let t = trace(config(Scheme::Integral, &d, &rig, Track::Two.scenario()))?;
-        let u = t.command("u_servo_v");
-        let tail = &u[u.len() - ((settle_s() * 0.75) / t.dt_s) as usize..];
-        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
-        let sd_v =
-            (tail.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / tail.len() as f64).sqrt();
-        let mut worst = Outcome::Stable;
-        for (_, inertia, stiffness) in variations {
-            let varied = varied(&rig, inertia, stiffness);
-            let t = trace(config(Scheme::Integral, &d, &varied, Track::Two.scenario()))?;
-            let outcome = metrics(Scheme::Integral, Track::Two, &t, step_m, limit).outcome;
-            worst = worst.max(outcome);
-        }
-        integral_sweep.push(IntegralWeight {
-            integral_sd_m_s: sd,
-            force_step_decay_s: force.decay_time_s,
-            force_step_peak_m: force.peak_error_m,
-            force_step_iae_m_s: force.iae_m_s,
-            standstill_command_sd_v: sd_v,
-            worst_variation: worst,
-            default: sd == design.integral_sd_m_s,
-        });
-    }
+    let runs = study.track_runs(&mut figures)?;
+    let robustness = study.robustness()?;
+    let designs = study.designs()?;
+    let ltr_results = study.ltr_results(&mut figures)?;
+    let (slow_noise, slower) = study.slower_observer_runs(&mut figures)?;
+    let integral_sweep = study.integral_sweep()?;
 
     let mut report = Report {
         rig: "emps-lqg",
@@ -782,23 +661,238 @@ pub fn run(args: &StudyOptions) -> StudyResult<Written> {
     let markdown = markdown(&report);
     crate::write_report(args, &markdown, &report)?;
     let figures = if args.plots {
-        figures.draw(&args.out, &rig)?
+        figures.draw(&args.out, &study.rig)?
     } else {
         Vec::new()
     };
     Ok(Written { markdown, figures })
 }
 
+/// The learning phase of both adaptive schemes: their results, and the torques each learned
+/// (the first one's history is Fig. 19).
+fn learning_phase(
+    design: &LqgDesign,
+    rig: &PositioningRig,
+    figures: &mut Figures,
+) -> StudyResult<(Vec<AdaptationResult>, Learned)> {
+    let mut adaptation = Vec::new();
+    let mut learned = Vec::new();
+    for scheme in [Scheme::NonlinearAdaptive, Scheme::NonlinearObserver] {
+        let (result, t) = learn(scheme, design, rig)?;
+        learned.push((
+            scheme,
+            result.learned_ms_plus_nm,
+            result.learned_ms_minus_nm,
+        ));
+        if scheme == Scheme::NonlinearAdaptive {
+            figures.adaptation = Some((t, result.clone()));
+        }
+        adaptation.push(result);
+    }
+    Ok((adaptation, learned))
+}
+
+impl Study {
+    /// `base` with the break-away torques `scheme` learned, if it is an adaptive one.
+    fn design_for(&self, scheme: Scheme, base: &LqgDesign) -> LqgDesign {
+        let mut d = base.clone();
+        if let Some((_, plus, minus)) = self.learned.iter().find(|l| l.0 == scheme) {
+            d.initial_ms_plus_nm = *plus;
+            d.initial_ms_minus_nm = *minus;
+        }
+        d
+    }
+
+    /// Every scheme on tracks I and II and the force step.
+    fn track_runs(&self, figures: &mut Figures) -> StudyResult<Vec<RunResult>> {
+        let mut runs = Vec::new();
+        for scheme in Scheme::ALL {
+            for track in Track::ALL {
+                let t = trace(config(
+                    scheme,
+                    &self.design_for(scheme, &self.design),
+                    &self.rig,
+                    track.scenario(),
+                ))?;
+                runs.push(metrics(scheme, track, &t, self.step_m, self.limit));
+                figures.keep(scheme, track, t);
+            }
+        }
+        Ok(runs)
+    }
+
+    /// Every scheme on track II with the rig's inertia and stiffness off their nominal values.
+    fn robustness(&self) -> StudyResult<Vec<RobustnessResult>> {
+        let mut robustness = Vec::new();
+        let mut variation_runs: Vec<(Scheme, &str, f64, f64, f64)> = Vec::new();
+        for scheme in Scheme::ALL {
+            for (label, inertia, stiffness) in VARIATIONS {
+                variation_runs.push((scheme, label, inertia, stiffness, 1.0));
+            }
+        }
+        // §2.3: the residual filter gain reduced to 70 % to restabilise the softer coupling.
+        for scheme in [Scheme::Residual, Scheme::ResidualPlusFf] {
+            variation_runs.push((scheme, "c -20 %, m 70 %", 1.0, 0.8, 0.7));
+        }
+        for (scheme, label, inertia, stiffness, gain) in variation_runs {
+            let varied = varied(&self.rig, inertia, stiffness);
+            let d = LqgDesign {
+                residual_gain: gain,
+                ..self.design_for(scheme, &self.design)
+            };
+            let t = trace(config(scheme, &d, &varied, Track::Two.scenario()))?;
+            let r = metrics(scheme, Track::Two, &t, self.step_m, self.limit);
+            robustness.push(RobustnessResult {
+                scheme: scheme.name(),
+                variation: label.to_string(),
+                load_inertia_scale: inertia,
+                stiffness_scale: stiffness,
+                residual_gain: gain,
+                outcome: r.outcome,
+                peak_error_m: r.peak_error_m,
+                window_ptp_m: r.window_ptp_m,
+                window_crossings: r.window_crossings,
+            });
+        }
+        Ok(robustness)
+    }
+
+    /// Every scheme's closed-loop poles and disturbance feedforward.
+    fn designs(&self) -> StudyResult<Vec<DesignResult>> {
+        let mut designs = Vec::new();
+        for scheme in Scheme::ALL {
+            let g = Gains::design(scheme, &self.rig.nominal, &self.design, 1.0 / RATE_HZ)?;
+            designs.push(DesignResult {
+                scheme: scheme.name(),
+                regulator_poles: natural(&g.regulator_poles, g.dt_s),
+                observer_poles: natural(&g.observer_poles, g.dt_s),
+                kd_v_per_nm: g.kd,
+                residual_filter: g.residual_filter,
+            });
+        }
+        Ok(designs)
+    }
+
+    /// The LTR check at the plant input of the linear schemes, with their Bode curves.
+    fn ltr_results(&self, figures: &mut Figures) -> StudyResult<Vec<LtrResult>> {
+        let mut ltr_results = Vec::new();
+        for scheme in [
+            Scheme::Lqg,
+            Scheme::Integral,
+            Scheme::DisturbanceFf,
+            Scheme::Residual,
+            Scheme::ResidualPlusFf,
+        ] {
+            let (result, curves) = ltr(scheme, &self.design, &self.rig)?;
+            ltr_results.push(result);
+            figures.bode.push(curves);
+        }
+        Ok(ltr_results)
+    }
+
+    /// Fig. 22: the disturbance observer two times slower, on tracks I and II; with the
+    /// disturbance noise that makes it so.
+    fn slower_observer_runs(&self, figures: &mut Figures) -> StudyResult<(f64, Vec<RunResult>)> {
+        let slow_noise = slower_observer(&self.design, &self.rig)?;
+        let slow = LqgDesign {
+            disturbance_noise_nm: slow_noise,
+            ..self.design.clone()
+        };
+        let mut slower = Vec::new();
+        for scheme in [Scheme::DisturbanceFf, Scheme::NonlinearAdaptive] {
+            for track in [Track::One, Track::Two] {
+                let t = trace(config(
+                    scheme,
+                    &self.design_for(scheme, &slow),
+                    &self.rig,
+                    track.scenario(),
+                ))?;
+                slower.push(metrics(scheme, track, &t, self.step_m, self.limit));
+                figures
+                    .slower
+                    .push((scheme, track, position_error(&t), t.dt_s));
+            }
+        }
+        Ok((slow_noise, slower))
+    }
+
+    /// §2.1's trade-off: the integral weight against force rejection, noise and robustness.
+    fn integral_sweep(&self) -> StudyResult<Vec<IntegralWeight>> {
+        let mut integral_sweep = Vec::new();
+        for sd in [2e-8, 1e-7, 2e-7, 1e-6, 5e-6] {
+            integral_sweep.push(self.integral_weight(sd)?);
+        }
+        Ok(integral_sweep)
+    }
+
+    /// The integral scheme with allowed integral `sd`: its force step, the command's noise at
+    /// the standstill of track II, and its worst outcome over the variations.
+    fn integral_weight(&self, sd: f64) -> StudyResult<IntegralWeight> {
+        let (rig, step_m, limit) = (&self.rig, self.step_m, self.limit);
+        let d = LqgDesign {
+            integral_sd_m_s: sd,
+            ..self.design.clone()
+        };
+        let force = trace(config(
+            Scheme::Integral,
+            &d,
+            rig,
+            Track::ForceStep.scenario(),
+        ))?;
+        let force = metrics(Scheme::Integral, Track::ForceStep, &force, step_m, limit);
+        let t = trace(config(Scheme::Integral, &d, rig, Track::Two.scenario()))?;
+        let u = t.command("u_servo_v");
+        let tail = &u[u.len() - ((settle_s() * 0.75) / t.dt_s) as usize..];
+        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        let sd_v =
+            (tail.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / tail.len() as f64).sqrt();
+        let mut worst = Outcome::Stable;
+        for (_, inertia, stiffness) in VARIATIONS {
+            let varied = varied(rig, inertia, stiffness);
+            let t = trace(config(Scheme::Integral, &d, &varied, Track::Two.scenario()))?;
+            let outcome = metrics(Scheme::Integral, Track::Two, &t, step_m, limit).outcome;
+            worst = worst.max(outcome);
+        }
+        Ok(IntegralWeight {
+            integral_sd_m_s: sd,
+            force_step_decay_s: force.decay_time_s,
+            force_step_peak_m: force.peak_error_m,
+            force_step_iae_m_s: force.iae_m_s,
+            standstill_command_sd_v: sd_v,
+            worst_variation: worst,
+            default: sd == self.design.integral_sd_m_s,
+        })
+    }
+}
+
 fn um(v: f64) -> String {
     format!("{:.2}", v * 1e6)
 }
 
+/// The report: a table per part of the study, then the paper's conclusions checked.
 fn markdown(r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "# Friction compensation on the positioning rig (LQG, 300 µs)\n"
     );
+    designs_table(&mut s, r);
+    runs_table(&mut s, r);
+    robustness_table(&mut s, r);
+    ltr_table(&mut s, r);
+    adaptation_table(&mut s, r);
+    slower_observer_table(&mut s, r);
+    integral_sweep_table(&mut s, r);
+    let _ = writeln!(s, "\n## The paper's conclusions\n");
+    s.push_str(&crate::claims_markdown(
+        r.conclusions
+            .iter()
+            .map(|c| (c.holds, c.claim, c.evidence.as_str())),
+    ));
+    s
+}
+
+fn designs_table(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "## Designs (closed-loop poles: frequency [Hz] / damping)\n"
@@ -821,6 +915,9 @@ fn markdown(r: &Report) -> String {
             d.kd_v_per_nm
         );
     }
+}
+
+fn runs_table(s: &mut String, r: &Report) {
     let _ = writeln!(s, "\n## Tracks and force step\n");
     let _ = writeln!(
         s,
@@ -845,6 +942,9 @@ fn markdown(r: &Report) -> String {
             run.outcome
         );
     }
+}
+
+fn robustness_table(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "\n## Robustness (track II, final {} s standstill)\n",
@@ -873,6 +973,9 @@ fn markdown(r: &Report) -> String {
             v.window_crossings
         );
     }
+}
+
+fn ltr_table(s: &mut String, r: &Report) {
     let _ = writeln!(s, "\n## Loop at the plant input (LTR)\n");
     let _ = writeln!(
         s,
@@ -893,6 +996,9 @@ fn markdown(r: &Report) -> String {
             l.max_deviation_near_crossover_db
         );
     }
+}
+
+fn adaptation_table(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "\n## Break-away torque adaptation (learning phase: track II repeated)\n"
@@ -917,6 +1023,9 @@ fn markdown(r: &Report) -> String {
             a.plant_coulomb_minus_nm
         );
     }
+}
+
+fn slower_observer_table(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "\n## Disturbance observer two times slower (Fig. 22; disturbance noise {:.2e} N·m)\n",
@@ -935,6 +1044,9 @@ fn markdown(r: &Report) -> String {
                 .map_or("never".into(), |t| format!("{:.1}", t * 1e3))
         );
     }
+}
+
+fn integral_sweep_table(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "\n## Integral weight (§2.1: as high as noise and robustness allow)\n"
@@ -958,13 +1070,6 @@ fn markdown(r: &Report) -> String {
             w.worst_variation
         );
     }
-    let _ = writeln!(s, "\n## The paper's conclusions\n");
-    s.push_str(&crate::claims_markdown(
-        r.conclusions
-            .iter()
-            .map(|c| (c.holds, c.claim, c.evidence.as_str())),
-    ));
-    s
 }
 
 const COLORS: [RGBColor; 7] = PALETTE;
@@ -1006,14 +1111,23 @@ impl Figures {
             .collect()
     }
 
+    /// Every figure of the study, in `out`; the files in the order they are drawn.
     fn draw(&self, out: &Path, rig: &PositioningRig) -> StudyResult<Vec<PathBuf>> {
-        let mut written = Vec::new();
-        let mut chart = |name: &str, title: &str, x: &str, lines: Vec<Line>| -> StudyResult<()> {
-            let path = out.join(name);
-            draw(&path, title, x, &lines)?;
-            written.push(path);
-            Ok(())
+        let mut charts = Charts {
+            out,
+            written: Vec::new(),
         };
+        self.draw_errors(&mut charts)?;
+        self.draw_slower(&mut charts)?;
+        self.draw_friction(&mut charts)?;
+        self.draw_adaptation(&mut charts, rig)?;
+        self.draw_bode(&mut charts)?;
+        Ok(charts.written)
+    }
+
+    /// The paper's position error figures, each scheme group on tracks I and II, then every
+    /// scheme's force step.
+    fn draw_errors(&self, charts: &mut Charts) -> StudyResult<()> {
         let figs: [(&str, &str, &[Scheme]); 5] = [
             (
                 "fig06-lqg",
@@ -1047,7 +1161,7 @@ impl Figures {
         ];
         for (file, title, schemes) in figs {
             for track in [Track::One, Track::Two] {
-                chart(
+                charts.chart(
                     &format!(
                         "{file}-track{}.png",
                         if track == Track::One { 1 } else { 2 }
@@ -1058,12 +1172,16 @@ impl Figures {
                 )?;
             }
         }
-        chart(
+        charts.chart(
             "fig10-13-23-25-force-step.png",
             "Position error after a 150 N force step at 0.01 s",
             "time [s]",
             self.error_lines(&Scheme::ALL, Track::ForceStep),
-        )?;
+        )
+    }
+
+    /// Fig. 22: the position error with the disturbance observer two times slower.
+    fn draw_slower(&self, charts: &mut Charts) -> StudyResult<()> {
         for track in [Track::One, Track::Two] {
             let lines = self
                 .slower
@@ -1076,7 +1194,7 @@ impl Figures {
                     points: sampled(e, *dt, 1e6),
                 })
                 .collect();
-            chart(
+            charts.chart(
                 &format!(
                     "fig22-slower-observer-track{}.png",
                     if track == Track::One { 1 } else { 2 }
@@ -1089,6 +1207,12 @@ impl Figures {
                 lines,
             )?;
         }
+        Ok(())
+    }
+
+    /// Fig. 20: the rig's friction torque on track II and the estimates of the schemes that
+    /// estimate it.
+    fn draw_friction(&self, charts: &mut Charts) -> StudyResult<()> {
         let mut lines = Vec::new();
         for (i, (scheme, estimate, truth, dt)) in self
             .friction
@@ -1114,54 +1238,65 @@ impl Figures {
                 points: sampled(estimate, *dt, 1.0),
             });
         }
-        chart(
+        charts.chart(
             "fig20-friction-estimates.png",
             "Friction torque estimates, track II",
             "time [s]",
             lines,
-        )?;
-        if let Some((h, a)) = &self.adaptation {
-            let constant = |v: f64| vec![(0.0, v), (h.offset_s, v)];
-            let of = |v: &[f64]| h.time_s.iter().copied().zip(v.iter().copied()).collect();
-            let lines = vec![
-                Line {
-                    label: "M_s+ [N·m]".into(),
-                    color: COLORS[0],
-                    points: of(&h.plus),
-                },
-                Line {
-                    label: "M_s- [N·m]".into(),
-                    color: COLORS[1],
-                    points: of(&h.minus),
-                },
-                Line {
-                    label: "rig break-away + [N·m]".into(),
-                    color: COLORS[2],
-                    points: constant(a.plant_breakaway_plus_nm),
-                },
-                Line {
-                    label: "rig break-away - [N·m]".into(),
-                    color: COLORS[3],
-                    points: constant(a.plant_breakaway_minus_nm),
-                },
-                Line {
-                    label: "rig Coulomb + [N·m]".into(),
-                    color: COLORS[4],
-                    points: constant(rig.nominal.friction.positive.coulomb),
-                },
-                Line {
-                    label: "rig Coulomb - [N·m]".into(),
-                    color: COLORS[5],
-                    points: constant(-rig.nominal.friction.negative.coulomb),
-                },
-            ];
-            chart(
-                "fig19-adaptation.png",
-                "Adaptation of the break-away torques (track II repeated)",
-                "time [s]",
-                lines,
-            )?;
-        }
+        )
+    }
+
+    /// Fig. 19: the break-away torques over the learning phase, beside the rig's break-away
+    /// and Coulomb levels.
+    fn draw_adaptation(&self, charts: &mut Charts, rig: &PositioningRig) -> StudyResult<()> {
+        let Some((h, a)) = &self.adaptation else {
+            return Ok(());
+        };
+        let constant = |v: f64| vec![(0.0, v), (h.offset_s, v)];
+        let of = |v: &[f64]| h.time_s.iter().copied().zip(v.iter().copied()).collect();
+        let lines = vec![
+            Line {
+                label: "M_s+ [N·m]".into(),
+                color: COLORS[0],
+                points: of(&h.plus),
+            },
+            Line {
+                label: "M_s- [N·m]".into(),
+                color: COLORS[1],
+                points: of(&h.minus),
+            },
+            Line {
+                label: "rig break-away + [N·m]".into(),
+                color: COLORS[2],
+                points: constant(a.plant_breakaway_plus_nm),
+            },
+            Line {
+                label: "rig break-away - [N·m]".into(),
+                color: COLORS[3],
+                points: constant(a.plant_breakaway_minus_nm),
+            },
+            Line {
+                label: "rig Coulomb + [N·m]".into(),
+                color: COLORS[4],
+                points: constant(rig.nominal.friction.positive.coulomb),
+            },
+            Line {
+                label: "rig Coulomb - [N·m]".into(),
+                color: COLORS[5],
+                points: constant(-rig.nominal.friction.negative.coulomb),
+            },
+        ];
+        charts.chart(
+            "fig19-adaptation.png",
+            "Adaptation of the break-away torques (track II repeated)",
+            "time [s]",
+            lines,
+        )
+    }
+
+    /// Figs. 9 and 14: the open loop at the plant input of each LTR scheme, the LQR's beside
+    /// the compensator's, magnitude and phase.
+    fn draw_bode(&self, charts: &mut Charts) -> StudyResult<()> {
         for curves in &self.bode {
             let db = |b: &[(f64, f64)]| -> Vec<(f64, f64)> {
                 omegas(1.0 / RATE_HZ)
@@ -1178,7 +1313,7 @@ impl Figures {
                     .collect()
             };
             let name = curves.scheme.name().replace('_', "-");
-            chart(
+            charts.chart(
                 &format!("fig09-14-bode-{name}-magnitude.png"),
                 &format!(
                     "Open loop at the plant input, {}: LQR vs compensator",
@@ -1198,7 +1333,7 @@ impl Figures {
                     },
                 ],
             )?;
-            chart(
+            charts.chart(
                 &format!("fig09-14-bode-{name}-phase.png"),
                 &format!(
                     "Open loop at the plant input, {}: phase",
@@ -1219,6 +1354,21 @@ impl Figures {
                 ],
             )?;
         }
-        Ok(written)
+        Ok(())
+    }
+}
+
+/// Where the figures go, and the files written, in the order they are drawn.
+struct Charts<'a> {
+    out: &'a Path,
+    written: Vec<PathBuf>,
+}
+
+impl Charts<'_> {
+    fn chart(&mut self, name: &str, title: &str, x: &str, lines: Vec<Line>) -> StudyResult<()> {
+        let path = self.out.join(name);
+        draw(&path, title, x, &lines)?;
+        self.written.push(path);
+        Ok(())
     }
 }
