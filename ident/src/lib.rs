@@ -17,6 +17,7 @@
 //! - [`friction`]: the load simulator's friction identification on its simulated bench.
 
 pub mod diagnostics;
+pub mod errors;
 pub mod evidence;
 pub mod friction;
 pub mod model;
@@ -484,7 +485,7 @@ fn generalising(
     (sv, rv): (&Samples, &Record),
     keep_all: bool,
 ) -> IdentResult<(Model, Vec<NotGeneralising>)> {
-    let on_validation = |m: &Model| -> IdentResult<report::Errors> {
+    let on_validation = |m: &Model| -> IdentResult<errors::Errors> {
         let (_, theta, _) = fit(m, s)?;
         measure(m, &theta, sv, rv)
     };

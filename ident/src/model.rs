@@ -5,8 +5,8 @@
 use hil_rig::effects::{DeclaredTerm, EffectKind, Point};
 use hil_sim::axis::Axis;
 
+use crate::errors::Errors;
 use crate::regression::lstsq;
-use crate::report::Errors;
 use crate::signal::Samples;
 use crate::{IdentError, IdentResult};
 

@@ -6,9 +6,9 @@
 use hil_sim::axis::{Axis, AxisState};
 
 use crate::IdentResult;
+use crate::errors::Errors;
 use crate::model::{Model, errors, predicted};
 use crate::record::Record;
-use crate::report::Errors;
 use crate::signal::Samples;
 
 /// Open-loop simulation from the recorded force, `delay` samples late (the first value held
