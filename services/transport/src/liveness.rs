@@ -109,11 +109,6 @@ pub struct Member {
     pub alive: bool,
 }
 
-/// The loop of a node named `<loop>/<node>`; a node of no loop is its own.
-pub(crate) fn loop_of(node_name: &str) -> &str {
-    node_name.rsplit_once('/').map_or(node_name, |(l, _)| l)
-}
-
 /// The processes of every loop of this user, alive or dead, by loop (node names
 /// `<loop>/<node>`); nodes without a loop's name (tools, tests) are left out.
 pub fn loop_members() -> std::collections::BTreeMap<String, Vec<Member>> {

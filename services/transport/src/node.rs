@@ -24,10 +24,14 @@ use hil_contract::sizing::Retention;
 use hil_contract::{Role, Sample, Stream};
 
 use crate::error::IpcError;
-use crate::liveness::loop_of;
 
 const MAX_SUBSCRIBERS: usize = 6;
 const MAX_NODES: usize = 16;
+
+/// The loop of a node named `<loop>/<node>`; a node of no loop is its own.
+fn loop_of(node_name: &str) -> &str {
+    node_name.rsplit_once('/').map_or(node_name, |(l, _)| l)
+}
 
 pub fn service_name(loop_name: &str, stream: Stream) -> String {
     format!("hil/{loop_name}/{stream}")
