@@ -111,7 +111,9 @@ fn report_path(name: &str) -> PathBuf {
 fn reference_generator(setup: &MasterSetup) -> JoinHandle<()> {
     let (name, ticks) = (setup.loop_name.clone(), setup.ticks);
     std::thread::spawn(move || {
-        let node = LoopNode::join(&name, Role::ReferenceGenerator).unwrap();
+        let node = LoopNode::join(&name, Role::ReferenceGenerator)
+            .unwrap()
+            .retaining(Retention::Off);
         let mut sensors = node
             .inbox::<SensorSample>(None, DRAIN_BUFFER, false)
             .unwrap();
@@ -145,7 +147,9 @@ fn controller(
 ) -> JoinHandle<Seen> {
     let name = setup.loop_name.clone();
     std::thread::spawn(move || {
-        let node = LoopNode::join(&name, Role::Controller).unwrap();
+        let node = LoopNode::join(&name, Role::Controller)
+            .unwrap()
+            .retaining(Retention::Off);
         let mut sensors = node
             .inbox::<SensorSample>(Some(1), DRAIN_BUFFER, true)
             .unwrap();
