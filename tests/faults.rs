@@ -166,7 +166,7 @@ fn a_killed_logger_is_replaced_and_no_tick_is_missing_across_its_files() {
             "{mode}: the retained window did not reach back to tick 0"
         );
         every_channel_whole_from(&second, Some(start));
-        let merged = hil_logger::parts::Merged::of(&[first.clone(), second.clone()]);
+        let merged = hil_recording::parts::Merged::of(&[first.clone(), second.clone()]);
         assert_eq!(merged.streams.len(), first.channels.len());
         for (stream, channel) in &merged.streams {
             assert!(
@@ -368,7 +368,7 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
         assert!(channel.ticks.len() > 1000, "{}", channel.topic);
     }
     let plant_ticks = summary_ticks(&dir);
-    let merged = hil_logger::parts::Merged::of(&[
+    let merged = hil_recording::parts::Merged::of(&[
         recording(&dir.join("run.mcap")),
         recording(&dir.join("run.1.mcap")),
         recording(&dir.join("run.2.mcap")),
@@ -395,12 +395,12 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
 }
 
 /// Every channel of a recording starts at tick 0 and has no gap and no repeat.
-fn every_channel_whole_from_tick_0(rec: &hil_logger::Recording) {
+fn every_channel_whole_from_tick_0(rec: &hil_recording::Recording) {
     every_channel_whole_from(rec, Some(0));
 }
 
 /// Every channel has no gap and no repeat, and starts at `first` (anywhere, if `None`).
-fn every_channel_whole_from(rec: &hil_logger::Recording, first: Option<u64>) {
+fn every_channel_whole_from(rec: &hil_recording::Recording, first: Option<u64>) {
     for channel in &rec.channels {
         let (gaps, repeats) = channel.gaps_and_repeats();
         assert!(

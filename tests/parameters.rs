@@ -220,7 +220,7 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
         recording(&run.join("run.mcap")),
         recording(&plain.join("run.mcap")),
     );
-    let column = |rec: &hil_logger::Recording, signal: &str| {
+    let column = |rec: &hil_recording::Recording, signal: &str| {
         rec.channel("reference")
             .unwrap()
             .column(signal)

@@ -4,8 +4,8 @@
 //! their errors are one line.
 
 use hil_drive_link::frame::{FRAME_BYTES, LinkFrame, MAGIC, PROTOCOL_VERSION};
-use hil_logger::Recording;
 use hil_plan::settings::{LoopFile, parse_toml};
+use hil_recording::Recording;
 use hil_scenarios::table::Table;
 use proptest::prelude::*;
 
@@ -199,7 +199,7 @@ fn valid_recording() -> &'static [u8] {
         let layout = Layout::new(["position_m", "velocity_m_s"]);
         let mut sink = std::io::Cursor::new(Vec::new());
         {
-            let mut rec = hil_logger::Recorder::new(
+            let mut rec = hil_recording::Recorder::new(
                 &mut sink,
                 "fuzz.mcap",
                 "fuzz",

@@ -173,7 +173,7 @@ fn the_crate_graph_keeps_the_layers_apart() {
     let rig = links("hil-rig");
     assert!(
         rig.iter()
-            .all(|d| d == "hil-services" || d == "hil-control"),
+            .all(|d| d == "hil-contract" || d == "hil-control"),
         "hil-rig links {rig:?}"
     );
     assert!(!links("hil-controllers").contains("hil-sim"));
@@ -182,9 +182,11 @@ fn the_crate_graph_keeps_the_layers_apart() {
         "hil-ctrl",
         "hil-refgen",
         "hil-logger",
+        "hil-recording",
         "hil-viewer-bridge",
         "hil-drive-bridge",
         "hil-plan",
+        "hil-runtime",
     ] {
         let deps = links(process);
         assert!(
@@ -194,9 +196,32 @@ fn the_crate_graph_keeps_the_layers_apart() {
     }
     assert_eq!(
         links("hil-drive-link"),
-        BTreeSet::from(["hil-services".to_string()]),
+        BTreeSet::from(["hil-contract".to_string(), "hil-transport".to_string()]),
         "the drive link is protocol only"
     );
+    // What lies in shared memory knows nothing above it; the transport knows only that; the
+    // plan sits above both, the runtime above the plan.
+    assert!(
+        links("hil-contract").is_empty(),
+        "{:?}",
+        links("hil-contract")
+    );
+    assert_eq!(
+        links("hil-transport"),
+        BTreeSet::from(["hil-contract".to_string()])
+    );
+    assert!(!links("hil-plan").contains("hil-runtime"));
+    assert!(links("hil-runtime").contains("hil-plan"));
+    // The command's first build is the loop's: the bench and the lab's plots stay out of it.
+    for heavy in [
+        "hil-bench",
+        "hil-lab",
+        "hil-figures",
+        "hil-ident",
+        "hil-studies",
+    ] {
+        assert!(!links("hil").contains(heavy), "hil links {heavy}");
+    }
     assert!(links("hil-plant").contains("hil-sim"));
     assert!(links("hil-drive-emu").contains("hil-sim"));
     // Rerun is heavy: one crate links it.

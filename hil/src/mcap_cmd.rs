@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use hil_logger::Recording;
-use hil_logger::writer::CONTINUES;
+use hil_recording::Recording;
+use hil_recording::writer::CONTINUES;
 use hil_runtime::cli::BadInput;
 
 pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
@@ -121,12 +121,12 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
     })
 }
 
-/// `hil mcap recover`: see [`hil_logger::recover`].
+/// `hil mcap recover`: see [`hil_recording::recover`].
 pub fn recover(path: &Path, out: Option<&Path>) -> anyhow::Result<ExitCode> {
     let target = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| path.with_extension("recovered.mcap"));
-    let recovered = hil_logger::recover(path, &target).map_err(BadInput::from_display)?;
+    let recovered = hil_recording::recover(path, &target).map_err(BadInput::from_display)?;
     let total: u64 = recovered.messages.values().sum();
     println!(
         "{}: {total} messages in {} channels recovered into {}{}",
@@ -143,14 +143,14 @@ pub fn recover(path: &Path, out: Option<&Path>) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `hil mcap join`: see [`hil_logger::join`]. Exit 1 when some tick is in no part (what the
+/// `hil mcap join`: see [`hil_recording::join`]. Exit 1 when some tick is in no part (what the
 /// parts hold is written all the same).
 pub fn join(parts: &[PathBuf], out: &Path) -> anyhow::Result<ExitCode> {
     let parts = match parts {
         [first] if !first.exists() => {
             return Err(BadInput(format!("{}: no such file", first.display())).into());
         }
-        [first] => hil_logger::join::parts_of(first),
+        [first] => hil_recording::join::parts_of(first),
         many => many.to_vec(),
     };
     let same = |a: &Path, b: &Path| {
@@ -162,7 +162,7 @@ pub fn join(parts: &[PathBuf], out: &Path) -> anyhow::Result<ExitCode> {
     if parts.iter().any(|p| same(p, out)) {
         return Err(BadInput(format!("--out {}: is one of the parts", out.display())).into());
     }
-    let joined = hil_logger::join::join(&parts, out).map_err(BadInput::from_display)?;
+    let joined = hil_recording::join::join(&parts, out).map_err(BadInput::from_display)?;
     let names: Vec<String> = parts.iter().map(|p| p.display().to_string()).collect();
     println!(
         "{} parts ({}) joined into {}: ticks 0..{}, ended {}",

@@ -15,12 +15,12 @@ use anyhow::Context;
 use hil_contract::parameters::{ChangeSource, ParameterOwner};
 use hil_contract::sizing::DRAIN_BUFFER;
 use hil_contract::{CommandSample, Frame, ReferenceSample, Role, SensorSample, Stream};
-use hil_logger::Recorder;
-use hil_logger::replay::{Divergence, RecordedLoop};
-use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_plan::Plan;
 use hil_plan::settings::Mode;
 use hil_plan::settings::{LoopFile, parse_toml, read_loop_file};
+use hil_recording::Recorder;
+use hil_recording::replay::{Divergence, RecordedLoop};
+use hil_recording::writer::{ENDED_COMPLETE, ParameterRecord};
 use hil_runtime::cli::BadInput;
 use hil_transport::parameters;
 use hil_transport::stop::StopFlag;
@@ -58,7 +58,7 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| Path::new("runs").join(format!("replay-{}", crate::utc_stamp())));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let source = whole_recording(&args.mcap, &dir, args.quiet)?;
-    let recording = hil_logger::Recording::read(&source).map_err(BadInput::from_display)?;
+    let recording = hil_recording::Recording::read(&source).map_err(BadInput::from_display)?;
     let loop_name = format!("replay-{}", std::process::id());
     let (plan, recorded_controller) = replay_plan(&recording, args, &loop_name)?;
     let recorded_plan = recording.plan().map_err(BadInput::from_display)?;
@@ -110,12 +110,12 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
 /// The recording to replay: `mcap` itself, or, when its logger died and others continued it
 /// (`run.1.mcap`, ...), its parts joined into `dir`.
 fn whole_recording(mcap: &Path, dir: &Path, quiet: bool) -> anyhow::Result<PathBuf> {
-    let parts = hil_logger::join::parts_of(mcap);
+    let parts = hil_recording::join::parts_of(mcap);
     if parts.len() < 2 {
         return Ok(mcap.to_path_buf());
     }
     let joined_path = dir.join("joined.mcap");
-    let joined = hil_logger::join::join(&parts, &joined_path).map_err(BadInput::from_display)?;
+    let joined = hil_recording::join::join(&parts, &joined_path).map_err(BadInput::from_display)?;
     if let Some((from, to)) = joined.missing.first() {
         return Err(BadInput(format!(
             "{}: ticks {from}..={to} are in none of its {} parts",
@@ -138,7 +138,7 @@ fn whole_recording(mcap: &Path, dir: &Path, quiet: bool) -> anyhow::Result<PathB
 /// The recording's loop, renamed, in lockstep, through the controller asked for. Returns
 /// whether that is the recording's own controller.
 fn replay_plan(
-    recording: &hil_logger::Recording,
+    recording: &hil_recording::Recording,
     args: &ReplayArgs,
     loop_name: &str,
 ) -> anyhow::Result<(Plan, bool)> {

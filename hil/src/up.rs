@@ -14,9 +14,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use hil_contract::sample::StatusReport;
 use hil_contract::{Role, StatusSample, Stream};
-use hil_logger::parts::{Merged, part_path};
 use hil_plan::Plan;
 use hil_plan::settings::Mode;
+use hil_recording::parts::{Merged, part_path};
 use hil_runtime::cli::BadInput;
 use hil_runtime::cli::{installed, product_binary};
 use hil_runtime::report::{Details, ProcessReport};
@@ -592,7 +592,7 @@ fn logger_restartable(status: ExitStatus, parts: usize, members: &[Member]) -> b
 fn recover_dead_parts(parts: &[PathBuf]) -> anyhow::Result<()> {
     for part in &parts[..parts.len().saturating_sub(1)] {
         let whole = part.with_extension("mcap.recovering");
-        hil_logger::recover(part, &whole)
+        hil_recording::recover(part, &whole)
             .with_context(|| format!("recovering {}", part.display()))?;
         std::fs::rename(&whole, part)
             .with_context(|| format!("replacing {} by its recovered copy", part.display()))?;
@@ -605,7 +605,7 @@ fn recover_dead_parts(parts: &[PathBuf]) -> anyhow::Result<()> {
 fn merge_parts(plan: &Plan, parts: &[PathBuf], summary: &mut Summary) -> anyhow::Result<()> {
     let recordings = parts
         .iter()
-        .map(|p| hil_logger::Recording::read(p))
+        .map(|p| hil_recording::Recording::read(p))
         .collect::<Result<Vec<_>, _>>()?;
     let merged = Merged::of(&recordings);
     for stream in plan.recorded() {

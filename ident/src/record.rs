@@ -33,7 +33,7 @@ pub struct Record {
 fn read_columns(path: &Path, names: &[&str]) -> IdentResult<(Vec<Vec<f64>>, String)> {
     let shown = path.display().to_string();
     if path.extension().is_some_and(|e| e == "mcap") {
-        let rec = hil_logger::Recording::read(path).map_err(IdentError::input)?;
+        let rec = hil_recording::Recording::read(path).map_err(IdentError::input)?;
         // Each column with the ticks of its stream's messages.
         let mut picked: Vec<(&str, &[u64], &[f64])> = Vec::new();
         for name in names {

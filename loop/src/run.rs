@@ -4,9 +4,9 @@
 use std::path::Path;
 
 use hil_contract::{Frame, MAX_SIGNALS, Stream};
-use hil_logger::Recorder;
-use hil_logger::writer::{ENDED_COMPLETE, ParameterRecord, RecordError};
 use hil_plan::metrics::{Tracking, TrackingAccumulator};
+use hil_recording::Recorder;
+use hil_recording::writer::{ENDED_COMPLETE, ParameterRecord, RecordError};
 use hil_transport::clock::now_ns;
 
 use crate::LoopModels;

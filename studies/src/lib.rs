@@ -37,7 +37,7 @@ pub enum StudyError {
     #[error(transparent)]
     Build(#[from] hil_loop::BuildError),
     #[error(transparent)]
-    Record(#[from] hil_logger::writer::RecordError),
+    Record(#[from] hil_recording::writer::RecordError),
     #[error(transparent)]
     Controller(#[from] hil_controllers::ControllerError),
     #[error(transparent)]

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use hil_logger::Recording;
+use hil_recording::Recording;
 
 /// A binary of the workspace, from the target directory these tests were built into.
 pub fn bin(name: &str) -> PathBuf {

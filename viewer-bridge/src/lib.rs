@@ -185,7 +185,7 @@ impl Batch {
 /// `parameters/log`, at the tick it took effect.
 pub fn log_parameter(
     rec: &RecordingStream,
-    change: &hil_logger::writer::ParameterRecord,
+    change: &hil_recording::writer::ParameterRecord,
 ) -> Result<(), ViewerError> {
     let timelines = |ticks: i64, secs: f64| {
         [
