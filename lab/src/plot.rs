@@ -5,8 +5,8 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use hil_plan::views::{View, standard_views};
 use hil_recording::Recording;
+use hil_recording::views::{View, standard_views};
 use hil_runtime::cli::BadInput;
 use plotters::prelude::RGBColor;
 

@@ -13,7 +13,6 @@ pub mod hosts;
 pub mod metrics;
 pub mod schedule;
 pub mod settings;
-pub mod views;
 
 pub use settings::{LoopArgs, LoopSettings, Mode};
 

@@ -11,6 +11,7 @@ pub mod parts;
 pub mod reader;
 pub mod recover;
 pub mod replay;
+pub mod views;
 pub mod writer;
 
 pub use reader::{Recording, RecordingError};

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use hil_contract::{Frame, Stream};
 use hil_plan::Plan;
-use hil_plan::views::{Series, View, standard_views};
+use hil_recording::views::{Series, View, standard_views};
 use rerun::RecordingStream;
 use rerun::blueprint::{Blueprint, ContainerLike, TimeSeriesView, Vertical};
 

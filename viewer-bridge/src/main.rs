@@ -162,7 +162,7 @@ fn bridge(cli: &Cli) -> anyhow::Result<()> {
 /// first (4096 ticks keep a batch's columns small at 10 kHz while amortising each send).
 struct Viewed<'a> {
     batch: Batch,
-    views: &'a [hil_plan::views::View],
+    views: &'a [hil_recording::views::View],
     tracked: (usize, usize),
     rec: &'a rerun::RecordingStream,
     period: Duration,
