@@ -60,7 +60,7 @@ fn replay(scenario: &str, csv: &str) -> Figures {
         force_rms_n: rms(force, &simulated_force),
     };
     println!(
-        "EMPS {scenario}: position RMS {:.2} µm (relerr {:.4} %), force relerr {:.2} % (RMS {:.2} N)",
+        "EMPS {scenario}: position RMS {:.2} µm (relerr {:.4} %), force relerr {:.3} % (RMS {:.2} N)",
         f.position_rms_m * 1e6,
         f.position_relerr_pct,
         f.force_relerr_pct,
@@ -69,9 +69,26 @@ fn replay(scenario: &str, csv: &str) -> Figures {
     f
 }
 
-/// Published: position relerr 0.0138 %, force relerr 5.85 % (benchmark PDF §3.5, and its
-/// RK4 reproduction: position RMS 2.4 µm). The exact stick–slip model and an RK4 sign()
-/// model both give 6.96 % force error with the unit delay of the benchmark's Simulink model.
+/// The force error the simulation must give: the benchmark's model (published parameters,
+/// controller, ±10 V saturation, the Simulink model's unit delay, pulses added after the
+/// saturation) simulated independently of this product, with RK4 over 20 substeps and a
+/// `sign()` friction (`tests/python/emps_closed_loop.py`, numpy): 6.957 % on the training
+/// record, 9.372 % on the pulse record.
+/// The product's exact stick–slip model and encoder quantisation move them by 0.004 and 0.002
+/// points (measured: 6.961 %, 9.374 %). A lockstep loop is deterministic, so only a change of
+/// the rig's model, the controller or the reference moves these figures; the bound is a
+/// hundredth of a point.
+///
+/// The published figures (benchmark PDF §3.5: 5.85 % and 8.94 %) are lower than these, by
+/// 1.1 and 0.4 points. The independent simulation without the unit delay (`--no-delay`) gives
+/// 5.40 % and 6.06 %: the published figures lie between. Neither the solver nor filtering the
+/// measured force as the PDF's "filtered measurement" may mean (Butterworth, 100 Hz, zero
+/// phase: 6.95 %) explains the gap, which stays open; `tests/data/emps/README.md` quotes an
+/// earlier reproduction of 5.85 % and 8.71 % that neither simulation here matches.
+const INDEPENDENT_FORCE_RELERR_PCT: [f64; 2] = [6.957, 9.372];
+
+/// Published: position relerr 0.0138 % (benchmark PDF §3.5, and its RK4 reproduction: position
+/// RMS 2.4 µm); measured 0.0018 %, 2.62 µm.
 #[test]
 fn training_record_is_reproduced() {
     let f = replay("emps-train", "emps_train.csv");
@@ -81,15 +98,17 @@ fn training_record_is_reproduced() {
         f.position_rms_m
     );
     assert!(f.position_relerr_pct < 0.0138, "{}", f.position_relerr_pct);
+    let want = INDEPENDENT_FORCE_RELERR_PCT[0];
     assert!(
-        (f.force_relerr_pct - 5.85).abs() < 1.5,
-        "force relerr {} % is not close to the published 5.85 %",
+        (f.force_relerr_pct - want).abs() < 0.01,
+        "force relerr {} % is not the independent simulation's {want} %",
         f.force_relerr_pct
     );
 }
 
-/// The validation record adds voltage pulses on the drive input. Published reproduction:
-/// position RMS 3.8 µm, force relerr 8.71 % (RMS 5.1 N).
+/// The validation record adds voltage pulses on the drive input. Published: position relerr
+/// 0.0080 % (benchmark PDF §3.5; its RK4 reproduction: position RMS 3.8 µm); measured
+/// 0.0027 %, 3.98 µm.
 #[test]
 fn pulse_record_is_reproduced() {
     let f = replay("emps-pulses", "emps_test_pulses.csv");
@@ -98,9 +117,11 @@ fn pulse_record_is_reproduced() {
         "position RMS {} m",
         f.position_rms_m
     );
+    assert!(f.position_relerr_pct < 0.0080, "{}", f.position_relerr_pct);
+    let want = INDEPENDENT_FORCE_RELERR_PCT[1];
     assert!(
-        (f.force_relerr_pct - 8.94).abs() < 2.0,
-        "force relerr {} % is not close to the published 8.94 %",
+        (f.force_relerr_pct - want).abs() < 0.01,
+        "force relerr {} % is not the independent simulation's {want} %",
         f.force_relerr_pct
     );
 }
