@@ -54,21 +54,71 @@ fn the_experiment_reports_the_four_tables_and_the_loops_reproduce_them() {
                 );
             }
         }
-        // Friction compensation on the same rig: both compensating controllers beat NFC.
-        for c in ["ffc", "obac"] {
-            let run = run_of(&report, scenario, c);
+        // The verdicts of the report's "paper's claims", as its own figures give them.
+        let verdict = |claim: String| {
+            report["checks"]
+                .as_array()
+                .expect("checks")
+                .iter()
+                .find(|c| c["claim"] == claim.as_str())
+                .unwrap_or_else(|| panic!("no check `{claim}`"))["holds"]
+                .as_bool()
+                .expect("holds")
+        };
+        // Lower phase lag, maximum and rms tracking error: the three of Tables 2-5.
+        let better = |a: &serde_json::Value, b: &serde_json::Value| {
+            f(a, "pl_deg").abs() < f(b, "pl_deg").abs()
+                && f(a, "mte_n") < f(b, "mte_n")
+                && f(a, "mse_n") < f(b, "mse_n")
+        };
+        let (ffc, obac) = (
+            run_of(&report, scenario, "ffc"),
+            run_of(&report, scenario, "obac"),
+        );
+        // Friction compensation on the same rig: both compensating controllers beat NFC in
+        // all three, as in the paper, the rms error by more than a factor of three.
+        for run in [ffc, obac] {
+            assert!(better(run, nfc), "{scenario}: {run}\nvs NFC {nfc}");
+            assert!(f(run, "mse_n") < f(nfc, "mse_n") / 3.0, "{scenario}: {run}");
+        }
+        assert!(verdict(format!(
+            "{scenario}: NFC is last in PL, MTE and MSE"
+        )));
+        // The paper's OBAC beats FFC in all three; here the two are equal within 2 % in MTE and
+        // MSE (measured: 0.0-1.4 %). The force loop is so stiff (k2 = 750 and (44)'s cross term
+        // -(kp/ks)·e1) that a friction error of 0.1 N·m costs about 0.1 N of force, so
+        // compensating friction adaptively or not hardly matters (docs/rigs/ells.md).
+        for k in ["mte_n", "mse_n"] {
+            let ratio = f(obac, k) / f(ffc, k);
             assert!(
-                f(run, "mse_n") < f(nfc, "mse_n") / 3.0,
-                "{scenario} {c}: {run}"
-            );
-            assert!(
-                f(run, "pl_deg").abs() < f(nfc, "pl_deg").abs(),
-                "{scenario} {c}: {run}"
+                (ratio - 1.0).abs() < 0.02,
+                "{scenario} {k}: OBAC / FFC = {ratio}"
             );
         }
-        assert!(run_of(&report, scenario, "obac")["zeta"].is_object());
+        assert_eq!(
+            verdict(format!(
+                "{scenario}: OBAC is better than FFC in PL, MTE and MSE"
+            )),
+            better(obac, ffc),
+            "{scenario}: {obac}\nvs FFC {ffc}"
+        );
+        // ζ̂ stays within the projection of (50), [0.5, 2]; whether it follows the rig's
+        // friction scale (mean within 10 %, correlation above 0.5) is the report's verdict
+        // (measured: it does not, correlation -0.06 to 0.19, see docs/rigs/ells.md).
+        let zeta = &obac["zeta"];
+        assert!(
+            f(zeta, "zeta_hat_min") >= 0.5 && f(zeta, "zeta_hat_max") <= 2.0,
+            "{scenario}: {zeta}"
+        );
+        let (mean, truth) = (f(zeta, "zeta_hat_mean"), f(zeta, "true_scale_mean"));
+        assert_eq!(
+            verdict(format!(
+                "{scenario}: OBAC's ζ̂ follows the rig's real friction scale"
+            )),
+            (mean - truth).abs() < 0.1 * truth && f(zeta, "correlation") > 0.5,
+            "{scenario}: {zeta}"
+        );
     }
-    assert!(report["checks"].as_array().map(Vec::len) >= Some(8));
 
     // Every combination is also a loop; two of them as real processes in lockstep give the
     // batch run's error to the last bit.
