@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use hil_scenarios::{ForceStepConfig, Scenario, ScenarioConfig, TrackConfig};
 use hil_tests::*;
 
 fn experiment(dir: &Path) -> serde_json::Value {
@@ -58,12 +59,43 @@ fn the_experiment_reports_every_scheme_and_the_loops_reproduce_it() {
     let dir = scratch("positioning");
     let report = experiment(&dir);
     assert_eq!(report["runs"].as_array().map(Vec::len), Some(21));
+    let rate_hz = report["rate_hz"].as_f64().expect("rate_hz");
     for scheme in SCHEMES {
-        for track in ["I", "II", "force_step"] {
+        for (track, scenario) in [
+            ("I", ScenarioConfig::Track1(TrackConfig::default())),
+            ("II", ScenarioConfig::Track2(TrackConfig::default())),
+            (
+                "force_step",
+                ScenarioConfig::ForceStep(ForceStepConfig::default()),
+            ),
+        ] {
             let run = run_of(&report, scheme, track);
             let peak = run["peak_error_m"].as_f64().expect("peak_error_m");
             assert!(peak > 0.0 && peak < 1e-3, "{scheme} {track}: {run}");
-            assert!(run["stable"].is_boolean() && run.get("fall_time_s").is_some());
+            // `stable` says whether the run's standstill was judged stable.
+            assert_eq!(
+                run["stable"].as_bool(),
+                Some(run["outcome"] == "stable"),
+                "{scheme} {track}: {run}"
+            );
+            // The fall time, from the peak to the error's first zero crossing, is a time after
+            // the peak and before the run's end, or null: the error never returned.
+            let length_s = Scenario::new(&scenario, rate_hz)
+                .expect("the study's scenario")
+                .natural_ticks() as f64
+                / rate_hz;
+            let peak_at = run["peak_time_s"].as_f64().expect("peak_time_s");
+            match &run["fall_time_s"] {
+                serde_json::Value::Null => {}
+                fall => {
+                    let fall = fall.as_f64().unwrap_or(f64::NAN);
+                    assert!(
+                        fall > 0.0 && peak_at + fall < length_s,
+                        "{scheme} {track}: fall time {fall} s after a peak at {peak_at} s \
+                         of a {length_s} s run: {run}"
+                    );
+                }
+            }
         }
     }
     // Friction is the reason for the study: without compensation the error never returns to
@@ -106,7 +138,75 @@ fn the_experiment_reports_every_scheme_and_the_loops_reproduce_it() {
     }
     assert_eq!(report["ltr"].as_array().map(Vec::len), Some(5));
     assert_eq!(report["robustness"].as_array().map(Vec::len), Some(30));
-    assert!(report["conclusions"].as_array().map(Vec::len) >= Some(4));
+    // The paper's conclusions, each as the report judges it from its own figures.
+    let verdicts = |claim: &str| -> Vec<bool> {
+        report["conclusions"]
+            .as_array()
+            .expect("conclusions")
+            .iter()
+            .filter(|c| c["claim"] == claim)
+            .map(|c| c["holds"].as_bool().expect("holds"))
+            .collect()
+    };
+    let value = |scheme: &str, track: &str, k: &str| run_of(&report, scheme, track)[k].as_f64();
+    // Track II: the nonlinear adaptive scheme has the smallest peak error and the shortest fall
+    // time, as the paper says.
+    let smallest = |k: &str| {
+        SCHEMES
+            .into_iter()
+            .filter_map(|s| value(s, "II", k).map(|v| (s, v)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(s, _)| s)
+    };
+    assert_eq!(smallest("peak_error_m"), Some("nonlinear_adaptive"));
+    assert_eq!(smallest("fall_time_s"), Some("nonlinear_adaptive"));
+    assert_eq!(
+        verdicts(
+            "the nonlinear adaptive scheme gives the smallest peak error and fall time on track II"
+        ),
+        [true]
+    );
+    // The force step: disturbance feedforward rejects it faster than integral feedback (a
+    // smaller integral of |error|), but not "much faster", less than half, as the paper says:
+    // measured 0.160 against 0.253 µm·s (README).
+    let iae = |scheme: &str| value(scheme, "force_step", "iae_m_s").expect("iae_m_s");
+    assert!(iae("disturbance_ff") < iae("integral"));
+    assert_eq!(
+        verdicts(
+            "disturbance feedforward rejects the force step much faster than integral feedback"
+        ),
+        [2.0 * iae("disturbance_ff") < iae("integral")]
+    );
+    // The residual-based schemes are the least robust: more of the nominal filter's runs with
+    // the load inertia or the stiffness 20 % off are not stable than of any other scheme.
+    let not_stable = |scheme: &str| {
+        report["robustness"]
+            .as_array()
+            .expect("robustness")
+            .iter()
+            .filter(|r| r["scheme"] == scheme && r["residual_gain"] == 1.0)
+            .filter(|r| r["outcome"] != "stable")
+            .count()
+    };
+    let worst_other = SCHEMES
+        .into_iter()
+        .filter(|s| !s.starts_with("residual"))
+        .map(not_stable)
+        .max();
+    assert!(
+        Some(not_stable("residual").max(not_stable("residual_plus_ff"))) > worst_other,
+        "{}",
+        report["robustness"]
+    );
+    assert_eq!(
+        verdicts("the residual-based scheme is the least robust"),
+        [true]
+    );
+    // The adaptation's convergence (checked above), for each adaptive scheme.
+    assert_eq!(
+        verdicts("M_s+ / M_s- converge to the plant's break-away torques"),
+        vec![true; report["adaptation"].as_array().map_or(0, Vec::len)]
+    );
 
     // The loops: lockstep over iceoryx2 gives the batch run's peak error to the last bit.
     let learned = report["adaptation"]
