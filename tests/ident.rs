@@ -705,9 +705,17 @@ fn emps_effects_are_found_and_validated_on_the_pulses() {
             .any(|e| e["effect"] == "asymmetric_coulomb"),
         "{report}"
     );
-    // Lower equation error on the fit and on the validation record.
+    // Lower equation error on the fit and on the validation record. On the fit by more than
+    // 40 %: the effects found (asymmetric viscosity, the friction profile, the lead's ripple, a
+    // Stribeck dip, a weak spring) take it from 3.31 % to 1.86 % (measured, ratio 0.56; the
+    // benchmark's own asymmetric model alone gets 3.11 %). The records and the search are
+    // fixed, so only a change of the identification moves it.
     let e = |which: &[&str]| f(&report, which);
-    assert!(e(&["after", "force_relerr_pct"]) < 0.7 * e(&["before", "force_relerr_pct"]));
+    let (after, before) = (
+        e(&["after", "force_relerr_pct"]),
+        e(&["before", "force_relerr_pct"]),
+    );
+    assert!(after < 0.6 * before, "{after} % after, {before} % before");
     assert!(
         e(&["validation", "after", "force_relerr_pct"])
             < e(&["validation", "before", "force_relerr_pct"])
@@ -1284,7 +1292,12 @@ fn a_rough_spot_narrower_than_a_profile_still_shows_against_position() {
     }
     let position = unexplained(&report, "position").unwrap_or_else(|| panic!("{report}"));
     assert_eq!(position["test"], "binned_friction_means_f", "{report}");
-    assert!(f(position, &["share_of_residual"]) > 0.3, "{report}");
+    // Most of what the profile leaves is the spot, against position: measured 82 % of the
+    // residual (the profile took 21 % of it, the spot's broad part). The record is seeded and
+    // the search fixed, so only a change of the identification moves it.
+    assert!(f(position, &["share_of_residual"]) > 0.5, "{report}");
+    // Where it is, to the resolution of the 16 equal-count bins of the 0.165 m travel (10 mm
+    // wide on average; a peak is reported at its bin's centre): measured 0.4 mm off.
     let at = f(position, &["detail", "peak_at_position_m"]);
     assert!((at - at_m).abs() < 0.01, "{at} vs {at_m}");
 }
