@@ -189,12 +189,13 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
     );
     let tick = acknowledged_tick(&answer);
     assert!(tick > 1000, "{answer}: the first tick not published yet");
-    // At most the lookahead past the last sensor tick the generator had seen, which the loop's
-    // status reports (every 100 ms) have passed a while after.
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    let status = hil_ok(&["status", "--loop", &name, "--json"]);
-    let status: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
-    let loop_tick = status["clock"]["ticks"].as_u64().expect("the loop's tick");
+    // At most the lookahead past the last sensor tick the generator had seen when it answered:
+    // any tick the clock master reports from now on is past that one (a look of `hil status`
+    // hears only reports sent while it listens). The look gives its last report, up to its
+    // 300 ms later (measured: 40-80 ticks past the acknowledged one), so this bounds the
+    // generator's lead only to within that.
+    let loop_tick = wait_for_tick(&name, 0);
+    println!("acknowledged from tick {tick}; the loop reported tick {loop_tick} after");
     assert!(
         tick <= loop_tick + 1 + 200,
         "{answer}: more than the lookahead past tick {loop_tick}"

@@ -53,8 +53,20 @@ fn status_shows_a_running_real_time_loop_advancing_and_holds_nothing_back() {
         );
         std::thread::sleep(Duration::from_millis(100));
     };
-    std::thread::sleep(Duration::from_millis(500));
-    let second = look(&name).expect("the loop still runs");
+    // The next look that hears the clock master. A look hears only the reports sent while it
+    // listens (300 ms; `hil status` asks for no history), so whatever the second one hears
+    // was sent after the first had ended: no wait in between is needed for it to be later.
+    let until = Instant::now() + Duration::from_secs(15);
+    let second = loop {
+        let v = look(&name).expect("the loop still runs");
+        if !v["clock"].is_null() {
+            break v;
+        }
+        assert!(
+            Instant::now() < until,
+            "hil status heard no clock report of loop {name} again: {v}"
+        );
+    };
     println!("{}", serde_json::to_string_pretty(&second).unwrap());
     let ticks = |v: &serde_json::Value| v["clock"]["ticks"].as_u64().unwrap();
     assert!(ticks(&second) > ticks(&first), "{first}\n{second}");

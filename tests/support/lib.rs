@@ -64,18 +64,28 @@ pub fn hil_ok(args: &[&str]) -> Output {
     out
 }
 
-/// Waits until `hil status` sees loop `name` past `tick` (a running loop, well started).
-pub fn wait_for_tick(name: &str, tick: u64) {
+/// The clock master's tick that one look of `hil status` at loop `name` hears, if it hears
+/// one. A look hears only the reports sent while it listens (it asks for no history), so the
+/// tick is one the loop reached after this call began.
+pub fn reported_tick(name: &str) -> Option<u64> {
+    let out = Command::new(bin("hil"))
+        .args(["status", "--loop", name, "--json"])
+        .output()
+        .expect("run hil status");
+    serde_json::from_slice::<serde_json::Value>(&out.stdout)
+        .ok()?
+        .get("clock")?
+        .get("ticks")?
+        .as_u64()
+}
+
+/// Waits until `hil status` sees loop `name` past `tick` (a running loop, well started); returns
+/// the tick it saw.
+pub fn wait_for_tick(name: &str, tick: u64) -> u64 {
     let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
     while std::time::Instant::now() < until {
-        let out = Command::new(bin("hil"))
-            .args(["status", "--loop", name, "--json"])
-            .output()
-            .expect("run hil status");
-        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout)
-            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > tick)
-        {
-            return;
+        if let Some(t) = reported_tick(name).filter(|t| *t > tick) {
+            return t;
         }
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
