@@ -170,7 +170,17 @@ fn a_live_viewer_receives_every_tick() {
         &url,
         "--quiet",
     ]);
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    // The bridge flushed its stream to the server before `hil up` ended; the server writes
+    // what it received to the file as it goes. Once the file holds every tick, nothing is left
+    // for it to write.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while !live_rrd_complete(&saved, 5000, &EMPS_ENTITIES).0 {
+        assert!(
+            std::time::Instant::now() < until,
+            "Rerun's server never wrote every tick to {}",
+            saved.display()
+        );
+    }
     // SAFETY: kill(2) on our own child: Rerun's server saves and ends on SIGINT.
     unsafe { kill(server.id() as i32, 2) };
     server.wait().unwrap();

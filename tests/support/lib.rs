@@ -193,6 +193,22 @@ pub fn python_check_live_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str])
 }
 
 fn check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> String {
+    let (complete, text) = read_rrd(rrd, expected_ticks, entities, live);
+    assert!(
+        complete,
+        "Rerun's reader rejected {}:\n{text}",
+        rrd.display()
+    );
+    text
+}
+
+/// Whether Rerun's reader finds every tick of `entities` in the file that Rerun's own server
+/// saves from a live stream, and what it said.
+pub fn live_rrd_complete(rrd: &Path, expected_ticks: u64, entities: &[&str]) -> (bool, String) {
+    read_rrd(rrd, expected_ticks, entities, true)
+}
+
+fn read_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> (bool, String) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
     let out = Command::new("python3")
         .arg(&script)
@@ -208,12 +224,7 @@ fn check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> 
         String::from_utf8_lossy(&out.stderr)
     );
     eprintln!("{text}");
-    assert!(
-        out.status.success(),
-        "Rerun's reader rejected {}:\n{text}",
-        rrd.display()
-    );
-    text
+    (out.status.success(), text)
 }
 
 /// Where a drive emulator runs: in its own network namespace behind a veth pair when the
