@@ -307,7 +307,9 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
     let out = dir.display().to_string();
     let name = loop_name("logger");
     let child = endless_loop(&name, &out, true);
+    let probe = scratch("fault-logger-probe").join("probe.mcap");
     let mut killed = Vec::new();
+    let mut streams = 1;
     for death in 0..4 {
         wait_for_tick(&name, 50_000 * (death + 1));
         let pid = (0..200)
@@ -319,8 +321,33 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
                 pid
             })
             .expect("a logger running");
-        // Let the new logger write a chunk or more of its own.
-        std::thread::sleep(Duration::from_millis(500));
+        // Before it dies, the logger has written more than 1000 whole ticks of every stream to
+        // a file of its own (as many streams as the first logger's file holds), what the last
+        // one's recovered file is checked for below.
+        let file = match death {
+            0 => dir.join("run.mcap"),
+            n => dir.join(format!("run.{n}.mcap")),
+        };
+        let until = Instant::now() + Duration::from_secs(30);
+        loop {
+            let kept = hil_logger::recover(&file, &probe)
+                .map_or_else(|_| Default::default(), |r| r.messages);
+            if kept.len() >= streams && kept.values().all(|n| *n > 1000) {
+                println!(
+                    "logger {death} killed with {kept:?} whole in {}",
+                    file.display()
+                );
+                streams = kept.len();
+                break;
+            }
+            assert!(
+                Instant::now() < until,
+                "{} never held 1000 whole ticks of every stream: {kept:?}",
+                file.display()
+            );
+            // Polled: the file grows as the logger writes.
+            std::thread::sleep(Duration::from_millis(20));
+        }
         // SAFETY: kill(2) of a process this test started (through hil up).
         unsafe { kill(pid, 9) };
         killed.push(pid);
