@@ -235,14 +235,24 @@ fn a_peer_without_a_certificate_of_the_layouts_authority_can_neither_read_nor_pu
         .replace("attach_timeout_s = 30", "attach_timeout_s = 6");
     std::fs::write(&rogue_config, text).unwrap();
     // The rogue tries first: it would import the sensor stream and publish commands.
-    let rogue = hosts
+    let mut rogue = hosts
         .command("rogue", &bin("hil-gateway"))
         .args(["--host", "desk", "--config"])
         .arg(&rogue_config)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(500));
+    // It is trying once its QUIC endpoint has a socket on its host (nothing else there uses
+    // UDP); it goes on knocking for its attach timeout, 6 s, while the target starts.
+    let start = Instant::now();
+    while hosts.udp_sockets("rogue") == 0 {
+        assert!(
+            rogue.try_wait().unwrap().is_none() && start.elapsed() < Duration::from_secs(10),
+            "the rogue's gateway never tried to connect"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!("[rogue] knocking {:?} after its start", start.elapsed());
     let target = up(&hosts, "target", &config, &dir.join("target"), &[]);
     let rogue = rogue.wait_with_output().unwrap();
     let rogue_line = String::from_utf8_lossy(&rogue.stderr);

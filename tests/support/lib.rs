@@ -540,6 +540,20 @@ impl Hosts {
         command
     }
 
+    /// How many UDP sockets are open on `host` (its network namespace's `/proc/net/udp` and
+    /// `udp6`, without their headers).
+    pub fn udp_sockets(&self, host: &str) -> usize {
+        let out = self
+            .command(host, Path::new("cat"))
+            .args(["/proc/net/udp", "/proc/net/udp6"])
+            .output()
+            .expect("read the host's UDP sockets");
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("sl "))
+            .count()
+    }
+
     /// Takes the target–desk link down or up.
     pub fn link(&self, up: bool) {
         assert!(self.script(&["link", if up { "up" } else { "down" }]));
