@@ -174,10 +174,12 @@ fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
     );
     assert_eq!(bridge["ticks"], 3000);
     assert_eq!(bridge["lost"], 0, "every tick is recorded");
-    // A missed command holds the previous one for one 1 ms cycle; runs here with 4 % of the
-    // cycles missed gave the model's rms to four digits, so 5 % at up to 10 % missed is a wide
-    // bound, widened by half the share of disturbed ticks beyond that (a machine so busy that
-    // the drive misses many commands tracks worse, as a real bench would). With none, the
+    // A missed command holds the previous one for one 1 ms cycle, which barely moves the
+    // tracking: measured here (2 cores shared with a build, load 3-4.5), ratio 1.0000 with 3,
+    // 8 and 20 of the 3000 commands missed, 1.0006 with 53 (1.8 %); earlier runs with 4 %
+    // missed gave the model's rms to four digits. So 1 % at up to 10 % of the ticks disturbed
+    // is a wide bound. A machine so busy that more are disturbed cannot show this: the test
+    // then fails saying so (it is sensitive to load; it is not widened for it). With none, the
     // drive applied exactly the model's commands: the runs are the same.
     if missed == 0 && held == 0 {
         assert_eq!(
@@ -185,10 +187,12 @@ fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
             payloads(&sim_dir, "sensor")
         );
     } else {
-        let disturbed = (missed + held) as f64 / 3000.0;
-        let tolerance = 0.05 + 0.5 * (disturbed - 0.1).max(0.0);
         assert!(
-            (ratio - 1.0).abs() < tolerance,
+            missed + held < 300,
+            "{missed} misses and {held} held of 3000 ticks: this machine was too busy"
+        );
+        assert!(
+            (ratio - 1.0).abs() < 0.01,
             "tracking ratio {ratio} with {missed} misses and {held} held of 3000 ticks"
         );
     }
