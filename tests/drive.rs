@@ -300,26 +300,42 @@ fn the_drive_watchdog_trips_when_commands_stop_and_the_bridge_recovers() {
         ]
     );
     // One tick to see the fault, then four transitions (reset, shutdown, switch on, enable),
-    // one per cycle, plus every tick of that stretch whose feedback came late or not at all
-    // (the link catching up after the stall) and every tick whose command missed the loop's
-    // deadline, so that the bridge sent the drive nothing (on a busy machine; only their
-    // count over the run is known).
+    // one per cycle, plus every later tick of that stretch whose feedback came late or not at
+    // all (the link catching up after the stall) or whose command missed the loop's deadline,
+    // so that the bridge sent the drive nothing and the walk waited a cycle. A missed command
+    // is recorded with the deadline itself as its latency (a command that came is recorded
+    // with less). Measured over ten runs here: 5 to 7 ticks, with 1 to 3 disturbed, one of
+    // them in every run a command not sent (the tick after the fault is seen, whose command
+    // waits for the link's backlog); the bound was 1 + 4 + the run's unsent commands, wherever
+    // they were.
+    let config: toml::Value =
+        toml::from_str(&std::fs::read_to_string(out.join("loop.toml")).unwrap()).unwrap();
+    let deadline_us = config["loop"]["deadline_fraction"].as_float().unwrap()
+        / config["loop"]["rate_hz"].as_float().unwrap()
+        * 1e6;
     let rose = |column: &str, k: usize| {
         let total = timing.column(column).unwrap();
         k > 0 && total[k] > total[k - 1]
     };
-    let disturbed = (first_fault..first_fault + enabled_again)
-        .filter(|&k| held[k] == 1.0 || rose("late_total", k) || rose("drive_late_total", k))
+    let latency = timing.column("latency_us").unwrap();
+    let not_sent = |k: usize| latency[k] >= deadline_us - 1e-3;
+    let disturbed = (first_fault + 1..first_fault + enabled_again)
+        .filter(|&k| {
+            held[k] == 1.0 || not_sent(k) || rose("late_total", k) || rose("drive_late_total", k)
+        })
         .count();
-    let not_sent = link["not_sent"].as_u64().expect("not_sent") as usize;
+    let missed = (first_fault + 1..first_fault + enabled_again)
+        .filter(|&k| not_sent(k))
+        .count();
     println!(
-        "re-enabled {enabled_again} ticks after the fault, {disturbed} of them disturbed, \
-         {not_sent} commands not sent in the run"
+        "re-enabled {enabled_again} ticks after the fault, {disturbed} of them disturbed \
+         ({missed} commands not sent; {} in the run)",
+        link["not_sent"]
     );
     assert!(
-        enabled_again <= 1 + 4 + disturbed + not_sent,
-        "re-enabled {enabled_again} ticks after the fault, {disturbed} of them disturbed, \
-         {not_sent} commands not sent in the run: {states:?}"
+        enabled_again <= 1 + 4 + disturbed,
+        "re-enabled {enabled_again} ticks after the fault, {disturbed} of them disturbed: \
+         {states:?}"
     );
     assert_eq!(rec.channel("sensor").unwrap().ticks.len(), 2000);
 }
