@@ -34,9 +34,18 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
     // Tick 0 is the start-up tick; the clock paces ticks 1..1999.
     let lateness = &s["wake_lateness_ns"];
     assert_eq!(lateness["count"], 1999, "{lateness}");
-    for p in ["p50_ns", "p99_ns", "p999_ns", "max_ns"] {
-        assert!(lateness[p].as_u64().is_some(), "{p} missing: {lateness}");
-    }
+    // Percentiles of those ticks: in order, up to the latest one.
+    let at = |p: &str| {
+        lateness[p]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{p} missing: {lateness}"))
+    };
+    assert!(
+        at("p50_ns") <= at("p99_ns")
+            && at("p99_ns") <= at("p999_ns")
+            && at("p999_ns") <= at("max_ns"),
+        "{lateness}"
+    );
     let latency = &s["sensor_to_command_ns"];
     let misses = s["deadline_misses"].as_u64().unwrap();
     assert_eq!(
