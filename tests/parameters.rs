@@ -191,9 +191,9 @@ fn a_reference_offset_set_on_a_running_loop_moves_the_reference_from_the_acknowl
     assert!(tick > 1000, "{answer}: the first tick not published yet");
     // At most the lookahead past the last sensor tick the generator had seen when it answered:
     // any tick the clock master reports from now on is past that one (a look of `hil status`
-    // hears only reports sent while it listens). The look gives its last report, up to its
-    // 300 ms later (measured: 40-80 ticks past the acknowledged one), so this bounds the
-    // generator's lead only to within that.
+    // hears only reports sent while it listens). It gives the last report it heard, up to
+    // 300 ms after the answer (measured: the loop 40-80 ticks past the acknowledged tick), so
+    // this bounds the generator's lead only to within that.
     let loop_tick = wait_for_tick(&name, 0);
     println!("acknowledged from tick {tick}; the loop reported tick {loop_tick} after");
     assert!(
