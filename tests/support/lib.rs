@@ -64,18 +64,28 @@ pub fn hil_ok(args: &[&str]) -> Output {
     out
 }
 
-/// Waits until `hil status` sees loop `name` past `tick` (a running loop, well started).
-pub fn wait_for_tick(name: &str, tick: u64) {
+/// The clock master's tick that one look of `hil status` at loop `name` hears, if it hears
+/// one. A look hears only the reports sent while it listens (it asks for no history), so the
+/// tick is one the loop reached after this call began.
+pub fn reported_tick(name: &str) -> Option<u64> {
+    let out = Command::new(bin("hil"))
+        .args(["status", "--loop", name, "--json"])
+        .output()
+        .expect("run hil status");
+    serde_json::from_slice::<serde_json::Value>(&out.stdout)
+        .ok()?
+        .get("clock")?
+        .get("ticks")?
+        .as_u64()
+}
+
+/// Waits until `hil status` sees loop `name` past `tick` (a running loop, well started); returns
+/// the tick it saw.
+pub fn wait_for_tick(name: &str, tick: u64) -> u64 {
     let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
     while std::time::Instant::now() < until {
-        let out = Command::new(bin("hil"))
-            .args(["status", "--loop", name, "--json"])
-            .output()
-            .expect("run hil status");
-        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout)
-            && v["clock"]["ticks"].as_u64().is_some_and(|t| t > tick)
-        {
-            return;
+        if let Some(t) = reported_tick(name).filter(|t| *t > tick) {
+            return t;
         }
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
@@ -183,6 +193,22 @@ pub fn python_check_live_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str])
 }
 
 fn check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> String {
+    let (complete, text) = read_rrd(rrd, expected_ticks, entities, live);
+    assert!(
+        complete,
+        "Rerun's reader rejected {}:\n{text}",
+        rrd.display()
+    );
+    text
+}
+
+/// Whether Rerun's reader finds every tick of `entities` in the file that Rerun's own server
+/// saves from a live stream, and what it said.
+pub fn live_rrd_complete(rrd: &Path, expected_ticks: u64, entities: &[&str]) -> (bool, String) {
+    read_rrd(rrd, expected_ticks, entities, true)
+}
+
+fn read_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> (bool, String) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
     let out = Command::new("python3")
         .arg(&script)
@@ -198,12 +224,7 @@ fn check_rrd(rrd: &Path, expected_ticks: u64, entities: &[&str], live: bool) -> 
         String::from_utf8_lossy(&out.stderr)
     );
     eprintln!("{text}");
-    assert!(
-        out.status.success(),
-        "Rerun's reader rejected {}:\n{text}",
-        rrd.display()
-    );
-    text
+    (out.status.success(), text)
 }
 
 /// Where a drive emulator runs: in its own network namespace behind a veth pair when the
@@ -517,6 +538,20 @@ impl Hosts {
             .arg(program)
             .env("HIL_HOSTS_DIR", self.dir());
         command
+    }
+
+    /// How many UDP sockets are open on `host` (its network namespace's `/proc/net/udp` and
+    /// `udp6`, without their headers).
+    pub fn udp_sockets(&self, host: &str) -> usize {
+        let out = self
+            .command(host, Path::new("cat"))
+            .args(["/proc/net/udp", "/proc/net/udp6"])
+            .output()
+            .expect("read the host's UDP sockets");
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("sl "))
+            .count()
     }
 
     /// Takes the target–desk link down or up.
