@@ -330,7 +330,7 @@ fn a_logger_that_keeps_dying_fails_the_loop_and_its_file_stays_recoverable() {
         };
         let until = Instant::now() + Duration::from_secs(30);
         loop {
-            let kept = hil_logger::recover(&file, &probe)
+            let kept = hil_recording::recover(&file, &probe)
                 .map_or_else(|_| Default::default(), |r| r.messages);
             if kept.len() >= streams && kept.values().all(|n| *n > 1000) {
                 println!(
