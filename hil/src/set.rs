@@ -6,9 +6,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use hil_contract::Role;
-use hil_contract::parameters::{
-    NEXT_TICK, ParameterChange, ParameterOwner, ParameterRequest, Text,
-};
+use hil_contract::parameters::{NEXT_TICK, ParameterChange, ParameterOwner, ParameterRequest};
 use hil_runtime::cli::BadInput;
 use hil_transport::parameters;
 use hil_transport::{LoopNode, loop_members};
@@ -82,13 +80,13 @@ pub fn set(args: &SetArgs) -> anyhow::Result<ExitCode> {
         let id = (u64::from(std::process::id()) << 20) | (n as u64 + 1);
         parameters::send(
             &requests,
-            ParameterRequest {
+            ParameterRequest::new(
                 id,
-                at_tick: args.at_tick.unwrap_or(NEXT_TICK),
-                value: a.value,
-                name: Text::new(&a.name),
-                unit: Text::new(a.unit.as_deref().unwrap_or("")),
-            },
+                &a.name,
+                a.value,
+                a.unit.as_deref().unwrap_or(""),
+                args.at_tick.unwrap_or(NEXT_TICK),
+            ),
         )?;
         let answer = await_answer(&answers, id, Duration::from_secs_f64(args.timeout))?;
         match answer {

@@ -189,20 +189,14 @@ fn report_schedule_refusals(program: &str, changes: &[ParameterChange]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hil_contract::parameters::{NEXT_TICK, Text};
+    use hil_contract::parameters::NEXT_TICK;
 
     fn plan(toml: &str) -> Plan {
         Plan::of_file(&hil_plan::settings::parse_toml(toml, "test.toml").unwrap()).unwrap()
     }
 
     fn request(id: u64, name: &str, value: f64, at_tick: u64) -> ParameterRequest {
-        ParameterRequest {
-            id,
-            at_tick,
-            value,
-            name: Text::new(name),
-            unit: Text::default(),
-        }
+        ParameterRequest::new(id, name, value, "", at_tick)
     }
 
     /// The EMPS cascade's `nu = kv·(kp·e − v̂)`, with the sensor at rest (v̂ = 0): a change of

@@ -166,13 +166,7 @@ mod tests {
     }
 
     fn request(id: u64, name: &str, value: f64, at_tick: u64) -> ParameterRequest {
-        ParameterRequest {
-            id,
-            at_tick,
-            value,
-            name: Text::new(name),
-            unit: Text::default(),
-        }
+        ParameterRequest::new(id, name, value, "", at_tick)
     }
 
     #[test]

@@ -121,6 +121,20 @@ pub struct ParameterRequest {
     pub unit: Text<16>,
 }
 
+impl ParameterRequest {
+    /// Request `id` to set `name` (`ctrl.…`, `ref.…`) to `value`, given in `unit` (empty: the
+    /// parameter's own), at `at_tick` ([`NEXT_TICK`]: the next tick boundary).
+    pub fn new(id: u64, name: &str, value: f64, unit: &str, at_tick: u64) -> ParameterRequest {
+        ParameterRequest {
+            id,
+            at_tick,
+            value,
+            name: Text::new(name),
+            unit: Text::new(unit),
+        }
+    }
+}
+
 /// Where a change came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChangeSource {
