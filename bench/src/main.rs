@@ -29,6 +29,7 @@ use pingpong::Transport;
 #[derive(clap::Parser, Debug)]
 #[command(
     name = "hil bench",
+    bin_name = "hil bench",
     version,
     about = "Latency and throughput benchmarks, each beside its baseline in the same run",
     args_conflicts_with_subcommands = true

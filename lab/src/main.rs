@@ -17,6 +17,7 @@ use hil_runtime::cli::{exit_with, parse_cli};
 #[derive(Parser, Debug)]
 #[command(
     name = "hil",
+    bin_name = "hil",
     version,
     about = "The lab's commands of hil: ident, experiment, plot"
 )]
