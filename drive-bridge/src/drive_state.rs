@@ -3,26 +3,26 @@
 
 use hil_drive_link::OnFault;
 use hil_drive_link::cia402::State;
+use hil_runtime::report::{DriveFault, DriveFaults};
 
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct FaultEvent {
-    pub tick: u64,
-    pub error_code: u16,
-    pub state: String,
-}
-
-/// Faults and recoveries seen on the drive, as the summary's `link` object lists them.
-#[derive(Debug, Default, serde::Serialize)]
-pub struct FaultLog {
-    pub faults: Vec<FaultEvent>,
-    pub recoveries: u64,
-}
-
-impl FaultLog {
+/// What the drive bridge makes of a change of the drive's state.
+pub trait FaultLog {
     /// The drive went from `was` to `now` at `tick`: a fault is logged, back in "operation
     /// enabled" after one is a recovery. Returns why the loop must end under `on_fault`, once
     /// this tick is complete (so that the recording shows the tick that saw it).
-    pub fn observe(
+    fn observe(
+        &mut self,
+        was: State,
+        now: State,
+        tick: u64,
+        error_code: u16,
+        on_fault: OnFault,
+        link: &str,
+    ) -> Option<String>;
+}
+
+impl FaultLog for DriveFaults {
+    fn observe(
         &mut self,
         was: State,
         now: State,
@@ -33,7 +33,7 @@ impl FaultLog {
     ) -> Option<String> {
         let faulted = |s: State| matches!(s, State::Fault | State::FaultReactionActive);
         if faulted(now) && !faulted(was) {
-            self.faults.push(FaultEvent {
+            self.faults.push(DriveFault {
                 tick,
                 error_code,
                 state: now.to_string(),

@@ -13,14 +13,15 @@
 
 use std::time::Duration;
 
+use crate::drive_state::FaultLog;
 use hil_contract::{Frame, MAX_SIGNALS};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::{DriveConfig, OnFault};
 use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, Outputs};
 use hil_ethercat::servo::NO_CYCLE;
 use hil_runtime::master::{Command, PlantSide, Sensed, SideError, SidePorts};
-use hil_runtime::report::SideReport;
-use hil_runtime::stats::{Distribution, Percentiles};
+use hil_runtime::report::{EthercatReport, LinkReport, SideReport};
+use hil_runtime::stats::Distribution;
 use hil_transport::clock::{now_ns, sleep_until_ns};
 use hil_transport::stop::StopFlag;
 
@@ -39,45 +40,6 @@ pub struct BusSetup {
     pub fifo_priority: Option<i32>,
 }
 
-/// Counts of the bus, as the summary reports them.
-#[derive(Debug, Default, serde::Serialize)]
-struct BusCounts {
-    link: String,
-    subdevice: String,
-    /// Times the way to OP started again after one of its frames timed out.
-    bring_up_retries: u32,
-    /// Process data exchanges (two per tick).
-    exchanges: u64,
-    /// Exchanges whose frame did not come back within the PDU timeout (each is repeated in
-    /// lockstep, held in real time).
-    timeouts: u64,
-    /// Of those, replies that came after their timeout (dropped).
-    late_replies: u64,
-    /// Of those, frames sent and never answered: lost on the bus or by the drive.
-    lost: u64,
-    /// Of those, frames this process did not send before their timeout (it was kept off the
-    /// cores): no fault of the link.
-    unsent: u64,
-    /// Exchanges whose working counter was not 3.
-    wkc_errors: u64,
-    /// Ticks that went on with the sensor sample held (real time: a lost exchange).
-    held: u64,
-    /// Lockstep: exchanges repeated because the tick's feedback had not come.
-    retransmissions: u64,
-    /// Real time: commands the controller did not have by the deadline (the last one held).
-    not_sent: u64,
-    /// Real time: loop ticks minus drive cycles at the end (commands the drive never got).
-    drive_cycle_lag: i64,
-    /// A quick stop: the drive's states after it, in order (`None`: the loop ended otherwise).
-    quick_stop: Option<Vec<String>>,
-    #[serde(flatten)]
-    log: crate::drive_state::FaultLog,
-    /// Exchange round trip.
-    rtt_ns: Percentiles,
-    /// Real time: start of the tick's first exchange after its scheduled time.
-    cycle_late_ns: Percentiles,
-}
-
 /// The tick's timing, completed when the next feedback says what the drive applied.
 #[derive(Debug, Clone, Copy)]
 struct Draft {
@@ -92,7 +54,7 @@ pub struct EthercatDrive {
     setup: BusSetup,
     /// `None` once closed.
     bus: Option<Bus>,
-    counts: BusCounts,
+    counts: EthercatReport,
     rtt: Distribution,
     cycle_late: Distribution,
     state: State,
@@ -133,7 +95,7 @@ impl EthercatDrive {
             rig: setup.rig.clone(),
         })?;
         Ok(EthercatDrive {
-            counts: BusCounts {
+            counts: EthercatReport {
                 link: format!("ethercat://{}", setup.interface),
                 subdevice: bus.subdevice.clone(),
                 bring_up_retries: bus.bring_up_retries(),
@@ -492,7 +454,7 @@ impl PlantSide for EthercatDrive {
         SideReport {
             deadline_misses: self.counts.not_sent,
             wake_lateness_ns: self.counts.cycle_late_ns,
-            link: serde_json::to_value(&self.counts).ok(),
+            link: Some(LinkReport::Ethercat(self.counts.clone())),
         }
     }
 

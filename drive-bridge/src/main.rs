@@ -19,6 +19,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
+use drive_state::FaultLog;
 use hil_contract::{Frame, MAX_SIGNALS, Role};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::sequence::{Arrival, SequenceTracker};
@@ -30,7 +31,7 @@ use hil_plan::settings::LoopArgs;
 use hil_plan::settings::Mode;
 use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
 use hil_runtime::master::{self, Command, MasterSetup, PlantSide, Sensed, SideError, SidePorts};
-use hil_runtime::report::SideReport;
+use hil_runtime::report::{LinkReport, SideReport, UdpLinkReport};
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::now_ns;
 use hil_transport::stop::StopFlag;
@@ -56,41 +57,6 @@ fn main() -> ExitCode {
     )
 }
 
-/// Counts of the link, as the summary reports them.
-#[derive(Debug, Default, serde::Serialize)]
-struct LinkCounts {
-    link: String,
-    /// A quick stop: the drive's states after it, in order (`None`: the loop ended otherwise).
-    quick_stop: Option<Vec<String>>,
-    /// Ticks whose feedback did not come in time: the loop went on with the sample held.
-    held: u64,
-    /// Of those, the frames that never came at all.
-    lost: u64,
-    duplicated: u64,
-    reordered: u64,
-    /// Feedback later than `late_fraction` of a cycle after its expected arrival.
-    late: u64,
-    /// Lockstep: commands sent again because their feedback did not come.
-    retransmissions: u64,
-    corrupt: u64,
-    foreign: u64,
-    /// Commands the drive did not have by its deadline (its own count).
-    drive_missed: u64,
-    /// Commands that reached the drive after their deadline (its own count).
-    drive_late: u64,
-    /// Commands the bridge did not send because the controller missed the bridge's deadline.
-    not_sent: u64,
-    /// Feedback that was already overtaken by a newer frame when the bridge read it (the
-    /// bridge was behind): published, but not answered.
-    stale: u64,
-    #[serde(flatten)]
-    log: drive_state::FaultLog,
-    /// Times the drive fell silent for `watchdog_cycles` cycles.
-    silences: u64,
-    rtt_ns: hil_runtime::stats::Percentiles,
-    feedback_late_ns: hil_runtime::stats::Percentiles,
-}
-
 /// The timing record of a tick, completed when the next feedback tells what the drive did.
 #[derive(Debug, Clone, Copy)]
 struct Draft {
@@ -108,7 +74,7 @@ struct Drive {
     deadline_ns: u64,
     session: Session<UdpClient>,
     tracker: SequenceTracker,
-    counts: LinkCounts,
+    counts: UdpLinkReport,
     rtt: Distribution,
     feedback_late: Distribution,
     last_values: [f64; MAX_SIGNALS],
@@ -198,7 +164,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         deadline_ns: (settings.deadline_fraction * dt_ns as f64) as u64,
         session,
         tracker: SequenceTracker::new(plan.ticks),
-        counts: LinkCounts {
+        counts: UdpLinkReport {
             link: url.to_string(),
             ..Default::default()
         },
@@ -454,7 +420,7 @@ impl PlantSide for Drive {
         SideReport {
             deadline_misses: self.counts.drive_missed,
             wake_lateness_ns: self.counts.feedback_late_ns,
-            link: serde_json::to_value(&self.counts).ok(),
+            link: Some(LinkReport::Udp(self.counts.clone())),
         }
     }
 

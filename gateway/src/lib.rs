@@ -32,7 +32,8 @@ use hil_contract::{
 };
 use hil_plan::Plan;
 use hil_plan::hosts::{Host, HostLayout};
-use hil_runtime::stats::{Distribution, Percentiles};
+pub use hil_runtime::report::GatewayReport;
+use hil_runtime::stats::Distribution;
 use hil_transport::clock::now_ns;
 use hil_transport::stop::StopFlag;
 use hil_transport::{Inbox, IpcError, LivenessWatch, LoopNode, LostPeer, Outbox, WaitPolicy};
@@ -96,28 +97,10 @@ pub struct GatewayOptions {
     pub viewer: bool,
 }
 
-/// What a gateway counted.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct GatewayReport {
-    pub host: String,
-    pub endpoint: String,
-    /// Samples sent to other hosts per stream, end markers not counted.
-    pub forwarded: BTreeMap<Stream, u64>,
-    /// Samples received from other hosts and published here, end markers not counted.
-    pub imported: BTreeMap<Stream, u64>,
-    /// Publications here that found a subscriber's buffer full and waited.
-    pub backpressure_events: u64,
-    /// Puts that waited at least 1 ms for the link (its queue was full): backpressure from the
-    /// network, never a drop.
-    pub blocked_puts: u64,
-    pub put_ns: Percentiles,
-}
-
-impl GatewayReport {
-    fn take(&mut self, counts: ImportCounts) {
-        self.imported = counts.imported;
-        self.backpressure_events = counts.backpressure_events;
-    }
+/// The imports' counts, taken into the report when they end.
+fn take_imports(report: &mut GatewayReport, counts: ImportCounts) {
+    report.imported = counts.imported;
+    report.backpressure_events = counts.backpressure_events;
 }
 
 /// A stream's iceoryx2 publisher, its sample type erased.
@@ -353,9 +336,9 @@ pub fn run(
     let mut outcome = outcome;
     while let Ok(n) = news.try_recv() {
         match n {
-            ImportNews::Ended(counts) => report.take(counts),
+            ImportNews::Ended(counts) => take_imports(&mut report, counts),
             ImportNews::Failed(e, counts) => {
-                report.take(counts);
+                take_imports(&mut report, counts);
                 if outcome.is_ok() {
                     outcome = Err(e);
                 }
@@ -995,10 +978,10 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
             match n {
                 ImportNews::Ended(counts) => {
                     f.imports_ended = true;
-                    f.report.take(counts);
+                    take_imports(f.report, counts);
                 }
                 ImportNews::Failed(e, counts) => {
-                    f.report.take(counts);
+                    take_imports(f.report, counts);
                     return Err(e);
                 }
                 ImportNews::Attached => {}
@@ -1133,7 +1116,7 @@ impl Forwarding<'_> {
 pub fn process_report(report: &GatewayReport) -> hil_runtime::report::ProcessReport {
     let mut r = hil_runtime::report::ProcessReport::new(
         Role::Gateway,
-        hil_runtime::report::Details::Gateway(serde_json::to_value(report).unwrap_or_default()),
+        hil_runtime::report::Details::Gateway(Box::new(report.clone())),
     );
     r.published = report.imported.clone();
     r.received = report.forwarded.clone();

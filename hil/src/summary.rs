@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use hil_loop::RunOutcome;
 use hil_plan::Plan;
 use hil_plan::metrics::Tracking;
+use hil_runtime::report::{EthercatReport, GatewayReport, LinkReport, UdpLinkReport};
 use hil_runtime::stats::Percentiles;
 use serde::{Deserialize, Serialize};
 
@@ -83,10 +84,10 @@ pub struct Summary {
     /// With a drive in the plant's place: what the bridge counted on the link (see
     /// docs/drive-link.md), as the bridge reported it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub link: Option<serde_json::Value>,
+    pub link: Option<LinkReport>,
     /// With processes on other hosts: what this host's gateway counted, as it reported it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub gateway: Option<serde_json::Value>,
+    pub gateway: Option<Box<GatewayReport>>,
 }
 
 impl Summary {
@@ -248,74 +249,82 @@ impl Summary {
 
 /// A drive link's counts, as the bridge reported them: an EtherCAT bus's exchanges, or the UDP
 /// drive link's frames.
-fn print_link(link: &serde_json::Value) {
-    let n = |k: &str| link[k].as_u64().unwrap_or(0);
-    let faults = link["faults"].as_array().map_or(0, |f| f.len());
-    if link.get("exchanges").is_some() {
+fn print_link(link: &LinkReport) {
+    let rtt = match link {
         // An EtherCAT bus: exchanges of process data, not frames of the drive link.
-        println!(
-            "  drive {} ({}): exchanges {}  timeouts {} (lost {}, unsent {})  late replies {}  \
-                 WKC errors {}  held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  \
-                 recoveries {}",
-            link["link"].as_str().unwrap_or("?"),
-            link["subdevice"].as_str().unwrap_or("?"),
-            n("exchanges"),
-            n("timeouts"),
-            n("lost"),
-            n("unsent"),
-            n("late_replies"),
-            n("wkc_errors"),
-            n("held"),
-            n("retransmissions"),
-            n("not_sent"),
-            link["drive_cycle_lag"].as_i64().unwrap_or(0),
-            faults,
-            n("recoveries")
-        );
-    } else {
-        println!(
-            "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
-             retransmitted {}  drive missed {}  faults {}  recoveries {}",
-            link["link"].as_str().unwrap_or("?"),
-            n("held"),
-            n("lost"),
-            n("duplicated"),
-            n("reordered"),
-            n("late"),
-            n("retransmissions"),
-            n("drive_missed"),
-            faults,
-            n("recoveries")
-        );
-    }
-    let rtt = &link["rtt_ns"];
-    let us = |k: &str| rtt[k].as_f64().unwrap_or(0.0) * 1e-3;
+        LinkReport::Ethercat(b) => {
+            print_bus(b);
+            &b.rtt_ns
+        }
+        LinkReport::Udp(l) => {
+            print_udp_link(l);
+            &l.rtt_ns
+        }
+    };
+    let us = |ns: u64| ns as f64 * 1e-3;
     println!(
         "  link round trip    p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
-        us("p50_ns"),
-        us("p99_ns"),
-        us("p999_ns"),
-        us("max_ns")
+        us(rtt.p50_ns),
+        us(rtt.p99_ns),
+        us(rtt.p999_ns),
+        us(rtt.max_ns)
+    );
+}
+
+fn print_bus(b: &EthercatReport) {
+    println!(
+        "  drive {} ({}): exchanges {}  timeouts {} (lost {}, unsent {})  late replies {}  \
+             WKC errors {}  held {}  retransmitted {}  not sent {}  drive lag {}  faults {}  \
+             recoveries {}",
+        b.link,
+        b.subdevice,
+        b.exchanges,
+        b.timeouts,
+        b.lost,
+        b.unsent,
+        b.late_replies,
+        b.wkc_errors,
+        b.held,
+        b.retransmissions,
+        b.not_sent,
+        b.drive_cycle_lag,
+        b.log.faults.len(),
+        b.log.recoveries
+    );
+}
+
+fn print_udp_link(l: &UdpLinkReport) {
+    println!(
+        "  drive {}: held {} (lost {})  duplicated {}  reordered {}  late {}  \
+         retransmitted {}  drive missed {}  faults {}  recoveries {}",
+        l.link,
+        l.held,
+        l.lost,
+        l.duplicated,
+        l.reordered,
+        l.late,
+        l.retransmissions,
+        l.drive_missed,
+        l.log.faults.len(),
+        l.log.recoveries
     );
 }
 
 /// What this host's gateway counted.
-fn print_gateway(g: &serde_json::Value) {
-    let counts = |k: &str| {
-        g[k].as_object().map_or(String::new(), |m| {
-            m.iter()
-                .map(|(s, n)| format!("{s} {n}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        })
+fn print_gateway(g: &GatewayReport) {
+    let counts = |m: &BTreeMap<hil_contract::Stream, u64>| {
+        m.iter()
+            .map(|(s, n)| format!("{} {n}", s.name()))
+            .collect::<Vec<_>>()
+            .join(", ")
     };
     println!(
         "  gateway of host `{}` ({}): sent {}  received {}  blocked puts {}  put p99 {:.1} µs",
-        g["host"].as_str().unwrap_or("?"),
-        g["endpoint"].as_str().unwrap_or("?"),
-        counts("forwarded"),
-        counts("imported"),
-        g["blocked_puts"].as_u64().unwrap_or(0),
-        g["put_ns"]["p99_ns"].as_f64().unwrap_or(0.0) * 1e-3
+        g.host,
+        g.endpoint,
+        counts(&g.forwarded),
+        counts(&g.imported),
+        g.blocked_puts,
+        g.put_ns.p99_ns as f64 * 1e-3
     );
 }

@@ -48,8 +48,7 @@ pub enum Details {
     ClockMaster(Box<ClockMasterReport>),
     Logger(Box<LoggerReport>),
     Viewer(ViewerReport),
-    /// A gateway's report, whose type is the gateway crate's (above this one).
-    Gateway(serde_json::Value),
+    Gateway(Box<GatewayReport>),
 }
 
 /// The clock master's run: the plant, or the drive bridge in its place.
@@ -83,7 +82,124 @@ pub struct SideReport {
     /// How late the tick's pace came: the clock master's wake-up, or a drive's feedback.
     pub wake_lateness_ns: Percentiles,
     /// With a drive: the link's counts, as the bridge's link keeps them.
-    pub link: Option<serde_json::Value>,
+    pub link: Option<LinkReport>,
+}
+
+/// What the drive bridge counted of its link, by the link it drives.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "bus", rename_all = "snake_case")]
+pub enum LinkReport {
+    /// The UDP drive link (hil's own drive, or its emulator).
+    Udp(UdpLinkReport),
+    /// An EtherCAT bus with one CiA 402 drive.
+    Ethercat(EthercatReport),
+}
+
+/// Faults and recoveries seen on the drive, in the order they came.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct DriveFaults {
+    pub faults: Vec<DriveFault>,
+    pub recoveries: u64,
+}
+
+/// The drive entered a fault state.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DriveFault {
+    pub tick: u64,
+    /// The drive's error code (CiA 402 object 0x603F).
+    pub error_code: u16,
+    pub state: String,
+}
+
+/// Counts of the UDP drive link.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct UdpLinkReport {
+    pub link: String,
+    /// A quick stop: the drive's states after it, in order (`None`: the loop ended otherwise).
+    pub quick_stop: Option<Vec<String>>,
+    /// Ticks whose feedback did not come in time: the loop went on with the sample held.
+    pub held: u64,
+    /// Of those, the frames that never came at all.
+    pub lost: u64,
+    pub duplicated: u64,
+    pub reordered: u64,
+    /// Feedback later than `late_fraction` of a cycle after its expected arrival.
+    pub late: u64,
+    /// Lockstep: commands sent again because their feedback did not come.
+    pub retransmissions: u64,
+    pub corrupt: u64,
+    pub foreign: u64,
+    /// Commands the drive did not have by its deadline (its own count).
+    pub drive_missed: u64,
+    /// Commands that reached the drive after their deadline (its own count).
+    pub drive_late: u64,
+    /// Commands the bridge did not send because the controller missed the bridge's deadline.
+    pub not_sent: u64,
+    /// Feedback that was already overtaken by a newer frame when the bridge read it (the
+    /// bridge was behind): published, but not answered.
+    pub stale: u64,
+    #[serde(flatten)]
+    pub log: DriveFaults,
+    /// Times the drive fell silent for `watchdog_cycles` cycles.
+    pub silences: u64,
+    pub rtt_ns: Percentiles,
+    pub feedback_late_ns: Percentiles,
+}
+
+/// Counts of an EtherCAT bus.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct EthercatReport {
+    pub link: String,
+    pub subdevice: String,
+    /// Times the way to OP started again after one of its frames timed out.
+    pub bring_up_retries: u32,
+    /// Process data exchanges (two per tick).
+    pub exchanges: u64,
+    /// Exchanges whose frame did not come back within the PDU timeout (each is repeated in
+    /// lockstep, held in real time).
+    pub timeouts: u64,
+    /// Of those, replies that came after their timeout (dropped).
+    pub late_replies: u64,
+    /// Of those, frames sent and never answered: lost on the bus or by the drive.
+    pub lost: u64,
+    /// Of those, frames this process did not send before their timeout (it was kept off the
+    /// cores): no fault of the link.
+    pub unsent: u64,
+    /// Exchanges whose working counter was not 3.
+    pub wkc_errors: u64,
+    /// Ticks that went on with the sensor sample held (real time: a lost exchange).
+    pub held: u64,
+    /// Lockstep: exchanges repeated because the tick's feedback had not come.
+    pub retransmissions: u64,
+    /// Real time: commands the controller did not have by the deadline (the last one held).
+    pub not_sent: u64,
+    /// Real time: loop ticks minus drive cycles at the end (commands the drive never got).
+    pub drive_cycle_lag: i64,
+    /// A quick stop: the drive's states after it, in order (`None`: the loop ended otherwise).
+    pub quick_stop: Option<Vec<String>>,
+    #[serde(flatten)]
+    pub log: DriveFaults,
+    /// Exchange round trip.
+    pub rtt_ns: Percentiles,
+    /// Real time: start of the tick's first exchange after its scheduled time.
+    pub cycle_late_ns: Percentiles,
+}
+
+/// What a gateway counted: the samples it carried between this host and the others.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct GatewayReport {
+    pub host: String,
+    pub endpoint: String,
+    /// Samples sent to other hosts per stream, end markers not counted.
+    pub forwarded: BTreeMap<Stream, u64>,
+    /// Samples received from other hosts and published here, end markers not counted.
+    pub imported: BTreeMap<Stream, u64>,
+    /// Publications here that found a subscriber's buffer full and waited.
+    pub backpressure_events: u64,
+    /// Puts that waited at least 1 ms for the link (its queue was full): backpressure from the
+    /// network, never a drop.
+    pub blocked_puts: u64,
+    pub put_ns: Percentiles,
 }
 
 /// The logger's recording.
@@ -197,5 +313,93 @@ impl ProgressReports {
         };
         self.status
             .send(hil_contract::Frame::new(0, 0, &report.values()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A report read back is the report written, whichever link the drive bridge drove: the
+    /// summary reads the same types the processes write.
+    #[test]
+    fn a_report_reads_back_as_written_for_every_link() {
+        let links = [
+            LinkReport::Udp(UdpLinkReport {
+                link: "udp://127.0.0.1:5600".into(),
+                held: 3,
+                log: DriveFaults {
+                    faults: vec![DriveFault {
+                        tick: 7,
+                        error_code: 0x8611,
+                        state: "fault".into(),
+                    }],
+                    recoveries: 1,
+                },
+                ..Default::default()
+            }),
+            LinkReport::Ethercat(EthercatReport {
+                link: "ethercat://veth0".into(),
+                subdevice: "hil servo".into(),
+                exchanges: 4000,
+                drive_cycle_lag: -1,
+                ..Default::default()
+            }),
+        ];
+        for link in links {
+            let mut report = ProcessReport::new(
+                Role::DriveBridge,
+                Details::ClockMaster(Box::new(ClockMasterReport {
+                    ticks: 2000,
+                    side: SideReport {
+                        link: Some(link.clone()),
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                })),
+            );
+            report.published.insert(Stream::Sensor, 2000);
+            let json = serde_json::to_string(&report).unwrap();
+            let back: ProcessReport = serde_json::from_str(&json).unwrap();
+            let Details::ClockMaster(m) = back.details else {
+                panic!("read back as another kind: {json}");
+            };
+            assert_eq!(m.ticks, 2000);
+            assert_eq!(back.published[&Stream::Sensor], 2000);
+            // The flattened fault log and the bus's own fields survive the tag.
+            match (m.side.link, link) {
+                (Some(LinkReport::Udp(got)), LinkReport::Udp(sent)) => {
+                    assert_eq!(got.held, sent.held);
+                    assert_eq!(got.log.faults[0].error_code, 0x8611);
+                    assert_eq!(got.log.recoveries, 1);
+                }
+                (Some(LinkReport::Ethercat(got)), LinkReport::Ethercat(sent)) => {
+                    assert_eq!(got.exchanges, sent.exchanges);
+                    assert_eq!(got.drive_cycle_lag, -1);
+                    assert_eq!(got.subdevice, sent.subdevice);
+                }
+                (got, _) => panic!("link read back as {got:?}: {json}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_gateway_report_keeps_its_counts_per_stream() {
+        let mut gateway = GatewayReport {
+            host: "desk".into(),
+            blocked_puts: 2,
+            ..Default::default()
+        };
+        gateway.forwarded.insert(Stream::Command, 3000);
+        let report = ProcessReport::new(Role::Gateway, Details::Gateway(Box::new(gateway)));
+        let json = serde_json::to_value(&report).unwrap();
+        // Tests and scripts read the summary's gateway counts by stream name.
+        assert_eq!(json["details"]["forwarded"]["command"], 3000, "{json}");
+        let back: ProcessReport = serde_json::from_value(json).unwrap();
+        let Details::Gateway(g) = back.details else {
+            panic!("not a gateway's report");
+        };
+        assert_eq!((g.host.as_str(), g.blocked_puts), ("desk", 2));
+        assert_eq!(g.forwarded[&Stream::Command], 3000);
     }
 }
