@@ -17,6 +17,8 @@ use crate::report::{Details, ProcessReport};
 struct Scripted {
     /// Command k must come within this after sensor k; `None`: lockstep.
     budget: Option<Duration>,
+    /// A stop arrives as sensor k is taken (a Ctrl-C, without a signal to the test process).
+    stop_at: Option<u64>,
     applied: Vec<Option<f64>>,
     misses: u64,
 }
@@ -31,8 +33,11 @@ impl PlantSide for Scripted {
         tick: u64,
         values: &mut [f64],
         _ports: &mut SidePorts,
-        _stop: &StopFlag,
+        stop: &StopFlag,
     ) -> Result<Option<Sensed>, SideError> {
+        if self.stop_at == Some(tick) {
+            stop.set();
+        }
         values[0] = tick as f64;
         Ok(Some(Sensed {
             deadline_ns: self.budget.map(|b| now_ns() + b.as_nanos() as u64),
@@ -139,11 +144,11 @@ fn reference_generator(setup: &MasterSetup) -> JoinHandle<()> {
 /// What the controller thread saw: the end marker of the sensor stream.
 type Seen = Option<Frame>;
 
-/// A controller that answers sensor k with `answer(k, y)`: `None` leaves the loop to the end
-/// marker it sent (after a NaN the clock master ends the loop).
+/// A controller that answers sensor k with `answer(k, y)`, or not at all when it is `None`;
+/// it returns the end marker of the sensor stream (after a NaN the clock master ends the loop).
 fn controller(
     setup: &MasterSetup,
-    answer: impl Fn(u64, f64) -> f64 + Send + 'static,
+    answer: impl Fn(u64, f64) -> Option<f64> + Send + 'static,
 ) -> JoinHandle<Seen> {
     let name = setup.loop_name.clone();
     std::thread::spawn(move || {
@@ -164,7 +169,9 @@ fn controller(
                 let _ = commands.send(Frame::end(sensor.tick, sensor.time_ns));
                 return Some(sensor);
             }
-            let u = answer(sensor.tick, sensor.values()[0]);
+            let Some(u) = answer(sensor.tick, sensor.values()[0]) else {
+                continue;
+            };
             // A rejected command ends the loop on the clock master's side; the end of the
             // sensor stream still comes.
             let _ = commands.send(Frame::new(sensor.tick, sensor.time_ns, &[u]));
@@ -184,9 +191,10 @@ fn a_lockstep_tick_applies_command_k_and_every_stream_ends_with_its_count() {
     let setup = setup("lockstep", 50, false);
     let path = report_path("lockstep");
     let refgen = reference_generator(&setup);
-    let ctrl = controller(&setup, |_, y| 2.0 * y);
+    let ctrl = controller(&setup, |_, y| Some(2.0 * y));
     let mut side = Scripted {
         budget: None,
+        stop_at: None,
         applied: Vec::new(),
         misses: 0,
     };
@@ -215,10 +223,11 @@ fn a_command_past_its_deadline_is_a_miss_and_dropped_when_it_comes() {
         if k == 5 {
             std::thread::sleep(Duration::from_millis(800));
         }
-        y + 1.0
+        Some(y + 1.0)
     });
     let mut side = Scripted {
         budget: Some(Duration::from_millis(400)),
+        stop_at: None,
         applied: Vec::new(),
         misses: 0,
     };
@@ -243,9 +252,10 @@ fn a_rejected_command_ends_the_loop_with_the_fault_in_the_end_markers() {
     let setup = setup("fault", 20, false);
     let path = report_path("fault");
     let refgen = reference_generator(&setup);
-    let ctrl = controller(&setup, |k, y| if k == 3 { f64::NAN } else { y });
+    let ctrl = controller(&setup, |k, y| Some(if k == 3 { f64::NAN } else { y }));
     let mut side = Scripted {
         budget: None,
+        stop_at: None,
         applied: Vec::new(),
         misses: 0,
     };
@@ -266,4 +276,42 @@ fn a_rejected_command_ends_the_loop_with_the_fault_in_the_end_markers() {
     let report = clock_master_report(&path);
     assert_eq!(report.ticks, 3);
     assert!(report.error.is_some_and(|e| e.contains("tick 3")));
+}
+
+#[test]
+fn a_stop_while_the_controller_keeps_a_tick_leaves_that_tick_abandoned() {
+    let setup = setup("abandoned", 40, false);
+    let path = report_path("abandoned");
+    let refgen = reference_generator(&setup);
+    // The controller answers ticks 0..=4 and keeps tick 5; the stop comes as sensor 5 is taken.
+    let ctrl = controller(&setup, |k, y| (k != 5).then_some(y));
+    let mut side = Scripted {
+        budget: None,
+        stop_at: Some(5),
+        applied: Vec::new(),
+        misses: 0,
+    };
+    run(&setup, &args(&path), &mut side).unwrap();
+    let end = ctrl.join().unwrap().unwrap();
+    refgen.join().unwrap();
+    assert_eq!(
+        side.applied,
+        (0..5).map(|k| Some(k as f64)).collect::<Vec<_>>(),
+        "tick 5 is not applied, not even as a miss"
+    );
+    assert_eq!(end.tick, 6, "sensor 5 was published before the stop");
+    assert_ne!(
+        end.flags & Frame::STOPPED,
+        0,
+        "the end marker says the loop was stopped"
+    );
+    assert_eq!(end.end_fault(), None);
+    let report = clock_master_report(&path);
+    assert_eq!(report.ticks, 5);
+    assert_eq!(report.abandoned_tick, Some(5));
+    assert!(report.stopped_by_signal);
+    assert_eq!(
+        report.side.deadline_misses, 0,
+        "an abandoned tick is no miss"
+    );
 }
