@@ -2,29 +2,32 @@
 //! controller process over the loop's services, with no plant; its commands against the
 //! recorded ones.
 //!
-//! This process is the loop's clock master in lockstep: reference k, then sensor k, then it
-//! waits for command k. The controller cannot tell a replay from a plant, so a replay of the
+//! This process is the loop's clock master in lockstep, on the clock master's own tick
+//! (`hil_runtime::master`) with the recording in the plant's place: reference k, then sensor k,
+//! then it waits for command k. The controller cannot tell a replay from a plant, so a replay of the
 //! controller that made a recording repeats it bit for bit, and a changed one shows where it
 //! departs.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::process::{Child, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use hil_contract::parameters::{ChangeSource, ParameterOwner};
-use hil_contract::sizing::DRAIN_BUFFER;
-use hil_contract::{CommandSample, Frame, ReferenceSample, Role, SensorSample, Stream};
+use hil_contract::{Frame, Role, Stream};
 use hil_plan::Plan;
 use hil_plan::settings::Mode;
 use hil_plan::settings::{LoopFile, parse_toml, read_loop_file};
 use hil_recording::Recorder;
 use hil_recording::replay::{Divergence, RecordedLoop};
 use hil_recording::writer::{ENDED_COMPLETE, ParameterRecord};
-use hil_runtime::cli::BadInput;
+use hil_runtime::cli::{BadInput, ClockMasterArgs};
+use hil_runtime::master::{
+    self, Command, MasterSetup, PlantSide, ReferenceSource, Sensed, SideError, SidePorts,
+};
+use hil_runtime::report::SideReport;
 use hil_transport::parameters;
 use hil_transport::stop::StopFlag;
-use hil_transport::{Attendance, IpcError, LoopNode, WaitPolicy};
 
 #[derive(clap::Args, Debug)]
 pub struct ReplayArgs {
@@ -219,7 +222,8 @@ struct Fed {
     elapsed: Duration,
 }
 
-/// Starts the controller, feeds it every recorded tick, compares and records its commands.
+/// Starts the controller and runs the loop's clock master over the recording: every recorded
+/// tick's reference and sensor sample into the controller, its commands compared and recorded.
 fn feed(
     plan: &Plan,
     config_path: &Path,
@@ -229,7 +233,6 @@ fn feed(
     divergence: &mut Divergence,
 ) -> anyhow::Result<Fed> {
     let settings = plan.settings();
-    let stop = StopFlag::install().context("installing signal handlers")?;
     let mut metadata = plan.metadata();
     metadata.insert("replay_of".into(), source.display().to_string());
     let layouts = &plan.layouts;
@@ -238,80 +241,159 @@ fn feed(
         (Stream::Sensor, &layouts.sensor),
         (Stream::Command, &layouts.command),
     ];
-    let mut recorder = Recorder::create(mcap, &settings.name, &channels, &metadata)
+    let recorder = Recorder::create(mcap, &settings.name, &channels, &metadata)
         .map_err(BadInput::from_display)?;
-    let node = LoopNode::join(&settings.name, Role::Replay)?.retaining(settings.retention());
-    let mut references = node.outbox::<ReferenceSample>(false)?;
-    let mut sensors = node.outbox::<SensorSample>(true)?;
-    let mut commands =
-        node.inbox::<CommandSample>(Some(layouts.command.len()), DRAIN_BUFFER, true)?;
-    let changes = node.parameter_changes_in()?;
-    let mut ctrl = Controller::start(config_path)?;
-    let attendance = Attendance {
-        needs: vec![
+    let dir = config_path.parent().unwrap_or(Path::new("."));
+    let args = ClockMasterArgs {
+        logger: false,
+        extra_subscribers: 0,
+        attach_timeout: 60.0,
+        spin_us: 20,
+        hot_spin_us: 0,
+        fifo_priority: 0,
+        report: Some(dir.join("clock.json")),
+    };
+    let setup = MasterSetup {
+        role: Role::Replay,
+        ticks: recorded.ticks,
+        // Every command signal is compared, not only the ones a plant would apply.
+        inputs: layouts.command.len(),
+        truth_len: 0,
+        timing: false,
+        attendance: vec![
             (Stream::Sensor, 1, 1),
             (Stream::Reference, 1, 1),
             (Stream::Command, 1, 1),
         ],
+        references: ReferenceSource::Side,
+        parameter_changes: true,
+        ..MasterSetup::from_plan(plan, Role::Replay, &args)
     };
-    ctrl.await_attach(&node, &attendance, &stop)?;
-
+    let mut side = ReplaySide {
+        recorded,
+        recorder,
+        divergence,
+        controller: Controller::start(config_path)?,
+        dt_ns: settings.dt_ns(),
+        failed: None,
+    };
     let started = Instant::now();
-    let dt_ns = settings.dt_ns();
-    let policy = WaitPolicy::default();
-    let mut stopped = None;
-    let mut tick = 0;
-    while tick < recorded.ticks {
-        let k = tick as usize;
-        let time_ns = tick * dt_ns;
-        let reference = Frame::new(tick, time_ns, &recorded.reference.values[k]);
-        let sensor = Frame::new(tick, time_ns, &recorded.sensor.values[k]);
-        references.send(reference)?;
-        sensors.send(sensor)?;
-        let command = match commands.wait_next(&policy, None, &stop, "controller") {
-            Ok(Some(frame)) if !frame.is_end() => frame,
-            Ok(_) => {
-                stopped = Some("the controller ended its command stream".to_string());
-                break;
-            }
-            Err(IpcError::Stopped) => {
-                stopped = Some("stopped by signal".to_string());
-                break;
-            }
-            Err(e) => {
-                stopped = Some(e.to_string());
-                break;
-            }
-        };
-        divergence.push(tick, &recorded.command.values[k], command.values());
-        // The controller published its changes of this tick before the command.
-        while let Some(change) = parameters::receive(&changes)? {
-            if change.applied() {
-                recorder.write_parameter(&ParameterRecord::of(&change, dt_ns))?;
-            }
-        }
-        recorder.write(Stream::Reference, &reference)?;
-        recorder.write(Stream::Sensor, &sensor)?;
-        recorder.write(Stream::Command, &command)?;
-        tick += 1;
-    }
+    let outcome = master::run(&setup, &args, &mut side);
     let elapsed = started.elapsed();
-    let end_ns = tick * dt_ns;
-    let _ = references.send(Frame::end(tick, end_ns));
-    let _ = sensors.send(Frame::end(tick, end_ns));
-    let exit = ctrl.finish();
+    let ticks = side.divergence.ticks;
+    let mut stopped = match outcome {
+        Err(e) => Some(side.failed.take().unwrap_or_else(|| e.to_string())),
+        Ok(()) if ticks < recorded.ticks => Some("stopped by signal".to_string()),
+        Ok(()) => None,
+    };
+    let exit = side.controller.finish();
     let ended = match (&stopped, &exit) {
         (Some(reason), _) => reason.clone(),
         (None, Err(e)) => e.to_string(),
         (None, Ok(())) => ENDED_COMPLETE.to_string(),
     };
-    recorder.finish(tick, &ended, None)?;
+    side.recorder.finish(ticks, &ended, None)?;
     if stopped.is_none() {
         exit?;
     } else if let Err(e) = exit {
         stopped = Some(format!("{}; {e}", stopped.unwrap_or_default()));
     }
     Ok(Fed { stopped, elapsed })
+}
+
+/// The recording in the plant's place: sensor k and reference k as recorded, command k
+/// compared with the recorded one and written beside them.
+struct ReplaySide<'a> {
+    recorded: &'a RecordedLoop,
+    recorder: Recorder<std::io::BufWriter<std::fs::File>>,
+    divergence: &'a mut Divergence,
+    controller: Controller,
+    dt_ns: u64,
+    /// The replay's own failure (the recording could not be written), said as it is.
+    failed: Option<String>,
+}
+
+impl ReplaySide<'_> {
+    fn record(&mut self, tick: u64, command: &[f64], ports: &mut SidePorts) -> anyhow::Result<()> {
+        let k = tick as usize;
+        let time_ns = tick * self.dt_ns;
+        // The controller published its changes of this tick before the command.
+        if let Some(changes) = &ports.parameter_changes {
+            while let Some(change) = parameters::receive(changes)? {
+                if change.applied() {
+                    self.recorder
+                        .write_parameter(&ParameterRecord::of(&change, self.dt_ns))?;
+                }
+            }
+        }
+        let frame = |values: &[f64]| Frame::new(tick, time_ns, values);
+        self.recorder.write(
+            Stream::Reference,
+            &frame(&self.recorded.reference.values[k]),
+        )?;
+        self.recorder
+            .write(Stream::Sensor, &frame(&self.recorded.sensor.values[k]))?;
+        self.recorder.write(Stream::Command, &frame(command))?;
+        Ok(())
+    }
+}
+
+impl PlantSide for ReplaySide<'_> {
+    fn noun(&self) -> &'static str {
+        "the replay"
+    }
+
+    fn waiting_for_peers(&mut self) -> Result<(), SideError> {
+        match self.controller.child.try_wait()? {
+            Some(status) => Err(format!("hil-ctrl ended before it attached ({status})").into()),
+            None => Ok(()),
+        }
+    }
+
+    fn reference(&mut self, tick: u64, values: &mut [f64]) -> Result<(), SideError> {
+        values.copy_from_slice(&self.recorded.reference.values[tick as usize]);
+        Ok(())
+    }
+
+    fn sense(
+        &mut self,
+        tick: u64,
+        values: &mut [f64],
+        _ports: &mut SidePorts,
+        _stop: &StopFlag,
+    ) -> Result<Option<Sensed>, SideError> {
+        values.copy_from_slice(&self.recorded.sensor.values[tick as usize]);
+        Ok(Some(Sensed {
+            answer: true,
+            ..Sensed::default()
+        }))
+    }
+
+    fn actuate(&mut self, command: Command<'_>, ports: &mut SidePorts) -> Result<(), SideError> {
+        let Some(u) = command.inputs else {
+            return Err("a replay runs in lockstep: no command can miss".into());
+        };
+        let k = command.tick as usize;
+        self.divergence
+            .push(command.tick, &self.recorded.command.values[k], u);
+        self.record(command.tick, u, ports).map_err(|e| {
+            let message = format!("writing the replay's recording: {e:#}");
+            self.failed = Some(message.clone());
+            SideError::from(message)
+        })
+    }
+
+    fn misses(&self) -> u64 {
+        0
+    }
+
+    fn report(&self) -> SideReport {
+        SideReport::default()
+    }
+
+    fn summary_line(&self, program: &str, completed: u64, _: u64, wall_s: f64) -> String {
+        format!("{program}: {completed} ticks replayed in {wall_s:.3} s")
+    }
 }
 
 /// The controller process of the replay.
@@ -322,7 +404,7 @@ struct Controller {
 impl Controller {
     fn start(config_path: &Path) -> anyhow::Result<Controller> {
         let path = hil_runtime::cli::product_binary("hil-ctrl");
-        let child = Command::new(&path)
+        let child = std::process::Command::new(&path)
             .arg("--config")
             .arg(config_path)
             .args(["--fifo-priority", "0"])
@@ -334,29 +416,8 @@ impl Controller {
         Ok(Controller { child })
     }
 
-    /// The start barrier, watching the controller: one that fails to start is reported at
-    /// once, not after the barrier's timeout.
-    fn await_attach(
-        &mut self,
-        node: &LoopNode,
-        attendance: &Attendance,
-        stop: &StopFlag,
-    ) -> anyhow::Result<()> {
-        let deadline = Instant::now() + Duration::from_secs(60);
-        loop {
-            if let Some(status) = self.child.try_wait()? {
-                anyhow::bail!("hil-ctrl ended before it attached ({status})");
-            }
-            match node.await_attendance(attendance, Duration::from_millis(100), stop) {
-                Ok(()) => return Ok(()),
-                Err(e) if stop.is_set() || Instant::now() > deadline => anyhow::bail!(e),
-                Err(_) => {}
-            }
-        }
-    }
-
     /// Waits for the controller to end after its streams ended.
-    fn finish(mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> anyhow::Result<()> {
         let deadline = Instant::now() + Duration::from_secs(10);
         loop {
             if let Some(status) = self.child.try_wait()? {

@@ -23,6 +23,7 @@ use hil_contract::{
 };
 use hil_plan::{Mode, Plan};
 use hil_transport::clock::{RealtimeGrant, now_ns, request_realtime};
+use hil_transport::parameters::ChangeSubscriber;
 use hil_transport::stop::StopFlag;
 use hil_transport::{Attendance, Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
 
@@ -72,6 +73,20 @@ pub struct MasterSetup {
     /// How long the start barrier waits for the other processes: the flag's, or a layout
     /// across hosts' own when longer (other machines are started by hand).
     pub attach_timeout_s: f64,
+    /// Where reference k comes from.
+    pub references: ReferenceSource,
+    /// Whether the side reads the controller's parameter changes ([`SidePorts::parameter_changes`]).
+    pub parameter_changes: bool,
+}
+
+/// Where the clock master takes reference k from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReferenceSource {
+    /// The reference generator's stream: the clock master waits for reference k.
+    Generator,
+    /// The side itself ([`PlantSide::reference`]), as a replay of a recording does: the clock
+    /// master publishes reference k just before sensor k.
+    Side,
 }
 
 impl MasterSetup {
@@ -99,6 +114,8 @@ impl MasterSetup {
             truth_len: if drive { 0 } else { plan.layouts.truth.len() },
             attendance: plan.attendance(args.logger, args.extra_subscribers),
             attach_timeout_s: plan.attach_timeout_s(args.attach_timeout),
+            references: ReferenceSource::Generator,
+            parameter_changes: false,
         }
     }
 }
@@ -135,9 +152,11 @@ pub struct Command<'a> {
     pub held: bool,
 }
 
-/// The ports a side publishes on itself.
+/// The ports of the side's own.
 pub struct SidePorts {
     pub timing: Option<Outbox<TimingSample>>,
+    /// The controller's parameter changes, for a side that records them (`MasterSetup::parameter_changes`).
+    pub parameter_changes: Option<ChangeSubscriber>,
 }
 
 /// What stands in the plant's place: a simulated rig, or a drive behind a link.
@@ -148,9 +167,19 @@ pub trait PlantSide {
     fn pacer(&self) -> Option<String> {
         None
     }
+    /// Called while the start barrier waits for the loop's other processes: a side that
+    /// started a peer says here that the peer ended before it attached.
+    fn waiting_for_peers(&mut self) -> Result<(), SideError> {
+        Ok(())
+    }
     /// Called once every peer has attached, before tick 0.
     fn start(&mut self) -> Result<(), SideError> {
         Ok(())
+    }
+    /// Reference k into `values` (the reference layout's length), for a side that is its own
+    /// reference ([`ReferenceSource::Side`]).
+    fn reference(&mut self, _tick: u64, _values: &mut [f64]) -> Result<(), SideError> {
+        Err("this side has no reference of its own".into())
     }
     /// Sensor k into `values` (the sensor layout's length); `Ok(None)`: the loop stops here,
     /// before tick k (a stop request while waiting for it).
@@ -203,7 +232,7 @@ pub fn run(
 ) -> Result<(), MasterError> {
     let stop = StopFlag::install()
         .map_err(|e| MasterError::Loop(format!("installing signal handlers: {e}")))?;
-    let mut ports = MasterPorts::open(setup, &stop)?;
+    let mut ports = MasterPorts::open(setup, &stop, side)?;
     side.start().map_err(side_err)?;
     // In real time every miss is looked at beside the host's steal; a watch that cannot start
     // leaves the misses unattributed, which the report says.
@@ -323,7 +352,7 @@ fn announce_realtime(setup: &MasterSetup, side: &dyn PlantSide, grant: &Realtime
 /// The clock master's ports, opened subscribers first (a peer that sees a publisher knows the
 /// process is attached), then held until every consumer of the loop has attached.
 struct MasterPorts {
-    references: Inbox<ReferenceSample>,
+    references: References,
     commands: Inbox<CommandSample>,
     sensors: Outbox<SensorSample>,
     truth: Option<Outbox<TruthSample>>,
@@ -334,10 +363,19 @@ struct MasterPorts {
 }
 
 impl MasterPorts {
-    fn open(setup: &MasterSetup, stop: &StopFlag) -> Result<MasterPorts, MasterError> {
+    fn open(
+        setup: &MasterSetup,
+        stop: &StopFlag,
+        plant_side: &mut dyn PlantSide,
+    ) -> Result<MasterPorts, MasterError> {
         let node = LoopNode::join(&setup.loop_name, setup.role)?.retaining(setup.retention);
         let references =
-            node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?;
+            match setup.references {
+                ReferenceSource::Generator => References::Generator(
+                    node.inbox::<ReferenceSample>(Some(setup.reference_len), DRAIN_BUFFER, false)?,
+                ),
+                ReferenceSource::Side => References::Own(node.outbox::<ReferenceSample>(false)?),
+            };
         let commands = node.inbox::<CommandSample>(None, DRAIN_BUFFER, true)?;
         let sensors = node.outbox::<SensorSample>(true)?;
         let truth = if setup.truth_len > 0 {
@@ -351,16 +389,32 @@ impl MasterPorts {
             } else {
                 None
             },
+            parameter_changes: if setup.parameter_changes {
+                Some(node.parameter_changes_in()?)
+            } else {
+                None
+            },
         };
         let status = node.outbox::<StatusSample>(false)?;
-        node.await_attendance(
+        let mut peer_gone = None;
+        node.await_attendance_watching(
             &Attendance {
                 needs: setup.attendance.clone(),
             },
             Duration::from_secs_f64(setup.attach_timeout_s),
             stop,
+            || {
+                plant_side.waiting_for_peers().map_err(|e| {
+                    let message = e.to_string();
+                    peer_gone = Some(e);
+                    message
+                })
+            },
         )
-        .map_err(MasterError::Loop)?;
+        .map_err(|message| match peer_gone.take() {
+            Some(e) => side_err(e),
+            None => MasterError::Loop(message),
+        })?;
         Ok(MasterPorts {
             references,
             commands,
@@ -394,6 +448,9 @@ impl MasterPorts {
             }
         };
         self.sensors.send(end(self.sensors.sent()))?;
+        if let References::Own(r) = &mut self.references {
+            r.send(end(r.sent()))?;
+        }
         if let Some(t) = self.truth.as_mut() {
             t.send(end(t.sent()))?;
         }
@@ -416,9 +473,10 @@ impl MasterPorts {
         report
             .received
             .insert(Stream::Command, self.commands.received());
-        report
-            .received
-            .insert(Stream::Reference, self.references.received());
+        match &self.references {
+            References::Generator(r) => report.received.insert(Stream::Reference, r.received()),
+            References::Own(r) => report.published.insert(Stream::Reference, r.sent()),
+        };
         report.backpressure_events = self.sensors.backpressure_events()
             + self
                 .side
@@ -430,12 +488,18 @@ impl MasterPorts {
     }
 }
 
+/// Reference k: the reference generator's, or the side's own, published by the clock master.
+enum References {
+    Generator(Inbox<ReferenceSample>),
+    Own(Outbox<ReferenceSample>),
+}
+
 /// The tick loop's state.
 struct Tick<'a> {
     setup: &'a MasterSetup,
     policy: WaitPolicy,
     stop: &'a StopFlag,
-    references: &'a mut Inbox<ReferenceSample>,
+    references: &'a mut References,
     commands: &'a mut Inbox<CommandSample>,
     sensors: &'a mut Outbox<SensorSample>,
     truth: Option<&'a mut Outbox<TruthSample>>,
@@ -474,6 +538,15 @@ impl Tick<'_> {
             if s.realtime {
                 self.wake.record(sensed.late_ns);
             }
+            if let References::Own(own) = &mut *self.references {
+                side.reference(tick, &mut reference[..s.reference_len])
+                    .map_err(side_err)?;
+                own.send(Frame::new(
+                    tick,
+                    tick * s.dt_ns,
+                    &reference[..s.reference_len],
+                ))?;
+            }
             let mut sensor = Frame::new(tick, tick * s.dt_ns, &y[..s.sensor_len]);
             if sensed.held {
                 sensor.flags |= Frame::HELD;
@@ -489,32 +562,20 @@ impl Tick<'_> {
                 truth.send(Frame::new(tick, tick * s.dt_ns, &t[..s.truth_len]))?;
             }
 
-            let Some(r) = self.references.wait_in_tick(
-                &self.policy,
-                sensed.deadline_ns,
-                self.stop,
-                "reference generator",
-            )?
-            else {
-                if self.stop.is_set() {
-                    self.abandoned = true;
-                    break;
-                }
-                return Err(MasterError::Loop(format!(
-                    "the reference generator fell behind the loop's clock at tick {tick}"
-                )));
-            };
-            if r.is_end() {
-                if let Some(fault) = r.end_fault() {
-                    let message = format!("the reference stream ended at tick {tick}: {fault}");
-                    self.fault = Some(fault);
-                    return Err(MasterError::Loop(message));
-                }
-                return Err(MasterError::Loop(format!(
-                    "the reference generator ended its stream at tick {tick}, before the loop's end"
-                )));
+            if let References::Generator(references) = &mut *self.references
+                && !generator_reference(
+                    references,
+                    &self.policy,
+                    self.stop,
+                    &mut self.fault,
+                    tick,
+                    sensed.deadline_ns,
+                    &mut reference,
+                )?
+            {
+                self.abandoned = true;
+                break;
             }
-            reference[..r.values().len()].copy_from_slice(r.values());
 
             if s.realtime {
                 self.commands.expect_at_least(tick);
@@ -632,6 +693,40 @@ impl Tick<'_> {
         ))
     }
 }
+
+/// Waits for reference k from the generator within the tick's deadline, into `reference`;
+/// `false`: a stop came while it did not come (the tick is abandoned).
+fn generator_reference(
+    references: &mut Inbox<ReferenceSample>,
+    policy: &WaitPolicy,
+    stop: &StopFlag,
+    fault: &mut Option<EndFault>,
+    tick: u64,
+    deadline_ns: Option<u64>,
+    reference: &mut [f64],
+) -> Result<bool, MasterError> {
+    let Some(r) = references.wait_in_tick(policy, deadline_ns, stop, "reference generator")? else {
+        if stop.is_set() {
+            return Ok(false);
+        }
+        return Err(MasterError::Loop(format!(
+            "the reference generator fell behind the loop's clock at tick {tick}"
+        )));
+    };
+    if r.is_end() {
+        if let Some(end) = r.end_fault() {
+            let message = format!("the reference stream ended at tick {tick}: {end}");
+            *fault = Some(end);
+            return Err(MasterError::Loop(message));
+        }
+        return Err(MasterError::Loop(format!(
+            "the reference generator ended its stream at tick {tick}, before the loop's end"
+        )));
+    }
+    reference[..r.values().len()].copy_from_slice(r.values());
+    Ok(true)
+}
+
 #[cfg(test)]
 #[path = "master_tests.rs"]
 mod tests;

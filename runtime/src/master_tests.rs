@@ -93,6 +93,8 @@ fn setup(name: &str, ticks: u64, realtime: bool) -> MasterSetup {
             (Stream::Reference, 1, 0),
         ],
         attach_timeout_s: 10.0,
+        references: ReferenceSource::Generator,
+        parameter_changes: false,
     }
 }
 

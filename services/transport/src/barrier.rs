@@ -47,6 +47,18 @@ impl LoopNode {
         timeout: Duration,
         stop: &StopFlag,
     ) -> Result<(), String> {
+        self.await_attendance_watching(attendance, timeout, stop, || Ok(()))
+    }
+
+    /// The start barrier, asking `watch` between looks whether to give up: a process that
+    /// started a peer says so at once when that peer ended before it attached.
+    pub fn await_attendance_watching(
+        &self,
+        attendance: &Attendance,
+        timeout: Duration,
+        stop: &StopFlag,
+        mut watch: impl FnMut() -> Result<(), String>,
+    ) -> Result<(), String> {
         let start = std::time::Instant::now();
         loop {
             let mut missing = Vec::new();
@@ -64,6 +76,7 @@ impl LoopNode {
             if stop.is_set() {
                 return Err("stopped by signal while waiting for peers".to_string());
             }
+            watch()?;
             if start.elapsed() > timeout {
                 return Err(format!(
                     "peers of loop `{}` did not attach within {:.0} s ({})",
