@@ -11,6 +11,7 @@
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
+pub mod process;
 pub use hil_contract::tunable as parameters;
 pub use parameters::{ParameterError, ParameterSpec};
 
@@ -62,6 +63,9 @@ pub enum ControllerConfig {
     Ffc(ells::EllsGains),
     #[serde(rename = "obac")]
     Obac(ells::EllsGains),
+    /// A program of the user's, joining the loop through the node library.
+    #[serde(rename = "process")]
+    Process(process::UserProcess),
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -76,7 +80,18 @@ impl ControllerConfig {
         if let Some((scheme, _)) = self.ells() {
             return scheme.name();
         }
-        "cascade"
+        match self {
+            ControllerConfig::Process(_) => "process",
+            _ => "cascade",
+        }
+    }
+
+    /// The user's program, when the controller is one.
+    pub fn process(&self) -> Option<&process::UserProcess> {
+        match self {
+            ControllerConfig::Process(p) => Some(p),
+            _ => None,
+        }
     }
 
     /// The scheme and gains of a load simulator controller.
@@ -104,7 +119,8 @@ impl ControllerConfig {
             ControllerConfig::Cascade(_)
             | ControllerConfig::Nfc(_)
             | ControllerConfig::Ffc(_)
-            | ControllerConfig::Obac(_) => None,
+            | ControllerConfig::Obac(_)
+            | ControllerConfig::Process(_) => None,
             ControllerConfig::Lqg(d) => Some((S::Lqg, d)),
             ControllerConfig::Integral(d) => Some((S::Integral, d)),
             ControllerConfig::DisturbanceFf(d) => Some((S::DisturbanceFf, d)),
@@ -133,6 +149,8 @@ impl ControllerConfig {
     pub fn parameters(&self) -> Vec<ParameterSpec> {
         match self {
             ControllerConfig::Cascade(_) => parameters::specs(&cascade::PARAMETERS),
+            // What a program of the user's can change is its own business.
+            ControllerConfig::Process(_) => Vec::new(),
             _ if self.lqg().is_some() => parameters::specs(&lqg::PARAMETERS),
             _ => parameters::specs(&ells::PARAMETERS),
         }
@@ -166,6 +184,13 @@ impl ControllerConfig {
             ControllerConfig::Nfc(g) | ControllerConfig::Ffc(g) | ControllerConfig::Obac(g) => {
                 *g = parameters::changed(&ells::PARAMETERS, g, index, value)?.0
             }
+            ControllerConfig::Process(_) => {
+                return Err(ParameterError::Unknown {
+                    owner: "controller `process`".into(),
+                    name: format!("#{index}"),
+                    known: String::new(),
+                });
+            }
             ControllerConfig::Lqg(d)
             | ControllerConfig::Integral(d)
             | ControllerConfig::DisturbanceFf(d)
@@ -183,6 +208,7 @@ impl ControllerConfig {
     pub fn command_layout(&self) -> Layout {
         match self {
             ControllerConfig::Cascade(_) => Layout::new(cascade::COMMAND_SIGNALS),
+            ControllerConfig::Process(p) => p.command_layout(),
             _ if self.lqg().is_some() => Layout::new(lqg::COMMAND_SIGNALS),
             _ => Layout::new(ells::COMMAND_SIGNALS),
         }
@@ -192,6 +218,11 @@ impl ControllerConfig {
     pub fn needs(&self) -> Needs {
         match self {
             ControllerConfig::Cascade(_) => cascade::NEEDS,
+            // The process reads what it likes of the streams, by the names the loop gives it.
+            ControllerConfig::Process(_) => Needs {
+                sensor: &[],
+                reference: &[],
+            },
             _ if self.lqg().is_some() => lqg::NEEDS,
             _ => ells::NEEDS,
         }
@@ -207,7 +238,7 @@ impl ControllerConfig {
         reference: &Layout,
     ) -> Result<(), ControllerError> {
         let designed_for = match self {
-            ControllerConfig::Cascade(_) => None,
+            ControllerConfig::Cascade(_) | ControllerConfig::Process(_) => None,
             _ if self.lqg().is_some() => Some(("emps-lqg", matches!(rig, RigConfig::EmpsLqg(_)))),
             _ => Some(("ells", matches!(rig, RigConfig::Ells(_)))),
         };
@@ -220,6 +251,7 @@ impl ControllerConfig {
         }
         match self {
             ControllerConfig::Cascade(gains) => gains.validate()?,
+            ControllerConfig::Process(p) => p.validate()?,
             _ => {
                 if let Some((_, design)) = self.lqg() {
                     design.validate()?;
@@ -248,6 +280,12 @@ impl ControllerConfig {
         dt_s: f64,
     ) -> Result<Box<dyn Controller>, ControllerError> {
         self.check(rig, sensor, reference)?;
+        if let ControllerConfig::Process(p) = self {
+            return Err(ControllerError(format!(
+                "kind `process` (`{}`) runs as a process of its own, which `hil up` starts; it cannot run inside this one",
+                p.shown()
+            )));
+        }
         if let Some((scheme, design)) = self.lqg() {
             let RigConfig::EmpsLqg(rig) = rig else {
                 unreachable!("checked: an LQG scheme runs on emps-lqg");

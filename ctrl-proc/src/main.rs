@@ -1,26 +1,19 @@
 //! `hil-ctrl`: the controller process. It answers every sensor tick with a command naming that
-//! tick, in order, and never reads a clock: timing is the plant's business.
+//! tick, in order, and never reads a clock: timing is the plant's business. It is the node
+//! library (`hil-node`) around the built-in controllers' step, as a user's controller is the
+//! node library around the user's code.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
-use hil_contract::sizing::DRAIN_BUFFER;
-use hil_contract::{
-    CommandSample, Frame, MAX_SIGNALS, ReferenceSample, Role, SensorSample, Stream,
-};
+use hil_contract::MAX_SIGNALS;
+use hil_node::{ControllerNode, Options};
 use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
-use hil_plan::settings::Mode;
 use hil_runtime::cli::{BadInput, exit_with, parse_cli};
-use hil_runtime::report::{Details, ProcessReport, ProgressReports};
 use hil_runtime::step::ControllerStep;
-use hil_transport::clock::{request_realtime, sleep_until_ns};
-use hil_transport::parameters;
-use hil_transport::stop::StopFlag;
-use hil_transport::{IpcError, LoopNode, WaitPolicy};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Controller process of a hil loop")]
@@ -62,148 +55,45 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
-    let settings = plan.settings().clone();
-    let layouts = &plan.layouts;
     let mut step = ControllerStep::new(&plan, "hil-ctrl").map_err(BadInput::from_display)?;
     let command_len = step.command_len();
-
-    let stop = StopFlag::install().context("installing signal handlers")?;
-    let node = LoopNode::join(&settings.name, Role::Controller)?.retaining(settings.retention());
-    let mut sensors = node.inbox::<SensorSample>(Some(layouts.sensor.len()), DRAIN_BUFFER, true)?;
-    let mut references =
-        node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;
-    let mut commands = node.outbox::<CommandSample>(true)?;
-    let requests = node.parameter_requests_in()?;
-    let changes = node.parameter_changes_out()?;
-    let mut progress = ProgressReports::new(&node, Stream::Command)?;
-
-    if settings.mode == Mode::Realtime {
-        let grant = request_realtime(cli.fifo_priority);
-        if grant.fifo_priority.is_none() && cli.fifo_priority > 0 {
-            eprintln!("hil-ctrl: {}", grant.note);
-        }
-    }
-    let running = WaitPolicy {
+    let inject = injection(cli)?;
+    let options = Options {
         spin: Duration::from_micros(cli.spin_us),
         hot_spin: Duration::from_micros(cli.hot_spin_us),
-        ..WaitPolicy::default()
+        anticipate: Duration::from_micros(cli.anticipate_us),
+        fifo_priority: cli.fifo_priority,
+        attach_timeout: Duration::from_secs_f64(cli.attach_timeout),
+        report: cli.report.clone(),
     };
-    let first = WaitPolicy {
-        peer_timeout: Duration::from_secs_f64(plan.attach_timeout_s(cli.attach_timeout)),
-        ..running
-    };
-    let realtime = settings.mode == Mode::Realtime;
-    let dt_ns = settings.dt_ns();
-    let anticipating = WaitPolicy {
-        hot_spin: Duration::from_micros(2 * cli.anticipate_us),
-        spin: Duration::from_micros(2 * cli.anticipate_us),
-        ..running
-    };
-    let inject = injection(cli)?;
-    let mut origin_ns: Option<u64> = None;
-    let mut lateness_ns = 0.0f64;
+    let mut node = ControllerNode::join(&plan, options)?;
+    if let Some(grant) = node.realtime_grant()
+        && grant.fifo_priority.is_none()
+        && cli.fifo_priority > 0
+    {
+        eprintln!("hil-ctrl: {}", grant.note);
+    }
     let mut u = [0.0; MAX_SIGNALS];
-    loop {
-        let policy = if sensors.received() == 0 {
-            &first
-        } else {
-            &running
-        };
-        // Real-time: sample k is due at the plant's `origin + k·dt` (its stamps are the
-        // monotonic clock every process of the machine shares), plus the plant's own, fairly
-        // steady, wake-up lateness, learnt as a running mean. Sleeping until just before that
-        // and spinning across it answers in microseconds, where a wake-up from the event costs
-        // tens of them here.
-        let next_tick = sensors.next_tick();
-        if let Some(origin) = origin_ns {
-            let expected = origin + next_tick * dt_ns + lateness_ns as u64;
-            sleep_until_ns(expected.saturating_sub(cli.anticipate_us * 1000));
-        }
-        let policy = if origin_ns.is_some() {
-            &anticipating
-        } else {
-            policy
-        };
-        let sensor = match sensors.wait_next(policy, None, &stop, "plant") {
-            Ok(Some(frame)) => frame,
-            Ok(None) => unreachable!("no deadline was given"),
-            Err(IpcError::Stopped) => break,
-            Err(e) => return Err(end_on_fault(&mut commands, e, sensors.next_tick(), dt_ns)),
-        };
-        if realtime && cli.anticipate_us > 0 && !sensor.is_end() && sensor.tick > 0 {
-            // The least late sample seen marks the plant's schedule.
-            let at = sensor.stamp_ns.saturating_sub(sensor.tick * dt_ns);
-            let origin = origin_ns.map_or(at, |o| o.min(at));
-            origin_ns = Some(origin);
-            let late = (sensor.stamp_ns - (origin + sensor.tick * dt_ns)).min(dt_ns / 2) as f64;
-            lateness_ns += (late - lateness_ns) / 16.0;
-        }
-        if sensor.is_end() {
-            commands.send(Frame::end(sensor.tick, sensor.time_ns))?;
-            break;
-        }
-        let reference = match references.wait_next(&running, None, &stop, "reference generator") {
-            Ok(Some(frame)) => frame,
-            Ok(None) => unreachable!("no deadline was given"),
-            Err(IpcError::Stopped) => break,
-            Err(e) => return Err(end_on_fault(&mut commands, e, sensor.tick, dt_ns)),
-        };
-        if reference.is_end() {
-            // The generator ends its stream only when the loop ends (the plant's end marker
-            // or its fault); the clock master reports why, so this side just ends too.
-            commands.send(Frame::end(sensor.tick, sensor.time_ns))?;
-            break;
-        }
-        while let Some(request) = parameters::receive(&requests)? {
-            if let Some(refused) = step.request(request, sensor.tick) {
-                parameters::send(&changes, refused)?;
+    while let Some(tick) = node.next()? {
+        while let Some(request) = node.request()? {
+            if let Some(refused) = step.request(request, tick.k) {
+                node.publish_change(refused)?;
             }
         }
         // Published before the tick's command: a recorder that has the command has the change.
-        for change in step.step(sensor.tick, sensor.values(), reference.values(), &mut u) {
-            parameters::send(&changes, change)?;
+        for change in step.step(tick.k, tick.sensor(), tick.reference(), &mut u) {
+            node.publish_change(change)?;
         }
-        let mut command = Frame::new(sensor.tick, sensor.time_ns, &u[..command_len]);
+        let mut named = tick.k;
         match inject {
-            Some(Injection::Nan(at)) if at == sensor.tick => command.values[0] = f64::NAN,
-            Some(Injection::Repeat(at)) if at == sensor.tick && at > 0 => command.tick = at - 1,
+            Some(Injection::Nan(at)) if at == tick.k => u[0] = f64::NAN,
+            Some(Injection::Repeat(at)) if at == tick.k && at > 0 => named = at - 1,
             _ => {}
         }
-        commands.send(command)?;
-        progress.sent(commands.sent(), commands.backpressure_events())?;
+        node.send(named, &u[..command_len])?;
     }
-    if let Some(path) = &cli.report {
-        let mut report = ProcessReport::new(Role::Controller, Details::Counts);
-        report.published.insert(Stream::Command, commands.sent());
-        report.received.insert(Stream::Sensor, sensors.received());
-        report
-            .received
-            .insert(Stream::Reference, references.received());
-        report.backpressure_events = commands.backpressure_events();
-        report
-            .write(path)
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
+    node.finish()?;
     Ok(())
-}
-
-/// A rejected sample: the command stream ends with the fault recorded in its end marker, so
-/// that the plant stops applying commands and the recording says why; then the error.
-fn end_on_fault(
-    commands: &mut hil_transport::Outbox<hil_contract::CommandSample>,
-    error: IpcError,
-    tick: u64,
-    dt_ns: u64,
-) -> anyhow::Error {
-    if let IpcError::Frame(fault) = &error {
-        let _ = commands.send(Frame::end_with_fault(
-            commands.sent(),
-            tick * dt_ns,
-            hil_contract::Role::Controller,
-            fault,
-        ));
-    }
-    error.into()
 }
 
 #[derive(Debug, Clone, Copy)]

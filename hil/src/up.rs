@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use hil_contract::sample::StatusReport;
 use hil_contract::{Role, StatusSample, Stream};
+use hil_controllers::process::UserProcess;
+use hil_node::env as hil_node_env;
 use hil_plan::Plan;
 use hil_plan::settings::Mode;
 use hil_recording::parts::{Merged, part_path};
@@ -53,9 +55,19 @@ impl UpOptions {
 
 struct Member {
     role: Role,
-    binary: &'static str,
+    /// What messages call it: its binary (`hil-ctrl`), or a program of the user's
+    /// (``controller process `python3 ctrl.py` ``).
+    name: String,
     child: Child,
     exit: Option<ExitStatus>,
+    /// A program of the user's, until it has connected to the loop.
+    connecting: Option<Connecting>,
+}
+
+/// A program of the user's that has not yet joined the loop, and how long it may take.
+struct Connecting {
+    timeout: Duration,
+    started: Instant,
 }
 
 /// `install.sh` builds the drive bridge, the gateway, the viewer bridge, the bench and the lab
@@ -90,27 +102,121 @@ fn spawn(role: Role, binary: &'static str, args: &[String]) -> anyhow::Result<Me
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        // Its own process group: a Ctrl-C at the terminal reaches `hil up` only, which stops
-        // the loop in order instead of every process dying at once.
-        .process_group(0);
-    // SAFETY: prctl is async-signal-safe; it only asks the kernel to send SIGTERM to the child
-    // when `hil up` dies, so that a killed supervisor leaves no loop running.
+        .stderr(Stdio::inherit());
+    supervised(&mut command);
+    let child = command
+        .spawn()
+        .with_context(|| format!("cannot start {} ({})", binary, path.display()))?;
+    Ok(Member {
+        role,
+        name: binary.to_string(),
+        child,
+        exit: None,
+        connecting: None,
+    })
+}
+
+/// What every process `hil up` starts gets: a process group of its own, so that a Ctrl-C at
+/// the terminal reaches `hil up` only, which stops the loop in order instead of every process
+/// dying at once; and SIGTERM when `hil up` dies, so that a killed supervisor leaves no loop
+/// running.
+fn supervised(command: &mut Command) {
+    command.process_group(0);
+    // SAFETY: prctl is async-signal-safe and only sets the child's parent-death signal.
     unsafe {
         command.pre_exec(|| {
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
             Ok(())
         });
     }
-    let child = command
-        .spawn()
-        .with_context(|| format!("cannot start {} ({})", binary, path.display()))?;
-    Ok(Member {
-        role,
-        binary,
-        child,
-        exit: None,
-    })
+}
+
+/// The program of `process` as it is started: a program given as a relative path is found from
+/// its working directory, a bare name on `PATH`.
+fn user_command(process: &UserProcess, argv: &[String]) -> anyhow::Result<Command> {
+    let cwd = PathBuf::from(process.cwd.as_deref().unwrap_or("."));
+    let Some((program, args)) = argv.split_first() else {
+        bail!(BadInput("an empty command".into()));
+    };
+    let program = if program.contains('/') && Path::new(program).is_relative() {
+        cwd.join(program)
+    } else {
+        PathBuf::from(program)
+    };
+    let mut command = Command::new(program);
+    command.args(args).current_dir(&cwd);
+    // One build directory: a program of the user's built with cargo reuses the build `hil`
+    // itself came from (install.sh's, outside the work tree), unless told otherwise.
+    if std::env::var_os("CARGO_TARGET_DIR").is_none()
+        && let Some(build) = own_build_directory()
+    {
+        command.env("CARGO_TARGET_DIR", build);
+    }
+    command.envs(&process.env);
+    Ok(command)
+}
+
+/// The cargo build directory this `hil` binary was built into, when it runs from one.
+fn own_build_directory() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let build = exe.parent()?.parent()?;
+    build
+        .join("CACHEDIR.TAG")
+        .exists()
+        .then(|| build.to_path_buf())
+}
+
+/// A file in the run directory for a process's output, stdout and stderr both.
+fn output_log(path: &Path) -> anyhow::Result<(Stdio, Stdio)> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let again = file
+        .try_clone()
+        .with_context(|| format!("opening {} twice", path.display()))?;
+    Ok((Stdio::from(file), Stdio::from(again)))
+}
+
+/// How messages name a program of the user's in `role`'s place.
+fn user_name(role: Role, process: &UserProcess) -> String {
+    let place = match role {
+        Role::Controller => "controller",
+        Role::ReferenceGenerator => "reference generator",
+        _ => "plant",
+    };
+    format!("{place} process `{}`", process.shown())
+}
+
+/// Runs the `build` of each program of the user's this host starts, before any process
+/// starts: a build that fails ends `hil up` with one line naming it and its log.
+fn build_user_processes(plan: &Plan, here: &Placement, opts: &UpOptions) -> anyhow::Result<()> {
+    let Some(process) = plan.config.controller.process().filter(|_| here.ctrl) else {
+        return Ok(());
+    };
+    if process.build.is_empty() {
+        return Ok(());
+    }
+    let log = opts
+        .run_dir
+        .join(format!("{}.build.log", Role::Controller.node_name()));
+    let (stdout, stderr) = output_log(&log)?;
+    let shown = process.build.join(" ");
+    if !opts.quiet {
+        eprintln!("hil up: building the controller: {shown}");
+    }
+    let status = user_command(process, &process.build)?
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(stderr)
+        .status()
+        .with_context(|| format!("cannot start the controller's build `{shown}`"))?;
+    if !status.success() {
+        bail!(
+            "the controller's build `{shown}` {}; its output is in {}",
+            describe(status),
+            log.display()
+        );
+    }
+    Ok(())
 }
 
 /// Plant and controller alternate on the critical path and never need two cores at once:
@@ -135,7 +241,7 @@ fn pin(members: &[Member]) -> anyhow::Result<()> {
             {
                 anyhow::bail!(
                     "cannot pin {} to its cores: {}",
-                    m.binary,
+                    m.name,
                     std::io::Error::last_os_error()
                 );
             }
@@ -168,6 +274,7 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
         config_path,
         opts,
     };
+    build_user_processes(plan, &here, opts)?;
     let mut members = launch.start(&here)?;
     let started = Instant::now();
     let watched = launch.watch(&mut members, &stop, &stops)?;
@@ -177,13 +284,21 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
     recover_dead_parts(&parts)?;
     if let Some(f) = watched.failure {
         // The plant's own count is exact; the status line's is up to 100 ms old.
-        let last_tick = ProcessReport::read(&report_path(opts, Role::Plant))
+        let clock = ProcessReport::read(&report_path(opts, Role::Plant))
             .ok()
             .and_then(|r| match r.details {
-                Details::ClockMaster(m) => Some(m.ticks),
+                Details::ClockMaster(m) => Some(m),
                 _ => None,
-            })
-            .unwrap_or(watched.last_tick);
+            });
+        let last_tick = clock.as_ref().map_or(watched.last_tick, |m| m.ticks);
+        // A clock master that failed says why in its report: a sample it refused, a peer
+        // that left. The line names that, not only the exit code.
+        let why = clock
+            .and_then(|m| m.error)
+            .filter(|_| f.role.is_clock_master())
+            .map(|e| format!(" ({e})"))
+            .unwrap_or_default();
+        let f = format!("{}{why}", f.what);
         let kept = if here.logger {
             format!("; recording {} finalised", opts.mcap.display())
         } else {
@@ -221,10 +336,16 @@ fn require_binaries(plan: &Plan, here: &Placement, opts: &UpOptions) -> Result<(
     Ok(())
 }
 
+/// A process that failed, and how, in words.
+struct Failure {
+    role: Role,
+    what: String,
+}
+
 /// How `hil up` ended watching its processes.
 struct Watched {
     /// The first process that failed, named, if one did.
-    failure: Option<String>,
+    failure: Option<Failure>,
     /// The recording's files: one, unless the logger died and another continued.
     parts: usize,
     /// The clock master's last tick seen on the status stream.
@@ -261,6 +382,43 @@ impl Launch<'_> {
             args.extend(["--continues".into(), earlier.display().to_string()]);
         }
         args
+    }
+
+    /// Starts a program of the user's in `role`'s place: the loop's file, its report's place
+    /// and the real-time priority in its environment (the node library reads them), its
+    /// output into the run directory.
+    fn spawn_user(&self, role: Role, process: &UserProcess) -> anyhow::Result<Member> {
+        let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        let log = self.opts.run_dir.join(format!("{}.log", role.node_name()));
+        let (stdout, stderr) = output_log(&log)?;
+        let mut command = user_command(process, &process.command)?;
+        let fifo = if self.opts.rt_priority { "79" } else { "0" };
+        command
+            .env(hil_node_env::LOOP_CONFIG, absolute(self.config_path))
+            .env(hil_node_env::ROLE, "controller")
+            .env(
+                hil_node_env::REPORT,
+                absolute(&report_path(self.opts, role)),
+            )
+            .env(hil_node_env::FIFO_PRIORITY, fifo)
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(stderr);
+        supervised(&mut command);
+        let name = user_name(role, process);
+        let child = command
+            .spawn()
+            .with_context(|| format!("cannot start the {name}"))?;
+        Ok(Member {
+            role,
+            name,
+            child,
+            exit: None,
+            connecting: Some(Connecting {
+                timeout: Duration::from_secs_f64(process.connect_timeout_s),
+                started: Instant::now(),
+            }),
+        })
     }
 
     /// Starts this host's processes, consumers first and the clock master last (it waits for
@@ -308,10 +466,14 @@ impl Launch<'_> {
         }
         let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
         if here.ctrl {
-            let mut args = self.common(Role::Controller);
-            args.extend(hot_spin.clone());
-            args.extend(no_fifo());
-            members.push(spawn(Role::Controller, "hil-ctrl", &args)?);
+            if let Some(process) = self.plan.config.controller.process() {
+                members.push(self.spawn_user(Role::Controller, process)?);
+            } else {
+                let mut args = self.common(Role::Controller);
+                args.extend(hot_spin.clone());
+                args.extend(no_fifo());
+                members.push(spawn(Role::Controller, "hil-ctrl", &args)?);
+            }
         }
         if here.plant {
             // A drive behind the bridge takes the plant's place; nothing else changes.
@@ -348,12 +510,15 @@ impl Launch<'_> {
         let mut progress = Progress::new(plan, opts);
         let mut forwarded = Forwarded::default();
         let mut parts = 1;
-        let mut failure: Option<String> = None;
+        let mut failure: Option<Failure> = None;
         loop {
             forwarded.stop(members, stop, stops, opts.quiet);
             let ended = self.reap(members, &mut parts)?;
             if failure.is_none() {
                 failure = ended;
+            }
+            if failure.is_none() {
+                failure = self.unconnected(members);
             }
             if failure.is_some() {
                 stop_in_order(plan, members)?;
@@ -373,11 +538,48 @@ impl Launch<'_> {
         })
     }
 
+    /// A program of the user's that has not joined the loop within its time, named; one that
+    /// has joined is no longer looked for.
+    fn unconnected(&self, members: &mut [Member]) -> Option<Failure> {
+        if members.iter().all(|m| m.connecting.is_none()) {
+            return None;
+        }
+        let loop_name = &self.plan.settings().name;
+        let joined = hil_transport::loop_members()
+            .remove(loop_name)
+            .unwrap_or_default();
+        for m in members.iter_mut() {
+            let Some(c) = &m.connecting else { continue };
+            let pid = i64::from(m.child.id());
+            if joined
+                .iter()
+                .any(|j| j.alive && j.pid == pid && j.node == m.role.node_name())
+            {
+                m.connecting = None;
+            } else if m.exit.is_none() && c.started.elapsed() > c.timeout {
+                return Some(Failure {
+                    role: m.role,
+                    what: format!(
+                        "{} (pid {pid}) did not connect to loop `{loop_name}` within {:.0} s (its output: {})",
+                        m.name,
+                        c.timeout.as_secs_f64(),
+                        self.opts
+                            .run_dir
+                            .join(format!("{}.log", m.role.node_name()))
+                            .display()
+                    ),
+                });
+            }
+        }
+        None
+    }
+
     /// Takes the exit status of every process that ended; a killed logger is replaced by one
     /// that continues the recording in the next part. Returns the failed process that caused
     /// the others' errors, if any: peers notice a dead process too and exit with an error of
-    /// their own, so one killed by a signal is named before one that exited with a code.
-    fn reap(&self, members: &mut [Member], parts: &mut usize) -> anyhow::Result<Option<String>> {
+    /// their own, so one killed by a signal is named before one that exited with a code, and
+    /// the clock master (whose report says why it ended the loop) before the others.
+    fn reap(&self, members: &mut [Member], parts: &mut usize) -> anyhow::Result<Option<Failure>> {
         let settings = self.plan.settings();
         let mut ended = Vec::new();
         for i in 0..members.len() {
@@ -393,7 +595,7 @@ impl Launch<'_> {
                 && settings.logger_restart
                 && logger_restartable(status, *parts, members)
             {
-                let dead = format!("{} (pid {})", members[i].binary, members[i].child.id());
+                let dead = format!("{} (pid {})", members[i].name, members[i].child.id());
                 members[i] = spawn(Role::Logger, "hil-logger", &self.logger_args(*parts))?;
                 if self.opts.pin {
                     pin(std::slice::from_ref(&members[i]))?;
@@ -412,12 +614,18 @@ impl Launch<'_> {
                 use std::os::unix::process::ExitStatusExt;
                 ended.push((
                     status.signal().is_none(),
-                    format!("{} (pid {}) {}", m.binary, m.child.id(), describe(status)),
+                    // Of those that exited with a code, the clock master's report says why.
+                    !m.role.is_clock_master(),
+                    i,
+                    format!("{} (pid {}) {}", m.name, m.child.id(), describe(status)),
                 ));
             }
         }
         ended.sort();
-        Ok(ended.into_iter().next().map(|(_, what)| what))
+        Ok(ended.into_iter().next().map(|(_, _, i, what)| Failure {
+            role: members[i].role,
+            what,
+        }))
     }
 }
 
@@ -714,7 +922,7 @@ fn summarise(
         let path = report_path(opts, m.role);
         reports.push(
             ProcessReport::read(&path)
-                .with_context(|| format!("{} left no report at {}", m.binary, path.display()))?,
+                .with_context(|| format!("{} left no report at {}", m.name, path.display()))?,
         );
     }
     let streams = plan.recorded();

@@ -359,10 +359,17 @@ impl Plan {
     /// How long a process waits for its peers before tick 0, given its own flag: across hosts,
     /// at least the layout's `attach_timeout_s`, since the other machines are started by hand.
     pub fn attach_timeout_s(&self, given: f64) -> f64 {
-        self.config
+        let given = self
+            .config
             .hosts
             .as_ref()
-            .map_or(given, |h| given.max(h.gateway.attach_timeout_s))
+            .map_or(given, |h| given.max(h.gateway.attach_timeout_s));
+        // A program of the user's gets its own time to connect, which `hil up` watches and
+        // names when it passes: the others wait longer, so that the line names the program.
+        match self.config.controller.process() {
+            Some(p) => given.max(p.connect_timeout_s + 10.0),
+            None => given,
+        }
     }
 
     /// A short digest of what the loop computes (its configuration as recorded): processes

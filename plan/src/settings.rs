@@ -295,12 +295,35 @@ pub fn read_loop_file(path: &Path) -> Result<LoopFile, ConfigError> {
         source,
     })?;
     let mut loop_file: LoopFile = parse_toml(&text, &file)?;
+    anchor_processes(&mut loop_file, path);
     loop_file.rate_given = text
         .parse::<toml::Table>()
         .ok()
         .and_then(|t| t.get("loop")?.get("rate_hz").cloned())
         .is_some();
     Ok(loop_file)
+}
+
+/// A program of the user's (`kind = "process"`) runs in a directory relative to its loop file,
+/// wherever `hil up` was started: the directory is made absolute here, so that the resolved
+/// configuration `hil up` writes into the run directory still finds it.
+fn anchor_processes(file: &mut LoopFile, path: &Path) {
+    let base = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
+    let section = &mut file.controller;
+    if section.get("kind").and_then(|k| k.as_str()) != Some("process") {
+        return;
+    }
+    let cwd = section.get("cwd").and_then(|c| c.as_str()).unwrap_or(".");
+    let anchored = base.join(cwd);
+    let anchored = std::fs::canonicalize(&anchored).unwrap_or(anchored);
+    section.insert(
+        "cwd".into(),
+        toml::Value::String(anchored.display().to_string()),
+    );
 }
 
 /// Parses TOML into `T`, turning the parser's multi-line report into `file:line: message`.

@@ -155,6 +155,22 @@ pub enum Role {
 }
 
 impl Role {
+    /// The place in the loop, in words: what a program of the user's stands in.
+    pub fn place(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Controller => "controller",
+            Role::ReferenceGenerator => "reference generator",
+            Role::DriveBridge => "drive bridge",
+            Role::Logger => "logger",
+            Role::Viewer => "viewer bridge",
+            Role::Supervisor => "supervisor",
+            Role::Gateway => "gateway",
+            Role::Replay => "replay",
+            Role::Operator => "operator",
+        }
+    }
+
     pub fn from_code(code: u8) -> Option<Role> {
         Some(match code {
             1 => Role::Plant,
@@ -373,11 +389,15 @@ pub enum EndFault {
     /// The stream's producer on `host` died or left without ending it; the host's gateway
     /// ends it for the other hosts.
     ProducerLost { host: HostName, role: Role },
+    /// The process in `role`'s place ended its stream after `after` samples, before the loop's
+    /// end: a program of the user's that returned early.
+    EndedEarly { role: Role, after: u64 },
 }
 
 const LINK_LOST: f64 = 10.0;
 const MISSED: f64 = 11.0;
 const PRODUCER_LOST: f64 = 12.0;
+const ENDED_EARLY: f64 = 13.0;
 
 impl EndFault {
     pub fn to_values(&self) -> Vec<f64> {
@@ -402,6 +422,9 @@ impl EndFault {
                 v.extend(host.to_values());
                 v
             }
+            EndFault::EndedEarly { role, after } => {
+                vec![ENDED_EARLY, f64::from(*role as u8), *after as f64]
+            }
         }
     }
 
@@ -418,6 +441,10 @@ impl EndFault {
             PRODUCER_LOST => Some(EndFault::ProducerLost {
                 role: Role::from_code(*v.get(1)? as u8)?,
                 host: HostName::from_values(v.get(2..5)?)?,
+            }),
+            ENDED_EARLY => Some(EndFault::EndedEarly {
+                role: Role::from_code(*v.get(1)? as u8)?,
+                after: *v.get(2)? as u64,
             }),
             _ => {
                 let error = FrameError::from_values(v.get(..5)?)?;
@@ -446,6 +473,11 @@ impl std::fmt::Display for EndFault {
                 f,
                 "the {} process on host `{host}` is gone without ending its stream",
                 role.process()
+            ),
+            EndFault::EndedEarly { role, after } => write!(
+                f,
+                "the {} ended its stream after {after} samples, before the loop's end",
+                role.place()
             ),
         }
     }
@@ -930,6 +962,10 @@ mod tests {
                 host: longest,
                 role: Role::Controller,
             },
+            EndFault::EndedEarly {
+                role: Role::Controller,
+                after: 300,
+            },
         ] {
             let end = Frame::end_with(77, 0, &fault);
             end.check(Stream::Sensor, 77, None).unwrap();
@@ -938,6 +974,18 @@ mod tests {
         assert_eq!(
             Frame::end_with(3, 0, &EndFault::LinkLost { host: desk }).fault(),
             Some("hil-gateway lost the link to host `desk-2_b`".to_string())
+        );
+        assert_eq!(
+            Frame::end_with(
+                300,
+                0,
+                &EndFault::EndedEarly {
+                    role: Role::Controller,
+                    after: 300
+                }
+            )
+            .fault(),
+            Some("the controller ended its stream after 300 samples, before the loop's end".into())
         );
         assert!(HostName::new("abcdefghijklmnopqrs").is_err());
         assert!(HostName::new("a.b").is_err());

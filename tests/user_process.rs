@@ -1,0 +1,169 @@
+//! Controllers of the user's (`[controller] kind = "process"`): a program joining the loop
+//! through the node library, started, supervised and reported by `hil up` like its own.
+
+use std::path::Path;
+
+use hil_tests::*;
+
+/// The payloads of every stream two recordings share, compared message by message.
+fn first_difference(a: &Path, b: &Path, streams: &[&str]) -> Option<(String, usize)> {
+    let (a, b) = (recording(a), recording(b));
+    for stream in streams {
+        let (ca, cb) = (a.channel(stream).unwrap(), b.channel(stream).unwrap());
+        assert!(!ca.payloads.is_empty(), "{stream}: empty");
+        assert_eq!(ca.payloads.len(), cb.payloads.len(), "{stream}");
+        if let Some(k) = ca
+            .payloads
+            .iter()
+            .zip(&cb.payloads)
+            .position(|(x, y)| x != y)
+        {
+            return Some((stream.to_string(), k));
+        }
+    }
+    None
+}
+
+/// The cascade of `examples/cascade-rust`, a program of the user's with nothing of hil but the
+/// node library, gives in lockstep the very bytes of the built-in cascade: same sensor, same
+/// commands (all four signals), same reference, same truth.
+#[test]
+fn the_users_cascade_in_rust_is_bit_identical_to_the_built_in_one() {
+    let dir = scratch("user-cascade-rust");
+    let example = repo_file("examples/cascade-rust/loop.toml");
+    let (user, builtin) = (dir.join("user"), dir.join("builtin"));
+    let ticks = "3000";
+    let out = hil_ok(&[
+        "up",
+        "--config",
+        example.to_str().unwrap(),
+        "--loop",
+        &loop_name("user-rust"),
+        "--ticks",
+        ticks,
+        "--out",
+        user.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(out.status.success());
+    hil_ok(&[
+        "up",
+        "--plant",
+        "sim",
+        "--rig",
+        "emps",
+        "--scenario",
+        "emps-train",
+        "--controller",
+        "cascade",
+        "--loop",
+        &loop_name("builtin-rust"),
+        "--ticks",
+        ticks,
+        "--out",
+        builtin.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let streams = ["sensor", "command", "reference", "truth"];
+    assert_eq!(
+        first_difference(&user.join("run.mcap"), &builtin.join("run.mcap"), &streams),
+        None
+    );
+    // Supervised like the loop's own: counted in the summary, its output kept.
+    let s = summary(&user);
+    assert_eq!(s["ticks"], 3000);
+    assert_eq!(s["lost"], 0);
+    assert_eq!(s["controller"], "process");
+    assert_eq!(s["streams"]["command"]["published"], 3000, "{s}");
+    assert!(s["processes"]["ctrl"]["pid"].as_u64() > Some(0), "{s}");
+    assert!(user.join("ctrl.log").exists());
+}
+
+/// A loop file whose controller is the misbehaving test program, faulting as `fault` says.
+fn misbehaving_loop(dir: &Path, fault: &str, connect_timeout_s: f64) -> std::path::PathBuf {
+    let program = env!("CARGO_BIN_EXE_hil-test-misbehaving");
+    let file = dir.join("loop.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[loop]\nticks = 2000\n[rig]\nkind = \"emps\"\n[scenario]\nkind = \"emps-train\"\n\
+             [controller]\nkind = \"process\"\ncommand = [\"{program}\"]\nsignals = [\"vir_v\"]\n\
+             connect_timeout_s = {connect_timeout_s}\nenv = {{ HIL_TEST_FAULT = \"{fault}\" }}\n"
+        ),
+    )
+    .unwrap();
+    file
+}
+
+/// Each way a controller of the user's can fail ends the loop with exit code 1 and one line
+/// naming what went wrong, and the recording holds every tick before it, readable.
+#[test]
+fn each_fault_of_a_users_controller_ends_the_loop_with_one_line_naming_it() {
+    let program = env!("CARGO_BIN_EXE_hil-test-misbehaving");
+    let shown = format!("controller process `{program}`");
+    let cases: [(&str, Vec<String>, Option<u64>); 5] = [
+        (
+            "crash@300",
+            vec![format!("{shown} (pid"), "was killed by signal 6".into()],
+            Some(300),
+        ),
+        (
+            "nan@300",
+            vec!["command sample at tick 300: signal 0 is NaN".into()],
+            Some(300),
+        ),
+        (
+            "wrong-tick@300",
+            vec!["command sample out of order: expected tick 300, got 299".into()],
+            Some(300),
+        ),
+        (
+            "exit@300",
+            vec!["the controller ended its stream after 300 samples, before the loop's end".into()],
+            Some(300),
+        ),
+        (
+            "never",
+            vec![format!("{shown} (pid"), "did not connect to loop".into()],
+            None,
+        ),
+    ];
+    for (fault, says, commands) in cases {
+        let dir = scratch(&format!("user-fault-{}", fault.replace('@', "-")));
+        let file = misbehaving_loop(&dir, fault, 3.0);
+        let out = hil(&[
+            "up",
+            "--config",
+            file.to_str().unwrap(),
+            "--loop",
+            &loop_name(&fault.replace('@', "-")),
+            "--out",
+            dir.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{fault}: {err}");
+        let last = err.trim_end().lines().last().unwrap_or_default();
+        for said in &says {
+            assert!(
+                last.contains(said),
+                "{fault}: the last line does not say `{said}`: {err}"
+            );
+        }
+        assert!(last.starts_with("hil: loop `"), "{fault}: {err}");
+        let rec = recording(&dir.join("run.mcap"));
+        assert!(rec.has_summary, "{fault}: the recording is finalised");
+        match commands {
+            Some(n) => {
+                assert_eq!(
+                    rec.channel("command").unwrap().ticks,
+                    (0..n).collect::<Vec<u64>>(),
+                    "{fault}: every command before the fault, none after"
+                );
+                assert_eq!(rec.channel("sensor").unwrap().ticks.len() as u64, n + 1);
+            }
+            // Never connected: the loop never started, and its recording says so.
+            None => assert!(rec.channel("command").is_none_or(|c| c.ticks.is_empty())),
+        }
+    }
+}
