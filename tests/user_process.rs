@@ -24,28 +24,16 @@ fn first_difference(a: &Path, b: &Path, streams: &[&str]) -> Option<(String, usi
     None
 }
 
-/// The cascade of `examples/cascade-rust`, a program of the user's with nothing of hil but the
-/// node library, gives in lockstep the very bytes of the built-in cascade: same sensor, same
-/// commands (all four signals), same reference, same truth.
+/// The EMPS cascade written as a user's controller — in Rust (`examples/cascade-rust`), in C
+/// against libhil_node (`examples/cascade-c`) — with nothing of hil but the node library, gives
+/// in lockstep the very bytes of the built-in cascade: same sensor, same commands (all four
+/// signals), same reference, same truth. Each example's `loop.toml` runs as it is, building
+/// what it needs.
 #[test]
-fn the_users_cascade_in_rust_is_bit_identical_to_the_built_in_one() {
-    let dir = scratch("user-cascade-rust");
-    let example = repo_file("examples/cascade-rust/loop.toml");
-    let (user, builtin) = (dir.join("user"), dir.join("builtin"));
+fn the_users_cascade_in_rust_and_c_is_bit_identical_to_the_built_in_one() {
+    let dir = scratch("user-cascade");
     let ticks = "3000";
-    let out = hil_ok(&[
-        "up",
-        "--config",
-        example.to_str().unwrap(),
-        "--loop",
-        &loop_name("user-rust"),
-        "--ticks",
-        ticks,
-        "--out",
-        user.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(out.status.success());
+    let builtin = dir.join("builtin");
     hil_ok(&[
         "up",
         "--plant",
@@ -57,26 +45,46 @@ fn the_users_cascade_in_rust_is_bit_identical_to_the_built_in_one() {
         "--controller",
         "cascade",
         "--loop",
-        &loop_name("builtin-rust"),
+        &loop_name("builtin-cascade"),
         "--ticks",
         ticks,
         "--out",
         builtin.to_str().unwrap(),
         "--quiet",
     ]);
-    let streams = ["sensor", "command", "reference", "truth"];
-    assert_eq!(
-        first_difference(&user.join("run.mcap"), &builtin.join("run.mcap"), &streams),
-        None
-    );
-    // Supervised like the loop's own: counted in the summary, its output kept.
-    let s = summary(&user);
-    assert_eq!(s["ticks"], 3000);
-    assert_eq!(s["lost"], 0);
-    assert_eq!(s["controller"], "process");
-    assert_eq!(s["streams"]["command"]["published"], 3000, "{s}");
-    assert!(s["processes"]["ctrl"]["pid"].as_u64() > Some(0), "{s}");
-    assert!(user.join("ctrl.log").exists());
+    for example in ["cascade-rust", "cascade-c"] {
+        let file = repo_file(&format!("examples/{example}/loop.toml"));
+        let user = dir.join(example);
+        hil_ok(&[
+            "up",
+            "--config",
+            file.to_str().unwrap(),
+            "--loop",
+            &loop_name(example),
+            "--ticks",
+            ticks,
+            "--out",
+            user.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let streams = ["sensor", "command", "reference", "truth"];
+        assert_eq!(
+            first_difference(&user.join("run.mcap"), &builtin.join("run.mcap"), &streams),
+            None,
+            "{example}"
+        );
+        // Supervised like the loop's own: counted in the summary, its output kept.
+        let s = summary(&user);
+        assert_eq!(s["ticks"], 3000, "{example}");
+        assert_eq!(s["lost"], 0, "{example}");
+        assert_eq!(s["controller"], "process", "{example}");
+        assert_eq!(s["streams"]["command"]["published"], 3000, "{example}: {s}");
+        assert!(
+            s["processes"]["ctrl"]["pid"].as_u64() > Some(0),
+            "{example}: {s}"
+        );
+        assert!(user.join("ctrl.log").exists(), "{example}");
+    }
 }
 
 /// A loop file whose controller is the misbehaving test program, faulting as `fault` says.
