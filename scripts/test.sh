@@ -21,4 +21,7 @@ fi
 export PATH="$venv/bin:$PATH"
 # Rerun's CLI asks to send usage data; a test machine may have no network for it.
 rerun analytics disable >/dev/null 2>&1 || true
+# The binaries first: the tests run them as processes, and `cargo test` builds a binary only for
+# its own package's integration tests (hil-gateway, hil-drive-bridge, ... have none).
+cargo build --release --workspace --bins
 cargo test --release --workspace "$@"

@@ -17,7 +17,7 @@ pub fn bin(name: &str) -> PathBuf {
     let path = dir.join(name);
     assert!(
         path.is_file(),
-        "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
+        "{} is missing: build the workspace's binaries first (scripts/test.sh does: cargo build --release --workspace --bins)",
         path.display()
     );
     path

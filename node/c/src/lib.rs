@@ -1,5 +1,5 @@
 //! The C ABI of the node library (`libhil_node.so`, `libhil_node.a`, header
-//! `include/hil_node.h`, generated from this file by cbindgen): a controller of the user's in C
+//! `include/hil_node.h`, generated from this file by cbindgen: `node/c/header.sh`): a controller of the user's in C
 //! opens the loop `hil up` started it in, reads its signals by name, and answers every tick.
 //!
 //! Every call returns a [`HilStatus`]: `HIL_STATUS_OK`, `HIL_STATUS_END` when the loop has
@@ -380,30 +380,6 @@ pub extern "C" fn hil_status_name(status: HilStatus) -> *const c_char {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// `include/hil_node.h` is what cbindgen makes of this file; `HIL_NODE_C_BLESS=1` writes it
-    /// anew after a change of the ABI.
-    #[test]
-    fn the_header_is_what_cbindgen_makes_of_the_source() {
-        let crate_dir = env!("CARGO_MANIFEST_DIR");
-        let config = cbindgen::Config::from_file(format!("{crate_dir}/cbindgen.toml")).unwrap();
-        let bindings = cbindgen::Builder::new()
-            .with_crate(crate_dir)
-            .with_config(config)
-            .generate()
-            .unwrap();
-        let mut generated = Vec::new();
-        bindings.write(&mut generated);
-        let path = format!("{crate_dir}/include/hil_node.h");
-        if std::env::var_os("HIL_NODE_C_BLESS").is_some() {
-            std::fs::write(&path, &generated).unwrap();
-        }
-        let checked_in = std::fs::read(&path).unwrap_or_default();
-        assert!(
-            checked_in == generated,
-            "{path} is not what cbindgen makes of src/lib.rs: run HIL_NODE_C_BLESS=1 cargo test -p hil-node-c"
-        );
-    }
 
     #[test]
     fn a_process_not_started_by_hil_up_is_told_so_in_words() {
