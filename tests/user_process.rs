@@ -25,12 +25,13 @@ fn first_difference(a: &Path, b: &Path, streams: &[&str]) -> Option<(String, usi
 }
 
 /// The EMPS cascade written as a user's controller — in Rust (`examples/cascade-rust`), in C
-/// against libhil_node (`examples/cascade-c`) — with nothing of hil but the node library, gives
+/// against libhil_node (`examples/cascade-c`), in Python through the `hil` package
+/// (`examples/cascade-python`) — with nothing of hil but the node library, gives
 /// in lockstep the very bytes of the built-in cascade: same sensor, same commands (all four
 /// signals), same reference, same truth. Each example's `loop.toml` runs as it is, building
 /// what it needs.
 #[test]
-fn the_users_cascade_in_rust_and_c_is_bit_identical_to_the_built_in_one() {
+fn the_users_cascade_in_rust_c_and_python_is_bit_identical_to_the_built_in_one() {
     let dir = scratch("user-cascade");
     let ticks = "3000";
     let builtin = dir.join("builtin");
@@ -52,7 +53,7 @@ fn the_users_cascade_in_rust_and_c_is_bit_identical_to_the_built_in_one() {
         builtin.to_str().unwrap(),
         "--quiet",
     ]);
-    for example in ["cascade-rust", "cascade-c"] {
+    for example in ["cascade-rust", "cascade-c", "cascade-python"] {
         let file = repo_file(&format!("examples/{example}/loop.toml"));
         let user = dir.join(example);
         hil_ok(&[
@@ -85,6 +86,44 @@ fn the_users_cascade_in_rust_and_c_is_bit_identical_to_the_built_in_one() {
         );
         assert!(user.join("ctrl.log").exists(), "{example}");
     }
+}
+
+/// The Python cascade in a real-time loop at 1 kHz: every tick is answered in time or counted
+/// as a miss, and nothing recorded is lost.
+#[test]
+fn the_users_cascade_in_python_runs_in_real_time_with_its_misses_counted() {
+    let dir = scratch("user-python-realtime");
+    let file = repo_file("examples/cascade-python/loop.toml");
+    hil_ok(&[
+        "up",
+        "--config",
+        file.to_str().unwrap(),
+        "--mode",
+        "realtime",
+        "--rate-hz",
+        "1000",
+        "--ticks",
+        "3000",
+        "--loop",
+        &loop_name("python-rt"),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let s = summary(&dir);
+    println!("{s}");
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["ticks"], 3000);
+    assert_eq!(s["lost"], 0);
+    let misses = s["deadline_misses"].as_u64().expect("misses counted");
+    let answered = s["sensor_to_command_ns"]["count"].as_u64().unwrap();
+    assert_eq!(
+        answered + misses,
+        3000,
+        "every tick answered in time or missed: {answered} + {misses}"
+    );
+    let rec = recording(&dir.join("run.mcap"));
+    assert_eq!(rec.channel("sensor").unwrap().ticks.len(), 3000);
 }
 
 /// A loop file whose controller is the misbehaving test program, faulting as `fault` says.
