@@ -12,6 +12,7 @@ mod cross_host;
 mod dora;
 mod drive_link;
 pub mod pingpong;
+mod user_node;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -233,6 +234,11 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             rows.push(realtime_scenario(&args.out, rate, seconds, fifo, pinned)?);
         }
     }
+    if user_node::available() {
+        rows.extend(user_node::rows(&args.out, args.quick).context("the user's controllers")?);
+    } else {
+        eprintln!("bench: the user's controllers skipped: no examples/ beside this build");
+    }
     let axes_seconds = if args.quick { 2.0 } else { 60.0 };
     for &n in axes::counts(args.quick) {
         eprintln!(
@@ -243,6 +249,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     }
     print_table(&rows);
     print_ratios(&rows);
+    user_node::print_ratios(&rows);
     for size in PINGPONG_SIZES {
         let path = args.out.join(format!("pingpong-{size}B.png"));
         let series: Vec<(&str, &Distribution)> = histograms
