@@ -5,6 +5,15 @@ use std::path::Path;
 
 use hil_tests::*;
 
+/// The examples' builds install the `hil` package into the tests' venv: two pip installs into
+/// one environment at once race, so the tests that run the examples take turns.
+fn examples_one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static EXAMPLES: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    EXAMPLES
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// The payloads of every stream two recordings share, compared message by message.
 fn first_difference(a: &Path, b: &Path, streams: &[&str]) -> Option<(String, usize)> {
     let (a, b) = (recording(a), recording(b));
@@ -32,6 +41,7 @@ fn first_difference(a: &Path, b: &Path, streams: &[&str]) -> Option<(String, usi
 /// what it needs.
 #[test]
 fn the_users_cascade_in_rust_c_and_python_is_bit_identical_to_the_built_in_one() {
+    let _turn = examples_one_at_a_time();
     let dir = scratch("user-cascade");
     let ticks = "3000";
     let builtin = dir.join("builtin");
@@ -92,6 +102,7 @@ fn the_users_cascade_in_rust_c_and_python_is_bit_identical_to_the_built_in_one()
 /// as a miss, and nothing recorded is lost.
 #[test]
 fn the_users_cascade_in_python_runs_in_real_time_with_its_misses_counted() {
+    let _turn = examples_one_at_a_time();
     let dir = scratch("user-python-realtime");
     let file = repo_file("examples/cascade-python/loop.toml");
     hil_ok(&[
@@ -213,4 +224,57 @@ fn each_fault_of_a_users_controller_ends_the_loop_with_one_line_naming_it() {
             None => assert!(rec.channel("command").is_none_or(|c| c.ticks.is_empty())),
         }
     }
+}
+
+/// A parameter a controller of the user's declares is the loop's like a built-in one's: a
+/// `[[schedule]]` change (and `hil set`, through the same path) takes effect at its tick, the
+/// program reads the new value from that tick on, and the recording holds the change.
+#[test]
+fn a_declared_parameter_of_a_users_controller_changes_at_its_tick() {
+    let program = env!("CARGO_BIN_EXE_hil-test-misbehaving");
+    let dir = scratch("user-parameter");
+    let file = dir.join("loop.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[loop]\nticks = 2000\n[rig]\nkind = \"emps\"\n[scenario]\nkind = \"emps-train\"\n\
+             [controller]\nkind = \"process\"\ncommand = [\"{program}\"]\nsignals = [\"vir_v\"]\n\
+             parameters = [{{ name = \"gain\", value = 0.5, min = 0.0, max = 5.0, unit = \"V/m\" }}]\n\
+             [[schedule]]\ntick = 1000\n\"ctrl.gain\" = 2.0\n"
+        ),
+    )
+    .unwrap();
+    hil_ok(&[
+        "up",
+        "--config",
+        file.to_str().unwrap(),
+        "--loop",
+        &loop_name("user-parameter"),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let rec = recording(&dir.join("run.mcap"));
+    let sensor = rec.channel("sensor").unwrap().column("position_m").unwrap();
+    let reference = rec
+        .channel("reference")
+        .unwrap()
+        .column("position_m")
+        .unwrap();
+    let command = rec.channel("command").unwrap().column("vir_v").unwrap();
+    assert_eq!(command.len(), 2000);
+    for k in 0..2000 {
+        let gain = if k < 1000 { 0.5 } else { 2.0 };
+        assert_eq!(
+            command[k].to_bits(),
+            (gain * (reference[k] - sensor[k])).to_bits(),
+            "tick {k}: the command uses gain {gain}"
+        );
+    }
+    let changes: Vec<_> = rec
+        .parameters
+        .iter()
+        .map(|p| (p.tick, p.name.as_str(), p.old, p.new))
+        .collect();
+    assert_eq!(changes, [(1000, "ctrl.gain", 0.5, 2.0)]);
 }

@@ -149,8 +149,7 @@ impl ControllerConfig {
     pub fn parameters(&self) -> Vec<ParameterSpec> {
         match self {
             ControllerConfig::Cascade(_) => parameters::specs(&cascade::PARAMETERS),
-            // What a program of the user's can change is its own business.
-            ControllerConfig::Process(_) => Vec::new(),
+            ControllerConfig::Process(p) => p.parameters.iter().map(|q| q.spec()).collect(),
             _ if self.lqg().is_some() => parameters::specs(&lqg::PARAMETERS),
             _ => parameters::specs(&ells::PARAMETERS),
         }
@@ -184,12 +183,17 @@ impl ControllerConfig {
             ControllerConfig::Nfc(g) | ControllerConfig::Ffc(g) | ControllerConfig::Obac(g) => {
                 *g = parameters::changed(&ells::PARAMETERS, g, index, value)?.0
             }
-            ControllerConfig::Process(_) => {
-                return Err(ParameterError::Unknown {
-                    owner: "controller `process`".into(),
-                    name: format!("#{index}"),
-                    known: String::new(),
-                });
+            ControllerConfig::Process(p) => {
+                let declared =
+                    p.parameters
+                        .get_mut(index)
+                        .ok_or_else(|| ParameterError::Unknown {
+                            owner: "controller `process`".into(),
+                            name: format!("#{index}"),
+                            known: String::new(),
+                        })?;
+                declared.spec().check(value, None)?;
+                declared.value = value;
             }
             ControllerConfig::Lqg(d)
             | ControllerConfig::Integral(d)

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 
+use hil_contract::tunable::{self, ParameterSpec};
 use hil_contract::{Layout, MAX_SIGNALS};
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +36,39 @@ pub struct UserProcess {
     /// How long the loop waits for the process to connect, once it has started.
     #[serde(default = "default_connect_timeout_s")]
     pub connect_timeout_s: f64,
+    /// What a running loop may change in it (`hil set ctrl.<name>=…`, `[[schedule]]`): the
+    /// node library applies each change at its tick and the program reads the values.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub parameters: Vec<UserParameter>,
+}
+
+/// A parameter a program of the user's declares: its starting value and accepted range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UserParameter {
+    pub name: String,
+    pub value: f64,
+    pub min: f64,
+    pub max: f64,
+    /// Its unit; by default the name's suffix's (`_s`: s, `_v`: V, …).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit: Option<String>,
+}
+
+impl UserParameter {
+    pub fn spec(&self) -> ParameterSpec {
+        let unit = match &self.unit {
+            Some(unit) => tunable::lasting(unit),
+            None => hil_contract::layout::unit_of(&self.name),
+        };
+        ParameterSpec {
+            name: tunable::lasting(&self.name),
+            unit,
+            min: self.min,
+            min_exclusive: false,
+            max: self.max,
+        }
+    }
 }
 
 fn default_connect_timeout_s() -> f64 {
@@ -63,6 +97,24 @@ impl UserProcess {
             if name.is_empty() || self.signals[..i].contains(name) {
                 return bad(format!("`signals`: `{name}` is empty or named twice"));
             }
+        }
+        for (i, p) in self.parameters.iter().enumerate() {
+            if p.name.is_empty() || self.parameters[..i].iter().any(|q| q.name == p.name) {
+                return bad(format!(
+                    "`parameters`: `{}` is empty or named twice",
+                    p.name
+                ));
+            }
+            let range_given = p.min.is_finite() && p.max.is_finite() && p.min <= p.max;
+            if !range_given {
+                return bad(format!(
+                    "parameter `{}`: [{}, {}] is not a range",
+                    p.name, p.min, p.max
+                ));
+            }
+            p.spec()
+                .check(p.value, None)
+                .map_err(|e| ControllerError(format!("parameter {e}")))?;
         }
         if !(self.connect_timeout_s.is_finite() && self.connect_timeout_s > 0.0) {
             return bad(format!(
@@ -95,6 +147,7 @@ mod tests {
             env: BTreeMap::new(),
             signals: toml_signals.iter().map(|s| s.to_string()).collect(),
             connect_timeout_s: default_connect_timeout_s(),
+            parameters: Vec::new(),
         }
     }
 
@@ -111,6 +164,30 @@ mod tests {
         let mut silent = process(&["vir_v"]);
         silent.command.clear();
         assert!(silent.validate().unwrap_err().0.contains("needs `command`"));
+    }
+
+    #[test]
+    fn a_declared_parameter_starts_inside_its_range_with_its_unit() {
+        let mut p = process(&["vir_v"]);
+        for (name, unit) in [("kp", Some("1/s")), ("offset_m", None)] {
+            p.parameters.push(UserParameter {
+                name: name.into(),
+                value: 0.5,
+                min: 0.0,
+                max: 10.0,
+                unit: unit.map(str::to_string),
+            });
+        }
+        assert!(p.validate().is_ok());
+        let specs: Vec<_> = p
+            .parameters
+            .iter()
+            .map(|q| (q.spec().name, q.spec().unit))
+            .collect();
+        assert_eq!(specs, [("kp", "1/s"), ("offset_m", "m")]);
+        p.parameters[0].value = 20.0;
+        let outside = p.validate().unwrap_err();
+        assert!(outside.0.contains("kp = 20: outside"), "{outside}");
     }
 
     #[test]

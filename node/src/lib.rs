@@ -31,6 +31,7 @@ use hil_contract::{
 use hil_plan::Plan;
 use hil_plan::settings::{LoopArgs, Mode};
 use hil_runtime::report::{Details, ProcessReport, ProgressReports};
+use hil_runtime::step::ProcessParameters;
 use hil_transport::clock::{RealtimeGrant, request_realtime, sleep_until_ns};
 use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
 use hil_transport::stop::StopFlag;
@@ -108,6 +109,9 @@ pub struct LoopInfo {
     pub reference: Vec<Signal>,
     /// What the controller commands: the rig's inputs first.
     pub command: Vec<Signal>,
+    /// What a running loop may change in a controller of the user's, as its loop file declares
+    /// it (the index is the one [`ControllerNode::parameter`] takes).
+    pub parameters: Vec<Signal>,
 }
 
 fn signals(layout: &Layout) -> Vec<Signal> {
@@ -136,6 +140,19 @@ impl LoopInfo {
             sensor: signals(&plan.layouts.sensor),
             reference: signals(&plan.layouts.reference),
             command: signals(&plan.layouts.command),
+            parameters: plan
+                .config
+                .controller
+                .process()
+                .map_or(&[][..], |p| &p.parameters[..])
+                .iter()
+                .enumerate()
+                .map(|(index, p)| Signal {
+                    name: p.name.clone(),
+                    unit: p.spec().unit.to_string(),
+                    index,
+                })
+                .collect(),
         }
     }
 
@@ -154,6 +171,10 @@ impl LoopInfo {
 
     pub fn command_index(&self, name: &str) -> Option<usize> {
         LoopInfo::find(&self.command, name)
+    }
+
+    pub fn parameter_index(&self, name: &str) -> Option<usize> {
+        LoopInfo::find(&self.parameters, name)
     }
 }
 
@@ -246,6 +267,9 @@ pub struct ControllerNode {
     progress: ProgressReports,
     _node: LoopNode,
     info: LoopInfo,
+    /// A controller of the user's: its declared parameters, changed by the loop at tick
+    /// boundaries. `None` for the built-in controllers, whose step changes their own.
+    parameters: Option<ProcessParameters>,
     stop: StopFlag,
     first: WaitPolicy,
     running: WaitPolicy,
@@ -337,6 +361,11 @@ impl ControllerNode {
             progress,
             _node: node,
             info: LoopInfo::of_plan(plan),
+            parameters: plan
+                .config
+                .controller
+                .process()
+                .map(|_| ProcessParameters::new(plan, "hil-node")),
             stop: StopFlag::install().map_err(NodeError::Signals)?,
             first: WaitPolicy {
                 peer_timeout: attach,
@@ -407,12 +436,37 @@ impl ControllerNode {
             self.end(sensor.tick)?;
             return Ok(None);
         }
+        self.apply_parameters(sensor.tick)?;
         Ok(Some(Tick {
             k: sensor.tick,
             time_s: sensor.time_ns as f64 * 1e-9,
             sensor,
             reference,
         }))
+    }
+
+    /// Tick k's parameter changes, for a controller of the user's: requests answered, the
+    /// changes due made and published before command k (a recorder that has the command has
+    /// the change).
+    fn apply_parameters(&mut self, tick: u64) -> Result<(), NodeError> {
+        let Some(parameters) = self.parameters.as_mut() else {
+            return Ok(());
+        };
+        while let Some(request) = parameters::receive(&self.requests)? {
+            if let Some(refused) = parameters.request(request, tick) {
+                parameters::send(&self.changes, refused)?;
+            }
+        }
+        for change in parameters.apply(tick) {
+            parameters::send(&self.changes, change)?;
+        }
+        Ok(())
+    }
+
+    /// The value of parameter `index` of [`LoopInfo::parameters`] at the tick `next` returned
+    /// last; `None` for an index the loop file does not declare.
+    pub fn parameter(&self, index: usize) -> Option<f64> {
+        self.parameters.as_ref()?.values().get(index).copied()
     }
 
     /// Sensor k: in real time, slept for until just before it is due and spun for, which
@@ -467,7 +521,9 @@ impl ControllerNode {
         Ok(())
     }
 
-    /// The next `hil set` request addressed to the controller, in arrival order.
+    /// The next `hil set` request addressed to the controller, in arrival order, for a
+    /// controller that changes its own parameters (the built-in ones); a controller of the
+    /// user's gets its declared ones changed by the node ([`Self::parameter`]).
     pub fn request(&mut self) -> Result<Option<ParameterRequest>, NodeError> {
         Ok(parameters::receive(&self.requests)?)
     }

@@ -100,6 +100,68 @@ impl ControllerStep {
     }
 }
 
+/// The parameters a controller of the user's declares, as the node library keeps them for it:
+/// the loop's schedule and `hil set` change them at tick boundaries through the same
+/// [`Tuning`] as a built-in controller's, and the program reads the values.
+pub struct ProcessParameters {
+    tuning: Tuning,
+    specs: Vec<hil_contract::tunable::ParameterSpec>,
+    values: Vec<f64>,
+    program: &'static str,
+}
+
+impl ProcessParameters {
+    /// The declared parameters of the plan's controller, at their starting values (none when
+    /// the controller is not a program of the user's).
+    pub fn new(plan: &Plan, program: &'static str) -> ProcessParameters {
+        let declared = plan
+            .config
+            .controller
+            .process()
+            .map_or(&[][..], |p| &p.parameters[..]);
+        ProcessParameters {
+            tuning: Tuning::new(
+                ParameterOwner::Controller,
+                &plan.config.parameters(),
+                &plan.config.schedule,
+            ),
+            specs: declared.iter().map(|p| p.spec()).collect(),
+            values: declared.iter().map(|p| p.value).collect(),
+            program,
+        }
+    }
+
+    /// A `hil set` request that arrived before tick `next_tick`: its refusal, if it is one.
+    pub fn request(
+        &mut self,
+        request: ParameterRequest,
+        next_tick: u64,
+    ) -> Option<ParameterChange> {
+        refusal(self.tuning.request(request, next_tick))
+    }
+
+    /// The changes due at tick k, made; returned to be published before command k.
+    pub fn apply(&mut self, tick: u64) -> Vec<ParameterChange> {
+        let (specs, values) = (&self.specs, &mut self.values);
+        let changes = self.tuning.apply(tick, &mut |i, v| {
+            specs[i].check(v, None)?;
+            Ok(std::mem::replace(&mut values[i], v))
+        });
+        report_schedule_refusals(self.program, &changes);
+        changes
+    }
+
+    /// The values, in the order the loop file declares them.
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// The index of parameter `name`.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.specs.iter().position(|s| s.name == name)
+    }
+}
+
 /// The reference generator's side of tick k: its parameter changes, then reference k, shaped.
 pub struct ReferenceStep {
     scenario: Scenario,

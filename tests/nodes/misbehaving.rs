@@ -3,7 +3,8 @@
 //! naming it and a recording complete up to there. `HIL_TEST_FAULT` says what and when:
 //! `crash@K` (abort), `nan@K` (a NaN command), `wrong-tick@K` (command K names tick K−1),
 //! `exit@K` (return before answering K), `never` (never connect). Until then it commands
-//! `0.5·(reference − position)` volts.
+//! `gain·(reference − position)` volts, `gain` its declared parameter when the loop file
+//! declares one (the loop changes it), else 0.5.
 
 use std::process::ExitCode;
 
@@ -29,6 +30,7 @@ fn main() -> ExitCode {
     let info = node.info().clone();
     let position = info.sensor_index("position_m").unwrap_or(0);
     let wanted = info.reference_index("position_m").unwrap_or(0);
+    let gain = info.parameter_index("gain");
     let mut command = vec![0.0; info.command.len()];
     loop {
         let tick = match node.next() {
@@ -39,7 +41,8 @@ fn main() -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
-        command[0] = 0.5 * (tick.reference()[wanted] - tick.sensor()[position]);
+        let k = gain.and_then(|i| node.parameter(i)).unwrap_or(0.5);
+        command[0] = k * (tick.reference()[wanted] - tick.sensor()[position]);
         let mut named = tick.k;
         if tick.k == at {
             match kind {

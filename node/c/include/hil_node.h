@@ -114,6 +114,13 @@ const char *hil_node_signal_unit(const struct HilNode *node, enum HilStream stre
 // `node` is live or NULL; `name` is a NUL-terminated string or NULL.
 int64_t hil_node_signal_index(const struct HilNode *node, enum HilStream stream, const char *name);
 
+// The value of the declared parameter `name` at the current tick, into `value`;
+// `HIL_STATUS_ERROR_ARGUMENT` for a name the loop file does not declare.
+//
+// # Safety
+// `node` is live; `name` is a NUL-terminated string; `value` points to a double.
+enum HilStatus hil_node_parameter(const struct HilNode *node, const char *name, double *value);
+
 // The loop's name.
 //
 // # Safety

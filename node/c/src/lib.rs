@@ -304,6 +304,50 @@ pub unsafe extern "C" fn hil_node_signal_index(
         .map_or(-1, |i| i as i64)
 }
 
+/// The value of the declared parameter `name` at the current tick, into `value`;
+/// `HIL_STATUS_ERROR_ARGUMENT` for a name the loop file does not declare.
+///
+/// # Safety
+/// `node` is live; `name` is a NUL-terminated string; `value` points to a double.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn hil_node_parameter(
+    node: *const HilNode,
+    name: *const c_char,
+    value: *mut f64,
+) -> HilStatus {
+    // SAFETY: live or NULL.
+    let (Some(handle), false, false) = (unsafe { node.as_ref() }, name.is_null(), value.is_null())
+    else {
+        return fail(
+            HilStatus::ErrorArgument,
+            "hil_node_parameter: a NULL argument".into(),
+        );
+    };
+    // SAFETY: NUL-terminated.
+    let Ok(name) = unsafe { CStr::from_ptr(name) }.to_str() else {
+        return fail(
+            HilStatus::ErrorArgument,
+            "hil_node_parameter: name is not UTF-8".into(),
+        );
+    };
+    let node = &handle.node;
+    match node
+        .info()
+        .parameter_index(name)
+        .and_then(|i| node.parameter(i))
+    {
+        Some(v) => {
+            // SAFETY: checked non-null.
+            unsafe { *value = v };
+            HilStatus::Ok
+        }
+        None => fail(
+            HilStatus::ErrorArgument,
+            format!("the loop file declares no parameter `{name}` for this controller"),
+        ),
+    }
+}
+
 /// The loop's name.
 ///
 /// # Safety

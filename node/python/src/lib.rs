@@ -94,6 +94,10 @@ impl LoopInfo {
     fn command(&self) -> Vec<Signal> {
         signals(&self.info.command)
     }
+    #[getter]
+    fn parameters(&self) -> Vec<Signal> {
+        signals(&self.info.parameters)
+    }
     fn sensor_index(&self, name: &str) -> Option<usize> {
         self.info.sensor_index(name)
     }
@@ -199,6 +203,19 @@ impl Controller {
 
     fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<Tick>> {
         self.next(py)
+    }
+
+    /// The value of the declared parameter `name` at the current tick.
+    fn parameter(&mut self, name: &str) -> PyResult<f64> {
+        let node = self.node()?;
+        node.info()
+            .parameter_index(name)
+            .and_then(|i| node.parameter(i))
+            .ok_or_else(|| {
+                pyo3::exceptions::PyKeyError::new_err(format!(
+                    "the loop file declares no parameter `{name}` for this controller"
+                ))
+            })
     }
 
     fn send(&mut self, tick: u64, command: Vec<f64>) -> PyResult<()> {

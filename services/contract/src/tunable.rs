@@ -161,6 +161,24 @@ pub fn specs<C>(table: &[Tunable<C>]) -> Vec<ParameterSpec> {
     table.iter().map(|t| t.spec).collect()
 }
 
+/// A name read from a loop file, made as lasting as the built-in tables' names: a parameter a
+/// program of the user's declares. Each distinct name is kept once for the process's life.
+pub fn lasting(name: &str) -> &'static str {
+    use std::collections::BTreeSet;
+    use std::sync::{Mutex, OnceLock};
+    static NAMES: OnceLock<Mutex<BTreeSet<&'static str>>> = OnceLock::new();
+    let mut names = NAMES
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some(kept) = names.get(name) {
+        return kept;
+    }
+    let kept: &'static str = Box::leak(name.to_string().into_boxed_str());
+    names.insert(kept);
+    kept
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
