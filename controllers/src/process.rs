@@ -17,7 +17,8 @@ use crate::ControllerError;
 #[serde(deny_unknown_fields)]
 pub struct UserProcess {
     /// The program and its arguments. A program given as a path (with a `/`) is found from
-    /// `cwd`; a bare name on `PATH`.
+    /// `cwd`; a bare name on `PATH`. `${NAME}` is the environment's `NAME` (`hil up` sets
+    /// `CARGO_TARGET_DIR` to its own build directory when it is not set).
     pub command: Vec<String>,
     /// Run once in `cwd` before the loop starts, without a time limit (e.g.
     /// `["cargo", "build", "--release"]`); its output goes to the run directory.
@@ -135,9 +136,53 @@ impl UserProcess {
     }
 }
 
+/// `${NAME}` in an argument of a program of the user's, from its environment (`env`, then
+/// the process's own): `["${CARGO_TARGET_DIR}/release/my-ctrl"]` runs what its build made,
+/// wherever the build directory is.
+pub fn expand(arg: &str, env: &BTreeMap<String, String>) -> Result<String, String> {
+    let mut out = String::new();
+    let mut rest = arg;
+    while let Some(start) = rest.find("${") {
+        out.push_str(&rest[..start]);
+        let Some(len) = rest[start + 2..].find('}') else {
+            return Err(format!("`{arg}`: `${{` without its `}}`"));
+        };
+        let name = &rest[start + 2..start + 2 + len];
+        let value = env
+            .get(name)
+            .cloned()
+            .or_else(|| std::env::var(name).ok())
+            .ok_or_else(|| format!("`{arg}`: ${{{name}}} is not set"))?;
+        out.push_str(&value);
+        rest = &rest[start + 3 + len..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_users_command_names_the_build_directory_by_its_variable() {
+        let env = BTreeMap::from([("CARGO_TARGET_DIR".to_string(), "/b".to_string())]);
+        assert_eq!(
+            expand("${CARGO_TARGET_DIR}/release/ctrl", &env).unwrap(),
+            "/b/release/ctrl"
+        );
+        assert_eq!(expand("plain", &env).unwrap(), "plain");
+        assert_eq!(
+            expand("${CARGO_TARGET_DIR}${CARGO_TARGET_DIR}", &env).unwrap(),
+            "/b/b"
+        );
+        let unset = expand("${HIL_SURELY_UNSET_VARIABLE}/x", &env).unwrap_err();
+        assert!(
+            unset.contains("${HIL_SURELY_UNSET_VARIABLE} is not set"),
+            "{unset}"
+        );
+        assert!(expand("${open", &env).is_err());
+    }
 
     fn process(toml_signals: &[&str]) -> UserProcess {
         UserProcess {

@@ -6,6 +6,7 @@
 //! the plant alone (the children run in their own process group): the plant ends the loop on a
 //! tick boundary and every other process follows the end markers, so recordings are complete.
 
+use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -135,6 +136,19 @@ fn supervised(command: &mut Command) {
 /// its working directory, a bare name on `PATH`.
 fn user_command(process: &UserProcess, argv: &[String]) -> anyhow::Result<Command> {
     let cwd = PathBuf::from(process.cwd.as_deref().unwrap_or("."));
+    // One build directory: a program of the user's built with cargo reuses the build `hil`
+    // itself came from (install.sh's, outside the work tree), unless told otherwise.
+    let mut env: BTreeMap<String, String> = BTreeMap::new();
+    if std::env::var_os("CARGO_TARGET_DIR").is_none()
+        && let Some(build) = own_build_directory()
+    {
+        env.insert("CARGO_TARGET_DIR".into(), build.display().to_string());
+    }
+    env.extend(process.env.clone());
+    let argv = argv
+        .iter()
+        .map(|arg| hil_controllers::process::expand(arg, &env).map_err(BadInput))
+        .collect::<Result<Vec<_>, _>>()?;
     let Some((program, args)) = argv.split_first() else {
         bail!(BadInput("an empty command".into()));
     };
@@ -144,15 +158,7 @@ fn user_command(process: &UserProcess, argv: &[String]) -> anyhow::Result<Comman
         PathBuf::from(program)
     };
     let mut command = Command::new(program);
-    command.args(args).current_dir(&cwd);
-    // One build directory: a program of the user's built with cargo reuses the build `hil`
-    // itself came from (install.sh's, outside the work tree), unless told otherwise.
-    if std::env::var_os("CARGO_TARGET_DIR").is_none()
-        && let Some(build) = own_build_directory()
-    {
-        command.env("CARGO_TARGET_DIR", build);
-    }
-    command.envs(&process.env);
+    command.args(args).current_dir(&cwd).envs(&env);
     Ok(command)
 }
 
