@@ -276,7 +276,15 @@ impl<S: Sample> Inbox<S> {
             if got.is_some() || deadline_ns.is_some() {
                 return Ok(got);
             }
-            match watch.lost_peer(|| self.producer_left().then_some(S::STREAM)) {
+            let lost = watch.lost_peer(|| self.producer_left().then_some(S::STREAM));
+            // A producer may send its last frame (its end marker) and leave between the look
+            // above and this one: what it sent is read before its going counts.
+            if lost.is_some()
+                && let Some(frame) = self.try_next()?
+            {
+                return Ok(Some(frame));
+            }
+            match lost {
                 Some(LostPeer::Died(dead)) => Err(IpcError::PeerDied {
                     loop_name: self.loop_name.clone(),
                     peer: dead.role,
