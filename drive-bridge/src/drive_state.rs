@@ -5,50 +5,35 @@ use hil_drive_link::OnFault;
 use hil_drive_link::cia402::State;
 use hil_runtime::report::{DriveFault, DriveFaults};
 
-/// What the drive bridge makes of a change of the drive's state.
-pub trait FaultLog {
-    /// The drive went from `was` to `now` at `tick`: a fault is logged, back in "operation
-    /// enabled" after one is a recovery. Returns why the loop must end under `on_fault`, once
-    /// this tick is complete (so that the recording shows the tick that saw it).
-    fn observe(
-        &mut self,
-        was: State,
-        now: State,
-        tick: u64,
-        error_code: u16,
-        on_fault: OnFault,
-        link: &str,
-    ) -> Option<String>;
-}
-
-impl FaultLog for DriveFaults {
-    fn observe(
-        &mut self,
-        was: State,
-        now: State,
-        tick: u64,
-        error_code: u16,
-        on_fault: OnFault,
-        link: &str,
-    ) -> Option<String> {
-        let faulted = |s: State| matches!(s, State::Fault | State::FaultReactionActive);
-        if faulted(now) && !faulted(was) {
-            self.faults.push(DriveFault {
-                tick,
-                error_code,
-                state: now.to_string(),
-            });
-            eprintln!("hil-drive-bridge: drive fault {error_code:#06x} ({now}) at tick {tick}");
-        }
-        if now == State::OperationEnabled && was != State::OperationEnabled {
-            self.recoveries += 1;
-            eprintln!("hil-drive-bridge: drive enabled again at tick {tick}");
-        }
-        (now != State::OperationEnabled && on_fault == OnFault::Stop).then(|| {
-            format!(
-                "the drive at {link} left operation enabled at tick {tick}: {now}, error code \
-                 {error_code:#06x}"
-            )
-        })
+/// The drive went from `was` to `now` at `tick`: a fault is logged in `log`, back in
+/// "operation enabled" after one is a recovery. Returns why the loop must end under
+/// `on_fault`, once this tick is complete (so that the recording shows the tick that saw it).
+pub fn observe(
+    log: &mut DriveFaults,
+    was: State,
+    now: State,
+    tick: u64,
+    error_code: u16,
+    on_fault: OnFault,
+    link: &str,
+) -> Option<String> {
+    let faulted = |s: State| matches!(s, State::Fault | State::FaultReactionActive);
+    if faulted(now) && !faulted(was) {
+        log.faults.push(DriveFault {
+            tick,
+            error_code,
+            state: now.to_string(),
+        });
+        eprintln!("hil-drive-bridge: drive fault {error_code:#06x} ({now}) at tick {tick}");
     }
+    if now == State::OperationEnabled && was != State::OperationEnabled {
+        log.recoveries += 1;
+        eprintln!("hil-drive-bridge: drive enabled again at tick {tick}");
+    }
+    (now != State::OperationEnabled && on_fault == OnFault::Stop).then(|| {
+        format!(
+            "the drive at {link} left operation enabled at tick {tick}: {now}, error code \
+                 {error_code:#06x}"
+        )
+    })
 }

@@ -13,7 +13,6 @@
 
 use std::time::Duration;
 
-use crate::drive_state::FaultLog;
 use hil_contract::{Frame, MAX_SIGNALS};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::{DriveConfig, OnFault};
@@ -150,9 +149,15 @@ impl EthercatDrive {
         let was = std::mem::replace(&mut self.state, state);
         let link = self.counts.link.clone();
         let policy = self.setup.drive.on_fault;
-        self.counts
-            .log
-            .observe(was, state, tick, f.error_code, policy, &link)
+        crate::drive_state::observe(
+            &mut self.counts.log,
+            was,
+            state,
+            tick,
+            f.error_code,
+            policy,
+            &link,
+        )
     }
 
     fn timeout_ns(&self) -> u64 {

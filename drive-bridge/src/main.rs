@@ -19,7 +19,6 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use drive_state::FaultLog;
 use hil_contract::{Frame, MAX_SIGNALS, Role};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::sequence::{Arrival, SequenceTracker};
@@ -534,9 +533,15 @@ impl Drive {
         let state = State::from_statusword(f.word);
         let was = std::mem::replace(&mut self.state, state);
         let link = self.counts.link.clone();
-        self.counts
-            .log
-            .observe(was, state, tick, f.error_code, self.drive.on_fault, &link)
+        drive_state::observe(
+            &mut self.counts.log,
+            was,
+            state,
+            tick,
+            f.error_code,
+            self.drive.on_fault,
+            &link,
+        )
     }
 
     /// Publishes a tick's timing once the next feedback says what the drive applied.
