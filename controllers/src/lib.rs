@@ -11,7 +11,7 @@
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
-pub mod process;
+pub use hil_contract::process;
 pub use hil_contract::tunable as parameters;
 pub use parameters::{ParameterError, ParameterSpec};
 
@@ -149,7 +149,7 @@ impl ControllerConfig {
     pub fn parameters(&self) -> Vec<ParameterSpec> {
         match self {
             ControllerConfig::Cascade(_) => parameters::specs(&cascade::PARAMETERS),
-            ControllerConfig::Process(p) => p.parameters.iter().map(|q| q.spec()).collect(),
+            ControllerConfig::Process(p) => p.parameter_specs(),
             _ if self.lqg().is_some() => parameters::specs(&lqg::PARAMETERS),
             _ => parameters::specs(&ells::PARAMETERS),
         }
@@ -212,7 +212,7 @@ impl ControllerConfig {
     pub fn command_layout(&self) -> Layout {
         match self {
             ControllerConfig::Cascade(_) => Layout::new(cascade::COMMAND_SIGNALS),
-            ControllerConfig::Process(p) => p.command_layout(),
+            ControllerConfig::Process(p) => p.layout(),
             _ if self.lqg().is_some() => Layout::new(lqg::COMMAND_SIGNALS),
             _ => Layout::new(ells::COMMAND_SIGNALS),
         }
@@ -255,7 +255,9 @@ impl ControllerConfig {
         }
         match self {
             ControllerConfig::Cascade(gains) => gains.validate()?,
-            ControllerConfig::Process(p) => p.validate()?,
+            ControllerConfig::Process(p) => p
+                .validate(Some("what it commands (the rig's inputs first)"))
+                .map_err(|e| ControllerError(e.0))?,
             _ => {
                 if let Some((_, design)) = self.lqg() {
                     design.validate()?;

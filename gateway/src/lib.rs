@@ -787,8 +787,9 @@ impl PeerState {
         }
     }
 
-    /// Applies an event once this host has said `done`: a peer that leaves then has said it
-    /// too, or will be heard saying it within [`DONE_GRACE`] (see [`PeerState::overdue`]).
+    /// Applies an event once this host's exports have ended (or it has said `done`): a peer
+    /// that leaves then has said `done` too, or will be heard saying it within [`DONE_GRACE`]
+    /// (see [`PeerState::overdue`]).
     fn apply_after_done(&mut self, event: PeerEvent, now: Instant) -> Result<(), PeerTrouble> {
         match self.apply(event) {
             Err(PeerTrouble::Lost(h)) => {
@@ -956,8 +957,12 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
         taken += f.drain(&mut bytes, &mut last_forwarded)?;
         let now = Instant::now();
         let mut trouble = None;
+        // Once this host's exports have ended, a peer may be done before this host has heard
+        // its own imports end: the import thread's news and the peer's leaving travel apart
+        // (seen in CI: the peer's token ended before the news of its end markers came).
+        let exports_ended = f.sources.iter().all(|s| s.2);
         while let Ok(event) = f.peer_events.try_recv() {
-            let applied = if done_sent {
+            let applied = if done_sent || exports_ended {
                 f.peers.apply_after_done(event, now)
             } else {
                 f.peers.apply(event)

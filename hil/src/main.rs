@@ -98,6 +98,8 @@ enum PlantKind {
     Sim,
     /// A real drive behind a hardware bridge.
     Bridge,
+    /// The program of the user's that the loop file's `[plant] kind = "process"` names.
+    Process,
 }
 
 #[derive(clap::Args, Debug)]
@@ -122,9 +124,10 @@ struct UpArgs {
     loop_args: LoopArgs,
     #[command(flatten)]
     record: RecordArgs,
-    /// What stands in for the plant.
-    #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
-    plant: PlantKind,
+    /// What stands in for the plant (default: the loop file's `[plant]` program if it has
+    /// one, else the rig's simulated plant).
+    #[arg(long, value_enum)]
+    plant: Option<PlantKind>,
     /// The drive behind the bridge, e.g. udp://192.168.1.50:7700 or ethercat://eth1 (sets
     /// [drive] url).
     #[arg(long, value_name = "URL")]
@@ -309,19 +312,37 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-/// `--plant` decides whether the loop has a `[drive]`: a bridge needs one, a simulated plant
-/// runs without it (a file's `[drive]` is then ignored, so that one file serves both).
+/// `--plant` decides whether the loop has a `[drive]` or a `[plant]` program: a bridge needs
+/// a drive, a program its section; the others are then ignored, so that one file serves all
+/// three (without the flag a file's `[plant]` program runs, and its `[drive]` waits for
+/// `--plant bridge`).
 fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
-    match args.plant {
+    let kind = args.plant.unwrap_or(if file.plant.is_empty() {
+        PlantKind::Sim
+    } else {
+        PlantKind::Process
+    });
+    if kind != PlantKind::Bridge && (args.drive.is_some() || args.on_fault.is_some()) {
+        return Err(BadInput(
+            "--drive and --on-fault need --plant bridge".to_string(),
+        ));
+    }
+    match kind {
         PlantKind::Sim => {
-            if args.drive.is_some() || args.on_fault.is_some() {
+            file.drive.clear();
+            file.plant.clear();
+        }
+        PlantKind::Process => {
+            if file.plant.is_empty() {
                 return Err(BadInput(
-                    "--drive and --on-fault need --plant bridge".to_string(),
+                    "--plant process needs a [plant] section (kind = \"process\", command = [...]) in the loop file"
+                        .to_string(),
                 ));
             }
             file.drive.clear();
         }
         PlantKind::Bridge => {
+            file.plant.clear();
             if let Some(url) = &args.drive {
                 file.drive
                     .insert("url".into(), toml::Value::String(url.clone()));

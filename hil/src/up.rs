@@ -13,12 +13,12 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use hil_contract::process::{self as user_process, UserProcess};
 use hil_contract::sample::StatusReport;
 use hil_contract::{Role, StatusSample, Stream};
-use hil_controllers::process::UserProcess;
 use hil_node::env as hil_node_env;
-use hil_plan::Plan;
 use hil_plan::settings::Mode;
+use hil_plan::{Plan, PlantConfig};
 use hil_recording::parts::{Merged, part_path};
 use hil_runtime::cli::BadInput;
 use hil_runtime::cli::{installed, product_binary};
@@ -147,7 +147,7 @@ fn user_command(process: &UserProcess, argv: &[String]) -> anyhow::Result<Comman
     env.extend(process.env.clone());
     let argv = argv
         .iter()
-        .map(|arg| hil_controllers::process::expand(arg, &env).map_err(BadInput))
+        .map(|arg| user_process::expand(arg, &env).map_err(BadInput))
         .collect::<Result<Vec<_>, _>>()?;
     let Some((program, args)) = argv.split_first() else {
         bail!(BadInput("an empty command".into()));
@@ -195,32 +195,30 @@ fn user_name(role: Role, process: &UserProcess) -> String {
 /// Runs the `build` of each program of the user's this host starts, before any process
 /// starts: a build that fails ends `hil up` with one line naming it and its log.
 fn build_user_processes(plan: &Plan, here: &Placement, opts: &UpOptions) -> anyhow::Result<()> {
-    let Some(process) = plan.config.controller.process().filter(|_| here.ctrl) else {
-        return Ok(());
-    };
-    if process.build.is_empty() {
-        return Ok(());
-    }
-    let log = opts
-        .run_dir
-        .join(format!("{}.build.log", Role::Controller.node_name()));
-    let (stdout, stderr) = output_log(&log)?;
-    let shown = process.build.join(" ");
-    if !opts.quiet {
-        eprintln!("hil up: building the controller: {shown}");
-    }
-    let status = user_command(process, &process.build)?
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(stderr)
-        .status()
-        .with_context(|| format!("cannot start the controller's build `{shown}`"))?;
-    if !status.success() {
-        bail!(
-            "the controller's build `{shown}` {}; its output is in {}",
-            describe(status),
-            log.display()
-        );
+    for (role, process) in plan.config.user_processes() {
+        if process.build.is_empty() || !here.runs(role) {
+            continue;
+        }
+        let log = opts.run_dir.join(format!("{}.build.log", role.node_name()));
+        let (stdout, stderr) = output_log(&log)?;
+        let shown = process.build.join(" ");
+        let place = hil_node_env::place(role);
+        if !opts.quiet {
+            eprintln!("hil up: building the {place}: {shown}");
+        }
+        let status = user_command(process, &process.build)?
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(stderr)
+            .status()
+            .with_context(|| format!("cannot start the {place}'s build `{shown}`"))?;
+        if !status.success() {
+            bail!(
+                "the {place}'s build `{shown}` {}; its output is in {}",
+                describe(status),
+                log.display()
+            );
+        }
     }
     Ok(())
 }
@@ -390,6 +388,20 @@ impl Launch<'_> {
         args
     }
 
+    fn hot_spin(&self) -> [String; 2] {
+        ["--hot-spin-us".into(), self.opts.hot_spin_us.to_string()]
+    }
+
+    /// The clock master's flags beside the common ones: who the start barrier waits for.
+    fn clock_master_args(&self) -> Vec<String> {
+        let mut args = self.hot_spin().to_vec();
+        args.extend(["--logger".into(), self.opts.logger.to_string()]);
+        if self.opts.bridge() {
+            args.extend(["--extra-subscribers".into(), "1".into()]);
+        }
+        args
+    }
+
     /// Starts a program of the user's in `role`'s place: the loop's file, its report's place
     /// and the real-time priority in its environment (the node library reads them), its
     /// output into the run directory.
@@ -398,10 +410,23 @@ impl Launch<'_> {
         let log = self.opts.run_dir.join(format!("{}.log", role.node_name()));
         let (stdout, stderr) = output_log(&log)?;
         let mut command = user_command(process, &process.command)?;
-        let fifo = if self.opts.rt_priority { "79" } else { "0" };
+        // The built-in processes' priorities: the plant above the controller, the reference
+        // generator below both.
+        let fifo = match (self.opts.rt_priority, role) {
+            (false, _) => "0",
+            (true, Role::Plant) => "80",
+            (true, Role::Controller) => "79",
+            (true, _) => "60",
+        };
+        if role == Role::Plant {
+            command.env(
+                hil_node_env::CLOCK_MASTER_ARGS,
+                self.clock_master_args().join(" "),
+            );
+        }
         command
             .env(hil_node_env::LOOP_CONFIG, absolute(self.config_path))
-            .env(hil_node_env::ROLE, "controller")
+            .env(hil_node_env::ROLE, hil_node_env::place(role))
             .env(
                 hil_node_env::REPORT,
                 absolute(&report_path(self.opts, role)),
@@ -466,36 +491,46 @@ impl Launch<'_> {
             members.push(spawn(Role::Viewer, "hil-viewer-bridge", &args)?);
         }
         if here.refgen {
-            let mut args = self.common(Role::ReferenceGenerator);
-            args.extend(no_fifo());
-            members.push(spawn(Role::ReferenceGenerator, "hil-refgen", &args)?);
+            if let Some(process) = self.plan.config.scenario.process() {
+                members.push(self.spawn_user(Role::ReferenceGenerator, process)?);
+            } else {
+                let mut args = self.common(Role::ReferenceGenerator);
+                args.extend(no_fifo());
+                members.push(spawn(Role::ReferenceGenerator, "hil-refgen", &args)?);
+            }
         }
-        let hot_spin = ["--hot-spin-us".to_string(), opts.hot_spin_us.to_string()];
         if here.ctrl {
             if let Some(process) = self.plan.config.controller.process() {
                 members.push(self.spawn_user(Role::Controller, process)?);
             } else {
                 let mut args = self.common(Role::Controller);
-                args.extend(hot_spin.clone());
+                args.extend(self.hot_spin());
                 args.extend(no_fifo());
                 members.push(spawn(Role::Controller, "hil-ctrl", &args)?);
             }
         }
         if here.plant {
-            // A drive behind the bridge takes the plant's place; nothing else changes.
-            let (role, binary) = if self.plan.config.drive.is_some() {
-                (Role::DriveBridge, "hil-drive-bridge")
+            // A drive behind the bridge, or a program of the user's, takes the plant's place;
+            // nothing else changes.
+            let user = self
+                .plan
+                .config
+                .plant
+                .as_ref()
+                .and_then(PlantConfig::process);
+            if let Some(process) = user {
+                members.push(self.spawn_user(Role::Plant, process)?);
             } else {
-                (Role::Plant, "hil-plant")
-            };
-            let mut args = self.common(role);
-            args.extend(hot_spin);
-            args.extend(["--logger".into(), opts.logger.to_string()]);
-            if opts.bridge() {
-                args.extend(["--extra-subscribers".into(), "1".into()]);
+                let (role, binary) = if self.plan.config.drive.is_some() {
+                    (Role::DriveBridge, "hil-drive-bridge")
+                } else {
+                    (Role::Plant, "hil-plant")
+                };
+                let mut args = self.common(role);
+                args.extend(self.clock_master_args());
+                args.extend(no_fifo());
+                members.push(spawn(role, binary, &args)?);
             }
-            args.extend(no_fifo());
-            members.push(spawn(role, binary, &args)?);
         }
         if opts.pin {
             pin(&members)?;
@@ -903,6 +938,19 @@ impl Placement {
             viewer,
             gateway: !crossings.exports.is_empty() || !crossings.imports.is_empty(),
         })
+    }
+
+    /// Whether the process in `role`'s place runs on this host.
+    fn runs(&self, role: Role) -> bool {
+        match role {
+            Role::Plant | Role::DriveBridge => self.plant,
+            Role::Controller => self.ctrl,
+            Role::ReferenceGenerator => self.refgen,
+            Role::Logger => self.logger,
+            Role::Viewer => self.viewer,
+            Role::Gateway => self.gateway,
+            _ => false,
+        }
     }
 }
 

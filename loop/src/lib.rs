@@ -28,6 +28,12 @@ impl LoopModels {
     pub fn build(plan: Plan) -> Result<LoopModels, BuildError> {
         let bad = |e: &dyn std::fmt::Display| BuildError(e.to_string());
         let settings = plan.settings();
+        if plan.config.plant.is_some() {
+            return Err(BuildError(
+                "[plant] kind = \"process\" runs as a process of its own, which `hil up` starts; it cannot run inside this one"
+                    .into(),
+            ));
+        }
         let plant = hil_sim::build(
             &plan.config.rig,
             &plan.layouts.reference,

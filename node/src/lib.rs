@@ -1,10 +1,10 @@
-//! `hil-node`: a process in a hil loop's controller place — the controller under test, written
-//! by the user — and the built-in controller process alike. It opens the loop's services, and
-//! per tick [`ControllerNode::next`] blocks until sensor k and reference k are there and
-//! [`ControllerNode::send`] answers with command k. The contract is the built-in processes'
-//! own, because `hil-ctrl` is this library around the built-in controllers: lockstep and real
-//! time, the plant's deadline, a dead peer ending `next` with an error naming it (never a
-//! hang), a dead controller ending the loop with a line naming it.
+//! `hil-node`: a program of the user's in a place of a hil loop — the controller under test
+//! ([`ControllerNode`]), the reference generator ([`ReferenceNode`]) or the plant
+//! ([`PlantNode`], clock master of the loop) — and the built-in controller process alike
+//! (`hil-ctrl` is this library around the built-in controllers). It opens the loop's
+//! services and keeps the built-in processes' contract: lockstep and real time, the plant's
+//! deadline, a dead peer ending a wait with an error naming it (never a hang), a program that
+//! dies or ends early ending the loop with a line naming it.
 //!
 //! ```no_run
 //! let mut ctrl = hil_node::ControllerNode::from_env()?;
@@ -16,37 +16,56 @@
 //! # Ok::<(), hil_node::NodeError>(())
 //! ```
 //!
-//! Samples are read from shared memory into the tick (a fixed-size copy of at most
-//! [`MAX_SIGNALS`] values); the command is written straight into a loaned sample.
+//! Zero copy where the language allows it: a controller's [`Tick`] reads sensor k and
+//! reference k in place in shared memory (Rust, and C through pointers valid until the next
+//! call), and what a program publishes is written straight into a loaned sample. Python gets
+//! tuples of floats (one copy of at most [`MAX_SIGNALS`] values); a reference generator's
+//! latest sensor sample is kept as a copy, since it outlives the samples that follow it.
+
+mod controller;
+mod info;
+mod plant;
+mod reference;
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
+pub use controller::{ControllerNode, Options, Tick};
 pub use hil_contract::MAX_SIGNALS;
-use hil_contract::parameters::{ParameterChange, ParameterRequest};
-use hil_contract::sizing::DRAIN_BUFFER;
-use hil_contract::{
-    CommandSample, EndFault, Frame, Layout, ReferenceSample, Role, SensorSample, Stream,
-};
+use hil_contract::Role;
 use hil_plan::Plan;
-use hil_plan::settings::{LoopArgs, Mode};
-use hil_runtime::report::{Details, ProcessReport, ProgressReports};
-use hil_runtime::step::ProcessParameters;
-use hil_transport::clock::{RealtimeGrant, request_realtime, sleep_until_ns};
-use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
-use hil_transport::stop::StopFlag;
-use hil_transport::{Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
+use hil_plan::settings::LoopArgs;
+pub use hil_runtime::cli::ClockMasterArgs;
+pub use hil_runtime::master::SideError as ModelError;
+pub use hil_runtime::model::PlantModel;
+use hil_transport::IpcError;
+pub use info::{LoopInfo, Signal};
+pub use plant::PlantNode;
+pub use reference::{ReferenceNode, ReferenceTick};
 
 /// The environment `hil up` gives a process of the user's.
 pub mod env {
+    use hil_contract::Role;
+
     /// The loop's resolved configuration file.
     pub const LOOP_CONFIG: &str = "HIL_LOOP_CONFIG";
-    /// The place the process stands in (`controller`).
+    /// The place the process stands in: `controller`, `reference` or `plant`.
     pub const ROLE: &str = "HIL_ROLE";
     /// Where the process writes its counts when it ends, for the loop's summary.
     pub const REPORT: &str = "HIL_REPORT";
     /// The SCHEDULED_FIFO priority to ask for in real time; 0: none.
     pub const FIFO_PRIORITY: &str = "HIL_FIFO_PRIORITY";
+    /// A plant's: the clock master's flags (`--logger true --extra-subscribers 1 …`), as
+    /// `hil-plant` takes them.
+    pub const CLOCK_MASTER_ARGS: &str = "HIL_CLOCK_MASTER_ARGS";
+
+    /// How [`ROLE`] names `role`'s place.
+    pub fn place(role: Role) -> &'static str {
+        match role {
+            Role::Controller => "controller",
+            Role::ReferenceGenerator => "reference",
+            _ => "plant",
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -68,12 +87,17 @@ pub enum NodeError {
     /// The loop's services: a dead or silent peer, a stop, a sample that broke the contract.
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("command for tick {tick} has {got} signals; the loop's command has {expected}")]
-    CommandLength {
+    #[error("{what} for tick {tick} has {got} signals; the loop's has {expected}")]
+    Length {
+        what: &'static str,
         tick: u64,
         got: usize,
         expected: usize,
     },
+    /// The loop ended in the plant's place with this fault (a model step that failed, a peer
+    /// that broke the contract).
+    #[error("{0}")]
+    Loop(String),
     #[error("installing the stop signals' handlers: {0}")]
     Signals(std::io::Error),
     #[error("writing the report {path}: {source}")]
@@ -83,219 +107,28 @@ pub enum NodeError {
     },
 }
 
-/// One signal of a stream: its name, unit and place in the sample.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Signal {
-    pub name: String,
-    /// SI unit, from the name's suffix (`_m`: m, `_v`: V, …); empty when it has none.
-    pub unit: String,
-    pub index: usize,
-}
-
-/// What a process of the loop knows of it: the resolved plan, as the process needs it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoopInfo {
-    pub name: String,
-    /// `true`: the plant paces ticks on the clock and a late command is a miss; `false`:
-    /// lockstep, every tick waits for the command.
-    pub realtime: bool,
-    pub rate_hz: f64,
-    pub dt_s: f64,
-    /// Ticks the loop runs.
-    pub ticks: u64,
-    /// The rig in the plant's place (`emps`, `ells`, …).
-    pub rig: String,
-    pub sensor: Vec<Signal>,
-    pub reference: Vec<Signal>,
-    /// What the controller commands: the rig's inputs first.
-    pub command: Vec<Signal>,
-    /// What a running loop may change in a controller of the user's, as its loop file declares
-    /// it (the index is the one [`ControllerNode::parameter`] takes).
-    pub parameters: Vec<Signal>,
-}
-
-fn signals(layout: &Layout) -> Vec<Signal> {
-    layout
-        .names()
-        .iter()
-        .enumerate()
-        .map(|(index, name)| Signal {
-            name: name.clone(),
-            unit: layout.unit(index).to_string(),
-            index,
-        })
-        .collect()
-}
-
-impl LoopInfo {
-    pub fn of_plan(plan: &Plan) -> LoopInfo {
-        let settings = plan.settings();
-        LoopInfo {
-            name: settings.name.clone(),
-            realtime: settings.mode == Mode::Realtime,
-            rate_hz: settings.rate_hz,
-            dt_s: settings.dt_s(),
-            ticks: plan.ticks,
-            rig: plan.config.rig.name().to_string(),
-            sensor: signals(&plan.layouts.sensor),
-            reference: signals(&plan.layouts.reference),
-            command: signals(&plan.layouts.command),
-            parameters: plan
-                .config
-                .controller
-                .process()
-                .map_or(&[][..], |p| &p.parameters[..])
-                .iter()
-                .enumerate()
-                .map(|(index, p)| Signal {
-                    name: p.name.clone(),
-                    unit: p.spec().unit.to_string(),
-                    index,
-                })
-                .collect(),
-        }
-    }
-
-    fn find(signals: &[Signal], name: &str) -> Option<usize> {
-        signals.iter().position(|s| s.name == name)
-    }
-
-    /// The index of sensor signal `name`.
-    pub fn sensor_index(&self, name: &str) -> Option<usize> {
-        LoopInfo::find(&self.sensor, name)
-    }
-
-    pub fn reference_index(&self, name: &str) -> Option<usize> {
-        LoopInfo::find(&self.reference, name)
-    }
-
-    pub fn command_index(&self, name: &str) -> Option<usize> {
-        LoopInfo::find(&self.command, name)
-    }
-
-    pub fn parameter_index(&self, name: &str) -> Option<usize> {
-        LoopInfo::find(&self.parameters, name)
-    }
-}
-
-/// How the node waits and what it asks of the host.
-#[derive(Debug, Clone)]
-pub struct Options {
-    /// Spin this long before blocking when waiting for a sensor sample.
-    pub spin: Duration,
-    /// Of that, spin without yielding this long first.
-    pub hot_spin: Duration,
-    /// Real time: wake this long before the next sensor sample is due and spin for it (zero:
-    /// block on its event instead).
-    pub anticipate: Duration,
-    /// SCHED_FIFO priority in real time (0: none; needs the privilege).
-    pub fifo_priority: i32,
-    /// How long to wait for the first sensor sample.
-    pub attach_timeout: Duration,
-    /// Where to write the process's counts when it ends.
-    pub report: Option<PathBuf>,
-}
-
-impl Default for Options {
-    fn default() -> Self {
-        Options {
-            spin: Duration::from_micros(20),
-            hot_spin: Duration::ZERO,
-            anticipate: Duration::from_micros(30),
-            fifo_priority: 0,
-            attach_timeout: Duration::from_secs(60),
-            report: None,
-        }
-    }
-}
-
-/// Sensor k and reference k, as the loop published them.
-#[derive(Debug, Clone, Copy)]
-pub struct Tick {
-    /// The tick the command must name.
-    pub k: u64,
-    /// Loop time of tick k: k·dt.
-    pub time_s: f64,
-    sensor: Frame,
-    reference: Frame,
-}
-
-impl Tick {
-    /// The sensor sample's values, in the order of [`LoopInfo::sensor`].
-    pub fn sensor(&self) -> &[f64] {
-        self.sensor.values()
-    }
-
-    /// The reference sample's values, in the order of [`LoopInfo::reference`].
-    pub fn reference(&self) -> &[f64] {
-        self.reference.values()
-    }
-}
-
-/// The real-time schedule the node anticipates: sample k is due at the plant's
-/// `origin + k·dt` (its stamps are the monotonic clock every process of the machine shares)
-/// plus the plant's own, fairly steady, wake-up lateness, learnt as a running mean.
-#[derive(Debug, Default)]
-struct Anticipation {
-    origin_ns: Option<u64>,
-    lateness_ns: f64,
-}
-
-impl Anticipation {
-    fn expected_ns(&self, tick: u64, dt_ns: u64) -> Option<u64> {
-        self.origin_ns
-            .map(|origin| origin + tick * dt_ns + self.lateness_ns as u64)
-    }
-
-    fn observe(&mut self, sensor: &Frame, dt_ns: u64) {
-        // The least late sample seen marks the plant's schedule.
-        let at = sensor.stamp_ns.saturating_sub(sensor.tick * dt_ns);
-        let origin = self.origin_ns.map_or(at, |o| o.min(at));
-        self.origin_ns = Some(origin);
-        let late = (sensor.stamp_ns - (origin + sensor.tick * dt_ns)).min(dt_ns / 2) as f64;
-        self.lateness_ns += (late - self.lateness_ns) / 16.0;
-    }
-}
-
-/// A process in the controller's place. The ports drop before the node (field order).
-pub struct ControllerNode {
-    sensors: Inbox<SensorSample>,
-    references: Inbox<ReferenceSample>,
-    commands: Outbox<CommandSample>,
-    requests: RequestSubscriber,
-    changes: ChangePublisher,
-    progress: ProgressReports,
-    _node: LoopNode,
-    info: LoopInfo,
-    /// A controller of the user's: its declared parameters, changed by the loop at tick
-    /// boundaries. `None` for the built-in controllers, whose step changes their own.
-    parameters: Option<ProcessParameters>,
-    stop: StopFlag,
-    first: WaitPolicy,
-    running: WaitPolicy,
-    anticipating: WaitPolicy,
-    anticipate_ns: u64,
-    dt_ns: u64,
-    schedule: Anticipation,
-    grant: Option<RealtimeGrant>,
-    /// The command stream has ended (the loop ended, or this process ended it).
-    ended: bool,
+/// What `hil up` told a process of the user's it started, read from [`env`].
+struct Started {
+    config: PathBuf,
+    fifo_priority: i32,
     report: Option<PathBuf>,
-    reported: bool,
 }
 
-impl ControllerNode {
-    /// The node of a process `hil up` started: the loop's file, the report's place and the
-    /// real-time priority come from the environment ([`env`]).
-    pub fn from_env() -> Result<ControllerNode, NodeError> {
+impl Started {
+    /// The environment of a program in `role`'s place; one started for another place is
+    /// refused, so that a controller's program run as the plant says so.
+    fn read(role: Role) -> Result<Started, NodeError> {
         let config = std::env::var_os(env::LOOP_CONFIG).ok_or(NodeError::NotInALoop)?;
-        if let Ok(role) = std::env::var(env::ROLE)
-            && role != "controller"
+        if let Ok(place) = std::env::var(env::ROLE)
+            && place != env::place(role)
         {
             return Err(NodeError::Environment {
                 var: env::ROLE,
-                value: role,
-                why: "this process was started in another place than the controller's".into(),
+                value: place,
+                why: format!(
+                    "this program opens the {}'s place, and was started in another",
+                    env::place(role)
+                ),
             });
         }
         let fifo_priority = match std::env::var(env::FIFO_PRIORITY) {
@@ -306,312 +139,27 @@ impl ControllerNode {
             })?,
             Err(_) => 0,
         };
-        let options = Options {
+        Ok(Started {
+            config: PathBuf::from(config),
             fifo_priority,
             report: std::env::var_os(env::REPORT).map(PathBuf::from),
-            ..Options::default()
-        };
-        ControllerNode::open_with(Path::new(&config), options)
-    }
-
-    /// The node of a process started by hand, in the loop of `loop_file`.
-    pub fn open(loop_file: &Path) -> Result<ControllerNode, NodeError> {
-        ControllerNode::open_with(loop_file, Options::default())
-    }
-
-    pub fn open_with(loop_file: &Path, options: Options) -> Result<ControllerNode, NodeError> {
-        let args = LoopArgs {
-            config: Some(loop_file.to_path_buf()),
-            ..LoopArgs::default()
-        };
-        let plan = Plan::load(&args).map_err(|e| NodeError::Plan(e.to_string()))?;
-        ControllerNode::join(&plan, options)
-    }
-
-    /// The node in the controller's place of `plan`'s loop: its ports opened, subscribers
-    /// first (the clock master's start barrier counts them).
-    pub fn join(plan: &Plan, options: Options) -> Result<ControllerNode, NodeError> {
-        let settings = plan.settings();
-        let node =
-            LoopNode::join(&settings.name, Role::Controller)?.retaining(settings.retention());
-        let layouts = &plan.layouts;
-        let sensors = node.inbox::<SensorSample>(Some(layouts.sensor.len()), DRAIN_BUFFER, true)?;
-        let references =
-            node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;
-        let commands = node.outbox::<CommandSample>(true)?;
-        let requests = node.parameter_requests_in()?;
-        let changes = node.parameter_changes_out()?;
-        let progress = ProgressReports::new(&node, Stream::Command)?;
-        let realtime = settings.mode == Mode::Realtime;
-        let grant = realtime.then(|| request_realtime(options.fifo_priority));
-        let running = WaitPolicy {
-            spin: options.spin,
-            hot_spin: options.hot_spin,
-            ..WaitPolicy::default()
-        };
-        let attach = options
-            .attach_timeout
-            .max(Duration::from_secs_f64(plan.attach_timeout_s(0.0)));
-        Ok(ControllerNode {
-            sensors,
-            references,
-            commands,
-            requests,
-            changes,
-            progress,
-            _node: node,
-            info: LoopInfo::of_plan(plan),
-            parameters: plan
-                .config
-                .controller
-                .process()
-                .map(|_| ProcessParameters::new(plan, "hil-node")),
-            stop: StopFlag::install().map_err(NodeError::Signals)?,
-            first: WaitPolicy {
-                peer_timeout: attach,
-                ..running
-            },
-            anticipating: WaitPolicy {
-                hot_spin: 2 * options.anticipate,
-                spin: 2 * options.anticipate,
-                ..running
-            },
-            running,
-            anticipate_ns: if realtime {
-                options.anticipate.as_nanos() as u64
-            } else {
-                0
-            },
-            dt_ns: settings.dt_ns(),
-            schedule: Anticipation::default(),
-            grant,
-            ended: false,
-            report: options.report,
-            reported: false,
-        })
-    }
-
-    pub fn info(&self) -> &LoopInfo {
-        &self.info
-    }
-
-    /// What the host granted in real time (`None` in lockstep).
-    pub fn realtime_grant(&self) -> Option<&RealtimeGrant> {
-        self.grant.as_ref()
-    }
-
-    /// Sensor k and reference k, once both are there; `None` when the loop has ended (or
-    /// this process was asked to stop). An error names what went wrong: a peer that died or
-    /// fell silent, a sample that broke the contract (the command stream is then ended with
-    /// that fault, so that the loop's recording says why).
-    // Not `Iterator::next`: a tick can fail, and the end of the loop is not an error.
-    #[allow(clippy::should_implement_trait)]
-    pub fn next(&mut self) -> Result<Option<Tick>, NodeError> {
-        if self.ended {
-            return Ok(None);
-        }
-        let sensor = match self.next_sensor() {
-            Ok(Some(frame)) => frame,
-            Ok(None) => return Ok(None),
-            Err(e) => return Err(self.end_on_fault(e, self.sensors.next_tick())),
-        };
-        // From here on the tick is this process's to answer, or the loop is over.
-        if sensor.is_end() {
-            self.end(sensor.tick)?;
-            return Ok(None);
-        }
-        let reference =
-            match self
-                .references
-                .wait_next(&self.running, None, &self.stop, "reference generator")
-            {
-                Ok(Some(frame)) => frame,
-                Ok(None) => unreachable!("no deadline was given"),
-                Err(IpcError::Stopped) => return Ok(None),
-                Err(e) => return Err(self.end_on_fault(e, sensor.tick)),
-            };
-        if reference.is_end() {
-            // The generator ends its stream only when the loop ends (the plant's end marker
-            // or its fault); the clock master reports why, so this side just ends too.
-            self.end(sensor.tick)?;
-            return Ok(None);
-        }
-        self.apply_parameters(sensor.tick)?;
-        Ok(Some(Tick {
-            k: sensor.tick,
-            time_s: sensor.time_ns as f64 * 1e-9,
-            sensor,
-            reference,
-        }))
-    }
-
-    /// Tick k's parameter changes, for a controller of the user's: requests answered, the
-    /// changes due made and published before command k (a recorder that has the command has
-    /// the change).
-    fn apply_parameters(&mut self, tick: u64) -> Result<(), NodeError> {
-        let Some(parameters) = self.parameters.as_mut() else {
-            return Ok(());
-        };
-        while let Some(request) = parameters::receive(&self.requests)? {
-            if let Some(refused) = parameters.request(request, tick) {
-                parameters::send(&self.changes, refused)?;
-            }
-        }
-        for change in parameters.apply(tick) {
-            parameters::send(&self.changes, change)?;
-        }
-        Ok(())
-    }
-
-    /// The value of parameter `index` of [`LoopInfo::parameters`] at the tick `next` returned
-    /// last; `None` for an index the loop file does not declare.
-    pub fn parameter(&self, index: usize) -> Option<f64> {
-        self.parameters.as_ref()?.values().get(index).copied()
-    }
-
-    /// Sensor k: in real time, slept for until just before it is due and spun for, which
-    /// answers in microseconds where a wake-up from the event costs tens of them here.
-    fn next_sensor(&mut self) -> Result<Option<Frame>, IpcError> {
-        let expected = self
-            .schedule
-            .expected_ns(self.sensors.next_tick(), self.dt_ns)
-            .filter(|_| self.anticipate_ns > 0);
-        if let Some(at) = expected {
-            sleep_until_ns(at.saturating_sub(self.anticipate_ns));
-        }
-        let policy = if expected.is_some() {
-            &self.anticipating
-        } else if self.sensors.received() == 0 {
-            &self.first
-        } else {
-            &self.running
-        };
-        let sensor = match self.sensors.wait_next(policy, None, &self.stop, "plant") {
-            Ok(Some(frame)) => frame,
-            Ok(None) => unreachable!("no deadline was given"),
-            Err(IpcError::Stopped) => {
-                // A stop asked of this process: the clock master ends the loop, not this side.
-                self.ended = true;
-                return Ok(None);
-            }
-            Err(e) => return Err(e),
-        };
-        if self.anticipate_ns > 0 && !sensor.is_end() && sensor.tick > 0 {
-            self.schedule.observe(&sensor, self.dt_ns);
-        }
-        Ok(Some(sensor))
-    }
-
-    /// Command k: `command` holds the loop's command signals in the order of
-    /// [`LoopInfo::command`]. A command that names another tick than the one it answers, or
-    /// carries a value that is not finite, is the loop's to refuse: the plant ends the loop
-    /// saying which tick and signal, and the recording keeps everything before it.
-    pub fn send(&mut self, tick: u64, command: &[f64]) -> Result<(), NodeError> {
-        if command.len() != self.info.command.len() {
-            return Err(NodeError::CommandLength {
-                tick,
-                got: command.len(),
-                expected: self.info.command.len(),
-            });
-        }
-        self.commands
-            .send(Frame::new(tick, tick * self.dt_ns, command))?;
-        self.progress
-            .sent(self.commands.sent(), self.commands.backpressure_events())?;
-        Ok(())
-    }
-
-    /// The next `hil set` request addressed to the controller, in arrival order, for a
-    /// controller that changes its own parameters (the built-in ones); a controller of the
-    /// user's gets its declared ones changed by the node ([`Self::parameter`]).
-    pub fn request(&mut self) -> Result<Option<ParameterRequest>, NodeError> {
-        Ok(parameters::receive(&self.requests)?)
-    }
-
-    /// A parameter change made or refused, published before the command of its tick (a
-    /// recorder that has the command has the change).
-    pub fn publish_change(&mut self, change: ParameterChange) -> Result<(), NodeError> {
-        Ok(parameters::send(&self.changes, change)?)
-    }
-
-    /// Commands sent so far (end marker not counted).
-    pub fn sent(&self) -> u64 {
-        self.commands.sent()
-    }
-
-    /// Ends the command stream after `ticks` commands, as the loop's end asks.
-    fn end(&mut self, ticks: u64) -> Result<(), NodeError> {
-        self.ended = true;
-        self.commands.send(Frame::end(ticks, ticks * self.dt_ns))?;
-        Ok(())
-    }
-
-    /// A rejected sample: the command stream ends with the fault recorded in its end marker,
-    /// so that the plant stops applying commands and the recording says why; then the error.
-    fn end_on_fault(&mut self, error: IpcError, tick: u64) -> NodeError {
-        // The loop is broken; its clock master says so on its own.
-        self.ended = true;
-        if let IpcError::Frame(fault) = &error {
-            let _ = self.commands.send(Frame::end_with_fault(
-                self.commands.sent(),
-                tick * self.dt_ns,
-                Role::Controller,
-                fault,
-            ));
-        }
-        error.into()
-    }
-
-    /// Writes the process's counts for the loop's summary, when a place was given; once.
-    /// Dropping the node does it too, so a program that just returns is counted.
-    pub fn finish(mut self) -> Result<(), NodeError> {
-        self.write_report()
-    }
-
-    fn write_report(&mut self) -> Result<(), NodeError> {
-        if self.reported {
-            return Ok(());
-        }
-        self.reported = true;
-        let Some(path) = &self.report else {
-            return Ok(());
-        };
-        let mut report = ProcessReport::new(Role::Controller, Details::Counts);
-        report
-            .published
-            .insert(Stream::Command, self.commands.sent());
-        report
-            .received
-            .insert(Stream::Sensor, self.sensors.received());
-        report
-            .received
-            .insert(Stream::Reference, self.references.received());
-        report.backpressure_events = self.commands.backpressure_events();
-        report.write(path).map_err(|source| NodeError::Report {
-            path: path.display().to_string(),
-            source,
         })
     }
 }
 
-impl Drop for ControllerNode {
-    /// A program that lets go of its node before the loop's end (it returned, or `finish`ed
-    /// early) ends its stream saying so, so that the loop ends at once with that fault in
-    /// every recording, rather than the clock master finding a publisher gone.
-    fn drop(&mut self) {
-        if !self.ended {
-            let after = self.commands.sent();
-            let _ = self.commands.send(Frame::end_with(
-                after,
-                after * self.dt_ns,
-                &EndFault::EndedEarly {
-                    role: Role::Controller,
-                    after,
-                },
-            ));
-        }
-        if let Err(e) = self.write_report() {
-            eprintln!("hil-node: {e}");
-        }
-    }
+/// The plan of the loop in `loop_file`, as every process of it resolves it.
+fn load_plan(loop_file: &Path) -> Result<Plan, NodeError> {
+    let args = LoopArgs {
+        config: Some(loop_file.to_path_buf()),
+        ..LoopArgs::default()
+    };
+    Plan::load(&args).map_err(|e| NodeError::Plan(e.to_string()))
+}
+
+/// Writes a process's counts for the loop's summary.
+fn write_report(path: &Path, report: &hil_runtime::report::ProcessReport) -> Result<(), NodeError> {
+    report.write(path).map_err(|source| NodeError::Report {
+        path: path.display().to_string(),
+        source,
+    })
 }

@@ -19,13 +19,14 @@ pub use settings::{LoopArgs, LoopSettings, Mode};
 use std::collections::BTreeMap;
 
 use crate::settings::{LoopFile, read_section};
+use hil_contract::process::UserProcess;
 use hil_contract::sample::TIMING_SIGNALS;
 use hil_contract::{CONTRACT_VERSION, Layout, Role, Stream};
 use hil_controllers::ControllerConfig;
 use hil_drive_link::DriveConfig;
 use hil_rig::{DEFAULT_RIG, RigConfig, signal};
 use hil_scenarios::{Scenario, ScenarioConfig};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::hosts::{Crossings, Host, HostLayout};
 use crate::schedule::{LoopParameters, Schedule};
@@ -36,6 +37,24 @@ pub struct PlanError(pub String);
 
 fn bad(e: impl std::fmt::Display) -> PlanError {
     PlanError(e.to_string())
+}
+
+/// `[plant]`: what stands in the plant's place instead of the rig's model. The rig still
+/// describes the axis — its signals, and the parameters the controllers are designed with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+pub enum PlantConfig {
+    /// A program of the user's, clock master of the loop through the node library.
+    #[serde(rename = "process")]
+    Process(UserProcess),
+}
+
+impl PlantConfig {
+    pub fn process(&self) -> Option<&UserProcess> {
+        match self {
+            PlantConfig::Process(p) => Some(p),
+        }
+    }
 }
 
 /// The typed configuration of a loop, every parameter filled in.
@@ -49,6 +68,9 @@ pub struct LoopConfig {
     /// A drive behind the hardware bridge in the plant's place; `None`: the rig's model.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub drive: Option<DriveConfig>,
+    /// A program of the user's in the plant's place; `None`: the rig's model (or the drive).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant: Option<PlantConfig>,
     /// Where the processes run when the loop spans machines; `None`: all on one host. Not
     /// part of what the loop computes, so not part of what a recording says.
     #[serde(skip)]
@@ -85,8 +107,41 @@ impl LoopConfig {
                 drive.validate().map_err(bad)?;
                 Some(drive)
             },
+            plant: if file.plant.is_empty() {
+                None
+            } else {
+                let plant: PlantConfig = toml::Value::Table(file.plant.clone())
+                    .try_into()
+                    .map_err(|e: toml::de::Error| bad(format!("[plant] {}", e.message().trim())))?;
+                if let Some(p) = plant.process() {
+                    p.validate(None).map_err(|e| bad(format!("[plant] {e}")))?;
+                }
+                Some(plant)
+            },
             hosts: HostLayout::from_tables(&file.hosts, &file.gateway)?,
         })
+    }
+
+    /// The programs of the user's in the loop, with the place each stands in.
+    pub fn user_processes(&self) -> Vec<(Role, &UserProcess)> {
+        [
+            (
+                Role::Plant,
+                self.plant.as_ref().and_then(PlantConfig::process),
+            ),
+            (Role::Controller, self.controller.process()),
+            (Role::ReferenceGenerator, self.scenario.process()),
+        ]
+        .into_iter()
+        .filter_map(|(role, p)| Some((role, p?)))
+        .collect()
+    }
+
+    /// The user's program in `role`'s place, if one stands there.
+    pub fn user_process(&self, role: Role) -> Option<&UserProcess> {
+        self.user_processes()
+            .into_iter()
+            .find_map(|(r, p)| (r == role).then_some(p))
     }
 
     /// Every parameter `hil set` and `[[schedule]]` can change.
@@ -174,10 +229,25 @@ impl Plan {
 
     pub fn resolve(config: LoopConfig) -> Result<Plan, PlanError> {
         let settings = &config.settings;
-        let scenario = Scenario::new(&config.scenario, settings.rate_hz).map_err(bad)?;
+        // A generator of the user's has the signals it declares and no length of its own.
+        let (reference, natural_ticks) = match config.scenario.process() {
+            Some(p) => {
+                p.validate(Some("the reference signals it publishes"))
+                    .map_err(|e| bad(format!("[scenario] {e}")))?;
+                (p.layout(), None)
+            }
+            None => {
+                let scenario = Scenario::new(&config.scenario, settings.rate_hz).map_err(bad)?;
+                (scenario.layout().clone(), Some(scenario.natural_ticks()))
+            }
+        };
+        if config.drive.is_some() && config.plant.is_some() {
+            return Err(PlanError(
+                "[drive] and [plant] both name what stands in the plant's place; keep one".into(),
+            ));
+        }
         config.rig.validate().map_err(bad)?;
         let rig = config.rig.signals();
-        let reference = scenario.layout().clone();
         let fed: Vec<&str> = rig
             .disturbances
             .iter()
@@ -237,9 +307,12 @@ impl Plan {
             sensor.require("sensor", &rig.tracked).map_err(bad)?,
             reference.require("reference", &rig.tracked).map_err(bad)?,
         );
-        let ticks = settings
-            .resolve_ticks(Some(scenario.natural_ticks()))
-            .unwrap_or(1);
+        let ticks = settings.resolve_ticks(natural_ticks).ok_or_else(|| {
+            PlanError(
+                "[scenario] kind = \"process\" has no length of its own: give [loop] duration_s or ticks"
+                    .into(),
+            )
+        })?;
         config.schedule.check_ticks(ticks)?;
         let layouts = Layouts {
             sensor,
@@ -251,8 +324,9 @@ impl Plan {
                 Layout::new(TIMING_SIGNALS)
             },
             timing_recorded: config.drive.is_some() || settings.mode == Mode::Realtime,
-            // A drive's side has no truth to tell; only a simulation has.
-            truth: if config.drive.is_some() {
+            // A drive's side has no truth to tell; only the rig's simulation has (a plant of
+            // the user's publishes what its sensors measure, like a drive).
+            truth: if config.drive.is_some() || config.plant.is_some() {
                 Layout::new(Vec::<String>::new())
             } else {
                 signal::layout(&rig.truth)
@@ -366,10 +440,10 @@ impl Plan {
             .map_or(given, |h| given.max(h.gateway.attach_timeout_s));
         // A program of the user's gets its own time to connect, which `hil up` watches and
         // names when it passes: the others wait longer, so that the line names the program.
-        match self.config.controller.process() {
-            Some(p) => given.max(p.connect_timeout_s + 10.0),
-            None => given,
-        }
+        self.config
+            .user_processes()
+            .iter()
+            .fold(given, |t, (_, p)| t.max(p.connect_timeout_s + 10.0))
     }
 
     /// A short digest of what the loop computes (its configuration as recorded): processes
@@ -416,6 +490,67 @@ mod tests {
         }
         let file: LoopFile = crate::settings::parse_toml(&text, "test.toml").unwrap();
         Plan::of_file(&file)
+    }
+
+    fn plan_of(text: &str) -> Result<Plan, PlanError> {
+        let file: LoopFile = crate::settings::parse_toml(text, "test.toml").unwrap();
+        Plan::of_file(&file)
+    }
+
+    /// A reference generator of the user's names its signals and has no length of its own; a
+    /// plant of the user's takes the rig's signals and stands alone in the plant's place.
+    #[test]
+    fn programs_of_the_user_s_in_the_reference_and_plant_places() {
+        let generator = "[scenario]\nkind = \"process\"\ncommand = [\"./gen\"]\n";
+        let named = format!("{generator}signals = [\"position_m\", \"velocity_m_s\"]\n");
+        let no_length = plan_of(&named).unwrap_err();
+        assert!(
+            no_length.0.contains("give [loop] duration_s or ticks"),
+            "{no_length}"
+        );
+        let plan = plan_of(&format!("[loop]\nduration_s = 2.0\n{named}")).unwrap();
+        assert_eq!(plan.ticks, 2000, "the rig's 1 kHz");
+        assert_eq!(
+            plan.layouts.reference.names(),
+            ["position_m", "velocity_m_s"]
+        );
+        assert_eq!(
+            plan.config
+                .user_process(Role::ReferenceGenerator)
+                .unwrap()
+                .command,
+            ["./gen"]
+        );
+        let unnamed = plan_of(&format!("[loop]\nticks = 5\n{generator}")).unwrap_err();
+        assert!(unnamed.0.contains("needs `signals`"), "{unnamed}");
+        let untracked = plan_of(&format!(
+            "[loop]\nticks = 5\n{generator}signals = [\"force_n\"]\n"
+        ))
+        .unwrap_err();
+        assert!(untracked.0.contains("position_m"), "{untracked}");
+
+        let plant = "[plant]\nkind = \"process\"\ncommand = [\"./model\"]\n";
+        let plan = plan_of(plant).unwrap();
+        assert_eq!(plan.layouts.sensor.names(), ["position_m"]);
+        assert!(
+            plan.layouts.truth.is_empty(),
+            "a user's plant tells no truth"
+        );
+        assert_eq!(
+            plan.config.user_process(Role::Plant).unwrap().command,
+            ["./model"]
+        );
+        let with_signals = plan_of(&format!("{plant}signals = [\"position_m\"]\n")).unwrap_err();
+        assert!(
+            with_signals.0.contains("leave `signals` out"),
+            "{with_signals}"
+        );
+        let both =
+            plan_of(&format!("{plant}[drive]\nurl = \"udp://127.0.0.1:7700\"\n")).unwrap_err();
+        assert!(both.0.contains("keep one"), "{both}");
+        // Each program's connect time lengthens the others' wait for it.
+        let slow = plan_of(&format!("{plant}connect_timeout_s = 50.0\n")).unwrap();
+        assert_eq!(slow.attach_timeout_s(30.0), 60.0);
     }
 
     #[test]

@@ -22,7 +22,7 @@ use crate::PlanError;
 #[derive(Debug, Clone)]
 pub struct LoopParameters {
     controller: ControllerConfig,
-    tracked: Tracked,
+    scenario: ScenarioConfig,
 }
 
 /// A parameter of the loop, found by its full name.
@@ -38,7 +38,7 @@ impl LoopParameters {
     pub fn new(controller: &ControllerConfig, scenario: &ScenarioConfig) -> LoopParameters {
         LoopParameters {
             controller: controller.clone(),
-            tracked: scenario.tracked(),
+            scenario: scenario.clone(),
         }
     }
 
@@ -52,7 +52,7 @@ impl LoopParameters {
         };
         let found = match owner {
             ParameterOwner::Controller => self.controller.parameter(name),
-            ParameterOwner::ReferenceGenerator => self.tracked.parameter(name),
+            ParameterOwner::ReferenceGenerator => self.scenario.parameter(name),
         };
         let (index, spec) = found.map_err(|e| e.to_string())?;
         Ok(Parameter { owner, index, spec })
@@ -60,7 +60,7 @@ impl LoopParameters {
 
     /// The quantity the reference generator's offset is in.
     pub fn tracked(&self) -> Tracked {
-        self.tracked
+        self.scenario.tracked()
     }
 }
 

@@ -172,6 +172,9 @@ pub struct LoopFile {
     /// Present when a drive stands in for the plant (read by the drive link crate).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub drive: toml::Table,
+    /// Present when a program of the user's stands in the plant's place (read by the plan).
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub plant: toml::Table,
     /// Present when the loop spans machines: where each process runs (read by the plan).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub hosts: toml::Table,
@@ -313,17 +316,18 @@ fn anchor_processes(file: &mut LoopFile, path: &Path) {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
-    let section = &mut file.controller;
-    if section.get("kind").and_then(|k| k.as_str()) != Some("process") {
-        return;
+    for section in [&mut file.controller, &mut file.scenario, &mut file.plant] {
+        if section.get("kind").and_then(|k| k.as_str()) != Some("process") {
+            continue;
+        }
+        let cwd = section.get("cwd").and_then(|c| c.as_str()).unwrap_or(".");
+        let anchored = base.join(cwd);
+        let anchored = std::fs::canonicalize(&anchored).unwrap_or(anchored);
+        section.insert(
+            "cwd".into(),
+            toml::Value::String(anchored.display().to_string()),
+        );
     }
-    let cwd = section.get("cwd").and_then(|c| c.as_str()).unwrap_or(".");
-    let anchored = base.join(cwd);
-    let anchored = std::fs::canonicalize(&anchored).unwrap_or(anchored);
-    section.insert(
-        "cwd".into(),
-        toml::Value::String(anchored.display().to_string()),
-    );
 }
 
 /// Parses TOML into `T`, turning the parser's multi-line report into `file:line: message`.

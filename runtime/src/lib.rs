@@ -1,5 +1,6 @@
 //! The runtime of a loop's processes, above the plan: the clock master's tick (`master`, shared
-//! by the simulated plant and the drive bridge, its setup made from the plan), the recorders'
+//! by the simulated plant and the drive bridge, its setup made from the plan), a model in the
+//! plant's place on the process's clock (`model`: the rig's simulation or the user's), the recorders'
 //! drain loop (`consumer`), process reports and the status stream's progress (`report`),
 //! latency statistics (`stats`), the host's load beside the misses (`host_load`), the step of
 //! each owner of a tick (`step`: the controller's and the reference generator's, with their
@@ -10,6 +11,7 @@ pub mod cli;
 pub mod consumer;
 pub mod host_load;
 pub mod master;
+pub mod model;
 pub mod report;
 pub mod stats;
 pub mod step;

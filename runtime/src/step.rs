@@ -9,8 +9,8 @@
 //! refuses is reported on stderr, naming the program and the tick; a refused request is
 //! answered to whoever asked.
 
-use hil_contract::MAX_SIGNALS;
 use hil_contract::parameters::{ParameterChange, ParameterOwner, ParameterRequest};
+use hil_contract::{MAX_SIGNALS, Role};
 use hil_controllers::Controller;
 use hil_plan::Plan;
 use hil_scenarios::Scenario;
@@ -100,9 +100,10 @@ impl ControllerStep {
     }
 }
 
-/// The parameters a controller of the user's declares, as the node library keeps them for it:
-/// the loop's schedule and `hil set` change them at tick boundaries through the same
-/// [`Tuning`] as a built-in controller's, and the program reads the values.
+/// The parameters a program of the user's declares (a controller's or a reference
+/// generator's), as the node library keeps them for it: the loop's schedule and `hil set`
+/// change them at tick boundaries through the same [`Tuning`] as a built-in process's, and the
+/// program reads the values.
 pub struct ProcessParameters {
     tuning: Tuning,
     specs: Vec<hil_contract::tunable::ParameterSpec>,
@@ -111,20 +112,19 @@ pub struct ProcessParameters {
 }
 
 impl ProcessParameters {
-    /// The declared parameters of the plan's controller, at their starting values (none when
-    /// the controller is not a program of the user's).
-    pub fn new(plan: &Plan, program: &'static str) -> ProcessParameters {
+    /// The declared parameters of the program of the user's that owns `owner`'s parameters,
+    /// at their starting values (none when no program of the user's stands there).
+    pub fn new(plan: &Plan, owner: ParameterOwner, program: &'static str) -> ProcessParameters {
+        let role = match owner {
+            ParameterOwner::Controller => Role::Controller,
+            ParameterOwner::ReferenceGenerator => Role::ReferenceGenerator,
+        };
         let declared = plan
             .config
-            .controller
-            .process()
+            .user_process(role)
             .map_or(&[][..], |p| &p.parameters[..]);
         ProcessParameters {
-            tuning: Tuning::new(
-                ParameterOwner::Controller,
-                &plan.config.parameters(),
-                &plan.config.schedule,
-            ),
+            tuning: Tuning::new(owner, &plan.config.parameters(), &plan.config.schedule),
             specs: declared.iter().map(|p| p.spec()).collect(),
             values: declared.iter().map(|p| p.value).collect(),
             program,

@@ -12,6 +12,8 @@ pub mod table;
 use std::path::PathBuf;
 
 use hil_contract::Layout;
+use hil_contract::process::UserProcess;
+use hil_contract::tunable::{ParameterError, ParameterSpec};
 use serde::{Deserialize, Serialize};
 
 use table::{Table, TableError};
@@ -63,6 +65,10 @@ pub enum ScenarioConfig {
     /// ... or at 1.5 Hz.
     #[serde(rename = "frequency")]
     FrequencyLoading(LoadingConfig),
+    /// A reference generator of the user's: a program publishing reference k through the node
+    /// library; the loop's length is then `[loop] duration_s` or `ticks`.
+    #[serde(rename = "process")]
+    Process(UserProcess),
 }
 
 impl ScenarioConfig {
@@ -91,6 +97,24 @@ impl ScenarioConfig {
             ScenarioConfig::DynamicLoading(_) => "dynamic",
             ScenarioConfig::OutOfPhaseLoading(_) => "out-of-phase",
             ScenarioConfig::FrequencyLoading(_) => "frequency",
+            ScenarioConfig::Process(_) => "process",
+        }
+    }
+
+    /// The user's program, when the reference generator is one.
+    pub fn process(&self) -> Option<&UserProcess> {
+        match self {
+            ScenarioConfig::Process(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The reference generator's parameter `name` (a program of the user's: the ones it
+    /// declares; else the shaping of the scenario), or why there is none.
+    pub fn parameter(&self, name: &str) -> Result<(usize, ParameterSpec), ParameterError> {
+        match self {
+            ScenarioConfig::Process(p) => p.parameter(name, "reference generator `process`"),
+            _ => self.tracked().parameter(name),
         }
     }
 }
@@ -317,6 +341,10 @@ impl Scenario {
                 Scenario::loading(c, (2e-3, 0.5, std::f64::consts::FRAC_PI_3), dt_s)
             }
             ScenarioConfig::FrequencyLoading(c) => Scenario::loading(c, (2e-3, 1.5, 0.0), dt_s),
+            ScenarioConfig::Process(p) => Err(ScenarioError::Invalid(format!(
+                "kind `process` (`{}`) runs as a process of its own, which `hil up` starts; it cannot run inside this one",
+                p.shown()
+            ))),
             ScenarioConfig::Track1(c) => Scenario::track(c, false, dt_s),
             ScenarioConfig::Track2(c) => Scenario::track(c, true, dt_s),
             ScenarioConfig::ForceStep(c) => {

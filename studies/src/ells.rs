@@ -155,6 +155,7 @@ fn config(scheme: EllsScheme, experiment: Experiment) -> LoopConfig {
         controller: ControllerConfig::of_ells_scheme(scheme, EllsGains::default()),
         scenario: experiment.scenario(),
         drive: None,
+        plant: None,
         hosts: None,
         schedule: Default::default(),
     }

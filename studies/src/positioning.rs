@@ -221,6 +221,7 @@ fn config(
         controller: ControllerConfig::of_scheme(scheme, design.clone()),
         scenario,
         drive: None::<DriveConfig>,
+        plant: None,
         hosts: None,
         schedule: Default::default(),
     }

@@ -20,7 +20,7 @@ typedef enum HilStatus {
   HIL_STATUS_ERROR_PLAN = -2,
   // The loop broke: a peer died or fell silent, a sample broke the contract, a stop.
   HIL_STATUS_ERROR_LOOP = -3,
-  // A command with another number of signals than the loop's command.
+  // A command (or reference) with another number of signals than the loop's.
   HIL_STATUS_ERROR_COMMAND_LENGTH = -4,
   // The process's report could not be written.
   HIL_STATUS_ERROR_REPORT = -5,
@@ -35,7 +35,7 @@ typedef enum HilStream {
   HIL_STREAM_COMMAND = 2,
 } HilStream;
 
-// A process in the controller's place of a loop (opaque).
+// A process in a place of a loop (opaque).
 typedef struct HilNode HilNode;
 
 // Sensor k and reference k. The pointers are the node's, valid until the next
@@ -51,17 +51,47 @@ typedef struct HilTick {
   size_t reference_len;
 } HilTick;
 
+// Reference k's tick, offered to the reference generator. The pointer is the node's,
+// valid until the next `hil_reference_next` or `hil_node_close`.
+typedef struct HilReferenceTick {
+  // The tick the reference must name.
+  uint64_t k;
+  // Loop time of tick k: k·dt [s].
+  double time_s;
+  // The latest sensor sample seen, and its tick.
+  uint64_t sensor_tick;
+  const double *sensor;
+  size_t sensor_len;
+} HilReferenceTick;
+
+// A plant model of the user's: the loop calls `measure` for sensor k, then `advance` with
+// command k (the rig's inputs) and reference k over [t_k, t_k+1). A callback returning
+// anything but 0 ends the loop, naming the call, the tick and the code.
+typedef struct HilPlantModel {
+  // Passed back to every callback.
+  void *user;
+  int32_t (*measure)(void *user, uint64_t tick, double *sensor, size_t len);
+  int32_t (*advance)(void *user,
+                     uint64_t tick,
+                     const double *command,
+                     size_t command_len,
+                     const double *reference,
+                     size_t reference_len);
+} HilPlantModel;
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
 
-// Opens the loop `hil up` started this process in (its environment says which).
+// Opens the loop `hil up` started this process in (its environment says which), in the
+// controller's place.
 //
 // # Safety
 // `out` points to writable storage for one pointer.
 enum HilStatus hil_node_open_env(struct HilNode **out);
 
-// Opens the loop of the loop file `loop_file`, for a process started by hand.
+// Opens the loop of the loop file `loop_file` in the controller's place, for a process
+// started by hand.
 //
 // # Safety
 // `loop_file` is a NUL-terminated string; `out` points to writable storage for one pointer.
@@ -83,8 +113,8 @@ enum HilStatus hil_node_send(struct HilNode *node,
                              const double *command,
                              size_t len);
 
-// Writes the process's report and frees the node. Closing before the loop's end ends the
-// command stream, saying so. `NULL` is a no-op.
+// Writes the process's report and frees the node (of any place). Closing before the loop's
+// end ends the node's stream, saying so. `NULL` is a no-op.
 //
 // # Safety
 // `node` comes from `hil_node_open*` and is not used after.
@@ -121,6 +151,20 @@ int64_t hil_node_signal_index(const struct HilNode *node, enum HilStream stream,
 // `node` is live; `name` is a NUL-terminated string; `value` points to a double.
 enum HilStatus hil_node_parameter(const struct HilNode *node, const char *name, double *value);
 
+// The rig's number at `path`, its key in the loop file's `[rig]` section (`mass_kg`), into
+// `value`; `HIL_STATUS_ERROR_ARGUMENT` for a path the rig has no number at.
+//
+// # Safety
+// `node` is live; `path` is a NUL-terminated string; `value` points to a double.
+enum HilStatus hil_node_rig_parameter(const struct HilNode *node, const char *path, double *value);
+
+// How many of the rig's numbers have a path starting with `prefix` (`"effects."`: whether
+// the rig file lists effects); 0 for a NULL argument.
+//
+// # Safety
+// `node` is live or NULL; `prefix` is a NUL-terminated string or NULL.
+size_t hil_node_rig_parameter_count(const struct HilNode *node, const char *prefix);
+
 // The loop's name.
 //
 // # Safety
@@ -150,6 +194,58 @@ uint64_t hil_node_ticks(const struct HilNode *node);
 // # Safety
 // `node` is live or NULL.
 bool hil_node_realtime(const struct HilNode *node);
+
+// Opens the loop `hil up` started this process in, in the reference generator's place.
+//
+// # Safety
+// `out` points to writable storage for one pointer.
+enum HilStatus hil_reference_open_env(struct HilNode **out);
+
+// Opens the loop of `loop_file` in the reference generator's place, for a process started
+// by hand.
+//
+// # Safety
+// `loop_file` is a NUL-terminated string; `out` points to writable storage for one pointer.
+enum HilStatus hil_reference_open(const char *loop_file, struct HilNode **out);
+
+// Blocks until the loop lets reference k be published and fills `tick`; `HIL_STATUS_END`
+// when the loop has ended.
+//
+// # Safety
+// `node` comes from `hil_reference_open*` and is not closed; `tick` points to a
+// `HilReferenceTick`.
+enum HilStatus hil_reference_next(struct HilNode *node, struct HilReferenceTick *tick);
+
+// Reference `tick`: `len` values in the order of the reference's signals.
+//
+// # Safety
+// `node` is live; `reference` points to `len` doubles.
+enum HilStatus hil_reference_send(struct HilNode *node,
+                                  uint64_t tick,
+                                  const double *reference,
+                                  size_t len);
+
+// Opens the loop `hil up` started this process in, in the plant's place.
+//
+// # Safety
+// `out` points to writable storage for one pointer.
+enum HilStatus hil_plant_open_env(struct HilNode **out);
+
+// Opens the loop of `loop_file` in the plant's place, for a process started by hand (the
+// clock master's default flags: a logger takes part).
+//
+// # Safety
+// `loop_file` is a NUL-terminated string; `out` points to writable storage for one pointer.
+enum HilStatus hil_plant_open(const char *loop_file, struct HilNode **out);
+
+// Runs the loop with `model` in the plant's place, to its end (`HIL_STATUS_OK`) or to the
+// fault that ended it (`HIL_STATUS_ERROR_LOOP`, in words by `hil_last_error`). A node runs
+// once; close it after.
+//
+// # Safety
+// `node` comes from `hil_plant_open*`; `model` points to a `HilPlantModel` whose callbacks
+// and `user` stay valid during the call.
+enum HilStatus hil_plant_run(struct HilNode *node, const struct HilPlantModel *model);
 
 // The words of this thread's last failed call ("" when none failed).
 const char *hil_last_error(void);

@@ -5,10 +5,11 @@
 //! the bytes in shared memory never change shape between rigs. Beside the per-tick streams:
 //! parameter requests and changes ([`parameters`]), waveform blocks ([`waveform`]), what a
 //! running loop may change and in which range ([`tunable`]), and how much every service holds
-//! ([`sizing`]). Nothing here opens a port or reads a clock: that is `hil-transport`'s.
+//! ([`sizing`]), and a program of the user's in a place of the loop ([`process`]). Nothing here opens a port or reads a clock: that is `hil-transport`'s.
 
 pub mod layout;
 pub mod parameters;
+pub mod process;
 pub mod sample;
 pub mod sizing;
 pub mod tunable;

@@ -11,6 +11,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample as IoxSample;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 
 use hil_contract::sizing::{DRAIN_BUFFER, RETAINED, Retention};
@@ -224,9 +225,42 @@ pub struct Inbox<S: Sample> {
     resumed: bool,
 }
 
+/// A frame in shared memory as its publisher wrote it, checked against the contract, read in
+/// place (zero copy) until it is dropped. A subscriber holds at most two at a time.
+pub struct Received<S: Sample> {
+    sample: IoxSample<ipc::Service, S, ()>,
+}
+
+impl<S: Sample> Received<S> {
+    pub fn frame(&self) -> &Frame {
+        self.sample.payload().frame()
+    }
+}
+
+impl<S: Sample> std::ops::Deref for Received<S> {
+    type Target = Frame;
+
+    fn deref(&self) -> &Frame {
+        self.frame()
+    }
+}
+
+impl<S: Sample> std::fmt::Debug for Received<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.frame().fmt(f)
+    }
+}
+
 impl<S: Sample> Inbox<S> {
-    /// The next frame if one is there. Frames that break the contract are errors.
+    /// The next frame if one is there, copied out of shared memory. Frames that break the
+    /// contract are errors.
     pub fn try_next(&mut self) -> Result<Option<Frame>, IpcError> {
+        Ok(self.try_receive()?.map(|r| *r.frame()))
+    }
+
+    /// The next frame if one is there, in place in shared memory. Frames that break the
+    /// contract are errors.
+    pub fn try_receive(&mut self) -> Result<Option<Received<S>>, IpcError> {
         let sample = self.subscriber.receive().map_err(|e| IpcError::Port {
             stream: S::STREAM,
             detail: format!("{e:?}"),
@@ -234,19 +268,20 @@ impl<S: Sample> Inbox<S> {
         let Some(sample) = sample else {
             return Ok(None);
         };
-        let frame = *sample.payload().frame();
-        drop(sample);
+        let received = Received { sample };
+        let frame = received.frame();
         if S::STREAM == Stream::Status {
             // Lossy by design, from several publishers: only the content is checked.
             frame.check(S::STREAM, frame.tick, None)?;
-            return Ok(Some(frame));
+            return Ok(Some(received));
         }
         if self.resumed && self.received == 0 && !self.ended {
             self.next_tick = frame.tick;
         }
         if frame.tick < self.next_tick && self.accept_late && !frame.is_end() {
             self.late += 1;
-            return self.try_next();
+            drop(received);
+            return self.try_receive();
         }
         frame.check(S::STREAM, self.next_tick, self.signals)?;
         if frame.is_end() {
@@ -255,11 +290,12 @@ impl<S: Sample> Inbox<S> {
             self.next_tick += 1;
             self.received += 1;
         }
-        Ok(Some(frame))
+        Ok(Some(received))
     }
 
     /// Waits for the next frame until `deadline_ns` (monotonic), returning `None` when it
-    /// passes. Without a deadline, silence longer than the policy's peer timeout is an error.
+    /// passes, copied out of shared memory. Without a deadline, silence longer than the
+    /// policy's peer timeout is an error.
     pub fn wait_next(
         &mut self,
         policy: &WaitPolicy,
@@ -267,39 +303,37 @@ impl<S: Sample> Inbox<S> {
         stop: &StopFlag,
         producer: &'static str,
     ) -> Result<Option<Frame>, IpcError> {
+        Ok(self
+            .wait_receive(policy, deadline_ns, stop, producer)?
+            .map(|r| *r.frame()))
+    }
+
+    /// [`Self::wait_next`], the frame in place in shared memory.
+    pub fn wait_receive(
+        &mut self,
+        policy: &WaitPolicy,
+        deadline_ns: Option<u64>,
+        stop: &StopFlag,
+        producer: &'static str,
+    ) -> Result<Option<Received<S>>, IpcError> {
         let listener = self.listener.take();
         // Without a deadline the wait can be long: a dead producer ends it within
         // LIVENESS_CHECK instead of after the peer timeout.
         let mut watch = LivenessWatch::new(&self.loop_name);
         let outcome = wait_for(policy, deadline_ns, stop, listener.as_ref(), || {
-            let got = self.try_next()?;
+            let got = self.try_receive()?;
             if got.is_some() || deadline_ns.is_some() {
                 return Ok(got);
             }
-            let lost = watch.lost_peer(|| self.producer_left().then_some(S::STREAM));
+            let lost = self.lost_producer(&mut watch, producer);
             // A producer may send its last frame (its end marker) and leave between the look
             // above and this one: what it sent is read before its going counts.
             if lost.is_some()
-                && let Some(frame) = self.try_next()?
+                && let Some(frame) = self.try_receive()?
             {
                 return Ok(Some(frame));
             }
-            match lost {
-                Some(LostPeer::Died(dead)) => Err(IpcError::PeerDied {
-                    loop_name: self.loop_name.clone(),
-                    peer: dead.role,
-                    pid: dead.pid,
-                    stream: S::STREAM,
-                    tick: self.next_tick,
-                }),
-                Some(LostPeer::Left { .. }) => Err(IpcError::PeerLeft {
-                    loop_name: self.loop_name.clone(),
-                    producer,
-                    stream: S::STREAM,
-                    tick: self.next_tick,
-                }),
-                None => Ok(None),
-            }
+            lost.map_or(Ok(None), Err)
         });
         self.listener = listener;
         match outcome? {
@@ -312,6 +346,34 @@ impl<S: Sample> Inbox<S> {
                 producer,
             }),
         }
+    }
+
+    /// The loop's peer that died, or this stream's producer that left without its end marker,
+    /// as the error a wait for this stream ends with; looked for when `watch` says it is time.
+    /// For a consumer that polls on its own schedule; a frame that came just before the
+    /// producer left is the caller's to read first.
+    pub fn lost_producer(
+        &self,
+        watch: &mut LivenessWatch,
+        producer: &'static str,
+    ) -> Option<IpcError> {
+        Some(
+            match watch.lost_peer(|| self.producer_left().then_some(S::STREAM))? {
+                LostPeer::Died(dead) => IpcError::PeerDied {
+                    loop_name: self.loop_name.clone(),
+                    peer: dead.role,
+                    pid: dead.pid,
+                    stream: S::STREAM,
+                    tick: self.next_tick,
+                },
+                LostPeer::Left { .. } => IpcError::PeerLeft {
+                    loop_name: self.loop_name.clone(),
+                    producer,
+                    stream: S::STREAM,
+                    tick: self.next_tick,
+                },
+            },
+        )
     }
 
     /// A wait inside a clock master's tick. A stop request ends the loop at the next tick

@@ -1,16 +1,21 @@
-//! `[controller] kind = "process"`: a program of the user's in the controller's place — the
-//! device under test, in any language, joining the loop through the node library
-//! (`hil-node`, its C ABI, or the Python package). The loop knows it by what it commands: its
-//! signals, the rig's inputs first, as for any controller; `hil up` builds, starts and
-//! supervises it.
+//! `kind = "process"`: a program of the user's in a place of the loop — the controller under
+//! test (`[controller]`), the reference generator (`[scenario]`) or the plant (`[plant]`) — in
+//! any language, joining the loop through the node library (`hil-node`, its C ABI, or the
+//! Python package). `hil up` builds, starts and supervises it like its own processes. The
+//! loop knows a controller by what it commands and a reference generator by what it
+//! publishes (`signals`); a plant publishes the rig's sensor signals, which the rig names.
 
 use std::collections::BTreeMap;
 
-use hil_contract::tunable::{self, ParameterSpec};
-use hil_contract::{Layout, MAX_SIGNALS};
 use serde::{Deserialize, Serialize};
 
-use crate::ControllerError;
+use crate::tunable::{self, ParameterError, ParameterSpec};
+use crate::{Layout, MAX_SIGNALS};
+
+/// What is wrong with a program of the user's as the loop file gives it.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct ProcessError(pub String);
 
 /// A program of the user's, as the loop file gives it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,9 +35,11 @@ pub struct UserProcess {
     /// Environment beside the one `hil up` runs in.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub env: BTreeMap<String, String>,
-    /// What the process commands, in order: the rig's inputs first, then its own signals
-    /// (estimates, errors), which are recorded like any other. Units are the names' suffixes
-    /// (`_v`: V, `_m`: m, …).
+    /// What the process publishes, in order. A controller: what it commands, the rig's inputs
+    /// first, then its own signals (estimates, errors), recorded like any other. A reference
+    /// generator: its reference signals (the rig's tracked one among them). A plant: none, the
+    /// rig names its sensor signals. Units are the names' suffixes (`_v`: V, `_m`: m, …).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub signals: Vec<String>,
     /// How long the loop waits for the process to connect, once it has started.
     #[serde(default = "default_connect_timeout_s")]
@@ -60,7 +67,7 @@ impl UserParameter {
     pub fn spec(&self) -> ParameterSpec {
         let unit = match &self.unit {
             Some(unit) => tunable::lasting(unit),
-            None => hil_contract::layout::unit_of(&self.name),
+            None => crate::layout::unit_of(&self.name),
         };
         ParameterSpec {
             name: tunable::lasting(&self.name),
@@ -77,16 +84,26 @@ fn default_connect_timeout_s() -> f64 {
 }
 
 impl UserProcess {
-    pub fn validate(&self) -> Result<(), ControllerError> {
-        let bad = |what: String| Err(ControllerError(what));
+    /// Checks the program as a place that needs `signals` (`Some(what they are)`) or takes
+    /// none from the loop file (`None`: a plant, whose signals are the rig's).
+    pub fn validate(&self, signals: Option<&str>) -> Result<(), ProcessError> {
+        let bad = |what: String| Err(ProcessError(what));
         if self.command.is_empty() || self.command[0].is_empty() {
             return bad("kind `process` needs `command`, the program and its arguments".into());
         }
-        if self.signals.is_empty() {
-            return bad(
-                "kind `process` needs `signals`, the names of what it commands (the rig's inputs first)"
-                    .into(),
-            );
+        match signals {
+            Some(what) if self.signals.is_empty() => {
+                return bad(format!(
+                    "kind `process` needs `signals`, the names of {what}"
+                ));
+            }
+            None if !self.signals.is_empty() => {
+                return bad(
+                    "`signals`: a plant process publishes the rig's sensor signals, which the rig names; leave `signals` out"
+                        .into(),
+                );
+            }
+            _ => {}
         }
         if self.signals.len() > MAX_SIGNALS {
             return bad(format!(
@@ -115,7 +132,7 @@ impl UserProcess {
             }
             p.spec()
                 .check(p.value, None)
-                .map_err(|e| ControllerError(format!("parameter {e}")))?;
+                .map_err(|e| ProcessError(format!("parameter {e}")))?;
         }
         if !(self.connect_timeout_s.is_finite() && self.connect_timeout_s > 0.0) {
             return bad(format!(
@@ -126,8 +143,32 @@ impl UserProcess {
         Ok(())
     }
 
-    pub fn command_layout(&self) -> Layout {
+    /// The layout of what it publishes (a controller's command, a generator's reference).
+    pub fn layout(&self) -> Layout {
         Layout::new(self.signals.iter().cloned())
+    }
+
+    /// Its declared parameters' ranges, in the order the loop file declares them.
+    pub fn parameter_specs(&self) -> Vec<ParameterSpec> {
+        self.parameters.iter().map(|p| p.spec()).collect()
+    }
+
+    /// The index of declared parameter `name`, or why there is none; `owner` names the
+    /// place in the message (`controller `process``).
+    pub fn parameter(
+        &self,
+        name: &str,
+        owner: &str,
+    ) -> Result<(usize, ParameterSpec), ParameterError> {
+        let all = self.parameter_specs();
+        all.iter()
+            .position(|p| p.name == name)
+            .map(|i| (i, all[i]))
+            .ok_or_else(|| ParameterError::Unknown {
+                owner: owner.to_string(),
+                name: name.to_string(),
+                known: all.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
+            })
     }
 
     /// The program as the user would type it, for messages: `python3 my_ctrl.py`.
@@ -198,17 +239,28 @@ mod tests {
 
     #[test]
     fn a_process_names_what_it_commands_once_each() {
-        assert!(process(&["vir_v", "nu_v"]).validate().is_ok());
-        let twice = process(&["vir_v", "vir_v"]).validate().unwrap_err();
+        let commands = Some("what it commands");
+        assert!(process(&["vir_v", "nu_v"]).validate(commands).is_ok());
+        let twice = process(&["vir_v", "vir_v"]).validate(commands).unwrap_err();
         assert!(
             twice.0.contains("`vir_v` is empty or named twice"),
             "{twice}"
         );
-        let none = process(&[]).validate().unwrap_err();
+        let none = process(&[]).validate(commands).unwrap_err();
         assert!(none.0.contains("needs `signals`"), "{none}");
         let mut silent = process(&["vir_v"]);
         silent.command.clear();
-        assert!(silent.validate().unwrap_err().0.contains("needs `command`"));
+        assert!(
+            silent
+                .validate(commands)
+                .unwrap_err()
+                .0
+                .contains("needs `command`")
+        );
+        // A plant's signals are the rig's.
+        assert!(process(&[]).validate(None).is_ok());
+        let named = process(&["position_m"]).validate(None).unwrap_err();
+        assert!(named.0.contains("leave `signals` out"), "{named}");
     }
 
     #[test]
@@ -223,7 +275,7 @@ mod tests {
                 unit: unit.map(str::to_string),
             });
         }
-        assert!(p.validate().is_ok());
+        assert!(p.validate(Some("what it commands")).is_ok());
         let specs: Vec<_> = p
             .parameters
             .iter()
@@ -231,13 +283,13 @@ mod tests {
             .collect();
         assert_eq!(specs, [("kp", "1/s"), ("offset_m", "m")]);
         p.parameters[0].value = 20.0;
-        let outside = p.validate().unwrap_err();
+        let outside = p.validate(Some("what it commands")).unwrap_err();
         assert!(outside.0.contains("kp = 20: outside"), "{outside}");
     }
 
     #[test]
     fn its_command_layout_takes_units_from_the_names() {
-        let layout = process(&["vir_v", "position_error_m", "gain"]).command_layout();
+        let layout = process(&["vir_v", "position_error_m", "gain"]).layout();
         assert_eq!(layout.names(), ["vir_v", "position_error_m", "gain"]);
         assert_eq!(
             (layout.unit(0), layout.unit(1), layout.unit(2)),
