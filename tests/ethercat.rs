@@ -606,3 +606,50 @@ fn hil_stop_quick_stops_the_ethercat_drive_and_the_recording_says_where() {
     );
     assert_eq!(rec.channel("command").unwrap().ticks.len() as u64, ticks);
 }
+
+/// An independent MainDevice — SOEM, through the `pysoem` package of the tests' venv — finds
+/// the emulated drive, reads its identity and standard objects by SDO, gets an SDO abort
+/// (0x06020000, object does not exist) for an object it does not have, maps its process data
+/// and brings it to OP, where it stays while SOEM exchanges process data every millisecond.
+#[test]
+fn soem_brings_the_emulated_drive_to_op_and_gets_aborts_for_missing_objects() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(9) else { return };
+    let dir = scratch("ethercat-soem");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&[], &report);
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/soem_bring_up.py");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&bus.interface)
+        .output()
+        .expect("python3 with pysoem is needed (see tests/requirements.txt)");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "SOEM: {err}");
+    let seen: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON from SOEM");
+    println!("{seen}");
+    assert_eq!(seen["subdevices"], 1);
+    assert_eq!(seen["name"], "hil emulated servo (emps)");
+    // The identity by SDO is the one in the SII, which SOEM read first.
+    assert_eq!(seen["identity"][0], seen["sii_identity"][0]);
+    assert_eq!(seen["identity"][1], seen["sii_identity"][1]);
+    assert_eq!(seen["identity"][2], seen["sii_identity"][2]);
+    assert_eq!(seen["device_type"], 0x0002_0192, "CiA 402, servo drive");
+    assert_ne!(seen["supported_modes"], 0);
+    assert_eq!(seen["error_register"], 0);
+    assert_eq!(seen["missing_object"]["abort_code"], 0x0602_0000u32);
+    assert_eq!(seen["missing_object"]["index"], 0x2FFF);
+    assert_eq!(seen["io_bytes"], 14 + 20, "the default mapping");
+    assert_eq!(seen["safe_op"], true);
+    assert_eq!(seen["op"], true, "{seen}");
+    assert_eq!(seen["still_op"], true, "{seen}");
+    assert_eq!(seen["init"], true);
+    // Every exchange was seen by the drive (outputs written twice, inputs read once: 3).
+    assert_eq!(
+        seen["working_counters"],
+        serde_json::json!([seen["expected_wkc"]])
+    );
+    assert!(seen["cycles"].as_u64() > Some(500), "{seen}");
+    let drive = drive_report(emu, &report);
+    assert_eq!(drive["reached_op"], true, "{drive}");
+}

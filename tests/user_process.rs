@@ -33,17 +33,8 @@ fn first_difference(a: &Path, b: &Path, streams: &[&str]) -> Option<(String, usi
     None
 }
 
-/// The EMPS cascade written as a user's controller — in Rust (`examples/cascade-rust`), in C
-/// against libhil_node (`examples/cascade-c`), in Python through the `hil` package
-/// (`examples/cascade-python`) — with nothing of hil but the node library, gives
-/// in lockstep the very bytes of the built-in cascade: same sensor, same commands (all four
-/// signals), same reference, same truth. Each example's `loop.toml` runs as it is, building
-/// what it needs.
-#[test]
-fn the_users_cascade_in_rust_c_and_python_is_bit_identical_to_the_built_in_one() {
-    let _turn = examples_one_at_a_time();
-    let dir = scratch("user-cascade");
-    let ticks = "3000";
+/// `hil up` of the built-in EMPS loop (cascade, emps-train), for comparison.
+fn builtin_emps_loop(dir: &Path, ticks: &str, name: &str) -> std::path::PathBuf {
     let builtin = dir.join("builtin");
     hil_ok(&[
         "up",
@@ -56,13 +47,28 @@ fn the_users_cascade_in_rust_c_and_python_is_bit_identical_to_the_built_in_one()
         "--controller",
         "cascade",
         "--loop",
-        &loop_name("builtin-cascade"),
+        &loop_name(name),
         "--ticks",
         ticks,
         "--out",
         builtin.to_str().unwrap(),
         "--quiet",
     ]);
+    builtin
+}
+
+/// The EMPS cascade written as a user's controller — in Rust (`examples/cascade-rust`), in C
+/// against libhil_node (`examples/cascade-c`), in Python through the `hil` package
+/// (`examples/cascade-python`) — with nothing of hil but the node library, gives
+/// in lockstep the very bytes of the built-in cascade: same sensor, same commands (all four
+/// signals), same reference, same truth. Each example's `loop.toml` runs as it is, building
+/// what it needs.
+#[test]
+fn the_users_cascade_in_rust_c_and_python_is_bit_identical_to_the_built_in_one() {
+    let _turn = examples_one_at_a_time();
+    let dir = scratch("user-cascade");
+    let ticks = "3000";
+    let builtin = builtin_emps_loop(&dir, ticks, "builtin-cascade");
     for example in ["cascade-rust", "cascade-c", "cascade-python"] {
         let file = repo_file(&format!("examples/{example}/loop.toml"));
         let user = dir.join(example);
@@ -279,30 +285,6 @@ fn a_declared_parameter_of_a_users_controller_changes_at_its_tick() {
     assert_eq!(changes, [(1000, "ctrl.gain", 0.5, 2.0)]);
 }
 
-/// `hil up` of the built-in EMPS loop (cascade, emps-train), for comparison.
-fn builtin_emps_loop(dir: &Path, ticks: &str) -> std::path::PathBuf {
-    let builtin = dir.join("builtin");
-    hil_ok(&[
-        "up",
-        "--plant",
-        "sim",
-        "--rig",
-        "emps",
-        "--scenario",
-        "emps-train",
-        "--controller",
-        "cascade",
-        "--loop",
-        &loop_name("builtin-emps"),
-        "--ticks",
-        ticks,
-        "--out",
-        builtin.to_str().unwrap(),
-        "--quiet",
-    ]);
-    builtin
-}
-
 /// A plant model of the user's in the plant's place is the loop's clock master like the
 /// built-in plant: the EMPS axis in Python (`examples/plant-python`, nothing of hil but the
 /// `hil` package), in C (`examples/plant-c`, against libhil_node) and the rig's own
@@ -314,7 +296,7 @@ fn a_users_plant_in_python_c_and_rust_is_bit_identical_to_the_built_in_one() {
     let _turn = examples_one_at_a_time();
     let dir = scratch("user-plant");
     let ticks = "3000";
-    let builtin = builtin_emps_loop(&dir, ticks);
+    let builtin = builtin_emps_loop(&dir, ticks, "builtin-plant");
     let program = env!("CARGO_BIN_EXE_hil-test-misbehaving");
     let rust = dir.join("rust-loop.toml");
     std::fs::write(

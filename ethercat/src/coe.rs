@@ -9,6 +9,7 @@
 use crate::od::{Abort, ObjectDictionary};
 
 const MAILBOX_HEADER: usize = 6;
+const TYPE_ERROR: u8 = 0;
 const TYPE_COE: u8 = 3;
 const SERVICE_SDO_REQUEST: u16 = 2;
 const SERVICE_SDO_RESPONSE: u16 = 3;
@@ -26,6 +27,31 @@ pub enum MailboxError {
     NotCoe(u8),
     #[error("CoE service {0} is not an SDO request")]
     NotSdoRequest(u16),
+}
+
+impl MailboxError {
+    /// The mailbox error's detail code (ETG.1000.4 §5.6, "MBXERR_…").
+    pub fn detail(&self) -> u16 {
+        match self {
+            MailboxError::Short(_) => 0x0006,         // size too short
+            MailboxError::Length { .. } => 0x0008,    // invalid size
+            MailboxError::NotCoe(_) => 0x0002,        // unsupported protocol
+            MailboxError::NotSdoRequest(_) => 0x0004, // service not supported
+        }
+    }
+}
+
+/// The mailbox error a device answers a request it cannot serve with (mailbox type 0, type
+/// 1, the detail), sized to `response_window`: the MainDevice hears at once why, instead of
+/// waiting for an answer that never comes.
+pub fn refusal(request: &[u8], response_window: usize, error: &MailboxError) -> Vec<u8> {
+    let counter = request.get(5).map_or(0, |b| b >> 4);
+    let mut response = vec![0u8; response_window.max(MAILBOX_HEADER + 4)];
+    response[0..2].copy_from_slice(&4u16.to_le_bytes());
+    response[5] = TYPE_ERROR | (counter << 4);
+    response[6..8].copy_from_slice(&1u16.to_le_bytes());
+    response[8..10].copy_from_slice(&error.detail().to_le_bytes());
+    response
 }
 
 /// Answers one SDO request held in `request` (the whole SM0 window); the response, sized to
@@ -68,18 +94,23 @@ pub fn serve(
         2 => upload(od, index, sub, command, max_data),
         _ => Err(Abort::UnknownCommand),
     };
-    let sdo = answer.unwrap_or_else(|abort| {
-        let mut b = vec![0x80];
-        b.extend_from_slice(&index.to_le_bytes());
-        b.push(sub);
-        b.extend_from_slice(&abort.code().to_le_bytes());
-        b
-    });
+    // An abort travels as an SDO request (ETG.1000.6 §5.6.2.7.1), as real devices send it:
+    // SOEM reads a response whose service is "SDO response" as data, whatever its command.
+    let (service, sdo) = match answer {
+        Ok(sdo) => (SERVICE_SDO_RESPONSE, sdo),
+        Err(abort) => {
+            let mut b = vec![0x80];
+            b.extend_from_slice(&index.to_le_bytes());
+            b.push(sub);
+            b.extend_from_slice(&abort.code().to_le_bytes());
+            (SERVICE_SDO_REQUEST, b)
+        }
+    };
     let mut response = vec![0u8; response_window.max(MAILBOX_HEADER + 2 + sdo.len())];
     let length = (2 + sdo.len()) as u16;
     response[0..2].copy_from_slice(&length.to_le_bytes());
     response[5] = TYPE_COE | (counter << 4);
-    response[6..8].copy_from_slice(&(SERVICE_SDO_RESPONSE << 12).to_le_bytes());
+    response[6..8].copy_from_slice(&(service << 12).to_le_bytes());
     response[8..8 + sdo.len()].copy_from_slice(&sdo);
     Ok(response)
 }
@@ -241,6 +272,7 @@ mod tests {
             pad(b, 128)
         };
         let code = |answer: &[u8]| {
+            assert_eq!(&answer[6..8], &[0x00, 0x20], "an abort is an SDO request");
             assert_eq!(answer[8], 0x80);
             u32::from_le_bytes([answer[12], answer[13], answer[14], answer[15]])
         };
@@ -259,5 +291,20 @@ mod tests {
             Err(MailboxError::NotCoe(4))
         );
         assert!(serve(&[0; 4], 128, &mut od, true).is_err());
+    }
+
+    /// A request the device cannot serve (SDO information, here) is answered with a mailbox
+    /// error saying so, as SOES does, with the request's counter.
+    #[test]
+    fn an_unserved_request_gets_a_mailbox_error() {
+        let mut sdo_info = pad(hex("0a00 0000 00 23 0080 01 00 0000 0000"), 128);
+        let error = serve(&sdo_info, 128, &mut od(), true).unwrap_err();
+        assert_eq!(error, MailboxError::NotSdoRequest(8));
+        let answer = refusal(&sdo_info, 128, &error);
+        assert_eq!(&answer[..10], &hex("0400 0000 00 20 0100 0400")[..]);
+        assert_eq!(answer.len(), 128);
+        sdo_info[5] = 0x24; // not CoE
+        let error = serve(&sdo_info, 128, &mut od(), true).unwrap_err();
+        assert_eq!(&refusal(&sdo_info, 128, &error)[8..10], &[0x02, 0x00]);
     }
 }

@@ -95,6 +95,11 @@ const REG_SII_ADDRESS: usize = 0x0504;
 const REG_SII_DATA: usize = 0x0508;
 const REG_FMMU: usize = 0x0600;
 const REG_SM: usize = 0x0800;
+/// SM1's activate byte (the MainDevice's) and PDI control byte (the device's).
+const REG_SM1_ACTIVATE: usize = REG_SM + 8 + 6;
+const REG_SM1_PDI_CONTROL: usize = REG_SM + 8 + 7;
+/// The mailbox repeat request (activate) and its acknowledgement (PDI control).
+const SM_REPEAT: u8 = 0x02;
 const REG_DC_RECEIVE: usize = 0x0900;
 const REG_DC_SYSTEM_TIME: usize = 0x0910;
 const REG_DC_RECEIVE_EPU: usize = 0x0918;
@@ -108,8 +113,10 @@ pub struct EscCounts {
     /// Frames refused as malformed (not answered).
     pub malformed: u64,
     pub mailbox_requests: u64,
-    /// Mailbox requests that were not CoE SDO requests (not answered).
+    /// Mailbox requests that were not CoE SDO requests (answered with a mailbox error).
     pub mailbox_refused: u64,
+    /// Answers offered again on the MainDevice's repeat request.
+    pub mailbox_repeats: u64,
     pub output_writes: u64,
     /// AL transitions refused, with the code of the last.
     pub refused_transitions: u64,
@@ -419,6 +426,7 @@ impl<A: Application> Esc<A> {
                 }
             }
         }
+        let repeat_before = self.mem[REG_SM1_ACTIVATE] & SM_REPEAT;
         for (i, &b) in data.iter().enumerate() {
             let a = address + i;
             if !read_only(a) {
@@ -426,13 +434,20 @@ impl<A: Application> Esc<A> {
             }
         }
         let touches = |from: usize, to: usize| address < to && end > from;
-        if touches(REG_SM, REG_SM + 8 * SM_COUNT) {
-            // A sync manager configured anew starts with an empty mailbox.
-            for n in 0..SM_COUNT {
-                if touches(REG_SM + 8 * n, REG_SM + 8 * n + 8) {
-                    self.mailbox_full[n] = false;
-                }
+        // A sync manager configured anew (its start, length or control) starts with an empty
+        // mailbox.
+        for n in 0..SM_COUNT {
+            if touches(REG_SM + 8 * n, REG_SM + 8 * n + 5) {
+                self.mailbox_full[n] = false;
             }
+        }
+        // The MainDevice that missed an answer toggles SM1's repeat bit: the answer is offered
+        // again, and the toggle acknowledged in SM1's PDI control byte (ETG.1000.4 §6.7.2).
+        let repeat = self.mem[REG_SM1_ACTIVATE] & SM_REPEAT;
+        if touches(REG_SM1_ACTIVATE, REG_SM1_ACTIVATE + 1) && repeat != repeat_before {
+            self.counts.mailbox_repeats += 1;
+            self.mailbox_full[1] = true;
+            self.mem[REG_SM1_PDI_CONTROL] = (self.mem[REG_SM1_PDI_CONTROL] & !SM_REPEAT) | repeat;
         }
         let outputs = self.sm(2);
         if outputs.enabled
@@ -496,10 +511,12 @@ impl<A: Application> Esc<A> {
 
     fn al_control(&mut self, control: u16) {
         let acknowledge = control & 0x0010 != 0;
-        if self.error && !acknowledge {
+        let requested = (control & 0x000F) as u8;
+        // While the error indication is set only an acknowledged request is taken, or one for
+        // INIT, which clears it (as SOES does: a MainDevice closing the bus asks for INIT).
+        if self.error && !acknowledge && AlState::from_code(requested) != Some(AlState::Init) {
             return;
         }
-        let requested = (control & 0x000F) as u8;
         match self.transition(requested) {
             Ok(state) => {
                 let changed = state != self.state;
@@ -593,15 +610,16 @@ impl<A: Application> Esc<A> {
             self.counts.mailbox_requests += 1;
             let request = self.window(MAILBOX_OUT, MAILBOX_BYTES).to_vec();
             let pre_op = self.state == AlState::PreOp;
-            match coe::serve(&request, usize::from(MAILBOX_BYTES), &mut self.od, pre_op) {
-                Ok(response) => {
-                    let at = usize::from(MAILBOX_IN);
-                    let n = response.len().min(usize::from(MAILBOX_BYTES));
-                    self.mem[at..at + n].copy_from_slice(&response[..n]);
-                    self.mailbox_full[1] = true;
-                }
-                Err(_) => self.counts.mailbox_refused += 1,
-            }
+            let window = usize::from(MAILBOX_BYTES);
+            let response =
+                coe::serve(&request, window, &mut self.od, pre_op).unwrap_or_else(|error| {
+                    self.counts.mailbox_refused += 1;
+                    coe::refusal(&request, window, &error)
+                });
+            let at = usize::from(MAILBOX_IN);
+            let n = response.len().min(window);
+            self.mem[at..at + n].copy_from_slice(&response[..n]);
+            self.mailbox_full[1] = true;
         }
         if std::mem::take(&mut self.outputs_written) && self.state >= AlState::SafeOp {
             self.counts.output_writes += 1;
@@ -695,7 +713,7 @@ fn read_only(a: usize) -> bool {
     a < 0x0010
         || (REG_DL_STATUS..REG_DL_STATUS + 2).contains(&a)
         || (REG_AL_STATUS..REG_AL_STATUS + 6).contains(&a)
-        || (REG_SM..REG_SM + 8 * SM_COUNT).contains(&a) && (a - REG_SM) % 8 == 5
+        || (REG_SM..REG_SM + 8 * SM_COUNT).contains(&a) && matches!((a - REG_SM) % 8, 5 | 7)
         || (REG_DC_RECEIVE..REG_DC_OFFSET).contains(&a)
 }
 
@@ -899,6 +917,32 @@ mod tests {
         assert_eq!(status[0] & 0x08, 0, "reading the last byte empties it");
         let (_, wkc) = send(&mut esc, Command::Fprd, MAILBOX_IN, &request);
         assert_eq!(wkc, 0, "an empty mailbox gives no access");
+        // A MainDevice that lost the answer toggles the repeat bit (SOEM writes the status
+        // and activate bytes as one word): the answer comes again, the toggle acknowledged.
+        let (sm1, _) = send(&mut esc, Command::Fprd, 0x080D, &[0, 0, 0]);
+        send(&mut esc, Command::Fpwr, 0x080D, &[sm1[0], sm1[1] ^ 0x02]);
+        let (sm1_after, _) = send(&mut esc, Command::Fprd, 0x080D, &[0, 0, 0]);
+        assert_eq!(sm1_after[0] & 0x08, 0x08, "the answer is offered again");
+        assert_eq!(
+            sm1_after[2] & 0x02,
+            (sm1[1] ^ 0x02) & 0x02,
+            "the toggle acknowledged"
+        );
+        let (again, wkc) = send(&mut esc, Command::Fprd, MAILBOX_IN, &request);
+        assert_eq!((wkc, &again[..16]), (1, &answer[..16]));
+        assert_eq!(esc.counts.mailbox_repeats, 1);
+    }
+
+    /// While a refusal's error indication is set, a request for INIT without acknowledge is
+    /// taken and clears it (SOES's behaviour; a MainDevice closing the bus sends it).
+    #[test]
+    fn a_request_for_init_clears_the_error_indication() {
+        let mut esc = device();
+        assert_eq!(
+            al(&mut esc, 0x0002),
+            (0x0011, al_code::INVALID_MAILBOX_CONFIG)
+        );
+        assert_eq!(al(&mut esc, 0x0001), (0x0001, 0));
     }
 
     /// The default mapping of one input, one sensor: 14 bytes out, 20 in.

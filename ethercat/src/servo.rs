@@ -12,6 +12,7 @@ use crate::sii::Identity;
 pub const DEVICE_TYPE: u16 = 0x1000;
 pub const DEVICE_NAME: u16 = 0x1008;
 pub const IDENTITY: u16 = 0x1018;
+pub const ERROR_REGISTER: u16 = 0x1001;
 pub const SM_TYPES: u16 = 0x1C00;
 pub const RXPDO: u16 = 0x1600;
 pub const TXPDO: u16 = 0x1A00;
@@ -19,6 +20,8 @@ pub const RXPDO_ASSIGN: u16 = 0x1C12;
 pub const TXPDO_ASSIGN: u16 = 0x1C13;
 /// Sync manager 2 parameters: :01 synchronisation type, :02 cycle time in ns.
 pub const SM2_PARAMETERS: u16 = 0x1C32;
+/// Sync manager 3 parameters, the same for the inputs.
+pub const SM3_PARAMETERS: u16 = 0x1C33;
 pub const ERROR_CODE: u16 = 0x603F;
 pub const CONTROLWORD: u16 = 0x6040;
 pub const STATUSWORD: u16 = 0x6041;
@@ -75,6 +78,14 @@ pub fn dictionary(
         0,
         Object::new("device type", U32, ReadOnly, Unmapped),
         &0x0002_0192u32.to_le_bytes(),
+    );
+    // CiA 301's mandatory error register: no error while the drive serves the bus (a fault
+    // shows in the statusword and 0x603F).
+    od.insert(
+        ERROR_REGISTER,
+        0,
+        Object::new("error register", U8, ReadOnly, Unmapped),
+        &[0],
     );
     let name_bytes = name.as_bytes();
     od.insert(
@@ -149,24 +160,27 @@ pub fn dictionary(
             );
         }
     }
-    od.insert(
-        SM2_PARAMETERS,
-        0,
-        Object::new("entries", U8, ReadOnly, Unmapped),
-        &[2],
-    );
-    od.insert(
-        SM2_PARAMETERS,
-        1,
-        Object::new("synchronisation type", U16, ReadWrite, Unmapped),
-        &SYNC_SM2.to_le_bytes(),
-    );
-    od.insert(
-        SM2_PARAMETERS,
-        2,
-        Object::new("cycle time [ns]", U32, ReadWrite, Unmapped),
-        &1_000_000u32.to_le_bytes(),
-    );
+    // The outputs' sync manager and the inputs' one, both synchronised to the SM2 event.
+    for parameters in [SM2_PARAMETERS, SM3_PARAMETERS] {
+        od.insert(
+            parameters,
+            0,
+            Object::new("entries", U8, ReadOnly, Unmapped),
+            &[2],
+        );
+        od.insert(
+            parameters,
+            1,
+            Object::new("synchronisation type", U16, ReadWrite, Unmapped),
+            &SYNC_SM2.to_le_bytes(),
+        );
+        od.insert(
+            parameters,
+            2,
+            Object::new("cycle time [ns]", U32, ReadWrite, Unmapped),
+            &1_000_000u32.to_le_bytes(),
+        );
+    }
     od.insert(
         ERROR_CODE,
         0,

@@ -38,8 +38,11 @@ const CATEGORY_FMMU: u16 = 40;
 const CATEGORY_SYNC_MANAGER: u16 = 41;
 const CATEGORY_END: u16 = 0xFFFF;
 const MAILBOX_COE: u16 = 0x0004;
-/// CoE details in the General category: SDO info, PDO assign, PDO config, upload at start-up.
-const COE_DETAILS: u8 = 0x01 | 0x02 | 0x04 | 0x08;
+/// CoE details in the General category (ETG.2010): bit 0 SDO, 1 SDO information, 2 PDO
+/// assign, 3 PDO configuration, 4 upload at start-up, 5 complete access. This device serves
+/// SDOs, and PDO assignment and configuration through them; no SDO information, no complete
+/// access (a MainDevice that asks for them gets a mailbox error or an abort).
+const COE_DETAILS: u8 = 0x01 | 0x04 | 0x08;
 
 /// The whole EEPROM of a device, as words.
 pub fn build(layout: &SiiLayout) -> Vec<u16> {

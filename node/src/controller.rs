@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use hil_contract::parameters::{ParameterChange, ParameterOwner, ParameterRequest};
 use hil_contract::sizing::DRAIN_BUFFER;
-use hil_contract::{CommandSample, EndFault, Frame, ReferenceSample, Role, SensorSample, Stream};
+use hil_contract::{CommandSample, Frame, ReferenceSample, Role, SensorSample, Stream};
 use hil_plan::Plan;
 use hil_plan::settings::Mode;
 use hil_runtime::report::{Details, ProcessReport, ProgressReports};
@@ -15,8 +15,9 @@ use hil_transport::clock::{RealtimeGrant, request_realtime, sleep_until_ns};
 use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
 use hil_transport::ports::Received;
 use hil_transport::stop::StopFlag;
-use hil_transport::{Inbox, IpcError, LoopNode, Outbox, WaitPolicy};
+use hil_transport::{Inbox, IpcError, LoopNode, WaitPolicy};
 
+use crate::own_stream::OwnStream;
 use crate::{LoopInfo, NodeError, Started, load_plan, write_report};
 
 /// How the node waits and what it asks of the host.
@@ -104,10 +105,9 @@ impl Anticipation {
 pub struct ControllerNode {
     sensors: Inbox<SensorSample>,
     references: Inbox<ReferenceSample>,
-    commands: Outbox<CommandSample>,
+    commands: OwnStream<CommandSample>,
     requests: RequestSubscriber,
     changes: ChangePublisher,
-    progress: ProgressReports,
     _node: LoopNode,
     info: LoopInfo,
     /// A controller of the user's: its declared parameters, changed by the loop at tick
@@ -121,8 +121,6 @@ pub struct ControllerNode {
     dt_ns: u64,
     schedule: Anticipation,
     grant: Option<RealtimeGrant>,
-    /// The command stream has ended (the loop ended, or this process ended it).
-    ended: bool,
     report: Option<PathBuf>,
     reported: bool,
 }
@@ -159,10 +157,14 @@ impl ControllerNode {
         let sensors = node.inbox::<SensorSample>(Some(layouts.sensor.len()), DRAIN_BUFFER, true)?;
         let references =
             node.inbox::<ReferenceSample>(Some(layouts.reference.len()), DRAIN_BUFFER, false)?;
-        let commands = node.outbox::<CommandSample>(true)?;
+        let commands = OwnStream::new(
+            node.outbox::<CommandSample>(true)?,
+            ProgressReports::new(&node, Stream::Command)?,
+            Role::Controller,
+            settings.dt_ns(),
+        );
         let requests = node.parameter_requests_in()?;
         let changes = node.parameter_changes_out()?;
-        let progress = ProgressReports::new(&node, Stream::Command)?;
         let realtime = settings.mode == Mode::Realtime;
         let grant = realtime.then(|| request_realtime(options.fifo_priority));
         let running = WaitPolicy {
@@ -179,7 +181,6 @@ impl ControllerNode {
             commands,
             requests,
             changes,
-            progress,
             _node: node,
             info: LoopInfo::of_plan(plan, Role::Controller),
             parameters: plan
@@ -206,7 +207,6 @@ impl ControllerNode {
             dt_ns: settings.dt_ns(),
             schedule: Anticipation::default(),
             grant,
-            ended: false,
             report: options.report,
             reported: false,
         })
@@ -228,7 +228,7 @@ impl ControllerNode {
     // Not `Iterator::next`: a tick can fail, and the end of the loop is not an error.
     #[allow(clippy::should_implement_trait)]
     pub fn next(&mut self) -> Result<Option<Tick>, NodeError> {
-        if self.ended {
+        if self.commands.closed() {
             return Ok(None);
         }
         let sensor = match self.next_sensor() {
@@ -313,7 +313,7 @@ impl ControllerNode {
             Ok(None) => unreachable!("no deadline was given"),
             Err(IpcError::Stopped) => {
                 // A stop asked of this process: the clock master ends the loop, not this side.
-                self.ended = true;
+                self.commands.leave();
                 return Ok(None);
             }
             Err(e) => return Err(e),
@@ -337,11 +337,7 @@ impl ControllerNode {
                 expected: self.info.command.len(),
             });
         }
-        self.commands
-            .send(Frame::new(tick, tick * self.dt_ns, command))?;
-        self.progress
-            .sent(self.commands.sent(), self.commands.backpressure_events())?;
-        Ok(())
+        Ok(self.commands.send(tick, command)?)
     }
 
     /// The next `hil set` request addressed to the controller, in arrival order, for a
@@ -364,25 +360,14 @@ impl ControllerNode {
 
     /// Ends the command stream after `ticks` commands, as the loop's end asks.
     fn end(&mut self, ticks: u64) -> Result<(), NodeError> {
-        self.ended = true;
-        self.commands.send(Frame::end(ticks, ticks * self.dt_ns))?;
-        Ok(())
+        Ok(self.commands.end(ticks)?)
     }
 
     /// A rejected sample: the command stream ends with the fault recorded in its end marker,
     /// so that the plant stops applying commands and the recording says why; then the error.
+    /// A lost peer ends the stream without one: the clock master says so on its own.
     fn end_on_fault(&mut self, error: IpcError, tick: u64) -> NodeError {
-        // The loop is broken; its clock master says so on its own.
-        self.ended = true;
-        if let IpcError::Frame(fault) = &error {
-            let _ = self.commands.send(Frame::end_with_fault(
-                self.commands.sent(),
-                tick * self.dt_ns,
-                Role::Controller,
-                fault,
-            ));
-        }
-        error.into()
+        self.commands.end_on_fault(error, tick).into()
     }
 
     /// Writes the process's counts for the loop's summary, when a place was given; once.
@@ -415,21 +400,9 @@ impl ControllerNode {
 }
 
 impl Drop for ControllerNode {
-    /// A program that lets go of its node before the loop's end (it returned, or `finish`ed
-    /// early) ends its stream saying so, so that the loop ends at once with that fault in
-    /// every recording, rather than the clock master finding a publisher gone.
+    /// A program that just returns is counted; its command stream then ends early, saying so
+    /// ([`OwnStream`]).
     fn drop(&mut self) {
-        if !self.ended {
-            let after = self.commands.sent();
-            let _ = self.commands.send(Frame::end_with(
-                after,
-                after * self.dt_ns,
-                &EndFault::EndedEarly {
-                    role: Role::Controller,
-                    after,
-                },
-            ));
-        }
         if let Err(e) = self.write_report() {
             eprintln!("hil-node: {e}");
         }

@@ -24,6 +24,7 @@
 
 mod controller;
 mod info;
+mod own_stream;
 mod plant;
 mod reference;
 

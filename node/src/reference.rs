@@ -13,14 +13,15 @@ use std::time::Duration;
 
 use hil_contract::parameters::ParameterOwner;
 use hil_contract::sizing::DRAIN_BUFFER;
-use hil_contract::{EndFault, Frame, ReferenceSample, Role, SensorSample, Stream};
+use hil_contract::{Frame, ReferenceSample, Role, SensorSample, Stream};
 use hil_plan::Plan;
 use hil_runtime::report::{Details, ProcessReport, ProgressReports};
 use hil_runtime::step::ProcessParameters;
 use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
 use hil_transport::stop::StopFlag;
-use hil_transport::{Inbox, IpcError, LivenessWatch, LoopNode, Outbox};
+use hil_transport::{Inbox, IpcError, LivenessWatch, LoopNode};
 
+use crate::own_stream::OwnStream;
 use crate::{LoopInfo, NodeError, Options, Started, load_plan, write_report};
 
 /// How long the node rests when the loop has not let it publish further: the lookahead
@@ -52,10 +53,9 @@ impl ReferenceTick {
 /// A process in the reference generator's place. The ports drop before the node.
 pub struct ReferenceNode {
     sensors: Inbox<SensorSample>,
-    references: Outbox<ReferenceSample>,
+    references: OwnStream<ReferenceSample>,
     requests: RequestSubscriber,
     changes: ChangePublisher,
-    progress: ProgressReports,
     node: LoopNode,
     info: LoopInfo,
     parameters: ProcessParameters,
@@ -68,7 +68,6 @@ pub struct ReferenceNode {
     latest: Option<Frame>,
     /// The tick offered last and not yet answered.
     offered: Option<u64>,
-    ended: bool,
     report: Option<std::path::PathBuf>,
     reported: bool,
 }
@@ -103,8 +102,12 @@ impl ReferenceNode {
         // buffer: a full buffer would hold the plant back.
         let sensors =
             node.inbox::<SensorSample>(Some(plan.layouts.sensor.len()), DRAIN_BUFFER, false)?;
-        let references = node.outbox::<ReferenceSample>(false)?;
-        let progress = ProgressReports::new(&node, Stream::Reference)?;
+        let references = OwnStream::new(
+            node.outbox::<ReferenceSample>(false)?,
+            ProgressReports::new(&node, Stream::Reference)?,
+            Role::ReferenceGenerator,
+            settings.dt_ns(),
+        );
         let requests = node.parameter_requests_in()?;
         let changes = node.parameter_changes_out()?;
         Ok(ReferenceNode {
@@ -112,7 +115,6 @@ impl ReferenceNode {
             references,
             requests,
             changes,
-            progress,
             info: LoopInfo::of_plan(plan, Role::ReferenceGenerator),
             parameters: ProcessParameters::new(
                 plan,
@@ -128,7 +130,6 @@ impl ReferenceNode {
             peer_timeout: hil_transport::WaitPolicy::default().peer_timeout,
             latest: None,
             offered: None,
-            ended: false,
             report: options.report,
             reported: false,
             node,
@@ -148,7 +149,7 @@ impl ReferenceNode {
         let mut watch = LivenessWatch::new(self.node.loop_name());
         let mut silent_since = std::time::Instant::now();
         loop {
-            if self.ended {
+            if self.references.closed() {
                 return Ok(None);
             }
             let seen = self.sensors.received();
@@ -174,7 +175,7 @@ impl ReferenceNode {
             }
             if self.stop.is_set() {
                 // A stop asked of this process: the clock master ends the loop, not this side.
-                self.ended = true;
+                self.references.leave();
                 return Ok(None);
             }
             let timeout = if self.latest.is_none() {
@@ -254,13 +255,8 @@ impl ReferenceNode {
                 expected: self.info.reference.len(),
             });
         }
-        self.references
-            .send(Frame::new(tick, tick * self.dt_ns, reference))?;
+        self.references.send(tick, reference)?;
         self.offered = None;
-        self.progress.sent(
-            self.references.sent(),
-            self.references.backpressure_events(),
-        )?;
         Ok(())
     }
 
@@ -272,25 +268,15 @@ impl ReferenceNode {
     /// Ends the reference stream as the loop's end asks. The end marker carries the number
     /// of references published, which runs ahead of the loop's length by up to the lookahead.
     fn end(&mut self) -> Result<(), IpcError> {
-        self.ended = true;
         let n = self.references.sent();
-        self.references.send(Frame::end(n, n * self.dt_ns))
+        self.references.end(n)
     }
 
     /// A broken sample or a lost plant: the stream ends with the fault in its end marker when
     /// it is one, so that the recording says why; then the error.
     fn end_on_fault(&mut self, error: IpcError) -> NodeError {
-        self.ended = true;
-        if let IpcError::Frame(fault) = &error {
-            let n = self.references.sent();
-            let _ = self.references.send(Frame::end_with_fault(
-                n,
-                n * self.dt_ns,
-                Role::ReferenceGenerator,
-                fault,
-            ));
-        }
-        error.into()
+        let n = self.references.sent();
+        self.references.end_on_fault(error, n).into()
     }
 
     /// Writes the process's counts for the loop's summary, when a place was given; once.
@@ -319,20 +305,9 @@ impl ReferenceNode {
 }
 
 impl Drop for ReferenceNode {
-    /// A program that lets go of its node before the loop's end ends its stream saying so,
-    /// so that the loop ends at once with that fault in every recording.
+    /// A program that just returns is counted; its reference stream then ends early, saying
+    /// so ([`OwnStream`]).
     fn drop(&mut self) {
-        if !self.ended {
-            let after = self.references.sent();
-            let _ = self.references.send(Frame::end_with(
-                after,
-                after * self.dt_ns,
-                &EndFault::EndedEarly {
-                    role: Role::ReferenceGenerator,
-                    after,
-                },
-            ));
-        }
         if let Err(e) = self.write_report() {
             eprintln!("hil-node: {e}");
         }

@@ -25,6 +25,25 @@ impl Fault {
     fn at(&self, tick: u64, kind: &str) -> bool {
         tick == self.at && self.kind == kind
     }
+
+    /// The sample `values` of `tick` as the program sends it: the tick it names, or `None`
+    /// when the program returns instead (it may also abort here).
+    fn misbehave(&self, tick: u64, values: &mut [f64]) -> Option<u64> {
+        if self.at(tick, "crash") {
+            std::process::abort();
+        }
+        if self.at(tick, "exit") {
+            return None;
+        }
+        if self.at(tick, "nan") {
+            values[0] = f64::NAN;
+        }
+        Some(if self.at(tick, "wrong-tick") {
+            tick - 1
+        } else {
+            tick
+        })
+    }
 }
 
 fn main() -> ExitCode {
@@ -65,19 +84,9 @@ fn controller(fault: &Fault) -> Result<(), hil_node::NodeError> {
     while let Some(tick) = node.next()? {
         let k = gain.and_then(|i| node.parameter(i)).unwrap_or(0.5);
         command[0] = k * (tick.reference()[wanted] - tick.sensor()[position]);
-        let mut named = tick.k;
-        if fault.at(tick.k, "crash") {
-            std::process::abort();
-        }
-        if fault.at(tick.k, "exit") {
+        let Some(named) = fault.misbehave(tick.k, &mut command) else {
             return Ok(());
-        }
-        if fault.at(tick.k, "nan") {
-            command[0] = f64::NAN;
-        }
-        if fault.at(tick.k, "wrong-tick") {
-            named = tick.k - 1;
-        }
+        };
         node.send(named, &command)?;
     }
     Ok(())
@@ -91,19 +100,9 @@ fn reference(fault: &Fault) -> Result<(), hil_node::NodeError> {
     while let Some(tick) = node.next()? {
         let a = amplitude.and_then(|i| node.parameter(i)).unwrap_or(0.05);
         reference[0] = a * (2.0 * std::f64::consts::PI * 0.5 * tick.time_s).sin();
-        let mut named = tick.k;
-        if fault.at(tick.k, "crash") {
-            std::process::abort();
-        }
-        if fault.at(tick.k, "exit") {
+        let Some(named) = fault.misbehave(tick.k, &mut reference) else {
             return Ok(());
-        }
-        if fault.at(tick.k, "nan") {
-            reference[0] = f64::NAN;
-        }
-        if fault.at(tick.k, "wrong-tick") {
-            named = tick.k - 1;
-        }
+        };
         node.send(named, &reference)?;
     }
     Ok(())

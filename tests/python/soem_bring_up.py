@@ -1,0 +1,90 @@
+"""An independent EtherCAT master (SOEM, through pysoem) against a SubDevice on IFACE: finds it,
+reads its identity and standard objects by SDO, reads an object it does not have (which must
+come back as an SDO abort), maps its process data, and brings it to OP while exchanging process
+data every millisecond, as SOEM's own examples do. Prints one JSON object with what it saw;
+exits 1 (with the reason on stderr) when SOEM cannot do one of these.
+
+usage: soem_bring_up.py IFACE
+"""
+
+import json
+import struct
+import sys
+import threading
+import time
+
+import pysoem
+
+
+def main() -> int:
+    iface = sys.argv[1]
+    master = pysoem.Master()
+    master.open(iface)
+    seen: dict = {}
+    try:
+        found = master.config_init()
+        seen["subdevices"] = found
+        if found != 1:
+            print(f"soem_bring_up: {found} SubDevices on {iface}, expected 1", file=sys.stderr)
+            return 1
+        drive = master.slaves[0]
+        seen["name"] = drive.name
+        seen["sii_identity"] = [drive.man, drive.id, drive.rev]
+        u32 = lambda index, sub: struct.unpack("<I", drive.sdo_read(index, sub, 4))[0]
+        seen["identity"] = [u32(0x1018, sub) for sub in (1, 2, 3, 4)]
+        seen["device_type"] = u32(0x1000, 0)
+        seen["supported_modes"] = u32(0x6502, 0)
+        seen["error_register"] = drive.sdo_read(0x1001, 0, 1)[0]
+        try:
+            drive.sdo_read(0x2FFF, 0)
+            seen["missing_object"] = "answered"
+        except pysoem.SdoError as e:
+            seen["missing_object"] = {"abort_code": e.abort_code, "index": e.index}
+        seen["io_bytes"] = master.config_map()
+        seen["outputs"] = len(drive.output)
+        seen["inputs"] = len(drive.input)
+        seen["safe_op"] = master.state_check(pysoem.SAFEOP_STATE, 50_000) == pysoem.SAFEOP_STATE
+        cycling = True
+        counts = {"cycles": 0, "wkc": set()}
+
+        def exchange() -> None:
+            while cycling:
+                master.send_processdata()
+                counts["wkc"].add(master.receive_processdata(2_000))
+                counts["cycles"] += 1
+                time.sleep(0.001)
+
+        cycle = threading.Thread(target=exchange)
+        cycle.start()
+        try:
+            master.state = pysoem.OP_STATE
+            master.write_state()
+            for _ in range(40):
+                if master.state_check(pysoem.OP_STATE, 50_000) == pysoem.OP_STATE:
+                    break
+            seen["op"] = master.read_state() == pysoem.OP_STATE
+            seen["al_status_code"] = drive.al_status
+            # A second in OP: the drive's watchdog sees process data every millisecond.
+            time.sleep(1.0)
+            seen["still_op"] = master.read_state() == pysoem.OP_STATE
+            seen["statusword"] = struct.unpack("<H", bytes(drive.input[0:2]))[0]
+        finally:
+            cycling = False
+            cycle.join()
+        seen["cycles"] = counts["cycles"]
+        seen["expected_wkc"] = master.expected_wkc
+        seen["working_counters"] = sorted(counts["wkc"])
+        master.state = pysoem.INIT_STATE
+        master.write_state()
+        seen["init"] = master.state_check(pysoem.INIT_STATE, 50_000) == pysoem.INIT_STATE
+    except Exception as e:  # one line naming what SOEM could not do
+        print(f"soem_bring_up: {type(e).__name__}: {e} (after {json.dumps(seen)})", file=sys.stderr)
+        return 1
+    finally:
+        master.close()
+    print(json.dumps(seen))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
