@@ -78,7 +78,7 @@ pub const MAILBOX_BYTES: u16 = 128;
 pub const OUTPUTS: u16 = 0x1100;
 pub const INPUTS: u16 = 0x1200;
 /// Process data per direction, at most.
-pub const PROCESS_BYTES: usize = 0x100;
+pub const PROCESS_BYTES: usize = od::MAX_PDO_BYTES;
 
 const SM_COUNT: usize = 16;
 const FMMU_COUNT: usize = 16;

@@ -95,6 +95,13 @@ pub enum Abort {
     DeviceState,
     Toggle,
     UnknownCommand,
+    /// The object cannot be mapped into this PDO (CiA 301: 0x06040041).
+    NotMappable,
+    /// The mapping's objects exceed what the PDO can hold (0x06040042).
+    PdoLength,
+    /// A mapping whose bit length is not its object's (0x06040043, general parameter
+    /// incompatibility).
+    Incompatible,
 }
 
 impl Abort {
@@ -110,6 +117,9 @@ impl Abort {
             Abort::NoSubindex => 0x0609_0011,
             Abort::ValueRange => 0x0609_0030,
             Abort::DeviceState => 0x0800_0022,
+            Abort::NotMappable => 0x0604_0041,
+            Abort::PdoLength => 0x0604_0042,
+            Abort::Incompatible => 0x0604_0043,
         }
     }
 }
@@ -173,7 +183,63 @@ impl ObjectDictionary {
         if data.len() < size || data[size..].iter().any(|&b| b != 0) {
             return Err(Abort::LengthMismatch);
         }
+        self.check_pdo_configuration(index, sub, &data[..size])?;
         self.set(index, sub, &data[..size]);
+        Ok(())
+    }
+
+    /// A PDO's mapping or a sync manager's assignment is checked as it is written, as a drive
+    /// does, so that the MainDevice hears which entry is wrong instead of a refused SAFE-OP:
+    /// a mapped entry must exist, be mappable in the PDO's direction and have its object's
+    /// length; a PDO's count may not map more than a process image holds; an assigned PDO must
+    /// exist in the assignment's direction.
+    fn check_pdo_configuration(&self, index: u16, sub: u8, value: &[u8]) -> Result<(), Abort> {
+        let word = |b: &[u8]| b.iter().rev().fold(0u32, |w, &x| (w << 8) | u32::from(x));
+        let direction = |pdo: u16| match pdo {
+            RX_PDOS_FIRST..=RX_PDOS_LAST => Some(Mapping::Rx),
+            TX_PDOS_FIRST..=TX_PDOS_LAST => Some(Mapping::Tx),
+            _ => None,
+        };
+        if let Some(wanted) = direction(index) {
+            if sub == 0 {
+                let count = value[0];
+                let mut bytes = 0usize;
+                for j in 1..=count {
+                    let mapped = Mapped::from_word(self.u32(index, j));
+                    self.check_mapped(mapped, wanted)?;
+                    bytes += usize::from(mapped.bits) / 8;
+                }
+                if bytes > MAX_PDO_BYTES {
+                    return Err(Abort::PdoLength);
+                }
+            } else if word(value) != 0 {
+                self.check_mapped(Mapped::from_word(word(value)), wanted)?;
+            }
+        }
+        let assigns = match index {
+            RX_ASSIGN => Some(Mapping::Rx),
+            TX_ASSIGN => Some(Mapping::Tx),
+            _ => None,
+        };
+        if let Some(wanted) = assigns
+            && sub > 0
+        {
+            let pdo = word(value) as u16;
+            if direction(pdo) != Some(wanted) || self.entry(pdo, 0).is_none() {
+                return Err(Abort::ValueRange);
+            }
+        }
+        Ok(())
+    }
+
+    fn check_mapped(&self, mapped: Mapped, wanted: Mapping) -> Result<(), Abort> {
+        let entry = self.lookup(mapped.index, mapped.sub)?;
+        if entry.mapping != wanted {
+            return Err(Abort::NotMappable);
+        }
+        if usize::from(mapped.bits) != 8 * entry.data_type.bytes() {
+            return Err(Abort::Incompatible);
+        }
         Ok(())
     }
 
@@ -214,6 +280,17 @@ impl ObjectDictionary {
             })
     }
 }
+
+/// The receive PDOs' mapping objects (outputs), and the transmit PDOs' (inputs).
+const RX_PDOS_FIRST: u16 = 0x1600;
+const RX_PDOS_LAST: u16 = 0x17FF;
+const TX_PDOS_FIRST: u16 = 0x1A00;
+const TX_PDOS_LAST: u16 = 0x1BFF;
+/// The sync managers' PDO assignments: outputs (SM2), inputs (SM3).
+const RX_ASSIGN: u16 = 0x1C12;
+const TX_ASSIGN: u16 = 0x1C13;
+/// What the PDOs of one direction may map, in bytes: the emulated device's process image.
+pub const MAX_PDO_BYTES: usize = 0x100;
 
 /// One mapped entry of a PDO: `index << 16 | sub << 8 | bits` (CiA 301 §7.4.8.2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -411,5 +488,49 @@ mod tests {
             process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
             Err(MappingError::Assign { pdo: 0x1601, .. })
         ));
+    }
+
+    /// A MainDevice that writes a mapping or an assignment the device cannot take hears why
+    /// at once, in the abort code a drive answers with, and nothing changes.
+    #[test]
+    fn a_pdo_configuration_is_refused_as_it_is_written() {
+        let mut od = dictionary();
+        let entry = |word: u32| word.to_le_bytes();
+        assert_eq!(
+            od.write(0x1600, 1, &entry(0x6042_0010), true),
+            Err(Abort::NoObject)
+        );
+        assert_eq!(Abort::NotMappable.code(), 0x0604_0041);
+        assert_eq!(
+            od.write(0x1600, 1, &entry(0x6041_0010), true),
+            Err(Abort::NotMappable),
+            "the statusword is an input"
+        );
+        assert_eq!(
+            od.write(0x1600, 1, &entry(0x6040_0020), true),
+            Err(Abort::Incompatible)
+        );
+        assert_eq!(od.u32(0x1600, 1), 0x6040_0010, "nothing changed");
+        // Emptied (count 0, entry 0) and written back, as MainDevices configure a PDO.
+        assert_eq!(od.write(0x1600, 0, &[0], true), Ok(()));
+        assert_eq!(od.write(0x1600, 1, &entry(0), true), Ok(()));
+        assert_eq!(
+            od.write(0x1600, 0, &[1], true),
+            Err(Abort::NoObject),
+            "the count maps an empty entry"
+        );
+        assert_eq!(od.write(0x1600, 1, &entry(0x6040_0010), true), Ok(()));
+        assert_eq!(od.write(0x1600, 0, &[1], true), Ok(()));
+        assert_eq!(
+            od.write(0x1C12, 1, &0x1601u16.to_le_bytes(), true),
+            Err(Abort::ValueRange),
+            "no such PDO"
+        );
+        assert_eq!(
+            od.write(0x1C12, 1, &0x1A00u16.to_le_bytes(), true),
+            Err(Abort::ValueRange),
+            "an input PDO assigned to the outputs"
+        );
+        assert_eq!(od.write(0x1C12, 1, &0x1600u16.to_le_bytes(), true), Ok(()));
     }
 }

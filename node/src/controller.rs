@@ -17,7 +17,7 @@ use hil_transport::ports::Received;
 use hil_transport::stop::StopFlag;
 use hil_transport::{Inbox, IpcError, LoopNode, WaitPolicy};
 
-use crate::own_stream::OwnStream;
+use crate::own_stream::{self, OwnStream};
 use crate::{LoopInfo, NodeError, Started, load_plan, write_report};
 
 /// How the node waits and what it asks of the host.
@@ -403,6 +403,9 @@ impl Drop for ControllerNode {
     /// A program that just returns is counted; its command stream then ends early, saying so
     /// ([`OwnStream`]).
     fn drop(&mut self) {
+        if self.commands.end_early() {
+            own_stream::linger(&mut self.sensors);
+        }
         if let Err(e) = self.write_report() {
             eprintln!("hil-node: {e}");
         }

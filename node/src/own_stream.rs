@@ -2,9 +2,11 @@
 //! references), and the three ways it ends: with the loop, on a fault the program saw, or
 //! early, when the program lets go of its node before the loop's end.
 
-use hil_contract::{EndFault, Frame, Role, Sample};
+use std::time::{Duration, Instant};
+
+use hil_contract::{EndFault, Frame, Role, Sample, SensorSample};
 use hil_runtime::report::ProgressReports;
-use hil_transport::{IpcError, Outbox};
+use hil_transport::{Inbox, IpcError, Outbox};
 
 pub(crate) struct OwnStream<S: Sample> {
     outbox: Outbox<S>,
@@ -79,23 +81,54 @@ impl<S: Sample> OwnStream<S> {
         }
         error
     }
+
+    /// A program that lets go of its node before the loop's end (it returned, or `finish`ed
+    /// early) ends its stream saying so, so that the loop ends at once with that fault in
+    /// every recording, rather than the clock master finding a publisher gone. `true` when
+    /// it did (the stream had not ended).
+    pub(crate) fn end_early(&mut self) -> bool {
+        if self.closed {
+            return false;
+        }
+        self.closed = true;
+        let after = self.outbox.sent();
+        let _ = self.outbox.send(Frame::end_with(
+            after,
+            after * self.dt_ns,
+            &EndFault::EndedEarly {
+                role: self.role,
+                after,
+            },
+        ));
+        true
+    }
 }
 
 impl<S: Sample> Drop for OwnStream<S> {
-    /// A program that lets go of its node before the loop's end (it returned, or `finish`ed
-    /// early) ends its stream saying so, so that the loop ends at once with that fault in
-    /// every recording, rather than the clock master finding a publisher gone.
     fn drop(&mut self) {
-        if !self.closed {
-            let after = self.outbox.sent();
-            let _ = self.outbox.send(Frame::end_with(
-                after,
-                after * self.dt_ns,
-                &EndFault::EndedEarly {
-                    role: self.role,
-                    after,
-                },
-            ));
+        self.end_early();
+    }
+}
+
+/// How long a program that ended its stream early stays for the loop to end.
+const LINGER: Duration = Duration::from_secs(10);
+
+/// After a program ended its stream early: the loop ends on that fault, and the node stays
+/// until the plant's end marker comes (or the plant is gone, or [`LINGER`] has passed), so
+/// that its publisher outlives what the loop has still to take — iceoryx2 drops the samples
+/// of a publisher that leaves which no one has taken yet (seen in CI: a reference generator
+/// that returned right after publishing its first 300 references left the loop without them).
+pub(crate) fn linger(sensors: &mut Inbox<SensorSample>) {
+    let until = Instant::now() + LINGER;
+    while Instant::now() < until {
+        match sensors.try_next() {
+            Ok(Some(frame)) if frame.is_end() => return,
+            Ok(Some(_)) => {}
+            Ok(None) if sensors.publishers() == 0 => return,
+            // Polled, not woken: the loop's end is seconds away at most, and this process
+            // has nothing else to do.
+            Ok(None) => std::thread::sleep(Duration::from_millis(1)),
+            Err(_) => return,
         }
     }
 }

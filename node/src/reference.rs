@@ -21,7 +21,7 @@ use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
 use hil_transport::stop::StopFlag;
 use hil_transport::{Inbox, IpcError, LivenessWatch, LoopNode};
 
-use crate::own_stream::OwnStream;
+use crate::own_stream::{self, OwnStream};
 use crate::{LoopInfo, NodeError, Options, Started, load_plan, write_report};
 
 /// How long the node rests when the loop has not let it publish further: the lookahead
@@ -308,6 +308,9 @@ impl Drop for ReferenceNode {
     /// A program that just returns is counted; its reference stream then ends early, saying
     /// so ([`OwnStream`]).
     fn drop(&mut self) {
+        if self.references.end_early() {
+            own_stream::linger(&mut self.sensors);
+        }
         if let Err(e) = self.write_report() {
             eprintln!("hil-node: {e}");
         }
