@@ -9,7 +9,7 @@ use hil_contract::sizing::DRAIN_BUFFER;
 use hil_contract::{CommandSample, Frame, ReferenceSample, Role, SensorSample, Stream};
 use hil_plan::Plan;
 use hil_plan::settings::Mode;
-use hil_runtime::report::{Details, ProcessReport, ProgressReports};
+use hil_runtime::report::ProgressReports;
 use hil_runtime::step::ProcessParameters;
 use hil_transport::clock::{RealtimeGrant, request_realtime, sleep_until_ns};
 use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
@@ -18,7 +18,7 @@ use hil_transport::stop::StopFlag;
 use hil_transport::{Inbox, IpcError, LoopNode, WaitPolicy};
 
 use crate::own_stream::{self, OwnStream};
-use crate::{LoopInfo, NodeError, Started, load_plan, write_report};
+use crate::{Counts, LoopInfo, NodeError, Started, load_plan};
 
 /// How the node waits and what it asks of the host.
 #[derive(Debug, Clone)]
@@ -121,8 +121,7 @@ pub struct ControllerNode {
     dt_ns: u64,
     schedule: Anticipation,
     grant: Option<RealtimeGrant>,
-    report: Option<PathBuf>,
-    reported: bool,
+    counts: Counts,
 }
 
 impl ControllerNode {
@@ -207,8 +206,7 @@ impl ControllerNode {
             dt_ns: settings.dt_ns(),
             schedule: Anticipation::default(),
             grant,
-            report: options.report,
-            reported: false,
+            counts: Counts::to(options.report),
         })
     }
 
@@ -377,25 +375,15 @@ impl ControllerNode {
     }
 
     fn write_report(&mut self) -> Result<(), NodeError> {
-        if self.reported {
-            return Ok(());
-        }
-        self.reported = true;
-        let Some(path) = &self.report else {
-            return Ok(());
-        };
-        let mut report = ProcessReport::new(Role::Controller, Details::Counts);
-        report
-            .published
-            .insert(Stream::Command, self.commands.sent());
-        report
-            .received
-            .insert(Stream::Sensor, self.sensors.received());
-        report
-            .received
-            .insert(Stream::Reference, self.references.received());
-        report.backpressure_events = self.commands.backpressure_events();
-        write_report(path, &report)
+        self.counts.write(
+            Role::Controller,
+            (Stream::Command, self.commands.sent()),
+            &[
+                (Stream::Sensor, self.sensors.received()),
+                (Stream::Reference, self.references.received()),
+            ],
+            self.commands.backpressure_events(),
+        )
     }
 }
 

@@ -32,12 +32,13 @@ use std::path::{Path, PathBuf};
 
 pub use controller::{ControllerNode, Options, Tick};
 pub use hil_contract::MAX_SIGNALS;
-use hil_contract::Role;
+use hil_contract::{Role, Stream};
 use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
 pub use hil_runtime::cli::ClockMasterArgs;
 pub use hil_runtime::master::SideError as ModelError;
 pub use hil_runtime::model::PlantModel;
+use hil_runtime::report::{Details, ProcessReport};
 use hil_transport::IpcError;
 pub use info::{LoopInfo, Signal};
 pub use plant::PlantNode;
@@ -157,10 +158,41 @@ fn load_plan(loop_file: &Path) -> Result<Plan, NodeError> {
     Plan::load(&args).map_err(|e| NodeError::Plan(e.to_string()))
 }
 
-/// Writes a process's counts for the loop's summary.
-fn write_report(path: &Path, report: &hil_runtime::report::ProcessReport) -> Result<(), NodeError> {
-    report.write(path).map_err(|source| NodeError::Report {
-        path: path.display().to_string(),
-        source,
-    })
+/// A program's counts for the loop's summary, written once, to where `hil up` asked.
+struct Counts {
+    path: Option<PathBuf>,
+    written: bool,
+}
+
+impl Counts {
+    fn to(path: Option<PathBuf>) -> Counts {
+        Counts {
+            path,
+            written: false,
+        }
+    }
+
+    /// What the program in `role`'s place published and received; the first call writes.
+    fn write(
+        &mut self,
+        role: Role,
+        published: (Stream, u64),
+        received: &[(Stream, u64)],
+        backpressure_events: u64,
+    ) -> Result<(), NodeError> {
+        if std::mem::replace(&mut self.written, true) {
+            return Ok(());
+        }
+        let Some(path) = &self.path else {
+            return Ok(());
+        };
+        let mut report = ProcessReport::new(role, Details::Counts);
+        report.published.insert(published.0, published.1);
+        report.received.extend(received.iter().copied());
+        report.backpressure_events = backpressure_events;
+        report.write(path).map_err(|source| NodeError::Report {
+            path: path.display().to_string(),
+            source,
+        })
+    }
 }

@@ -15,14 +15,14 @@ use hil_contract::parameters::ParameterOwner;
 use hil_contract::sizing::DRAIN_BUFFER;
 use hil_contract::{Frame, ReferenceSample, Role, SensorSample, Stream};
 use hil_plan::Plan;
-use hil_runtime::report::{Details, ProcessReport, ProgressReports};
+use hil_runtime::report::ProgressReports;
 use hil_runtime::step::ProcessParameters;
 use hil_transport::parameters::{self, ChangePublisher, RequestSubscriber};
 use hil_transport::stop::StopFlag;
 use hil_transport::{Inbox, IpcError, LivenessWatch, LoopNode};
 
 use crate::own_stream::{self, OwnStream};
-use crate::{LoopInfo, NodeError, Options, Started, load_plan, write_report};
+use crate::{Counts, LoopInfo, NodeError, Options, Started, load_plan};
 
 /// How long the node rests when the loop has not let it publish further: the lookahead
 /// covers this many times over, and waking more often would only take the critical path's
@@ -68,8 +68,7 @@ pub struct ReferenceNode {
     latest: Option<Frame>,
     /// The tick offered last and not yet answered.
     offered: Option<u64>,
-    report: Option<std::path::PathBuf>,
-    reported: bool,
+    counts: Counts,
 }
 
 impl ReferenceNode {
@@ -130,8 +129,7 @@ impl ReferenceNode {
             peer_timeout: hil_transport::WaitPolicy::default().peer_timeout,
             latest: None,
             offered: None,
-            report: options.report,
-            reported: false,
+            counts: Counts::to(options.report),
             node,
         })
     }
@@ -285,22 +283,12 @@ impl ReferenceNode {
     }
 
     fn write_report(&mut self) -> Result<(), NodeError> {
-        if self.reported {
-            return Ok(());
-        }
-        self.reported = true;
-        let Some(path) = &self.report else {
-            return Ok(());
-        };
-        let mut report = ProcessReport::new(Role::ReferenceGenerator, Details::Counts);
-        report
-            .published
-            .insert(Stream::Reference, self.references.sent());
-        report
-            .received
-            .insert(Stream::Sensor, self.sensors.received());
-        report.backpressure_events = self.references.backpressure_events();
-        write_report(path, &report)
+        self.counts.write(
+            Role::ReferenceGenerator,
+            (Stream::Reference, self.references.sent()),
+            &[(Stream::Sensor, self.sensors.received())],
+            self.references.backpressure_events(),
+        )
     }
 }
 
