@@ -54,6 +54,10 @@ fn payloads(dir: &Path, stream: &str) -> Vec<Vec<u8>> {
         .clone()
 }
 
+/// Lockstep through the emulated drive on standard objects only is the simulated plant of
+/// the same loop file: `--plant sim` of a file whose `[drive]` is on a bus sees the position
+/// in the drive's counts (0x6064) and the command in the target torque's steps (0x6071), as
+/// the bus carries them. One frame per tick; a frame the drive lost is sent again.
 #[test]
 fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_lost_frames() {
     let _serial = one_at_a_time();
@@ -64,8 +68,20 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
     let emu = bus.emulator(&["--drop", "0.01", "--seed", "5"], &report);
     let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
     let url = bus.url();
-    let common = ["--scenario", "p2p", "--ticks", "4000", "--loop", &name];
-    let mut args = vec!["up", "--plant", "bridge", "--drive", &url, "--quiet"];
+    let config = dir.join("bench.toml");
+    std::fs::write(&config, format!("[drive]\nurl = \"{url}\"\n")).unwrap();
+    let config = config.to_str().unwrap();
+    let common = [
+        "--config",
+        config,
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "4000",
+        "--loop",
+        &name,
+    ];
+    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
     args.extend(common);
     args.extend(["--out", bridge_dir.to_str().unwrap()]);
     hil_ok(&args);
@@ -87,7 +103,14 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
     let link = &s["link"];
     println!("lockstep over EtherCAT: {link}\ndrive: {drive}");
     assert_eq!(drive["reached_op"], true);
-    assert_eq!(drive["cycles"], 4000, "one drive cycle per tick");
+    // One drive cycle per tick, and the closing image that switches the drive off.
+    assert_eq!(drive["cycles"], 4000 + 1, "{drive}");
+    let exchanges = link["exchanges"].as_u64().unwrap();
+    let retransmitted = link["retransmissions"].as_u64().unwrap();
+    assert!(
+        (4000..4000 + 20).contains(&(exchanges - retransmitted)),
+        "one frame per tick, a few to enable the drive and close: {link}"
+    );
     assert_eq!(s["lost"], 0);
     let dropped = drive["dropped"].as_array().expect("dropped list").len() as u64;
     assert!(dropped > 20, "about 80 frames are dropped: {dropped}");
@@ -184,10 +207,10 @@ fn a_kilohertz_real_time_loop_over_ethercat_loses_no_frame() {
     );
     assert!(link["held"].as_u64().unwrap() <= timeouts, "{link}");
     assert_eq!(link["wkc_errors"], 0);
-    // Two exchanges a cycle (the cyclic one, and the read that completes a tick), each timed
-    // when its reply comes.
+    // One exchange a tick (and a few to enable the drive and to close), each timed when its
+    // reply comes.
     let exchanges = link["exchanges"].as_u64().unwrap();
-    assert!(exchanges >= 6000, "{link}");
+    assert!((3000..3000 + 50).contains(&exchanges), "{link}");
     assert_eq!(
         link["rtt_ns"]["count"].as_u64(),
         Some(exchanges - timeouts),
@@ -452,7 +475,8 @@ fn a_killed_bridge_leaves_the_ethercat_drive_faulted_by_its_watchdog() {
 /// A rig file maps the position to the standard position actual value (0x6064, INTEGER32 in
 /// steps of 0.1 µm) and the voltage command to the target torque (0x6071, INTEGER16 in mV):
 /// the bridge maps those objects, both ends scale them to SI units, and the recording holds
-/// the position in whole counts; the loop tracks as the model does.
+/// the position in whole counts; the loop tracks as the model does, and is the loop of the
+/// model seen through the same objects bit for bit.
 #[test]
 fn a_rig_file_maps_signals_to_standard_objects_with_their_scales() {
     let _serial = one_at_a_time();
@@ -493,7 +517,7 @@ fn a_rig_file_maps_signals_to_standard_objects_with_their_scales() {
     args.extend(["--out", bridge_dir.to_str().unwrap()]);
     hil_ok(&args);
     let drive = drive_report(emu, &report);
-    assert_eq!(drive["cycles"], 3000, "{drive}");
+    assert_eq!(drive["cycles"], 3000 + 1, "a cycle per tick, and the closing one: {drive}");
     let mut args = vec!["up", "--plant", "sim"];
     args.extend(common);
     args.extend(["--out", sim_dir.to_str().unwrap()]);
@@ -511,6 +535,18 @@ fn a_rig_file_maps_signals_to_standard_objects_with_their_scales() {
     let ratio = rms(&bridge_dir) / rms(&sim_dir);
     println!("mapped objects: tracking rms ratio to the model {ratio:.4}");
     assert!((ratio - 1.0).abs() < 0.05, "tracking ratio {ratio}");
+    // The model of the same file sees the same objects, and is the drive's loop bit for bit.
+    let through = dir.join("sim-through-drive");
+    let mut args = vec!["up", "--plant", "sim", "--config", config.to_str().unwrap()];
+    args.extend(common);
+    args.extend(["--out", through.to_str().unwrap()]);
+    hil_ok(&args);
+    for stream in ["sensor", "command"] {
+        assert!(
+            payloads(&bridge_dir, stream) == payloads(&through, stream),
+            "{stream} differs between the drive and the model through its objects"
+        );
+    }
     // A map that names no signal of the rig is refused before anything starts.
     let bad = dir.join("bad.toml");
     std::fs::write(
@@ -578,15 +614,11 @@ fn hil_stop_quick_stops_the_ethercat_drive_and_the_recording_says_where() {
     let ticks = s["ticks"].as_u64().unwrap();
     assert!((1000..20_000).contains(&ticks), "{ticks}");
     assert_eq!(s["lost"], 0, "every tick before the stop is recorded");
-    // The drive went from operation enabled through quick stop active to switch on disabled,
-    // once, at the stop (each exchange's feedback is from before its controlword).
+    // The drive went through quick stop active to switch on disabled, once, at the stop (each
+    // exchange's feedback is from after its controlword).
     assert_eq!(
         s["link"]["quick_stop"],
-        serde_json::json!([
-            "operation enabled",
-            "quick stop active",
-            "switch on disabled"
-        ]),
+        serde_json::json!(["quick stop active", "switch on disabled"]),
         "{}",
         s["link"]
     );
@@ -639,7 +671,8 @@ fn soem_brings_the_emulated_drive_to_op_and_gets_aborts_for_missing_objects() {
     assert_eq!(seen["error_register"], 0);
     assert_eq!(seen["missing_object"]["abort_code"], 0x0602_0000u32);
     assert_eq!(seen["missing_object"]["index"], 0x2FFF);
-    assert_eq!(seen["io_bytes"], 14 + 20, "the default mapping");
+    // Controlword and target torque out; statusword, error code and position actual in.
+    assert_eq!(seen["io_bytes"], 4 + 8, "the default mapping");
     assert_eq!(seen["safe_op"], true);
     assert_eq!(seen["op"], true, "{seen}");
     assert_eq!(seen["still_op"], true, "{seen}");

@@ -23,11 +23,22 @@ impl Application for Idle {
 }
 
 fn subdevice() -> Esc<Idle> {
-    let od = servo::dictionary(servo::EMULATED, "fuzzed servo", 4, 1);
+    let rig = hil_rig::RigConfig::EmpsLqg(Default::default());
+    let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let sensors = servo::carriers(
+        &rig,
+        &[],
+        &names(&["position_m", "tacho_v"]),
+        "sensor signal",
+    )
+    .unwrap();
+    let inputs = servo::carriers(&rig, &[], &names(&["u_servo_v"]), "input").unwrap();
+    let od = servo::dictionary(servo::EMULATED, "fuzzed servo", &sensors, &inputs);
     let config = EscConfig {
         identity: servo::EMULATED,
         name: "fuzzed servo".into(),
         dc: true,
+        cycle_within_frame: true,
     };
     Esc::new(&config, od, Idle)
 }

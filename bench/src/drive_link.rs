@@ -10,7 +10,6 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, Outputs};
-use hil_ethercat::servo::NO_CYCLE;
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::now_ns;
 
@@ -236,27 +235,34 @@ fn ethercat(
     .collect();
     let mut child = pair.spawn(&super::hil_exe()?, &args)?;
     std::thread::sleep(Duration::from_millis(300));
-    let signals = hil_rig::RigConfig::Emps(Default::default()).signals();
-    let (sensors, inputs) = (signals.sensor.len(), signals.inputs.len());
-    let real64 = |n: usize, object: fn(u8) -> hil_ethercat::od::Mapped| {
-        (1..=n as u8).map(|i| Carrier::real64(object(i))).collect()
+    let rig = hil_rig::RigConfig::Emps(Default::default());
+    let signals = rig.signals();
+    let names = |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
+    let (sensor_names, input_names) = (names(&signals.sensor), names(&signals.inputs));
+    let carriers = |names: &[String], what| {
+        hil_ethercat::servo::carriers(&rig, &[], names, what).map_err(anyhow::Error::msg)
     };
+    let (sensors, inputs) = (
+        carriers(&sensor_names, "sensor signal")?,
+        carriers(&input_names, "input")?,
+    );
     let mut bus = Bus::open(&BusOptions {
         interface: pair.outer.clone(),
-        sensors: real64(sensors, hil_ethercat::servo::sensor_real64),
-        inputs: real64(inputs, hil_ethercat::servo::input_real64),
+        sensors: sensors.clone(),
+        inputs: inputs.clone(),
+        sensor_names: sensor_names.clone(),
+        input_names,
         cycle_ns: 1_000_000,
         pdu_timeout: Duration::from_millis(100),
         state_timeout: Duration::from_secs(5),
         fifo_priority: None,
         rig: "emps".into(),
     })?;
-    let command = vec![0.0; inputs];
-    let mut values = vec![0.0; sensors];
-    // No drive cycle runs (no command of the drive's cycle): the link and the SubDevice only.
+    let command = vec![0.0; inputs.len()];
+    let mut values = vec![0.0; sensors.len()];
+    // No drive cycle runs (the drive is never enabled): the link and the SubDevice only.
     let outputs = Outputs {
         controlword: 0,
-        command_cycle: NO_CYCLE,
         inputs: &command,
     };
     let mut rtt = Distribution::default();
@@ -272,7 +278,8 @@ fn ethercat(
     bus.close()?;
     let _ = child.wait();
     // Ethernet 14 + EtherCAT 2 + LRW (10 + image + 2) + FPRD AL status (10 + 2 + 2).
-    let (rx, tx) = hil_ethercat::servo::default_mapping(sensors, inputs);
+    let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
+    let (rx, tx) = hil_ethercat::servo::mapping(&objects(&sensors), &objects(&inputs));
     let image = hil_ethercat::od::image_bytes(&rx) + hil_ethercat::od::image_bytes(&tx);
     Ok(("ethercat_veth", 14 + 2 + 12 + image + 14, rtt))
 }

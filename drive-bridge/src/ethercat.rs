@@ -1,36 +1,47 @@
 //! The drive on an EtherCAT bus in the plant's place: the bus (`hil_ethercat::maindevice`,
-//! ethercrab's MainDevice) is brought to OP with the drive's PDOs mapped (the hil objects of
-//! `hil_ethercat::servo`: the rig's signals as REAL64 with the cycle they belong to); here
-//! CiA 402 is walked to "operation enabled" and process data exchanged twice per tick: one
-//! exchange reads feedback k, one writes command k.
+//! ethercrab's MainDevice) is brought to OP with the drive's PDOs mapped (standard CiA 402
+//! objects only: `hil_ethercat::servo`); here CiA 402 is walked to "operation enabled" and
+//! process data exchanged once per tick: the frame of tick k carries command k out and
+//! brings back the actual values the next tick's sensor sample is.
 //!
-//! The drive runs synchronous with the SM2 event: a new output image carrying the command of
-//! the cycle it is in is one drive cycle. Lockstep: a lost frame is exchanged again until the
-//! feedback of the tick comes, so the run is the simulated plant's. Real time: this process's
+//! The drive runs synchronous with the SM2 event: each output image after "operation
+//! enabled" is one drive cycle, so the drive's cycle count is the number of images it got.
+//! The emulated drive's cycle takes no time, so the values coming back are those after
+//! command k (sensor k+1) and a lockstep loop is the simulated plant's; a drive in silicon
+//! answers with the values it latched at its last cycle, one cycle older, which is that
+//! drive's own latency. Lockstep: a frame that does not come back is sent again until it
+//! does (the emulated drive drops a frame before it serves it). Real time: this process's
 //! clock paces the ticks; a frame that does not come back within the PDU timeout is lost,
-//! its tick goes on held, and the drive's cycle then lags the loop's tick by the commands it
-//! missed, which the summary reports.
+//! the next tick goes on with its sample held, and the drive's cycle then lags the loop's
+//! tick by the images it missed, which the summary reports.
 
 use std::time::Duration;
 
 use hil_contract::{Frame, MAX_SIGNALS};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::{DriveConfig, OnFault};
-use hil_ethercat::maindevice::{Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, Outputs};
-use hil_ethercat::servo::NO_CYCLE;
+use hil_ethercat::maindevice::{
+    Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, FrameTally, Outputs,
+};
 use hil_runtime::master::{Command, PlantSide, Sensed, SideError, SidePorts};
 use hil_runtime::report::{EthercatReport, LinkReport, SideReport};
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::{now_ns, sleep_until_ns};
 use hil_transport::stop::StopFlag;
 
+/// How long lockstep waits for a frame before it sends its image again.
+const LOCKSTEP_PDU_TIMEOUT: Duration = Duration::from_millis(50);
+
 /// What the loop needs of the bus.
 pub struct BusSetup {
     pub interface: String,
     pub rig: String,
-    /// What carries each sensor signal and each input, in the rig's layout order.
+    /// What carries each sensor signal and each input, in the rig's layout order, and their
+    /// names.
     pub sensors: Vec<Carrier>,
     pub inputs: Vec<Carrier>,
+    pub sensor_names: Vec<String>,
+    pub input_names: Vec<String>,
     pub dt_ns: u64,
     pub realtime: bool,
     pub deadline_fraction: f64,
@@ -39,7 +50,7 @@ pub struct BusSetup {
     pub fifo_priority: Option<i32>,
 }
 
-/// The tick's timing, completed when the next feedback says what the drive applied.
+/// The tick's timing, completed when the tick's exchange has come back or been lost.
 #[derive(Debug, Clone, Copy)]
 struct Draft {
     tick: u64,
@@ -57,13 +68,17 @@ pub struct EthercatDrive {
     rtt: Distribution,
     cycle_late: Distribution,
     state: State,
-    /// The last command written: tick, inputs.
-    command: (u32, [f64; MAX_SIGNALS]),
+    /// The command of the last exchange (held when the controller sent none).
+    command: [f64; MAX_SIGNALS],
+    /// The actual values of the last exchange that came back: the next tick's sample.
     last_values: [f64; MAX_SIGNALS],
     last_feedback: Option<Feedback>,
-    /// The cycle the drive is in, as far as the bridge knows: the last feedback's, or one past
-    /// a command of that cycle whose frame came back (the drive ran it).
-    drive_cycle: u32,
+    /// Whether the last exchange came back (its values are the next tick's).
+    fresh: bool,
+    /// Output images the drive answered in time since it was enabled: its known cycles.
+    drive_cycles: u64,
+    /// The bus's frames when the drive was enabled: the cycles' own are counted from there.
+    frames_at_start: FrameTally,
     origin_ns: u64,
     /// Commands the loop gave the drive (one per tick).
     ticks: u64,
@@ -81,12 +96,14 @@ impl EthercatDrive {
         let pdu_timeout = if setup.realtime {
             Duration::from_nanos((4 * setup.dt_ns).max(5_000_000))
         } else {
-            Duration::from_millis(20)
+            LOCKSTEP_PDU_TIMEOUT
         };
         let bus = Bus::open(&BusOptions {
             interface: setup.interface.clone(),
             sensors: setup.sensors.clone(),
             inputs: setup.inputs.clone(),
+            sensor_names: setup.sensor_names.clone(),
+            input_names: setup.input_names.clone(),
             cycle_ns: setup.dt_ns,
             pdu_timeout,
             state_timeout: Duration::from_secs_f64(setup.drive.timeout_s.max(1.0)),
@@ -105,10 +122,12 @@ impl EthercatDrive {
             rtt: Distribution::default(),
             cycle_late: Distribution::default(),
             state: State::SwitchOnDisabled,
-            command: (NO_CYCLE, [0.0; MAX_SIGNALS]),
+            command: [0.0; MAX_SIGNALS],
             last_values: [0.0; MAX_SIGNALS],
             last_feedback: None,
-            drive_cycle: 0,
+            fresh: false,
+            drive_cycles: 0,
+            frames_at_start: FrameTally::default(),
             origin_ns: 0,
             ticks: 0,
             silent_ticks: 0,
@@ -125,8 +144,7 @@ impl EthercatDrive {
         };
         let outputs = Outputs {
             controlword: word,
-            command_cycle: self.command.0,
-            inputs: &self.command.1[..self.setup.inputs.len()],
+            inputs: &self.command[..self.setup.inputs.len()],
         };
         self.counts.exchanges += 1;
         let sent = now_ns();
@@ -164,17 +182,16 @@ impl EthercatDrive {
         (self.setup.drive.timeout_s * 1e9) as u64
     }
 
-    /// Publishes a tick's timing once the next feedback says what the drive applied.
-    fn complete(
-        &mut self,
-        d: Draft,
-        next: Option<&Feedback>,
-        ports: &mut SidePorts,
-    ) -> Result<(), SideError> {
-        let (applied, word, error) = match next {
-            Some(f) if f.applied != NO_CYCLE => (i64::from(f.applied), f.statusword, f.error_code),
-            Some(f) => (-1, f.statusword, f.error_code),
-            None => (-1, 0, 0),
+    /// Publishes a tick's timing once its exchange came back (the drive ran command k over
+    /// its cycle) or was lost.
+    fn complete(&mut self, d: Draft, ports: &mut SidePorts) -> Result<(), SideError> {
+        let (applied, word, error) = match (self.fresh, self.last_feedback) {
+            (true, Some(f)) => (d.tick as i64, f.statusword, f.error_code),
+            (_, f) => (
+                -1,
+                f.map_or(0, |f| f.statusword),
+                f.map_or(0, |f| f.error_code),
+            ),
         };
         let missed = applied != d.tick as i64;
         let c = &self.counts;
@@ -195,7 +212,7 @@ impl EthercatDrive {
                 self.bus.as_ref().map_or(0, |b| b.frames().late) as f64,
                 c.wkc_errors as f64,
                 c.retransmissions as f64,
-                next.map_or(-1.0, |f| f64::from(f.cycle)),
+                self.drive_cycles as f64,
             ],
         );
         if missed {
@@ -207,10 +224,20 @@ impl EthercatDrive {
         Ok(())
     }
 
-    fn close_bus(&mut self) -> Result<(), SideError> {
-        if let Some(f) = self.last_feedback {
-            self.counts.drive_cycle_lag = self.ticks as i64 - i64::from(f.cycle);
+    fn frames(&self) -> FrameTally {
+        self.bus.as_ref().map(Bus::frames).unwrap_or_default()
+    }
+
+    /// Ticks minus the drive's cycles: every frame of the cycle that came back, in time or
+    /// late, ran one; a lost one or one never sent did not. Taken before the closing frames.
+    fn settle_lag(&mut self) {
+        if self.ticks > 0 {
+            let served = self.frames().replies - self.frames_at_start.replies;
+            self.counts.drive_cycle_lag = self.ticks as i64 - served as i64;
         }
+    }
+
+    fn close_bus(&mut self) -> Result<(), SideError> {
         self.finish_counts();
         if let Some(bus) = self.bus.take() {
             bus.close()?;
@@ -260,7 +287,10 @@ impl PlantSide for EthercatDrive {
                 }
                 self.state = State::from_statusword(f.statusword);
                 self.last_feedback = Some(f);
+                // The image that enabled the drive ran no cycle: its values are sensor 0.
                 if self.state == State::OperationEnabled {
+                    self.fresh = true;
+                    self.frames_at_start = self.frames();
                     self.origin_ns = now_ns();
                     return Ok(());
                 }
@@ -285,11 +315,10 @@ impl PlantSide for EthercatDrive {
         tick: u64,
         values: &mut [f64],
         ports: &mut SidePorts,
-        stop: &StopFlag,
+        _stop: &StopFlag,
     ) -> Result<Option<Sensed>, SideError> {
         let dt_ns = self.setup.dt_ns;
-        let word = self.state.towards_enabled();
-        let (feedback, fresh) = if self.setup.realtime {
+        if self.setup.realtime {
             let due = self.origin_ns + tick * dt_ns;
             sleep_until_ns(due);
             let late = now_ns().saturating_sub(due);
@@ -297,12 +326,6 @@ impl PlantSide for EthercatDrive {
                 self.cycle_late.record(late);
             }
             self.late_us = late as f64 * 1e-3;
-            let got = self.exchange(word)?;
-            self.silent_ticks = if got.is_some() {
-                0
-            } else {
-                self.silent_ticks + 1
-            };
             if self.silent_ticks >= self.setup.drive.watchdog_cycles {
                 let after = tick.saturating_sub(u64::from(self.silent_ticks));
                 return Err(match self.setup.drive.on_fault {
@@ -317,48 +340,19 @@ impl PlantSide for EthercatDrive {
                 }
                 .into());
             }
-            let fresh = match (&got, &self.last_feedback) {
-                (Some(f), Some(last)) => tick == 0 || f.cycle != last.cycle,
-                (Some(_), None) => true,
-                (None, _) => false,
-            };
-            (got, fresh)
-        } else {
-            let until = now_ns() + self.timeout_ns();
-            let mut got = None;
-            while got.is_none() {
-                if stop.is_set() {
-                    return Ok(None);
-                }
-                if now_ns() > until {
-                    return Err(format!(
-                        "the drive at {} did not answer for {:.1} s after tick {}",
-                        self.counts.link,
-                        self.setup.drive.timeout_s,
-                        tick.saturating_sub(1)
-                    )
-                    .into());
-                }
-                match self.exchange(word)? {
-                    Some(f) if u64::from(f.cycle) == tick => got = Some(f),
-                    Some(_) | None => self.counts.retransmissions += 1,
-                }
-            }
-            (got, true)
-        };
+        }
+        // The values came with the last tick's exchange (or, at tick 0, with the image that
+        // enabled the drive); a lost one leaves the tick's sample held.
+        let fresh = self.fresh;
         if !fresh {
             self.counts.held += 1;
         }
         if let Some(draft) = self.draft.take() {
-            self.complete(draft, feedback.as_ref(), ports)?;
+            self.complete(draft, ports)?;
         }
-        let end_after = match feedback {
-            Some(f) => {
-                self.last_feedback = Some(f);
-                self.drive_cycle = f.cycle;
-                self.observe_state(tick, &f)
-            }
-            None => None,
+        let end_after = match (fresh, self.last_feedback) {
+            (true, Some(f)) => self.observe_state(tick, &f),
+            _ => None,
         };
         values.copy_from_slice(&self.last_values[..values.len()]);
         let deadline_ns = (self.setup.realtime && tick > 0).then(|| {
@@ -374,29 +368,56 @@ impl PlantSide for EthercatDrive {
     }
 
     fn actuate(&mut self, command: Command<'_>, _ports: &mut SidePorts) -> Result<(), SideError> {
-        // The drive runs the cycle it is in: in lockstep that is the tick; in real time it lags
-        // the tick by the commands it never got.
-        let cycle = if self.setup.realtime {
-            self.drive_cycle
-        } else {
-            command.tick as u32
-        };
         match command.inputs {
             Some(inputs) => {
                 let n = inputs.len().min(MAX_SIGNALS);
-                self.command.1[..n].copy_from_slice(&inputs[..n]);
+                self.command[..n].copy_from_slice(&inputs[..n]);
             }
             None => self.counts.not_sent += 1,
         }
-        self.command.0 = cycle;
         self.ticks += 1;
         let sent = now_ns();
         let word = self.state.towards_enabled();
-        // Its reply shows the inputs from before the command: the cycle it was for.
-        if let Some(f) = self.exchange(word)?
-            && f.cycle == cycle
-        {
-            self.drive_cycle = cycle.wrapping_add(1);
+        let got = if self.setup.realtime {
+            self.exchange(word)?
+        } else {
+            // Lockstep: the drive dropped the frame before serving it; the same image again.
+            let until = now_ns() + self.timeout_ns();
+            loop {
+                if let Some(f) = self.exchange(word)? {
+                    break Some(f);
+                }
+                if now_ns() > until {
+                    return Err(format!(
+                        "the drive at {} did not answer for {:.1} s after tick {}",
+                        self.counts.link,
+                        self.setup.drive.timeout_s,
+                        command.tick.saturating_sub(1)
+                    )
+                    .into());
+                }
+                self.counts.retransmissions += 1;
+            }
+        };
+        // A reply after its timeout means the drive served the image the bridge then sent
+        // again: it ran a tick twice, and the loop would no longer be the model's.
+        if !self.setup.realtime && self.frames().late > self.frames_at_start.late {
+            return Err(format!(
+                "the drive at {} answered tick {}'s frame after the {} ms the bridge waits in                  lockstep, and ran it twice once it came again: the loop is no longer the                  model's (is this machine too busy?)",
+                self.counts.link,
+                command.tick,
+                LOCKSTEP_PDU_TIMEOUT.as_millis()
+            )
+            .into());
+        }
+        self.fresh = got.is_some();
+        match got {
+            Some(f) => {
+                self.drive_cycles += 1;
+                self.silent_ticks = 0;
+                self.last_feedback = Some(f);
+            }
+            None => self.silent_ticks += 1,
         }
         self.draft = Some(Draft {
             tick: command.tick,
@@ -409,19 +430,15 @@ impl PlantSide for EthercatDrive {
     }
 
     fn last_tick_done(&mut self, ports: &mut SidePorts) -> Result<(), SideError> {
-        let Some(draft) = self.draft.take() else {
-            return Ok(());
-        };
-        let word = self.state.towards_enabled();
-        let next = self.exchange(word)?;
-        if next.is_some() {
-            self.last_feedback = next;
+        match self.draft.take() {
+            Some(draft) => self.complete(draft, ports),
+            None => Ok(()),
         }
-        self.complete(draft, next.as_ref(), ports)
     }
 
     fn close(&mut self) -> Result<(), SideError> {
         // Torque off, then the bus back to INIT: the drive leaves the cyclic states.
+        self.settle_lag();
         let _ = self.exchange(controlword::SHUTDOWN);
         self.close_bus()
     }
@@ -430,6 +447,7 @@ impl PlantSide for EthercatDrive {
         // CiA 402 quick stop (controlword 0x0002, transition 11), held cycle after cycle until
         // the drive says the stop is complete (switch on disabled, transition 12), for at most
         // the link's timeout; then the bus back to INIT.
+        self.settle_lag();
         let until = now_ns() + self.timeout_ns();
         let mut next = now_ns();
         let mut seen = Vec::new();

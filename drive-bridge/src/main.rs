@@ -13,6 +13,7 @@
 
 mod drive_state;
 mod ethercat;
+mod tool;
 
 use std::collections::VecDeque;
 use std::process::ExitCode;
@@ -48,6 +49,12 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    // `hil drive …` runs here, where the MainDevice is linked.
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    if args.get(1).is_some_and(|a| a == "drive") {
+        let result = tool::run(&args[1..]);
+        return exit_with("hil drive", result.as_ref().err().map(|e| e.as_ref()));
+    }
     let cli: Cli = parse_cli();
     let result = run(&cli);
     exit_with(
@@ -121,14 +128,16 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 interface: interface.clone(),
                 rig: plan.config.rig.name().to_string(),
                 sensors: servo::carriers(
+                    &plan.config.rig,
                     &drive.sensor,
                     plan.layouts.sensor.names(),
-                    servo::sensor_real64,
                     "sensor signal",
                 )
                 .map_err(BadInput)?,
-                inputs: servo::carriers(&drive.inputs, inputs, servo::input_real64, "input")
+                inputs: servo::carriers(&plan.config.rig, &drive.inputs, inputs, "input")
                     .map_err(BadInput)?,
+                sensor_names: plan.layouts.sensor.names().to_vec(),
+                input_names: inputs.to_vec(),
                 dt_ns,
                 realtime,
                 deadline_fraction: settings.deadline_fraction,

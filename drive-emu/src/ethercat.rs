@@ -1,16 +1,21 @@
-//! The emulated drive on EtherCAT: a CiA 402 servo SubDevice (`hil_ethercat::esc`) whose
-//! application is a rig's plant model. It runs synchronous with the SM2 event (0x1C32:01 =
-//! 1): each new output image is one drive cycle, so the MainDevice's cycle is the drive's.
-//! When the outputs carry the command cycle (0x2000), a cycle runs only for the command of
-//! the cycle the drive is in: a repeated frame is applied once, and a loop through the drive
-//! is sample-exact. Per cycle k: the controlword moves the state machine; if enabled, the
-//! inputs drive the plant over `[t_k, t_k+1)`; then the actual values of cycle k+1 are set.
+//! The emulated drive on EtherCAT: a CiA 402 servo SubDevice (`hil_ethercat::esc`) of
+//! standard objects only, whose application is a rig's plant model. It runs synchronous with
+//! the SM2 event (0x1C32:01 = 1): each new output image is one drive cycle, so the
+//! MainDevice's cycle is the drive's. Its cycle takes no time: a frame reads the actual
+//! values after the target it wrote (`EscConfig::cycle_within_frame`), so that one frame per
+//! tick carries command k out and sensor k+1 back, and a loop through the drive is the
+//! simulated plant's, sample for sample.
+//!
+//! Time starts with the drive: the output images that walk the state machine to "operation
+//! enabled" move no plant, and every image after that is one cycle k: the controlword moves
+//! the state machine; the target drives the plant over `[t_k, t_k+1)` while the drive is
+//! enabled (no force otherwise); then the actual values of cycle k+1 are set.
 
 use hil_contract::{Layout, MAX_SIGNALS};
-use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG};
+use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG, State};
 use hil_ethercat::esc::{AlState, Application, Esc, EscConfig, al_code};
 use hil_ethercat::od::ObjectDictionary;
-use hil_ethercat::servo::{self, Carrier, NO_CYCLE};
+use hil_ethercat::servo::{self, Carrier};
 use hil_ethercat::socket::RawSocket;
 use hil_ethercat::wire;
 use hil_rig::RigConfig;
@@ -46,9 +51,8 @@ pub struct EthercatReport {
     pub malformed: u64,
     pub mailbox_requests: u64,
     pub cycles: u64,
-    /// Output images that carried the command of the cycle just run again: the MainDevice's
-    /// feedback reads, and its retransmissions.
-    pub reads: u64,
+    /// Output images before the drive was first enabled (the state machine's walk, no cycle).
+    pub images_before_start: u64,
     pub refused_transitions: u64,
     pub last_al_code: u16,
     pub reached_op: bool,
@@ -68,15 +72,14 @@ pub struct EthercatReport {
 pub struct ServoDrive {
     rig: RigConfig,
     plant: Option<Box<dyn Plant>>,
-    sensor_len: usize,
-    inputs: usize,
     machine: DriveStateMachine,
     cycle: u64,
-    applied: u32,
+    /// The drive has been enabled since it entered SAFE-OP: every output image is a cycle.
+    started: bool,
     fault_at: Option<(u64, u16)>,
-    /// What carries each sensor signal and input beside the REAL64 objects (`[drive]`).
+    /// What carries each sensor signal and input, in the rig's layout order.
     sensors: Vec<Carrier>,
-    inputs_from: Vec<Carrier>,
+    inputs: Vec<Carrier>,
     pub report: EthercatReport,
 }
 
@@ -85,19 +88,16 @@ impl ServoDrive {
         rig: RigConfig,
         fault_at: Option<(u64, u16)>,
         sensors: Vec<Carrier>,
-        inputs_from: Vec<Carrier>,
+        inputs: Vec<Carrier>,
     ) -> ServoDrive {
-        let signals = rig.signals();
         ServoDrive {
             sensors,
-            inputs_from,
-            sensor_len: signals.sensor.len(),
-            inputs: signals.inputs.len(),
+            inputs,
             rig,
             plant: None,
             machine: DriveStateMachine::default(),
             cycle: 0,
-            applied: NO_CYCLE,
+            started: false,
             fault_at,
             report: EthercatReport::default(),
         }
@@ -105,8 +105,9 @@ impl ServoDrive {
 
     fn publish(&self, od: &mut ObjectDictionary) {
         let mut y = [0.0; MAX_SIGNALS];
+        let n = self.sensors.len();
         if let Some(plant) = &self.plant {
-            plant.measure(self.cycle, &mut y[..self.sensor_len]);
+            plant.measure(self.cycle, &mut y[..n]);
         }
         od.set(
             servo::STATUSWORD,
@@ -118,14 +119,8 @@ impl ServoDrive {
             0,
             &self.machine.error_code().to_le_bytes(),
         );
-        od.set(servo::FEEDBACK_CYCLE, 0, &(self.cycle as u32).to_le_bytes());
-        od.set(servo::APPLIED_CYCLE, 0, &self.applied.to_le_bytes());
-        for (i, v) in y[..self.sensor_len].iter().enumerate() {
-            od.set(servo::SENSOR_SIGNALS, i as u8 + 1, &v.to_le_bytes());
-            // The object the rig file names for it too, in its type and scale.
-            if let Some(c) = self.sensors.get(i) {
-                od.set(c.object.index, c.object.sub, &c.kind.encode(*v, c.scale));
-            }
+        for (c, v) in self.sensors.iter().zip(&y[..n]) {
+            od.set(c.object.index, c.object.sub, &c.kind.encode(*v, c.scale));
         }
     }
 
@@ -139,7 +134,7 @@ impl ServoDrive {
         self.plant =
             hil_sim::build(&self.rig, &no_disturbances, f64::from(cycle_ns) * 1e-9, 1).ok();
         self.cycle = 0;
-        self.applied = NO_CYCLE;
+        self.started = false;
         self.machine = DriveStateMachine::default();
     }
 }
@@ -149,17 +144,15 @@ impl Application for ServoDrive {
         if !operational || self.plant.is_none() {
             return;
         }
-        // The state machine follows the controlword of every output image, as a drive's does;
-        // the plant moves only for the command of the cycle the drive is in.
+        // The state machine follows the controlword of every output image, as a drive's does.
         let before = self.machine.state();
         self.machine.apply(od.u16(servo::CONTROLWORD, 0));
         let after = self.machine.state();
         self.report.changes.observe(before, after, self.cycle);
-        let command_cycle = od.u32(servo::COMMAND_CYCLE, 0);
-        if command_cycle != self.cycle as u32 {
-            if command_cycle.wrapping_add(1) == self.cycle as u32 {
-                self.report.reads += 1;
-            }
+        let is_cycle = self.started;
+        self.started |= after == State::OperationEnabled;
+        if !is_cycle {
+            self.report.images_before_start += 1;
             self.publish(od);
             return;
         }
@@ -170,24 +163,17 @@ impl Application for ServoDrive {
             self.report.faults.push(self.cycle);
         }
         let mut u = [0.0; MAX_SIGNALS];
+        let n = self.inputs.len();
         if self.machine.torque_enabled() {
-            for (i, v) in u[..self.inputs].iter_mut().enumerate() {
-                let c = self
-                    .inputs_from
-                    .get(i)
-                    .copied()
-                    .unwrap_or(Carrier::real64(servo::input_real64(i as u8 + 1)));
+            for (c, v) in self.inputs.iter().zip(&mut u[..n]) {
                 *v = match od.read(c.object.index, c.object.sub) {
                     Ok(bytes) => c.kind.decode(bytes, c.scale),
                     Err(_) => 0.0,
                 };
             }
-            self.applied = self.cycle as u32;
-        } else {
-            self.applied = NO_CYCLE;
         }
         if let Some(plant) = self.plant.as_mut() {
-            plant.advance(&u[..self.inputs], &[]);
+            plant.advance(&u[..n], &[]);
         }
         self.cycle += 1;
         self.report.cycles += 1;
@@ -218,7 +204,6 @@ impl ServoDrive {
             return;
         }
         self.machine.fault(ERROR_WATCHDOG);
-        self.applied = NO_CYCLE;
         self.report.watchdog_faults += 1;
         self.publish(od);
     }
@@ -237,21 +222,16 @@ pub fn serve(
     stop: &StopFlag,
     mut on_report: impl FnMut(&EthercatReport),
 ) -> std::io::Result<()> {
-    let signals = rig.signals();
     let name = format!("hil emulated servo ({})", rig.name());
-    let od = servo::dictionary(
-        servo::EMULATED,
-        &name,
-        signals.sensor.len(),
-        signals.inputs.len(),
-    );
+    let (sensors, inputs) = carriers;
+    let od = servo::dictionary(servo::EMULATED, &name, &sensors, &inputs);
     let config = EscConfig {
         identity: servo::EMULATED,
         name,
         dc: true,
+        cycle_within_frame: true,
     };
     let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
-    let (sensors, inputs) = carriers;
     let mut esc = Esc::new(&config, od, ServoDrive::new(rig, fault_at, sensors, inputs));
     esc.app.report.interface = socket.interface().to_string();
     let mut rng = ChaCha8Rng::seed_from_u64(faults.seed);

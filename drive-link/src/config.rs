@@ -132,11 +132,10 @@ pub struct DriveConfig {
     pub timeout_s: f64,
     /// A feedback frame later than this fraction of a cycle after its expected arrival is late.
     pub late_fraction: f64,
-    /// EtherCAT: the objects that carry the rig's sensor signals (`[[drive.sensor]]`), in
-    /// place of the REAL64 objects 0x2100:01…; signals not listed keep those.
+    /// EtherCAT: the standard objects that carry the rig's sensor signals
+    /// (`[[drive.sensor]]`); a signal not listed travels in its rig's standard object.
     pub sensor: Vec<ObjectMap>,
-    /// EtherCAT: the objects that carry the rig's inputs (`[[drive.inputs]]`), in place of the
-    /// REAL64 objects 0x2200:01….
+    /// EtherCAT: the standard objects that carry the rig's inputs (`[[drive.inputs]]`).
     pub inputs: Vec<ObjectMap>,
 }
 

@@ -128,6 +128,12 @@ pub struct EscConfig {
     pub name: String,
     /// Advertise distributed clocks (64-bit system time).
     pub dc: bool,
+    /// Run the application on new outputs before a logical datagram's inputs are read, so
+    /// that a frame reads the inputs after the outputs it wrote: a drive whose cycle takes no
+    /// time. An ESC in silicon reads as the frame passes and its application runs after it;
+    /// an emulated drive in SM-synchronous mode may be ideal, and a loop through it is then
+    /// the simulated plant's, one frame per tick.
+    pub cycle_within_frame: bool,
 }
 
 pub struct Esc<A: Application> {
@@ -140,6 +146,7 @@ pub struct Esc<A: Application> {
     mailbox_full: [bool; SM_COUNT],
     mailbox_request: bool,
     outputs_written: bool,
+    cycle_within_frame: bool,
     outputs_image: Vec<Mapped>,
     inputs_image: Vec<Mapped>,
     /// When outputs were last written in OP (the process data watchdog's reference).
@@ -202,6 +209,7 @@ impl<A: Application> Esc<A> {
             mailbox_full: [false; SM_COUNT],
             mailbox_request: false,
             outputs_written: false,
+            cycle_within_frame: config.cycle_within_frame,
             outputs_image: Vec::new(),
             inputs_image: Vec::new(),
             last_outputs_ns: 0,
@@ -332,6 +340,7 @@ impl<A: Application> Esc<A> {
         let writes = matches!(d.command, Command::Lwr | Command::Lrw);
         let (mut read_hit, mut write_hit) = (false, false);
         let mut pending = Vec::new();
+        let mut reading = Vec::new();
         for n in 0..FMMU_COUNT {
             let f = self.fmmu(n);
             if !f.active || f.len == 0 {
@@ -352,7 +361,7 @@ impl<A: Application> Esc<A> {
                 continue;
             }
             if f.read && reads {
-                frame[at..at + n_bytes].copy_from_slice(&self.mem[phys..phys + n_bytes]);
+                reading.push((phys, at, n_bytes));
                 read_hit = true;
             }
             if f.write && writes {
@@ -360,9 +369,22 @@ impl<A: Application> Esc<A> {
                 write_hit = true;
             }
         }
+        // A frame's reads see the memory as it passes, before its writes land.
+        let read_now = |esc: &Self, frame: &mut [u8]| {
+            for &(phys, at, n) in &reading {
+                frame[at..at + n].copy_from_slice(&esc.mem[phys..phys + n]);
+            }
+        };
+        if !self.cycle_within_frame {
+            read_now(self, frame);
+        }
         for (phys, bytes) in pending {
             self.mem[phys..phys + bytes.len()].copy_from_slice(&bytes);
             self.outputs_written = true;
+        }
+        if self.cycle_within_frame {
+            self.take_outputs();
+            read_now(self, frame);
         }
         let wkc = u16::from(read_hit)
             + match (write_hit, d.command) {
@@ -621,6 +643,12 @@ impl<A: Application> Esc<A> {
             self.mem[at..at + n].copy_from_slice(&response[..n]);
             self.mailbox_full[1] = true;
         }
+        self.take_outputs();
+    }
+
+    /// New outputs in SAFE-OP or OP go to the dictionary and the application, whose inputs
+    /// are then encoded for the next read.
+    fn take_outputs(&mut self) {
         if std::mem::take(&mut self.outputs_written) && self.state >= AlState::SafeOp {
             self.counts.output_writes += 1;
             self.last_outputs_ns = now_ns();
@@ -747,11 +775,31 @@ mod tests {
     const STATION: u16 = 0x1000;
 
     fn device() -> Esc<Echo> {
-        let od = servo::dictionary(servo::EMULATED, "test servo", 1, 1);
+        device_with(false)
+    }
+
+    /// A drive carrying one position (0x6064) and one target torque (0x6071).
+    fn device_with(cycle_within_frame: bool) -> Esc<Echo> {
+        use hil_drive_link::ObjectType;
+        let od = servo::dictionary(
+            servo::EMULATED,
+            "test servo",
+            &[servo::Carrier::new(
+                servo::POSITION_ACTUAL,
+                ObjectType::I32,
+                1e-7,
+            )],
+            &[servo::Carrier::new(
+                servo::TARGET_TORQUE,
+                ObjectType::I16,
+                1e-3,
+            )],
+        );
         let config = EscConfig {
             identity: servo::EMULATED,
             name: "test servo".into(),
             dc: false,
+            cycle_within_frame,
         };
         let mut esc = Esc::new(&config, od, Echo::default());
         let mut f = build(
@@ -945,13 +993,18 @@ mod tests {
         assert_eq!(al(&mut esc, 0x0001), (0x0001, 0));
     }
 
-    /// The default mapping of one input, one sensor: 14 bytes out, 20 in.
-    const OUT_BYTES: u16 = 2 + 4 + 8;
-    const IN_BYTES: u16 = 2 + 2 + 4 + 4 + 8;
+    /// The loop's mapping of one input, one sensor: controlword and target torque out;
+    /// statusword, error code and position actual in.
+    const OUT_BYTES: u16 = 2 + 2;
+    const IN_BYTES: u16 = 2 + 2 + 4;
 
     /// PRE-OP with the sync managers and FMMUs of the default mapping: ready for SAFE-OP.
     fn process_data_configured() -> Esc<Echo> {
-        let mut esc = device();
+        process_data_configured_with(false)
+    }
+
+    fn process_data_configured_with(cycle_within_frame: bool) -> Esc<Echo> {
+        let mut esc = device_with(cycle_within_frame);
         mailboxes(&mut esc);
         al(&mut esc, 0x0002);
         sm(&mut esc, 2, OUTPUTS, OUT_BYTES, 0x64);
@@ -991,6 +1044,22 @@ mod tests {
         // Back to INIT: the cyclic set-up is gone.
         al(&mut esc, 0x0001);
         assert_eq!(esc.state(), AlState::Init);
+    }
+
+    /// An emulated drive whose cycle takes no time: the frame that writes the outputs reads
+    /// the inputs the application set for them.
+    #[test]
+    fn a_cycle_within_the_frame_answers_with_the_inputs_after_the_outputs() {
+        let mut esc = process_data_configured_with(true);
+        al(&mut esc, 0x0004);
+        al(&mut esc, 0x0008);
+        let mut image = vec![0u8; usize::from(IN_BYTES + OUT_BYTES)];
+        let at = usize::from(IN_BYTES);
+        image[at..at + 2].copy_from_slice(&0x000Fu16.to_le_bytes());
+        let (first, wkc) = send(&mut esc, Command::Lrw, 0, &image);
+        assert_eq!(wkc, 3);
+        assert_eq!(&first[..2], &0x000Fu16.to_le_bytes(), "the inputs after it");
+        assert_eq!(esc.app.outputs, 1, "one application run per frame");
     }
 
     /// A MainDevice that keeps the watchdog off until its cycle starts (as the bridge does

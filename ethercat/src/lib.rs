@@ -8,13 +8,16 @@
 //! - [`servo`]: the CiA 402 servo's objects and the mapping a loop uses;
 //! - [`socket`]: a raw Ethernet socket for EtherType 0x88A4 on one interface;
 //! - [`maindevice`] (feature `maindevice`): the bus on `ethercrab`'s MainDevice, for the
-//!   bridge and the benchmarks. The emulated drive does not link it.
+//!   bridge and the benchmarks, and [`scan`]: what is on a bus, and whether a loop can run on
+//!   its drive. The emulated drive does not link it.
 
 pub mod coe;
 pub mod esc;
 #[cfg(feature = "maindevice")]
 pub mod maindevice;
 pub mod od;
+#[cfg(feature = "maindevice")]
+pub mod scan;
 pub mod servo;
 pub mod sii;
 pub mod socket;

@@ -1,6 +1,8 @@
-//! The MainDevice's side (feature `maindevice`): an EtherCAT bus with one drive, on
-//! `ethercrab`. [`Bus::open`] scans the bus, checks the drive carries the loop's signals, maps
-//! the loop's PDOs ([`servo::default_mapping`]), sets the cycle time and brings the bus to OP;
+//! The MainDevice's side (feature `maindevice`): an EtherCAT bus with one CiA 402 drive, on
+//! `ethercrab`. [`Bus::open`] scans the bus, checks with standard objects only that the drive
+//! offers cyclic synchronous torque (0x6502) and has every object the loop's signals travel
+//! in, maps the loop's PDOs ([`servo::mapping`]), sets the cycle time and mode and brings the
+//! bus to OP;
 //! [`Bus::exchange`] is one process data exchange; [`Bus::close`] takes the bus back to INIT.
 //!
 //! Frames travel on this crate's own frame thread, not ethercrab's task: a reply that comes
@@ -57,9 +59,12 @@ pub enum BusError {
 #[derive(Debug, Clone)]
 pub struct BusOptions {
     pub interface: String,
-    /// What carries each sensor signal and each input, in the rig's layout order.
+    /// What carries each sensor signal and each input, in the rig's layout order, and the
+    /// signals' names (for what a refusal says).
     pub sensors: Vec<Carrier>,
     pub inputs: Vec<Carrier>,
+    pub sensor_names: Vec<String>,
+    pub input_names: Vec<String>,
     pub cycle_ns: u64,
     /// A frame not back within this is lost (one timeout serves start-up and the cycle:
     /// ethercrab has one per MainDevice).
@@ -75,7 +80,6 @@ pub struct BusOptions {
 #[derive(Debug, Clone, Copy)]
 pub struct Outputs<'a> {
     pub controlword: u16,
-    pub command_cycle: u32,
     pub inputs: &'a [f64],
 }
 
@@ -84,20 +88,15 @@ pub struct Outputs<'a> {
 pub struct Feedback {
     pub statusword: u16,
     pub error_code: u16,
-    pub cycle: u32,
-    pub applied: u32,
     pub working_counter: u16,
 }
 
 /// Where the loop's values lie in the process images.
 struct Layout {
     controlword: usize,
-    command_cycle: usize,
     inputs: Vec<(usize, Carrier)>,
     statusword: usize,
     error_code: usize,
-    feedback_cycle: usize,
-    applied_cycle: usize,
     sensors: Vec<(usize, Carrier)>,
 }
 
@@ -114,12 +113,9 @@ impl Layout {
         let sensors = place(tx, &options.sensors)?;
         Some(Layout {
             controlword: at(rx, servo::CONTROLWORD, 0)?,
-            command_cycle: at(rx, servo::COMMAND_CYCLE, 0)?,
             inputs,
             statusword: at(tx, servo::STATUSWORD, 0)?,
             error_code: at(tx, servo::ERROR_CODE, 0)?,
-            feedback_cycle: at(tx, servo::FEEDBACK_CYCLE, 0)?,
-            applied_cycle: at(tx, servo::APPLIED_CYCLE, 0)?,
             sensors,
         })
     }
@@ -151,32 +147,16 @@ impl Bus {
             interface: interface.clone(),
             reason,
         };
-        let socket = RawSocket::open(&interface).map_err(|source| BusError::Socket {
-            interface: interface.clone(),
-            source,
-        })?;
-        let (tx, rx, pdu_loop) = PDU_STORAGE
-            .try_split()
-            .map_err(|_| drive("the bus is already open in this process".into()))?;
-        let timeouts = Timeouts {
-            state_transition: options.state_timeout,
-            pdu: options.pdu_timeout,
-            eeprom: Duration::from_millis(200),
-            wait_loop_delay: Duration::from_millis(1),
-            mailbox_echo: Duration::from_millis(500),
-            mailbox_response: Duration::from_millis(2000),
-        };
+        let (pdu_loop, timeouts, frames) = open_frames(
+            &interface,
+            options.pdu_timeout,
+            options.state_timeout,
+            options.fifo_priority,
+        )?;
         let config = MainDeviceConfig {
             dc_static_sync_iterations: 0,
             retry_behaviour: RetryBehaviour::None,
         };
-        let frames = Arc::new(FrameCounts::default());
-        spawn_frame_thread(socket, tx, rx, Arc::clone(&frames), options.fifo_priority).map_err(
-            |source| BusError::Socket {
-                interface: interface.clone(),
-                source,
-            },
-        )?;
         // The bus's one PDU timeout is the cycle's, a few milliseconds; on a busy machine one
         // frame of the way to OP can take longer. Bring-up is a sequence of one PDU at a time,
         // so a timed-out one leaves nothing in flight once its timeout has passed: the bus is
@@ -248,7 +228,6 @@ impl Bus {
             let out = io.outputs();
             let l = &self.layout;
             put(out, l.controlword, &outputs.controlword.to_le_bytes());
-            put(out, l.command_cycle, &outputs.command_cycle.to_le_bytes());
             for ((at, carrier), v) in l.inputs.iter().zip(outputs.inputs) {
                 put(out, *at, &carrier.kind.encode(*v, carrier.scale));
             }
@@ -274,8 +253,6 @@ impl Bus {
         Ok(Some(Feedback {
             statusword: get_u16(input, l.statusword),
             error_code: get_u16(input, l.error_code),
-            cycle: get_u32(input, l.feedback_cycle),
-            applied: get_u32(input, l.applied_cycle),
             working_counter: response.working_counter,
         }))
     }
@@ -335,6 +312,40 @@ impl Bus {
     }
 }
 
+/// The raw socket on `interface`, the frame thread on it and the one PDU storage of the
+/// process: what a MainDevice runs on.
+pub(crate) fn open_frames(
+    interface: &str,
+    pdu_timeout: Duration,
+    state_timeout: Duration,
+    fifo_priority: Option<i32>,
+) -> Result<(ethercrab::PduLoop<'static>, Timeouts, Arc<FrameCounts>), BusError> {
+    let socket = RawSocket::open(interface).map_err(|source| BusError::Socket {
+        interface: interface.to_string(),
+        source,
+    })?;
+    let (tx, rx, pdu_loop) = PDU_STORAGE.try_split().map_err(|_| BusError::Drive {
+        interface: interface.to_string(),
+        reason: "the bus is already open in this process".into(),
+    })?;
+    let timeouts = Timeouts {
+        state_transition: state_timeout,
+        pdu: pdu_timeout,
+        eeprom: Duration::from_millis(200),
+        wait_loop_delay: Duration::from_millis(1),
+        mailbox_echo: Duration::from_millis(500),
+        mailbox_response: Duration::from_millis(2000),
+    };
+    let frames = Arc::new(FrameCounts::default());
+    spawn_frame_thread(socket, tx, rx, Arc::clone(&frames), fifo_priority).map_err(|source| {
+        BusError::Socket {
+            interface: interface.to_string(),
+            source,
+        }
+    })?;
+    Ok((pdu_loop, timeouts, frames))
+}
+
 /// How often [`Bus::open`] tries to bring the bus to OP when a PDU times out on the way.
 const BRING_UP_ATTEMPTS: u32 = 3;
 
@@ -372,9 +383,10 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(Group, S
         sd.register_write(WATCHDOG_TIME, 0u16)
             .await
             .map_err(bus("writing the process data watchdog (0x0420)"))?;
-        configure(&sd, options).await.map_err(|e| match e {
+        let who = format!("drive {:#x}:{:#x} (`{name}`)", id.vendor_id, id.product_id);
+        configure(&sd, options, &who).await.map_err(|e| match e {
             Configure::Bus(what, e) => BringUp::Bus(what, e),
-            Configure::Signals(reason) => BringUp::Drive(reason),
+            Configure::Drive(reason) => BringUp::Drive(reason),
         })?;
         format!(
             "{name} (vendor {:#010x}, product {:#010x})",
@@ -388,63 +400,147 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(Group, S
     Ok((group, subdevice))
 }
 
-enum Configure {
+pub(crate) enum Configure {
     Bus(&'static str, ethercrab::error::Error),
-    Signals(String),
+    /// What the drive is or offers does not fit the loop.
+    Drive(String),
 }
 
-/// PRE-OP: checks the drive carries the loop's signals, maps the loop's PDOs and sets the
-/// cycle time and mode.
-async fn configure<S>(
+impl Configure {
+    pub(crate) fn into_bus_error(self, interface: &str) -> BusError {
+        match self {
+            Configure::Bus(what, e) => BusError::Bus {
+                interface: interface.to_string(),
+                what,
+                detail: e.to_string(),
+            },
+            Configure::Drive(reason) => BusError::Drive {
+                interface: interface.to_string(),
+                reason,
+            },
+        }
+    }
+}
+
+/// The drive answered an SDO with an abort: it has not got, or will not take, what was asked.
+fn refused(e: &ethercrab::error::Error) -> bool {
+    matches!(
+        e,
+        ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Aborted { .. })
+    )
+}
+
+/// PRE-OP, standard objects only: checks the drive offers cyclic synchronous torque and has
+/// every object the loop's signals travel in, maps the loop's PDOs and sets the cycle time and
+/// the mode.
+pub(crate) async fn configure<S>(
     sd: &ethercrab::SubDeviceRef<'_, S>,
     options: &BusOptions,
+    who: &str,
 ) -> Result<(), Configure>
 where
     S: std::ops::Deref<Target = ethercrab::SubDevice>,
 {
     let bus = |what| move |e| Configure::Bus(what, e);
-    let sensors: u8 = sd.sdo_read(servo::SENSOR_SIGNALS, 0).await.map_err(bus(
-        "reading 0x2100:00 (sensor signals; the drive needs the hil objects)",
-    ))?;
-    let inputs: u8 = sd.sdo_read(servo::COMMAND_INPUTS, 0).await.map_err(bus(
-        "reading 0x2200:00 (command inputs; the drive needs the hil objects)",
-    ))?;
-    if usize::from(sensors) != options.sensors.len() || usize::from(inputs) < options.inputs.len() {
-        return Err(Configure::Signals(format!(
-            "the drive reports {sensors} feedback signals and {inputs} command inputs, rig `{}` \
-             has {} and {}",
-            options.rig,
-            options.sensors.len(),
-            options.inputs.len()
+    let drive = |what: String| {
+        move |e: ethercrab::error::Error| {
+            if refused(&e) {
+                Configure::Drive(format!("{who} {what}: {e}"))
+            } else {
+                Configure::Drive(format!("{who}: {what}: {e}"))
+            }
+        }
+    };
+    let modes: u32 = sd
+        .sdo_read(servo::SUPPORTED_MODES, 0)
+        .await
+        .map_err(drive("has no supported drive modes (0x6502)".into()))?;
+    if modes & servo::SUPPORTS_CST == 0 {
+        return Err(Configure::Drive(format!(
+            "{who} does not offer cyclic synchronous torque (0x6502 = {modes:#010x}, bit 9 clear)"
         )));
+    }
+    let signals = options
+        .sensor_names
+        .iter()
+        .zip(&options.sensors)
+        .map(|(n, c)| ("sensor signal", n, c))
+        .chain(
+            options
+                .input_names
+                .iter()
+                .zip(&options.inputs)
+                .map(|(n, c)| ("input", n, c)),
+        );
+    for (what, name, carrier) in signals {
+        let o = carrier.object;
+        let missing = format!(
+            "has no object {:#06x}:{:02x} ({}) for {what} `{name}`; rig `{}` needs it",
+            o.index,
+            o.sub,
+            servo::object_name(o.index),
+            options.rig
+        );
+        let probe = match o.bits {
+            8 => sd.sdo_read::<u8>(o.index, o.sub).await.map(|_| ()),
+            16 => sd.sdo_read::<u16>(o.index, o.sub).await.map(|_| ()),
+            32 => sd.sdo_read::<u32>(o.index, o.sub).await.map(|_| ()),
+            _ => sd.sdo_read::<u64>(o.index, o.sub).await.map(|_| ()),
+        };
+        probe.map_err(drive(missing))?;
     }
     let (rx, tx) = loop_mapping(options);
     for (assign, pdo, image) in [
         (servo::RXPDO_ASSIGN, servo::RXPDO, &rx),
         (servo::TXPDO_ASSIGN, servo::TXPDO, &tx),
     ] {
-        let map = bus("writing the PDO mapping");
-        sd.sdo_write(assign, 0, 0u8).await.map_err(map)?;
-        sd.sdo_write(pdo, 0, 0u8).await.map_err(map)?;
+        let map = |what: String| drive(format!("refuses {what}"));
+        let pdo_name = format!("PDO {pdo:#06x}");
+        sd.sdo_write(assign, 0, 0u8)
+            .await
+            .map_err(map(format!("to clear its assignment {assign:#06x}")))?;
+        sd.sdo_write(pdo, 0, 0u8)
+            .await
+            .map_err(map(format!("to clear {pdo_name}")))?;
         for (i, m) in image.iter().enumerate() {
             sd.sdo_write(pdo, i as u8 + 1, m.word())
                 .await
-                .map_err(map)?;
+                .map_err(map(format!(
+                    "to map {:#06x}:{:02x} ({}) into {pdo_name}",
+                    m.index,
+                    m.sub,
+                    servo::object_name(m.index)
+                )))?;
         }
-        sd.sdo_write(pdo, 0, image.len() as u8).await.map_err(map)?;
-        sd.sdo_write(assign, 1, pdo).await.map_err(map)?;
-        sd.sdo_write(assign, 0, 1u8).await.map_err(map)?;
+        sd.sdo_write(pdo, 0, image.len() as u8)
+            .await
+            .map_err(map(format!("{pdo_name} with {} entries", image.len())))?;
+        sd.sdo_write(assign, 1, pdo)
+            .await
+            .map_err(map(format!("to assign {pdo_name} in {assign:#06x}")))?;
+        sd.sdo_write(assign, 0, 1u8)
+            .await
+            .map_err(map(format!("to assign one PDO in {assign:#06x}")))?;
     }
-    let sync = bus("writing the sync manager parameters (0x1C32)");
-    sd.sdo_write(servo::SM2_PARAMETERS, 1, servo::SYNC_SM2)
-        .await
-        .map_err(sync)?;
-    sd.sdo_write(servo::SM2_PARAMETERS, 2, options.cycle_ns as u32)
-        .await
-        .map_err(sync)?;
+    // SM-synchronous at the loop's cycle, where the drive has its sync manager parameters
+    // (0x1C32 is optional for a drive that runs on the SM2 event only).
+    let sync = sd
+        .sdo_write(servo::SM2_PARAMETERS, 1, servo::SYNC_SM2)
+        .await;
+    match sync {
+        Err(e) if refused(&e) => {}
+        other => {
+            other.map_err(bus("writing the sync manager parameters (0x1C32)"))?;
+            sd.sdo_write(servo::SM2_PARAMETERS, 2, options.cycle_ns as u32)
+                .await
+                .map_err(drive("refuses the cycle time in 0x1C32:02".into()))?;
+        }
+    }
     sd.sdo_write(servo::MODES_OF_OPERATION, 0, servo::MODE_CST)
         .await
-        .map_err(bus("writing the mode of operation (0x6060)"))?;
+        .map_err(drive(
+            "refuses cyclic synchronous torque in its mode of operation (0x6060)".into(),
+        ))?;
     Ok(())
 }
 
@@ -459,20 +555,15 @@ fn get_u16(buf: &[u8], at: usize) -> u16 {
         .map_or(0, |b| u16::from_le_bytes([b[0], b[1]]))
 }
 
-fn get_u32(buf: &[u8], at: usize) -> u32 {
-    buf.get(at..at + 4)
-        .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-}
-
-/// The loop's PDOs: the cycle objects and what carries each signal.
-fn loop_mapping(options: &BusOptions) -> (Vec<Mapped>, Vec<Mapped>) {
+/// The loop's PDOs: the drive's state words and what carries each signal.
+pub(crate) fn loop_mapping(options: &BusOptions) -> (Vec<Mapped>, Vec<Mapped>) {
     let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
     servo::mapping(&objects(&options.sensors), &objects(&options.inputs))
 }
 
 /// The frame thread's counts, shared with the bus.
 #[derive(Debug, Default)]
-struct FrameCounts {
+pub(crate) struct FrameCounts {
     sent: AtomicU64,
     replies: AtomicU64,
     late: AtomicU64,

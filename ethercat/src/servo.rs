@@ -1,10 +1,12 @@
 //! The object dictionary of a CiA 402 servo drive (IEC 61800-7-201) in cyclic synchronous
-//! torque mode, as the emulated drive holds it and as the bridge maps it: the standard
-//! objects, and manufacturer objects (0x2000–0x2200) that carry the rig's own signals as
-//! REAL64 in SI units and the cycle each sample belongs to, so that a loop through the drive
-//! is sample-exact.
+//! torque mode, as the emulated drive holds it and as the bridge maps it: standard objects
+//! only (0x1000–0x1FFF communication, 0x6000–0x6FFF drive profile), so that any vendor's
+//! drive can stand where the emulated one does. Each of a rig's signals travels in one
+//! standard object ([`Carrier`]: its type and scale to SI units), and both ends of the link,
+//! and the simulated plant of the same loop, quantise it the same way.
 
 use hil_drive_link::{ObjectMap, ObjectType};
+use hil_rig::RigConfig;
 
 use crate::od::{Access, DataType, Mapped, Mapping, Object, ObjectDictionary};
 use crate::sii::Identity;
@@ -32,24 +34,20 @@ pub const VELOCITY_ACTUAL: u16 = 0x606C;
 pub const TARGET_TORQUE: u16 = 0x6071;
 pub const TORQUE_ACTUAL: u16 = 0x6077;
 pub const CURRENT_ACTUAL: u16 = 0x6078;
+pub const RATED_TORQUE: u16 = 0x6076;
+pub const TARGET_POSITION: u16 = 0x607A;
+pub const DIGITAL_INPUTS: u16 = 0x60FD;
+pub const TARGET_VELOCITY: u16 = 0x60FF;
 pub const SUPPORTED_MODES: u16 = 0x6502;
 /// The tick a command answers (RxPDO), UNSIGNED32.
-pub const COMMAND_CYCLE: u16 = 0x2000;
-/// The tick of the actual values (TxPDO), UNSIGNED32.
-pub const FEEDBACK_CYCLE: u16 = 0x2001;
-/// The tick of the command applied over the cycle that just ended, `NO_CYCLE` for none.
-pub const APPLIED_CYCLE: u16 = 0x2002;
-/// The rig's sensor signals, :01.. in its layout's order, REAL64 (TxPDO).
-pub const SENSOR_SIGNALS: u16 = 0x2100;
-/// The rig's command inputs, :01.. in its layout's order, REAL64 (RxPDO).
-pub const COMMAND_INPUTS: u16 = 0x2200;
-pub const NO_CYCLE: u32 = u32::MAX;
 /// 0x6060: cyclic synchronous torque.
 pub const MODE_CST: i8 = 10;
 /// 0x1C32:01: synchronous with the SM2 event (each new output image is a cycle).
 pub const SYNC_SM2: u16 = 0x0001;
 /// Mapping entries a PDO object offers.
 pub const PDO_ENTRIES: u8 = 32;
+/// 0x6502 bit of cyclic synchronous torque.
+pub const SUPPORTS_CST: u32 = 1 << 9;
 
 /// The emulated drive's identity: vendor 0x0000_0F1E is not assigned by ETG; it marks a
 /// device that is software.
@@ -60,13 +58,13 @@ pub const EMULATED: Identity = Identity {
     serial: 1,
 };
 
-/// The dictionary of a drive of `sensors` feedback signals and `inputs` command inputs,
-/// mapped as [`default_mapping`] says.
+/// The dictionary of a drive whose PDOs map what `sensors` and `inputs` carry (the rig's
+/// signals, in its layout's order), as [`mapping`] lays them out.
 pub fn dictionary(
     identity: Identity,
     name: &str,
-    sensors: usize,
-    inputs: usize,
+    sensors: &[Carrier],
+    inputs: &[Carrier],
 ) -> ObjectDictionary {
     use Access::*;
     use DataType::*;
@@ -130,7 +128,8 @@ pub fn dictionary(
             &[kind],
         );
     }
-    let (rx, tx) = default_mapping(sensors, inputs);
+    let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
+    let (rx, tx) = mapping(&objects(sensors), &objects(inputs));
     for (pdo, assign, image) in [(RXPDO, RXPDO_ASSIGN, &rx), (TXPDO, TXPDO_ASSIGN, &tx)] {
         od.insert(
             assign,
@@ -181,161 +180,89 @@ pub fn dictionary(
             &1_000_000u32.to_le_bytes(),
         );
     }
-    od.insert(
-        ERROR_CODE,
-        0,
-        Object::new("error code", U16, ReadOnly, Tx),
-        &[],
-    );
-    od.insert(
-        CONTROLWORD,
-        0,
-        Object::new("controlword", U16, ReadWrite, Rx),
-        &[],
-    );
-    od.insert(
-        STATUSWORD,
-        0,
-        Object::new("statusword", U16, ReadOnly, Tx),
-        &[],
-    );
-    od.insert(
-        MODES_OF_OPERATION,
-        0,
-        Object::new("modes of operation", I8, ReadWrite, Rx),
-        &[10],
-    );
-    od.insert(
-        MODES_DISPLAY,
-        0,
-        Object::new("modes of operation display", I8, ReadOnly, Tx),
-        &[10],
-    );
-    od.insert(
-        POSITION_ACTUAL,
-        0,
-        Object::new("position actual value", I32, ReadOnly, Tx),
-        &[],
-    );
-    od.insert(
-        VELOCITY_ACTUAL,
-        0,
-        Object::new("velocity actual value", I32, ReadOnly, Tx),
-        &[],
-    );
-    od.insert(
-        TARGET_TORQUE,
-        0,
-        Object::new("target torque", I16, ReadWrite, Rx),
-        &[],
-    );
-    od.insert(
-        TORQUE_ACTUAL,
-        0,
-        Object::new("torque actual value", I16, ReadOnly, Tx),
-        &[],
-    );
-    od.insert(
-        CURRENT_ACTUAL,
-        0,
-        Object::new("current actual value", I16, ReadOnly, Tx),
-        &[],
-    );
-    // Cyclic synchronous torque (bit 9).
+    let profile: [(u16, &'static str, DataType, Access, Mapping); 14] = [
+        (ERROR_CODE, "error code", U16, ReadOnly, Tx),
+        (CONTROLWORD, "controlword", U16, ReadWrite, Rx),
+        (STATUSWORD, "statusword", U16, ReadOnly, Tx),
+        (MODES_OF_OPERATION, "modes of operation", I8, ReadWrite, Rx),
+        (
+            MODES_DISPLAY,
+            "modes of operation display",
+            I8,
+            ReadOnly,
+            Tx,
+        ),
+        (POSITION_ACTUAL, "position actual value", I32, ReadOnly, Tx),
+        (VELOCITY_ACTUAL, "velocity actual value", I32, ReadOnly, Tx),
+        (TARGET_TORQUE, "target torque", I16, ReadWrite, Rx),
+        (TORQUE_ACTUAL, "torque actual value", I16, ReadOnly, Tx),
+        (CURRENT_ACTUAL, "current actual value", I16, ReadOnly, Tx),
+        (TARGET_POSITION, "target position", I32, ReadWrite, Rx),
+        (TARGET_VELOCITY, "target velocity", I32, ReadWrite, Rx),
+        (DIGITAL_INPUTS, "digital inputs", U32, ReadOnly, Tx),
+        (
+            RATED_TORQUE,
+            "motor rated torque [mN·m]",
+            U32,
+            ReadOnly,
+            Unmapped,
+        ),
+    ];
+    for (index, name, data_type, access, mapping) in profile {
+        od.insert(index, 0, Object::new(name, data_type, access, mapping), &[]);
+    }
+    od.set(MODES_OF_OPERATION, 0, &[MODE_CST as u8]);
+    od.set(MODES_DISPLAY, 0, &[MODE_CST as u8]);
+    od.set(RATED_TORQUE, 0, &1000u32.to_le_bytes());
     od.insert(
         SUPPORTED_MODES,
         0,
         Object::new("supported drive modes", U32, ReadOnly, Unmapped),
-        &(1u32 << 9).to_le_bytes(),
+        &SUPPORTS_CST.to_le_bytes(),
     );
-    od.insert(
-        COMMAND_CYCLE,
-        0,
-        Object::new("command cycle", U32, ReadWrite, Rx),
-        &NO_CYCLE.to_le_bytes(),
-    );
-    od.insert(
-        FEEDBACK_CYCLE,
-        0,
-        Object::new("feedback cycle", U32, ReadOnly, Tx),
-        &[],
-    );
-    od.insert(
-        APPLIED_CYCLE,
-        0,
-        Object::new("applied command cycle", U32, ReadOnly, Tx),
-        &NO_CYCLE.to_le_bytes(),
-    );
-    od.insert(
-        SENSOR_SIGNALS,
-        0,
-        Object::new("sensor signals", U8, ReadOnly, Unmapped),
-        &[sensors as u8],
-    );
-    for sub in 1..=sensors as u8 {
-        od.insert(
-            SENSOR_SIGNALS,
-            sub,
-            Object::new("sensor signal", F64, ReadOnly, Tx),
-            &[],
-        );
-    }
-    od.insert(
-        COMMAND_INPUTS,
-        0,
-        Object::new("command inputs", U8, ReadOnly, Unmapped),
-        &[inputs as u8],
-    );
-    for sub in 1..=inputs as u8 {
-        od.insert(
-            COMMAND_INPUTS,
-            sub,
-            Object::new("command input", F64, ReadWrite, Rx),
-            &[],
-        );
-    }
     od
 }
 
-/// The mapping a loop uses when every signal travels as REAL64: see [`mapping`].
-pub fn default_mapping(sensors: usize, inputs: usize) -> (Vec<Mapped>, Vec<Mapped>) {
-    let rx: Vec<Mapped> = (1..=inputs as u8).map(input_real64).collect();
-    let tx: Vec<Mapped> = (1..=sensors as u8).map(sensor_real64).collect();
-    mapping(&tx, &rx)
-}
-
-/// The REAL64 object that carries sensor signal `sub` (1-based).
-pub fn sensor_real64(sub: u8) -> Mapped {
-    Mapped {
-        index: SENSOR_SIGNALS,
-        sub,
-        bits: 64,
+/// The name CiA 301 and CiA 402 give a standard object, for what a refusal says.
+pub fn object_name(index: u16) -> &'static str {
+    match index {
+        DEVICE_TYPE => "device type",
+        ERROR_REGISTER => "error register",
+        IDENTITY => "identity",
+        ERROR_CODE => "error code",
+        CONTROLWORD => "controlword",
+        STATUSWORD => "statusword",
+        MODES_OF_OPERATION => "modes of operation",
+        MODES_DISPLAY => "modes of operation display",
+        POSITION_ACTUAL => "position actual value",
+        VELOCITY_ACTUAL => "velocity actual value",
+        TARGET_TORQUE => "target torque",
+        RATED_TORQUE => "motor rated torque",
+        TORQUE_ACTUAL => "torque actual value",
+        CURRENT_ACTUAL => "current actual value",
+        TARGET_POSITION => "target position",
+        DIGITAL_INPUTS => "digital inputs",
+        TARGET_VELOCITY => "target velocity",
+        SUPPORTED_MODES => "supported drive modes",
+        0x6000..=0x6FFF => "a drive profile object",
+        _ => "not a standard object",
     }
 }
 
-/// The REAL64 object that carries command input `sub` (1-based).
-pub fn input_real64(sub: u8) -> Mapped {
-    Mapped {
-        index: COMMAND_INPUTS,
-        sub,
-        bits: 64,
-    }
-}
-
-/// The mapping a loop uses: outputs controlword, command cycle and the objects carrying the
-/// rig's inputs (in its layout's order); inputs statusword, error code, feedback and applied
-/// cycles and the objects carrying the rig's sensor signals.
+/// The mapping a loop uses: outputs the controlword, then the objects carrying the rig's
+/// inputs (in its layout's order); inputs the statusword, the error code, then the objects
+/// carrying the rig's sensor signals. An object that carries two signals is mapped once.
 pub fn mapping(sensor_objects: &[Mapped], input_objects: &[Mapped]) -> (Vec<Mapped>, Vec<Mapped>) {
     let m = |index, sub, bits| Mapped { index, sub, bits };
-    let mut rx = vec![m(CONTROLWORD, 0, 16), m(COMMAND_CYCLE, 0, 32)];
-    rx.extend_from_slice(input_objects);
-    let mut tx = vec![
-        m(STATUSWORD, 0, 16),
-        m(ERROR_CODE, 0, 16),
-        m(FEEDBACK_CYCLE, 0, 32),
-        m(APPLIED_CYCLE, 0, 32),
-    ];
-    tx.extend_from_slice(sensor_objects);
+    let mut rx = vec![m(CONTROLWORD, 0, 16)];
+    let mut tx = vec![m(STATUSWORD, 0, 16), m(ERROR_CODE, 0, 16)];
+    for (image, objects) in [(&mut rx, input_objects), (&mut tx, sensor_objects)] {
+        for o in objects {
+            if !image.iter().any(|m| m.index == o.index && m.sub == o.sub) {
+                image.push(*o);
+            }
+        }
+    }
     (rx, tx)
 }
 
@@ -349,23 +276,58 @@ pub struct Carrier {
 }
 
 impl Carrier {
-    /// The REAL64 object of the hil objects, exact.
-    pub fn real64(object: Mapped) -> Carrier {
+    pub fn new(index: u16, kind: ObjectType, scale: f64) -> Carrier {
         Carrier {
-            object,
-            kind: ObjectType::F64,
-            scale: 1.0,
+            object: Mapped {
+                index,
+                sub: 0,
+                bits: kind.bits(),
+            },
+            kind,
+            scale,
         }
+    }
+
+    /// The value as it arrives at the far end: rounded to the object's raw steps and
+    /// saturated to its range, as the drive's link carries it.
+    pub fn quantise(&self, value: f64) -> f64 {
+        self.kind
+            .decode(&self.kind.encode(value, self.scale), self.scale)
+    }
+}
+
+/// The standard object that carries a built-in rig's signal unless the loop's `[drive]`
+/// names another: positions in the position actual value (0x6064) in the rig's encoder
+/// counts, a tachometer in the velocity actual value (0x606C) in µV, speeds in it in
+/// µrad/s, and voltage or current commands in the target torque (0x6071) in thousandths.
+pub fn standard_carrier(rig: &RigConfig, signal: &str) -> Option<Carrier> {
+    use ObjectType::{I16, I32};
+    let encoder_step = match rig {
+        RigConfig::Emps(r) => Some(r.nominal.encoder_step_m),
+        RigConfig::EmpsLqg(r) => Some(r.nominal.encoder_step_m()),
+        _ => None,
+    };
+    match signal {
+        "position_m" => Some(Carrier::new(
+            POSITION_ACTUAL,
+            I32,
+            encoder_step.filter(|s| *s > 0.0).unwrap_or(1e-7),
+        )),
+        "motor_angle_rad" => Some(Carrier::new(POSITION_ACTUAL, I32, 1e-6)),
+        "tacho_v" | "motor_speed_rad_s" => Some(Carrier::new(VELOCITY_ACTUAL, I32, 1e-6)),
+        "vir_v" | "u_servo_v" | "current_a" => Some(Carrier::new(TARGET_TORQUE, I16, 1e-3)),
+        _ => None,
     }
 }
 
 /// What carries each of `names` (a rig's sensor signals or inputs, in order): the object
-/// `maps` gives it (`[[drive.sensor]]`, `[[drive.inputs]]`), else the REAL64 object `real64`
-/// makes of its 1-based position. A map naming no signal of `names` is an error.
+/// `maps` gives it (`[[drive.sensor]]`, `[[drive.inputs]]`), else its [`standard_carrier`].
+/// A map naming no signal of `names`, a signal nothing carries and two signals in one
+/// object are errors.
 pub fn carriers(
+    rig: &RigConfig,
     maps: &[ObjectMap],
     names: &[String],
-    real64: fn(u8) -> Mapped,
     what: &str,
 ) -> Result<Vec<Carrier>, String> {
     if let Some(stray) = maps.iter().find(|m| !names.contains(&m.signal)) {
@@ -375,13 +337,12 @@ pub fn carriers(
             names.join(", ")
         ));
     }
-    names
-        .iter()
-        .enumerate()
-        .map(|(i, name)| match maps.iter().find(|m| &m.signal == name) {
+    let mut carriers: Vec<Carrier> = Vec::with_capacity(names.len());
+    for name in names {
+        let carrier = match maps.iter().find(|m| &m.signal == name) {
             Some(m) => {
                 let (index, sub) = m.address()?;
-                Ok(Carrier {
+                Carrier {
                     object: Mapped {
                         index,
                         sub,
@@ -389,11 +350,36 @@ pub fn carriers(
                     },
                     kind: m.kind,
                     scale: m.scale,
-                })
+                }
             }
-            None => Ok(Carrier::real64(real64(i as u8 + 1))),
-        })
-        .collect()
+            None => standard_carrier(rig, name).ok_or_else(|| {
+                format!(
+                    "[drive] {what} `{name}` of rig `{}`: no standard object carries it by \
+                     default; name one in [[drive.{}]] (signal, object, type, scale)",
+                    rig.name(),
+                    if what == "input" { "inputs" } else { "sensor" }
+                )
+            })?,
+        };
+        if let Some(twin) = names.iter().zip(&carriers).find(|(_, c)| {
+            c.object.index == carrier.object.index && c.object.sub == carrier.object.sub
+        }) {
+            return Err(format!(
+                "[drive] {what}s `{}` and `{name}` both travel in {:#06x}:{:02x}: one object \
+                 carries one signal",
+                twin.0, carrier.object.index, carrier.object.sub
+            ));
+        }
+        if !(0x6000..=0x6FFF).contains(&carrier.object.index) {
+            return Err(format!(
+                "[drive] {what} `{name}`: object {:#06x} is outside the drive profile \
+                 (0x6000–0x6FFF); the bridge maps standard objects only",
+                carrier.object.index
+            ));
+        }
+        carriers.push(carrier);
+    }
+    Ok(carriers)
 }
 
 /// Where an object lies in a process image, and its size in bytes.
@@ -414,45 +400,88 @@ mod tests {
     use super::*;
     use crate::od::{image_bytes, process_image};
 
-    #[test]
-    fn the_default_mapping_is_valid_in_the_dictionary() {
-        let od = dictionary(EMULATED, "drive", 3, 1);
-        let rx = process_image(&od, RXPDO_ASSIGN, RXPDO, Mapping::Rx).unwrap();
-        let tx = process_image(&od, TXPDO_ASSIGN, TXPDO, Mapping::Tx).unwrap();
-        assert_eq!((rx.clone(), tx.clone()), default_mapping(3, 1));
-        assert_eq!(image_bytes(&rx), 2 + 4 + 8);
-        assert_eq!(image_bytes(&tx), 2 + 2 + 4 + 4 + 3 * 8);
-        assert_eq!(offset_of(&tx, SENSOR_SIGNALS, 2), Some((12 + 8, 8)));
-        assert_eq!(offset_of(&rx, TARGET_TORQUE, 0), None);
-        assert_eq!(od.u32(DEVICE_TYPE, 0), 0x0002_0192);
+    fn emps() -> RigConfig {
+        RigConfig::Emps(Default::default())
+    }
+
+    fn emps_carriers() -> (Vec<Carrier>, Vec<Carrier>) {
+        let rig = emps();
+        let sensors = carriers(&rig, &[], &["position_m".into()], "sensor signal").unwrap();
+        let inputs = carriers(&rig, &[], &["vir_v".into()], "input").unwrap();
+        (sensors, inputs)
     }
 
     #[test]
-    fn a_rig_file_puts_a_signal_in_a_standard_object() {
+    fn the_loops_mapping_is_valid_in_the_dictionary_and_standard_only() {
+        let (sensors, inputs) = emps_carriers();
+        let od = dictionary(EMULATED, "drive", &sensors, &inputs);
+        let rx = process_image(&od, RXPDO_ASSIGN, RXPDO, Mapping::Rx).unwrap();
+        let tx = process_image(&od, TXPDO_ASSIGN, TXPDO, Mapping::Tx).unwrap();
+        let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
+        assert_eq!(
+            (rx.clone(), tx.clone()),
+            mapping(&objects(&sensors), &objects(&inputs))
+        );
+        // controlword + target torque; statusword + error code + position actual.
+        assert_eq!(image_bytes(&rx), 2 + 2);
+        assert_eq!(image_bytes(&tx), 2 + 2 + 4);
+        assert_eq!(offset_of(&tx, POSITION_ACTUAL, 0), Some((4, 4)));
+        assert_eq!(offset_of(&rx, TARGET_TORQUE, 0), Some((2, 2)));
+        assert_eq!(od.u32(DEVICE_TYPE, 0), 0x0002_0192);
+        for index in rx.iter().chain(&tx).map(|m| m.index) {
+            assert!((0x6000..=0x6FFF).contains(&index), "{index:#06x}");
+        }
+    }
+
+    #[test]
+    fn a_signal_travels_in_the_rigs_encoder_counts() {
+        let (sensors, inputs) = emps_carriers();
+        assert_eq!(sensors[0].object, Mapped::from_word(0x6064_0020));
+        assert_eq!(sensors[0].scale, 5e-8);
+        // An encoder reading is a whole number of counts: it arrives bit for bit.
+        let y = (1.234_567_89e-3_f64 / 5e-8).round() * 5e-8;
+        assert_eq!(sensors[0].quantise(y).to_bits(), y.to_bits());
+        // A voltage arrives in millivolts, saturated to the INTEGER16's range.
+        assert_eq!(inputs[0].quantise(1.23456), 1.235);
+        assert_eq!(inputs[0].quantise(40.0), 32.767);
+    }
+
+    #[test]
+    fn a_loop_file_puts_a_signal_in_another_standard_object() {
+        let rig = emps();
         let maps = vec![hil_drive_link::ObjectMap {
-            signal: "b".into(),
+            signal: "position_m".into(),
             object: "0x6064:00".into(),
             kind: ObjectType::I32,
             scale: 1e-7,
         }];
-        let names = vec!["a".to_string(), "b".to_string()];
-        let c = carriers(&maps, &names, sensor_real64, "sensor signal").unwrap();
-        assert_eq!(c[0], Carrier::real64(sensor_real64(1)));
-        assert_eq!(c[1].object, Mapped::from_word(0x6064_0020));
-        assert_eq!(c[1].scale, 1e-7);
-        let (_, tx) = mapping(&[c[0].object, c[1].object], &[]);
-        let od = dictionary(EMULATED, "drive", 2, 1);
-        let mut od = od;
-        od.set(TXPDO, 0, &[tx.len() as u8]);
-        for (i, m) in tx.iter().enumerate() {
-            od.set(TXPDO, i as u8 + 1, &m.word().to_le_bytes());
-        }
-        assert!(process_image(&od, TXPDO_ASSIGN, TXPDO, Mapping::Tx).is_ok());
-        let stray = carriers(&maps, &["a".to_string()], sensor_real64, "sensor signal");
+        let names = vec!["position_m".to_string()];
+        let c = carriers(&rig, &maps, &names, "sensor signal").unwrap();
+        assert_eq!(c[0].scale, 1e-7);
+        let stray = carriers(&rig, &maps, &["a".to_string()], "sensor signal");
         assert!(
             stray
                 .unwrap_err()
-                .contains("sensor signal `b`: the rig has no such")
+                .contains("sensor signal `position_m`: the rig has no such")
         );
+        let vendor = vec![hil_drive_link::ObjectMap {
+            object: "0x2100:01".into(),
+            ..maps[0].clone()
+        }];
+        let refused = carriers(&rig, &vendor, &names, "sensor signal").unwrap_err();
+        assert!(refused.contains("outside the drive profile"), "{refused}");
+        let unknown = carriers(&rig, &[], &["force_n".to_string()], "sensor signal").unwrap_err();
+        assert!(
+            unknown.contains("no standard object carries it"),
+            "{unknown}"
+        );
+        let twice = carriers(
+            &RigConfig::EmpsLqg(Default::default()),
+            &[],
+            &["position_m".to_string(), "position_m".to_string()],
+            "sensor signal",
+        )
+        .unwrap_err();
+        assert!(twice.contains("both travel in 0x6064:00"), "{twice}");
     }
 }

@@ -207,13 +207,13 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
     if let Some(r) = last {
         eprintln!(
             "hil drive-emu: ethercat://{interface}: {} frames ({} malformed), {} mailbox requests, \
-             {} cycles, {} reads, reached OP: {}; injected {} dropped, {} stalled frames, {} \
+             {} cycles ({} images before the drive was enabled), reached OP: {}; injected {} dropped, {} stalled frames, {} \
              faults ({} resets), {} watchdog faults; ended by {}",
             r.frames,
             r.malformed,
             r.mailbox_requests,
             r.cycles,
-            r.reads,
+            r.images_before_start,
             r.reached_op,
             r.dropped.len(),
             r.stalled_frames,
@@ -254,20 +254,10 @@ fn carriers_of(
     };
     let signals = rig.signals();
     let names = |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
-    let sensors = servo::carriers(
-        &drive.sensor,
-        &names(&signals.sensor),
-        servo::sensor_real64,
-        "sensor signal",
-    )
-    .map_err(BadInput)?;
-    let inputs = servo::carriers(
-        &drive.inputs,
-        &names(&signals.inputs),
-        servo::input_real64,
-        "input",
-    )
-    .map_err(BadInput)?;
+    let sensors = servo::carriers(rig, &drive.sensor, &names(&signals.sensor), "sensor signal")
+        .map_err(BadInput)?;
+    let inputs =
+        servo::carriers(rig, &drive.inputs, &names(&signals.inputs), "input").map_err(BadInput)?;
     Ok((sensors, inputs))
 }
 

@@ -69,6 +69,14 @@ enum Commands {
     /// interface): the rig's plant model, the CiA 402 state machine, a command watchdog and
     /// fault injection (the stand-in for a real drive).
     DriveEmu(drive_emu::DriveEmuArgs),
+    /// What is on an EtherCAT bus before a loop runs on it: `hil drive scan IFACE` lists each
+    /// SubDevice (identity, state, mailbox, modes, PDOs), `hil drive check IFACE --config F`
+    /// says whether the loop's rig can run on its drive and with which mapping.
+    #[command(disable_help_flag = true)]
+    Drive {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// Run a rig's study: every controller on every scenario, metrics, tables and figures.
     #[command(disable_help_flag = true)]
     Experiment {
@@ -235,6 +243,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Commands::Stop(args) => stop::stop(&args),
         Commands::DriveEmu(args) => drive_emu::drive_emu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Bench { args } => run_product("hil-bench", "hil bench", None, &args),
+        Commands::Drive { args } => {
+            run_product("hil-drive-bridge", "hil drive", Some("drive"), &args)
+        }
     }
 }
 
@@ -329,7 +340,21 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
     }
     match kind {
         PlantKind::Sim => {
-            file.drive.clear();
+            // The model of a bench whose drive is on a bus sees what the bus carries.
+            let on_a_bus = file
+                .drive
+                .get("url")
+                .and_then(|u| u.as_str())
+                .is_some_and(|u| {
+                    matches!(
+                        hil_drive_link::DriveUrl::parse(u),
+                        Ok(hil_drive_link::DriveUrl::Ethercat { .. })
+                    )
+                });
+            let drive = std::mem::take(&mut file.drive);
+            if on_a_bus {
+                file.simulated_drive = drive;
+            }
             file.plant.clear();
         }
         PlantKind::Process => {

@@ -71,6 +71,11 @@ pub struct LoopConfig {
     /// A program of the user's in the plant's place; `None`: the rig's model (or the drive).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plant: Option<PlantConfig>,
+    /// The EtherCAT drive the rig's model stands for (`hil up --plant sim` of a file whose
+    /// `[drive]` is on a bus): the model's commands and measurements pass through the
+    /// drive's objects, rounded to their steps as the bus carries them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub simulated_drive: Option<DriveConfig>,
     /// Where the processes run when the loop spans machines; `None`: all on one host. Not
     /// part of what the loop computes, so not part of what a recording says.
     #[serde(skip)]
@@ -117,6 +122,15 @@ impl LoopConfig {
                     p.validate(None).map_err(|e| bad(format!("[plant] {e}")))?;
                 }
                 Some(plant)
+            },
+            simulated_drive: if file.simulated_drive.is_empty() {
+                None
+            } else {
+                let drive: DriveConfig = toml::Value::Table(file.simulated_drive.clone())
+                    .try_into()
+                    .map_err(|e: toml::de::Error| bad(format!("[drive] {}", e.message().trim())))?;
+                drive.validate().map_err(bad)?;
+                Some(drive)
             },
             hosts: HostLayout::from_tables(&file.hosts, &file.gateway)?,
         })

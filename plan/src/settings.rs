@@ -172,6 +172,10 @@ pub struct LoopFile {
     /// Present when a drive stands in for the plant (read by the drive link crate).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub drive: toml::Table,
+    /// The `[drive]` on a bus that the rig's model stands for, set by `hil up --plant sim`
+    /// from the file's `[drive]` (read by the plan).
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub simulated_drive: toml::Table,
     /// Present when a program of the user's stands in the plant's place (read by the plan).
     #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
     pub plant: toml::Table,

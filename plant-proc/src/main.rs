@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hil_contract::Role;
+use hil_ethercat::servo::{self, Carrier};
 use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
 use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
@@ -47,26 +48,61 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     )
     .map_err(BadInput::from_display)?;
     let setup = MasterSetup::from_plan(&plan, Role::Plant, &cli.master);
-    let mut model = Simulated(plant);
+    let through = match &plan.config.simulated_drive {
+        Some(drive) => {
+            let rig = &plan.config.rig;
+            let inputs = &plan.layouts.command.names()[..plan.inputs];
+            let sensors = plan.layouts.sensor.names();
+            Some((
+                servo::carriers(rig, &drive.sensor, sensors, "sensor signal").map_err(BadInput)?,
+                servo::carriers(rig, &drive.inputs, inputs, "input").map_err(BadInput)?,
+            ))
+        }
+        None => None,
+    };
+    let mut model = Simulated {
+        plant,
+        through,
+        command: Vec::new(),
+    };
     master::run(&setup, &cli.master, &mut ModelSide::new(&plan, &mut model))?;
     Ok(())
 }
 
-/// The rig's simulation, whose steps cannot fail.
-struct Simulated(Box<dyn hil_sim::Plant>);
+/// The rig's simulation, whose steps cannot fail; seen through a drive's objects when it
+/// stands for a drive on a bus (`through`: what carries each sensor signal and input).
+struct Simulated {
+    plant: Box<dyn hil_sim::Plant>,
+    through: Option<(Vec<Carrier>, Vec<Carrier>)>,
+    command: Vec<f64>,
+}
 
 impl PlantModel for Simulated {
     fn measure(&mut self, tick: u64, out: &mut [f64]) -> Result<(), SideError> {
-        self.0.measure(tick, out);
+        self.plant.measure(tick, out);
+        if let Some((sensors, _)) = &self.through {
+            for (v, c) in out.iter_mut().zip(sensors) {
+                *v = c.quantise(*v);
+            }
+        }
         Ok(())
     }
 
     fn truth(&self, out: &mut [f64]) {
-        self.0.truth(out);
+        self.plant.truth(out);
     }
 
     fn advance(&mut self, _tick: u64, command: &[f64], reference: &[f64]) -> Result<(), SideError> {
-        self.0.advance(command, reference);
+        let Some((_, inputs)) = &self.through else {
+            self.plant.advance(command, reference);
+            return Ok(());
+        };
+        self.command.clear();
+        self.command.extend_from_slice(command);
+        for (v, c) in self.command.iter_mut().zip(inputs) {
+            *v = c.quantise(*v);
+        }
+        self.plant.advance(&self.command, reference);
         Ok(())
     }
 }

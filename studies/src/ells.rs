@@ -156,6 +156,7 @@ fn config(scheme: EllsScheme, experiment: Experiment) -> LoopConfig {
         scenario: experiment.scenario(),
         drive: None,
         plant: None,
+        simulated_drive: None,
         hosts: None,
         schedule: Default::default(),
     }

@@ -222,6 +222,7 @@ fn config(
         scenario,
         drive: None::<DriveConfig>,
         plant: None,
+        simulated_drive: None,
         hosts: None,
         schedule: Default::default(),
     }
