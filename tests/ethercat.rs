@@ -517,7 +517,11 @@ fn a_rig_file_maps_signals_to_standard_objects_with_their_scales() {
     args.extend(["--out", bridge_dir.to_str().unwrap()]);
     hil_ok(&args);
     let drive = drive_report(emu, &report);
-    assert_eq!(drive["cycles"], 3000 + 1, "a cycle per tick, and the closing one: {drive}");
+    assert_eq!(
+        drive["cycles"],
+        3000 + 1,
+        "a cycle per tick, and the closing one: {drive}"
+    );
     let mut args = vec!["up", "--plant", "sim"];
     args.extend(common);
     args.extend(["--out", sim_dir.to_str().unwrap()]);
@@ -685,4 +689,67 @@ fn soem_brings_the_emulated_drive_to_op_and_gets_aborts_for_missing_objects() {
     assert!(seen["cycles"].as_u64() > Some(500), "{seen}");
     let drive = drive_report(emu, &report);
     assert_eq!(drive["reached_op"], true, "{drive}");
+}
+
+/// `hil drive scan` lists the drive on a bus with what a MainDevice needs to know of it, and
+/// `hil drive check` says whether a rig runs on it and with which mapping, or names what the
+/// drive lacks — before any loop starts.
+#[test]
+fn hil_drive_scan_and_check_say_what_is_on_the_bus() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(10) else { return };
+    let dir = scratch("ethercat-scan");
+    let emu = bus.emulator(&[], &dir.join("emu.json"));
+    let scanned = hil_ok(&["drive", "scan", &bus.interface]);
+    let text = String::from_utf8_lossy(&scanned.stdout);
+    println!("{text}");
+    assert!(
+        text.contains("`hil emulated servo (emps)` vendor 0x00000f1e"),
+        "{text}"
+    );
+    assert!(text.contains("mailbox CoE"), "{text}");
+    assert!(text.contains("modes (0x6502 = 0x00000200): cst"), "{text}");
+    assert!(
+        text.contains(
+            "RxPDO 0x1600: 0x6040:00 controlword (16 bits), 0x6071:00 target torque (16 bits)"
+        ),
+        "{text}"
+    );
+    assert!(text.contains("TxPDO 0x1a00: 0x6041:00 statusword (16 bits), 0x603f:00 error code (16 bits), 0x6064:00 position actual value (32 bits)"), "{text}");
+    let json = hil_ok(&["drive", "scan", &bus.interface, "--json"]);
+    let found: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON");
+    assert_eq!(found.as_array().map(Vec::len), Some(1), "{found}");
+    assert_eq!(found[0]["product"], 0x0402);
+    assert_eq!(found[0]["modes"], serde_json::json!(["cst"]));
+
+    let checked = hil_ok(&["drive", "check", &bus.interface, "--rig", "emps"]);
+    let text = String::from_utf8_lossy(&checked.stdout);
+    println!("{text}");
+    assert!(
+        text.contains("rig `emps` runs on it in cyclic synchronous torque at 1000 Hz"),
+        "{text}"
+    );
+    assert!(text.contains("TxPDO 0x1a00: 0x6041:00 statusword (16 bits), 0x603f:00 error code (16 bits), 0x6064:00 position actual value (32 bits)"), "{text}");
+    // A signal in an object the drive does not have: the drive, the object and the signal.
+    let config = dir.join("following.toml");
+    std::fs::write(
+        &config,
+        "[[drive.sensor]]\nsignal = \"position_m\"\nobject = \"0x60F4:00\"\ntype = \"i32\"\nscale = 1e-7\n",
+    )
+    .unwrap();
+    let refused = hil(&[
+        "drive",
+        "check",
+        &bus.interface,
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("drive 0xf1e:0x402 (`hil emulated servo (emps)`) has no object 0x60f4:00 (a drive profile object) for sensor signal `position_m`; rig `emps` needs it"),
+        "{err}"
+    );
+    drop(emu);
 }

@@ -67,7 +67,13 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
             json,
         } => {
             exists(&interface)?;
-            let plan = Plan::load(&loop_args).map_err(BadInput::from_display)?;
+            // The bus to check is the one named here, whatever the file's [drive] url says.
+            let mut file = loop_args.load().map_err(BadInput::from_display)?;
+            file.drive.insert(
+                "url".into(),
+                toml::Value::String(format!("ethercat://{interface}")),
+            );
+            let plan = Plan::of_file(&file).map_err(BadInput::from_display)?;
             let drive = plan.config.drive.clone().unwrap_or_default();
             let rig = &plan.config.rig;
             let inputs = plan.layouts.command.names()[..plan.inputs].to_vec();
@@ -95,8 +101,8 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
                     rig.name(),
                     plan.settings().rate_hz
                 );
-                println!("  RxPDO 0x1600: {}", entries(&checked.rx));
-                println!("  TxPDO 0x1A00: {}", entries(&checked.tx));
+                println!("  RxPDO {:#06x}: {}", servo::RXPDO, entries(&checked.rx));
+                println!("  TxPDO {:#06x}: {}", servo::TXPDO, entries(&checked.tx));
             }
             Ok(())
         }
