@@ -681,7 +681,15 @@ fn soem_brings_the_emulated_drive_to_op_and_gets_aborts_for_missing_objects() {
     assert_eq!(seen["op"], true, "{seen}");
     assert_eq!(seen["still_op"], true, "{seen}");
     assert_eq!(seen["init"], true);
-    // Every exchange was seen by the drive (outputs written twice, inputs read once: 3).
+    // Before OP the drive takes no outputs (its SM2 is off in SAFE-OP, as SOES has it): the
+    // inputs only, 1. In OP every exchange was seen whole (outputs twice, inputs once: 3).
+    let before: Vec<u64> = seen["working_counters_before_op"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v.as_u64())
+        .collect();
+    assert!(before.contains(&1), "{seen}");
     assert_eq!(
         seen["working_counters"],
         serde_json::json!([seen["expected_wkc"]])
@@ -752,4 +760,115 @@ fn hil_drive_scan_and_check_say_what_is_on_the_bus() {
         "{err}"
     );
     drop(emu);
+}
+
+/// A drive that leaves OP mid-run (the emulated drive loses its sync at cycle 400: SAFE-OP,
+/// AL status code 0x001A) takes no more outputs: the working counter says so in the same
+/// frame as its AL status, and the loop ends at once with one line naming the state and
+/// code, the recording finalised with every tick before.
+#[test]
+fn a_drive_that_leaves_op_ends_the_loop_with_one_line() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(11) else { return };
+    let dir = scratch("ethercat-left-op");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&["--leave-op-at", "400"], &report);
+    let out = dir.join("run");
+    let url = bus.url();
+    let name = loop_name("ecat-left-op");
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "1500",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    drop(emu);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    let line = err.lines().last().unwrap_or_default();
+    assert!(line.contains("hil-drive-bridge (pid"), "{line}");
+    assert!(
+        err.contains(&format!(
+            "the drive at {url} left OP before tick 401: it is in SAFE-OP, AL status code 0x001a (synchronisation error)"
+        )),
+        "{err}"
+    );
+    let rec = recording(&out.join("run.mcap"));
+    assert!(rec.has_summary, "the recording is finalised");
+    assert_eq!(rec.channel("sensor").unwrap().ticks.len(), 401);
+    let wkc = rec
+        .channel("timing")
+        .unwrap()
+        .column("wkc_errors_total")
+        .unwrap();
+    assert_eq!(wkc.len(), 401);
+    assert_eq!(wkc[400], 1.0, "the one frame that found it out of OP");
+    assert_eq!(wkc[399], 0.0);
+}
+
+/// The cable cut mid-run (real time, 1 kHz): no frame comes back, and after the watchdog's
+/// 100 cycles the loop ends with one line; every tick is recorded, and the timing stream says
+/// that no command after the cut reached the drive.
+#[test]
+fn a_cut_cable_ends_a_real_time_loop_with_one_line() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(12) else { return };
+    let dir = scratch("ethercat-cable");
+    let emu = bus.emulator(&[], &dir.join("emu.json"));
+    let out = dir.join("run");
+    let url = bus.url();
+    let name = loop_name("ecat-cable");
+    let up = std::process::Command::new(bin("hil"))
+        .args([
+            "up", "--plant", "bridge", "--drive", &url, "--mode", "realtime",
+        ])
+        .args([
+            "--scenario",
+            "emps-train",
+            "--duration",
+            "20",
+            "--loop",
+            &name,
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_tick(&name, 1000);
+    assert!(bus.cut_cable(), "ip link set down");
+    let result = up.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    drop(emu);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "no feedback from the drive at {url} for 100 cycles after tick"
+        )),
+        "{err}"
+    );
+    let rec = recording(&out.join("run.mcap"));
+    assert!(rec.has_summary, "the recording is finalised");
+    let ticks = rec.channel("sensor").unwrap().ticks.len();
+    assert!((1000..20_000).contains(&ticks), "{ticks}");
+    let applied = rec
+        .channel("timing")
+        .unwrap()
+        .column("applied_command_tick")
+        .unwrap();
+    assert!(
+        applied.iter().rev().take(50).all(|a| *a == -1.0),
+        "no command after the cut reached the drive"
+    );
 }

@@ -277,9 +277,9 @@ fn ethercat(
     }
     bus.close()?;
     let _ = child.wait();
-    // Ethernet 14 + EtherCAT 2 + LRW (10 + image + 2) + FPRD AL status (10 + 2 + 2).
+    // Ethernet 14 + EtherCAT 2 + LRW (10 + image + 2) + FPRD AL status and code (10 + 6 + 2).
     let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
     let (rx, tx) = hil_ethercat::servo::mapping(&objects(&sensors), &objects(&inputs));
     let image = hil_ethercat::od::image_bytes(&rx) + hil_ethercat::od::image_bytes(&tx);
-    Ok(("ethercat_veth", 14 + 2 + 12 + image + 14, rtt))
+    Ok(("ethercat_veth", 14 + 2 + 12 + image + 18, rtt))
 }

@@ -20,6 +20,7 @@ use std::time::Duration;
 use hil_contract::{Frame, MAX_SIGNALS};
 use hil_drive_link::cia402::{State, controlword};
 use hil_drive_link::{DriveConfig, OnFault};
+use hil_ethercat::esc::{AlState, al_code};
 use hil_ethercat::maindevice::{
     Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, FrameTally, Outputs,
 };
@@ -28,6 +29,9 @@ use hil_runtime::report::{EthercatReport, LinkReport, SideReport};
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::{now_ns, sleep_until_ns};
 use hil_transport::stop::StopFlag;
+
+/// AL state OP in the AL status register.
+const AL_OP: u8 = 0x08;
 
 /// How long lockstep waits for a frame before it sends its image again.
 const LOCKSTEP_PDU_TIMEOUT: Duration = Duration::from_millis(50);
@@ -349,6 +353,22 @@ impl PlantSide for EthercatDrive {
         }
         if let Some(draft) = self.draft.take() {
             self.complete(draft, ports)?;
+        }
+        if let (true, Some(f)) = (fresh, self.last_feedback)
+            && f.al_state != AL_OP
+        {
+            // Out of OP the drive takes no outputs: no command of the loop reaches it.
+            let state = AlState::from_code(f.al_state).map_or_else(
+                || format!("AL state {:#04x}", f.al_state),
+                |s| s.to_string(),
+            );
+            return Err(format!(
+                "the drive at {} left OP before tick {tick}: it is in {state}, AL status code {:#06x} ({})",
+                self.counts.link,
+                f.al_code,
+                al_code::name(f.al_code)
+            )
+            .into());
         }
         let end_after = match (fresh, self.last_feedback) {
             (true, Some(f)) => self.observe_state(tick, &f),

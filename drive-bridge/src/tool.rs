@@ -2,7 +2,7 @@
 //! rig can run on its drive, before a loop is started (`hil_ethercat::scan`). `hil` runs them
 //! here, where the MainDevice is linked.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use hil_ethercat::maindevice::BusOptions;
 use hil_ethercat::scan::{self, Entry, Found};
 use hil_ethercat::servo;
@@ -45,7 +45,12 @@ enum DriveCommand {
 }
 
 pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
-    let tool = DriveTool::try_parse_from(args).unwrap_or_else(|e| e.exit());
+    // Its usage lines say `hil drive`, the command the user typed.
+    let matches = DriveTool::command()
+        .bin_name("hil drive")
+        .try_get_matches_from(args)
+        .unwrap_or_else(|e| e.exit());
+    let tool = DriveTool::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match tool.command {
         DriveCommand::Scan { interface, json } => {
             exists(&interface)?;

@@ -41,6 +41,8 @@ pub struct EthercatFaults {
     /// The drive answers not the n-th frame it gets before it is in OP (from 1): a frame of the
     /// MainDevice's way to OP is lost, as on a machine too busy to answer in time.
     pub lose_bring_up_frame: Option<u64>,
+    /// At this drive cycle the drive leaves OP for SAFE-OP (AL status code 0x001A).
+    pub leave_op_at: Option<u64>,
     pub seed: u64,
 }
 
@@ -63,6 +65,8 @@ pub struct EthercatReport {
     pub stalled_frames: u64,
     pub faults: Vec<u64>,
     pub watchdog_faults: u64,
+    /// The cycle at which the drive left OP by injection.
+    pub left_op: Option<u64>,
     #[serde(flatten)]
     pub changes: crate::StateChanges,
     pub ended_by: String,
@@ -247,6 +251,14 @@ pub fn serve(
             let Esc { od, app, .. } = &mut esc;
             app.watchdog_fault(od);
             esc.drop_to(AlState::SafeOp, al_code::SYNC_WATCHDOG);
+        }
+        if let Some(at) = faults.leave_op_at
+            && esc.state() == AlState::Op
+            && esc.app.cycle >= at
+            && esc.app.report.left_op.is_none()
+        {
+            esc.app.report.left_op = Some(esc.app.cycle);
+            esc.drop_to(AlState::SafeOp, al_code::SYNC_ERROR);
         }
         if once && esc.app.report.reached_op {
             // It still polls the AL status after its request: answer until it is quiet.

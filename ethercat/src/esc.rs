@@ -57,9 +57,31 @@ pub mod al_code {
     pub const UNKNOWN_STATE: u16 = 0x0012;
     pub const BOOTSTRAP_NOT_SUPPORTED: u16 = 0x0013;
     pub const INVALID_MAILBOX_CONFIG: u16 = 0x0016;
+    pub const SYNC_ERROR: u16 = 0x001A;
     pub const SYNC_WATCHDOG: u16 = 0x001B;
     pub const INVALID_OUTPUT_CONFIG: u16 = 0x001D;
     pub const INVALID_INPUT_CONFIG: u16 = 0x001E;
+    pub const INVALID_SYNC_CONFIG: u16 = 0x0030;
+    pub const INVALID_SYNC_CYCLE_TIME: u16 = 0x0035;
+
+    /// What ETG.1000.6 calls a code, for what a line says.
+    pub fn name(code: u16) -> &'static str {
+        match code {
+            0x0000 => "no error",
+            0x0001 => "unspecified error",
+            INVALID_STATE_CHANGE => "invalid requested state change",
+            UNKNOWN_STATE => "unknown requested state",
+            BOOTSTRAP_NOT_SUPPORTED => "bootstrap not supported",
+            INVALID_MAILBOX_CONFIG => "invalid mailbox configuration",
+            0x001A => "synchronisation error",
+            SYNC_WATCHDOG => "sync manager watchdog",
+            INVALID_OUTPUT_CONFIG => "invalid output configuration",
+            INVALID_INPUT_CONFIG => "invalid input configuration",
+            INVALID_SYNC_CONFIG => "invalid DC SYNC configuration",
+            INVALID_SYNC_CYCLE_TIME => "invalid sync cycle time",
+            _ => "a code of the device's",
+        }
+    }
 }
 
 /// What the device does with its process data.
@@ -364,7 +386,9 @@ impl<A: Application> Esc<A> {
                 reading.push((phys, at, n_bytes));
                 read_hit = true;
             }
-            if f.write && writes {
+            // Outputs are taken in OP only: in SAFE-OP they stay in their safe state, and the
+            // working counter says so (a MainDevice sees 1 instead of 3).
+            if f.write && writes && self.state == AlState::Op {
                 pending.push((phys, frame[at..at + n_bytes].to_vec()));
                 write_hit = true;
             }

@@ -25,6 +25,8 @@ use crate::servo;
 pub use crate::servo::Carrier;
 use crate::socket::{RawSocket, WakeFd, Woken};
 
+mod cyclic;
+
 const MAX_SUBDEVICES: usize = 2;
 const MAX_PDI: usize = 512;
 const MAX_FRAMES: usize = 16;
@@ -89,6 +91,9 @@ pub struct Feedback {
     pub statusword: u16,
     pub error_code: u16,
     pub working_counter: u16,
+    /// The drive's AL state as the same frame read it (8: OP), and its AL status code.
+    pub al_state: u8,
+    pub al_code: u16,
 }
 
 /// Where the loop's values lie in the process images.
@@ -123,6 +128,8 @@ impl Layout {
 
 pub struct Bus {
     interface: String,
+    /// The process data exchange, on this thread (set once the bus is in OP).
+    cyclic: cyclic::CyclicFrame,
     md: &'static MainDevice<'static>,
     group: Group,
     layout: Layout,
@@ -173,7 +180,15 @@ impl Bus {
                     let (rx_map, tx_map) = loop_mapping(options);
                     let layout = Layout::of(&rx_map, &tx_map, options)
                         .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
+                    let cyclic = smol::block_on(cyclic::CyclicFrame::open(
+                        md,
+                        &group,
+                        &interface,
+                        options.pdu_timeout,
+                        Arc::clone(&frames),
+                    ))?;
                     return Ok(Bus {
+                        cyclic,
                         interface,
                         md,
                         group,
@@ -207,42 +222,32 @@ impl Bus {
         self.bring_up_retries
     }
 
-    /// One process data exchange; `None`: the frame was lost (no reply within the PDU
-    /// timeout). The sensor signals go to `sensors`.
+    /// One process data exchange, one frame on this thread; `None`: the frame was lost (no
+    /// reply within the PDU timeout). The sensor signals go to `sensors`.
     pub fn exchange(
         &mut self,
         outputs: &Outputs<'_>,
         sensors: &mut [f64],
     ) -> Result<Option<Feedback>, BusError> {
-        let err = |what: &'static str, e: ethercrab::error::Error| BusError::Bus {
-            interface: self.interface.clone(),
-            what,
-            detail: e.to_string(),
-        };
         {
-            let sd = self
-                .group
-                .subdevice(self.md, 0)
-                .map_err(|e| err("the drive", e))?;
-            let mut io = sd.io_raw_mut();
-            let out = io.outputs();
+            let out = self.cyclic.outputs();
             let l = &self.layout;
             put(out, l.controlword, &outputs.controlword.to_le_bytes());
             for ((at, carrier), v) in l.inputs.iter().zip(outputs.inputs) {
                 put(out, *at, &carrier.kind.encode(*v, carrier.scale));
             }
         }
-        let response = match smol::block_on(self.group.tx_rx(self.md)) {
-            Ok(r) => r,
-            Err(ethercrab::error::Error::Timeout(_)) => return Ok(None),
-            Err(e) => return Err(err("exchanging process data", e)),
+        let reply = match self.cyclic.exchange() {
+            Ok(Some(reply)) => reply,
+            Ok(None) => return Ok(None),
+            Err(source) => {
+                return Err(BusError::Socket {
+                    interface: self.interface.clone(),
+                    source,
+                });
+            }
         };
-        let sd = self
-            .group
-            .subdevice(self.md, 0)
-            .map_err(|e| err("the drive", e))?;
-        let io = sd.io_raw();
-        let input = io.inputs();
+        let input = self.cyclic.inputs();
         let l = &self.layout;
         for ((at, carrier), v) in l.sensors.iter().zip(sensors.iter_mut()) {
             let n = usize::from(carrier.kind.bits() / 8);
@@ -253,7 +258,9 @@ impl Bus {
         Ok(Some(Feedback {
             statusword: get_u16(input, l.statusword),
             error_code: get_u16(input, l.error_code),
-            working_counter: response.working_counter,
+            working_counter: reply.working_counter,
+            al_state: reply.al_state,
+            al_code: reply.al_code,
         }))
     }
 
@@ -641,6 +648,8 @@ fn spawn_frame_thread(
                     }
                 }
                 match socket.recv_or_wake(&mut buf, waker.0.fd(), now_ns() + 100_000_000) {
+                    // The cyclic frames and their replies are the bus's own thread's.
+                    Ok(Woken::Frame(n)) if cyclic::is_ours(&buf[..n]) => {}
                     Ok(Woken::Frame(n)) => {
                         counts.replies.fetch_add(1, Ordering::Relaxed);
                         if rx.receive_frame(&buf[..n]).is_err() {

@@ -68,6 +68,10 @@ pub struct DriveEmuArgs {
     /// OP, as a machine too busy to answer in time would not.
     #[arg(long, value_name = "N")]
     lose_bring_up_frame: Option<u64>,
+    /// EtherCAT: at this cycle the drive leaves OP for SAFE-OP with AL status code 0x001A
+    /// (synchronisation error), as a drive that loses its sync does.
+    #[arg(long, value_name = "CYCLE")]
+    leave_op_at: Option<u64>,
     /// Seed of the fault injection.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -182,6 +186,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
         fault_at: args.fault_at,
         fault_code: args.fault_code,
         lose_bring_up_frame: args.lose_bring_up_frame,
+        leave_op_at: args.leave_op_at,
         seed: args.seed,
     };
     let stop = StopFlag::install().context("installing signal handlers")?;

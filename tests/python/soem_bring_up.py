@@ -45,12 +45,14 @@ def main() -> int:
         seen["inputs"] = len(drive.input)
         seen["safe_op"] = master.state_check(pysoem.SAFEOP_STATE, 50_000) == pysoem.SAFEOP_STATE
         cycling = True
-        counts = {"cycles": 0, "wkc": set()}
+        # Working counters before OP (the drive takes no outputs yet: inputs only) and in OP.
+        counts = {"cycles": 0, "wkc": set(), "wkc_before_op": set(), "in_op": False}
 
         def exchange() -> None:
             while cycling:
                 master.send_processdata()
-                counts["wkc"].add(master.receive_processdata(2_000))
+                wkc = master.receive_processdata(2_000)
+                counts["wkc" if counts["in_op"] else "wkc_before_op"].add(wkc)
                 counts["cycles"] += 1
                 time.sleep(0.001)
 
@@ -64,6 +66,9 @@ def main() -> int:
                     break
             seen["op"] = master.read_state() == pysoem.OP_STATE
             seen["al_status_code"] = drive.al_status
+            # From the next exchange on, every one is in OP.
+            time.sleep(0.01)
+            counts["in_op"] = True
             # A second in OP: the drive's watchdog sees process data every millisecond.
             time.sleep(1.0)
             seen["still_op"] = master.read_state() == pysoem.OP_STATE
@@ -74,6 +79,7 @@ def main() -> int:
         seen["cycles"] = counts["cycles"]
         seen["expected_wkc"] = master.expected_wkc
         seen["working_counters"] = sorted(counts["wkc"])
+        seen["working_counters_before_op"] = sorted(counts["wkc_before_op"])
         master.state = pysoem.INIT_STATE
         master.write_state()
         seen["init"] = master.state_check(pysoem.INIT_STATE, 50_000) == pysoem.INIT_STATE

@@ -450,6 +450,24 @@ impl EthercatBus {
         format!("ethercat://{}", self.interface)
     }
 
+    /// Cuts the cable at the drive: its end of the pair goes down, and the MainDevice's end
+    /// loses its carrier (frames sent there go nowhere), as an unplugged cable leaves a NIC.
+    pub fn cut_cable(&self) -> bool {
+        Command::new("ip")
+            .args([
+                "netns",
+                "exec",
+                &self.namespace,
+                "ip",
+                "link",
+                "set",
+                &self.inner,
+                "down",
+            ])
+            .status()
+            .is_ok_and(|s| s.success())
+    }
+
     /// Starts `hil drive-emu --once --ethercat` with `args` (which may name its rig; emps
     /// otherwise) on the bus's inner end.
     pub fn emulator(&self, args: &[&str], report: &Path) -> Emulator {
