@@ -872,3 +872,136 @@ fn a_cut_cable_ends_a_real_time_loop_with_one_line() {
         "no command after the cut reached the drive"
     );
 }
+
+/// Distributed clocks: the bridge sets SYNC0 at the loop's period (0x1C32:01 = 2, ethercrab's
+/// DC configuration), aligns its tick to the pulses and sends one frame a tick just after
+/// one; the emulated drive runs its cycle on each pulse. A 1 kHz real-time loop loses no
+/// frame, and the summary says where in the period the frames reached the drive and how far
+/// apart the two clocks are.
+#[test]
+fn a_kilohertz_loop_on_distributed_clocks_runs_on_sync0() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(13) else { return };
+    let dir = scratch("ethercat-dc");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&["--dc-only"], &report);
+    let config = dir.join("dc.toml");
+    std::fs::write(
+        &config,
+        format!("[drive]\nurl = \"{}\"\nsync = \"dc\"\n", bus.url()),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let name = loop_name("ecat-dc");
+    hil_ok(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--config",
+        config.to_str().unwrap(),
+        "--mode",
+        "realtime",
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "3",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let drive = drive_report(emu, &report);
+    let s = summary(&out);
+    let link = &s["link"];
+    println!("1 kHz on SYNC0: {link}\ndrive: {drive}");
+    assert_eq!(s["ticks"], 3000);
+    assert_eq!(s["lost"], 0, "every tick is recorded");
+    assert_eq!(link["lost"], 0, "no frame lost on an undisturbed link");
+    assert_eq!(link["wkc_errors"], 0);
+    let dc = &link["dc"];
+    assert_eq!(dc["sync0_period_ns"], 1_000_000, "{link}");
+    // Every tick's frame, and the one that takes the last command to the drive.
+    assert!(
+        dc["frame_phase_ns"]["count"].as_u64().unwrap() > 3000,
+        "{link}"
+    );
+    // The frames reach the drive after the pulse, within the period (where depends on this
+    // machine's scheduling; the shift is 100 µs).
+    let p50 = dc["frame_phase_ns"]["p50_ns"].as_u64().unwrap();
+    assert!((100_000..1_000_000).contains(&p50), "{link}");
+    // The drive ran a cycle on every pulse from enable to the end: at least one per tick.
+    assert!(drive["sync0_pulses"].as_u64().unwrap() >= 3000, "{drive}");
+    assert!(drive["cycles"].as_u64().unwrap() >= 3000, "{drive}");
+    let timing = recording(&out.join("run.mcap"));
+    let phase = timing
+        .channel("timing")
+        .unwrap()
+        .column("sync0_phase_us")
+        .unwrap();
+    assert!(
+        phase.iter().all(|p| (0.0..1000.0).contains(p)),
+        "every tick's phase"
+    );
+}
+
+/// A drive that runs on distributed clocks only refuses OP to a bridge that does not set
+/// SYNC0 (AL status code 0x0030): the loop does not start, and says so in one line.
+#[test]
+fn a_drive_on_distributed_clocks_only_refuses_op_without_sync0() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(14) else { return };
+    let dir = scratch("ethercat-dc-only");
+    let emu = bus.emulator(&["--dc-only"], &dir.join("emu.json"));
+    let url = bus.url();
+    let name = loop_name("ecat-dc-only");
+    let out = dir.join("run");
+    let result = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--mode",
+        "realtime",
+        "--duration",
+        "1",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&result.stderr);
+    drop(emu);
+    println!("{err}");
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("bringing the bus to OP: the drive refused, staying in SAFE-OP with AL status code 0x0030 (invalid DC SYNC configuration)"),
+        "{err}"
+    );
+    let line = err.lines().last().unwrap_or_default();
+    assert!(line.contains("hil-drive-bridge (pid"), "{line}");
+    // Lockstep on distributed clocks is refused before anything starts.
+    let config = dir.join("dc.toml");
+    std::fs::write(
+        &config,
+        format!("[drive]\nurl = \"{url}\"\nsync = \"dc\"\n"),
+    )
+    .unwrap();
+    let lockstep = hil(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--config",
+        config.to_str().unwrap(),
+        "--ticks",
+        "10",
+        "--loop",
+        &name,
+        "--quiet",
+    ]);
+    let err = String::from_utf8_lossy(&lockstep.stderr);
+    assert_ne!(lockstep.status.code(), Some(0), "{err}");
+    assert!(err.contains("distributed clocks run in real time"), "{err}");
+}

@@ -256,6 +256,7 @@ fn ethercat(
         pdu_timeout: Duration::from_millis(100),
         state_timeout: Duration::from_secs(5),
         fifo_priority: None,
+        dc: false,
         rig: "emps".into(),
     })?;
     let command = vec![0.0; inputs.len()];

@@ -19,16 +19,21 @@ use std::time::Duration;
 
 use hil_contract::{Frame, MAX_SIGNALS};
 use hil_drive_link::cia402::{State, controlword};
-use hil_drive_link::{DriveConfig, OnFault};
+use hil_drive_link::{DriveConfig, OnFault, SyncMode};
 use hil_ethercat::esc::{AlState, al_code};
 use hil_ethercat::maindevice::{
     Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, FrameTally, Outputs,
 };
 use hil_runtime::master::{Command, PlantSide, Sensed, SideError, SidePorts};
-use hil_runtime::report::{EthercatReport, LinkReport, SideReport};
+use hil_runtime::report::{DcReport, EthercatReport, LinkReport, SideReport};
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::{now_ns, sleep_until_ns};
 use hil_transport::stop::StopFlag;
+
+/// Where the tick starts after a SYNC0 pulse, as a fraction of the period: late enough that
+/// the drive has latched its inputs, early enough for the controller's command to be back
+/// before the next tick's frame takes it to the drive.
+const SYNC0_SHIFT: f64 = 0.1;
 
 /// AL state OP in the AL status register.
 const AL_OP: u8 = 0x08;
@@ -90,6 +95,14 @@ pub struct EthercatDrive {
     silent_ticks: u32,
     draft: Option<Draft>,
     late_us: f64,
+    /// The last exchange's round trip [µs].
+    rtt_us: f64,
+    /// Distributed clocks: SYNC0 (first pulse in system time, period), the drive's system
+    /// time minus this machine's clock (first and last seen), and the frames' phase.
+    sync0: Option<(u64, u64)>,
+    dc_offset: Option<(i64, i64)>,
+    phase: Distribution,
+    phase_us: f64,
 }
 
 impl EthercatDrive {
@@ -112,8 +125,10 @@ impl EthercatDrive {
             pdu_timeout,
             state_timeout: Duration::from_secs_f64(setup.drive.timeout_s.max(1.0)),
             fifo_priority: setup.fifo_priority,
+            dc: setup.drive.sync == SyncMode::Dc,
             rig: setup.rig.clone(),
         })?;
+        let sync0 = bus.sync0;
         Ok(EthercatDrive {
             counts: EthercatReport {
                 link: format!("ethercat://{}", setup.interface),
@@ -137,6 +152,11 @@ impl EthercatDrive {
             silent_ticks: 0,
             draft: None,
             late_us: 0.0,
+            rtt_us: 0.0,
+            sync0,
+            dc_offset: None,
+            phase: Distribution::default(),
+            phase_us: -1.0,
         })
     }
 
@@ -157,7 +177,20 @@ impl EthercatDrive {
             self.counts.timeouts += 1;
             return Ok(None);
         };
-        self.rtt.record(now_ns() - sent);
+        let back = now_ns();
+        self.rtt.record(back - sent);
+        self.rtt_us = (back - sent) as f64 * 1e-3;
+        if let Some((start, period)) = self.sync0 {
+            // The frame passed the drive about half way through its round trip.
+            let offset = feedback.dc_time as i64 - (sent + (back - sent) / 2) as i64;
+            let first = self.dc_offset.map_or(offset, |(first, _)| first);
+            self.dc_offset = Some((first, offset));
+            let phase = feedback.dc_time.wrapping_sub(start) % period;
+            self.phase_us = phase as f64 * 1e-3;
+            if self.origin_ns > 0 {
+                self.phase.record(phase);
+            }
+        }
         if feedback.working_counter != EXPECTED_WKC {
             self.counts.wkc_errors += 1;
         }
@@ -180,6 +213,20 @@ impl EthercatDrive {
             policy,
             &link,
         )
+    }
+
+    /// When tick 0 starts: now, or on distributed clocks a shift after the SYNC0 pulse after
+    /// next on this machine's clock (the offset from the drive's system time, as the last
+    /// frame measured it).
+    fn first_tick_ns(&self) -> u64 {
+        let now = now_ns();
+        let (Some((start, period)), Some((_, offset))) = (self.sync0, self.dc_offset) else {
+            return now;
+        };
+        let drive_now = (now as i64 + offset).max(0) as u64;
+        let next = drive_now.saturating_sub(start).div_ceil(period) + 1;
+        let pulse = (start + next * period) as i64 - offset;
+        pulse.max(0) as u64 + (SYNC0_SHIFT * period as f64) as u64
     }
 
     fn timeout_ns(&self) -> u64 {
@@ -217,6 +264,7 @@ impl EthercatDrive {
                 c.wkc_errors as f64,
                 c.retransmissions as f64,
                 self.drive_cycles as f64,
+                self.phase_us,
             ],
         );
         if missed {
@@ -224,6 +272,43 @@ impl EthercatDrive {
         }
         if let Some(timing) = ports.timing.as_mut() {
             timing.send(frame)?;
+        }
+        Ok(())
+    }
+
+    /// The tick's one exchange with the command held in `command`: in real time once (a lost
+    /// frame leaves the next tick held), in lockstep until it comes back (the drive dropped
+    /// it before serving it).
+    fn exchange_tick(&mut self) -> Result<(), SideError> {
+        let word = self.state.towards_enabled();
+        let got = if self.setup.realtime {
+            self.exchange(word)?
+        } else {
+            let until = now_ns() + self.timeout_ns();
+            loop {
+                if let Some(f) = self.exchange(word)? {
+                    break Some(f);
+                }
+                if now_ns() > until {
+                    return Err(format!(
+                        "the drive at {} did not answer for {:.1} s after tick {}",
+                        self.counts.link,
+                        self.setup.drive.timeout_s,
+                        self.ticks.saturating_sub(2)
+                    )
+                    .into());
+                }
+                self.counts.retransmissions += 1;
+            }
+        };
+        self.fresh = got.is_some();
+        match got {
+            Some(f) => {
+                self.drive_cycles += 1;
+                self.silent_ticks = 0;
+                self.last_feedback = Some(f);
+            }
+            None => self.silent_ticks += 1,
         }
         Ok(())
     }
@@ -259,6 +344,15 @@ impl EthercatDrive {
             .saturating_sub(frames.late + frames.lost());
         self.counts.rtt_ns = self.rtt.percentiles();
         self.counts.cycle_late_ns = self.cycle_late.percentiles();
+        if let (Some((_, period)), Some((first, last))) = (self.sync0, self.dc_offset) {
+            self.counts.dc = Some(DcReport {
+                sync0_period_ns: period,
+                shift_ns: (SYNC0_SHIFT * period as f64) as u64,
+                frame_phase_ns: self.phase.percentiles(),
+                offset_ns: first,
+                drift_ns: last - first,
+            });
+        }
     }
 }
 
@@ -295,7 +389,7 @@ impl PlantSide for EthercatDrive {
                 if self.state == State::OperationEnabled {
                     self.fresh = true;
                     self.frames_at_start = self.frames();
-                    self.origin_ns = now_ns();
+                    self.origin_ns = self.first_tick_ns();
                     return Ok(());
                 }
             }
@@ -344,6 +438,11 @@ impl PlantSide for EthercatDrive {
                 }
                 .into());
             }
+        }
+        // On distributed clocks the tick's frame goes now, right after SYNC0 k: it brings the
+        // values the drive latched at the pulse and takes the last command to the next one.
+        if self.sync0.is_some() {
+            self.exchange_tick()?;
         }
         // The values came with the last tick's exchange (or, at tick 0, with the image that
         // enabled the drive); a lost one leaves the tick's sample held.
@@ -396,60 +495,39 @@ impl PlantSide for EthercatDrive {
             None => self.counts.not_sent += 1,
         }
         self.ticks += 1;
-        let sent = now_ns();
-        let word = self.state.towards_enabled();
-        let got = if self.setup.realtime {
-            self.exchange(word)?
-        } else {
-            // Lockstep: the drive dropped the frame before serving it; the same image again.
-            let until = now_ns() + self.timeout_ns();
-            loop {
-                if let Some(f) = self.exchange(word)? {
-                    break Some(f);
-                }
-                if now_ns() > until {
-                    return Err(format!(
-                        "the drive at {} did not answer for {:.1} s after tick {}",
-                        self.counts.link,
-                        self.setup.drive.timeout_s,
-                        command.tick.saturating_sub(1)
-                    )
-                    .into());
-                }
-                self.counts.retransmissions += 1;
-            }
-        };
+        // SM-synchronous, the command goes at once; on distributed clocks with the next tick's
+        // frame (the drive takes it at the pulse after that frame).
+        if self.sync0.is_none() {
+            self.exchange_tick()?;
+        }
         // A reply after its timeout means the drive served the image the bridge then sent
         // again: it ran a tick twice, and the loop would no longer be the model's.
         if !self.setup.realtime && self.frames().late > self.frames_at_start.late {
             return Err(format!(
-                "the drive at {} answered tick {}'s frame after the {} ms the bridge waits in                  lockstep, and ran it twice once it came again: the loop is no longer the                  model's (is this machine too busy?)",
+                "the drive at {} answered tick {}'s frame after the {} ms the bridge waits in \
+                 lockstep, and ran it twice once it came again: the loop is no longer the \
+                 model's (is this machine too busy?)",
                 self.counts.link,
                 command.tick,
                 LOCKSTEP_PDU_TIMEOUT.as_millis()
             )
             .into());
         }
-        self.fresh = got.is_some();
-        match got {
-            Some(f) => {
-                self.drive_cycles += 1;
-                self.silent_ticks = 0;
-                self.last_feedback = Some(f);
-            }
-            None => self.silent_ticks += 1,
-        }
         self.draft = Some(Draft {
             tick: command.tick,
             late_us: self.late_us,
             latency_us: command.latency_ns as f64 * 1e-3,
             held: command.held,
-            rtt_us: now_ns().saturating_sub(sent) as f64 * 1e-3,
+            rtt_us: self.rtt_us,
         });
         Ok(())
     }
 
     fn last_tick_done(&mut self, ports: &mut SidePorts) -> Result<(), SideError> {
+        // On distributed clocks the last command still has to reach the drive.
+        if self.sync0.is_some() && self.draft.is_some() {
+            self.exchange_tick()?;
+        }
         match self.draft.take() {
             Some(draft) => self.complete(draft, ports),
             None => Ok(()),
@@ -519,6 +597,15 @@ impl PlantSide for EthercatDrive {
             c.log.recoveries,
             c.rtt_ns.p50_ns as f64 * 1e-3,
             c.rtt_ns.p99_ns as f64 * 1e-3,
-        )
+        ) + &c.dc.as_ref().map_or(String::new(), |dc| {
+            format!(
+                "; SYNC0 every {:.0} µs, frames at the drive {:.1} µs after it (p50, p99 {:.1} µs), clocks {:+} ns apart, drift {:+} ns",
+                dc.sync0_period_ns as f64 * 1e-3,
+                dc.frame_phase_ns.p50_ns as f64 * 1e-3,
+                dc.frame_phase_ns.p99_ns as f64 * 1e-3,
+                dc.offset_ns,
+                dc.drift_ns
+            )
+        })
     }
 }

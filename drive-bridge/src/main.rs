@@ -123,6 +123,13 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         hil_drive_link::DriveUrl::Udp(addr) => *addr,
         hil_drive_link::DriveUrl::Ethercat { interface } => {
             use hil_ethercat::servo;
+            if drive.sync == hil_drive_link::SyncMode::Dc && !realtime {
+                return Err(BadInput(
+                    "[drive] sync = \"dc\": distributed clocks run in real time (--mode realtime); a lockstep loop runs SM-synchronous"
+                        .into(),
+                )
+                .into());
+            }
             let inputs = &plan.layouts.command.names()[..plan.inputs];
             let bus = ethercat::BusSetup {
                 interface: interface.clone(),

@@ -94,6 +94,7 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
                 pdu_timeout: std::time::Duration::from_millis(100),
                 state_timeout: std::time::Duration::from_secs(5),
                 fifo_priority: None,
+                dc: drive.sync == hil_drive_link::SyncMode::Dc,
                 rig: rig.name().to_string(),
             };
             let checked = scan::check(&options).map_err(|e| anyhow::anyhow!("{e}"))?;

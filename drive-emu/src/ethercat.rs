@@ -43,6 +43,9 @@ pub struct EthercatFaults {
     pub lose_bring_up_frame: Option<u64>,
     /// At this drive cycle the drive leaves OP for SAFE-OP (AL status code 0x001A).
     pub leave_op_at: Option<u64>,
+    /// The drive runs on distributed clocks only: it refuses OP unless SYNC0 runs at its
+    /// cycle time (AL status code 0x0030), as drives whose ESI has a DC op mode only do.
+    pub dc_only: bool,
     pub seed: u64,
 }
 
@@ -67,6 +70,10 @@ pub struct EthercatReport {
     pub watchdog_faults: u64,
     /// The cycle at which the drive left OP by injection.
     pub left_op: Option<u64>,
+    /// SYNC0 pulses served (distributed clocks), and those served more than half a period
+    /// after their time (this process was kept off the cores).
+    pub sync0_pulses: u64,
+    pub sync0_late: u64,
     #[serde(flatten)]
     pub changes: crate::StateChanges,
     pub ended_by: String,
@@ -84,6 +91,7 @@ pub struct ServoDrive {
     /// What carries each sensor signal and input, in the rig's layout order.
     sensors: Vec<Carrier>,
     inputs: Vec<Carrier>,
+    dc_only: bool,
     pub report: EthercatReport,
 }
 
@@ -103,8 +111,14 @@ impl ServoDrive {
             cycle: 0,
             started: false,
             fault_at,
+            dc_only: false,
             report: EthercatReport::default(),
         }
+    }
+
+    /// Whether the MainDevice set the drive to distributed clocks (0x1C32:01 = 2).
+    fn on_dc(od: &ObjectDictionary) -> bool {
+        od.u16(servo::SM2_PARAMETERS, 1) == servo::SYNC_DC
     }
 
     fn publish(&self, od: &mut ObjectDictionary) {
@@ -143,9 +157,11 @@ impl ServoDrive {
     }
 }
 
-impl Application for ServoDrive {
-    fn outputs(&mut self, od: &mut ObjectDictionary, operational: bool) {
-        if !operational || self.plant.is_none() {
+impl ServoDrive {
+    /// One drive cycle on the outputs in the dictionary: the state machine, and once the drive
+    /// has been enabled, the plant over `[t_k, t_k+1)`.
+    fn cycle(&mut self, od: &mut ObjectDictionary) {
+        if self.plant.is_none() {
             return;
         }
         // The state machine follows the controlword of every output image, as a drive's does.
@@ -182,6 +198,36 @@ impl Application for ServoDrive {
         self.cycle += 1;
         self.report.cycles += 1;
         self.publish(od);
+    }
+}
+
+impl Application for ServoDrive {
+    fn outputs(&mut self, od: &mut ObjectDictionary, operational: bool) {
+        // On distributed clocks the outputs wait for the next SYNC0 pulse.
+        if operational && !Self::on_dc(od) {
+            self.cycle(od);
+        }
+    }
+
+    fn sync0(&mut self, od: &mut ObjectDictionary, operational: bool) {
+        if Self::on_dc(od) {
+            self.report.sync0_pulses += 1;
+            if operational {
+                self.cycle(od);
+            }
+        }
+    }
+
+    fn may_enter_op(&self, od: &ObjectDictionary, sync0: Option<(u64, u64)>) -> Result<(), u16> {
+        let cycle_ns = u64::from(od.u32(servo::SM2_PARAMETERS, 2));
+        match (Self::on_dc(od), sync0) {
+            (true, None) => Err(al_code::INVALID_SYNC_CONFIG),
+            (true, Some((_, period))) if period != cycle_ns => {
+                Err(al_code::INVALID_SYNC_CYCLE_TIME)
+            }
+            (false, _) if self.dc_only => Err(al_code::INVALID_SYNC_CONFIG),
+            _ => Ok(()),
+        }
     }
 
     fn state_changed(&mut self, od: &mut ObjectDictionary, state: AlState) {
@@ -236,7 +282,10 @@ pub fn serve(
         cycle_within_frame: true,
     };
     let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
-    let mut esc = Esc::new(&config, od, ServoDrive::new(rig, fault_at, sensors, inputs));
+    let mut drive = ServoDrive::new(rig, fault_at, sensors, inputs);
+    drive.dc_only = faults.dc_only;
+    let mut esc = Esc::new(&config, od, drive);
+    let mut pulse = None;
     esc.app.report.interface = socket.interface().to_string();
     let mut rng = ChaCha8Rng::seed_from_u64(faults.seed);
     let mut buf = vec![0u8; 2048];
@@ -246,7 +295,10 @@ pub fn serve(
     let mut heard_ns = now_ns();
     let mut ended_by = "stopped";
     while !stop.is_set() {
-        let got = socket.recv(&mut buf, Some(now_ns() + 10_000_000))?;
+        let quiet = now_ns() + 10_000_000;
+        let deadline = next_pulse(&esc, &mut pulse).map_or(quiet, |at| at.min(quiet));
+        let got = socket.recv(&mut buf, Some(deadline))?;
+        pulse_due(&mut esc, &mut pulse);
         if esc.watchdog_expired() {
             let Esc { od, app, .. } = &mut esc;
             app.watchdog_fault(od);
@@ -311,6 +363,36 @@ pub fn serve(
     esc.app.report.ended_by = ended_by.into();
     on_report(&esc.app.report);
     Ok(())
+}
+
+/// When the next SYNC0 pulse comes on this machine's clock, `n` its number (counted from the
+/// first pulse the MainDevice set); `None` while SYNC0 is off or the drive below SAFE-OP.
+fn next_pulse(esc: &Esc<ServoDrive>, n: &mut Option<u64>) -> Option<u64> {
+    let Some((_, period)) = esc.sync0().filter(|_| esc.state() >= AlState::SafeOp) else {
+        *n = None;
+        return None;
+    };
+    let first = esc.sync0_at(0)?;
+    let now = now_ns();
+    let next = *n.get_or_insert_with(|| now.saturating_sub(first).div_ceil(period));
+    esc.sync0_at(next)
+}
+
+/// Serves the SYNC0 pulses due by now, each one drive cycle: a drive synchronised to SYNC0
+/// runs every pulse, late or not.
+fn pulse_due(esc: &mut Esc<ServoDrive>, n: &mut Option<u64>) {
+    let Some((_, period)) = esc.sync0() else {
+        return;
+    };
+    while let Some(at) = next_pulse(esc, n)
+        && at <= now_ns()
+    {
+        if now_ns() - at > period / 2 {
+            esc.app.report.sync0_late += 1;
+        }
+        esc.pulse_sync0();
+        *n = n.map(|k| k + 1);
+    }
 }
 
 fn snapshot(esc: &mut Esc<ServoDrive>) {

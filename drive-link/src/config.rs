@@ -15,6 +15,18 @@ pub enum OnFault {
     Recover,
 }
 
+/// How an EtherCAT drive's cycle is kept (0x1C32:01).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SyncMode {
+    /// SM-synchronous: each output image is one drive cycle (lockstep or real time).
+    #[default]
+    Sm,
+    /// Distributed clocks: the drive's cycle is its SYNC0 pulse at the loop's period, and the
+    /// bridge's tick is aligned to it (real time only).
+    Dc,
+}
+
 /// The data type of a drive object a signal travels in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -137,6 +149,8 @@ pub struct DriveConfig {
     pub sensor: Vec<ObjectMap>,
     /// EtherCAT: the standard objects that carry the rig's inputs (`[[drive.inputs]]`).
     pub inputs: Vec<ObjectMap>,
+    /// EtherCAT: SM-synchronous (`"sm"`) or on distributed clocks' SYNC0 (`"dc"`).
+    pub sync: SyncMode,
 }
 
 impl Default for DriveConfig {
@@ -150,6 +164,7 @@ impl Default for DriveConfig {
             late_fraction: 0.5,
             sensor: Vec::new(),
             inputs: Vec::new(),
+            sync: SyncMode::Sm,
         }
     }
 }
@@ -184,11 +199,12 @@ impl DriveConfig {
         for map in self.sensor.iter().chain(&self.inputs) {
             map.validate()?;
         }
-        let maps_objects = !(self.sensor.is_empty() && self.inputs.is_empty());
+        let maps_objects =
+            !(self.sensor.is_empty() && self.inputs.is_empty()) || self.sync == SyncMode::Dc;
         let ethercat = matches!(url, DriveUrl::Ethercat { .. });
         if maps_objects && !ethercat {
             return Err(format!(
-                "[drive] sensor/inputs objects: only an EtherCAT drive maps objects, {url} is not one"
+                "[drive] sensor/inputs objects, sync: only an EtherCAT drive maps objects and has distributed clocks, {url} is not one"
             ));
         }
         if !(self.late_fraction > 0.0 && self.late_fraction <= 1.0) {
@@ -222,7 +238,7 @@ pub const LINK_TIMING_SIGNALS: [&str; 14] = [
 
 /// Signals of the timing stream of a loop whose drive is on an EtherCAT bus: per tick, how the
 /// bus and the drive did. Cumulative counts end in `_total`.
-pub const ETHERCAT_TIMING_SIGNALS: [&str; 14] = [
+pub const ETHERCAT_TIMING_SIGNALS: [&str; 15] = [
     "cycle_late_us",
     "latency_us",
     "deadline_missed",
@@ -237,6 +253,7 @@ pub const ETHERCAT_TIMING_SIGNALS: [&str; 14] = [
     "wkc_errors_total",
     "retransmissions_total",
     "drive_cycle",
+    "sync0_phase_us",
 ];
 
 impl DriveConfig {

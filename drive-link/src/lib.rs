@@ -19,6 +19,7 @@ pub mod transport;
 
 pub use config::{
     DriveConfig, ETHERCAT_TIMING_SIGNALS, LINK_TIMING_SIGNALS, ObjectMap, ObjectType, OnFault,
+    SyncMode,
 };
 pub use frame::{DecodeError, FRAME_BYTES, Kind, LinkFrame};
 pub use transport::{DriveUrl, Transport};

@@ -91,6 +91,15 @@ pub trait Application {
     fn outputs(&mut self, od: &mut ObjectDictionary, operational: bool);
     /// The AL state changed; on SAFE-OP the TxPDO objects set here are the first inputs.
     fn state_changed(&mut self, od: &mut ObjectDictionary, state: AlState);
+    /// A SYNC0 pulse (distributed clocks): a drive synchronised to it runs its cycle on the
+    /// outputs it has; the TxPDO objects set here are latched for the next read.
+    fn sync0(&mut self, _od: &mut ObjectDictionary, _operational: bool) {}
+    /// Whether the device may enter OP with the synchronisation it was given (`sync0`: the
+    /// first pulse in system time and the period, when SYNC0 is active); the AL status code
+    /// it refuses with otherwise (0x0030, 0x0035).
+    fn may_enter_op(&self, _od: &ObjectDictionary, _sync0: Option<(u64, u64)>) -> Result<(), u16> {
+        Ok(())
+    }
 }
 
 /// The fixed memory layout of this device.
@@ -126,6 +135,10 @@ const REG_DC_RECEIVE: usize = 0x0900;
 const REG_DC_SYSTEM_TIME: usize = 0x0910;
 const REG_DC_RECEIVE_EPU: usize = 0x0918;
 const REG_DC_OFFSET: usize = 0x0920;
+/// Cyclic unit activation: bit 0 cyclic operation, bit 1 SYNC0 (ETG.1000.4 §6.8.5).
+const REG_DC_ACTIVATION: usize = 0x0981;
+const REG_DC_START_TIME: usize = 0x0990;
+const REG_DC_SYNC0_CYCLE: usize = 0x09A0;
 /// SII status after every command: 8-byte reads, never busy, no error.
 const SII_IDLE: u16 = 0x0040;
 
@@ -239,7 +252,12 @@ impl<A: Application> Esc<A> {
         };
         // ESC information: type, revision, build, 16 FMMUs, 16 SMs, 60 KiB RAM, 4 ports.
         esc.mem[..8].copy_from_slice(&[0x11, 0x00, 0x01, 0x00, 16, 16, 60, 0x0F]);
-        let features: u16 = if config.dc { 0x0004 | 0x0008 } else { 0 };
+        // Distributed clocks with 64-bit time and the enhanced SYNC activation (0x0981).
+        let features: u16 = if config.dc {
+            0x0004 | 0x0008 | 0x0100
+        } else {
+            0
+        };
         esc.put_u16(REG_FEATURES, features);
         // Port 0 has a link and communication, ports 1–3 are closed: a line's last device.
         esc.put_u16(REG_DL_STATUS, 0x5613);
@@ -535,15 +553,47 @@ impl<A: Application> Esc<A> {
         self.put_u16(REG_SII_CONTROL, SII_IDLE);
     }
 
-    /// The device's clock is the machine's monotonic clock, so it needs no drift correction;
-    /// its system time is that plus the offset the MainDevice wrote.
-    fn system_time(&self) -> u64 {
-        let offset = i64::from_le_bytes(
-            self.mem[REG_DC_OFFSET..REG_DC_OFFSET + 8]
+    /// SYNC0 as the MainDevice configured it: the first pulse in system time and the period,
+    /// when cyclic operation and SYNC0 are both active.
+    pub fn sync0(&self) -> Option<(u64, u64)> {
+        let active = self.mem[REG_DC_ACTIVATION] & 0x03 == 0x03;
+        let start = u64::from_le_bytes(
+            self.mem[REG_DC_START_TIME..REG_DC_START_TIME + 8]
                 .try_into()
                 .unwrap_or([0; 8]),
         );
-        now_ns().wrapping_add_signed(offset)
+        let period = u64::from(self.get_u32(REG_DC_SYNC0_CYCLE));
+        (active && period > 0).then_some((start, period))
+    }
+
+    /// The n-th SYNC0 pulse on this device's monotonic clock (`now_ns`).
+    pub fn sync0_at(&self, n: u64) -> Option<u64> {
+        let (start, period) = self.sync0()?;
+        let offset = self.dc_offset();
+        Some((start + n * period).wrapping_add_signed(offset.wrapping_neg()))
+    }
+
+    /// A SYNC0 pulse: in SAFE-OP and OP the application runs its cycle, and its inputs are
+    /// latched for the next read.
+    pub fn pulse_sync0(&mut self) {
+        if self.state >= AlState::SafeOp {
+            self.app.sync0(&mut self.od, self.state == AlState::Op);
+            self.encode_inputs();
+        }
+    }
+
+    fn dc_offset(&self) -> i64 {
+        i64::from_le_bytes(
+            self.mem[REG_DC_OFFSET..REG_DC_OFFSET + 8]
+                .try_into()
+                .unwrap_or([0; 8]),
+        )
+    }
+
+    /// The device's clock is the machine's monotonic clock, so it needs no drift correction;
+    /// its system time is that plus the offset the MainDevice wrote.
+    fn system_time(&self) -> u64 {
+        now_ns().wrapping_add_signed(self.dc_offset())
     }
 
     fn latch_receive_times(&mut self) {
@@ -592,7 +642,7 @@ impl<A: Application> Esc<A> {
             (SafeOp | Op, PreOp) => Ok(PreOp),
             (PreOp, SafeOp) => self.configure_process_data().map(|()| SafeOp),
             (Op, SafeOp) => Ok(SafeOp),
-            (SafeOp, Op) => Ok(Op),
+            (SafeOp, Op) => self.app.may_enter_op(&self.od, self.sync0()).map(|()| Op),
             _ => Err(al_code::INVALID_STATE_CHANGE),
         }
     }

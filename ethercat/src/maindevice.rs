@@ -39,6 +39,51 @@ pub const EXPECTED_WKC: u16 = 3;
 const WATCHDOG_TIME: u16 = 0x0420;
 
 type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, ethercrab::DefaultLock, Op>;
+type DcGroup = SubDeviceGroup<
+    MAX_SUBDEVICES,
+    MAX_PDI,
+    ethercrab::DefaultLock,
+    Op,
+    ethercrab::subdevice_group::HasDc,
+>;
+type Drive<'a> =
+    ethercrab::SubDeviceRef<'a, ethercrab::SubDevicePdi<'a, MAX_PDI, ethercrab::DefaultLock>>;
+
+/// The bus in OP, SM-synchronous or on distributed clocks (ethercrab types them apart).
+enum OpGroup {
+    Sm(Group),
+    Dc(DcGroup),
+}
+
+impl OpGroup {
+    fn drive<'a>(&'a self, md: &'a MainDevice<'a>) -> Result<Drive<'a>, ethercrab::error::Error> {
+        match self {
+            OpGroup::Sm(g) => g.subdevice(md, 0),
+            OpGroup::Dc(g) => g.subdevice(md, 0),
+        }
+    }
+
+    async fn into_init(self, md: &MainDevice<'_>) -> Result<(), ethercrab::error::Error> {
+        match self {
+            OpGroup::Sm(g) => g
+                .into_safe_op(md)
+                .await?
+                .into_pre_op(md)
+                .await?
+                .into_init(md)
+                .await
+                .map(|_| ()),
+            OpGroup::Dc(g) => g
+                .into_safe_op(md)
+                .await?
+                .into_pre_op(md)
+                .await?
+                .into_init(md)
+                .await
+                .map(|_| ()),
+        }
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
@@ -74,6 +119,8 @@ pub struct BusOptions {
     pub state_timeout: Duration,
     /// SCHED_FIFO priority of the frame thread (it is on the loop's critical path).
     pub fifo_priority: Option<i32>,
+    /// Distributed clocks: SYNC0 at `cycle_ns` (0x1C32:01 = 2), else SM-synchronous.
+    pub dc: bool,
     /// An emulated drive must say it stands for this rig (its name ends in `(rig)`).
     pub rig: String,
 }
@@ -94,6 +141,8 @@ pub struct Feedback {
     /// The drive's AL state as the same frame read it (8: OP), and its AL status code.
     pub al_state: u8,
     pub al_code: u16,
+    /// The drive's distributed-clock system time as the frame passed it (0x0910).
+    pub dc_time: u64,
 }
 
 /// Where the loop's values lie in the process images.
@@ -131,7 +180,9 @@ pub struct Bus {
     /// The process data exchange, on this thread (set once the bus is in OP).
     cyclic: cyclic::CyclicFrame,
     md: &'static MainDevice<'static>,
-    group: Group,
+    group: OpGroup,
+    /// SYNC0 as the drive has it (first pulse in system time, period), on distributed clocks.
+    pub sync0: Option<(u64, u64)>,
     layout: Layout,
     frames: Arc<FrameCounts>,
     /// The drive's name and identity, for summaries.
@@ -180,14 +231,27 @@ impl Bus {
                     let (rx_map, tx_map) = loop_mapping(options);
                     let layout = Layout::of(&rx_map, &tx_map, options)
                         .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
-                    let cyclic = smol::block_on(cyclic::CyclicFrame::open(
-                        md,
-                        &group,
-                        &interface,
-                        options.pdu_timeout,
-                        Arc::clone(&frames),
-                    ))?;
+                    // The cyclic frame and SYNC0 are read from the drive; its borrow of the
+                    // group ends before the group goes into the bus.
+                    let (cyclic, sync0) = {
+                        let sd = group.drive(md).map_err(bus("the drive"))?;
+                        let cyclic = smol::block_on(cyclic::CyclicFrame::open(
+                            &sd,
+                            &interface,
+                            options.pdu_timeout,
+                            Arc::clone(&frames),
+                        ))?;
+                        let sync0 = match &group {
+                            OpGroup::Sm(_) => None,
+                            OpGroup::Dc(_) => Some(
+                                smol::block_on(sync0_of(&sd))
+                                    .map_err(bus("reading SYNC0 (0x0990)"))?,
+                            ),
+                        };
+                        (cyclic, sync0)
+                    };
                     return Ok(Bus {
+                        sync0,
                         cyclic,
                         interface,
                         md,
@@ -261,6 +325,7 @@ impl Bus {
             working_counter: reply.working_counter,
             al_state: reply.al_state,
             al_code: reply.al_code,
+            dc_time: reply.dc_time,
         }))
     }
 
@@ -272,14 +337,11 @@ impl Bus {
                 .unwrap_or(u16::MAX)
                 .max(1)
         });
-        let sd = self
-            .group
-            .subdevice(self.md, 0)
-            .map_err(|e| BusError::Bus {
-                interface: self.interface.clone(),
-                what: "the drive",
-                detail: e.to_string(),
-            })?;
+        let sd = self.group.drive(self.md).map_err(|e| BusError::Bus {
+            interface: self.interface.clone(),
+            what: "the drive",
+            detail: e.to_string(),
+        })?;
         smol::block_on(sd.register_write(WATCHDOG_TIME, units))
             .map(|_| ())
             .map_err(|e| BusError::Bus {
@@ -300,18 +362,7 @@ impl Bus {
 
     /// Takes the bus back to INIT.
     pub fn close(self) -> Result<(), BusError> {
-        let md = self.md;
-        smol::block_on(async {
-            self.group
-                .into_safe_op(md)
-                .await?
-                .into_pre_op(md)
-                .await?
-                .into_init(md)
-                .await
-        })
-        .map(|_| ())
-        .map_err(|e| BusError::Bus {
+        smol::block_on(self.group.into_init(self.md)).map_err(|e| BusError::Bus {
             interface: self.interface.clone(),
             what: "taking the bus back to INIT",
             detail: e.to_string(),
@@ -364,7 +415,7 @@ enum BringUp {
 
 /// Scans the bus, checks the drive, maps the loop's PDOs and takes the bus to OP; the group
 /// in OP and the drive's name and identity.
-async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(Group, String), BringUp> {
+async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup, String), BringUp> {
     let bus = |what| move |e| BringUp::Bus(what, e);
     let group = md
         .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
@@ -375,7 +426,7 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(Group, S
             "no EtherCAT SubDevice answers on the bus".into(),
         ));
     }
-    let subdevice = {
+    let (subdevice, station) = {
         let sd = group.subdevice(md, 0).map_err(bus("the first SubDevice"))?;
         let name = sd.name().to_string();
         let id = sd.identity();
@@ -395,16 +446,84 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(Group, S
             Configure::Bus(what, e) => BringUp::Bus(what, e),
             Configure::Drive(reason) => BringUp::Drive(reason),
         })?;
-        format!(
-            "{name} (vendor {:#010x}, product {:#010x})",
-            id.vendor_id, id.product_id
+        (
+            format!(
+                "{name} (vendor {:#010x}, product {:#010x})",
+                id.vendor_id, id.product_id
+            ),
+            sd.configured_address(),
         )
     };
+    if !options.dc {
+        let group = match group.into_op(md).await {
+            Ok(group) => group,
+            Err(e) => return Err(refusal(md, station, "bringing the bus to OP", e).await),
+        };
+        return Ok((OpGroup::Sm(group), subdevice));
+    }
+    // SYNC0 at the loop's period, its first pulse 100 ms after now on the bus's clock.
+    let mut group = group;
+    for mut sd in group.iter_mut(md) {
+        sd.set_dc_sync(ethercrab::DcSync::Sync0);
+    }
     let group = group
-        .into_op(md)
+        .into_pre_op_pdi(md)
         .await
-        .map_err(bus("bringing the bus to OP"))?;
-    Ok((group, subdevice))
+        .map_err(bus("mapping the process data"))?
+        .configure_dc_sync(
+            md,
+            ethercrab::subdevice_group::DcConfiguration {
+                start_delay: Duration::from_millis(100),
+                sync0_period: Duration::from_nanos(options.cycle_ns),
+                sync0_shift: Duration::ZERO,
+            },
+        )
+        .await
+        .map_err(bus("configuring SYNC0"))?
+        .into_safe_op(md)
+        .await
+        .map_err(bus("bringing the bus to SAFE-OP"))?;
+    let group = match group.into_op(md).await {
+        Ok(group) => group,
+        Err(e) => return Err(refusal(md, station, "bringing the bus to OP", e).await),
+    };
+    Ok((OpGroup::Dc(group), subdevice))
+}
+
+/// A state transition that failed: when the drive refused it, its AL status code says why
+/// (ethercrab only says the transition timed out).
+async fn refusal(
+    md: &MainDevice<'_>,
+    station: u16,
+    what: &'static str,
+    e: ethercrab::error::Error,
+) -> BringUp {
+    let status = ethercrab::Command::fprd(station, 0x0130)
+        .receive::<u16>(md)
+        .await;
+    let code = ethercrab::Command::fprd(station, 0x0134)
+        .receive::<u16>(md)
+        .await;
+    match (status, code) {
+        (Ok(status), Ok(code)) if status & 0x0010 != 0 || code != 0 => {
+            let state = crate::esc::AlState::from_code((status & 0x0F) as u8).map_or_else(
+                || format!("AL state {:#04x}", status & 0x0F),
+                |s| s.to_string(),
+            );
+            BringUp::Drive(format!(
+                "{what}: the drive refused, staying in {state} with AL status code {code:#06x} ({})",
+                crate::esc::al_code::name(code)
+            ))
+        }
+        _ => BringUp::Bus(what, e),
+    }
+}
+
+/// The drive's SYNC0 start time (0x0990, system time) and period (0x09A0).
+async fn sync0_of(sd: &Drive<'_>) -> Result<(u64, u64), ethercrab::error::Error> {
+    let start: u64 = sd.register_read(0x0990u16).await?;
+    let period: u32 = sd.register_read(0x09A0u16).await?;
+    Ok((start, u64::from(period)))
 }
 
 pub(crate) enum Configure {
@@ -529,11 +648,14 @@ where
             .await
             .map_err(map(format!("to assign one PDO in {assign:#06x}")))?;
     }
-    // SM-synchronous at the loop's cycle, where the drive has its sync manager parameters
-    // (0x1C32 is optional for a drive that runs on the SM2 event only).
-    let sync = sd
-        .sdo_write(servo::SM2_PARAMETERS, 1, servo::SYNC_SM2)
-        .await;
+    // SM-synchronous or on SYNC0 at the loop's cycle, where the drive has its sync manager
+    // parameters (0x1C32 is optional for a drive that runs on the SM2 event only).
+    let sync_type = if options.dc {
+        servo::SYNC_DC
+    } else {
+        servo::SYNC_SM2
+    };
+    let sync = sd.sdo_write(servo::SM2_PARAMETERS, 1, sync_type).await;
     match sync {
         Err(e) if refused(&e) => {}
         other => {

@@ -44,6 +44,8 @@ pub const SUPPORTED_MODES: u16 = 0x6502;
 pub const MODE_CST: i8 = 10;
 /// 0x1C32:01: synchronous with the SM2 event (each new output image is a cycle).
 pub const SYNC_SM2: u16 = 0x0001;
+/// 0x1C32:01: synchronous with SYNC0 (distributed clocks).
+pub const SYNC_DC: u16 = 0x0002;
 /// Mapping entries a PDO object offers.
 pub const PDO_ENTRIES: u8 = 32;
 /// 0x6502 bit of cyclic synchronous torque.

@@ -72,6 +72,10 @@ pub struct DriveEmuArgs {
     /// (synchronisation error), as a drive that loses its sync does.
     #[arg(long, value_name = "CYCLE")]
     leave_op_at: Option<u64>,
+    /// EtherCAT: the drive runs on distributed clocks only: it refuses OP unless SYNC0 runs
+    /// at its cycle time (AL status code 0x0030).
+    #[arg(long)]
+    dc_only: bool,
     /// Seed of the fault injection.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -187,6 +191,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
         fault_code: args.fault_code,
         lose_bring_up_frame: args.lose_bring_up_frame,
         leave_op_at: args.leave_op_at,
+        dc_only: args.dc_only,
         seed: args.seed,
     };
     let stop = StopFlag::install().context("installing signal handlers")?;

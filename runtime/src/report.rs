@@ -146,6 +146,22 @@ pub struct UdpLinkReport {
     pub feedback_late_ns: Percentiles,
 }
 
+/// Distributed clocks on an EtherCAT bus: SYNC0 as the drive has it, and where in its period
+/// the bridge's frames reached the drive.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct DcReport {
+    pub sync0_period_ns: u64,
+    /// The bridge's tick starts this long after a SYNC0 pulse.
+    pub shift_ns: u64,
+    /// Where in the SYNC0 period each frame passed the drive (its system time then, modulo
+    /// the period, from the first pulse).
+    pub frame_phase_ns: Percentiles,
+    /// The drive's system time minus this machine's clock, at the first frame of the cycle
+    /// and how much it moved by the last (the two clocks' drift over the run).
+    pub offset_ns: i64,
+    pub drift_ns: i64,
+}
+
 /// Counts of an EtherCAT bus.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct EthercatReport {
@@ -153,7 +169,7 @@ pub struct EthercatReport {
     pub subdevice: String,
     /// Times the way to OP started again after one of its frames timed out.
     pub bring_up_retries: u32,
-    /// Process data exchanges (two per tick).
+    /// Process data exchanges (one per tick).
     pub exchanges: u64,
     /// Exchanges whose frame did not come back within the PDU timeout (each is repeated in
     /// lockstep, held in real time).
@@ -183,6 +199,9 @@ pub struct EthercatReport {
     pub rtt_ns: Percentiles,
     /// Real time: start of the tick's first exchange after its scheduled time.
     pub cycle_late_ns: Percentiles,
+    /// On distributed clocks: SYNC0 and the frames' phase in it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dc: Option<DcReport>,
 }
 
 /// What a gateway counted: the samples it carried between this host and the others.

@@ -1,5 +1,6 @@
 //! The process data exchange of a bus in OP: one frame of an LRW over the FMMUs' logical
-//! range and an FPRD of the drive's AL status (0x0130–0x0135: state and status code), sent
+//! range, an FPRD of the drive's AL status (0x0130–0x0135: state and status code) and one of
+//! its distributed clock's system time (0x0910), sent
 //! and received on the calling thread through a raw socket of its own. ethercrab's
 //! `tx_rx` hands each frame to the frame thread and back, two thread wake-ups a cycle; here the
 //! cycle's frame goes out and comes back on the loop's own thread, as a real-time MainDevice's
@@ -10,10 +11,9 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use ethercrab::MainDevice;
 use hil_transport::clock::now_ns;
 
-use super::{BusError, FrameCounts, Group};
+use super::{BusError, FrameCounts};
 use crate::socket::RawSocket;
 use crate::wire::{self, Command, ETHERNET_HEADER};
 
@@ -36,6 +36,8 @@ const DATA: usize = ETHERNET_HEADER + 2 + 10;
 /// AL status, its reserved word and the AL status code (ETG.1000.4 §6.4).
 const AL_STATUS: u16 = 0x0130;
 const AL_STATUS_BYTES: usize = 6;
+/// The distributed clock's system time (ETG.1000.4 §6.8).
+const SYSTEM_TIME: u16 = 0x0910;
 
 /// What a cyclic frame brought back beside the input image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,6 +47,8 @@ pub(crate) struct Reply {
     /// The drive's AL state (1 INIT, 2 PRE-OP, 4 SAFE-OP, 8 OP) and its status code.
     pub al_state: u8,
     pub al_code: u16,
+    /// The drive's system time as the frame passed it.
+    pub dc_time: u64,
 }
 
 pub(crate) struct CyclicFrame {
@@ -57,6 +61,7 @@ pub(crate) struct CyclicFrame {
     /// Where the LRW's working counter and the AL status lie in the frame.
     wkc_at: usize,
     al_at: usize,
+    time_at: usize,
     index: u8,
     timeout: Duration,
     counts: Arc<FrameCounts>,
@@ -71,13 +76,15 @@ struct Fmmu {
 
 impl CyclicFrame {
     /// The LRW of the group's one SubDevice, laid out from its FMMUs.
-    pub(crate) async fn open(
-        md: &MainDevice<'_>,
-        group: &Group,
+    pub(crate) async fn open<S>(
+        sd: &ethercrab::SubDeviceRef<'_, S>,
         interface: &str,
         timeout: Duration,
         counts: Arc<FrameCounts>,
-    ) -> Result<CyclicFrame, BusError> {
+    ) -> Result<CyclicFrame, BusError>
+    where
+        S: std::ops::Deref<Target = ethercrab::SubDevice>,
+    {
         let bus = |what: &'static str| {
             move |e: ethercrab::error::Error| BusError::Bus {
                 interface: interface.to_string(),
@@ -85,7 +92,7 @@ impl CyclicFrame {
                 detail: e.to_string(),
             }
         };
-        let sd = group.subdevice(md, 0).map_err(bus("the drive's FMMUs"))?;
+
         let mut fmmus = Vec::new();
         for n in 0..FMMU_COUNT {
             let at = FMMU + 16 * n;
@@ -135,12 +142,15 @@ impl CyclicFrame {
             &[
                 (Command::Lrw, 0, start as u16, (start >> 16) as u16, &data),
                 (Command::Fprd, 0, station, AL_STATUS, &[0; AL_STATUS_BYTES]),
+                (Command::Fprd, 0, station, SYSTEM_TIME, &[0; 8]),
             ],
         );
         let wkc_at = DATA + data.len();
+        let al_at = wkc_at + 2 + 10;
         Ok(CyclicFrame {
             wkc_at,
-            al_at: wkc_at + 2 + 10,
+            al_at,
+            time_at: al_at + AL_STATUS_BYTES + 2 + 10,
             socket,
             reply: vec![0u8; frame.len().max(1536)],
             frame,
@@ -169,11 +179,11 @@ impl CyclicFrame {
     pub(crate) fn exchange(&mut self) -> std::io::Result<Option<Reply>> {
         self.index = self.index.wrapping_add(1);
         self.frame[ETHERNET_HEADER + 2 + 1] = self.index;
-        let (wkc_at, al_at) = (self.wkc_at, self.al_at);
+        let (wkc_at, al_at, time_at) = (self.wkc_at, self.al_at, self.time_at);
         self.frame[wkc_at..wkc_at + 2].copy_from_slice(&[0, 0]);
-        self.frame[al_at..al_at + AL_STATUS_BYTES].fill(0);
-        let end = self.frame.len();
-        self.frame[end - 2..].copy_from_slice(&[0, 0]);
+        // Each datagram's data and working counter as the MainDevice sends them: zero.
+        self.frame[al_at..al_at + AL_STATUS_BYTES + 2].fill(0);
+        self.frame[time_at..time_at + 8 + 2].fill(0);
         self.socket.send(&self.frame)?;
         self.counts.sent.fetch_add(1, Ordering::Relaxed);
         let deadline = now_ns() + self.timeout.as_nanos() as u64;
@@ -196,6 +206,9 @@ impl CyclicFrame {
                 working_counter: u16_at(wkc_at),
                 al_state: frame[al_at] & 0x0F,
                 al_code: u16_at(al_at + 4),
+                dc_time: u64::from_le_bytes(
+                    frame[time_at..time_at + 8].try_into().unwrap_or([0; 8]),
+                ),
             }));
         }
     }
