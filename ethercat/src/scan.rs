@@ -123,27 +123,11 @@ fn main_device(interface: &str) -> Result<&'static MainDevice<'static>, BusError
 
 /// Every SubDevice on the bus at `interface`, in bus order; the bus is left in INIT.
 pub fn scan(interface: &str) -> Result<Vec<Found>, BusError> {
-    let md = main_device(interface)?;
-    let bus = |what: &'static str| {
-        move |e: ethercrab::error::Error| BusError::Bus {
-            interface: interface.to_string(),
-            what,
-            detail: e.to_string(),
-        }
-    };
-    smol::block_on(async {
-        let group = md
-            .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
-            .await
-            .map_err(bus("scanning the bus"))?;
+    on_the_bus(interface, async |md, group| {
         let mut found = Vec::new();
         for (position, sd) in group.iter(md).enumerate() {
             found.push(describe(md, &sd, position).await);
         }
-        group
-            .into_init(md)
-            .await
-            .map_err(bus("taking the bus back to INIT"))?;
         Ok(found)
     })
 }
@@ -153,19 +137,7 @@ pub fn scan(interface: &str) -> Result<Vec<Found>, BusError> {
 /// then the bus goes back to INIT. A refusal is the error the bridge would end with.
 pub fn check(options: &BusOptions) -> Result<Checked, BusError> {
     let interface = options.interface.as_str();
-    let md = main_device(interface)?;
-    let bus = |what: &'static str| {
-        move |e: ethercrab::error::Error| BusError::Bus {
-            interface: interface.to_string(),
-            what,
-            detail: e.to_string(),
-        }
-    };
-    smol::block_on(async {
-        let group = md
-            .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
-            .await
-            .map_err(bus("scanning the bus"))?;
+    on_the_bus(interface, async |md, group| {
         let sd = group.subdevice(md, 0).map_err(|_| BusError::Drive {
             interface: interface.to_string(),
             reason: "no EtherCAT SubDevice answers on the bus".into(),
@@ -179,10 +151,6 @@ pub fn check(options: &BusOptions) -> Result<Checked, BusError> {
         );
         let outcome = configure(&sd, options, &who).await;
         let drive = describe(md, &sd, 0).await;
-        group
-            .into_init(md)
-            .await
-            .map_err(bus("taking the bus back to INIT"))?;
         outcome.map_err(|e| e.into_bus_error(interface))?;
         let (rx, tx) = loop_mapping(options);
         Ok(Checked {
@@ -190,6 +158,41 @@ pub fn check(options: &BusOptions) -> Result<Checked, BusError> {
             rx: rx.into_iter().map(Entry::from).collect(),
             tx: tx.into_iter().map(Entry::from).collect(),
         })
+    })
+}
+
+type PreOpGroup = ethercrab::SubDeviceGroup<
+    MAX_SUBDEVICES,
+    MAX_PDI,
+    ethercrab::DefaultLock,
+    ethercrab::subdevice_group::PreOp,
+>;
+
+/// Scans the bus at `interface` to PRE-OP, runs `look` on it, and takes the bus back to INIT
+/// whatever `look` found.
+fn on_the_bus<T>(
+    interface: &str,
+    look: impl AsyncFnOnce(&MainDevice<'static>, &PreOpGroup) -> Result<T, BusError>,
+) -> Result<T, BusError> {
+    let md = main_device(interface)?;
+    let bus = |what: &'static str| {
+        move |e: ethercrab::error::Error| BusError::Bus {
+            interface: interface.to_string(),
+            what,
+            detail: e.to_string(),
+        }
+    };
+    smol::block_on(async {
+        let group = md
+            .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
+            .await
+            .map_err(bus("scanning the bus"))?;
+        let seen = look(md, &group).await;
+        group
+            .into_init(md)
+            .await
+            .map_err(bus("taking the bus back to INIT"))?;
+        seen
     })
 }
 

@@ -85,6 +85,18 @@ pub struct LoopConfig {
     pub schedule: Schedule,
 }
 
+/// A `[drive]` table, read and checked; `None` when empty.
+fn drive_section(table: &toml::Table) -> Result<Option<DriveConfig>, PlanError> {
+    if table.is_empty() {
+        return Ok(None);
+    }
+    let drive: DriveConfig = toml::Value::Table(table.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| bad(format!("[drive] {}", e.message().trim())))?;
+    drive.validate().map_err(bad)?;
+    Ok(Some(drive))
+}
+
 impl LoopConfig {
     pub fn from_file(file: &LoopFile) -> Result<LoopConfig, PlanError> {
         let rig: RigConfig = read_section(&file.rig, "rig", DEFAULT_RIG).map_err(bad)?;
@@ -103,15 +115,7 @@ impl LoopConfig {
             schedule: Schedule::of_tables(&file.schedule, &parameters)?,
             controller,
             scenario,
-            drive: if file.drive.is_empty() {
-                None
-            } else {
-                let drive: DriveConfig = toml::Value::Table(file.drive.clone())
-                    .try_into()
-                    .map_err(|e: toml::de::Error| bad(format!("[drive] {}", e.message().trim())))?;
-                drive.validate().map_err(bad)?;
-                Some(drive)
-            },
+            drive: drive_section(&file.drive)?,
             plant: if file.plant.is_empty() {
                 None
             } else {
@@ -123,15 +127,7 @@ impl LoopConfig {
                 }
                 Some(plant)
             },
-            simulated_drive: if file.simulated_drive.is_empty() {
-                None
-            } else {
-                let drive: DriveConfig = toml::Value::Table(file.simulated_drive.clone())
-                    .try_into()
-                    .map_err(|e: toml::de::Error| bad(format!("[drive] {}", e.message().trim())))?;
-                drive.validate().map_err(bad)?;
-                Some(drive)
-            },
+            simulated_drive: drive_section(&file.simulated_drive)?,
             hosts: HostLayout::from_tables(&file.hosts, &file.gateway)?,
         })
     }
