@@ -830,6 +830,9 @@ mod tests {
     struct Echo {
         outputs: u32,
         states: Vec<AlState>,
+        /// Refuses OP without SYNC0, as a device on distributed clocks only does.
+        wants_sync0: bool,
+        pulses: u32,
     }
 
     impl Application for Echo {
@@ -843,6 +846,19 @@ mod tests {
         fn state_changed(&mut self, od: &mut ObjectDictionary, state: AlState) {
             self.states.push(state);
             od.set(servo::STATUSWORD, 0, &0x0250u16.to_le_bytes());
+        }
+        fn sync0(&mut self, _od: &mut ObjectDictionary, operational: bool) {
+            self.pulses += u32::from(operational);
+        }
+        fn may_enter_op(
+            &self,
+            _od: &ObjectDictionary,
+            sync0: Option<(u64, u64)>,
+        ) -> Result<(), u16> {
+            match (self.wants_sync0, sync0) {
+                (true, None) => Err(al_code::INVALID_SYNC_CONFIG),
+                _ => Ok(()),
+            }
         }
     }
 
@@ -1118,6 +1134,40 @@ mod tests {
         // Back to INIT: the cyclic set-up is gone.
         al(&mut esc, 0x0001);
         assert_eq!(esc.state(), AlState::Init);
+    }
+
+    /// SYNC0 as a MainDevice sets it (ETG.1000.4 §6.8.5): on only with cyclic operation and
+    /// SYNC0 both active and a period; its pulses on the device's clock are the start plus
+    /// whole periods, less the system time offset; a device that wants SYNC0 refuses OP
+    /// without it (0x0030), and a pulse in OP runs the application.
+    #[test]
+    fn sync0_comes_from_its_registers_and_gates_op() {
+        let mut esc = process_data_configured();
+        esc.app.wants_sync0 = true;
+        assert_eq!(al(&mut esc, 0x0004), (0x0004, 0));
+        assert_eq!(
+            al(&mut esc, 0x0008),
+            (0x0014, al_code::INVALID_SYNC_CONFIG),
+            "SAFE-OP with the error indication"
+        );
+        let write = |esc: &mut Esc<Echo>, at: usize, bytes: &[u8]| {
+            send(esc, Command::Fpwr, at as u16, bytes);
+        };
+        // The system time runs 1 µs ahead of the device's clock.
+        write(&mut esc, REG_DC_OFFSET, &1000i64.to_le_bytes());
+        write(&mut esc, REG_DC_START_TIME, &5_000_000u64.to_le_bytes());
+        write(&mut esc, REG_DC_SYNC0_CYCLE, &1_000_000u32.to_le_bytes());
+        assert_eq!(esc.sync0(), None, "not active yet");
+        write(&mut esc, REG_DC_ACTIVATION, &[0x01]);
+        assert_eq!(esc.sync0(), None, "cyclic operation without SYNC0");
+        write(&mut esc, REG_DC_ACTIVATION, &[0x03]);
+        assert_eq!(esc.sync0(), Some((5_000_000, 1_000_000)));
+        assert_eq!(esc.sync0_at(2), Some(7_000_000 - 1000));
+        esc.pulse_sync0();
+        assert_eq!(esc.app.pulses, 0, "in SAFE-OP the outputs are not taken");
+        assert_eq!(al(&mut esc, 0x0018), (0x0008, 0), "acknowledged, now OP");
+        esc.pulse_sync0();
+        assert_eq!(esc.app.pulses, 1);
     }
 
     /// An emulated drive whose cycle takes no time: the frame that writes the outputs reads

@@ -113,8 +113,8 @@ pub struct BusOptions {
     pub sensor_names: Vec<String>,
     pub input_names: Vec<String>,
     pub cycle_ns: u64,
-    /// A frame not back within this is lost (one timeout serves start-up and the cycle:
-    /// ethercrab has one per MainDevice).
+    /// A frame of the cycle not back within this is lost; the way to OP waits at least
+    /// [`BRING_UP_PDU_TIMEOUT`] for each of its frames.
     pub pdu_timeout: Duration,
     pub state_timeout: Duration,
     /// SCHED_FIFO priority of the frame thread (it is on the loop's critical path).
@@ -205,9 +205,11 @@ impl Bus {
             interface: interface.clone(),
             reason,
         };
+        // ethercrab's frames are the bring-up's (and the closing's): the cycle's own frame has
+        // its own timeout, so these may wait as long as a busy machine needs.
         let (pdu_loop, timeouts, frames) = open_frames(
             &interface,
-            options.pdu_timeout,
+            options.pdu_timeout.max(BRING_UP_PDU_TIMEOUT),
             options.state_timeout,
             options.fifo_priority,
         )?;
@@ -270,7 +272,7 @@ impl Bus {
                         "ethercat://{interface}: {what}: a frame timed out; bringing the bus up again ({retries} of {})",
                         BRING_UP_ATTEMPTS - 1
                     );
-                    std::thread::sleep(options.pdu_timeout);
+                    std::thread::sleep(options.pdu_timeout.max(BRING_UP_PDU_TIMEOUT));
                     // SAFETY: the failed attempt's group went with its error and is never used
                     // again; nothing is in flight (its one PDU has timed out).
                     pdu_loop = unsafe { (*md).release() };
@@ -403,6 +405,9 @@ pub(crate) fn open_frames(
     })?;
     Ok((pdu_loop, timeouts, frames))
 }
+
+/// How long a frame of the way to OP may take before it counts as lost.
+pub const BRING_UP_PDU_TIMEOUT: Duration = Duration::from_millis(100);
 
 /// How often [`Bus::open`] tries to bring the bus to OP when a PDU times out on the way.
 const BRING_UP_ATTEMPTS: u32 = 3;
@@ -570,10 +575,12 @@ where
     let bus = |what| move |e| Configure::Bus(what, e);
     let drive = |what: String| {
         move |e: ethercrab::error::Error| {
+            // A refusal is the drive's answer; anything else (a frame that timed out) is the
+            // bus's, and a bring-up whose frame timed out starts again.
             if refused(&e) {
                 Configure::Drive(format!("{who} {what}: {e}"))
             } else {
-                Configure::Drive(format!("{who}: {what}: {e}"))
+                Configure::Bus("configuring the drive in PRE-OP", e)
             }
         }
     };
