@@ -695,6 +695,24 @@ fn soem_brings_the_emulated_drive_to_op_and_gets_aborts_for_missing_objects() {
         serde_json::json!([seen["expected_wkc"]])
     );
     assert!(seen["cycles"].as_u64() > Some(500), "{seen}");
+    // CiA 402 through the standard process image alone: ready to switch on, switched on,
+    // operation enabled; 3 V of target torque (0x6071 in mV) for 0.3 s moves the axis, as
+    // position actual (0x6064, encoder counts) says.
+    let walk = &seen["cia402"];
+    let states: Vec<u64> = walk["statuswords"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|w| w.as_u64())
+        .map(|w| w & 0x6F)
+        .collect();
+    assert_eq!(states, [0x21, 0x23, 0x27], "{seen}");
+    let counts = &walk["position_counts"];
+    let moved = counts[1].as_i64().unwrap() - counts[0].as_i64().unwrap();
+    assert!(
+        moved.abs() > 100,
+        "the axis moved under SOEM's torque: {seen}"
+    );
     let drive = drive_report(emu, &report);
     assert_eq!(drive["reached_op"], true, "{drive}");
 }
@@ -1004,4 +1022,60 @@ fn a_drive_on_distributed_clocks_only_refuses_op_without_sync0() {
     let err = String::from_utf8_lossy(&lockstep.stderr);
     assert_ne!(lockstep.status.code(), Some(0), "{err}");
     assert!(err.contains("distributed clocks run in real time"), "{err}");
+}
+
+/// With `on_fault = "recover"` a drive that left OP is asked back (AL control: OP with the
+/// error acknowledged), its CiA 402 fault (0x8700, sync controller) reset and the drive enabled
+/// again; the loop runs whole, and the summary counts the one time it left OP.
+#[test]
+fn a_drive_that_leaves_op_is_asked_back_under_recover() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(15) else { return };
+    let dir = scratch("ethercat-left-op-recover");
+    let report = dir.join("emu.json");
+    let emu = bus.emulator(&["--leave-op-at", "400"], &report);
+    let out = dir.join("run");
+    let url = bus.url();
+    let name = loop_name("ecat-left-op-recover");
+    hil_ok(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--drive",
+        &url,
+        "--on-fault",
+        "recover",
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "1500",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let drive = drive_report(emu, &report);
+    let s = summary(&out);
+    let link = &s["link"];
+    println!("left OP, recovered: {link}\ndrive: {drive}");
+    assert_eq!(s["ticks"], 1500);
+    assert_eq!(s["lost"], 0);
+    assert_eq!(
+        link["left_op"],
+        serde_json::json!([{"tick": 401, "state": "SAFE-OP", "al_code": 0x001A}]),
+        "{link}"
+    );
+    assert_eq!(link["faults"][0]["error_code"], 0x8700, "{link}");
+    assert_eq!(link["recoveries"], 1, "{link}");
+    assert_eq!(drive["fault_resets"], 1, "{drive}");
+    // The frame that found it in SAFE-OP took no outputs: its command is not applied.
+    let rec = recording(&out.join("run.mcap"));
+    let applied = rec
+        .channel("timing")
+        .unwrap()
+        .column("applied_command_tick")
+        .unwrap();
+    assert_eq!(applied[400], -1.0);
+    assert_eq!(applied[399], 399.0);
 }

@@ -25,7 +25,7 @@ use hil_ethercat::maindevice::{
     Bus, BusOptions, Carrier, EXPECTED_WKC, Feedback, FrameTally, Outputs,
 };
 use hil_runtime::master::{Command, PlantSide, Sensed, SideError, SidePorts};
-use hil_runtime::report::{DcReport, EthercatReport, LinkReport, SideReport};
+use hil_runtime::report::{DcReport, EthercatReport, LeftOp, LinkReport, SideReport};
 use hil_runtime::stats::Distribution;
 use hil_transport::clock::{now_ns, sleep_until_ns};
 use hil_transport::stop::StopFlag;
@@ -84,6 +84,8 @@ pub struct EthercatDrive {
     last_feedback: Option<Feedback>,
     /// Whether the last exchange came back (its values are the next tick's).
     fresh: bool,
+    /// The drive was in OP at the last frame that came back.
+    in_op: bool,
     /// Output images the drive answered in time since it was enabled: its known cycles.
     drive_cycles: u64,
     /// The bus's frames when the drive was enabled: the cycles' own are counted from there.
@@ -145,6 +147,7 @@ impl EthercatDrive {
             last_values: [0.0; MAX_SIGNALS],
             last_feedback: None,
             fresh: false,
+            in_op: true,
             drive_cycles: 0,
             frames_at_start: FrameTally::default(),
             origin_ns: 0,
@@ -236,8 +239,12 @@ impl EthercatDrive {
     /// Publishes a tick's timing once its exchange came back (the drive ran command k over
     /// its cycle) or was lost.
     fn complete(&mut self, d: Draft, ports: &mut SidePorts) -> Result<(), SideError> {
+        // The drive took the command when the frame came back with the outputs written (a
+        // drive out of OP reads its inputs but takes no outputs: working counter 1).
         let (applied, word, error) = match (self.fresh, self.last_feedback) {
-            (true, Some(f)) => (d.tick as i64, f.statusword, f.error_code),
+            (true, Some(f)) if f.working_counter == EXPECTED_WKC => {
+                (d.tick as i64, f.statusword, f.error_code)
+            }
             (_, f) => (
                 -1,
                 f.map_or(0, |f| f.statusword),
@@ -461,13 +468,35 @@ impl PlantSide for EthercatDrive {
                 || format!("AL state {:#04x}", f.al_state),
                 |s| s.to_string(),
             );
-            return Err(format!(
+            if self.setup.drive.on_fault == OnFault::Recover {
+                if self.in_op {
+                    eprintln!(
+                        "hil-drive-bridge: the drive left OP before tick {tick}: {state}, AL status code {:#06x} ({}); asking it back",
+                        f.al_code,
+                        al_code::name(f.al_code)
+                    );
+                    self.counts.left_op.push(LeftOp {
+                        tick,
+                        state,
+                        al_code: f.al_code,
+                    });
+                    self.in_op = false;
+                }
+                if let Some(bus) = self.bus.as_mut() {
+                    bus.request_op()?;
+                }
+            } else {
+                return Err(format!(
                 "the drive at {} left OP before tick {tick}: it is in {state}, AL status code {:#06x} ({})",
                 self.counts.link,
                 f.al_code,
                 al_code::name(f.al_code)
             )
             .into());
+            }
+        } else if fresh && !self.in_op {
+            eprintln!("hil-drive-bridge: the drive is in OP again at tick {tick}");
+            self.in_op = true;
         }
         let end_after = match (fresh, self.last_feedback) {
             (true, Some(f)) => self.observe_state(tick, &f),

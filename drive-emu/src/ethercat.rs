@@ -26,6 +26,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+/// CiA 402 error code (0x603F) of a drive that lost its synchronisation: "sync controller".
+const ERROR_SYNC_CONTROLLER: u16 = 0x8700;
+
 /// Faults the EtherCAT drive injects.
 #[derive(Debug, Clone, Default)]
 pub struct EthercatFaults {
@@ -311,6 +314,9 @@ pub fn serve(
         {
             esc.app.report.left_op = Some(esc.app.cycle);
             esc.drop_to(AlState::SafeOp, al_code::SYNC_ERROR);
+            // The drive's power stage goes off with its sync: a CiA 402 fault to reset.
+            esc.app.machine.fault(ERROR_SYNC_CONTROLLER);
+            esc.app.report.faults.push(esc.app.cycle);
         }
         if once && esc.app.report.reached_op {
             // It still polls the AL status after its request: answer until it is quiet.

@@ -183,6 +183,8 @@ pub struct Bus {
     group: OpGroup,
     /// SYNC0 as the drive has it (first pulse in system time, period), on distributed clocks.
     pub sync0: Option<(u64, u64)>,
+    /// The drive's configured station address (its AL control is written there).
+    station: u16,
     layout: Layout,
     frames: Arc<FrameCounts>,
     /// The drive's name and identity, for summaries.
@@ -252,7 +254,12 @@ impl Bus {
                         };
                         (cyclic, sync0)
                     };
+                    let station = group
+                        .drive(md)
+                        .map_err(bus("the drive"))?
+                        .configured_address();
                     return Ok(Bus {
+                        station,
                         sync0,
                         cyclic,
                         interface,
@@ -349,6 +356,17 @@ impl Bus {
             .map_err(|e| BusError::Bus {
                 interface: self.interface.clone(),
                 what: "writing the process data watchdog (0x0420)",
+                detail: e.to_string(),
+            })
+    }
+
+    /// Asks a drive that left OP back into it, acknowledging its error indication (AL control
+    /// 0x0120 = OP | acknowledge); the cyclic frame's AL status says when it is back.
+    pub fn request_op(&mut self) -> Result<(), BusError> {
+        smol::block_on(ethercrab::Command::fpwr(self.station, 0x0120).send(self.md, 0x0018u16))
+            .map_err(|e| BusError::Bus {
+                interface: self.interface.clone(),
+                what: "asking the drive back into OP (0x0120)",
                 detail: e.to_string(),
             })
     }

@@ -146,6 +146,14 @@ pub struct UdpLinkReport {
     pub feedback_late_ns: Percentiles,
 }
 
+/// A tick at which the drive was found out of OP, in which state and with which AL status code.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Eq)]
+pub struct LeftOp {
+    pub tick: u64,
+    pub state: String,
+    pub al_code: u16,
+}
+
 /// Distributed clocks on an EtherCAT bus: SYNC0 as the drive has it, and where in its period
 /// the bridge's frames reached the drive.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -199,6 +207,10 @@ pub struct EthercatReport {
     pub rtt_ns: Percentiles,
     /// Real time: start of the tick's first exchange after its scheduled time.
     pub cycle_late_ns: Percentiles,
+    /// Each time the drive left OP (`on_fault = "recover"` asks it back into OP; `"stop"` ends
+    /// the loop at the first).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub left_op: Vec<LeftOp>,
     /// On distributed clocks: SYNC0 and the frames' phase in it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dc: Option<DcReport>,

@@ -16,6 +16,32 @@ import time
 import pysoem
 
 
+def statusword(drive) -> int:
+    return struct.unpack("<H", bytes(drive.input[0:2]))[0]
+
+
+def walk_to_operation_enabled(drive) -> dict:
+    """CiA 402 through the process image alone (controlword 0x6040 and target torque 0x6071
+    out; statusword 0x6041, error code 0x603F, position actual 0x6064 in), while the cycle
+    thread sends it every millisecond: shutdown, switch on, enable operation, a torque for
+    0.3 s, shutdown. What the statusword said at each step, and the position before and after.
+    """
+    steps = []
+    for word, want in [(0x0006, 0x21), (0x0007, 0x23), (0x000F, 0x27)]:
+        drive.output = struct.pack("<Hh", word, 0)
+        deadline = time.monotonic() + 1.0
+        while statusword(drive) & 0x6F != want and time.monotonic() < deadline:
+            time.sleep(0.002)
+        steps.append(statusword(drive))
+    before = struct.unpack("<i", bytes(drive.input[4:8]))[0]
+    drive.output = struct.pack("<Hh", 0x000F, 3000)
+    time.sleep(0.3)
+    after = struct.unpack("<i", bytes(drive.input[4:8]))[0]
+    drive.output = struct.pack("<Hh", 0x0006, 0)
+    time.sleep(0.01)
+    return {"statuswords": steps, "position_counts": [before, after]}
+
+
 def main() -> int:
     iface = sys.argv[1]
     master = pysoem.Master()
@@ -73,6 +99,7 @@ def main() -> int:
             time.sleep(1.0)
             seen["still_op"] = master.read_state() == pysoem.OP_STATE
             seen["statusword"] = struct.unpack("<H", bytes(drive.input[0:2]))[0]
+            seen["cia402"] = walk_to_operation_enabled(drive)
         finally:
             cycling = False
             cycle.join()
