@@ -281,13 +281,12 @@ fn the_drive_watchdog_trips_when_commands_stop_and_the_bridge_recovers() {
         .position(|&w| (w as u16) & 0x006F == 0x0027)
         .expect("enabled again");
     // The bridge walks the drive back through CiA 402 in order. A tick's statusword is the one
-    // of the frame that answered its command (tick k + 1's feedback); a tick whose command no
-    // frame answered has none (its applied tick is -1). Which tick's own feedback was held
-    // does not say: the fault may come in the first frame after the stall.
+    // of the frame that answered its command, tick k + 1's feedback; a tick whose next
+    // feedback was held has none. (Its own feedback being held says nothing: the fault may
+    // come in the first frame after the stall, and answer the last tick of it.)
     let held = timing.column("feedback_held").unwrap();
-    let applied = timing.column("applied_command_tick").unwrap();
     let states: Vec<State> = (first_fault..=first_fault + enabled_again)
-        .filter(|&k| applied[k] >= 0.0)
+        .filter(|&k| held.get(k + 1) == Some(&0.0))
         .map(|k| State::from_statusword(words[k] as u16))
         .collect();
     let mut walked = states.clone();

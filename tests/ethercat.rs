@@ -143,6 +143,79 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
 /// A frame of the way to OP goes unanswered — what a machine too busy to answer within the
 /// cycle's PDU timeout (5 ms at 1 kHz) looks like to the MainDevice. The bridge takes the bus
 /// from the start again, says so in its counts, and the loop runs whole.
+/// Cyclic synchronous velocity and position (CiA 402 CSV, CSP): the drive closes its own
+/// loops on its encoder and the loop's controller sends set points (target velocity 0x60FF,
+/// target position 0x607A). Lockstep through the emulated drive in each mode is the simulated
+/// plant of the same file behind the same drive loops, sample for sample, and the axis
+/// follows the reference.
+#[test]
+fn lockstep_in_csv_and_csp_is_bit_identical_to_the_simulated_drive_in_the_same_mode() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(16) else { return };
+    for (mode, code, controller, set_point) in [
+        ("csv", 9, "velocity_setpoint", "target_velocity"),
+        ("csp", 8, "position_setpoint", "target_position"),
+    ] {
+        let dir = scratch(&format!("ethercat-{mode}"));
+        let name = loop_name(&format!("ecat-{mode}"));
+        let report = dir.join("emu.json");
+        let emu = bus.emulator(&[], &report);
+        let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
+        let config = dir.join("bench.toml");
+        std::fs::write(
+            &config,
+            format!("[drive]\nurl = \"{}\"\nmode = \"{mode}\"\n", bus.url()),
+        )
+        .unwrap();
+        let config = config.to_str().unwrap();
+        let common = [
+            "--config",
+            config,
+            "--scenario",
+            "p2p",
+            "--ticks",
+            "3000",
+            "--loop",
+            &name,
+        ];
+        let mut args = vec!["up", "--plant", "bridge", "--quiet"];
+        args.extend(common);
+        args.extend(["--out", bridge_dir.to_str().unwrap()]);
+        hil_ok(&args);
+        let drive = drive_report(emu, &report);
+        let mut args = vec!["up", "--plant", "sim", "--quiet"];
+        args.extend(common);
+        args.extend(["--out", sim_dir.to_str().unwrap()]);
+        hil_ok(&args);
+
+        assert_eq!(drive["mode_of_operation"], code, "{mode}: {drive}");
+        for stream in ["sensor", "command", "reference"] {
+            let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
+            assert_eq!(a.len(), 3000, "{mode} {stream}");
+            assert!(
+                a == b,
+                "{mode}: {stream} differs between the drive and the model"
+            );
+        }
+        let s = summary(&bridge_dir);
+        assert_eq!(s["controller"], controller, "{mode}");
+        let rec = recording(&bridge_dir.join("run.mcap"));
+        let command = rec.channel("command").unwrap();
+        assert_eq!(
+            command.fields[1], set_point,
+            "{mode}: the command's first signal"
+        );
+        // The drive's loops move the axis where the reference goes: the p2p moves are 0.1 m.
+        let rms = s["tracking"]["rms_error"].as_f64().unwrap();
+        let moved = rec.channel("sensor").unwrap().column("position_m").unwrap();
+        let travel = moved.iter().cloned().fold(f64::MIN, f64::max)
+            - moved.iter().cloned().fold(f64::MAX, f64::min);
+        println!("{mode}: tracking rms {rms:.3e} m over {travel:.3} m of travel");
+        assert!(travel > 0.05, "{mode}: the axis moved {travel} m");
+        assert!(rms < 0.05 * travel, "{mode}: tracking rms {rms} m");
+    }
+}
+
 #[test]
 fn a_frame_lost_on_the_way_to_op_starts_the_bring_up_again() {
     let _serial = one_at_a_time();

@@ -258,6 +258,7 @@ fn ethercat(
         fifo_priority: None,
         dc: false,
         rig: "emps".into(),
+        mode: hil_drive_link::OperatingMode::Cst,
     })?;
     let command = vec![0.0; inputs.len()];
     let mut values = vec![0.0; sensors.len()];

@@ -11,6 +11,7 @@
 pub mod cascade;
 pub mod ells;
 pub mod lqg;
+pub mod setpoint;
 pub use hil_contract::process;
 pub use hil_contract::tunable as parameters;
 pub use parameters::{ParameterError, ParameterSpec};
@@ -63,6 +64,12 @@ pub enum ControllerConfig {
     Ffc(ells::EllsGains),
     #[serde(rename = "obac")]
     Obac(ells::EllsGains),
+    /// The set points of a drive that closes its own loops: `[drive] mode = "csp"`.
+    #[serde(rename = "position_setpoint")]
+    PositionSetpoint(setpoint::SetpointGains),
+    /// `[drive] mode = "csv"`.
+    #[serde(rename = "velocity_setpoint")]
+    VelocitySetpoint(setpoint::SetpointGains),
     /// A program of the user's, joining the loop through the node library.
     #[serde(rename = "process")]
     Process(process::UserProcess),
@@ -82,7 +89,18 @@ impl ControllerConfig {
         }
         match self {
             ControllerConfig::Process(_) => "process",
+            ControllerConfig::PositionSetpoint(_) => "position_setpoint",
+            ControllerConfig::VelocitySetpoint(_) => "velocity_setpoint",
             _ => "cascade",
+        }
+    }
+
+    /// The target and gains of a set-point controller.
+    pub fn setpoint(&self) -> Option<(setpoint::Target, &setpoint::SetpointGains)> {
+        match self {
+            ControllerConfig::PositionSetpoint(g) => Some((setpoint::Target::Position, g)),
+            ControllerConfig::VelocitySetpoint(g) => Some((setpoint::Target::Velocity, g)),
+            _ => None,
         }
     }
 
@@ -120,6 +138,8 @@ impl ControllerConfig {
             | ControllerConfig::Nfc(_)
             | ControllerConfig::Ffc(_)
             | ControllerConfig::Obac(_)
+            | ControllerConfig::PositionSetpoint(_)
+            | ControllerConfig::VelocitySetpoint(_)
             | ControllerConfig::Process(_) => None,
             ControllerConfig::Lqg(d) => Some((S::Lqg, d)),
             ControllerConfig::Integral(d) => Some((S::Integral, d)),
@@ -150,6 +170,7 @@ impl ControllerConfig {
         match self {
             ControllerConfig::Cascade(_) => parameters::specs(&cascade::PARAMETERS),
             ControllerConfig::Process(p) => p.parameter_specs(),
+            _ if self.setpoint().is_some() => parameters::specs(&setpoint::PARAMETERS),
             _ if self.lqg().is_some() => parameters::specs(&lqg::PARAMETERS),
             _ => parameters::specs(&ells::PARAMETERS),
         }
@@ -183,6 +204,9 @@ impl ControllerConfig {
             ControllerConfig::Nfc(g) | ControllerConfig::Ffc(g) | ControllerConfig::Obac(g) => {
                 *g = parameters::changed(&ells::PARAMETERS, g, index, value)?.0
             }
+            ControllerConfig::PositionSetpoint(g) | ControllerConfig::VelocitySetpoint(g) => {
+                *g = parameters::changed(&setpoint::PARAMETERS, g, index, value)?.0
+            }
             ControllerConfig::Process(p) => {
                 let declared =
                     p.parameters
@@ -213,6 +237,12 @@ impl ControllerConfig {
         match self {
             ControllerConfig::Cascade(_) => Layout::new(cascade::COMMAND_SIGNALS),
             ControllerConfig::Process(p) => p.layout(),
+            ControllerConfig::PositionSetpoint(_) => {
+                Layout::new(setpoint::POSITION_COMMAND_SIGNALS)
+            }
+            ControllerConfig::VelocitySetpoint(_) => {
+                Layout::new(setpoint::VELOCITY_COMMAND_SIGNALS)
+            }
             _ if self.lqg().is_some() => Layout::new(lqg::COMMAND_SIGNALS),
             _ => Layout::new(ells::COMMAND_SIGNALS),
         }
@@ -222,6 +252,7 @@ impl ControllerConfig {
     pub fn needs(&self) -> Needs {
         match self {
             ControllerConfig::Cascade(_) => cascade::NEEDS,
+            _ if self.setpoint().is_some() => setpoint::NEEDS,
             // The process reads what it likes of the streams, by the names the loop gives it.
             ControllerConfig::Process(_) => Needs {
                 sensor: &[],
@@ -243,6 +274,7 @@ impl ControllerConfig {
     ) -> Result<(), ControllerError> {
         let designed_for = match self {
             ControllerConfig::Cascade(_) | ControllerConfig::Process(_) => None,
+            _ if self.setpoint().is_some() => None,
             _ if self.lqg().is_some() => Some(("emps-lqg", matches!(rig, RigConfig::EmpsLqg(_)))),
             _ => Some(("ells", matches!(rig, RigConfig::Ells(_)))),
         };
@@ -255,6 +287,8 @@ impl ControllerConfig {
         }
         match self {
             ControllerConfig::Cascade(gains) => gains.validate()?,
+            ControllerConfig::PositionSetpoint(gains)
+            | ControllerConfig::VelocitySetpoint(gains) => gains.validate()?,
             ControllerConfig::Process(p) => p
                 .validate(Some("what it commands (the rig's inputs first)"))
                 .map_err(|e| ControllerError(e.0))?,
@@ -318,6 +352,15 @@ impl ControllerConfig {
                 dt_s,
             )?));
         }
+        if let Some((target, gains)) = self.setpoint() {
+            return Ok(Box::new(setpoint::Setpoint::new(
+                target,
+                gains.clone(),
+                sensor,
+                reference,
+                dt_s,
+            )?));
+        }
         match self {
             ControllerConfig::Cascade(gains) => Ok(Box::new(cascade::Cascade::new(
                 gains.clone(),
@@ -325,7 +368,9 @@ impl ControllerConfig {
                 reference,
                 dt_s,
             )?)),
-            _ => unreachable!("the LQG and load simulator controllers are handled above"),
+            _ => {
+                unreachable!("the LQG, load simulator and set-point controllers are handled above")
+            }
         }
     }
 }

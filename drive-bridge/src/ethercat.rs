@@ -129,6 +129,7 @@ impl EthercatDrive {
             fifo_priority: setup.fifo_priority,
             dc: setup.drive.sync == SyncMode::Dc,
             rig: setup.rig.clone(),
+            mode: setup.drive.mode,
         })?;
         let sync0 = bus.sync0;
         Ok(EthercatDrive {

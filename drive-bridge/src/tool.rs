@@ -96,6 +96,7 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
                 fifo_priority: None,
                 dc: drive.sync == hil_drive_link::SyncMode::Dc,
                 rig: rig.name().to_string(),
+                mode: drive.mode,
             };
             let checked = scan::check(&options).map_err(|e| anyhow::anyhow!("{e}"))?;
             if json {

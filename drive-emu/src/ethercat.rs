@@ -10,8 +10,14 @@
 //! enabled" move no plant, and every image after that is one cycle k: the controlword moves
 //! the state machine; the target drives the plant over `[t_k, t_k+1)` while the drive is
 //! enabled (no force otherwise); then the actual values of cycle k+1 are set.
+//!
+//! The mode of operation (0x6060, set in PRE-OP) says what the target is: in CST the rig's
+//! input itself (0x6071), in CSV and CSP a set point (0x60FF, 0x607A) that the drive's own
+//! loops (`hil_sim::servo`, on the rig's tuning) turn into the rig's input, closed on the
+//! position it reports in 0x6064.
 
 use hil_contract::{Layout, MAX_SIGNALS};
+use hil_drive_link::OperatingMode;
 use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG, State};
 use hil_ethercat::esc::{AlState, Application, Esc, EscConfig, al_code};
 use hil_ethercat::od::ObjectDictionary;
@@ -20,6 +26,7 @@ use hil_ethercat::socket::RawSocket;
 use hil_ethercat::wire;
 use hil_rig::RigConfig;
 use hil_sim::Plant;
+use hil_sim::servo::{DriveLoops, ServoTuning, SetPoint};
 use hil_transport::clock::now_ns;
 use hil_transport::stop::StopFlag;
 use rand::{RngExt, SeedableRng};
@@ -77,9 +84,29 @@ pub struct EthercatReport {
     /// after their time (this process was kept off the cores).
     pub sync0_pulses: u64,
     pub sync0_late: u64,
+    /// The mode of operation the MainDevice set (0x6060) when the drive last entered SAFE-OP.
+    pub mode_of_operation: i8,
     #[serde(flatten)]
     pub changes: crate::StateChanges,
     pub ended_by: String,
+}
+
+/// The objects the drive's signals travel in, in the rig's layout order, and those of the set
+/// points of CSV and CSP (none for a rig without a position its loops could close on).
+#[derive(Debug, Clone)]
+pub struct DriveObjects {
+    pub sensors: Vec<Carrier>,
+    pub inputs: Vec<Carrier>,
+    pub target_position: Option<Carrier>,
+    pub target_velocity: Option<Carrier>,
+}
+
+/// The drive's own loops in CSV or CSP: what it reads its set point from, and which sensor
+/// signal is its position.
+struct OwnLoops {
+    loops: DriveLoops,
+    set_point: Carrier,
+    position: usize,
 }
 
 /// The servo behind the ESC.
@@ -94,20 +121,28 @@ pub struct ServoDrive {
     /// What carries each sensor signal and input, in the rig's layout order.
     sensors: Vec<Carrier>,
     inputs: Vec<Carrier>,
+    set_points: [Option<Carrier>; 2],
+    tuning: Option<ServoTuning>,
+    /// In CSV or CSP, from SAFE-OP on.
+    loops: Option<OwnLoops>,
     dc_only: bool,
     pub report: EthercatReport,
 }
 
 impl ServoDrive {
-    pub fn new(
-        rig: RigConfig,
-        fault_at: Option<(u64, u16)>,
-        sensors: Vec<Carrier>,
-        inputs: Vec<Carrier>,
-    ) -> ServoDrive {
+    pub fn new(rig: RigConfig, fault_at: Option<(u64, u16)>, objects: DriveObjects) -> ServoDrive {
+        // Loops need a tuning for the axis and a position to close on.
+        let has_position = objects
+            .sensors
+            .iter()
+            .any(|c| c.object.index == servo::POSITION_ACTUAL);
+        let tuning = ServoTuning::for_rig(&rig).filter(|_| has_position);
         ServoDrive {
-            sensors,
-            inputs,
+            sensors: objects.sensors,
+            inputs: objects.inputs,
+            set_points: [objects.target_velocity, objects.target_position],
+            tuning,
+            loops: None,
             rig,
             plant: None,
             machine: DriveStateMachine::default(),
@@ -117,6 +152,40 @@ impl ServoDrive {
             dc_only: false,
             report: EthercatReport::default(),
         }
+    }
+
+    /// The modes this drive offers (0x6502): CSV and CSP where it has loops to run them.
+    pub fn supported_modes(&self) -> u32 {
+        let mut modes = OperatingMode::Cst.supported_bit();
+        if self.tuning.is_some() {
+            for (mode, carrier) in [OperatingMode::Csv, OperatingMode::Csp]
+                .into_iter()
+                .zip(&self.set_points)
+            {
+                if carrier.is_some() {
+                    modes |= mode.supported_bit();
+                }
+            }
+        }
+        modes
+    }
+
+    /// The drive's loops for the mode the MainDevice set (0x6060); none in CST.
+    fn own_loops(&self, od: &ObjectDictionary, dt_s: f64) -> Option<OwnLoops> {
+        let mode = OperatingMode::of_code(od.u8(servo::MODES_OF_OPERATION, 0) as i8)?;
+        let (set_point, carrier) = match mode {
+            OperatingMode::Cst => return None,
+            OperatingMode::Csv => (SetPoint::Velocity, self.set_points[0]?),
+            OperatingMode::Csp => (SetPoint::Position, self.set_points[1]?),
+        };
+        Some(OwnLoops {
+            loops: DriveLoops::new(set_point, self.tuning?, dt_s),
+            set_point: carrier,
+            position: self
+                .sensors
+                .iter()
+                .position(|c| c.object.index == servo::POSITION_ACTUAL)?,
+        })
     }
 
     /// Whether the MainDevice set the drive to distributed clocks (0x1C32:01 = 2).
@@ -147,13 +216,22 @@ impl ServoDrive {
 
     /// The plant at the cycle time the MainDevice set (0x1C32:02), with the loop's default
     /// seed: a lockstep loop then sees the sensor noise of `--plant sim`.
-    fn build_plant(&mut self, od: &ObjectDictionary) {
+    fn build_plant(&mut self, od: &mut ObjectDictionary) {
         let cycle_ns = od
             .u32(servo::SM2_PARAMETERS, 2)
             .clamp(10_000, 1_000_000_000);
         let no_disturbances = Layout::new(Vec::<String>::new());
-        self.plant =
-            hil_sim::build(&self.rig, &no_disturbances, f64::from(cycle_ns) * 1e-9, 1).ok();
+        let dt_s = f64::from(cycle_ns) * 1e-9;
+        self.plant = hil_sim::build(&self.rig, &no_disturbances, dt_s, 1).ok();
+        self.loops = self.own_loops(od, dt_s);
+        self.report.mode_of_operation = od.u8(servo::MODES_OF_OPERATION, 0) as i8;
+        od.set(
+            servo::MODES_DISPLAY,
+            0,
+            &od.read(servo::MODES_OF_OPERATION, 0)
+                .map(<[u8]>::to_vec)
+                .unwrap_or_default(),
+        );
         self.cycle = 0;
         self.started = false;
         self.machine = DriveStateMachine::default();
@@ -187,13 +265,25 @@ impl ServoDrive {
         }
         let mut u = [0.0; MAX_SIGNALS];
         let n = self.inputs.len();
-        if self.machine.torque_enabled() {
-            for (c, v) in self.inputs.iter().zip(&mut u[..n]) {
-                *v = match od.read(c.object.index, c.object.sub) {
-                    Ok(bytes) => c.kind.decode(bytes, c.scale),
-                    Err(_) => 0.0,
-                };
+        let read = |c: &Carrier| match od.read(c.object.index, c.object.sub) {
+            Ok(bytes) => c.kind.decode(bytes, c.scale),
+            Err(_) => 0.0,
+        };
+        match (&mut self.loops, self.plant.as_ref()) {
+            (Some(own), Some(plant)) if self.machine.torque_enabled() => {
+                // The position as 0x6064 reports it at the cycle's start.
+                let mut y = [0.0; MAX_SIGNALS];
+                plant.measure(self.cycle, &mut y[..self.sensors.len()]);
+                let position = self.sensors[own.position].quantise(y[own.position]);
+                u[0] = own.loops.demand(read(&own.set_point), position);
             }
+            (Some(own), _) => own.loops.reset(),
+            (None, _) if self.machine.torque_enabled() => {
+                for (c, v) in self.inputs.iter().zip(&mut u[..n]) {
+                    *v = read(c);
+                }
+            }
+            (None, _) => {}
         }
         if let Some(plant) = self.plant.as_mut() {
             plant.advance(&u[..n], &[]);
@@ -269,23 +359,27 @@ impl ServoDrive {
 pub fn serve(
     socket: &RawSocket,
     rig: RigConfig,
-    carriers: (Vec<Carrier>, Vec<Carrier>),
+    objects: DriveObjects,
     faults: &EthercatFaults,
     once: bool,
     stop: &StopFlag,
     mut on_report: impl FnMut(&EthercatReport),
 ) -> std::io::Result<()> {
     let name = format!("hil emulated servo ({})", rig.name());
-    let (sensors, inputs) = carriers;
-    let od = servo::dictionary(servo::EMULATED, &name, &sensors, &inputs);
+    let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
+    let mut drive = ServoDrive::new(rig, fault_at, objects);
+    let mut od = servo::dictionary(servo::EMULATED, &name, &drive.sensors, &drive.inputs);
+    od.set(
+        servo::SUPPORTED_MODES,
+        0,
+        &drive.supported_modes().to_le_bytes(),
+    );
     let config = EscConfig {
         identity: servo::EMULATED,
         name,
         dc: true,
         cycle_within_frame: true,
     };
-    let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
-    let mut drive = ServoDrive::new(rig, fault_at, sensors, inputs);
     drive.dc_only = faults.dc_only;
     let mut esc = Esc::new(&config, od, drive);
     let mut pulse = None;

@@ -5,6 +5,70 @@
 /// Modes of operation (0x6060): cyclic synchronous torque.
 pub const MODE_CST: i8 = 10;
 
+/// The cyclic synchronous mode a drive runs in (0x6060), chosen by `[drive] mode`: what the
+/// loop's command sets and which loops the drive closes itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OperatingMode {
+    /// Cyclic synchronous torque: the loop's controller closes every loop and commands the
+    /// rig's own input (the default for HIL: the controller under test sees the axis).
+    #[default]
+    Cst,
+    /// Cyclic synchronous velocity: the drive closes its velocity loop; the loop sends a
+    /// velocity set point.
+    Csv,
+    /// Cyclic synchronous position: the drive closes its position and velocity loops; the loop
+    /// sends a position set point.
+    Csp,
+}
+
+impl OperatingMode {
+    /// The value of 0x6060 (and of 0x6061 once the drive runs in it).
+    pub fn code(self) -> i8 {
+        match self {
+            OperatingMode::Csp => 8,
+            OperatingMode::Csv => 9,
+            OperatingMode::Cst => MODE_CST,
+        }
+    }
+
+    pub fn of_code(code: i8) -> Option<OperatingMode> {
+        [OperatingMode::Cst, OperatingMode::Csv, OperatingMode::Csp]
+            .into_iter()
+            .find(|m| m.code() == code)
+    }
+
+    /// Its bit in the supported drive modes (0x6502).
+    pub fn supported_bit(self) -> u32 {
+        1 << (self.code() - 1)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            OperatingMode::Cst => "cyclic synchronous torque",
+            OperatingMode::Csv => "cyclic synchronous velocity",
+            OperatingMode::Csp => "cyclic synchronous position",
+        }
+    }
+
+    /// The loop's command signal that is the drive's set point in this mode, in the units of
+    /// the rig's position (`target_velocity`: per second); `None` in CST, whose command is the
+    /// rig's own input.
+    pub fn set_point(self) -> Option<&'static str> {
+        match self {
+            OperatingMode::Cst => None,
+            OperatingMode::Csv => Some(TARGET_VELOCITY_SIGNAL),
+            OperatingMode::Csp => Some(TARGET_POSITION_SIGNAL),
+        }
+    }
+}
+
+/// The command signal of a drive in CSP: target position (0x607A), in the rig's position unit.
+pub const TARGET_POSITION_SIGNAL: &str = "target_position";
+/// The command signal of a drive in CSV: target velocity (0x60FF), the rig's position unit per
+/// second.
+pub const TARGET_VELOCITY_SIGNAL: &str = "target_velocity";
+
 /// Error code (0x603F) of a drive whose command watchdog expired (CiA 301 life guard error).
 pub const ERROR_WATCHDOG: u16 = 0x8130;
 

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::cia402::OperatingMode;
 use crate::transport::DriveUrl;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -151,6 +152,8 @@ pub struct DriveConfig {
     pub inputs: Vec<ObjectMap>,
     /// EtherCAT: SM-synchronous (`"sm"`) or on distributed clocks' SYNC0 (`"dc"`).
     pub sync: SyncMode,
+    /// EtherCAT: the drive's cyclic synchronous mode (`"cst"`, `"csv"`, `"csp"`).
+    pub mode: OperatingMode,
 }
 
 impl Default for DriveConfig {
@@ -165,11 +168,21 @@ impl Default for DriveConfig {
             sensor: Vec::new(),
             inputs: Vec::new(),
             sync: SyncMode::Sm,
+            mode: OperatingMode::Cst,
         }
     }
 }
 
 impl DriveConfig {
+    /// The mode as the file spells it.
+    pub fn mode_name(&self) -> &'static str {
+        match self.mode {
+            OperatingMode::Cst => "cst",
+            OperatingMode::Csv => "csv",
+            OperatingMode::Csp => "csp",
+        }
+    }
+
     pub fn validate(&self) -> Result<DriveUrl, String> {
         if self.url.is_empty() {
             return Err(
@@ -205,6 +218,13 @@ impl DriveConfig {
         if maps_objects && !ethercat {
             return Err(format!(
                 "[drive] sensor/inputs objects, sync: only an EtherCAT drive maps objects and has distributed clocks, {url} is not one"
+            ));
+        }
+        // The link's frame carries the rig's own inputs: a drive behind it runs in torque.
+        if self.mode != OperatingMode::Cst && !ethercat {
+            return Err(format!(
+                "[drive] mode = \"{}\": {url} carries the rig's own inputs (cst); set points go to an EtherCAT drive",
+                self.mode_name()
             ));
         }
         if !(self.late_fraction > 0.0 && self.late_fraction <= 1.0) {

@@ -17,6 +17,7 @@ pub mod sequence;
 pub mod session;
 pub mod transport;
 
+pub use cia402::OperatingMode;
 pub use config::{
     DriveConfig, ETHERCAT_TIMING_SIGNALS, LINK_TIMING_SIGNALS, ObjectMap, ObjectType, OnFault,
     SyncMode,

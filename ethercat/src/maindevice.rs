@@ -18,6 +18,7 @@ use ethercrab::{
     MainDevice, MainDeviceConfig, PduRx, PduStorage, PduTx, RetryBehaviour, SubDeviceGroup,
     Timeouts,
 };
+use hil_drive_link::OperatingMode;
 use hil_transport::clock::{now_ns, request_realtime};
 
 use crate::od::Mapped;
@@ -123,6 +124,9 @@ pub struct BusOptions {
     pub dc: bool,
     /// An emulated drive must say it stands for this rig (its name ends in `(rig)`).
     pub rig: String,
+    /// The cyclic synchronous mode the drive is set to (0x6060); the inputs are its set point
+    /// in CSV and CSP.
+    pub mode: OperatingMode,
 }
 
 /// What the MainDevice writes in one exchange.
@@ -606,9 +610,12 @@ where
         .sdo_read(servo::SUPPORTED_MODES, 0)
         .await
         .map_err(drive("has no supported drive modes (0x6502)".into()))?;
-    if modes & servo::SUPPORTS_CST == 0 {
+    let mode = options.mode;
+    if modes & mode.supported_bit() == 0 {
         return Err(Configure::Drive(format!(
-            "{who} does not offer cyclic synchronous torque (0x6502 = {modes:#010x}, bit 9 clear)"
+            "{who} does not offer {} (0x6502 = {modes:#010x}, bit {} clear)",
+            mode.name(),
+            mode.supported_bit().trailing_zeros()
         )));
     }
     let signals = options
@@ -690,11 +697,12 @@ where
                 .map_err(drive("refuses the cycle time in 0x1C32:02".into()))?;
         }
     }
-    sd.sdo_write(servo::MODES_OF_OPERATION, 0, servo::MODE_CST)
+    sd.sdo_write(servo::MODES_OF_OPERATION, 0, mode.code())
         .await
-        .map_err(drive(
-            "refuses cyclic synchronous torque in its mode of operation (0x6060)".into(),
-        ))?;
+        .map_err(drive(format!(
+            "refuses {} in its mode of operation (0x6060)",
+            mode.name()
+        )))?;
     Ok(())
 }
 

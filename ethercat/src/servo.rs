@@ -1,10 +1,11 @@
 //! The object dictionary of a CiA 402 servo drive (IEC 61800-7-201) in cyclic synchronous
-//! torque mode, as the emulated drive holds it and as the bridge maps it: standard objects
+//! torque, velocity or position mode, as the emulated drive holds it and as the bridge maps it: standard objects
 //! only (0x1000–0x1FFF communication, 0x6000–0x6FFF drive profile), so that any vendor's
 //! drive can stand where the emulated one does. Each of a rig's signals travels in one
 //! standard object ([`Carrier`]: its type and scale to SI units), and both ends of the link,
 //! and the simulated plant of the same loop, quantise it the same way.
 
+use hil_drive_link::cia402::{TARGET_POSITION_SIGNAL, TARGET_VELOCITY_SIGNAL};
 use hil_drive_link::{ObjectMap, ObjectType};
 use hil_rig::RigConfig;
 
@@ -50,6 +51,8 @@ pub const SYNC_DC: u16 = 0x0002;
 pub const PDO_ENTRIES: u8 = 32;
 /// 0x6502 bit of cyclic synchronous torque.
 pub const SUPPORTS_CST: u32 = 1 << 9;
+/// What the emulated drive offers: cyclic synchronous position, velocity and torque.
+pub const SUPPORTS_CYCLIC: u32 = (1 << 7) | (1 << 8) | SUPPORTS_CST;
 
 /// The emulated drive's identity: vendor 0x0000_0F1E is not assigned by ETG; it marks a
 /// device that is software.
@@ -220,7 +223,7 @@ pub fn dictionary(
         SUPPORTED_MODES,
         0,
         Object::new("supported drive modes", U32, ReadOnly, Unmapped),
-        &SUPPORTS_CST.to_le_bytes(),
+        &SUPPORTS_CYCLIC.to_le_bytes(),
     );
     od
 }
@@ -301,7 +304,9 @@ impl Carrier {
 /// The standard object that carries a built-in rig's signal unless the loop's `[drive]`
 /// names another: positions in the position actual value (0x6064) in the rig's encoder
 /// counts, a tachometer in the velocity actual value (0x606C) in µV, speeds in it in
-/// µrad/s, and voltage or current commands in the target torque (0x6071) in thousandths.
+/// µrad/s, voltage or current commands in the target torque (0x6071) in thousandths, and the
+/// set points of CSP and CSV in the target position (0x607A) and target velocity (0x60FF) in
+/// the position's counts (per second).
 pub fn standard_carrier(rig: &RigConfig, signal: &str) -> Option<Carrier> {
     use ObjectType::{I16, I32};
     let encoder_step = match rig {
@@ -318,6 +323,16 @@ pub fn standard_carrier(rig: &RigConfig, signal: &str) -> Option<Carrier> {
         "motor_angle_rad" => Some(Carrier::new(POSITION_ACTUAL, I32, 1e-6)),
         "tacho_v" | "motor_speed_rad_s" => Some(Carrier::new(VELOCITY_ACTUAL, I32, 1e-6)),
         "vir_v" | "u_servo_v" | "current_a" => Some(Carrier::new(TARGET_TORQUE, I16, 1e-3)),
+        // Set points in the position's counts (and counts per second), as drives count them.
+        TARGET_POSITION_SIGNAL | TARGET_VELOCITY_SIGNAL => {
+            let position = standard_carrier(rig, "position_m")?;
+            let index = if signal == TARGET_POSITION_SIGNAL {
+                TARGET_POSITION
+            } else {
+                TARGET_VELOCITY
+            };
+            Some(Carrier::new(index, I32, position.scale))
+        }
         _ => None,
     }
 }

@@ -3,12 +3,13 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hil_drive_emu::ethercat::{EthercatFaults, EthercatReport};
+use hil_drive_emu::ethercat::{DriveObjects, EthercatFaults, EthercatReport};
 use hil_drive_emu::{EmulatorOptions, FaultPlan, SessionReport, serve};
 use hil_drive_link::DriveConfig;
 use hil_drive_link::DriveUrl;
+use hil_drive_link::cia402::{TARGET_POSITION_SIGNAL, TARGET_VELOCITY_SIGNAL};
 use hil_drive_link::transport::UdpServer;
-use hil_ethercat::servo::{self, Carrier};
+use hil_ethercat::servo;
 use hil_ethercat::socket::RawSocket;
 use hil_plan::settings::{LoopArgs, read_section};
 use hil_rig::{DEFAULT_RIG, RigConfig};
@@ -244,12 +245,9 @@ fn write_ethercat_report(path: &std::path::Path, report: &EthercatReport) -> std
     std::fs::rename(tmp, path)
 }
 
-/// The objects the configuration's `[drive]` names for the rig's signals, as the bridge of
-/// the same file maps them.
-fn carriers_of(
-    args: &DriveEmuArgs,
-    rig: &RigConfig,
-) -> anyhow::Result<(Vec<Carrier>, Vec<Carrier>)> {
+/// The objects the configuration's `[drive]` names for the rig's signals and set points, as
+/// the bridge of the same file maps them.
+fn carriers_of(args: &DriveEmuArgs, rig: &RigConfig) -> anyhow::Result<DriveObjects> {
     let loop_args = LoopArgs {
         config: args.config.clone(),
         ..Default::default()
@@ -266,9 +264,19 @@ fn carriers_of(
     let names = |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
     let sensors = servo::carriers(rig, &drive.sensor, &names(&signals.sensor), "sensor signal")
         .map_err(BadInput)?;
-    let inputs =
-        servo::carriers(rig, &drive.inputs, &names(&signals.inputs), "input").map_err(BadInput)?;
-    Ok((sensors, inputs))
+    // The file's [[drive.inputs]] may give the rig's inputs and the set points of CSP and CSV
+    // (which the drive offers where it has loops for the rig's axis).
+    let mut inputs = names(&signals.inputs);
+    inputs.extend([TARGET_POSITION_SIGNAL, TARGET_VELOCITY_SIGNAL].map(String::from));
+    let mut all = servo::carriers(rig, &drive.inputs, &inputs, "input").map_err(BadInput)?;
+    let target_velocity = all.pop();
+    let target_position = all.pop();
+    Ok(DriveObjects {
+        sensors,
+        inputs: all,
+        target_position,
+        target_velocity,
+    })
 }
 
 fn rig_of(args: &DriveEmuArgs) -> anyhow::Result<RigConfig> {

@@ -24,6 +24,7 @@ use hil_contract::sample::TIMING_SIGNALS;
 use hil_contract::{CONTRACT_VERSION, Layout, Role, Stream};
 use hil_controllers::ControllerConfig;
 use hil_drive_link::DriveConfig;
+use hil_drive_link::OperatingMode;
 use hil_rig::{DEFAULT_RIG, RigConfig, signal};
 use hil_scenarios::{Scenario, ScenarioConfig};
 use serde::{Deserialize, Serialize};
@@ -104,8 +105,17 @@ impl LoopConfig {
         if !file.rate_given {
             settings.rate_hz = rig.natural_rate_hz();
         }
+        let drive = drive_section(&file.drive)?;
+        let simulated_drive = drive_section(&file.simulated_drive)?;
+        // A drive that closes its own loops takes set points: the loop's controller by default
+        // is the one that sends them.
+        let default_controller = match drive.as_ref().or(simulated_drive.as_ref()).map(|d| d.mode) {
+            Some(OperatingMode::Csp) => "position_setpoint",
+            Some(OperatingMode::Csv) => "velocity_setpoint",
+            _ => rig.default_controller(),
+        };
         let controller: ControllerConfig =
-            read_section(&file.controller, "controller", rig.default_controller()).map_err(bad)?;
+            read_section(&file.controller, "controller", default_controller).map_err(bad)?;
         let scenario: ScenarioConfig =
             read_section(&file.scenario, "scenario", rig.default_scenario()).map_err(bad)?;
         let parameters = LoopParameters::new(&controller, &scenario);
@@ -115,7 +125,7 @@ impl LoopConfig {
             schedule: Schedule::of_tables(&file.schedule, &parameters)?,
             controller,
             scenario,
-            drive: drive_section(&file.drive)?,
+            drive,
             plant: if file.plant.is_empty() {
                 None
             } else {
@@ -127,9 +137,41 @@ impl LoopConfig {
                 }
                 Some(plant)
             },
-            simulated_drive: drive_section(&file.simulated_drive)?,
+            simulated_drive,
             hosts: HostLayout::from_tables(&file.hosts, &file.gateway)?,
         })
+    }
+
+    /// The drive in the plant's place, or the one the rig's model stands for.
+    pub fn any_drive(&self) -> Option<&DriveConfig> {
+        self.drive.as_ref().or(self.simulated_drive.as_ref())
+    }
+
+    /// What the plant takes as the loop's command, in order: the rig's inputs, or the set point
+    /// of a drive that closes its own loops (`[drive] mode = "csv"`, `"csp"`).
+    pub fn loop_inputs(&self) -> Vec<String> {
+        match self.any_drive().and_then(|d| d.mode.set_point()) {
+            Some(set_point) => vec![set_point.to_string()],
+            None => self
+                .rig
+                .signals()
+                .inputs
+                .into_iter()
+                .map(|s| s.name)
+                .collect(),
+        }
+    }
+
+    /// Who takes the loop's command, for what a refusal says.
+    fn what_takes_the_command(&self) -> String {
+        match self.any_drive().filter(|d| d.mode.set_point().is_some()) {
+            Some(d) => format!(
+                "a drive in {} (mode = \"{}\")",
+                d.mode.name(),
+                d.mode_name()
+            ),
+            None => format!("rig `{}`", self.rig.name()),
+        }
     }
 
     /// The programs of the user's in the loop, with the place each stands in.
@@ -277,7 +319,7 @@ impl Plan {
                 |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
             for (maps, names, what) in [
                 (&drive.sensor, names(&rig.sensor), "sensor signal"),
-                (&drive.inputs, names(&rig.inputs), "input"),
+                (&drive.inputs, config.loop_inputs(), "input"),
             ] {
                 if let Some(stray) = maps.iter().find(|m| !names.contains(&m.signal)) {
                     return Err(PlanError(format!(
@@ -294,7 +336,8 @@ impl Plan {
             .check(&config.rig, &sensor, &reference)
             .map_err(bad)?;
         let command = config.controller.command_layout();
-        let inputs = rig.inputs.len();
+        let loop_inputs = config.loop_inputs();
+        let inputs = loop_inputs.len();
         if command.len() < inputs {
             return Err(PlanError(format!(
                 "controller `{}` commands {} signals, rig `{}` needs {inputs}",
@@ -303,13 +346,12 @@ impl Plan {
                 config.rig.name(),
             )));
         }
-        for (given, wanted) in command.names().iter().zip(&rig.inputs) {
-            if *given != wanted.name {
+        for (given, wanted) in command.names().iter().zip(&loop_inputs) {
+            if given != wanted {
                 return Err(PlanError(format!(
-                    "controller `{}` commands `{given}` where rig `{}` takes `{}`",
+                    "controller `{}` commands `{given}` where {} takes `{wanted}`",
                     config.controller.name(),
-                    config.rig.name(),
-                    wanted.name
+                    config.what_takes_the_command(),
                 )));
             }
         }

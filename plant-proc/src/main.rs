@@ -6,12 +6,14 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use hil_contract::Role;
+use hil_drive_link::{DriveConfig, OperatingMode};
 use hil_ethercat::servo::{self, Carrier};
 use hil_plan::Plan;
 use hil_plan::settings::LoopArgs;
 use hil_runtime::cli::{BadInput, ClockMasterArgs, exit_with, parse_cli};
 use hil_runtime::master::{self, MasterSetup, SideError};
 use hil_runtime::model::{ModelSide, PlantModel};
+use hil_sim::servo::{DriveLoops, ServoTuning, SetPoint};
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Plant process of a hil loop (the clock master)")]
@@ -48,32 +50,75 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     )
     .map_err(BadInput::from_display)?;
     let setup = MasterSetup::from_plan(&plan, Role::Plant, &cli.master);
-    let through = match &plan.config.simulated_drive {
+    let (through, loops) = match &plan.config.simulated_drive {
         Some(drive) => {
             let rig = &plan.config.rig;
             let inputs = &plan.layouts.command.names()[..plan.inputs];
             let sensors = plan.layouts.sensor.names();
-            Some((
-                servo::carriers(rig, &drive.sensor, sensors, "sensor signal").map_err(BadInput)?,
-                servo::carriers(rig, &drive.inputs, inputs, "input").map_err(BadInput)?,
-            ))
+            let sensors =
+                servo::carriers(rig, &drive.sensor, sensors, "sensor signal").map_err(BadInput)?;
+            let loops = drive_loops(&plan, drive, &sensors)?;
+            let inputs = servo::carriers(rig, &drive.inputs, inputs, "input").map_err(BadInput)?;
+            (Some((sensors, inputs)), loops)
         }
-        None => None,
+        None => (None, None),
     };
     let mut model = Simulated {
         plant,
         through,
+        loops,
+        position: 0.0,
         command: Vec::new(),
     };
     master::run(&setup, &cli.master, &mut ModelSide::new(&plan, &mut model))?;
     Ok(())
 }
 
+/// The loops of a simulated drive in CSV or CSP, on the rig's tuning, and which sensor signal
+/// is the position they close on (the one in 0x6064, as the drive's encoder reads it).
+fn drive_loops(
+    plan: &Plan,
+    drive: &DriveConfig,
+    sensors: &[Carrier],
+) -> Result<Option<(DriveLoops, usize)>, BadInput> {
+    let set_point = match drive.mode {
+        OperatingMode::Cst => return Ok(None),
+        OperatingMode::Csv => SetPoint::Velocity,
+        OperatingMode::Csp => SetPoint::Position,
+    };
+    let rig = &plan.config.rig;
+    let refuse = |why: String| BadInput(format!("[drive] mode = \"{}\": {why}", drive.mode_name()));
+    let tuning = ServoTuning::for_rig(rig).ok_or_else(|| {
+        refuse(format!(
+            "rig `{}` has no axis a drive's loops could close on",
+            rig.name()
+        ))
+    })?;
+    if rig.signals().inputs.len() != 1 {
+        return Err(refuse(format!(
+            "rig `{}` has {} inputs; a drive's loops drive one",
+            rig.name(),
+            rig.signals().inputs.len()
+        )));
+    }
+    let position = sensors
+        .iter()
+        .position(|c| c.object.index == servo::POSITION_ACTUAL)
+        .ok_or_else(|| refuse("no sensor signal travels in the position actual value (0x6064), which the drive's loops close on".into()))?;
+    let dt_s = plan.settings().dt_s();
+    Ok(Some((DriveLoops::new(set_point, tuning, dt_s), position)))
+}
+
 /// The rig's simulation, whose steps cannot fail; seen through a drive's objects when it
-/// stands for a drive on a bus (`through`: what carries each sensor signal and input).
+/// stands for a drive on a bus (`through`: what carries each sensor signal and input), behind
+/// the drive's own loops when it runs in CSV or CSP (`loops`, on the sensor signal at the
+/// index with it).
 struct Simulated {
     plant: Box<dyn hil_sim::Plant>,
     through: Option<(Vec<Carrier>, Vec<Carrier>)>,
+    loops: Option<(DriveLoops, usize)>,
+    /// The position the drive's encoder read at this tick.
+    position: f64,
     command: Vec<f64>,
 }
 
@@ -84,6 +129,9 @@ impl PlantModel for Simulated {
             for (v, c) in out.iter_mut().zip(sensors) {
                 *v = c.quantise(*v);
             }
+        }
+        if let Some((_, i)) = &self.loops {
+            self.position = out[*i];
         }
         Ok(())
     }
@@ -101,6 +149,11 @@ impl PlantModel for Simulated {
         self.command.extend_from_slice(command);
         for (v, c) in self.command.iter_mut().zip(inputs) {
             *v = c.quantise(*v);
+        }
+        if let Some((loops, _)) = &mut self.loops {
+            let demand = loops.demand(self.command[0], self.position);
+            self.command.clear();
+            self.command.push(demand);
         }
         self.plant.advance(&self.command, reference);
         Ok(())

@@ -15,6 +15,7 @@ pub mod ells;
 pub mod emps;
 pub mod friction;
 pub mod positioning;
+pub mod servo;
 
 use hil_contract::Layout;
 use hil_rig::{RigConfig, RigError};
