@@ -6,6 +6,8 @@
 //! - [`od`], [`coe`]: the object dictionary and its SDO server;
 //! - [`sii`]: the EEPROM image;
 //! - [`servo`]: the CiA 402 servo's objects and the mapping a loop uses;
+//! - [`esi`]: a drive's ESI file (identity, CoE, dictionary, PDOs, DC modes) and the PDOs
+//!   chosen from it for what a loop needs;
 //! - [`socket`]: a raw Ethernet socket for EtherType 0x88A4 on one interface;
 //! - [`maindevice`] (feature `maindevice`): the bus on `ethercrab`'s MainDevice, for the
 //!   bridge and the benchmarks, and [`scan`]: what is on a bus, and whether a loop can run on
@@ -13,6 +15,7 @@
 
 pub mod coe;
 pub mod esc;
+pub mod esi;
 #[cfg(feature = "maindevice")]
 pub mod maindevice;
 pub mod od;
