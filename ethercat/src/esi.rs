@@ -1529,21 +1529,29 @@ mod tests {
         TARGET_VELOCITY, offset_of,
     };
 
-    const ELMO: &str = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/esi/Elmo_ECAT_00010420_V11.rev_10420_only.xml"
-    );
-    const IS620N: &str = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/esi/IS620N_v2.6.7-trimmed.xml"
-    );
-    const EVEREST: &str = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/esi/eve-xcr-e_esi-trimmed.xml"
-    );
+    // Vendors' files, which this repository does not hold (their vendors' copyright): read
+    // from the directory `HIL_VENDOR_ESI` names, else `shared/data/esi` beside the clone
+    // (ethercat/tests/data/vendor-esi.md says where each comes from). Without them these tests say so
+    // and check nothing; the synthetic files below and tests/esi.rs run everywhere.
+    const ELMO: &str = "Elmo_ECAT_00010420_V11.rev_10420_only.xml";
+    const IS620N: &str = "IS620N_v2.6.7-trimmed.xml";
+    const EVEREST: &str = "eve-xcr-e_esi-trimmed.xml";
 
-    fn read(path: &str) -> EsiFile {
-        EsiFile::read(path).unwrap_or_else(|e| panic!("{e}"))
+    fn vendor(name: &str) -> Option<EsiFile> {
+        let dir = std::env::var_os("HIL_VENDOR_ESI")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/esi")
+            });
+        let path = dir.join(name);
+        if !path.exists() {
+            eprintln!(
+                "skipped: the vendor's ESI file {} is not here",
+                path.display()
+            );
+            return None;
+        }
+        Some(EsiFile::read(&path).unwrap_or_else(|e| panic!("{e}")))
     }
 
     fn m(index: u16, sub: u8, bits: u8) -> Mapped {
@@ -1573,7 +1581,7 @@ mod tests {
     /// them), DC optional.
     #[test]
     fn an_elmo_gold_file_reads_as_it_is_written() {
-        let file = read(ELMO);
+        let Some(file) = vendor(ELMO) else { return };
         assert_eq!(file.vendor, 0x9A);
         let ids: Vec<_> = file.devices.iter().map(|d| d.id).collect();
         assert_eq!(
@@ -1704,7 +1712,7 @@ mod tests {
     /// 0x1701–0x1705/0x1B01–0x1B04, and SYNC0 the only DC mode.
     #[test]
     fn an_inovance_is620n_file_reads_as_it_is_written() {
-        let file = read(IS620N);
+        let Some(file) = vendor(IS620N) else { return };
         assert_eq!(file.vendor, 0x0010_0000);
         let d = file.device(0x000C_0108, Some(0x0001_0001)).unwrap();
         assert_eq!(d.name, "IS620N_ECAT_v2.6.7");
@@ -1771,7 +1779,7 @@ mod tests {
     /// case, writes restricted to PRE-OP, every PDO configurable, and a free-run DC mode.
     #[test]
     fn an_ingenia_everest_file_reads_as_it_is_written() {
-        let file = read(EVEREST);
+        let Some(file) = vendor(EVEREST) else { return };
         assert_eq!(file.vendor, 0x29C);
         let d = file.device(46_338_049, None).unwrap();
         assert_eq!(
@@ -1830,7 +1838,7 @@ mod tests {
     /// travels in 0x1A26 alone (0x1A00 and 0x1A02 tie at 12 bytes: the lower index).
     #[test]
     fn elmo_gold_runs_a_loop_on_its_fixed_pdos() {
-        let file = read(ELMO);
+        let Some(file) = vendor(ELMO) else { return };
         for product in [0x30924, 0x30925] {
             let d = file.device(product, None).unwrap();
             let cst = choose_pdos(d, &CST_OUT, &IN).unwrap();
@@ -1884,7 +1892,7 @@ mod tests {
     /// torque, 19 bytes), before writing the configurable 0x1600.
     #[test]
     fn is620n_runs_a_loop_on_its_fixed_pdos() {
-        let file = read(IS620N);
+        let Some(file) = vendor(IS620N) else { return };
         let d = file.device(0x000C_0108, None).unwrap();
         let cst = choose_pdos(d, &CST_OUT, &IN).unwrap();
         assert_eq!(chosen(&cst.outputs), [(0x1702, PdoUse::AsIs)]);
@@ -1912,7 +1920,7 @@ mod tests {
     /// exactly what the loop needs, sizes from the dictionary. It has no 0x603F.
     #[test]
     fn everest_runs_a_loop_on_written_pdos() {
-        let file = read(EVEREST);
+        let Some(file) = vendor(EVEREST) else { return };
         let d = file.device(0x02C3_1001, None).unwrap();
         let inputs = [(STATUSWORD, 0), (POSITION_ACTUAL, 0)];
         let cst = choose_pdos(d, &CST_OUT, &inputs).unwrap();
