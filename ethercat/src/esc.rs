@@ -661,9 +661,9 @@ impl<A: Application> Esc<A> {
     /// PRE-OP → SAFE-OP: the PDO mapping must be valid and the process data sync managers
     /// must hold exactly its bytes.
     fn configure_process_data(&mut self) -> Result<(), u16> {
-        let outputs = od::process_image(&self.od, 0x1C12, 0x1600, Mapping::Rx)
+        let outputs = od::process_image(&self.od, 0x1C12, Mapping::Rx)
             .map_err(|_| al_code::INVALID_OUTPUT_CONFIG)?;
-        let inputs = od::process_image(&self.od, 0x1C13, 0x1A00, Mapping::Tx)
+        let inputs = od::process_image(&self.od, 0x1C13, Mapping::Tx)
             .map_err(|_| al_code::INVALID_INPUT_CONFIG)?;
         for (n, image, start, code) in [
             (2, &outputs, OUTPUTS, al_code::INVALID_OUTPUT_CONFIG),

@@ -7,13 +7,15 @@
 //! - [`sii`]: the EEPROM image;
 //! - [`servo`]: the CiA 402 servo's objects and the mapping a loop uses;
 //! - [`esi`]: a drive's ESI file (identity, CoE, dictionary, PDOs, DC modes) and the PDOs
-//!   chosen from it for what a loop needs;
+//!   chosen from it for what a loop needs; [`described`]: the dictionary of the drive a
+//!   file describes, for the emulated drive to be that drive;
 //! - [`socket`]: a raw Ethernet socket for EtherType 0x88A4 on one interface;
 //! - [`maindevice`] (feature `maindevice`): the bus on `ethercrab`'s MainDevice, for the
 //!   bridge and the benchmarks, and [`scan`]: what is on a bus, and whether a loop can run on
 //!   its drive. The emulated drive does not link it.
 
 pub mod coe;
+pub mod described;
 pub mod esc;
 pub mod esi;
 #[cfg(feature = "maindevice")]

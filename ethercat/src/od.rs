@@ -16,6 +16,9 @@ pub enum DataType {
     F64,
     /// A VISIBLE_STRING of this many bytes.
     Text(usize),
+    /// Bytes of a type this dictionary does not interpret (a REAL, a vendor's INT24: what a
+    /// drive's ESI file may declare), kept and carried as they are.
+    Octets(usize),
 }
 
 impl DataType {
@@ -25,7 +28,7 @@ impl DataType {
             DataType::U16 | DataType::I16 => 2,
             DataType::U32 | DataType::I32 => 4,
             DataType::I64 | DataType::F64 => 8,
-            DataType::Text(n) => n,
+            DataType::Text(n) | DataType::Octets(n) => n,
         }
     }
 }
@@ -46,6 +49,15 @@ pub enum Mapping {
     Rx,
     /// Into the TxPDO (SubDevice → MainDevice: inputs).
     Tx,
+    /// Into either (an ESI file's `RT`).
+    Both,
+}
+
+impl Mapping {
+    /// Whether an entry of this mapping may go into a PDO of direction `pdo` (`Rx` or `Tx`).
+    pub fn allows(self, pdo: Mapping) -> bool {
+        self == pdo || (self == Mapping::Both && pdo != Mapping::None)
+    }
 }
 
 /// What an entry is, apart from its value.
@@ -233,8 +245,17 @@ impl ObjectDictionary {
     }
 
     fn check_mapped(&self, mapped: Mapped, wanted: Mapping) -> Result<(), Abort> {
+        // Index 0 is a gap of `bits` in the image (padding, as fixed PDOs of drives have); an
+        // empty entry (no bits) maps nothing.
+        if mapped.index == 0 {
+            return if mapped.bits > 0 && mapped.bits.is_multiple_of(8) {
+                Ok(())
+            } else {
+                Err(Abort::NoObject)
+            };
+        }
         let entry = self.lookup(mapped.index, mapped.sub)?;
-        if entry.mapping != wanted {
+        if !entry.mapping.allows(wanted) {
             return Err(Abort::NotMappable);
         }
         if usize::from(mapped.bits) != 8 * entry.data_type.bytes() {
@@ -329,34 +350,36 @@ pub enum MappingError {
         bits: u8,
         has: usize,
     },
-    #[error("{assign:#06x} assigns PDO {pdo:#06x}, the device has {expected:#06x} only")]
-    Assign {
-        assign: u16,
-        pdo: u16,
-        expected: u16,
-    },
+    #[error(
+        "{assign:#06x} assigns PDO {pdo:#06x}, which the device does not have in that direction"
+    )]
+    Assign { assign: u16, pdo: u16 },
 }
 
-/// The entries the PDO assigned to `assign` (0x1C12 outputs, 0x1C13 inputs) maps, checked
-/// against the dictionary: the process image of that direction, in order.
+/// The entries the PDOs assigned to `assign` (0x1C12 outputs, 0x1C13 inputs) map, in the
+/// order of the assignment, checked against the dictionary: the process image of that
+/// direction. A gap (index 0) stays in the image as padding.
 pub fn process_image(
     od: &ObjectDictionary,
     assign: u16,
-    pdo: u16,
     direction: Mapping,
 ) -> Result<Vec<Mapped>, MappingError> {
+    let pdos = match direction {
+        Mapping::Rx => RX_PDOS_FIRST..=RX_PDOS_LAST,
+        _ => TX_PDOS_FIRST..=TX_PDOS_LAST,
+    };
     let mut image = Vec::new();
     for i in 1..=od.u8(assign, 0) {
-        let assigned = od.u16(assign, i);
-        if assigned != pdo {
-            return Err(MappingError::Assign {
-                assign,
-                pdo: assigned,
-                expected: pdo,
-            });
+        let pdo = od.u16(assign, i);
+        if !pdos.contains(&pdo) || od.entry(pdo, 0).is_none() {
+            return Err(MappingError::Assign { assign, pdo });
         }
         for j in 1..=od.u8(pdo, 0) {
             let m = Mapped::from_word(od.u32(pdo, j));
+            if m.index == 0 && m.bits > 0 && m.bits.is_multiple_of(8) {
+                image.push(m);
+                continue;
+            }
             let Some(entry) = od.entry(m.index, m.sub) else {
                 return Err(MappingError::NoObject {
                     pdo,
@@ -364,7 +387,7 @@ pub fn process_image(
                     sub: m.sub,
                 });
             };
-            if entry.mapping != direction {
+            if !entry.mapping.allows(direction) {
                 return Err(MappingError::NotMappable {
                     pdo,
                     index: m.index,
@@ -465,18 +488,18 @@ mod tests {
     #[test]
     fn a_mapping_is_checked_against_the_dictionary() {
         let mut od = dictionary();
-        let image = process_image(&od, 0x1C12, 0x1600, Mapping::Rx).unwrap();
+        let image = process_image(&od, 0x1C12, Mapping::Rx).unwrap();
         assert_eq!(image, vec![Mapped::from_word(0x6040_0010)]);
         assert_eq!(image_bytes(&image), 2);
         assert_eq!(Mapped::from_word(0x6040_0010).word(), 0x6040_0010);
         od.set(0x1600, 1, &0x6041_0010u32.to_le_bytes());
         assert!(matches!(
-            process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
+            process_image(&od, 0x1C12, Mapping::Rx),
             Err(MappingError::NotMappable { index: 0x6041, .. })
         ));
         od.set(0x1600, 1, &0x6040_0020u32.to_le_bytes());
         assert!(matches!(
-            process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
+            process_image(&od, 0x1C12, Mapping::Rx),
             Err(MappingError::Bits {
                 bits: 32,
                 has: 16,
@@ -485,7 +508,7 @@ mod tests {
         ));
         od.set(0x1C12, 1, &0x1601u16.to_le_bytes());
         assert!(matches!(
-            process_image(&od, 0x1C12, 0x1600, Mapping::Rx),
+            process_image(&od, 0x1C12, Mapping::Rx),
             Err(MappingError::Assign { pdo: 0x1601, .. })
         ));
     }

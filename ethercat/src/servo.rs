@@ -432,8 +432,8 @@ mod tests {
     fn the_loops_mapping_is_valid_in_the_dictionary_and_standard_only() {
         let (sensors, inputs) = emps_carriers();
         let od = dictionary(EMULATED, "drive", &sensors, &inputs);
-        let rx = process_image(&od, RXPDO_ASSIGN, RXPDO, Mapping::Rx).unwrap();
-        let tx = process_image(&od, TXPDO_ASSIGN, TXPDO, Mapping::Tx).unwrap();
+        let rx = process_image(&od, RXPDO_ASSIGN, Mapping::Rx).unwrap();
+        let tx = process_image(&od, TXPDO_ASSIGN, Mapping::Tx).unwrap();
         let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
         assert_eq!(
             (rx.clone(), tx.clone()),
