@@ -216,6 +216,149 @@ fn lockstep_in_csv_and_csp_is_bit_identical_to_the_simulated_drive_in_the_same_m
     }
 }
 
+/// A drive described by its own ESI file, as vendors describe theirs (`tests/data/esi/
+/// hil-servo.xml`, this project's): fixed PDOs only (0x1701–0x1703 out, 0x1B01–0x1B02 in,
+/// each excluding the others), no SDO information, distributed clocks its only mode. The
+/// emulated drive is that drive (`--esi`). Without the file the bridge's mapping is refused
+/// by the drive, in one line naming the PDO; with it (`hil up --esi`), the bridge assigns the
+/// fixed PDOs that carry what the loop needs, padding and extra objects included, and a
+/// 1 kHz loop runs on SYNC0. The second drive of the file has configurable PDOs and offers
+/// SM-synchronous mode too: lockstep through it, its PDOs written as the file allows, is the
+/// simulated plant's.
+#[test]
+fn a_drive_described_by_its_esi_file_runs_on_the_pdos_the_file_gives_it() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(17) else { return };
+    let esi = repo_file("tests/data/esi/hil-servo.xml");
+    let esi = esi.to_str().unwrap();
+    let dir = scratch("ethercat-esi");
+    let report = dir.join("emu.json");
+    let config = dir.join("dc.toml");
+    std::fs::write(
+        &config,
+        format!("[drive]\nurl = \"{}\"\nsync = \"dc\"\n", bus.url()),
+    )
+    .unwrap();
+    let config = config.to_str().unwrap();
+    let fixed = ["--esi", esi, "--product", "0x403"];
+
+    // Without its file: the drive has no 0x1600 to write the loop's mapping into.
+    let emu = bus.emulator(&fixed, &report);
+    let refused = hil(&["drive", "check", &bus.interface, "--config", config]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("drive 0xf1e:0x403 (`hil servo (fixed PDOs)`) refuses to clear PDO 0x1600"),
+        "{err}"
+    );
+    // With it: CST needs the controlword and the target torque out (0x1702, which also maps
+    // the mode of operation and a byte of padding), the statusword, error code and position
+    // in (0x1B01, the smaller of the two inputs that carry them).
+    let checked = hil_ok(&[
+        "drive",
+        "check",
+        &bus.interface,
+        "--config",
+        config,
+        "--esi",
+        esi,
+        "--json",
+    ]);
+    let checked: serde_json::Value = serde_json::from_slice(&checked.stdout).expect("JSON");
+    let objects = |side: &str| -> Vec<u64> {
+        checked[side]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["index"].as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(objects("rx"), [0x6040, 0x6071, 0x6060, 0], "{checked}");
+    assert_eq!(
+        objects("tx"),
+        [0x603F, 0x6041, 0x6064, 0x6077, 0x6061, 0],
+        "{checked}"
+    );
+    drop(emu);
+
+    let emu = bus.emulator(&fixed, &report);
+    let out = dir.join("run");
+    let name = loop_name("ecat-esi");
+    hil_ok(&[
+        "up",
+        "--plant",
+        "bridge",
+        "--config",
+        config,
+        "--esi",
+        esi,
+        "--mode",
+        "realtime",
+        "--scenario",
+        "emps-train",
+        "--duration",
+        "2",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let drive = drive_report(emu, &report);
+    let s = summary(&out);
+    println!("fixed PDOs on SYNC0: {}\ndrive: {drive}", s["link"]);
+    assert_eq!(drive["reached_op"], true);
+    assert_eq!(s["ticks"], 2000);
+    assert_eq!(s["lost"], 0);
+    assert_eq!(s["link"]["lost"], 0, "no frame lost on an undisturbed link");
+    let moved = recording(&out.join("run.mcap"));
+    let position = moved
+        .channel("sensor")
+        .unwrap()
+        .column("position_m")
+        .unwrap();
+    let travel = position.iter().cloned().fold(f64::MIN, f64::max)
+        - position.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(travel > 0.01, "the axis moved {travel} m");
+
+    // The configurable drive, in lockstep: the file's 0x1600/0x1A00 written for the loop.
+    let lockstep = dir.join("lockstep.toml");
+    std::fs::write(
+        &lockstep,
+        format!("[drive]\nurl = \"{}\"\nesi = \"{esi}\"\n", bus.url()),
+    )
+    .unwrap();
+    let lockstep = lockstep.to_str().unwrap();
+    let emu = bus.emulator(&["--esi", esi, "--product", "0x404"], &report);
+    let common = [
+        "--config",
+        lockstep,
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "2000",
+        "--loop",
+        &name,
+    ];
+    let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
+    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    let drive = drive_report(emu, &report);
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    assert_eq!(drive["reached_op"], true);
+    for stream in ["sensor", "command", "reference"] {
+        let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
+        assert_eq!(a.len(), 2000, "{stream}");
+        assert!(a == b, "{stream} differs between the drive and the model");
+    }
+}
+
 #[test]
 fn a_frame_lost_on_the_way_to_op_starts_the_bring_up_again() {
     let _serial = one_at_a_time();
@@ -807,7 +950,10 @@ fn hil_drive_scan_and_check_say_what_is_on_the_bus() {
         "{text}"
     );
     assert!(text.contains("mailbox CoE"), "{text}");
-    assert!(text.contains("modes (0x6502 = 0x00000200): cst"), "{text}");
+    assert!(
+        text.contains("modes (0x6502 = 0x00000380): csp csv cst"),
+        "{text}"
+    );
     assert!(
         text.contains(
             "RxPDO 0x1600: 0x6040:00 controlword (16 bits), 0x6071:00 target torque (16 bits)"
@@ -819,7 +965,7 @@ fn hil_drive_scan_and_check_say_what_is_on_the_bus() {
     let found: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON");
     assert_eq!(found.as_array().map(Vec::len), Some(1), "{found}");
     assert_eq!(found[0]["product"], 0x0402);
-    assert_eq!(found[0]["modes"], serde_json::json!(["cst"]));
+    assert_eq!(found[0]["modes"], serde_json::json!(["csp", "csv", "cst"]));
 
     let checked = hil_ok(&["drive", "check", &bus.interface, "--rig", "emps"]);
     let text = String::from_utf8_lossy(&checked.stdout);

@@ -259,6 +259,7 @@ fn ethercat(
         dc: false,
         rig: "emps".into(),
         mode: hil_drive_link::OperatingMode::Cst,
+        esi: None,
     })?;
     let command = vec![0.0; inputs.len()];
     let mut values = vec![0.0; sensors.len()];

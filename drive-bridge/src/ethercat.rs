@@ -55,6 +55,8 @@ pub struct BusSetup {
     pub realtime: bool,
     pub deadline_fraction: f64,
     pub drive: DriveConfig,
+    /// The drive's ESI file (`[drive] esi`), read.
+    pub esi: Option<hil_ethercat::esi::EsiFile>,
     /// SCHED_FIFO priority of the frame thread in real time (it is on the critical path).
     pub fifo_priority: Option<i32>,
 }
@@ -130,6 +132,7 @@ impl EthercatDrive {
             dc: setup.drive.sync == SyncMode::Dc,
             rig: setup.rig.clone(),
             mode: setup.drive.mode,
+            esi: setup.esi.clone(),
         })?;
         let sync0 = bus.sync0;
         Ok(EthercatDrive {

@@ -148,6 +148,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 dt_ns,
                 realtime,
                 deadline_fraction: settings.deadline_fraction,
+                esi: read_esi(&drive)?,
                 drive,
                 fifo_priority: (realtime && cli.master.fifo_priority > 0)
                     .then_some(cli.master.fifo_priority),
@@ -613,4 +614,17 @@ impl Drive {
         }
         Ok(())
     }
+}
+
+/// The drive's ESI file that `[drive] esi` names, read (a file that cannot be read or is no
+/// ESI file is bad input, said before the bus is touched).
+pub fn read_esi(drive: &DriveConfig) -> Result<Option<hil_ethercat::esi::EsiFile>, BadInput> {
+    drive
+        .esi
+        .as_ref()
+        .map(|path| {
+            hil_ethercat::esi::EsiFile::read(path)
+                .map_err(|e| BadInput(format!("[drive] esi: {e}")))
+        })
+        .transpose()
 }

@@ -20,6 +20,8 @@ pub struct DriveTool {
     command: DriveCommand,
 }
 
+// Parsed once per process: the size of the larger variant costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand, Debug)]
 enum DriveCommand {
     /// List each SubDevice on the bus: identity, name, state, mailbox, distributed clocks,
@@ -38,6 +40,9 @@ enum DriveCommand {
         interface: String,
         #[command(flatten)]
         loop_args: LoopArgs,
+        /// The drive's ESI file: the PDOs are chosen from it (sets [drive] esi).
+        #[arg(long, value_name = "FILE")]
+        esi: Option<std::path::PathBuf>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -69,6 +74,7 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
         DriveCommand::Check {
             interface,
             loop_args,
+            esi,
             json,
         } => {
             exists(&interface)?;
@@ -78,6 +84,10 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
                 "url".into(),
                 toml::Value::String(format!("ethercat://{interface}")),
             );
+            if let Some(esi) = esi {
+                file.drive
+                    .insert("esi".into(), toml::Value::String(esi.display().to_string()));
+            }
             let plan = Plan::of_file(&file).map_err(BadInput::from_display)?;
             let drive = plan.config.drive.clone().unwrap_or_default();
             let rig = &plan.config.rig;
@@ -97,6 +107,7 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
                 dc: drive.sync == hil_drive_link::SyncMode::Dc,
                 rig: rig.name().to_string(),
                 mode: drive.mode,
+                esi: crate::read_esi(&drive)?,
             };
             let checked = scan::check(&options).map_err(|e| anyhow::anyhow!("{e}"))?;
             if json {
@@ -104,8 +115,9 @@ pub fn run(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
             } else {
                 print!("{}", describe(&checked.drive));
                 println!(
-                    "rig `{}` runs on it in cyclic synchronous torque at {} Hz with",
+                    "rig `{}` runs on it in {} at {} Hz with",
                     rig.name(),
+                    drive.mode.name(),
                     plan.settings().rate_hz
                 );
                 println!("  RxPDO {:#06x}: {}", servo::RXPDO, entries(&checked.rx));

@@ -20,10 +20,11 @@ use hil_contract::{Layout, MAX_SIGNALS};
 use hil_drive_link::OperatingMode;
 use hil_drive_link::cia402::{DriveStateMachine, ERROR_WATCHDOG, State};
 use hil_ethercat::esc::{AlState, Application, Esc, EscConfig, al_code};
-use hil_ethercat::od::ObjectDictionary;
+use hil_ethercat::od::{Mapping, ObjectDictionary};
 use hil_ethercat::servo::{self, Carrier};
 use hil_ethercat::socket::RawSocket;
 use hil_ethercat::wire;
+use hil_ethercat::{described, esi};
 use hil_rig::RigConfig;
 use hil_sim::Plant;
 use hil_sim::servo::{DriveLoops, ServoTuning, SetPoint};
@@ -101,6 +102,15 @@ pub struct DriveObjects {
     pub target_velocity: Option<Carrier>,
 }
 
+/// What drive to be: the rig behind it, the objects its signals travel in, and the ESI file's
+/// device it is (`None`: this project's own standard drive).
+#[derive(Debug, Clone)]
+pub struct DriveSpec {
+    pub rig: RigConfig,
+    pub objects: DriveObjects,
+    pub esi: Option<esi::Device>,
+}
+
 /// The drive's own loops in CSV or CSP: what it reads its set point from, and which sensor
 /// signal is its position.
 struct OwnLoops {
@@ -152,6 +162,66 @@ impl ServoDrive {
             dc_only: false,
             report: EthercatReport::default(),
         }
+    }
+
+    /// The ESC and dictionary of the drive `device` describes, its signals in the objects the
+    /// rig's carriers name (each must be in the file, mappable the way it travels), and the
+    /// modes the file's drive offers of those this one can run.
+    fn described_by(
+        &mut self,
+        device: &esi::Device,
+    ) -> std::io::Result<(EscConfig, ObjectDictionary)> {
+        let refuse = |why: String| std::io::Error::new(std::io::ErrorKind::InvalidInput, why);
+        let mut od = described::dictionary(device).map_err(refuse)?;
+        let label = format!(
+            "drive {:#x}:{:#x} ({})",
+            device.id.vendor, device.id.product, device.name
+        );
+        let set_points = self.set_points.iter().flatten();
+        let travels = self.sensors.iter().map(|c| (c, Mapping::Tx)).chain(
+            self.inputs
+                .iter()
+                .chain(set_points)
+                .map(|c| (c, Mapping::Rx)),
+        );
+        for (c, direction) in travels {
+            let o = c.object;
+            match od.entry(o.index, o.sub) {
+                Some(e)
+                    if e.mapping.allows(direction)
+                        && e.data_type.bytes() * 8 == usize::from(o.bits) => {}
+                _ => {
+                    return Err(refuse(format!(
+                        "{label} has no {}-bit object {:#06x}:{:02x} ({}) mappable {}; rig `{}` needs it",
+                        o.bits,
+                        o.index,
+                        o.sub,
+                        servo::object_name(o.index),
+                        if direction == Mapping::Tx {
+                            "into a TxPDO"
+                        } else {
+                            "into an RxPDO"
+                        },
+                        self.rig.name()
+                    )));
+                }
+            }
+        }
+        let offered = od.u32(servo::SUPPORTED_MODES, 0);
+        let cyclic = servo::SUPPORTS_CYCLIC;
+        od.set(
+            servo::SUPPORTED_MODES,
+            0,
+            &((offered & !cyclic) | (offered & self.supported_modes())).to_le_bytes(),
+        );
+        self.dc_only = device.dc_only();
+        let config = EscConfig {
+            identity: described::identity(device),
+            name: device.name.clone(),
+            dc: !device.dc_modes.is_empty(),
+            cycle_within_frame: true,
+        };
+        Ok((config, od))
     }
 
     /// The modes this drive offers (0x6502): CSV and CSP where it has loops to run them.
@@ -358,29 +428,34 @@ impl ServoDrive {
 /// its last state.
 pub fn serve(
     socket: &RawSocket,
-    rig: RigConfig,
-    objects: DriveObjects,
+    spec: DriveSpec,
     faults: &EthercatFaults,
     once: bool,
     stop: &StopFlag,
     mut on_report: impl FnMut(&EthercatReport),
 ) -> std::io::Result<()> {
-    let name = format!("hil emulated servo ({})", rig.name());
     let fault_at = faults.fault_at.map(|at| (at, faults.fault_code));
-    let mut drive = ServoDrive::new(rig, fault_at, objects);
-    let mut od = servo::dictionary(servo::EMULATED, &name, &drive.sensors, &drive.inputs);
-    od.set(
-        servo::SUPPORTED_MODES,
-        0,
-        &drive.supported_modes().to_le_bytes(),
-    );
-    let config = EscConfig {
-        identity: servo::EMULATED,
-        name,
-        dc: true,
-        cycle_within_frame: true,
+    let mut drive = ServoDrive::new(spec.rig, fault_at, spec.objects);
+    let (config, od) = match &spec.esi {
+        Some(device) => drive.described_by(device)?,
+        None => {
+            let name = format!("hil emulated servo ({})", drive.rig.name());
+            let mut od = servo::dictionary(servo::EMULATED, &name, &drive.sensors, &drive.inputs);
+            od.set(
+                servo::SUPPORTED_MODES,
+                0,
+                &drive.supported_modes().to_le_bytes(),
+            );
+            let config = EscConfig {
+                identity: servo::EMULATED,
+                name,
+                dc: true,
+                cycle_within_frame: true,
+            };
+            (config, od)
+        }
     };
-    drive.dc_only = faults.dc_only;
+    drive.dc_only |= faults.dc_only;
     let mut esc = Esc::new(&config, od, drive);
     let mut pulse = None;
     esc.app.report.interface = socket.interface().to_string();

@@ -154,6 +154,10 @@ pub struct DriveConfig {
     pub sync: SyncMode,
     /// EtherCAT: the drive's cyclic synchronous mode (`"cst"`, `"csv"`, `"csp"`).
     pub mode: OperatingMode,
+    /// EtherCAT: the drive's ESI file (ETG.2000 XML, from its vendor), whose PDOs the bridge
+    /// chooses from; relative to where `hil up` runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub esi: Option<String>,
 }
 
 impl Default for DriveConfig {
@@ -169,6 +173,7 @@ impl Default for DriveConfig {
             inputs: Vec::new(),
             sync: SyncMode::Sm,
             mode: OperatingMode::Cst,
+            esi: None,
         }
     }
 }
@@ -212,12 +217,13 @@ impl DriveConfig {
         for map in self.sensor.iter().chain(&self.inputs) {
             map.validate()?;
         }
-        let maps_objects =
-            !(self.sensor.is_empty() && self.inputs.is_empty()) || self.sync == SyncMode::Dc;
+        let maps_objects = !(self.sensor.is_empty() && self.inputs.is_empty())
+            || self.sync == SyncMode::Dc
+            || self.esi.is_some();
         let ethercat = matches!(url, DriveUrl::Ethercat { .. });
         if maps_objects && !ethercat {
             return Err(format!(
-                "[drive] sensor/inputs objects, sync: only an EtherCAT drive maps objects and has distributed clocks, {url} is not one"
+                "[drive] sensor/inputs objects, sync, esi: only an EtherCAT drive maps objects, has distributed clocks and an ESI file, {url} is not one"
             ));
         }
         // The link's frame carries the rig's own inputs: a drive behind it runs in torque.

@@ -21,6 +21,7 @@ use ethercrab::{
 use hil_drive_link::OperatingMode;
 use hil_transport::clock::{now_ns, request_realtime};
 
+use crate::esi;
 use crate::od::Mapped;
 use crate::servo;
 pub use crate::servo::Carrier;
@@ -127,6 +128,9 @@ pub struct BusOptions {
     /// The cyclic synchronous mode the drive is set to (0x6060); the inputs are its set point
     /// in CSV and CSP.
     pub mode: OperatingMode,
+    /// The drive's ESI file: its PDOs are chosen from what the file says the drive has (fixed
+    /// ones assigned as they are). Without one, the loop's PDOs are written to 0x1600/0x1A00.
+    pub esi: Option<esi::EsiFile>,
 }
 
 /// What the MainDevice writes in one exchange.
@@ -154,7 +158,9 @@ struct Layout {
     controlword: usize,
     inputs: Vec<(usize, Carrier)>,
     statusword: usize,
-    error_code: usize,
+    /// A drive without 0x603F (CiA 402 makes it optional) reports its faults in the
+    /// statusword only.
+    error_code: Option<usize>,
     sensors: Vec<(usize, Carrier)>,
 }
 
@@ -173,7 +179,7 @@ impl Layout {
             controlword: at(rx, servo::CONTROLWORD, 0)?,
             inputs,
             statusword: at(tx, servo::STATUSWORD, 0)?,
-            error_code: at(tx, servo::ERROR_CODE, 0)?,
+            error_code: at(tx, servo::ERROR_CODE, 0),
             sensors,
         })
     }
@@ -233,10 +239,9 @@ impl Bus {
         loop {
             let md = Box::new(MainDevice::new(pdu_loop, timeouts, config));
             match smol::block_on(bring_up(&md, options)) {
-                Ok((group, subdevice)) => {
+                Ok((group, subdevice, (rx_map, tx_map))) => {
                     // The MainDevice lives as long as the process: the storage is static.
                     let md: &'static MainDevice<'static> = Box::leak(md);
-                    let (rx_map, tx_map) = loop_mapping(options);
                     let layout = Layout::of(&rx_map, &tx_map, options)
                         .ok_or_else(|| drive("the loop's mapping lacks an object".into()))?;
                     // The cyclic frame and SYNC0 are read from the drive; its borrow of the
@@ -334,7 +339,7 @@ impl Bus {
         }
         Ok(Some(Feedback {
             statusword: get_u16(input, l.statusword),
-            error_code: get_u16(input, l.error_code),
+            error_code: l.error_code.map_or(0, |at| get_u16(input, at)),
             working_counter: reply.working_counter,
             al_state: reply.al_state,
             al_code: reply.al_code,
@@ -442,7 +447,11 @@ enum BringUp {
 
 /// Scans the bus, checks the drive, maps the loop's PDOs and takes the bus to OP; the group
 /// in OP and the drive's name and identity.
-async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup, String), BringUp> {
+/// What the way to OP leaves: the group in OP, the drive's description, and the process
+/// images the loop runs on (outputs, inputs).
+type BroughtUp = (OpGroup, String, (Vec<Mapped>, Vec<Mapped>));
+
+async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<BroughtUp, BringUp> {
     let bus = |what| move |e| BringUp::Bus(what, e);
     let group = md
         .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
@@ -453,12 +462,15 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup,
             "no EtherCAT SubDevice answers on the bus".into(),
         ));
     }
-    let (subdevice, station) = {
+    let (subdevice, station, images) = {
         let sd = group.subdevice(md, 0).map_err(bus("the first SubDevice"))?;
         let name = sd.name().to_string();
         let id = sd.identity();
-        if id.vendor_id == servo::EMULATED.vendor && !name.ends_with(&format!("({})", options.rig))
-        {
+        // This project's own emulated drive names the rig behind it; a drive an ESI file
+        // describes is taken for the drive it is.
+        let emulated =
+            id.vendor_id == servo::EMULATED.vendor && id.product_id == servo::EMULATED.product;
+        if emulated && !name.ends_with(&format!("({})", options.rig)) {
             return Err(BringUp::Drive(format!(
                 "the drive is `{name}`, the loop is configured for rig `{}`",
                 options.rig
@@ -469,7 +481,7 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup,
             .await
             .map_err(bus("writing the process data watchdog (0x0420)"))?;
         let who = format!("drive {:#x}:{:#x} (`{name}`)", id.vendor_id, id.product_id);
-        configure(&sd, options, &who).await.map_err(|e| match e {
+        let images = configure(&sd, options, &who).await.map_err(|e| match e {
             Configure::Bus(what, e) => BringUp::Bus(what, e),
             Configure::Drive(reason) => BringUp::Drive(reason),
         })?;
@@ -479,6 +491,7 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup,
                 id.vendor_id, id.product_id
             ),
             sd.configured_address(),
+            images,
         )
     };
     if !options.dc {
@@ -486,7 +499,7 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup,
             Ok(group) => group,
             Err(e) => return Err(refusal(md, station, "bringing the bus to OP", e).await),
         };
-        return Ok((OpGroup::Sm(group), subdevice));
+        return Ok((OpGroup::Sm(group), subdevice, images));
     }
     // SYNC0 at the loop's period, its first pulse 100 ms after now on the bus's clock.
     let mut group = group;
@@ -514,7 +527,7 @@ async fn bring_up(md: &MainDevice<'_>, options: &BusOptions) -> Result<(OpGroup,
         Ok(group) => group,
         Err(e) => return Err(refusal(md, station, "bringing the bus to OP", e).await),
     };
-    Ok((OpGroup::Dc(group), subdevice))
+    Ok((OpGroup::Dc(group), subdevice, images))
 }
 
 /// A state transition that failed: when the drive refused it, its AL status code says why
@@ -590,7 +603,7 @@ pub(crate) async fn configure<S>(
     sd: &ethercrab::SubDeviceRef<'_, S>,
     options: &BusOptions,
     who: &str,
-) -> Result<(), Configure>
+) -> Result<(Vec<Mapped>, Vec<Mapped>), Configure>
 where
     S: std::ops::Deref<Target = ethercrab::SubDevice>,
 {
@@ -647,39 +660,15 @@ where
         };
         probe.map_err(drive(missing))?;
     }
-    let (rx, tx) = loop_mapping(options);
-    for (assign, pdo, image) in [
-        (servo::RXPDO_ASSIGN, servo::RXPDO, &rx),
-        (servo::TXPDO_ASSIGN, servo::TXPDO, &tx),
-    ] {
-        let map = |what: String| drive(format!("refuses {what}"));
-        let pdo_name = format!("PDO {pdo:#06x}");
-        sd.sdo_write(assign, 0, 0u8)
-            .await
-            .map_err(map(format!("to clear its assignment {assign:#06x}")))?;
-        sd.sdo_write(pdo, 0, 0u8)
-            .await
-            .map_err(map(format!("to clear {pdo_name}")))?;
-        for (i, m) in image.iter().enumerate() {
-            sd.sdo_write(pdo, i as u8 + 1, m.word())
-                .await
-                .map_err(map(format!(
-                    "to map {:#06x}:{:02x} ({}) into {pdo_name}",
-                    m.index,
-                    m.sub,
-                    servo::object_name(m.index)
-                )))?;
-        }
-        sd.sdo_write(pdo, 0, image.len() as u8)
-            .await
-            .map_err(map(format!("{pdo_name} with {} entries", image.len())))?;
-        sd.sdo_write(assign, 1, pdo)
-            .await
-            .map_err(map(format!("to assign {pdo_name} in {assign:#06x}")))?;
-        sd.sdo_write(assign, 0, 1u8)
-            .await
-            .map_err(map(format!("to assign one PDO in {assign:#06x}")))?;
+    let id = sd.identity();
+    let plan = match &options.esi {
+        Some(file) => pdos_from_esi(file, options, id).map_err(Configure::Drive)?,
+        None => written_pdos(options),
+    };
+    for assignment in [&plan.outputs, &plan.inputs] {
+        write_assignment(sd, assignment, plan.assign, &drive).await?;
     }
+    let images = (plan.outputs.image(), plan.inputs.image());
     // SM-synchronous or on SYNC0 at the loop's cycle, where the drive has its sync manager
     // parameters (0x1C32 is optional for a drive that runs on the SM2 event only).
     let sync_type = if options.dc {
@@ -703,6 +692,137 @@ where
             "refuses {} in its mode of operation (0x6060)",
             mode.name()
         )))?;
+    Ok(images)
+}
+
+/// The PDOs a loop runs on, and whether their assignment is written (a drive whose file says
+/// it cannot be reassigned runs on its default assignment, which the choice then is).
+pub(crate) struct PdoPlan {
+    pub outputs: esi::Assignment,
+    pub inputs: esi::Assignment,
+    pub assign: bool,
+}
+
+/// Without a file: the loop's mapping written to the first PDO of each direction, as every
+/// drive with configurable PDOs takes it.
+pub(crate) fn written_pdos(options: &BusOptions) -> PdoPlan {
+    let (rx, tx) = loop_mapping(options);
+    let one = |assign, index, entries| esi::Assignment {
+        assign,
+        pdos: vec![esi::ChosenPdo {
+            index,
+            how: esi::PdoUse::Write,
+            entries,
+        }],
+    };
+    PdoPlan {
+        outputs: one(servo::RXPDO_ASSIGN, servo::RXPDO, rx),
+        inputs: one(servo::TXPDO_ASSIGN, servo::TXPDO, tx),
+        assign: true,
+    }
+}
+
+/// From the drive's file: the device of the identity on the bus, and the PDOs that carry the
+/// controlword and the inputs out, the statusword, the error code (where the drive has one)
+/// and the sensor signals in.
+pub(crate) fn pdos_from_esi(
+    file: &esi::EsiFile,
+    options: &BusOptions,
+    id: ethercrab::SubDeviceIdentity,
+) -> Result<PdoPlan, String> {
+    let device = file
+        .device(id.product_id, Some(id.revision))
+        .map_err(|e| e.to_string())?;
+    if device.id.vendor != id.vendor_id {
+        return Err(format!(
+            "{}: the drive on the bus is of vendor {:#x}, the file's of {:#x}",
+            file.file, id.vendor_id, device.id.vendor
+        ));
+    }
+    let objects = |first: &[(u16, u8)], carriers: &[Carrier]| {
+        let mut all = first.to_vec();
+        for c in carriers {
+            let o = (c.object.index, c.object.sub);
+            if !all.contains(&o) {
+                all.push(o);
+            }
+        }
+        all
+    };
+    let mut state = vec![(servo::STATUSWORD, 0)];
+    if device.entry(servo::ERROR_CODE, 0).is_some() {
+        state.push((servo::ERROR_CODE, 0));
+    }
+    let outputs = objects(&[(servo::CONTROLWORD, 0)], &options.inputs);
+    let inputs = objects(&state, &options.sensors);
+    let choice = esi::choose_pdos(device, &outputs, &inputs).map_err(|e| e.to_string())?;
+    Ok(PdoPlan {
+        outputs: choice.outputs,
+        inputs: choice.inputs,
+        assign: device.coe.as_ref().is_some_and(|c| c.pdo_assign),
+    })
+}
+
+/// Writes what `assignment` says: the mapping of each PDO to be written, then the sync
+/// manager's assignment (unless the drive keeps its default one).
+async fn write_assignment<S, E>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    assignment: &esi::Assignment,
+    assign_it: bool,
+    drive: &impl Fn(String) -> E,
+) -> Result<(), Configure>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+    E: FnOnce(ethercrab::error::Error) -> Configure,
+{
+    let assign = assignment.assign;
+    let map = |what: String| drive(format!("refuses {what}"));
+    if assign_it {
+        sd.sdo_write(assign, 0, 0u8)
+            .await
+            .map_err(map(format!("to clear its assignment {assign:#06x}")))?;
+    }
+    for chosen in &assignment.pdos {
+        let pdo = chosen.index;
+        let pdo_name = format!("PDO {pdo:#06x}");
+        if chosen.how != esi::PdoUse::Write {
+            continue;
+        }
+        sd.sdo_write(pdo, 0, 0u8)
+            .await
+            .map_err(map(format!("to clear {pdo_name}")))?;
+        for (i, m) in chosen.entries.iter().enumerate() {
+            sd.sdo_write(pdo, i as u8 + 1, m.word())
+                .await
+                .map_err(map(format!(
+                    "to map {:#06x}:{:02x} ({}) into {pdo_name}",
+                    m.index,
+                    m.sub,
+                    servo::object_name(m.index)
+                )))?;
+        }
+        sd.sdo_write(pdo, 0, chosen.entries.len() as u8)
+            .await
+            .map_err(map(format!(
+                "{pdo_name} with {} entries",
+                chosen.entries.len()
+            )))?;
+    }
+    if !assign_it {
+        return Ok(());
+    }
+    for (i, chosen) in assignment.pdos.iter().enumerate() {
+        sd.sdo_write(assign, i as u8 + 1, chosen.index)
+            .await
+            .map_err(map(format!(
+                "to assign PDO {:#06x} in {assign:#06x}",
+                chosen.index
+            )))?;
+    }
+    let n = assignment.pdos.len();
+    sd.sdo_write(assign, 0, n as u8)
+        .await
+        .map_err(map(format!("to assign {n} PDOs in {assign:#06x}")))?;
     Ok(())
 }
 

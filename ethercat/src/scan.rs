@@ -10,7 +10,7 @@ use std::time::Duration;
 use ethercrab::{MainDevice, MainDeviceConfig, RetryBehaviour};
 use serde::Serialize;
 
-use crate::maindevice::{BusError, BusOptions, configure, loop_mapping, open_frames};
+use crate::maindevice::{BusError, BusOptions, configure, open_frames};
 use crate::od::Mapped;
 use crate::servo;
 
@@ -151,8 +151,7 @@ pub fn check(options: &BusOptions) -> Result<Checked, BusError> {
         );
         let outcome = configure(&sd, options, &who).await;
         let drive = describe(md, &sd, 0).await;
-        outcome.map_err(|e| e.into_bus_error(interface))?;
-        let (rx, tx) = loop_mapping(options);
+        let (rx, tx) = outcome.map_err(|e| e.into_bus_error(interface))?;
         Ok(Checked {
             drive,
             rx: rx.into_iter().map(Entry::from).collect(),

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hil_drive_emu::ethercat::{DriveObjects, EthercatFaults, EthercatReport};
+use hil_drive_emu::ethercat::{DriveObjects, DriveSpec, EthercatFaults, EthercatReport};
 use hil_drive_emu::{EmulatorOptions, FaultPlan, SessionReport, serve};
 use hil_drive_link::DriveConfig;
 use hil_drive_link::DriveUrl;
@@ -77,6 +77,14 @@ pub struct DriveEmuArgs {
     /// at its cycle time (AL status code 0x0030).
     #[arg(long)]
     dc_only: bool,
+    /// EtherCAT: be the drive this ESI file (ETG.2000 XML) describes: its identity, its
+    /// dictionary, its fixed or configurable PDOs, and distributed clocks only where the file
+    /// offers no other mode.
+    #[arg(long, value_name = "FILE", requires = "ethercat")]
+    esi: Option<PathBuf>,
+    /// The device of the ESI file by its product code, where the file describes several.
+    #[arg(long, value_name = "CODE", requires = "esi", value_parser = parse_u32)]
+    product: Option<u32>,
     /// Seed of the fault injection.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -89,6 +97,40 @@ pub struct DriveEmuArgs {
     /// SCHED_FIFO priority of the drive's cycle (0: normal scheduling).
     #[arg(long, default_value_t = 81)]
     fifo_priority: i32,
+}
+
+fn parse_u32(text: &str) -> Result<u32, String> {
+    let parsed = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
+        Some(hex) => u32::from_str_radix(hex, 16),
+        None => text.parse(),
+    };
+    parsed.map_err(|_| format!("`{text}` is not a product code (e.g. 0x403)"))
+}
+
+/// The device of `--esi` (by `--product` where the file has several).
+fn esi_device(args: &DriveEmuArgs) -> anyhow::Result<Option<hil_ethercat::esi::Device>> {
+    let Some(path) = &args.esi else {
+        return Ok(None);
+    };
+    let file = hil_ethercat::esi::EsiFile::read(path).map_err(BadInput::from_display)?;
+    let device = match (args.product, file.devices.as_slice()) {
+        (Some(product), _) => file.device(product, None).map_err(BadInput::from_display)?,
+        (None, [only]) => only,
+        (None, devices) => {
+            let codes: Vec<String> = devices
+                .iter()
+                .map(|d| format!("{:#x} ({})", d.id.product, d.name))
+                .collect();
+            return Err(BadInput(format!(
+                "--esi {}: the file describes {} devices ({}); say which with --product",
+                path.display(),
+                devices.len(),
+                codes.join(", ")
+            ))
+            .into());
+        }
+    };
+    Ok(Some(device.clone()))
 }
 
 fn parse_u16(text: &str) -> Result<u16, String> {
@@ -195,6 +237,7 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
         dc_only: args.dc_only,
         seed: args.seed,
     };
+    let esi = esi_device(args)?;
     let stop = StopFlag::install().context("installing signal handlers")?;
     let socket =
         RawSocket::open(interface).map_err(|e| BadInput(format!("--ethercat {interface}: {e}")))?;
@@ -206,15 +249,25 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
     );
     let report_path = args.report.clone();
     let mut last = None;
-    let result =
-        hil_drive_emu::ethercat::serve(&socket, rig, carriers, &faults, args.once, &stop, |r| {
+    let result = hil_drive_emu::ethercat::serve(
+        &socket,
+        DriveSpec {
+            rig,
+            objects: carriers,
+            esi,
+        },
+        &faults,
+        args.once,
+        &stop,
+        |r| {
             if let Some(path) = &report_path
                 && let Err(e) = write_ethercat_report(path, r)
             {
                 eprintln!("hil drive-emu: cannot write {}: {e}", path.display());
             }
             last = Some(r.clone());
-        });
+        },
+    );
     if let Some(r) = last {
         eprintln!(
             "hil drive-emu: ethercat://{interface}: {} frames ({} malformed), {} mailbox requests, \

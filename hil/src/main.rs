@@ -143,6 +143,10 @@ struct UpArgs {
     /// What the bridge does when the drive faults (sets [drive] on_fault).
     #[arg(long, value_name = "stop|recover")]
     on_fault: Option<String>,
+    /// The EtherCAT drive's ESI file, from its vendor: the bridge chooses its PDOs from it
+    /// (sets [drive] esi).
+    #[arg(long, value_name = "FILE")]
+    esi: Option<PathBuf>,
     /// Run without the logger process (no recording).
     #[arg(long)]
     no_logger: bool,
@@ -333,9 +337,11 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
     } else {
         PlantKind::Process
     });
-    if kind != PlantKind::Bridge && (args.drive.is_some() || args.on_fault.is_some()) {
+    if kind != PlantKind::Bridge
+        && (args.drive.is_some() || args.on_fault.is_some() || args.esi.is_some())
+    {
         return Err(BadInput(
-            "--drive and --on-fault need --plant bridge".to_string(),
+            "--drive, --on-fault and --esi need --plant bridge".to_string(),
         ));
     }
     match kind {
@@ -375,6 +381,15 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
             if let Some(policy) = &args.on_fault {
                 file.drive
                     .insert("on_fault".into(), toml::Value::String(policy.clone()));
+            }
+            if let Some(esi) = &args.esi {
+                // The bridge runs elsewhere than this directory may be: it gets the whole path.
+                let path = std::fs::canonicalize(esi)
+                    .map_err(|e| BadInput(format!("--esi {}: {e}", esi.display())))?;
+                file.drive.insert(
+                    "esi".into(),
+                    toml::Value::String(path.display().to_string()),
+                );
             }
             let Some(url) = file.drive.get("url").and_then(|u| u.as_str()) else {
                 return Err(BadInput(
