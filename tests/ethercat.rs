@@ -359,6 +359,97 @@ fn a_drive_described_by_its_esi_file_runs_on_the_pdos_the_file_gives_it() {
     }
 }
 
+/// Working-counter errors injected alone (`--wkc-error`): the frame comes back with its AL
+/// status and time read, but the drive served none of its process data (counter 0): it took
+/// no command and ran no cycle, and the frame's input image is not the drive's. Lockstep sends
+/// the frame again and stays the simulated plant's, bit for bit; real time holds the tick,
+/// repeating the last sample. Each error is counted exactly.
+#[test]
+fn working_counter_errors_are_counted_exactly_and_bring_no_wrong_sample() {
+    let _serial = one_at_a_time();
+    let Some(bus) = bus(18) else { return };
+    let dir = scratch("ethercat-wkc");
+    let report = dir.join("emu.json");
+    let name = loop_name("ecat-wkc");
+    let config = dir.join("bench.toml");
+    std::fs::write(&config, format!("[drive]\nurl = \"{}\"\n", bus.url())).unwrap();
+    let config = config.to_str().unwrap();
+
+    let emu = bus.emulator(&["--wkc-error", "0.02", "--seed", "3"], &report);
+    let common = [
+        "--config",
+        config,
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "3000",
+        "--loop",
+        &name,
+    ];
+    let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
+    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    let drive = drive_report(emu, &report);
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    for stream in ["sensor", "command", "reference"] {
+        assert!(
+            payloads(&bridge_dir, stream) == payloads(&sim_dir, stream),
+            "{stream} differs between the drive and the model"
+        );
+    }
+    let s = summary(&bridge_dir);
+    let injected = drive["wkc_errors"].as_array().unwrap().len() as u64;
+    println!("lockstep: {injected} injected, link {}", s["link"]);
+    assert!(injected > 30, "about 60 of 3000 frames: {injected}");
+    assert_eq!(s["link"]["wkc_errors"].as_u64(), Some(injected));
+    assert_eq!(s["link"]["lost"], 0);
+
+    let emu = bus.emulator(&["--wkc-error", "0.02", "--seed", "4"], &report);
+    let out = dir.join("run");
+    let s = realtime_loop(
+        &bus.url(),
+        &name,
+        &out,
+        &["--scenario", "emps-train", "--duration", "2"],
+    );
+    let drive = drive_report(emu, &report);
+    let injected = drive["wkc_errors"].as_array().unwrap().len() as u64;
+    let link = &s["link"];
+    println!("real time: {injected} injected, link {link}");
+    assert!(injected > 20, "about 40 of 2000 frames: {injected}");
+    assert_eq!(link["wkc_errors"].as_u64(), Some(injected));
+    assert_eq!(s["lost"], 0, "every tick is recorded");
+    // Every tick after an unserved frame goes on held with the sample before it: a held
+    // sample repeats its predecessor, never the frame's own bytes.
+    let rec = recording(&out.join("run.mcap"));
+    let held = rec
+        .channel("timing")
+        .unwrap()
+        .column("feedback_held")
+        .unwrap()
+        .to_vec();
+    let position = rec
+        .channel("sensor")
+        .unwrap()
+        .column("position_m")
+        .unwrap()
+        .to_vec();
+    let held_ticks: Vec<usize> = (1..held.len()).filter(|&k| held[k] == 1.0).collect();
+    assert!(
+        held_ticks.len() as u64 >= injected.saturating_sub(5),
+        "{} held, {injected} injected",
+        held_ticks.len()
+    );
+    for k in held_ticks {
+        assert_eq!(position[k], position[k - 1], "tick {k} held");
+    }
+}
+
 #[test]
 fn a_frame_lost_on_the_way_to_op_starts_the_bring_up_again() {
     let _serial = one_at_a_time();

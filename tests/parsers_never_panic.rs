@@ -39,6 +39,7 @@ fn subdevice() -> Esc<Idle> {
         name: "fuzzed servo".into(),
         dc: true,
         cycle_within_frame: true,
+        sdo_info: true,
     };
     Esc::new(&config, od, Idle)
 }

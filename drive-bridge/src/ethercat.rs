@@ -92,6 +92,8 @@ pub struct EthercatDrive {
     drive_cycles: u64,
     /// The bus's frames when the drive was enabled: the cycles' own are counted from there.
     frames_at_start: FrameTally,
+    /// Working-counter errors before tick 0 (the enable sequence's).
+    wkc_errors_at_start: u64,
     origin_ns: u64,
     /// Commands the loop gave the drive (one per tick).
     ticks: u64,
@@ -154,6 +156,7 @@ impl EthercatDrive {
             in_op: true,
             drive_cycles: 0,
             frames_at_start: FrameTally::default(),
+            wkc_errors_at_start: 0,
             origin_ns: 0,
             ticks: 0,
             silent_ticks: 0,
@@ -292,12 +295,18 @@ impl EthercatDrive {
     /// it before serving it).
     fn exchange_tick(&mut self) -> Result<(), SideError> {
         let word = self.state.towards_enabled();
+        // A frame back from a drive in OP with its process data unserved (a working counter
+        // short of 3) ran no cycle of the drive's: lockstep sends it again, real time holds
+        // the tick. Out of OP a short counter is the drive's state, which `sense` handles.
+        let unserved = |f: &Feedback| f.al_state == AL_OP && f.working_counter != EXPECTED_WKC;
         let got = if self.setup.realtime {
             self.exchange(word)?
         } else {
             let until = now_ns() + self.timeout_ns();
             loop {
-                if let Some(f) = self.exchange(word)? {
+                if let Some(f) = self.exchange(word)?
+                    && !unserved(&f)
+                {
                     break Some(f);
                 }
                 if now_ns() > until {
@@ -312,13 +321,15 @@ impl EthercatDrive {
                 self.counts.retransmissions += 1;
             }
         };
-        self.fresh = got.is_some();
+        self.fresh = got.is_some_and(|f| !unserved(&f));
         match got {
-            Some(f) => {
+            Some(f) if !unserved(&f) => {
                 self.drive_cycles += 1;
                 self.silent_ticks = 0;
                 self.last_feedback = Some(f);
             }
+            // The drive answered: not silent, but nothing of the frame's process data holds.
+            Some(_) => self.silent_ticks = 0,
             None => self.silent_ticks += 1,
         }
         Ok(())
@@ -332,7 +343,10 @@ impl EthercatDrive {
     /// late, ran one; a lost one or one never sent did not. Taken before the closing frames.
     fn settle_lag(&mut self) {
         if self.ticks > 0 {
-            let served = self.frames().replies - self.frames_at_start.replies;
+            // A reply whose process data the drive left unserved ran no cycle.
+            let replies = self.frames().replies - self.frames_at_start.replies;
+            let unserved = self.counts.wkc_errors - self.wkc_errors_at_start;
+            let served = replies.saturating_sub(unserved);
             self.counts.drive_cycle_lag = self.ticks as i64 - served as i64;
         }
     }
@@ -400,6 +414,7 @@ impl PlantSide for EthercatDrive {
                 if self.state == State::OperationEnabled {
                     self.fresh = true;
                     self.frames_at_start = self.frames();
+                    self.wkc_errors_at_start = self.counts.wkc_errors;
                     self.origin_ns = self.first_tick_ns();
                     return Ok(());
                 }

@@ -43,6 +43,10 @@ pub struct EthercatFaults {
     /// Probability that a frame is lost on its way to the drive (neither served nor
     /// answered: the MainDevice times out on it).
     pub drop: f64,
+    /// Probability that a frame in OP comes back with its process data unserved: the drive
+    /// takes no outputs and runs no cycle, the working counter stays 0 (the AL status and the
+    /// time are read as ever).
+    pub wkc_error: f64,
     /// From this drive cycle on, the drive answers nothing for `stall_cycles` frames.
     pub stall_at: Option<u64>,
     pub stall_frames: u64,
@@ -74,6 +78,8 @@ pub struct EthercatReport {
     pub reached_op: bool,
     /// Frames lost by injection, by the drive cycle they were lost in.
     pub dropped: Vec<u64>,
+    /// Frames whose process data was left unserved by injection, by the drive cycle.
+    pub wkc_errors: Vec<u64>,
     /// Frames before OP lost by injection, by their number among those frames.
     pub dropped_bring_up: Vec<u64>,
     pub stalled_frames: u64,
@@ -220,6 +226,7 @@ impl ServoDrive {
             name: device.name.clone(),
             dc: !device.dc_modes.is_empty(),
             cycle_within_frame: true,
+            sdo_info: device.coe.as_ref().is_some_and(|c| c.sdo_info),
         };
         Ok((config, od))
     }
@@ -451,6 +458,7 @@ pub fn serve(
                 name,
                 dc: true,
                 cycle_within_frame: true,
+                sdo_info: true,
             };
             (config, od)
         }
@@ -530,8 +538,16 @@ pub fn serve(
             esc.app.report.dropped.push(cycle);
             continue;
         }
+        // Only a frame with process data can carry a working-counter error.
+        let passed = esc.counts.logical_passed;
+        esc.pass_logical_once = faults.wkc_error > 0.0
+            && esc.state() == AlState::Op
+            && rng.random::<f64>() < faults.wkc_error;
         if esc.process(frame).is_ok() {
             socket.send(frame)?;
+        }
+        if esc.counts.logical_passed > passed {
+            esc.app.report.wkc_errors.push(cycle);
         }
     }
     snapshot(&mut esc);

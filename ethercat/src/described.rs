@@ -18,6 +18,7 @@ const REQUIRED: [u16; 2] = [servo::CONTROLWORD, servo::STATUSWORD];
 pub fn dictionary(device: &Device) -> Result<ObjectDictionary, String> {
     let mut od = ObjectDictionary::default();
     for object in device.objects.values() {
+        od.name_object(object.index, intern(&object.name));
         for entry in &object.entries {
             // An entry of a few bits (a BOOL in an array) cannot be addressed by the whole
             // bytes this dictionary holds: the emulated drive has no use for one.

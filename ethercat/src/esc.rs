@@ -13,6 +13,7 @@ use hil_transport::clock::now_ns;
 
 use crate::coe;
 use crate::od::{self, Mapped, Mapping, ObjectDictionary};
+use crate::sdo_info;
 use crate::sii::{self, Identity, SiiLayout, SyncManagerInfo};
 use crate::wire::{self, Command, Datagram, WireError};
 
@@ -156,6 +157,8 @@ pub struct EscCounts {
     /// AL transitions refused, with the code of the last.
     pub refused_transitions: u64,
     pub last_al_code: u16,
+    /// Logical datagrams left unserved on purpose ([`Esc::pass_logical_once`]).
+    pub logical_passed: u64,
 }
 
 pub struct EscConfig {
@@ -169,6 +172,8 @@ pub struct EscConfig {
     /// an emulated drive in SM-synchronous mode may be ideal, and a loop through it is then
     /// the simulated plant's, one frame per tick.
     pub cycle_within_frame: bool,
+    /// Serve CoE SDO Information (the dictionary's list and descriptions).
+    pub sdo_info: bool,
 }
 
 pub struct Esc<A: Application> {
@@ -186,6 +191,14 @@ pub struct Esc<A: Application> {
     inputs_image: Vec<Mapped>,
     /// When outputs were last written in OP (the process data watchdog's reference).
     last_outputs_ns: u64,
+    /// The next frame's logical datagrams pass unserved, their working counter untouched: a
+    /// working-counter error injected alone (the frame comes back, the other datagrams
+    /// served).
+    pub pass_logical_once: bool,
+    /// Whether the mailbox serves SDO Information (the ESI's `SdoInfo`).
+    sdo_info: bool,
+    /// Answers waiting for SM1 (the fragments of a long SDO Information answer).
+    mailbox_pending: std::collections::VecDeque<Vec<u8>>,
     pub counts: EscCounts,
 }
 
@@ -244,6 +257,9 @@ impl<A: Application> Esc<A> {
             mailbox_full: [false; SM_COUNT],
             mailbox_request: false,
             outputs_written: false,
+            pass_logical_once: false,
+            sdo_info: config.sdo_info,
+            mailbox_pending: std::collections::VecDeque::new(),
             cycle_within_frame: config.cycle_within_frame,
             outputs_image: Vec::new(),
             inputs_image: Vec::new(),
@@ -285,6 +301,7 @@ impl<A: Application> Esc<A> {
             Ok(list) => list,
             Err(e) => {
                 self.counts.malformed += 1;
+                self.pass_logical_once = false;
                 return Err(e);
             }
         };
@@ -292,6 +309,7 @@ impl<A: Application> Esc<A> {
         for d in &list {
             self.datagram(frame, d);
         }
+        self.pass_logical_once = false;
         self.after_frame();
         frame[6] |= 0x02;
         Ok(())
@@ -335,7 +353,11 @@ impl<A: Application> Esc<A> {
             }
             Command::Brd | Command::Bwr | Command::Brw => (true, true),
             Command::Lrd | Command::Lwr | Command::Lrw => {
-                self.logical(frame, d);
+                if self.pass_logical_once {
+                    self.counts.logical_passed += 1;
+                } else {
+                    self.logical(frame, d);
+                }
                 return;
             }
         };
@@ -707,14 +729,30 @@ impl<A: Application> Esc<A> {
             let request = self.window(MAILBOX_OUT, MAILBOX_BYTES).to_vec();
             let pre_op = self.state == AlState::PreOp;
             let window = usize::from(MAILBOX_BYTES);
-            let response =
-                coe::serve(&request, window, &mut self.od, pre_op).unwrap_or_else(|error| {
-                    self.counts.mailbox_refused += 1;
-                    coe::refusal(&request, window, &error)
-                });
+            let information = if self.sdo_info {
+                sdo_info::serve(&request, window, &self.od)
+            } else {
+                None
+            };
+            let answers = information.unwrap_or_else(|| {
+                vec![
+                    coe::serve(&request, window, &mut self.od, pre_op).unwrap_or_else(|error| {
+                        self.counts.mailbox_refused += 1;
+                        coe::refusal(&request, window, &error)
+                    }),
+                ]
+            });
+            self.mailbox_pending = answers.into();
+        }
+        // One answer (or fragment of one) in SM1 at a time: the next when the MainDevice has
+        // read the last.
+        if !self.mailbox_full[1]
+            && let Some(answer) = self.mailbox_pending.pop_front()
+        {
+            let window = usize::from(MAILBOX_BYTES);
             let at = usize::from(MAILBOX_IN);
-            let n = response.len().min(window);
-            self.mem[at..at + n].copy_from_slice(&response[..n]);
+            let n = answer.len().min(window);
+            self.mem[at..at + n].copy_from_slice(&answer[..n]);
             self.mailbox_full[1] = true;
         }
         self.take_outputs();
@@ -890,6 +928,7 @@ mod tests {
             name: "test servo".into(),
             dc: false,
             cycle_within_frame,
+            sdo_info: true,
         };
         let mut esc = Esc::new(&config, od, Echo::default());
         let mut f = build(

@@ -3,7 +3,8 @@
 //! - [`wire`]: frames and datagrams, checked whole before they are served;
 //! - [`esc`]: the SubDevice controller in software (registers, SII, sync managers, FMMUs, AL
 //!   state machine, distributed-clock time, mailbox) around an [`esc::Application`];
-//! - [`od`], [`coe`]: the object dictionary and its SDO server;
+//! - [`od`], [`coe`], [`sdo_info`]: the object dictionary, its SDO server and its SDO
+//!   Information service;
 //! - [`sii`]: the EEPROM image;
 //! - [`servo`]: the CiA 402 servo's objects and the mapping a loop uses;
 //! - [`esi`]: a drive's ESI file (identity, CoE, dictionary, PDOs, DC modes) and the PDOs
@@ -23,6 +24,7 @@ pub mod maindevice;
 pub mod od;
 #[cfg(feature = "maindevice")]
 pub mod scan;
+pub mod sdo_info;
 pub mod servo;
 pub mod sii;
 pub mod socket;

@@ -331,7 +331,13 @@ impl Bus {
         };
         let input = self.cyclic.inputs();
         let l = &self.layout;
+        // The logical datagram's counter is 1 for the inputs read, 2 for the outputs written:
+        // without the read the input image is what this frame carried out, not the drive's.
+        let inputs_read = reply.working_counter & 1 == 1;
         for ((at, carrier), v) in l.sensors.iter().zip(sensors.iter_mut()) {
+            if !inputs_read {
+                break;
+            }
             let n = usize::from(carrier.kind.bits() / 8);
             *v = carrier
                 .kind

@@ -139,6 +139,7 @@ impl Abort {
 #[derive(Debug, Clone, Default)]
 pub struct ObjectDictionary {
     entries: BTreeMap<(u16, u8), Entry>,
+    object_names: BTreeMap<u16, &'static str>,
 }
 
 impl ObjectDictionary {
@@ -156,6 +157,28 @@ impl ObjectDictionary {
                 value: bytes,
             },
         );
+    }
+
+    /// Every entry, by index and subindex in order.
+    pub fn entries(&self) -> impl Iterator<Item = (u16, u8, &Entry)> {
+        self.entries.iter().map(|(&(i, s), e)| (i, s, e))
+    }
+
+    /// The indices of the objects, in order.
+    pub fn indices(&self) -> Vec<u16> {
+        let mut v: Vec<u16> = self.entries.keys().map(|(i, _)| *i).collect();
+        v.dedup();
+        v
+    }
+
+    /// An object's own name (a record's, beside its entries' names), as SDO Information
+    /// describes it.
+    pub fn name_object(&mut self, index: u16, name: &'static str) {
+        self.object_names.insert(index, name);
+    }
+
+    pub fn object_name(&self, index: u16) -> Option<&'static str> {
+        self.object_names.get(&index).copied()
     }
 
     pub fn entry(&self, index: u16, sub: u8) -> Option<&Entry> {

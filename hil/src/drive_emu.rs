@@ -40,6 +40,10 @@ pub struct DriveEmuArgs {
     /// Probability that a frame the drive sends is lost.
     #[arg(long, default_value_t = 0.0, value_name = "P")]
     drop: f64,
+    /// EtherCAT: probability that a frame in OP comes back with its process data unserved
+    /// (working counter 0: no outputs taken, no cycle run).
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    wkc_error: f64,
     /// Probability that a frame is sent twice.
     #[arg(long, default_value_t = 0.0, value_name = "P")]
     duplicate: f64,
@@ -219,15 +223,14 @@ fn ethercat_drive(args: &DriveEmuArgs, interface: &str) -> anyhow::Result<()> {
     let rig = rig_of(args)?;
     rig.validate().map_err(BadInput::from_display)?;
     let carriers = carriers_of(args, &rig)?;
-    if !(0.0..=1.0).contains(&args.drop) {
-        return Err(BadInput(format!(
-            "--drop {}: a probability is between 0 and 1",
-            args.drop
-        ))
-        .into());
+    for (flag, p) in [("--drop", args.drop), ("--wkc-error", args.wkc_error)] {
+        if !(0.0..=1.0).contains(&p) {
+            return Err(BadInput(format!("{flag} {p}: a probability is between 0 and 1")).into());
+        }
     }
     let faults = EthercatFaults {
         drop: args.drop,
+        wkc_error: args.wkc_error,
         stall_at: args.stall_at,
         stall_frames: args.stall_cycles,
         fault_at: args.fault_at,

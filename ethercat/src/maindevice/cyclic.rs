@@ -184,7 +184,16 @@ impl CyclicFrame {
         // Each datagram's data and working counter as the MainDevice sends them: zero.
         self.frame[al_at..al_at + AL_STATUS_BYTES + 2].fill(0);
         self.frame[time_at..time_at + 8 + 2].fill(0);
-        self.socket.send(&self.frame)?;
+        match self.socket.send(&self.frame) {
+            Ok(()) => {}
+            // The link is down (a cable cut, the NIC gone): the kernel takes no frame, or
+            // none more into its full queue. The frame is lost as on the wire, and the
+            // drive's silence is the loop's to judge.
+            Err(e) if matches!(e.raw_os_error(), Some(libc::ENETDOWN | libc::ENOBUFS)) => {
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        }
         self.counts.sent.fetch_add(1, Ordering::Relaxed);
         let deadline = now_ns() + self.timeout.as_nanos() as u64;
         loop {
