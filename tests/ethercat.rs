@@ -982,6 +982,25 @@ fn soem_brings_the_emulated_drive_to_op_and_gets_aborts_for_missing_objects() {
     assert_eq!(seen["error_register"], 0);
     assert_eq!(seen["missing_object"]["abort_code"], 0x0602_0000u32);
     assert_eq!(seen["missing_object"]["index"], 0x2FFF);
+    // SOEM reads the dictionary by SDO Information: every object, its name and its entries'
+    // types and access.
+    let dictionary = &seen["dictionary"];
+    assert_eq!(dictionary["0x6041"]["name"], "statusword", "{dictionary}");
+    assert_eq!(dictionary["0x6041"]["object_code"], 7, "VAR");
+    let position = &dictionary["0x6064"];
+    assert_eq!(position["data_type"], 4, "INTEGER32: {position}");
+    assert_eq!(position["bits"], 32);
+    assert_eq!(
+        position["access"].as_u64().unwrap() & 0x80,
+        0x80,
+        "TxPDO-mappable"
+    );
+    let identity = &dictionary["0x1018"];
+    assert_eq!(identity["object_code"], 9, "RECORD");
+    assert_eq!(identity["name"], "identity");
+    assert_eq!(identity["entries"].as_array().map(Vec::len), Some(5));
+    let objects = dictionary.as_object().unwrap().len();
+    assert!(objects > 20, "{objects} objects");
     // Controlword and target torque out; statusword, error code and position actual in.
     assert_eq!(seen["io_bytes"], 4 + 8, "the default mapping");
     assert_eq!(seen["safe_op"], true);

@@ -167,7 +167,17 @@ fn object_description(od: &ObjectDictionary, index: u16) -> Result<Vec<u8>, u32>
     out.extend_from_slice(&data_type.to_le_bytes());
     out.push(max_sub);
     out.push(kind);
-    out.extend_from_slice(od.object_name(index).unwrap_or(first.name).as_bytes());
+    // A record's entries have names of their own: the object's is the standard's, where
+    // the dictionary does not give one.
+    let standard = crate::servo::object_name(index);
+    let name = match od.object_name(index) {
+        Some(name) => name,
+        None if kind == RECORD && !standard.starts_with("a ") && !standard.starts_with("not ") => {
+            standard
+        }
+        None => first.name,
+    };
+    out.extend_from_slice(name.as_bytes());
     Ok(out)
 }
 

@@ -66,6 +66,28 @@ def main() -> int:
             seen["missing_object"] = "answered"
         except pysoem.SdoError as e:
             seen["missing_object"] = {"abort_code": e.abort_code, "index": e.index}
+        # The dictionary as SOEM reads it by SDO Information (list, object and entry
+        # descriptions), without any file.
+        text = lambda n: n.decode(errors="replace") if isinstance(n, bytes) else str(n)
+        try:
+            seen["dictionary"] = {
+                f"{o.index:#06x}": {
+                    "name": text(o.name),
+                    "object_code": o.object_code,
+                    # A VAR's type, length and access are the object's own.
+                    "data_type": getattr(o, "data_type", None),
+                    "bits": getattr(o, "bit_length", None),
+                    "access": getattr(o, "obj_access", None),
+                    "entries": [
+                        {"name": text(e.name), "data_type": e.data_type,
+                         "bits": e.bit_length, "access": e.obj_access}
+                        for e in o.entries
+                    ],
+                }
+                for o in drive.od
+            }
+        except pysoem.SdoInfoError as e:
+            seen["dictionary"] = f"SdoInfoError: {e}"
         seen["io_bytes"] = master.config_map()
         seen["outputs"] = len(drive.output)
         seen["inputs"] = len(drive.input)
