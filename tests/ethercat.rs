@@ -54,6 +54,40 @@ fn payloads(dir: &Path, stream: &str) -> Vec<Vec<u8>> {
         .clone()
 }
 
+/// The same lockstep loop (`common`: its file and flags) through the bridge to the emulated
+/// drive `emu`, then with the simulated plant: the drive's report.
+fn through_the_drive_and_simulated(
+    emu: Emulator,
+    report: &Path,
+    common: &[&str],
+    bridge_dir: &Path,
+    sim_dir: &Path,
+) -> serde_json::Value {
+    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", bridge_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    let drive = drive_report(emu, report);
+    let mut args = vec!["up", "--plant", "sim", "--quiet"];
+    args.extend(common);
+    args.extend(["--out", sim_dir.to_str().unwrap()]);
+    hil_ok(&args);
+    drive
+}
+
+/// The two recordings' sensor, command and reference streams are the same bytes, `ticks`
+/// samples each.
+fn assert_same_streams(bridge_dir: &Path, sim_dir: &Path, ticks: usize, what: &str) {
+    for stream in ["sensor", "command", "reference"] {
+        let (a, b) = (payloads(bridge_dir, stream), payloads(sim_dir, stream));
+        assert_eq!(a.len(), ticks, "{what}: {stream}");
+        assert!(
+            a == b,
+            "{what}: {stream} differs between the drive and the model"
+        );
+    }
+}
+
 /// Lockstep through the emulated drive on standard objects only is the simulated plant of
 /// the same loop file: `--plant sim` of a file whose `[drive]` is on a bus sees the position
 /// in the drive's counts (0x6064) and the command in the target torque's steps (0x6071), as
@@ -81,24 +115,9 @@ fn lockstep_over_ethercat_is_bit_identical_to_the_simulated_plant_and_counts_los
         "--loop",
         &name,
     ];
-    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
-    args.extend(common);
-    args.extend(["--out", bridge_dir.to_str().unwrap()]);
-    hil_ok(&args);
-    let drive = drive_report(emu, &report);
-    let mut args = vec!["up", "--plant", "sim", "--quiet"];
-    args.extend(common);
-    args.extend(["--out", sim_dir.to_str().unwrap()]);
-    hil_ok(&args);
+    let drive = through_the_drive_and_simulated(emu, &report, &common, &bridge_dir, &sim_dir);
 
-    for stream in ["sensor", "command", "reference"] {
-        let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
-        assert_eq!(a.len(), 4000, "{stream}");
-        assert!(
-            a == b,
-            "{stream} differs between the EtherCAT drive and the model"
-        );
-    }
+    assert_same_streams(&bridge_dir, &sim_dir, 4000, "lockstep over EtherCAT");
     let s = summary(&bridge_dir);
     let link = &s["link"];
     println!("lockstep over EtherCAT: {link}\ndrive: {drive}");
@@ -178,25 +197,10 @@ fn lockstep_in_csv_and_csp_is_bit_identical_to_the_simulated_drive_in_the_same_m
             "--loop",
             &name,
         ];
-        let mut args = vec!["up", "--plant", "bridge", "--quiet"];
-        args.extend(common);
-        args.extend(["--out", bridge_dir.to_str().unwrap()]);
-        hil_ok(&args);
-        let drive = drive_report(emu, &report);
-        let mut args = vec!["up", "--plant", "sim", "--quiet"];
-        args.extend(common);
-        args.extend(["--out", sim_dir.to_str().unwrap()]);
-        hil_ok(&args);
+        let drive = through_the_drive_and_simulated(emu, &report, &common, &bridge_dir, &sim_dir);
 
         assert_eq!(drive["mode_of_operation"], code, "{mode}: {drive}");
-        for stream in ["sensor", "command", "reference"] {
-            let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
-            assert_eq!(a.len(), 3000, "{mode} {stream}");
-            assert!(
-                a == b,
-                "{mode}: {stream} differs between the drive and the model"
-            );
-        }
+        assert_same_streams(&bridge_dir, &sim_dir, 3000, mode);
         let s = summary(&bridge_dir);
         assert_eq!(s["controller"], controller, "{mode}");
         let rec = recording(&bridge_dir.join("run.mcap"));
@@ -342,21 +346,14 @@ fn a_drive_described_by_its_esi_file_runs_on_the_pdos_the_file_gives_it() {
         &name,
     ];
     let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
-    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
-    args.extend(common);
-    args.extend(["--out", bridge_dir.to_str().unwrap()]);
-    hil_ok(&args);
-    let drive = drive_report(emu, &report);
-    let mut args = vec!["up", "--plant", "sim", "--quiet"];
-    args.extend(common);
-    args.extend(["--out", sim_dir.to_str().unwrap()]);
-    hil_ok(&args);
+    let drive = through_the_drive_and_simulated(emu, &report, &common, &bridge_dir, &sim_dir);
     assert_eq!(drive["reached_op"], true);
-    for stream in ["sensor", "command", "reference"] {
-        let (a, b) = (payloads(&bridge_dir, stream), payloads(&sim_dir, stream));
-        assert_eq!(a.len(), 2000, "{stream}");
-        assert!(a == b, "{stream} differs between the drive and the model");
-    }
+    assert_same_streams(
+        &bridge_dir,
+        &sim_dir,
+        2000,
+        "configurable PDOs from the ESI",
+    );
 }
 
 /// Working-counter errors injected alone (`--wkc-error`): the frame comes back with its AL
@@ -387,21 +384,8 @@ fn working_counter_errors_are_counted_exactly_and_bring_no_wrong_sample() {
         &name,
     ];
     let (bridge_dir, sim_dir) = (dir.join("bridge"), dir.join("sim"));
-    let mut args = vec!["up", "--plant", "bridge", "--quiet"];
-    args.extend(common);
-    args.extend(["--out", bridge_dir.to_str().unwrap()]);
-    hil_ok(&args);
-    let drive = drive_report(emu, &report);
-    let mut args = vec!["up", "--plant", "sim", "--quiet"];
-    args.extend(common);
-    args.extend(["--out", sim_dir.to_str().unwrap()]);
-    hil_ok(&args);
-    for stream in ["sensor", "command", "reference"] {
-        assert!(
-            payloads(&bridge_dir, stream) == payloads(&sim_dir, stream),
-            "{stream} differs between the drive and the model"
-        );
-    }
+    let drive = through_the_drive_and_simulated(emu, &report, &common, &bridge_dir, &sim_dir);
+    assert_same_streams(&bridge_dir, &sim_dir, 3000, "working-counter errors");
     let s = summary(&bridge_dir);
     let injected = drive["wkc_errors"].as_array().unwrap().len() as u64;
     println!("lockstep: {injected} injected, link {}", s["link"]);

@@ -64,34 +64,7 @@ pub fn dictionary(device: &Device) -> Result<ObjectDictionary, String> {
     for direction in [Direction::Rx, Direction::Tx] {
         insert_pdos(&mut od, device, direction, assignable);
     }
-    let identity = identity(device);
-    for (sub, v) in [
-        identity.vendor,
-        identity.product,
-        identity.revision,
-        identity.serial,
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        od.insert(
-            servo::IDENTITY,
-            sub as u8 + 1,
-            Object::new("identity", DataType::U32, Access::ReadOnly, Mapping::None),
-            &v.to_le_bytes(),
-        );
-    }
-    od.insert(
-        servo::IDENTITY,
-        0,
-        Object::new(
-            "identity entries",
-            DataType::U8,
-            Access::ReadOnly,
-            Mapping::None,
-        ),
-        &[4],
-    );
+    servo::insert_identity(&mut od, identity(device));
     add_missing_sync_manager_objects(&mut od);
     Ok(od)
 }
@@ -170,49 +143,14 @@ fn insert_pdos(od: &mut ObjectDictionary, device: &Device, direction: Direction,
 }
 
 /// The sync manager types (0x1C00) and the outputs' and inputs' sync manager parameters
-/// (0x1C32, 0x1C33: synchronisation type and cycle time), which the emulated drive keeps its
-/// cycle by, where the file has none.
+/// (0x1C32, 0x1C33), which the emulated drive keeps its cycle by, where the file has none.
 fn add_missing_sync_manager_objects(od: &mut ObjectDictionary) {
-    use Access::{ReadOnly, ReadWrite};
-    use DataType::{U8, U16, U32};
     if od.entry(servo::SM_TYPES, 0).is_none() {
-        od.insert(
-            servo::SM_TYPES,
-            0,
-            Object::new("sync manager types", U8, ReadOnly, Mapping::None),
-            &[4],
-        );
-        for (sub, kind) in [1u8, 2, 3, 4].into_iter().enumerate() {
-            od.insert(
-                servo::SM_TYPES,
-                sub as u8 + 1,
-                Object::new("sync manager type", U8, ReadOnly, Mapping::None),
-                &[kind],
-            );
-        }
+        servo::insert_sync_manager_types(od);
     }
-    for parameters in [servo::SM2_PARAMETERS, servo::SM3_PARAMETERS] {
-        if od.entry(parameters, 1).is_some() {
-            continue;
-        }
-        od.insert(
-            parameters,
-            0,
-            Object::new("entries", U8, ReadOnly, Mapping::None),
-            &[2],
-        );
-        od.insert(
-            parameters,
-            1,
-            Object::new("synchronisation type", U16, ReadWrite, Mapping::None),
-            &servo::SYNC_SM2.to_le_bytes(),
-        );
-        od.insert(
-            parameters,
-            2,
-            Object::new("cycle time [ns]", U32, ReadWrite, Mapping::None),
-            &1_000_000u32.to_le_bytes(),
-        );
+    if od.entry(servo::SM2_PARAMETERS, 1).is_none() || od.entry(servo::SM3_PARAMETERS, 1).is_none()
+    {
+        servo::insert_sync_manager_parameters(od);
     }
 }
 

@@ -97,42 +97,8 @@ pub fn dictionary(
         Object::new("device name", Text(name_bytes.len()), ReadOnly, Unmapped),
         name_bytes,
     );
-    od.insert(
-        IDENTITY,
-        0,
-        Object::new("identity entries", U8, ReadOnly, Unmapped),
-        &[4],
-    );
-    for (sub, v) in [
-        identity.vendor,
-        identity.product,
-        identity.revision,
-        identity.serial,
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        od.insert(
-            IDENTITY,
-            sub as u8 + 1,
-            Object::new("identity", U32, ReadOnly, Unmapped),
-            &v.to_le_bytes(),
-        );
-    }
-    od.insert(
-        SM_TYPES,
-        0,
-        Object::new("sync manager types", U8, ReadOnly, Unmapped),
-        &[4],
-    );
-    for (sub, kind) in [1u8, 2, 3, 4].into_iter().enumerate() {
-        od.insert(
-            SM_TYPES,
-            sub as u8 + 1,
-            Object::new("sync manager type", U8, ReadOnly, Unmapped),
-            &[kind],
-        );
-    }
+    insert_identity(&mut od, identity);
+    insert_sync_manager_types(&mut od);
     let objects = |c: &[Carrier]| c.iter().map(|c| c.object).collect::<Vec<_>>();
     let (rx, tx) = mapping(&objects(sensors), &objects(inputs));
     for (pdo, assign, image) in [(RXPDO, RXPDO_ASSIGN, &rx), (TXPDO, TXPDO_ASSIGN, &tx)] {
@@ -164,27 +130,7 @@ pub fn dictionary(
             );
         }
     }
-    // The outputs' sync manager and the inputs' one, both synchronised to the SM2 event.
-    for parameters in [SM2_PARAMETERS, SM3_PARAMETERS] {
-        od.insert(
-            parameters,
-            0,
-            Object::new("entries", U8, ReadOnly, Unmapped),
-            &[2],
-        );
-        od.insert(
-            parameters,
-            1,
-            Object::new("synchronisation type", U16, ReadWrite, Unmapped),
-            &SYNC_SM2.to_le_bytes(),
-        );
-        od.insert(
-            parameters,
-            2,
-            Object::new("cycle time [ns]", U32, ReadWrite, Unmapped),
-            &1_000_000u32.to_le_bytes(),
-        );
-    }
+    insert_sync_manager_parameters(&mut od);
     let profile: [(u16, &'static str, DataType, Access, Mapping); 14] = [
         (ERROR_CODE, "error code", U16, ReadOnly, Tx),
         (CONTROLWORD, "controlword", U16, ReadWrite, Rx),
@@ -226,6 +172,79 @@ pub fn dictionary(
         &SUPPORTS_CYCLIC.to_le_bytes(),
     );
     od
+}
+
+/// The identity object (0x1018): vendor, product code, revision, serial number.
+pub fn insert_identity(od: &mut ObjectDictionary, identity: Identity) {
+    use Access::ReadOnly;
+    use DataType::{U8, U32};
+    od.insert(
+        IDENTITY,
+        0,
+        Object::new("identity entries", U8, ReadOnly, Mapping::None),
+        &[4],
+    );
+    let values = [
+        identity.vendor,
+        identity.product,
+        identity.revision,
+        identity.serial,
+    ];
+    for (sub, v) in (1u8..).zip(values) {
+        od.insert(
+            IDENTITY,
+            sub,
+            Object::new("identity", U32, ReadOnly, Mapping::None),
+            &v.to_le_bytes(),
+        );
+    }
+}
+
+/// The sync manager types (0x1C00): mailbox out, mailbox in, outputs, inputs.
+pub fn insert_sync_manager_types(od: &mut ObjectDictionary) {
+    use Access::ReadOnly;
+    use DataType::U8;
+    od.insert(
+        SM_TYPES,
+        0,
+        Object::new("sync manager types", U8, ReadOnly, Mapping::None),
+        &[4],
+    );
+    for (sub, kind) in (1u8..).zip([1u8, 2, 3, 4]) {
+        od.insert(
+            SM_TYPES,
+            sub,
+            Object::new("sync manager type", U8, ReadOnly, Mapping::None),
+            &[kind],
+        );
+    }
+}
+
+/// The outputs' and inputs' sync manager parameters (0x1C32, 0x1C33: synchronisation type
+/// and cycle time), both synchronised to the SM2 event at 1 ms until the MainDevice sets them.
+pub fn insert_sync_manager_parameters(od: &mut ObjectDictionary) {
+    use Access::{ReadOnly, ReadWrite};
+    use DataType::{U8, U16, U32};
+    for parameters in [SM2_PARAMETERS, SM3_PARAMETERS] {
+        od.insert(
+            parameters,
+            0,
+            Object::new("entries", U8, ReadOnly, Mapping::None),
+            &[2],
+        );
+        od.insert(
+            parameters,
+            1,
+            Object::new("synchronisation type", U16, ReadWrite, Mapping::None),
+            &SYNC_SM2.to_le_bytes(),
+        );
+        od.insert(
+            parameters,
+            2,
+            Object::new("cycle time [ns]", U32, ReadWrite, Mapping::None),
+            &1_000_000u32.to_le_bytes(),
+        );
+    }
 }
 
 /// The name CiA 301 and CiA 402 give a standard object, for what a refusal says.
