@@ -1,0 +1,218 @@
+//! Which of an FMU's variables a loop sets and reads: each of the rig's inputs is an FMU input,
+//! each sensor signal an FMU output, each parameter set at start an FMU parameter — all
+//! 64-bit floats — checked against the model description, a variable that is missing, of
+//! another causality or of another type refused with its name and what the FMU has instead.
+//! Without a table, the rig's signals bind to the FMU's variables of the same names.
+
+use crate::FmuError;
+use crate::description::{Causality, ModelDescription, Variability, VariableType};
+
+/// One bound variable: the loop's signal (or parameter) and the FMU's value reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bound {
+    pub signal: String,
+    pub variable: String,
+    pub value_reference: u32,
+}
+
+/// What the loop sets and reads, in the rig's orders.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Binding {
+    pub inputs: Vec<Bound>,
+    pub outputs: Vec<Bound>,
+    /// Parameters set before initialisation, with their values.
+    pub parameters: Vec<(Bound, f64)>,
+}
+
+impl Binding {
+    /// Binds `inputs` and `outputs` (rig signal → FMU variable) and `parameters` (FMU
+    /// variable, value).
+    pub fn new(
+        description: &ModelDescription,
+        inputs: &[(&str, &str)],
+        outputs: &[(&str, &str)],
+        parameters: &[(&str, f64)],
+    ) -> Result<Binding, FmuError> {
+        let bind = |pairs: &[(&str, &str)], wanted: &[Causality], what: &str| {
+            pairs
+                .iter()
+                .map(|(signal, variable)| bind_one(description, signal, variable, wanted, what))
+                .collect::<Result<Vec<_>, _>>()
+        };
+        let inputs = bind(inputs, &[Causality::Input], "input")?;
+        let outputs = bind(outputs, &[Causality::Output], "output")?;
+        let parameters = parameters
+            .iter()
+            .map(|(name, value)| {
+                let bound = bind_one(
+                    description,
+                    name,
+                    name,
+                    &[Causality::Parameter],
+                    "parameter",
+                )?;
+                let v = description.variable(name).map(|v| v.variability);
+                if !matches!(v, Some(Variability::Fixed | Variability::Tunable)) {
+                    return Err(refuse(
+                        description,
+                        format!("parameter `{name}` is not fixed or tunable: it cannot be set"),
+                    ));
+                }
+                if !value.is_finite() {
+                    return Err(refuse(description, format!("parameter `{name}` = {value}")));
+                }
+                Ok((bound, *value))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Binding {
+            inputs,
+            outputs,
+            parameters,
+        })
+    }
+
+    /// The rig's signals bound to the FMU's variables of the same names.
+    pub fn by_name(
+        description: &ModelDescription,
+        inputs: &[&str],
+        outputs: &[&str],
+    ) -> Result<Binding, FmuError> {
+        let inputs: Vec<(&str, &str)> = inputs.iter().map(|n| (*n, *n)).collect();
+        let outputs: Vec<(&str, &str)> = outputs.iter().map(|n| (*n, *n)).collect();
+        Binding::new(description, &inputs, &outputs, &[])
+    }
+}
+
+/// "an input", "a parameter".
+fn with_article(word: &str) -> String {
+    let vowel = word
+        .chars()
+        .next()
+        .is_some_and(|c| "aeiouAEIOU".contains(c));
+    format!("{} {word}", if vowel { "an" } else { "a" })
+}
+
+fn refuse(description: &ModelDescription, message: String) -> FmuError {
+    FmuError::Binding {
+        model: description.model_name.clone(),
+        message,
+    }
+}
+
+fn bind_one(
+    description: &ModelDescription,
+    signal: &str,
+    variable: &str,
+    wanted: &[Causality],
+    what: &str,
+) -> Result<Bound, FmuError> {
+    let listed = |c: Causality| {
+        let names = description.names_of(c);
+        if names.is_empty() {
+            "none".to_string()
+        } else {
+            names.join(", ")
+        }
+    };
+    let Some(v) = description.variable(variable) else {
+        return Err(refuse(
+            description,
+            format!(
+                "no variable `{variable}` for {what} `{signal}` (its {what}s: {})",
+                listed(wanted[0])
+            ),
+        ));
+    };
+    if !wanted.contains(&v.causality) {
+        return Err(refuse(
+            description,
+            format!(
+                "variable `{variable}` for {what} `{signal}` is {}, not {} (its {what}s: {})",
+                with_article(v.causality.name()),
+                with_article(what),
+                listed(wanted[0])
+            ),
+        ));
+    }
+    if v.kind != VariableType::Real {
+        return Err(refuse(
+            description,
+            format!(
+                "variable `{variable}` for {what} `{signal}` is {}; the loop's signals are 64-bit floats (Real, Float64)",
+                with_article(v.kind.name())
+            ),
+        ));
+    }
+    Ok(Bound {
+        signal: signal.to_string(),
+        variable: variable.to_string(),
+        value_reference: v.value_reference,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn description() -> ModelDescription {
+        let text = r#"<fmiModelDescription fmiVersion="2.0" modelName="MassSpring" guid="g">
+  <CoSimulation modelIdentifier="MassSpring"/>
+  <ModelVariables>
+    <ScalarVariable name="mass_kg" valueReference="0" causality="parameter" variability="tunable"><Real start="2"/></ScalarVariable>
+    <ScalarVariable name="force_n" valueReference="3" causality="input"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="position_m" valueReference="4" causality="output"><Real/></ScalarVariable>
+    <ScalarVariable name="count" valueReference="9" causality="output"><Integer/></ScalarVariable>
+  </ModelVariables>
+</fmiModelDescription>"#;
+        ModelDescription::parse(text, "m.fmu").unwrap()
+    }
+
+    #[test]
+    fn signals_bind_to_variables_by_table_or_by_name() {
+        let d = description();
+        let b = Binding::new(
+            &d,
+            &[("vir_v", "force_n")],
+            &[("position_m", "position_m")],
+            &[("mass_kg", 3.0)],
+        )
+        .unwrap();
+        assert_eq!(b.inputs[0].value_reference, 3);
+        assert_eq!(b.inputs[0].signal, "vir_v");
+        assert_eq!(b.outputs[0].value_reference, 4);
+        assert_eq!(b.parameters[0].1, 3.0);
+        let by_name = Binding::by_name(&d, &["force_n"], &["position_m"]).unwrap();
+        assert_eq!(by_name.inputs[0].variable, "force_n");
+    }
+
+    #[test]
+    fn a_missing_or_mistyped_variable_is_refused_by_name() {
+        let d = description();
+        for (inputs, outputs, says) in [
+            (
+                vec![("vir_v", "voltage")],
+                vec![],
+                "FMU `MassSpring`: no variable `voltage` for input `vir_v` (its inputs: force_n)",
+            ),
+            (
+                vec![("vir_v", "position_m")],
+                vec![],
+                "variable `position_m` for input `vir_v` is an output, not an input",
+            ),
+            (
+                vec![],
+                vec![("count_n", "count")],
+                "variable `count` for output `count_n` is an Integer",
+            ),
+        ] {
+            let e = Binding::new(&d, &inputs, &outputs, &[])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(says), "{e}");
+        }
+        let e = Binding::new(&d, &[], &[], &[("mass_kg", f64::NAN)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("parameter `mass_kg` = NaN"), "{e}");
+    }
+}

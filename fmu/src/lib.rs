@@ -1,0 +1,124 @@
+//! A plant model of the user's as an FMU (Functional Mock-up Interface 2.0 and 3.0, the
+//! Modelica Association's standard that Modelica tools, Simulink, Amesim, 20-sim and Python's
+//! PythonFMU export): the archive unpacked, its model description read
+//! ([`description`]), and its variables bound to a rig's signals ([`binding`]), each mismatch
+//! refused with the variable's name before anything runs.
+
+pub mod binding;
+pub mod description;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+pub use binding::{Binding, Bound};
+pub use description::{
+    Causality, FmiVersion, ModelDescription, Variability, Variable, VariableType,
+};
+
+#[derive(Debug, thiserror::Error)]
+pub enum FmuError {
+    #[error("{file}: {message}")]
+    Archive { file: String, message: String },
+    #[error("{file}:{line}: {message}")]
+    Description {
+        file: String,
+        line: u32,
+        message: String,
+    },
+    #[error("FMU `{model}`: {message}")]
+    Binding { model: String, message: String },
+}
+
+/// An FMU unpacked into a directory of its own, which goes with it.
+#[derive(Debug)]
+pub struct Fmu {
+    dir: Unpacked,
+    pub description: ModelDescription,
+}
+
+/// A directory below this machine's temporary directory, removed when dropped (also when the
+/// archive turns out not to be an FMU).
+#[derive(Debug)]
+struct Unpacked(PathBuf);
+
+impl Drop for Unpacked {
+    fn drop(&mut self) {
+        // Best effort: a directory left behind in the temporary directory harms nothing.
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+static UNPACKED: AtomicU64 = AtomicU64::new(0);
+
+impl Fmu {
+    /// Unpacks the archive at `path` (a zip file, FMI §2.3/§2.5) below this machine's
+    /// temporary directory and reads its `modelDescription.xml`.
+    pub fn open(path: &Path) -> Result<Fmu, FmuError> {
+        let file = path.display().to_string();
+        let archive = |message: String| FmuError::Archive {
+            file: file.clone(),
+            message,
+        };
+        let reader = std::fs::File::open(path).map_err(|e| archive(e.to_string()))?;
+        let mut zip = zip::ZipArchive::new(reader)
+            .map_err(|e| archive(format!("not an FMU archive: {e}")))?;
+        let n = UNPACKED.fetch_add(1, Ordering::Relaxed);
+        let dir =
+            Unpacked(std::env::temp_dir().join(format!("hil-fmu-{}-{n}", std::process::id())));
+        unpack(&dir.0, &mut zip, &archive)?;
+        let xml = dir.0.join("modelDescription.xml");
+        let text = std::fs::read_to_string(&xml)
+            .map_err(|e| archive(format!("no modelDescription.xml in the archive ({e})")))?;
+        let description = ModelDescription::parse(&text, &format!("{file}:modelDescription.xml"))?;
+        Ok(Fmu { dir, description })
+    }
+
+    /// Where the archive was unpacked (its `resources/` folder is given to the model).
+    pub fn dir(&self) -> &Path {
+        &self.dir.0
+    }
+
+    /// The shared library of `interface` for this platform (64-bit Linux): FMI 2.0's
+    /// `binaries/linux64/`, FMI 3.0's `binaries/x86_64-linux/`.
+    pub fn library(&self, interface: &description::Interface) -> PathBuf {
+        let platform = match self.description.fmi_version {
+            FmiVersion::V2 => "linux64",
+            FmiVersion::V3 => "x86_64-linux",
+        };
+        self.dir()
+            .join("binaries")
+            .join(platform)
+            .join(format!("{}.so", interface.model_identifier))
+    }
+}
+
+/// Every file of the archive below `dir`; a name that would leave it (`../`, an absolute
+/// path) is refused rather than written.
+fn unpack(
+    dir: &Path,
+    zip: &mut zip::ZipArchive<std::fs::File>,
+    archive: &impl Fn(String) -> FmuError,
+) -> Result<(), FmuError> {
+    std::fs::create_dir_all(dir).map_err(|e| archive(e.to_string()))?;
+    for i in 0..zip.len() {
+        let mut entry = zip.by_index(i).map_err(|e| archive(e.to_string()))?;
+        let Some(name) = entry.enclosed_name() else {
+            return Err(archive(format!(
+                "entry `{}` would be unpacked outside the FMU's directory",
+                entry.name()
+            )));
+        };
+        let to = dir.join(name);
+        if entry.is_dir() {
+            std::fs::create_dir_all(&to).map_err(|e| archive(e.to_string()))?;
+            continue;
+        }
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| archive(e.to_string()))?;
+        }
+        let mut out = std::fs::File::create(&to).map_err(|e| archive(e.to_string()))?;
+        std::io::copy(&mut entry, &mut out)
+            .map_err(|e| archive(format!("unpacking `{}`: {e}", entry.name())))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,148 @@
+//! FMUs of others: an FMU that PythonFMU builds from a Python class (an exporter this project
+//! did not write) is unpacked and its model description read as FMPy, the reference FMU
+//! simulator, reads it; its variables bind to a rig's signals, a missing one refused by name.
+
+use std::process::Command;
+
+use hil_fmu::{Binding, Causality, FmiVersion, Fmu, Variability, VariableType};
+use hil_tests::*;
+
+/// `pythonfmu build` of `tests/python/MassSpring.py` into `dir`: the FMU's path.
+fn mass_spring_fmu(dir: &std::path::Path) -> std::path::PathBuf {
+    let out = Command::new("pythonfmu")
+        .args(["build", "-f"])
+        .arg(repo_file("tests/python/MassSpring.py"))
+        .arg("-d")
+        .arg(dir)
+        .output()
+        .expect("pythonfmu (tests/requirements.txt) builds the test's FMU");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    dir.join("MassSpring.fmu")
+}
+
+#[test]
+fn an_fmu_built_by_pythonfmu_reads_as_fmpy_reads_it() {
+    let dir = scratch("fmu-description");
+    let path = mass_spring_fmu(&dir);
+    let fmu = Fmu::open(&path).unwrap_or_else(|e| panic!("{e}"));
+    let d = &fmu.description;
+    let out = Command::new("python3")
+        .arg(repo_file("tests/python/fmu_description.py"))
+        .arg(&path)
+        .output()
+        .expect("python3 with fmpy (tests/requirements.txt)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let fmpy: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON from FMPy");
+    println!("FMPy: {fmpy}");
+    assert_eq!(d.fmi_version, FmiVersion::V2);
+    assert_eq!(fmpy["fmi_version"], "2.0");
+    assert_eq!(fmpy["model_name"], d.model_name.as_str());
+    assert_eq!(fmpy["guid"], d.token.as_str());
+    let cs = d.co_simulation.as_ref().expect("a co-simulation FMU");
+    assert_eq!(fmpy["co_simulation"], cs.model_identifier.as_str());
+    let theirs = fmpy["variables"].as_array().unwrap();
+    assert_eq!(theirs.len(), d.variables.len());
+    for (v, f) in d.variables.iter().zip(theirs) {
+        assert_eq!(f["name"], v.name.as_str());
+        assert_eq!(f["value_reference"], v.value_reference);
+        assert_eq!(f["causality"], camel(v.causality.name()), "{}", v.name);
+        assert_eq!(
+            f["type"],
+            if v.kind == VariableType::Real {
+                "Real"
+            } else {
+                "?"
+            }
+        );
+        let variability = match v.variability {
+            Variability::Constant => "constant",
+            Variability::Fixed => "fixed",
+            Variability::Tunable => "tunable",
+            Variability::Discrete => "discrete",
+            Variability::Continuous => "continuous",
+        };
+        assert_eq!(f["variability"], variability, "{}", v.name);
+        match (&v.start, f["start"].as_str()) {
+            (Some(ours), Some(theirs)) => {
+                assert_eq!(
+                    ours.parse::<f64>().ok(),
+                    theirs.parse::<f64>().ok(),
+                    "{}",
+                    v.name
+                )
+            }
+            (None, None) => {}
+            (ours, theirs) => panic!("{}: start {ours:?} against FMPy's {theirs:?}", v.name),
+        }
+    }
+    // The library FMPy would load is where hil looks for it.
+    assert!(fmu.library(cs).is_file(), "{}", fmu.library(cs).display());
+    assert_eq!(d.names_of(Causality::Input), ["force_n"]);
+    assert_eq!(
+        d.names_of(Causality::Output),
+        ["position_m", "velocity_m_s"]
+    );
+
+    // A rig's signals bound to it, and a variable it does not have, by name.
+    let b = Binding::new(
+        d,
+        &[("vir_v", "force_n")],
+        &[("position_m", "position_m")],
+        &[("mass_kg", 3.0)],
+    )
+    .unwrap();
+    assert_eq!(b.inputs[0].value_reference, 3);
+    let e = Binding::by_name(d, &["vir_v"], &["position_m"])
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "FMU `MassSpring`: no variable `vir_v` for input `vir_v` (its inputs: force_n)"
+    );
+    // Unpacked below the temporary directory, and gone with the FMU.
+    let unpacked = fmu.dir().to_path_buf();
+    assert!(unpacked.join("modelDescription.xml").is_file());
+    drop(fmu);
+    assert!(!unpacked.exists());
+}
+
+#[test]
+fn a_file_that_is_no_fmu_is_refused_with_one_line_naming_it() {
+    let dir = scratch("fmu-bad");
+    let not_zip = dir.join("axis.fmu");
+    std::fs::write(&not_zip, "not a zip").unwrap();
+    let e = Fmu::open(&not_zip).unwrap_err().to_string();
+    assert!(
+        e.starts_with(&format!("{}: not an FMU archive", not_zip.display())),
+        "{e}"
+    );
+    assert_eq!(e.lines().count(), 1);
+    let missing = dir.join("none.fmu");
+    let e = Fmu::open(&missing).unwrap_err().to_string();
+    assert!(e.contains("none.fmu"), "{e}");
+}
+
+/// FMI's spelling of a causality ("calculated parameter" → "calculatedParameter").
+fn camel(words: &str) -> String {
+    let mut out = String::new();
+    for (i, w) in words.split(' ').enumerate() {
+        if i == 0 {
+            out.push_str(w);
+        } else {
+            let mut c = w.chars();
+            if let Some(first) = c.next() {
+                out.extend(first.to_uppercase());
+                out.push_str(c.as_str());
+            }
+        }
+    }
+    out
+}
