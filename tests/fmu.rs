@@ -114,6 +114,111 @@ fn an_fmu_built_by_pythonfmu_reads_as_fmpy_reads_it() {
     assert!(!unpacked.exists());
 }
 
+/// The FMU's library is PythonFMU's: it embeds the Python interpreter, whose library a host
+/// that is no Python process loads first, its symbols global (FMPy, being Python, has it).
+fn load_libpython() -> libloading::os::unix::Library {
+    let out = Command::new("python3")
+        .args([
+            "-c",
+            "import os, sysconfig; print(os.path.join(sysconfig.get_config_var('LIBDIR'), sysconfig.get_config_var('LDLIBRARY')))",
+        ])
+        .output()
+        .expect("python3");
+    let path = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    // SAFETY: the interpreter's own library, loaded once for the test process.
+    unsafe {
+        libloading::os::unix::Library::open(
+            Some(&path),
+            libloading::os::unix::RTLD_NOW | libloading::os::unix::RTLD_GLOBAL,
+        )
+    }
+    .unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// Stepped by hil at 1 ms with a constant force and a parameter set at start, the FMU's
+/// outputs equal FMPy's simulation of it, step for step.
+#[test]
+fn an_fmu_built_by_pythonfmu_steps_as_fmpy_simulates_it() {
+    let _python = load_libpython();
+    let dir = scratch("fmu-step");
+    let path = mass_spring_fmu(&dir);
+    let fmu = Fmu::open(&path).unwrap_or_else(|e| panic!("{e}"));
+    let b = Binding::new(
+        &fmu.description,
+        &[("force_n", "force_n")],
+        &[
+            ("position_m", "position_m"),
+            ("velocity_m_s", "velocity_m_s"),
+        ],
+        &[("mass_kg", 3.0)],
+    )
+    .unwrap();
+    let mut instance =
+        hil_fmu::fmi2::Instance::new(&fmu, "plant").unwrap_or_else(|e| panic!("{e}"));
+    let (p, v) = &b.parameters[0];
+    instance.set_real(&[p.value_reference], &[*v]).unwrap();
+    instance.initialize().unwrap();
+    let refs: Vec<u32> = b.outputs.iter().map(|o| o.value_reference).collect();
+    let (h, steps) = (1e-3, 1000);
+    let mut ours = Vec::new();
+    let mut y = [0.0; 2];
+    for k in 0..steps {
+        instance
+            .set_real(&[b.inputs[0].value_reference], &[1.0])
+            .unwrap();
+        instance
+            .do_step(k as f64 * h, h)
+            .unwrap_or_else(|e| panic!("{e}"));
+        instance.get_real(&refs, &mut y).unwrap();
+        ours.push(y);
+    }
+    drop(instance);
+    let out = Command::new("python3")
+        .arg(repo_file("tests/python/fmu_simulate.py"))
+        .arg(&path)
+        .args([
+            "force_n",
+            "1.0",
+            "0.001",
+            "1.0",
+            "position_m,velocity_m_s",
+            "mass_kg=3.0",
+        ])
+        .output()
+        .expect("python3 with fmpy");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let fmpy: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON from FMPy");
+    let column = |name: &str| -> Vec<f64> {
+        fmpy[name]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let (position, velocity) = (column("position_m"), column("velocity_m_s"));
+    // FMPy records the outputs at t = 0 and after every step.
+    assert_eq!(position.len(), steps + 1);
+    let mut worst = 0.0f64;
+    for (k, y) in ours.iter().enumerate() {
+        for (ours, theirs) in [(y[0], position[k + 1]), (y[1], velocity[k + 1])] {
+            let scale = theirs.abs().max(1e-12);
+            worst = worst.max((ours - theirs).abs() / scale);
+        }
+    }
+    println!(
+        "largest relative difference to FMPy over {steps} steps: {worst:e}; position at 1 s {:.6} m",
+        ours[steps - 1][0]
+    );
+    assert!(worst <= 1e-12, "{worst}");
+    // The force moved the mass: 1 N on 50 N/m settles towards 2 cm.
+    assert!(ours[steps - 1][0] > 0.01, "{:?}", ours[steps - 1]);
+}
+
 #[test]
 fn a_file_that_is_no_fmu_is_refused_with_one_line_naming_it() {
     let dir = scratch("fmu-bad");

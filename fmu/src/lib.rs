@@ -6,6 +6,7 @@
 
 pub mod binding;
 pub mod description;
+pub mod fmi2;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};

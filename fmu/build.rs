@@ -1,0 +1,6 @@
+fn main() {
+    println!("cargo:rerun-if-changed=c/logger.c");
+    cc::Build::new()
+        .file("c/logger.c")
+        .compile("hil_fmi2_logger");
+}

@@ -1,0 +1,343 @@
+//! An FMI 2.0 co-simulation instance (FMI 2.0 §4): the FMU's shared library loaded, its
+//! functions resolved by their standard names, and the calls a fixed-step loop makes —
+//! instantiate, set up the experiment, set parameters, initialise, then per step set the
+//! inputs, `fmi2DoStep` and get the outputs. A call that does not return `fmi2OK` (or
+//! `fmi2Warning`) is an error naming the call, the status and the model's last log message.
+
+use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::path::Path;
+use std::sync::Mutex;
+
+use crate::{Fmu, FmuError};
+
+type Component = *mut c_void;
+type Status = c_int;
+type ValueReference = c_uint;
+
+const OK: Status = 0;
+const WARNING: Status = 1;
+const CO_SIMULATION: c_int = 1;
+
+fn status_name(status: Status) -> &'static str {
+    match status {
+        0 => "fmi2OK",
+        1 => "fmi2Warning",
+        2 => "fmi2Discard",
+        3 => "fmi2Error",
+        4 => "fmi2Fatal",
+        5 => "fmi2Pending",
+        _ => "an unknown status",
+    }
+}
+
+/// `fmi2CallbackFunctions` (fmi2FunctionTypes.h).
+#[repr(C)]
+struct Callbacks {
+    logger:
+        unsafe extern "C" fn(*mut c_void, *const c_char, Status, *const c_char, *const c_char, ...),
+    allocate_memory: unsafe extern "C" fn(usize, usize) -> *mut c_void,
+    free_memory: unsafe extern "C" fn(*mut c_void),
+    step_finished: Option<unsafe extern "C" fn(*mut c_void, Status)>,
+    component_environment: *mut c_void,
+}
+
+unsafe extern "C" {
+    /// `c/logger.c`: formats the message and calls [`hil_fmi2_log`].
+    fn hil_fmi2_logger(
+        environment: *mut c_void,
+        instance: *const c_char,
+        status: Status,
+        category: *const c_char,
+        message: *const c_char,
+        ...
+    );
+}
+
+unsafe extern "C" fn allocate(n: usize, size: usize) -> *mut c_void {
+    // SAFETY: calloc with the sizes the model asks for; it returns null or zeroed memory.
+    unsafe { libc::calloc(n, size) }
+}
+
+unsafe extern "C" fn free(memory: *mut c_void) {
+    // SAFETY: memory that `allocate` gave (or null).
+    unsafe { libc::free(memory) }
+}
+
+/// What the model logged, newest last (a bounded number kept).
+#[derive(Default)]
+struct Log(Mutex<Vec<String>>);
+
+const LOG_KEPT: usize = 32;
+
+/// The model's log, formatted: kept for what an error says.
+///
+/// # Safety
+/// `environment` is the [`Log`] this module gave `fmi2Instantiate`; the strings are null or
+/// NUL-terminated, as FMI 2.0 requires.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn hil_fmi2_log(
+    environment: *mut c_void,
+    _instance: *const c_char,
+    status: Status,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    if environment.is_null() {
+        return;
+    }
+    // SAFETY: see above.
+    let (log, text, category) = unsafe {
+        let text = |p: *const c_char| {
+            if p.is_null() {
+                String::new()
+            } else {
+                CStr::from_ptr(p).to_string_lossy().into_owned()
+            }
+        };
+        (&*(environment as *const Log), text(message), text(category))
+    };
+    if let Ok(mut lines) = log.0.lock() {
+        if lines.len() == LOG_KEPT {
+            lines.remove(0);
+        }
+        lines.push(format!("[{} {category}] {text}", status_name(status)));
+    }
+}
+
+/// The functions of an FMI 2.0 co-simulation library.
+struct Functions {
+    instantiate: unsafe extern "C" fn(
+        *const c_char,
+        c_int,
+        *const c_char,
+        *const c_char,
+        *const Callbacks,
+        c_int,
+        c_int,
+    ) -> Component,
+    setup_experiment: unsafe extern "C" fn(Component, c_int, f64, f64, c_int, f64) -> Status,
+    enter_initialization_mode: unsafe extern "C" fn(Component) -> Status,
+    exit_initialization_mode: unsafe extern "C" fn(Component) -> Status,
+    set_real: unsafe extern "C" fn(Component, *const ValueReference, usize, *const f64) -> Status,
+    get_real: unsafe extern "C" fn(Component, *const ValueReference, usize, *mut f64) -> Status,
+    do_step: unsafe extern "C" fn(Component, f64, f64, c_int) -> Status,
+    terminate: unsafe extern "C" fn(Component) -> Status,
+    free_instance: unsafe extern "C" fn(Component),
+}
+
+/// A running co-simulation instance; freed (after `fmi2Terminate`) when dropped. It stays on
+/// the thread that made it: FMI 2.0 does not say an instance may move between threads.
+pub struct Instance {
+    component: Component,
+    functions: Functions,
+    model: String,
+    log: Box<Log>,
+    /// Must outlive the instance (FMI 2.0 §2.1.5).
+    _callbacks: Box<Callbacks>,
+    terminated: bool,
+    // Last: the library is unloaded after everything that points into it.
+    _library: libloading::Library,
+}
+
+impl Instance {
+    /// Loads `fmu`'s co-simulation library and instantiates it (`fmi2Instantiate`, then
+    /// `fmi2SetupExperiment` from t = 0), ready for parameters and initialisation.
+    pub fn new(fmu: &Fmu, name: &str) -> Result<Instance, FmuError> {
+        let d = &fmu.description;
+        let model = d.model_name.clone();
+        let refuse = |message: String| FmuError::Binding {
+            model: model.clone(),
+            message,
+        };
+        let Some(cs) = &d.co_simulation else {
+            return Err(refuse(
+                "has no co-simulation interface (model exchange is not run yet)".into(),
+            ));
+        };
+        let path = fmu.library(cs);
+        // SAFETY: loading the FMU's library runs its initialisers; an FMU is code the user
+        // chose to run in the plant's place.
+        let library = unsafe { libloading::Library::new(&path) }
+            .map_err(|e| refuse(format!("cannot load {}: {e}", path.display())))?;
+        let functions = resolve(&library, &refuse)?;
+        let log = Box::<Log>::default();
+        let callbacks = Box::new(Callbacks {
+            logger: hil_fmi2_logger,
+            allocate_memory: allocate,
+            free_memory: free,
+            step_finished: None,
+            component_environment: (&*log as *const Log).cast_mut().cast(),
+        });
+        let c = |s: &str| CString::new(s).map_err(|_| refuse(format!("`{s}` holds a NUL byte")));
+        let resources = c(&resource_uri(&fmu.dir().join("resources")))?;
+        let (instance_name, token) = (c(name)?, c(&d.token)?);
+        // SAFETY: the arguments are NUL-terminated strings and callbacks that live as long as
+        // the instance.
+        let component = unsafe {
+            (functions.instantiate)(
+                instance_name.as_ptr(),
+                CO_SIMULATION,
+                token.as_ptr(),
+                resources.as_ptr(),
+                &*callbacks,
+                0,
+                0,
+            )
+        };
+        let mut instance = Instance {
+            component,
+            functions,
+            model,
+            log,
+            _callbacks: callbacks,
+            terminated: true,
+            _library: library,
+        };
+        if component.is_null() {
+            return Err(instance.failed("fmi2Instantiate", None));
+        }
+        instance.terminated = false;
+        // SAFETY: a live component.
+        let status =
+            unsafe { (instance.functions.setup_experiment)(component, 0, 0.0, 0.0, 0, 0.0) };
+        instance.check("fmi2SetupExperiment", status)?;
+        Ok(instance)
+    }
+
+    /// `fmi2SetReal` (parameters before initialisation, inputs before each step).
+    pub fn set_real(&mut self, refs: &[ValueReference], values: &[f64]) -> Result<(), FmuError> {
+        let n = refs.len().min(values.len());
+        // SAFETY: `n` value references and values.
+        let status =
+            unsafe { (self.functions.set_real)(self.component, refs.as_ptr(), n, values.as_ptr()) };
+        self.check("fmi2SetReal", status)
+    }
+
+    /// `fmi2GetReal` into `values`.
+    pub fn get_real(
+        &mut self,
+        refs: &[ValueReference],
+        values: &mut [f64],
+    ) -> Result<(), FmuError> {
+        let n = refs.len().min(values.len());
+        // SAFETY: room for `n` values.
+        let status = unsafe {
+            (self.functions.get_real)(self.component, refs.as_ptr(), n, values.as_mut_ptr())
+        };
+        self.check("fmi2GetReal", status)
+    }
+
+    /// `fmi2EnterInitializationMode` and `fmi2ExitInitializationMode`.
+    pub fn initialize(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
+        self.check("fmi2EnterInitializationMode", status)?;
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
+        self.check("fmi2ExitInitializationMode", status)
+    }
+
+    /// One communication step `[t, t + h)`.
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.do_step)(self.component, t, h, 1) };
+        if status == OK || status == WARNING {
+            return Ok(());
+        }
+        Err(self.failed("fmi2DoStep", Some((status, t))))
+    }
+
+    fn check(&self, call: &'static str, status: Status) -> Result<(), FmuError> {
+        if status == OK || status == WARNING {
+            Ok(())
+        } else {
+            Err(self.failed(call, Some((status, f64::NAN))))
+        }
+    }
+
+    fn failed(&self, call: &'static str, status: Option<(Status, f64)>) -> FmuError {
+        let last = self
+            .log
+            .0
+            .lock()
+            .ok()
+            .and_then(|l| l.last().cloned())
+            .map(|m| format!(": {m}"))
+            .unwrap_or_default();
+        let what = match status {
+            None => "returned no instance".to_string(),
+            Some((s, t)) if t.is_finite() => format!("at t = {t} s returned {}", status_name(s)),
+            Some((s, _)) => format!("returned {}", status_name(s)),
+        };
+        FmuError::Binding {
+            model: self.model.clone(),
+            message: format!("{call} {what}{last}"),
+        }
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        if self.component.is_null() {
+            return;
+        }
+        // SAFETY: a live component, terminated once and freed once.
+        unsafe {
+            if !self.terminated {
+                (self.functions.terminate)(self.component);
+            }
+            (self.functions.free_instance)(self.component);
+        }
+    }
+}
+
+/// The library's functions by their standard names (a binary FMU exports them unprefixed).
+fn resolve(
+    library: &libloading::Library,
+    refuse: &impl Fn(String) -> FmuError,
+) -> Result<Functions, FmuError> {
+    macro_rules! get {
+        ($name:literal) => {{
+            // SAFETY: the symbol has the type FMI 2.0 gives the function of that name.
+            let symbol = unsafe { library.get(concat!($name, "\0").as_bytes()) }
+                .map_err(|e| refuse(format!("its library has no {}: {e}", $name)))?;
+            *symbol
+        }};
+    }
+    Ok(Functions {
+        instantiate: get!("fmi2Instantiate"),
+        setup_experiment: get!("fmi2SetupExperiment"),
+        enter_initialization_mode: get!("fmi2EnterInitializationMode"),
+        exit_initialization_mode: get!("fmi2ExitInitializationMode"),
+        set_real: get!("fmi2SetReal"),
+        get_real: get!("fmi2GetReal"),
+        do_step: get!("fmi2DoStep"),
+        terminate: get!("fmi2Terminate"),
+        free_instance: get!("fmi2FreeInstance"),
+    })
+}
+
+/// `file:///…` of a directory, as `fmi2Instantiate` takes the FMU's resources.
+fn resource_uri(dir: &Path) -> String {
+    let mut uri = String::from("file://");
+    for b in dir.to_string_lossy().bytes() {
+        match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => {
+                uri.push(b as char)
+            }
+            _ => uri.push_str(&format!("%{b:02X}")),
+        }
+    }
+    uri
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_resource_directory_is_a_file_uri() {
+        assert_eq!(
+            super::resource_uri(std::path::Path::new("/tmp/hil fmu/resources")),
+            "file:///tmp/hil%20fmu/resources"
+        );
+    }
+}
