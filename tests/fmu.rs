@@ -99,7 +99,10 @@ fn an_fmu_built_by_pythonfmu_reads_as_fmpy_reads_it() {
         &[("mass_kg", 3.0)],
     )
     .unwrap();
-    assert_eq!(b.inputs[0].value_reference, 3);
+    assert_eq!(
+        b.inputs[0].value_reference,
+        d.variable("force_n").unwrap().value_reference
+    );
     let e = Binding::by_name(d, &["vir_v"], &["position_m"])
         .unwrap_err()
         .to_string();
@@ -112,6 +115,14 @@ fn an_fmu_built_by_pythonfmu_reads_as_fmpy_reads_it() {
     assert!(unpacked.join("modelDescription.xml").is_file());
     drop(fmu);
     assert!(!unpacked.exists());
+}
+
+/// One embedded Python interpreter serves every PythonFMU instance of this process: the
+/// tests that step one here take turns.
+static ONE_INTERPRETER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_INTERPRETER.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The FMU's library is PythonFMU's: it embeds the Python interpreter, whose library a host
@@ -139,6 +150,7 @@ fn load_libpython() -> libloading::os::unix::Library {
 /// outputs equal FMPy's simulation of it, step for step.
 #[test]
 fn an_fmu_built_by_pythonfmu_steps_as_fmpy_simulates_it() {
+    let _serial = one_at_a_time();
     let _python = load_libpython();
     let dir = scratch("fmu-step");
     let path = mass_spring_fmu(&dir);
@@ -217,6 +229,171 @@ fn an_fmu_built_by_pythonfmu_steps_as_fmpy_simulates_it() {
     assert!(worst <= 1e-12, "{worst}");
     // The force moved the mass: 1 N on 50 N/m settles towards 2 cm.
     assert!(ours[steps - 1][0] > 0.01, "{:?}", ours[steps - 1]);
+}
+
+/// The Python interpreter's library, which PythonFMU's binaries expect their host to have.
+fn libpython_path() -> String {
+    let out = Command::new("python3")
+        .args([
+            "-c",
+            "import os, sysconfig; print(os.path.join(sysconfig.get_config_var('LIBDIR'), sysconfig.get_config_var('LDLIBRARY')))",
+        ])
+        .output()
+        .expect("python3");
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+/// The FMU as the plant of a loop (`[plant] kind = "fmu"`): the rig's input `vir_v` drives its
+/// force, its position is the rig's sensor; the plant process loads it and steps it once a
+/// tick. The recording is what the FMU gives for the recorded commands, stepped in this
+/// process, sample for sample; an FMU whose variables do not match the rig's is refused by
+/// name before anything starts.
+#[test]
+fn an_fmu_built_by_pythonfmu_is_the_plant_of_a_loop() {
+    let dir = scratch("fmu-loop");
+    let path = mass_spring_fmu(&dir);
+    let config = dir.join("fmu.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nhost_libraries = [\"{}\"]\n\
+             [plant.inputs]\nvir_v = \"force_n\"\n[plant.parameters]\nmass_kg = 20.0\n",
+            path.display(),
+            libpython_path()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let name = loop_name("fmu-loop");
+    hil_ok(&[
+        "up",
+        "--config",
+        config.to_str().unwrap(),
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "2000",
+        "--loop",
+        &name,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let s = summary(&out);
+    assert_eq!(s["ticks"], 2000);
+    assert_eq!(s["lost"], 0);
+    let rec = recording(&out.join("run.mcap"));
+    let command = rec
+        .channel("command")
+        .unwrap()
+        .column("vir_v")
+        .unwrap()
+        .to_vec();
+    let sensor = rec
+        .channel("sensor")
+        .unwrap()
+        .column("position_m")
+        .unwrap()
+        .to_vec();
+    assert_eq!(command.len(), 2000);
+    // The same FMU stepped here with the commands the loop recorded.
+    let _serial = one_at_a_time();
+    let _python = load_libpython();
+    let fmu = Fmu::open(&path).unwrap();
+    let b = Binding::new(
+        &fmu.description,
+        &[("vir_v", "force_n")],
+        &[("position_m", "position_m")],
+        &[("mass_kg", 20.0)],
+    )
+    .unwrap();
+    let mut instance = hil_fmu::fmi2::Instance::new(&fmu, "replay").unwrap();
+    instance
+        .set_real(&[b.parameters[0].0.value_reference], &[20.0])
+        .unwrap();
+    instance.initialize().unwrap();
+    let (input, output) = (b.inputs[0].value_reference, b.outputs[0].value_reference);
+    let mut y = [0.0];
+    for (k, u) in command.iter().enumerate() {
+        instance.get_real(&[output], &mut y).unwrap();
+        assert_eq!(y[0].to_bits(), sensor[k].to_bits(), "sensor {k}");
+        instance.set_real(&[input], &[*u]).unwrap();
+        instance.do_step(k as f64 * 1e-3, 1e-3).unwrap();
+    }
+    let moved = sensor.iter().cloned().fold(f64::MIN, f64::max);
+    println!("the FMU's mass moved to {moved:.4} m under the cascade");
+    assert!(moved > 1e-3, "{moved}");
+
+    // By name alone (`hil up --plant fmu --fmu FILE`): the rig's `vir_v` is no variable of it.
+    let refused = hil(&[
+        "up",
+        "--plant",
+        "fmu",
+        "--fmu",
+        path.to_str().unwrap(),
+        "--ticks",
+        "10",
+        "--loop",
+        &loop_name("fmu-names"),
+        "--quiet",
+        "--out",
+        dir.join("names").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        err.contains(
+            "FMU `MassSpring`: no variable `vir_v` for input `vir_v` (its inputs: force_n)"
+        ),
+        "{err}"
+    );
+}
+
+/// A model that fails a step (its `fmi2DoStep` answers `fmi2Discard`) ends the loop with one
+/// line naming the FMU, the call and the time, and the ticks before it are recorded.
+#[test]
+fn an_fmu_step_that_fails_ends_the_loop_with_one_line_and_a_complete_recording() {
+    let dir = scratch("fmu-fails");
+    let path = mass_spring_fmu(&dir);
+    let config = dir.join("fmu.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nhost_libraries = [\"{}\"]\n\
+             [plant.inputs]\nvir_v = \"force_n\"\n[plant.parameters]\nfail_after_s = 0.5\n",
+            path.display(),
+            libpython_path()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let failed = hil(&[
+        "up",
+        "--config",
+        config.to_str().unwrap(),
+        "--scenario",
+        "p2p",
+        "--ticks",
+        "2000",
+        "--loop",
+        &loop_name("fmu-fails"),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&failed.stderr);
+    assert_eq!(failed.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("FMU `MassSpring`: fmi2DoStep at t = 0.5 s returned fmi2Discard"),
+        "{err}"
+    );
+    let rec = recording(&out.join("run.mcap"));
+    assert!(rec.has_summary, "the recording is finalised");
+    let ticks = rec.channel("sensor").unwrap().ticks.len();
+    assert_eq!(
+        ticks, 501,
+        "ticks 0 to 500: the one whose step failed is recorded too"
+    );
 }
 
 #[test]

@@ -108,6 +108,9 @@ enum PlantKind {
     Bridge,
     /// The program of the user's that the loop file's `[plant] kind = "process"` names.
     Process,
+    /// A model of the user's as an FMU: `--fmu FILE`, or the loop file's `[plant] kind =
+    /// "fmu"`.
+    Fmu,
 }
 
 #[derive(clap::Args, Debug)]
@@ -147,6 +150,10 @@ struct UpArgs {
     /// (sets [drive] esi).
     #[arg(long, value_name = "FILE")]
     esi: Option<PathBuf>,
+    /// The FMU in the plant's place (sets [plant] kind = "fmu", path): the rig's signals bind
+    /// to its variables of the same names unless the file's [plant] says otherwise.
+    #[arg(long, value_name = "FILE")]
+    fmu: Option<PathBuf>,
     /// Run without the logger process (no recording).
     #[arg(long)]
     no_logger: bool,
@@ -332,11 +339,17 @@ fn cmd_up(args: UpArgs) -> anyhow::Result<ExitCode> {
 /// three (without the flag a file's `[plant]` program runs, and its `[drive]` waits for
 /// `--plant bridge`).
 fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
-    let kind = args.plant.unwrap_or(if file.plant.is_empty() {
+    let file_fmu = file.plant.get("kind").and_then(|k| k.as_str()) == Some("fmu");
+    let kind = args.plant.unwrap_or(if args.fmu.is_some() || file_fmu {
+        PlantKind::Fmu
+    } else if file.plant.is_empty() {
         PlantKind::Sim
     } else {
         PlantKind::Process
     });
+    if kind != PlantKind::Fmu && args.fmu.is_some() {
+        return Err(BadInput("--fmu needs --plant fmu".to_string()));
+    }
     if kind != PlantKind::Bridge
         && (args.drive.is_some() || args.on_fault.is_some() || args.esi.is_some())
     {
@@ -362,6 +375,28 @@ fn choose_plant(args: &UpArgs, file: &mut LoopFile) -> Result<(), BadInput> {
                 file.simulated_drive = drive;
             }
             file.plant.clear();
+        }
+        PlantKind::Fmu => {
+            if let Some(path) = &args.fmu {
+                // The plant process may run elsewhere than this directory: the whole path.
+                let path = std::fs::canonicalize(path)
+                    .map_err(|e| BadInput(format!("--fmu {}: {e}", path.display())))?;
+                if !file_fmu {
+                    file.plant.clear();
+                    file.plant
+                        .insert("kind".into(), toml::Value::String("fmu".into()));
+                }
+                file.plant.insert(
+                    "path".into(),
+                    toml::Value::String(path.display().to_string()),
+                );
+            } else if !file_fmu {
+                return Err(BadInput(
+                    "--plant fmu needs --fmu FILE, or a [plant] section with kind = \"fmu\" in the loop file"
+                        .to_string(),
+                ));
+            }
+            file.drive.clear();
         }
         PlantKind::Process => {
             if file.plant.is_empty() {

@@ -48,13 +48,59 @@ pub enum PlantConfig {
     /// A program of the user's, clock master of the loop through the node library.
     #[serde(rename = "process")]
     Process(UserProcess),
+    /// A model of the user's as an FMU, run by the plant process.
+    #[serde(rename = "fmu")]
+    Fmu(FmuPlant),
 }
 
 impl PlantConfig {
     pub fn process(&self) -> Option<&UserProcess> {
         match self {
             PlantConfig::Process(p) => Some(p),
+            PlantConfig::Fmu(_) => None,
         }
+    }
+
+    pub fn fmu(&self) -> Option<&FmuPlant> {
+        match self {
+            PlantConfig::Fmu(f) => Some(f),
+            PlantConfig::Process(_) => None,
+        }
+    }
+}
+
+/// `[plant] kind = "fmu"`: the FMU, and which of its variables are the rig's signals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FmuPlant {
+    /// The FMU file, relative to where `hil up` runs.
+    pub path: String,
+    /// The rig's input → the FMU's input variable; an input not listed is the variable of
+    /// its own name.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub inputs: BTreeMap<String, String>,
+    /// The rig's sensor signal → the FMU's output variable, likewise.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub outputs: BTreeMap<String, String>,
+    /// The FMU's parameters set before it is initialised.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub parameters: BTreeMap<String, f64>,
+    /// Shared libraries the FMU's binary expects its host to have loaded, loaded first with
+    /// their symbols global (PythonFMU's binary needs the Python interpreter's library).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub host_libraries: Vec<String>,
+}
+
+impl FmuPlant {
+    /// The rig's signals (`names`) with the FMU variable each binds to.
+    pub fn bind<'a>(
+        names: &'a [String],
+        table: &'a BTreeMap<String, String>,
+    ) -> Vec<(&'a str, &'a str)> {
+        names
+            .iter()
+            .map(|n| (n.as_str(), table.get(n).map_or(n.as_str(), String::as_str)))
+            .collect()
     }
 }
 
@@ -313,6 +359,36 @@ impl Plan {
                 config.scenario.name(),
                 fed.join(", ")
             )));
+        }
+        let fmu = config.plant.as_ref().and_then(PlantConfig::fmu);
+        if fmu.is_some() && !fed.is_empty() {
+            return Err(PlanError(format!(
+                "scenario `{}` feeds {} into the simulated plant; an FMU in its place takes only \
+                 the loop's command (choose a scenario without disturbance inputs)",
+                config.scenario.name(),
+                fed.join(", ")
+            )));
+        }
+        if let Some(fmu) = fmu {
+            let names =
+                |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();
+            let inputs = config.loop_inputs();
+            for (table, names, what) in [
+                (&fmu.inputs, inputs, "input"),
+                (&fmu.outputs, names(&rig.sensor), "sensor signal"),
+            ] {
+                if let Some(stray) = table.keys().find(|k| !names.contains(k)) {
+                    return Err(PlanError(format!(
+                        "[plant] {what} `{stray}`: the rig has no such {what} (it has {})",
+                        names.join(", ")
+                    )));
+                }
+            }
+            if fmu.path.is_empty() {
+                return Err(PlanError(
+                    "[plant] path: the FMU file, e.g. \"axis.fmu\"".into(),
+                ));
+            }
         }
         if let Some(drive) = &config.drive {
             let names =

@@ -15,6 +15,8 @@ use hil_runtime::master::{self, MasterSetup, SideError};
 use hil_runtime::model::{ModelSide, PlantModel};
 use hil_sim::servo::{DriveLoops, ServoTuning, SetPoint};
 
+mod fmu_model;
+
 #[derive(Parser, Debug)]
 #[command(version, about = "Plant process of a hil loop (the clock master)")]
 struct Cli {
@@ -33,13 +35,17 @@ fn main() -> ExitCode {
 fn run(cli: &Cli) -> anyhow::Result<()> {
     let plan = Plan::load(&cli.loop_args).map_err(BadInput::from_display)?;
     if let Some(plant) = &plan.config.plant {
-        return Err(BadInput(format!(
-            "[plant] kind = \"{}\" stands in the plant's place; `hil up` starts it, not hil-plant",
-            match plant {
-                hil_plan::PlantConfig::Process(_) => "process",
-            }
-        ))
-        .into());
+        let Some(fmu) = plant.fmu() else {
+            return Err(BadInput(
+                "[plant] kind = \"process\" stands in the plant's place; `hil up` starts it, not hil-plant"
+                    .into(),
+            )
+            .into());
+        };
+        let mut model = fmu_model::FmuModel::open(&plan, fmu)?;
+        let setup = MasterSetup::from_plan(&plan, Role::Plant, &cli.master);
+        master::run(&setup, &cli.master, &mut ModelSide::new(&plan, &mut model))?;
+        return Ok(());
     }
     let settings = plan.settings();
     let plant = hil_sim::build(

@@ -16,6 +16,10 @@ class MassSpring(Fmi2Slave):
         self.force_n = 0.0
         self.position_m = 0.0
         self.velocity_m_s = 0.0
+        # A model that gives up (its step returns false) from this time on: how a user's
+        # model that leaves its valid range fails.
+        self.fail_after_s = 1e9
+        self.register_variable(Real("fail_after_s", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
         self.register_variable(Real("mass_kg", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
         self.register_variable(Real("stiffness_n_m", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
         self.register_variable(Real("damping_n_s_m", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
@@ -24,6 +28,8 @@ class MassSpring(Fmi2Slave):
         self.register_variable(Real("velocity_m_s", causality=Fmi2Causality.output))
 
     def do_step(self, current_time, step_size):
+        if current_time >= self.fail_after_s:
+            return False
         a = (self.force_n - self.stiffness_n_m * self.position_m - self.damping_n_s_m * self.velocity_m_s) / self.mass_kg
         self.velocity_m_s += a * step_size
         self.position_m += self.velocity_m_s * step_size
