@@ -243,6 +243,27 @@ fn libpython_path() -> String {
     String::from_utf8_lossy(&out.stdout).trim().to_string()
 }
 
+/// A loop file whose plant is the FMU at `path`: the rig's `vir_v` drives its force, its
+/// `parameters` (TOML lines) set at start, the interpreter's library loaded for it.
+fn fmu_loop_file(
+    dir: &std::path::Path,
+    path: &std::path::Path,
+    parameters: &str,
+) -> std::path::PathBuf {
+    let config = dir.join("fmu.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nhost_libraries = [\"{}\"]\n\
+             [plant.inputs]\nvir_v = \"force_n\"\n[plant.parameters]\n{parameters}\n",
+            path.display(),
+            libpython_path()
+        ),
+    )
+    .unwrap();
+    config
+}
+
 /// The FMU as the plant of a loop (`[plant] kind = "fmu"`): the rig's input `vir_v` drives its
 /// force, its position is the rig's sensor; the plant process loads it and steps it once a
 /// tick. The recording is what the FMU gives for the recorded commands, stepped in this
@@ -252,17 +273,7 @@ fn libpython_path() -> String {
 fn an_fmu_built_by_pythonfmu_is_the_plant_of_a_loop() {
     let dir = scratch("fmu-loop");
     let path = mass_spring_fmu(&dir);
-    let config = dir.join("fmu.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nhost_libraries = [\"{}\"]\n\
-             [plant.inputs]\nvir_v = \"force_n\"\n[plant.parameters]\nmass_kg = 20.0\n",
-            path.display(),
-            libpython_path()
-        ),
-    )
-    .unwrap();
+    let config = fmu_loop_file(&dir, &path, "mass_kg = 20.0");
     let out = dir.join("run");
     let name = loop_name("fmu-loop");
     hil_ok(&[
@@ -355,17 +366,7 @@ fn an_fmu_built_by_pythonfmu_is_the_plant_of_a_loop() {
 fn an_fmu_step_that_fails_ends_the_loop_with_one_line_and_a_complete_recording() {
     let dir = scratch("fmu-fails");
     let path = mass_spring_fmu(&dir);
-    let config = dir.join("fmu.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nhost_libraries = [\"{}\"]\n\
-             [plant.inputs]\nvir_v = \"force_n\"\n[plant.parameters]\nfail_after_s = 0.5\n",
-            path.display(),
-            libpython_path()
-        ),
-    )
-    .unwrap();
+    let config = fmu_loop_file(&dir, &path, "fail_after_s = 0.5");
     let out = dir.join("run");
     let failed = hil(&[
         "up",
