@@ -24,23 +24,29 @@ fn mass_spring_fmu(dir: &std::path::Path) -> std::path::PathBuf {
     dir.join("MassSpring.fmu")
 }
 
+/// What a script of `tests/python/` that runs FMPy on the FMU at `path` printed, as JSON.
+fn fmpy(script: &str, path: &std::path::Path, args: &[&str]) -> serde_json::Value {
+    let out = Command::new("python3")
+        .arg(repo_file(&format!("tests/python/{script}")))
+        .arg(path)
+        .args(args)
+        .output()
+        .expect("python3 with fmpy (tests/requirements.txt)");
+    assert!(
+        out.status.success(),
+        "{script}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON from FMPy")
+}
+
 #[test]
 fn an_fmu_built_by_pythonfmu_reads_as_fmpy_reads_it() {
     let dir = scratch("fmu-description");
     let path = mass_spring_fmu(&dir);
     let fmu = Fmu::open(&path).unwrap_or_else(|e| panic!("{e}"));
     let d = &fmu.description;
-    let out = Command::new("python3")
-        .arg(repo_file("tests/python/fmu_description.py"))
-        .arg(&path)
-        .output()
-        .expect("python3 with fmpy (tests/requirements.txt)");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let fmpy: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON from FMPy");
+    let fmpy = fmpy("fmu_description.py", &path, &[]);
     println!("FMPy: {fmpy}");
     assert_eq!(d.fmi_version, FmiVersion::V2);
     assert_eq!(fmpy["fmi_version"], "2.0");
@@ -128,14 +134,7 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 /// The FMU's library is PythonFMU's: it embeds the Python interpreter, whose library a host
 /// that is no Python process loads first, its symbols global (FMPy, being Python, has it).
 fn load_libpython() -> libloading::os::unix::Library {
-    let out = Command::new("python3")
-        .args([
-            "-c",
-            "import os, sysconfig; print(os.path.join(sysconfig.get_config_var('LIBDIR'), sysconfig.get_config_var('LDLIBRARY')))",
-        ])
-        .output()
-        .expect("python3");
-    let path = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    let path = libpython_path();
     // SAFETY: the interpreter's own library, loaded once for the test process.
     unsafe {
         libloading::os::unix::Library::open(
@@ -185,25 +184,18 @@ fn an_fmu_built_by_pythonfmu_steps_as_fmpy_simulates_it() {
         ours.push(y);
     }
     drop(instance);
-    let out = Command::new("python3")
-        .arg(repo_file("tests/python/fmu_simulate.py"))
-        .arg(&path)
-        .args([
+    let fmpy = fmpy(
+        "fmu_simulate.py",
+        &path,
+        &[
             "force_n",
             "1.0",
             "0.001",
             "1.0",
             "position_m,velocity_m_s",
             "mass_kg=3.0",
-        ])
-        .output()
-        .expect("python3 with fmpy");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
     );
-    let fmpy: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON from FMPy");
     let column = |name: &str| -> Vec<f64> {
         fmpy[name]
             .as_array()
