@@ -36,6 +36,13 @@ build() {
   cargo build --release $(printf -- '--bin %s ' "$@") || return
   link "$@"
 }
+# The rest, and the library that every FMU `hil export-fmu` writes carries (hil-lab finds it
+# beside itself).
+build_rest() {
+  build "${rest_bins[@]}" || return
+  cargo build --release -p hil-fmu-plant || return
+  link libhil_fmu_plant.so
+}
 
 wait_for_rest() {
   [ -f "$status" ] || { echo "hil: no background part of an install here ($status)" >&2; exit 1; }
@@ -61,7 +68,7 @@ esac
 if [ "$mode" = --rest ]; then
   # The background part: the lock is inherited from the part that started it.
   code=0
-  build "${rest_bins[@]}" || code=$?
+  build_rest || code=$?
   echo "$code" >"$status"
   [ "$code" = 0 ] && echo "hil: the install is finished: every binary is linked into $bindir"
   exit "$code"
@@ -73,7 +80,7 @@ mkdir -p "$bindir" "$target"
 build "${loop_bins[@]}"
 if [ "$mode" = --foreground ]; then
   echo "hil: the loop's binaries are linked into $bindir; building the drive bridge, the gateway, the viewer bridge (Rerun), the bench and the lab next" >&2
-  build "${rest_bins[@]}"
+  build_rest
   echo 0 >"$status"
   echo "hil: every binary is linked into $bindir" >&2
   exit 0

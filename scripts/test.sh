@@ -22,6 +22,7 @@ export PATH="$venv/bin:$PATH"
 # Rerun's CLI asks to send usage data; a test machine may have no network for it.
 rerun analytics disable >/dev/null 2>&1 || true
 # The binaries first: the tests run them as processes, and `cargo test` builds a binary only for
-# its own package's integration tests (hil-gateway, hil-drive-bridge, ... have none).
-cargo build --release --workspace --bins
+# its own package's integration tests (hil-gateway, hil-drive-bridge, ... have none); the
+# libraries too, for the FMU library that `hil export-fmu` packs.
+cargo build --release --workspace --bins --lib
 cargo test --release --workspace "$@"

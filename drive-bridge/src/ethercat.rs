@@ -624,6 +624,7 @@ impl PlantSide for EthercatDrive {
             deadline_misses: self.counts.not_sent,
             wake_lateness_ns: self.counts.cycle_late_ns,
             link: Some(LinkReport::Ethercat(self.counts.clone())),
+            model_step_ns: None,
         }
     }
 

@@ -437,6 +437,7 @@ impl PlantSide for Drive {
             deadline_misses: self.counts.drive_missed,
             wake_lateness_ns: self.counts.feedback_late_ns,
             link: Some(LinkReport::Udp(self.counts.clone())),
+            model_step_ns: None,
         }
     }
 

@@ -83,6 +83,33 @@ impl Binding {
     }
 }
 
+/// Of `names`, those for which the FMU has a 64-bit float variable of `causality` with the
+/// same name, with their places in `names`: what a loop gives or takes when the FMU has it
+/// (the truth of an exported rig, the disturbances it reads).
+pub fn present(
+    description: &ModelDescription,
+    names: &[String],
+    causality: Causality,
+) -> Vec<(usize, Bound)> {
+    names
+        .iter()
+        .enumerate()
+        .filter_map(|(i, name)| {
+            let v = description.variable(name)?;
+            (v.causality == causality && v.kind == VariableType::Real).then(|| {
+                (
+                    i,
+                    Bound {
+                        signal: name.clone(),
+                        variable: name.clone(),
+                        value_reference: v.value_reference,
+                    },
+                )
+            })
+        })
+        .collect()
+}
+
 /// "an input", "a parameter".
 fn with_article(word: &str) -> String {
     let vowel = word

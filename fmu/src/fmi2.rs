@@ -8,7 +8,7 @@ use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
 use std::path::Path;
 use std::sync::Mutex;
 
-use crate::{Fmu, FmuError};
+use crate::{CoSimulation, Fmu, FmuError};
 
 type Component = *mut c_void;
 type Status = c_int;
@@ -149,12 +149,7 @@ impl Instance {
             model: model.clone(),
             message,
         };
-        let Some(cs) = &d.co_simulation else {
-            return Err(refuse(
-                "has no co-simulation interface (model exchange is not run yet)".into(),
-            ));
-        };
-        let path = fmu.library(cs);
+        let path = fmu.co_simulation_library()?;
         // SAFETY: loading the FMU's library runs its initialisers; an FMU is code the user
         // chose to run in the plant's place.
         let library = unsafe { libloading::Library::new(&path) }
@@ -204,49 +199,6 @@ impl Instance {
         Ok(instance)
     }
 
-    /// `fmi2SetReal` (parameters before initialisation, inputs before each step).
-    pub fn set_real(&mut self, refs: &[ValueReference], values: &[f64]) -> Result<(), FmuError> {
-        let n = refs.len().min(values.len());
-        // SAFETY: `n` value references and values.
-        let status =
-            unsafe { (self.functions.set_real)(self.component, refs.as_ptr(), n, values.as_ptr()) };
-        self.check("fmi2SetReal", status)
-    }
-
-    /// `fmi2GetReal` into `values`.
-    pub fn get_real(
-        &mut self,
-        refs: &[ValueReference],
-        values: &mut [f64],
-    ) -> Result<(), FmuError> {
-        let n = refs.len().min(values.len());
-        // SAFETY: room for `n` values.
-        let status = unsafe {
-            (self.functions.get_real)(self.component, refs.as_ptr(), n, values.as_mut_ptr())
-        };
-        self.check("fmi2GetReal", status)
-    }
-
-    /// `fmi2EnterInitializationMode` and `fmi2ExitInitializationMode`.
-    pub fn initialize(&mut self) -> Result<(), FmuError> {
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
-        self.check("fmi2EnterInitializationMode", status)?;
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
-        self.check("fmi2ExitInitializationMode", status)
-    }
-
-    /// One communication step `[t, t + h)`.
-    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.do_step)(self.component, t, h, 1) };
-        if status == OK || status == WARNING {
-            return Ok(());
-        }
-        Err(self.failed("fmi2DoStep", Some((status, t))))
-    }
-
     fn check(&self, call: &'static str, status: Status) -> Result<(), FmuError> {
         if status == OK || status == WARNING {
             Ok(())
@@ -273,6 +225,51 @@ impl Instance {
             model: self.model.clone(),
             message: format!("{call} {what}{last}"),
         }
+    }
+}
+
+impl CoSimulation for Instance {
+    /// `fmi2SetReal` (parameters before initialisation, inputs before each step).
+    fn set_real(&mut self, refs: &[u32], values: &[f64]) -> Result<(), FmuError> {
+        let n = refs.len().min(values.len());
+        // SAFETY: `n` value references and values.
+        let status =
+            unsafe { (self.functions.set_real)(self.component, refs.as_ptr(), n, values.as_ptr()) };
+        self.check("fmi2SetReal", status)
+    }
+
+    /// `fmi2GetReal` into `values`.
+    fn get_real(
+        &mut self,
+        refs: &[u32],
+        values: &mut [f64],
+    ) -> Result<(), FmuError> {
+        let n = refs.len().min(values.len());
+        // SAFETY: room for `n` values.
+        let status = unsafe {
+            (self.functions.get_real)(self.component, refs.as_ptr(), n, values.as_mut_ptr())
+        };
+        self.check("fmi2GetReal", status)
+    }
+
+    /// `fmi2EnterInitializationMode` and `fmi2ExitInitializationMode`.
+    fn initialize(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
+        self.check("fmi2EnterInitializationMode", status)?;
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
+        self.check("fmi2ExitInitializationMode", status)
+    }
+
+    /// One communication step `[t, t + h)`.
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.do_step)(self.component, t, h, 1) };
+        if status == OK || status == WARNING {
+            return Ok(());
+        }
+        Err(self.failed("fmi2DoStep", Some((status, t))))
     }
 }
 

@@ -6,7 +6,9 @@
 
 pub mod binding;
 pub mod description;
+pub mod export;
 pub mod fmi2;
+pub mod fmi3;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -28,6 +30,26 @@ pub enum FmuError {
     },
     #[error("FMU `{model}`: {message}")]
     Binding { model: String, message: String },
+}
+
+/// A co-simulation instance of either FMI version, as a fixed-step loop drives it: parameters
+/// set, then initialised, then per step inputs set, one step, outputs read.
+pub trait CoSimulation {
+    /// Sets 64-bit floats (parameters before initialisation, inputs before each step).
+    fn set_real(&mut self, refs: &[u32], values: &[f64]) -> Result<(), FmuError>;
+    fn get_real(&mut self, refs: &[u32], values: &mut [f64]) -> Result<(), FmuError>;
+    /// Enters and exits initialisation mode, the experiment starting at t = 0.
+    fn initialize(&mut self) -> Result<(), FmuError>;
+    /// One communication step `[t, t + h)`.
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError>;
+}
+
+/// A co-simulation instance of `fmu` named `name`, of the FMI version its description gives.
+pub fn instantiate(fmu: &Fmu, name: &str) -> Result<Box<dyn CoSimulation>, FmuError> {
+    Ok(match fmu.description.fmi_version {
+        FmiVersion::V2 => Box::new(fmi2::Instance::new(fmu, name)?),
+        FmiVersion::V3 => Box::new(fmi3::Instance::new(fmu, name)?),
+    })
 }
 
 /// An FMU unpacked into a directory of its own, which goes with it.
@@ -79,17 +101,57 @@ impl Fmu {
         &self.dir.0
     }
 
-    /// The shared library of `interface` for this platform (64-bit Linux): FMI 2.0's
-    /// `binaries/linux64/`, FMI 3.0's `binaries/x86_64-linux/`.
-    pub fn library(&self, interface: &description::Interface) -> PathBuf {
-        let platform = match self.description.fmi_version {
+    /// The folder below `binaries/` of this platform (64-bit Linux): FMI 2.0's `linux64`,
+    /// FMI 3.0's `x86_64-linux`.
+    pub fn platform(&self) -> &'static str {
+        match self.description.fmi_version {
             FmiVersion::V2 => "linux64",
             FmiVersion::V3 => "x86_64-linux",
-        };
+        }
+    }
+
+    /// The shared library of `interface` for this platform.
+    pub fn library(&self, interface: &description::Interface) -> PathBuf {
         self.dir()
             .join("binaries")
-            .join(platform)
+            .join(self.platform())
             .join(format!("{}.so", interface.model_identifier))
+    }
+
+    /// The co-simulation library for this platform, refused in one line when the FMU has no
+    /// co-simulation interface or no binary for this platform (naming the ones it has).
+    pub fn co_simulation_library(&self) -> Result<PathBuf, FmuError> {
+        let refuse = |message: String| FmuError::Binding {
+            model: self.description.model_name.clone(),
+            message,
+        };
+        let Some(cs) = &self.description.co_simulation else {
+            return Err(refuse(
+                "has no co-simulation interface (model exchange is not run yet)".into(),
+            ));
+        };
+        let path = self.library(cs);
+        if path.is_file() {
+            return Ok(path);
+        }
+        let mut platforms: Vec<String> = std::fs::read_dir(self.dir().join("binaries"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        platforms.sort();
+        let has = if platforms.is_empty() {
+            "it has no binaries at all (a source-only FMU is not compiled here)".to_string()
+        } else {
+            format!("it has binaries for {}", platforms.join(", "))
+        };
+        Err(refuse(format!(
+            "has no binary for this platform (binaries/{}/{}.so): {has}",
+            self.platform(),
+            cs.model_identifier
+        )))
     }
 }
 

@@ -92,6 +92,13 @@ enum Commands {
     /// Feed a recording's sensor and reference streams into a controller process and compare
     /// its commands with the recorded ones (regression of a controller change).
     Replay(replay::ReplayArgs),
+    /// Write the plant of a rig as a co-simulation FMU (FMI 3.0 or 2.0), its parameters the
+    /// rig's (e.g. identified by `hil ident --write-plant`).
+    #[command(disable_help_flag = true)]
+    ExportFmu {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// Draw the standard views of a recording as PNG files.
     #[command(disable_help_flag = true)]
     Plot {
@@ -249,6 +256,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             run_product("hil-lab", "hil experiment", Some("experiment"), &args)
         }
         Commands::Plot { args } => run_product("hil-lab", "hil plot", Some("plot"), &args),
+        Commands::ExportFmu { args } => {
+            run_product("hil-lab", "hil export-fmu", Some("export-fmu"), &args)
+        }
         Commands::Replay(args) => replay::replay(&args),
         Commands::Set(args) => set::set(&args),
         Commands::Stop(args) => stop::stop(&args),

@@ -67,6 +67,9 @@ pub struct Summary {
     pub backpressure_events: u64,
     pub wake_lateness_ns: Percentiles,
     pub sensor_to_command_ns: Percentiles,
+    /// What the model in the plant's place took per tick (measure and advance).
+    #[serde(default)]
+    pub model_step_ns: Option<Percentiles>,
     pub realtime_note: Option<String>,
     /// Each process of this host's part, by role.
     #[serde(default)]
@@ -164,6 +167,15 @@ impl Summary {
                 l.p99_ns as f64 * 1e-3,
                 l.p999_ns as f64 * 1e-3,
                 l.max_ns as f64 * 1e-3
+            );
+        }
+        if let Some(m) = self.model_step_ns.as_ref().filter(|m| m.count > 0) {
+            println!(
+                "  plant model step   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+                m.p50_ns as f64 * 1e-3,
+                m.p99_ns as f64 * 1e-3,
+                m.p999_ns as f64 * 1e-3,
+                m.max_ns as f64 * 1e-3
             );
         }
         if let Some(link) = &self.link {

@@ -1021,6 +1021,7 @@ fn summarise(
                 summary.sensor_to_command_ns = m.sensor_to_command_ns;
                 summary.realtime_note = m.realtime.as_ref().map(|g| g.note.clone());
                 summary.link = m.side.link.clone();
+                summary.model_step_ns = m.side.model_step_ns;
             }
             Details::Logger(l) => {
                 summary.tracking = l.tracking.clone();

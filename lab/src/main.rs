@@ -5,6 +5,7 @@
 //! loop's first build.
 
 mod experiment;
+mod export;
 mod ident;
 mod plot;
 
@@ -19,7 +20,7 @@ use hil_runtime::cli::{exit_with, parse_cli};
     name = "hil",
     bin_name = "hil",
     version,
-    about = "The lab's commands of hil: ident, experiment, plot"
+    about = "The lab's commands of hil: ident, experiment, plot, export-fmu"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -32,6 +33,8 @@ enum Commands {
     Experiment(experiment::ExperimentArgs),
     /// Identify a model: from a measured record (`--data`), or a rig's simulated bench.
     Ident(Box<ident::IdentArgs>),
+    /// Write the plant of a rig as a co-simulation FMU (FMI 3.0 or 2.0).
+    ExportFmu(Box<export::ExportArgs>),
     /// Draw the standard views of a recording as PNG files.
     Plot {
         mcap: PathBuf,
@@ -46,6 +49,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Commands::Ident(args) => ident::ident(&args).map(|()| ExitCode::SUCCESS),
         Commands::Experiment(args) => experiment::experiment(&args).map(|()| ExitCode::SUCCESS),
+        Commands::ExportFmu(args) => export::export_fmu(&args).map(|()| ExitCode::SUCCESS),
         Commands::Plot { mcap, out } => plot::plot(&mcap, &out),
     };
     match result {

@@ -2,11 +2,17 @@
 //! its variables bound to the rig's signals, one communication step of the loop's period per
 //! tick. Sensor k is the FMU's outputs at t_k; command k is set on its inputs and held over
 //! the step [t_k, t_k+1). A step that fails ends the loop with the FMU's own words.
+//!
+//! Beside the table's bindings, an FMU output named like one of the rig's truth signals is
+//! recorded as the truth, and an FMU input named like one of the scenario's signals (a
+//! disturbance such as `load_force_n`, or `scenario.<name>` where the FMU measures it too) is
+//! fed from the reference: what an FMU that `hil export-fmu` wrote offers.
 
 use std::path::Path;
 
-use hil_fmu::fmi2::Instance;
-use hil_fmu::{Binding, Fmu};
+use hil_fmu::binding::present;
+use hil_fmu::export::SCENARIO_PREFIX;
+use hil_fmu::{Binding, Causality, CoSimulation, Fmu};
 use hil_plan::{FmuPlant, Plan};
 use hil_runtime::cli::BadInput;
 use hil_runtime::master::SideError;
@@ -14,12 +20,20 @@ use hil_runtime::model::PlantModel;
 
 pub struct FmuModel {
     // The instance before the unpacked FMU: it is freed before its library's files go.
-    instance: Instance,
+    instance: Box<dyn CoSimulation>,
     _fmu: Fmu,
     /// Libraries the FMU's binary needs from its host, kept loaded for as long as it runs.
     _host: Vec<libloading::os::unix::Library>,
     inputs: Vec<u32>,
     outputs: Vec<u32>,
+    /// Truth signals the FMU has: their places in the truth layout, their value references.
+    truth: (Vec<usize>, Vec<u32>),
+    truth_values: Vec<f64>,
+    truth_read: Vec<f64>,
+    /// Reference signals the FMU takes: their places in the reference layout, their value
+    /// references.
+    fed: (Vec<usize>, Vec<u32>),
+    fed_values: Vec<f64>,
     dt_s: f64,
 }
 
@@ -57,17 +71,51 @@ impl FmuModel {
             &parameters,
         )
         .map_err(BadInput::from_display)?;
-        let mut instance = Instance::new(&fmu, "plant").map_err(BadInput::from_display)?;
+        let refs = |b: &[hil_fmu::Bound]| b.iter().map(|b| b.value_reference).collect();
+        let inputs: Vec<u32> = refs(&binding.inputs);
+        let outputs: Vec<u32> = refs(&binding.outputs);
+        let truth: (Vec<usize>, Vec<u32>) = present(
+            &fmu.description,
+            plan.layouts.truth.names(),
+            Causality::Output,
+        )
+        .into_iter()
+        .filter(|(_, b)| !outputs.contains(&b.value_reference))
+        .map(|(i, b)| (i, b.value_reference))
+        .collect();
+        // A disturbance the FMU also has as an output is its input under the scenario's prefix.
+        let prefixed: Vec<String> = plan
+            .layouts
+            .reference
+            .names()
+            .iter()
+            .map(|n| format!("{SCENARIO_PREFIX}{n}"))
+            .collect();
+        let fed: (Vec<usize>, Vec<u32>) = present(
+            &fmu.description,
+            plan.layouts.reference.names(),
+            Causality::Input,
+        )
+        .into_iter()
+        .chain(present(&fmu.description, &prefixed, Causality::Input))
+        .filter(|(_, b)| !inputs.contains(&b.value_reference))
+        .map(|(i, b)| (i, b.value_reference))
+        .collect();
+        let mut instance = hil_fmu::instantiate(&fmu, "plant").map_err(BadInput::from_display)?;
         for (p, value) in &binding.parameters {
             instance
                 .set_real(&[p.value_reference], &[*value])
                 .map_err(BadInput::from_display)?;
         }
         instance.initialize().map_err(BadInput::from_display)?;
-        let refs = |b: &[hil_fmu::Bound]| b.iter().map(|b| b.value_reference).collect();
         Ok(FmuModel {
-            inputs: refs(&binding.inputs),
-            outputs: refs(&binding.outputs),
+            inputs,
+            outputs,
+            truth_values: vec![f64::NAN; plan.layouts.truth.len()],
+            truth_read: vec![0.0; truth.0.len()],
+            truth,
+            fed_values: vec![0.0; fed.0.len()],
+            fed,
             instance,
             _fmu: fmu,
             _host: host,
@@ -80,13 +128,36 @@ impl PlantModel for FmuModel {
     fn measure(&mut self, _tick: u64, out: &mut [f64]) -> Result<(), SideError> {
         self.instance
             .get_real(&self.outputs, out)
-            .map_err(|e| e.to_string().into())
+            .map_err(|e| -> SideError { e.to_string().into() })?;
+        if !self.truth.1.is_empty() {
+            self.instance
+                .get_real(&self.truth.1, &mut self.truth_read)
+                .map_err(|e| -> SideError { e.to_string().into() })?;
+            for (i, v) in self.truth.0.iter().zip(&self.truth_read) {
+                self.truth_values[*i] = *v;
+            }
+        }
+        Ok(())
     }
 
-    fn advance(&mut self, tick: u64, command: &[f64], _reference: &[f64]) -> Result<(), SideError> {
+    fn truth(&self, out: &mut [f64]) {
+        for (o, v) in out.iter_mut().zip(&self.truth_values) {
+            *o = *v;
+        }
+    }
+
+    fn advance(&mut self, tick: u64, command: &[f64], reference: &[f64]) -> Result<(), SideError> {
         self.instance
             .set_real(&self.inputs, command)
             .map_err(|e| -> SideError { e.to_string().into() })?;
+        if !self.fed.1.is_empty() {
+            for (i, v) in self.fed.0.iter().zip(self.fed_values.iter_mut()) {
+                *v = reference.get(*i).copied().unwrap_or(0.0);
+            }
+            self.instance
+                .set_real(&self.fed.1, &self.fed_values)
+                .map_err(|e| -> SideError { e.to_string().into() })?;
+        }
         // The communication point from the tick, not a running sum: t_k exactly k·dt.
         self.instance
             .do_step(tick as f64 * self.dt_s, self.dt_s)

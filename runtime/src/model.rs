@@ -47,6 +47,9 @@ pub struct ModelSide<'m> {
     last_applied: i64,
     misses: u64,
     wake_late: Distribution,
+    /// What measuring tick k took, until advancing it adds its share.
+    measure_ns: u64,
+    model_step: Distribution,
 }
 
 impl<'m> ModelSide<'m> {
@@ -66,6 +69,8 @@ impl<'m> ModelSide<'m> {
             last_applied: -1,
             misses: 0,
             wake_late: Distribution::default(),
+            measure_ns: 0,
+            model_step: Distribution::default(),
         }
     }
 }
@@ -96,9 +101,11 @@ impl PlantSide for ModelSide<'_> {
             self.late_ns = now_ns().saturating_sub(t_k);
             self.wake_late.record(self.late_ns);
         }
+        let measuring = now_ns();
         self.model
             .measure(tick, values)
             .map_err(|e| format!("the plant's model, measuring tick {tick}: {e}"))?;
+        self.measure_ns = now_ns().saturating_sub(measuring);
         // Named here, where the model is known, rather than as a broken sample downstream.
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
             return Err(format!(
@@ -147,9 +154,12 @@ impl PlantSide for ModelSide<'_> {
             }
             timing.send(frame)?;
         }
+        let advancing = now_ns();
         self.model
             .advance(command.tick, &self.u[..self.inputs], command.reference)
             .map_err(|e| format!("the plant's model, advancing tick {}: {e}", command.tick))?;
+        self.model_step
+            .record(self.measure_ns + now_ns().saturating_sub(advancing));
         if command.tick == 0 {
             self.start_ns = now_ns().saturating_sub(self.dt_ns);
         }
@@ -165,14 +175,18 @@ impl PlantSide for ModelSide<'_> {
             deadline_misses: self.misses,
             wake_lateness_ns: self.wake_late.percentiles(),
             link: None,
+            model_step_ns: Some(self.model_step.percentiles()),
         }
     }
 
     fn summary_line(&self, program: &str, completed: u64, _published: u64, wall_s: f64) -> String {
+        let step = self.model_step.percentiles();
         format!(
-            "{program}: {completed} ticks in {wall_s:.3} s ({:.0} ticks/s), {} deadline misses",
+            "{program}: {completed} ticks in {wall_s:.3} s ({:.0} ticks/s), {} deadline misses, model step p50 {:.1} µs p99 {:.1} µs",
             completed as f64 / wall_s.max(1e-9),
-            self.misses
+            self.misses,
+            step.p50_ns as f64 * 1e-3,
+            step.p99_ns as f64 * 1e-3
         )
     }
 }

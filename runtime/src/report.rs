@@ -83,6 +83,10 @@ pub struct SideReport {
     pub wake_lateness_ns: Percentiles,
     /// With a drive: the link's counts, as the bridge's link keeps them.
     pub link: Option<LinkReport>,
+    /// With a model in the plant's place: what computing one tick cost it (measuring sensor
+    /// k, then advancing over [t_k, t_k+1)), e.g. an FMU's get, set and step.
+    #[serde(default)]
+    pub model_step_ns: Option<Percentiles>,
 }
 
 /// What the drive bridge counted of its link, by the link it drives.

@@ -1,0 +1,305 @@
+//! An FMI 3.0 co-simulation instance (FMI 3.0 §4): the FMU's library loaded, its functions
+//! resolved by their standard names, and the calls a fixed-step loop makes — instantiate
+//! (without event mode or early return), set parameters, initialise, then per step set the
+//! inputs, `fmi3DoStep` and get the outputs. A call that does not return `fmi3OK` (or
+//! `fmi3Warning`) is an error naming the call, the status and the model's last log message;
+//! an FMU that asks to terminate or to handle an event, which a fixed-rate plant cannot, is
+//! one too.
+
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::sync::Mutex;
+
+use crate::{CoSimulation, Fmu, FmuError};
+
+type Instance3 = *mut c_void;
+type Status = c_int;
+type ValueReference = u32;
+
+const OK: Status = 0;
+const WARNING: Status = 1;
+
+fn status_name(status: Status) -> &'static str {
+    match status {
+        0 => "fmi3OK",
+        1 => "fmi3Warning",
+        2 => "fmi3Discard",
+        3 => "fmi3Error",
+        4 => "fmi3Fatal",
+        _ => "an unknown status",
+    }
+}
+
+/// What the model logged, newest last (a bounded number kept).
+#[derive(Default)]
+struct Log(Mutex<Vec<String>>);
+
+const LOG_KEPT: usize = 32;
+
+/// `fmi3LogMessageCallback`: kept for what an error says.
+unsafe extern "C" fn log_message(
+    environment: *mut c_void,
+    status: Status,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    if environment.is_null() {
+        return;
+    }
+    let text = |p: *const c_char| {
+        if p.is_null() {
+            String::new()
+        } else {
+            // SAFETY: FMI strings are NUL-terminated.
+            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+        }
+    };
+    // SAFETY: the environment is the `Log` this module gave the instance.
+    let log = unsafe { &*(environment as *const Log) };
+    if let Ok(mut lines) = log.0.lock() {
+        if lines.len() == LOG_KEPT {
+            lines.remove(0);
+        }
+        lines.push(format!(
+            "[{} {}] {}",
+            status_name(status),
+            text(category),
+            text(message)
+        ));
+    }
+}
+
+type LogCallback = unsafe extern "C" fn(*mut c_void, Status, *const c_char, *const c_char);
+
+/// The functions of an FMI 3.0 co-simulation library that a loop calls.
+struct Functions {
+    instantiate: unsafe extern "C" fn(
+        *const c_char,
+        *const c_char,
+        *const c_char,
+        bool,
+        bool,
+        bool,
+        bool,
+        *const ValueReference,
+        usize,
+        *mut c_void,
+        Option<LogCallback>,
+        *const c_void,
+    ) -> Instance3,
+    enter_initialization_mode: unsafe extern "C" fn(Instance3, bool, f64, f64, bool, f64) -> Status,
+    exit_initialization_mode: unsafe extern "C" fn(Instance3) -> Status,
+    set_float64:
+        unsafe extern "C" fn(Instance3, *const ValueReference, usize, *const f64, usize) -> Status,
+    get_float64:
+        unsafe extern "C" fn(Instance3, *const ValueReference, usize, *mut f64, usize) -> Status,
+    do_step: unsafe extern "C" fn(
+        Instance3,
+        f64,
+        f64,
+        bool,
+        *mut bool,
+        *mut bool,
+        *mut bool,
+        *mut f64,
+    ) -> Status,
+    terminate: unsafe extern "C" fn(Instance3) -> Status,
+    free_instance: unsafe extern "C" fn(Instance3),
+}
+
+/// A running FMI 3.0 co-simulation instance; freed (after `fmi3Terminate`) when dropped.
+pub struct Instance {
+    instance: Instance3,
+    functions: Functions,
+    model: String,
+    log: Box<Log>,
+    initialised: bool,
+    // Last: the library is unloaded after everything that points into it.
+    _library: libloading::Library,
+}
+
+impl Instance {
+    /// Loads `fmu`'s co-simulation library and instantiates it, ready for parameters.
+    pub fn new(fmu: &Fmu, name: &str) -> Result<Instance, FmuError> {
+        let d = &fmu.description;
+        let model = d.model_name.clone();
+        let refuse = |message: String| FmuError::Binding {
+            model: model.clone(),
+            message,
+        };
+        let path = fmu.co_simulation_library()?;
+        // SAFETY: loading the FMU's library runs its initialisers; an FMU is code the user
+        // chose to run in the plant's place.
+        let library = unsafe { libloading::Library::new(&path) }
+            .map_err(|e| refuse(format!("cannot load {}: {e}", path.display())))?;
+        let functions = resolve(&library, &refuse)?;
+        let log = Box::<Log>::default();
+        let c = |s: &str| CString::new(s).map_err(|_| refuse(format!("`{s}` holds a NUL byte")));
+        // FMI 3.0 §2.3.1: an absolute path with a trailing separator.
+        let resources = format!("{}/", fmu.dir().join("resources").display());
+        let (instance_name, token, resources) = (c(name)?, c(&d.token)?, c(&resources)?);
+        // SAFETY: NUL-terminated strings, and a log environment that lives as long as the
+        // instance (it is freed before `log` is dropped).
+        let instance = unsafe {
+            (functions.instantiate)(
+                instance_name.as_ptr(),
+                token.as_ptr(),
+                resources.as_ptr(),
+                false,
+                false,
+                false,
+                false,
+                std::ptr::null(),
+                0,
+                (&*log as *const Log).cast_mut().cast(),
+                Some(log_message),
+                std::ptr::null(),
+            )
+        };
+        let instance = Instance {
+            instance,
+            functions,
+            model,
+            log,
+            initialised: false,
+            _library: library,
+        };
+        if instance.instance.is_null() {
+            return Err(instance.failed("fmi3InstantiateCoSimulation", None));
+        }
+        Ok(instance)
+    }
+
+    fn check(&self, call: &'static str, status: Status, t: f64) -> Result<(), FmuError> {
+        if status == OK || status == WARNING {
+            Ok(())
+        } else {
+            Err(self.failed(call, Some((status, t))))
+        }
+    }
+
+    fn failed(&self, call: &'static str, status: Option<(Status, f64)>) -> FmuError {
+        let last = self
+            .log
+            .0
+            .lock()
+            .ok()
+            .and_then(|l| l.last().cloned())
+            .map(|m| format!(": {m}"))
+            .unwrap_or_default();
+        let what = match status {
+            None => "returned no instance".to_string(),
+            Some((s, t)) if t.is_finite() => format!("at t = {t} s returned {}", status_name(s)),
+            Some((s, _)) => format!("returned {}", status_name(s)),
+        };
+        FmuError::Binding {
+            model: self.model.clone(),
+            message: format!("{call} {what}{last}"),
+        }
+    }
+}
+
+impl CoSimulation for Instance {
+    fn set_real(&mut self, refs: &[u32], values: &[f64]) -> Result<(), FmuError> {
+        let n = refs.len().min(values.len());
+        // SAFETY: `n` value references and values.
+        let status = unsafe {
+            (self.functions.set_float64)(self.instance, refs.as_ptr(), n, values.as_ptr(), n)
+        };
+        self.check("fmi3SetFloat64", status, f64::NAN)
+    }
+
+    fn get_real(&mut self, refs: &[u32], values: &mut [f64]) -> Result<(), FmuError> {
+        let n = refs.len().min(values.len());
+        // SAFETY: room for `n` values.
+        let status = unsafe {
+            (self.functions.get_float64)(self.instance, refs.as_ptr(), n, values.as_mut_ptr(), n)
+        };
+        self.check("fmi3GetFloat64", status, f64::NAN)
+    }
+
+    fn initialize(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live instance.
+        let status = unsafe {
+            (self.functions.enter_initialization_mode)(self.instance, false, 0.0, 0.0, false, 0.0)
+        };
+        self.check("fmi3EnterInitializationMode", status, f64::NAN)?;
+        self.initialised = true;
+        // SAFETY: a live instance.
+        let status = unsafe { (self.functions.exit_initialization_mode)(self.instance) };
+        self.check("fmi3ExitInitializationMode", status, f64::NAN)
+    }
+
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
+        let (mut event, mut terminate, mut early) = (false, false, false);
+        let mut last = f64::NAN;
+        // SAFETY: a live instance and one value at each output.
+        let status = unsafe {
+            (self.functions.do_step)(
+                self.instance,
+                t,
+                h,
+                true,
+                &mut event,
+                &mut terminate,
+                &mut early,
+                &mut last,
+            )
+        };
+        self.check("fmi3DoStep", status, t)?;
+        let refuse = |message: String| FmuError::Binding {
+            model: self.model.clone(),
+            message,
+        };
+        if terminate {
+            return Err(refuse(format!(
+                "fmi3DoStep at t = {t} s asked to terminate the simulation"
+            )));
+        }
+        if early || event {
+            return Err(refuse(format!(
+                "fmi3DoStep at t = {t} s returned early or asked for event handling, which it was instantiated without"
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        if self.instance.is_null() {
+            return;
+        }
+        // SAFETY: a live instance, terminated once and freed once.
+        unsafe {
+            if self.initialised {
+                (self.functions.terminate)(self.instance);
+            }
+            (self.functions.free_instance)(self.instance);
+        }
+    }
+}
+
+/// The library's functions by their standard names (a binary FMU exports them unprefixed).
+fn resolve(
+    library: &libloading::Library,
+    refuse: &impl Fn(String) -> FmuError,
+) -> Result<Functions, FmuError> {
+    macro_rules! get {
+        ($name:literal) => {{
+            // SAFETY: the symbol has the type FMI 3.0 gives the function of that name.
+            let symbol = unsafe { library.get(concat!($name, "\0").as_bytes()) }
+                .map_err(|e| refuse(format!("its library has no {}: {e}", $name)))?;
+            *symbol
+        }};
+    }
+    Ok(Functions {
+        instantiate: get!("fmi3InstantiateCoSimulation"),
+        enter_initialization_mode: get!("fmi3EnterInitializationMode"),
+        exit_initialization_mode: get!("fmi3ExitInitializationMode"),
+        set_float64: get!("fmi3SetFloat64"),
+        get_float64: get!("fmi3GetFloat64"),
+        do_step: get!("fmi3DoStep"),
+        terminate: get!("fmi3Terminate"),
+        free_instance: get!("fmi3FreeInstance"),
+    })
+}
