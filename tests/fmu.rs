@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use hil_fmu::{Binding, Causality, FmiVersion, Fmu, Variability, VariableType};
+use hil_fmu::{Binding, Causality, CoSimulation, FmiVersion, Fmu, Variability, VariableType};
 use hil_tests::*;
 
 /// `pythonfmu build` of `tests/python/MassSpring.py` into `dir`: the FMU's path.

@@ -21,7 +21,14 @@ const LAST_SUCCESSFUL_TIME: c_int = 2;
 #[derive(Clone, Copy)]
 pub struct Callbacks {
     logger: Option<
-        unsafe extern "C" fn(*mut c_void, *const c_char, Fmi2Status, *const c_char, *const c_char, ...),
+        unsafe extern "C" fn(
+            *mut c_void,
+            *const c_char,
+            Fmi2Status,
+            *const c_char,
+            *const c_char,
+            ...
+        ),
     >,
     allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
     free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
@@ -104,9 +111,7 @@ fn text(p: *const c_char) -> String {
         return String::new();
     }
     // SAFETY: FMI strings are NUL-terminated.
-    unsafe { CStr::from_ptr(p) }
-        .to_string_lossy()
-        .into_owned()
+    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
 #[unsafe(no_mangle)]
@@ -227,7 +232,9 @@ pub unsafe extern "C" fn fmi2GetReal(
     values: *mut f64,
 ) -> Fmi2Status {
     // SAFETY: see above.
-    with(c, |m| m.get_real(unsafe { slice(vr, n) }, unsafe { slice_mut(values, n) }))
+    with(c, |m| {
+        m.get_real(unsafe { slice(vr, n) }, unsafe { slice_mut(values, n) })
+    })
 }
 
 /// # Safety
@@ -240,7 +247,9 @@ pub unsafe extern "C" fn fmi2SetReal(
     values: *const f64,
 ) -> Fmi2Status {
     // SAFETY: see above.
-    with(c, |m| m.set_real(unsafe { slice(vr, n) }, unsafe { slice(values, n) }))
+    with(c, |m| {
+        m.set_real(unsafe { slice(vr, n) }, unsafe { slice(values, n) })
+    })
 }
 
 /// # Safety
@@ -275,7 +284,10 @@ pub unsafe extern "C" fn fmi2SetInteger(
 ) -> Fmi2Status {
     with(c, |m| {
         // SAFETY: see above.
-        let wide: Vec<i64> = unsafe { slice(values, n) }.iter().map(|v| i64::from(*v)).collect();
+        let wide: Vec<i64> = unsafe { slice(values, n) }
+            .iter()
+            .map(|v| i64::from(*v))
+            .collect();
         // SAFETY: see above.
         m.set_integer(unsafe { slice(vr, n) }, &wide)
     })
@@ -328,13 +340,19 @@ pub extern "C" fn fmi2DoStep(
     communication_step_size: f64,
     _no_set_fmu_state_prior: Fmi2Boolean,
 ) -> Fmi2Status {
-    with(c, |m| m.do_step(current_communication_point, communication_step_size))
+    with(c, |m| {
+        m.do_step(current_communication_point, communication_step_size)
+    })
 }
 
 /// # Safety
 /// Room for one value at `value`.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetRealStatus(c: Component, kind: c_int, value: *mut f64) -> Fmi2Status {
+pub unsafe extern "C" fn fmi2GetRealStatus(
+    c: Component,
+    kind: c_int,
+    value: *mut f64,
+) -> Fmi2Status {
     with(c, |m| {
         if kind != LAST_SUCCESSFUL_TIME || value.is_null() {
             return Status::Discard;
@@ -352,7 +370,11 @@ pub extern "C" fn fmi2GetStatus(_c: Component, _kind: c_int, _value: *mut c_int)
 }
 
 #[unsafe(no_mangle)]
-pub extern "C" fn fmi2GetIntegerStatus(_c: Component, _kind: c_int, _value: *mut c_int) -> Fmi2Status {
+pub extern "C" fn fmi2GetIntegerStatus(
+    _c: Component,
+    _kind: c_int,
+    _value: *mut c_int,
+) -> Fmi2Status {
     Status::Discard as Fmi2Status
 }
 

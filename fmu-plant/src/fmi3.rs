@@ -12,7 +12,8 @@ type Instance = *mut c_void;
 type Fmi3Status = c_int;
 type ValueReference = u32;
 
-type LogMessage = Option<unsafe extern "C" fn(*mut c_void, Fmi3Status, *const c_char, *const c_char)>;
+type LogMessage =
+    Option<unsafe extern "C" fn(*mut c_void, Fmi3Status, *const c_char, *const c_char)>;
 
 struct Fmi3Logger {
     environment: *mut c_void,
@@ -27,7 +28,14 @@ impl Logger for Fmi3Logger {
         let clean = |s: &str| CString::new(s.replace('\0', " ")).unwrap_or_default();
         let (category, message) = (clean(category), clean(message));
         // SAFETY: the importer's callback with the environment it gave.
-        unsafe { log(self.environment, status as Fmi3Status, category.as_ptr(), message.as_ptr()) };
+        unsafe {
+            log(
+                self.environment,
+                status as Fmi3Status,
+                category.as_ptr(),
+                message.as_ptr(),
+            )
+        };
     }
 }
 
@@ -70,9 +78,7 @@ fn text(p: *const c_char) -> String {
         return String::new();
     }
     // SAFETY: FMI strings are NUL-terminated.
-    unsafe { CStr::from_ptr(p) }
-        .to_string_lossy()
-        .into_owned()
+    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
 #[unsafe(no_mangle)]
@@ -234,7 +240,9 @@ pub unsafe extern "C" fn fmi3GetFloat64(
 ) -> Fmi3Status {
     // SAFETY: see above.
     with(instance, |m| {
-        m.get_real(unsafe { slice(vr, nvr) }, unsafe { slice_mut(values, n_values) })
+        m.get_real(unsafe { slice(vr, nvr) }, unsafe {
+            slice_mut(values, n_values)
+        })
     })
 }
 
@@ -249,7 +257,11 @@ pub unsafe extern "C" fn fmi3SetFloat64(
     n_values: usize,
 ) -> Fmi3Status {
     // SAFETY: see above.
-    with(instance, |m| m.set_real(unsafe { slice(vr, nvr) }, unsafe { slice(values, n_values) }))
+    with(instance, |m| {
+        m.set_real(unsafe { slice(vr, nvr) }, unsafe {
+            slice(values, n_values)
+        })
+    })
 }
 
 /// # Safety
@@ -264,7 +276,9 @@ pub unsafe extern "C" fn fmi3GetInt64(
 ) -> Fmi3Status {
     // SAFETY: see above.
     with(instance, |m| {
-        m.get_integer(unsafe { slice(vr, nvr) }, unsafe { slice_mut(values, n_values) })
+        m.get_integer(unsafe { slice(vr, nvr) }, unsafe {
+            slice_mut(values, n_values)
+        })
     })
 }
 
@@ -280,7 +294,9 @@ pub unsafe extern "C" fn fmi3SetInt64(
 ) -> Fmi3Status {
     // SAFETY: see above.
     with(instance, |m| {
-        m.set_integer(unsafe { slice(vr, nvr) }, unsafe { slice(values, n_values) })
+        m.set_integer(unsafe { slice(vr, nvr) }, unsafe {
+            slice(values, n_values)
+        })
     })
 }
 

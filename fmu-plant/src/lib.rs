@@ -442,7 +442,12 @@ impl Model {
         let v = &self.variables;
         let name = match v.lookup(vr) {
             Some(Named::Output(i)) => v.sensor.iter().chain(&v.truth).nth(i).map(|s| &s.name),
-            Some(Named::Input(i)) => v.inputs.iter().chain(&v.disturbances).nth(i).map(|s| &s.name),
+            Some(Named::Input(i)) => v
+                .inputs
+                .iter()
+                .chain(&v.disturbances)
+                .nth(i)
+                .map(|s| &s.name),
             Some(Named::Parameter(i)) => v.parameters.get(i).map(|p| &p.name),
             None => None,
         };
@@ -554,7 +559,13 @@ mod tests {
         let rig = hil_rig::RigConfig::Emps(Default::default());
         let (mut model, _log, _dir) = instance(rig.clone());
         let dt = 1e-3;
-        let mut plant = hil_sim::build(&rig, &Layout::new(["input_disturbance_v", "load_force_n"]), dt, 3).unwrap();
+        let mut plant = hil_sim::build(
+            &rig,
+            &Layout::new(["input_disturbance_v", "load_force_n"]),
+            dt,
+            3,
+        )
+        .unwrap();
         assert_eq!(model.enter_initialization(), Status::Ok);
         assert_eq!(model.exit_initialization(), Status::Ok);
         let vr_in = model.variables.input_vr(0);
@@ -578,7 +589,13 @@ mod tests {
         model.enter_initialization();
         model.exit_initialization();
         assert_eq!(model.do_step(0.0, 0.0015), Status::Error);
-        assert!(log.lock().unwrap().last().unwrap().contains("not a whole number"));
+        assert!(
+            log.lock()
+                .unwrap()
+                .last()
+                .unwrap()
+                .contains("not a whole number")
+        );
         // Two periods in one step, the rounding of a difference of times allowed.
         assert_eq!(model.do_step(0.0, 0.003 - 0.001), Status::Ok);
         assert!((model.time() - 0.002).abs() < 1e-15);
@@ -590,7 +607,13 @@ mod tests {
             .unwrap();
         let vr = model.variables.parameter_vr(mass);
         assert_eq!(model.set_real(&[vr], &[10.0]), Status::Error);
-        assert!(log.lock().unwrap().last().unwrap().contains("fixed parameter"));
+        assert!(
+            log.lock()
+                .unwrap()
+                .last()
+                .unwrap()
+                .contains("fixed parameter")
+        );
     }
 
     #[test]

@@ -378,7 +378,10 @@ pub fn model_description(
         r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="{period:?}"/>"#
     );
     let _ = writeln!(xml, "  <ModelVariables>");
-    let mut scalars = Scalars { xml: &mut xml, version };
+    let mut scalars = Scalars {
+        xml: &mut xml,
+        version,
+    };
     if version == FmiVersion::V3 {
         scalars.real(
             "time",
@@ -419,7 +422,9 @@ pub fn model_description(
     for (i, p) in variables.parameters.iter().enumerate() {
         let vr = variables.parameter_vr(i);
         let what = match p.name.as_str() {
-            SAMPLE_PERIOD => "the discrete-time model's sample period; a step is a whole number of them",
+            SAMPLE_PERIOD => {
+                "the discrete-time model's sample period; a step is a whole number of them"
+            }
             SEED => "seed of the model's noise sources",
             _ => "from the rig's configuration",
         };
@@ -443,11 +448,7 @@ pub fn model_description(
         FmiVersion::V2 => {
             let _ = writeln!(xml, "    <Outputs>");
             for i in 0..n {
-                let _ = writeln!(
-                    xml,
-                    r#"      <Unknown index="{}" dependencies=""/>"#,
-                    i + 1
-                );
+                let _ = writeln!(xml, r#"      <Unknown index="{}" dependencies=""/>"#, i + 1);
             }
             let _ = writeln!(xml, "    </Outputs>");
             let _ = writeln!(xml, "    <InitialUnknowns>");
@@ -501,7 +502,9 @@ impl Scalars<'_> {
             ("output", _) => r#" initial="calculated""#,
             _ => "",
         };
-        let start = start.map(|v| format!(r#" start="{v:?}""#)).unwrap_or_default();
+        let start = start
+            .map(|v| format!(r#" start="{v:?}""#))
+            .unwrap_or_default();
         let unit = if unit.is_empty() {
             String::new()
         } else {

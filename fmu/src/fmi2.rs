@@ -239,11 +239,7 @@ impl CoSimulation for Instance {
     }
 
     /// `fmi2GetReal` into `values`.
-    fn get_real(
-        &mut self,
-        refs: &[u32],
-        values: &mut [f64],
-    ) -> Result<(), FmuError> {
+    fn get_real(&mut self, refs: &[u32], values: &mut [f64]) -> Result<(), FmuError> {
         let n = refs.len().min(values.len());
         // SAFETY: room for `n` values.
         let status = unsafe {

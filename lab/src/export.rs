@@ -50,7 +50,8 @@ pub fn export_fmu(args: &ExportArgs) -> anyhow::Result<()> {
             "{LIBRARY}, the library inside every exported FMU, is not built beside hil: run ./scripts/install.sh"
         ))
     })?;
-    let resource = RigResource::new(rig, settings.seed, settings.dt_s()).map_err(BadInput::from_display)?;
+    let resource =
+        RigResource::new(rig, settings.seed, settings.dt_s()).map_err(BadInput::from_display)?;
     let variables = Variables::of(&resource).map_err(BadInput::from_display)?;
     export::write_fmu(rig, &resource, version, &library, &args.out)
         .map_err(BadInput::from_display)
@@ -66,7 +67,13 @@ pub fn export_fmu(args: &ExportArgs) -> anyhow::Result<()> {
         rig.name(),
         names(variables.sensor.iter().map(|s| &s.name)),
         names(variables.truth.iter().map(|s| &s.name)),
-        names(variables.inputs.iter().chain(&variables.disturbances).map(|s| &s.name)),
+        names(
+            variables
+                .inputs
+                .iter()
+                .chain(&variables.disturbances)
+                .map(|s| &s.name)
+        ),
         variables.parameters.len(),
         resource.period_s,
     );

@@ -360,15 +360,9 @@ impl Plan {
                 fed.join(", ")
             )));
         }
+        // An FMU takes the disturbances it has inputs for; the plant process, which reads its
+        // description, refuses one that has none for a disturbance the scenario feeds.
         let fmu = config.plant.as_ref().and_then(PlantConfig::fmu);
-        if fmu.is_some() && !fed.is_empty() {
-            return Err(PlanError(format!(
-                "scenario `{}` feeds {} into the simulated plant; an FMU in its place takes only \
-                 the loop's command (choose a scenario without disturbance inputs)",
-                config.scenario.name(),
-                fed.join(", ")
-            )));
-        }
         if let Some(fmu) = fmu {
             let names =
                 |s: &[hil_rig::Signal]| s.iter().map(|s| s.name.clone()).collect::<Vec<_>>();

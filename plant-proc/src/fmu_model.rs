@@ -3,10 +3,11 @@
 //! tick. Sensor k is the FMU's outputs at t_k; command k is set on its inputs and held over
 //! the step [t_k, t_k+1). A step that fails ends the loop with the FMU's own words.
 //!
-//! Beside the table's bindings, an FMU output named like one of the rig's truth signals is
-//! recorded as the truth, and an FMU input named like one of the scenario's signals (a
+//! Beside the table's bindings, an FMU input named like one of the scenario's signals (a
 //! disturbance such as `load_force_n`, or `scenario.<name>` where the FMU measures it too) is
-//! fed from the reference: what an FMU that `hil export-fmu` wrote offers.
+//! fed from the reference, as an FMU that `hil export-fmu` wrote has them; a disturbance the
+//! scenario feeds and the FMU has no input for is refused. (The loop records no truth of an
+//! FMU: every process plans the loop's streams, and only this one reads the FMU.)
 
 use std::path::Path;
 
@@ -26,10 +27,6 @@ pub struct FmuModel {
     _host: Vec<libloading::os::unix::Library>,
     inputs: Vec<u32>,
     outputs: Vec<u32>,
-    /// Truth signals the FMU has: their places in the truth layout, their value references.
-    truth: (Vec<usize>, Vec<u32>),
-    truth_values: Vec<f64>,
-    truth_read: Vec<f64>,
     /// Reference signals the FMU takes: their places in the reference layout, their value
     /// references.
     fed: (Vec<usize>, Vec<u32>),
@@ -74,15 +71,6 @@ impl FmuModel {
         let refs = |b: &[hil_fmu::Bound]| b.iter().map(|b| b.value_reference).collect();
         let inputs: Vec<u32> = refs(&binding.inputs);
         let outputs: Vec<u32> = refs(&binding.outputs);
-        let truth: (Vec<usize>, Vec<u32>) = present(
-            &fmu.description,
-            plan.layouts.truth.names(),
-            Causality::Output,
-        )
-        .into_iter()
-        .filter(|(_, b)| !outputs.contains(&b.value_reference))
-        .map(|(i, b)| (i, b.value_reference))
-        .collect();
         // A disturbance the FMU also has as an output is its input under the scenario's prefix.
         let prefixed: Vec<String> = plan
             .layouts
@@ -101,6 +89,7 @@ impl FmuModel {
         .filter(|(_, b)| !inputs.contains(&b.value_reference))
         .map(|(i, b)| (i, b.value_reference))
         .collect();
+        refuse_unfed_disturbances(plan, &fmu, &fed.0)?;
         let mut instance = hil_fmu::instantiate(&fmu, "plant").map_err(BadInput::from_display)?;
         for (p, value) in &binding.parameters {
             instance
@@ -111,9 +100,6 @@ impl FmuModel {
         Ok(FmuModel {
             inputs,
             outputs,
-            truth_values: vec![f64::NAN; plan.layouts.truth.len()],
-            truth_read: vec![0.0; truth.0.len()],
-            truth,
             fed_values: vec![0.0; fed.0.len()],
             fed,
             instance,
@@ -124,26 +110,39 @@ impl FmuModel {
     }
 }
 
+/// A disturbance of the rig that the scenario feeds (a load force, the benchmark's pulses)
+/// which the FMU has no input for would be dropped without a word: refused, naming it.
+fn refuse_unfed_disturbances(plan: &Plan, fmu: &Fmu, fed: &[usize]) -> Result<(), BadInput> {
+    let reference = &plan.layouts.reference;
+    let signals = plan.config.rig.signals();
+    let unfed: Vec<&str> = signals
+        .disturbances
+        .iter()
+        .filter(|d| reference.position(d).is_some_and(|i| !fed.contains(&i)))
+        .map(String::as_str)
+        .collect();
+    if unfed.is_empty() {
+        return Ok(());
+    }
+    let inputs = fmu.description.names_of(Causality::Input);
+    Err(BadInput(format!(
+        "scenario `{}` feeds {} into the plant; FMU `{}` has no input of that name (its inputs: {}): choose a scenario without it, or give the FMU the input",
+        plan.config.scenario.name(),
+        unfed.join(", "),
+        fmu.description.model_name,
+        if inputs.is_empty() {
+            "none".to_string()
+        } else {
+            inputs.join(", ")
+        }
+    )))
+}
+
 impl PlantModel for FmuModel {
     fn measure(&mut self, _tick: u64, out: &mut [f64]) -> Result<(), SideError> {
         self.instance
             .get_real(&self.outputs, out)
-            .map_err(|e| -> SideError { e.to_string().into() })?;
-        if !self.truth.1.is_empty() {
-            self.instance
-                .get_real(&self.truth.1, &mut self.truth_read)
-                .map_err(|e| -> SideError { e.to_string().into() })?;
-            for (i, v) in self.truth.0.iter().zip(&self.truth_read) {
-                self.truth_values[*i] = *v;
-            }
-        }
-        Ok(())
-    }
-
-    fn truth(&self, out: &mut [f64]) {
-        for (o, v) in out.iter_mut().zip(&self.truth_values) {
-            *o = *v;
-        }
+            .map_err(|e| e.to_string().into())
     }
 
     fn advance(&mut self, tick: u64, command: &[f64], reference: &[f64]) -> Result<(), SideError> {
