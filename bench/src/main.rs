@@ -11,6 +11,7 @@ mod axes;
 mod cross_host;
 mod dora;
 mod drive_link;
+mod fmu_plant;
 pub mod pingpong;
 mod user_node;
 
@@ -239,6 +240,13 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     } else {
         eprintln!("bench: the user's controllers skipped: no examples/ beside this build");
     }
+    if fmu_plant::available() {
+        rows.extend(fmu_plant::rows(&args.out, args.quick).context("the FMU plant")?);
+    } else {
+        eprintln!(
+            "bench: the FMU plant skipped: hil-lab or libhil_fmu_plant.so is not built beside this binary"
+        );
+    }
     let axes_seconds = if args.quick { 2.0 } else { 60.0 };
     for &n in axes::counts(args.quick) {
         eprintln!(
@@ -250,6 +258,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     print_table(&rows);
     print_ratios(&rows);
     user_node::print_ratios(&rows);
+    fmu_plant::print_ratios(&rows);
     for size in PINGPONG_SIZES {
         let path = args.out.join(format!("pingpong-{size}B.png"));
         let series: Vec<(&str, &Distribution)> = histograms

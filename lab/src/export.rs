@@ -17,10 +17,19 @@ const LIBRARY: &str = "libhil_fmu_plant.so";
 
 #[derive(clap::Args, Debug)]
 pub struct ExportArgs {
-    /// The loop whose plant is exported: `--rig NAME`, or `--config FILE` with its `[rig]`;
-    /// `--rate` sets the FMU's sample period, `--seed` its noise's seed.
-    #[command(flatten)]
-    pub loop_args: LoopArgs,
+    /// The rig whose plant is exported: `emps`, `emps-lqg`, `ells`.
+    #[arg(long, value_name = "NAME")]
+    pub rig: Option<String>,
+    /// A loop configuration (or the file `hil ident --write-plant` wrote) whose `[rig]` is
+    /// exported, with its rate and seed.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// The FMU's sample period, as a rate (default: the loop's, the rig's own).
+    #[arg(long, value_name = "HZ")]
+    pub rate_hz: Option<f64>,
+    /// The start of the FMU's `seed` parameter (its noise sources).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// The FMI version of the FMU.
     #[arg(long, value_enum, default_value = "3")]
     pub fmi: Fmi,
@@ -38,7 +47,14 @@ pub enum Fmi {
 }
 
 pub fn export_fmu(args: &ExportArgs) -> anyhow::Result<()> {
-    let plan = Plan::load(&args.loop_args).map_err(BadInput::from_display)?;
+    let loop_args = LoopArgs {
+        config: args.config.clone(),
+        rig: args.rig.clone(),
+        rate_hz: args.rate_hz,
+        seed: args.seed,
+        ..LoopArgs::default()
+    };
+    let plan = Plan::load(&loop_args).map_err(BadInput::from_display)?;
     let rig = &plan.config.rig;
     let settings = plan.settings();
     let version = match args.fmi {

@@ -57,7 +57,18 @@ pub fn parse_cli<T: clap::Parser>() -> T {
         Err(e) if !e.use_stderr() => e.exit(),
         Err(e) => {
             let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("invalid arguments");
+            // The error's first paragraph as one line: "… not provided:" lists what on the
+            // lines below it.
+            let first: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.trim().is_empty())
+                .map(str::trim)
+                .collect();
+            let first = if first.is_empty() {
+                "invalid arguments".to_string()
+            } else {
+                first.join(" ")
+            };
             let bin = std::env::args()
                 .next()
                 .and_then(|a| {
