@@ -137,7 +137,12 @@ pub struct ModelDescription {
     pub model_exchange: Option<Interface>,
     /// `<DefaultExperiment stepSize>` [s].
     pub default_step_s: Option<f64>,
+    /// `<DefaultExperiment tolerance>`: the relative tolerance the model is meant for.
+    pub default_tolerance: Option<f64>,
     pub variables: Vec<Variable>,
+    /// Model exchange: how many continuous states and event indicators the model has.
+    pub continuous_states: usize,
+    pub event_indicators: usize,
 }
 
 impl ModelDescription {
@@ -194,9 +199,32 @@ impl ModelDescription {
                 ),
             }))
         };
-        let default_step_s = child("DefaultExperiment")
-            .and_then(|n| n.attribute("stepSize"))
-            .and_then(|s| s.trim().parse().ok());
+        let experiment = |attribute: &str| {
+            child("DefaultExperiment")
+                .and_then(|n| n.attribute(attribute))
+                .and_then(|s| s.trim().parse().ok())
+        };
+        let default_step_s = experiment("stepSize");
+        let default_tolerance = experiment("tolerance");
+        let structure = child("ModelStructure");
+        let count = |parent: Option<Node>, name: &str| {
+            parent.map_or(0, |p| p.children().filter(|n| n.has_tag_name(name)).count())
+        };
+        let (continuous_states, event_indicators) = match fmi_version {
+            FmiVersion::V2 => (
+                count(
+                    structure.and_then(|s| s.children().find(|n| n.has_tag_name("Derivatives"))),
+                    "Unknown",
+                ),
+                root.attribute("numberOfEventIndicators")
+                    .and_then(|s| s.trim().parse().ok())
+                    .unwrap_or(0),
+            ),
+            FmiVersion::V3 => (
+                count(structure, "ContinuousStateDerivative"),
+                count(structure, "EventIndicator"),
+            ),
+        };
         let variables = match child("ModelVariables") {
             Some(list) => list
                 .children()
@@ -213,7 +241,10 @@ impl ModelDescription {
             co_simulation: interface("CoSimulation")?,
             model_exchange: interface("ModelExchange")?,
             default_step_s,
+            default_tolerance,
             variables,
+            continuous_states,
+            event_indicators,
         };
         if description.co_simulation.is_none() && description.model_exchange.is_none() {
             return Err(bad(

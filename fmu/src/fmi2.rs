@@ -16,6 +16,7 @@ type ValueReference = c_uint;
 
 const OK: Status = 0;
 const WARNING: Status = 1;
+const MODEL_EXCHANGE: c_int = 0;
 const CO_SIMULATION: c_int = 1;
 
 fn status_name(status: Status) -> &'static str {
@@ -104,7 +105,33 @@ pub unsafe extern "C" fn hil_fmi2_log(
     }
 }
 
-/// The functions of an FMI 2.0 co-simulation library.
+/// `fmi2EventInfo`.
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy)]
+pub struct EventInfo {
+    pub new_discrete_states_needed: c_int,
+    pub terminate_simulation: c_int,
+    pub nominals_of_continuous_states_changed: c_int,
+    pub values_of_continuous_states_changed: c_int,
+    pub next_event_time_defined: c_int,
+    pub next_event_time: f64,
+}
+
+/// The functions a model-exchange library adds (FMI 2.0 §3.2).
+struct ModelExchangeFunctions {
+    enter_event_mode: unsafe extern "C" fn(Component) -> Status,
+    new_discrete_states: unsafe extern "C" fn(Component, *mut EventInfo) -> Status,
+    enter_continuous_time_mode: unsafe extern "C" fn(Component) -> Status,
+    completed_integrator_step:
+        unsafe extern "C" fn(Component, c_int, *mut c_int, *mut c_int) -> Status,
+    set_time: unsafe extern "C" fn(Component, f64) -> Status,
+    set_continuous_states: unsafe extern "C" fn(Component, *const f64, usize) -> Status,
+    get_derivatives: unsafe extern "C" fn(Component, *mut f64, usize) -> Status,
+    get_event_indicators: unsafe extern "C" fn(Component, *mut f64, usize) -> Status,
+    get_continuous_states: unsafe extern "C" fn(Component, *mut f64, usize) -> Status,
+}
+
+/// The functions of an FMI 2.0 library that a loop calls.
 struct Functions {
     instantiate: unsafe extern "C" fn(
         *const c_char,
@@ -120,13 +147,16 @@ struct Functions {
     exit_initialization_mode: unsafe extern "C" fn(Component) -> Status,
     set_real: unsafe extern "C" fn(Component, *const ValueReference, usize, *const f64) -> Status,
     get_real: unsafe extern "C" fn(Component, *const ValueReference, usize, *mut f64) -> Status,
-    do_step: unsafe extern "C" fn(Component, f64, f64, c_int) -> Status,
     terminate: unsafe extern "C" fn(Component) -> Status,
     free_instance: unsafe extern "C" fn(Component),
+    /// Co-simulation's step; model exchange's functions.
+    do_step: Option<unsafe extern "C" fn(Component, f64, f64, c_int) -> Status>,
+    model_exchange: Option<ModelExchangeFunctions>,
 }
 
-/// A running co-simulation instance; freed (after `fmi2Terminate`) when dropped. It stays on
-/// the thread that made it: FMI 2.0 does not say an instance may move between threads.
+/// A running instance (co-simulation, or model exchange for [`crate::model_exchange`]); freed
+/// (after `fmi2Terminate`) when dropped. It stays on the thread that made it: FMI 2.0 does not
+/// say an instance may move between threads.
 pub struct Instance {
     component: Component,
     functions: Functions,
@@ -143,18 +173,31 @@ impl Instance {
     /// Loads `fmu`'s co-simulation library and instantiates it (`fmi2Instantiate`, then
     /// `fmi2SetupExperiment` from t = 0), ready for parameters and initialisation.
     pub fn new(fmu: &Fmu, name: &str) -> Result<Instance, FmuError> {
+        Instance::open(fmu, name, CO_SIMULATION)
+    }
+
+    /// The same for `fmu`'s model-exchange library.
+    pub fn model_exchange(fmu: &Fmu, name: &str) -> Result<Instance, FmuError> {
+        Instance::open(fmu, name, MODEL_EXCHANGE)
+    }
+
+    fn open(fmu: &Fmu, name: &str, kind: c_int) -> Result<Instance, FmuError> {
         let d = &fmu.description;
         let model = d.model_name.clone();
         let refuse = |message: String| FmuError::Binding {
             model: model.clone(),
             message,
         };
-        let path = fmu.co_simulation_library()?;
+        let path = if kind == CO_SIMULATION {
+            fmu.co_simulation_library()?
+        } else {
+            fmu.model_exchange_library()?
+        };
         // SAFETY: loading the FMU's library runs its initialisers; an FMU is code the user
         // chose to run in the plant's place.
         let library = unsafe { libloading::Library::new(&path) }
             .map_err(|e| refuse(format!("cannot load {}: {e}", path.display())))?;
-        let functions = resolve(&library, &refuse)?;
+        let functions = resolve(&library, kind, &refuse)?;
         let log = Box::<Log>::default();
         let callbacks = Box::new(Callbacks {
             logger: hil_fmi2_logger,
@@ -171,7 +214,7 @@ impl Instance {
         let component = unsafe {
             (functions.instantiate)(
                 instance_name.as_ptr(),
-                CO_SIMULATION,
+                kind,
                 token.as_ptr(),
                 resources.as_ptr(),
                 &*callbacks,
@@ -200,10 +243,115 @@ impl Instance {
     }
 
     fn check(&self, call: &'static str, status: Status) -> Result<(), FmuError> {
+        self.check_at(call, status, f64::NAN)
+    }
+
+    fn check_at(&self, call: &'static str, status: Status, t: f64) -> Result<(), FmuError> {
         if status == OK || status == WARNING {
             Ok(())
         } else {
-            Err(self.failed(call, Some((status, f64::NAN))))
+            Err(self.failed(call, Some((status, t))))
+        }
+    }
+
+    fn me(&self) -> Result<&ModelExchangeFunctions, FmuError> {
+        self.functions
+            .model_exchange
+            .as_ref()
+            .ok_or_else(|| FmuError::Binding {
+                model: self.model.clone(),
+                message: "a model-exchange call on a co-simulation instance".into(),
+            })
+    }
+
+    /// `fmi2EnterInitializationMode` alone (model exchange's event iteration follows it).
+    pub(crate) fn enter_initialization(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
+        self.check("fmi2EnterInitializationMode", status)
+    }
+
+    pub(crate) fn exit_initialization(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
+        self.check("fmi2ExitInitializationMode", status)
+    }
+
+    pub(crate) fn enter_event_mode(&mut self, t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.enter_event_mode;
+        // SAFETY: a live component.
+        let status = unsafe { f(self.component) };
+        self.check_at("fmi2EnterEventMode", status, t)
+    }
+
+    pub(crate) fn new_discrete_states(&mut self, t: f64) -> Result<EventInfo, FmuError> {
+        let f = self.me()?.new_discrete_states;
+        let mut info = EventInfo::default();
+        // SAFETY: a live component and room for the event info.
+        let status = unsafe { f(self.component, &mut info) };
+        self.check_at("fmi2NewDiscreteStates", status, t)?;
+        Ok(info)
+    }
+
+    pub(crate) fn enter_continuous_time_mode(&mut self, t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.enter_continuous_time_mode;
+        // SAFETY: a live component.
+        let status = unsafe { f(self.component) };
+        self.check_at("fmi2EnterContinuousTimeMode", status, t)
+    }
+
+    /// `fmi2CompletedIntegratorStep`: whether the model asks for event mode, or to terminate.
+    pub(crate) fn completed_integrator_step(&mut self, t: f64) -> Result<(bool, bool), FmuError> {
+        let f = self.me()?.completed_integrator_step;
+        let (mut event, mut terminate) = (0, 0);
+        // SAFETY: a live component and room for both flags.
+        let status = unsafe { f(self.component, 1, &mut event, &mut terminate) };
+        self.check_at("fmi2CompletedIntegratorStep", status, t)?;
+        Ok((event != 0, terminate != 0))
+    }
+
+    pub(crate) fn set_time(&mut self, t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.set_time;
+        // SAFETY: a live component.
+        let status = unsafe { f(self.component, t) };
+        self.check_at("fmi2SetTime", status, t)
+    }
+
+    pub(crate) fn set_continuous_states(&mut self, x: &[f64], t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.set_continuous_states;
+        // SAFETY: `x.len()` states.
+        let status = unsafe { f(self.component, x.as_ptr(), x.len()) };
+        self.check_at("fmi2SetContinuousStates", status, t)
+    }
+
+    pub(crate) fn get_continuous_states(&mut self, x: &mut [f64], t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.get_continuous_states;
+        // SAFETY: room for `x.len()` states.
+        let status = unsafe { f(self.component, x.as_mut_ptr(), x.len()) };
+        self.check_at("fmi2GetContinuousStates", status, t)
+    }
+
+    pub(crate) fn get_derivatives(&mut self, dx: &mut [f64], t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.get_derivatives;
+        // SAFETY: room for `dx.len()` derivatives.
+        let status = unsafe { f(self.component, dx.as_mut_ptr(), dx.len()) };
+        self.check_at("fmi2GetDerivatives", status, t)
+    }
+
+    pub(crate) fn get_event_indicators(&mut self, z: &mut [f64], t: f64) -> Result<(), FmuError> {
+        if z.is_empty() {
+            return Ok(());
+        }
+        let f = self.me()?.get_event_indicators;
+        // SAFETY: room for `z.len()` indicators.
+        let status = unsafe { f(self.component, z.as_mut_ptr(), z.len()) };
+        self.check_at("fmi2GetEventIndicators", status, t)
+    }
+
+    pub(crate) fn refuse(&self, message: String) -> FmuError {
+        FmuError::Binding {
+            model: self.model.clone(),
+            message,
         }
     }
 
@@ -260,8 +408,11 @@ impl CoSimulation for Instance {
 
     /// One communication step `[t, t + h)`.
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
+        let Some(do_step) = self.functions.do_step else {
+            return Err(self.refuse("fmi2DoStep on a model-exchange instance".into()));
+        };
         // SAFETY: a live component.
-        let status = unsafe { (self.functions.do_step)(self.component, t, h, 1) };
+        let status = unsafe { do_step(self.component, t, h, 1) };
         if status == OK || status == WARNING {
             return Ok(());
         }
@@ -287,6 +438,7 @@ impl Drop for Instance {
 /// The library's functions by their standard names (a binary FMU exports them unprefixed).
 fn resolve(
     library: &libloading::Library,
+    kind: c_int,
     refuse: &impl Fn(String) -> FmuError,
 ) -> Result<Functions, FmuError> {
     macro_rules! get {
@@ -304,9 +456,28 @@ fn resolve(
         exit_initialization_mode: get!("fmi2ExitInitializationMode"),
         set_real: get!("fmi2SetReal"),
         get_real: get!("fmi2GetReal"),
-        do_step: get!("fmi2DoStep"),
         terminate: get!("fmi2Terminate"),
         free_instance: get!("fmi2FreeInstance"),
+        do_step: if kind == CO_SIMULATION {
+            Some(get!("fmi2DoStep"))
+        } else {
+            None
+        },
+        model_exchange: if kind == MODEL_EXCHANGE {
+            Some(ModelExchangeFunctions {
+                enter_event_mode: get!("fmi2EnterEventMode"),
+                new_discrete_states: get!("fmi2NewDiscreteStates"),
+                enter_continuous_time_mode: get!("fmi2EnterContinuousTimeMode"),
+                completed_integrator_step: get!("fmi2CompletedIntegratorStep"),
+                set_time: get!("fmi2SetTime"),
+                set_continuous_states: get!("fmi2SetContinuousStates"),
+                get_derivatives: get!("fmi2GetDerivatives"),
+                get_event_indicators: get!("fmi2GetEventIndicators"),
+                get_continuous_states: get!("fmi2GetContinuousStates"),
+            })
+        } else {
+            None
+        },
     })
 }
 

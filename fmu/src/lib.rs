@@ -9,6 +9,8 @@ pub mod description;
 pub mod export;
 pub mod fmi2;
 pub mod fmi3;
+pub mod model_exchange;
+pub mod ode;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -44,11 +46,34 @@ pub trait CoSimulation {
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError>;
 }
 
-/// A co-simulation instance of `fmu` named `name`, of the FMI version its description gives.
-pub fn instantiate(fmu: &Fmu, name: &str) -> Result<Box<dyn CoSimulation>, FmuError> {
-    Ok(match fmu.description.fmi_version {
-        FmiVersion::V2 => Box::new(fmi2::Instance::new(fmu, name)?),
-        FmiVersion::V3 => Box::new(fmi3::Instance::new(fmu, name)?),
+/// An instance of `fmu` named `name` that a loop steps: its co-simulation interface (of the
+/// FMI version its description gives), or its model-exchange interface integrated by
+/// `integrator` — where one is asked for, or where the FMU has no co-simulation interface (then
+/// adaptively, at the FMU's own tolerance or 1e-6).
+pub fn instantiate(
+    fmu: &Fmu,
+    name: &str,
+    integrator: Option<ode::Method>,
+) -> Result<Box<dyn CoSimulation>, FmuError> {
+    let d = &fmu.description;
+    let integrator = match (integrator, &d.co_simulation) {
+        (Some(method), _) => Some(method),
+        (None, Some(_)) => None,
+        (None, None) => Some(ode::Method::Adaptive {
+            tolerance: d.default_tolerance.unwrap_or(1e-6),
+        }),
+    };
+    Ok(match (integrator, d.fmi_version) {
+        (None, FmiVersion::V2) => Box::new(fmi2::Instance::new(fmu, name)?),
+        (None, FmiVersion::V3) => Box::new(fmi3::Instance::new(fmu, name)?),
+        (Some(method), FmiVersion::V2) => {
+            Box::new(model_exchange::ModelExchange::new(fmu, name, method)?)
+        }
+        (Some(_), FmiVersion::V3) => {
+            return Err(fmu.refuse(
+                "is FMI 3.0 model exchange, which is not run here (FMI 2.0 model exchange and co-simulation of both versions are)".into(),
+            ));
+        }
     })
 }
 
@@ -121,15 +146,29 @@ impl Fmu {
     /// The co-simulation library for this platform, refused in one line when the FMU has no
     /// co-simulation interface or no binary for this platform (naming the ones it has).
     pub fn co_simulation_library(&self) -> Result<PathBuf, FmuError> {
-        let refuse = |message: String| FmuError::Binding {
+        let Some(cs) = &self.description.co_simulation else {
+            return Err(self.refuse("has no co-simulation interface".into()));
+        };
+        self.binary(cs)
+    }
+
+    /// The model-exchange library for this platform, refused as the co-simulation one is.
+    pub fn model_exchange_library(&self) -> Result<PathBuf, FmuError> {
+        let Some(me) = &self.description.model_exchange else {
+            return Err(self.refuse("has no model-exchange interface".into()));
+        };
+        self.binary(me)
+    }
+
+    fn refuse(&self, message: String) -> FmuError {
+        FmuError::Binding {
             model: self.description.model_name.clone(),
             message,
-        };
-        let Some(cs) = &self.description.co_simulation else {
-            return Err(refuse(
-                "has no co-simulation interface (model exchange is not run yet)".into(),
-            ));
-        };
+        }
+    }
+
+    fn binary(&self, cs: &description::Interface) -> Result<PathBuf, FmuError> {
+        let refuse = |message: String| self.refuse(message);
         let path = self.library(cs);
         if path.is_file() {
             return Ok(path);

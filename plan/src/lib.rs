@@ -89,6 +89,27 @@ pub struct FmuPlant {
     /// their symbols global (PythonFMU's binary needs the Python interpreter's library).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub host_libraries: Vec<String>,
+    /// How a model-exchange FMU is integrated; given, the FMU's model-exchange interface is
+    /// used even where it has co-simulation too. Without it, co-simulation where the FMU has
+    /// it, else `adaptive`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integrator: Option<FmuIntegrator>,
+    /// `rk4`: equal steps per tick (default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rk4_steps: Option<u32>,
+    /// `adaptive`: the local error's tolerance (default the FMU's own, else 1e-6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+}
+
+/// `[plant] integrator` of a model-exchange FMU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FmuIntegrator {
+    /// Classical Runge–Kutta, `rk4_steps` per tick.
+    Rk4,
+    /// Dormand–Prince 5(4) with step-size control.
+    Adaptive,
 }
 
 impl FmuPlant {
@@ -382,6 +403,19 @@ impl Plan {
                 return Err(PlanError(
                     "[plant] path: the FMU file, e.g. \"axis.fmu\"".into(),
                 ));
+            }
+            if fmu.rk4_steps == Some(0) {
+                return Err(PlanError(
+                    "[plant] rk4_steps = 0: at least one step per tick".into(),
+                ));
+            }
+            if let Some(t) = fmu
+                .tolerance
+                .filter(|t| !(t.is_finite() && *t > 0.0 && *t < 1.0))
+            {
+                return Err(PlanError(format!(
+                    "[plant] tolerance = {t}: a relative tolerance between 0 and 1, e.g. 1e-6"
+                )));
             }
         }
         if let Some(drive) = &config.drive {

@@ -13,8 +13,9 @@ use std::path::Path;
 
 use hil_fmu::binding::present;
 use hil_fmu::export::SCENARIO_PREFIX;
+use hil_fmu::ode::Method;
 use hil_fmu::{Binding, Causality, CoSimulation, Fmu};
-use hil_plan::{FmuPlant, Plan};
+use hil_plan::{FmuIntegrator, FmuPlant, Plan};
 use hil_runtime::cli::BadInput;
 use hil_runtime::master::SideError;
 use hil_runtime::model::PlantModel;
@@ -90,7 +91,18 @@ impl FmuModel {
         .map(|(i, b)| (i, b.value_reference))
         .collect();
         refuse_unfed_disturbances(plan, &fmu, &fed.0)?;
-        let mut instance = hil_fmu::instantiate(&fmu, "plant").map_err(BadInput::from_display)?;
+        let tolerance = config
+            .tolerance
+            .or(fmu.description.default_tolerance)
+            .unwrap_or(1e-6);
+        let integrator = config.integrator.map(|i| match i {
+            FmuIntegrator::Rk4 => Method::Rk4 {
+                steps: config.rk4_steps.unwrap_or(10),
+            },
+            FmuIntegrator::Adaptive => Method::Adaptive { tolerance },
+        });
+        let mut instance =
+            hil_fmu::instantiate(&fmu, "plant", integrator).map_err(BadInput::from_display)?;
         for (p, value) in &binding.parameters {
             instance
                 .set_real(&[p.value_reference], &[*value])
