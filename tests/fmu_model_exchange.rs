@@ -7,8 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use hil_fmu::ode::Method;
 use hil_fmu::Fmu;
+use hil_fmu::ode::Method;
 use hil_tests::*;
 
 const FORCE_N: f64 = 10.0;
