@@ -3,9 +3,10 @@
 //! this FMU does not offer (FMU state, directional derivatives, input derivatives, cancelling
 //! a step — its description says so) returns `fmi2Error` with a log line naming the call.
 
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CString, c_char, c_int, c_uint, c_void};
 
-use crate::{Logger, Model, Status, guarded};
+use crate::ffi::{clean, slice, slice_mut, text, with};
+use crate::{Logger, Model, Status};
 
 type Component = *mut c_void;
 type Fmi2Status = c_int;
@@ -47,7 +48,6 @@ impl Logger for Fmi2Logger {
         let Some(logger) = self.callbacks.logger else {
             return;
         };
-        let clean = |s: &str| CString::new(s.replace('\0', " ")).unwrap_or_default();
         let (category, message) = (clean(category), clean(message));
         // SAFETY: the importer's logger, called as FMI 2.0 defines it: a printf-like format
         // ("%s", so that a `%` in the message is printed, not read) and its one argument.
@@ -62,56 +62,6 @@ impl Logger for Fmi2Logger {
             );
         }
     }
-}
-
-/// The model behind a component handle.
-///
-/// # Safety
-/// `c` is null or a handle `fmi2Instantiate` returned and `fmi2FreeInstance` has not freed.
-unsafe fn model<'a>(c: Component) -> Option<&'a mut Model> {
-    // SAFETY: see above.
-    unsafe { c.cast::<Model>().as_mut() }
-}
-
-/// Runs `call` on the model of `c`; a null handle is an error.
-fn with(c: Component, call: impl FnOnce(&mut Model) -> Status) -> Fmi2Status {
-    guarded(|| {
-        // SAFETY: the importer passes the handle it got from `fmi2Instantiate`.
-        match unsafe { model(c) } {
-            Some(m) => call(m),
-            None => Status::Error,
-        }
-    })
-}
-
-/// # Safety
-/// `n` elements at `p` (or `n == 0`).
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> &'a [T] {
-    if n == 0 || p.is_null() {
-        &[]
-    } else {
-        // SAFETY: see above.
-        unsafe { std::slice::from_raw_parts(p, n) }
-    }
-}
-
-/// # Safety
-/// Room for `n` elements at `p` (or `n == 0`).
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> &'a mut [T] {
-    if n == 0 || p.is_null() {
-        &mut []
-    } else {
-        // SAFETY: see above.
-        unsafe { std::slice::from_raw_parts_mut(p, n) }
-    }
-}
-
-fn text(p: *const c_char) -> String {
-    if p.is_null() {
-        return String::new();
-    }
-    // SAFETY: FMI strings are NUL-terminated.
-    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
 #[unsafe(no_mangle)]

@@ -4,9 +4,10 @@
 //! Model exchange, scheduled execution, event mode, clocks, FMU state and derivatives are not
 //! offered (the description says so): each returns `fmi3Error` with a log line naming it.
 
-use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::ffi::{c_char, c_int, c_void};
 
-use crate::{Logger, Model, Status, guarded};
+use crate::ffi::{clean, slice, slice_mut, text, with};
+use crate::{Logger, Model, Status};
 
 type Instance = *mut c_void;
 type Fmi3Status = c_int;
@@ -25,7 +26,6 @@ impl Logger for Fmi3Logger {
         let Some(log) = self.log else {
             return;
         };
-        let clean = |s: &str| CString::new(s.replace('\0', " ")).unwrap_or_default();
         let (category, message) = (clean(category), clean(message));
         // SAFETY: the importer's callback with the environment it gave.
         unsafe {
@@ -37,48 +37,6 @@ impl Logger for Fmi3Logger {
             )
         };
     }
-}
-
-/// Runs `call` on the model behind `instance`; a null handle is an error.
-fn with(instance: Instance, call: impl FnOnce(&mut Model) -> Status) -> Fmi3Status {
-    guarded(|| {
-        // SAFETY: the importer passes the handle it got from `fmi3InstantiateCoSimulation`,
-        // not yet freed.
-        match unsafe { instance.cast::<Model>().as_mut() } {
-            Some(m) => call(m),
-            None => Status::Error,
-        }
-    })
-}
-
-/// # Safety
-/// `n` elements at `p` (or `n == 0`).
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> &'a [T] {
-    if n == 0 || p.is_null() {
-        &[]
-    } else {
-        // SAFETY: see above.
-        unsafe { std::slice::from_raw_parts(p, n) }
-    }
-}
-
-/// # Safety
-/// Room for `n` elements at `p` (or `n == 0`).
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> &'a mut [T] {
-    if n == 0 || p.is_null() {
-        &mut []
-    } else {
-        // SAFETY: see above.
-        unsafe { std::slice::from_raw_parts_mut(p, n) }
-    }
-}
-
-fn text(p: *const c_char) -> String {
-    if p.is_null() {
-        return String::new();
-    }
-    // SAFETY: FMI strings are NUL-terminated.
-    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
 #[unsafe(no_mangle)]

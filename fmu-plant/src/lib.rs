@@ -10,6 +10,7 @@
 //! state there. What an importer sees is what the loop's plant process computes, step for
 //! step, bit for bit.
 
+mod ffi;
 pub mod fmi2;
 pub mod fmi3;
 
@@ -495,15 +496,6 @@ fn percent_decoded(text: &str) -> String {
         i += 1;
     }
     String::from_utf8_lossy(&out).into_owned()
-}
-
-/// Runs an FMI call, turning a panic (a bug here) into `Fatal` instead of unwinding into the
-/// importer's C code.
-pub(crate) fn guarded(call: impl FnOnce() -> Status) -> std::os::raw::c_int {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(call)) {
-        Ok(status) => status as std::os::raw::c_int,
-        Err(_) => Status::Fatal as std::os::raw::c_int,
-    }
 }
 
 #[cfg(test)]

@@ -4,10 +4,10 @@
 //! inputs, `fmi2DoStep` and get the outputs. A call that does not return `fmi2OK` (or
 //! `fmi2Warning`) is an error naming the call, the status and the model's last log message.
 
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CString, c_char, c_int, c_uint, c_void};
 use std::path::Path;
-use std::sync::Mutex;
 
+use crate::log::Log;
 use crate::{CoSimulation, Fmu, FmuError};
 
 type Component = *mut c_void;
@@ -64,13 +64,7 @@ unsafe extern "C" fn free(memory: *mut c_void) {
     unsafe { libc::free(memory) }
 }
 
-/// What the model logged, newest last (a bounded number kept).
-#[derive(Default)]
-struct Log(Mutex<Vec<String>>);
-
-const LOG_KEPT: usize = 32;
-
-/// The model's log, formatted: kept for what an error says.
+/// The model's log, formatted (`c/logger.c` formats it): kept for what an error says.
 ///
 /// # Safety
 /// `environment` is the [`Log`] this module gave `fmi2Instantiate`; the strings are null or
@@ -83,26 +77,8 @@ pub unsafe extern "C" fn hil_fmi2_log(
     category: *const c_char,
     message: *const c_char,
 ) {
-    if environment.is_null() {
-        return;
-    }
     // SAFETY: see above.
-    let (log, text, category) = unsafe {
-        let text = |p: *const c_char| {
-            if p.is_null() {
-                String::new()
-            } else {
-                CStr::from_ptr(p).to_string_lossy().into_owned()
-            }
-        };
-        (&*(environment as *const Log), text(message), text(category))
-    };
-    if let Ok(mut lines) = log.0.lock() {
-        if lines.len() == LOG_KEPT {
-            lines.remove(0);
-        }
-        lines.push(format!("[{} {category}] {text}", status_name(status)));
-    }
+    unsafe { Log::record(environment, status_name(status), category, message) }
 }
 
 /// `fmi2EventInfo`.
@@ -204,7 +180,7 @@ impl Instance {
             allocate_memory: allocate,
             free_memory: free,
             step_finished: None,
-            component_environment: (&*log as *const Log).cast_mut().cast(),
+            component_environment: log.environment(),
         });
         let c = |s: &str| CString::new(s).map_err(|_| refuse(format!("`{s}` holds a NUL byte")));
         let resources = c(&resource_uri(&fmu.dir().join("resources")))?;
@@ -356,23 +332,8 @@ impl Instance {
     }
 
     fn failed(&self, call: &'static str, status: Option<(Status, f64)>) -> FmuError {
-        let last = self
-            .log
-            .0
-            .lock()
-            .ok()
-            .and_then(|l| l.last().cloned())
-            .map(|m| format!(": {m}"))
-            .unwrap_or_default();
-        let what = match status {
-            None => "returned no instance".to_string(),
-            Some((s, t)) if t.is_finite() => format!("at t = {t} s returned {}", status_name(s)),
-            Some((s, _)) => format!("returned {}", status_name(s)),
-        };
-        FmuError::Binding {
-            model: self.model.clone(),
-            message: format!("{call} {what}{last}"),
-        }
+        self.log
+            .failure(&self.model, call, status.map(|(s, t)| (status_name(s), t)))
     }
 }
 

@@ -6,9 +6,9 @@
 //! an FMU that asks to terminate or to handle an event, which a fixed-rate plant cannot, is
 //! one too.
 
-use std::ffi::{CStr, CString, c_char, c_int, c_void};
-use std::sync::Mutex;
+use std::ffi::{CString, c_char, c_int, c_void};
 
+use crate::log::Log;
 use crate::{CoSimulation, Fmu, FmuError};
 
 type Instance3 = *mut c_void;
@@ -29,12 +29,6 @@ fn status_name(status: Status) -> &'static str {
     }
 }
 
-/// What the model logged, newest last (a bounded number kept).
-#[derive(Default)]
-struct Log(Mutex<Vec<String>>);
-
-const LOG_KEPT: usize = 32;
-
 /// `fmi3LogMessageCallback`: kept for what an error says.
 unsafe extern "C" fn log_message(
     environment: *mut c_void,
@@ -42,30 +36,9 @@ unsafe extern "C" fn log_message(
     category: *const c_char,
     message: *const c_char,
 ) {
-    if environment.is_null() {
-        return;
-    }
-    let text = |p: *const c_char| {
-        if p.is_null() {
-            String::new()
-        } else {
-            // SAFETY: FMI strings are NUL-terminated.
-            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
-        }
-    };
-    // SAFETY: the environment is the `Log` this module gave the instance.
-    let log = unsafe { &*(environment as *const Log) };
-    if let Ok(mut lines) = log.0.lock() {
-        if lines.len() == LOG_KEPT {
-            lines.remove(0);
-        }
-        lines.push(format!(
-            "[{} {}] {}",
-            status_name(status),
-            text(category),
-            text(message)
-        ));
-    }
+    // SAFETY: the environment is the `Log` this module gave the instance; FMI strings are
+    // NUL-terminated.
+    unsafe { Log::record(environment, status_name(status), category, message) }
 }
 
 type LogCallback = unsafe extern "C" fn(*mut c_void, Status, *const c_char, *const c_char);
@@ -150,7 +123,7 @@ impl Instance {
                 false,
                 std::ptr::null(),
                 0,
-                (&*log as *const Log).cast_mut().cast(),
+                log.environment(),
                 Some(log_message),
                 std::ptr::null(),
             )
@@ -178,23 +151,8 @@ impl Instance {
     }
 
     fn failed(&self, call: &'static str, status: Option<(Status, f64)>) -> FmuError {
-        let last = self
-            .log
-            .0
-            .lock()
-            .ok()
-            .and_then(|l| l.last().cloned())
-            .map(|m| format!(": {m}"))
-            .unwrap_or_default();
-        let what = match status {
-            None => "returned no instance".to_string(),
-            Some((s, t)) if t.is_finite() => format!("at t = {t} s returned {}", status_name(s)),
-            Some((s, _)) => format!("returned {}", status_name(s)),
-        };
-        FmuError::Binding {
-            model: self.model.clone(),
-            message: format!("{call} {what}{last}"),
-        }
+        self.log
+            .failure(&self.model, call, status.map(|(s, t)| (status_name(s), t)))
     }
 }
 

@@ -9,6 +9,7 @@ pub mod description;
 pub mod export;
 pub mod fmi2;
 pub mod fmi3;
+mod log;
 pub mod model_exchange;
 pub mod ode;
 
