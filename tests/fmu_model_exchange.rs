@@ -2,7 +2,8 @@
 //! against the analytic response of its equations and against FMPy's simulation of the same
 //! FMU with SUNDIALS' CVode; its events (a time event, a state event handled at the step's
 //! end); and the FMU as the plant of a loop. The FMU is `tests/fmu/end-stop`, built here with
-//! the system's C compiler.
+//! the system's C compiler: one library with both FMI versions' functions, packed with the
+//! FMI 2.0 or the FMI 3.0 description.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -18,8 +19,13 @@ const STIFFNESS: f64 = 50.0;
 const DT: f64 = 1e-3;
 const TICKS: usize = 2000;
 
-/// `tests/fmu/end-stop` compiled and packed as an FMU in `dir`.
+/// `tests/fmu/end-stop` compiled and packed as an FMI 2.0 FMU in `dir`.
 fn end_stop_fmu(dir: &Path) -> PathBuf {
+    end_stop_fmu_of(dir, 2)
+}
+
+/// The same, as an FMU of FMI `version` (2 or 3).
+fn end_stop_fmu_of(dir: &Path, version: u32) -> PathBuf {
     let source = repo_file("tests/fmu/end-stop");
     let library = dir.join("end_stop.so");
     let built = Command::new("cc")
@@ -34,15 +40,19 @@ fn end_stop_fmu(dir: &Path) -> PathBuf {
         "{}",
         String::from_utf8_lossy(&built.stderr)
     );
-    let fmu = dir.join("end_stop.fmu");
+    let (fmu, description, platform) = match version {
+        2 => (dir.join("end_stop.fmu"), "modelDescription.xml", "linux64"),
+        _ => (
+            dir.join("end_stop3.fmu"),
+            "modelDescription3.xml",
+            "x86_64-linux",
+        ),
+    };
     let mut zip = zip::ZipWriter::new(std::fs::File::create(&fmu).unwrap());
     let options = zip::write::SimpleFileOptions::default();
     for (name, path) in [
-        (
-            "modelDescription.xml".to_string(),
-            source.join("modelDescription.xml"),
-        ),
-        ("binaries/linux64/end_stop.so".to_string(), library),
+        ("modelDescription.xml".to_string(), source.join(description)),
+        (format!("binaries/{platform}/end_stop.so"), library),
     ] {
         zip.start_file(name, options).unwrap();
         std::io::copy(&mut std::fs::File::open(path).unwrap(), &mut zip).unwrap();
@@ -89,7 +99,7 @@ fn fmpy(fmu: &Path, tolerance: f64, start: &[&str]) -> Vec<[f64; 2]> {
     let out = Command::new("python3")
         .arg(repo_file("tests/python/fmu_me_simulate.py"))
         .arg(fmu)
-        .args(["force_n", &FORCE_N.to_string(), &DT.to_string()])
+        .args(["vir_v", &FORCE_N.to_string(), &DT.to_string()])
         .arg((TICKS as f64 * DT).to_string())
         .arg(tolerance.to_string())
         .arg("position_m,velocity_m_s")
@@ -165,6 +175,26 @@ fn a_model_exchange_fmu_is_integrated_as_its_equations_and_fmpy_say() {
     }
     println!("hil (adaptive) and FMPy (CVode) differ by at most {worst:e} m with the brake at 1 s");
     assert!(worst < 1e-7, "{worst}");
+    // The same model as an FMI 3.0 FMU: integrated here it is the FMI 2.0 one bit for bit,
+    // and FMPy's FMI 3.0 simulation of it agrees as its FMI 2.0 one does.
+    let fmu3 = end_stop_fmu_of(&dir, 3);
+    let description = Fmu::open(&fmu3).unwrap().description;
+    assert_eq!(
+        (description.continuous_states, description.event_indicators),
+        (2, 1)
+    );
+    let ours3 = stepped(&fmu3, Method::Adaptive { tolerance: 1e-10 }, &brake);
+    for k in 0..=TICKS {
+        assert_eq!(
+            ours3[k][0].to_bits(),
+            ours[k][0].to_bits(),
+            "FMI 3.0 at tick {k}"
+        );
+    }
+    let theirs3 = fmpy(&fmu3, 1e-10, &["brake_at_s=1.0"]);
+    let worst3 = (0..=TICKS).fold(0.0f64, |w, k| w.max((ours3[k][0] - theirs3[k][0]).abs()));
+    println!("FMI 3.0: hil and FMPy (CVode) differ by at most {worst3:e} m");
+    assert!(worst3 < 1e-7, "{worst3}");
     // The brake changed the motion: without it the carriage still swings at 2 s.
     assert!((ours[TICKS][0] - adaptive[TICKS][0]).abs() > 1e-3);
 }
@@ -192,8 +222,10 @@ fn a_state_event_is_handled_at_the_end_of_its_tick() {
     assert!(before > 0.0 && ours[k_ours][1] < 0.0);
 }
 
-/// The FMU as the plant of a lockstep loop (`integrator = "rk4"`): its recording is what the
-/// FMU gives for the recorded commands, integrated here the same way, bit for bit.
+/// The FMU as the plant of a lockstep loop (`integrator = "rk4"`), bound by names (its `vir_v`
+/// in V, its `position_m` in m, as the EMPS rig's): its recording is what the FMU gives for the
+/// recorded commands, integrated here the same way, bit for bit. A variable bound to a signal
+/// of another unit is refused by name.
 #[test]
 fn a_model_exchange_fmu_is_the_plant_of_a_loop() {
     let dir = scratch("fmu-me-loop");
@@ -203,7 +235,7 @@ fn a_model_exchange_fmu_is_the_plant_of_a_loop() {
         &config,
         format!(
             "[plant]\nkind = \"fmu\"\npath = \"{}\"\nintegrator = \"rk4\"\nrk4_steps = 4\n\
-             [plant.inputs]\nvir_v = \"force_n\"\n[plant.parameters]\nmass_kg = 20.0\n",
+             [plant.parameters]\nmass_kg = 20.0\n",
             fmu.display()
         ),
     )
@@ -249,8 +281,7 @@ fn a_model_exchange_fmu_is_the_plant_of_a_loop() {
     std::fs::write(
         &config,
         format!(
-            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nintegrator = \"adaptive\"\ntolerance = 2.0\n\
-             [plant.inputs]\nvir_v = \"force_n\"\n",
+            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nintegrator = \"adaptive\"\ntolerance = 2.0\n",
             dir.join("end_stop.fmu").display()
         ),
     )
@@ -270,4 +301,33 @@ fn a_model_exchange_fmu_is_the_plant_of_a_loop() {
     let err = String::from_utf8_lossy(&refused.stderr);
     assert_eq!(refused.status.code(), Some(2), "{err}");
     assert!(err.contains("[plant] tolerance = 2"), "{err}");
+    // The rig's position bound to the FMU's velocity: refused, naming both units.
+    std::fs::write(
+        &config,
+        format!(
+            "[plant]\nkind = \"fmu\"\npath = \"{}\"\n[plant.outputs]\nposition_m = \"velocity_m_s\"\n",
+            dir.join("end_stop.fmu").display()
+        ),
+    )
+    .unwrap();
+    let refused = hil(&[
+        "up",
+        "--config",
+        config.to_str().unwrap(),
+        "--ticks",
+        "10",
+        "--loop",
+        &loop_name("fmu-me-unit"),
+        "--quiet",
+        "--out",
+        dir.join("unit").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        err.contains(
+            "FMU `EndStop`: variable `velocity_m_s` is in m/s, the rig's `position_m` in m"
+        ),
+        "{err}"
+    );
 }

@@ -83,6 +83,51 @@ impl Binding {
     }
 }
 
+/// Checks that each bound variable with a unit has its signal's unit (`units`, in the order of
+/// `bound`): a position in mm bound to the rig's `position_m` would be a loop off by a factor
+/// of a thousand. Units are compared as FMI and the rig spell them alike (`m/s²` and `m/s2`,
+/// `N·m` and `N.m`, `°` and `deg`); a variable or a signal without a unit is not checked.
+pub fn units_agree(
+    description: &ModelDescription,
+    bound: &[Bound],
+    units: &[&str],
+) -> Result<(), FmuError> {
+    for (b, unit) in bound.iter().zip(units) {
+        let Some(theirs) = description
+            .variable(&b.variable)
+            .and_then(|v| v.unit.as_deref())
+        else {
+            continue;
+        };
+        if unit.is_empty() || theirs.is_empty() || spelled(theirs) == spelled(unit) {
+            continue;
+        }
+        return Err(refuse(
+            description,
+            format!(
+                "variable `{}` is in {theirs}, the rig's `{}` in {unit}: convert in the model, or bind another variable",
+                b.variable, b.signal
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A unit as both spellings agree on.
+fn spelled(unit: &str) -> String {
+    unit.chars()
+        .filter(|c| !c.is_whitespace())
+        .map(|c| match c {
+            '²' => "2".to_string(),
+            '³' => "3".to_string(),
+            '·' | '*' => ".".to_string(),
+            'µ' | 'μ' => "u".to_string(),
+            '°' => "deg".to_string(),
+            c => c.to_string(),
+        })
+        .collect()
+}
+
 /// Of `names`, those for which the FMU has a 64-bit float variable of `causality` with the
 /// same name, with their places in `names`: what a loop gives or takes when the FMU has it
 /// (the truth of an exported rig, the disturbances it reads).
@@ -241,5 +286,34 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("parameter `mass_kg` = NaN"), "{e}");
+    }
+
+    #[test]
+    fn a_variable_in_another_unit_is_refused_and_spellings_agree() {
+        let text = r#"<fmiModelDescription fmiVersion="2.0" modelName="Axis" guid="g">
+  <CoSimulation modelIdentifier="Axis"/>
+  <ModelVariables>
+    <ScalarVariable name="x_mm" valueReference="1" causality="output"><Real unit="mm"/></ScalarVariable>
+    <ScalarVariable name="a" valueReference="2" causality="output"><Real unit="m/s2"/></ScalarVariable>
+    <ScalarVariable name="torque" valueReference="3" causality="input"><Real unit="N.m"/></ScalarVariable>
+  </ModelVariables>
+</fmiModelDescription>"#;
+        let d = ModelDescription::parse(text, "axis.fmu").unwrap();
+        let b = Binding::new(
+            &d,
+            &[("torque_nm", "torque")],
+            &[("position_m", "x_mm"), ("acceleration_m_s2", "a")],
+            &[],
+        )
+        .unwrap();
+        units_agree(&d, &b.inputs, &["N·m"]).unwrap();
+        units_agree(&d, &b.outputs[1..], &["m/s²"]).unwrap();
+        let e = units_agree(&d, &b.outputs, &["m", "m/s²"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("variable `x_mm` is in mm, the rig's `position_m` in m"),
+            "{e}"
+        );
     }
 }

@@ -8,6 +8,7 @@ use std::ffi::{CString, c_char, c_int, c_uint, c_void};
 use std::path::Path;
 
 use crate::log::Log;
+use crate::model_exchange::{Calls, Update};
 use crate::{CoSimulation, Fmu, FmuError};
 
 type Component = *mut c_void;
@@ -84,13 +85,13 @@ pub unsafe extern "C" fn hil_fmi2_log(
 /// `fmi2EventInfo`.
 #[repr(C)]
 #[derive(Debug, Default, Clone, Copy)]
-pub struct EventInfo {
-    pub new_discrete_states_needed: c_int,
-    pub terminate_simulation: c_int,
-    pub nominals_of_continuous_states_changed: c_int,
-    pub values_of_continuous_states_changed: c_int,
-    pub next_event_time_defined: c_int,
-    pub next_event_time: f64,
+struct EventInfo {
+    new_discrete_states_needed: c_int,
+    terminate_simulation: c_int,
+    nominals_of_continuous_states_changed: c_int,
+    values_of_continuous_states_changed: c_int,
+    next_event_time_defined: c_int,
+    next_event_time: f64,
 }
 
 /// The functions a model-exchange library adds (FMI 2.0 §3.2).
@@ -240,90 +241,6 @@ impl Instance {
             })
     }
 
-    /// `fmi2EnterInitializationMode` alone (model exchange's event iteration follows it).
-    pub(crate) fn enter_initialization(&mut self) -> Result<(), FmuError> {
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
-        self.check("fmi2EnterInitializationMode", status)
-    }
-
-    pub(crate) fn exit_initialization(&mut self) -> Result<(), FmuError> {
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
-        self.check("fmi2ExitInitializationMode", status)
-    }
-
-    pub(crate) fn enter_event_mode(&mut self, t: f64) -> Result<(), FmuError> {
-        let f = self.me()?.enter_event_mode;
-        // SAFETY: a live component.
-        let status = unsafe { f(self.component) };
-        self.check_at("fmi2EnterEventMode", status, t)
-    }
-
-    pub(crate) fn new_discrete_states(&mut self, t: f64) -> Result<EventInfo, FmuError> {
-        let f = self.me()?.new_discrete_states;
-        let mut info = EventInfo::default();
-        // SAFETY: a live component and room for the event info.
-        let status = unsafe { f(self.component, &mut info) };
-        self.check_at("fmi2NewDiscreteStates", status, t)?;
-        Ok(info)
-    }
-
-    pub(crate) fn enter_continuous_time_mode(&mut self, t: f64) -> Result<(), FmuError> {
-        let f = self.me()?.enter_continuous_time_mode;
-        // SAFETY: a live component.
-        let status = unsafe { f(self.component) };
-        self.check_at("fmi2EnterContinuousTimeMode", status, t)
-    }
-
-    /// `fmi2CompletedIntegratorStep`: whether the model asks for event mode, or to terminate.
-    pub(crate) fn completed_integrator_step(&mut self, t: f64) -> Result<(bool, bool), FmuError> {
-        let f = self.me()?.completed_integrator_step;
-        let (mut event, mut terminate) = (0, 0);
-        // SAFETY: a live component and room for both flags.
-        let status = unsafe { f(self.component, 1, &mut event, &mut terminate) };
-        self.check_at("fmi2CompletedIntegratorStep", status, t)?;
-        Ok((event != 0, terminate != 0))
-    }
-
-    pub(crate) fn set_time(&mut self, t: f64) -> Result<(), FmuError> {
-        let f = self.me()?.set_time;
-        // SAFETY: a live component.
-        let status = unsafe { f(self.component, t) };
-        self.check_at("fmi2SetTime", status, t)
-    }
-
-    pub(crate) fn set_continuous_states(&mut self, x: &[f64], t: f64) -> Result<(), FmuError> {
-        let f = self.me()?.set_continuous_states;
-        // SAFETY: `x.len()` states.
-        let status = unsafe { f(self.component, x.as_ptr(), x.len()) };
-        self.check_at("fmi2SetContinuousStates", status, t)
-    }
-
-    pub(crate) fn get_continuous_states(&mut self, x: &mut [f64], t: f64) -> Result<(), FmuError> {
-        let f = self.me()?.get_continuous_states;
-        // SAFETY: room for `x.len()` states.
-        let status = unsafe { f(self.component, x.as_mut_ptr(), x.len()) };
-        self.check_at("fmi2GetContinuousStates", status, t)
-    }
-
-    pub(crate) fn get_derivatives(&mut self, dx: &mut [f64], t: f64) -> Result<(), FmuError> {
-        let f = self.me()?.get_derivatives;
-        // SAFETY: room for `dx.len()` derivatives.
-        let status = unsafe { f(self.component, dx.as_mut_ptr(), dx.len()) };
-        self.check_at("fmi2GetDerivatives", status, t)
-    }
-
-    pub(crate) fn get_event_indicators(&mut self, z: &mut [f64], t: f64) -> Result<(), FmuError> {
-        if z.is_empty() {
-            return Ok(());
-        }
-        let f = self.me()?.get_event_indicators;
-        // SAFETY: room for `z.len()` indicators.
-        let status = unsafe { f(self.component, z.as_mut_ptr(), z.len()) };
-        self.check_at("fmi2GetEventIndicators", status, t)
-    }
-
     pub(crate) fn refuse(&self, message: String) -> FmuError {
         FmuError::Binding {
             model: self.model.clone(),
@@ -334,6 +251,108 @@ impl Instance {
     fn failed(&self, call: &'static str, status: Option<(Status, f64)>) -> FmuError {
         self.log
             .failure(&self.model, call, status.map(|(s, t)| (status_name(s), t)))
+    }
+}
+
+impl Calls for Instance {
+    fn set_real(&mut self, refs: &[u32], values: &[f64]) -> Result<(), FmuError> {
+        CoSimulation::set_real(self, refs, values)
+    }
+
+    fn get_real(&mut self, refs: &[u32], values: &mut [f64]) -> Result<(), FmuError> {
+        CoSimulation::get_real(self, refs, values)
+    }
+
+    /// `fmi2EnterInitializationMode` alone (model exchange's event iteration follows it).
+    fn enter_initialization(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
+        self.check("fmi2EnterInitializationMode", status)
+    }
+
+    fn exit_initialization(&mut self) -> Result<(), FmuError> {
+        // SAFETY: a live component.
+        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
+        self.check("fmi2ExitInitializationMode", status)
+    }
+
+    fn enter_event_mode(&mut self, t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.enter_event_mode;
+        // SAFETY: a live component.
+        let status = unsafe { f(self.component) };
+        self.check_at("fmi2EnterEventMode", status, t)
+    }
+
+    fn update_discrete_states(&mut self, t: f64) -> Result<Update, FmuError> {
+        let f = self.me()?.new_discrete_states;
+        let mut info = EventInfo::default();
+        // SAFETY: a live component and room for the event info.
+        let status = unsafe { f(self.component, &mut info) };
+        self.check_at("fmi2NewDiscreteStates", status, t)?;
+        Ok(Update {
+            needed: info.new_discrete_states_needed != 0,
+            terminate: info.terminate_simulation != 0,
+            next_time_event: (info.next_event_time_defined != 0).then_some(info.next_event_time),
+        })
+    }
+
+    fn enter_continuous_time_mode(&mut self, t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.enter_continuous_time_mode;
+        // SAFETY: a live component.
+        let status = unsafe { f(self.component) };
+        self.check_at("fmi2EnterContinuousTimeMode", status, t)
+    }
+
+    /// `fmi2CompletedIntegratorStep`: whether the model asks for event mode, or to terminate.
+    fn completed_integrator_step(&mut self, t: f64) -> Result<(bool, bool), FmuError> {
+        let f = self.me()?.completed_integrator_step;
+        let (mut event, mut terminate) = (0, 0);
+        // SAFETY: a live component and room for both flags.
+        let status = unsafe { f(self.component, 1, &mut event, &mut terminate) };
+        self.check_at("fmi2CompletedIntegratorStep", status, t)?;
+        Ok((event != 0, terminate != 0))
+    }
+
+    fn set_time(&mut self, t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.set_time;
+        // SAFETY: a live component.
+        let status = unsafe { f(self.component, t) };
+        self.check_at("fmi2SetTime", status, t)
+    }
+
+    fn set_continuous_states(&mut self, x: &[f64], t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.set_continuous_states;
+        // SAFETY: `x.len()` states.
+        let status = unsafe { f(self.component, x.as_ptr(), x.len()) };
+        self.check_at("fmi2SetContinuousStates", status, t)
+    }
+
+    fn get_continuous_states(&mut self, x: &mut [f64], t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.get_continuous_states;
+        // SAFETY: room for `x.len()` states.
+        let status = unsafe { f(self.component, x.as_mut_ptr(), x.len()) };
+        self.check_at("fmi2GetContinuousStates", status, t)
+    }
+
+    fn get_derivatives(&mut self, dx: &mut [f64], t: f64) -> Result<(), FmuError> {
+        let f = self.me()?.get_derivatives;
+        // SAFETY: room for `dx.len()` derivatives.
+        let status = unsafe { f(self.component, dx.as_mut_ptr(), dx.len()) };
+        self.check_at("fmi2GetDerivatives", status, t)
+    }
+
+    fn get_event_indicators(&mut self, z: &mut [f64], t: f64) -> Result<(), FmuError> {
+        if z.is_empty() {
+            return Ok(());
+        }
+        let f = self.me()?.get_event_indicators;
+        // SAFETY: room for `z.len()` indicators.
+        let status = unsafe { f(self.component, z.as_mut_ptr(), z.len()) };
+        self.check_at("fmi2GetEventIndicators", status, t)
+    }
+
+    fn refuse(&self, message: String) -> FmuError {
+        Instance::refuse(self, message)
     }
 }
 
@@ -359,12 +378,8 @@ impl CoSimulation for Instance {
 
     /// `fmi2EnterInitializationMode` and `fmi2ExitInitializationMode`.
     fn initialize(&mut self) -> Result<(), FmuError> {
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.enter_initialization_mode)(self.component) };
-        self.check("fmi2EnterInitializationMode", status)?;
-        // SAFETY: a live component.
-        let status = unsafe { (self.functions.exit_initialization_mode)(self.component) };
-        self.check("fmi2ExitInitializationMode", status)
+        Calls::enter_initialization(self)?;
+        Calls::exit_initialization(self)
     }
 
     /// One communication step `[t, t + h)`.

@@ -67,14 +67,16 @@ pub fn instantiate(
     Ok(match (integrator, d.fmi_version) {
         (None, FmiVersion::V2) => Box::new(fmi2::Instance::new(fmu, name)?),
         (None, FmiVersion::V3) => Box::new(fmi3::Instance::new(fmu, name)?),
-        (Some(method), FmiVersion::V2) => {
-            Box::new(model_exchange::ModelExchange::new(fmu, name, method)?)
-        }
-        (Some(_), FmiVersion::V3) => {
-            return Err(fmu.refuse(
-                "is FMI 3.0 model exchange, which is not run here (FMI 2.0 model exchange and co-simulation of both versions are)".into(),
-            ));
-        }
+        (Some(method), FmiVersion::V2) => Box::new(model_exchange::ModelExchange::new(
+            fmu,
+            fmi2::Instance::model_exchange(fmu, name)?,
+            method,
+        )),
+        (Some(method), FmiVersion::V3) => Box::new(model_exchange::ModelExchange::new(
+            fmu,
+            fmi3::Instance::model_exchange(fmu, name)?,
+            method,
+        )),
     })
 }
 

@@ -1,21 +1,49 @@
-//! A model-exchange FMU (FMI 2.0 §3) stepped like a co-simulation one: this project
-//! integrates its continuous states over each communication step with the inputs held
+//! A model-exchange FMU (FMI 2.0 §3, FMI 3.0 §3) stepped like a co-simulation one: this
+//! project integrates its continuous states over each communication step with the inputs held
 //! ([`crate::ode`]: RK4 or the adaptive Dormand–Prince pair), stops at a time event the model
 //! announced, and at the step's end asks the model whether an event happened (an event
-//! indicator changed sign, or `fmi2CompletedIntegratorStep` asks for one). An event is
-//! handled there: event mode, the discrete states iterated until the model has none to
+//! indicator changed sign, or the completed integrator step asks for one). An event is
+//! handled there: event mode, the discrete states updated until the model has none left to
 //! update, the continuous states read back. A state event is thus located to within one
 //! integration interval — at the loop's rate, a tick.
 
-use crate::fmi2::{EventInfo, Instance};
 use crate::ode::{Integrator, Method, OdeError, System};
 use crate::{CoSimulation, Fmu, FmuError};
 
 /// How many event iterations an event may take before the model is called broken.
 const EVENT_ITERATIONS: usize = 100;
 
-pub struct ModelExchange {
-    instance: Instance,
+/// What one round of an event iteration says (`fmi2NewDiscreteStates`,
+/// `fmi3UpdateDiscreteStates`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Update {
+    pub needed: bool,
+    pub terminate: bool,
+    pub next_time_event: Option<f64>,
+}
+
+/// The calls of a model-exchange instance, the same in both FMI versions but for their names.
+/// Each takes the time it is made at, for what its error says.
+pub trait Calls {
+    fn set_real(&mut self, refs: &[u32], values: &[f64]) -> Result<(), FmuError>;
+    fn get_real(&mut self, refs: &[u32], values: &mut [f64]) -> Result<(), FmuError>;
+    fn enter_initialization(&mut self) -> Result<(), FmuError>;
+    fn exit_initialization(&mut self) -> Result<(), FmuError>;
+    fn enter_event_mode(&mut self, t: f64) -> Result<(), FmuError>;
+    fn update_discrete_states(&mut self, t: f64) -> Result<Update, FmuError>;
+    fn enter_continuous_time_mode(&mut self, t: f64) -> Result<(), FmuError>;
+    /// Whether the model asks for event mode, and whether it asks to terminate.
+    fn completed_integrator_step(&mut self, t: f64) -> Result<(bool, bool), FmuError>;
+    fn set_time(&mut self, t: f64) -> Result<(), FmuError>;
+    fn set_continuous_states(&mut self, x: &[f64], t: f64) -> Result<(), FmuError>;
+    fn get_continuous_states(&mut self, x: &mut [f64], t: f64) -> Result<(), FmuError>;
+    fn get_derivatives(&mut self, dx: &mut [f64], t: f64) -> Result<(), FmuError>;
+    fn get_event_indicators(&mut self, z: &mut [f64], t: f64) -> Result<(), FmuError>;
+    fn refuse(&self, message: String) -> FmuError;
+}
+
+pub struct ModelExchange<C: Calls> {
+    instance: C,
     integrator: Integrator,
     x: Vec<f64>,
     indicators: Vec<f64>,
@@ -26,9 +54,9 @@ pub struct ModelExchange {
 }
 
 /// The FMU's right-hand side: states and time set, derivatives read.
-struct Rhs<'a>(&'a mut Instance);
+struct Rhs<'a, C: Calls>(&'a mut C);
 
-impl System for Rhs<'_> {
+impl<C: Calls> System for Rhs<'_, C> {
     type Error = FmuError;
     fn derivatives(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), FmuError> {
         self.0.set_time(t)?;
@@ -37,12 +65,13 @@ impl System for Rhs<'_> {
     }
 }
 
-impl ModelExchange {
-    /// Loads `fmu`'s model-exchange library and instantiates it, ready for parameters.
-    pub fn new(fmu: &Fmu, name: &str, method: Method) -> Result<ModelExchange, FmuError> {
+impl<C: Calls> ModelExchange<C> {
+    /// A model-exchange instance of `fmu` (loaded and instantiated, ready for parameters),
+    /// integrated by `method`.
+    pub fn new(fmu: &Fmu, instance: C, method: Method) -> ModelExchange<C> {
         let d = &fmu.description;
-        Ok(ModelExchange {
-            instance: Instance::model_exchange(fmu, name)?,
+        ModelExchange {
+            instance,
             integrator: Integrator::new(method, d.continuous_states),
             x: vec![0.0; d.continuous_states],
             indicators: vec![0.0; d.event_indicators],
@@ -50,7 +79,7 @@ impl ModelExchange {
             time: 0.0,
             next_time_event: None,
             integration_steps: 0,
-        })
+        }
     }
 
     /// Integration steps taken so far (the adaptive method's accepted ones).
@@ -70,15 +99,14 @@ impl ModelExchange {
     fn iterate_events(&mut self) -> Result<(), FmuError> {
         let t = self.time;
         for _ in 0..EVENT_ITERATIONS {
-            let info: EventInfo = self.instance.new_discrete_states(t)?;
-            if info.terminate_simulation != 0 {
+            let update = self.instance.update_discrete_states(t)?;
+            if update.terminate {
                 return Err(self
                     .instance
                     .refuse(format!("asked at t = {t} s to terminate the simulation")));
             }
-            self.next_time_event =
-                (info.next_event_time_defined != 0).then_some(info.next_event_time);
-            if info.new_discrete_states_needed == 0 {
+            self.next_time_event = update.next_time_event;
+            if !update.needed {
                 self.instance.get_continuous_states(&mut self.x, t)?;
                 self.instance
                     .get_event_indicators(&mut self.indicators, t)?;
@@ -127,7 +155,7 @@ impl ModelExchange {
     }
 }
 
-impl CoSimulation for ModelExchange {
+impl<C: Calls> CoSimulation for ModelExchange<C> {
     fn set_real(&mut self, refs: &[u32], values: &[f64]) -> Result<(), FmuError> {
         self.instance.set_real(refs, values)
     }
@@ -136,8 +164,8 @@ impl CoSimulation for ModelExchange {
         self.instance.get_real(refs, values)
     }
 
-    /// Initialisation mode, then the initial event iteration (FMI 2.0 §3.2.2), then
-    /// continuous time.
+    /// Initialisation mode, then the initial event iteration (FMI 2.0 §3.2.2, FMI 3.0
+    /// §3.2.1), then continuous time.
     fn initialize(&mut self) -> Result<(), FmuError> {
         self.instance.enter_initialization()?;
         self.instance.exit_initialization()?;

@@ -1,4 +1,4 @@
-//! `hil-lab`, which `hil ident`, `hil experiment` and `hil plot` run: its commands, and one line
+//! `hil-lab`, which `hil ident`, `hil experiment`, `hil export-fmu` and `hil plot` run: its commands, and one line
 //! naming the thing at fault for bad input.
 
 use std::process::Command;
@@ -27,7 +27,7 @@ fn the_help_lists_exactly_the_lab_s_commands() {
     let help = String::from_utf8_lossy(&out.stdout);
     assert_eq!(
         subcommands(&help),
-        ["experiment", "ident", "plot", "help"],
+        ["experiment", "ident", "export-fmu", "plot", "help"],
         "{help}"
     );
 }
@@ -44,4 +44,27 @@ fn a_recording_that_is_not_there_is_named_in_one_line() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("/nonexistent/run.mcap"), "{err}");
+}
+
+#[test]
+fn an_export_without_its_file_or_of_no_rig_is_named_in_one_line() {
+    for (args, says) in [
+        (vec!["export-fmu", "--rig", "emps"], "--out <FILE>"),
+        (
+            vec![
+                "export-fmu",
+                "--rig",
+                "nope",
+                "--out",
+                "/tmp/hil-lab-nope.fmu",
+            ],
+            "unknown variant `nope`",
+        ),
+    ] {
+        let out = lab(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(says), "{err}");
+    }
 }

@@ -11,7 +11,7 @@
 
 use std::path::Path;
 
-use hil_fmu::binding::present;
+use hil_fmu::binding::{present, units_agree};
 use hil_fmu::export::SCENARIO_PREFIX;
 use hil_fmu::ode::Method;
 use hil_fmu::{Binding, Causality, CoSimulation, Fmu};
@@ -69,6 +69,19 @@ impl FmuModel {
             &parameters,
         )
         .map_err(BadInput::from_display)?;
+        let units = |layout: &hil_contract::Layout, n: usize| {
+            (0..n)
+                .map(|i| layout.unit(i).to_string())
+                .collect::<Vec<_>>()
+        };
+        for (bound, layout) in [
+            (&binding.inputs, &plan.layouts.command),
+            (&binding.outputs, &plan.layouts.sensor),
+        ] {
+            let units = units(layout, bound.len());
+            let units: Vec<&str> = units.iter().map(String::as_str).collect();
+            units_agree(&fmu.description, bound, &units).map_err(BadInput::from_display)?;
+        }
         let refs = |b: &[hil_fmu::Bound]| b.iter().map(|b| b.value_reference).collect();
         let inputs: Vec<u32> = refs(&binding.inputs);
         let outputs: Vec<u32> = refs(&binding.outputs);

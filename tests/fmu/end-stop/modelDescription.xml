@@ -13,6 +13,8 @@
     <Unit name="N"/>
     <Unit name="m/s"/>
     <Unit name="m/s2"/>
+    <Unit name="V"/>
+    <Unit name="N/V"/>
   </UnitDefinitions>
   <DefaultExperiment startTime="0" stopTime="2" tolerance="1e-8"/>
   <ModelVariables>
@@ -23,11 +25,12 @@
     <ScalarVariable name="restitution" valueReference="4" causality="parameter" variability="fixed" initial="exact"><Real start="0.5" unit="1"/></ScalarVariable>
     <ScalarVariable name="brake_at_s" valueReference="5" causality="parameter" variability="fixed" initial="exact"><Real start="1e9" unit="s"/></ScalarVariable>
     <ScalarVariable name="brake_damping_n_s_m" valueReference="6" causality="parameter" variability="fixed" initial="exact"><Real start="20" unit="N.s/m"/></ScalarVariable>
-    <ScalarVariable name="force_n" valueReference="7" causality="input" variability="continuous"><Real start="0" unit="N"/></ScalarVariable>
+    <ScalarVariable name="vir_v" valueReference="7" causality="input" variability="continuous"><Real start="0" unit="V"/></ScalarVariable>
     <ScalarVariable name="position_m" valueReference="8" causality="output" variability="continuous" initial="exact"><Real start="0" unit="m"/></ScalarVariable>
     <ScalarVariable name="velocity_m_s" valueReference="9" causality="output" variability="continuous" initial="exact"><Real start="0" unit="m/s"/></ScalarVariable>
     <ScalarVariable name="der(position_m)" valueReference="10" causality="local" variability="continuous" initial="calculated"><Real derivative="9" unit="m/s"/></ScalarVariable>
     <ScalarVariable name="der(velocity_m_s)" valueReference="11" causality="local" variability="continuous" initial="calculated"><Real derivative="10" unit="m/s2"/></ScalarVariable>
+    <ScalarVariable name="drive_gain_n_v" valueReference="13" causality="parameter" variability="fixed" initial="exact"><Real start="1" unit="N/V"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -36,7 +39,7 @@
     </Outputs>
     <Derivatives>
       <Unknown index="11" dependencies="10"/>
-      <Unknown index="12" dependencies="1 2 3 6 7 8 9 10"/>
+      <Unknown index="12" dependencies="8 9 10"/>
     </Derivatives>
     <InitialUnknowns>
       <Unknown index="11"/>
