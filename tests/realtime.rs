@@ -43,7 +43,8 @@ fn one_kilohertz_for_two_seconds_reports_misses_and_lateness() {
     assert!(
         at("p50_ns") <= at("p99_ns")
             && at("p99_ns") <= at("p999_ns")
-            && at("p999_ns") <= at("max_ns"),
+            && at("p999_ns") <= at("p9999_ns")
+            && at("p9999_ns") <= at("max_ns"),
         "{lateness}"
     );
     let latency = &s["sensor_to_command_ns"];

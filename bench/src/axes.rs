@@ -149,6 +149,13 @@ pub fn measure(out: &Path, axes: usize, seconds: f64) -> anyhow::Result<Row> {
         .iter()
         .map(|(role, (s, n))| (role.clone(), json!(s / (*n).max(1) as f64 / seconds)))
         .collect();
+    // All the axes' processes together, in cores over the run; and per axis that ran.
+    let cpu_cores = cpu_by_role.values().map(|(s, _)| s).sum::<f64>() / seconds;
+    row.extra.insert("cpu_cores".into(), json!(cpu_cores));
+    row.extra.insert(
+        "cpu_cores_per_axis".into(),
+        json!(cpu_cores / per_axis.len().max(1) as f64),
+    );
     row.extra.insert("axes".into(), json!(axes));
     row.extra.insert("rate_hz".into(), json!(RATE_HZ));
     row.extra.insert("seconds".into(), json!(seconds));

@@ -99,6 +99,7 @@ pub struct Row {
     pub p90_ns: u64,
     pub p99_ns: u64,
     pub p999_ns: u64,
+    pub p9999_ns: u64,
     pub max_ns: u64,
     pub count: u64,
     pub ticks_per_s: Option<f64>,
@@ -122,6 +123,7 @@ impl Row {
             p90_ns: p.p90_ns,
             p99_ns: p.p99_ns,
             p999_ns: p.p999_ns,
+            p9999_ns: p.p9999_ns,
             max_ns: p.max_ns,
             count: p.count,
             ticks_per_s: None,
@@ -520,7 +522,7 @@ fn us(ns: u64) -> String {
 
 fn print_table(rows: &[Row]) {
     println!(
-        "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6} {:>6}",
+        "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>10} {:>9} {:>10} {:>7} {:>6} {:>6}",
         "scenario",
         "transport",
         "bytes",
@@ -530,6 +532,7 @@ fn print_table(rows: &[Row]) {
         "p90 µs",
         "p99 µs",
         "p99.9 µs",
+        "p99.99 µs",
         "max µs",
         "ticks/s",
         "misses",
@@ -554,7 +557,7 @@ fn print_table(rows: &[Row]) {
             _ => r.metric.clone(),
         };
         println!(
-            "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>7} {:>6} {:>6}",
+            "{:<9} {:<15} {:>6} {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>10} {:>9} {:>10} {:>7} {:>6} {:>6}",
             r.scenario,
             r.transport,
             r.payload_bytes,
@@ -564,6 +567,7 @@ fn print_table(rows: &[Row]) {
             us(r.p90_ns),
             us(r.p99_ns),
             us(r.p999_ns),
+            us(r.p9999_ns),
             us(r.max_ns),
             r.ticks_per_s.map_or("-".into(), |t| format!("{t:.0}")),
             r.misses.map_or("-".into(), |m| m.to_string()),

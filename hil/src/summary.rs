@@ -161,22 +161,10 @@ impl Summary {
         }
         let l = &self.sensor_to_command_ns;
         if l.count > 0 {
-            println!(
-                "  sensor→command     p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
-                l.p50_ns as f64 * 1e-3,
-                l.p99_ns as f64 * 1e-3,
-                l.p999_ns as f64 * 1e-3,
-                l.max_ns as f64 * 1e-3
-            );
+            println!("  sensor→command     {}", l.spread_us());
         }
         if let Some(m) = self.model_step_ns.as_ref().filter(|m| m.count > 0) {
-            println!(
-                "  plant model step   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
-                m.p50_ns as f64 * 1e-3,
-                m.p99_ns as f64 * 1e-3,
-                m.p999_ns as f64 * 1e-3,
-                m.max_ns as f64 * 1e-3
-            );
+            println!("  plant model step   {}", m.spread_us());
         }
         if let Some(link) = &self.link {
             print_link(link);
@@ -218,16 +206,13 @@ impl Summary {
             println!("  CPU time and involuntary switches: {}", each.join(", "));
         }
         println!(
-            "  {}   p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
+            "  {}   {}",
             if self.link.is_some() {
                 "feedback lateness"
             } else {
                 "wake-up lateness "
             },
-            w.p50_ns as f64 * 1e-3,
-            w.p99_ns as f64 * 1e-3,
-            w.p999_ns as f64 * 1e-3,
-            w.max_ns as f64 * 1e-3
+            w.spread_us()
         );
         if let Some(note) = &self.realtime_note {
             println!("  scheduling: {note}");
@@ -273,14 +258,7 @@ fn print_link(link: &LinkReport) {
             &l.rtt_ns
         }
     };
-    let us = |ns: u64| ns as f64 * 1e-3;
-    println!(
-        "  link round trip    p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  max {:>8.1} µs",
-        us(rtt.p50_ns),
-        us(rtt.p99_ns),
-        us(rtt.p999_ns),
-        us(rtt.max_ns)
-    );
+    println!("  link round trip    {}", rtt.spread_us());
 }
 
 fn print_bus(b: &EthercatReport) {

@@ -12,7 +12,26 @@ pub struct Percentiles {
     pub p90_ns: u64,
     pub p99_ns: u64,
     pub p999_ns: u64,
+    /// One in ten thousand is later: at 1 kHz, one tick in ten seconds — the tail a real-time
+    /// user decides by. (Absent from reports written before it was kept.)
+    #[serde(default)]
+    pub p9999_ns: u64,
     pub max_ns: u64,
+}
+
+impl Percentiles {
+    /// `p50 … µs  p99 … µs  p99.9 … µs  p99.99 … µs  max … µs`, as summaries print them.
+    pub fn spread_us(&self) -> String {
+        let us = |ns: u64| ns as f64 * 1e-3;
+        format!(
+            "p50 {:>7.1} µs  p99 {:>7.1} µs  p99.9 {:>7.1} µs  p99.99 {:>7.1} µs  max {:>8.1} µs",
+            us(self.p50_ns),
+            us(self.p99_ns),
+            us(self.p999_ns),
+            us(self.p9999_ns),
+            us(self.max_ns)
+        )
+    }
 }
 
 /// Records durations from 1 ns to 100 s at three significant digits; nothing in `record`
@@ -62,6 +81,7 @@ impl Distribution {
             p90_ns: h.value_at_quantile(0.90),
             p99_ns: h.value_at_quantile(0.99),
             p999_ns: h.value_at_quantile(0.999),
+            p9999_ns: h.value_at_quantile(0.9999),
             max_ns: h.max(),
         }
     }
@@ -86,5 +106,13 @@ mod tests {
         let between = d.count_between(100_000, 200_000);
         assert!((99..=101).contains(&between), "{between}");
         assert_eq!(d.count_between(0, u64::MAX), 1000);
+        // Of 10 000 values, the 9 999th: all but the largest lie at or below it.
+        let mut d = Distribution::default();
+        for ns in 1..=10_000 {
+            d.record(ns * 1000);
+        }
+        let p = d.percentiles();
+        assert!((p.p9999_ns as i64 - 9_999_000).abs() <= 10_000, "{p:?}");
+        assert!(p.p999_ns <= p.p9999_ns && p.p9999_ns <= p.max_ns, "{p:?}");
     }
 }
