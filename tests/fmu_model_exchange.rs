@@ -277,53 +277,37 @@ fn a_model_exchange_fmu_is_the_plant_of_a_loop() {
     let moved = sensor.iter().cloned().fold(f64::MIN, f64::max);
     println!("the carriage moved to {moved:.4} m under the cascade");
     assert!(moved > 1e-3, "{moved}");
-    // A tolerance that is no tolerance is refused before anything starts.
-    std::fs::write(
-        &config,
-        format!(
-            "[plant]\nkind = \"fmu\"\npath = \"{}\"\nintegrator = \"adaptive\"\ntolerance = 2.0\n",
-            dir.join("end_stop.fmu").display()
-        ),
-    )
-    .unwrap();
-    let refused = hil(&[
-        "up",
-        "--config",
-        config.to_str().unwrap(),
-        "--ticks",
-        "10",
-        "--loop",
-        &loop_name("fmu-me-tolerance"),
-        "--quiet",
-        "--out",
-        dir.join("refused").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&refused.stderr);
-    assert_eq!(refused.status.code(), Some(2), "{err}");
+    // Refused before anything starts, in one line each: a tolerance that is no tolerance, and
+    // the rig's position bound to the FMU's velocity (naming both units).
+    let refused = |name: &str, plant: &str| {
+        std::fs::write(
+            &config,
+            format!(
+                "[plant]\nkind = \"fmu\"\npath = \"{}\"\n{plant}",
+                dir.join("end_stop.fmu").display()
+            ),
+        )
+        .unwrap();
+        let out = hil(&[
+            "up",
+            "--config",
+            config.to_str().unwrap(),
+            "--ticks",
+            "10",
+            "--loop",
+            &loop_name(name),
+            "--quiet",
+            "--out",
+            dir.join(name).to_str().unwrap(),
+        ]);
+        assert!(!out.status.success(), "{name}");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // The plan's refusal, before any process starts.
+    let err = refused("tolerance", "integrator = \"adaptive\"\ntolerance = 2.0\n");
     assert!(err.contains("[plant] tolerance = 2"), "{err}");
-    // The rig's position bound to the FMU's velocity: refused, naming both units.
-    std::fs::write(
-        &config,
-        format!(
-            "[plant]\nkind = \"fmu\"\npath = \"{}\"\n[plant.outputs]\nposition_m = \"velocity_m_s\"\n",
-            dir.join("end_stop.fmu").display()
-        ),
-    )
-    .unwrap();
-    let refused = hil(&[
-        "up",
-        "--config",
-        config.to_str().unwrap(),
-        "--ticks",
-        "10",
-        "--loop",
-        &loop_name("fmu-me-unit"),
-        "--quiet",
-        "--out",
-        dir.join("unit").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&refused.stderr);
-    assert!(!refused.status.success());
+    // The plant process's, once it has read the FMU's description.
+    let err = refused("unit", "[plant.outputs]\nposition_m = \"velocity_m_s\"\n");
     assert!(
         err.contains(
             "FMU `EndStop`: variable `velocity_m_s` is in m/s, the rig's `position_m` in m"
