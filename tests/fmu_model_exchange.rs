@@ -300,13 +300,13 @@ fn a_model_exchange_fmu_is_the_plant_of_a_loop() {
             "--out",
             dir.join(name).to_str().unwrap(),
         ]);
-        assert!(!out.status.success(), "{name}");
+        assert_eq!(out.status.code(), Some(2), "{name}: bad input");
         String::from_utf8_lossy(&out.stderr).into_owned()
     };
-    // The plan's refusal, before any process starts.
+    // The plan's refusal, before any process starts, and the plant process's, once it has
+    // read the FMU's description: both the user's input at fault.
     let err = refused("tolerance", "integrator = \"adaptive\"\ntolerance = 2.0\n");
     assert!(err.contains("[plant] tolerance = 2"), "{err}");
-    // The plant process's, once it has read the FMU's description.
     let err = refused("unit", "[plant.outputs]\nposition_m = \"velocity_m_s\"\n");
     assert!(
         err.contains(

@@ -800,6 +800,22 @@ impl PeerState {
         }
     }
 
+    /// Applies an event after this host has said `done`: a peer leaves only once it has heard
+    /// that, and this host has every end marker it imports, so a peer gone now has finished —
+    /// even if its own `done`, put just before its session closed, never arrives (seen in CI
+    /// over QUIC: the token's end came, the put did not).
+    fn apply_at_end(&mut self, event: PeerEvent) -> Result<(), PeerTrouble> {
+        match event {
+            PeerEvent::Gone(h) => {
+                if let Some(p) = self.peers.get_mut(&h) {
+                    p.1 = true;
+                }
+                Ok(())
+            }
+            other => self.apply(other),
+        }
+    }
+
     /// A peer gone early that has not said `done` within the grace: lost after all.
     fn overdue(&self, now: Instant) -> Option<PeerTrouble> {
         self.gone_early
@@ -962,7 +978,9 @@ fn forward(f: &mut Forwarding<'_>, node: &LoopNode) -> Result<(), GatewayError> 
         // (seen in CI: the peer's token ended before the news of its end markers came).
         let exports_ended = f.sources.iter().all(|s| s.2);
         while let Ok(event) = f.peer_events.try_recv() {
-            let applied = if done_sent || exports_ended {
+            let applied = if done_sent {
+                f.peers.apply_at_end(event)
+            } else if exports_ended {
                 f.peers.apply_after_done(event, now)
             } else {
                 f.peers.apply(event)
@@ -1220,6 +1238,25 @@ mod tests {
         assert_eq!(
             p.overdue(start + 2 * DONE_GRACE),
             Some(PeerTrouble::Lost("desk".into()))
+        );
+    }
+
+    /// After this host's `done`, a peer that leaves has finished, its own `done` heard or not;
+    /// before it, the grace above still applies.
+    #[test]
+    fn after_this_hosts_done_a_peer_that_leaves_has_finished() {
+        let mut p = peers();
+        p.apply(PeerEvent::Ready("desk".into(), "00ff".into()))
+            .unwrap();
+        assert!(!p.all_done());
+        assert_eq!(p.apply_at_end(PeerEvent::Gone("desk".into())), Ok(()));
+        assert!(p.all_done());
+        assert_eq!(p.overdue(Instant::now() + 2 * DONE_GRACE), None);
+        // A peer of another plan is still refused then.
+        let mut p = peers();
+        assert!(
+            p.apply_at_end(PeerEvent::Ready("desk".into(), "abcd".into()))
+                .is_err()
         );
     }
 

@@ -302,16 +302,23 @@ pub fn up(plan: &Plan, config_path: &Path, opts: &UpOptions) -> anyhow::Result<S
             .filter(|_| f.role.is_clock_master())
             .map(|e| format!(" ({e})"))
             .unwrap_or_default();
+        let refused_input = f.refused_input && last_tick == 0;
         let f = format!("{}{why}", f.what);
         let kept = if here.logger {
             format!("; recording {} finalised", opts.mcap.display())
         } else {
             String::new()
         };
-        bail!(
+        let line = format!(
             "loop `{}` failed: {f} at tick {last_tick}{kept}",
             settings.name
         );
+        // A process that refused its input before the first tick (an FMU's variable, a
+        // drive's mode): the user's input is at fault, and `hil up` exits as for bad input.
+        if refused_input {
+            bail!(BadInput(line));
+        }
+        bail!(line);
     }
     let mut summary = summarise(plan, opts, &here, &members, started.elapsed().as_secs_f64())?;
     if parts.len() > 1 {
@@ -344,6 +351,9 @@ fn require_binaries(plan: &Plan, here: &Placement, opts: &UpOptions) -> Result<(
 struct Failure {
     role: Role,
     what: String,
+    /// It exited with the code of bad input (2): it refused what the loop's file or flags
+    /// asked of it.
+    refused_input: bool,
 }
 
 /// How `hil up` ended watching its processes.
@@ -600,6 +610,7 @@ impl Launch<'_> {
             } else if m.exit.is_none() && c.started.elapsed() > c.timeout {
                 return Some(Failure {
                     role: m.role,
+                    refused_input: false,
                     what: format!(
                         "{} (pid {pid}) did not connect to loop `{loop_name}` within {:.0} s (its output: {})",
                         m.name,
@@ -659,14 +670,19 @@ impl Launch<'_> {
                     !m.role.is_clock_master(),
                     i,
                     format!("{} (pid {}) {}", m.name, m.child.id(), describe(status)),
+                    status.code() == Some(2),
                 ));
             }
         }
         ended.sort();
-        Ok(ended.into_iter().next().map(|(_, _, i, what)| Failure {
-            role: members[i].role,
-            what,
-        }))
+        Ok(ended
+            .into_iter()
+            .next()
+            .map(|(_, _, i, what, refused_input)| Failure {
+                role: members[i].role,
+                what,
+                refused_input,
+            }))
     }
 }
 
