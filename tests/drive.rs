@@ -162,9 +162,6 @@ fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
     let sim = summary(&sim_dir);
     let rms = |s: &serde_json::Value| s["tracking"]["rms_error"].as_f64().unwrap();
     let missed = bridge["deadline_misses"].as_u64().unwrap();
-    // Of those, the ones the host caused (its steal, a clock master held off), which say how
-    // busy the machine was, not how the loop ran: the product classifies each.
-    let own = bridge["misses_loop"].as_u64().unwrap_or(missed);
     let held = bridge["link"]["held"].as_u64().unwrap();
     let ratio = rms(&bridge) / rms(&sim);
     println!(
@@ -181,10 +178,8 @@ fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
     // tracking: measured here (2 cores shared with a build, load 3-4.5), ratio 1.0000 with 3,
     // 8 and 20 of the 3000 commands missed, 1.0006 with 53 (1.8 %); earlier runs with 4 %
     // missed gave the model's rms to four digits. So 1 % at up to 10 % of the ticks disturbed
-    // is a wide bound, which holds whatever the misses' cause. A machine so busy that more
-    // than 10 % are disturbed by the loop itself (not by the hypervisor's steal or a held-off
-    // clock master, which the summary tells apart) cannot show this: the test then fails
-    // saying so (it is sensitive to load; the tracking bound is not widened for it). With none, the
+    // is a wide bound. A machine so busy that more are disturbed cannot show this: the test
+    // then fails saying so (it is sensitive to load; it is not widened for it). With none, the
     // drive applied exactly the model's commands: the runs are the same.
     if missed == 0 && held == 0 {
         assert_eq!(
@@ -193,8 +188,8 @@ fn realtime_through_a_drive_tracks_like_the_simulated_plant() {
         );
     } else {
         assert!(
-            own + held < 300,
-            "{missed} misses ({own} the loop's own) and {held} held of 3000 ticks: this machine was too busy"
+            missed + held < 300,
+            "{missed} misses and {held} held of 3000 ticks: this machine was too busy"
         );
         assert!(
             (ratio - 1.0).abs() < 0.01,
