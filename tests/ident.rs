@@ -1876,6 +1876,123 @@ fn the_silverbox_spring_is_found_as_a_hardening_force_of_position_and_nothing_is
     assert!(report_has_written(&plant, "learned"), "{plant:?}");
 }
 
+/// The Bouc–Wen benchmark (`tests/data/boucwen`) by its protocol: fitted on the first four
+/// periods of the training record, every choice made with its fifth, judged on the two test
+/// records alone. The hysteresis is named as what it is — `bouc_wen`, its α, βγ and βδ near the
+/// benchmark's 5·10⁴ N/m, 800 and −1100 per metre, beating its free-form competitor (elasto-slide
+/// elements of the position's history) on held-out blocks — and nothing else is named with 30 %
+/// or more: not an amplifier whose gain sags (a table of the input took up the hysteresis before
+/// the hysteresis was a candidate). The model written has the hysteresis and no table of the
+/// input; it simulates both test records far better than the declared model, and the multisine
+/// (one steady-state period, judged after one to settle) better than the published PNLSS model's
+/// 1.87·10⁻⁵ m.
+#[test]
+fn the_bouc_wen_hysteresis_is_named_with_its_parameters_and_the_test_records_are_simulated() {
+    let dir = scratch("ident-boucwen");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/boucwen");
+    let json = dir.join("boucwen.json");
+    let plant = dir.join("boucwen.toml");
+    let train = data.join("train_multisine.csv");
+    let train = train.to_str().unwrap();
+    let multisine = data.join("test_multisine.csv");
+    let sinesweep = data.join("test_sinesweep.csv");
+    hil_ok(&[
+        "ident",
+        "--data",
+        train,
+        "--rows",
+        "0..32768",
+        "--validate",
+        train,
+        "--validate-rows",
+        "32768..40960",
+        "--test",
+        sinesweep.to_str().unwrap(),
+        "--test-periodic",
+        multisine.to_str().unwrap(),
+        "--sample-rate-hz",
+        "750",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--input-hold",
+        "none",
+        "--decimate",
+        "1",
+        "--cutoff-hz",
+        "160",
+        "--declared",
+        "inertia,viscous,stiffness,offset",
+        "--refine",
+        "open-loop",
+        "--json",
+        json.to_str().unwrap(),
+        "--write-plant",
+        plant.to_str().unwrap(),
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&json).expect("json")).expect("JSON");
+    let found = entries(&report, "found");
+    for e in found {
+        assert!(
+            e["effect"] == "bouc_wen" || f(e, &["share_of_residual"]) < 0.3,
+            "{e} named in {report}"
+        );
+    }
+    let hysteresis = found
+        .iter()
+        .find(|e| e["effect"] == "bouc_wen")
+        .unwrap_or_else(|| panic!("no bouc_wen in {report}"));
+    assert!(f(hysteresis, &["share_of_residual"]) >= 0.5, "{hysteresis}");
+    for (name, truth, within) in [
+        ("hysteresis_stiffness_n_m", 5e4, 0.15),
+        ("beta_gamma_per_m", 800.0, 0.2),
+        ("beta_delta_per_m", -1100.0, 0.2),
+    ] {
+        let got = f(hysteresis, &["params", name]);
+        assert!(
+            (got - truth).abs() <= within * truth.abs(),
+            "{name} {got} against {truth}: {hysteresis}"
+        );
+    }
+    // Refined by the simulation of the training periods, shapes with the coefficients: the
+    // benchmark's system within 5 %.
+    let refined = &report["refined"]["params"];
+    for (name, truth) in [
+        ("mass_kg", 2.0),
+        ("stiffness_n_m", 5e4),
+        ("bouc_wen.hysteresis_stiffness_n_m", 5e4),
+        ("bouc_wen.beta_gamma_per_m", 800.0),
+        ("bouc_wen.beta_delta_per_m", -1100.0),
+    ] {
+        let got = f(refined, &[name]);
+        assert!(
+            (got - truth).abs() <= 0.05 * truth.abs(),
+            "refined {name} {got} against {truth}: {refined}"
+        );
+    }
+    let free_form = &hysteresis["free_form"];
+    assert_eq!(free_form["variable"], "position_history", "{hysteresis}");
+    assert!(
+        f(free_form, &["effect_held_out_rms_n"]) < f(free_form, &["held_out_rms_n"]),
+        "{hysteresis}"
+    );
+    let written = std::fs::read_to_string(&plant).expect("plant");
+    assert!(written.contains("effect = \"bouc_wen\""), "{written}");
+    assert!(!written.contains("variable = \"input\""), "{written}");
+    let tests = entries(&report, "tests");
+    assert_eq!(tests.len(), 2, "{report}");
+    for t in tests {
+        let before = f(t, &["before", "sim_position_rms_m"]);
+        let refined = f(t, &["refined", "sim_position_rms_m"]);
+        assert!(refined < 0.25 * before, "{before} → {refined}: {t}");
+    }
+    assert_eq!(tests[1]["periodic"], true, "{report}");
+    let multisine = f(&tests[1], &["refined", "sim_position_rms_m"]);
+    assert!(multisine < 1.87e-5, "{multisine}: {report}");
+}
+
 /// The open-loop rms (V, after the first 50 samples) on the Silverbox's arrow rows of a linear
 /// model y[k] = −a₁y[k−1] − a₂y[k−2] + b₀u[k] + b₁u[k−1] fitted by least squares on its training
 /// rows: the baseline a model of the oscillator must beat.

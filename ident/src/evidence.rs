@@ -115,8 +115,7 @@ pub(crate) fn evaluate(
     derived_params(effect, &mut params, &declared_at);
     let at_edge = ranges.and_then(|dims| {
         dims.iter().zip(&shape).find_map(|(d, v)| {
-            let width = (d.hi / d.lo).ln();
-            ((v / d.lo).ln() < 0.01 * width || (d.hi / v).ln() < 0.01 * width).then(|| {
+            d.at_edge(*v).then(|| {
                 format!(
                     "{} = {v:.4e} at the edge of its range [{:.4e}, {:.4e}]: no optimum inside",
                     d.name, d.lo, d.hi
@@ -124,6 +123,12 @@ pub(crate) fn evaluate(
             })
         })
     });
+    let no_loop = (effect == EffectKind::BoucWen)
+        .then(|| {
+            let mine = trial.coefficients_of(trial.terms.len() - 1);
+            no_loop(s, &theta[mine.clone()], &cols[mine])
+        })
+        .flatten();
     let not_a_disturbance = (effect == EffectKind::PeriodicDisturbance)
         .then(|| {
             let mine = trial.coefficients_of(trial.terms.len() - 1);
@@ -134,6 +139,7 @@ pub(crate) fn evaluate(
     Ok(Outcome::Scored(Box::new(Candidate {
         unphysical: unphysical(effect, &params, declared, largest_load(s))
             .or(at_edge)
+            .or(no_loop)
             .or(not_a_disturbance),
         term: Term::Effect(effect),
         params,
@@ -271,11 +277,14 @@ fn motion_dependent(s: &Samples, theta: &[f64], cols: &[Vec<f64>]) -> Option<Str
     follows_the_load(s, &force)
 }
 
-/// The drive's command is, by the axis's own equation, a linear function of its motion
-/// (`u ≈ M·q̈ + Fv·q̇ + k·q`), so a table of the command can take up a term of the motion that
-/// the declared model lacks — an oscillator's spring, learned as a gain that sags to nothing.
-/// Such a table is not the drive's static map: with the linear terms of the motion (mass,
-/// damping, spring) beside it, it must still explain 5 % of what they leave.
+/// The drive's command is, by the axis's own equation, a function of its motion
+/// (`u ≈ M·q̈ + Fv·q̇ + k·q` and whatever the motion adds), so a table of the command can take
+/// up a term of the motion that the declared model lacks — an oscillator's spring, learned as a
+/// gain that sags to nothing; a hysteresis that stiffens with its amplitude, learned as a gain
+/// that sags at large commands. Such a table is not the drive's static map: with the motion's
+/// terms beside it — its linear terms (mass, damping, spring) and free-form terms of its
+/// position, the position's history, its velocity and its acceleration — it must still explain
+/// 5 % of what they leave.
 fn stands_in_for_the_motion(
     s: &Samples,
     base_cols: &[Vec<f64>],
@@ -287,7 +296,23 @@ fn stands_in_for_the_motion(
         let (_, columns) = term_columns(s, Term::Declared(term), &[])?;
         if !spanned(&with_motion, &columns) {
             with_motion.extend(columns);
-            added.push(term.name());
+            added.push(term.name().to_string());
+        }
+    }
+    for (variable, count) in MOTION_TABLES {
+        let motion = Learned {
+            variable,
+            times: Multiplier::One,
+        };
+        let Some(knots) = motion.knots(s, count) else {
+            continue;
+        };
+        let Some((_, columns)) = term_columns(s, Term::Learned(motion), &knots) else {
+            continue;
+        };
+        if !columns.is_empty() && !spanned(&with_motion, &columns) {
+            with_motion.extend(columns);
+            added.push(format!("a table of {}", variable.name()));
         }
     }
     if added.is_empty() {
@@ -301,14 +326,52 @@ fn stands_in_for_the_motion(
     let share = 1.0 - with_table.rss / motion.rss.max(f64::MIN_POSITIVE);
     (share < 0.05).then(|| {
         format!(
-            "with the motion's linear terms beside it ({}) it explains {:.1} % of what they \
-             leave: it stands in for a term of the motion the declared model lacks, not the \
-             drive's static map",
+            "with the motion's terms beside it ({}) it explains {:.1} % of what they leave: it \
+             stands in for a term of the motion the declared model lacks, not the drive's \
+             static map",
             added.join(", "),
             share * 100.0
         )
     })
 }
+
+/// A hysteresis has a loop: the part of its force that no function of the position alone
+/// carries (a table of position, 12 knots, its line and constant with it) must be a tenth of
+/// its force (rms) or more. Its shape near zero makes the hysteresis a spring, which the
+/// library names as one.
+fn no_loop(s: &Samples, theta: &[f64], cols: &[Vec<f64>]) -> Option<String> {
+    let n = s.force.len();
+    let force: Vec<f64> = (0..n)
+        .map(|i| theta.iter().zip(cols).map(|(t, c)| t * c[i]).sum())
+        .collect();
+    let table = Learned {
+        variable: Variable::Position,
+        times: Multiplier::One,
+    };
+    let knots = table.knots(s, 12)?;
+    let (_, mut of_position) = term_columns(s, Term::Learned(table), &knots)?;
+    of_position.push(s.q.clone());
+    of_position.push(vec![1.0; n]);
+    let all: Vec<usize> = (0..n).collect();
+    let fit = lstsq(&of_position, &force, &all)?;
+    let total: f64 = force.iter().map(|f| f * f).sum();
+    let share = (fit.rss / total.max(f64::MIN_POSITIVE)).sqrt();
+    (share < 0.1).then(|| {
+        format!(
+            "no loop: all but {:.1} % of its force (rms) is a function of position, a spring",
+            share * 100.0
+        )
+    })
+}
+
+/// The motion's free-form terms an input table is judged beside, with their knot counts (a
+/// velocity table's per side): tables fine enough for a smooth curve, not for the record.
+const MOTION_TABLES: [(Variable, usize); 4] = [
+    (Variable::Position, 8),
+    (Variable::PositionHistory, 6),
+    (Variable::Velocity, 4),
+    (Variable::Acceleration, 8),
+];
 
 /// A force mostly a line in the load is the load's gain or sign taken wrong,
 /// which the diagnostics tell with the factor it wants.
@@ -605,6 +668,12 @@ fn unphysical(
         EffectKind::PositionSpring if p("stiffness_n_m") < 0.0 => Some(format!(
             "a stiffness of {:.3} N/m is negative: no passive spring pushes the axis away",
             p("stiffness_n_m")
+        )),
+        // A hysteresis stiffens the axis against its motion; a negative α drives it.
+        EffectKind::BoucWen if p("hysteresis_stiffness_n_m") <= 0.0 => Some(format!(
+            "a hysteresis stiffness of {:.3} N/m is not positive: no hysteresis pushes the axis \
+             along its motion",
+            p("hysteresis_stiffness_n_m")
         )),
         // A friction profile cannot take the Coulomb level below zero anywhere on the travel.
         EffectKind::PositionCoulomb => {

@@ -11,6 +11,12 @@
 //! over the smaller half of the commands (the drive's gain at small commands is the declared
 //! one, so what it learns is how the gain changes at large ones). Without these the
 //! decomposition between the declared terms and the table would not be unique.
+//!
+//! The position's history is learned as elasto-slide elements (`hil_rig::learned`), their
+//! elastic ranges at quantiles of the half travels between the record's reversals: an element
+//! whose range no move exceeds would be a spring (the declared stiffness), one whose range
+//! every move exceeds the Coulomb level; between, the elements carry what a force of the
+//! position at one instant cannot, the branch the axis came by.
 
 use std::collections::BTreeMap;
 
@@ -33,7 +39,7 @@ const fn learned(variable: Variable, times: Multiplier) -> Learned {
 }
 
 /// The free-form terms tried in every round.
-pub const CANDIDATES: [Learned; 10] = [
+pub const CANDIDATES: [Learned; 11] = [
     learned(Variable::Velocity, Multiplier::One),
     learned(Variable::Position, Multiplier::One),
     learned(Variable::Position, Multiplier::Direction),
@@ -44,11 +50,15 @@ pub const CANDIDATES: [Learned; 10] = [
     learned(Variable::Time, Multiplier::Acceleration),
     learned(Variable::Load, Multiplier::One),
     learned(Variable::Load, Multiplier::Direction),
+    learned(Variable::PositionHistory, Multiplier::One),
 ];
 
 /// Knot counts tried (for a velocity table, per side).
 const KNOTS: [usize; 6] = [3, 5, 8, 12, 16, 24];
 const VELOCITY_KNOTS: [usize; 7] = [2, 3, 4, 6, 8, 12, 16];
+/// Elasto-slide elements tried: each is a column over the whole record (and a state the
+/// simulation carries), so fewer than a table's knots.
+const HISTORY_ELEMENTS: [usize; 5] = [2, 3, 4, 6, 8];
 
 impl Learned {
     /// How the report names it: `velocity`, `position × direction`, `time × acceleration`.
@@ -77,21 +87,25 @@ impl Learned {
             K::ViscousDrift => learned(Variable::Time, Multiplier::Velocity),
             K::PeriodicDisturbance => learned(Variable::Time, Multiplier::One),
             K::Compliance | K::Backlash => learned(Variable::Acceleration, Multiplier::One),
+            K::BoucWen => learned(Variable::PositionHistory, Multiplier::One),
         }
     }
 
     /// The knot counts to try.
     pub fn knot_counts(self) -> &'static [usize] {
-        if self.variable == Variable::Velocity {
-            &VELOCITY_KNOTS
-        } else {
-            &KNOTS
+        match self.variable {
+            Variable::Velocity => &VELOCITY_KNOTS,
+            Variable::PositionHistory => &HISTORY_ELEMENTS,
+            _ => &KNOTS,
         }
     }
 
     /// `count` knots at quantiles of the variable over the kept samples (for velocity, `count`
     /// on each side that moves); `None` when the samples cannot place two distinct knots.
     pub fn knots(self, s: &Samples, count: usize) -> Option<Vec<f64>> {
+        if self.variable.has_memory() {
+            return element_ranges(s, count);
+        }
         let values = self.at_kept(s)?;
         let mut knots = if self.variable == Variable::Velocity {
             let negative: Vec<f64> = values.iter().copied().filter(|v| *v < 0.0).collect();
@@ -114,7 +128,7 @@ impl Learned {
     /// The variable at the kept samples.
     fn at_kept(self, s: &Samples) -> Option<Vec<f64>> {
         let full: &[f64] = match self.variable {
-            Variable::Position => return Some(s.q.clone()),
+            Variable::Position | Variable::PositionHistory => return Some(s.q.clone()),
             Variable::Velocity => return Some(s.qd.clone()),
             Variable::Time => return Some(s.t.clone()),
             Variable::Acceleration => &s.full_qdd,
@@ -162,6 +176,9 @@ impl Learned {
                     .map(unit)
                     .collect()
             }
+            // Each element is bounded and none spans a line: free (the ranges keep them apart
+            // from the spring and the Coulomb level, [`element_ranges`]).
+            (Variable::PositionHistory, _) => Vec::new(),
             _ => vec![ones],
         }
     }
@@ -171,6 +188,10 @@ impl Learned {
     pub fn basis(self, knots: &[f64]) -> Vec<Vec<f64>> {
         let k = knots.len();
         let c = self.constraints(knots);
+        if c.is_empty() {
+            let unit = |j: usize| (0..k).map(|i| f64::from(u8::from(i == j))).collect();
+            return (0..k).map(unit).collect();
+        }
         let cm = Mat::from_fn(k, c.len(), |i, j| c[j][i]);
         // The projector onto the constraints' complement, and its range by SVD.
         let svd = cm.clone().svd(true, false);
@@ -208,6 +229,10 @@ impl Learned {
         n: usize,
     ) -> Vec<Vec<f64>> {
         let basis = self.basis(knots);
+        if self.variable.has_memory() {
+            let q: Vec<f64> = (0..n).map(|k| at(k).q).collect();
+            return hil_rig::learned::history_columns(knots, &q);
+        }
         let mut columns = vec![vec![0.0; n]; basis.len()];
         for k in 0..n {
             let x = at(k);
@@ -221,6 +246,42 @@ impl Learned {
         }
         columns
     }
+}
+
+/// `count` elastic ranges for the position's history at quantiles 0.1 … 0.9 of the half
+/// travels between the record's reversals (of the filtered velocity): a range below every
+/// half travel slips on every move (the Coulomb level's regressor), one above every half
+/// travel never slips (the spring's). Travels under a thousandth of the record's span (the
+/// noise of a standstill) are not moves. `None` with fewer than ten moves per element.
+fn element_ranges(s: &Samples, count: usize) -> Option<Vec<f64>> {
+    let (q, qd) = (&s.full_q, &s.full_qd);
+    let span = q.iter().fold(f64::NEG_INFINITY, |m, x| m.max(*x))
+        - q.iter().fold(f64::INFINITY, |m, x| m.min(*x));
+    let mut halves = Vec::new();
+    let (mut from, mut direction) = (q.first().copied()?, 0.0);
+    for (x, v) in q.iter().zip(qd) {
+        let d = v.signum();
+        if *v != 0.0 && d != direction {
+            let half = 0.5 * (x - from).abs();
+            if direction != 0.0 && half > 1e-3 * span {
+                halves.push(half);
+            }
+            (from, direction) = (*x, d);
+        }
+    }
+    if halves.len() < 10 * count {
+        return None;
+    }
+    halves.sort_by(f64::total_cmp);
+    let last = (halves.len() - 1) as f64;
+    let mut ranges: Vec<f64> = (0..count)
+        .map(|i| {
+            let p = 0.1 + 0.8 * i as f64 / (count - 1).max(1) as f64;
+            halves[(p * last).round() as usize]
+        })
+        .collect();
+    ranges.dedup();
+    (ranges.len() >= 2 && ranges[0] > 0.0).then_some(ranges)
 }
 
 /// `count` values at evenly spaced quantiles of `values`, from the smallest to the largest.
@@ -258,7 +319,11 @@ impl LearnedTable {
     /// `spring_n_m`: the model's linear spring beside the table (a declared stiffness, a
     /// `position_spring`), which a position table's restoring force is described with.
     pub fn new(l: Learned, knots: &[f64], values: &[f64], spring_n_m: f64) -> LearnedTable {
-        let (mut shape, mut shape_params) = describe(l, knots, values);
+        let (mut shape, mut shape_params) = if l.variable.has_memory() {
+            hysteresis_shape(knots, values, spring_n_m)
+        } else {
+            describe(l, knots, values)
+        };
         if l.variable == Variable::Position && l.times == Multiplier::One {
             let total: Vec<f64> = knots
                 .iter()
@@ -363,6 +428,71 @@ pub fn describe(l: Learned, knots: &[f64], values: &[f64]) -> (String, BTreeMap<
         words.push(format!("a free-form function of {}", l.variable.name()));
     }
     (words.join("; "), params)
+}
+
+/// The position's history in words: a hysteresis, its stiffness just after a reversal (the
+/// elements all elastic) beside the model's linear spring, and its loop over the record's
+/// large moves, ±A with A the largest element's range: the work one cycle takes (positive:
+/// it dissipates, as friction does) and how far apart its two branches pass the middle. The
+/// loop is run through the elements themselves, so that signed slip forces are told right.
+fn hysteresis_shape(
+    ranges: &[f64],
+    slip_forces: &[f64],
+    spring_n_m: f64,
+) -> (String, BTreeMap<String, f64>) {
+    let reversal: f64 = ranges.iter().zip(slip_forces).map(|(r, f)| f / r).sum();
+    let amplitude = ranges.last().copied().unwrap_or(0.0);
+    let (energy, width) = loop_of(ranges, slip_forces, amplitude);
+    let params = BTreeMap::from([
+        ("elements".to_string(), ranges.len() as f64),
+        ("reversal_stiffness_n_m".to_string(), reversal),
+        ("loop_amplitude_m".to_string(), amplitude),
+        ("loop_energy_j".to_string(), energy),
+        ("loop_width_n".to_string(), width),
+    ]);
+    let spring = if spring_n_m == 0.0 {
+        String::new()
+    } else {
+        format!(" (beside the model's linear spring, {spring_n_m:.4} N/m)")
+    };
+    let dissipates = if energy > 0.0 {
+        "it dissipates, as friction does"
+    } else {
+        "it gives work back: not a loop that dissipates"
+    };
+    let words = format!(
+        "a hysteresis: a force of the position's history ({} elasto-slide elements, ranges          {:.4e}…{amplitude:.4e} m); just after a reversal its stiffness is {reversal:.4}          N/m{spring}; a cycle of ±{amplitude:.4e} m takes {energy:.4e} J ({dissipates}), its          branches {width:.4} N apart at the middle",
+        ranges.len(),
+        ranges.first().copied().unwrap_or(0.0),
+    );
+    (words, params)
+}
+
+/// The work a cycle of ±`amplitude` takes through the elements, from relaxed and after one
+/// cycle to settle, and how far apart its rising and falling branches pass the middle.
+fn loop_of(ranges: &[f64], slip_forces: &[f64], amplitude: f64) -> (f64, f64) {
+    const QUARTER: usize = 100;
+    // 0 → A, then the measured cycle A → −A → A in equal steps.
+    let mut path: Vec<f64> = (0..QUARTER)
+        .map(|i| amplitude * i as f64 / QUARTER as f64)
+        .collect();
+    let start = path.len();
+    for i in 0..=4 * QUARTER {
+        let u = i as f64 / (4 * QUARTER) as f64;
+        path.push(if u <= 0.5 {
+            amplitude * (1.0 - 4.0 * u)
+        } else {
+            amplitude * (4.0 * u - 3.0)
+        });
+    }
+    let columns = hil_rig::learned::history_columns(ranges, &path);
+    let force = |k: usize| -> f64 { columns.iter().zip(slip_forces).map(|(c, f)| c[k] * f).sum() };
+    let energy = (start..path.len() - 1)
+        .map(|k| 0.5 * (force(k) + force(k + 1)) * (path[k + 1] - path[k]))
+        .sum();
+    // The middle of the falling branch (u = ¼) and of the rising one (u = ¾).
+    let width = force(start + 3 * QUARTER) - force(start + QUARTER);
+    (energy, width)
 }
 
 /// The shape of one side of a table (`k`, `v`): a bump or dip out of the line through its
@@ -619,6 +749,43 @@ mod tests {
             !table.shape_params.contains_key("stiffness_ratio"),
             "{}",
             table.shape
+        );
+    }
+
+    /// Two elements, one slipping over the record's large moves and one (the largest range)
+    /// elastic: the loop is the slipping one's elastoplastic loop, 4·f·(A − r) of work, its
+    /// branches 2·f apart; the stiffness after a reversal is Σ f/r, signs included.
+    #[test]
+    fn a_hysteresis_is_told_by_its_reversal_stiffness_and_its_loop() {
+        let table = LearnedTable::new(
+            learned(Variable::PositionHistory, Multiplier::One),
+            &[1e-3, 4e-3],
+            &[30.0, -10.0],
+            0.0,
+        );
+        let p = &table.shape_params;
+        assert!((p["reversal_stiffness_n_m"] - 27_500.0).abs() < 1e-9);
+        assert_eq!(p["loop_amplitude_m"], 4e-3);
+        assert!(
+            (p["loop_energy_j"] - 4.0 * 30.0 * 3e-3).abs() < 1e-9,
+            "{p:?}"
+        );
+        assert!((p["loop_width_n"] - 60.0).abs() < 1e-9, "{p:?}");
+        assert!(table.shape.starts_with("a hysteresis"), "{}", table.shape);
+        assert!(table.shape.contains("it dissipates"), "{}", table.shape);
+        let giving = LearnedTable::new(
+            learned(Variable::PositionHistory, Multiplier::One),
+            &[1e-3, 4e-3],
+            &[-30.0, 10.0],
+            0.0,
+        );
+        assert!(giving.shape.contains("gives work back"), "{}", giving.shape);
+        // Free: one basis vector per element.
+        assert_eq!(
+            learned(Variable::PositionHistory, Multiplier::One)
+                .basis(&[1e-3, 2e-3, 4e-3])
+                .len(),
+            3
         );
     }
 

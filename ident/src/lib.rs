@@ -43,10 +43,11 @@ use crate::evidence::{
 use crate::learned::Learned;
 use crate::model::{Model, Term, fit};
 use crate::record::{InputHold, Record, read_record};
-use crate::refine::{Criterion, refine};
+use crate::refine::{Criterion, Refined, refine};
 use crate::regression::{bic, cv_rms, lstsq};
 use crate::report::{
-    Equivalent, Found, FreeForm, IdentReport, NotGeneralising, RefinedReport, Validation,
+    Equivalent, Found, FreeForm, IdentReport, NotGeneralising, RefinedReport, TestReport,
+    Validation,
 };
 use crate::signal::{Samples, samples};
 use crate::simulate::{Evidence, compare, measure};
@@ -86,6 +87,11 @@ pub struct IdentOptions {
     pub data: PathBuf,
     /// A second record to validate on (the fit is not repeated on it).
     pub validate: Option<PathBuf>,
+    /// Records the model is only judged on (a benchmark's test data): no choice is made with
+    /// them.
+    pub tests: Vec<PathBuf>,
+    /// Test records of one period of a periodic steady state, judged on a second period.
+    pub periodic_tests: Vec<PathBuf>,
     pub time: String,
     /// A record without a time column: its sample rate [Hz] (`time` is then not read).
     pub sample_rate_hz: Option<f64>,
@@ -146,6 +152,8 @@ impl IdentOptions {
         IdentOptions {
             data,
             validate: None,
+            tests: Vec::new(),
+            periodic_tests: Vec::new(),
             time: "t_s".into(),
             sample_rate_hz: None,
             rows: None,
@@ -302,16 +310,18 @@ pub fn identify(
             criterion,
             REFINE_ITERATIONS,
         )
-        .map(|refined| -> IdentResult<(RefinedReport, Vec<f64>)> {
-            let fit_errors = measure(&model, &refined.theta, &s, &record)?;
+        .map(|refined| -> IdentResult<(RefinedReport, Refined)> {
+            let fit_errors = measure(&refined.model, &refined.theta, &s, &record)?;
             let validation = match &validation_record {
-                Some((r, sv)) => Some(measure(&model, &refined.theta, sv, r)?),
+                Some((r, sv)) => Some(measure(&refined.model, &refined.theta, sv, r)?),
                 None => None,
             };
-            let params = model
+            let params = refined
+                .model
                 .qualified_names()
                 .into_iter()
                 .zip(refined.theta.iter().copied())
+                .chain(refined.model.qualified_shapes())
                 .collect();
             Ok((
                 RefinedReport {
@@ -323,16 +333,42 @@ pub fn identify(
                     fit: fit_errors,
                     validation,
                 },
-                refined.theta,
+                refined,
             ))
         })
         .transpose()?
     } else {
         None
     };
-    let written_theta = refined
-        .as_ref()
-        .map_or(theta_after.clone(), |(_, t)| t.clone());
+    let (written_model, written_theta) = refined.as_ref().map_or_else(
+        || (model.clone(), theta_after.clone()),
+        |(_, r)| (r.model.clone(), r.theta.clone()),
+    );
+    let tests = args
+        .tests
+        .iter()
+        .map(|p| (p, false))
+        .chain(args.periodic_tests.iter().map(|p| (p, true)))
+        .map(|(path, periodic)| -> IdentResult<TestReport> {
+            let r = read_record(path, args, None, None)?;
+            check_rate(&r, args)?;
+            let r = if periodic { r.one_period_twice() } else { r };
+            let st = samples(&r, args, delay);
+            enough_motion(&st, &r)?;
+            let (before, after, _) = compare((&declared, &theta), (&model, &theta_after), &st, &r)?;
+            let refined = match &refined {
+                Some((_, refined)) => Some(measure(&refined.model, &refined.theta, &st, &r)?),
+                None => None,
+            };
+            Ok(TestReport {
+                data: r.name.clone(),
+                periodic,
+                before,
+                after,
+                refined,
+            })
+        })
+        .collect::<IdentResult<Vec<_>>>()?;
     let report = IdentReport {
         data: record.name.clone(),
         declared: args.declared.iter().map(|d| d.name().to_string()).collect(),
@@ -348,9 +384,10 @@ pub fn identify(
         after,
         validation,
         refined: refined.map(|(r, _)| r),
+        tests,
     };
     let evidence = Evidence {
-        axis: model.axis(&written_theta, &s),
+        axis: written_model.axis(&written_theta, &s),
         fit: fit_evidence,
         validation: validation_evidence,
     };

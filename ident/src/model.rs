@@ -136,6 +136,25 @@ impl Model {
             .collect()
     }
 
+    /// Every library effect's shape parameter, prefixed with the effect's
+    /// (`bouc_wen.beta_gamma_per_m`), with its value.
+    pub fn qualified_shapes(&self) -> Vec<(String, f64)> {
+        self.terms
+            .iter()
+            .filter_map(|(term, shape)| match term {
+                Term::Effect(e) => Some(
+                    e.shape()
+                        .iter()
+                        .zip(shape)
+                        .map(|(n, v)| (format!("{}.{n}", e.name()), *v))
+                        .collect::<Vec<_>>(),
+                ),
+                _ => None,
+            })
+            .flatten()
+            .collect()
+    }
+
     /// Shape parameters of all its terms.
     pub fn shape_count(&self) -> usize {
         self.terms.iter().map(|t| t.1.len()).sum()

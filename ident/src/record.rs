@@ -34,6 +34,26 @@ pub struct Record {
     pub input_hold: InputHold,
 }
 
+impl Record {
+    /// A record of one period of a periodic steady state (a multisine's), twice over: a
+    /// simulation from its measured start settles over the first period (a hysteresis's state,
+    /// a resonance's transient) and is judged on the second, which the initialisation window
+    /// then covers the first of.
+    pub fn one_period_twice(&self) -> Record {
+        let twice = |v: &[f64]| [v, v].concat();
+        Record {
+            name: self.name.clone(),
+            position: twice(&self.position),
+            force: twice(&self.force),
+            load: self.load.as_deref().map(twice),
+            reference: self.reference.as_deref().map(twice),
+            input_disturbance: self.input_disturbance.as_deref().map(twice),
+            init_window: self.position.len(),
+            ..*self
+        }
+    }
+}
+
 /// The columns `names` of the record; the first is its time unless `timed` is false.
 fn read_columns(path: &Path, names: &[&str], timed: bool) -> IdentResult<(Vec<Vec<f64>>, String)> {
     let shown = path.display().to_string();

@@ -1,5 +1,7 @@
-//! Refinement by simulation error: the model's coefficients (its shapes held) moved by
-//! Levenberg–Marquardt to minimise the open-loop simulation's position error on the fit record,
+//! Refinement by simulation error: the model's coefficients and the shapes its search chose (a
+//! Stribeck speed, a resonance, a hysteresis's βγ and βδ; not a table's knots, nor a shape the
+//! record fixes) moved by Levenberg–Marquardt to minimise the open-loop simulation's position
+//! error on the fit record,
 //! from the recorded input, or the closed-loop simulation's drive force from the recorded
 //! reference (DIDIM). Equation error weighs the force sample by sample, so on a lightly
 //! damped record a resonance a fraction of a percent off, which the force hardly shows, puts
@@ -8,7 +10,7 @@
 use hil_control::Mat;
 
 use crate::evidence::in_parallel;
-use crate::model::Model;
+use crate::model::{Model, Term};
 use crate::record::Record;
 use crate::signal::Samples;
 use crate::simulate::{closed_loop, open_loop};
@@ -16,6 +18,8 @@ use crate::simulate::{closed_loop, open_loop};
 /// What the refinement did.
 #[derive(Debug, Clone)]
 pub struct Refined {
+    /// The model with its refined shapes.
+    pub model: Model,
     pub theta: Vec<f64>,
     /// The criterion's rms on the fit record before and after (position [m] in open loop,
     /// force [N] in closed loop).
@@ -128,10 +132,27 @@ impl Criterion {
     }
 }
 
-/// The coefficients `theta` of `model` refined by its simulation of record `r` (samples `s`,
-/// for the model's shapes and the delay) by `criterion`, at most `max_iterations` steps. `None`
-/// when the model cannot be simulated from where it starts, or the closed loop is asked of a
-/// record without its reference.
+/// The searched shapes of `model`: (term, index in its shape), in the model's order.
+fn searched_shapes(model: &Model, s: &Samples) -> Vec<(usize, usize)> {
+    let extents = s.extents();
+    model
+        .terms
+        .iter()
+        .enumerate()
+        .filter_map(|(t, (term, shape))| match term {
+            Term::Effect(kind) if kind.fixed_shape(&extents).is_none() => {
+                Some((0..shape.len()).map(move |i| (t, i)))
+            }
+            _ => None,
+        })
+        .flatten()
+        .collect()
+}
+
+/// The coefficients `theta` of `model` and its searched shapes refined by its simulation of
+/// record `r` (samples `s`, for the delay) by `criterion`, at most `max_iterations` steps.
+/// `None` when the model cannot be simulated from where it starts, or the closed loop is asked
+/// of a record without its reference.
 pub fn refine(
     model: &Model,
     theta: &[f64],
@@ -148,8 +169,16 @@ pub fn refine(
         Criterion::OpenLoop => None,
         Criterion::ClosedLoop => Some(r.reference.as_ref()?),
     };
-    let residuals = |t: &[f64]| -> Option<Vec<f64>> {
-        let axis = model.axis(t, s)?;
+    let shapes = searched_shapes(model, s);
+    let shaped = |x: &[f64]| -> Model {
+        let mut m = model.clone();
+        for (&(t, i), v) in shapes.iter().zip(&x[theta.len()..]) {
+            m.terms[t].1[i] = *v;
+        }
+        m
+    };
+    let residuals = |x: &[f64]| -> Option<Vec<f64>> {
+        let axis = shaped(x).axis(&x[..theta.len()], s)?;
         let (simulated, measured) = match reference {
             None => (open_loop(&axis, r, s.delay), &r.position),
             Some(reference) => (closed_loop(&axis, r, reference, s.delay).1, &r.force),
@@ -162,19 +191,42 @@ pub fn refine(
         e.iter().all(|v| v.is_finite()).then_some(e)
     };
     let n = (r.position.len() - skip).max(1) as f64;
-    let start = residuals(theta)?;
+    let x0: Vec<f64> = theta
+        .iter()
+        .copied()
+        .chain(shapes.iter().map(|&(t, i)| model.terms[t].1[i]))
+        .collect();
+    let start = residuals(&x0)?;
     let rms_before = (start.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
     // Each coefficient's step in proportion to its size; one at zero in proportion to the
     // largest of the model (a table's value at a knot that carries nothing yet).
     let largest = theta.iter().fold(0.0_f64, |m, t| m.max(t.abs()));
-    let scale: Vec<f64> = theta
+    let mut scale: Vec<f64> = theta
         .iter()
         .map(|t| t.abs().max(1e-6 * largest).max(f64::MIN_POSITIVE))
         .collect();
-    let (refined, cost, iterations) =
-        levenberg_marquardt(&residuals, theta, &scale, max_iterations);
+    // A shape's step in proportion to its size (a shape of either sign may sit near zero: then
+    // in proportion to its range's scale).
+    let ranges: Vec<f64> = shapes
+        .iter()
+        .map(|&(t, i)| match model.terms[t].0 {
+            Term::Effect(kind) => kind
+                .shape_ranges(&s.extents())
+                .and_then(|d| d.get(i).map(|d| d.signed_scale))
+                .unwrap_or(0.0),
+            _ => 0.0,
+        })
+        .collect();
+    scale.extend(
+        shapes
+            .iter()
+            .zip(&ranges)
+            .map(|(&(t, i), r)| model.terms[t].1[i].abs().max(*r).max(f64::MIN_POSITIVE)),
+    );
+    let (refined, cost, iterations) = levenberg_marquardt(&residuals, &x0, &scale, max_iterations);
     Some(Refined {
-        theta: refined,
+        model: shaped(&refined),
+        theta: refined[..theta.len()].to_vec(),
         rms_before,
         rms_after: (cost / n).sqrt(),
         iterations,
@@ -212,8 +264,6 @@ mod tests {
     fn the_refinement_finds_the_oscillator_a_record_was_simulated_with() {
         use hil_rig::effects::{DeclaredTerm, Effect};
         use hil_sim::axis::{Axis, AxisState};
-
-        use crate::model::Term;
 
         let truth = Axis {
             mass_kg: 2.0,

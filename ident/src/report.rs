@@ -116,6 +116,22 @@ pub struct IdentReport {
     /// With `--refine`: the model written, its coefficients refined by simulation error.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refined: Option<RefinedReport>,
+    /// With `--test`: each test record's errors, the declared model's, the model's and the
+    /// refined one's.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub tests: Vec<TestReport>,
+}
+
+/// A benchmark's test record: the model judged on it, nothing chosen with it.
+#[derive(Debug, Clone, Serialize)]
+pub struct TestReport {
+    pub data: String,
+    /// One period of a steady state, judged on a second period after one to settle.
+    pub periodic: bool,
+    pub before: Errors,
+    pub after: Errors,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refined: Option<Errors>,
 }
 
 /// The model after its refinement by simulation error (its effects and shapes as `after`).
@@ -129,7 +145,8 @@ pub struct RefinedReport {
     /// after the initialisation window, or force [N]).
     pub fit_rms_before: f64,
     pub fit_rms_after: f64,
-    /// Every coefficient by its qualified name, as `after`'s model has them.
+    /// Every coefficient by its qualified name, as `after`'s model has them, and every shape
+    /// the search chose (`bouc_wen.beta_gamma_per_m`), refined with them.
     pub params: BTreeMap<String, f64>,
     /// Both criteria, on the fit record and on the validation record.
     pub fit: Errors,
@@ -741,6 +758,14 @@ pub fn write_evidence(dir: &Path, report: &IdentReport, evidence: &Evidence) -> 
     errors_rows(&mut text, "fit", &report.before, &report.after);
     if let Some(v) = &report.validation {
         errors_rows(&mut text, "validation", &v.before, &v.after);
+    }
+    for t in &report.tests {
+        errors_rows(
+            &mut text,
+            &format!("test `{}`", t.data),
+            &t.before,
+            &t.after,
+        );
     }
     diagnostics_markdown(&mut text, report);
     text.push_str("\n## Figures\n");

@@ -33,8 +33,8 @@ impl mh::ObjFunc for ShapeCost<'_> {
 /// the whole range find the basins — the best point of a grid, or, for a ripple (a periodic
 /// disturbance), the highest lines of the residual's spectrum in position (in time): such a
 /// basin is one line wide, 1/range in frequency, which a log grid over decades steps over —
-/// then differential evolution refines around each start, in the logarithm of every
-/// parameter.
+/// then differential evolution refines around each start, on each parameter's axis (its
+/// logarithm, or asinh for one of either sign).
 pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Option<Vec<f64>>> {
     if let Some(fixed) = effect.fixed_shape(&s.extents()) {
         return Ok(Some(fixed));
@@ -57,9 +57,7 @@ pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Opt
     } else if effect == EffectKind::PeriodicDisturbance {
         periodic_starts(&dims[0], s, &projector)
     } else {
-        let at = |d: &ShapeRange, i: usize| -> f64 {
-            (d.lo.ln() + (d.hi / d.lo).ln() * i as f64 / (d.points - 1).max(1) as f64).exp()
-        };
+        let at = |d: &ShapeRange, i: usize| d.grid(i);
         let mut best: Option<(f64, Vec<usize>)> = None;
         let total: usize = dims.iter().map(|d| d.points).product();
         for flat in 0..total {
@@ -84,33 +82,37 @@ pub fn search(model: &Model, s: &Samples, effect: EffectKind) -> IdentResult<Opt
                     .zip(&index)
                     .map(|(d, &i)| {
                         [
-                            at(d, i.saturating_sub(1)).ln(),
-                            at(d, (i + 1).min(d.points - 1)).ln(),
+                            d.to_axis(at(d, i.saturating_sub(1))),
+                            d.to_axis(at(d, (i + 1).min(d.points - 1))),
                         ]
                     })
                     .collect()
             })
             .collect()
     };
-    let in_log = |xs: &[f64]| -> f64 {
-        let shape: Vec<f64> = xs.iter().map(|x| x.exp()).collect();
-        rss(&shape)
-    };
+    let from_axes =
+        |xs: &[f64]| -> Vec<f64> { dims.iter().zip(xs).map(|(d, x)| d.from_axis(*x)).collect() };
+    let on_axes = |xs: &[f64]| -> f64 { rss(&from_axes(xs)) };
     let mut best: Option<(f64, Vec<f64>)> = None;
     for bounds in starts {
-        let centre: Vec<f64> = bounds.iter().map(|b| (0.5 * (b[0] + b[1])).exp()).collect();
+        let centre = from_axes(
+            &bounds
+                .iter()
+                .map(|b| 0.5 * (b[0] + b[1]))
+                .collect::<Vec<_>>(),
+        );
         let solver = mh::Solver::build(
             mh::De::default(),
             ShapeCost {
                 bounds,
-                cost: &in_log,
+                cost: &on_axes,
             },
         )
         .seed(1)
         .pop_num(8)
         .task(|ctx| ctx.r#gen >= 12)
         .solve();
-        let refined: Vec<f64> = solver.as_best_xs().iter().map(|x| x.exp()).collect();
+        let refined = from_axes(solver.as_best_xs());
         for shape in [centre, refined] {
             let r = rss(&shape);
             if best.as_ref().is_none_or(|b| r < b.0) {

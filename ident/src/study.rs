@@ -284,6 +284,16 @@ fn library_effect(kind: EffectKind, rng: &mut ChaCha8Rng) -> Effect {
             bristle_damping_n_s_m: r(500.0, 2000.0),
             presliding_m: r(1e-5, 5e-5),
         },
+        // A hysteresis of a mount or a guide that saturates over a few centimetres, at a
+        // level of tens of newtons, its branches of either curvature.
+        EffectKind::BoucWen => {
+            let beta_gamma_per_m = r(30.0, 100.0);
+            Effect::BoucWen {
+                hysteresis_stiffness_n_m: r(2000.0, 5000.0),
+                beta_gamma_per_m,
+                beta_delta_per_m: beta_gamma_per_m * r(-0.5, 0.5),
+            }
+        }
     }
 }
 

@@ -58,6 +58,14 @@ pub struct DataArgs {
     /// A second record to validate on (the fit is not repeated on it).
     #[arg(long, value_name = "FILE")]
     pub validate: Option<PathBuf>,
+    /// A benchmark's test record (repeat the flag for several): the model is only judged on
+    /// it, before and after (and refined), and no choice is made with it.
+    #[arg(long = "test", value_name = "FILE")]
+    pub tests: Vec<PathBuf>,
+    /// A test record that is one period of a periodic steady state (a multisine's): simulated
+    /// over two periods from its measured start, judged on the second.
+    #[arg(long = "test-periodic", value_name = "FILE")]
+    pub periodic_tests: Vec<PathBuf>,
     #[arg(long, default_value = "t_s")]
     pub time: String,
     /// A record without a time column: its sample rate [Hz] (then `--time` is not read).
@@ -242,6 +250,8 @@ fn options(args: &DataArgs) -> Result<IdentOptions, IdentError> {
     Ok(IdentOptions {
         data,
         validate: args.validate.clone(),
+        tests: args.tests.clone(),
+        periodic_tests: args.periodic_tests.clone(),
         time: args.time.clone(),
         sample_rate_hz: args.sample_rate_hz,
         rows: args

@@ -9,7 +9,7 @@
 //! is: its coefficients and shape parameters with their units, its regressors, the range its
 //! shape is searched over, and the [`Effect`] it makes; [`DeclaredTerm`] the same for the
 //! declared model's terms. Pointwise effects are functions of where the axis is ([`Point`]);
-//! the dynamic ones (`compliance`, `backlash`, `lugre`) carry state, and their regressors come
+//! the dynamic ones (`compliance`, `backlash`, `lugre`, `bouc_wen`) carry state, and their regressors come
 //! from running the measured motion through that state ([`EffectKind::dynamic_columns`]).
 
 use serde::{Deserialize, Serialize};
@@ -128,6 +128,7 @@ pub enum EffectKind {
     Compliance,
     Backlash,
     Lugre,
+    BoucWen,
     ViscousDrift,
     PeriodicDisturbance,
     PositionCoulomb,
@@ -142,6 +143,52 @@ pub struct ShapeRange {
     pub hi: f64,
     /// Points of the coarse grid, spaced evenly in the logarithm.
     pub points: usize,
+    /// 0 for a positive parameter; for one of either sign, the scale of its range: its grid
+    /// is spaced evenly in asinh(x / scale), as fine near zero as the logarithm is and as
+    /// coarse far from it.
+    pub signed_scale: f64,
+}
+
+impl ShapeRange {
+    /// The parameter on the axis its grid is even on (the logarithm, or asinh(x / scale)).
+    pub fn to_axis(&self, x: f64) -> f64 {
+        if self.signed_scale > 0.0 {
+            (x / self.signed_scale).asinh()
+        } else {
+            x.ln()
+        }
+    }
+
+    pub fn from_axis(&self, u: f64) -> f64 {
+        if self.signed_scale > 0.0 {
+            self.signed_scale * u.sinh()
+        } else {
+            u.exp()
+        }
+    }
+
+    /// Point `i` of its coarse grid.
+    pub fn grid(&self, i: usize) -> f64 {
+        let (lo, hi) = (self.to_axis(self.lo), self.to_axis(self.hi));
+        self.from_axis(lo + (hi - lo) * i as f64 / (self.points - 1).max(1) as f64)
+    }
+
+    /// Whether `x` lies within a hundredth of the range's width of one of its ends.
+    pub fn at_edge(&self, x: f64) -> bool {
+        let (lo, hi, x) = (
+            self.to_axis(self.lo),
+            self.to_axis(self.hi),
+            self.to_axis(x),
+        );
+        x - lo < 0.01 * (hi - lo) || hi - x < 0.01 * (hi - lo)
+    }
+
+    fn valid(&self) -> bool {
+        self.lo.is_finite()
+            && self.hi.is_finite()
+            && self.lo < self.hi
+            && (self.signed_scale > 0.0 || 0.0 < self.lo)
+    }
 }
 
 /// What a record can show: the speeds and positions it covers and the band it carries.
@@ -165,7 +212,7 @@ pub struct Extents {
 }
 
 impl EffectKind {
-    pub const ALL: [EffectKind; 13] = [
+    pub const ALL: [EffectKind; 14] = [
         EffectKind::AsymmetricViscous,
         EffectKind::AsymmetricCoulomb,
         EffectKind::Stribeck,
@@ -179,6 +226,7 @@ impl EffectKind {
         EffectKind::Compliance,
         EffectKind::Backlash,
         EffectKind::Lugre,
+        EffectKind::BoucWen,
     ];
 
     /// Its name, as `[[rig.effects]]`'s `effect` key holds it.
@@ -194,6 +242,7 @@ impl EffectKind {
             EffectKind::Compliance => "compliance",
             EffectKind::Backlash => "backlash",
             EffectKind::Lugre => "lugre",
+            EffectKind::BoucWen => "bouc_wen",
             EffectKind::ViscousDrift => "viscous_drift",
             EffectKind::PeriodicDisturbance => "periodic_disturbance",
             EffectKind::PositionCoulomb => "position_coulomb",
@@ -217,6 +266,7 @@ impl EffectKind {
             EffectKind::LoadCoulomb => &["coulomb_per_load"],
             EffectKind::Compliance | EffectKind::Backlash => &["load_mass_kg"],
             EffectKind::Lugre => &["bristle_coulomb_n", "bristle_damping_n_s_m"],
+            EffectKind::BoucWen => &["hysteresis_stiffness_n_m"],
             EffectKind::ViscousDrift => &["n_s_m_per_s"],
             EffectKind::PeriodicDisturbance => &["sin_n", "cos_n"],
             EffectKind::PositionCoulomb => {
@@ -246,6 +296,7 @@ impl EffectKind {
             EffectKind::Compliance => &["frequency_hz", "damping_ratio"],
             EffectKind::Backlash => &["gap_m", "contact_frequency_hz"],
             EffectKind::Lugre => &["presliding_m"],
+            EffectKind::BoucWen => &["beta_gamma_per_m", "beta_delta_per_m"],
             EffectKind::PeriodicDisturbance => &["frequency_hz"],
             EffectKind::PositionCoulomb => &["from_m", "to_m"],
             _ => &[],
@@ -262,7 +313,7 @@ impl EffectKind {
     pub fn is_dynamic(self) -> bool {
         matches!(
             self,
-            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre
+            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre | EffectKind::BoucWen
         )
     }
 
@@ -297,7 +348,10 @@ impl EffectKind {
                 let to = shape.get(1).copied().unwrap_or(p + 1.0);
                 sign * legendre(i + 1, along(x.q, p, to))
             }
-            EffectKind::Compliance | EffectKind::Backlash | EffectKind::Lugre => 0.0,
+            EffectKind::Compliance
+            | EffectKind::Backlash
+            | EffectKind::Lugre
+            | EffectKind::BoucWen => 0.0,
         }
     }
 
@@ -352,6 +406,11 @@ impl EffectKind {
                 bristle_damping_n_s_m: c(1)?,
                 presliding_m: s(0)?,
             },
+            EffectKind::BoucWen => Effect::BoucWen {
+                hysteresis_stiffness_n_m: c(0)?,
+                beta_gamma_per_m: s(0)?,
+                beta_delta_per_m: s(1)?,
+            },
             EffectKind::ViscousDrift => Effect::ViscousDrift { n_s_m_per_s: c(0)? },
             EffectKind::PeriodicDisturbance => Effect::PeriodicDisturbance {
                 sin_n: c(0)?,
@@ -385,6 +444,7 @@ impl EffectKind {
             lo,
             hi,
             points,
+            signed_scale: 0.0,
         };
         let ranges = match self {
             // A curve whose speed lies below the slowest kept sample still shows its tail on the
@@ -420,6 +480,20 @@ impl EffectKind {
                 range("contact_frequency_hz", 0.1 * e.band_hz, e.cutoff_hz, 5),
             ],
             EffectKind::Lugre => vec![range("presliding_m", span * 1e-6, span * 1e-2, 40)],
+            // The hysteresis bends its branches over a travel of 1/|βγ ± βδ|: from a hundred
+            // half spans (a spring, nearly) to a hundredth of one (a Coulomb level, nearly),
+            // of either sign (a branch that saturates, or stiffens).
+            EffectKind::BoucWen => {
+                let per_half_span = 2.0 / span;
+                let signed = |name| ShapeRange {
+                    name,
+                    lo: -100.0 * per_half_span,
+                    hi: 100.0 * per_half_span,
+                    points: 25,
+                    signed_scale: 0.1 * per_half_span,
+                };
+                vec![signed("beta_gamma_per_m"), signed("beta_delta_per_m")]
+            }
             // A disturbance periodic in time: from three periods over the record up to the
             // band the samples carry (its lines are searched like a ripple's, in time).
             EffectKind::PeriodicDisturbance => {
@@ -429,10 +503,7 @@ impl EffectKind {
         };
         // A range the record cannot fill (no motion, a cut-off below the band's tenth) holds
         // no shape to search.
-        ranges
-            .iter()
-            .all(|d| d.lo.is_finite() && d.hi.is_finite() && 0.0 < d.lo && d.lo < d.hi)
-            .then_some(ranges)
+        ranges.iter().all(ShapeRange::valid).then_some(ranges)
     }
 
     /// A dynamic effect's regressor columns over a trajectory sampled every `dt_s` (position,
@@ -449,6 +520,8 @@ impl EffectKind {
     /// - `lugre` (shape: pre-sliding distance δ = Fc/σ₀ [m]): the Coulomb level carried by
     ///   bristles, `ẇ = (q̇ − |q̇| w)/δ`, force `a·w + σ₁·(q̇ − |q̇| w)` in place of
     ///   `a·sign(q̇)`.
+    /// - `bouc_wen` (shape: βγ, βδ [1/m]): the hysteretic displacement `w` of
+    ///   [`bouc_wen_advance`] along the measured position, force `α·w`.
     pub fn dynamic_columns(
         self,
         shape: &[f64],
@@ -494,6 +567,17 @@ impl EffectKind {
                     }
                 }
                 Some(vec![accelerations(&positions, qdd, dt_s)])
+            }
+            (EffectKind::BoucWen, &[beta_gamma_per_m, beta_delta_per_m]) => {
+                let mut w = 0.0;
+                let mut column = Vec::with_capacity(n);
+                let mut last = q.first().copied().unwrap_or(0.0);
+                for &x in q {
+                    w = bouc_wen_advance(w, x - last, beta_gamma_per_m, beta_delta_per_m);
+                    last = x;
+                    column.push(w);
+                }
+                column.iter().all(|w| w.is_finite()).then_some(vec![column])
             }
             (EffectKind::Lugre, &[presliding_m]) => {
                 let mut w = 0.0;
@@ -591,6 +675,45 @@ pub fn sign0(v: f64) -> f64 {
 /// The damping ratio of a backlash's contact once the gap is closed: steel on steel through
 /// a film of grease, well damped but not dead.
 pub const CONTACT_DAMPING: f64 = 0.3;
+
+/// The hysteretic displacement of a Bouc–Wen element of exponent 1 (Bouc 1967, Wen 1976) after
+/// the position moves by `dq`: `dw = dq − βγ·|dq|·w − βδ·dq·|w|`, whose force is `α·w` (the
+/// Bouc–Wen benchmark's `ż = αẏ − β(γ|ẏ|z + δẏ|z|)` with z = α·w). Rate-independent, and
+/// linear in `w` on each side of zero for a move of one sign, so solved exactly: an
+/// exponential approach (or growth) at rate βγ + βδ away from zero and βγ − βδ towards it,
+/// split where `w` crosses zero. Odd: a move down is the mirror of a move up.
+pub fn bouc_wen_advance(w: f64, dq: f64, beta_gamma_per_m: f64, beta_delta_per_m: f64) -> f64 {
+    if dq < 0.0 {
+        return -bouc_wen_advance(-w, -dq, beta_gamma_per_m, beta_delta_per_m);
+    }
+    // Along a move up: dw/dq = 1 − λ·w with λ the rate on w's side.
+    let along = |w: f64, h: f64, rate: f64| {
+        let grow = if (rate * h).abs() < 1e-12 {
+            h
+        } else {
+            -(-rate * h).exp_m1() / rate
+        };
+        w * (-rate * h).exp() + grow
+    };
+    let (away, towards) = (
+        beta_gamma_per_m + beta_delta_per_m,
+        beta_gamma_per_m - beta_delta_per_m,
+    );
+    if w >= 0.0 {
+        return along(w, dq, away);
+    }
+    // Below zero the move up reaches zero after (1/λ)·ln(1 − λ·w), if it does at all.
+    let reach = if towards.abs() < 1e-300 {
+        -w
+    } else {
+        (-towards * w).ln_1p() / towards
+    };
+    if reach.is_finite() && reach >= 0.0 && reach < dq {
+        along(0.0, dq - reach, away)
+    } else {
+        along(w, dq, towards)
+    }
+}
 
 /// The normalised bristle deflection after `h` at constant speed `v` (exact: it relaxes
 /// exponentially toward `sign(v)` with the distance travelled).
@@ -715,6 +838,14 @@ pub enum Effect {
         bristle_damping_n_s_m: f64,
         presliding_m: f64,
     },
+    /// A Bouc–Wen hysteresis of exponent 1: the force `α·w`, `w` the hysteretic displacement
+    /// of [`bouc_wen_advance`] from 0 at the start (the benchmark's z = α·w; β and γ, β and δ
+    /// appear only as products).
+    BoucWen {
+        hysteresis_stiffness_n_m: f64,
+        beta_gamma_per_m: f64,
+        beta_delta_per_m: f64,
+    },
     /// Viscous friction that changes at a constant rate over the run (a rig warming up):
     /// `r·t·q̇`, t from the start, on top of the declared `Fv·q̇`.
     ViscousDrift { n_s_m_per_s: f64 },
@@ -769,6 +900,7 @@ impl Effect {
             Effect::Compliance { .. } => EffectKind::Compliance,
             Effect::Backlash { .. } => EffectKind::Backlash,
             Effect::Lugre { .. } => EffectKind::Lugre,
+            Effect::BoucWen { .. } => EffectKind::BoucWen,
             Effect::ViscousDrift { .. } => EffectKind::ViscousDrift,
             Effect::PeriodicDisturbance { .. } => EffectKind::PeriodicDisturbance,
             Effect::PositionCoulomb { .. } => EffectKind::PositionCoulomb,
@@ -839,6 +971,7 @@ impl Effect {
             Effect::Compliance { .. }
             | Effect::Backlash { .. }
             | Effect::Lugre { .. }
+            | Effect::BoucWen { .. }
             | Effect::Learned { .. } => 0.0,
         }
     }
@@ -847,6 +980,22 @@ impl Effect {
     pub fn reads_acceleration(&self) -> bool {
         matches!(self, Effect::Learned { variable, times, .. }
             if *variable == Variable::Acceleration || *times == Multiplier::Acceleration)
+    }
+
+    /// The elasto-slide elements of a learned table of the position's history: (elastic
+    /// range [m], slip force [N]) each; empty for every other effect.
+    pub fn history_elements(&self) -> Vec<(f64, f64)> {
+        match self {
+            Effect::Learned {
+                variable,
+                knots,
+                values,
+                ..
+            } if variable.has_memory() => {
+                knots.iter().copied().zip(values.iter().copied()).collect()
+            }
+            _ => Vec::new(),
+        }
     }
 
     /// The mass of the load a `compliance` or `backlash` effect hangs behind the axis.
@@ -865,10 +1014,19 @@ impl Effect {
         match self.clone() {
             Effect::Learned {
                 variable,
+                times,
                 knots,
                 values,
-                ..
-            } => learned::check(variable, &knots, &values).map_err(|e| format!("{at}: {e}"))?,
+            } => {
+                learned::check(variable, &knots, &values).map_err(|e| format!("{at}: {e}"))?;
+                if variable.has_memory() && times != Multiplier::One {
+                    return Err(format!(
+                        "{at}: the position's history is a force of its own (times = \"one\"), \
+                         not times = \"{}\"",
+                        times.name()
+                    ));
+                }
+            }
             Effect::AsymmetricViscous {
                 viscous_difference_n_s_m,
             } => finite.push(("viscous_difference_n_s_m", viscous_difference_n_s_m)),
@@ -951,6 +1109,15 @@ impl Effect {
                 ]);
                 positive.push(("presliding_m", presliding_m));
             }
+            Effect::BoucWen {
+                hysteresis_stiffness_n_m,
+                beta_gamma_per_m,
+                beta_delta_per_m,
+            } => finite.extend([
+                ("hysteresis_stiffness_n_m", hysteresis_stiffness_n_m),
+                ("beta_gamma_per_m", beta_gamma_per_m),
+                ("beta_delta_per_m", beta_delta_per_m),
+            ]),
             Effect::ViscousDrift { n_s_m_per_s } => finite.push(("n_s_m_per_s", n_s_m_per_s)),
             Effect::PeriodicDisturbance {
                 sin_n,
@@ -1007,6 +1174,46 @@ impl Effect {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The exact step against the rate equation integrated in a million small steps, on both
+    /// sides of zero and across it, for a branch that saturates and one that stiffens (the
+    /// benchmark's βγ = 800, βδ = −1100 per metre).
+    #[test]
+    fn the_bouc_wen_step_is_the_rate_equation_solved() {
+        let fine = |mut w: f64, dq: f64, bg: f64, bd: f64| {
+            let steps = 1_000_000;
+            let h = dq / steps as f64;
+            for _ in 0..steps {
+                w += h - bg * h.abs() * w - bd * h * w.abs();
+            }
+            w
+        };
+        for (bg, bd) in [
+            (800.0, -1100.0),
+            (3000.0, 1500.0),
+            (0.0, 0.0),
+            (-200.0, 100.0),
+        ] {
+            for (w, dq) in [
+                (0.0, 1e-3),
+                (2e-4, 5e-4),
+                (-4e-4, 1e-3),
+                (-4e-4, 1e-4),
+                (3e-4, -1.2e-3),
+                (-1e-4, -2e-4),
+            ] {
+                let exact = bouc_wen_advance(w, dq, bg, bd);
+                let reference = fine(w, dq, bg, bd);
+                assert!(
+                    (exact - reference).abs() < 1e-6 * (1e-4 + reference.abs()),
+                    "βγ {bg} βδ {bd} from {w} by {dq}: {exact} vs {reference}"
+                );
+            }
+        }
+        // Rate-independent: one move equals the same move in parts.
+        let parts = (0..10).fold(-3e-4, |w, _| bouc_wen_advance(w, 1e-4, 800.0, -1100.0));
+        assert!((parts - bouc_wen_advance(-3e-4, 1e-3, 800.0, -1100.0)).abs() < 1e-15);
+    }
 
     /// One name per parameter: identification's coefficients and shape parameters are the
     /// fields `[[rig.effects]]` writes, and each kind makes its own effect back.

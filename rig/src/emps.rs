@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::RigError;
 use crate::effects::{BRISTLE_TOLERANCE, Effect, MAX_LOADS};
+use crate::learned::MAX_HISTORY_ELEMENTS;
 use crate::signal::{Signal, named};
 
 /// The benchmark's sample rate.
@@ -109,6 +110,23 @@ impl EmpsRig {
         for (i, e) in s.effects.iter().enumerate() {
             e.validate(&format!("effects[{i}]"), n.mass_kg)
                 .map_err(RigError)?;
+        }
+        let hystereses = s
+            .effects
+            .iter()
+            .filter(|e| matches!(e, Effect::BoucWen { .. }))
+            .count();
+        if hystereses > 1 {
+            return Err(RigError(format!(
+                "effects: {hystereses} bouc_wen hystereses, at most one"
+            )));
+        }
+        let elements: usize = s.effects.iter().map(|e| e.history_elements().len()).sum();
+        if elements > MAX_HISTORY_ELEMENTS {
+            return Err(RigError(format!(
+                "effects: {elements} elasto-slide elements of the position's history, at most \
+                 {MAX_HISTORY_ELEMENTS}"
+            )));
         }
         let loads: Vec<f64> = s.effects.iter().filter_map(Effect::load_mass_kg).collect();
         if loads.len() > MAX_LOADS {

@@ -9,6 +9,16 @@
 //! B-spline of degree one). A velocity table has its own knots on each side of standstill, so
 //! that it can step at zero as Coulomb friction does. One definition, [`weights`], gives both
 //! the table's value (simulation) and its regressors (identification).
+//!
+//! The position's history is the one variable with memory: a rate-independent hysteresis (a
+//! Bouc–Wen element, a rolling guide's pre-sliding, a magnetic core) as a set of elasto-slide
+//! elements in parallel (the generalised Maxwell-slip model, Lampaert, Al-Bender and Swevers
+//! 2003; a Prandtl–Ishlinskii operator of stops). Its "table" is one element per knot: the knot
+//! is the element's elastic range rᵢ [m], the value the force fᵢ at which it slips [N]. Each
+//! element's normalised deflection sᵢ follows the position, `sᵢ ← clamp(sᵢ + Δq/rᵢ, −1, 1)`
+//! from 0 (relaxed), and the force is `Σ fᵢ·sᵢ`. Its branches follow Masing's rules; a
+//! table free in sign (fᵢ < 0) also gives branches that stiffen away from a reversal. One
+//! definition, [`advance_history`], gives both the simulated force and the regressors.
 
 use serde::{Deserialize, Serialize};
 
@@ -30,7 +40,13 @@ pub enum Variable {
     Time,
     /// The measured external load [N].
     Load,
+    /// The position's history [m]: elasto-slide elements, knots their elastic ranges and
+    /// values the forces at which they slip (see the module's documentation).
+    PositionHistory,
 }
+
+/// The most elasto-slide elements one axis simulates (its state is a fixed array).
+pub const MAX_HISTORY_ELEMENTS: usize = 32;
 
 /// What a learned table's value multiplies.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -49,14 +65,21 @@ pub enum Multiplier {
 }
 
 impl Variable {
-    pub const ALL: [Variable; 6] = [
+    pub const ALL: [Variable; 7] = [
         Variable::Position,
         Variable::Velocity,
         Variable::Acceleration,
         Variable::Input,
         Variable::Time,
         Variable::Load,
+        Variable::PositionHistory,
     ];
+
+    /// Whether its force comes from a state of its own ([`advance_history`]), not from the
+    /// variable's value at one instant.
+    pub fn has_memory(self) -> bool {
+        self == Variable::PositionHistory
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -66,12 +89,13 @@ impl Variable {
             Variable::Input => "input",
             Variable::Time => "time",
             Variable::Load => "load",
+            Variable::PositionHistory => "position_history",
         }
     }
 
     pub fn unit(self) -> &'static str {
         match self {
-            Variable::Position => "m",
+            Variable::Position | Variable::PositionHistory => "m",
             Variable::Velocity => "m/s",
             Variable::Acceleration => "m/s²",
             Variable::Input | Variable::Load => "N",
@@ -79,10 +103,10 @@ impl Variable {
         }
     }
 
-    /// Its value at `x`.
+    /// Its value at `x` (for the position's history, the position it has reached).
     pub fn at(self, x: Point) -> f64 {
         match self {
-            Variable::Position => x.q,
+            Variable::Position | Variable::PositionHistory => x.q,
             Variable::Velocity => x.qd,
             Variable::Acceleration => x.qdd,
             Variable::Input => x.input,
@@ -164,7 +188,8 @@ pub fn value(variable: Variable, knots: &[f64], values: &[f64], x: f64) -> f64 {
     })
 }
 
-/// The force of a learned table at `x`.
+/// The force of a learned table at `x`; 0 for the position's history, whose force is its
+/// elements' ([`history_force`]).
 pub fn force(
     variable: Variable,
     times: Multiplier,
@@ -172,7 +197,44 @@ pub fn force(
     values: &[f64],
     x: Point,
 ) -> f64 {
+    if variable.has_memory() {
+        return 0.0;
+    }
     times.at(x) * value(variable, knots, values, variable.at(x))
+}
+
+/// The elasto-slide elements' deflections after the position moved by `dq`: each follows it
+/// elastically within its range and slips at the range's end (exact for any `dq`, as the
+/// stop operator is piecewise linear in the position).
+pub fn advance_history(ranges_m: &[f64], deflections: &mut [f64], dq: f64) {
+    for (s, r) in deflections.iter_mut().zip(ranges_m) {
+        *s = (*s + dq / r).clamp(-1.0, 1.0);
+    }
+}
+
+/// The elements' force at their deflections: `Σ fᵢ·sᵢ`.
+pub fn history_force(slip_forces_n: &[f64], deflections: &[f64]) -> f64 {
+    slip_forces_n
+        .iter()
+        .zip(deflections)
+        .map(|(f, s)| f * s)
+        .sum()
+}
+
+/// The elements' normalised deflections along a position record, from relaxed at its first
+/// sample: one column per element, the regressors of the slip forces.
+pub fn history_columns(ranges_m: &[f64], q: &[f64]) -> Vec<Vec<f64>> {
+    let mut columns = vec![Vec::with_capacity(q.len()); ranges_m.len()];
+    let mut deflections = vec![0.0; ranges_m.len()];
+    let mut last = q.first().copied().unwrap_or(0.0);
+    for &x in q {
+        advance_history(ranges_m, &mut deflections, x - last);
+        last = x;
+        for (column, s) in columns.iter_mut().zip(&deflections) {
+            column.push(*s);
+        }
+    }
+    columns
 }
 
 /// Why a table cannot be simulated: knots not strictly increasing, values not one per knot,
@@ -193,6 +255,17 @@ pub fn check(variable: Variable, knots: &[f64], values: &[f64]) -> Result<(), St
     }
     if variable == Variable::Velocity && knots.contains(&0.0) {
         return Err("a velocity table has no knot at standstill (its sides are apart)".into());
+    }
+    if variable.has_memory() {
+        if knots[0] <= 0.0 {
+            return Err("the position's history has elastic ranges (knots) above zero".into());
+        }
+        if knots.len() > MAX_HISTORY_ELEMENTS {
+            return Err(format!(
+                "{} elasto-slide elements: at most {MAX_HISTORY_ELEMENTS}",
+                knots.len()
+            ));
+        }
     }
     Ok(())
 }
@@ -250,5 +323,64 @@ mod tests {
         assert!(check(Variable::Time, &[0.0, 0.0], &[1.0, 2.0]).is_err());
         assert!(check(Variable::Time, &[0.0, 1.0], &[1.0]).is_err());
         assert!(check(Variable::Time, &[0.0, 1.0], &[1.0, 2.0]).is_ok());
+    }
+
+    /// One elasto-slide element of range r and slip force f, driven 0 → A → −A → A with
+    /// A > r: the loop of an elastic–perfectly-plastic element, elastic with stiffness f/r for
+    /// 2r after each reversal, ±f while slipping, its area (the work it takes per cycle)
+    /// 4·f·(A − r).
+    #[test]
+    fn an_elasto_slide_element_draws_the_elastoplastic_loop() {
+        let (r, f, a) = (0.002, 30.0, 0.005);
+        let n = 4000;
+        // Up to A, down to −A, up to A: a triangle wave in equal steps.
+        let q: Vec<f64> = (0..=n)
+            .map(|i| {
+                let u = i as f64 / n as f64 * 5.0;
+                if u <= 1.0 {
+                    a * u
+                } else if u <= 3.0 {
+                    a * (2.0 - u)
+                } else {
+                    a * (u - 4.0)
+                }
+            })
+            .collect();
+        let s = &history_columns(&[r], &q)[0];
+        let force: Vec<f64> = s.iter().map(|s| f * s).collect();
+        // Elastic at first, slipping beyond r.
+        assert!((force[n / 20] - f * 0.25 * a / r).abs() < 1e-9);
+        assert_eq!(force[n / 5], f);
+        // Back by less than 2r from the top: elastic, the slope k = f/r.
+        let back = (n / 5) + n / 100;
+        let dq = q[n / 5] - q[back];
+        assert!((force[back] - (f - f / r * dq)).abs() < 1e-9);
+        // The loop's area between the first reversal and the return to A.
+        let area: f64 = (n / 5..n)
+            .map(|i| 0.5 * (force[i] + force[i + 1]) * (q[i + 1] - q[i]))
+            .sum();
+        assert!((area - 4.0 * f * (a - r)).abs() < 1e-6 * f * a, "{area}");
+        assert_eq!(history_force(&[f], &[s[n / 5]]), f);
+        assert_eq!(
+            force_of_history_is_not_pointwise(),
+            0.0,
+            "the pointwise force of a history table"
+        );
+        assert!(check(Variable::PositionHistory, &[0.0, 0.1], &[1.0, 2.0]).is_err());
+        assert!(check(Variable::PositionHistory, &[0.01, 0.1], &[1.0, 2.0]).is_ok());
+    }
+
+    fn force_of_history_is_not_pointwise() -> f64 {
+        let x = Point {
+            q: 0.3,
+            ..Point::default()
+        };
+        force(
+            Variable::PositionHistory,
+            Multiplier::One,
+            &[0.1, 0.2],
+            &[1.0, 1.0],
+            x,
+        )
     }
 }

@@ -2,8 +2,11 @@
 //! sub-steps: what an `emps` rig with effects runs, and what identification simulates its
 //! models with. The effects' forces are their definitions in `hil_rig::effects`.
 
-use hil_rig::effects::{CONTACT_DAMPING, Coupling, Effect, Load, MAX_LOADS, Point, bristle, sign0};
+use hil_rig::effects::{
+    CONTACT_DAMPING, Coupling, Effect, Load, MAX_LOADS, Point, bouc_wen_advance, bristle, sign0,
+};
 use hil_rig::emps::EmpsRig;
+use hil_rig::learned::{MAX_HISTORY_ELEMENTS, advance_history, history_force};
 
 /// The axis with its declared friction and effects, integrated in sub-steps: what a rig with
 /// `[[rig.effects]]` runs, and what identification simulates its models with.
@@ -26,6 +29,11 @@ pub struct AxisState {
     loads: [Load; MAX_LOADS],
     /// The normalised bristle deflection (−1…1 while sliding).
     bristle: f64,
+    /// The normalised deflections of the position history's elasto-slide elements, in the
+    /// order of the effects and their knots.
+    deflections: [f64; MAX_HISTORY_ELEMENTS],
+    /// The Bouc–Wen hysteresis's displacement w [m] (its force is α·w).
+    hysteretic_m: f64,
     /// Time since the start [s]: effects that drift or recur in time read it.
     time_s: f64,
     /// The last sub-step's acceleration, where an implicit step starts.
@@ -79,6 +87,37 @@ impl Axis {
             } => Some((bristle_coulomb_n, bristle_damping_n_s_m, presliding_m)),
             _ => None,
         })
+    }
+
+    /// The Bouc–Wen hysteresis's α, βγ and βδ (one at most).
+    fn bouc_wen(&self) -> Option<(f64, f64, f64)> {
+        self.effects.iter().find_map(|e| match *e {
+            Effect::BoucWen {
+                hysteresis_stiffness_n_m,
+                beta_gamma_per_m,
+                beta_delta_per_m,
+            } => Some((hysteresis_stiffness_n_m, beta_gamma_per_m, beta_delta_per_m)),
+            _ => None,
+        })
+    }
+
+    /// The elasto-slide elements of the position's history: their elastic ranges and slip
+    /// forces, and how many (the rig's validation keeps them to [`MAX_HISTORY_ELEMENTS`]).
+    fn history(
+        &self,
+    ) -> (
+        [f64; MAX_HISTORY_ELEMENTS],
+        [f64; MAX_HISTORY_ELEMENTS],
+        usize,
+    ) {
+        let mut ranges = [1.0; MAX_HISTORY_ELEMENTS];
+        let mut forces = [0.0; MAX_HISTORY_ELEMENTS];
+        let mut count = 0;
+        let elements = self.effects.iter().flat_map(Effect::history_elements);
+        for (i, (range_m, force_n)) in elements.take(MAX_HISTORY_ELEMENTS).enumerate() {
+            (ranges[i], forces[i], count) = (range_m, force_n, i + 1);
+        }
+        (ranges, forces, count)
     }
 
     /// The couplings of the loads, with their masses (the rig's validation keeps them to
@@ -143,6 +182,9 @@ impl Axis {
         let h = dt_s / sub as f64;
         let motor_mass = self.mass_kg - couplings.iter().map(|(m, _)| m).sum::<f64>();
         let lugre = self.lugre();
+        let (ranges, slip_forces, elements) = self.history();
+        let bouc_wen = self.bouc_wen();
+        let (ranges, slip_forces) = (&ranges[..elements], &slip_forces[..elements]);
         let start_s = x.time_s;
         // A learned force of the acceleration (a mass that changes) makes the motion implicit:
         // solved by a few fixed-point steps from the last sub-step's acceleration.
@@ -158,6 +200,10 @@ impl Axis {
                 .sum();
             if let Some((level, damping, _)) = lugre {
                 other += level * x.bristle + damping * (v - v.abs() * x.bristle);
+            }
+            other += history_force(slip_forces, &x.deflections[..elements]);
+            if let Some((alpha, _, _)) = bouc_wen {
+                other += alpha * x.hysteretic_m;
             }
             let net = drive_n + load_n - other;
             let at = |qd: f64, qdd: f64| Point {
@@ -198,6 +244,11 @@ impl Axis {
                 x.velocity_m_s = if next * v < 0.0 && holds() { 0.0 } else { next };
             }
             x.position_m += x.velocity_m_s * h;
+            advance_history(ranges, &mut x.deflections[..elements], x.velocity_m_s * h);
+            if let Some((_, beta_gamma, beta_delta)) = bouc_wen {
+                x.hysteretic_m =
+                    bouc_wen_advance(x.hysteretic_m, x.velocity_m_s * h, beta_gamma, beta_delta);
+            }
             let (q, v_after) = (x.position_m, x.velocity_m_s);
             for ((_, c), load) in couplings.iter().zip(x.loads.iter_mut()) {
                 load.advance(c, q, v_after, h);
@@ -251,21 +302,11 @@ mod tests {
         for k in 1..n - 1 {
             acc[k] = (q[k + 1] - 2.0 * q[k] + q[k - 1]) / (dt * dt);
         }
-        let kind = effect.kind().unwrap();
-        let names = kind.coefficients();
-        let columns = kind.dynamic_columns(shape, &q, &qd, &acc, dt).unwrap();
-        let coefficients: Vec<f64> = match effect {
-            Effect::Compliance { load_mass_kg, .. } | Effect::Backlash { load_mass_kg, .. } => {
-                vec![load_mass_kg]
-            }
-            Effect::Lugre {
-                bristle_coulomb_n,
-                bristle_damping_n_s_m,
-                ..
-            } => vec![bristle_coulomb_n, bristle_damping_n_s_m],
-            _ => unreachable!(),
+        let (columns, coefficients) = if let Effect::Learned { knots, values, .. } = &effect {
+            (hil_rig::learned::history_columns(knots, &q), values.clone())
+        } else {
+            dynamic(&effect, shape, (&q, &qd, &acc), dt)
         };
-        assert_eq!(names.len(), coefficients.len());
         let (mut with, mut without) = (0.0, 0.0);
         for k in 100..n - 3 {
             // Standstill, where friction is static, is not what the regressors describe.
@@ -284,6 +325,35 @@ mod tests {
             with += (applied - declared - extra).powi(2);
         }
         (with.sqrt(), without.sqrt())
+    }
+
+    /// A library effect's dynamic regressors on the motion, and its coefficients.
+    fn dynamic(
+        effect: &Effect,
+        shape: &[f64],
+        (q, qd, acc): (&[f64], &[f64], &[f64]),
+        dt: f64,
+    ) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let kind = effect.kind().unwrap();
+        let names = kind.coefficients();
+        let columns = kind.dynamic_columns(shape, q, qd, acc, dt).unwrap();
+        let coefficients: Vec<f64> = match *effect {
+            Effect::Compliance { load_mass_kg, .. } | Effect::Backlash { load_mass_kg, .. } => {
+                vec![load_mass_kg]
+            }
+            Effect::Lugre {
+                bristle_coulomb_n,
+                bristle_damping_n_s_m,
+                ..
+            } => vec![bristle_coulomb_n, bristle_damping_n_s_m],
+            Effect::BoucWen {
+                hysteresis_stiffness_n_m,
+                ..
+            } => vec![hysteresis_stiffness_n_m],
+            _ => unreachable!(),
+        };
+        assert_eq!(names.len(), coefficients.len());
+        (columns, coefficients)
     }
 
     #[test]
@@ -312,6 +382,23 @@ mod tests {
                     contact_frequency_hz: 30.0,
                 },
                 vec![5e-4, 30.0],
+            ),
+            (
+                Effect::BoucWen {
+                    hysteresis_stiffness_n_m: 5e3,
+                    beta_gamma_per_m: 80.0,
+                    beta_delta_per_m: -30.0,
+                },
+                vec![80.0, -30.0],
+            ),
+            (
+                Effect::Learned {
+                    variable: hil_rig::learned::Variable::PositionHistory,
+                    times: hil_rig::learned::Multiplier::One,
+                    knots: vec![5e-4, 2e-3, 6e-3],
+                    values: vec![15.0, -10.0, 40.0],
+                },
+                vec![],
             ),
         ] {
             let (with, without) = equation_error(effect.clone(), &shape);
