@@ -169,6 +169,55 @@ fn every_rig_exported_is_an_fmu_that_fmpy_simulates_as_the_rigs_plant() {
     }
 }
 
+/// The effects with memory — a Bouc–Wen hysteresis and the elasto-slide elements of a learned
+/// position history — export with their numbers as parameters, and FMPy's simulation of the
+/// FMU equals the plant run here: the state they carry steps the same way in both.
+#[test]
+fn an_axis_with_a_hysteresis_exports_as_an_fmu_that_fmpy_simulates_as_the_plant() {
+    let dir = scratch("fmu-export-hysteresis");
+    let config = dir.join("hysteresis.toml");
+    let text = r#"[rig]
+kind = "emps"
+
+[[rig.effects]]
+effect = "bouc_wen"
+hysteresis_stiffness_n_m = 3000.0
+beta_gamma_per_m = 100.0
+beta_delta_per_m = 20.0
+
+[[rig.effects]]
+effect = "learned"
+variable = "position_history"
+knots = [0.0005, 0.002]
+values = [4.0, -1.5]
+"#;
+    std::fs::write(&config, text).unwrap();
+    let fmu = export(
+        &dir,
+        "hysteresis.fmu",
+        &["--config", config.to_str().unwrap()],
+    );
+    let file: toml::Table = toml::from_str(text).unwrap();
+    let rig: RigConfig = file["rig"].clone().try_into().unwrap();
+    let worst = fmpy_equals_the_plant(&dir, &fmu, &rig, 1);
+    println!("hysteresis: FMPy and the in-process plant differ by at most {worst:e}");
+    let description = hil_fmu::Fmu::open(&fmu).unwrap().description;
+    for (name, value) in [
+        ("effects[0].beta_gamma_per_m", 100.0),
+        ("effects[1].knots[1]", 0.002),
+        ("effects[1].values[1]", -1.5),
+    ] {
+        let variable = description
+            .variable(name)
+            .unwrap_or_else(|| panic!("{name} in {}", fmu.display()));
+        assert_eq!(
+            variable.start.as_deref().map(|s| s.parse::<f64>().unwrap()),
+            Some(value),
+            "{name}"
+        );
+    }
+}
+
 /// The axis identified from the EMPS benchmark's record (`hil ident --write-plant`) exports
 /// with the identified numbers as the FMU's parameters, effects included, and FMPy's
 /// simulation of it equals that model run here.
