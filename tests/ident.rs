@@ -951,6 +951,20 @@ fn bad_identification_input_is_one_line_and_exit_code_2() {
             "--reference",
         ),
         (
+            vec!["ident", "--data", train, "--test", "/nonexistent/test.csv"],
+            "/nonexistent/test.csv",
+        ),
+        (
+            vec![
+                "ident",
+                "--data",
+                train,
+                "--test-periodic",
+                "/nonexistent/period.csv",
+            ],
+            "/nonexistent/period.csv",
+        ),
+        (
             vec![
                 "ident",
                 "--data",

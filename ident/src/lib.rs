@@ -249,6 +249,19 @@ pub fn identify(
     check_options(args)?;
     let record = read_record(&args.data, args, args.rows.clone(), None)?;
     check_rate(&record, args)?;
+    // The test records are read before the search, so that one that cannot be read says so at
+    // once rather than after it.
+    let test_records = args
+        .tests
+        .iter()
+        .map(|p| (p, false))
+        .chain(args.periodic_tests.iter().map(|p| (p, true)))
+        .map(|(path, periodic)| -> IdentResult<(Record, bool)> {
+            let r = read_record(path, args, None, None)?;
+            check_rate(&r, args)?;
+            Ok((if periodic { r.one_period_twice() } else { r }, periodic))
+        })
+        .collect::<IdentResult<Vec<_>>>()?;
     let declared = Model {
         terms: args
             .declared
@@ -344,20 +357,15 @@ pub fn identify(
         || (model.clone(), theta_after.clone()),
         |(_, r)| (r.model.clone(), r.theta.clone()),
     );
-    let tests = args
-        .tests
+    let tests = test_records
         .iter()
-        .map(|p| (p, false))
-        .chain(args.periodic_tests.iter().map(|p| (p, true)))
-        .map(|(path, periodic)| -> IdentResult<TestReport> {
-            let r = read_record(path, args, None, None)?;
-            check_rate(&r, args)?;
-            let r = if periodic { r.one_period_twice() } else { r };
-            let st = samples(&r, args, delay);
-            enough_motion(&st, &r)?;
-            let (before, after, _) = compare((&declared, &theta), (&model, &theta_after), &st, &r)?;
+        .map(|(r, periodic)| -> IdentResult<TestReport> {
+            let periodic = *periodic;
+            let st = samples(r, args, delay);
+            enough_motion(&st, r)?;
+            let (before, after, _) = compare((&declared, &theta), (&model, &theta_after), &st, r)?;
             let refined = match &refined {
-                Some((_, refined)) => Some(measure(&refined.model, &refined.theta, &st, &r)?),
+                Some((_, refined)) => Some(measure(&refined.model, &refined.theta, &st, r)?),
                 None => None,
             };
             Ok(TestReport {
